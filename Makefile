@@ -1,0 +1,43 @@
+# biped_opt: every target creates .venv on first use, installs the package, then runs.
+PY := .venv/bin/python
+STAMP := .venv/.installed
+export BIPED_OPT_CACHE ?= $(CURDIR)/.cache/jax
+
+.PHONY: test install studies study-walk-speed study-run-speed study-walk-amplitude \
+        study-run-amplitude study-walk-frequency study-run-frequency study-walk-map study-run-map \
+        simulate-walk simulate-run pareto study-one-body stability benchmark clean-cache
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || python3 -m venv .venv
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[test]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+test: $(STAMP)
+	JAX_PLATFORMS=cpu BIPED_OPT_NO_PROGRESS=1 $(PY) -m pytest tests
+
+simulate-walk: $(STAMP)
+	$(PY) -m biped_opt.simulate --preset walk --figures results/simulate/walk
+simulate-run: $(STAMP)
+	$(PY) -m biped_opt.simulate --preset run --figures results/simulate/run
+
+study-%: $(STAMP)
+	$(PY) -m biped_opt.study studies/$(subst -,_,$*).toml $(STUDY_FLAGS)
+
+studies: study-walk-speed study-run-speed study-walk-amplitude study-run-amplitude \
+         study-walk-frequency study-run-frequency study-walk-map study-run-map
+
+pareto: $(STAMP)
+	$(PY) -m biped_opt.pareto $(PARETO_FLAGS)
+
+stability: $(STAMP)
+	$(PY) -m biped_opt.stability --preset walk --figure results/stability/walk.png
+	$(PY) -m biped_opt.stability --preset run --figure results/stability/run.png
+
+benchmark: $(STAMP)
+	$(PY) benchmarks/throughput.py
+
+clean-cache:
+	rm -rf .cache

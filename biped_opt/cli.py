@@ -1,0 +1,49 @@
+"""Shared command-line plumbing: one-line errors with exit code 2, device info, progress bars."""
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+
+from biped_opt.params import ParamError
+
+
+def setup_jax(x64: bool = False) -> None:
+    """Persistent compilation cache in a visible directory, and float64 on request."""
+    import jax
+
+    cache = os.environ.get("BIPED_OPT_CACHE", os.path.join(os.getcwd(), ".cache", "jax"))
+    jax.config.update("jax_compilation_cache_dir", cache)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    if x64:
+        jax.config.update("jax_enable_x64", True)
+
+
+def device_name() -> str:
+    import jax
+
+    d = jax.devices()[0]
+    kind = getattr(d, "device_kind", d.platform)
+    n = jax.device_count()
+    return f"{n}x {kind}" if n > 1 else f"{kind}"
+
+
+@contextlib.contextmanager
+def user_errors():
+    """Turn ParamError (and argparse-style usage errors) into one line on stderr, exit 2."""
+    try:
+        yield
+    except ParamError as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    except KeyboardInterrupt:
+        print("interrupted; finished work is checkpointed (rerun with --resume)", file=sys.stderr)
+        raise SystemExit(130) from None
+
+
+def progress(total: int, desc: str, unit: str = "it", initial: int = 0):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit=unit, initial=initial, dynamic_ncols=True,
+                disable=os.environ.get("BIPED_OPT_NO_PROGRESS") == "1")

@@ -1,0 +1,84 @@
+"""Atomic file writing, checkpoints and result tables."""
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import tempfile
+
+import numpy as np
+import pandas as pd
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write then rename, so a reader never sees a half-written file."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path, text: str) -> None:
+    atomic_write_bytes(path, text.encode())
+
+
+def _jsonable(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.bool_):
+        return bool(o)
+    raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def write_json(path, obj) -> None:
+    atomic_write_text(path, json.dumps(obj, indent=2, default=_jsonable, allow_nan=True) + "\n")
+
+
+def write_table(df: pd.DataFrame, stem) -> None:
+    """Write `stem`.parquet and `stem`.csv atomically."""
+    import io as _io
+
+    stem = pathlib.Path(stem)
+    buf = _io.BytesIO()
+    df.to_parquet(buf, index=False)
+    atomic_write_bytes(stem.with_suffix(".parquet"), buf.getvalue())
+    atomic_write_text(stem.with_suffix(".csv"), df.to_csv(index=False))
+
+
+def load_table(path) -> pd.DataFrame:
+    """Load a result table (a .parquet or .csv file, or a results directory's `table`)."""
+    from biped_opt.params import ParamError
+
+    path = pathlib.Path(path)
+    if path.is_dir():
+        path = path / "table.parquet"
+    if not path.is_file():
+        raise ParamError(f"table {str(path)!r} does not exist")
+    try:
+        return pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
+    except Exception as e:  # pyarrow raises several types for corrupt files
+        raise ParamError(f"table {str(path)!r} cannot be read ({type(e).__name__})") from None
+
+
+def save_npz(path, arrays: dict) -> None:
+    import io as _io
+
+    buf = _io.BytesIO()
+    np.savez(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_npz(path) -> dict:
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}

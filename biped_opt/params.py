@@ -1,0 +1,189 @@
+"""Searchable parameters by dotted name, their units, physical ranges, search bounds and presets.
+
+A parameter set is a flat dict {dotted name: value}; a batch of them is the same dict with arrays
+of a leading batch axis (a pytree that `jax.vmap` maps over). The names are the paper's notation
+and are used unchanged by the command line (`--set C.B=-5`), parameter files, studies and table
+columns. Units are the paper's: N/m, N s/m, m, degrees and Hz; the simulator converts at its
+boundary.
+
+This module is the one documented place for the search bounds (`SEARCH_BOUNDS`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import pathlib
+from typing import Mapping
+
+import numpy as np
+
+
+class ParamError(ValueError):
+    """A user-facing parameter error; the command line prints it on one line and exits 2."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Spec:
+    unit: str
+    description: str
+    lo: float  # physical validity range (inclusive unless open says otherwise)
+    hi: float
+    open_lo: bool = False  # lo itself is not allowed
+    open_hi: bool = False
+
+
+_SPRING_NAMES = {"11": "biceps femoris", "12": "tibialis anterior",
+                 "21": "rectus femoris", "22": "gastrocnemius"}
+SPECS: dict[str, Spec] = {}
+for _s, _m in _SPRING_NAMES.items():
+    SPECS[f"S.K{_s}"] = Spec("N/m", f"spring constant of S{_s} ({_m})", 0.0, 1e6)
+for _s, _m in _SPRING_NAMES.items():
+    SPECS[f"S.D{_s}"] = Spec("N s/m", f"damping of S{_s} ({_m})", 0.0, 1e4)
+for _s, _m in _SPRING_NAMES.items():
+    SPECS[f"S.N{_s}"] = Spec("m", f"natural length of S{_s} ({_m})", 0.0, 1.0, open_lo=True)
+SPECS["C.A"] = Spec("deg", "hip oscillation amplitude A (Eq. 3)", 0.0, 90.0)
+SPECS["C.B"] = Spec("deg", "hip oscillation offset B (Eq. 3); > 0 is forward", -90.0, 90.0)
+SPECS["C.w"] = Spec("Hz", "hip oscillation frequency w (Eq. 3)", 0.0, 20.0, open_lo=True)
+SPECS["mu_stick"] = Spec("-", "stiction coefficient (Eq. 5)", 0.0, 2.0, True, True)
+SPECS["mu_slide"] = Spec("-", "sliding friction coefficient (Eq. 5)", 0.0, 2.0, True, True)
+
+NAMES = tuple(SPECS)
+S_NAMES = tuple(n for n in NAMES if n.startswith("S."))
+C_NAMES = tuple(n for n in NAMES if n.startswith("C."))
+DESIGN_NAMES = S_NAMES + C_NAMES  # what searches and studies vary; friction is sampled
+FRICTION_NAMES = ("mu_stick", "mu_slide")
+
+# The paper's friction ranges for Fig. 7: 0.65 < mu_stick < 0.85 and 0.45 < mu_slide < 0.65.
+FRICTION_RANGE = {"mu_stick": (0.65, 0.85), "mu_slide": (0.45, 0.65)}
+
+# Search bounds (one documented place). Springs: from slack-soft to about twice the stiffest
+# spring in the paper; damping up to 4x the paper's 10 N s/m; natural lengths within +-15 mm of
+# the paper's (beyond that a spring is slack or overloaded at every posture, docs/model.md);
+# control: the ranges the paper swept, widened.
+SEARCH_BOUNDS: dict[str, tuple[float, float]] = {
+    "S.K11": (100.0, 40000.0), "S.K12": (50.0, 40000.0),
+    "S.K21": (100.0, 40000.0), "S.K22": (100.0, 40000.0),
+    "S.D11": (0.0, 40.0), "S.D12": (0.0, 40.0), "S.D21": (0.0, 40.0), "S.D22": (0.0, 40.0),
+    "S.N11": (0.110, 0.145), "S.N12": (0.030, 0.060),
+    "S.N21": (0.118, 0.148), "S.N22": (0.050, 0.080),
+    "C.A": (5.0, 35.0), "C.B": (-25.0, 10.0), "C.w": (1.0, 5.0),
+}
+
+# Appendix: S_walk, S_run, C_walk, C_run.
+PRESETS: dict[str, dict[str, float]] = {
+    "walk": {"S.K11": 2000.0, "S.K12": 100.0, "S.K21": 7000.0, "S.K22": 4000.0,
+             "S.D11": 10.0, "S.D12": 10.0, "S.D21": 10.0, "S.D22": 10.0,
+             "S.N11": 0.131, "S.N12": 0.045, "S.N21": 0.133, "S.N22": 0.065,
+             "C.A": 20.0, "C.B": 0.0, "C.w": 2.2},
+    "run": {"S.K11": 12000.0, "S.K12": 8000.0, "S.K21": 20000.0, "S.K22": 18000.0,
+            "S.D11": 10.0, "S.D12": 10.0, "S.D21": 10.0, "S.D22": 10.0,
+            "S.N11": 0.122, "S.N12": 0.045, "S.N21": 0.133, "S.N22": 0.065,
+            "C.A": 20.0, "C.B": -5.0, "C.w": 3.2},
+}
+PRESET_GAIT = {"walk": "walk", "run": "run"}
+
+
+def preset(name: str) -> dict[str, float]:
+    """A copy of a named preset's design parameters."""
+    if name not in PRESETS:
+        raise ParamError(f"unknown preset {name!r}; allowed: {', '.join(PRESETS)}")
+    return dict(PRESETS[name])
+
+
+def check_value(name: str, value) -> float:
+    """Validate one parameter value; raises ParamError naming it and its allowed range."""
+    if name not in SPECS:
+        raise ParamError(f"unknown parameter {name!r}; allowed: {', '.join(NAMES)}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParamError(f"{name}={value!r} is not a number") from None
+    if not math.isfinite(v):
+        raise ParamError(f"{name}={value!r} is not a finite number")
+    sp = SPECS[name]
+    bad_lo = v <= sp.lo if sp.open_lo else v < sp.lo
+    bad_hi = v >= sp.hi if sp.open_hi else v > sp.hi
+    if bad_lo or bad_hi:
+        lb, rb = ("(" if sp.open_lo else "["), (")" if sp.open_hi else "]")
+        raise ParamError(f"{name}={v:g} {sp.unit} is outside its physical range "
+                         f"{lb}{sp.lo:g}, {sp.hi:g}{rb}")
+    return v
+
+
+def check_params(p: Mapping[str, float]) -> dict[str, float]:
+    return {k: check_value(k, v) for k, v in p.items()}
+
+
+def parse_set(items: list[str] | None) -> dict[str, float]:
+    """Parse `--set NAME=VALUE` overrides."""
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ParamError(f"--set {item!r} is not NAME=VALUE (e.g. C.B=-5)")
+        k, v = item.split("=", 1)
+        out[k.strip()] = check_value(k.strip(), v.strip())
+    return out
+
+
+def load_params_file(path: str | pathlib.Path) -> dict[str, float]:
+    """Load a parameter JSON file: {dotted name: value} or {"params": {...}} (search output)."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ParamError(f"parameter file {str(path)!r} does not exist")
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ParamError(f"parameter file {str(path)!r} is not valid JSON ({e.msg if hasattr(e, 'msg') else e})") from None
+    if isinstance(data, dict) and isinstance(data.get("params"), dict):
+        data = data["params"]
+    if not isinstance(data, dict):
+        raise ParamError(f"parameter file {str(path)!r} must hold a JSON object of dotted names")
+    base = preset(data.pop("preset")) if isinstance(data.get("preset"), str) else {}
+    data = {k: v for k, v in data.items() if k in SPECS or not k.startswith(("gait", "_"))}
+    base.update(check_params(data))
+    missing = [n for n in DESIGN_NAMES if n not in base]
+    if missing:
+        raise ParamError(f"parameter file {str(path)!r} lacks {', '.join(missing)} "
+                         "(give them, or a \"preset\" to start from)")
+    return base
+
+
+def resolve(preset_name: str | None = None, params_file: str | None = None,
+            overrides: list[str] | None = None) -> dict[str, float]:
+    """Design parameters from a preset or a file, then `--set` overrides, all validated."""
+    p = load_params_file(params_file) if params_file else preset(preset_name or "walk")
+    p.update(parse_set(overrides))
+    return check_params(p)
+
+
+def sample_friction(key, n: int, ranges: Mapping[str, tuple[float, float]] = FRICTION_RANGE):
+    """n (mu_stick, mu_slide) pairs drawn uniformly in the paper's ranges.
+
+    Returns:
+      dict with "mu_stick", "mu_slide": (n,) float arrays.
+    """
+    import jax
+
+    k1, k2 = jax.random.split(key)
+    lo_s, hi_s = ranges["mu_stick"]
+    lo_d, hi_d = ranges["mu_slide"]
+    return {"mu_stick": np.asarray(jax.random.uniform(k1, (n,), minval=lo_s, maxval=hi_s)),
+            "mu_slide": np.asarray(jax.random.uniform(k2, (n,), minval=lo_d, maxval=hi_d))}
+
+
+def broadcast(design: Mapping[str, float], friction: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """One design over n friction samples -> a batch dict of (n,) arrays."""
+    n = len(next(iter(friction.values())))
+    out = {k: np.full(n, float(v)) for k, v in design.items() if k in DESIGN_NAMES}
+    out.update({k: np.asarray(v, dtype=float) for k, v in friction.items()})
+    return out
+
+
+def cross(designs: Mapping[str, np.ndarray], friction: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Every design (d,) x every friction sample (f,) -> a batch of d*f, design-major."""
+    d = len(next(iter(designs.values())))
+    f = len(next(iter(friction.values())))
+    out = {k: np.repeat(np.asarray(v, dtype=float), f) for k, v in designs.items()}
+    out.update({k: np.tile(np.asarray(v, dtype=float), d) for k, v in friction.items()})
+    return out

@@ -1,0 +1,246 @@
+"""One biped, one parameter set, one rollout; then the batched evaluator at one `vmap` boundary.
+
+`rollout(cfg, p)` simulates one biped for `cfg.duration` seconds with the design and friction in
+the flat dict `p` (dotted names, paper units) and returns scalar summaries reduced inside the
+`lax.scan`. `evaluate(cfg, batch)` is `jax.vmap(rollout)` under one `jax.jit` with `cfg` static,
+so new parameter values never recompile. `trace(cfg, p)` is the decimated time series for figures.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import Mapping
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from biped_opt import forces, metrics, model, params
+
+GRAVITY = 9.81
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """Static configuration: fixes the shape of the computation (hashable, a jit static arg)."""
+
+    duration: float = 10.0  # s
+    dt: float = 0.0005  # s; docs/model.md "Time step" has the convergence check
+    settle: float = 1.0  # s excluded from the metrics
+    trace_every: int = 10  # steps between trace samples (5 ms at the default dt)
+    ground: bool = True  # False switches the ground force off (for the C-engine comparison)
+    geometry: model.Geometry = model.Geometry()
+    metric: metrics.MetricConfig = metrics.MetricConfig()
+    drop: float = 0.0005  # m the body starts above the standing height
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+    @property
+    def settle_steps(self) -> int:
+        return int(round(self.settle / self.dt))
+
+
+def _prepare_model(geometry: model.Geometry, dt: float) -> tuple[mujoco.MjModel, mjx.Model]:
+    m = mujoco.MjModel.from_xml_string(model.build_xml(geometry))
+    m.opt.timestep = dt
+    return m, mjx.put_model(m)
+
+
+@functools.lru_cache(maxsize=16)
+def models(geometry: model.Geometry, dt: float):
+    """(MjModel, mjx.Model) for a geometry and time step (cached)."""
+    return _prepare_model(geometry, dt)
+
+
+def physical(p: Mapping[str, jax.Array], geometry: model.Geometry) -> dict[str, jax.Array]:
+    """Paper units -> simulator units, for one biped: springs tiled over both legs."""
+    strings = model.string_lengths(geometry)
+    K = jnp.stack([p[f"S.K{s}"] for s in model.SPRINGS])
+    D = jnp.stack([p[f"S.D{s}"] for s in model.SPRINGS])
+    N = jnp.stack([p[f"S.N{s}"] for s in model.SPRINGS])
+    st = jnp.asarray([strings[s] for s in model.SPRINGS], K.dtype)
+    two = lambda a: jnp.concatenate([a, a])
+    return {"K": two(K), "D": two(D), "N": two(N), "string": two(st),
+            "A": jnp.deg2rad(p["C.A"]), "B": jnp.deg2rad(p["C.B"]),
+            "omega": 2 * math.pi * p["C.w"],
+            "mu_stick": p["mu_stick"], "mu_slide": p["mu_slide"]}
+
+
+def hip_targets(t, A, B, omega):
+    """Eq. (3) and (4): right P_r = A sin(wt) + B, left P_l = A sin(wt + pi) + B."""
+    return jnp.stack([A * jnp.sin(omega * t) + B, A * jnp.sin(omega * t + math.pi) + B])
+
+
+def initial_state(cfg: SimConfig, p: Mapping[str, jax.Array]):
+    """Standing pose, legs straight, hips at P(0) = B, body `drop` above the ground contact."""
+    m, mx = models(cfg.geometry, cfg.dt)
+    ix = model.indices(cfg.geometry)
+    q = physical(p, cfg.geometry)
+    d = mjx.make_data(mx)
+    dtype = jnp.result_type(float)
+    qpos = jnp.zeros(m.nq, dtype)
+    qpos = qpos.at[ix.root_z].set(cfg.drop)
+    hips = hip_targets(0.0, q["A"], q["B"], q["omega"])
+    qpos = qpos.at[jnp.array(ix.hip)].set(hips)
+    # Straight legs with a hip angle lift the foot; compensate height by the leg's vertical reach.
+    d = d.replace(qpos=qpos, qvel=jnp.zeros(m.nv, dtype))
+    d = mjx.kinematics(mx, d)
+    lowest = jnp.min(d.site_xpos[jnp.array(ix.contact_sites), 2])
+    d = d.replace(qpos=qpos.at[ix.root_z].add(-lowest + cfg.drop))
+    anchor = jnp.zeros(len(ix.contact_sites), dtype)
+    return d, anchor
+
+
+def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
+    """Advance one time step. Returns (d, anchor, obs, extras)."""
+    g = cfg.geometry
+    ix = model.indices(g)
+    d = mjx.fwd_position(mx, d)
+    d = mjx.fwd_velocity(mx, d)
+    d = d.replace(ctrl=hip_targets(d.time, q["A"], q["B"], q["omega"]))
+
+    # Springs, Eq. (2).
+    ten = jnp.array(ix.tendons)
+    tension = forces.spring_tension(d.ten_length[ten], d.ten_velocity[ten],
+                                    q["K"], q["D"], q["N"], q["string"])
+    qfrc = -d.ten_J[ten].T @ tension
+
+    # Ground, Eq. (5), at the heel and toe of each foot.
+    sites = jnp.array(ix.contact_sites)
+    pos = d.site_xpos[sites]
+    jacp = jax.vmap(lambda pt, b: mjx.jac(mx, d, pt, b)[0])(pos, jnp.array(ix.contact_bodies))
+    vel = jnp.einsum("cvk,v->ck", jacp, d.qvel)
+    if cfg.ground:
+        gy = forces.ground_normal(-pos[:, 2], -vel[:, 2], g.ground_k, g.ground_b,
+                                  g.ground_length_unit, g.ground_velocity_unit)
+        fx, anchor, _ = forces.ground_tangential(
+            pos[:, 0], vel[:, 0], anchor, gy, q["mu_stick"], q["mu_slide"],
+            g.stiction_stiffness, g.stiction_damping)
+    else:
+        gy = jnp.zeros(len(ix.contact_sites), pos.dtype)
+        fx = gy
+    f3 = jnp.stack([fx, jnp.zeros_like(fx), gy], axis=-1)
+    qfrc = qfrc + jnp.einsum("cvk,ck->v", jacp, f3)
+
+    # Joint stops of the passive joints.
+    kn, an = jnp.array(ix.knee), jnp.array(ix.ankle)
+    klo, khi = (math.radians(v) for v in g.knee_range)
+    alo, ahi = (math.radians(v) for v in g.ankle_range)
+    qfrc = qfrc.at[kn].add(forces.joint_stop_torque(d.qpos[kn], d.qvel[kn], klo, khi,
+                                                    g.knee_stop_stiffness, g.knee_stop_damping))
+    qfrc = qfrc.at[an].add(forces.joint_stop_torque(d.qpos[an], d.qvel[an], alo, ahi,
+                                                    g.ankle_stop_stiffness, g.ankle_stop_damping))
+    d = d.replace(qfrc_applied=qfrc)
+    d = mjx.fwd_actuation(mx, d)
+    d = mjx.fwd_acceleration(mx, d)
+    d = d.replace(qacc=d.qacc_smooth)
+    hips = jnp.array(ix.hip)
+    power = jnp.sum(jnp.abs(d.qfrc_actuator[hips] * d.qvel[hips]))
+    obs = metrics.Obs(
+        x=d.qpos[ix.root_x], z=d.qpos[ix.root_z] + g.stand_height,
+        grf=jnp.stack([gy[0] + gy[1], gy[2] + gy[3]]), power=power,
+        knee=d.qpos[kn],
+        finite=jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
+    extras = {"tension": tension, "pos": pos, "gy": gy}
+    d = mjx.euler(mx, d)
+    return d, anchor, obs, extras
+
+
+def rollout(cfg: SimConfig, p: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
+    """Simulate one biped; returns scalar metrics (see `metrics.finalize`)."""
+    _, mx = models(cfg.geometry, cfg.dt)
+    q = physical(p, cfg.geometry)
+    d, anchor = initial_state(cfg, p)
+    weight = cfg.geometry.total_mass * GRAVITY
+    ix = model.indices(cfg.geometry)
+    acc = metrics.init(d.qpos[ix.root_x], d.qpos[ix.root_z] + cfg.geometry.stand_height)
+
+    def body(carry, k):
+        d, anchor, acc = carry
+        t = d.time
+        d_new, anchor_new, obs, _ = _step(cfg, mx, q, d, anchor)
+        # A fallen biped is frozen where it fell: the rest of the rollout carries no information
+        # and a collapsed chain of soft springs can otherwise run into numerical blow-up.
+        keep = acc.fallen
+        d, anchor = jax.tree.map(lambda a, b: jnp.where(keep, a, b), (d, anchor), (d_new, anchor_new))
+        acc = metrics.update(acc, obs, t, k >= cfg.settle_steps, cfg.dt, weight,
+                             cfg.geometry.stand_height, cfg.metric)
+        return (d, anchor, acc), None
+
+    (d, anchor, acc), _ = jax.lax.scan(body, (d, anchor, acc), jnp.arange(cfg.n_steps))
+    return metrics.finalize(acc, cfg.dt, weight)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def evaluate(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
+    """Batched rollouts: every leaf of `batch` has a leading batch axis (B,).
+
+    Returns:
+      dict of (B,) metric arrays.
+    """
+    return jax.vmap(functools.partial(rollout, cfg))(batch)
+
+
+def evaluate_np(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """`evaluate` on numpy input, numpy output, with the gait class added."""
+    dtype = jnp.result_type(float)
+    b = {k: jnp.asarray(v, dtype) for k, v in batch.items()}
+    out = {k: np.asarray(v) for k, v in evaluate(cfg, b).items()}
+    out["gait"] = metrics.classify(out, cfg.metric)
+    return out
+
+
+def trace(cfg: SimConfig, p: Mapping[str, float]) -> dict[str, np.ndarray]:
+    """Decimated time series of one biped for figures (every `cfg.trace_every` steps).
+
+    Returns dict of numpy arrays: t (T,), x, z (T,), q (T, 8) joint positions, grf (T, 2) per
+    leg, tension (T, 8) springs (r S11, S12, S21, S22, l ...), points (T, 2 legs, 5, 2): hip,
+    knee, ankle, heel, toe (x, z) of each leg.
+    """
+    dtype = jnp.result_type(float)
+    p = {k: jnp.asarray(v, dtype) for k, v in p.items()}
+    return {k: np.asarray(v) for k, v in _trace(cfg, p).items()}
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _trace(cfg: SimConfig, p):
+    _, mx = models(cfg.geometry, cfg.dt)
+    ix = model.indices(cfg.geometry)
+    q = physical(p, cfg.geometry)
+    d, anchor = initial_state(cfg, p)
+    n_out = cfg.n_steps // cfg.trace_every
+    bid = ix.body_ids
+
+    def inner(carry, _):
+        d, anchor = carry
+        d, anchor, obs, ex = _step(cfg, mx, q, d, anchor)
+        return (d, anchor), (obs, ex)
+
+    def outer(carry, _):
+        carry, (obs, ex) = jax.lax.scan(inner, carry, None, length=cfg.trace_every)
+        d, _ = carry
+        last = lambda a: a[-1]
+        pts = []
+        for leg in model.LEGS:
+            hip = d.xpos[bid[f"thigh_{leg}"]]
+            knee = d.xpos[bid[f"shank_{leg}"]]
+            ankle = d.xpos[bid[f"foot_{leg}"]]
+            j = model.LEGS.index(leg)
+            heel, toe = ex["pos"][-1, 2 * j], ex["pos"][-1, 2 * j + 1]
+            pts.append(jnp.stack([hip, knee, ankle, heel, toe])[:, jnp.array([0, 2])])
+        return carry, {"t": d.time, "x": last(obs.x), "z": last(obs.z), "q": d.qpos,
+                       "grf": last(obs.grf), "tension": last(ex["tension"]),
+                       "points": jnp.stack(pts)}
+
+    _, out = jax.lax.scan(outer, (d, anchor), None, length=n_out)
+    return out
+
+
+def params_batch(design: Mapping[str, float], friction: Mapping[str, np.ndarray]):
+    """A batch dict for one design over several friction samples."""
+    return params.broadcast(design, friction)
