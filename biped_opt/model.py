@@ -67,6 +67,13 @@ class Geometry:
     # spring is set so that at the reference pose (legs straight, feet flat) the spring sits at the
     # natural length of the reference preset (docs/model.md, "Strings"). None = no string.
     string_reference: str | None = "walk"
+    # Reference pose at which the strings are cut (degrees; signs as the joints, see top).
+    string_ref_hip: float = 0.0
+    string_ref_knee: float = 0.0
+    string_ref_ankle: float = 0.0
+    # Initial posture of both legs' knees and ankles (degrees); hips start at P(0).
+    init_knee: float = 0.0
+    init_ankle: float = 0.0
     # Hip servo (Conrad/Hitec HS-9454 class, see docs/model.md): PD position servo.
     servo_kp: float = 10.0  # N m / rad
     servo_kv: float = 0.3  # N m s / rad
@@ -130,17 +137,46 @@ SPRING_SITES = {
 }
 
 
+def _rot_y(a: float, v) -> np.ndarray:
+    """Rotate the planar (x, z) vector v by angle a about MuJoCo's +y axis."""
+    c, s = math.cos(a), math.sin(a)
+    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
+
+
+def pose_points(g: Geometry, hip: float = 0.0, knee: float = 0.0,
+                ankle: float = 0.0) -> dict[str, np.ndarray]:
+    """World (x, z) of every site of one leg at joint angles in degrees (hip at the origin).
+
+    Hip and ankle hinges turn about -y and the knee about +y (see build_xml), so the thigh's
+    orientation about +y is -hip, the shank's -hip + knee, the foot's -hip + knee - ankle.
+    """
+    h, k, a = (math.radians(v) for v in (hip, knee, ankle))
+    frames = {"body": (np.zeros(2), 0.0), "thigh": (np.zeros(2), -h)}
+    knee_pos = _rot_y(-h, (0.0, -g.thigh))
+    frames["shank"] = (knee_pos, -h + k)
+    frames["foot"] = (knee_pos + _rot_y(-h + k, (0.0, -g.shank)), -h + k - a)
+    out = {}
+    for name, (seg, xz) in _site_positions(g).items():
+        o, ang = frames[seg]
+        out[name] = o + _rot_y(ang, xz)
+    return out
+
+
 def reference_pose_points(g: Geometry) -> dict[str, np.ndarray]:
-    """World (x, z) of every site with straight legs and flat feet, hip at the origin."""
-    origin = {"body": (0.0, 0.0), "thigh": (0.0, 0.0), "shank": (0.0, -g.thigh),
-              "foot": (0.0, -g.thigh - g.shank)}
-    return {name: np.add(origin[seg], xz) for name, (seg, xz) in _site_positions(g).items()}
+    """World (x, z) of every site at the strings' reference pose (string_ref_*), hip at 0."""
+    return pose_points(g, g.string_ref_hip, g.string_ref_knee, g.string_ref_ankle)
+
+
+def path_lengths(g: Geometry, hip: float = 0.0, knee: float = 0.0,
+                 ankle: float = 0.0) -> dict[str, float]:
+    """Straight-line site-to-site length of each spring's path at a pose (degrees), m."""
+    p = pose_points(g, hip, knee, ankle)
+    return {s: float(np.linalg.norm(p[a] - p[b])) for s, (a, b) in SPRING_SITES.items()}
 
 
 def reference_path_lengths(g: Geometry) -> dict[str, float]:
     """Straight-line site-to-site length of each spring's path at the reference pose, m."""
-    p = reference_pose_points(g)
-    return {s: float(np.linalg.norm(p[a] - p[b])) for s, (a, b) in SPRING_SITES.items()}
+    return path_lengths(g, g.string_ref_hip, g.string_ref_knee, g.string_ref_ankle)
 
 
 def string_lengths(g: Geometry) -> dict[str, float]:

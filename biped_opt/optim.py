@@ -306,13 +306,29 @@ def _record_from_metrics(metrics: dict) -> dict:
     return rec
 
 
+def _box_arrays(bounds: Bounds, dtype) -> tuple[jax.Array, jax.Array]:
+    """The bounds in the working dtype, rounded inwards so that [lo, hi] stays in the box.
+
+    (float32(5.0001) > 5.0001, say: plain rounding would let samples leave the box.) A fixed
+    coordinate (lo == hi) that the dtype cannot represent gets the nearest value.
+    """
+    np_dtype = np.dtype(jnp.dtype(dtype).name)
+    lo = bounds.lo.astype(np_dtype)
+    hi = bounds.hi.astype(np_dtype)
+    lo = np.where(lo < bounds.lo, np.nextafter(lo, np_dtype.type(np.inf)), lo)
+    hi = np.where(hi > bounds.hi, np.nextafter(hi, np_dtype.type(-np.inf)), hi)
+    crossed = lo > hi  # fixed, or narrower than one ulp
+    nearest = bounds.lo.astype(np_dtype)
+    lo = np.where(crossed, nearest, lo).astype(np_dtype)
+    hi = np.where(crossed, nearest, hi).astype(np_dtype)
+    return jnp.asarray(lo), jnp.asarray(hi)
+
+
 def _check_bounds_match(state, bounds: Bounds):
-    lo = np.asarray(state.lo, dtype=np.float64)
-    hi = np.asarray(state.hi, dtype=np.float64)
-    dtype = np.asarray(state.lo).dtype
-    if lo.shape != bounds.lo.shape or not (
-        np.array_equal(lo, bounds.lo.astype(dtype).astype(np.float64))
-        and np.array_equal(hi, bounds.hi.astype(dtype).astype(np.float64))
+    lo, hi = _box_arrays(bounds, state.lo.dtype)
+    if lo.shape != state.lo.shape or not (
+        np.array_equal(np.asarray(lo), np.asarray(state.lo))
+        and np.array_equal(np.asarray(hi), np.asarray(state.hi))
     ):
         raise ValueError("the given state was created with different bounds")
 
@@ -580,8 +596,7 @@ def cmaes_init(
     if not (np.isfinite(sigma0) and sigma0 > 0):
         raise ValueError(f"sigma0 must be positive and finite, got {sigma0}")
     popsize = default_popsize(dim) if popsize is None else int(popsize)
-    lo = jnp.asarray(bounds.lo, dtype=dtype)
-    hi = jnp.asarray(bounds.hi, dtype=dtype)
+    lo, hi = _box_arrays(bounds, dtype)
     y0 = from_box(jnp.asarray(x0, dtype=dtype), lo, hi)
     if tolconditioncov is None:
         tolconditioncov = 1e14 if jnp.finfo(dtype).bits >= 64 else 1e7
@@ -1042,9 +1057,10 @@ def random_init(key: jax.Array, bounds: Bounds, popsize: int, dtype=None) -> Ran
     del key
     dtype = _working_dtype(dtype)
     dim = bounds.dim
+    lo, hi = _box_arrays(bounds, dtype)
     state = RandomState(
-        lo=jnp.asarray(bounds.lo, dtype=dtype),
-        hi=jnp.asarray(bounds.hi, dtype=dtype),
+        lo=lo,
+        hi=hi,
         x=jnp.full((int(popsize), dim), jnp.nan, dtype=dtype),
         best_x=jnp.full((dim,), jnp.nan, dtype=dtype),
         best_f=jnp.asarray(jnp.inf, dtype=dtype),
@@ -1270,8 +1286,7 @@ def gradient_init(
         The initial `GradientState` (generation 0, starts evaluated).
     """
     dtype = _working_dtype(dtype)
-    lo = jnp.asarray(bounds.lo, dtype=dtype)
-    hi = jnp.asarray(bounds.hi, dtype=dtype)
+    lo, hi = _box_arrays(bounds, dtype)
     x0s = jnp.asarray(x0s, dtype=dtype)
     if x0s.ndim != 2 or x0s.shape[1] != bounds.dim:
         raise ValueError(f"x0s must have shape (n_starts, {bounds.dim}), got {x0s.shape}")

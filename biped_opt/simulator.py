@@ -87,6 +87,8 @@ def initial_state(cfg: SimConfig, p: Mapping[str, jax.Array]):
     qpos = qpos.at[ix.root_z].set(cfg.drop)
     hips = hip_targets(0.0, q["A"], q["B"], q["omega"])
     qpos = qpos.at[jnp.array(ix.hip)].set(hips)
+    qpos = qpos.at[jnp.array(ix.knee)].set(math.radians(cfg.geometry.init_knee))
+    qpos = qpos.at[jnp.array(ix.ankle)].set(math.radians(cfg.geometry.init_ankle))
     # Straight legs with a hip angle lift the foot; compensate height by the leg's vertical reach.
     d = d.replace(qpos=qpos, qvel=jnp.zeros(m.nv, dtype))
     d = mjx.kinematics(mx, d)

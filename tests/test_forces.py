@@ -1,0 +1,70 @@
+"""The force laws against direct NumPy evaluations of the paper's equations."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from biped_opt import forces
+
+
+def eq5_vertical_numpy(height, height_rate, k=2.5e5, b=3.3, unit=0.04, vunit=1.0):
+    """Eq. (5) as printed: G_y = -2.5e5 y^3 (1 - 3.3 y'), y the (negative) height in `unit`."""
+    y = np.minimum(height, 0.0) / unit
+    g = -k * y**3 * (1 - b * height_rate / vunit)
+    return np.where(height < 0, np.maximum(g, 0.0), 0.0)
+
+
+def test_ground_normal_matches_eq5():
+    rng = np.random.default_rng(0)
+    h = rng.uniform(-0.004, 0.002, 500)
+    hd = rng.uniform(-0.5, 0.5, 500)
+    got = np.asarray(forces.ground_normal(jnp.asarray(-h), jnp.asarray(-hd), 2.5e5, 3.3, 0.04, 1.0))
+    want = eq5_vertical_numpy(h, hd)
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+    # A point 1 mm deep at rest carries 2.5e5 (1/40)^3 = 3.906 N: a quarter of the robot's weight
+    # per contact is carried at about 1 mm of sink under this reading of the units.
+    g1 = float(forces.ground_normal(jnp.float32(0.001), jnp.float32(0.0), 2.5e5, 3.3, 0.04, 1.0))
+    assert abs(g1 - 3.90625) < 1e-3
+    # Above the ground there is no force, and the ground never pulls on a point leaving fast.
+    assert float(forces.ground_normal(jnp.float32(-0.001), jnp.float32(0.0), 2.5e5, 3.3, 0.04, 1.0)) == 0.0
+    assert float(forces.ground_normal(jnp.float32(0.001), jnp.float32(-5.0), 2.5e5, 3.3, 0.04, 1.0)) == 0.0
+
+
+def test_springs_never_push_and_follow_eq2():
+    rng = np.random.default_rng(1)
+    L = jnp.asarray(rng.uniform(0.05, 0.2, 1000))
+    Ld = jnp.asarray(rng.uniform(-2, 2, 1000))
+    K = jnp.asarray(rng.uniform(0, 2e4, 1000))
+    D = jnp.asarray(rng.uniform(0, 20, 1000))
+    N = jnp.asarray(rng.uniform(0.05, 0.2, 1000))
+    s = jnp.asarray(rng.uniform(0, 0.02, 1000))
+    T = np.asarray(forces.spring_tension(L, Ld, K, D, N, s))
+    x = np.asarray(L - s)
+    assert (T >= 0).all()
+    slack = x <= np.asarray(N)
+    assert (T[slack] == 0).all()
+    taut = ~slack
+    want = np.maximum(np.asarray(K) * (x - np.asarray(N)) + np.asarray(D) * np.asarray(Ld), 0)
+    np.testing.assert_allclose(T[taut], want[taut], rtol=1e-5, atol=1e-5)
+
+
+def test_stiction_holds_below_mu_stick_and_slides_above():
+    gy = jnp.array([10.0, 10.0])
+    # A point displaced 1 mm from its anchor at rest: 5000 N/m * 1 mm = 5 N < 0.75 * 10 N: sticks.
+    fx, anchor, sliding = forces.ground_tangential(
+        jnp.array([0.001, 0.003]), jnp.zeros(2), jnp.zeros(2), gy, 0.75, 0.55, 5000.0, 20.0)
+    assert not bool(sliding[0]) and abs(float(fx[0]) + 5.0) < 1e-4 and float(anchor[0]) == 0.0
+    # 3 mm: 15 N > 7.5 N: slides with mu_slide * G_y = 5.5 N against the displacement, and the
+    # anchor is dragged so that the spring holds exactly that force.
+    assert bool(sliding[1]) and abs(float(fx[1]) + 5.5) < 1e-4
+    assert abs(float(anchor[1]) - (0.003 - 5.5 / 5000.0)) < 1e-7
+    # Out of contact: no force, anchor follows the point.
+    fx0, a0, s0 = forces.ground_tangential(jnp.array([0.2]), jnp.array([1.0]), jnp.array([0.0]),
+                                           jnp.array([0.0]), 0.75, 0.55, 5000.0, 20.0)
+    assert float(fx0[0]) == 0.0 and float(a0[0]) == jnp.float32(0.2) and not bool(s0[0])
+
+
+def test_joint_stop_is_zero_inside_and_restoring_outside():
+    q = jnp.array([-0.1, 0.5, 2.8])
+    t = np.asarray(forces.joint_stop_torque(q, jnp.zeros(3), 0.0, 2.6, 50.0, 0.1))
+    assert t[1] == 0.0
+    assert abs(t[0] - 5.0) < 1e-5 and abs(t[2] + 10.0) < 1e-4

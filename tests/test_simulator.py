@@ -1,0 +1,100 @@
+"""The simulator: MJX against MuJoCo's C engine, recompilation, and the presets' gaits."""
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from biped_opt import forces, metrics, model, params
+from biped_opt import simulator as sim
+
+
+def _c_engine_rollout(cfg, p, n):
+    """The same biped in MuJoCo's C engine, forces of Eq. (2) and the stops in NumPy, ground off."""
+    g = cfg.geometry
+    m = model.build_model(g)
+    m = mujoco.MjModel.from_xml_string(model.build_xml(g))
+    m.opt.timestep = cfg.dt
+    ix = model.indices(g)
+    d = mujoco.MjData(m)
+    d0, _ = sim.initial_state(cfg, {k: jnp.asarray(v) for k, v in p.items()})
+    d.qpos[:] = np.asarray(d0.qpos)
+    d.qvel[:] = 0
+    q = {k: np.asarray(v) for k, v in sim.physical({k: jnp.asarray(v) for k, v in p.items()}, g).items()}
+    ten = list(ix.tendons)
+    klo, khi = (math.radians(v) for v in g.knee_range)
+    alo, ahi = (math.radians(v) for v in g.ankle_range)
+    out = []
+    for _ in range(n):
+        mujoco.mj_forward(m, d)
+        d.ctrl[:] = np.asarray(sim.hip_targets(d.time, q["A"], q["B"], q["omega"]))
+        L, Ld = d.ten_length[ten], d.ten_velocity[ten]
+        stretch = L - q["string"] - q["N"]
+        T = np.where(stretch > 0, np.maximum(q["K"] * stretch + q["D"] * Ld, 0.0), 0.0)
+        J = np.zeros((m.ntendon, m.nv))
+        mujoco.mju_sparse2dense(J, d.ten_J, m.ten_J_rownnz, m.ten_J_rowadr, m.ten_J_colind)
+        J = J[ten]
+        f = -J.T @ T
+        for idx, lo, hi, k, c in ((ix.knee, klo, khi, g.knee_stop_stiffness, g.knee_stop_damping),
+                                  (ix.ankle, alo, ahi, g.ankle_stop_stiffness, g.ankle_stop_damping)):
+            for j in idx:
+                f[j] += float(forces.joint_stop_torque(d.qpos[j], d.qvel[j], lo, hi, k, c))
+        d.qfrc_applied[:] = f
+        mujoco.mj_step(m, d)
+        out.append(d.qpos.copy())
+    return np.array(out)
+
+
+def test_mjx_matches_c_engine_with_ground_off():
+    with jax.enable_x64(True):
+        cfg = sim.SimConfig(duration=0.2, ground=False)
+        p = dict(params.preset("run"), mu_stick=0.75, mu_slide=0.55)
+        n = 300
+        _, mx = sim.models(cfg.geometry, cfg.dt)
+        pj = {k: jnp.asarray(v, jnp.float64) for k, v in p.items()}
+        q = sim.physical(pj, cfg.geometry)
+        d, anchor = sim.initial_state(cfg, pj)
+
+        @jax.jit
+        def run(d, anchor):
+            # Carry only the state (MJX's Data changes some integer dtypes under x64).
+            def body(c, _):
+                qpos, qvel, t, a = c
+                d1, a, _, _ = sim._step(cfg, mx, q, d.replace(qpos=qpos, qvel=qvel, time=t), a)
+                return (d1.qpos, d1.qvel, d1.time, a), d1.qpos
+            return jax.lax.scan(body, (d.qpos, d.qvel, d.time, anchor), None, length=n)[1]
+
+        mjx_q = np.asarray(run(d, anchor))
+        c_q = _c_engine_rollout(cfg, p, n)
+    # The legs swing (hips follow Eq. 3/4, springs act) and the body falls freely.
+    assert np.ptp(c_q[:, model.indices(cfg.geometry).hip[0]]) > 0.01
+    np.testing.assert_allclose(mjx_q, c_q, atol=1e-9, rtol=0)
+
+
+@pytest.fixture(scope="module")
+def short_cfg():
+    return sim.SimConfig(duration=0.3, settle=0.1)
+
+
+def test_second_call_with_new_values_does_not_recompile(short_cfg):
+    fr = params.sample_friction(jax.random.PRNGKey(0), 2)
+    b1 = params.broadcast(params.preset("walk"), fr)
+    b2 = params.broadcast(dict(params.preset("walk"), **{"C.B": -3.0, "S.K11": 2500.0}), fr)
+    sim.evaluate_np(short_cfg, b1)
+    n = sim.evaluate._cache_size()
+    out = sim.evaluate_np(short_cfg, b2)
+    assert sim.evaluate._cache_size() == n
+    assert np.isfinite(out["speed"]).all()
+
+
+def test_diverged_world_is_labelled_not_averaged():
+    m = {k: np.array([0.1, np.nan]) for k in ("speed", "duty_r", "duty_l", "duty",
+                                                "double_support", "flight", "step_freq",
+                                                "touchdowns_r", "touchdowns_l", "grf_peaks")}
+    m["fell"] = np.array([False, False])
+    m["diverged"] = np.array([False, True])
+    m["speed"] = np.array([0.1, np.nan])
+    assert metrics.classify(m)[1] == "diverged"
