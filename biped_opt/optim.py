@@ -116,6 +116,7 @@ def _safe_width(lo: jax.Array, hi: jax.Array) -> jax.Array:
     return jnp.where(w > 0, w, jnp.ones_like(w))
 
 
+@jax.jit
 def to_box(y: jax.Array, lo: jax.Array, hi: jax.Array) -> jax.Array:
     """Map unbounded normalised coordinates y to the box [lo, hi].
 
@@ -143,6 +144,7 @@ def to_box(y: jax.Array, lo: jax.Array, hi: jax.Array) -> jax.Array:
     return jnp.clip(x, lo, hi)
 
 
+@jax.jit
 def from_box(x: jax.Array, lo: jax.Array, hi: jax.Array) -> jax.Array:
     """Inverse of `to_box` on the box: x in [lo, hi] -> y in [-0.05, 1.05] (principal branch).
 
@@ -1263,6 +1265,9 @@ def _evaluate_starts(value_and_grad_fn, u, lo, hi):
     return x, _finite_or_inf(value, u.dtype), grad, bad
 
 
+_evaluate_starts_jit = jax.jit(_evaluate_starts, static_argnums=0)
+
+
 def gradient_init(
     value_and_grad_fn: Callable,
     x0s: jax.Array,
@@ -1292,7 +1297,7 @@ def gradient_init(
         raise ValueError(f"x0s must have shape (n_starts, {bounds.dim}), got {x0s.shape}")
     u = jnp.clip((x0s - lo) / _safe_width(lo, hi), 0.0, 1.0)
     opt = _gradient_optimizer(lr, clip)
-    x, value, grad, bad = _evaluate_starts(value_and_grad_fn, u, lo, hi)
+    x, value, grad, bad = _evaluate_starts_jit(value_and_grad_fn, u, lo, hi)
     best_x, best_f = _update_best(
         x, value, jnp.full((bounds.dim,), jnp.nan, dtype), jnp.asarray(jnp.inf, dtype)
     )

@@ -596,10 +596,15 @@ def sweep_figure(summary: pd.DataFrame, param: str, path, title: str, unit: str 
     ax.errorbar(xv, mean, yerr=s["speed_std"].to_numpy(float), color="0.25", lw=1.0,
                 capsize=2.5, elinewidth=0.9, zorder=2, label="mean ± s.d.")
     gaits = _ordered_gaits(s["gait_majority"])
+    handles, labels = ax.get_legend_handles_labels()
+    order = [labels.index("mean ± s.d."), labels.index("min-max over friction")]
+    handles = [handles[i] for i in order]
     for g in gaits:
-        m = (s["gait_majority"] == g).to_numpy()
-        ax.plot(xv[m], mean[m], ls="none", marker=GAIT_MARKERS[g], color=_gait_color(g),
-                mec="white", mew=0.6, ms=7, zorder=3, label=g)
+        m = (s["gait_majority"] == g).to_numpy() & np.isfinite(mean)
+        if m.any():  # a class with no finite speed (all fell) shows only in the falls panel
+            handles.append(ax.plot(xv[m], mean[m], ls="none", marker=GAIT_MARKERS[g],
+                                   color=_gait_color(g), mec="white", mew=0.6, ms=7, zorder=3,
+                                   label=g)[0])
     prefs = preferred_values(s, param)
     for k, (g, (xp, vp)) in enumerate(prefs.items()):
         for a in (ax, axf):
@@ -609,7 +614,7 @@ def sweep_figure(summary: pd.DataFrame, param: str, path, title: str, unit: str 
                     (xp, vp), xytext=(6, 8 + 22 * k), textcoords="offset points", fontsize=7.5,
                     color=_gait_color(g), path_effects=_HALO, zorder=4)
     ax.set_ylabel("forward speed (m/s)")
-    ax.legend(loc="best", ncols=2)
+    ax.legend(handles=handles, loc="best", ncols=2)
     ax.set_title(title)
 
     step = np.min(np.diff(np.unique(xv))) if np.unique(xv).size > 1 else 1.0

@@ -48,7 +48,9 @@ class SimConfig:
 def _prepare_model(geometry: model.Geometry, dt: float) -> tuple[mujoco.MjModel, mjx.Model]:
     m = mujoco.MjModel.from_xml_string(model.build_xml(geometry))
     m.opt.timestep = dt
-    return m, mjx.put_model(m)
+    # Concrete arrays even when first asked for inside a jit trace (the result is cached).
+    with jax.ensure_compile_time_eval():
+        return m, mjx.put_model(m)
 
 
 @functools.lru_cache(maxsize=16)

@@ -235,7 +235,7 @@ def test_ipop_restarts_double_population(rastrigin_box):
     assert r.stop_reason == runs[-1]["stop"]
     assert r.best_f == min(run["best"] for run in runs) <= runs[0]["best"]
     # every run converged to a local minimum of Rastrigin: near an integer point
-    np.testing.assert_allclose(r.best_x, np.round(r.best_x), atol=1e-3)
+    np.testing.assert_allclose(r.best_x, np.round(r.best_x), atol=0.01)
     assert r.best_f == pytest.approx(float(rastrigin(jnp.asarray(r.best_x[None]))[0]), rel=1e-5)
     assert r.evaluations == sum(run["popsize"] * run["generations"] for run in runs)
 

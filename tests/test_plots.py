@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from biped_opt import plots
+from biped_opt import model, plots
 from biped_opt.metrics import GAITS
 
 PERIOD = 0.8  # s, stride period of the synthetic gait
@@ -165,8 +165,11 @@ def test_stance_aligned_overlays_ten_strides(trace, tmp_path, captured):
 
 def test_stance_aligned_spring_panels_follow_paper_order(trace, tmp_path, captured):
     plots.stance_aligned(trace, tmp_path / "fig5_left.png", "left", leg=1)
-    labels = [ax.get_ylabel() for ax in captured[-1].axes[4:]]
-    assert labels == ["F22 (N)", "F11 (N)", "F21 (N)", "F12 (N)"]
+    labels = [ax.get_ylabel().split("\n") for ax in captured[-1].axes[4:]]
+    assert [l[0] for l in labels] == ["F22 (N)", "F11 (N)", "F21 (N)", "F12 (N)"]
+    # Muscle names are read from the model, not hard-coded.
+    assert [l[1] for l in labels] == [model.MUSCLES[k].split(" (")[0] for k in ("22", "11", "21", "12")]
+    assert labels[0][1] == "gastrocnemius"
     # F22 of the left leg is tension column 4 + SPRINGS.index("22") = 7.
     mean22 = [l for l in captured[-1].axes[4].get_lines() if l.get_gid() == "mean"][0]
     assert mean22.get_ydata().max() <= trace["tension"][:, 7].max() + 1e-9

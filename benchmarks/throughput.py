@@ -1,0 +1,143 @@
+"""Throughput of the batched MJX evaluator against MuJoCo's C engine, on the current device.
+
+Usage:
+  python benchmarks/throughput.py                      # default batch sizes for the device
+  python benchmarks/throughput.py --batches 64 256 --seconds 1 --json
+  python benchmarks/throughput.py --out results/benchmarks.md   # (default) append a section
+
+MJX: `biped_opt.simulator.evaluate` (explicit Eq. 2/5 forces, float32, metrics reduced in the
+scan) for rollouts of `--seconds` simulated seconds, timed after a warm-up call (compile time is
+reported separately). C engine: `mujoco.rollout` on the native-contact model
+(`model.build_xml(native=True)`, MuJoCo's own soft contacts with 4 solver iterations, tendon
+springs), one MjData per thread, all cores, same dt and step count. Both are reported as physics
+steps per second and as ten-second rollouts per second (steps/s divided by 10 s / dt).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+
+
+def mjx_rate(batch: int, seconds: float, repeats: int = 2) -> dict:
+    import jax
+
+    from biped_opt import params, simulator as sim
+
+    cfg = sim.SimConfig(duration=seconds, settle=min(0.5, seconds / 2))
+    fr = params.sample_friction(jax.random.PRNGKey(0), batch)
+    b = params.broadcast(params.preset("run"), fr)
+    b = {k: jax.numpy.asarray(v, jax.numpy.float32) for k, v in b.items()}
+    t0 = time.perf_counter()
+    jax.block_until_ready(sim.evaluate(cfg, b))
+    compile_s = time.perf_counter() - t0
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(sim.evaluate(cfg, b))
+        best = min(best, time.perf_counter() - t0)
+    steps = batch * cfg.n_steps
+    return {"engine": "mjx", "batch": batch, "steps_per_s": steps / best,
+            "rollouts10_per_s": steps / best / (10.0 / cfg.dt), "wall_s": best,
+            "first_call_s": compile_s, "dt": cfg.dt}
+
+
+def c_rate(batch: int, seconds: float, threads: int) -> dict:
+    import mujoco
+    from mujoco import rollout
+
+    from biped_opt import model, params, simulator as sim
+
+    g = model.Geometry()
+    dt = sim.SimConfig().dt
+    m = mujoco.MjModel.from_xml_string(model.build_xml(g, native=True,
+                                                       spring_values=params.preset("run")))
+    m.opt.timestep = dt
+    nstep = int(round(seconds / dt))
+    datas = [mujoco.MjData(m) for _ in range(threads)]
+    d = datas[0]
+    mujoco.mj_resetData(m, d)
+    d.qpos[1] = 0.001
+    state = np.zeros(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(m, d, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    init = np.tile(state, (batch, 1))
+    pc = params.preset("run")
+    t = np.arange(nstep) * dt
+    w = 2 * np.pi * pc["C.w"]
+    A, B = np.deg2rad(pc["C.A"]), np.deg2rad(pc["C.B"])
+    ctrl = np.stack([A * np.sin(w * t) + B, A * np.sin(w * t + np.pi) + B], -1)
+    ctrl = np.tile(ctrl[None], (batch, 1, 1))
+    rollout.rollout(m, datas, init[:1], ctrl[:1, :10])  # warm-up
+    t0 = time.perf_counter()
+    rollout.rollout(m, datas, init, ctrl)
+    wall = time.perf_counter() - t0
+    steps = batch * nstep
+    return {"engine": f"mujoco C rollout ({threads} threads, native contacts)", "batch": batch,
+            "steps_per_s": steps / wall, "rollouts10_per_s": steps / wall / (10.0 / dt),
+            "wall_s": wall, "first_call_s": float("nan"), "dt": dt}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--batches", type=int, nargs="*", default=None,
+                    help="batch sizes (default: 16 64 256 on CPU; 1024 ... 131072 on GPU)")
+    ap.add_argument("--seconds", type=float, default=None,
+                    help="simulated seconds per rollout (default 1 on CPU, 2 on GPU)")
+    ap.add_argument("--c-batch", type=int, default=None, help="batch of the C-engine run")
+    ap.add_argument("--json", action="store_true", help="print the table as JSON")
+    ap.add_argument("--out", default="results/benchmarks.md", help="markdown file to append to ('' to skip)")
+    a = ap.parse_args(argv)
+    import jax
+
+    from biped_opt import cli
+
+    cli.setup_jax()
+    gpu = jax.default_backend() != "cpu"
+    batches = a.batches or ([1024, 4096, 16384, 32768, 65536, 131072] if gpu else [16, 64, 256])
+    seconds = a.seconds or (2.0 if gpu else 1.0)
+    device = cli.device_name()
+    threads = os.cpu_count() or 1
+    rows = []
+    for b in batches:
+        r = mjx_rate(b, seconds)
+        r["device"] = device
+        rows.append(r)
+        print(f"mjx batch {b:7d}: {r['steps_per_s'] / 1e6:8.3f} M steps/s, "
+              f"{r['rollouts10_per_s']:9.1f} 10-s rollouts/s (first call {r['first_call_s']:.1f} s)",
+              file=sys.stderr, flush=True)
+    cb = a.c_batch or (1024 if gpu else 64)
+    r = c_rate(cb, seconds, threads)
+    r["device"] = f"host CPU ({threads} cores)"
+    rows.append(r)
+    print(f"C engine batch {cb}: {r['steps_per_s'] / 1e6:.3f} M steps/s", file=sys.stderr)
+    best = max((x for x in rows if x["engine"] == "mjx"), key=lambda x: x["steps_per_s"])
+    ratio = best["steps_per_s"] / r["steps_per_s"]
+    if a.json:
+        print(json.dumps({"rows": rows, "best_mjx_over_c": ratio}, indent=1))
+    if a.out:
+        lines = [f"\n### {device}, {time.strftime('%Y-%m-%d')}: `python benchmarks/throughput.py"
+                 f"{' --batches ' + ' '.join(map(str, a.batches)) if a.batches else ''}"
+                 f" --seconds {seconds:g}`\n",
+                 "| engine | device | batch | M steps/s | 10-s rollouts/s | timed wall s | first call s |",
+                 "|---|---|---|---|---|---|---|"]
+        for x in rows:
+            lines.append(f"| {x['engine']} | {x['device']} | {x['batch']} | {x['steps_per_s'] / 1e6:.3f} | "
+                         f"{x['rollouts10_per_s']:.1f} | {x['wall_s']:.2f} | {x['first_call_s']:.1f} |")
+        lines.append(f"\nBest MJX / C engine (same run): {ratio:.2f}x. dt = {best['dt'] * 1e3:g} ms, float32, "
+                     f"{seconds:g} s rollouts of the `run` preset.\n")
+        p = pathlib.Path(a.out)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        with open(p, "a") as f:
+            f.write("\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

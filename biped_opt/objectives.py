@@ -1,0 +1,126 @@
+"""Search objectives over friction samples, in a registry that names direction and units.
+
+Every objective maps the per-world metrics of a population evaluated on F friction samples,
+arrays of shape (pop, F), to a fitness (pop,) that the optimisers MINIMISE. Users see the value
+in its natural direction (`Objective.direction`): `display(fitness)` undoes the sign.
+
+Ranking rules shared by all objectives (the exact formula, docs/search.md):
+  fitness = 100 * tier + value,   tier = 4 * fell + 2 * wrong_gait + 1 * too_slow
+where fell = the candidate fell or diverged on any friction sample, wrong_gait = some sample is
+not of the requested `--gait` class (never with `--gait any`), too_slow = mean speed below
+`min_speed` (objectives that need motion only). |value| < 100 for every objective, so a
+candidate that falls anywhere is worse than every one that does not, and a candidate of another
+gait class is worse than every one of the requested class that does not fall.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+
+from biped_opt import metrics
+from biped_opt.params import ParamError
+
+TIER = 100.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Objective:
+    name: str
+    direction: str  # "max" or "min": how the user reads the value
+    unit: str
+    description: str
+    value: Callable  # (metrics dict of (pop, F), settings) -> (pop,) value in user direction
+    needs_motion: bool = True
+
+    def display(self, fitness):
+        """The user-facing value of a fitness (undoes the sign and the tier offset)."""
+        v = jnp.asarray(fitness)
+        base = jnp.mod(v + TIER / 2, TIER) - TIER / 2
+        return -base if self.direction == "max" else base
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    gait: str = "any"  # walk | run | any
+    min_speed: float = 0.05  # m/s
+    target_speed: float = 0.3  # m/s, for target-speed
+
+
+def _ok(m):
+    return ~(m["fell"] | m["diverged"])
+
+
+def _speed_zero_if_failed(m):
+    return jnp.where(_ok(m), jnp.nan_to_num(m["speed"]), 0.0)
+
+
+def _speed(m, s):
+    return jnp.mean(_speed_zero_if_failed(m), axis=-1)
+
+
+def _stability(m, s):
+    # The paper's measure: the spread of forward speed across friction samples (Fig. 7's bars),
+    # as a standard deviation in m/s; higher stability = smaller spread.
+    sp = _speed_zero_if_failed(m)
+    return -jnp.std(sp, axis=-1)
+
+
+def _efficiency(m, s):
+    cot = jnp.where(_ok(m) & jnp.isfinite(m["cot"]), m["cot"], 50.0)
+    return jnp.minimum(jnp.mean(cot, axis=-1), 50.0)
+
+
+def _target(m, s):
+    return jnp.abs(_speed(m, s) - s.target_speed)
+
+
+REGISTRY: dict[str, Objective] = {
+    "speed": Objective("speed", "max", "m/s",
+                       "mean forward speed across friction samples; falls count as zero", _speed,
+                       needs_motion=False),
+    "stability": Objective("stability", "max", "m/s",
+                           "minus the standard deviation of speed across friction samples "
+                           "(the paper's Fig. 7 spread), among candidates that never fall and "
+                           "move at least --min-speed", _stability),
+    "efficiency": Objective("efficiency", "min", "-",
+                            "mechanical cost of transport of the hip servos (mean across "
+                            "friction samples), at a mean speed of at least --min-speed",
+                            _efficiency),
+    "target-speed": Objective("target-speed", "min", "m/s",
+                              "|mean speed - --speed V| across friction samples", _target,
+                              needs_motion=False),
+}
+GAIT_CHOICES = ("walk", "run", "any")
+
+
+def get(name: str) -> Objective:
+    if name not in REGISTRY:
+        raise ParamError(f"unknown objective {name!r}; allowed: {', '.join(REGISTRY)}")
+    return REGISTRY[name]
+
+
+def register(obj: Objective) -> None:
+    REGISTRY[obj.name] = obj
+
+
+def fitness(obj: Objective, m: dict, gait_idx, s: Settings):
+    """Fitness to minimise, (pop,), from metrics of shape (pop, F) and gait indices (pop, F)."""
+    value = obj.value(m, s)
+    signed = -value if obj.direction == "max" else value
+    signed = jnp.clip(jnp.nan_to_num(signed, nan=TIER / 2 - 1, posinf=TIER / 2 - 1,
+                                     neginf=-(TIER / 2 - 1)), -(TIER / 2 - 1), TIER / 2 - 1)
+    fell = jnp.any(~_ok(m), axis=-1)
+    if s.gait == "any":
+        wrong = jnp.zeros_like(fell)
+    else:
+        wrong = jnp.any(gait_idx != metrics.GAIT_INDEX[s.gait], axis=-1)
+    slow = (_speed(m, s) < s.min_speed) if obj.needs_motion else jnp.zeros_like(fell)
+    tier = 4.0 * fell + 2.0 * wrong + 1.0 * slow
+    return TIER * tier + signed
+
+
+def tier_of(f):
+    return jnp.floor((jnp.asarray(f) + TIER / 2) / TIER)
