@@ -71,6 +71,8 @@ class Geometry:
     string_ref_hip: float = 0.0
     string_ref_knee: float = 0.0
     string_ref_ankle: float = 0.0
+    # Sign of the paper's offset B: +1 reads B > 0 as hip flexion (thigh forward), -1 as extension.
+    hip_offset_sign: float = 1.0
     # Initial posture of both legs' knees and ankles (degrees); hips start at P(0).
     init_knee: float = 0.0
     init_ankle: float = 0.0

@@ -861,7 +861,16 @@ def _cmaes_tell_and_metrics(x, fitness, state):
     return state, _cmaes_metrics(_finite_or_inf(fitness, state.y.dtype), state)
 
 
-_cmaes_tell_and_metrics_jit = jax.jit(_cmaes_tell_and_metrics)
+@jax.jit
+def _cmaes_metrics_jit(fitness, state):
+    return _cmaes_metrics(_finite_or_inf(fitness, state.y.dtype), state)
+
+
+def _cmaes_tell_and_metrics_host(x, fitness, state):
+    # Reuses the compiled public `cmaes_tell` (same numbers as the fused path up to
+    # XLA's fusion choices).
+    state = cmaes_tell(x, fitness, state)
+    return state, _cmaes_metrics_jit(fitness, state)
 
 
 @functools.lru_cache(maxsize=64)
@@ -983,7 +992,7 @@ def run_cmaes(
     if jit_objective:
         generation = make_cmaes_generation(f)
     else:
-        generation = _host_generation(cmaes_ask, _cmaes_tell_and_metrics_jit, f)
+        generation = _host_generation(cmaes_ask, _cmaes_tell_and_metrics_host, f)
     history = []
     while True:
         if ftarget is not None and float(state.best_f) <= ftarget:
@@ -1120,7 +1129,14 @@ def _random_tell_and_metrics(x, fitness, state):
     return state, _random_metrics(_finite_or_inf(fitness, state.x.dtype), state)
 
 
-_random_tell_and_metrics_jit = jax.jit(_random_tell_and_metrics)
+@jax.jit
+def _random_metrics_jit(fitness, state):
+    return _random_metrics(_finite_or_inf(fitness, state.x.dtype), state)
+
+
+def _random_tell_and_metrics_host(x, fitness, state):
+    state = random_tell(x, fitness, state)
+    return state, _random_metrics_jit(fitness, state)
 
 
 @functools.lru_cache(maxsize=64)
@@ -1177,7 +1193,7 @@ def run_random(
     if jit_objective:
         generation = make_random_generation(f)
     else:
-        generation = _host_generation(random_ask, _random_tell_and_metrics_jit, f)
+        generation = _host_generation(random_ask, _random_tell_and_metrics_host, f)
     history = []
     while True:
         if ftarget is not None and float(state.best_f) <= ftarget:

@@ -68,7 +68,7 @@ def physical(p: Mapping[str, jax.Array], geometry: model.Geometry) -> dict[str, 
     st = jnp.asarray([strings[s] for s in model.SPRINGS], K.dtype)
     two = lambda a: jnp.concatenate([a, a])
     return {"K": two(K), "D": two(D), "N": two(N), "string": two(st),
-            "A": jnp.deg2rad(p["C.A"]), "B": jnp.deg2rad(p["C.B"]),
+            "A": jnp.deg2rad(p["C.A"]), "B": geometry.hip_offset_sign * jnp.deg2rad(p["C.B"]),
             "omega": 2 * math.pi * p["C.w"],
             "mu_stick": p["mu_stick"], "mu_slide": p["mu_slide"]}
 

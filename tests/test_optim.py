@@ -33,13 +33,6 @@ def rastrigin(x):
     return 10.0 * x.shape[-1] + jnp.sum(x**2 - 10.0 * jnp.cos(2.0 * jnp.pi * x), axis=-1)
 
 
-EDGE_CENTRE = np.array([2.0, -2.0, 0.3, 0.0])  # outside [-1, 1] in the first two coordinates
-
-
-def shifted_sphere(x):
-    return jnp.sum((x - EDGE_CENTRE) ** 2, axis=-1)
-
-
 def sphere_half_nan(x):
     """Sphere, but every even-indexed candidate of the population fails (NaN)."""
     failed = jnp.arange(x.shape[0]) % 2 == 0
@@ -191,22 +184,21 @@ def test_cmaes_rosenbrock(rosen_runs):
 
 
 def test_cmaes_optimum_outside_box_converges_to_edge():
-    box = optim.Bounds(-np.ones(DIM), np.ones(DIM))
+    # The sphere's optimum 0 lies outside this box in the first two coordinates. The bounds
+    # are data, so this reuses the sphere's compiled generation.
+    box = optim.Bounds([1.0, -3.0, -1.0, -1.0], [3.0, -1.0, 1.0, 1.0])
     r = optim.run_cmaes(
-        shifted_sphere, np.zeros(DIM), 0.3, box, popsize=POP, max_evals=4000,
+        sphere, np.array([2.0, -2.0, 0.5, 0.5]), 0.3, box, popsize=POP, max_evals=4000,
         key=jax.random.key(0),
     )
-    expected = np.clip(EDGE_CENTRE, -1.0, 1.0)
     assert box.contains(r.best_x)
-    np.testing.assert_allclose(r.best_x, expected, atol=1e-3)
-    assert r.best_x[0] > 1.0 - 1e-5 and r.best_x[1] < -1.0 + 1e-5
-    assert abs(r.best_f - 2.0) < 1e-5  # (2 - 1)^2 + (-2 + 1)^2
+    np.testing.assert_allclose(r.best_x, [1.0, -1.0, 0.0, 0.0], atol=1e-3)
+    assert r.best_x[0] < 1.0 + 1e-5 and r.best_x[1] > -1.0 - 1e-5
+    assert abs(r.best_f - 2.0) < 1e-5
     assert set(r.stop_reason.split("+")) <= set(optim._STOP_BITS)  # converged, in budget
 
 
-@pytest.fixture(scope="module")
-def rastrigin_box():
-    return optim.Bounds(-5.12 * np.ones(DIM), 5.12 * np.ones(DIM))
+RASTRIGIN_BOX = optim.Bounds(-5.12 * np.ones(DIM), 5.12 * np.ones(DIM))
 
 
 def _runs(history):
@@ -222,9 +214,9 @@ def _runs(history):
     return runs
 
 
-def test_ipop_restarts_double_population(rastrigin_box):
+def test_ipop_restarts_double_population():
     r = optim.run_cmaes(
-        rastrigin, X0, SIGMA0, rastrigin_box, popsize=POP, max_evals=40_000, restarts=2,
+        rastrigin, X0, SIGMA0, RASTRIGIN_BOX, popsize=POP, max_evals=40_000, restarts=2,
         key=jax.random.key(0), tolfun=1e-6,
     )
     runs = _runs(r.history)
@@ -240,9 +232,9 @@ def test_ipop_restarts_double_population(rastrigin_box):
     assert r.evaluations == sum(run["popsize"] * run["generations"] for run in runs)
 
 
-def test_bipop_alternates_regimes(rastrigin_box):
+def test_bipop_alternates_regimes():
     r = optim.run_cmaes(
-        rastrigin, X0, SIGMA0, rastrigin_box, popsize=POP, max_evals=40_000, restarts=2,
+        rastrigin, X0, SIGMA0, RASTRIGIN_BOX, popsize=POP, max_evals=40_000, restarts=2,
         bipop=True, key=jax.random.key(0), tolfun=1e-6,
     )
     runs = _runs(r.history)
@@ -325,25 +317,33 @@ def test_host_objective_path():
 # Resume after interruption
 # --------------------------------------------------------------------------------------
 
+# Rastrigin with a large tolx, so that 40 generations cross an IPOP-style large restart and a
+# BIPOP small one (population sizes 8, 16, 8: the compiled generations of the tests above).
 RESUME = dict(popsize=POP, generations=40, restarts=3, bipop=True, tolx=0.1)
+RESUME_KEY = jax.random.key(1)
+
+
+def _resume_run(**kw):
+    return optim.run_cmaes(rastrigin, X0, SIGMA0, RASTRIGIN_BOX, key=RESUME_KEY, **RESUME, **kw)
 
 
 @pytest.fixture(scope="module")
 def uninterrupted():
-    return optim.run_cmaes(sphere, X0, 0.3, BOX5, key=jax.random.key(3), **RESUME)
+    return _resume_run()
 
 
 class _Interrupt(Exception):
     pass
 
 
-def test_resume_run_covers_restarts(uninterrupted):
+def test_resume_scenario_covers_restarts(uninterrupted):
     runs = _runs(uninterrupted.history)
-    # The scenario below crosses IPOP and BIPOP restarts with different population sizes.
-    assert len(runs) >= 3 and {"large", "small"} <= {run["regime"] for run in runs}
+    assert [run["regime"] for run in runs] == ["first", "large", "small"]
+    assert [run["popsize"] for run in runs] == [8, 16, 8]
+    assert [h["generation"] for h in uninterrupted.history if h["stop"]] == [24, 39, 40]
 
 
-@pytest.mark.parametrize("split", [14, 22, 25, 35])
+@pytest.mark.parametrize("split", [24, 30, 39])  # 24 and 39: a restart is pending
 def test_resume_is_bitwise_identical(uninterrupted, split, tmp_path):
     path = tmp_path / "ckpt.npz"
 
@@ -353,18 +353,13 @@ def test_resume_is_bitwise_identical(uninterrupted, split, tmp_path):
             raise _Interrupt
 
     with pytest.raises(_Interrupt):
-        optim.run_cmaes(
-            sphere, X0, 0.3, BOX5, key=jax.random.key(3), callback=checkpoint_then_die,
-            **RESUME,
-        )
+        _resume_run(callback=checkpoint_then_die)
     with np.load(path) as data:
         state = optim.state_from_arrays(data)
     assert int(state.generation) == split
-    generation = optim.make_cmaes_generation(sphere)
+    generation = optim.make_cmaes_generation(rastrigin)
     compiled = generation._cache_size()
-    resumed = optim.run_cmaes(
-        sphere, X0, 0.3, BOX5, key=jax.random.key(3), state=state, **RESUME
-    )
+    resumed = _resume_run(state=state)
     assert generation._cache_size() == compiled  # a loaded state does not recompile
     full = uninterrupted
     assert resumed.history == full.history[split:]
@@ -467,10 +462,10 @@ def test_gradient_descends_parabola():
 
 def test_gradient_random_starts_and_resume():
     kw = dict(bounds=GRAD_BOX, lr=0.02, clip=1.0, key=jax.random.key(0))
-    full = optim.run_gradient(parabola_vg, 4, steps=30, **kw)
-    part = optim.run_gradient(parabola_vg, 4, steps=12, **kw)
+    full = optim.run_gradient(parabola_vg, 3, steps=30, **kw)  # 3 starts, like GRAD_X0
+    part = optim.run_gradient(parabola_vg, 3, steps=12, **kw)
     state = optim.state_from_arrays(optim.state_to_arrays(part.state))
-    rest = optim.run_gradient(parabola_vg, 4, steps=30, state=state, **kw)
+    rest = optim.run_gradient(parabola_vg, 3, steps=30, state=state, **kw)
     np.testing.assert_equal(part.history + rest.history, full.history)
     _assert_states_equal(rest.state, full.state)
     assert GRAD_BOX.contains(full.best_x)
