@@ -24,7 +24,25 @@ Design (see docs in each function):
   restart that changes the population size changes the state's array shapes, so jit compiles
   once per distinct population size (and caches it).
 * CMA-ES itself is `evosax.algorithms.CMA_ES`; this module adds the box transformation, NaN
-  handling, termination criteria and IPOP/BIPOP restarts around it.
+  handling, termination criteria and IPOP/BIPOP restarts around it. Its distribution lives in
+  normalised coordinates (box width 1), so sigma0 is a fraction of each parameter's range:
+  parameters of very different units (N/m, Hz, rad) start equally scaled.
+
+Notes on evosax 0.3.2 (checked against its source):
+
+* `weights_fitness_shaping_fn` ranks with `rankdata` (average ranks) and truncates to int, so
+  tied fitness values share one recombination weight (4 ties at the top of 8: the positive
+  weights sum to 1.14, not 1); failed candidates all tie at +inf. We pass ordinal ranks
+  (`_ordinal_weights`) instead.
+* `CMA_ES._ask` stores the diagonally loaded C (C + 1e-8 I) back into the state every
+  generation, and floors eigenvalues at 1e-8: absolute, not relative, so it matters once C
+  itself is ~1e-7 (late in a long run). Harmless on our test problems; left as is.
+* `evosax.core.restart.IPOPRestart` / `BIPOPRestart` are not used: their default parameter
+  factory restarts with the default std_init 1.0 instead of sigma0, the restart mean is the
+  constructor's template solution, BIPOP does not count the first run's budget and caps no
+  small-regime run, and their state would need separate serialisation. The restart policy
+  here follows pycma's `fmin` instead.
+* There is no bounds handling in evosax (only a clip of the step size): hence `to_box`.
 """
 
 from __future__ import annotations
@@ -127,7 +145,9 @@ def to_box(y: jax.Array, lo: jax.Array, hi: jax.Array) -> jax.Array:
     CMA-ES sees the objective undistorted there (a sigmoid squashes everything and slows the
     search near the edges), and it is C^1 with zero slope at the edges, so an optimum on the
     boundary becomes a smooth interior optimum in y that CMA-ES converges to like any other.
-    The result is clipped to [lo, hi] to absorb rounding.
+    The result is clipped to [lo, hi] to absorb rounding. In float32 a coordinate is
+    resolved to about 6e-8 of its box width (the ulp of y near 0.5); enable x64 and pass
+    dtype=jnp.float64 to the searches when an optimum must be located more finely.
 
     Args:
         y: (..., dim) unbounded normalised coordinates (y = 0 is lo, y = 1 is hi).
@@ -375,6 +395,7 @@ _STOP_BITS = {
 _REGIMES = ("first", "large", "small")
 _FIRST, _LARGE, _SMALL = 0, 1, 2
 _NO_LIMIT = 2**31 - 1
+_RESTART_FROM = ("random", "x0", "best")
 
 
 def stop_reasons(code: int) -> list[str]:
@@ -748,13 +769,13 @@ def cmaes_tell(x_population: jax.Array, fitness: jax.Array, state: CMAState) -> 
     return _cmaes_tell(x_population, fitness, state)
 
 
-def cmaes_can_restart(state: CMAState, restarts: int, bipop: bool = False) -> bool:
+def cmaes_can_restart(state: CMAState, restarts: int) -> bool:
     """Whether another restart is allowed.
 
     `restarts` counts IPOP restarts, or BIPOP large-regime restarts; as in pycma,
-    small-regime BIPOP runs are interleaved without counting.
+    small-regime BIPOP runs are interleaved without counting (`state.n_large` counts every
+    IPOP restart and only the large BIPOP ones).
     """
-    del bipop  # n_large counts every IPOP restart and only large BIPOP ones
     return int(state.n_large) < int(restarts)
 
 
@@ -948,6 +969,10 @@ def run_cmaes(
     arguments; the result is bitwise the same as an uninterrupted run. x0, sigma0, popsize
     and the tolerances are then taken from the state.
 
+    Compilation: one compile of the generation per distinct population size. IPOP needs
+    `restarts + 1` of them; BIPOP's small regime draws random sizes between popsize and the
+    last large one, so it may compile once per small run (costly with a long rollout).
+
     Args:
         f: (pop, dim) -> (pop,) fitness, lower is better; NaN / inf for failures.
         x0: (dim,) initial mean inside the box.
@@ -973,6 +998,8 @@ def run_cmaes(
     """
     _require_key(key)
     _check_budget(generations, max_evals)
+    if restart_from not in _RESTART_FROM:
+        raise ValueError(f"restart_from must be one of {_RESTART_FROM}, got {restart_from!r}")
     if state is None:
         state = cmaes_init(
             key,
@@ -1003,7 +1030,7 @@ def run_cmaes(
             break
         stop = int(state.stop)
         if stop:
-            if not cmaes_can_restart(state, restarts, bipop):
+            if not cmaes_can_restart(state, restarts):
                 reason = "+".join(stop_reasons(stop))
                 break
             k_restart = jax.random.fold_in(jax.random.fold_in(key, state.generation), 1)
