@@ -173,8 +173,8 @@ def finalize(acc: Acc, dt: float, weight: float) -> dict[str, jax.Array]:
     }
 
 
-def classify(m: dict, mc: MetricConfig = MetricConfig()) -> np.ndarray:
-    """Gait class per world, as strings (vectorised over arrays in `m`).
+def classify_index(m: dict, mc: MetricConfig = MetricConfig()):
+    """Gait class index into GAITS per world (jnp; traceable, vectorised over arrays in `m`).
 
     Rule (docs/model.md, "Gait classes"), first match wins:
       diverged  non-finite state at any step;
@@ -186,32 +186,27 @@ def classify(m: dict, mc: MetricConfig = MetricConfig()) -> np.ndarray:
       walk      mean duty factor >= 0.5 and double support, or a multi-peaked stance GRF;
       otherwise run if the stance GRF is single-peaked (grounded running), else walk.
     """
-    g = {k: np.asarray(v) for k, v in m.items()}
-    n = np.shape(g["speed"])
-    out = np.full(n, "walk", dtype=object)
-    T_rate_r = g["touchdowns_r"]
-    T_rate_l = g["touchdowns_l"]
-    hi = np.maximum(T_rate_r, T_rate_l)
-    lo = np.minimum(T_rate_r, T_rate_l)
-    span = np.where(g["step_freq"] > 0, (T_rate_r + T_rate_l) / np.maximum(g["step_freq"], 1e-9), 1.0)
-    td_per_s_min = lo / np.maximum(span, 1e-9)
+    g = {k: jnp.asarray(v) for k, v in m.items()}
+    td_r, td_l = g["touchdowns_r"], g["touchdowns_l"]
+    hi, lo = jnp.maximum(td_r, td_l), jnp.minimum(td_r, td_l)
+    # Counted time = touchdowns / step frequency (touchdowns per second of both legs).
+    counted = jnp.where(g["step_freq"] > 0, (td_r + td_l) / jnp.maximum(g["step_freq"], 1e-9), 1.0)
+    slowest_rate = lo / jnp.maximum(counted, 1e-9)
     single_peak = g["grf_peaks"] < 1.5
-    decided = np.zeros(n, bool)
+    duty = g["duty"]
+    conds = [
+        g["diverged"].astype(bool),
+        g["fell"].astype(bool),
+        (jnp.abs(g["speed"]) < mc.stand_speed) | (slowest_rate < mc.min_touchdowns),
+        (jnp.abs(g["duty_r"] - g["duty_l"]) > mc.hop_asymmetry) | (lo < (1 - mc.hop_asymmetry) * hi),
+        (duty < 0.5) & ((g["flight"] > mc.flight_min) | single_peak),
+        (duty >= 0.5) & ((g["double_support"] > mc.double_min) | ~single_peak),
+        single_peak,
+    ]
+    choices = [GAIT_INDEX[k] for k in ("diverged", "fall", "stand", "hop", "run", "walk", "run")]
+    return jnp.select(conds, choices, default=GAIT_INDEX["walk"])
 
-    def put(mask, name):
-        nonlocal decided
-        mask = mask & ~decided
-        out[mask] = name
-        decided = decided | mask
 
-    put(g["diverged"].astype(bool), "diverged")
-    put(g["fell"].astype(bool), "fall")
-    put((np.abs(g["speed"]) < mc.stand_speed) | (td_per_s_min < mc.min_touchdowns), "stand")
-    asym = (np.abs(g["duty_r"] - g["duty_l"]) > mc.hop_asymmetry) | (
-        lo < (1 - mc.hop_asymmetry) * hi)
-    put(asym, "hop")
-    put((g["duty"] < 0.5) & ((g["flight"] > mc.flight_min) | single_peak), "run")
-    put((g["duty"] >= 0.5) & ((g["double_support"] > mc.double_min) | ~single_peak), "walk")
-    put(single_peak, "run")
-    put(np.ones(n, bool), "walk")
-    return out
+def classify(m: dict, mc: MetricConfig = MetricConfig()) -> np.ndarray:
+    """Gait class names per world (numpy object array); the rule is `classify_index`'s."""
+    return np.asarray(GAITS, dtype=object)[np.asarray(classify_index(m, mc))]

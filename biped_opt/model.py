@@ -55,8 +55,10 @@ class Geometry:
     attach_offset: float = 0.020  # l7: attachment points' offset from the shank/thigh axis
     gastro_origin: float = 0.030  # l8: gastrocnemius origin above the knee, on the thigh
     thigh: float = 0.100  # l9: hip -> knee
-    hip_front: float = 0.040  # l10: rectus femoris origin in front of the hip
-    hip_back: float = 0.040  # l11: biceps femoris origin behind the hip
+    # l10, l11: hip->shank spring origins in front of / behind the hip axis. Calibrated to Table I's
+    # "spring attach. 0.02 m" instead of the appendix 0.040 (docs/calibration.md, C2).
+    hip_front: float = 0.020
+    hip_back: float = 0.020
     # Masses (appendix W): w1..w3 are both legs' thighs, shanks and feet together, w4 the body,
     # so that W sums to the 0.95 kg of Table I.
     mass_thighs: float = 0.15
@@ -64,22 +66,24 @@ class Geometry:
     mass_feet: float = 0.15
     mass_body: float = 0.50
     # Springs are steel springs in series with an inextensible string; the string length of each
-    # spring is set so that at the reference pose (legs straight, feet flat) the spring sits at the
+    # spring is set so that at the reference pose (string_ref_*: hip, knee, ankle) the spring sits at the
     # natural length of the reference preset (docs/model.md, "Strings"). None = no string.
-    string_reference: str | None = "walk"
+    string_reference: str | None = "run"  # docs/calibration.md, C4
     # Reference pose at which the strings are cut (degrees; signs as the joints, see top).
-    string_ref_hip: float = 0.0
-    string_ref_knee: float = 0.0
-    string_ref_ankle: float = 0.0
+    # Calibrated to a slightly crouched pose (docs/calibration.md, C3).
+    string_ref_hip: float = 10.0
+    string_ref_knee: float = 20.0
+    string_ref_ankle: float = 10.0
     # Sign of the paper's offset B: +1 reads B > 0 as hip flexion (thigh forward), -1 as extension.
     hip_offset_sign: float = 1.0
     # Initial posture of both legs' knees and ankles (degrees); hips start at P(0).
-    init_knee: float = 0.0
+    init_knee: float = 20.0  # docs/calibration.md, C3
     init_ankle: float = 0.0
     # Hip servo (Conrad/Hitec HS-9454 class, see docs/model.md): PD position servo.
-    servo_kp: float = 10.0  # N m / rad
-    servo_kv: float = 0.3  # N m s / rad
-    servo_torque: float = 1.3  # N m, torque limit
+    # Calibrated stiff (docs/calibration.md, C1): the paper's simulation prescribes the hip angles.
+    servo_kp: float = 100.0  # N m / rad
+    servo_kv: float = 0.5  # N m s / rad
+    servo_torque: float = 10.0  # N m, torque limit
     hip_armature: float = 2e-4  # kg m^2, reflected rotor inertia of the servo gearbox
     joint_armature: float = 1e-6  # kg m^2, knee and ankle (numerical regularisation only)
     # Joint stops (penalty torques, active only beyond the range).

@@ -601,7 +601,7 @@ def cmaes_init(
         tolxup: stop a run when sigma * sqrt(max diag C) exceeds this (normalised units;
             beyond a few box widths the periodic transform makes sampling uniform).
         tolconditioncov: stop a run when cond(C) exceeds this; None for 1e14 in float64 and
-            1e7 in float32 (beyond that float32 eigenvectors carry no information).
+            1e7 in float32 (beyond that a float32 eigendecomposition is unreliable).
         tolstagnation: stop a run after this many generations without improving its best;
             None for pycma's 100 + 100 dim^1.5 / popsize.
         dtype: working float dtype; None for JAX's default float (float32 unless x64).
@@ -894,6 +894,18 @@ def _cmaes_tell_and_metrics_host(x, fitness, state):
     return state, _cmaes_metrics_jit(fitness, state)
 
 
+def _call_objective(f: Callable, x, generation_key):
+    """f(x), or f(x, key) for objectives marked `f.wants_key = True`.
+
+    The key is derived from the generation's key, so an objective can draw fresh random
+    conditions each generation (the biped's friction samples) while the whole generation stays
+    one compiled function and resumption stays bitwise exact.
+    """
+    if getattr(f, "wants_key", False):
+        return f(x, jax.random.fold_in(generation_key, 0x5EED))
+    return f(x)
+
+
 @functools.lru_cache(maxsize=64)
 def make_cmaes_generation(f: Callable) -> Callable:
     """One jitted ask-evaluate-tell generation for a jax-traceable batched objective.
@@ -908,8 +920,9 @@ def make_cmaes_generation(f: Callable) -> Callable:
     """
 
     def generation(key, state: CMAState):
-        x, state = cmaes_ask(_generation_keys(key, state.generation), state)
-        fitness = f(x)
+        k = _generation_keys(key, state.generation)
+        x, state = cmaes_ask(k, state)
+        fitness = _call_objective(f, x, k)
         return _cmaes_tell_and_metrics(x, fitness, state)
 
     return jax.jit(generation)
@@ -1171,8 +1184,9 @@ def make_random_generation(f: Callable) -> Callable:
     """Jitted generation(key, state) -> (state, metrics) of random search (see CMA-ES's)."""
 
     def generation(key, state: RandomState):
-        x, state = random_ask(_generation_keys(key, state.generation), state)
-        return _random_tell_and_metrics(x, f(x), state)
+        k = _generation_keys(key, state.generation)
+        x, state = random_ask(k, state)
+        return _random_tell_and_metrics(x, _call_objective(f, x, k), state)
 
     return jax.jit(generation)
 

@@ -28,9 +28,9 @@ class SimConfig:
     """Static configuration: fixes the shape of the computation (hashable, a jit static arg)."""
 
     duration: float = 10.0  # s
-    dt: float = 0.0005  # s; docs/model.md "Time step" has the convergence check
+    dt: float = 0.00025  # s; 0.5 ms blows up for the calibrated walk (docs/calibration.md, C6)
     settle: float = 1.0  # s excluded from the metrics
-    trace_every: int = 10  # steps between trace samples (5 ms at the default dt)
+    trace_every: int = 20  # steps between trace samples (5 ms at the default dt)
     ground: bool = True  # False switches the ground force off (for the C-engine comparison)
     geometry: model.Geometry = model.Geometry()
     metric: metrics.MetricConfig = metrics.MetricConfig()

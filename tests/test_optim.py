@@ -33,16 +33,12 @@ def rastrigin(x):
     return 10.0 * x.shape[-1] + jnp.sum(x**2 - 10.0 * jnp.cos(2.0 * jnp.pi * x), axis=-1)
 
 
-def sphere_half_nan(x):
-    """Sphere, but every even-indexed candidate of the population fails (NaN)."""
-    failed = jnp.arange(x.shape[0]) % 2 == 0
-    return jnp.where(failed, jnp.nan, sphere(x))
-
-
-def sphere_numpy(x):
-    """A host (non-jax) objective, like a MuJoCo C rollout would be."""
+def sphere_half_nan_numpy(x):
+    """Sphere on the host (like a MuJoCo C rollout), every even-indexed candidate failing."""
     assert isinstance(x, np.ndarray)
-    return np.sum(np.asarray(x, np.float64) ** 2, axis=-1)
+    f = np.sum(np.asarray(x, np.float64) ** 2, axis=-1)
+    f[::2] = np.nan
+    return f
 
 
 def _run_pycma(fun, budget, ftarget, seed, restarts=0):
@@ -277,13 +273,16 @@ def test_restart_rules():
 
 
 def test_nan_fitness_never_becomes_best():
+    # Also the path for objectives that jax cannot trace (jitted ask and tell, host f).
     r = optim.run_cmaes(
-        sphere_half_nan, X0, SIGMA0, BOX5, popsize=POP, generations=150, key=jax.random.key(0),
+        sphere_half_nan_numpy, X0, SIGMA0, BOX5, popsize=POP, generations=150,
+        key=jax.random.key(0), jit_objective=False,
     )
     assert np.isfinite(r.best_f) and r.best_f < 1e-4
-    assert np.isclose(float(sphere(jnp.asarray(r.best_x[None]))[0]), r.best_f, rtol=1e-4)
+    assert np.isclose(np.sum(r.best_x**2), r.best_f, rtol=1e-4)
     assert all(h["n_failed"] == POP // 2 for h in r.history)
     assert all(np.isfinite(h["best"]) and np.isfinite(h["mean"]) for h in r.history)
+    assert np.all(np.diff([h["best"] for h in r.history]) <= 0)
 
 
 def test_tell_replaces_nan_and_inf_by_worst():
@@ -303,14 +302,6 @@ def test_tell_replaces_nan_and_inf_by_worst():
     assert float(told.best_f) == np.inf and np.all(np.isnan(np.asarray(told.best_x)))
     assert np.all(np.isfinite(np.asarray(told.es_state.mean)))
     assert np.isfinite(float(told.es_state.std)) and int(told.stop) == 0
-
-
-def test_host_objective_path():
-    r = optim.run_cmaes(
-        sphere_numpy, X0, SIGMA0, BOX5, popsize=POP, max_evals=SPHERE_BUDGET,
-        key=jax.random.key(0), ftarget=1e-6, jit_objective=False,
-    )
-    assert r.best_f < 1e-6 and r.stop_reason == "ftarget"
 
 
 # --------------------------------------------------------------------------------------

@@ -1,0 +1,126 @@
+"""Calibration evidence for docs/calibration.md (owner: physics).
+
+    .venv/bin/python benchmarks/calibrate.py table      # spring lengths vs N, ground sink
+    .venv/bin/python benchmarks/calibrate.py presets    # 10 friction samples x walk/run, 10 s
+    .venv/bin/python benchmarks/calibrate.py dt         # dt 0.5 ms vs 0.25 ms, mean speeds
+    .venv/bin/python benchmarks/calibrate.py readings   # the geometry readings tried (5 s, 3 frictions)
+"""
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+
+import jax
+import numpy as np
+
+from biped_opt import model, params, simulator as sim
+
+G0 = model.Geometry()
+FR10 = params.sample_friction(jax.random.PRNGKey(0), 10)
+
+# Readings tried (geometry overrides relative to the final defaults).
+OLD = dict(hip_front=0.04, hip_back=0.04, string_reference="walk", string_ref_hip=0.0,
+           string_ref_knee=0.0, string_ref_ankle=0.0, init_knee=0.0,
+           servo_kp=10.0, servo_kv=0.3, servo_torque=1.3)
+READINGS = {
+    "R0 previous default": OLD,
+    "R1 R0 + stiff servo": dict(OLD, servo_kp=100.0, servo_kv=0.5, servo_torque=10.0),
+    "R2 R1 + crouched string pose": dict(hip_front=0.04, hip_back=0.04, string_reference="walk"),
+    "R3 R2 + strings cut for run": dict(hip_front=0.04, hip_back=0.04),
+    "R4 R2 + l10=l11=0.02": dict(string_reference="walk"),
+    "R5 final (R3 + l10=l11=0.02)": {},
+}
+
+
+def table():
+    print("| reading | preset | pose | " + " | ".join(f"S{s} x-N (mm)" for s in model.SPRINGS)
+          + " | tension at pose (N) |")
+    print("|---|---|---|" + "---|" * 5)
+    for rname, over in [("appendix l10=l11=0.04, strings@straight/walk", OLD),
+                        ("l10=l11=0.04, strings@crouch/walk", READINGS["R2 R1 + crouched string pose"]),
+                        ("l10=l11=0.04, strings@crouch/run", READINGS["R3 R2 + strings cut for run"]),
+                        ("l10=l11=0.02, strings@crouch/run (final)", {}),
+                        ("l10=l11=0.04, no strings", dict(OLD, string_reference=None))]:
+        g = dataclasses.replace(G0, **over)
+        st = model.string_lengths(g)
+        for pname in ("walk", "run"):
+            p = params.preset(pname)
+            for pose_name, pose in (("straight", (0, 0, 0)), ("crouch 10/20/10", (10, 20, 10))):
+                L = model.path_lengths(g, *pose)
+                x = {s: L[s] - st[s] - p[f"S.N{s}"] for s in model.SPRINGS}
+                ten = [max(0.0, p[f"S.K{s}"] * x[s]) for s in model.SPRINGS]
+                print(f"| {rname} | {pname} | {pose_name} | "
+                      + " | ".join(f"{1e3 * x[s]:+.1f}" for s in model.SPRINGS)
+                      + " | " + ", ".join(f"{t:.0f}" for t in ten) + " |")
+    print()
+    W = G0.total_mass * sim.GRAVITY
+    print("| y unit of Eq. 5 | sink, 4 points (m) | sink, 2 points (m) |")
+    print("|---|---|---|")
+    for unit, name in ((1.0, "m"), (0.04, "foot length l1 = 0.04 m (final)"), (0.01, "cm")):
+        s4 = unit * (W / 4 / G0.ground_k) ** (1 / 3)
+        s2 = unit * (W / 2 / G0.ground_k) ** (1 / 3)
+        print(f"| {name} | {s4:.2e} | {s2:.2e} |")
+
+
+def _run(cfg, designs, fr):
+    b = {k: np.concatenate([params.broadcast(d, fr)[k] for d in designs])
+         for k in params.broadcast(designs[0], fr)}
+    return sim.evaluate_np(cfg, b)
+
+
+KEYS = ("speed", "duty", "double_support", "flight", "grf_peaks", "multi_peak_frac", "step_freq",
+        "fall_time")
+
+
+def presets(duration=10.0):
+    cfg = sim.SimConfig(duration=duration)
+    t = time.time()
+    o = _run(cfg, [params.preset("walk"), params.preset("run")], FR10)
+    print(f"# SimConfig(duration={duration}) defaults, {time.time() - t:.0f} s")
+    print("| preset | mu_stick | mu_slide | " + " | ".join(KEYS) + " | gait |")
+    print("|---|---|---|" + "---|" * (len(KEYS) + 1))
+    n = len(FR10["mu_stick"])
+    for j, name in enumerate(("walk", "run")):
+        for i in range(n):
+            k = j * n + i
+            print(f"| {name} | {FR10['mu_stick'][i]:.3f} | {FR10['mu_slide'][i]:.3f} | "
+                  + " | ".join(f"{float(o[m][k]):.3f}" for m in KEYS) + f" | {o['gait'][k]} |")
+    for j, name in enumerate(("walk", "run")):
+        s = slice(j * n, (j + 1) * n)
+        print(f"{name}: mean speed {o['speed'][s].mean():.4f} m/s, gaits "
+              f"{dict(zip(*np.unique(o['gait'][s], return_counts=True)))}")
+
+
+def dt_check(duration=10.0, dts=(0.0005, 0.00025, 0.000125)):
+    res = {}
+    for dt in dts:
+        cfg = sim.SimConfig(duration=duration, dt=dt)
+        o = _run(cfg, [params.preset("walk"), params.preset("run")], FR10)
+        n = len(FR10["mu_stick"])
+        res[dt] = [o["speed"][:n], o["speed"][n:]]
+        print(f"dt={dt}: walk mean speed {o['speed'][:n].mean():.4f}, run {o['speed'][n:].mean():.4f}"
+              f"; gaits walk {list(o['gait'][:n])}, run {list(o['gait'][n:])}")
+    for j, name in enumerate(("walk", "run")):
+        for d1, d2 in zip(dts[:-1], dts[1:]):
+            a, b = res[d1][j].mean(), res[d2][j].mean()
+            print(f"{name}: mean speed {a:.4f} ({d1 * 1e3:g} ms) vs {b:.4f} ({d2 * 1e3:g} ms): "
+                  f"change {100 * (b - a) / abs(a):+.2f} %")
+
+
+def readings(duration=5.0):
+    fr = params.sample_friction(jax.random.PRNGKey(0), 3)
+    for rname, over in READINGS.items():
+        cfg = sim.SimConfig(duration=duration, geometry=dataclasses.replace(G0, **over))
+        o = _run(cfg, [params.preset("walk"), params.preset("run")], fr)
+        for j, name in enumerate(("walk", "run")):
+            s = slice(3 * j, 3 * j + 3)
+            print(f"| {rname} | {name} | " + " | ".join(
+                f"{o[m][s].mean():.2f}" for m in ("speed", "duty", "double_support", "flight",
+                                                  "grf_peaks", "step_freq"))
+                  + f" | {', '.join(o['gait'][s])} |", flush=True)
+
+
+if __name__ == "__main__":
+    what = sys.argv[1] if len(sys.argv) > 1 else "table"
+    {"table": table, "presets": presets, "dt": dt_check, "dt2": lambda: dt_check(dts=(0.00025, 0.000125)), "readings": readings}[what]()

@@ -1,0 +1,205 @@
+"""Stroboscopic period maps and their Floquet analysis: a forced oscillator with a known answer,
+the biped's map against finite differences, the batched values, and the command line.
+
+The biped is run at a fast hip rhythm (C.w = 20 Hz: a 50 ms, 100-step period) so that each
+compiled map stays small; one module fixture compiles it once.
+"""
+import math
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from biped_opt import floquet, params
+from biped_opt import simulator as sim
+from biped_opt import stability as st
+
+# ---------------------------------------------------------------------------
+# Forced linear oscillator through the same construction as the biped's map
+# ---------------------------------------------------------------------------
+
+OSC = dict(c=0.3, k=2.0, a=0.7, w=1.3)
+OSC_DT = 0.02  # T / dt = 241.66...: the period ends inside a step
+
+
+def _osc_step(s, t, h, p):
+    """One classical RK4 step of x'' + c x' + k x = a sin(w t); 'falls' beyond |x| > 5."""
+    def f(t, z):
+        x, v = z
+        return jnp.stack([v, -p["k"] * x - p["c"] * v + p["a"] * jnp.sin(p["w"] * t)])
+
+    k1 = f(t, s)
+    k2 = f(t + h / 2, s + h / 2 * k1)
+    k3 = f(t + h / 2, s + h / 2 * k2)
+    k4 = f(t + h, s + h * k3)
+    s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return s, jnp.abs(s[0]) > 5.0
+
+
+def _osc_period(p):
+    return 2 * jnp.pi / p["w"]
+
+
+OSC_MAP = st.stroboscopic_map(_osc_step, _osc_period, OSC_DT,
+                              st._n_max(2 * math.pi / OSC["w"], OSC_DT))
+
+
+def _osc_params(**kw):
+    return {n: jnp.asarray(v, jnp.float64) for n, v in dict(OSC, **kw).items()}
+
+
+def _analytic(c, k, a, w):
+    """Multipliers exp(lambda T) (|.| descending) and the steady state (x, v) at t = 0."""
+    lam = np.roots([1.0, c, k]).astype(complex)
+    mu = np.exp(lam * 2 * np.pi / w)
+    mu = mu[np.lexsort((-mu.imag, -np.abs(mu)))]
+    amp = a / math.hypot(k - w**2, c * w)
+    phi = math.atan2(c * w, k - w**2)
+    return mu, np.array([-amp * math.sin(phi), amp * w * math.cos(phi)])
+
+
+def test_oscillator_through_analyse_map_gives_exp_lambda_T():
+    with jax.enable_x64(True):
+        p = _osc_params()
+        out = st.analyse_map(OSC_MAP, jnp.array([1.0, -2.0]), p, n_settle_periods=3,
+                             newton_iters=4, fd_check=True, tol=1e-12)
+    mu, z_exact = _analytic(**OSC)
+    assert OSC_MAP.n_max == 242 and out["steps_per_period"] == pytest.approx(241.66, abs=0.01)
+    assert out["converged"] and out["residual"] < 1e-12 and not out["fell"]
+    eig = np.array([m["re"] + 1j * m["im"] for m in out["multipliers"]])
+    # RK4 at dt = 0.02: the multipliers carry a ~1e-9 integration error.
+    np.testing.assert_allclose(eig, mu, atol=1e-8)
+    assert out["max_multiplier"] == pytest.approx(math.exp(-OSC["c"] * math.pi / OSC["w"]),
+                                                  rel=1e-8)
+    assert out["stable"]
+    # The fixed point is the analytic phase-0 state only if the map ends at t = T exactly:
+    # stopping after the 241 whole steps (0.66 dt early) would miss it by ~3e-3.
+    np.testing.assert_allclose(out["z_star"], z_exact, atol=1e-8)
+    fd = out["fd"]
+    assert fd["max_rel_err"] < 1e-8 and fd["eig_err"] < 1e-8
+    assert fd["max_multiplier"] == pytest.approx(out["max_multiplier"], rel=1e-8)
+    # Settling contracts at the dominant multiplier's rate.
+    h = np.array(out["settle_history"])
+    np.testing.assert_allclose(h[2] / h[1], out["max_multiplier"], rtol=0.2)
+
+
+def test_masked_steps_leave_the_period_unchanged_and_too_long_periods_are_nan():
+    with jax.enable_x64(True):
+        p = _osc_params()
+        z = jnp.array([0.3, -0.2])
+        # A map compiled for slower rhythms (more scan steps) gives the same period.
+        slow = st.stroboscopic_map(_osc_step, _osc_period, OSC_DT,
+                                   st._n_max(2 * math.pi / 0.9, OSC_DT))
+        np.testing.assert_allclose(slow.period_map(z, p), OSC_MAP.period_map(z, p),
+                                   rtol=0, atol=1e-14)
+        # A period longer than the compiled scan is refused, not truncated.
+        assert bool(jnp.all(jnp.isnan(OSC_MAP.period_map(z, _osc_params(w=1.0)))))
+
+
+def test_fall_while_settling_is_reported_with_nan_multipliers():
+    with jax.enable_x64(True):
+        p = _osc_params(c=-0.1)  # negative damping: the forced orbit repels
+        out = st.analyse_map(OSC_MAP, jnp.array([3.0, 0.0]), p, n_settle_periods=40,
+                             newton_iters=2, fd_check=True)
+    assert out["fell"] and not out["diverged"]
+    assert 0 < out["settle_periods"] < 40  # settling stopped at the fall
+    assert math.isnan(out["max_multiplier"]) and not out["stable"]
+    assert all(math.isnan(m["abs"]) for m in out["multipliers"])
+    assert math.isnan(out["fd"]["max_rel_err"])
+
+
+# ---------------------------------------------------------------------------
+# The biped's period map
+# ---------------------------------------------------------------------------
+
+FAST_W = 20.0  # Hz: one period = 100 steps of 0.5 ms
+FD_EPS = 1e-7  # relative FD step (see test_biped_jacfwd_matches_central_differences)
+
+
+def _biped_params(**over):
+    return dict(params.preset("run"), **{"C.w": FAST_W}, mu_stick=0.75, mu_slide=0.55, **over)
+
+
+@pytest.fixture(scope="module")
+def biped_jac():
+    """jacfwd and central-difference Jacobians of one fast period from the standing start."""
+    with jax.enable_x64(True):
+        cfg = sim.SimConfig()
+        smap = st.period_map_for(cfg, FAST_W)
+        p = st._as_params(_biped_params())
+        z0 = st.reduced_initial_state(cfg, p)
+        z1, fell, advance = smap.flagged(z0, p)
+        eig, jac = floquet.floquet_multipliers(smap.period_map, z0, p)
+        fd = floquet.finite_difference_jacobian(smap.period_map, z0, p, FD_EPS)
+        return dict(cfg=cfg, smap=smap, z0=np.asarray(z0), z1=np.asarray(z1), fell=bool(fell),
+                    jac=np.asarray(jac), fd=np.asarray(fd), eig=np.asarray(eig))
+
+
+def test_biped_period_map_layout(biped_jac):
+    b = biped_jac
+    assert b["smap"].n_max == 100 and b["z0"].shape == b["z1"].shape == (len(st.STATE_NAMES),)
+    assert st.period_map_for(sim.SimConfig(), FAST_W) is b["smap"]  # cached: no recompile
+    assert not b["fell"] and np.all(np.isfinite(b["z1"]))
+    # The body dropped onto its feet during the period: the stance anchors are now set.
+    assert b["z1"][0] < b["z0"][0]
+    assert np.abs(b["jac"]).max() > 1.0  # contact dynamics, not an identity map
+
+
+def test_biped_jacfwd_matches_central_differences(biped_jac):
+    # The time-stepped contact model is piecewise smooth: stick/slide switching, a spring
+    # turning taut with its damping, a stop's damping, each snap to the time grid, so the map
+    # jumps by O(dt) across thin slabs of state space. A relative FD step of 1e-7 stays inside
+    # one smooth piece over this 100-step period (the floquet default, 6e-6, may not).
+    jac, fd = biped_jac["jac"], biped_jac["fd"]
+    scale = np.abs(jac).max()
+    assert np.abs(jac - fd).max() / scale < 1e-6
+    eig_fd = np.linalg.eigvals(fd)
+    d = np.abs(biped_jac["eig"][:, None] - eig_fd[None, :])
+    assert max(d.min(0).max(), d.min(1).max()) < 1e-4
+
+
+def test_floquet_values_batch_matches_single_and_flags_too_slow(biped_jac):
+    with jax.enable_x64(True):
+        cfg = biped_jac["cfg"]
+        one = _biped_params()
+        batch = {k: np.array([v, v]) for k, v in one.items()}
+        batch["C.w"] = np.array([FAST_W, 10.0])  # the second needs 200 steps > n_max
+        # A map for w >= 15 Hz (134 steps, 34 of them masked at 20 Hz).
+        vals = st.floquet_values(cfg, batch, n_settle_periods=0, newton_iters=0, w_min=15.0)
+    assert vals.shape == (2,)
+    rho = np.abs(biped_jac["eig"]).max()
+    np.testing.assert_allclose(vals[0], rho, rtol=1e-9)
+    assert math.isnan(float(vals[1]))
+
+
+# ---------------------------------------------------------------------------
+# Command line
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("argv", [
+    ["--preset", "nope"],
+    ["--set", "C.w=abc"],
+    ["--set", "S.K11=-5"],
+    ["--mu-stick", "3"],
+    ["--newton-iters", "-1"],
+    ["--newton-iters", "many"],
+    ["--params", "/nonexistent/p.json"],
+    ["--figure", "out.txt"],
+])
+def test_cli_bad_input_is_one_line_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        st.run(argv + ["--out", "none"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ")
+
+
+def test_cli_module_entry_point_bad_input():
+    r = subprocess.run([sys.executable, "-m", "biped_opt.stability", "--set", "C.B=200"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "C.B=200" in r.stderr and r.stdout == ""
