@@ -522,12 +522,14 @@ def _ordinal_weights(population, fitness, state, params):
 @functools.lru_cache(maxsize=None)
 def _cma_es(popsize: int, dim: int, dtype_name: str) -> CMA_ES:
     # One evosax instance per shape: its jitted methods use `self` as a static argument, so
-    # a fresh instance would compile again.
-    return CMA_ES(
-        population_size=popsize,
-        solution=jnp.zeros((dim,), dtype=dtype_name),
-        fitness_shaping_fn=_ordinal_weights,
-    )
+    # a fresh instance would compile again. Built with concrete arrays even when first asked
+    # for inside a jit trace: the instance is cached and reused by later traces.
+    with jax.ensure_compile_time_eval():
+        return CMA_ES(
+            population_size=popsize,
+            solution=jnp.zeros((dim,), dtype=dtype_name),
+            fitness_shaping_fn=_ordinal_weights,
+        )
 
 
 def _new_run(key, popsize: int, dim: int, dtype, y_mean, sigma, tol: CMATolerances):

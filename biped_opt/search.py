@@ -247,7 +247,14 @@ def parser():
     p.add_argument("--name", default=None, help="results/search/<name> (default: dated)")
     p.add_argument("--resume", action="store_true", help="continue the run --name from its checkpoint")
     p.add_argument("--out", default=None, help="output root (default results/search)")
+    p.add_argument("--stop-after", type=int, default=None, metavar="N",
+                   help="stop cleanly after N generations of this session (e.g. for a batch "
+                        "scheduler); continue later with --resume")
     return p
+
+
+class _Stop(Exception):
+    """Raised from the per-generation callback to end a session after --stop-after."""
 
 
 def _validate(a):
@@ -344,52 +351,76 @@ def main(argv=None) -> int:
             bar.set_postfix(gen=rec["generation"], best=f"{rec['best_value']:.4g}",
                             evals_s=f"{done / max(rec['wall_s'], 1e-9):.1f}")
             bar.refresh()
+            session_gens[0] += 1
+            if a.stop_after is not None and session_gens[0] >= a.stop_after:
+                raise _Stop
 
-        if a.method == "cmaes":
-            f = make_objective(cfg, space, obj, settings, a.frictions, fr_fixed, params.FRICTION_RANGE)
-            res = optim.run_cmaes(f, x0, a.sigma0, bounds, popsize=a.popsize, max_evals=a.budget,
-                                  restarts=a.restarts, bipop=a.bipop, key=key, callback=callback,
-                                  state=state, restart_from="x0")
-        elif a.method == "random":
-            f = make_objective(cfg, space, obj, settings, a.frictions, fr_fixed, params.FRICTION_RANGE)
-            res = optim.run_random(f, bounds, a.popsize or 16, max_evals=a.budget, key=key,
-                                   callback=callback, state=state)
-        else:
-            gcfg = dataclasses.replace(cfg, duration=a.horizon, settle=min(0.5, a.horizon / 4))
-            vg = make_smooth_objective(gcfg, space, a.objective, settings, fr_fixed)
-            # Several starts: the given start plus uniform draws in the box.
-            rng = np.random.default_rng(a.seed)
-            x0s = np.concatenate([x0[None], rng.uniform(space.lo, space.hi, (a.starts - 1, len(x0)))])
-            steps = max(1, math.ceil(a.budget / a.starts))
-            res = optim.run_gradient(vg, x0s, bounds, steps=steps, lr=a.lr, clip=1.0, key=key,
-                                     callback=callback, state=state)
+        session_gens = [0]
+        try:
+            res = _run_method(a, cfg, space, obj, settings, fr_fixed, x0, bounds, key, callback, state)
+        except _Stop:
+            bar.close()
+            print(f"stopped after {session_gens[0]} generations; checkpoint in {ck}/; "
+                  f"continue with --name {name} --resume", file=sys.stderr)
+            return 0
         bar.close()
         wall = time.perf_counter() - t_start
-        best = space.design(res.best_x)
-        # The true (tiered) objective of the best point on the search's own samples.
-        fr_search = fr_fixed or params.sample_friction(jax.random.fold_in(key, 7), a.frictions)
-        hist = pd.DataFrame(history)
-        io.write_table(hist, out / "history")
-        # Best against the paper's preset of the same gait on fresh friction samples.
-        ref_name = a.gait if a.gait in params.PRESETS else (a.from_ if a.from_ in params.PRESETS else "walk")
-        fresh = params.sample_friction(jax.random.fold_in(key, 2024), max(a.frictions, 10))
-        table = evaluate_designs(cfg, [("best found", best), (f"paper {ref_name}", params.preset(ref_name))],
-                                 fresh, settings, a.gait)
-        io.write_table(table, out / "final")
-        own = evaluate_designs(cfg, [("best found", best)], fr_search, settings, a.gait)
-        col = next(c for c in own.columns if c.startswith(a.objective + " ("))
-        io.write_json(out / "best.json", {"params": best, "objective": a.objective, "gait": a.gait,
-                                          "method": a.method, "value_on_search_samples": own[col].iloc[0],
-                                          "evaluations": res.evaluations, "stop_reason": res.stop_reason,
-                                          "wall_s": wall, "device": cli.device_name()})
-        plots.search_history(hist, out / "history.png",
-                             f"{a.method} on {a.objective} (gait {a.gait}), {cli.device_name()}")
-        with pd.option_context("display.width", 200, "display.max_columns", 30):
-            print(table.drop(columns=[c for c in table.columns if c.endswith("_tier")]).to_string(
-                index=False, float_format=lambda v: f"{v:.4f}"))
-        print(f"\n{res.evaluations} candidates x {a.frictions} frictions in {wall:.1f} s on "
-              f"{cli.device_name()}; stop: {res.stop_reason}; wrote {out}/", file=sys.stderr)
+        _finish(a, cfg, space, settings, res, history, fr_fixed, key, out, wall)
     return 0
+
+
+def _run_method(a, cfg, space, obj, settings, fr_fixed, x0, bounds, key, callback, state):
+    from biped_opt import optim
+
+    if a.method == "cmaes":
+        f = make_objective(cfg, space, obj, settings, a.frictions, fr_fixed, params.FRICTION_RANGE)
+        res = optim.run_cmaes(f, x0, a.sigma0, bounds, popsize=a.popsize, max_evals=a.budget,
+                              restarts=a.restarts, bipop=a.bipop, key=key, callback=callback,
+                              state=state, restart_from="x0")
+    elif a.method == "random":
+        f = make_objective(cfg, space, obj, settings, a.frictions, fr_fixed, params.FRICTION_RANGE)
+        res = optim.run_random(f, bounds, a.popsize or 16, max_evals=a.budget, key=key,
+                               callback=callback, state=state)
+    else:
+        gcfg = dataclasses.replace(cfg, duration=a.horizon, settle=min(0.5, a.horizon / 4))
+        vg = make_smooth_objective(gcfg, space, a.objective, settings, fr_fixed)
+        # Several starts: the given start plus uniform draws in the box.
+        rng = np.random.default_rng(a.seed)
+        x0s = np.concatenate([x0[None], rng.uniform(space.lo, space.hi, (a.starts - 1, len(x0)))])
+        steps = max(1, math.ceil(a.budget / a.starts))
+        res = optim.run_gradient(vg, x0s, bounds, steps=steps, lr=a.lr, clip=1.0, key=key,
+                                 callback=callback, state=state)
+    return res
+
+
+def _finish(a, cfg, space, settings, res, history, fr_fixed, key, out, wall):
+    import jax
+
+    from biped_opt import plots
+
+    best = space.design(res.best_x)
+    hist = pd.DataFrame(history)
+    io.write_table(hist, out / "history")
+    # Best against the paper's preset of the same gait on fresh friction samples.
+    ref_name = a.gait if a.gait in params.PRESETS else (a.from_ if a.from_ in params.PRESETS else "walk")
+    fresh = params.sample_friction(jax.random.fold_in(key, 2024), max(a.frictions, 10))
+    table = evaluate_designs(cfg, [("best found", best), (f"paper {ref_name}", params.preset(ref_name))],
+                             fresh, settings, a.gait)
+    io.write_table(table, out / "final")
+    col = next(c for c in table.columns if c.startswith(a.objective + " ("))
+    io.write_json(out / "best.json", {"params": best, "objective": a.objective, "gait": a.gait,
+                                      "method": a.method,
+                                      "value_on_fresh_samples": float(table[col].iloc[0]),
+                                      "search_best_fitness": float(res.best_f),
+                                      "evaluations": res.evaluations, "stop_reason": res.stop_reason,
+                                      "wall_s": wall, "device": cli.device_name()})
+    plots.search_history(hist, out / "history.png",
+                         f"{a.method} on {a.objective} (gait {a.gait}), {cli.device_name()}")
+    with pd.option_context("display.width", 200, "display.max_columns", 30):
+        print(table.drop(columns=[c for c in table.columns if c.endswith("_tier")]).to_string(
+            index=False, float_format=lambda v: f"{v:.4f}"))
+    print(f"\n{res.evaluations} candidates x {a.frictions} frictions in {wall:.1f} s on "
+          f"{cli.device_name()}; stop: {res.stop_reason}; wrote {out}/", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -56,6 +56,9 @@ from biped_opt import cli, params
 
 DEFAULT_SETTLE_S = 4.0  # s of hip periods iterated past the start-up transient
 DEFAULT_NEWTON_ITERS = 8
+# FD steps of the scan, in decades around cbrt(machine eps): the contact model is piecewise
+# smooth (see analyse_map), so agreement typically appears only below some step.
+FD_SCAN_DECADES = (2, 1, 0, -1, -2, -3)
 _FRACTION_FLOOR = 1e-6  # fractional final steps below this many dt are dropped
 
 _JOINTS = ("hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l")
@@ -250,7 +253,7 @@ def _period_fn(flagged):
 
 
 def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_iters: int,
-                fd_check: bool = True, tol: float | None = None,
+                fd_check: bool = True, fd_eps: float | None = None, tol: float | None = None,
                 state_names: tuple[str, ...] | None = None,
                 progress: Callable[[str], None] | None = None) -> dict:
     """Settle, refine the fixed point, take Floquet multipliers and check them, for any map.
@@ -265,7 +268,11 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
       p: params pytree for the map.
       n_settle_periods: periods iterated before Newton.
       newton_iters: Newton iterations (0: multipliers at the settled state).
-      fd_check: also build the central-difference Jacobian and compare.
+      fd_check: also build central-difference Jacobians and compare: at `fd_eps` (the
+        headline check, "fd") and at each step of FD_SCAN_DECADES ("fd_scan"), which shows the
+        scale below which the map is smooth.
+      fd_eps: relative FD step (`floquet.finite_difference_jacobian`); default cbrt(machine
+        eps), floquet's optimum for a smooth map (6e-6 in float64).
       tol: Newton tolerance on ||P(z) - z||_inf (default: `floquet`'s, by dtype).
       state_names: labels of z's components (for the dominant mode).
       progress: called with a short status line before each stage.
@@ -276,7 +283,8 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
       period), z_star, residual (||P(z*) - z*||_inf), converged, newton_iters_used,
       multipliers (list of {re, im, abs}, |.| descending), max_multiplier, stable (max < 1 at a
       converged fixed point), dominant_mode (largest components of the leading eigenvector) and,
-      with fd_check, fd = {max_abs_err, max_rel_err, eig_err, max_multiplier, multipliers}.
+      with fd_check, fd = {eps, max_abs_err, max_rel_err, eig_err, max_multiplier,
+      multipliers} and fd_scan (list of the same without multipliers, eps descending).
     """
     import jax.numpy as jnp
 
@@ -310,8 +318,10 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
                    newton_iters_used=0, multipliers=nan_mult, max_multiplier=math.nan,
                    stable=False, dominant_mode=[])
         if fd_check:
-            out["fd"] = {"max_abs_err": math.nan, "max_rel_err": math.nan, "eig_err": math.nan,
-                         "max_multiplier": math.nan, "multipliers": nan_mult}
+            out["fd"] = {"eps": math.nan, "max_abs_err": math.nan, "max_rel_err": math.nan,
+                         "eig_err": math.nan, "max_multiplier": math.nan,
+                         "multipliers": nan_mult}
+            out["fd_scan"] = []
         return out
 
     if newton_iters > 0:
@@ -325,8 +335,6 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
     z_next, fell, obs = one(z, p)
     say("Floquet multipliers (jacfwd)" + (" and finite differences" if fd_check else ""))
     eig, jac = (np.asarray(a) for a in floquet.floquet_multipliers(smap.period_map, z, p))
-    if fd_check:
-        chk = floquet.check_jacobian(smap.period_map, z, p)  # reruns jacfwd, compiled once
     rho = float(np.max(np.abs(eig)))
     out.update(
         z_star=np.asarray(z).tolist(), residual=residual, converged=converged,
@@ -336,14 +344,41 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
         stable=bool(converged and rho < 1 and not bool(fell)),
         dominant_mode=_dominant_mode(jac, state_names or
                                      tuple(f"z{i}" for i in range(n))))
-    if fd_check:
-        out["fd"] = {"max_abs_err": chk["max_abs_err"], "max_rel_err": chk["max_rel_err"],
-                     "eig_err": chk["eig_err"],
-                     "max_multiplier": float(np.max(np.abs(chk["fd_eigvals"]))),
-                     "multipliers": _mult_list(chk["fd_eigvals"])}
-        out["_fd_eigvals"] = chk["fd_eigvals"]
     out["_eigvals"] = eig
+    if fd_check:
+        base = float(np.cbrt(np.finfo(np.asarray(z).dtype).eps))
+        steps = [base * 10.0**k for k in FD_SCAN_DECADES]
+        fd_eps = base if fd_eps is None else float(fd_eps)
+        fd_eig = None
+        scan = []
+        for e in sorted({fd_eps, *steps}, reverse=True):
+            fd = np.asarray(floquet.finite_difference_jacobian(smap.period_map, z, p, e))
+            row = {"eps": e, **_compare(jac, eig, fd)}
+            if e == fd_eps:
+                fd_eig = row.pop("_fd_eigvals")
+                out["fd"] = dict(row, multipliers=_mult_list(fd_eig))
+            row.pop("_fd_eigvals", None)
+            scan.append(row)
+        out["fd_scan"] = scan
+        out["_fd_eigvals"] = fd_eig
     return out
+
+
+def _compare(jac, eig, fd) -> dict:
+    """`floquet.check_jacobian`'s measures for a given FD Jacobian (no second jacfwd)."""
+    fd_eig = np.asarray(floquet_sorted_eigvals(fd))
+    max_abs = float(np.max(np.abs(jac - fd)))
+    scale = max(float(np.max(np.abs(jac))), np.finfo(jac.dtype).tiny)
+    d = np.abs(np.asarray(eig)[:, None] - fd_eig[None, :])
+    return {"max_abs_err": max_abs, "max_rel_err": max_abs / scale,
+            "eig_err": float(max(d.min(axis=1).max(), d.min(axis=0).max())),
+            "max_multiplier": float(np.max(np.abs(fd_eig))), "_fd_eigvals": fd_eig}
+
+
+def floquet_sorted_eigvals(jac):
+    """Eigenvalues sorted as `floquet` sorts them (|.| descending, +imag first)."""
+    eig = np.linalg.eigvals(np.asarray(jac)).astype(complex)
+    return eig[np.lexsort((-eig.imag, -np.abs(eig)))]
 
 
 def _scalar(x):
@@ -387,7 +422,7 @@ def default_settle_periods(w: float, settle_s: float = DEFAULT_SETTLE_S) -> int:
 
 def analyse(cfg, p: Mapping[str, float], n_settle_periods: int | None = None,
             newton_iters: int = DEFAULT_NEWTON_ITERS, fd_check: bool = True,
-            tol: float | None = None, progress: Callable[[str], None] | None = None) -> dict:
+            fd_eps: float | None = None, tol: float | None = None, progress: Callable[[str], None] | None = None) -> dict:
     """Periodic gait and its Floquet multipliers for one biped.
 
     Starts from `simulator.initial_state`, iterates the period map past the start-up transient,
@@ -398,7 +433,7 @@ def analyse(cfg, p: Mapping[str, float], n_settle_periods: int | None = None,
       cfg: `simulator.SimConfig`.
       p: paper-unit dict with every design name and mu_stick, mu_slide.
       n_settle_periods: default `default_settle_periods(C.w)` (4 s of periods).
-      newton_iters, fd_check, tol, progress: as in :func:`analyse_map`.
+      newton_iters, fd_check, fd_eps, tol, progress: as in :func:`analyse_map`.
 
     Returns:
       :func:`analyse_map`'s dict plus speed_settled and speed_fixed_point (m/s, forward
@@ -410,7 +445,7 @@ def analyse(cfg, p: Mapping[str, float], n_settle_periods: int | None = None,
     smap = period_map_for(cfg, w)
     n_settle = default_settle_periods(w) if n_settle_periods is None else int(n_settle_periods)
     out = analyse_map(smap, reduced_initial_state(cfg, pj), pj, n_settle_periods=n_settle,
-                      newton_iters=newton_iters, fd_check=fd_check, tol=tol,
+                      newton_iters=newton_iters, fd_check=fd_check, fd_eps=fd_eps, tol=tol,
                       state_names=STATE_NAMES, progress=progress)
     T = out["period_s"]
     out["w_hz"] = w
@@ -521,6 +556,10 @@ def parser() -> argparse.ArgumentParser:
                    help="Newton tolerance on max|P(z) - z| (default 1e-10 with --x64, 1e-4 "
                         "without; units of z: m, rad, m/s, rad/s)")
     p.add_argument("--no-fd", action="store_true", help="skip the finite-difference check")
+    p.add_argument("--fd-eps", type=float, default=None,
+                   help="relative step of the headline finite-difference check (default "
+                        "cbrt(machine eps): 6e-6 with --x64); a scan over decades is always "
+                        "added to the JSON")
     p.add_argument("--dt", type=float, default=None, help="time step in s (default: the model's)")
     p.add_argument("--json", action="store_true",
                    help="print the result as JSON on stdout instead of a table")
@@ -541,6 +580,8 @@ def _check_args(a) -> dict:
         raise params.ParamError(f"--newton-iters={a.newton_iters} must be in [0, 200]")
     if a.tol is not None and not (math.isfinite(a.tol) and a.tol > 0):
         raise params.ParamError(f"--tol={a.tol} must be a positive number")
+    if a.fd_eps is not None and not (math.isfinite(a.fd_eps) and 0 < a.fd_eps < 1):
+        raise params.ParamError(f"--fd-eps={a.fd_eps} must be in (0, 1)")
     if a.dt is not None and not (0 < a.dt <= 0.005):
         raise params.ParamError(f"--dt={a.dt} must be in (0, 0.005] s")
     if a.figure is not None and pathlib.Path(a.figure).suffix.lower() not in (
@@ -570,8 +611,11 @@ def _summary(label: str, r: dict, device: str, wall: float, dtype: str) -> str:
                  + (f", {fd['max_multiplier']:.4f} (finite differences)" if fd else "")
                  + f" -> {'stable' if r['stable'] else 'not certified stable'}")
     if fd:
-        lines.append(f"  FD check    max abs err {fd['max_abs_err']:.2e}, rel {fd['max_rel_err']:.2e},"
-                     f" eigenvalue err {fd['eig_err']:.2e}")
+        lines.append(f"  FD check    step {fd['eps']:.1e}: max abs err {fd['max_abs_err']:.2e}, "
+                     f"rel {fd['max_rel_err']:.2e}, eigenvalue err {fd['eig_err']:.2e}")
+        lines.append("  FD scan     " + "; ".join(
+            f"{row['eps']:.0e}: rel {row['max_rel_err']:.1e}, max|mu| {row['max_multiplier']:.3g}"
+            for row in r["fd_scan"]))
     dom = ", ".join(f"{m['state']} {m['weight']:.2f}" for m in r["dominant_mode"])
     lines.append(f"  leading mode {dom}")
     lines.append(f"  {'#':>3} {'re':>10} {'im':>10} {'|mu|':>9}" + (f" {'|mu| FD':>9}" if fd else ""))
@@ -599,14 +643,16 @@ def run(argv=None) -> int:
         say = (lambda s: None) if quiet else (lambda s: print(f"[{label}] {s} ...",
                                                                file=sys.stderr, flush=True))
         t0 = time.perf_counter()
-        r = analyse(cfg, p, a.settle_periods, a.newton_iters, not a.no_fd, a.tol, progress=say)
+        r = analyse(cfg, p, a.settle_periods, a.newton_iters, not a.no_fd, a.fd_eps, a.tol,
+                    progress=say)
         wall = time.perf_counter() - t0
         eig, fd_eig = r.pop("_eigvals", None), r.pop("_fd_eigvals", None)
         dtype = str(jnp.result_type(float))
         record = {"label": label, "params": p, "dtype": dtype, "device": cli.device_name(),
                   "wall_s": wall, "settings": {"settle_periods": r["settle_periods"],
                                                "newton_iters": a.newton_iters, "tol": a.tol,
-                                               "dt": cfg.dt, "fd_check": not a.no_fd},
+                                               "dt": cfg.dt, "fd_check": not a.no_fd,
+                                               "fd_eps": a.fd_eps},
                   **r}
         if a.figure and eig is not None:
             floquet.plot_multipliers(eig, a.figure, f"{label}: Floquet multipliers ({dtype})",

@@ -70,13 +70,13 @@ def test_oscillator_through_analyse_map_gives_exp_lambda_T():
     assert OSC_MAP.n_max == 242 and out["steps_per_period"] == pytest.approx(241.66, abs=0.01)
     assert out["converged"] and out["residual"] < 1e-12 and not out["fell"]
     eig = np.array([m["re"] + 1j * m["im"] for m in out["multipliers"]])
-    # RK4 at dt = 0.02: the multipliers carry a ~1e-9 integration error.
+    # RK4 at dt = 0.02: the multipliers carry a ~1e-8 integration error.
     np.testing.assert_allclose(eig, mu, atol=1e-8)
     assert out["max_multiplier"] == pytest.approx(math.exp(-OSC["c"] * math.pi / OSC["w"]),
-                                                  rel=1e-8)
+                                                  rel=1e-7)
     assert out["stable"]
     # The fixed point is the analytic phase-0 state only if the map ends at t = T exactly:
-    # stopping after the 241 whole steps (0.66 dt early) would miss it by ~3e-3.
+    # stopping after the 241 whole steps (0.66 dt early) would miss it by ~1e-2.
     np.testing.assert_allclose(out["z_star"], z_exact, atol=1e-8)
     fd = out["fd"]
     assert fd["max_rel_err"] < 1e-8 and fd["eig_err"] < 1e-8

@@ -1,0 +1,98 @@
+"""The search command end to end on tiny budgets, its objectives' ranking rules, bad flags."""
+import json
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from biped_opt import metrics, objectives, search
+
+TINY = ["--duration", "0.1", "--frictions", "2", "--popsize", "4", "--budget", "8"]
+
+
+def _metrics(speed, fell=None):
+    speed = jnp.asarray(speed, jnp.float32)
+    z = jnp.zeros_like(speed)
+    m = {k: z for k in ("cot", "duty", "grf_peaks")}
+    m["speed"] = speed
+    m["fell"] = jnp.zeros(speed.shape, bool) if fell is None else jnp.asarray(fell)
+    m["diverged"] = jnp.zeros(speed.shape, bool)
+    m["cot"] = jnp.ones_like(speed)
+    return m
+
+
+def test_a_fall_on_any_sample_ranks_below_every_non_faller():
+    obj = objectives.get("stability")
+    # Candidate 0: steady but falls once; candidate 1: very uneven speeds but never falls.
+    m = _metrics([[0.3, 0.3, 0.3], [0.1, 0.9, 0.5]], fell=[[False, True, False], [False] * 3])
+    gait = jnp.full((2, 3), metrics.GAIT_INDEX["walk"])
+    f = objectives.fitness(obj, m, gait, objectives.Settings())
+    assert float(f[1]) < float(f[0])
+    # The user-facing stability of candidate 1 is minus its speed spread (m/s).
+    assert abs(float(obj.display(f)[1]) + float(np.std([0.1, 0.9, 0.5]))) < 1e-6
+
+
+def test_wrong_gait_ranks_below_requested_gait_and_speed_counts_falls_as_zero():
+    obj = objectives.get("speed")
+    m = _metrics([[1.0, 1.0], [0.2, 0.2], [0.8, 0.8]], fell=[[False] * 2, [False] * 2, [True, False]])
+    gait = jnp.array([[metrics.GAIT_INDEX["run"]] * 2, [metrics.GAIT_INDEX["walk"]] * 2,
+                      [metrics.GAIT_INDEX["walk"]] * 2])
+    f = objectives.fitness(obj, m, gait, objectives.Settings(gait="walk"))
+    assert np.argsort(np.asarray(f)).tolist() == [1, 0, 2]
+    assert abs(float(obj.display(f)[1]) - 0.2) < 1e-6
+    # (0 + 0.8) / 2: the fall counts as 0 (float32 resolution at the tier-4 offset of 400: 3e-5)
+    assert abs(float(obj.display(f)[2]) - 0.4) < 1e-4
+
+
+def test_target_speed_is_distance_to_target():
+    obj = objectives.get("target-speed")
+    f = objectives.fitness(obj, _metrics([[0.25, 0.35]]), jnp.zeros((1, 2), int),
+                           objectives.Settings(target_speed=0.5))
+    assert abs(float(obj.display(f)[0]) - 0.2) < 1e-6
+
+
+@pytest.mark.parametrize("flags, word", [
+    (["--objective", "fastest"], "fastest"), (["--gait", "gallop"], "gallop"),
+    (["--method", "sgd"], "sgd"), (["--budget", "-3"], "--budget"),
+    (["--fix", "S.K99"], "S.K99"), (["--from", "jog"], "jog"), (["--sigma0", "nan"], "--sigma0"),
+    (["--resume"], "--resume")])
+def test_bad_flags_exit_2_with_one_line(flags, word, capsys):
+    with pytest.raises(SystemExit) as e:
+        search.main(flags)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and word in err[0]
+
+
+def test_fix_pins_parameters():
+    from biped_opt import params
+
+    sp = search.make_space(params.preset("walk"), ["S"])
+    assert sp.names == ("C.A", "C.B", "C.w")
+    assert sp.fixed["S.K21"] == 7000.0
+    d = sp.design(np.array([10.0, -3.0, 2.0]))
+    assert d["C.B"] == -3.0 and d["S.K11"] == 2000.0
+
+
+def test_interrupted_search_resumed_equals_uninterrupted(tmp_path, monkeypatch):
+    monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path / "cache"))
+    base = ["--objective", "speed", "--gait", "any", "--fix", "S", "--out", str(tmp_path), *TINY]
+    assert search.main([*base, "--name", "full"]) == 0
+    assert search.main([*base, "--name", "cut", "--stop-after", "1"]) == 0
+    assert not (tmp_path / "cut" / "best.json").exists()
+    assert search.main([*base, "--name", "cut", "--resume"]) == 0
+    full = json.loads((tmp_path / "full" / "best.json").read_text())
+    cut = json.loads((tmp_path / "cut" / "best.json").read_text())
+    assert full["params"] == cut["params"]
+    assert full["search_best_fitness"] == cut["search_best_fitness"]
+    assert full["evaluations"] == cut["evaluations"] >= 8
+    # The best stays inside the search bounds and only C moved.
+    from biped_opt import params
+    for n in ("C.A", "C.B", "C.w"):
+        lo, hi = params.SEARCH_BOUNDS[n]
+        assert lo <= full["params"][n] <= hi
+    assert full["params"]["S.K11"] == params.preset("walk")["S.K11"]
+    # A resume with different flags is refused.
+    with pytest.raises(SystemExit) as e:
+        search.main([*base, "--name", "cut", "--resume", "--seed", "3"])
+    assert e.value.code == 2
