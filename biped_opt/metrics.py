@@ -25,6 +25,11 @@ class MetricConfig:
     contact_off: float = 0.02  # ... and leaves it below this (hysteresis against chatter)
     grf_tau: float = 0.004  # s, low-pass time constant of the leg force used for events
     peak_prominence: float = 0.12  # fraction of body weight a GRF peak must stand out by
+    # GRF peaks are counted on a separate, slower low-pass of the leg force (a critically damped
+    # second-order filter, two cascaded first-order stages, -3 dB at peak_fc): the usual 20-50 Hz
+    # low-pass of force-plate data in gait analysis (the paper's Kistler data "were filtered").
+    # Contact events keep the fast grf_tau filter. peak_fc <= 0 counts peaks on the event filter.
+    peak_fc: float = 20.0  # Hz (docs/calibration.md, pass 2, M1)
     fall_height: float = 0.55  # fraction of the standing hip height
     knee_fold: float = 135.0  # degrees of knee flexion that count as a folded leg
     stand_speed: float = 0.02  # m/s: slower than this is "stand"
@@ -52,7 +57,9 @@ class Acc(NamedTuple):
     z_max: jax.Array
     z_sum: jax.Array
     n: jax.Array  # counted steps (after settling)
-    grf_f: jax.Array  # (2,) filtered leg force
+    grf_f: jax.Array  # (2,) filtered leg force (events)
+    grf_p1: jax.Array  # (2,) first stage of the peak-counting filter
+    grf_p2: jax.Array  # (2,) peak-counting filter output
     stance: jax.Array  # (2,) bool
     stance_steps: jax.Array  # (2,)
     double_steps: jax.Array
@@ -75,7 +82,7 @@ def init(x, z) -> Acc:
     f = jnp.zeros((), x.dtype)
     f2 = jnp.zeros((2,), x.dtype)
     b2 = jnp.zeros((2,), bool)
-    return Acc(x0=x, x1=x, z_min=z, z_max=z, z_sum=f, n=f, grf_f=f2, stance=b2,
+    return Acc(x0=x, x1=x, z_min=z, z_max=z, z_sum=f, n=f, grf_f=f2, grf_p1=f2, grf_p2=f2, stance=b2,
                stance_steps=f2, double_steps=f, flight_steps=f, touchdowns=f2, rising=b2,
                extreme=f2, peaks_now=f2, stances=f2, peaks_total=f2, multi_peak=f2,
                grf_peak=f, work=f, fallen=jnp.zeros((), bool), fall_time=f - 1.0,
@@ -88,22 +95,32 @@ def update(acc: Acc, o: Obs, t, counting, dt: float, weight: float, stand_height
     w = counting.astype(o.x.dtype)
     alpha = dt / (mc.grf_tau + dt)
     grf_f = acc.grf_f + alpha * (o.grf - acc.grf_f)
+    if mc.peak_fc > 0:
+        # Two equal first-order stages: |H| = 1/(1 + (w tau)^2) = 1/sqrt(2) at w tau = sqrt(sqrt2 - 1).
+        tau_p = ((2.0 ** 0.5 - 1.0) ** 0.5) / (2.0 * np.pi * mc.peak_fc)
+        beta = dt / (tau_p + dt)
+        grf_p1 = acc.grf_p1 + beta * (o.grf - acc.grf_p1)
+        grf_p2 = acc.grf_p2 + beta * (grf_p1 - acc.grf_p2)
+    else:
+        grf_p1 = grf_p2 = grf_f
     on = jnp.where(acc.stance, grf_f > mc.contact_off * weight, grf_f > mc.contact_on * weight)
     touchdown = on & ~acc.stance
     liftoff = acc.stance & ~on
-    # Peak counting with hysteresis on the filtered stance force (Geyer et al. 2006 use the
-    # single vs double hump of the vertical GRF to tell running from walking).
+    # Peak counting with hysteresis on the (slower) peak filter's stance force, within the
+    # stance window of the event filter (Geyer et al. 2006 use the single vs double hump of the
+    # vertical GRF to tell running from walking).
+    fp = grf_p2
     prom = mc.peak_prominence * weight
     rising = jnp.where(touchdown, True, acc.rising)
-    extreme = jnp.where(touchdown, grf_f, acc.extreme)
+    extreme = jnp.where(touchdown, fp, acc.extreme)
     peaks_now = jnp.where(touchdown, 0.0, acc.peaks_now)
-    found_peak = on & rising & (grf_f < extreme - prom)
-    found_valley = on & ~rising & (grf_f > extreme + prom)
+    found_peak = on & rising & (fp < extreme - prom)
+    found_valley = on & ~rising & (fp > extreme + prom)
     peaks_now = peaks_now + found_peak
     new_rising = jnp.where(found_peak, False, jnp.where(found_valley, True, rising))
-    new_extreme = jnp.where(found_peak | found_valley, grf_f,
-                            jnp.where(rising, jnp.maximum(extreme, grf_f),
-                                      jnp.minimum(extreme, grf_f)))
+    new_extreme = jnp.where(found_peak | found_valley, fp,
+                            jnp.where(rising, jnp.maximum(extreme, fp),
+                                      jnp.minimum(extreme, fp)))
     # A stance that ends while still rising has its last peak cut off by the liftoff threshold:
     # the force always falls below contact_off, which counts as the fall after that peak.
     end_peaks = peaks_now + (liftoff & new_rising & (extreme > prom))
@@ -120,6 +137,8 @@ def update(acc: Acc, o: Obs, t, counting, dt: float, weight: float, stand_height
         z_sum=acc.z_sum + w * o.z,
         n=acc.n + w,
         grf_f=grf_f,
+        grf_p1=grf_p1,
+        grf_p2=grf_p2,
         stance=on,
         stance_steps=acc.stance_steps + w * on,
         double_steps=acc.double_steps + w * both,

@@ -82,7 +82,7 @@ def make_objective(cfg, space: Space, obj, settings, n_friction: int, fixed_fric
     import jax
     import jax.numpy as jnp
 
-    from biped_opt import metrics, simulator as sim
+    from biped_opt import metrics, sharding, simulator as sim
 
     names = space.names
     fixed = {k: float(v) for k, v in space.fixed.items()}
@@ -104,7 +104,7 @@ def make_objective(cfg, space: Space, obj, settings, n_friction: int, fixed_fric
 
     def evaluate(x, fr):
         pop = x.shape[0]
-        m = sim.evaluate(cfg, batch_for(x, fr))
+        m = sim.evaluate(cfg, sharding.constrain(batch_for(x, fr)))
         m = {k: v.reshape(pop, -1) for k, v in m.items()}
         gait = metrics.classify_index(m, cfg.metric)
         return objectives.fitness(obj, m, gait, settings)

@@ -191,10 +191,16 @@ def evaluate(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Ar
 
 
 def evaluate_np(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """`evaluate` on numpy input, numpy output, with the gait class added."""
-    dtype = jnp.result_type(float)
-    b = {k: jnp.asarray(v, dtype) for k, v in batch.items()}
-    out = {k: np.asarray(v) for k, v in evaluate(cfg, b).items()}
+    """`evaluate` on numpy input, numpy output, with the gait class added.
+
+    The batch is split across every device (`biped_opt.sharding`: padded to a multiple of the
+    device count, laid out along a one-axis mesh) and the results gathered back.
+    """
+    from biped_opt import sharding
+
+    padded, n = sharding.pad_to_devices(dict(batch))
+    b = sharding.put(padded, jnp.result_type(float))
+    out = {k: np.asarray(v)[:n] for k, v in evaluate(cfg, b).items()}
     out["gait"] = metrics.classify(out, cfg.metric)
     return out
 

@@ -1,8 +1,8 @@
 """Stroboscopic period maps and their Floquet analysis: a forced oscillator with a known answer,
 the biped's map against finite differences, the batched values, and the command line.
 
-The biped is run at a fast hip rhythm (C.w = 20 Hz: a 50 ms, 100-step period) so that each
-compiled map stays small; one module fixture compiles it once.
+The biped is run at a fast hip rhythm (C.w = 20 Hz: a 50 ms period, 100 steps at dt = 0.5 ms) so
+that each compiled map stays small; one module fixture compiles it once.
 """
 import math
 import subprocess
@@ -115,7 +115,7 @@ def test_fall_while_settling_is_reported_with_nan_multipliers():
 # The biped's period map
 # ---------------------------------------------------------------------------
 
-FAST_W = 20.0  # Hz: one period = 100 steps of 0.5 ms
+FAST_W = 20.0  # Hz: one period = 50 ms
 FD_EPS = 1e-7  # relative FD step (see test_biped_jacfwd_matches_central_differences)
 
 
@@ -131,28 +131,31 @@ def biped_jac():
         smap = st.period_map_for(cfg, FAST_W)
         p = st._as_params(_biped_params())
         z0 = st.reduced_initial_state(cfg, p)
-        z1, fell, advance = smap.flagged(z0, p)
         eig, jac = floquet.floquet_multipliers(smap.period_map, z0, p)
         fd = floquet.finite_difference_jacobian(smap.period_map, z0, p, FD_EPS)
-        return dict(cfg=cfg, smap=smap, z0=np.asarray(z0), z1=np.asarray(z1), fell=bool(fell),
-                    jac=np.asarray(jac), fd=np.asarray(fd), eig=np.asarray(eig))
+        return dict(cfg=cfg, smap=smap, z0=np.asarray(z0), jac=np.asarray(jac),
+                    fd=np.asarray(fd), eig=np.asarray(eig))
 
 
 def test_biped_period_map_layout(biped_jac):
     b = biped_jac
-    assert b["smap"].n_max == 100 and b["z0"].shape == b["z1"].shape == (len(st.STATE_NAMES),)
+    n = len(st.STATE_NAMES)
+    assert b["smap"].n_max == round(1 / FAST_W / b["cfg"].dt)
+    assert b["z0"].shape == (n,) and b["jac"].shape == (n, n)
     assert st.period_map_for(sim.SimConfig(), FAST_W) is b["smap"]  # cached: no recompile
-    assert not b["fell"] and np.all(np.isfinite(b["z1"]))
-    # The body dropped onto its feet during the period: the stance anchors are now set.
-    assert b["z1"][0] < b["z0"][0]
-    assert np.abs(b["jac"]).max() > 1.0  # contact dynamics, not an identity map
+    assert np.all(np.isfinite(b["jac"])) and np.abs(b["jac"]).max() > 1.0
+    # The biped starts just above the ground: every contact's anchor is overwritten by the
+    # point's own x at the first step, so the map forgets it (zero columns, multipliers 0).
+    anchors = [st.STATE_NAMES.index(f"anchor_{c}") for c in ("heel_r", "toe_r", "heel_l", "toe_l")]
+    assert np.all(b["jac"][:, anchors] == 0.0)
+    assert np.sum(np.abs(b["eig"]) < 1e-12) >= len(anchors)
 
 
 def test_biped_jacfwd_matches_central_differences(biped_jac):
     # The time-stepped contact model is piecewise smooth: stick/slide switching, a spring
     # turning taut with its damping, a stop's damping, each snap to the time grid, so the map
     # jumps by O(dt) across thin slabs of state space. A relative FD step of 1e-7 stays inside
-    # one smooth piece over this 100-step period (the floquet default, 6e-6, may not).
+    # one smooth piece over this 50 ms period (the floquet default, 6e-6, may not).
     jac, fd = biped_jac["jac"], biped_jac["fd"]
     scale = np.abs(jac).max()
     assert np.abs(jac - fd).max() / scale < 1e-6
@@ -166,8 +169,8 @@ def test_floquet_values_batch_matches_single_and_flags_too_slow(biped_jac):
         cfg = biped_jac["cfg"]
         one = _biped_params()
         batch = {k: np.array([v, v]) for k, v in one.items()}
-        batch["C.w"] = np.array([FAST_W, 10.0])  # the second needs 200 steps > n_max
-        # A map for w >= 15 Hz (134 steps, 34 of them masked at 20 Hz).
+        batch["C.w"] = np.array([FAST_W, 10.0])  # the second needs twice n_max steps
+        # A map for w >= 15 Hz: a third more scan steps, masked at 20 Hz.
         vals = st.floquet_values(cfg, batch, n_settle_periods=0, newton_iters=0, w_min=15.0)
     assert vals.shape == (2,)
     rho = np.abs(biped_jac["eig"]).max()

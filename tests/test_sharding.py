@@ -1,0 +1,41 @@
+"""A sharded evaluation over several (host) devices gives the same table as an unsharded one."""
+import json
+import os
+import subprocess
+import sys
+
+SCRIPT = r"""
+import json, sys
+import jax, numpy as np
+from biped_opt import params, simulator as sim
+assert len(jax.devices()) == int(sys.argv[1]), jax.devices()
+cfg = sim.SimConfig(duration=0.2, settle=0.05)
+fr = params.sample_friction(jax.random.PRNGKey(3), 6)       # 6 worlds: not a multiple of 4
+designs = {k: np.full(1, v) for k, v in params.preset("walk").items()}
+out = sim.evaluate_np(cfg, params.cross(designs, fr))
+print(json.dumps({k: np.asarray(v).tolist() for k, v in out.items()}))
+"""
+
+
+def _run(n_devices):
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n_devices}",
+               JAX_PLATFORMS="cpu")
+    r = subprocess.run([sys.executable, "-c", SCRIPT, str(n_devices)], env=env,
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_sharded_equals_unsharded():
+    import numpy as np
+
+    one, four = _run(1), _run(4)
+    assert one.keys() == four.keys()
+    assert len(one["speed"]) == 6
+    # Labels and flags are identical; floats agree to float32 rounding (XLA may fuse the
+    # partitioned program's reductions differently).
+    assert one["gait"] == four["gait"] and one["fell"] == four["fell"]
+    for k in one:
+        if k not in ("gait",):
+            np.testing.assert_allclose(np.array(one[k], float), np.array(four[k], float),
+                                       rtol=2e-5, atol=1e-6, err_msg=k)
