@@ -1,0 +1,64 @@
+"""The simulate command: bad input gets one line and exit 2; --json gives one object per sample."""
+import json
+
+import pytest
+
+from biped_opt import simulate
+
+
+@pytest.mark.parametrize("args, word", [
+    (["--preset", "jog"], "jog"),
+    (["--set", "S.K77=5"], "S.K77"),
+    (["--set", "C.B=abc"], "C.B"),
+    (["--set", "C.A=nan"], "finite"),
+    (["--set", "S.K11=-5"], "S.K11"),
+    (["--set", "S.N12=0"], "S.N12"),
+    (["--set", "C.w=0"], "C.w"),
+    (["--set", "S.D21=-1"], "S.D21"),
+    (["--set", "mu_stick=2.5"], "mu_stick"),
+    (["--set", "C.B"], "NAME=VALUE"),
+    (["--params", "/nonexistent/p.json"], "does not exist"),
+    (["--duration", "-1"], "--duration"),
+])
+def test_bad_input_one_line_exit_2(args, word, capsys):
+    with pytest.raises(SystemExit) as e:
+        simulate.run(args)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and word in err[0], err
+
+
+def test_corrupt_and_incomplete_parameter_files(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    part = tmp_path / "part.json"
+    part.write_text(json.dumps({"C.B": 3.0}))
+    for f, word in ((bad, "not valid JSON"), (part, "lacks")):
+        with pytest.raises(SystemExit) as e:
+            simulate.run(["--params", str(f)])
+        assert e.value.code == 2
+        assert word in capsys.readouterr().err
+
+
+def test_json_lists_every_friction_sample_with_metrics(tmp_path, capsys):
+    p = tmp_path / "p.json"
+    p.write_text(json.dumps({"preset": "walk", "C.B": 2.0}))
+    assert simulate.run(["--params", str(p), "--frictions", "3", "--duration", "0.3",
+                         "--json", "--figures", "none", "--seed", "5"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 3
+    for r in rows:
+        assert {"speed", "gait", "duty", "double_support", "flight", "grf_peaks", "cot",
+                "fell", "diverged", "mu_stick", "mu_slide", "seed"} <= set(r)
+        assert 0.65 <= r["mu_stick"] <= 0.85 and 0.45 <= r["mu_slide"] <= 0.65 and r["seed"] == 5
+
+
+def test_export_xml_loads_in_mujoco(tmp_path):
+    import mujoco
+
+    f = tmp_path / "walk.xml"
+    assert simulate.run(["--preset", "walk", "--export-xml", str(f)]) == 0
+    m = mujoco.MjModel.from_xml_path(str(f))
+    assert m.ntendon == 8 and m.nu == 2 and m.ngeom > 0
+    # The native model carries the springs as dead-band tendon springs (pull only when long).
+    assert m.tendon_stiffness.max() == 7000.0
