@@ -23,6 +23,9 @@ simulate-walk: $(STAMP)
 simulate-run: $(STAMP)
 	$(PY) -m biped_opt.simulate --preset run --figures results/simulate/run
 
+study-one-body: $(STAMP)
+	$(PY) -m biped_opt.onebody $(ONEBODY_FLAGS)
+
 study-%: $(STAMP)
 	$(PY) -m biped_opt.study studies/$(subst -,_,$*).toml $(STUDY_FLAGS)
 

@@ -16,13 +16,17 @@ in 0.65 < mu_stick < 0.85 and 0.45 < mu_slide < 0.65 from `--seed`, the same sam
    search bounds (`biped_opt.params.SEARCH_BOUNDS`).
 2. MAP-Elites (Mouret & Clune 2015) over a grid of (gait class, speed bin) cells, quality =
    stability (higher is better), filled first from the Sobol points and then by `--archive-
-   generations` batches of Iso+LineDD mutants of its elites (Vassiliades & Mouret 2018). The
-   speed bins run from `--min-speed` to 1.5x the fastest stable Sobol point (room for the
-   emitters to push past the sampled front) unless `--speed-range` gives them. Candidates see the Sobol phase's friction samples (the default:
-   qualities stay comparable between generations and with the Sobol points, and the re-
-   evaluation below measures how much the fronts owe to those samples) or, with
-   `--fresh-friction`, new samples each generation (less overfitting to one set of samples, but
-   an elite keeps the quality of its lucky draw: MAP-Elites never re-evaluates).
+   generations` batches of `--chunk` Iso+LineDD mutants of its elites (Vassiliades & Mouret
+   2018). The speed bins run from `--min-speed` to 1.5x the fastest stable Sobol point (room
+   for the emitters to push past the sampled fronts) unless `--speed-range` gives them.
+   Candidates see the Sobol phase's friction samples (the default: qualities stay comparable
+   between generations and with the Sobol points, and the re-evaluation below measures how
+   much the fronts owe to those samples) or, with `--fresh-friction`, new samples each
+   generation (less overfitting to one set of samples, but an elite keeps the quality of its
+   lucky draw: MAP-Elites never re-evaluates).
+
+Every device call has the same shape (`--chunk` designs x F frictions; the last chunk is padded
+with copies), and so has every archive insertion, so the evaluator and the insert compile once.
 
 Per design point, across its friction samples: `speed` (mean, m/s; a sample that falls or
 diverges counts as 0), `speed_std` (population std of the same, m/s), `stability` = -speed_std
@@ -34,9 +38,11 @@ and means of the other gait metrics, plus every parameter by its dotted name.
 
 The fronts are the non-dominated points of each gait class on (speed max, stability max), with
 `--three` also (cot min), over every evaluated point faster than `--min-speed` (default 0 m/s:
-a backward or standing design is no locomotion, however steady). They are re-evaluated on fresh friction
-samples (`--refresh-seed`), and the paper's walk and run presets, evaluated on the search's
-samples, are checked for domination.
+a backward or standing design is no locomotion, however steady). They are re-evaluated on
+fresh friction samples (`--refresh-seed`), and the paper's walk and run presets, evaluated on
+the search's samples, are checked for domination. A front member's file reproduces its numbers
+with `python -m biped_opt.simulate --params FILE --seed S --frictions F --duration D` (exactly
+so at the default 10 s, where both settle for 1 s).
 
 Outputs in `--out` (default results/pareto/):
   points.parquet      every evaluated design point (source sobol / archive / preset), on_front
@@ -46,10 +52,18 @@ Outputs in `--out` (default results/pareto/):
   archive.parquet/.csv            the MAP-Elites cells (one row per elite)
   refresh.csv         per class: change of the front under fresh friction samples
   presets.csv         is each paper preset dominated, and by how much
-  summary.csv, config.json, pareto.png, pareto_sobol.png, archive.png, front_parallel.png
+  summary.csv, config.json, pareto.png (+ pareto_zoom.png near the fronts, pareto_sobol.png
+  the Sobol points' fronts alone), archive.png, front_parallel.png
   checkpoint/         one file per finished chunk and generation (for --resume; not committed)
 Exit status: 0 done, 2 bad input or a corrupt checkpoint, 3 stopped by --time-limit (finished
-chunks are checkpointed; rerun the same command with --resume).
+chunks are checkpointed; rerun the same command with --resume, e.g. within a 10-minute job
+limit: `python -m biped_opt.pareto --resume --time-limit 540; [ $? = 3 ] && ...again`).
+
+References:
+    J.-B. Mouret and J. Clune, "Illuminating search spaces by mapping elites",
+    arXiv:1504.04909, 2015 (MAP-Elites).
+    V. Vassiliades and J.-B. Mouret, "Discovering the elite hypervolume by leveraging
+    interspecies correlation", GECCO 2018 (Iso+LineDD variation).
 """
 from __future__ import annotations
 
@@ -446,7 +460,7 @@ def explore(cfg: ParetoConfig, out_dir, *, resume: bool = False, max_chunks: int
         x = X[i * chunk:(i + 1) * chunk]
         name = f"sobol_{i:05d}"
         if name in done:
-            w = {k: v for k, v in done[name].items() if k not in ("x", "mu_stick", "mu_slide", "hash")}
+            w = _metrics_of(done[name])
         elif may_compute():
             w = run_chunk(name, x, fr)
             bar.update(1)
@@ -456,7 +470,7 @@ def explore(cfg: ParetoConfig, out_dir, *, resume: bool = False, max_chunks: int
         p, wd = _frame(x, space, w, fr, "sobol", -1, i * chunk, cfg.seed)
         tables.append(p)
         worlds.append(wd)
-        bar.set_postfix(phase="sobol", stable=int(sum(np.isfinite(t["stability"]).sum() for t in tables)))
+        bar.set_postfix(phase="sobol", stable=sum(int(t["stability"].notna().sum()) for t in tables))
     sobol = pd.concat(tables, ignore_index=True)
 
     # Phase 2: MAP-Elites keyed by (gait class, speed bin), quality = stability.
@@ -470,7 +484,7 @@ def explore(cfg: ParetoConfig, out_dir, *, resume: bool = False, max_chunks: int
             z = done[name]
             x = np.asarray(z["x"], np.float64)
             fr_g = {"mu_stick": z["mu_stick"], "mu_slide": z["mu_slide"]}
-            w = {k: v for k, v in z.items() if k not in ("x", "mu_stick", "mu_slide", "hash")}
+            w = _metrics_of(z)
         elif may_compute():
             k_emit = jax.random.fold_in(key, 10_000 + g)
             x = np.asarray(front.gaussian_mutation_emitter(
@@ -498,6 +512,11 @@ def explore(cfg: ParetoConfig, out_dir, *, resume: bool = False, max_chunks: int
                     worlds=pd.concat(worlds, ignore_index=True), archive=adf,
                     speed_edges=edges, friction=fr, chunk=chunk, wall_s=state["wall"],
                     computed=state["computed"])
+
+
+def _metrics_of(z: dict) -> dict:
+    """The per-world metric arrays of a checkpoint chunk (without its x, friction and hash)."""
+    return {k: v for k, v in z.items() if k not in ("x", "mu_stick", "mu_slide", "hash")}
 
 
 def _bar(total, desc, quiet, initial=0):
@@ -560,7 +579,6 @@ def analyse(cfg: ParetoConfig, ex: Explored) -> dict[str, pd.DataFrame]:
     from biped_opt import front as fr_mod
 
     sim_cfg = cfg.sim_config()
-    space = cfg.space()
     objectives = cfg.objectives()
     obj2 = {"speed": "max", "stability": "max"}
     pts = ex.points.copy()
@@ -602,9 +620,8 @@ def analyse(cfg: ParetoConfig, ex: Explored) -> dict[str, pd.DataFrame]:
     front = both.iloc[:len(front)].copy()
     pre = both.iloc[len(front):].copy()
     fresh_obj = {f"{k}_fresh": d for k, d in objectives.items()}
-    nd = fr_mod.fronts_by_class(front, fresh_obj, class_col="gait", flag_col="nd_fresh",
-                                keep_all=True)["nd_fresh"] if len(front) else pd.Series([], dtype=bool)
-    front["nd_fresh"] = nd.to_numpy()
+    front["nd_fresh"] = fr_mod.fronts_by_class(front, fresh_obj, flag_col="nd_fresh",
+                                               keep_all=True)["nd_fresh"].to_numpy(bool)
     front["d_speed"] = front["speed_fresh"] - front["speed"]
     front["d_stability"] = front["stability_fresh"] - front["stability"]
 
@@ -655,7 +672,8 @@ def analyse(cfg: ParetoConfig, ex: Explored) -> dict[str, pd.DataFrame]:
     arch = ex.archive
     for g in GAITS:
         p = pts[pts["gait"] == g]
-        f, f2, fs = front[front["gait"] == g], front2[front2["gait"] == g], sobol_front[sobol_front["gait"] == g]
+        f, f2 = front[front["gait"] == g], front2[front2["gait"] == g]
+        fs = sobol_front[sobol_front["gait"] == g]
         if p.empty:
             continue
         srow.append({
@@ -751,17 +769,28 @@ def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: s
         "hv_ref": list(res["summary"].attrs.get("hv_ref", (np.nan, np.nan))),
         "objectives": cfg.objectives(), "rollouts": len(ex.worlds)})
 
-    cand = pts[pts["source"] != "preset"]
+    # The figures show the front candidates: every design point faster than min_speed.
+    pool = pts[(pts["source"] != "preset") & (pts["speed"] > cfg.min_speed)]
     pre = pts[pts["source"] == "preset"]
     markers = pd.DataFrame({"speed": pre["speed"], "stability": pre["stability"],
                             "label": "paper " + pre["label"]})
-    tag = (f"{cfg.frictions} friction samples, {cfg.duration:g} s, seed {cfg.seed}, {device}")
+    tag = f"{cfg.frictions} friction samples, {cfg.duration:g} s, seed {cfg.seed}, {device}"
+    pool_s = f"points faster than {cfg.min_speed:g} m/s"
     f2 = res["front2"]
-    plots.pareto_figure(cand, f2, out / "pareto.png",
-                        f"Speed vs stability fronts per gait (Sobol + MAP-Elites)\n{tag}", markers)
-    plots.pareto_figure(cand[cand["source"] == "sobol"], res["sobol_front"],
-                        out / "pareto_sobol.png", f"Fronts of the Sobol points alone\n{tag}",
-                        markers)
+    what = "speed-stability fronts" + (" (2-D; front.csv also minimises cot)" if cfg.three else "")
+    plots.pareto_figure(pool, f2, out / "pareto.png",
+                        f"{what} per gait, Sobol + MAP-Elites, {pool_s}\n{tag}", markers)
+    if len(f2):
+        # Far-off unstable points squeeze the fronts against the top; this view keeps a band
+        # as deep again as the fronts' own stability range.
+        lo = f2["stability"].min()
+        cut = lo - max(f2["stability"].max() - lo, 1e-3)
+        plots.pareto_figure(pool[pool["stability"] >= cut], f2, out / "pareto_zoom.png",
+                            f"{what} per gait, {pool_s} with stability >= {cut:.3g}\n{tag}",
+                            markers)
+    plots.pareto_figure(pool[pool["source"] == "sobol"], res["sobol_front"],
+                        out / "pareto_sobol.png",
+                        f"Fronts of the Sobol points alone, {pool_s}\n{tag}", markers)
     plots.archive_map(res["archive"], out / "archive.png",
                       f"MAP-Elites archive after {cfg.archive_generations} generations")
     plots.parallel_coordinates(res["front"], space.names, params.SEARCH_BOUNDS,

@@ -962,3 +962,44 @@ def search_history(history: pd.DataFrame, path, title: str,
     n_gen = int(h["generation"].max()) if len(h) else 0
     ax.set_title(f"{title}\n{n_gen} generations, {int(ev[-1]) if len(ev) else 0:,} evaluations")
     return _save(fig, path)
+
+
+@_styled
+def transition_figure(table: pd.DataFrame, path, title: str, x: str = "s") -> Path:
+    """Walk-to-run transition of one body: speed and gait class against the control path.
+
+    Upper panel: every world's speed (dots coloured by its gait class) and the mean over
+    friction samples of worlds that did not fall; lower panel: the share of each gait class.
+
+    Args:
+        table: one row per (path position, friction sample); columns ``x``, ``speed``, ``gait``,
+            ``fell``, ``diverged``.
+        x: the path coordinate (0 = the walking control C1, 1 = the running control C2).
+    """
+    _require(table, [x, "speed", "gait", "fell", "diverged"], "transition table")
+    if table.empty:
+        return _message_figure(path, title, "empty transition table")
+    fig = _figure((6.4, 5.0))
+    ax, axs = fig.subplots(2, 1, sharex=True, height_ratios=(3, 1.4))
+    ok = ~(table["fell"].astype(bool) | table["diverged"].astype(bool))
+    gaits = _ordered_gaits(table["gait"])
+    for g in gaits:
+        m = (table["gait"] == g) & ok
+        ax.scatter(table.loc[m, x], table.loc[m, "speed"], s=12, color=_gait_color(g),
+                   marker=GAIT_MARKERS.get(g, "o"), alpha=0.75, lw=0, label=g)
+    mean = table[ok].groupby(x)["speed"].mean()
+    ax.plot(mean.index, mean.values, color="0.2", lw=1.4, label="mean (no falls)")
+    ax.set_ylabel("forward speed (m/s)")
+    ax.legend(fontsize=7, ncol=3, loc="best")
+    ax.set_title(title)
+    share = pd.crosstab(table[x], table["gait"], normalize="index")
+    bottom = np.zeros(len(share))
+    for g in gaits:
+        if g in share:
+            axs.bar(share.index, share[g].values, bottom=bottom, width=np.diff(share.index).min()
+                    if len(share) > 1 else 0.05, color=_gait_color(g), lw=0)
+            bottom += share[g].values
+    axs.set_ylim(0, 1)
+    axs.set_ylabel("class share")
+    axs.set_xlabel("control path s (0 = C1 walking, 1 = C2 running)")
+    return _save(fig, path)

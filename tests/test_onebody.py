@@ -1,0 +1,51 @@
+"""The one-body search's joint vector and its fitness ranking."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from biped_opt import onebody, params
+from biped_opt import simulator as sim
+
+
+def test_joint_vector_splits_into_one_body_with_two_controls():
+    x = onebody.start_point()
+    assert x.shape == (18,)
+    walk, run = onebody.split(x)
+    assert all(walk[k] == run[k] == params.preset("run")[k] for k in params.S_NAMES)
+    assert walk["C.w"] == 2.2 and run["C.w"] == 3.2 and run["C.B"] == -5.0
+    lo, hi = onebody.bounds()
+    assert (lo <= np.clip(x, lo, hi)).all() and len(lo) == 18
+
+
+def test_fitness_formula_on_synthetic_metrics(monkeypatch):
+    """Worlds are ordered (candidate, gait, friction); check tiers and values exactly."""
+    pop, F = 3, 2
+
+    def fake_evaluate(cfg, batch):
+        n = pop * 2 * F
+        speed = jnp.array([0.3, 0.3, 0.5, 0.7,    # cand 0: walk 0.3 +- 0, run 0.6 +- 0.1
+                           0.3, 0.3, 0.5, 0.7,    # cand 1: same, but its run falls once
+                           0.3, 0.3, 0.5, 0.7])   # cand 2: same speeds, its "walk" is a run
+        fell = jnp.zeros(n, bool).at[6].set(True)
+        z = jnp.zeros(n)
+        walkish = dict(duty=z + 0.6, double_support=z + 0.2, flight=z, grf_peaks=z + 2.5)
+        m = {"speed": speed, "fell": fell, "diverged": jnp.zeros(n, bool),
+             "duty_r": z + 0.6, "duty_l": z + 0.6, "step_freq": z + 4.0,
+             "touchdowns_r": z + 20, "touchdowns_l": z + 20, **walkish}
+        runs = jnp.array([0, 0, 1, 1, 0, 0, 1, 1, 1, 1, 1, 1], bool)
+        for k, v in dict(duty=0.35, double_support=0.0, flight=0.3, grf_peaks=1.0).items():
+            m[k] = jnp.where(runs, v, m[k])
+        m["duty_r"] = m["duty_l"] = m["duty"]
+        return m
+
+    monkeypatch.setattr(sim, "evaluate", fake_evaluate)
+    f = onebody.make_fitness(sim.SimConfig(duration=0.1), F)
+    fit = np.asarray(f(jnp.zeros((pop, 18)), jax.random.PRNGKey(0)))
+    # cand 0: -(0.3) + 10*0 - 0.6 + 10*0.1 = 0.1
+    assert abs(fit[0] - 0.1) < 1e-5
+    # cand 1: its run sample 0 fell -> +400, a fallen sample is also not a run -> +200, and
+    # that sample's speed counts as 0
+    assert abs(fit[1] - (600 - 0.3 - 0.35 + 10 * 0.35)) < 1e-3
+    # cand 2: the walking control runs -> wrong gait +200
+    assert abs(fit[2] - (200 + 0.1)) < 1e-3
+    assert np.argsort(fit).tolist() == [0, 2, 1]
