@@ -470,7 +470,8 @@ def explore(cfg: ParetoConfig, out_dir, *, resume: bool = False, max_chunks: int
         p, wd = _frame(x, space, w, fr, "sobol", -1, i * chunk, cfg.seed)
         tables.append(p)
         worlds.append(wd)
-        bar.set_postfix(phase="sobol", stable=sum(int(t["stability"].notna().sum()) for t in tables))
+        stable = sum(int(t["stability"].notna().sum()) for t in tables)
+        bar.set_postfix(phase="sobol", stable=stable)
     sobol = pd.concat(tables, ignore_index=True)
 
     # Phase 2: MAP-Elites keyed by (gait class, speed bin), quality = stability.
@@ -696,7 +697,8 @@ def analyse(cfg: ParetoConfig, ex: Explored) -> dict[str, pd.DataFrame]:
 
 def preset_sentence(presets: pd.DataFrame, objectives: dict[str, str]) -> str:
     """One sentence per paper preset: dominated or not, and the largest margins."""
-    on = " and ".join(objectives)
+    names = list(objectives)
+    on = " and ".join(names) if len(names) < 3 else ", ".join(names[:-1]) + " and " + names[-1]
 
     def stab(v):
         return f"{v:+.4f}" if np.isfinite(v) else "n/a"
