@@ -3,7 +3,7 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 export BIPED_OPT_CACHE ?= $(CURDIR)/.cache/jax
 
-.PHONY: test install studies study-walk-speed study-run-speed study-walk-amplitude \
+.PHONY: test install report studies study-walk-speed study-run-speed study-walk-amplitude \
         study-run-amplitude study-walk-frequency study-run-frequency study-walk-map study-run-map \
         simulate-walk simulate-run pareto study-one-body stability benchmark clean-cache
 
@@ -28,6 +28,9 @@ study-one-body: $(STAMP)
 
 study-%: $(STAMP)
 	$(PY) -m biped_opt.study studies/$(subst -,_,$*).toml $(STUDY_FLAGS)
+
+report: $(STAMP)
+	$(PY) -m biped_opt.report
 
 studies: study-walk-speed study-run-speed study-walk-amplitude study-run-amplitude \
          study-walk-frequency study-run-frequency study-walk-map study-run-map
