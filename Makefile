@@ -34,6 +34,7 @@ report: $(STAMP)
 
 studies: study-walk-speed study-run-speed study-walk-amplitude study-run-amplitude \
          study-walk-frequency study-run-frequency study-walk-map study-run-map
+	$(PY) -m biped_opt.report
 
 pareto: $(STAMP)
 	$(PY) -m biped_opt.pareto $(PARETO_FLAGS)

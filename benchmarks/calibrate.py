@@ -4,6 +4,8 @@
     .venv/bin/python benchmarks/calibrate.py presets    # 10 friction samples x walk/run, 10 s
     .venv/bin/python benchmarks/calibrate.py dt         # dt 0.5 ms vs 0.25 ms, mean speeds
     .venv/bin/python benchmarks/calibrate.py readings   # the geometry readings tried (5 s, 3 frictions)
+    .venv/bin/python benchmarks/calibrate.py presets_r3 # pass 2: best run reading (l10 = l11 = 0.04)
+    .venv/bin/python benchmarks/calibrate.py chaos      # pass 2: mu_stick + 1e-4 at the default dt
 """
 from __future__ import annotations
 
@@ -73,18 +75,18 @@ KEYS = ("speed", "duty", "double_support", "flight", "grf_peaks", "multi_peak_fr
         "fall_time")
 
 
-def presets(duration=10.0):
-    cfg = sim.SimConfig(duration=duration)
+def presets(duration=10.0, geo=None, fr=FR10, label="defaults"):
+    cfg = sim.SimConfig(duration=duration, geometry=dataclasses.replace(G0, **(geo or {})))
     t = time.time()
-    o = _run(cfg, [params.preset("walk"), params.preset("run")], FR10)
-    print(f"# SimConfig(duration={duration}) defaults, {time.time() - t:.0f} s")
+    o = _run(cfg, [params.preset("walk"), params.preset("run")], fr)
+    print(f"# SimConfig(duration={duration}) {label}, {time.time() - t:.0f} s")
     print("| preset | mu_stick | mu_slide | " + " | ".join(KEYS) + " | gait |")
     print("|---|---|---|" + "---|" * (len(KEYS) + 1))
-    n = len(FR10["mu_stick"])
+    n = len(fr["mu_stick"])
     for j, name in enumerate(("walk", "run")):
         for i in range(n):
             k = j * n + i
-            print(f"| {name} | {FR10['mu_stick'][i]:.3f} | {FR10['mu_slide'][i]:.3f} | "
+            print(f"| {name} | {fr['mu_stick'][i]:.4f} | {fr['mu_slide'][i]:.3f} | "
                   + " | ".join(f"{float(o[m][k]):.3f}" for m in KEYS) + f" | {o['gait'][k]} |")
     for j, name in enumerate(("walk", "run")):
         s = slice(j * n, (j + 1) * n)
@@ -99,6 +101,8 @@ def dt_check(duration=10.0, dts=(0.0005, 0.00025, 0.000125)):
         o = _run(cfg, [params.preset("walk"), params.preset("run")], FR10)
         n = len(FR10["mu_stick"])
         res[dt] = [o["speed"][:n], o["speed"][n:]]
+        print(f"dt={dt}: walk speeds {np.round(o['speed'][:n], 3).tolist()}, run "
+              f"{np.round(o['speed'][n:], 3).tolist()}")
         print(f"dt={dt}: walk mean speed {o['speed'][:n].mean():.4f}, run {o['speed'][n:].mean():.4f}"
               f"; gaits walk {list(o['gait'][:n])}, run {list(o['gait'][n:])}")
     for j, name in enumerate(("walk", "run")):
@@ -123,4 +127,8 @@ def readings(duration=5.0):
 
 if __name__ == "__main__":
     what = sys.argv[1] if len(sys.argv) > 1 else "table"
-    {"table": table, "presets": presets, "dt": dt_check, "dt2": lambda: dt_check(dts=(0.00025, 0.000125)), "readings": readings}[what]()
+    {"table": table, "presets": presets,
+     "presets_r3": lambda: presets(geo=dict(hip_front=0.04, hip_back=0.04),
+                                   label="R3 reading (hip_front = hip_back = 0.04)"),
+     "chaos": lambda: presets(fr=dict(FR10, mu_stick=FR10["mu_stick"] + 1e-4),
+                              label="defaults, mu_stick + 1e-4"), "dt": dt_check, "dt2": lambda: dt_check(dts=(0.00025, 0.000125)), "readings": readings}[what]()

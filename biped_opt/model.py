@@ -57,8 +57,8 @@ class Geometry:
     thigh: float = 0.100  # l9: hip -> knee
     # l10, l11: hip->shank spring origins in front of / behind the hip axis. Calibrated to Table I's
     # "spring attach. 0.02 m" instead of the appendix 0.040 (docs/calibration.md, C2).
-    hip_front: float = 0.020
-    hip_back: float = 0.020
+    hip_front: float = 0.040
+    hip_back: float = 0.040
     # Masses (appendix W): w1..w3 are both legs' thighs, shanks and feet together, w4 the body,
     # so that W sums to the 0.95 kg of Table I.
     mass_thighs: float = 0.15

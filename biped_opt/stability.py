@@ -25,10 +25,23 @@ static `n_max = ceil(T_max / dt)` steps (T_max = 1 / w_min) whose step k advance
 the simulator's own dt for the whole steps, one fractional step T - floor(T / dt) dt at the end
 (the integrator runs with `opt.timestep = h_k`, a traced value), and h_k = 0 afterwards, where the
 state is left untouched (masked). So the map ends at t = T exactly (fractions below 1e-6 dt are
-dropped: timing error < 1e-6 dt) and it is as smooth in z as one rollout is (the step sizes
+dropped: timing error < 1e-6 dt), and the masking adds no non-smoothness in z (the step sizes
 depend on w only), which is what `jax.jacfwd` needs. A world with w < w_min would need more than
 n_max steps; its map returns NaN rather than a truncated period. `analyse` compiles a map with
-w_min = its own w (no masked steps); `floquet_values` uses the search's lower bound on C.w.
+w_min = its own w (no masked steps); `floquet_values` uses the search's lower bound on C.w
+(a batch of fast rhythms wastes the masked steps: pass a larger w_min when the batch allows).
+
+Smoothness, and what the multipliers mean. One rollout is itself only piecewise smooth in its
+start state: the explicit forces switch (stiction to sliding in Eq. 5 with a force jump from
+mu_stick to mu_slide, a spring turning taut while lengthening, which adds D x' at once in Eq. 2,
+a stop's one-sided damping), and each switch happens at a whole step, so the period map jumps by
+O(dt) across thin slabs of state space. `jax.jacfwd` is the exact derivative of the smooth piece
+(central differences agree once their step is small enough not to cross a slab: `analyse` scans
+the step, "fd_scan"); it leaves out the event-time (saltation) terms that the dt -> 0 limit would
+have, so read the multipliers as the linearisation of the time-stepped map, and compare the
+secant (larger-step) FD spectra in "fd_scan" before trusting a value near 1. A gait that is not
+period-1 at the hip period (irregular or period-2 walking) has no fixed point: Newton then stops
+with a large residual, "converged" is False and the multipliers describe no orbit.
 
 Examples:
   python -m biped_opt.stability --preset walk --x64 --figure results/stability/walk.png
@@ -284,7 +297,10 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
       multipliers (list of {re, im, abs}, |.| descending), max_multiplier, stable (max < 1 at a
       converged fixed point), dominant_mode (largest components of the leading eigenvector) and,
       with fd_check, fd = {eps, max_abs_err, max_rel_err, eig_err, max_multiplier,
-      multipliers} and fd_scan (list of the same without multipliers, eps descending).
+      multipliers} and fd_scan (list of the same without multipliers, eps descending); plus
+      "_eigvals", "_fd_eigvals" (numpy complex, for `floquet.plot_multipliers`; pop them before
+      writing JSON). Read the module docstring's "Smoothness" before trusting the multipliers
+      of a contact model.
     """
     import jax.numpy as jnp
 
@@ -366,7 +382,7 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
 
 def _compare(jac, eig, fd) -> dict:
     """`floquet.check_jacobian`'s measures for a given FD Jacobian (no second jacfwd)."""
-    fd_eig = np.asarray(floquet_sorted_eigvals(fd))
+    fd_eig = np.asarray(_sorted_eigvals(fd))
     max_abs = float(np.max(np.abs(jac - fd)))
     scale = max(float(np.max(np.abs(jac))), np.finfo(jac.dtype).tiny)
     d = np.abs(np.asarray(eig)[:, None] - fd_eig[None, :])
@@ -375,7 +391,7 @@ def _compare(jac, eig, fd) -> dict:
             "max_multiplier": float(np.max(np.abs(fd_eig))), "_fd_eigvals": fd_eig}
 
 
-def floquet_sorted_eigvals(jac):
+def _sorted_eigvals(jac):
     """Eigenvalues sorted as `floquet` sorts them (|.| descending, +imag first)."""
     eig = np.linalg.eigvals(np.asarray(jac)).astype(complex)
     return eig[np.lexsort((-eig.imag, -np.abs(eig)))]
@@ -495,7 +511,9 @@ def floquet_values(cfg, batch: Mapping[str, Any], *, n_settle_periods: int = 12,
       newton_iters: Newton iterations per world (0: multipliers at the settled state).
       w_min: lowest C.w in the batch the map must cover (Hz); default the search bound.
       max_residual: if given, worlds whose ||P(z*) - z*||_inf stays above it (no periodic
-        orbit found: e.g. a period-2 gait) also get NaN.
+        orbit found: an irregular or period-2 gait) also get NaN. Without it such worlds get
+        the spectral radius at Newton's last iterate, which describes no orbit; a search that
+        minimises this value should set it (e.g. 1e-6 in float64).
 
     Returns:
       (B,) jax array, max |multiplier|; NaN where the biped fell while settling, the state
@@ -655,8 +673,11 @@ def run(argv=None) -> int:
                                                "fd_eps": a.fd_eps},
                   **r}
         if a.figure and eig is not None:
-            floquet.plot_multipliers(eig, a.figure, f"{label}: Floquet multipliers ({dtype})",
-                                     fd_eigvals=fd_eig)
+            fd_note = f", FD step {r['fd']['eps']:.0e}" if fd_eig is not None else ""
+            fp_note = "" if r["converged"] else ", NOT a fixed point"
+            floquet.plot_multipliers(
+                eig, a.figure, f"{label} ({dtype}{fd_note}): residual {r['residual']:.1e}{fp_note}",
+                fd_eigvals=fd_eig)
         if a.out != "none":
             io.write_json(pathlib.Path(a.out) / f"{label}.json", record)
         if a.json:
