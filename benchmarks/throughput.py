@@ -26,12 +26,12 @@ import numpy as np
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 
-def mjx_rate(batch: int, seconds: float, repeats: int = 2) -> dict:
+def mjx_rate(batch: int, seconds: float, repeats: int = 2, pipeline: str = "lean") -> dict:
     import jax
 
     from biped_opt import params, simulator as sim
 
-    cfg = sim.SimConfig(duration=seconds, settle=min(0.5, seconds / 2))
+    cfg = sim.SimConfig(duration=seconds, settle=min(0.5, seconds / 2), pipeline=pipeline)
     fr = params.sample_friction(jax.random.PRNGKey(0), batch)
     b = params.broadcast(params.preset("run"), fr)
     b = {k: jax.numpy.asarray(v, jax.numpy.float32) for k, v in b.items()}
@@ -44,7 +44,7 @@ def mjx_rate(batch: int, seconds: float, repeats: int = 2) -> dict:
         jax.block_until_ready(sim.evaluate(cfg, b))
         best = min(best, time.perf_counter() - t0)
     steps = batch * cfg.n_steps
-    return {"engine": "mjx", "batch": batch, "steps_per_s": steps / best,
+    return {"engine": f"mjx ({pipeline} pipeline)", "batch": batch, "steps_per_s": steps / best,
             "rollouts10_per_s": steps / best / (10.0 / cfg.dt), "wall_s": best,
             "first_call_s": compile_s, "dt": cfg.dt}
 
@@ -112,15 +112,24 @@ def main(argv=None) -> int:
         print(f"mjx batch {b:7d}: {r['steps_per_s'] / 1e6:8.3f} M steps/s, "
               f"{r['rollouts10_per_s']:9.1f} 10-s rollouts/s (first call {r['first_call_s']:.1f} s)",
               file=sys.stderr, flush=True)
+    # The previous version of the step (MJX's full fwd_position/fwd_velocity), same run.
+    r = mjx_rate(max(batches), seconds, pipeline="full")
+    r["device"] = device
+    rows.append(r)
+    print(f"mjx full pipeline batch {max(batches)}: {r['steps_per_s'] / 1e6:.3f} M steps/s",
+          file=sys.stderr, flush=True)
     cb = a.c_batch or (1024 if gpu else 64)
     r = c_rate(cb, seconds, threads)
     r["device"] = f"host CPU ({threads} cores)"
     rows.append(r)
     print(f"C engine batch {cb}: {r['steps_per_s'] / 1e6:.3f} M steps/s", file=sys.stderr)
-    best = max((x for x in rows if x["engine"] == "mjx"), key=lambda x: x["steps_per_s"])
+    best = max((x for x in rows if x["engine"] == "mjx (lean pipeline)"), key=lambda x: x["steps_per_s"])
+    full = next(x for x in rows if x["engine"] == "mjx (full pipeline)")
+    same = next(x for x in rows if x["engine"] == "mjx (lean pipeline)" and x["batch"] == full["batch"])
+    lean_gain = same["steps_per_s"] / full["steps_per_s"]
     ratio = best["steps_per_s"] / r["steps_per_s"]
     if a.json:
-        print(json.dumps({"rows": rows, "best_mjx_over_c": ratio}, indent=1))
+        print(json.dumps({"rows": rows, "best_mjx_over_c": ratio, "lean_over_full": lean_gain}, indent=1))
     if a.out:
         lines = [f"\n### {device}, {time.strftime('%Y-%m-%d')}: `python benchmarks/throughput.py"
                  f"{' --batches ' + ' '.join(map(str, a.batches)) if a.batches else ''}"
@@ -130,7 +139,8 @@ def main(argv=None) -> int:
         for x in rows:
             lines.append(f"| {x['engine']} | {x['device']} | {x['batch']} | {x['steps_per_s'] / 1e6:.3f} | "
                          f"{x['rollouts10_per_s']:.1f} | {x['wall_s']:.2f} | {x['first_call_s']:.1f} |")
-        lines.append(f"\nBest MJX / C engine (same run): {ratio:.2f}x. dt = {best['dt'] * 1e3:g} ms, float32, "
+        lines.append(f"\nLean / full MJX pipeline at batch {full['batch']} (same run): {lean_gain:.2f}x.")
+        lines.append(f"Best MJX / C engine (same run): {ratio:.2f}x. dt = {best['dt'] * 1e3:g} ms, float32, "
                      f"{seconds:g} s rollouts of the `run` preset.\n")
         p = pathlib.Path(a.out)
         p.parent.mkdir(parents=True, exist_ok=True)

@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from biped_opt import forces, metrics, model, params
+from biped_opt import forces, metrics, model, params, pipeline
 
 GRAVITY = 9.81
 
@@ -35,6 +35,7 @@ class SimConfig:
     geometry: model.Geometry = model.Geometry()
     metric: metrics.MetricConfig = metrics.MetricConfig()
     drop: float = 0.0005  # m the body starts above the standing height
+    pipeline: str = "lean"  # MJX stages per step: "lean" (only what the model needs) or "full"
 
     @property
     def n_steps(self) -> int:
@@ -104,8 +105,9 @@ def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
     """Advance one time step. Returns (d, anchor, obs, extras)."""
     g = cfg.geometry
     ix = model.indices(g)
-    d = mjx.fwd_position(mx, d)
-    d = mjx.fwd_velocity(mx, d)
+    position, velocity = pipeline.STAGES[cfg.pipeline]
+    d = position(mx, d)
+    d = velocity(mx, d)
     d = d.replace(ctrl=hip_targets(d.time, q["A"], q["B"], q["omega"]))
 
     # Springs, Eq. (2).

@@ -98,3 +98,14 @@ def test_diverged_world_is_labelled_not_averaged():
     m["diverged"] = np.array([False, True])
     m["speed"] = np.array([0.1, np.nan])
     assert metrics.classify(m)[1] == "diverged"
+
+
+def test_lean_pipeline_matches_full_pipeline():
+    """The lean stage list (biped_opt.pipeline) computes the same rollout as MJX's full one."""
+    fr = params.sample_friction(jax.random.PRNGKey(1), 2)
+    b = params.broadcast(params.preset("run"), fr)
+    lean = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1), b)
+    full = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1, pipeline="full"), b)
+    for k in ("speed", "z_mean", "hip_work", "duty"):
+        np.testing.assert_allclose(lean[k], full[k], rtol=1e-5, atol=1e-7, err_msg=k)
+    assert (lean["gait"] == full["gait"]).all()
