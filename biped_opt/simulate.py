@@ -107,7 +107,8 @@ def _figures(cfg, design, fr, figdir, label):
     tr = sim.trace(cfg, p)
     title = (f"{label}: A={design['C.A']:g} deg, B={design['C.B']:g} deg, w={design['C.w']:g} Hz, "
              f"mu_stick={p['mu_stick']:.2f}")
-    plots.stick_figure(tr, figdir / "stick.png", title)
+    # Steady state, not the start-up transient (the run settles into its gait over seconds).
+    plots.stick_figure(tr, figdir / "stick.png", title, t_start=max(cfg.settle, cfg.duration - 0.8))
     plots.stance_aligned(tr, figdir / "stance.png", title)
     plots.phase_plot(tr, figdir / "phase.png", title)
 
