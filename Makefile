@@ -11,6 +11,9 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e ".[test]"
+	# On a machine with an NVIDIA GPU, JAX's CUDA build (CPU-only machines keep plain jax).
+	if command -v nvidia-smi >/dev/null 2>&1 && nvidia-smi -L >/dev/null 2>&1; then \
+	  $(PY) -m pip install -q "jax[cuda12]"; fi
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -77,6 +77,13 @@ def _target(m, s):
     return jnp.abs(_speed(m, s) - s.target_speed)
 
 
+def _floquet(m, s):
+    # Filled in by the search from `stability.floquet_values` at the centre of the friction
+    # ranges (one world per candidate); NaN (fell while settling, no periodic orbit) -> 40.
+    mm = m["max_multiplier"][..., 0]
+    return jnp.where(jnp.isfinite(mm), mm, 40.0)
+
+
 REGISTRY: dict[str, Objective] = {
     "speed": Objective("speed", "max", "m/s",
                        "mean forward speed across friction samples; falls count as zero", _speed,
@@ -92,6 +99,11 @@ REGISTRY: dict[str, Objective] = {
     "target-speed": Objective("target-speed", "min", "m/s",
                               "|mean speed - --speed V| across friction samples", _target,
                               needs_motion=False),
+    "floquet": Objective("floquet", "min", "-",
+                         "largest Floquet multiplier magnitude of the periodic gait at mu_stick "
+                         "= 0.75, mu_slide = 0.55 (jacfwd through one hip period; < 1 is "
+                         "locally stable), with the fall and gait rules over all friction "
+                         "samples", _floquet),
 }
 GAIT_CHOICES = ("walk", "run", "any")
 

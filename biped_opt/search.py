@@ -106,6 +106,12 @@ def make_objective(cfg, space: Space, obj, settings, n_friction: int, fixed_fric
         pop = x.shape[0]
         m = sim.evaluate(cfg, sharding.constrain(batch_for(x, fr)))
         m = {k: v.reshape(pop, -1) for k, v in m.items()}
+        if obj.name == "floquet":
+            from biped_opt import stability
+
+            centre = {k: jnp.full((1,), 0.5 * (a + b), x.dtype) for k, (a, b) in ranges.items()}
+            mm = stability.floquet_values(cfg, batch_for(x, centre), max_residual=1e-3)
+            m["max_multiplier"] = jnp.broadcast_to(mm[:, None], m["speed"].shape)
         gait = metrics.classify_index(m, cfg.metric)
         return objectives.fitness(obj, m, gait, settings)
 
@@ -178,20 +184,33 @@ def _hash(cfg: dict) -> str:
     return hashlib.sha256(json.dumps(cfg, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def evaluate_designs(cfg, designs: list[dict], fr, settings, gait_hint) -> pd.DataFrame:
-    """Every objective of each design on the friction samples `fr` (a comparison table)."""
+def evaluate_designs(cfg, designs: list[dict], fr, settings, gait_hint,
+                     floquet: bool = False) -> pd.DataFrame:
+    """Every objective of each design on the friction samples `fr` (a comparison table).
+
+    The floquet objective (one fixed-point analysis per design) only with `floquet=True`.
+    """
     import jax.numpy as jnp
 
     from biped_opt import metrics, simulator as sim
 
     rows = []
     F = len(fr["mu_stick"])
+    names = [n for n in objectives.REGISTRY if floquet or n != "floquet"]
     for label, d in designs:
         out = sim.evaluate_np(cfg, params.broadcast(d, fr))
         m = {k: jnp.asarray(v).reshape(1, F) for k, v in out.items() if k != "gait"}
+        if floquet:
+            from biped_opt import stability
+
+            centre = {k: np.array([0.5 * (a + b)]) for k, (a, b) in params.FRICTION_RANGE.items()}
+            b1 = {k: jnp.asarray(v, jnp.float32) for k, v in params.broadcast(d, centre).items()}
+            mm = stability.floquet_values(cfg, b1, max_residual=1e-3)
+            m["max_multiplier"] = jnp.broadcast_to(jnp.asarray(mm)[:, None], (1, F))
         gi = metrics.classify_index(m, cfg.metric)
         row = {"candidate": label}
-        for name, obj in objectives.REGISTRY.items():
+        for name in names:
+            obj = objectives.REGISTRY[name]
             s = dataclasses.replace(settings, gait=gait_hint)
             fit = objectives.fitness(obj, m, gi, s)
             row[f"{name} ({obj.direction}, {obj.unit})"] = float(obj.display(fit)[0])
@@ -277,6 +296,9 @@ def _validate(a):
             raise ParamError(f"{flag}={v} must be a finite number in ({lo:g}, {hi:g}]")
     if a.dt is not None and not (math.isfinite(a.dt) and 0 < a.dt <= 0.005):
         raise ParamError(f"--dt={a.dt} must be in (0, 0.005] s")
+    if a.method == "gradient" and a.objective == "floquet":
+        raise ParamError("--method gradient does not support --objective floquet "
+                         "(allowed: speed, stability, efficiency, target-speed)")
     if a.resume and not a.name:
         raise ParamError("--resume needs --name of the run to continue")
 
@@ -405,7 +427,7 @@ def _finish(a, cfg, space, settings, res, history, fr_fixed, key, out, wall):
     ref_name = a.gait if a.gait in params.PRESETS else (a.from_ if a.from_ in params.PRESETS else "walk")
     fresh = params.sample_friction(jax.random.fold_in(key, 2024), max(a.frictions, 10))
     table = evaluate_designs(cfg, [("best found", best), (f"paper {ref_name}", params.preset(ref_name))],
-                             fresh, settings, a.gait)
+                             fresh, settings, a.gait, floquet=a.objective == "floquet")
     io.write_table(table, out / "final")
     col = next(c for c in table.columns if c.startswith(a.objective + " ("))
     io.write_json(out / "best.json", {"params": best, "objective": a.objective, "gait": a.gait,
