@@ -18,6 +18,9 @@ def setup_jax(x64: bool = False) -> None:
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     if x64:
         jax.config.update("jax_enable_x64", True)
+    from biped_opt import sharding
+
+    sharding.maybe_initialize_distributed()  # multi-host runs only (BIPED_OPT_COORDINATOR set)
 
 
 def device_name() -> str:
