@@ -273,7 +273,14 @@ def write_outputs(study: dict, df: pd.DataFrame, out_dir: pathlib.Path, device: 
     wall = df.attrs.get("wall_s", float("nan"))
     text += f"\n  {len(df)} rollouts of {study['duration']:g} s in {wall:.1f} s on {device}"
     io.atomic_write_text(out_dir / "summary.txt", text + "\n")
-    io.write_json(out_dir / "config.json", {**study, "device": device, "wall_s": wall})
+    import dataclasses
+
+    from biped_opt import model, simulator
+
+    io.write_json(out_dir / "config.json", {
+        **study, "device": device, "wall_s": wall,
+        "dt": study["dt"] or simulator.SimConfig().dt,
+        "geometry": dataclasses.asdict(model.Geometry())})
     title = f"{study['name']} ({study['preset']} preset, {study['friction_samples']} friction samples)"
     if len(swept) == 1:
         unit = params.SPECS[swept[0]].unit
