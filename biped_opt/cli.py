@@ -1,6 +1,7 @@
 """Shared command-line plumbing: one-line errors with exit code 2, device info, progress bars."""
 from __future__ import annotations
 
+import argparse
 import contextlib
 import os
 import sys
@@ -50,3 +51,21 @@ def progress(total: int, desc: str, unit: str = "it", initial: int = 0):
 
     return tqdm(total=total, desc=desc, unit=unit, initial=initial, dynamic_ncols=True,
                 disable=os.environ.get("BIPED_OPT_NO_PROGRESS") == "1")
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line on stderr and exit 2, like `user_errors`."""
+
+    def error(self, message):
+        print(f"error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def add_design_args(p: argparse.ArgumentParser) -> None:
+    """--preset | --params FILE, and repeatable --set NAME=VALUE (see `params.resolve`)."""
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--preset", default=None, help="walk or run (default walk)")
+    src.add_argument("--params", metavar="FILE.json",
+                     help="parameter file {dotted name: value} (search and Pareto outputs work)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="override one parameter, e.g. --set C.B=-5 (paper units); repeatable")

@@ -117,7 +117,7 @@ def transition(cfg, walk, run, fr, n=21) -> pd.DataFrame:
 
 
 def parser():
-    p = argparse.ArgumentParser(prog="python -m biped_opt.onebody", description=__doc__,
+    p = cli.ArgumentParser(prog="python -m biped_opt.onebody", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--budget", type=int, default=None,
                    help="candidates (default 3000 on a GPU, 48 on the CPU)")

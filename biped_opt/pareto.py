@@ -819,7 +819,7 @@ def run(cfg: ParetoConfig, out_dir, *, resume: bool = False, max_chunks: int | N
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m biped_opt.pareto", description=__doc__,
+    p = cli.ArgumentParser(prog="python -m biped_opt.pareto", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     d = ParetoConfig()
     p.add_argument("--points", type=int, default=d.points,

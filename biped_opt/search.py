@@ -226,7 +226,7 @@ def evaluate_designs(cfg, designs: list[dict], fr, settings, gait_hint,
 
 
 def parser():
-    p = argparse.ArgumentParser(prog="python -m biped_opt.search", description=__doc__,
+    p = cli.ArgumentParser(prog="python -m biped_opt.search", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--objective", default="speed",
                    help=f"what to optimise: {', '.join(objectives.REGISTRY)} (default speed)")

@@ -25,15 +25,10 @@ METRIC_COLUMNS = ("speed", "gait", "duty", "double_support", "flight", "grf_peak
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = cli.ArgumentParser(
         prog="python -m biped_opt.simulate", description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    src = p.add_mutually_exclusive_group()
-    src.add_argument("--preset", default=None, help="walk or run (default walk)")
-    src.add_argument("--params", metavar="FILE.json",
-                     help="parameter file {dotted name: value} (search and Pareto outputs work)")
-    p.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="override one parameter, e.g. --set C.B=-5 (paper units); repeatable")
+    cli.add_design_args(p)
     p.add_argument("--seed", type=int, default=0, help="seed of the friction samples (default 0)")
     p.add_argument("--frictions", type=int, default=10,
                    help="number of (mu_stick, mu_slide) samples (default 10, as in the paper)")

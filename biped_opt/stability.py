@@ -540,24 +540,11 @@ def floquet_values(cfg, batch: Mapping[str, Any], *, n_settle_periods: int = 12,
 # ---------------------------------------------------------------------------
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse whose usage errors are one line and exit 2, like `cli.user_errors`."""
-
-    def error(self, message):
-        print(f"error: {message}", file=sys.stderr)
-        raise SystemExit(2)
-
-
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = cli.ArgumentParser(
         prog="python -m biped_opt.stability", description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    src = p.add_mutually_exclusive_group()
-    src.add_argument("--preset", default=None, help="walk or run (default walk)")
-    src.add_argument("--params", metavar="FILE.json",
-                     help="parameter file {dotted name: value} (search and Pareto outputs work)")
-    p.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="override one parameter, e.g. --set C.B=-5 (paper units); repeatable")
+    cli.add_design_args(p)
     p.add_argument("--mu-stick", type=float, default=0.75,
                    help="stiction coefficient (default 0.75, centre of the paper's 0.65-0.85)")
     p.add_argument("--mu-slide", type=float, default=0.55,

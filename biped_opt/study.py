@@ -291,7 +291,7 @@ def write_outputs(study: dict, df: pd.DataFrame, out_dir: pathlib.Path, device: 
 
 
 def parser():
-    p = argparse.ArgumentParser(prog="python -m biped_opt.study", description=__doc__,
+    p = cli.ArgumentParser(prog="python -m biped_opt.study", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("study", help="study file (TOML), e.g. studies/run_speed.toml")
     p.add_argument("--resume", action="store_true", help="skip chunks finished by an earlier run")
