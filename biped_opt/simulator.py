@@ -54,9 +54,14 @@ def _prepare_model(geometry: model.Geometry, dt: float) -> tuple[mujoco.MjModel,
         return m, mjx.put_model(m)
 
 
-@functools.lru_cache(maxsize=16)
 def models(geometry: model.Geometry, dt: float):
-    """(MjModel, mjx.Model) for a geometry and time step (cached)."""
+    """(MjModel, mjx.Model) for a geometry and time step (cached per float width: a model put
+    on the device in float32 must not serve a float64 computation, or vice versa)."""
+    return _models(geometry, dt, bool(jax.config.jax_enable_x64))
+
+
+@functools.lru_cache(maxsize=16)
+def _models(geometry: model.Geometry, dt: float, x64: bool):
     return _prepare_model(geometry, dt)
 
 
