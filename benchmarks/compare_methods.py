@@ -32,6 +32,8 @@ def main(argv=None) -> int:
     ap.add_argument("--objectives", nargs="*", default=["speed", "stability"])
     ap.add_argument("--methods", nargs="*", default=["cmaes", "random", "gradient"])
     ap.add_argument("--out", default="results/search")
+    ap.add_argument("--summarise-only", action="store_true",
+                    help="rebuild comparison.csv/.md from the runs already in --out")
     a = ap.parse_args(argv)
     from biped_opt import cli, search
 
@@ -45,16 +47,19 @@ def main(argv=None) -> int:
                      "--starts", "4", "--horizon", str(a.horizon), "--name", name, "--out", a.out,
                      "--fix", "S.D11,S.D12,S.D21,S.D22"]
             t0 = time.perf_counter()
-            search.main(flags)
-            wall = time.perf_counter() - t0
+            if not a.summarise_only:
+                search.main(flags)
             best = json.loads((pathlib.Path(a.out) / name / "best.json").read_text())
+            wall = time.perf_counter() - t0 if not a.summarise_only else best["wall_s"]
             final = pd.read_csv(pathlib.Path(a.out) / name / "final.csv")
             col = next(c for c in final.columns if c.startswith(obj + " ("))
             rows.append({"objective": obj, "method": method, "evaluations": best["evaluations"],
                          "best on fresh samples": float(final[col].iloc[0]),
+                         "tier of best (0 = no fall, moving, any gait)": int(final[f"{obj}_tier"].iloc[0]),
                          "paper walk preset": float(final[col].iloc[1]),
                          "gaits of best": final["gaits"].iloc[0],
-                         "wall_s (incl. compile)": round(wall, 1), "device": cli.device_name()})
+                         ("search wall_s" if a.summarise_only else "wall_s (incl. compile)"): round(wall, 1),
+                         "device": best.get("device", cli.device_name())})
     df = pd.DataFrame(rows)
     out = pathlib.Path(a.out)
     from biped_opt import io
