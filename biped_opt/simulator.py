@@ -162,28 +162,42 @@ def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
     return d, anchor, obs, extras
 
 
+def _advance(cfg: SimConfig, mx, q, template, state):
+    """One step on the minimal state (qpos, qvel, time, anchor).
+
+    Only this state travels through `lax.scan` (MJX's Data changes some integer dtypes under
+    float64, which a scan carry does not allow, and the smaller carry is less memory traffic);
+    every other Data field is recomputed from it by the position and velocity stages.
+    Returns (new state, the stepped Data, obs, extras).
+    """
+    qpos, qvel, t, anchor = state
+    d, anchor, obs, ex = _step(cfg, mx, q, template.replace(qpos=qpos, qvel=qvel, time=t), anchor)
+    return (d.qpos, d.qvel, d.time, anchor), d, obs, ex
+
+
 def rollout(cfg: SimConfig, p: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
     """Simulate one biped; returns scalar metrics (see `metrics.finalize`)."""
     _, mx = models(cfg.geometry, cfg.dt)
     q = physical(p, cfg.geometry)
-    d, anchor = initial_state(cfg, p)
+    d0, anchor = initial_state(cfg, p)
     weight = cfg.geometry.total_mass * GRAVITY
     ix = model.indices(cfg.geometry)
-    acc = metrics.init(d.qpos[ix.root_x], d.qpos[ix.root_z] + cfg.geometry.stand_height)
+    acc = metrics.init(d0.qpos[ix.root_x], d0.qpos[ix.root_z] + cfg.geometry.stand_height)
 
     def body(carry, k):
-        d, anchor, acc = carry
-        t = d.time
-        d_new, anchor_new, obs, _ = _step(cfg, mx, q, d, anchor)
+        state, acc = carry
+        t = state[2]
+        new, _, obs, _ = _advance(cfg, mx, q, d0, state)
         # A fallen biped is frozen where it fell: the rest of the rollout carries no information
         # and a collapsed chain of soft springs can otherwise run into numerical blow-up.
         keep = acc.fallen
-        d, anchor = jax.tree.map(lambda a, b: jnp.where(keep, a, b), (d, anchor), (d_new, anchor_new))
+        state = jax.tree.map(lambda a, b: jnp.where(keep, a, b), state, new)
         acc = metrics.update(acc, obs, t, k >= cfg.settle_steps, cfg.dt, weight,
                              cfg.geometry.stand_height, cfg.metric)
-        return (d, anchor, acc), None
+        return (state, acc), None
 
-    (d, anchor, acc), _ = jax.lax.scan(body, (d, anchor, acc), jnp.arange(cfg.n_steps))
+    state = (d0.qpos, d0.qvel, d0.time, anchor)
+    (state, acc), _ = jax.lax.scan(body, (state, acc), jnp.arange(cfg.n_steps))
     return metrics.finalize(acc, cfg.dt, weight)
 
 
@@ -229,32 +243,30 @@ def _trace(cfg: SimConfig, p):
     _, mx = models(cfg.geometry, cfg.dt)
     ix = model.indices(cfg.geometry)
     q = physical(p, cfg.geometry)
-    d, anchor = initial_state(cfg, p)
+    d0, anchor = initial_state(cfg, p)
     n_out = cfg.n_steps // cfg.trace_every
     bid = ix.body_ids
 
-    def inner(carry, _):
-        d, anchor = carry
-        d, anchor, obs, ex = _step(cfg, mx, q, d, anchor)
-        return (d, anchor), (obs, ex)
+    def inner(state, _):
+        state, d, obs, ex = _advance(cfg, mx, q, d0, state)
+        return state, (obs, ex, d.xpos)
 
-    def outer(carry, _):
-        carry, (obs, ex) = jax.lax.scan(inner, carry, None, length=cfg.trace_every)
-        d, _ = carry
+    def outer(state, _):
+        state, (obs, ex, xpos) = jax.lax.scan(inner, state, None, length=cfg.trace_every)
         last = lambda a: a[-1]
+        xpos = xpos[-1]
         pts = []
-        for leg in model.LEGS:
-            hip = d.xpos[bid[f"thigh_{leg}"]]
-            knee = d.xpos[bid[f"shank_{leg}"]]
-            ankle = d.xpos[bid[f"foot_{leg}"]]
-            j = model.LEGS.index(leg)
+        for j, leg in enumerate(model.LEGS):
+            hip = xpos[bid[f"thigh_{leg}"]]
+            knee = xpos[bid[f"shank_{leg}"]]
+            ankle = xpos[bid[f"foot_{leg}"]]
             heel, toe = ex["pos"][-1, 2 * j], ex["pos"][-1, 2 * j + 1]
             pts.append(jnp.stack([hip, knee, ankle, heel, toe])[:, jnp.array([0, 2])])
-        return carry, {"t": d.time, "x": last(obs.x), "z": last(obs.z), "q": d.qpos,
+        return state, {"t": state[2], "x": last(obs.x), "z": last(obs.z), "q": state[0],
                        "grf": last(obs.grf), "tension": last(ex["tension"]),
                        "points": jnp.stack(pts)}
 
-    _, out = jax.lax.scan(outer, (d, anchor), None, length=n_out)
+    _, out = jax.lax.scan(outer, (d0.qpos, d0.qvel, d0.time, anchor), None, length=n_out)
     return out
 
 

@@ -96,3 +96,24 @@ def test_interrupted_search_resumed_equals_uninterrupted(tmp_path, monkeypatch):
     with pytest.raises(SystemExit) as e:
         search.main([*base, "--name", "cut", "--resume", "--seed", "3"])
     assert e.value.code == 2
+
+
+def test_gradient_of_the_smooth_objective_matches_central_differences():
+    """Reverse mode through the MJX rollout against central differences, short horizon, x64."""
+    import jax
+
+    from biped_opt import objectives, params, simulator as sim
+
+    with jax.enable_x64(True):
+        cfg = sim.SimConfig(duration=0.06, settle=0.02)
+        space = search.make_space(params.preset("run"), ["S"])  # C.A, C.B, C.w
+        fr = {"mu_stick": np.array([0.7, 0.8]), "mu_slide": np.array([0.5, 0.6])}
+        vg = search.make_smooth_objective(cfg, space, "speed", objectives.Settings(), fr)
+        x = jnp.array([20.0, -5.0, 3.2], jnp.float64)
+        v, g = jax.jit(vg)(x)
+        f = jax.jit(lambda y: vg(y)[0])
+        for i, h in enumerate((1e-4, 1e-4, 1e-5)):
+            e = jnp.zeros(3).at[i].set(h)
+            fd = (f(x + e) - f(x - e)) / (2 * h)
+            assert abs(float(g[i]) - float(fd)) <= 1e-4 * max(1.0, abs(float(fd))), (i, g[i], fd)
+        assert np.isfinite(float(v)) and float(jnp.abs(g).max()) > 0
