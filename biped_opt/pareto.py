@@ -141,6 +141,7 @@ class ParetoConfig:
     fix: tuple[str, ...] = ()
     start: tuple[tuple[str, float], ...] = tuple(params.PRESETS["walk"].items())
     three: bool = False
+    floquet: bool = False  # max |Floquet multiplier| of every front member (biped_opt.stability)
     refresh_seed: int | None = None
     min_speed: float = 0.0
 
@@ -737,6 +738,23 @@ def _write_csv(df: pd.DataFrame, path) -> None:
     io.atomic_write_text(path, df.to_csv(index=False))
 
 
+def _with_multipliers(cfg: ParetoConfig, front: pd.DataFrame) -> pd.DataFrame:
+    """Add `max_multiplier` (periodic gait at the centre of the friction ranges; NaN: no
+    periodic orbit or a fall) to every front member, one batched `floquet_values` call."""
+    import jax.numpy as jnp
+
+    from biped_opt import stability
+
+    batch = {n: jnp.asarray(front[n].to_numpy(), jnp.float32) for n in params.DESIGN_NAMES}
+    for k, (a, b) in params.FRICTION_RANGE.items():
+        batch[k] = jnp.full(len(front), 0.5 * (a + b), jnp.float32)
+    mm = np.asarray(stability.floquet_values(cfg.sim_config(), batch, max_residual=1e-3))
+    front = front.copy()
+    front["max_multiplier"] = mm
+    front["floquet_stable"] = mm < 1.0
+    return front
+
+
 def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: str,
                   wall_s: float) -> None:
     """Tables, front member parameter files, figures and config.json in `out_dir`."""
@@ -747,6 +765,8 @@ def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: s
     pts = res["points"]
     _write_parquet(pts, out / "points.parquet")
     _write_parquet(ex.worlds, out / "worlds.parquet")
+    if cfg.floquet and len(res["front"]):
+        res["front"] = _with_multipliers(cfg, res["front"])
     io.write_table(res["front"], out / "front")
     io.write_table(res["archive"], out / "archive")
     _write_csv(res["refresh"], out / "refresh.csv")
@@ -854,6 +874,9 @@ def parser() -> argparse.ArgumentParser:
                         "0: plain Gaussian mutation)")
     p.add_argument("--fresh-friction", action="store_true",
                    help="new friction samples each generation (default: the Sobol phase's)")
+    p.add_argument("--floquet", action="store_true",
+                   help="add each front member's largest Floquet multiplier (biped_opt.stability) "
+                        "to the front table (costly: one fixed-point analysis per member)")
     p.add_argument("--three", action="store_true",
                    help="fronts on speed (max), stability (max) and cost of transport (min)")
     p.add_argument("--fix", action="append", metavar="NAMES",
@@ -918,7 +941,7 @@ def config_from_args(a) -> ParetoConfig:
                        sigma=a.sigma, line_sigma=a.line_sigma, fresh_friction=a.fresh_friction,
                        fix=tuple(a.fix or ()),
                        start=tuple((k, float(start[k])) for k in params.DESIGN_NAMES),
-                       three=a.three, refresh_seed=a.refresh_seed, min_speed=a.min_speed)
+                       three=a.three, floquet=a.floquet, refresh_seed=a.refresh_seed, min_speed=a.min_speed)
     cfg.space()  # an unknown --fix name fails here, before anything runs
     return cfg
 
