@@ -85,14 +85,16 @@ def other_section() -> list[str]:
             out.append(f"- `{name}`: not run yet (`make study-{name.replace('_', '-')}`).")
             continue
         swept = list(conf["sweep"])
-        ok = s.dropna(subset=["speed_mean"])
+        ok = s[~s["gait_majority"].isin(["fall", "diverged"])].dropna(subset=["speed_mean"])
         if ok.empty:
             out.append(f"- `{name}`: every value fell or diverged.")
             continue
         best = ok.loc[ok["speed_mean"].idxmax()]
         where = ", ".join(f"{k} = {best[k]:g}" for k in swept)
         out.append(f"- `{name}` ({conf.get('device', '?')}, {conf.get('wall_s', float('nan')):.1f} s): "
-                   f"fastest {best['speed_mean']:.3f} m/s ({best['gait_majority']}) at {where}; "
+                   f"mean speed ranges {ok['speed_mean'].min():.3f} to {best['speed_mean']:.3f} m/s over "
+                   f"the sweep (values whose majority class is not fall), fastest "
+                   f"({best['gait_majority']}) at {where}; "
                    f"classes {s['gait_majority'].value_counts().to_dict()}; "
                    f"figure `{name}/figure.png`.")
     out.append("")
