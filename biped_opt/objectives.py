@@ -114,10 +114,6 @@ def get(name: str) -> Objective:
     return REGISTRY[name]
 
 
-def register(obj: Objective) -> None:
-    REGISTRY[obj.name] = obj
-
-
 def fitness(obj: Objective, m: dict, gait_idx, s: Settings):
     """Fitness to minimise, (pop,), from metrics of shape (pop, F) and gait indices (pop, F)."""
     value = obj.value(m, s)

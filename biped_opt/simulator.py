@@ -268,8 +268,3 @@ def _trace(cfg: SimConfig, p):
 
     _, out = jax.lax.scan(outer, (d0.qpos, d0.qvel, d0.time, anchor), None, length=n_out)
     return out
-
-
-def params_batch(design: Mapping[str, float], friction: Mapping[str, np.ndarray]):
-    """A batch dict for one design over several friction samples."""
-    return params.broadcast(design, friction)
