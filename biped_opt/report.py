@@ -13,7 +13,7 @@ import sys
 
 import pandas as pd
 
-from biped_opt import io
+from biped_opt import io, study
 
 ROOT = pathlib.Path("results/studies")
 
@@ -25,14 +25,6 @@ def _load(name):
     return pd.read_csv(d / "summary.csv"), json.loads((d / "config.json").read_text())
 
 
-def preferred(summary: pd.DataFrame, param: str, gait: str):
-    """Row of maximum mean speed among values whose majority class is `gait`."""
-    g = summary[(summary["gait_majority"] == gait)].dropna(subset=["speed_mean"])
-    if g.empty:
-        return None
-    return g.loc[g["speed_mean"].idxmax()]
-
-
 def fig7_section() -> list[str]:
     out = ["## Fig. 7: speed against the hip offset B", ""]
     rows = []
@@ -41,7 +33,7 @@ def fig7_section() -> list[str]:
         if s is None:
             out.append(f"- `{name}`: not run yet (`make study-{name.replace('_', '-')}`).")
             continue
-        best = preferred(s, "C.B", gait)
+        best = study.preferred(s, gait)
         lo, hi = s["C.B"].min(), s["C.B"].max()
         classes = s["gait_majority"].value_counts().to_dict()
         if best is None:

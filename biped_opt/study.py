@@ -245,15 +245,21 @@ def summarise(df: pd.DataFrame, swept: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def preferred(summary: pd.DataFrame, gait: str):
+    """Row of maximum mean speed among swept values whose majority class is `gait` (or None)."""
+    g = summary[summary["gait_majority"] == gait].dropna(subset=["speed_mean"])
+    return None if g.empty else g.loc[g["speed_mean"].idxmax()]
+
+
 def text_summary(summary: pd.DataFrame, swept: list[str], name: str) -> str:
     """The preferred value and maximum speed of each gait, and its friction sensitivity."""
     lines = [f"study {name}: {len(summary)} swept values"]
     for gait, g in summary.groupby("gait_majority"):
         g = g.dropna(subset=["speed_mean"])
-        if g.empty:
+        best = preferred(summary, gait)
+        if best is None:
             lines.append(f"  {gait:8s}: no value without falls")
             continue
-        best = g.loc[g["speed_mean"].idxmax()]
         where = ", ".join(f"{k}={best[k]:g}" for k in swept)
         lines.append(f"  {gait:8s}: max mean speed {best['speed_mean']:.3f} m/s at {where} "
                      f"(friction spread std {best['speed_std']:.4f} m/s, "

@@ -15,7 +15,6 @@ from biped_opt import simulator as sim
 def _c_engine_rollout(cfg, p, n):
     """The same biped in MuJoCo's C engine, forces of Eq. (2) and the stops in NumPy, ground off."""
     g = cfg.geometry
-    m = model.build_model(g)
     m = mujoco.MjModel.from_xml_string(model.build_xml(g))
     m.opt.timestep = cfg.dt
     ix = model.indices(g)
