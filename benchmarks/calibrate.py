@@ -131,4 +131,5 @@ if __name__ == "__main__":
      "presets_r3": lambda: presets(geo=dict(hip_front=0.04, hip_back=0.04),
                                    label="R3 reading (hip_front = hip_back = 0.04)"),
      "chaos": lambda: presets(fr=dict(FR10, mu_stick=FR10["mu_stick"] + 1e-4),
-                              label="defaults, mu_stick + 1e-4"), "dt": dt_check, "dt2": lambda: dt_check(dts=(0.00025, 0.000125)), "readings": readings}[what]()
+                              label="defaults, mu_stick + 1e-4"), "dt": dt_check, "dt2": lambda: dt_check(dts=(0.00025, 0.000125)),
+     "dt4": lambda: dt_check(dts=(0.00025, 0.000125, 0.0000625, 0.00003125)), "readings": readings}[what]()

@@ -26,12 +26,14 @@ import numpy as np
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 
-def mjx_rate(batch: int, seconds: float, repeats: int = 2, pipeline: str = "lean") -> dict:
+def mjx_rate(batch: int, seconds: float, repeats: int = 2, pipeline: str = "lean",
+             unroll: int = 1) -> dict:
     import jax
 
     from biped_opt import params, simulator as sim
 
-    cfg = sim.SimConfig(duration=seconds, settle=min(0.5, seconds / 2), pipeline=pipeline)
+    cfg = sim.SimConfig(duration=seconds, settle=min(0.5, seconds / 2), pipeline=pipeline,
+                        unroll=unroll)
     fr = params.sample_friction(jax.random.PRNGKey(0), batch)
     b = params.broadcast(params.preset("run"), fr)
     b = {k: jax.numpy.asarray(v, jax.numpy.float32) for k, v in b.items()}
@@ -44,9 +46,39 @@ def mjx_rate(batch: int, seconds: float, repeats: int = 2, pipeline: str = "lean
         jax.block_until_ready(sim.evaluate(cfg, b))
         best = min(best, time.perf_counter() - t0)
     steps = batch * cfg.n_steps
-    return {"engine": f"mjx ({pipeline} pipeline)", "batch": batch, "steps_per_s": steps / best,
+    name = f"mjx ({pipeline} pipeline{f', unroll {unroll}' if unroll > 1 else ''})"
+    return {"engine": name, "batch": batch, "steps_per_s": steps / best,
             "rollouts10_per_s": steps / best / (10.0 / cfg.dt), "wall_s": best,
             "first_call_s": compile_s, "dt": cfg.dt}
+
+
+def memory_probe(start: int, limit: int) -> list[dict]:
+    """Peak device memory of `evaluate` at doubling batch sizes (short rollouts: the scan's
+    memory does not grow with duration, the metrics are reduced in it), up to the first batch
+    that does not fit or `limit`."""
+    import jax
+
+    from biped_opt import params, simulator as sim
+
+    cfg = sim.SimConfig(duration=0.01, settle=0.0)
+    out, b = [], start
+    while b <= limit:
+        try:
+            fr = params.sample_friction(jax.random.PRNGKey(0), b)
+            x = params.broadcast(params.preset("run"), fr)
+            x = {k: jax.numpy.asarray(v, jax.numpy.float32) for k, v in x.items()}
+            jax.block_until_ready(sim.evaluate(cfg, x))
+            stats = jax.devices()[0].memory_stats() or {}
+            peak = stats.get("peak_bytes_in_use", float("nan"))
+            out.append({"batch": b, "fits": True, "peak_gb": peak / 1e9, "bytes_per_world": peak / b})
+            del x
+        except Exception as e:  # noqa: BLE001 - an out-of-memory error ends the probe
+            out.append({"batch": b, "fits": False, "peak_gb": float("nan"),
+                        "bytes_per_world": float("nan"), "error": str(e).splitlines()[0][:120]})
+            break
+        print(f"memory batch {b}: peak {out[-1]['peak_gb']:.2f} GB", file=sys.stderr, flush=True)
+        b *= 2
+    return out
 
 
 def c_rate(batch: int, seconds: float, threads: int) -> dict:
@@ -91,6 +123,10 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=None,
                     help="simulated seconds per rollout (default 1 on CPU, 2 on GPU)")
     ap.add_argument("--c-batch", type=int, default=None, help="batch of the C-engine run")
+    ap.add_argument("--unroll", type=int, nargs="*", default=[],
+                    help="also time these scan unroll factors at the largest batch")
+    ap.add_argument("--memory", type=int, default=0, metavar="LIMIT",
+                    help="also probe peak device memory at doubling batches up to LIMIT worlds")
     ap.add_argument("--json", action="store_true", help="print the table as JSON")
     ap.add_argument("--out", default="results/benchmarks.md", help="markdown file to append to ('' to skip)")
     a = ap.parse_args(argv)
@@ -118,6 +154,13 @@ def main(argv=None) -> int:
     rows.append(r)
     print(f"mjx full pipeline batch {max(batches)}: {r['steps_per_s'] / 1e6:.3f} M steps/s",
           file=sys.stderr, flush=True)
+    for u in a.unroll:
+        r = mjx_rate(max(batches), seconds, unroll=u)
+        r["device"] = device
+        rows.append(r)
+        print(f"mjx unroll {u} batch {max(batches)}: {r['steps_per_s'] / 1e6:.3f} M steps/s",
+              file=sys.stderr, flush=True)
+    mem = memory_probe(max(batches), a.memory) if a.memory else []
     cb = a.c_batch or (1024 if gpu else 64)
     r = c_rate(cb, seconds, threads)
     r["device"] = f"host CPU ({threads} cores)"
@@ -129,7 +172,8 @@ def main(argv=None) -> int:
     lean_gain = same["steps_per_s"] / full["steps_per_s"]
     ratio = best["steps_per_s"] / r["steps_per_s"]
     if a.json:
-        print(json.dumps({"rows": rows, "best_mjx_over_c": ratio, "lean_over_full": lean_gain}, indent=1))
+        print(json.dumps({"rows": rows, "best_mjx_over_c": ratio, "lean_over_full": lean_gain,
+                          "memory": mem}, indent=1))
     if a.out:
         lines = [f"\n### {device}, {time.strftime('%Y-%m-%d')}: `python benchmarks/throughput.py"
                  f"{' --batches ' + ' '.join(map(str, a.batches)) if a.batches else ''}"
@@ -142,6 +186,16 @@ def main(argv=None) -> int:
         lines.append(f"\nLean / full MJX pipeline at batch {full['batch']} (same run): {lean_gain:.2f}x.")
         lines.append(f"Best MJX / C engine (same run): {ratio:.2f}x. dt = {best['dt'] * 1e3:g} ms, float32, "
                      f"{seconds:g} s rollouts of the `run` preset.\n")
+        if mem:
+            lines += ["| batch (memory probe) | fits | peak GB | bytes per world |", "|---|---|---|---|"]
+            lines += [f"| {m['batch']} | {m['fits']} | {m['peak_gb']:.2f} | {m['bytes_per_world']:.0f} |"
+                      for m in mem]
+            ok = [m for m in mem if m["fits"]]
+            if ok:
+                per = max(m["bytes_per_world"] for m in ok[-2:])
+                lines.append(f"\nLargest batch of ten-second rollouts on one 80 GB GPU, from the largest "
+                             f"fitting probe's bytes per world: about {80e9 / per / 1e6:.1f} M worlds "
+                             f"(the scan's memory does not grow with duration).\n")
         p = pathlib.Path(a.out)
         p.parent.mkdir(parents=True, exist_ok=True)
         with open(p, "a") as f:

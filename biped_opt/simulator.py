@@ -36,6 +36,7 @@ class SimConfig:
     metric: metrics.MetricConfig = metrics.MetricConfig()
     drop: float = 0.0005  # m the body starts above the standing height
     pipeline: str = "lean"  # MJX stages per step: "lean" (only what the model needs) or "full"
+    unroll: int = 1  # `lax.scan` unroll of the rollout loop (a throughput lever, benchmarks/)
 
     @property
     def n_steps(self) -> int:
@@ -197,7 +198,8 @@ def rollout(cfg: SimConfig, p: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
         return (state, acc), None
 
     state = (d0.qpos, d0.qvel, d0.time, anchor)
-    (state, acc), _ = jax.lax.scan(body, (state, acc), jnp.arange(cfg.n_steps))
+    (state, acc), _ = jax.lax.scan(body, (state, acc), jnp.arange(cfg.n_steps),
+                                  unroll=cfg.unroll)
     return metrics.finalize(acc, cfg.dt, weight)
 
 
