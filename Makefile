@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 test: $(STAMP)
-	JAX_PLATFORMS=cpu BIPED_OPT_NO_PROGRESS=1 $(PY) -m pytest tests
+	JAX_PLATFORMS=cpu BIPED_OPT_NO_PROGRESS=1 BIPED_OPT_HOST_DEVICES=1 $(PY) -m pytest tests
 
 simulate-walk: $(STAMP)
 	$(PY) -m biped_opt.simulate --preset walk --figures results/simulate/walk

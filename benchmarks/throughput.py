@@ -30,13 +30,14 @@ def mjx_rate(batch: int, seconds: float, repeats: int = 2, pipeline: str = "lean
              unroll: int = 1) -> dict:
     import jax
 
-    from biped_opt import params, simulator as sim
+    from biped_opt import params, sharding, simulator as sim
 
     cfg = sim.SimConfig(duration=seconds, settle=min(0.5, seconds / 2), pipeline=pipeline,
                         unroll=unroll)
     fr = params.sample_friction(jax.random.PRNGKey(0), batch)
     b = params.broadcast(params.preset("run"), fr)
-    b = {k: jax.numpy.asarray(v, jax.numpy.float32) for k, v in b.items()}
+    # Laid out over every device (one per core on the CPU, `cli.use_all_host_cores`).
+    b = sharding.put(sharding.pad_to_devices(b)[0], jax.numpy.float32)
     t0 = time.perf_counter()
     jax.block_until_ready(sim.evaluate(cfg, b))
     compile_s = time.perf_counter() - t0
@@ -58,7 +59,7 @@ def memory_probe(start: int, limit: int) -> list[dict]:
     that does not fit or `limit`."""
     import jax
 
-    from biped_opt import params, simulator as sim
+    from biped_opt import params, sharding, simulator as sim
 
     cfg = sim.SimConfig(duration=0.01, settle=0.0)
     out, b = [], start
@@ -66,7 +67,7 @@ def memory_probe(start: int, limit: int) -> list[dict]:
         try:
             fr = params.sample_friction(jax.random.PRNGKey(0), b)
             x = params.broadcast(params.preset("run"), fr)
-            x = {k: jax.numpy.asarray(v, jax.numpy.float32) for k, v in x.items()}
+            x = sharding.put(sharding.pad_to_devices(x)[0], jax.numpy.float32)
             jax.block_until_ready(sim.evaluate(cfg, x))
             stats = jax.devices()[0].memory_stats() or {}
             peak = stats.get("peak_bytes_in_use", float("nan"))
@@ -116,6 +117,24 @@ def c_rate(batch: int, seconds: float, threads: int) -> dict:
             "wall_s": wall, "first_call_s": float("nan"), "dt": dt}
 
 
+def one_device_rate(batch: int, seconds: float) -> dict:
+    """`mjx_rate` in a child process with one host device (the layout before
+    `cli.use_all_host_cores`), for the side-by-side row on the CPU."""
+    import subprocess
+
+    env = dict(os.environ, BIPED_OPT_HOST_DEVICES="1", JAX_PLATFORMS="cpu")
+    env["XLA_FLAGS"] = " ".join(f for f in env.get("XLA_FLAGS", "").split()
+                                if "xla_force_host_platform_device_count" not in f)
+    code = ("import json, sys; sys.path.insert(0, 'benchmarks'); import throughput as t; "
+            "from biped_opt import cli; cli.setup_jax(); "
+            f"print(json.dumps(t.mjx_rate({batch}, {seconds})))")
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       cwd=pathlib.Path(__file__).resolve().parents[1], check=True)
+    row = json.loads(r.stdout.strip().splitlines()[-1])
+    row["engine"] = "mjx (lean pipeline, one host device)"
+    return row
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batches", type=int, nargs="*", default=None,
@@ -154,6 +173,12 @@ def main(argv=None) -> int:
     rows.append(r)
     print(f"mjx full pipeline batch {max(batches)}: {r['steps_per_s'] / 1e6:.3f} M steps/s",
           file=sys.stderr, flush=True)
+    if not gpu and jax.device_count() > 1:  # the previous layout: all worlds on one host device
+        r = one_device_rate(max(batches), seconds)
+        r["device"] = "cpu"
+        rows.append(r)
+        print(f"mjx one host device batch {max(batches)}: {r['steps_per_s'] / 1e6:.3f} M steps/s",
+              file=sys.stderr, flush=True)
     for u in a.unroll:
         r = mjx_rate(max(batches), seconds, unroll=u)
         r["device"] = device
@@ -184,6 +209,11 @@ def main(argv=None) -> int:
             lines.append(f"| {x['engine']} | {x['device']} | {x['batch']} | {x['steps_per_s'] / 1e6:.3f} | "
                          f"{x['rollouts10_per_s']:.1f} | {x['wall_s']:.2f} | {x['first_call_s']:.1f} |")
         lines.append(f"\nLean / full MJX pipeline at batch {full['batch']} (same run): {lean_gain:.2f}x.")
+        one = next((x for x in rows if "one host device" in x["engine"]), None)
+        if one:
+            top = next(x for x in rows if x["engine"] == "mjx (lean pipeline)" and x["batch"] == one["batch"])
+            lines.append(f"All host cores as devices / one host device at batch {one['batch']} (same run): "
+                         f"{top['steps_per_s'] / one['steps_per_s']:.2f}x.")
         lines.append(f"Best MJX / C engine (same run): {ratio:.2f}x. dt = {best['dt'] * 1e3:g} ms, float32, "
                      f"{seconds:g} s rollouts of the `run` preset.\n")
         if mem:

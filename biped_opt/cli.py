@@ -9,8 +9,24 @@ import sys
 from biped_opt.params import ParamError
 
 
+def use_all_host_cores() -> None:
+    """On the CPU, one XLA host device per core (`BIPED_OPT_HOST_DEVICES`, default all cores), so
+    that the batch mesh of `biped_opt.sharding` splits the worlds over every core: XLA runs a
+    vmapped rollout's fused loop on one thread per device (2.0x on the 2-core machine,
+    benchmarks/NOTES.md). Takes effect only before JAX's first computation; an XLA_FLAGS value
+    naming a device count is left alone, and accelerators are unaffected."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" in flags:
+        return
+    n = int(os.environ.get("BIPED_OPT_HOST_DEVICES", os.cpu_count() or 1))
+    if n > 1:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
+
+
 def setup_jax(x64: bool = False) -> None:
-    """Persistent compilation cache in a visible directory, and float64 on request."""
+    """Persistent compilation cache in a visible directory, float64 on request, and one host
+    device per CPU core."""
+    use_all_host_cores()
     import jax
 
     cache = os.environ.get("BIPED_OPT_CACHE", os.path.join(os.getcwd(), ".cache", "jax"))

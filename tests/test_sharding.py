@@ -39,3 +39,19 @@ def test_sharded_equals_unsharded():
         if k not in ("gait",):
             np.testing.assert_allclose(np.array(one[k], float), np.array(four[k], float),
                                        rtol=2e-5, atol=1e-6, err_msg=k)
+
+
+def test_commands_use_one_host_device_per_core_unless_told():
+    code = "from biped_opt import cli; cli.setup_jax(); import jax; print(jax.device_count())"
+
+    def devices(**env):
+        e = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "BIPED_OPT_HOST_DEVICES")}
+        r = subprocess.run([sys.executable, "-c", code], env=dict(e, JAX_PLATFORMS="cpu", **env),
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr[-2000:]
+        return int(r.stdout.strip().splitlines()[-1])
+
+    assert devices() == (os.cpu_count() or 1)
+    assert devices(BIPED_OPT_HOST_DEVICES="3") == 3
+    # An explicit XLA device count wins over the default.
+    assert devices(XLA_FLAGS="--xla_force_host_platform_device_count=1") == 1

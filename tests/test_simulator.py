@@ -108,3 +108,22 @@ def test_lean_pipeline_matches_full_pipeline():
     for k in ("speed", "z_mean", "hip_work", "duty"):
         np.testing.assert_allclose(lean[k], full[k], rtol=1e-5, atol=1e-7, err_msg=k)
     assert (lean["gait"] == full["gait"]).all()
+
+
+def test_presets_give_their_gaits_on_the_papers_ten_friction_samples():
+    """The acceptance check of the reconstruction (docs/model.md): at the default dt, 10 s,
+    seed-0 friction samples (those of `simulate --preset P` and the studies), `walk` walks
+    forward on all ten with double support and no fall, `run` runs forward with flight."""
+    fr = params.sample_friction(jax.random.PRNGKey(0), 10)
+    both = [params.broadcast(params.preset(p), fr) for p in ("walk", "run")]
+    b = {k: np.concatenate([x[k] for x in both]) for k in both[0]}
+    out = sim.evaluate_np(sim.SimConfig(duration=10.0), b)
+    walk, run = slice(0, 10), slice(10, 20)
+    assert list(out["gait"][walk]) == ["walk"] * 10
+    assert list(out["gait"][run]) == ["run"] * 10
+    assert not out["fell"].any() and not out["diverged"].any()
+    assert (out["speed"][walk] > 0.15).all() and (out["speed"][run] > 0.5).all()
+    assert (out["double_support"][walk] > 0.1).all()
+    assert (out["flight"][run] > 0.15).all()
+    # Running is faster than walking on every friction sample.
+    assert (out["speed"][run] > out["speed"][walk]).all()
