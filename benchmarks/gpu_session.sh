@@ -7,7 +7,9 @@
 #
 # Needs the package importable (PYTHONPATH=$PWD or an installed .venv). Each step has its own time
 # limit so the script ends inside a 10-minute job; results land in OUTDIR/res (a tree shaped
-# like results/) and OUTDIR/log.txt, and OUTDIR/res.tar.gz holds the tree.
+# like results/) and OUTDIR/log.txt; the tree is packed as OUTDIR/res.tar.gz.aa, .ab, ... (15 MB
+# parts: `cat res.tar.gz.* | tar -xz` unpacks it). The pareto phase resumes from gpu_carry/pareto
+# when that folder exists (a previous session's unpacked res/pareto, checkpoint included).
 set -u
 phase=${1:?phase: studies, pareto or search}
 out=${2:?output directory}
@@ -43,6 +45,7 @@ studies)
     --unroll 4 --memory 8388608 --out "$res/benchmarks.md"
   ;;
 pareto)
+  [ -d gpu_carry/pareto ] && cp -r gpu_carry/pareto "$res/pareto"
   timed "pareto" 540 $py -m biped_opt.pareto --out "$res/pareto" --time-limit 480 ${PARETO_FLAGS:-} --resume
   ;;
 search)
@@ -52,5 +55,5 @@ search)
   ;;
 *) echo "unknown phase '$phase' (studies, pareto, search)" >&2; exit 2 ;;
 esac
-tar -czf "$out/res.tar.gz" -C "$out" res
+tar -czf - -C "$out" res | split -b 15M - "$out/res.tar.gz."
 rm -rf "$res"
