@@ -3,6 +3,7 @@
 #
 #   bash benchmarks/gpu_session.sh studies OUTDIR   # study wall times (cold/warm cache), run_map, benchmark
 #   bash benchmarks/gpu_session.sh pareto OUTDIR    # the full-size Pareto map (resumable: --resume)
+#   bash benchmarks/gpu_session.sh final OUTDIR     # a 32,768-point Pareto map, benchmark table, XLA command buffers
 #   bash benchmarks/gpu_session.sh search OUTDIR    # the full-size searches of issue 4's README table
 #
 # Needs the package importable (PYTHONPATH=$PWD or an installed .venv). Each step has its own time
@@ -11,7 +12,7 @@
 # parts: `cat res.tar.gz.* | tar -xz` unpacks it). The pareto phase resumes from gpu_carry/pareto
 # when that folder exists (a previous session's unpacked res/pareto, checkpoint included).
 set -u
-phase=${1:?phase: studies, pareto or search}
+phase=${1:?phase: studies, pareto, final or search}
 out=${2:?output directory}
 mkdir -p "$out/res"
 res=$out/res
@@ -48,12 +49,24 @@ pareto)
   [ -d gpu_carry/pareto ] && cp -r gpu_carry/pareto "$res/pareto"
   timed "pareto" 540 $py -m biped_opt.pareto --out "$res/pareto" --time-limit 480 ${PARETO_FLAGS:-} --resume
   ;;
+final)  # the full-size Pareto map, then the benchmark table and the command-buffer variant
+  timed "pareto" 340 $py -m biped_opt.pareto --out "$res/pareto" --points 32768 --frictions 10 \
+    --duration 4 --archive-generations 6 --chunk 4096 --time-limit 300
+  rm -rf "$res/pareto/checkpoint"   # not needed back (and large); worlds.parquet is kept
+  timed "throughput" 175 $py benchmarks/throughput.py --batches 610 32768 --seconds 1 --unroll 8 \
+    --memory 16777216 --out "$res/benchmarks.md"
+  timed "throughput command buffers" 60 \
+    env XLA_FLAGS="--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,WHILE,CONDITIONAL" \
+    $py benchmarks/throughput.py --batches 610 --seconds 1 \
+    --no-baselines --label "with XLA_FLAGS=--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,WHILE,CONDITIONAL" \
+    --out "$res/benchmarks.md"
+  ;;
 search)
   for o in speed stability; do
     timed "search $o" 250 $py -m biped_opt.search --objective $o --out "$res/search/$o-gpu" ${SEARCH_FLAGS:-}
   done
   ;;
-*) echo "unknown phase '$phase' (studies, pareto, search)" >&2; exit 2 ;;
+*) echo "unknown phase '$phase' (studies, pareto, final, search)" >&2; exit 2 ;;
 esac
 tar -czf - -C "$out" res | split -b 15M - "$out/res.tar.gz."
 rm -rf "$res"

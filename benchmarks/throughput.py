@@ -53,17 +53,17 @@ def mjx_rate(batch: int, seconds: float, repeats: int = 2, pipeline: str = "lean
             "first_call_s": compile_s, "dt": cfg.dt}
 
 
-def memory_probe(start: int, limit: int) -> list[dict]:
-    """Peak device memory of `evaluate` at doubling batch sizes (short rollouts: the scan's
-    memory does not grow with duration, the metrics are reduced in it), up to the first batch
-    that does not fit or `limit`."""
+def memory_probe(batches: list[int]) -> list[dict]:
+    """Peak device memory of `evaluate` at the given batch sizes, in increasing order (short
+    rollouts: the scan's memory does not grow with duration, the metrics are reduced in it), up
+    to the first batch that does not fit."""
     import jax
 
     from biped_opt import params, sharding, simulator as sim
 
     cfg = sim.SimConfig(duration=0.01, settle=0.0)
-    out, b = [], start
-    while b <= limit:
+    out = []
+    for b in sorted(batches):
         try:
             fr = params.sample_friction(jax.random.PRNGKey(0), b)
             x = params.broadcast(params.preset("run"), fr)
@@ -78,7 +78,6 @@ def memory_probe(start: int, limit: int) -> list[dict]:
                         "bytes_per_world": float("nan"), "error": str(e).splitlines()[0][:120]})
             break
         print(f"memory batch {b}: peak {out[-1]['peak_gb']:.2f} GB", file=sys.stderr, flush=True)
-        b *= 2
     return out
 
 
@@ -143,9 +142,12 @@ def main(argv=None) -> int:
                     help="simulated seconds per rollout (default 1 on CPU, 2 on GPU)")
     ap.add_argument("--c-batch", type=int, default=None, help="batch of the C-engine run")
     ap.add_argument("--unroll", type=int, nargs="*", default=[],
-                    help="also time these scan unroll factors at the largest batch")
-    ap.add_argument("--memory", type=int, default=0, metavar="LIMIT",
-                    help="also probe peak device memory at doubling batches up to LIMIT worlds")
+                    help="also time these scan unroll factors at the smallest batch")
+    ap.add_argument("--memory", type=int, nargs="*", default=[], metavar="BATCH",
+                    help="also probe peak device memory at these batch sizes")
+    ap.add_argument("--no-baselines", action="store_true",
+                    help="skip the full-pipeline and C-engine rows (for flag variants of one run)")
+    ap.add_argument("--label", default="", help="text added to the section title (e.g. XLA flags)")
     ap.add_argument("--json", action="store_true", help="print the table as JSON")
     ap.add_argument("--out", default="results/benchmarks.md", help="markdown file to append to ('' to skip)")
     a = ap.parse_args(argv)
@@ -167,55 +169,64 @@ def main(argv=None) -> int:
         print(f"mjx batch {b:7d}: {r['steps_per_s'] / 1e6:8.3f} M steps/s, "
               f"{r['rollouts10_per_s']:9.1f} 10-s rollouts/s (first call {r['first_call_s']:.1f} s)",
               file=sys.stderr, flush=True)
-    # The previous version of the step (MJX's full fwd_position/fwd_velocity), same run.
-    r = mjx_rate(max(batches), seconds, pipeline="full")
-    r["device"] = device
-    rows.append(r)
-    print(f"mjx full pipeline batch {max(batches)}: {r['steps_per_s'] / 1e6:.3f} M steps/s",
-          file=sys.stderr, flush=True)
+    full = c = None
+    if not a.no_baselines:
+        # The previous version of the step (MJX's full fwd_position/fwd_velocity), same run.
+        full = mjx_rate(max(batches), seconds, pipeline="full")
+        full["device"] = device
+        rows.append(full)
+        print(f"mjx full pipeline batch {max(batches)}: {full['steps_per_s'] / 1e6:.3f} M steps/s",
+              file=sys.stderr, flush=True)
     if not gpu and jax.device_count() > 1:  # the previous layout: all worlds on one host device
         r = one_device_rate(max(batches), seconds)
         r["device"] = "cpu"
         rows.append(r)
         print(f"mjx one host device batch {max(batches)}: {r['steps_per_s'] / 1e6:.3f} M steps/s",
               file=sys.stderr, flush=True)
-    for u in a.unroll:
-        r = mjx_rate(max(batches), seconds, unroll=u)
+    for u in a.unroll:  # at the smallest batch, where per-step overheads weigh most
+        r = mjx_rate(min(batches), seconds, unroll=u)
         r["device"] = device
         rows.append(r)
-        print(f"mjx unroll {u} batch {max(batches)}: {r['steps_per_s'] / 1e6:.3f} M steps/s",
+        print(f"mjx unroll {u} batch {min(batches)}: {r['steps_per_s'] / 1e6:.3f} M steps/s",
               file=sys.stderr, flush=True)
-    mem = memory_probe(max(batches), a.memory) if a.memory else []
-    cb = a.c_batch or (1024 if gpu else 64)
-    r = c_rate(cb, seconds, threads)
-    r["device"] = f"host CPU ({threads} cores)"
-    rows.append(r)
-    print(f"C engine batch {cb}: {r['steps_per_s'] / 1e6:.3f} M steps/s", file=sys.stderr)
+    mem = memory_probe(a.memory) if a.memory else []
+    if not a.no_baselines:
+        cb = a.c_batch or (1024 if gpu else 64)
+        c = c_rate(cb, seconds, threads)
+        c["device"] = f"host CPU ({threads} cores)"
+        rows.append(c)
+        print(f"C engine batch {cb}: {c['steps_per_s'] / 1e6:.3f} M steps/s", file=sys.stderr)
     best = max((x for x in rows if x["engine"] == "mjx (lean pipeline)"), key=lambda x: x["steps_per_s"])
-    full = next(x for x in rows if x["engine"] == "mjx (full pipeline)")
-    same = next(x for x in rows if x["engine"] == "mjx (lean pipeline)" and x["batch"] == full["batch"])
-    lean_gain = same["steps_per_s"] / full["steps_per_s"]
-    ratio = best["steps_per_s"] / r["steps_per_s"]
+    lean_gain = ratio = float("nan")
+    if full:
+        same = next(x for x in rows if x["engine"] == "mjx (lean pipeline)" and x["batch"] == full["batch"])
+        lean_gain = same["steps_per_s"] / full["steps_per_s"]
+    if c:
+        ratio = best["steps_per_s"] / c["steps_per_s"]
     if a.json:
         print(json.dumps({"rows": rows, "best_mjx_over_c": ratio, "lean_over_full": lean_gain,
                           "memory": mem}, indent=1))
     if a.out:
         lines = [f"\n### {device}, {time.strftime('%Y-%m-%d')}: `python benchmarks/throughput.py"
                  f"{' --batches ' + ' '.join(map(str, a.batches)) if a.batches else ''}"
-                 f" --seconds {seconds:g}`\n",
+                 f" --seconds {seconds:g}{' --unroll ' + ' '.join(map(str, a.unroll)) if a.unroll else ''}`"
+                 f"{' ' + a.label if a.label else ''}\n",
                  "| engine | device | batch | M steps/s | 10-s rollouts/s | timed wall s | first call s |",
                  "|---|---|---|---|---|---|---|"]
         for x in rows:
             lines.append(f"| {x['engine']} | {x['device']} | {x['batch']} | {x['steps_per_s'] / 1e6:.3f} | "
                          f"{x['rollouts10_per_s']:.1f} | {x['wall_s']:.2f} | {x['first_call_s']:.1f} |")
-        lines.append(f"\nLean / full MJX pipeline at batch {full['batch']} (same run): {lean_gain:.2f}x.")
+        lines.append("")
+        if full:
+            lines.append(f"Lean / full MJX pipeline at batch {full['batch']} (same run): {lean_gain:.2f}x.")
         one = next((x for x in rows if "one host device" in x["engine"]), None)
         if one:
             top = next(x for x in rows if x["engine"] == "mjx (lean pipeline)" and x["batch"] == one["batch"])
             lines.append(f"All host cores as devices / one host device at batch {one['batch']} (same run): "
                          f"{top['steps_per_s'] / one['steps_per_s']:.2f}x.")
-        lines.append(f"Best MJX / C engine (same run): {ratio:.2f}x. dt = {best['dt'] * 1e3:g} ms, float32, "
-                     f"{seconds:g} s rollouts of the `run` preset.\n")
+        if c:
+            lines.append(f"Best MJX / C engine (same run): {ratio:.2f}x.")
+        lines.append(f"dt = {best['dt'] * 1e3:g} ms, float32, {seconds:g} s rollouts of the `run` preset.\n")
         if mem:
             lines += ["| batch (memory probe) | fits | peak GB | bytes per world |", "|---|---|---|---|"]
             lines += [f"| {m['batch']} | {m['fits']} | {m['peak_gb']:.2f} | {m['bytes_per_world']:.0f} |"
