@@ -52,7 +52,9 @@ pareto)
 final)  # the full-size Pareto map, then the benchmark table and the command-buffer variant
   timed "pareto" 340 $py -m biped_opt.pareto --out "$res/pareto" --points 32768 --frictions 10 \
     --duration 4 --archive-generations 6 --chunk 4096 --time-limit 300
-  rm -rf "$res/pareto/checkpoint"   # not needed back (and large); worlds.parquet is kept
+  # Not needed back and too large for the transfer (41 MB at this size): the checkpoint and the
+  # per-rollout table; points.parquet keeps every design point with its metrics and gait class.
+  rm -rf "$res/pareto/checkpoint" "$res/pareto/worlds.parquet"
   timed "throughput" 175 $py benchmarks/throughput.py --batches 610 32768 --seconds 1 --unroll 8 \
     --memory 16777216 --out "$res/benchmarks.md"
   timed "throughput command buffers" 60 \
