@@ -37,6 +37,10 @@ class MetricConfig:
     hop_asymmetry: float = 0.25  # |duty_r - duty_l| or touchdown-rate ratio deficit for "hop"
     flight_min: float = 0.02  # fraction of time with no foot down that makes a flight phase
     double_min: float = 0.02  # fraction of time with both feet down that makes double support
+    # m/s or rad/s: any generalised velocity above this labels the world diverged. An explicit
+    # step that blows up reaches 1e4 and more within a few steps while still finite (a falling
+    # run at C.B = -24.5 once travelled 279 km in one step and was tabled as a 31 km/s 'fall').
+    blowup_speed: float = 500.0
 
 
 class Obs(NamedTuple):
@@ -196,7 +200,7 @@ def classify_index(m: dict, mc: MetricConfig = MetricConfig()):
     """Gait class index into GAITS per world (jnp; traceable, vectorised over arrays in `m`).
 
     Rule (docs/model.md, "Gait classes"), first match wins:
-      diverged  non-finite state at any step;
+      diverged  non-finite state, or a velocity above blowup_speed, at any step;
       fall      body below fall_height of the standing height, or a knee folded past knee_fold;
       stand     |speed| < stand_speed, or fewer than min_touchdowns per second on either leg;
       hop       legs asymmetric: |duty_r - duty_l| > hop_asymmetry, or one leg touches down

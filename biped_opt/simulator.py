@@ -157,7 +157,9 @@ def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
         x=d.qpos[ix.root_x], z=d.qpos[ix.root_z] + g.stand_height,
         grf=jnp.stack([gy[0] + gy[1], gy[2] + gy[3]]), power=power,
         knee=d.qpos[kn],
-        finite=jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
+        # A velocity beyond any this biped can reach is a numerical blow-up, as a NaN is
+        # (abs(NaN) < x is False, so non-finite velocities are caught too).
+        finite=jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.abs(d.qvel) < cfg.metric.blowup_speed))
     extras = {"tension": tension, "pos": pos, "gy": gy}
     d = mjx.euler(mx, d)
     return d, anchor, obs, extras
