@@ -95,10 +95,14 @@ def load_study(path) -> dict:
             params.check_value(k, v)
         axes[k] = vals
     dt = raw.get("dt")
+    if dt is not None:
+        dt = _number(dt, "dt")
+        if not 0 < dt <= 0.005:
+            raise ParamError(f"study field 'dt'={dt!r} must be in (0, 0.005] s")
     return {"name": name, "preset": raw.get("preset", "walk"), "description": raw.get("description", ""),
             "base": base, "duration": duration, "settle": settle, "seed": seed,
             "friction_samples": n_fric, "friction_ranges": ranges, "sweep": axes,
-            "dt": None if dt is None else _number(dt, "dt"), "source": str(path)}
+            "dt": dt, "source": str(path)}
 
 
 def _number(v, field) -> float:
@@ -305,6 +309,9 @@ def parser():
     p.add_argument("--chunk", type=int, default=None,
                    help="worlds per device batch (default: 16384 on a GPU, 128 on the CPU)")
     p.add_argument("--duration", type=float, default=None, help="override the study's duration (s)")
+    p.add_argument("--dt", type=float, default=None,
+                   help="override the time step (s; default the study's, else 0.00025; 0.000125 "
+                        "converges walking speeds to 1 %%, docs/model.md)")
     return p
 
 
@@ -316,6 +323,10 @@ def main(argv=None) -> int:
             if not (math.isfinite(a.duration) and a.duration > 0):
                 raise ParamError(f"--duration={a.duration} must be a positive number of seconds")
             study["duration"] = a.duration
+        if a.dt is not None:
+            if not (math.isfinite(a.dt) and 0 < a.dt <= 0.005):
+                raise ParamError(f"--dt={a.dt} must be in (0, 0.005] s")
+            study["dt"] = a.dt
         if a.chunk is not None and a.chunk < 1:
             raise ParamError(f"--chunk={a.chunk} must be a positive integer")
         cli.setup_jax()

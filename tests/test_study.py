@@ -88,6 +88,7 @@ def test_interrupted_study_resumed_equals_uninterrupted(tiny):
     ('preset = "hover"\n[sweep]\n"C.B" = [0.0]\n', "hover"),
     ('preset = "walk"\n[sweep]\n"S.K11" = [-5.0]\n', "S.K11"),
     ('preset = "walk"\n[sweep\n', "TOML"),
+    ('preset = "walk"\ndt = 0.0\n[sweep]\n"C.B" = [0.0]\n', "dt"),
 ])
 def test_bad_study_files_fail_with_one_line_naming_the_field(tmp_path, body, word, capsys):
     f = tmp_path / "bad.toml"
@@ -99,6 +100,17 @@ def test_bad_study_files_fail_with_one_line_naming_the_field(tmp_path, body, wor
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:")
+
+
+@pytest.mark.parametrize("flag", [["--dt", "0"], ["--dt", "nan"], ["--duration", "-2"]])
+def test_bad_command_line_overrides_exit_2(tmp_path, flag, capsys):
+    f = tmp_path / "ok.toml"
+    f.write_text('preset = "walk"\n[sweep]\n"C.B" = [0.0]\n')
+    with pytest.raises(SystemExit) as e:
+        study.main([str(f), *flag])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and flag[0] in err[0]
 
 
 def test_missing_study_file_exits_2(tmp_path):
