@@ -9,10 +9,21 @@ import sys
 from biped_opt.params import ParamError
 
 
+MAX_DT = 0.005  # s: the largest time step any command accepts
+
+
+def check_dt(dt, name: str = "--dt"):
+    """`dt` if it is None (the model's) or a time step in (0, MAX_DT] s; else a ParamError
+    naming `name` (NaN and inf fail the comparison too)."""
+    if dt is not None and not 0 < dt <= MAX_DT:
+        raise ParamError(f"{name}={dt} must be in (0, {MAX_DT:g}] s")
+    return dt
+
+
 def use_all_host_cores() -> None:
     """On the CPU, one XLA host device per core (`BIPED_OPT_HOST_DEVICES`, default all cores), so
     that the batch mesh of `biped_opt.sharding` splits the worlds over every core: XLA runs a
-    vmapped rollout's fused loop on one thread per device (2.0x on the 2-core machine,
+    vmapped rollout's fused loop on one thread per device (2.3x on the 2-core machine,
     benchmarks/NOTES.md). Takes effect only before JAX's first computation; an XLA_FLAGS value
     naming a device count is left alone, and accelerators are unaffected."""
     flags = os.environ.get("XLA_FLAGS", "")

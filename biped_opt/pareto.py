@@ -911,8 +911,7 @@ def config_from_args(a) -> ParetoConfig:
         raise ParamError(f"--duration={a.duration} must be a number of seconds in (0, 600]")
     if a.settle is not None and not (math.isfinite(a.settle) and 0 <= a.settle < a.duration):
         raise ParamError(f"--settle={a.settle} must be in [0, duration) s")
-    if a.dt is not None and not (math.isfinite(a.dt) and 0 < a.dt <= 0.005):
-        raise ParamError(f"--dt={a.dt} must be in (0, 0.005] s")
+    cli.check_dt(a.dt)
     if not (math.isfinite(a.sigma) and 0 < a.sigma <= 1):
         raise ParamError(f"--sigma={a.sigma} must be in (0, 1]")
     if not (math.isfinite(a.line_sigma) and 0 <= a.line_sigma <= 10):

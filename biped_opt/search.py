@@ -294,8 +294,7 @@ def _validate(a):
                             ("--lr", a.lr, 0, 1), ("--horizon", a.horizon, 0, 600)):
         if not (math.isfinite(v) and lo < v <= hi) and not (flag in ("--speed", "--min-speed") and math.isfinite(v) and lo <= v <= hi):
             raise ParamError(f"{flag}={v} must be a finite number in ({lo:g}, {hi:g}]")
-    if a.dt is not None and not (math.isfinite(a.dt) and 0 < a.dt <= 0.005):
-        raise ParamError(f"--dt={a.dt} must be in (0, 0.005] s")
+    cli.check_dt(a.dt)
     if a.method == "gradient" and a.objective == "floquet":
         raise ParamError("--method gradient does not support --objective floquet "
                          "(allowed: speed, stability, efficiency, target-speed)")

@@ -53,8 +53,7 @@ def run(argv=None) -> int:
         for name, v in (("--duration", a.duration), ("--frictions", a.frictions)):
             if not np.isfinite(v) or v <= 0:
                 raise params.ParamError(f"{name}={v} must be a positive number")
-        if a.dt is not None and not (0 < a.dt <= 0.005):
-            raise params.ParamError(f"--dt={a.dt} must be in (0, 0.005] s")
+        cli.check_dt(a.dt)
         label = a.preset or (pathlib.Path(a.params).stem if a.params else "walk")
         from biped_opt import model
 

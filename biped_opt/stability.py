@@ -587,8 +587,7 @@ def _check_args(a) -> dict:
         raise params.ParamError(f"--tol={a.tol} must be a positive number")
     if a.fd_eps is not None and not (math.isfinite(a.fd_eps) and 0 < a.fd_eps < 1):
         raise params.ParamError(f"--fd-eps={a.fd_eps} must be in (0, 1)")
-    if a.dt is not None and not (0 < a.dt <= 0.005):
-        raise params.ParamError(f"--dt={a.dt} must be in (0, 0.005] s")
+    cli.check_dt(a.dt)
     if a.figure is not None and pathlib.Path(a.figure).suffix.lower() not in (
             ".png", ".pdf", ".svg"):
         raise params.ParamError(f"--figure={a.figure!r} must end in .png, .pdf or .svg")

@@ -96,9 +96,7 @@ def load_study(path) -> dict:
         axes[k] = vals
     dt = raw.get("dt")
     if dt is not None:
-        dt = _number(dt, "dt")
-        if not 0 < dt <= 0.005:
-            raise ParamError(f"study field 'dt'={dt!r} must be in (0, 0.005] s")
+        dt = cli.check_dt(_number(dt, "dt"), "study field 'dt'")
     return {"name": name, "preset": raw.get("preset", "walk"), "description": raw.get("description", ""),
             "base": base, "duration": duration, "settle": settle, "seed": seed,
             "friction_samples": n_fric, "friction_ranges": ranges, "sweep": axes,
@@ -324,9 +322,7 @@ def main(argv=None) -> int:
                 raise ParamError(f"--duration={a.duration} must be a positive number of seconds")
             study["duration"] = a.duration
         if a.dt is not None:
-            if not (math.isfinite(a.dt) and 0 < a.dt <= 0.005):
-                raise ParamError(f"--dt={a.dt} must be in (0, 0.005] s")
-            study["dt"] = a.dt
+            study["dt"] = cli.check_dt(a.dt)
         if a.chunk is not None and a.chunk < 1:
             raise ParamError(f"--chunk={a.chunk} must be a positive integer")
         cli.setup_jax()
