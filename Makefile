@@ -3,8 +3,10 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 export BIPED_OPT_CACHE ?= $(CURDIR)/.cache/jax
 
-.PHONY: test install report studies study-walk-speed study-run-speed study-walk-amplitude \
-        study-run-amplitude study-walk-frequency study-run-frequency study-walk-map study-run-map \
+STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-amplitude run-amplitude \
+                 walk-frequency run-frequency walk-map run-map)
+
+.PHONY: test install report studies $(STUDY_TARGETS) \
         simulate-walk simulate-run pareto study-one-body stability benchmark clean-cache
 
 $(STAMP): pyproject.toml
@@ -29,29 +31,15 @@ simulate-run: $(STAMP)
 study-one-body: $(STAMP)
 	$(PY) -m biped_opt.onebody $(ONEBODY_FLAGS)
 
-# One explicit target per shipped study (make does not apply pattern rules to .PHONY targets).
-study-walk-speed: $(STAMP)
-	$(PY) -m biped_opt.study studies/walk_speed.toml $(STUDY_FLAGS)
-study-run-speed: $(STAMP)
-	$(PY) -m biped_opt.study studies/run_speed.toml $(STUDY_FLAGS)
-study-walk-amplitude: $(STAMP)
-	$(PY) -m biped_opt.study studies/walk_amplitude.toml $(STUDY_FLAGS)
-study-run-amplitude: $(STAMP)
-	$(PY) -m biped_opt.study studies/run_amplitude.toml $(STUDY_FLAGS)
-study-walk-frequency: $(STAMP)
-	$(PY) -m biped_opt.study studies/walk_frequency.toml $(STUDY_FLAGS)
-study-run-frequency: $(STAMP)
-	$(PY) -m biped_opt.study studies/run_frequency.toml $(STUDY_FLAGS)
-study-walk-map: $(STAMP)
-	$(PY) -m biped_opt.study studies/walk_map.toml $(STUDY_FLAGS)
-study-run-map: $(STAMP)
-	$(PY) -m biped_opt.study studies/run_map.toml $(STUDY_FLAGS)
+# One target per shipped study: study-walk-speed runs studies/walk_speed.toml, and so on (a static
+# pattern rule: make applies no implicit pattern rule to a .PHONY target, but this one is explicit).
+$(STUDY_TARGETS): study-%: $(STAMP)
+	$(PY) -m biped_opt.study studies/$(subst -,_,$*).toml $(STUDY_FLAGS)
 
 report: $(STAMP)
 	$(PY) -m biped_opt.report
 
-studies: study-walk-speed study-run-speed study-walk-amplitude study-run-amplitude \
-         study-walk-frequency study-run-frequency study-walk-map study-run-map
+studies: $(STUDY_TARGETS)
 	$(PY) -m biped_opt.report
 
 pareto: $(STAMP)
