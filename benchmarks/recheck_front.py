@@ -31,24 +31,20 @@ def main(argv=None) -> int:
     cli.setup_jax()
     import jax
 
-    from biped_opt import io, metrics, pareto, params, simulator as sim
+    from biped_opt import io, pareto, params
 
     d = pathlib.Path(a.map)
     with cli.user_errors():
-        front = io.load_table(d / "front.parquet") if (d / "front.parquet").exists() else None
-        if front is None:
-            raise params.ParamError(f"{d}/front.parquet is missing")
+        front = io.load_table(d / "front.parquet")
         conf = json.loads((d / "config.json").read_text())
-    cfg = sim.SimConfig(duration=conf["duration"], settle=conf["settle"] or min(1.0, conf["duration"] / 4))
-    fr = params.sample_friction(jax.random.PRNGKey(conf["seed"]), conf["frictions"])
-    F = conf["frictions"]
-    designs = {k: np.repeat(front[k].to_numpy(float), F) for k in params.DESIGN_NAMES}
-    batch = {**designs, **{k: np.tile(v, len(front)) for k, v in fr.items()}}
-    out = sim.evaluate_np(cfg, batch)
-    n = len(front)
-    w = {k: np.asarray(v).reshape(n, F) for k, v in out.items() if k != "gait"}
-    w["gait_idx"] = np.vectorize(metrics.GAIT_INDEX.get)(out["gait"]).reshape(n, F)
-    now = pareto.aggregate(w)  # the map's own per-point rule (majority class, failed = 0 m/s)
+    # The map's own simulator settings, friction samples and per-point rule (majority class,
+    # failed samples at 0 m/s).
+    cfg = pareto.ParetoConfig(duration=conf["duration"], settle=conf["settle"], dt=conf["dt"],
+                              frictions=conf["frictions"], seed=conf["seed"])
+    fr = params.sample_friction(jax.random.PRNGKey(cfg.seed), cfg.frictions)
+    designs = {k: front[k].to_numpy(float) for k in params.DESIGN_NAMES}
+    w = pareto.evaluate(cfg.sim_config(), designs, fr, chunk=len(front))
+    now = pareto.aggregate(w)
     df = pd.DataFrame({"member": front["member"].to_numpy(), "gait": front["gait"].to_numpy(),
                        "gait_now": now["gait"].to_numpy(), "speed": front["speed"].to_numpy(),
                        "speed_now": now["speed"].to_numpy(), "speed_std": front["speed_std"].to_numpy(),
@@ -60,7 +56,7 @@ def main(argv=None) -> int:
     rel = (np.abs(df.speed_now - df.speed) / np.abs(df.speed).clip(1e-9)).median()
     print(f"{len(df)} front members re-run on {cli.device_name()}: same majority class {same:.0%}, "
           f"median relative speed change {rel:.1%}, samples now falling {df.falls_now.sum()}, "
-          f"now diverged {df.diverged_now.sum()} (of {len(df) * F}); wrote {d / 'recheck.csv'}")
+          f"now diverged {df.diverged_now.sum()} (of {len(df) * cfg.frictions}); wrote {d / 'recheck.csv'}")
     return 0
 
 

@@ -26,18 +26,27 @@ import numpy as np
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 
+def run_batch(batch: int) -> dict:
+    """`batch` worlds of the `run` preset over as many friction samples, float32, laid out over
+    every device (one per core on the CPU, `cli.use_all_host_cores`)."""
+    import jax
+
+    from biped_opt import params, sharding
+
+    fr = params.sample_friction(jax.random.PRNGKey(0), batch)
+    b = params.broadcast(params.preset("run"), fr)
+    return sharding.put(sharding.pad_to_devices(b)[0], jax.numpy.float32)
+
+
 def mjx_rate(batch: int, seconds: float, repeats: int = 2, pipeline: str = "lean",
              unroll: int = 1) -> dict:
     import jax
 
-    from biped_opt import params, sharding, simulator as sim
+    from biped_opt import simulator as sim
 
     cfg = sim.SimConfig(duration=seconds, settle=min(0.5, seconds / 2), pipeline=pipeline,
                         unroll=unroll)
-    fr = params.sample_friction(jax.random.PRNGKey(0), batch)
-    b = params.broadcast(params.preset("run"), fr)
-    # Laid out over every device (one per core on the CPU, `cli.use_all_host_cores`).
-    b = sharding.put(sharding.pad_to_devices(b)[0], jax.numpy.float32)
+    b = run_batch(batch)
     t0 = time.perf_counter()
     jax.block_until_ready(sim.evaluate(cfg, b))
     compile_s = time.perf_counter() - t0
@@ -59,15 +68,13 @@ def memory_probe(batches: list[int]) -> list[dict]:
     to the first batch that does not fit."""
     import jax
 
-    from biped_opt import params, sharding, simulator as sim
+    from biped_opt import simulator as sim
 
     cfg = sim.SimConfig(duration=0.01, settle=0.0)
     out = []
     for b in sorted(batches):
         try:
-            fr = params.sample_friction(jax.random.PRNGKey(0), b)
-            x = params.broadcast(params.preset("run"), fr)
-            x = sharding.put(sharding.pad_to_devices(x)[0], jax.numpy.float32)
+            x = run_batch(b)
             jax.block_until_ready(sim.evaluate(cfg, x))
             stats = jax.devices()[0].memory_stats() or {}
             peak = stats.get("peak_bytes_in_use", float("nan"))
