@@ -5,6 +5,8 @@
 #   bash benchmarks/gpu_session.sh pareto OUTDIR    # the full-size Pareto map (resumable: --resume)
 #   bash benchmarks/gpu_session.sh final OUTDIR     # a 32,768-point Pareto map, benchmark table, XLA command buffers
 #   bash benchmarks/gpu_session.sh search OUTDIR    # the full-size searches of issue 4's README table
+#   bash benchmarks/gpu_session.sh onebody OUTDIR   # the full-size one-body search (resumable)
+#   bash benchmarks/gpu_session.sh phases OUTDIR    # where a study's wall time goes; memory bracket
 #
 # Needs the package importable (PYTHONPATH=$PWD or an installed .venv). Each step has its own time
 # limit so the script ends inside a 10-minute job; results land in OUTDIR/res (a tree shaped
@@ -12,7 +14,7 @@
 # parts: `cat res.tar.gz.* | tar -xz` unpacks it). The pareto phase resumes from gpu_carry/pareto
 # when that folder exists (a previous session's unpacked res/pareto, checkpoint included).
 set -u
-phase=${1:?phase: studies, pareto, final or search}
+phase=${1:?phase: studies, pareto, final, search, onebody or phases}
 out=${2:?output directory}
 mkdir -p "$out/res"
 res=$out/res
@@ -68,7 +70,23 @@ search)
     timed "search $o" 250 $py -m biped_opt.search --objective $o --out "$res/search/$o-gpu" ${SEARCH_FLAGS:-}
   done
   ;;
-*) echo "unknown phase '$phase' (studies, pareto, final, search)" >&2; exit 2 ;;
+onebody)  # 3000 candidates, population 96 (IPOP doubles it on restart); resumes from gpu_carry/one_body
+  [ -d gpu_carry/one_body ] && cp -r gpu_carry/one_body "$res/one_body"
+  timed "one_body" ${ONEBODY_LIMIT:-540} $py -m biped_opt.onebody --budget 3000 --popsize 96 \
+    --out "$res/one_body" --resume
+  ;;
+phases)  # the study's phases in three processes: cold cache, warm cache, warm with unroll 8
+  rm -rf "$BIPED_OPT_CACHE"
+  for run in cold warm; do
+    timed "phases run_speed $run" 150 $py benchmarks/study_phases.py studies/run_speed.toml
+    cp "$log" "$res/phases_log.txt"
+  done
+  timed "phases run_speed unroll 8 cold" 150 $py benchmarks/study_phases.py studies/run_speed.toml --unroll 8
+  timed "phases run_speed unroll 8 warm" 150 $py benchmarks/study_phases.py studies/run_speed.toml --unroll 8
+  timed "throughput memory" 200 $py benchmarks/throughput.py --batches 610 --seconds 0.05 --no-baselines \
+    --memory 1048576 2097152 4194304 8388608 12582912 --label "memory bracket" --out "$res/benchmarks.md"
+  ;;
+*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases)" >&2; exit 2 ;;
 esac
 tar -czf - -C "$out" res | split -b 15M - "$out/res.tar.gz."
 rm -rf "$res"
