@@ -7,6 +7,7 @@
 #   bash benchmarks/gpu_session.sh search OUTDIR    # the full-size searches of issue 4's README table
 #   bash benchmarks/gpu_session.sh onebody OUTDIR   # the full-size one-body search (resumable)
 #   bash benchmarks/gpu_session.sh phases OUTDIR    # where a study's wall time goes; memory bracket
+#   bash benchmarks/gpu_session.sh perf OUTDIR      # whole-study wall times, phases, step variants, memory
 #
 # Needs the package importable (PYTHONPATH=$PWD or an installed .venv). Each step has its own time
 # limit so the script ends inside a 10-minute job; results land in OUTDIR/res (a tree shaped
@@ -14,7 +15,7 @@
 # parts: `cat res.tar.gz.* | tar -xz` unpacks it). The pareto phase resumes from gpu_carry/pareto
 # when that folder exists (a previous session's unpacked res/pareto, checkpoint included).
 set -u
-phase=${1:?phase: studies, pareto, final, search, onebody or phases}
+phase=${1:?phase: studies, pareto, final, search, onebody, phases or perf}
 out=${2:?output directory}
 mkdir -p "$out/res"
 res=$out/res
@@ -86,7 +87,20 @@ phases)  # the study's phases in three processes: cold cache, warm cache, warm w
   timed "throughput memory" 200 $py benchmarks/throughput.py --batches 610 --seconds 0.05 --no-baselines \
     --memory 1048576 2097152 4194304 8388608 12582912 --label "memory bracket" --out "$res/benchmarks.md"
   ;;
-*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases)" >&2; exit 2 ;;
+perf)  # issue 6 in one call: the studies cold and warm (compilation cache + exported rollouts)
+  rm -rf "$BIPED_OPT_CACHE"
+  for s in run_speed walk_speed; do
+    timed "$s cold cache" 150 $py -m biped_opt.study studies/$s.toml --out "$res/studies/$s"
+    timed "$s warm cache" 90 $py -m biped_opt.study studies/$s.toml --out "$res/studies/$s-warm"
+  done
+  timed "phases run_speed warm, exported" 90 $py benchmarks/study_phases.py studies/run_speed.toml --exported
+  timed "phases run_speed, no export (traces)" 90 $py benchmarks/study_phases.py studies/run_speed.toml
+  timed "throughput" 240 $py benchmarks/throughput.py --batches 610 32768 --seconds 1 \
+    --variants eulerdamp sparse --unroll 8 --out "$res/benchmarks.md"
+  timed "throughput memory" 150 $py benchmarks/throughput.py --batches 610 --seconds 0.05 --no-baselines \
+    --memory 1048576 2097152 4194304 8388608 12582912 --label "memory bracket" --out "$res/benchmarks.md"
+  ;;
+*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf)" >&2; exit 2 ;;
 esac
 tar -czf - -C "$out" res | split -b 15M - "$out/res.tar.gz."
 rm -rf "$res"

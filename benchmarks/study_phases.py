@@ -6,7 +6,8 @@ One process, the study's whole batch as one chunk (as `biped_opt.study` runs it 
 phase timed on its own with JAX's ahead-of-time API: `evaluate.lower` (tracing to StableHLO),
 `.compile()` (XLA, or a hit in the persistent compilation cache), the call (the rollouts; run
 `--repeat` times, the first may include loading the executable), then the study's table, summary
-and figure written to a scratch folder. Prints one CSV row per phase. Run it twice in a row to see
+and figure written to a scratch folder. `--exported` goes through `biped_opt.exported` instead
+(as the commands do), whose first call traces and exports or loads an earlier export. Prints one CSV row per phase. Run it twice in a row to see
 a warm cache (the second process's compile phase is the cache load).
 """
 from __future__ import annotations
@@ -28,6 +29,9 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--unroll", type=int, default=1)
+    ap.add_argument("--exported", action="store_true",
+                    help="go through biped_opt.exported (as the commands do): the first call is "
+                         "trace + export, or a load of an earlier process's export, + compile")
     a = ap.parse_args()
     rows = []
     t = time.perf_counter()
@@ -60,10 +64,16 @@ def main() -> int:
     padded, n = sharding.pad_to_devices(dict(batch))
     b = sharding.put(padded, jax.numpy.result_type(float))
     phase("batch")
-    lowered = sim.evaluate.lower(cfg, b)
-    phase("trace")
-    compiled = lowered.compile()
-    phase("compile")
+    if a.exported:
+        from biped_opt import exported
+        compiled = lambda x: exported.call("evaluate", sim.evaluate, cfg, x)  # noqa: E731
+        jax.block_until_ready(compiled(b))
+        phase("export_or_load_compile_first_call")
+    else:
+        lowered = sim.evaluate.lower(cfg, b)
+        phase("trace")
+        compiled = lowered.compile()
+        phase("compile")
     for i in range(a.repeat):
         out = compiled(b)
         jax.block_until_ready(out)

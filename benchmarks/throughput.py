@@ -3,6 +3,7 @@
 Usage:
   python benchmarks/throughput.py                      # default batch sizes for the device
   python benchmarks/throughput.py --batches 64 256 --seconds 1 --json
+  python benchmarks/throughput.py --batches 610 32768 --variants eulerdamp sparse
   python benchmarks/throughput.py --out results/benchmarks.md   # (default) append a section
 
 MJX: `biped_opt.simulator.evaluate` (explicit Eq. 2/5 forces, float32, metrics reduced in the
@@ -38,14 +39,21 @@ def run_batch(batch: int) -> dict:
     return sharding.put(sharding.pad_to_devices(b)[0], jax.numpy.float32)
 
 
+VARIANTS = {  # --variants: other versions of the step, timed side by side with the default
+    "eulerdamp": ({"eulerdamp": True}, "previous step: with MJX Euler's implicit-damping pass"),
+    "sparse": ({"jacobian": "sparse"}, "sparse mass-matrix factorisation"),
+}
+
+
 def mjx_rate(batch: int, seconds: float, repeats: int = 2, pipeline: str = "lean",
-             unroll: int = 1) -> dict:
+             unroll: int = 1, variant: str | None = None) -> dict:
     import jax
 
     from biped_opt import simulator as sim
 
+    fields = VARIANTS[variant][0] if variant else {}
     cfg = sim.SimConfig(duration=seconds, settle=min(0.5, seconds / 2), pipeline=pipeline,
-                        unroll=unroll)
+                        unroll=unroll, **fields)
     b = run_batch(batch)
     t0 = time.perf_counter()
     jax.block_until_ready(sim.evaluate(cfg, b))
@@ -56,7 +64,8 @@ def mjx_rate(batch: int, seconds: float, repeats: int = 2, pipeline: str = "lean
         jax.block_until_ready(sim.evaluate(cfg, b))
         best = min(best, time.perf_counter() - t0)
     steps = batch * cfg.n_steps
-    name = f"mjx ({pipeline} pipeline{f', unroll {unroll}' if unroll > 1 else ''})"
+    name = (f"mjx ({pipeline} pipeline{f', unroll {unroll}' if unroll > 1 else ''}"
+            f"{f', {VARIANTS[variant][1]}' if variant else ''})")
     return {"engine": name, "batch": batch, "steps_per_s": steps / best,
             "rollouts10_per_s": steps / best / (10.0 / cfg.dt), "wall_s": best,
             "first_call_s": compile_s, "dt": cfg.dt}
@@ -150,6 +159,10 @@ def main(argv=None) -> int:
     ap.add_argument("--c-batch", type=int, default=None, help="batch of the C-engine run")
     ap.add_argument("--unroll", type=int, nargs="*", default=[],
                     help="also time these scan unroll factors at the smallest batch")
+    ap.add_argument("--variants", nargs="*", default=[], choices=sorted(VARIANTS),
+                    help="also time these versions of the step at the smallest and largest batch "
+                         "(eulerdamp: the previous step, with MJX's no-op implicit-damping pass; "
+                         "sparse: MJX's sparse mass-matrix factorisation)")
     ap.add_argument("--memory", type=int, nargs="*", default=[], metavar="BATCH",
                     help="also probe peak device memory at these batch sizes")
     ap.add_argument("--no-baselines", action="store_true",
@@ -196,6 +209,15 @@ def main(argv=None) -> int:
         rows.append(r)
         print(f"mjx unroll {u} batch {min(batches)}: {r['steps_per_s'] / 1e6:.3f} M steps/s",
               file=sys.stderr, flush=True)
+    for v in a.variants:
+        for b in sorted({min(batches), max(batches)}):
+            r = mjx_rate(b, seconds, variant=v)
+            r["device"] = device
+            rows.append(r)
+            same = next(x for x in rows if x["engine"] == "mjx (lean pipeline)" and x["batch"] == b)
+            r["default_over_variant"] = same["steps_per_s"] / r["steps_per_s"]
+            print(f"mjx {v} batch {b}: {r['steps_per_s'] / 1e6:.3f} M steps/s "
+                  f"(default / this: {r['default_over_variant']:.2f}x)", file=sys.stderr, flush=True)
     mem = memory_probe(a.memory) if a.memory else []
     if not a.no_baselines:
         cb = a.c_batch or (1024 if gpu else 64)
@@ -231,6 +253,11 @@ def main(argv=None) -> int:
             top = next(x for x in rows if x["engine"] == "mjx (lean pipeline)" and x["batch"] == one["batch"])
             lines.append(f"All host cores as devices / one host device at batch {one['batch']} (same run): "
                          f"{top['steps_per_s'] / one['steps_per_s']:.2f}x.")
+        for x in rows:
+            if "default_over_variant" in x:
+                v = next(k for k, (_, text) in VARIANTS.items() if text in x["engine"])
+                lines.append(f"Default step / {VARIANTS[v][1]} at batch {x['batch']} (same run): "
+                             f"{x['default_over_variant']:.2f}x.")
         if c:
             lines.append(f"Best MJX / C engine (same run): {ratio:.2f}x.")
         lines.append(f"dt = {best['dt'] * 1e3:g} ms, float32, {seconds:g} s rollouts of the `run` preset.\n")

@@ -37,6 +37,14 @@ class SimConfig:
     drop: float = 0.0005  # m the body starts above the standing height
     pipeline: str = "lean"  # MJX stages per step: "lean" (only what the model needs) or "full"
     unroll: int = 1  # `lax.scan` unroll of the rollout loop (a throughput lever, benchmarks/)
+    # Mass-matrix factorisation: "dense" (MJX's default below 60 dof: a batched Cholesky custom
+    # call) or "sparse" (MJX's tree-structured factorisation, elementwise ops XLA can fuse).
+    jacobian: str = "dense"
+    # MJX's Euler step re-factorises M + dt * diag(dof_damping) every step to integrate joint
+    # damping implicitly. This model has no joint damping (its damping is explicit, Eq. 2), so
+    # the pass recomputes the same acceleration; it is switched off unless this is True (kept
+    # only for the benchmark's before/after, benchmarks/NOTES.md).
+    eulerdamp: bool = False
 
     @property
     def n_steps(self) -> int:
@@ -47,23 +55,33 @@ class SimConfig:
         return int(round(self.settle / self.dt))
 
 
-def _prepare_model(geometry: model.Geometry, dt: float) -> tuple[mujoco.MjModel, mjx.Model]:
+def _prepare_model(geometry: model.Geometry, dt: float, jacobian: str = "dense",
+                   eulerdamp: bool = False) -> tuple[mujoco.MjModel, mjx.Model]:
     m = mujoco.MjModel.from_xml_string(model.build_xml(geometry))
     m.opt.timestep = dt
+    m.opt.jacobian = {"dense": mujoco.mjtJacobian.mjJAC_DENSE,
+                      "sparse": mujoco.mjtJacobian.mjJAC_SPARSE}[jacobian]
+    if not eulerdamp and not np.any(m.dof_damping):
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
     # Concrete arrays even when first asked for inside a jit trace (the result is cached).
     with jax.ensure_compile_time_eval():
         return m, mjx.put_model(m)
 
 
-def models(geometry: model.Geometry, dt: float):
+def models(geometry: model.Geometry, dt: float, jacobian: str = "dense", eulerdamp: bool = False):
     """(MjModel, mjx.Model) for a geometry and time step (cached per float width: a model put
     on the device in float32 must not serve a float64 computation, or vice versa)."""
-    return _models(geometry, dt, bool(jax.config.jax_enable_x64))
+    return _models(geometry, dt, jacobian, eulerdamp, bool(jax.config.jax_enable_x64))
+
+
+def cfg_models(cfg: SimConfig):
+    """`models` for a simulator configuration."""
+    return models(cfg.geometry, cfg.dt, cfg.jacobian, cfg.eulerdamp)
 
 
 @functools.lru_cache(maxsize=16)
-def _models(geometry: model.Geometry, dt: float, x64: bool):
-    return _prepare_model(geometry, dt)
+def _models(geometry: model.Geometry, dt: float, jacobian: str, eulerdamp: bool, x64: bool):
+    return _prepare_model(geometry, dt, jacobian, eulerdamp)
 
 
 def physical(p: Mapping[str, jax.Array], geometry: model.Geometry) -> dict[str, jax.Array]:
@@ -87,7 +105,7 @@ def hip_targets(t, A, B, omega):
 
 def initial_state(cfg: SimConfig, p: Mapping[str, jax.Array]):
     """Standing pose, legs straight, hips at P(0) = B, body `drop` above the ground contact."""
-    m, mx = models(cfg.geometry, cfg.dt)
+    m, mx = cfg_models(cfg)
     ix = model.indices(cfg.geometry)
     q = physical(p, cfg.geometry)
     d = mjx.make_data(mx)
@@ -180,7 +198,7 @@ def _advance(cfg: SimConfig, mx, q, template, state):
 
 def rollout(cfg: SimConfig, p: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
     """Simulate one biped; returns scalar metrics (see `metrics.finalize`)."""
-    _, mx = models(cfg.geometry, cfg.dt)
+    _, mx = cfg_models(cfg)
     q = physical(p, cfg.geometry)
     d0, anchor = initial_state(cfg, p)
     weight = cfg.geometry.total_mass * GRAVITY
@@ -219,13 +237,14 @@ def evaluate_np(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> dict[str, np
     """`evaluate` on numpy input, numpy output, with the gait class added.
 
     The batch is split across every device (`biped_opt.sharding`: padded to a multiple of the
-    device count, laid out along a one-axis mesh) and the results gathered back.
+    device count, laid out along a one-axis mesh) and the results gathered back. The traced
+    rollout is kept on disk (`biped_opt.exported`), so a later process skips tracing it.
     """
-    from biped_opt import sharding
+    from biped_opt import exported, sharding
 
     padded, n = sharding.pad_to_devices(dict(batch))
     b = sharding.put(padded, jnp.result_type(float))
-    out = {k: np.asarray(v)[:n] for k, v in evaluate(cfg, b).items()}
+    out = {k: np.asarray(v)[:n] for k, v in exported.call("evaluate", evaluate, cfg, b).items()}
     out["gait"] = metrics.classify(out, cfg.metric)
     return out
 
@@ -244,7 +263,7 @@ def trace(cfg: SimConfig, p: Mapping[str, float]) -> dict[str, np.ndarray]:
 
 @functools.partial(jax.jit, static_argnums=0)
 def _trace(cfg: SimConfig, p):
-    _, mx = models(cfg.geometry, cfg.dt)
+    _, mx = cfg_models(cfg)
     ix = model.indices(cfg.geometry)
     q = physical(p, cfg.geometry)
     d0, anchor = initial_state(cfg, p)

@@ -71,7 +71,11 @@ DEFAULT_SETTLE_S = 4.0  # s of hip periods iterated past the start-up transient
 DEFAULT_NEWTON_ITERS = 8
 # FD steps of the scan, in decades around cbrt(machine eps): the contact model is piecewise
 # smooth (see analyse_map), so agreement typically appears only below some step.
-FD_SCAN_DECADES = (2, 1, 0, -1, -2, -3)
+FD_SCAN_DECADES = (2, 1, 0, -1, -2, -3, -4)
+# The jacfwd Jacobian "agrees with finite differences" when some step of the scan matches it to
+# this relative error (entries, scaled by the largest): on the presets in float64 that happens at
+# steps of 6e-9 (walk) and 6e-10 (run), below which no switching slab is crossed.
+FD_AGREE_TOL = 1e-4
 _FRACTION_FLOOR = 1e-6  # fractional final steps below this many dt are dropped
 
 _JOINTS = ("hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l")
@@ -202,7 +206,7 @@ def period_map_for(cfg, w_min: float | None = None) -> StroboscopicMap:
     ix = model.indices(g)
     if (ix.root_x, ix.root_z) != (0, 1):
         raise ValueError(f"period map assumes qpos = [root_x, root_z, ...], got {ix}")
-    _, mx = sim.models(g, cfg.dt)
+    _, mx = sim.cfg_models(cfg)
     nq, nc = mx.nq, len(ix.contact_sites)
     fall_z = mc.fall_height * g.stand_height
     fold = math.radians(mc.knee_fold)
@@ -297,7 +301,9 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
       multipliers (list of {re, im, abs}, |.| descending), max_multiplier, stable (max < 1 at a
       converged fixed point), dominant_mode (largest components of the leading eigenvector) and,
       with fd_check, fd = {eps, max_abs_err, max_rel_err, eig_err, max_multiplier,
-      multipliers} and fd_scan (list of the same without multipliers, eps descending); plus
+      multipliers} and fd_scan (list of the same without multipliers, eps descending),
+      fd_best (the scan's row of least relative error) and fd_agrees (its error below
+      FD_AGREE_TOL); plus
       "_eigvals", "_fd_eigvals" (numpy complex, for `floquet.plot_multipliers`; pop them before
       writing JSON). Read the module docstring's "Smoothness" before trusting the multipliers
       of a contact model.
@@ -377,6 +383,9 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
             scan.append(row)
         out["fd_scan"] = scan
         out["_fd_eigvals"] = fd_eig
+        best = min(scan, key=lambda r: r["max_rel_err"])
+        out["fd_best"] = best
+        out["fd_agrees"] = bool(best["max_rel_err"] < FD_AGREE_TOL)
     return out
 
 
@@ -620,6 +629,11 @@ def _summary(label: str, r: dict, device: str, wall: float, dtype: str) -> str:
         lines.append("  FD scan     " + "; ".join(
             f"{row['eps']:.0e}: rel {row['max_rel_err']:.1e}, max|mu| {row['max_multiplier']:.3g}"
             for row in r["fd_scan"]))
+        if "fd_best" in r:
+            b = r["fd_best"]
+            lines.append(f"  FD agrees   {'yes' if r['fd_agrees'] else 'NO'} (best step "
+                         f"{b['eps']:.0e}: rel {b['max_rel_err']:.1e}, eigenvalue err "
+                         f"{b['eig_err']:.1e}; tolerance rel {FD_AGREE_TOL:g})")
     dom = ", ".join(f"{m['state']} {m['weight']:.2f}" for m in r["dominant_mode"])
     lines.append(f"  leading mode {dom}")
     lines.append(f"  {'#':>3} {'re':>10} {'im':>10} {'|mu|':>9}" + (f" {'|mu| FD':>9}" if fd else ""))

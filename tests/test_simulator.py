@@ -52,7 +52,7 @@ def test_mjx_matches_c_engine_with_ground_off():
         cfg = sim.SimConfig(duration=0.2, ground=False)
         p = dict(params.preset("run"), mu_stick=0.75, mu_slide=0.55)
         n = 300
-        _, mx = sim.models(cfg.geometry, cfg.dt)
+        _, mx = sim.cfg_models(cfg)
         pj = {k: jnp.asarray(v, jnp.float64) for k, v in p.items()}
         q = sim.physical(pj, cfg.geometry)
         d, anchor = sim.initial_state(cfg, pj)

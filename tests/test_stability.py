@@ -81,6 +81,7 @@ def test_oscillator_through_analyse_map_gives_exp_lambda_T():
     fd = out["fd"]
     assert fd["max_rel_err"] < 1e-8 and fd["eig_err"] < 1e-8
     assert fd["max_multiplier"] == pytest.approx(out["max_multiplier"], rel=1e-8)
+    assert out["fd_agrees"] and out["fd_best"]["max_rel_err"] < 1e-8
     # Settling contracts at the dominant multiplier's rate.
     h = np.array(out["settle_history"])
     np.testing.assert_allclose(h[2] / h[1], out["max_multiplier"], rtol=0.2)

@@ -1,0 +1,53 @@
+"""The on-disk cache of traced rollouts: same numbers as the direct rollout, reused across calls."""
+import jax
+import numpy as np
+import pytest
+
+from biped_opt import exported, params, sharding
+from biped_opt import simulator as sim
+
+CFG = sim.SimConfig(duration=0.02, settle=0.005)
+
+
+@pytest.fixture()
+def batch():
+    fr = params.sample_friction(jax.random.PRNGKey(0), 2)
+    des = {k: np.array([v]) for k, v in params.preset("run").items() if k not in fr}
+    return sharding.put(params.cross(des, fr), jax.numpy.result_type(float))
+
+
+def test_export_matches_direct_and_is_reused(tmp_path, monkeypatch, batch):
+    monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path))
+    monkeypatch.setattr(exported, "_LOADED", {})
+    out = exported.call("evaluate", sim.evaluate, CFG, batch)
+    files = list((tmp_path / "exported").glob("evaluate-*.bin"))
+    assert len(files) == 1
+    ref = sim.evaluate(CFG, batch)
+    for k in ref:  # the same computation, bit for bit
+        np.testing.assert_array_equal(np.asarray(out[k]), np.asarray(ref[k]))
+    assert float(np.asarray(ref["distance"]).min()) != 0.0  # the rollout moved the body
+
+    # A new process (empty in-memory table) loads the file instead of exporting again.
+    monkeypatch.setattr(exported, "_LOADED", {})
+
+    def no_export(*a, **k):
+        raise AssertionError("re-exported although the file exists")
+
+    monkeypatch.setattr(jax.export, "export", no_export)
+    again = exported.call("evaluate", sim.evaluate, CFG, batch)
+    np.testing.assert_array_equal(np.asarray(again["speed"]), np.asarray(ref["speed"]))
+
+
+def test_corrupt_file_is_rebuilt_and_keys_separate_configs(tmp_path, monkeypatch, batch):
+    monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path))
+    monkeypatch.setattr(exported, "_LOADED", {})
+    k = exported.key("evaluate", CFG, batch)
+    assert k == exported.key("evaluate", CFG, batch)
+    assert k != exported.key("evaluate", sim.SimConfig(duration=0.03, settle=0.005), batch)
+    path = tmp_path / "exported" / f"evaluate-{k}.bin"
+    path.parent.mkdir(parents=True)
+    path.write_bytes(b"not a serialised export")
+    out = exported.call("evaluate", sim.evaluate, CFG, batch)
+    assert np.all(np.isfinite(np.asarray(out["speed"])))
+    assert path.read_bytes() != b"not a serialised export"
+    assert jax.export.deserialize(bytearray(path.read_bytes())).nr_devices == jax.device_count()
