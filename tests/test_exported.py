@@ -1,4 +1,6 @@
 """The on-disk cache of traced rollouts: same numbers as the direct rollout, reused across calls."""
+import functools
+
 import jax
 import numpy as np
 import pytest
@@ -38,16 +40,32 @@ def test_export_matches_direct_and_is_reused(tmp_path, monkeypatch, batch):
     np.testing.assert_array_equal(np.asarray(again["speed"]), np.asarray(ref["speed"]))
 
 
-def test_corrupt_file_is_rebuilt_and_keys_separate_configs(tmp_path, monkeypatch, batch):
+@functools.partial(jax.jit, static_argnums=0)
+def _scaled(factor, x):
+    return {"y": x["x"] * factor}
+
+
+def test_corrupt_file_is_rebuilt_and_keys_separate_configs(tmp_path, monkeypatch):
+    """The cache logic on a toy function (compiles in milliseconds)."""
     monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path))
     monkeypatch.setattr(exported, "_LOADED", {})
-    k = exported.key("evaluate", CFG, batch)
-    assert k == exported.key("evaluate", CFG, batch)
-    assert k != exported.key("evaluate", sim.SimConfig(duration=0.03, settle=0.005), batch)
-    path = tmp_path / "exported" / f"evaluate-{k}.bin"
+    x = {"x": jax.numpy.arange(4.0)}
+    k = exported.key("scaled", 3.0, x)
+    assert k == exported.key("scaled", 3.0, x)
+    assert k != exported.key("scaled", 2.0, x)  # another static configuration
+    assert k != exported.key("scaled", 3.0, {"x": jax.numpy.arange(5.0)})  # another shape
+    path = tmp_path / "exported" / f"scaled-{k}.bin"
     path.parent.mkdir(parents=True)
     path.write_bytes(b"not a serialised export")
-    out = exported.call("evaluate", sim.evaluate, CFG, batch)
-    assert np.all(np.isfinite(np.asarray(out["speed"])))
-    assert path.read_bytes() != b"not a serialised export"
+    out = exported.call("scaled", _scaled, 3.0, x)
+    np.testing.assert_array_equal(np.asarray(out["y"]), [0.0, 3.0, 6.0, 9.0])
+    assert path.read_bytes() != b"not a serialised export"  # rebuilt, atomically replaced
     assert jax.export.deserialize(bytearray(path.read_bytes())).nr_devices == jax.device_count()
+
+
+def test_switched_off_by_environment(tmp_path, monkeypatch):
+    monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path))
+    monkeypatch.setenv("BIPED_OPT_EXPORT", "0")
+    out = exported.call("scaled", _scaled, 2.0, {"x": jax.numpy.ones(2)})
+    np.testing.assert_array_equal(np.asarray(out["y"]), [2.0, 2.0])
+    assert not (tmp_path / "exported").exists()
