@@ -2,12 +2,15 @@
 
 Usage:
   python benchmarks/recheck_front.py results/pareto          # writes results/pareto/recheck.csv
+  python benchmarks/recheck_front.py results/pareto --floquet   # also every member's multipliers
 
 A map is expensive (the committed one took 301 s on an H100); when the simulator or the
 classifier changes after it was made, this says whether its front still stands: each front
 member is simulated again with the map's seed, friction count and duration (from its
 config.json), on whatever device exists, and compared with the stored row (gait class, mean
-speed, speed spread, and whether any sample now falls or diverges).
+speed, speed spread, and whether any sample now falls or diverges). `--floquet` adds each
+member's largest Floquet multiplier (`pareto.with_multipliers`, as `pareto --floquet` does for
+a new map: the periodic gait at the centre of the friction ranges, NaN without one).
 """
 from __future__ import annotations
 
@@ -25,6 +28,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("map", help="a pareto output directory (with front.parquet and config.json)")
+    ap.add_argument("--floquet", action="store_true", help="add max_multiplier, floquet_stable")
     a = ap.parse_args(argv)
     from biped_opt import cli
 
@@ -51,6 +55,12 @@ def main(argv=None) -> int:
                        "speed_std_now": now["speed_std"].to_numpy(),
                        "falls_now": w["fell"].astype(bool).sum(axis=1),
                        "diverged_now": w["diverged"].astype(bool).sum(axis=1)})
+    if a.floquet:
+        mm = pareto.with_multipliers(cfg, front)
+        df["max_multiplier"] = mm["max_multiplier"].to_numpy()
+        df["floquet_stable"] = mm["floquet_stable"].to_numpy()
+        print(f"Floquet: {np.isfinite(df.max_multiplier).sum()} of {len(df)} members have a "
+              f"periodic orbit (residual < 1e-3), {int(df.floquet_stable.sum())} of them stable")
     io.atomic_write_text(d / "recheck.csv", df.to_csv(index=False))
     same = (df.gait == df.gait_now).mean()
     rel = (np.abs(df.speed_now - df.speed) / np.abs(df.speed).clip(1e-9)).median()

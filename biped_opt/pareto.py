@@ -738,7 +738,7 @@ def _write_csv(df: pd.DataFrame, path) -> None:
     io.atomic_write_text(path, df.to_csv(index=False))
 
 
-def _with_multipliers(cfg: ParetoConfig, front: pd.DataFrame) -> pd.DataFrame:
+def with_multipliers(cfg: ParetoConfig, front: pd.DataFrame) -> pd.DataFrame:
     """Add `max_multiplier` (periodic gait at the centre of the friction ranges; NaN: no
     periodic orbit or a fall) to every front member, one batched `floquet_values` call."""
     import jax.numpy as jnp
@@ -766,7 +766,7 @@ def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: s
     _write_parquet(pts, out / "points.parquet")
     _write_parquet(ex.worlds, out / "worlds.parquet")
     if cfg.floquet and len(res["front"]):
-        res["front"] = _with_multipliers(cfg, res["front"])
+        res["front"] = with_multipliers(cfg, res["front"])
     io.write_table(res["front"], out / "front")
     io.write_table(res["archive"], out / "archive")
     _write_csv(res["refresh"], out / "refresh.csv")
