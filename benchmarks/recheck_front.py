@@ -10,7 +10,8 @@ member is simulated again with the map's seed, friction count and duration (from
 config.json), on whatever device exists, and compared with the stored row (gait class, mean
 speed, speed spread, and whether any sample now falls or diverges). `--floquet` adds each
 member's largest Floquet multiplier (`pareto.with_multipliers`, as `pareto --floquet` does for
-a new map: the periodic gait at the centre of the friction ranges, NaN without one).
+a new map: the periodic gait at the centre of the friction ranges, NaN without one) to
+recheck.csv and to the map's front table (front.parquet, front.csv).
 """
 from __future__ import annotations
 
@@ -59,6 +60,10 @@ def main(argv=None) -> int:
         mm = pareto.with_multipliers(cfg, front)
         df["max_multiplier"] = mm["max_multiplier"].to_numpy()
         df["floquet_stable"] = mm["floquet_stable"].to_numpy()
+        # The front table itself gains the two columns (as `pareto --floquet` writes them).
+        front = front.assign(max_multiplier=df["max_multiplier"].to_numpy(),
+                             floquet_stable=df["floquet_stable"].to_numpy())
+        io.write_table(front, d / "front")
         print(f"Floquet: {np.isfinite(df.max_multiplier).sum()} of {len(df)} members have a "
               f"periodic orbit (residual < 1e-3), {int(df.floquet_stable.sum())} of them stable")
     io.atomic_write_text(d / "recheck.csv", df.to_csv(index=False))

@@ -101,6 +101,41 @@ def make_fitness(cfg, n_friction):
     return f
 
 
+def front_pairs(front: pd.DataFrame) -> np.ndarray:
+    """Joint start vectors [S, C1, C2] from a Pareto front (`pareto`, `recheck_front.py`).
+
+    Every walk or run member that is Floquet-stable (column `floquet_stable`; all walk and run
+    members if the table has none) keeps its springs and its own control for its own gait, and
+    takes each stable member of the other gait's control for the other one. Returns (n, 18).
+    """
+    cls = front["gait"]
+    ok = front["floquet_stable"].astype(bool) if "floquet_stable" in front else True
+    walks, runs = front[(cls == "walk") & ok], front[(cls == "run") & ok]
+    rows = []
+    for own, other, walk_is_own in ((walks, runs, True), (runs, walks, False)):
+        for _, body in own.iterrows():
+            s = [float(body[n]) for n in S_NAMES]
+            c_own = [float(body[n]) for n in C_NAMES]
+            for _, o in other.iterrows():
+                c_other = [float(o[n]) for n in C_NAMES]
+                rows.append(s + (c_own + c_other if walk_is_own else c_other + c_own))
+    if not rows:
+        raise ParamError("--seed-front: the front has no stable walk or run member to start from")
+    return np.array(rows)
+
+
+def best_seed(f, pairs: np.ndarray, lo, hi, key, chunk: int = 64) -> tuple[np.ndarray, np.ndarray]:
+    """Fitness of every start vector (one friction draw for all); the best one and all values."""
+    import jax.numpy as jnp
+
+    x = np.clip(pairs, lo, hi)
+    n = len(x)
+    pad = np.concatenate([x, np.repeat(x[-1:], -n % chunk, axis=0)])
+    vals = np.concatenate([np.asarray(f(jnp.asarray(pad[i:i + chunk], jnp.float32), key))
+                           for i in range(0, len(pad), chunk)])[:n]
+    return x[int(np.nanargmin(vals))], vals
+
+
 def transition(cfg, walk, run, fr, n=21) -> pd.DataFrame:
     from biped_opt import simulator as sim
 
@@ -130,6 +165,10 @@ def parser():
     p.add_argument("--out", default=str(RESULTS))
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
     p.add_argument("--no-floquet", action="store_true", help="skip the Floquet multipliers")
+    p.add_argument("--seed-front", metavar="DIR", default=None,
+                   help="start from the best pairing of a Pareto map's Floquet-stable walk and run "
+                        "members (one body's springs and control, the other gait's control), e.g. "
+                        "results/pareto")
     return p
 
 
@@ -164,6 +203,14 @@ def main(argv=None) -> int:
         lo, hi = bounds()
         x0 = np.clip(start_point(), lo, hi)
         f = make_fitness(cfg, a.frictions)
+        if a.seed_front and state is None:
+            front = io.load_table(pathlib.Path(a.seed_front) / "front.parquet")
+            pairs = front_pairs(front)
+            x0, vals = best_seed(f, pairs, lo, hi, jax.random.PRNGKey(a.seed + 500))
+            io.write_table(pd.DataFrame(pairs, columns=list(NAMES)).assign(fitness=vals),
+                           out / "seeds")
+            print(f"seeded from {a.seed_front}: {len(pairs)} pairings of stable front members, "
+                  f"best fitness {np.nanmin(vals):.3f}", file=sys.stderr)
         bar = cli.progress(budget, "one body", "cand")
         t0 = time.perf_counter()
 

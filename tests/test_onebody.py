@@ -49,3 +49,24 @@ def test_fitness_formula_on_synthetic_metrics(monkeypatch):
     # cand 2: the walking control runs -> wrong gait +200
     assert abs(fit[2] - (200 + 0.1)) < 1e-3
     assert np.argsort(fit).tolist() == [0, 2, 1]
+
+
+def test_front_pairs_pair_each_stable_body_with_the_other_gaits_controls():
+    import pandas as pd
+    import pytest
+
+    rows = []
+    for i, (gait, stable) in enumerate([("walk", True), ("walk", True), ("run", True),
+                                        ("run", False), ("hop", True)]):
+        r = {n: float(i) for n in params.S_NAMES}
+        r.update({"C.A": 10.0 + i, "C.B": -i, "C.w": 1.0 + i})
+        rows.append({**r, "gait": gait, "floquet_stable": stable})
+    pairs = onebody.front_pairs(pd.DataFrame(rows))
+    # Two stable walks x one stable run, and the run's body x both walks' controls.
+    assert pairs.shape == (4, 18)
+    walk, run = onebody.split(pairs[0])  # walk 0's body and control, run 2's control
+    assert walk["S.K11"] == 0.0 and walk["C.A"] == 10.0 and run["C.A"] == 12.0
+    walk, run = onebody.split(pairs[-1])  # run 2's body and control, walk 1's control
+    assert run["S.K11"] == 2.0 and run["C.w"] == 3.0 and walk["C.w"] == 2.0
+    with pytest.raises(params.ParamError):
+        onebody.front_pairs(pd.DataFrame(rows).assign(floquet_stable=False))
