@@ -28,8 +28,16 @@ simulate-walk: $(STAMP)
 simulate-run: $(STAMP)
 	$(PY) -m biped_opt.simulate --preset run --figures results/simulate/run
 
+# The committed results/one_body: CMA-ES on [S, C1, C2] started from the best pairing of the
+# Pareto map's Floquet-stable walk and run members (about 11 min on 2 CPU cores). Override, e.g.
+# ONEBODY_FLAGS="--budget 3000" for the unseeded full-size search on a GPU.
+ONEBODY_FLAGS ?= --seed-front results/pareto --budget 192 --popsize 16 --sigma0 0.05 --frictions 4 --duration 6
 study-one-body: $(STAMP)
 	$(PY) -m biped_opt.onebody $(ONEBODY_FLAGS)
+	$(PY) -m biped_opt.simulate --params results/one_body/walk.json --figures results/one_body/figures_walk
+	$(PY) -m biped_opt.simulate --params results/one_body/run.json --figures results/one_body/figures_run
+	$(PY) -m biped_opt.stability --params results/one_body/walk.json --x64 --out results/one_body/stability --figure results/one_body/stability/walk.png
+	$(PY) -m biped_opt.stability --params results/one_body/run.json --x64 --out results/one_body/stability --figure results/one_body/stability/run.png
 
 # One target per shipped study: study-walk-speed runs studies/walk_speed.toml, and so on (a static
 # pattern rule: make applies no implicit pattern rule to a .PHONY target, but this one is explicit).

@@ -16,6 +16,9 @@ wrong gait worse than any with both gaits right. Then, for the best body:
   * the Floquet multipliers of both gaits (`biped_opt.stability`), stable when max |m| < 1;
   * a walk-to-run transition map: the control interpolated linearly from C1 to C2
     (s = 0 ... 1) over the friction samples, gait class and speed against s.
+`--seed-front DIR` starts CMA-ES from the best pairing of a Pareto map's Floquet-stable walk and
+run members (`front_pairs`: one member's springs and control with another member's control for
+the other gait), which is how `make study-one-body` found the committed body.
 Outputs: results/one_body/ (best.json with S, C1, C2 and the walk/run parameter files
 walk.json and run.json for `simulate --params`, history.csv, transition.csv/.parquet,
 transition.png, multipliers.json, summary.txt) and a checkpoint per generation (--resume).
