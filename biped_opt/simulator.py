@@ -37,8 +37,11 @@ class SimConfig:
     drop: float = 0.0005  # m the body starts above the standing height
     pipeline: str = "lean"  # MJX stages per step: "lean" (only what the model needs) or "full"
     unroll: int = 1  # `lax.scan` unroll of the rollout loop (a throughput lever, benchmarks/)
-    # Mass-matrix factorisation: "dense" (MJX's default below 60 dof: a batched Cholesky custom
-    # call) or "sparse" (MJX's tree-structured factorisation, elementwise ops XLA can fuse).
+    # Mass-matrix factorisation: "dense" (MJX's default below 60 dof, a batched Cholesky) or
+    # "sparse" (MJX's tree-structured LDL, elementwise ops XLA can fuse: 1.16x the throughput at
+    # batch 32,768 on an H100, up to 1.17x on the 2-core CPU; benchmarks/NOTES.md row 15). Sparse
+    # changes float32 rounding, which flips the class of marginal worlds (5 % of run_speed's), so
+    # the committed results keep dense; sparse is opt-in.
     jacobian: str = "dense"
     # MJX's Euler step re-factorises M + dt * diag(dof_damping) every step to integrate joint
     # damping implicitly. This model has no joint damping (its damping is explicit, Eq. 2), so
