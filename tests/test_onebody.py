@@ -70,3 +70,14 @@ def test_front_pairs_pair_each_stable_body_with_the_other_gaits_controls():
     assert run["S.K11"] == 2.0 and run["C.w"] == 3.0 and walk["C.w"] == 2.0
     with pytest.raises(params.ParamError):
         onebody.front_pairs(pd.DataFrame(rows).assign(floquet_stable=False))
+
+
+def test_missing_seed_front_exits_2_with_one_line(tmp_path, capsys):
+    import pytest
+
+    with pytest.raises(SystemExit) as e:
+        onebody.main(["--seed-front", str(tmp_path / "nowhere"), "--budget", "1",
+                      "--out", str(tmp_path / "out")])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nowhere" in err[0]
