@@ -20,8 +20,10 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+# One host device and no exported rollouts: each test module compiles once (tests/test_exported.py
+# switches the export back on and checks it against the direct rollout, bit for bit).
 test: $(STAMP)
-	JAX_PLATFORMS=cpu BIPED_OPT_NO_PROGRESS=1 BIPED_OPT_HOST_DEVICES=1 $(PY) -m pytest tests
+	JAX_PLATFORMS=cpu BIPED_OPT_NO_PROGRESS=1 BIPED_OPT_HOST_DEVICES=1 BIPED_OPT_EXPORT=0 $(PY) -m pytest tests
 
 simulate-walk: $(STAMP)
 	$(PY) -m biped_opt.simulate --preset walk --figures results/simulate/walk

@@ -6,6 +6,7 @@
     .venv/bin/python benchmarks/calibrate.py readings   # the geometry readings tried (5 s, 3 frictions)
     .venv/bin/python benchmarks/calibrate.py presets_r3 # pass 2: best run reading (l10 = l11 = 0.04)
     .venv/bin/python benchmarks/calibrate.py chaos      # pass 2: mu_stick + 1e-4 at the default dt
+    .venv/bin/python benchmarks/calibrate.py pass3      # pass 3: unknowns not varied before (5 s, 3 frictions)
 """
 from __future__ import annotations
 
@@ -125,6 +126,40 @@ def readings(duration=5.0):
                   + f" | {', '.join(o['gait'][s])} |", flush=True)
 
 
+# Pass 3: unknowns the paper leaves open that passes 1-2 did not vary, each alone on the default.
+PASS3 = {
+    "default (R3)": {},
+    "knee may hyperextend 5 deg": dict(knee_range=(-5.0, 150.0)),
+    "knee may hyperextend 10 deg": dict(knee_range=(-10.0, 150.0)),
+    "soft knee stop (10 N m/rad)": dict(knee_stop_stiffness=10.0),
+    "stiff knee stop (200 N m/rad)": dict(knee_stop_stiffness=200.0),
+    "servo damping kv 2": dict(servo_kv=2.0),
+    "servo damping kv 5": dict(servo_kv=5.0),
+    "ground damping b 10": dict(ground_b=10.0),
+    "ground damping b 30": dict(ground_b=30.0),
+    "stiction spring 2000 N/m": dict(stiction_stiffness=2000.0),
+    "stiction spring 20000 N/m": dict(stiction_stiffness=20000.0),
+    "ankle range +-30 deg": dict(ankle_range=(-30.0, 30.0)),
+    "strings cut at knee 30 deg": dict(string_ref_knee=30.0),
+}
+
+
+def pass3(duration=5.0):
+    fr = params.sample_friction(jax.random.PRNGKey(0), 3)
+    print("| reading | preset | speed | duty | double | flight | GRF peaks | multi-peak frac | "
+          "step freq | gaits |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for rname, over in PASS3.items():
+        cfg = sim.SimConfig(duration=duration, geometry=dataclasses.replace(G0, **over))
+        o = _run(cfg, [params.preset("walk"), params.preset("run")], fr)
+        for j, name in enumerate(("walk", "run")):
+            sl = slice(3 * j, 3 * j + 3)
+            print(f"| {rname} | {name} | " + " | ".join(
+                f"{o[m][sl].mean():.2f}" for m in ("speed", "duty", "double_support", "flight",
+                                                   "grf_peaks", "multi_peak_frac", "step_freq"))
+                  + f" | {', '.join(o['gait'][sl])} |", flush=True)
+
+
 if __name__ == "__main__":
     what = sys.argv[1] if len(sys.argv) > 1 else "table"
     {"table": table, "presets": presets,
@@ -132,4 +167,4 @@ if __name__ == "__main__":
                                    label="R3 reading (hip_front = hip_back = 0.04)"),
      "chaos": lambda: presets(fr=dict(FR10, mu_stick=FR10["mu_stick"] + 1e-4),
                               label="defaults, mu_stick + 1e-4"), "dt": dt_check, "dt2": lambda: dt_check(dts=(0.00025, 0.000125)),
-     "dt4": lambda: dt_check(dts=(0.00025, 0.000125, 0.0000625, 0.00003125)), "readings": readings}[what]()
+     "dt4": lambda: dt_check(dts=(0.00025, 0.000125, 0.0000625, 0.00003125)), "readings": readings, "pass3": pass3}[what]()

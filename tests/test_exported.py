@@ -20,6 +20,7 @@ def batch():
 
 def test_export_matches_direct_and_is_reused(tmp_path, monkeypatch, batch):
     monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path))
+    monkeypatch.setenv("BIPED_OPT_EXPORT", "1")  # `make test` switches it off for the other modules
     monkeypatch.setattr(exported, "_LOADED", {})
     out = exported.call("evaluate", sim.evaluate, CFG, batch)
     files = list((tmp_path / "exported").glob("evaluate-*.bin"))
@@ -48,6 +49,7 @@ def _scaled(factor, x):
 def test_corrupt_file_is_rebuilt_and_keys_separate_configs(tmp_path, monkeypatch):
     """The cache logic on a toy function (compiles in milliseconds)."""
     monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path))
+    monkeypatch.setenv("BIPED_OPT_EXPORT", "1")
     monkeypatch.setattr(exported, "_LOADED", {})
     x = {"x": jax.numpy.arange(4.0)}
     k = exported.key("scaled", 3.0, x)
