@@ -7,6 +7,7 @@
     .venv/bin/python benchmarks/calibrate.py presets_r3 # pass 2: best run reading (l10 = l11 = 0.04)
     .venv/bin/python benchmarks/calibrate.py chaos      # pass 2: mu_stick + 1e-4 at the default dt
     .venv/bin/python benchmarks/calibrate.py pass3      # pass 3: unknowns not varied before (5 s, 3 frictions)
+    .venv/bin/python benchmarks/calibrate.py pass3b     # pass 3: around the string cut at knee 30 deg
 """
 from __future__ import annotations
 
@@ -142,14 +143,22 @@ PASS3 = {
     "ankle range +-30 deg": dict(ankle_range=(-30.0, 30.0)),
     "strings cut at knee 30 deg": dict(string_ref_knee=30.0),
 }
+# Pass 3b: around the one pass-3 reading that gave the double-humped walk (knee 30 deg).
+PASS3B = {
+    "strings cut at knee 22.5 deg": dict(string_ref_knee=22.5),
+    "strings cut at knee 25 deg": dict(string_ref_knee=25.0),
+    "strings cut at knee 27.5 deg": dict(string_ref_knee=27.5),
+    "knee 25 deg + stiff knee stop": dict(string_ref_knee=25.0, knee_stop_stiffness=200.0),
+    "knee 30 deg + stiff knee stop": dict(string_ref_knee=30.0, knee_stop_stiffness=200.0),
+}
 
 
-def pass3(duration=5.0):
+def pass3(duration=5.0, table=None):
     fr = params.sample_friction(jax.random.PRNGKey(0), 3)
     print("| reading | preset | speed | duty | double | flight | GRF peaks | multi-peak frac | "
           "step freq | gaits |")
     print("|---|---|---|---|---|---|---|---|---|---|")
-    for rname, over in PASS3.items():
+    for rname, over in (table or PASS3).items():
         cfg = sim.SimConfig(duration=duration, geometry=dataclasses.replace(G0, **over))
         o = _run(cfg, [params.preset("walk"), params.preset("run")], fr)
         for j, name in enumerate(("walk", "run")):
@@ -167,4 +176,5 @@ if __name__ == "__main__":
                                    label="R3 reading (hip_front = hip_back = 0.04)"),
      "chaos": lambda: presets(fr=dict(FR10, mu_stick=FR10["mu_stick"] + 1e-4),
                               label="defaults, mu_stick + 1e-4"), "dt": dt_check, "dt2": lambda: dt_check(dts=(0.00025, 0.000125)),
-     "dt4": lambda: dt_check(dts=(0.00025, 0.000125, 0.0000625, 0.00003125)), "readings": readings, "pass3": pass3}[what]()
+     "dt4": lambda: dt_check(dts=(0.00025, 0.000125, 0.0000625, 0.00003125)), "readings": readings, "pass3": pass3,
+     "pass3b": lambda: pass3(table=PASS3B)}[what]()
