@@ -1,4 +1,4 @@
-"""The on-disk cache of traced rollouts: same numbers as the direct rollout, reused across calls."""
+"""The on-disk cache of traced rollouts: same numbers as the direct rollout, reused across processes."""
 import functools
 
 import jax
@@ -18,7 +18,7 @@ def batch():
     return sharding.put(params.cross(des, fr), jax.numpy.result_type(float))
 
 
-def test_export_matches_direct_and_is_reused(tmp_path, monkeypatch, batch):
+def test_export_matches_direct_rollout_bitwise(tmp_path, monkeypatch, batch):
     monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path))
     monkeypatch.setenv("BIPED_OPT_EXPORT", "1")  # `make test` switches it off for the other modules
     monkeypatch.setattr(exported, "_LOADED", {})
@@ -29,16 +29,6 @@ def test_export_matches_direct_and_is_reused(tmp_path, monkeypatch, batch):
     for k in ref:  # the same computation, bit for bit
         np.testing.assert_array_equal(np.asarray(out[k]), np.asarray(ref[k]))
     assert float(np.asarray(ref["distance"]).min()) != 0.0  # the rollout moved the body
-
-    # A new process (empty in-memory table) loads the file instead of exporting again.
-    monkeypatch.setattr(exported, "_LOADED", {})
-
-    def no_export(*a, **k):
-        raise AssertionError("re-exported although the file exists")
-
-    monkeypatch.setattr(jax.export, "export", no_export)
-    again = exported.call("evaluate", sim.evaluate, CFG, batch)
-    np.testing.assert_array_equal(np.asarray(again["speed"]), np.asarray(ref["speed"]))
 
 
 @functools.partial(jax.jit, static_argnums=0)
@@ -63,6 +53,16 @@ def test_corrupt_file_is_rebuilt_and_keys_separate_configs(tmp_path, monkeypatch
     np.testing.assert_array_equal(np.asarray(out["y"]), [0.0, 3.0, 6.0, 9.0])
     assert path.read_bytes() != b"not a serialised export"  # rebuilt, atomically replaced
     assert jax.export.deserialize(bytearray(path.read_bytes())).nr_devices == jax.device_count()
+
+    # A new process (empty in-memory table) loads the file instead of exporting again.
+    monkeypatch.setattr(exported, "_LOADED", {})
+
+    def no_export(*a, **k):
+        raise AssertionError("re-exported although the file exists")
+
+    monkeypatch.setattr(jax.export, "export", no_export)
+    again = exported.call("scaled", _scaled, 3.0, x)
+    np.testing.assert_array_equal(np.asarray(again["y"]), [0.0, 3.0, 6.0, 9.0])
 
 
 def test_switched_off_by_environment(tmp_path, monkeypatch):
