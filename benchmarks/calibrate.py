@@ -114,17 +114,23 @@ def dt_check(duration=10.0, dts=(0.0005, 0.00025, 0.000125)):
                   f"change {100 * (b - a) / abs(a):+.2f} %")
 
 
-def readings(duration=5.0):
+PROBE_KEYS = ("speed", "duty", "double_support", "flight", "grf_peaks", "step_freq")
+
+
+def _probe(table: dict, keys=PROBE_KEYS, duration=5.0):
+    """One markdown row per (reading, preset): means over the first 3 friction samples, 5 s."""
     fr = params.sample_friction(jax.random.PRNGKey(0), 3)
-    for rname, over in READINGS.items():
+    for rname, over in table.items():
         cfg = sim.SimConfig(duration=duration, geometry=dataclasses.replace(G0, **over))
         o = _run(cfg, [params.preset("walk"), params.preset("run")], fr)
         for j, name in enumerate(("walk", "run")):
             s = slice(3 * j, 3 * j + 3)
-            print(f"| {rname} | {name} | " + " | ".join(
-                f"{o[m][s].mean():.2f}" for m in ("speed", "duty", "double_support", "flight",
-                                                  "grf_peaks", "step_freq"))
+            print(f"| {rname} | {name} | " + " | ".join(f"{o[m][s].mean():.2f}" for m in keys)
                   + f" | {', '.join(o['gait'][s])} |", flush=True)
+
+
+def readings(duration=5.0):
+    _probe(READINGS, duration=duration)
 
 
 # Pass 3: unknowns the paper leaves open that passes 1-2 did not vary, each alone on the default.
@@ -154,19 +160,11 @@ PASS3B = {
 
 
 def pass3(duration=5.0, table=None):
-    fr = params.sample_friction(jax.random.PRNGKey(0), 3)
     print("| reading | preset | speed | duty | double | flight | GRF peaks | multi-peak frac | "
           "step freq | gaits |")
     print("|---|---|---|---|---|---|---|---|---|---|")
-    for rname, over in (table or PASS3).items():
-        cfg = sim.SimConfig(duration=duration, geometry=dataclasses.replace(G0, **over))
-        o = _run(cfg, [params.preset("walk"), params.preset("run")], fr)
-        for j, name in enumerate(("walk", "run")):
-            sl = slice(3 * j, 3 * j + 3)
-            print(f"| {rname} | {name} | " + " | ".join(
-                f"{o[m][sl].mean():.2f}" for m in ("speed", "duty", "double_support", "flight",
-                                                   "grf_peaks", "multi_peak_frac", "step_freq"))
-                  + f" | {', '.join(o['gait'][sl])} |", flush=True)
+    _probe(table or PASS3, ("speed", "duty", "double_support", "flight", "grf_peaks",
+                            "multi_peak_frac", "step_freq"), duration)
 
 
 if __name__ == "__main__":

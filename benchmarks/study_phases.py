@@ -17,7 +17,7 @@ import time
 T_START = time.perf_counter()
 
 import argparse  # noqa: E402
-import math  # noqa: E402
+import dataclasses  # noqa: E402
 import pathlib  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
@@ -48,19 +48,14 @@ def main() -> int:
     import jax
     import numpy as np
 
-    from biped_opt import params, sharding, simulator as sim, study as st
+    from biped_opt import sharding, simulator as sim, study as st
     phase("imports")
     s = st.load_study(a.study)
     if a.duration:
         s["duration"] = a.duration
-    kw = {"duration": s["duration"], "settle": min(s["settle"], s["duration"] / 2),
-          "unroll": a.unroll}
-    if s["dt"]:
-        kw["dt"] = s["dt"]
-    cfg = sim.SimConfig(**kw)
-    fr = params.sample_friction(jax.random.PRNGKey(s["seed"]), s["friction_samples"],
-                                s["friction_ranges"])
-    batch = params.cross(st.designs(s), fr)
+    cfg = dataclasses.replace(st.sim_config(s), settle=min(s["settle"], s["duration"] / 2),
+                              unroll=a.unroll)
+    batch = st.worlds(s)
     padded, n = sharding.pad_to_devices(dict(batch))
     b = sharding.put(padded, jax.numpy.result_type(float))
     phase("batch")

@@ -34,14 +34,18 @@ def use_all_host_cores() -> None:
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
 
 
+def cache_dir() -> str:
+    """JAX's persistent compilation cache (and `biped_opt.exported`'s files below it)."""
+    return os.environ.get("BIPED_OPT_CACHE", os.path.join(os.getcwd(), ".cache", "jax"))
+
+
 def setup_jax(x64: bool = False) -> None:
     """Persistent compilation cache in a visible directory, float64 on request, and one host
     device per CPU core."""
     use_all_host_cores()
     import jax
 
-    cache = os.environ.get("BIPED_OPT_CACHE", os.path.join(os.getcwd(), ".cache", "jax"))
-    jax.config.update("jax_compilation_cache_dir", cache)
+    jax.config.update("jax_compilation_cache_dir", cache_dir())
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     if x64:

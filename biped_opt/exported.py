@@ -31,8 +31,9 @@ def enabled() -> bool:
 
 
 def cache_dir() -> pathlib.Path:
-    base = os.environ.get("BIPED_OPT_CACHE", os.path.join(os.getcwd(), ".cache", "jax"))
-    return pathlib.Path(base) / "exported"
+    from biped_opt import cli
+
+    return pathlib.Path(cli.cache_dir()) / "exported"
 
 
 @functools.lru_cache(maxsize=1)

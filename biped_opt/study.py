@@ -138,6 +138,25 @@ def designs(study: dict) -> dict[str, np.ndarray]:
     return out
 
 
+def sim_config(study: dict):
+    """The study's `simulator.SimConfig` (duration, settling time, its dt if it names one)."""
+    from biped_opt import simulator as sim
+
+    kw = {"duration": study["duration"], "settle": study["settle"]}
+    if study["dt"]:
+        kw["dt"] = study["dt"]
+    return sim.SimConfig(**kw)
+
+
+def worlds(study: dict) -> dict:
+    """Every (design, friction sample) world of the study, as flat arrays (designs x samples)."""
+    import jax
+
+    fr = params.sample_friction(jax.random.PRNGKey(study["seed"]), study["friction_samples"],
+                                study["friction_ranges"])
+    return params.cross(designs(study), fr)
+
+
 def chunk_size(n_worlds: int) -> int:
     """Fixed chunk size per device class: big batches on accelerators, small on the CPU."""
     import jax
@@ -158,18 +177,10 @@ def run_study(study: dict, out_dir: pathlib.Path, resume: bool = False, chunk: i
     `max_chunks` stops after that many newly computed chunks (returns None), which is how the
     tests interrupt a study.
     """
-    import jax
-
     from biped_opt import simulator as sim
 
-    cfg_kwargs = {"duration": study["duration"], "settle": study["settle"]}
-    if study["dt"]:
-        cfg_kwargs["dt"] = study["dt"]
-    cfg = sim.SimConfig(**cfg_kwargs)
-    fr = params.sample_friction(jax.random.PRNGKey(study["seed"]), study["friction_samples"],
-                                study["friction_ranges"])
-    des = designs(study)
-    batch = params.cross(des, fr)
+    cfg = sim_config(study)
+    batch = worlds(study)
     n = len(batch["mu_stick"])
     size = chunk or chunk_size(n)
     n_chunks = math.ceil(n / size)
