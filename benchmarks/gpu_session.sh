@@ -8,6 +8,7 @@
 #   bash benchmarks/gpu_session.sh onebody OUTDIR   # the full-size one-body search (resumable)
 #   bash benchmarks/gpu_session.sh phases OUTDIR    # where a study's wall time goes; memory bracket
 #   bash benchmarks/gpu_session.sh perf OUTDIR      # whole-study wall times, phases, step variants, memory
+#   bash benchmarks/gpu_session.sh flags OUTDIR     # loop-body kernel counts; Triton gemms vs default
 #
 # Needs the package importable (PYTHONPATH=$PWD or an installed .venv). Each step has its own time
 # limit so the script ends inside a 10-minute job; results land in OUTDIR/res (a tree shaped
@@ -15,7 +16,7 @@
 # parts: `cat res.tar.gz.* | tar -xz` unpacks it). The pareto phase resumes from gpu_carry/pareto
 # when that folder exists (a previous session's unpacked res/pareto, checkpoint included).
 set -u
-phase=${1:?phase: studies, pareto, final, search, onebody, phases or perf}
+phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf or flags}
 out=${2:?output directory}
 mkdir -p "$out/res"
 res=$out/res
@@ -100,7 +101,21 @@ perf)  # issue 6 in one call: the studies cold and warm (compilation cache + exp
   timed "throughput memory" 150 $py benchmarks/throughput.py --batches 610 --seconds 0.05 --no-baselines \
     --memory 1048576 2097152 4194304 8388608 12582912 --label "memory bracket" --out "$res/benchmarks.md"
   ;;
-*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf)" >&2; exit 2 ;;
+flags)  # issue 6: the loop body's kernels, and XLA's Triton gemms against the default, side by side
+  tg="--xla_gpu_triton_gemm_any=true"
+  for j in dense sparse; do
+    timed "hlo $j" 90 $py benchmarks/hlo_kernels.py --batch 610 --jacobian $j --out "$res/hlo_kernels.md"
+  done
+  timed "hlo dense triton" 90 env XLA_FLAGS=$tg $py benchmarks/hlo_kernels.py --batch 610 --out "$res/hlo_kernels.md"
+  timed "throughput" 150 $py benchmarks/throughput.py --batches 610 32768 --seconds 1 --no-baselines \
+    --variants sparse --out "$res/benchmarks.md"
+  timed "throughput triton" 150 env XLA_FLAGS=$tg $py benchmarks/throughput.py --batches 610 32768 \
+    --seconds 1 --no-baselines --variants sparse --label "with XLA_FLAGS=$tg" --out "$res/benchmarks.md"
+  rm -rf "$BIPED_OPT_CACHE"
+  timed "run_speed cold, triton" 150 env XLA_FLAGS=$tg $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed-triton"
+  timed "run_speed warm, triton" 90 env XLA_FLAGS=$tg $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed-triton-warm"
+  ;;
+*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags)" >&2; exit 2 ;;
 esac
 tar -czf - -C "$out" res | split -b 15M - "$out/res.tar.gz."
 rm -rf "$res"

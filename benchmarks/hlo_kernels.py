@@ -1,0 +1,146 @@
+"""What one physics step compiles to: the ops of the rollout's loop body in XLA's optimised HLO.
+
+On a GPU every top-level op of the while body (a fusion, a custom call such as a Cholesky, a
+cuBLAS gemm, a copy, ...) is at least one kernel launch per step, so their count is the
+launch-latency floor of a small batch (a 610-world study) and their kinds show what XLA could
+not fuse. Nested loops (the step's own small while loops) are counted with their trip count
+unknown, once each.
+
+    python benchmarks/hlo_kernels.py --batch 610                 # default step
+    python benchmarks/hlo_kernels.py --batch 610 --jacobian sparse --json
+    XLA_FLAGS=--xla_gpu_triton_gemm_any=true python benchmarks/hlo_kernels.py --batch 610
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import pathlib
+import re
+import sys
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+
+# Ops that move no data or only rename it: no kernel.
+FREE = {"parameter", "get-tuple-element", "tuple", "constant", "bitcast", "after-all",
+        "partition-id", "replica-id", "opt-barrier"}
+_COMP = re.compile(r"^(?:ENTRY\s+)?%?([\w.\-]+)\s.*\{\s*$")  # unindented header line
+_INSTR = re.compile(r"^\s+(?:ROOT\s+)?%?[\w.\-]+\s*=\s*(?:\([^)]*\)|\S+)\s+([a-z][\w\-]*)\((.*)$")
+
+
+def computations(text: str) -> dict[str, list[str]]:
+    """Computation name -> its instruction lines, from HLO module text."""
+    comps, name = {}, None
+    for line in text.splitlines():
+        m = _COMP.match(line)
+        if m and not line[:1].isspace():
+            name = m.group(1)
+            comps[name] = []
+        elif name is not None and line.strip() == "}":
+            name = None
+        elif name is not None:
+            comps[name].append(line)
+    return comps
+
+
+def op_of(line: str) -> tuple[str, str] | None:
+    m = _INSTR.match(line)
+    if not m:
+        return None
+    op = m.group(1)
+    if op == "custom-call":
+        t = re.search(r'custom_call_target="([^"]+)"', line)
+        return op, t.group(1) if t else "?"
+    if op == "fusion":
+        k = re.search(r"kind=(k\w+)", line)
+        return op, k.group(1) if k else "?"
+    return op, ""
+
+
+def body_ops(text: str) -> collections.Counter:
+    """Kernel-like ops of the outermost while loop's body (the time loop), nested loops'
+    bodies included once."""
+    comps = computations(text)
+    bodies = []
+    for lines in comps.values():
+        for line in lines:
+            if re.search(r"\swhile\(", line):
+                b = re.search(r"body=%?([\w.\-]+)", line)
+                if b:
+                    bodies.append(b.group(1))
+    if not bodies:
+        raise SystemExit("no while loop in the compiled module")
+    # The time loop is the body with the most instructions (nested ones are smaller).
+    seen, count = set(), collections.Counter()
+
+    def walk(name):
+        if name in seen or name not in comps:
+            return
+        seen.add(name)
+        for line in comps[name]:
+            o = op_of(line)
+            if o is None or o[0] in FREE:
+                continue
+            if o[0] == "while":
+                b = re.search(r"body=%?([\w.\-]+)", line)
+                c = re.search(r"condition=%?([\w.\-]+)", line)
+                count[("while", "")] += 1
+                for x in (b, c):
+                    if x:
+                        walk(x.group(1))
+                continue
+            if o[0] in ("call", "conditional"):
+                for callee in re.findall(r"(?:to_apply|branch_computations=\{|calls)=?%?([\w.\-]+)", line):
+                    walk(callee)
+            count[o] += 1
+
+    walk(max(bodies, key=lambda b: len(comps.get(b, []))))
+    return count
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--batch", type=int, default=610)
+    ap.add_argument("--jacobian", choices=("dense", "sparse"), default="dense")
+    ap.add_argument("--unroll", type=int, default=1)
+    ap.add_argument("--dump", default=None, help="also write the optimised HLO text here")
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--out", default=None, help="append the table (or JSON line) to this file")
+    a = ap.parse_args(argv)
+
+    from biped_opt import cli
+
+    cli.setup_jax()
+
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+    from throughput import run_batch
+
+    from biped_opt import simulator as sim
+
+    cfg = sim.SimConfig(duration=0.1, settle=0.05, jacobian=a.jacobian, unroll=a.unroll)
+    text = sim.evaluate.lower(cfg, run_batch(a.batch)).compile().as_text()
+    if a.dump:
+        pathlib.Path(a.dump).write_text(text)
+    count = body_ops(text)
+    rows = [{"op": op, "kind": kind, "count": n} for (op, kind), n in count.most_common()]
+    kernels = sum(r["count"] for r in rows if r["op"] != "while")
+    out = {"device": cli.device_name(), "batch": a.batch, "jacobian": a.jacobian,
+           "unroll": a.unroll, "kernel_ops_per_body": kernels, "ops": rows}
+    flags = os.environ.get("XLA_FLAGS", "")
+    out["xla_flags"] = flags
+    if a.json:
+        text = json.dumps(out) + "\n"
+    else:
+        text = (f"\n# Loop body of the rollout on {out['device']}, batch {a.batch}, jacobian "
+                f"{a.jacobian}, unroll {a.unroll}{', XLA_FLAGS=' + flags if flags else ''}: "
+                f"{kernels} kernel-like ops per step\n\n| op | kind | count |\n|---|---|---|\n"
+                + "".join(f"| {r['op']} | {r['kind']} | {r['count']} |\n" for r in rows))
+    print(text, end="")
+    if a.out:
+        with open(a.out, "a") as fh:
+            fh.write(text)
+
+
+if __name__ == "__main__":
+    main()
