@@ -10,7 +10,8 @@ first `--frictions` friction samples of PRNGKey(0). S and C are never changed.
 
 Score (lower is better), per friction sample:
   walk: 2 if not classified walk, + (1 - multi-peak fraction) + 5 x flight fraction
-        + 5 x max(0, 0.15 - speed)
+        + 5 x max(0, 0.15 - speed) + 5 x max(0, HEEL_MIN - heel share of the ground impulse)
+        (the last term only with --heel-min: it rules out walking on tiptoe)
   run:  2 if not classified run, + multi-peak fraction + 5 x max(0, 0.4 - speed)
         + 5 x max(0, 0.15 - flight fraction)
   fall or diverged: 10.
@@ -38,7 +39,11 @@ import numpy as np  # noqa: E402
 
 from biped_opt import io, model, optim, params, simulator as sim  # noqa: E402
 
+import dataclasses  # noqa: E402
+
 SPRINGS = model.SPRINGS
+# The search's base: the reading without string offsets (pass 3's R3), whatever the default is.
+G_BASE = dataclasses.replace(model.Geometry(), string_offset=(0.0, 0.0, 0.0, 0.0))
 BOUND = 0.008  # m: +-8 mm of string per spring
 
 
@@ -54,12 +59,25 @@ def designs(offsets: np.ndarray, fr) -> dict[str, np.ndarray]:
     return {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}
 
 
-def score(o: dict, pop: int, nf: int) -> np.ndarray:
+def pose_tensions(offsets: np.ndarray, pose=(10.0, 20.0, 10.0)) -> np.ndarray:
+    """(pop, 2, 4) static tension K (x - N - d) of each spring of walk and run at a pose."""
+    g = G_BASE
+    L, st = model.path_lengths(g, *pose), model.string_lengths(g)
+    out = np.zeros((len(offsets), 2, len(SPRINGS)))
+    for j, name in enumerate(("walk", "run")):
+        p = params.preset(name)
+        for k, s in enumerate(SPRINGS):
+            x = L[s] - st[s] - p[f"S.N{s}"] - offsets[:, k]
+            out[:, j, k] = np.maximum(0.0, p[f"S.K{s}"] * x)
+    return out
+
+
+def score(o: dict, pop: int, nf: int, heel_min: float = 0.0) -> np.ndarray:
     g = np.asarray(o["gait"]).reshape(pop, 2, nf)
     get = lambda k: np.asarray(o[k], float).reshape(pop, 2, nf)
-    sp, fl, mp = get("speed"), get("flight"), get("multi_peak_frac")
+    sp, fl, mp, hs = get("speed"), get("flight"), get("multi_peak_frac"), get("heel_share")
     walk = ((g[:, 0] != "walk") * 2.0 + (1 - mp[:, 0]) + 5 * fl[:, 0]
-            + 5 * np.maximum(0, 0.15 - sp[:, 0]))
+            + 5 * np.maximum(0, 0.15 - sp[:, 0]) + 5 * np.maximum(0, heel_min - hs[:, 0]))
     run = ((g[:, 1] != "run") * 2.0 + mp[:, 1] + 5 * np.maximum(0, 0.4 - sp[:, 1])
            + 5 * np.maximum(0, 0.15 - fl[:, 1]))
     bad = np.isin(g, ("fall", "diverged"))
@@ -77,7 +95,7 @@ def summary(o: dict, nf: int, label: str):
               f"({o['speed'][s].min():.3f}-{o['speed'][s].max():.3f}), duty {o['duty'][s].mean():.2f}, "
               f"double {o['double_support'][s].mean():.2f}, flight {o['flight'][s].mean():.3f}, "
               f"peaks {o['grf_peaks'][s].mean():.2f}, multi-peak {o['multi_peak_frac'][s].mean():.2f}, "
-              f"step freq {o['step_freq'][s].mean():.1f}/s, classes "
+              f"step freq {o['step_freq'][s].mean():.1f}/s, heel share {o['heel_share'][s].mean():.2f}, classes "
               f"{ {str(k): int(v) for k, v in classes.items()} }", flush=True)
 
 
@@ -91,6 +109,12 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--checkpoint", default=os.path.join(".cache", "calibrate_strings.npz"))
     ap.add_argument("--out", default=None, help="write the best offsets and score as JSON")
+    ap.add_argument("--heel-min", type=float, default=0.0,
+                    help="penalise a walk whose heels carry less than this share of the ground impulse")
+    ap.add_argument("--bound", type=float, default=BOUND, help="offset range +-BOUND (m)")
+    ap.add_argument("--max-tension", type=float, default=None,
+                    help="penalise static spring tension above this (N) at the strings' reference pose")
+    ap.add_argument("--dt", type=float, default=None, help="time step of --check (s)")
     ap.add_argument("--check", default=None,
                     help="comma-separated d11,d12,d21,d22 (m): 10 samples, 10 s, print the table")
     a = ap.parse_args(argv)
@@ -98,17 +122,22 @@ def main(argv=None):
     if a.check is not None:
         d = np.array([float(v) for v in a.check.split(",")])
         fr = params.sample_friction(jax.random.PRNGKey(0), 10)
-        cfg = sim.SimConfig(duration=10.0)
+        cfg = sim.SimConfig(duration=10.0, geometry=G_BASE, **({"dt": a.dt} if a.dt else {}))
         t = time.time()
         o = sim.evaluate_np(cfg, designs(d[None], fr))
-        print(f"# offsets {d.tolist()} m, 10 samples, 10 s, {time.time() - t:.0f} s")
+        print(f"# offsets {d.tolist()} m, 10 samples, 10 s, dt {cfg.dt * 1e3:g} ms, "
+              f"{time.time() - t:.0f} s")
+        for j, name in enumerate(("walk", "run")):
+            print(f"{name} speeds", np.round(o["speed"][10 * j:10 * j + 10], 4).tolist())
         summary(o, 10, "check")
-        print(f"score {score(o, 1, 10)[0]:.3f}")
+        print(f"score {score(o, 1, 10, a.heel_min)[0]:.3f}; static tensions at the reference pose (N): "
+              + "; ".join(f"{n} " + ", ".join(f"S{s} {t:.0f}" for s, t in zip(SPRINGS, row))
+                          for n, row in zip(("walk", "run"), pose_tensions(d[None])[0])))
         return
 
     fr = params.sample_friction(jax.random.PRNGKey(0), a.frictions)
-    cfg = sim.SimConfig(duration=a.duration)
-    bounds = optim.Bounds(np.full(4, -BOUND), np.full(4, BOUND))
+    cfg = sim.SimConfig(duration=a.duration, geometry=G_BASE)
+    bounds = optim.Bounds(np.full(4, -a.bound), np.full(4, a.bound))
     state = None
     if os.path.exists(a.checkpoint):
         state = optim.state_from_arrays(io.load_npz(a.checkpoint))
@@ -117,7 +146,11 @@ def main(argv=None):
 
     def f(x):
         o = sim.evaluate_np(cfg, designs(x, fr))
-        return score(o, len(x), a.frictions)
+        f = score(o, len(x), a.frictions, a.heel_min)
+        if a.max_tension:
+            excess = np.maximum(0.0, pose_tensions(np.asarray(x)) - a.max_tension)
+            f = f + excess.sum(axis=(1, 2)) / a.max_tension
+        return f
 
     def callback(st, rec):
         io.save_npz(a.checkpoint, optim.state_to_arrays(st))

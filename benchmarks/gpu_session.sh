@@ -9,6 +9,7 @@
 #   bash benchmarks/gpu_session.sh phases OUTDIR    # where a study's wall time goes; memory bracket
 #   bash benchmarks/gpu_session.sh perf OUTDIR      # whole-study wall times, phases, step variants, memory
 #   bash benchmarks/gpu_session.sh flags OUTDIR     # loop-body kernel counts; Triton gemms vs default
+#   bash benchmarks/gpu_session.sh regen OUTDIR     # after a model change: Pareto map and both B-w maps
 #
 # Needs the package importable (PYTHONPATH=$PWD or an installed .venv). Each step has its own time
 # limit so the script ends inside a 10-minute job; results land in OUTDIR/res (a tree shaped
@@ -16,7 +17,7 @@
 # parts: `cat res.tar.gz.* | tar -xz` unpacks it). The pareto phase resumes from gpu_carry/pareto
 # when that folder exists (a previous session's unpacked res/pareto, checkpoint included).
 set -u
-phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf or flags}
+phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf, flags or regen}
 out=${2:?output directory}
 mkdir -p "$out/res"
 res=$out/res
@@ -115,7 +116,16 @@ flags)  # issue 6: the loop body's kernels, and XLA's Triton gemms against the d
   timed "run_speed cold, triton" 150 env XLA_FLAGS=$tg $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed-triton"
   timed "run_speed warm, triton" 90 env XLA_FLAGS=$tg $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed-triton-warm"
   ;;
-*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags)" >&2; exit 2 ;;
+regen)  # after a model change: the GPU-sized committed results (the Pareto map, both B-w maps)
+  timed "pareto" 330 $py -m biped_opt.pareto --out "$res/pareto" --points 32768 --frictions 10 \
+    --duration 4 --archive-generations 6 --chunk 4096 --time-limit 290
+  rm -rf "$res/pareto/worlds.parquet"
+  [ -f "$res/pareto/front.csv" ] && rm -rf "$res/pareto/checkpoint"
+  for s in run_map walk_map; do
+    timed "$s" 90 $py -m biped_opt.study studies/$s.toml --out "$res/studies/$s"
+  done
+  ;;
+*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen)" >&2; exit 2 ;;
 esac
 tar -czf - -C "$out" res | split -b 15M - "$out/res.tar.gz."
 rm -rf "$res"

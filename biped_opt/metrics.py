@@ -49,6 +49,7 @@ class Obs(NamedTuple):
     x: jax.Array  # body forward position, m
     z: jax.Array  # body height, m
     grf: jax.Array  # (2,) vertical force per leg (right, left), N
+    heel_grf: jax.Array  # vertical force on both heel contacts together, N
     power: jax.Array  # absolute mechanical power of both hip servos, W
     knee: jax.Array  # (2,) knee angles, rad
     finite: jax.Array  # bool, state finite
@@ -76,6 +77,8 @@ class Acc(NamedTuple):
     peaks_total: jax.Array  # (2,)
     multi_peak: jax.Array  # (2,) stances with >= 2 peaks
     grf_peak: jax.Array
+    impulse: jax.Array  # time integral of both legs' vertical force (counted steps), N s
+    heel_impulse: jax.Array  # ... of the heels' share of it
     work: jax.Array
     fallen: jax.Array
     fall_time: jax.Array
@@ -89,7 +92,7 @@ def init(x, z) -> Acc:
     return Acc(x0=x, x1=x, z_min=z, z_max=z, z_sum=f, n=f, grf_f=f2, grf_p1=f2, grf_p2=f2, stance=b2,
                stance_steps=f2, double_steps=f, flight_steps=f, touchdowns=f2, rising=b2,
                extreme=f2, peaks_now=f2, stances=f2, peaks_total=f2, multi_peak=f2,
-               grf_peak=f, work=f, fallen=jnp.zeros((), bool), fall_time=f - 1.0,
+               grf_peak=f, impulse=f, heel_impulse=f, work=f, fallen=jnp.zeros((), bool), fall_time=f - 1.0,
                diverged=jnp.zeros((), bool))
 
 
@@ -155,6 +158,8 @@ def update(acc: Acc, o: Obs, t, counting, dt: float, weight: float, stand_height
         peaks_total=acc.peaks_total + w * liftoff * end_peaks,
         multi_peak=acc.multi_peak + w * liftoff * (end_peaks >= 2),
         grf_peak=jnp.maximum(acc.grf_peak, w * jnp.max(grf_f)),
+        impulse=acc.impulse + w * jnp.sum(o.grf) * dt,
+        heel_impulse=acc.heel_impulse + w * o.heel_grf * dt,
         work=acc.work + w * o.power * dt,
         fallen=acc.fallen | fall_now,
         fall_time=jnp.where(newly_fallen, t, acc.fall_time),
@@ -188,6 +193,9 @@ def finalize(acc: Acc, dt: float, weight: float) -> dict[str, jax.Array]:
         "grf_peaks": jnp.sum(acc.peaks_total) / jnp.maximum(jnp.sum(acc.stances), 1.0),
         "multi_peak_frac": jnp.sum(acc.multi_peak) / jnp.maximum(jnp.sum(acc.stances), 1.0),
         "grf_peak": acc.grf_peak,
+        # Share of the vertical ground impulse carried by the heels: 0 is walking on the toes,
+        # about 0.5 a flat foot; it tells a heel-toe walk from a tiptoe one.
+        "heel_share": acc.heel_impulse / jnp.maximum(acc.impulse, 1e-9),
         "hip_work": acc.work,
         "cot": jnp.where(dist > 1e-3, acc.work / (weight * jnp.maximum(dist, 1e-3)), jnp.inf),
         "fell": acc.fallen,

@@ -74,6 +74,11 @@ class Geometry:
     string_ref_hip: float = 10.0
     string_ref_knee: float = 20.0
     string_ref_ankle: float = 10.0
+    # Where each string is tied (m; order S11, S12, S21, S22, the same on both legs): moving a
+    # tie point along the spring's line of action lengthens the string by d, so d < 0 pre-tensions
+    # the spring at the reference pose. Calibrated by CMA-ES with both presets scored together
+    # (docs/calibration.md, pass 4; zeros give pass 3's reading R3).
+    string_offset: tuple[float, float, float, float] = (-0.0045, -0.0020, 0.0030, -0.0080)
     # Sign of the paper's offset B: +1 reads B > 0 as hip flexion (thigh forward), -1 as extension.
     hip_offset_sign: float = 1.0
     # Initial posture of both legs' knees and ankles (degrees); hips start at P(0).
@@ -192,7 +197,9 @@ def string_lengths(g: Geometry) -> dict[str, float]:
     from biped_opt.params import preset  # local import: params does not depend on model
 
     ref = preset(g.string_reference)
-    return {s: max(0.0, L - float(ref[f"S.N{s}"])) for s, L in reference_path_lengths(g).items()}
+    off = dict(zip(SPRINGS, g.string_offset))
+    return {s: max(0.0, L - float(ref[f"S.N{s}"]) + off[s])
+            for s, L in reference_path_lengths(g).items()}
 
 
 def _inertia_rod(mass: float, length: float) -> float:

@@ -194,7 +194,10 @@ def main(argv=None) -> int:
         budget = a.budget or (3000 if gpu else 48)
         out = pathlib.Path(a.out)
         ck = out / "checkpoint"
-        conf = {k: v for k, v in vars(a).items() if k not in ("resume", "out")} | {"budget": budget}
+        from biped_opt import model
+
+        conf = ({k: v for k, v in vars(a).items() if k not in ("resume", "out")}
+                | {"budget": budget, "model": repr(model.Geometry())})
         state, history = None, []
         if a.resume and (ck / "state.npz").is_file():
             meta = json.loads((ck / "meta.json").read_text())

@@ -215,19 +215,21 @@ def _edges(values: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------
 
 
-def find_stances(grf, t, threshold: float | None = None) -> list[tuple[float, float]]:
+def find_stances(grf, t, threshold=None) -> list[tuple[float, float]]:
     """Complete stance phases of one leg from its vertical ground force.
 
-    A stance starts where the force rises above ``threshold`` and ends where it falls back to
-    or below it; both instants are interpolated linearly between samples. A stance already
-    under way at the first sample or still under way at the last is not complete and is left
-    out, and so is one that begins or ends next to a non-finite sample (a diverged tail is
-    not a liftoff).
+    A stance starts where the force rises above the on-threshold and ends where it falls back to
+    or below the off-threshold (hysteresis, as the simulator's metrics use: a mid-stance dip
+    between two humps is not a liftoff); both instants are interpolated linearly between
+    samples. A stance already under way at the first sample or still under way at the last is
+    not complete and is left out, and so is one that begins or ends next to a non-finite sample
+    (a diverged tail is not a liftoff).
 
     Args:
         grf: (T,) vertical ground force of one leg, N.
         t: (T,) sample times, s, increasing.
-        threshold: contact threshold, N; default 5% of the largest finite force.
+        threshold: contact threshold, N: one value for on and off, or a pair (on, off) with
+            on >= off; default 5% of the largest finite force for both.
 
     Returns:
         List of (t_on, t_off) touchdown and liftoff times, s, in time order.
@@ -244,14 +246,22 @@ def find_stances(grf, t, threshold: float | None = None) -> list[tuple[float, fl
         if peak <= 0:
             return []
         threshold = 0.05 * peak
-    above = finite & (np.where(finite, grf, -np.inf) > threshold)
+    on_th, off_th = (threshold, threshold) if np.isscalar(threshold) else map(float, threshold)
+    if on_th < off_th:
+        raise ValueError(f"threshold (on, off) needs on >= off, got {threshold}")
+    g = np.where(finite, grf, -np.inf)
+    above = np.zeros(grf.shape, bool)
+    state = False
+    for i, v in enumerate(g):
+        state = (v > off_th) if state else (v > on_th)
+        above[i] = state
     step = np.diff(above.astype(np.int8))
     rises = np.flatnonzero(step == 1)  # above[i] False, above[i + 1] True
     falls = np.flatnonzero(step == -1)
 
-    def crossing(i: int) -> float:
+    def crossing(i: int, th: float) -> float:
         g0, g1 = grf[i], grf[i + 1]
-        f = float(np.clip((threshold - g0) / (g1 - g0), 0.0, 1.0)) if g1 != g0 else 0.5
+        f = float(np.clip((th - g0) / (g1 - g0), 0.0, 1.0)) if g1 != g0 else 0.5
         return float(t[i] + f * (t[i + 1] - t[i]))
 
     stances = []
@@ -261,18 +271,19 @@ def find_stances(grf, t, threshold: float | None = None) -> list[tuple[float, fl
             break
         f = falls[k]
         if finite[r] and finite[f + 1]:
-            stances.append((crossing(r), crossing(f)))
+            stances.append((crossing(r, on_th), crossing(f, off_th)))
     return stances
 
 
-def stride_cycles(grf, t, threshold: float | None = None, skip: float = 1.0,
+def stride_cycles(grf, t, threshold=None, skip: float = 1.0,
                   max_cycles: int = 10) -> list[tuple[float, float, float]]:
     """Complete stride cycles (touchdown to next touchdown) of one leg, for Fig. 5.
 
     Args:
         grf: (T,) vertical ground force of the leg, N.
         t: (T,) sample times, s.
-        threshold: contact threshold, N; default 5% of the largest force (see find_stances).
+        threshold: contact threshold, N, or (on, off); default 5% of the largest force (see
+            find_stances).
         skip: cycles touching down before ``t[0] + skip`` (s) are left out (start transient).
         max_cycles: at most this many cycles, the earliest ones.
 
@@ -399,7 +410,7 @@ def _check_leg(leg: int) -> None:
 
 @_styled
 def stance_aligned(trace: Mapping[str, np.ndarray], path, title: str, leg: int = 0,
-                   threshold: float | None = None) -> Path:
+                   threshold=None) -> Path:
     """Fig. 5: up to 10 stride cycles after the first second, aligned to touchdown.
 
     Panels, top to bottom, on a shared time axis normalised by each stride's period (0 =
@@ -486,7 +497,8 @@ def stance_aligned(trace: Mapping[str, np.ndarray], path, title: str, leg: int =
 
 
 @_styled
-def phase_plot(trace: Mapping[str, np.ndarray], path, title: str, leg: int = 0) -> Path:
+def phase_plot(trace: Mapping[str, np.ndarray], path, title: str, leg: int = 0,
+               threshold=None) -> Path:
     """Fig. 6: knee and ankle angle against angular velocity, skipping the first second.
 
     Velocities are ``np.gradient`` of the angle over the sample times. Touchdowns (from the
@@ -508,7 +520,7 @@ def phase_plot(trace: Mapping[str, np.ndarray], path, title: str, leg: int = 0) 
     if keep.sum() < 3:
         return _message_figure(path, title, "trace shorter than 1 s plus 3 samples: no phase plot")
     knee_col, ankle_col = _joint_columns(leg)
-    touchdowns = [on for on, _ in find_stances(np.asarray(trace["grf"], float)[:, leg], t)
+    touchdowns = [on for on, _ in find_stances(np.asarray(trace["grf"], float)[:, leg], t, threshold)
                   if on >= t[keep][0]]
 
     fig = _figure((9.0, 4.2))

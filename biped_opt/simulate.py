@@ -103,8 +103,12 @@ def _figures(cfg, design, fr, figdir, label):
              f"mu_stick={p['mu_stick']:.2f}")
     # Steady state, not the start-up transient (the run settles into its gait over seconds).
     plots.stick_figure(tr, figdir / "stick.png", title, t_start=max(cfg.settle, cfg.duration - 0.8))
-    plots.stance_aligned(tr, figdir / "stance.png", title)
-    plots.phase_plot(tr, figdir / "phase.png", title)
+    # Stance as the metrics define it (on above 5 %, off below 2 % of body weight), so that
+    # the figure's strides are the classifier's, not split at a mid-stance dip.
+    w = cfg.geometry.total_mass * sim.GRAVITY
+    th = (cfg.metric.contact_on * w, cfg.metric.contact_off * w)
+    plots.stance_aligned(tr, figdir / "stance.png", title, threshold=th)
+    plots.phase_plot(tr, figdir / "phase.png", title, threshold=th)
 
 
 def main():

@@ -176,7 +176,7 @@ def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
     power = jnp.sum(jnp.abs(d.qfrc_actuator[hips] * d.qvel[hips]))
     obs = metrics.Obs(
         x=d.qpos[ix.root_x], z=d.qpos[ix.root_z] + g.stand_height,
-        grf=jnp.stack([gy[0] + gy[1], gy[2] + gy[3]]), power=power,
+        grf=jnp.stack([gy[0] + gy[1], gy[2] + gy[3]]), heel_grf=gy[0] + gy[2], power=power,
         knee=d.qpos[kn],
         # A velocity beyond any this biped can reach is a numerical blow-up, as a NaN is
         # (abs(NaN) < x is False, so non-finite velocities are caught too).

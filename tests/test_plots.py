@@ -115,6 +115,23 @@ def test_find_stances_matches_analytic(trace, threshold):
     np.testing.assert_allclose(durations.mean(), STANCE - 2 * lag, atol=2e-4)
 
 
+def test_find_stances_hysteresis_keeps_a_double_humped_stance_whole():
+    """A walking stance whose force dips to 3 N between its two humps: one threshold of 5 N
+    splits it in two, the metrics' hysteresis (on above 5 N, off at or below 1 N) does not."""
+    t = np.arange(0.0, 1.0, 0.001)
+    hump = lambda c: 20.0 * np.exp(-(((t - c) / 0.04) ** 2))
+    grf = np.where((t > 0.2) & (t < 0.6), np.maximum(hump(0.3) + hump(0.5), 3.0), 0.0)
+    single = plots.find_stances(grf, t, 5.0)
+    both = plots.find_stances(grf, t, (5.0, 1.0))
+    assert len(single) == 2
+    assert len(both) == 1
+    on, off = both[0]
+    # On where the first hump passes 5 N (3 N before it); off where the force drops to zero.
+    assert abs(on - (0.3 - 0.04 * math.sqrt(math.log(4.0)))) < 0.002 and abs(off - 0.6) < 0.002
+    with pytest.raises(ValueError):
+        plots.find_stances(grf, t, (1.0, 5.0))
+
+
 def test_find_stances_drops_partial_stances_and_nan():
     t = np.arange(0.0, 2.5, DT)
     grf = bump_grf(t, -0.2)  # in stance at t = 0, and again at the end (2.2 + 0.5 > 2.5)

@@ -113,7 +113,8 @@ def test_lean_pipeline_matches_full_pipeline():
 def test_presets_give_their_gaits_on_the_papers_ten_friction_samples():
     """The acceptance check of the reconstruction (docs/model.md): at the default dt, 10 s,
     seed-0 friction samples (those of `simulate --preset P` and the studies), `walk` walks
-    forward on all ten with double support and no fall, `run` runs forward with flight."""
+    forward on all ten with double support, no flight, a double-humped stance force and no fall;
+    `run` runs forward with flight and a single-humped stance force."""
     fr = params.sample_friction(jax.random.PRNGKey(0), 10)
     both = [params.broadcast(params.preset(p), fr) for p in ("walk", "run")]
     b = {k: np.concatenate([x[k] for x in both]) for k in both[0]}
@@ -124,7 +125,10 @@ def test_presets_give_their_gaits_on_the_papers_ten_friction_samples():
     assert not out["fell"].any() and not out["diverged"].any()
     assert (out["speed"][walk] > 0.15).all() and (out["speed"][run] > 0.5).all()
     assert (out["double_support"][walk] > 0.1).all()
+    assert (out["flight"][walk] < 0.01).all()
+    assert (out["multi_peak_frac"][walk] > 0.9).all() and (out["grf_peaks"][walk] >= 2).all()
     assert (out["flight"][run] > 0.15).all()
+    assert (out["multi_peak_frac"][run] < 0.1).all() and (out["grf_peaks"][run] < 1.5).all()
     # Running is faster than walking on every friction sample.
     assert (out["speed"][run] > out["speed"][walk]).all()
 
