@@ -10,6 +10,7 @@
 #   bash benchmarks/gpu_session.sh perf OUTDIR      # whole-study wall times, phases, step variants, memory
 #   bash benchmarks/gpu_session.sh flags OUTDIR     # loop-body kernel counts; Triton gemms vs default
 #   bash benchmarks/gpu_session.sh regen OUTDIR     # after a model change: Pareto map and both B-w maps
+#   bash benchmarks/gpu_session.sh times OUTDIR     # Fig. 7 studies cold and warm, and a warm run's phases
 #
 # Needs the package importable (PYTHONPATH=$PWD or an installed .venv). Each step has its own time
 # limit so the script ends inside a 10-minute job; results land in OUTDIR/res (a tree shaped
@@ -17,7 +18,7 @@
 # parts: `cat res.tar.gz.* | tar -xz` unpacks it). The pareto phase resumes from gpu_carry/pareto
 # when that folder exists (a previous session's unpacked res/pareto, checkpoint included).
 set -u
-phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf, flags or regen}
+phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf, flags, regen or times}
 out=${2:?output directory}
 mkdir -p "$out/res"
 res=$out/res
@@ -125,7 +126,16 @@ regen)  # after a model change: the GPU-sized committed results (the Pareto map,
     timed "$s" 90 $py -m biped_opt.study studies/$s.toml --out "$res/studies/$s"
   done
   ;;
-*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen)" >&2; exit 2 ;;
+times)  # the two Fig. 7 studies' whole-command wall times, cold and warm, and where a warm run's time goes
+  rm -rf "$BIPED_OPT_CACHE"
+  for s in run_speed walk_speed; do
+    timed "$s cold cache" 150 $py -m biped_opt.study studies/$s.toml --out "$res/studies/$s"
+    timed "$s warm cache" 90 $py -m biped_opt.study studies/$s.toml --out "$res/studies/$s-warm"
+  done
+  timed "phases run_speed warm, exported" 90 $py benchmarks/study_phases.py studies/run_speed.toml --exported
+  rm -rf "$res"/studies/*/checkpoint
+  ;;
+*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen, times)" >&2; exit 2 ;;
 esac
 tar -czf - -C "$out" res | split -b 15M - "$out/res.tar.gz."
 rm -rf "$res"
