@@ -383,21 +383,29 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
             scan.append(row)
         out["fd_scan"] = scan
         out["_fd_eigvals"] = fd_eig
-        best = min(scan, key=lambda r: r["max_rel_err"])
+        finite = [r for r in scan if r["finite"]]
+        best = min(finite, key=lambda r: r["max_rel_err"]) if finite else None
         out["fd_best"] = best
-        out["fd_agrees"] = bool(best["max_rel_err"] < FD_AGREE_TOL)
+        out["fd_agrees"] = bool(best is not None and best["max_rel_err"] < FD_AGREE_TOL)
     return out
 
 
 def _compare(jac, eig, fd) -> dict:
-    """`floquet.check_jacobian`'s measures for a given FD Jacobian (no second jacfwd)."""
+    """`floquet.check_jacobian`'s measures for a given FD Jacobian (no second jacfwd).
+
+    A perturbed rollout that blows up gives a non-finite FD Jacobian: its row is NaN (and
+    `finite` False), so it never wins the scan and never crashes it."""
+    if not (np.all(np.isfinite(fd)) and np.all(np.isfinite(jac))):
+        nan = float("nan")
+        return {"max_abs_err": nan, "max_rel_err": nan, "eig_err": nan, "max_multiplier": nan,
+                "finite": False, "_fd_eigvals": np.full(len(np.asarray(eig)), nan, complex)}
     fd_eig = np.asarray(_sorted_eigvals(fd))
     max_abs = float(np.max(np.abs(jac - fd)))
     scale = max(float(np.max(np.abs(jac))), np.finfo(jac.dtype).tiny)
     d = np.abs(np.asarray(eig)[:, None] - fd_eig[None, :])
     return {"max_abs_err": max_abs, "max_rel_err": max_abs / scale,
             "eig_err": float(max(d.min(axis=1).max(), d.min(axis=0).max())),
-            "max_multiplier": float(np.max(np.abs(fd_eig))), "_fd_eigvals": fd_eig}
+            "max_multiplier": float(np.max(np.abs(fd_eig))), "finite": True, "_fd_eigvals": fd_eig}
 
 
 def _sorted_eigvals(jac):
@@ -629,7 +637,9 @@ def _summary(label: str, r: dict, device: str, wall: float, dtype: str) -> str:
         lines.append("  FD scan     " + "; ".join(
             f"{row['eps']:.0e}: rel {row['max_rel_err']:.1e}, max|mu| {row['max_multiplier']:.3g}"
             for row in r["fd_scan"]))
-        if "fd_best" in r:
+        if "fd_best" in r and r["fd_best"] is None:
+            lines.append("  FD agrees   NO (every finite-difference step gave a non-finite Jacobian)")
+        elif "fd_best" in r:
             b = r["fd_best"]
             lines.append(f"  FD agrees   {'yes' if r['fd_agrees'] else 'NO'} (best step "
                          f"{b['eps']:.0e}: rel {b['max_rel_err']:.1e}, eigenvalue err "

@@ -110,8 +110,9 @@ def test_gradient_of_the_smooth_objective_matches_central_differences():
         fr = {"mu_stick": np.array([0.7, 0.8]), "mu_slide": np.array([0.5, 0.6])}
         vg = search.make_smooth_objective(cfg, space, "speed", objectives.Settings(), fr)
         x = jnp.array([20.0, -5.0, 3.2], jnp.float64)
-        v, g = jax.jit(vg)(x)
-        f = jax.jit(lambda y: vg(y)[0])
+        vg = jax.jit(vg)
+        v, g = vg(x)
+        f = lambda y: vg(y)[0]  # the same compiled function: one compile, not two
         for i, h in enumerate((1e-4, 1e-4, 1e-5)):
             e = jnp.zeros(3).at[i].set(h)
             fd = (f(x + e) - f(x - e)) / (2 * h)

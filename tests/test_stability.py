@@ -207,3 +207,15 @@ def test_cli_module_entry_point_bad_input():
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0 and "C.B=200" in r.stderr and r.stdout == ""
+
+
+def test_non_finite_fd_jacobian_is_a_nan_row_not_a_crash():
+    """A perturbed rollout that blows up gives a non-finite FD Jacobian (the walk preset's
+    smallest float32 steps once did): its scan row is NaN, flagged, and cannot be the best."""
+    jac = np.diag([0.5, 0.2])
+    eig = np.array([0.5, 0.2], complex)
+    bad = st._compare(jac, eig, np.array([[np.nan, 0.0], [0.0, 0.2]]))
+    good = st._compare(jac, eig, jac + 1e-6)
+    assert not bad["finite"] and np.isnan(bad["max_rel_err"]) and np.isnan(bad["max_multiplier"])
+    assert good["finite"] and good["max_rel_err"] < 1e-5
+    assert abs(good["max_multiplier"] - 0.5) < 1e-5
