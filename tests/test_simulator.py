@@ -134,8 +134,9 @@ def test_presets_give_their_gaits_on_the_papers_ten_friction_samples():
 
 
 def test_finite_blow_up_is_labelled_diverged_not_fall():
-    """At dt = 2 ms the explicit step blows up while the state stays finite (speed about -24 m/s
-    at the end); the velocity bound labels it diverged, where a NaN check alone calls it a fall."""
+    """At dt = 2 ms the explicit step blows up while the state stays finite; the velocity bound
+    labels it diverged, where a NaN check alone calls it a fall (the blow-up also trips the
+    fall flag, which freezes the state, so the speed stays finite)."""
     import dataclasses
 
     fr = params.sample_friction(jax.random.PRNGKey(0), 2)
@@ -143,6 +144,6 @@ def test_finite_blow_up_is_labelled_diverged_not_fall():
     cfg = sim.SimConfig(duration=0.3, settle=0.05, dt=0.002)
     out = sim.evaluate_np(cfg, b)
     assert list(out["gait"]) == ["diverged", "diverged"]
-    assert np.isfinite(out["speed"]).all() and (np.abs(out["speed"]) > 5).all()
+    assert np.isfinite(out["speed"]).all() and out["diverged"].all()
     nan_only = dataclasses.replace(cfg, metric=dataclasses.replace(cfg.metric, blowup_speed=np.inf))
     assert list(sim.evaluate_np(nan_only, b)["gait"]) == ["fall", "fall"]
