@@ -55,9 +55,11 @@ studies: $(STUDY_TARGETS)
 pareto: $(STAMP)
 	$(PY) -m biped_opt.pareto $(PARETO_FLAGS)
 
+# The committed results/stability (README): float64, 40 settling periods, up to 12 Newton steps.
+STABILITY_FLAGS ?= --x64 --settle-periods 40 --newton-iters 12
 stability: $(STAMP)
-	$(PY) -m biped_opt.stability --preset walk --figure results/stability/walk.png
-	$(PY) -m biped_opt.stability --preset run --figure results/stability/run.png
+	$(PY) -m biped_opt.stability --preset walk $(STABILITY_FLAGS) --figure results/stability/walk.png
+	$(PY) -m biped_opt.stability --preset run $(STABILITY_FLAGS) --figure results/stability/run.png
 
 benchmark: $(STAMP)
 	$(PY) benchmarks/throughput.py
