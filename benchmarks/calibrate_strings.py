@@ -118,6 +118,18 @@ def main(argv=None):
     ap.add_argument("--check", default=None,
                     help="comma-separated d11,d12,d21,d22 (m): 10 samples, 10 s, print the table")
     a = ap.parse_args(argv)
+    if a.check is not None:
+        try:
+            d = [float(v) for v in a.check.split(",")]
+        except ValueError:
+            d = []
+        if len(d) != 4 or not all(np.isfinite(d)):
+            ap.error(f"--check={a.check!r} must be four finite offsets in m, d11,d12,d21,d22")
+    for name in ("generations", "popsize", "frictions"):
+        if getattr(a, name) < 1:
+            ap.error(f"--{name}={getattr(a, name)} must be a positive integer")
+    if not (np.isfinite(a.bound) and a.bound > 0) or not (np.isfinite(a.duration) and a.duration > 1):
+        ap.error(f"--bound={a.bound} must be > 0 m and --duration={a.duration} > 1 s (the settling time)")
 
     if a.check is not None:
         d = np.array([float(v) for v in a.check.split(",")])
