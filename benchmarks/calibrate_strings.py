@@ -25,6 +25,7 @@ resumes from it.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -38,8 +39,6 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 from biped_opt import io, model, optim, params, simulator as sim  # noqa: E402
-
-import dataclasses  # noqa: E402
 
 SPRINGS = model.SPRINGS
 # The search's base: the reading without string offsets (pass 3's R3), whatever the default is.
@@ -120,10 +119,10 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.check is not None:
         try:
-            d = [float(v) for v in a.check.split(",")]
+            d = np.array([float(v) for v in a.check.split(",")])
         except ValueError:
-            d = []
-        if len(d) != 4 or not all(np.isfinite(d)):
+            d = np.array([])
+        if d.shape != (4,) or not np.all(np.isfinite(d)):
             ap.error(f"--check={a.check!r} must be four finite offsets in m, d11,d12,d21,d22")
     for name in ("generations", "popsize", "frictions"):
         if getattr(a, name) < 1:
@@ -132,7 +131,6 @@ def main(argv=None):
         ap.error(f"--bound={a.bound} must be > 0 m and --duration={a.duration} > 1 s (the settling time)")
 
     if a.check is not None:
-        d = np.array([float(v) for v in a.check.split(",")])
         fr = params.sample_friction(jax.random.PRNGKey(0), 10)
         cfg = sim.SimConfig(duration=10.0, geometry=G_BASE, **({"dt": a.dt} if a.dt else {}))
         t = time.time()

@@ -36,6 +36,14 @@ timed() {  # timed LABEL LIMIT CMD...: wall time of one command, appended to the
   t1=$(stamp)
   echo "$label,$rc,$(awk "BEGIN{printf \"%.1f\", $t1 - $t0}")" | tee -a "$res/timings.csv"
 }
+study_times() {  # both Fig. 7 studies cold then warm (compilation cache + exported rollouts), and a warm run's phases
+  rm -rf "$BIPED_OPT_CACHE"
+  for s in run_speed walk_speed; do
+    timed "$s cold cache" 150 $py -m biped_opt.study studies/$s.toml --out "$res/studies/$s"
+    timed "$s warm cache" 90 $py -m biped_opt.study studies/$s.toml --out "$res/studies/$s-warm"
+  done
+  timed "phases run_speed warm, exported" 90 $py benchmarks/study_phases.py studies/run_speed.toml --exported
+}
 
 { nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv; $py -c "import jax; print(jax.__version__, jax.devices())"; } >>"$log" 2>&1
 echo "step,rc,wall_s" >"$res/timings.csv"
@@ -91,12 +99,7 @@ phases)  # the study's phases in three processes: cold cache, warm cache, warm w
     --memory 1048576 2097152 4194304 8388608 12582912 --label "memory bracket" --out "$res/benchmarks.md"
   ;;
 perf)  # issue 6 in one call: the studies cold and warm (compilation cache + exported rollouts)
-  rm -rf "$BIPED_OPT_CACHE"
-  for s in run_speed walk_speed; do
-    timed "$s cold cache" 150 $py -m biped_opt.study studies/$s.toml --out "$res/studies/$s"
-    timed "$s warm cache" 90 $py -m biped_opt.study studies/$s.toml --out "$res/studies/$s-warm"
-  done
-  timed "phases run_speed warm, exported" 90 $py benchmarks/study_phases.py studies/run_speed.toml --exported
+  study_times
   timed "phases run_speed, no export (traces)" 90 $py benchmarks/study_phases.py studies/run_speed.toml
   timed "throughput" 240 $py benchmarks/throughput.py --batches 610 32768 --seconds 1 \
     --variants eulerdamp sparse --unroll 8 --out "$res/benchmarks.md"
@@ -127,12 +130,7 @@ regen)  # after a model change: the GPU-sized committed results (the Pareto map,
   done
   ;;
 times)  # the two Fig. 7 studies' whole-command wall times, cold and warm, and where a warm run's time goes
-  rm -rf "$BIPED_OPT_CACHE"
-  for s in run_speed walk_speed; do
-    timed "$s cold cache" 150 $py -m biped_opt.study studies/$s.toml --out "$res/studies/$s"
-    timed "$s warm cache" 90 $py -m biped_opt.study studies/$s.toml --out "$res/studies/$s-warm"
-  done
-  timed "phases run_speed warm, exported" 90 $py benchmarks/study_phases.py studies/run_speed.toml --exported
+  study_times
   rm -rf "$res"/studies/*/checkpoint
   ;;
 *) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen, times)" >&2; exit 2 ;;
