@@ -11,6 +11,7 @@
 #   bash benchmarks/gpu_session.sh flags OUTDIR     # loop-body kernel counts; Triton gemms vs default
 #   bash benchmarks/gpu_session.sh regen OUTDIR     # after a model change: Pareto map and both B-w maps
 #   bash benchmarks/gpu_session.sh times OUTDIR     # Fig. 7 studies cold and warm, and a warm run's phases
+#   bash benchmarks/gpu_session.sh profile OUTDIR   # device time per model stage (kernel_profile.py), HLO dumps
 #
 # Needs the package importable (PYTHONPATH=$PWD or an installed .venv). Each step has its own time
 # limit so the script ends inside a 10-minute job; results land in OUTDIR/res (a tree shaped
@@ -18,7 +19,7 @@
 # parts: `cat res.tar.gz.* | tar -xz` unpacks it). The pareto phase resumes from gpu_carry/pareto
 # when that folder exists (a previous session's unpacked res/pareto, checkpoint included).
 set -u
-phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf, flags, regen or times}
+phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf, flags, regen, times or profile}
 out=${2:?output directory}
 mkdir -p "$out/res"
 res=$out/res
@@ -133,7 +134,16 @@ times)  # the two Fig. 7 studies' whole-command wall times, cold and warm, and w
   study_times
   rm -rf "$res"/studies/*/checkpoint
   ;;
-*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen, times)" >&2; exit 2 ;;
+profile)  # issue 6: where a step's device time goes, by model stage, at a study's and at the best batch
+  for b in 610 32768; do
+    for j in dense sparse; do
+      timed "profile $b $j" 120 $py benchmarks/kernel_profile.py --batch $b --jacobian $j --seconds ${PROFILE_SECONDS:-0.05} \
+        --top 25 --dump "$res/hlo_${b}_$j.txt" --out "$res/kernel_profile.md"
+    done
+  done
+  gzip "$res"/hlo_*.txt
+  ;;
+*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile)" >&2; exit 2 ;;
 esac
 tar -czf - -C "$out" res | split -b 15M - "$out/res.tar.gz."
 rm -rf "$res"

@@ -10,28 +10,33 @@ full pipeline and against MuJoCo's C engine in tests/test_simulator.py).
 """
 from __future__ import annotations
 
+import jax
 from mujoco import mjx
+
+
+def _stage(name, fn, m, d):
+    """Run one MJX stage under a named scope (names the compiled kernels in HLO and profiles;
+    the compiled code is the same, benchmarks/kernel_profile.py)."""
+    with jax.named_scope(name):
+        return fn(m, d)
 
 
 def position(m: mjx.Model, d: mjx.Data) -> mjx.Data:
     """Kinematics, composite inertia, tendon lengths and Jacobians, mass matrix, transmission."""
-    d = mjx.kinematics(m, d)
-    d = mjx.com_pos(m, d)
-    d = mjx.tendon(m, d)
-    d = mjx.crb(m, d)
-    d = mjx.factor_m(m, d)
-    d = mjx.transmission(m, d)
+    for name in ("kinematics", "com_pos", "tendon", "crb", "factor_m", "transmission"):
+        d = _stage(name, getattr(mjx, name), m, d)
     return d
 
 
 def velocity(m: mjx.Model, d: mjx.Data) -> mjx.Data:
     """Actuator and tendon velocities, body velocities, bias forces (Coriolis and gravity)."""
-    d = d.tree_replace({
-        "_impl.actuator_velocity": d._impl.actuator_moment @ d.qvel,
-        "_impl.ten_velocity": d._impl.ten_J @ d.qvel,
-    })
-    d = mjx.com_vel(m, d)
-    d = mjx.rne(m, d)
+    with jax.named_scope("velocities"):
+        d = d.tree_replace({
+            "_impl.actuator_velocity": d._impl.actuator_moment @ d.qvel,
+            "_impl.ten_velocity": d._impl.ten_J @ d.qvel,
+        })
+    d = _stage("com_vel", mjx.com_vel, m, d)
+    d = _stage("rne", mjx.rne, m, d)
     return d
 
 

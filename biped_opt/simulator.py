@@ -135,54 +135,59 @@ def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
     position, velocity = pipeline.STAGES[cfg.pipeline]
     d = position(mx, d)
     d = velocity(mx, d)
-    d = d.replace(ctrl=hip_targets(d.time, q["A"], q["B"], q["omega"]))
+    with jax.named_scope("servo_targets"):
+        d = d.replace(ctrl=hip_targets(d.time, q["A"], q["B"], q["omega"]))
 
-    # Springs, Eq. (2).
-    ten = jnp.array(ix.tendons)
-    tension = forces.spring_tension(d.ten_length[ten], d.ten_velocity[ten],
-                                    q["K"], q["D"], q["N"], q["string"])
-    qfrc = -d.ten_J[ten].T @ tension
+    with jax.named_scope("springs"):  # Eq. (2)
+        ten = jnp.array(ix.tendons)
+        tension = forces.spring_tension(d.ten_length[ten], d.ten_velocity[ten],
+                                        q["K"], q["D"], q["N"], q["string"])
+        qfrc = -d.ten_J[ten].T @ tension
 
-    # Ground, Eq. (5), at the heel and toe of each foot.
-    sites = jnp.array(ix.contact_sites)
-    pos = d.site_xpos[sites]
-    jacp = jax.vmap(lambda pt, b: mjx.jac(mx, d, pt, b)[0])(pos, jnp.array(ix.contact_bodies))
-    vel = jnp.einsum("cvk,v->ck", jacp, d.qvel)
-    if cfg.ground:
-        gy = forces.ground_normal(-pos[:, 2], -vel[:, 2], g.ground_k, g.ground_b,
-                                  g.ground_length_unit, g.ground_velocity_unit)
-        fx, anchor, _ = forces.ground_tangential(
-            pos[:, 0], vel[:, 0], anchor, gy, q["mu_stick"], q["mu_slide"],
-            g.stiction_stiffness, g.stiction_damping)
-    else:
-        gy = jnp.zeros(len(ix.contact_sites), pos.dtype)
-        fx = gy
-    f3 = jnp.stack([fx, jnp.zeros_like(fx), gy], axis=-1)
-    qfrc = qfrc + jnp.einsum("cvk,ck->v", jacp, f3)
+    with jax.named_scope("ground"):  # Eq. (5), at the heel and toe of each foot
+        sites = jnp.array(ix.contact_sites)
+        pos = d.site_xpos[sites]
+        jacp = jax.vmap(lambda pt, b: mjx.jac(mx, d, pt, b)[0])(pos, jnp.array(ix.contact_bodies))
+        vel = jnp.einsum("cvk,v->ck", jacp, d.qvel)
+        if cfg.ground:
+            gy = forces.ground_normal(-pos[:, 2], -vel[:, 2], g.ground_k, g.ground_b,
+                                      g.ground_length_unit, g.ground_velocity_unit)
+            fx, anchor, _ = forces.ground_tangential(
+                pos[:, 0], vel[:, 0], anchor, gy, q["mu_stick"], q["mu_slide"],
+                g.stiction_stiffness, g.stiction_damping)
+        else:
+            gy = jnp.zeros(len(ix.contact_sites), pos.dtype)
+            fx = gy
+        f3 = jnp.stack([fx, jnp.zeros_like(fx), gy], axis=-1)
+        qfrc = qfrc + jnp.einsum("cvk,ck->v", jacp, f3)
 
-    # Joint stops of the passive joints.
-    kn, an = jnp.array(ix.knee), jnp.array(ix.ankle)
-    klo, khi = (math.radians(v) for v in g.knee_range)
-    alo, ahi = (math.radians(v) for v in g.ankle_range)
-    qfrc = qfrc.at[kn].add(forces.joint_stop_torque(d.qpos[kn], d.qvel[kn], klo, khi,
-                                                    g.knee_stop_stiffness, g.knee_stop_damping))
-    qfrc = qfrc.at[an].add(forces.joint_stop_torque(d.qpos[an], d.qvel[an], alo, ahi,
-                                                    g.ankle_stop_stiffness, g.ankle_stop_damping))
+    with jax.named_scope("stops"):  # joint stops of the passive joints
+        kn, an = jnp.array(ix.knee), jnp.array(ix.ankle)
+        klo, khi = (math.radians(v) for v in g.knee_range)
+        alo, ahi = (math.radians(v) for v in g.ankle_range)
+        qfrc = qfrc.at[kn].add(forces.joint_stop_torque(d.qpos[kn], d.qvel[kn], klo, khi,
+                                                        g.knee_stop_stiffness, g.knee_stop_damping))
+        qfrc = qfrc.at[an].add(forces.joint_stop_torque(d.qpos[an], d.qvel[an], alo, ahi,
+                                                        g.ankle_stop_stiffness, g.ankle_stop_damping))
     d = d.replace(qfrc_applied=qfrc)
-    d = mjx.fwd_actuation(mx, d)
-    d = mjx.fwd_acceleration(mx, d)
+    with jax.named_scope("actuation"):
+        d = mjx.fwd_actuation(mx, d)
+    with jax.named_scope("acceleration"):
+        d = mjx.fwd_acceleration(mx, d)
     d = d.replace(qacc=d.qacc_smooth)
-    hips = jnp.array(ix.hip)
-    power = jnp.sum(jnp.abs(d.qfrc_actuator[hips] * d.qvel[hips]))
-    obs = metrics.Obs(
-        x=d.qpos[ix.root_x], z=d.qpos[ix.root_z] + g.stand_height,
-        grf=jnp.stack([gy[0] + gy[1], gy[2] + gy[3]]), heel_grf=gy[0] + gy[2], power=power,
-        knee=d.qpos[kn],
-        # A velocity beyond any this biped can reach is a numerical blow-up, as a NaN is
-        # (abs(NaN) < x is False, so non-finite velocities are caught too).
-        finite=jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.abs(d.qvel) < cfg.metric.blowup_speed))
+    with jax.named_scope("observe"):
+        hips = jnp.array(ix.hip)
+        power = jnp.sum(jnp.abs(d.qfrc_actuator[hips] * d.qvel[hips]))
+        obs = metrics.Obs(
+            x=d.qpos[ix.root_x], z=d.qpos[ix.root_z] + g.stand_height,
+            grf=jnp.stack([gy[0] + gy[1], gy[2] + gy[3]]), heel_grf=gy[0] + gy[2], power=power,
+            knee=d.qpos[kn],
+            # A velocity beyond any this biped can reach is a numerical blow-up, as a NaN is
+            # (abs(NaN) < x is False, so non-finite velocities are caught too).
+            finite=jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.abs(d.qvel) < cfg.metric.blowup_speed))
     extras = {"tension": tension, "pos": pos, "gy": gy}
-    d = mjx.euler(mx, d)
+    with jax.named_scope("euler"):
+        d = mjx.euler(mx, d)
     return d, anchor, obs, extras
 
 
@@ -214,10 +219,11 @@ def rollout(cfg: SimConfig, p: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
         new, _, obs, _ = _advance(cfg, mx, q, d0, state)
         # A fallen biped is frozen where it fell: the rest of the rollout carries no information
         # and a collapsed chain of soft springs can otherwise run into numerical blow-up.
-        keep = acc.fallen
-        state = jax.tree.map(lambda a, b: jnp.where(keep, a, b), state, new)
-        acc = metrics.update(acc, obs, t, k >= cfg.settle_steps, cfg.dt, weight,
-                             cfg.geometry.stand_height, cfg.metric)
+        with jax.named_scope("metrics"):
+            keep = acc.fallen
+            state = jax.tree.map(lambda a, b: jnp.where(keep, a, b), state, new)
+            acc = metrics.update(acc, obs, t, k >= cfg.settle_steps, cfg.dt, weight,
+                                 cfg.geometry.stand_height, cfg.metric)
         return (state, acc), None
 
     state = (d0.qpos, d0.qvel, d0.time, anchor)
