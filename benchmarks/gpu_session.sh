@@ -142,6 +142,8 @@ profile)  # issue 6: where a step's device time goes, by model stage, at a study
     done
   done
   gzip "$res"/hlo_*.txt
+  timed "throughput variants" 200 $py benchmarks/throughput.py --batches 610 32768 --seconds 1 --no-baselines \
+    --variants sparse packed sparse-packed --out "$res/benchmarks.md"
   ;;
 *) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile)" >&2; exit 2 ;;
 esac

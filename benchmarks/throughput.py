@@ -42,6 +42,8 @@ def run_batch(batch: int) -> dict:
 VARIANTS = {  # --variants: other versions of the step, timed side by side with the default
     "eulerdamp": ({"eulerdamp": True}, "previous step: with MJX Euler's implicit-damping pass"),
     "sparse": ({"jacobian": "sparse"}, "sparse mass-matrix factorisation"),
+    "packed": ({"packed": True}, "scan carry packed into one flat vector per world"),
+    "sparse-packed": ({"jacobian": "sparse", "packed": True}, "sparse factorisation and packed carry"),
 }
 
 

@@ -48,6 +48,10 @@ class SimConfig:
     # the pass recomputes the same acceleration; it is switched off unless this is True (kept
     # only for the benchmark's before/after, benchmarks/NOTES.md).
     eulerdamp: bool = False
+    # Carry the scan state and the metric accumulators as one flat float vector per world
+    # (`jax.flatten_util.ravel_pytree`) instead of ~30 small arrays: one loop output buffer
+    # instead of many, so XLA can emit the metric updates as fewer kernels (benchmarks/NOTES.md).
+    packed: bool = False
 
     @property
     def n_steps(self) -> int:
@@ -227,8 +231,20 @@ def rollout(cfg: SimConfig, p: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
         return (state, acc), None
 
     state = (d0.qpos, d0.qvel, d0.time, anchor)
-    (state, acc), _ = jax.lax.scan(body, (state, acc), jnp.arange(cfg.n_steps),
-                                  unroll=cfg.unroll)
+    if cfg.packed:
+        from jax.flatten_util import ravel_pytree
+
+        flat, unravel = ravel_pytree((state, acc))
+
+        def packed_body(flat, k):
+            new, _ = body(unravel(flat), k)
+            return ravel_pytree(new)[0], None
+
+        flat, _ = jax.lax.scan(packed_body, flat, jnp.arange(cfg.n_steps), unroll=cfg.unroll)
+        state, acc = unravel(flat)
+    else:
+        (state, acc), _ = jax.lax.scan(body, (state, acc), jnp.arange(cfg.n_steps),
+                                      unroll=cfg.unroll)
     return metrics.finalize(acc, cfg.dt, weight)
 
 
