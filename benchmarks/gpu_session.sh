@@ -12,6 +12,7 @@
 #   bash benchmarks/gpu_session.sh regen OUTDIR     # after a model change: Pareto map and both B-w maps
 #   bash benchmarks/gpu_session.sh times OUTDIR     # Fig. 7 studies cold and warm, and a warm run's phases
 #   bash benchmarks/gpu_session.sh profile OUTDIR   # device time per model stage (kernel_profile.py), HLO dumps
+#   bash benchmarks/gpu_session.sh levers OUTDIR    # step variants side by side, studies (Euler and implicit 0.5 ms), profile
 #
 # Needs the package importable (PYTHONPATH=$PWD or an installed .venv). Each step has its own time
 # limit so the script ends inside a 10-minute job; results land in OUTDIR/res (a tree shaped
@@ -19,7 +20,7 @@
 # parts: `cat res.tar.gz.* | tar -xz` unpacks it). The pareto phase resumes from gpu_carry/pareto
 # when that folder exists (a previous session's unpacked res/pareto, checkpoint included).
 set -u
-phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf, flags, regen, times or profile}
+phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile or levers}
 out=${2:?output directory}
 mkdir -p "$out/res"
 res=$out/res
@@ -145,7 +146,23 @@ profile)  # issue 6: where a step's device time goes, by model stage, at a study
   timed "throughput variants" 200 $py benchmarks/throughput.py --batches 610 32768 --seconds 1 --no-baselines \
     --variants sparse packed sparse-packed --out "$res/benchmarks.md"
   ;;
-*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile)" >&2; exit 2 ;;
+levers)  # issue 6: the step's variants side by side, the study cold/warm under both integrators, the profile
+  timed "throughput variants" 240 $py benchmarks/throughput.py --batches 610 32768 --seconds 0.5 --no-baselines \
+    --variants sparse implicit-0.5ms implicit-sparse-0.5ms --out "$res/benchmarks.md"
+  rm -rf "$BIPED_OPT_CACHE"
+  for v in euler implicit; do
+    f=""; [ $v = implicit ] && f="--integrator implicit --dt 0.0005"
+    timed "run_speed $v cold cache" 120 $py -m biped_opt.study studies/run_speed.toml $f --out "$res/studies/run_speed-$v"
+    timed "run_speed $v warm cache" 60 $py -m biped_opt.study studies/run_speed.toml $f --out "$res/studies/run_speed-$v-warm"
+  done
+  rm -rf "$res"/studies/*/checkpoint "$res"/studies/*/table.parquet
+  for b in 610 32768; do
+    timed "profile $b dense" 90 $py benchmarks/kernel_profile.py --batch $b --seconds 0.05 --top 25 \
+      --dump "$res/hlo_${b}_dense.txt" --out "$res/kernel_profile.md"
+  done
+  gzip "$res"/hlo_*.txt
+  ;;
+*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile, levers)" >&2; exit 2 ;;
 esac
 tar -czf - -C "$out" res | split -b 15M - "$out/res.tar.gz."
 rm -rf "$res"

@@ -44,6 +44,10 @@ VARIANTS = {  # --variants: other versions of the step, timed side by side with 
     "sparse": ({"jacobian": "sparse"}, "sparse mass-matrix factorisation"),
     "packed": ({"packed": True}, "scan carry packed into one flat vector per world"),
     "sparse-packed": ({"jacobian": "sparse", "packed": True}, "sparse factorisation and packed carry"),
+    "implicit": ({"integrator": "implicit"}, "implicit damping"),
+    "implicit-0.5ms": ({"integrator": "implicit", "dt": 0.0005}, "implicit damping at dt 0.5 ms"),
+    "implicit-sparse-0.5ms": ({"integrator": "implicit", "dt": 0.0005, "jacobian": "sparse"},
+                              "implicit damping at dt 0.5 ms, sparse factorisation"),
 }
 
 
@@ -218,8 +222,10 @@ def main(argv=None) -> int:
             rows.append(r)
             same = next(x for x in rows if x["engine"] == "mjx (lean pipeline)" and x["batch"] == b)
             r["default_over_variant"] = same["steps_per_s"] / r["steps_per_s"]
+            r["rollouts_gain"] = r["rollouts10_per_s"] / same["rollouts10_per_s"]
             print(f"mjx {v} batch {b}: {r['steps_per_s'] / 1e6:.3f} M steps/s "
-                  f"(default / this: {r['default_over_variant']:.2f}x)", file=sys.stderr, flush=True)
+                  f"(default / this: {r['default_over_variant']:.2f}x; ten-second rollouts per "
+                  f"second, this / default: {r['rollouts_gain']:.2f}x)", file=sys.stderr, flush=True)
     mem = memory_probe(a.memory) if a.memory else []
     if not a.no_baselines:
         cb = a.c_batch or (1024 if gpu else 64)
@@ -259,7 +265,8 @@ def main(argv=None) -> int:
             if "default_over_variant" in x:
                 v = next(k for k, (_, text) in VARIANTS.items() if text in x["engine"])
                 lines.append(f"Default step / {VARIANTS[v][1]} at batch {x['batch']} (same run): "
-                             f"{x['default_over_variant']:.2f}x.")
+                             f"{x['default_over_variant']:.2f}x in steps/s; ten-second rollouts per "
+                             f"second, this / default: {x['rollouts_gain']:.2f}x.")
         if c:
             lines.append(f"Best MJX / C engine (same run): {ratio:.2f}x.")
         lines.append(f"dt = {best['dt'] * 1e3:g} ms, float32, {seconds:g} s rollouts of the `run` preset.\n")

@@ -20,6 +20,17 @@ def check_dt(dt, name: str = "--dt"):
     return dt
 
 
+INTEGRATORS = ("euler", "implicit")
+
+
+def add_integrator_arg(p: argparse.ArgumentParser) -> None:
+    """--integrator: MJX's semi-implicit Euler (the default, every committed result) or the
+    implicit-damping step that keeps dt = 0.5 ms within 2 % (docs/model.md, "Time step")."""
+    p.add_argument("--integrator", choices=INTEGRATORS, default=None,
+                   help="euler (default) or implicit: every damper taken implicitly; with "
+                        "--dt 0.0005 about 2x the rollouts per second (docs/model.md)")
+
+
 def use_all_host_cores() -> None:
     """On the CPU, one XLA host device per core (`BIPED_OPT_HOST_DEVICES`, default all cores), so
     that the batch mesh of `biped_opt.sharding` splits the worlds over every core: XLA runs a
@@ -53,6 +64,26 @@ def setup_jax(x64: bool = False) -> None:
     from biped_opt import sharding
 
     sharding.maybe_initialize_distributed()  # multi-host runs only (BIPED_OPT_COORDINATOR set)
+
+
+def preload(*modules: str):
+    """Import `modules` in a background thread, for a command to call before it blocks on the
+    device: the imports (matplotlib, pyarrow: about 1 s) then overlap the rollouts instead of
+    following them. A module that fails to import here fails again, with its error, where the
+    command imports it."""
+    import importlib
+    import threading
+
+    def load():
+        for m in modules:
+            try:
+                importlib.import_module(m)
+            except Exception:  # noqa: BLE001 - re-raised by the command's own import
+                pass
+
+    t = threading.Thread(target=load, name="biped_opt-preload", daemon=True)
+    t.start()
+    return t
 
 
 def device_name() -> str:

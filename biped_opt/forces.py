@@ -88,3 +88,35 @@ def joint_stop_torque(q, qd, lo, hi, k, c):
     t_lo = jnp.where(below, k * (lo - q) - c * jnp.minimum(qd, 0.0), 0.0)
     t_hi = jnp.where(above, k * (hi - q) - c * jnp.maximum(qd, 0.0), 0.0)
     return t_lo + t_hi
+
+
+# Velocity derivatives of the forces above (the damping each adds while active), for the
+# implicit-in-damping integrator (`simulator.SimConfig.integrator = "implicit"`): a force
+# f(q, v) along a direction with Jacobian J contributes d f / d v = -J^T diag(c) J, and the
+# step solves (M + dt C) a = f.
+
+
+def spring_damping(length, velocity, K, D, N, string):
+    """d tension / d length rate of `spring_tension`: D while taut and pulling, else 0."""
+    stretch = length - string - N
+    t = K * stretch + D * velocity
+    return jnp.where((stretch > 0) & (t > 0), D, 0.0)
+
+
+def ground_normal_damping(depth, depth_rate, k, b, length_unit, velocity_unit):
+    """d G_y / d depth_rate of `ground_normal`: k y^3 b / velocity_unit while it pushes."""
+    y = jnp.maximum(depth, 0.0) / length_unit
+    g = k * y**3 * (1.0 + b * depth_rate / velocity_unit)
+    return jnp.where(g > 0, k * y**3 * b / velocity_unit, 0.0)
+
+
+def ground_tangential_damping(sticking, c_t):
+    """-d fx / d vx of `ground_tangential`: the anchor damping c_t while a point sticks (the
+    sliding force mu G_y does not depend on vx)."""
+    return jnp.where(sticking, c_t, 0.0)
+
+
+
+def joint_stop_damping(q, qd, lo, hi, c):
+    """-d torque / d qd of `joint_stop_torque`: c while moving further into a stop, else 0."""
+    return jnp.where(((q < lo) & (qd < 0)) | ((q > hi) & (qd > 0)), c, 0.0)

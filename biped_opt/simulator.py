@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import mjx
+from mujoco.mjx._src import smooth as mjx_smooth  # solve_m: MJX's own (dense or tree) back-substitution
 
 from biped_opt import forces, metrics, model, params, pipeline
 
@@ -52,6 +53,13 @@ class SimConfig:
     # (`jax.flatten_util.ravel_pytree`) instead of ~30 small arrays: one loop output buffer
     # instead of many, so XLA can emit the metric updates as fewer kernels (benchmarks/NOTES.md).
     packed: bool = False
+    # "euler": MJX's semi-implicit Euler on the explicit forces (the committed results).
+    # "implicit": the same step with every damper taken implicitly, as MuJoCo's implicitfast
+    # does for its own: a = (M + dt C)^-1 f with C = -df/dv of the ground's normal and stiction
+    # damping (Eq. 5), the springs' dampers (Eq. 2), the stops and the servos' kv. The light
+    # feet on the damped ground are the stiffest mode, so this is what a larger dt needs
+    # (docs/model.md, "Time step").
+    integrator: str = "euler"
 
     @property
     def n_steps(self) -> int:
@@ -89,6 +97,20 @@ def cfg_models(cfg: SimConfig):
 @functools.lru_cache(maxsize=16)
 def _models(geometry: model.Geometry, dt: float, jacobian: str, eulerdamp: bool, x64: bool):
     return _prepare_model(geometry, dt, jacobian, eulerdamp)
+
+
+@functools.lru_cache(maxsize=16)
+def _m_layout(cfg: SimConfig):
+    """(rows, cols) of MJX's sparse mass-matrix storage, or (None, None) for the dense one: a
+    dense nv x nv matrix C adds to the sparse M as C[rows, cols] (the damping of a force on one
+    leg couples only a dof and its ancestors, which is M's own sparsity)."""
+    m, _ = cfg_models(cfg)
+    if cfg.jacobian != "sparse":
+        return None, None
+    rows = np.empty(m.nM, np.int32)
+    for i in range(m.nv):
+        rows[m.M_rowadr[i]:m.M_rowadr[i] + m.M_rownnz[i]] = i
+    return rows, np.asarray(m.M_colind, np.int32)
 
 
 def physical(p: Mapping[str, jax.Array], geometry: model.Geometry) -> dict[str, jax.Array]:
@@ -156,14 +178,25 @@ def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
         if cfg.ground:
             gy = forces.ground_normal(-pos[:, 2], -vel[:, 2], g.ground_k, g.ground_b,
                                       g.ground_length_unit, g.ground_velocity_unit)
-            fx, anchor, _ = forces.ground_tangential(
+            fx, anchor, sliding = forces.ground_tangential(
                 pos[:, 0], vel[:, 0], anchor, gy, q["mu_stick"], q["mu_slide"],
                 g.stiction_stiffness, g.stiction_damping)
         else:
             gy = jnp.zeros(len(ix.contact_sites), pos.dtype)
             fx = gy
+            sliding = jnp.zeros(gy.shape, bool)
         f3 = jnp.stack([fx, jnp.zeros_like(fx), gy], axis=-1)
         qfrc = qfrc + jnp.einsum("cvk,ck->v", jacp, f3)
+        if cfg.integrator == "implicit":
+            # Damping rates c of every damper along its direction J (rows): the ground's normal
+            # and sticking tangential directions at the four points, and the eight springs.
+            c_n = forces.ground_normal_damping(-pos[:, 2], -vel[:, 2], g.ground_k, g.ground_b,
+                                               g.ground_length_unit, g.ground_velocity_unit)
+            c_t = forces.ground_tangential_damping((gy > 0) & ~sliding, g.stiction_damping)
+            c_s = forces.spring_damping(d.ten_length[ten], d.ten_velocity[ten],
+                                        q["K"], q["D"], q["N"], q["string"])
+            rows_j = jnp.concatenate([jacp[:, :, 2], jacp[:, :, 0], d.ten_J[ten]])
+            damping = jnp.einsum("cv,c,cw->vw", rows_j, jnp.concatenate([c_n, c_t, c_s]), rows_j)
 
     with jax.named_scope("stops"):  # joint stops of the passive joints
         kn, an = jnp.array(ix.knee), jnp.array(ix.ankle)
@@ -178,6 +211,22 @@ def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
         d = mjx.fwd_actuation(mx, d)
     with jax.named_scope("acceleration"):
         d = mjx.fwd_acceleration(mx, d)
+        if cfg.integrator == "implicit":
+            # The stops' and the servos' dampers act on single joints (the diagonal).
+            diag = jnp.zeros(mx.nv, qfrc.dtype)
+            diag = diag.at[kn].set(forces.joint_stop_damping(
+                d.qpos[kn], d.qvel[kn], klo, khi, g.knee_stop_damping))
+            diag = diag.at[an].set(forces.joint_stop_damping(
+                d.qpos[an], d.qvel[an], alo, ahi, g.ankle_stop_damping))
+            hips = jnp.array(ix.hip)
+            diag = diag.at[hips].set(jnp.where(jnp.abs(d.actuator_force) < g.servo_torque,
+                                               g.servo_kv, 0.0))
+            # (M + dt C) a = f, factorised as MJX's own Euler step does for joint damping.
+            C = cfg.dt * (damping + jnp.diag(diag))
+            rows, cols = _m_layout(cfg)
+            M = d._impl.M + (C[rows, cols] if rows is not None else C)
+            dh = mjx.factor_m(mx, d.tree_replace({"_impl.M": M}))
+            d = d.replace(qacc_smooth=mjx_smooth.solve_m(mx, dh, d.qfrc_smooth))
     d = d.replace(qacc=d.qacc_smooth)
     with jax.named_scope("observe"):
         hips = jnp.array(ix.hip)
