@@ -239,6 +239,8 @@ def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
             # (abs(NaN) < x is False, so non-finite velocities are caught too).
             finite=jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.abs(d.qvel) < cfg.metric.blowup_speed))
     extras = {"tension": tension, "pos": pos, "gy": gy}
+    if cfg.integrator == "implicit":
+        extras["damping"] = C / cfg.dt  # -d(applied + actuator force)/d qvel, for the tests
     with jax.named_scope("euler"):
         d = mjx.euler(mx, d)
     return d, anchor, obs, extras

@@ -68,3 +68,25 @@ def test_joint_stop_is_zero_inside_and_restoring_outside():
     t = np.asarray(forces.joint_stop_torque(q, jnp.zeros(3), 0.0, 2.6, 50.0, 0.1))
     assert t[1] == 0.0
     assert abs(t[0] - 5.0) < 1e-5 and abs(t[2] + 10.0) < 1e-4
+
+
+def test_damping_rates_are_the_forces_velocity_derivatives():
+    """The implicit step's damping rates (forces.*_damping) are -d force / d velocity of the
+    force laws, by autodiff, wherever the laws are differentiable."""
+    rng = np.random.default_rng(3)
+    n = 400
+    L, Ld = rng.uniform(0.1, 0.2, n), rng.uniform(-1, 1, n)
+    K, D, N, s = rng.uniform(0, 2e4, n), rng.uniform(0, 20, n), rng.uniform(0.1, 0.2, n), np.full(n, 0.001)
+    dT = jax.vmap(jax.grad(lambda v, *a: forces.spring_tension(a[0], v, *a[1:]), argnums=0))(
+        jnp.asarray(Ld), jnp.asarray(L), jnp.asarray(K), jnp.asarray(D), jnp.asarray(N), jnp.asarray(s))
+    np.testing.assert_allclose(forces.spring_damping(L, Ld, K, D, N, s), dT, rtol=1e-5)
+    depth, rate = rng.uniform(-0.001, 0.004, n), rng.uniform(-0.5, 0.5, n)
+    dG = jax.vmap(jax.grad(lambda r, y: forces.ground_normal(y, r, 2.5e5, 3.3, 0.04, 1.0)))(
+        jnp.asarray(rate), jnp.asarray(depth))
+    np.testing.assert_allclose(forces.ground_normal_damping(depth, rate, 2.5e5, 3.3, 0.04, 1.0), dG,
+                               rtol=1e-4, atol=1e-6)
+    q, qd = rng.uniform(-1.5, 3.0, n), rng.uniform(-2, 2, n)
+    dS = jax.vmap(jax.grad(lambda v, x: forces.joint_stop_torque(x, v, 0.0, 2.6, 50.0, 0.1)))(
+        jnp.asarray(qd), jnp.asarray(q))
+    np.testing.assert_allclose(forces.joint_stop_damping(q, qd, 0.0, 2.6, 0.1), -dS, atol=1e-7)
+    assert float(np.max(forces.joint_stop_damping(q, qd, 0.0, 2.6, 0.1))) == np.float32(0.1)
