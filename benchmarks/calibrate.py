@@ -8,6 +8,7 @@
     .venv/bin/python benchmarks/calibrate.py chaos      # pass 2: mu_stick + 1e-4 at the default dt
     .venv/bin/python benchmarks/calibrate.py pass3      # pass 3: unknowns not varied before (5 s, 3 frictions)
     .venv/bin/python benchmarks/calibrate.py pass3b     # pass 3: around the string cut at knee 30 deg
+    .venv/bin/python benchmarks/calibrate.py integrators  # Euler vs implicit damping over dt, 40 frictions
 """
 from __future__ import annotations
 
@@ -114,6 +115,37 @@ def dt_check(duration=10.0, dts=(0.0005, 0.00025, 0.000125)):
                   f"change {100 * (b - a) / abs(a):+.2f} %")
 
 
+def integrators(duration=10.0, samples=40,
+                runs=(("euler", 0.000125), ("euler", 0.00025), ("euler", 0.0005),
+                      ("implicit", 0.00025), ("implicit", 0.0005), ("implicit", 0.001))):
+    """Mean speed and friction spread of both presets per (integrator, dt), against Euler at the
+    smallest dt (docs/model.md, "Time step"): 40 seed-0 friction samples, so the irregular run's
+    sample noise on its mean (about 0.003 m/s) stays well under the 2 % tolerance."""
+    fr = params.sample_friction(jax.random.PRNGKey(0), samples)
+    res = {}
+    for integ, dt in runs:
+        t = time.time()
+        o = _run(sim.SimConfig(duration=duration, dt=dt, integrator=integ),
+                 [params.preset("walk"), params.preset("run")], fr)
+        res[(integ, dt)] = (o, time.time() - t)
+    ref = res[runs[0]][0]
+    print(f"# {samples} friction samples (seed 0), {duration:g} s; change against {runs[0][0]} at "
+          f"{runs[0][1] * 1e3:g} ms")
+    print("| integrator | dt (ms) | walk mean (m/s) | change | walk s.d. | walk classes | "
+          "run mean (m/s) | change | run s.d. | run classes | CPU s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for (integ, dt), (o, wall) in res.items():
+        cells = []
+        for j in range(2):
+            s_ = slice(j * samples, (j + 1) * samples)
+            r = ref["speed"][s_].mean()
+            m = o["speed"][s_].mean()
+            cls = dict(zip(*np.unique(o["gait"][s_], return_counts=True)))
+            cells += [f"{m:.4f}", f"{100 * (m / r - 1):+.2f} %", f"{o['speed'][s_].std():.4f}",
+                      ", ".join(f"{k} {v}" for k, v in cls.items())]
+        print(f"| {integ} | {dt * 1e3:g} | " + " | ".join(cells) + f" | {wall:.0f} |")
+
+
 PROBE_KEYS = ("speed", "duty", "double_support", "flight", "grf_peaks", "step_freq")
 
 
@@ -175,4 +207,4 @@ if __name__ == "__main__":
      "chaos": lambda: presets(fr=dict(FR10, mu_stick=FR10["mu_stick"] + 1e-4),
                               label="defaults, mu_stick + 1e-4"), "dt": dt_check, "dt2": lambda: dt_check(dts=(0.00025, 0.000125)),
      "dt4": lambda: dt_check(dts=(0.00025, 0.000125, 0.0000625, 0.00003125)), "readings": readings, "pass3": pass3,
-     "pass3b": lambda: pass3(table=PASS3B)}[what]()
+     "pass3b": lambda: pass3(table=PASS3B), "integrators": integrators}[what]()

@@ -150,11 +150,8 @@ levers)  # issue 6: the step's variants side by side, the study cold/warm under 
   timed "throughput variants" 240 $py benchmarks/throughput.py --batches 610 32768 --seconds 0.5 --no-baselines \
     --variants sparse implicit-0.5ms implicit-sparse-0.5ms --out "$res/benchmarks.md"
   rm -rf "$BIPED_OPT_CACHE"
-  for v in euler implicit; do
-    f=""; [ $v = implicit ] && f="--integrator implicit --dt 0.0005"
-    timed "run_speed $v cold cache" 120 $py -m biped_opt.study studies/run_speed.toml $f --out "$res/studies/run_speed-$v"
-    timed "run_speed $v warm cache" 60 $py -m biped_opt.study studies/run_speed.toml $f --out "$res/studies/run_speed-$v-warm"
-  done
+  timed "run_speed cold cache" 120 $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed"
+  timed "run_speed warm cache" 60 $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed-warm"
   rm -rf "$res"/studies/*/checkpoint "$res"/studies/*/table.parquet
   for b in 610 32768; do
     timed "profile $b dense" 90 $py benchmarks/kernel_profile.py --batch $b --seconds 0.05 --top 25 \

@@ -20,17 +20,6 @@ def check_dt(dt, name: str = "--dt"):
     return dt
 
 
-INTEGRATORS = ("euler", "implicit")
-
-
-def add_integrator_arg(p: argparse.ArgumentParser) -> None:
-    """--integrator: MJX's semi-implicit Euler (the default, every committed result) or the
-    implicit-damping step that keeps dt = 0.5 ms within 2 % (docs/model.md, "Time step")."""
-    p.add_argument("--integrator", choices=INTEGRATORS, default=None,
-                   help="euler (default) or implicit: every damper taken implicitly; with "
-                        "--dt 0.0005 about 2x the rollouts per second (docs/model.md)")
-
-
 def use_all_host_cores() -> None:
     """On the CPU, one XLA host device per core (`BIPED_OPT_HOST_DEVICES`, default all cores), so
     that the batch mesh of `biped_opt.sharding` splits the worlds over every core: XLA runs a

@@ -144,14 +144,12 @@ class ParetoConfig:
     floquet: bool = False  # max |Floquet multiplier| of every front member (biped_opt.stability)
     refresh_seed: int | None = None
     min_speed: float = 0.0
-    integrator: str = "euler"
 
     def sim_config(self):
         from biped_opt import simulator as sim
 
         kw = {"duration": self.duration,
-              "settle": self.settle if self.settle is not None else min(1.0, self.duration / 4),
-              "integrator": self.integrator}
+              "settle": self.settle if self.settle is not None else min(1.0, self.duration / 4)}
         if self.dt:
             kw["dt"] = self.dt
         return sim.SimConfig(**kw)
@@ -854,7 +852,6 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--settle", type=float, default=None,
                    help="s excluded from the metrics (default min(1, duration/4))")
     p.add_argument("--dt", type=float, default=None, help="time step, s (default the model's)")
-    cli.add_integrator_arg(p)
     p.add_argument("--archive-generations", type=int, default=d.archive_generations,
                    help=f"MAP-Elites generations of --chunk candidates each after the Sobol "
                         f"fill (default {d.archive_generations}; 0: Sobol only)")
@@ -936,7 +933,7 @@ def config_from_args(a) -> ParetoConfig:
         raise ParamError(f"--from {src!r} is neither a preset ({', '.join(params.PRESETS)}) "
                          "nor a parameter file")
     cfg = ParetoConfig(points=a.points, frictions=a.frictions, duration=a.duration,
-                       settle=a.settle, dt=a.dt, seed=a.seed, integrator=a.integrator or "euler",
+                       settle=a.settle, dt=a.dt, seed=a.seed,
                        archive_generations=a.archive_generations, chunk=a.chunk,
                        speed_bins=a.speed_bins,
                        speed_range=tuple(a.speed_range) if a.speed_range else None,

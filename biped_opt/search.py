@@ -179,7 +179,7 @@ def _config(a, space: Space) -> dict:
             "frictions": a.frictions, "fixed_friction": a.fixed_friction, "duration": a.duration,
             "restarts": a.restarts, "bipop": a.bipop, "seed": a.seed, "sigma0": a.sigma0,
             "speed": a.speed, "min_speed": a.min_speed, "starts": a.starts, "lr": a.lr,
-            "horizon": a.horizon, "dt": a.dt, "integrator": a.integrator or "euler"}
+            "horizon": a.horizon, "dt": a.dt}
 
 
 def _hash(cfg: dict) -> str:
@@ -256,7 +256,6 @@ def parser():
                    help="the same friction samples every generation (default: fresh each)")
     p.add_argument("--duration", type=float, default=10.0, help="rollout length, s (default 10)")
     p.add_argument("--dt", type=float, default=None, help="time step, s (default the model's)")
-    cli.add_integrator_arg(p)
     p.add_argument("--speed", type=float, default=0.3, help="target speed for target-speed, m/s")
     p.add_argument("--min-speed", type=float, default=0.05,
                    help="minimum mean speed for stability and efficiency, m/s (default 0.05)")
@@ -349,8 +348,7 @@ def main(argv=None) -> int:
         io.write_json(out / "config.json", {**conf, "device": cli.device_name()})
         settings = objectives.Settings(gait=a.gait, min_speed=a.min_speed, target_speed=a.speed)
         obj = objectives.get(a.objective)
-        cfg_kw = {"duration": a.duration, "settle": min(1.0, a.duration / 4),
-                  "integrator": a.integrator or "euler"}
+        cfg_kw = {"duration": a.duration, "settle": min(1.0, a.duration / 4)}
         if a.dt:
             cfg_kw["dt"] = a.dt
         cfg = sim.SimConfig(**cfg_kw)

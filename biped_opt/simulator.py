@@ -53,12 +53,13 @@ class SimConfig:
     # (`jax.flatten_util.ravel_pytree`) instead of ~30 small arrays: one loop output buffer
     # instead of many, so XLA can emit the metric updates as fewer kernels (benchmarks/NOTES.md).
     packed: bool = False
-    # "euler": MJX's semi-implicit Euler on the explicit forces (the committed results).
-    # "implicit": the same step with every damper taken implicitly, as MuJoCo's implicitfast
-    # does for its own: a = (M + dt C)^-1 f with C = -df/dv of the ground's normal and stiction
-    # damping (Eq. 5), the springs' dampers (Eq. 2), the stops and the servos' kv. The light
-    # feet on the damped ground are the stiffest mode, so this is what a larger dt needs
-    # (docs/model.md, "Time step").
+    # "euler": MJX's semi-implicit Euler on the explicit forces (every command and result).
+    # "implicit" (benchmarks only): every damper taken implicitly, as MuJoCo's implicitfast does
+    # for its own: a = (M + dt C)^-1 f with C = -df/dv of the ground's normal and stiction
+    # damping (Eq. 5), the springs' dampers (Eq. 2), the stops and the servos' kv. It was the
+    # candidate for dt = 0.5 ms and fails the convergence check there: the run's mean speed is
+    # +2.4 % off and its friction spread a third of the converged one (docs/model.md, "Time
+    # step"; benchmarks/NOTES.md), so no command offers it.
     integrator: str = "euler"
 
     @property

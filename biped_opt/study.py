@@ -39,7 +39,7 @@ from biped_opt.params import ParamError
 
 RESULTS = pathlib.Path("results/studies")
 _KEYS = {"name", "preset", "description", "duration", "seed", "friction", "sweep", "set",
-         "settle", "dt", "integrator"}
+         "settle", "dt"}
 
 
 def load_study(path) -> dict:
@@ -97,14 +97,10 @@ def load_study(path) -> dict:
     dt = raw.get("dt")
     if dt is not None:
         dt = cli.check_dt(_number(dt, "dt"), "study field 'dt'")
-    integrator = str(raw.get("integrator", "euler"))
-    if integrator not in cli.INTEGRATORS:
-        raise ParamError(f"study field 'integrator' = {integrator!r} is unknown; allowed: "
-                         f"{', '.join(cli.INTEGRATORS)}")
     return {"name": name, "preset": raw.get("preset", "walk"), "description": raw.get("description", ""),
             "base": base, "duration": duration, "settle": settle, "seed": seed,
             "friction_samples": n_fric, "friction_ranges": ranges, "sweep": axes,
-            "dt": dt, "integrator": integrator, "source": str(path)}
+            "dt": dt, "source": str(path)}
 
 
 def _number(v, field) -> float:
@@ -146,8 +142,7 @@ def sim_config(study: dict):
     """The study's `simulator.SimConfig` (duration, settling time, its dt if it names one)."""
     from biped_opt import simulator as sim
 
-    kw = {"duration": study["duration"], "settle": study["settle"],
-          "integrator": study.get("integrator", "euler")}
+    kw = {"duration": study["duration"], "settle": study["settle"]}
     if study["dt"]:
         kw["dt"] = study["dt"]
     return sim.SimConfig(**kw)
@@ -300,13 +295,11 @@ def write_outputs(study: dict, df: pd.DataFrame, out_dir: pathlib.Path, device: 
     text = text_summary(summ, swept, study["name"])
     wall = df.attrs.get("wall_s", float("nan"))
     dt = study["dt"] or simulator.SimConfig().dt
-    text += (f"\n  {len(df)} rollouts of {study['duration']:g} s in {wall:.1f} s on {device}"
-             + (f" ({study['integrator']} integrator, dt {dt * 1e3:g} ms)"
-                if study.get("integrator", "euler") != "euler" else ""))
+    text += f"\n  {len(df)} rollouts of {study['duration']:g} s in {wall:.1f} s on {device}"
     io.atomic_write_text(out_dir / "summary.txt", text + "\n")
     io.write_json(out_dir / "config.json", {
         **study, "device": device, "wall_s": wall,
-        "dt": dt, "integrator": study.get("integrator", "euler"),
+        "dt": dt,
         "geometry": dataclasses.asdict(model.Geometry())})
     title = f"{study['name']} ({study['preset']} preset, {study['friction_samples']} friction samples)"
     if len(swept) == 1:
@@ -329,7 +322,6 @@ def parser():
     p.add_argument("--dt", type=float, default=None,
                    help="override the time step (s; default the study's, else 0.00025; 0.000125 "
                         "converges walking speeds to 1 %%, docs/model.md)")
-    cli.add_integrator_arg(p)
     return p
 
 
@@ -343,8 +335,6 @@ def main(argv=None) -> int:
             study["duration"] = a.duration
         if a.dt is not None:
             study["dt"] = cli.check_dt(a.dt)
-        if a.integrator is not None:
-            study["integrator"] = a.integrator
         if a.chunk is not None and a.chunk < 1:
             raise ParamError(f"--chunk={a.chunk} must be a positive integer")
         cli.setup_jax()
