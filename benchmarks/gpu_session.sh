@@ -152,6 +152,7 @@ levers)  # issue 6: the step's variants side by side, the study cold/warm under 
   rm -rf "$BIPED_OPT_CACHE"
   timed "run_speed cold cache" 120 $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed"
   timed "run_speed warm cache" 60 $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed-warm"
+  timed "phases run_speed warm, exported" 60 $py benchmarks/study_phases.py studies/run_speed.toml --exported
   rm -rf "$res"/studies/*/checkpoint "$res"/studies/*/table.parquet
   for b in 610 32768; do
     timed "profile $b dense" 90 $py benchmarks/kernel_profile.py --batch $b --seconds 0.05 --top 25 \
