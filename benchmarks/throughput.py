@@ -246,7 +246,9 @@ def main(argv=None) -> int:
     if a.out:
         lines = [f"\n### {device}, {time.strftime('%Y-%m-%d')}: `python benchmarks/throughput.py"
                  f"{' --batches ' + ' '.join(map(str, a.batches)) if a.batches else ''}"
-                 f" --seconds {seconds:g}{' --unroll ' + ' '.join(map(str, a.unroll)) if a.unroll else ''}`"
+                 f" --seconds {seconds:g}{' --unroll ' + ' '.join(map(str, a.unroll)) if a.unroll else ''}"
+                 f"{' --no-baselines' if a.no_baselines else ''}"
+                 f"{' --variants ' + ' '.join(a.variants) if a.variants else ''}`"
                  f"{' ' + a.label if a.label else ''}\n",
                  "| engine | device | batch | M steps/s | 10-s rollouts/s | timed wall s | first call s |",
                  "|---|---|---|---|---|---|---|"]
@@ -263,7 +265,8 @@ def main(argv=None) -> int:
                          f"{top['steps_per_s'] / one['steps_per_s']:.2f}x.")
         for x in rows:
             if "default_over_variant" in x:
-                v = next(k for k, (_, text) in VARIANTS.items() if text in x["engine"])
+                v = next(k for k, (_, text) in VARIANTS.items()
+                         if x["engine"].endswith(f", {text})"))
                 lines.append(f"Default step / {VARIANTS[v][1]} at batch {x['batch']} (same run): "
                              f"{x['default_over_variant']:.2f}x in steps/s; ten-second rollouts per "
                              f"second, this / default: {x['rollouts_gain']:.2f}x.")
