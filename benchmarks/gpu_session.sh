@@ -147,8 +147,8 @@ profile)  # issue 6: where a step's device time goes, by model stage, at a study
     --variants sparse packed sparse-packed --out "$res/benchmarks.md"
   ;;
 levers)  # issue 6: the step's variants side by side, the study cold/warm under both integrators, the profile
-  timed "throughput variants" 240 $py benchmarks/throughput.py --batches 610 32768 --seconds 0.5 --no-baselines \
-    --variants sparse implicit-0.5ms implicit-sparse-0.5ms --out "$res/benchmarks.md"
+  timed "throughput variants" 200 $py benchmarks/throughput.py --batches 610 32768 --seconds 0.5 --no-baselines \
+    --variants sparse implicit-0.5ms --out "$res/benchmarks.md"
   rm -rf "$BIPED_OPT_CACHE"
   timed "run_speed cold cache" 120 $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed"
   timed "run_speed warm cache" 60 $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed-warm"
