@@ -12,7 +12,8 @@
 #   bash benchmarks/gpu_session.sh regen OUTDIR     # after a model change: Pareto map and both B-w maps
 #   bash benchmarks/gpu_session.sh times OUTDIR     # Fig. 7 studies cold and warm, and a warm run's phases
 #   bash benchmarks/gpu_session.sh profile OUTDIR   # device time per model stage (kernel_profile.py), HLO dumps
-#   bash benchmarks/gpu_session.sh levers OUTDIR    # step variants side by side, studies (Euler and implicit 0.5 ms), profile
+#   bash benchmarks/gpu_session.sh levers OUTDIR    # step variants side by side, the study cold/warm, profile
+#   bash benchmarks/gpu_session.sh quick OUTDIR     # the study cold/warm with this session's changes, and the profile
 #
 # Needs the package importable (PYTHONPATH=$PWD or an installed .venv). Each step has its own time
 # limit so the script ends inside a 10-minute job; results land in OUTDIR/res (a tree shaped
@@ -20,7 +21,7 @@
 # parts: `cat res.tar.gz.* | tar -xz` unpacks it). The pareto phase resumes from gpu_carry/pareto
 # when that folder exists (a previous session's unpacked res/pareto, checkpoint included).
 set -u
-phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile or levers}
+phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile, levers or quick}
 out=${2:?output directory}
 mkdir -p "$out/res"
 res=$out/res
@@ -160,7 +161,17 @@ levers)  # issue 6: the step's variants side by side, the study cold/warm under 
   done
   gzip "$res"/hlo_*.txt
   ;;
-*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile, levers)" >&2; exit 2 ;;
+quick)  # issue 6 in about 3 minutes: run_speed cold and warm (GPU unroll, preload), a warm run's phases, the profile
+  rm -rf "$BIPED_OPT_CACHE"
+  timed "run_speed cold cache" 120 $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed"
+  timed "run_speed warm cache" 60 $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed-warm"
+  timed "phases run_speed warm, exported" 60 $py benchmarks/study_phases.py studies/run_speed.toml --exported
+  rm -rf "$res"/studies/*/checkpoint "$res"/studies/*/table.parquet
+  for b in 610 32768; do
+    timed "profile $b dense" 60 $py benchmarks/kernel_profile.py --batch $b --seconds 0.05 --top 25 --out "$res/kernel_profile.md"
+  done
+  ;;
+*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile, levers, quick)" >&2; exit 2 ;;
 esac
 tar -czf - -C "$out" res | split -b 15M - "$out/res.tar.gz."
 rm -rf "$res"
