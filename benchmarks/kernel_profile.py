@@ -11,7 +11,9 @@ time of every kernel (profile events carry the HLO op they ran) per stage.
     python benchmarks/kernel_profile.py --batch 32768 --jacobian sparse --out results/gpu/kernel_profile.md
 
 A fusion is charged to the stage of its root op; a fusion that XLA built across two stages
-counts once, in the later one.
+counts once, in the later one. On a GPU the times are CUPTI's kernel times; on the CPU the
+profiler's per-op tracing costs more than the small ops it times (a 97 us step reads as 1.2 ms
+of ops), so there the op counts are the meaningful column.
 """
 from __future__ import annotations
 
@@ -90,7 +92,25 @@ def device_times(trace_dir: str) -> dict[str, float]:
                 op = st.get("hlo_op")
                 if op:
                     out[str(op)] += ev.duration_ns
+                elif gpu and ev.name:  # a kernel without the stat: its name is the fusion's
+                    out[f"kernel:{ev.name}"] += ev.duration_ns
     return out
+
+
+def _resolve(op: str, stage: dict) -> str:
+    """The stage of a profiled op: by HLO name, or for a bare kernel name (XLA names a fusion's
+    kernel after it, with '_' for '.') by that name."""
+    if op in stage:
+        return stage[op]
+    base = op.split(".clone")[0]
+    if base in stage:
+        return stage[base]
+    if op.startswith("kernel:"):
+        k = op[len("kernel:"):]
+        for cand in (k, re.sub(r"_(\d+)$", r".\1", k)):
+            if cand in stage:
+                return stage[cand]
+    return "outside the loop"
 
 
 def main(argv=None):
@@ -139,8 +159,7 @@ def main(argv=None):
     steps = cfg.n_steps
     per_stage = collections.Counter()
     for op, t in ns.items():
-        base = op.split(".clone")[0]
-        per_stage[stage.get(op, stage.get(base, "outside the loop"))] += t
+        per_stage[_resolve(op, stage)] += t
     total = sum(per_stage.values())
     rows = []
     for s in STAGES + ("other", "outside the loop"):
@@ -148,7 +167,7 @@ def main(argv=None):
             us = per_stage.get(s, 0.0) / steps / 1e3
             rows.append({"stage": s, "ops_per_step": count.get(s, 0), "us_per_step": round(us, 3),
                          "share": round(per_stage.get(s, 0.0) / max(total, 1), 4)})
-    top = [{"op": op, "stage": stage.get(op, "outside the loop"),
+    top = [{"op": op, "stage": _resolve(op, stage),
             "us_per_step": round(t / steps / 1e3, 3)} for op, t in ns.most_common(a.top)]
     out = {"device": cli.device_name(), "batch": a.batch, "jacobian": a.jacobian,
            "unroll": a.unroll, "steps": steps, "ops_per_step": sum(count.values()),
