@@ -28,8 +28,7 @@ def main() -> int:
     ap.add_argument("study")
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--duration", type=float, default=None)
-    ap.add_argument("--unroll", type=int, default=None,
-                    help="scan unroll (default the study's own choice, study.unroll_for)")
+    ap.add_argument("--unroll", type=int, default=1)
     ap.add_argument("--exported", action="store_true",
                     help="go through biped_opt.exported (as the commands do): the first call is "
                          "trace + export, or a load of an earlier process's export, + compile")
@@ -55,9 +54,8 @@ def main() -> int:
     if a.duration:
         s["duration"] = a.duration
     batch = st.worlds(s)
-    unroll = a.unroll if a.unroll is not None else st.unroll_for(len(batch["mu_stick"]))
     cfg = dataclasses.replace(st.sim_config(s), settle=min(s["settle"], s["duration"] / 2),
-                              unroll=unroll)
+                              unroll=a.unroll)
     padded, n = sharding.pad_to_devices(dict(batch))
     b = sharding.put(padded, jax.numpy.result_type(float))
     phase("batch")

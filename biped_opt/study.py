@@ -158,18 +158,6 @@ def worlds(study: dict) -> dict:
     return params.cross(designs(study), fr)
 
 
-def unroll_for(chunk: int) -> int:
-    """`lax.scan` unroll for a chunk of this many worlds: 8 on a GPU at up to 2,048 worlds per
-    device, where a step is launch-bound (1.15x at a 610-world study on an H100, for a 40 s
-    instead of 11 s first compile; benchmarks/NOTES.md row 10), else 1 (no gain at large
-    batches, and none on the CPU)."""
-    import jax
-
-    if jax.default_backend() == "cpu" or chunk // jax.device_count() > 2048:
-        return 1
-    return 8
-
-
 def chunk_size(n_worlds: int) -> int:
     """Fixed chunk size per device class: big batches on accelerators, small on the CPU."""
     import jax
@@ -196,7 +184,6 @@ def run_study(study: dict, out_dir: pathlib.Path, resume: bool = False, chunk: i
     batch = worlds(study)
     n = len(batch["mu_stick"])
     size = chunk or chunk_size(n)
-    cfg = dataclasses.replace(cfg, unroll=unroll_for(size))
     n_chunks = math.ceil(n / size)
     h = config_hash(study, {"chunk": size, "dt": cfg.dt, "geometry": repr(cfg.geometry)})
     ckpt = out_dir / "checkpoint"
