@@ -14,6 +14,7 @@
 #   bash benchmarks/gpu_session.sh profile OUTDIR   # device time per model stage (kernel_profile.py), HLO dumps
 #   bash benchmarks/gpu_session.sh levers OUTDIR    # step variants side by side, the study cold/warm, profile
 #   bash benchmarks/gpu_session.sh quick OUTDIR     # the study cold/warm with this session's changes, and the profile
+#   bash benchmarks/gpu_session.sh nocb OUTDIR      # the profile with XLA's command buffers off: every fusion timed by stage
 #
 # Needs the package importable (PYTHONPATH=$PWD or an installed .venv). Each step has its own time
 # limit so the script ends inside a 10-minute job; results land in OUTDIR/res (a tree shaped
@@ -21,7 +22,7 @@
 # parts: `cat res.tar.gz.* | tar -xz` unpacks it). The pareto phase resumes from gpu_carry/pareto
 # when that folder exists (a previous session's unpacked res/pareto, checkpoint included).
 set -u
-phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile, levers or quick}
+phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile, levers, quick or nocb}
 out=${2:?output directory}
 mkdir -p "$out/res"
 res=$out/res
@@ -171,7 +172,13 @@ quick)  # issue 6 in about 3 minutes: run_speed cold and warm (GPU unroll, prelo
     timed "profile $b dense" 60 $py benchmarks/kernel_profile.py --batch $b --seconds 0.05 --top 25 --out "$res/kernel_profile.md"
   done
   ;;
-*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile, levers, quick)" >&2; exit 2 ;;
+nocb)  # the step's kernels one by one (command buffers hide the fusions from the profiler)
+  for b in 610 32768; do
+    timed "profile $b dense, no command buffers" 70 env XLA_FLAGS=--xla_gpu_enable_command_buffer= \
+      $py benchmarks/kernel_profile.py --batch $b --seconds 0.05 --top 30 --out "$res/kernel_profile_nocb.md"
+  done
+  ;;
+*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile, levers, quick, nocb)" >&2; exit 2 ;;
 esac
 tar -czf - -C "$out" res | split -b 15M - "$out/res.tar.gz."
 rm -rf "$res"
