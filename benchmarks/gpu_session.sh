@@ -48,6 +48,13 @@ study_times() {  # both Fig. 7 studies cold then warm (compilation cache + expor
   done
   timed "phases run_speed warm, exported" 90 $py benchmarks/study_phases.py studies/run_speed.toml --exported
 }
+run_speed_times() {  # run_speed cold then warm, a warm run's phases; the bulky tables dropped
+  rm -rf "$BIPED_OPT_CACHE"
+  timed "run_speed cold cache" 120 $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed"
+  timed "run_speed warm cache" 60 $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed-warm"
+  timed "phases run_speed warm, exported" 60 $py benchmarks/study_phases.py studies/run_speed.toml --exported
+  rm -rf "$res"/studies/*/checkpoint "$res"/studies/*/table.parquet
+}
 
 { nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv; $py -c "import jax; print(jax.__version__, jax.devices())"; } >>"$log" 2>&1
 echo "step,rc,wall_s" >"$res/timings.csv"
@@ -148,26 +155,18 @@ profile)  # issue 6: where a step's device time goes, by model stage, at a study
   timed "throughput variants" 200 $py benchmarks/throughput.py --batches 610 32768 --seconds 1 --no-baselines \
     --variants sparse packed sparse-packed --out "$res/benchmarks.md"
   ;;
-levers)  # issue 6: the step's variants side by side, the study cold/warm under both integrators, the profile
+levers)  # issue 6: the step's variants side by side, run_speed cold/warm, the profile with HLO dumps
   timed "throughput variants" 200 $py benchmarks/throughput.py --batches 610 32768 --seconds 0.5 --no-baselines \
     --variants sparse implicit-0.5ms --out "$res/benchmarks.md"
-  rm -rf "$BIPED_OPT_CACHE"
-  timed "run_speed cold cache" 120 $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed"
-  timed "run_speed warm cache" 60 $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed-warm"
-  timed "phases run_speed warm, exported" 60 $py benchmarks/study_phases.py studies/run_speed.toml --exported
-  rm -rf "$res"/studies/*/checkpoint "$res"/studies/*/table.parquet
+  run_speed_times
   for b in 610 32768; do
     timed "profile $b dense" 90 $py benchmarks/kernel_profile.py --batch $b --seconds 0.05 --top 25 \
       --dump "$res/hlo_${b}_dense.txt" --out "$res/kernel_profile.md"
   done
   gzip "$res"/hlo_*.txt
   ;;
-quick)  # issue 6 in about 3 minutes: run_speed cold and warm (GPU unroll, preload), a warm run's phases, the profile
-  rm -rf "$BIPED_OPT_CACHE"
-  timed "run_speed cold cache" 120 $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed"
-  timed "run_speed warm cache" 60 $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed-warm"
-  timed "phases run_speed warm, exported" 60 $py benchmarks/study_phases.py studies/run_speed.toml --exported
-  rm -rf "$res"/studies/*/checkpoint "$res"/studies/*/table.parquet
+quick)  # issue 6 in about 3 minutes: run_speed cold and warm, a warm run's phases, the profile
+  run_speed_times
   for b in 610 32768; do
     timed "profile $b dense" 60 $py benchmarks/kernel_profile.py --batch $b --seconds 0.05 --top 25 --out "$res/kernel_profile.md"
   done

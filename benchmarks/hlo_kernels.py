@@ -58,10 +58,9 @@ def op_of(line: str) -> tuple[str, str] | None:
     return op, ""
 
 
-def body_ops(text: str) -> collections.Counter:
-    """Kernel-like ops of the outermost while loop's body (the time loop), nested loops'
-    bodies included once."""
-    comps = computations(text)
+def time_loop_body(comps: dict[str, list[str]]) -> str:
+    """Name of the rollout's time loop body: of all while bodies, the one with the most
+    instructions (the step's own nested loops are smaller)."""
     bodies = []
     for lines in comps.values():
         for line in lines:
@@ -71,7 +70,21 @@ def body_ops(text: str) -> collections.Counter:
                     bodies.append(b.group(1))
     if not bodies:
         raise SystemExit("no while loop in the compiled module")
-    # The time loop is the body with the most instructions (nested ones are smaller).
+    return max(bodies, key=lambda b: len(comps.get(b, [])))
+
+
+def emit(text: str, out: str | None) -> None:
+    """Print a result and, with `out`, append it to that file."""
+    print(text, end="")
+    if out:
+        with open(out, "a") as fh:
+            fh.write(text)
+
+
+def body_ops(text: str) -> collections.Counter:
+    """Kernel-like ops of the outermost while loop's body (the time loop), nested loops'
+    bodies included once."""
+    comps = computations(text)
     seen, count = set(), collections.Counter()
 
     def walk(name):
@@ -95,7 +108,7 @@ def body_ops(text: str) -> collections.Counter:
                     walk(callee)
             count[o] += 1
 
-    walk(max(bodies, key=lambda b: len(comps.get(b, []))))
+    walk(time_loop_body(comps))
     return count
 
 
@@ -136,10 +149,7 @@ def main(argv=None):
                 f"{a.jacobian}, unroll {a.unroll}{', XLA_FLAGS=' + flags if flags else ''}: "
                 f"{kernels} kernel-like ops per step\n\n| op | kind | count |\n|---|---|---|\n"
                 + "".join(f"| {r['op']} | {r['kind']} | {r['count']} |\n" for r in rows))
-    print(text, end="")
-    if a.out:
-        with open(a.out, "a") as fh:
-            fh.write(text)
+    emit(text, a.out)
 
 
 if __name__ == "__main__":

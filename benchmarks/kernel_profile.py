@@ -30,6 +30,8 @@ import time
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
+import hlo_kernels as hk  # noqa: E402
+
 # Stages in step order (the named scopes of biped_opt/pipeline.py and simulator.py).
 STAGES = ("kinematics", "com_pos", "tendon", "crb", "factor_m", "transmission", "velocities",
           "com_vel", "rne", "servo_targets", "springs", "ground", "stops", "actuation",
@@ -49,16 +51,9 @@ def stage_of(op_name: str) -> str:
 
 def body_ops_by_stage(text: str):
     """(op name -> stage) for every kernel-like op of the time loop's body, and the counts."""
-    import hlo_kernels as hk
-
     comps = hk.computations(text)
-    bodies = [m.group(1) for lines in comps.values() for line in lines
-              if re.search(r"\swhile\(", line) for m in [re.search(r"body=%?([\w.\-]+)", line)] if m]
-    if not bodies:
-        raise SystemExit("no while loop in the compiled module")
-    body = max(bodies, key=lambda b: len(comps.get(b, [])))
     stage, count = {}, collections.Counter()
-    for line in comps[body]:
+    for line in comps[hk.time_loop_body(comps)]:
         o = hk.op_of(line)
         n = _NAME.match(line)
         if o is None or o[0] in hk.FREE or o[0] == "while" or n is None:
@@ -187,10 +182,7 @@ def main(argv=None):
                           f"{100 * r['share']:.1f} % |\n" for r in rows)
                 + "\n| costliest op | stage | us per step |\n|---|---|---|\n"
                 + "".join(f"| {r['op']} | {r['stage']} | {r['us_per_step']} |\n" for r in top))
-    print(text, end="")
-    if a.out:
-        with open(a.out, "a") as fh:
-            fh.write(text)
+    hk.emit(text, a.out)
 
 
 if __name__ == "__main__":

@@ -116,7 +116,6 @@ def ground_tangential_damping(sticking, c_t):
     return jnp.where(sticking, c_t, 0.0)
 
 
-
 def joint_stop_damping(q, qd, lo, hi, c):
     """-d torque / d qd of `joint_stop_torque`: c while moving further into a stop, else 0."""
     return jnp.where(((q < lo) & (qd < 0)) | ((q > hi) & (qd > 0)), c, 0.0)

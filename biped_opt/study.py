@@ -293,12 +293,11 @@ def write_outputs(study: dict, df: pd.DataFrame, out_dir: pathlib.Path, device: 
     io.write_table(summ, out_dir / "summary")
     text = text_summary(summ, swept, study["name"])
     wall = df.attrs.get("wall_s", float("nan"))
-    dt = study["dt"] or simulator.SimConfig().dt
     text += f"\n  {len(df)} rollouts of {study['duration']:g} s in {wall:.1f} s on {device}"
     io.atomic_write_text(out_dir / "summary.txt", text + "\n")
     io.write_json(out_dir / "config.json", {
         **study, "device": device, "wall_s": wall,
-        "dt": dt,
+        "dt": study["dt"] or simulator.SimConfig().dt,
         "geometry": dataclasses.asdict(model.Geometry())})
     title = f"{study['name']} ({study['preset']} preset, {study['friction_samples']} friction samples)"
     if len(swept) == 1:
