@@ -15,6 +15,7 @@
 #   bash benchmarks/gpu_session.sh levers OUTDIR    # step variants side by side, the study cold/warm, profile
 #   bash benchmarks/gpu_session.sh quick OUTDIR     # the study cold/warm with this session's changes, and the profile
 #   bash benchmarks/gpu_session.sh nocb OUTDIR      # the profile with XLA's command buffers off: every fusion timed by stage
+#   bash benchmarks/gpu_session.sh switch OUTDIR    # the sparse default against the dense step, both studies cold/warm
 #
 # Needs the package importable (PYTHONPATH=$PWD or an installed .venv). Each step has its own time
 # limit so the script ends inside a 10-minute job; results land in OUTDIR/res (a tree shaped
@@ -22,7 +23,7 @@
 # parts: `cat res.tar.gz.* | tar -xz` unpacks it). The pareto phase resumes from gpu_carry/pareto
 # when that folder exists (a previous session's unpacked res/pareto, checkpoint included).
 set -u
-phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile, levers, quick or nocb}
+phase=${1:?phase: studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile, levers, quick, nocb or switch}
 out=${2:?output directory}
 mkdir -p "$out/res"
 res=$out/res
@@ -113,7 +114,7 @@ perf)  # issue 6 in one call: the studies cold and warm (compilation cache + exp
   study_times
   timed "phases run_speed, no export (traces)" 90 $py benchmarks/study_phases.py studies/run_speed.toml
   timed "throughput" 240 $py benchmarks/throughput.py --batches 610 32768 --seconds 1 \
-    --variants eulerdamp sparse --unroll 8 --out "$res/benchmarks.md"
+    --variants dense eulerdamp --unroll 8 --out "$res/benchmarks.md"
   timed "throughput memory" 150 $py benchmarks/throughput.py --batches 610 --seconds 0.05 --no-baselines \
     --memory 1048576 2097152 4194304 8388608 12582912 --label "memory bracket" --out "$res/benchmarks.md"
   ;;
@@ -124,9 +125,9 @@ flags)  # issue 6: the loop body's kernels, and XLA's Triton gemms against the d
   done
   timed "hlo dense triton" 90 env XLA_FLAGS=$tg $py benchmarks/hlo_kernels.py --batch 610 --out "$res/hlo_kernels.md"
   timed "throughput" 150 $py benchmarks/throughput.py --batches 610 32768 --seconds 1 --no-baselines \
-    --variants sparse --out "$res/benchmarks.md"
+    --variants dense --out "$res/benchmarks.md"
   timed "throughput triton" 150 env XLA_FLAGS=$tg $py benchmarks/throughput.py --batches 610 32768 \
-    --seconds 1 --no-baselines --variants sparse --label "with XLA_FLAGS=$tg" --out "$res/benchmarks.md"
+    --seconds 1 --no-baselines --variants dense --label "with XLA_FLAGS=$tg" --out "$res/benchmarks.md"
   rm -rf "$BIPED_OPT_CACHE"
   timed "run_speed cold, triton" 150 env XLA_FLAGS=$tg $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed-triton"
   timed "run_speed warm, triton" 90 env XLA_FLAGS=$tg $py -m biped_opt.study studies/run_speed.toml --out "$res/studies/run_speed-triton-warm"
@@ -153,11 +154,11 @@ profile)  # issue 6: where a step's device time goes, by model stage, at a study
   done
   gzip "$res"/hlo_*.txt
   timed "throughput variants" 200 $py benchmarks/throughput.py --batches 610 32768 --seconds 1 --no-baselines \
-    --variants sparse packed sparse-packed --out "$res/benchmarks.md"
+    --variants dense packed --out "$res/benchmarks.md"
   ;;
 levers)  # issue 6: the step's variants side by side, run_speed cold/warm, the profile with HLO dumps
   timed "throughput variants" 200 $py benchmarks/throughput.py --batches 610 32768 --seconds 0.5 --no-baselines \
-    --variants sparse implicit-0.5ms --out "$res/benchmarks.md"
+    --variants dense implicit-0.5ms --out "$res/benchmarks.md"
   run_speed_times
   for b in 610 32768; do
     timed "profile $b dense" 90 $py benchmarks/kernel_profile.py --batch $b --seconds 0.05 --top 25 \
@@ -177,7 +178,15 @@ nocb)  # the step's kernels one by one (command buffers hide the fusions from th
       $py benchmarks/kernel_profile.py --batch $b --seconds 0.05 --top 30 --out "$res/kernel_profile_nocb.md"
   done
   ;;
-*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile, levers, quick, nocb)" >&2; exit 2 ;;
+switch)  # the sparse default: the dense (previous) step side by side, both Fig. 7 studies, the profile
+  timed "throughput" 260 $py benchmarks/throughput.py --batches 610 16384 32768 65536 --seconds 1 \
+    --variants dense --out "$res/benchmarks.md"
+  study_times
+  rm -rf "$res"/studies/*/checkpoint "$res"/studies/*/table.parquet
+  timed "profile 32768 sparse, no command buffers" 70 env XLA_FLAGS=--xla_gpu_enable_command_buffer= \
+    $py benchmarks/kernel_profile.py --batch 32768 --seconds 0.05 --top 30 --out "$res/kernel_profile_nocb.md"
+  ;;
+*) echo "unknown phase '$phase' (studies, pareto, final, search, onebody, phases, perf, flags, regen, times, profile, levers, quick, nocb, switch)" >&2; exit 2 ;;
 esac
 tar -czf - -C "$out" res | split -b 15M - "$out/res.tar.gz."
 rm -rf "$res"

@@ -115,7 +115,7 @@ def body_ops(text: str) -> collections.Counter:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--batch", type=int, default=610)
-    ap.add_argument("--jacobian", choices=("dense", "sparse"), default="dense")
+    ap.add_argument("--jacobian", choices=("dense", "sparse"), default="sparse")
     ap.add_argument("--unroll", type=int, default=1)
     ap.add_argument("--dump", default=None, help="also write the optimised HLO text here")
     ap.add_argument("--json", action="store_true")

@@ -112,7 +112,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--batch", type=int, default=610)
     ap.add_argument("--seconds", type=float, default=0.05, help="simulated time of the profiled rollout")
-    ap.add_argument("--jacobian", choices=("dense", "sparse"), default="dense")
+    ap.add_argument("--jacobian", choices=("dense", "sparse"), default="sparse")
     ap.add_argument("--unroll", type=int, default=1)
     ap.add_argument("--top", type=int, default=12, help="also list this many costliest ops")
     ap.add_argument("--dump", default=None, help="also write the optimised HLO text here")

@@ -3,7 +3,7 @@
 Usage:
   python benchmarks/throughput.py                      # default batch sizes for the device
   python benchmarks/throughput.py --batches 64 256 --seconds 1 --json
-  python benchmarks/throughput.py --batches 610 32768 --variants eulerdamp sparse
+  python benchmarks/throughput.py --batches 610 32768 --variants dense eulerdamp
   python benchmarks/throughput.py --out results/benchmarks.md   # (default) append a section
 
 MJX: `biped_opt.simulator.evaluate` (explicit Eq. 2/5 forces, float32, metrics reduced in the
@@ -41,13 +41,10 @@ def run_batch(batch: int) -> dict:
 
 VARIANTS = {  # --variants: other versions of the step, timed side by side with the default
     "eulerdamp": ({"eulerdamp": True}, "previous step: with MJX Euler's implicit-damping pass"),
-    "sparse": ({"jacobian": "sparse"}, "sparse mass-matrix factorisation"),
+    "dense": ({"jacobian": "dense"}, "previous step: dense Cholesky factorisation"),
     "packed": ({"packed": True}, "scan carry packed into one flat vector per world"),
-    "sparse-packed": ({"jacobian": "sparse", "packed": True}, "sparse factorisation and packed carry"),
     "implicit": ({"integrator": "implicit"}, "implicit damping"),
     "implicit-0.5ms": ({"integrator": "implicit", "dt": 0.0005}, "implicit damping at dt 0.5 ms"),
-    "implicit-sparse-0.5ms": ({"integrator": "implicit", "dt": 0.0005, "jacobian": "sparse"},
-                              "implicit damping at dt 0.5 ms, sparse factorisation"),
 }
 
 

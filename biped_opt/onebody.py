@@ -197,7 +197,8 @@ def main(argv=None) -> int:
         from biped_opt import model
 
         conf = ({k: v for k, v in vars(a).items() if k not in ("resume", "out")}
-                | {"budget": budget, "model": repr(model.Geometry())})
+                | {"budget": budget, "model": repr(model.Geometry()),
+                   "jacobian": sim.SimConfig.jacobian})
         state, history = None, []
         if a.resume and (ck / "state.npz").is_file():
             meta = json.loads((ck / "meta.json").read_text())

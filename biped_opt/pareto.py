@@ -108,6 +108,7 @@ class ParetoConfig:
         duration: rollout length, s.
         settle: s excluded from the metrics (None: min(1, duration / 4)).
         dt: time step, s (None: the simulator's).
+        jacobian: mass-matrix factorisation, "sparse" or "dense" (None: the simulator's).
         seed: seed of the Sobol scrambling, the friction samples and the emitters.
         archive_generations: MAP-Elites generations after the Sobol fill (each `chunk` designs).
         chunk: designs per device call (None: largest power of two with chunk * frictions <=
@@ -130,6 +131,7 @@ class ParetoConfig:
     duration: float = 10.0
     settle: float | None = None
     dt: float | None = None
+    jacobian: str | None = None
     seed: int = 0
     archive_generations: int = 32
     chunk: int | None = None
@@ -152,6 +154,8 @@ class ParetoConfig:
               "settle": self.settle if self.settle is not None else min(1.0, self.duration / 4)}
         if self.dt:
             kw["dt"] = self.dt
+        if self.jacobian:
+            kw["jacobian"] = self.jacobian
         return sim.SimConfig(**kw)
 
     def space(self):
@@ -852,6 +856,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--settle", type=float, default=None,
                    help="s excluded from the metrics (default min(1, duration/4))")
     p.add_argument("--dt", type=float, default=None, help="time step, s (default the model's)")
+    p.add_argument("--jacobian", choices=("sparse", "dense"), default=None,
+                   help="mass-matrix factorisation (default the simulator's, sparse; the committed "
+                        "map was made with dense, the default before 2026-12-14)")
     p.add_argument("--archive-generations", type=int, default=d.archive_generations,
                    help=f"MAP-Elites generations of --chunk candidates each after the Sobol "
                         f"fill (default {d.archive_generations}; 0: Sobol only)")
@@ -933,7 +940,7 @@ def config_from_args(a) -> ParetoConfig:
         raise ParamError(f"--from {src!r} is neither a preset ({', '.join(params.PRESETS)}) "
                          "nor a parameter file")
     cfg = ParetoConfig(points=a.points, frictions=a.frictions, duration=a.duration,
-                       settle=a.settle, dt=a.dt, seed=a.seed,
+                       settle=a.settle, dt=a.dt, jacobian=a.jacobian, seed=a.seed,
                        archive_generations=a.archive_generations, chunk=a.chunk,
                        speed_bins=a.speed_bins,
                        speed_range=tuple(a.speed_range) if a.speed_range else None,

@@ -171,9 +171,9 @@ def make_smooth_objective(cfg, space: Space, obj_name: str, settings, fr):
 
 
 def _config(a, space: Space) -> dict:
-    from biped_opt import model  # the model's readings: a resume after a model change must fail
+    from biped_opt import model, simulator  # a resume after a model or numerics change must fail
 
-    return {"model": repr(model.Geometry()), "objective": a.objective, "gait": a.gait, "method": a.method, "from": a.from_,
+    return {"model": repr(model.Geometry()), "jacobian": simulator.SimConfig.jacobian, "objective": a.objective, "gait": a.gait, "method": a.method, "from": a.from_,
             "names": list(space.names), "fixed": space.fixed, "lo": space.lo.tolist(),
             "hi": space.hi.tolist(), "budget": a.budget, "popsize": a.popsize,
             "frictions": a.frictions, "fixed_friction": a.fixed_friction, "duration": a.duration,

@@ -38,12 +38,12 @@ class SimConfig:
     drop: float = 0.0005  # m the body starts above the standing height
     pipeline: str = "lean"  # MJX stages per step: "lean" (only what the model needs) or "full"
     unroll: int = 1  # `lax.scan` unroll of the rollout loop (a throughput lever, benchmarks/)
-    # Mass-matrix factorisation: "dense" (MJX's default below 60 dof, a batched Cholesky) or
-    # "sparse" (MJX's tree-structured LDL, elementwise ops XLA can fuse: 1.16x the throughput at
-    # batch 32,768 on an H100, up to 1.17x on the 2-core CPU; benchmarks/NOTES.md row 15). Sparse
-    # changes float32 rounding, which flips the class of marginal worlds (5 % of run_speed's), so
-    # the committed results keep dense; sparse is opt-in.
-    jacobian: str = "dense"
+    # Mass-matrix factorisation: "sparse" (MJX's tree-structured LDL, elementwise ops XLA can
+    # fuse) or "dense" (MJX's default below 60 dof, a batched Cholesky library call: cuSOLVER on a
+    # GPU, LAPACK on the CPU). Sparse is 1.16x the throughput at batch 32,768 on an H100 and up to
+    # 1.17x on the 2-core CPU (benchmarks/NOTES.md rows 15 and 25); the two differ in float32
+    # rounding only, which flips the class of marginal worlds (5-7 % of a Fig. 7 study's, row 24).
+    jacobian: str = "sparse"
     # MJX's Euler step re-factorises M + dt * diag(dof_damping) every step to integrate joint
     # damping implicitly. This model has no joint damping (its damping is explicit, Eq. 2), so
     # the pass recomputes the same acceleration; it is switched off unless this is True (kept
@@ -71,7 +71,7 @@ class SimConfig:
         return int(round(self.settle / self.dt))
 
 
-def _prepare_model(geometry: model.Geometry, dt: float, jacobian: str = "dense",
+def _prepare_model(geometry: model.Geometry, dt: float, jacobian: str = "sparse",
                    eulerdamp: bool = False) -> tuple[mujoco.MjModel, mjx.Model]:
     m = mujoco.MjModel.from_xml_string(model.build_xml(geometry))
     m.opt.timestep = dt
@@ -84,7 +84,7 @@ def _prepare_model(geometry: model.Geometry, dt: float, jacobian: str = "dense",
         return m, mjx.put_model(m)
 
 
-def models(geometry: model.Geometry, dt: float, jacobian: str = "dense", eulerdamp: bool = False):
+def models(geometry: model.Geometry, dt: float, jacobian: str = "sparse", eulerdamp: bool = False):
     """(MjModel, mjx.Model) for a geometry and time step (cached per float width: a model put
     on the device in float32 must not serve a float64 computation, or vice versa)."""
     return _models(geometry, dt, jacobian, eulerdamp, bool(jax.config.jax_enable_x64))

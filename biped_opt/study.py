@@ -171,6 +171,14 @@ def config_hash(study: dict, extra: dict) -> str:
     return hashlib.sha256(blob).hexdigest()[:16]
 
 
+def chunk_hash(study: dict, cfg, size: int) -> str:
+    """What a checkpointed chunk's numbers depend on: the study, the chunk size and the
+    simulator's numerics (time step, model reading, mass-matrix factorisation). A resume after
+    any of them changed recomputes the chunk instead of mixing old and new numbers."""
+    return config_hash(study, {"chunk": size, "dt": cfg.dt, "geometry": repr(cfg.geometry),
+                               "jacobian": cfg.jacobian})
+
+
 def run_study(study: dict, out_dir: pathlib.Path, resume: bool = False, chunk: int | None = None,
               max_chunks: int | None = None, quiet: bool = False) -> pd.DataFrame | None:
     """Evaluate a study chunk by chunk with checkpoints; return the full table.
@@ -185,7 +193,7 @@ def run_study(study: dict, out_dir: pathlib.Path, resume: bool = False, chunk: i
     n = len(batch["mu_stick"])
     size = chunk or chunk_size(n)
     n_chunks = math.ceil(n / size)
-    h = config_hash(study, {"chunk": size, "dt": cfg.dt, "geometry": repr(cfg.geometry)})
+    h = chunk_hash(study, cfg, size)
     ckpt = out_dir / "checkpoint"
     if ckpt.exists() and not resume:
         for f in ckpt.glob("chunk_*.npz"):
@@ -298,6 +306,7 @@ def write_outputs(study: dict, df: pd.DataFrame, out_dir: pathlib.Path, device: 
     io.write_json(out_dir / "config.json", {
         **study, "device": device, "wall_s": wall,
         "dt": study["dt"] or simulator.SimConfig().dt,
+        "jacobian": simulator.SimConfig().jacobian,
         "geometry": dataclasses.asdict(model.Geometry())})
     title = f"{study['name']} ({study['preset']} preset, {study['friction_samples']} friction samples)"
     if len(swept) == 1:

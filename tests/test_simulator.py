@@ -110,6 +110,19 @@ def test_lean_pipeline_matches_full_pipeline():
     assert (lean["gait"] == full["gait"]).all()
 
 
+def test_sparse_factorisation_matches_the_dense_one():
+    """The default sparse LDL of M (since 2026-12-14) gives the dense Cholesky's rollout to float32
+    rounding over 0.3 s (over 10 s the irregular run amplifies the rounding: NOTES row 24)."""
+    fr = params.sample_friction(jax.random.PRNGKey(1), 2)
+    b = params.broadcast(params.preset("run"), fr)
+    assert sim.SimConfig().jacobian == "sparse"
+    sparse = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1), b)
+    dense = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1, jacobian="dense"), b)
+    for k in ("speed", "z_mean", "hip_work", "duty"):
+        np.testing.assert_allclose(sparse[k], dense[k], rtol=1e-4, atol=1e-6, err_msg=k)
+    assert (sparse["gait"] == dense["gait"]).all()
+
+
 def test_presets_give_their_gaits_on_the_papers_ten_friction_samples():
     """The acceptance check of the reconstruction (docs/model.md): at the default dt, 10 s,
     seed-0 friction samples (those of `simulate --preset P` and the studies), `walk` walks

@@ -1,4 +1,5 @@
 """Studies end to end on a tiny sweep: table contents, summary, resume, bad study files."""
+import dataclasses
 import pathlib
 
 import numpy as np
@@ -77,6 +78,21 @@ def test_interrupted_study_resumed_equals_uninterrupted(tiny):
     assert len(list((out / "checkpoint").glob("chunk_*.npz"))) == 1
     again = study.run_study(s, out, chunk=4, resume=True)
     pd.testing.assert_frame_equal(again, df)
+
+
+def test_checkpoint_of_another_factorisation_or_step_is_not_resumed(tiny):
+    """A chunk checkpointed under other numerics (dense instead of sparse LDL, another dt) has
+    another hash, so `--resume` recomputes it instead of mixing the two."""
+    from biped_opt import simulator as sim
+
+    s = tiny[0]
+    cfg = study.sim_config(s)
+    h = study.chunk_hash(s, cfg, 4)
+    assert h == study.chunk_hash(s, study.sim_config(s), 4)
+    assert h != study.chunk_hash(s, dataclasses.replace(cfg, jacobian="dense"), 4)
+    assert h != study.chunk_hash(s, dataclasses.replace(cfg, dt=cfg.dt / 2), 4)
+    assert h != study.chunk_hash(s, cfg, 8)
+    assert cfg.jacobian == sim.SimConfig().jacobian == "sparse"
 
 
 @pytest.mark.parametrize("body, word", [
