@@ -206,5 +206,6 @@ if __name__ == "__main__":
                                    label="R3 reading (hip_front = hip_back = 0.04)"),
      "chaos": lambda: presets(fr=dict(FR10, mu_stick=FR10["mu_stick"] + 1e-4),
                               label="defaults, mu_stick + 1e-4"), "dt": dt_check, "dt2": lambda: dt_check(dts=(0.00025, 0.000125)),
-     "dt4": lambda: dt_check(dts=(0.00025, 0.000125, 0.0000625, 0.00003125)), "readings": readings, "pass3": pass3,
+     "dt4": lambda: dt_check(dts=(0.00025, 0.000125, 0.0000625, 0.00003125)),
+     "dt5": lambda: dt_check(dts=(0.0005, 0.00025, 0.000125, 0.0000625, 0.00003125)), "readings": readings, "pass3": pass3,
      "pass3b": lambda: pass3(table=PASS3B), "integrators": integrators}[what]()

@@ -1,12 +1,13 @@
-"""What switching the mass-matrix factorisation to MJX's sparse one would do to a committed study.
+"""Both mass-matrix factorisations on one study: what the switch to the sparse default changed.
 
     python benchmarks/sparse_preview.py studies/run_speed.toml [--out DIR]
 
-Runs the study's worlds with the dense (default) and the sparse factorisation in one process and
+Runs the study's worlds with the dense (the default until 2026-12-14) and the sparse (the
+default since) factorisation in one process and
 prints, per gait, the preferred swept value, its mean speed and friction spread under each, and
 how many worlds change class. The sparse factorisation is the measured throughput lever (1.16x at
-a 32,768-world batch on an H100, benchmarks/NOTES.md rows 15 and 19); making it the default means
-regenerating every committed table, and this is how far they would move.
+a 32,768-world batch on an H100, benchmarks/NOTES.md rows 15 and 19); this is how far the
+committed tables moved when it became the default (NOTES rows 24 and 25).
 """
 from __future__ import annotations
 

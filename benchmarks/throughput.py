@@ -165,7 +165,7 @@ def main(argv=None) -> int:
     ap.add_argument("--variants", nargs="*", default=[], choices=sorted(VARIANTS),
                     help="also time these versions of the step at the smallest and largest batch "
                          "(eulerdamp: the previous step, with MJX's no-op implicit-damping pass; "
-                         "sparse: MJX's sparse mass-matrix factorisation)")
+                         "dense: the previous step, with the dense Cholesky factorisation)")
     ap.add_argument("--memory", type=int, nargs="*", default=[], metavar="BATCH",
                     help="also probe peak device memory at these batch sizes")
     ap.add_argument("--no-baselines", action="store_true",
