@@ -42,9 +42,10 @@ maps)
   done
   ;;
 front)
+  # The front's multipliers first: the one-body search is seeded from its Floquet-stable members.
+  timed recheck-front $py benchmarks/recheck_front.py results/pareto --floquet
   rm -rf results/one_body/checkpoint
   timed one-body make study-one-body
-  timed recheck-front $py benchmarks/recheck_front.py results/pareto --floquet
   timed report make report
   ;;
 *) echo "unknown phase '$phase' (base, maps or front)" >&2; exit 2 ;;
