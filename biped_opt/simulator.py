@@ -40,8 +40,8 @@ class SimConfig:
     unroll: int = 1  # `lax.scan` unroll of the rollout loop (a throughput lever, benchmarks/)
     # Mass-matrix factorisation: "sparse" (MJX's tree-structured LDL, elementwise ops XLA can
     # fuse) or "dense" (MJX's default below 60 dof, a batched Cholesky library call: cuSOLVER on a
-    # GPU, LAPACK on the CPU). Sparse is 1.16x the throughput at batch 32,768 on an H100 and up to
-    # 1.17x on the 2-core CPU (benchmarks/NOTES.md rows 15 and 25); the two differ in float32
+    # GPU, LAPACK on the CPU). Sparse is 1.16x the throughput at batch 32,768 on an H100 and
+    # 1.13-1.42x at a CPU study's 128-world chunk (benchmarks/NOTES.md rows 15 and 25); the two differ in float32
     # rounding only, which flips the class of marginal worlds (5-7 % of a Fig. 7 study's, row 24).
     jacobian: str = "sparse"
     # MJX's Euler step re-factorises M + dt * diag(dof_damping) every step to integrate joint
