@@ -34,6 +34,7 @@ base)
   timed stability make stability
   timed search-stability $py -m biped_opt.search --objective stability --gait run --from run --budget 48 --popsize 8 --name stability-run-cpu
   timed search-speed $py -m biped_opt.search --objective speed --gait walk --from walk --budget 48 --popsize 8 --name speed-walk-cpu
+  timed search-speed-local $py -m biped_opt.search --objective speed --gait walk --from walk --budget 48 --popsize 8 --sigma0 0.05 --name speed-walk-local-cpu
   timed compare-methods $py benchmarks/compare_methods.py
   ;;
 maps)
