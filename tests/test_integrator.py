@@ -47,7 +47,8 @@ def test_damping_matrix_is_minus_the_force_velocity_jacobian():
 def test_implicit_step_at_half_a_millisecond_keeps_the_preset_gaits_and_speeds():
     """Four friction samples, 6 s: the implicit step at 0.5 ms gives the same gait classes as
     Euler at 0.25 ms, the walk's mean speed within 1 % and the (irregular) run's within 5 %
-    (docs/model.md, "Time step": +1.9 % over 40 samples of 10 s; Euler at 0.5 ms loses 12 %)."""
+    (docs/model.md, "Time step", 40 samples of 10 s: the run +1.8 % against Euler at 0.25 ms and
+    +2.7 % against Euler at 0.125 ms; Euler at 0.5 ms loses 12 %)."""
     fr = params.sample_friction(jax.random.PRNGKey(0), 4)
     both = [params.broadcast(params.preset(p), fr) for p in ("walk", "run")]
     b = {k: np.concatenate([x[k] for x in both]) for k in both[0]}
