@@ -150,8 +150,6 @@ def test_finite_blow_up_is_labelled_diverged_not_fall():
     """At dt = 2 ms the explicit step blows up while the state stays finite; the velocity bound
     labels it diverged, where a NaN check alone calls it a fall (the blow-up also trips the
     fall flag, which freezes the state, so the speed stays finite)."""
-    import dataclasses
-
     fr = params.sample_friction(jax.random.PRNGKey(0), 2)
     b = params.broadcast(params.preset("run"), fr)
     cfg = sim.SimConfig(duration=0.3, settle=0.05, dt=0.002)

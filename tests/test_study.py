@@ -1,6 +1,5 @@
 """Studies end to end on a tiny sweep: table contents, summary, resume, bad study files."""
 import dataclasses
-import pathlib
 
 import numpy as np
 import pandas as pd
