@@ -30,14 +30,13 @@ def main(argv=None) -> int:
     from biped_opt import params, simulator as sim
 
     fr = params.sample_friction(jax.random.PRNGKey(0), 10)
-    names = list(params.broadcast(params.preset("run"), fr))
+    batches = {layout: params.cross({k: np.array([params.preset(p)[k] for p in presets])
+                                     for k in params.DESIGN_NAMES}, fr)
+               for layout, presets in (("batch of 10", ["run"]), ("last 10 of 20", ["walk", "run"]))}
     for jac in ("dense", "sparse"):
         cfg = sim.SimConfig(duration=a.seconds, jacobian=jac)
-        out = {}
-        for layout, presets in (("batch of 10", ["run"]), ("last 10 of 20", ["walk", "run"])):
-            b = {k: np.concatenate([params.broadcast(params.preset(p), fr)[k] for p in presets])
-                 for k in names}
-            out[layout] = np.asarray(sim.evaluate_np(cfg, b)["speed"])[-10:]
+        out = {layout: np.asarray(sim.evaluate_np(cfg, b)["speed"])[-10:]
+               for layout, b in batches.items()}
         d = np.abs(out["batch of 10"] - out["last 10 of 20"])
         print(f"{jac} on {cli.device_name()}: run preset, {a.seconds:g} s, largest |speed change| "
               f"between the layouts {d.max():.2e} m/s ({int((d > 0).sum())} of 10 worlds differ)",

@@ -71,8 +71,8 @@ class SimConfig:
         return int(round(self.settle / self.dt))
 
 
-def _prepare_model(geometry: model.Geometry, dt: float, jacobian: str = "sparse",
-                   eulerdamp: bool = False) -> tuple[mujoco.MjModel, mjx.Model]:
+def _prepare_model(geometry: model.Geometry, dt: float, jacobian: str,
+                   eulerdamp: bool) -> tuple[mujoco.MjModel, mjx.Model]:
     m = mujoco.MjModel.from_xml_string(model.build_xml(geometry))
     m.opt.timestep = dt
     m.opt.jacobian = {"dense": mujoco.mjtJacobian.mjJAC_DENSE,
@@ -84,7 +84,7 @@ def _prepare_model(geometry: model.Geometry, dt: float, jacobian: str = "sparse"
         return m, mjx.put_model(m)
 
 
-def models(geometry: model.Geometry, dt: float, jacobian: str = "sparse", eulerdamp: bool = False):
+def models(geometry: model.Geometry, dt: float, jacobian: str, eulerdamp: bool):
     """(MjModel, mjx.Model) for a geometry and time step (cached per float width: a model put
     on the device in float32 must not serve a float64 computation, or vice versa)."""
     return _models(geometry, dt, jacobian, eulerdamp, bool(jax.config.jax_enable_x64))

@@ -293,7 +293,7 @@ def text_summary(summary: pd.DataFrame, swept: list[str], name: str) -> str:
 
 
 def write_outputs(study: dict, df: pd.DataFrame, out_dir: pathlib.Path, device: str) -> str:
-    from biped_opt import model, plots, simulator
+    from biped_opt import model, plots
 
     swept = list(study["sweep"])
     io.write_table(df, out_dir / "table")
@@ -303,10 +303,9 @@ def write_outputs(study: dict, df: pd.DataFrame, out_dir: pathlib.Path, device: 
     wall = df.attrs.get("wall_s", float("nan"))
     text += f"\n  {len(df)} rollouts of {study['duration']:g} s in {wall:.1f} s on {device}"
     io.atomic_write_text(out_dir / "summary.txt", text + "\n")
+    cfg = sim_config(study)
     io.write_json(out_dir / "config.json", {
-        **study, "device": device, "wall_s": wall,
-        "dt": study["dt"] or simulator.SimConfig().dt,
-        "jacobian": simulator.SimConfig().jacobian,
+        **study, "device": device, "wall_s": wall, "dt": cfg.dt, "jacobian": cfg.jacobian,
         "geometry": dataclasses.asdict(model.Geometry())})
     title = f"{study['name']} ({study['preset']} preset, {study['friction_samples']} friction samples)"
     if len(swept) == 1:
