@@ -179,7 +179,7 @@ nocb)  # the step's kernels one by one (command buffers hide the fusions from th
   done
   ;;
 switch)  # the sparse default: the dense (previous) step side by side, both Fig. 7 studies, the profile
-  timed "throughput" 260 $py benchmarks/throughput.py --batches 610 16384 32768 65536 --seconds 1 \
+  timed "throughput" 300 $py benchmarks/throughput.py --batches 610 16384 32768 65536 131072 --seconds 1 \
     --variants dense --out "$res/benchmarks.md"
   study_times
   rm -rf "$res"/studies/*/checkpoint "$res"/studies/*/table.parquet
