@@ -15,7 +15,7 @@
 #   bash benchmarks/gpu_session.sh levers OUTDIR    # step variants side by side, the study cold/warm, profile
 #   bash benchmarks/gpu_session.sh quick OUTDIR     # the study cold/warm with this session's changes, and the profile
 #   bash benchmarks/gpu_session.sh nocb OUTDIR      # the profile with XLA's command buffers off: every fusion timed by stage
-#   bash benchmarks/gpu_session.sh switch OUTDIR    # the sparse default against the dense step, both studies cold/warm
+#   bash benchmarks/gpu_session.sh switch OUTDIR    # the sparse default against the dense step, donated buffers, both studies cold/warm
 #
 # Needs the package importable (PYTHONPATH=$PWD or an installed .venv). Each step has its own time
 # limit so the script ends inside a 10-minute job; results land in OUTDIR/res (a tree shaped
@@ -181,6 +181,7 @@ nocb)  # the step's kernels one by one (command buffers hide the fusions from th
 switch)  # the sparse default: the dense (previous) step side by side, both Fig. 7 studies, the profile
   timed "throughput" 300 $py benchmarks/throughput.py --batches 610 16384 32768 65536 131072 --seconds 1 \
     --variants dense --out "$res/benchmarks.md"
+  timed "donation" 60 $py benchmarks/donation.py --batches 610 32768 --seconds 0.5 --out "$res/benchmarks.md"
   study_times
   rm -rf "$res"/studies/*/checkpoint "$res"/studies/*/table.parquet
   timed "profile 32768 sparse, no command buffers" 70 env XLA_FLAGS=--xla_gpu_enable_command_buffer= \
