@@ -58,7 +58,6 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 from evosax.algorithms import CMA_ES
-from evosax.algorithms.distribution_based import cma_es as _evosax_cma
 
 __all__ = [
     "Bounds",

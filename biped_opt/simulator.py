@@ -19,7 +19,7 @@ import numpy as np
 from mujoco import mjx
 from mujoco.mjx._src import smooth as mjx_smooth  # solve_m: MJX's own (dense or tree) back-substitution
 
-from biped_opt import forces, metrics, model, params, pipeline
+from biped_opt import forces, metrics, model, pipeline
 
 GRAVITY = 9.81
 
@@ -167,9 +167,9 @@ def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
 
     with jax.named_scope("springs"):  # Eq. (2)
         ten = jnp.array(ix.tendons)
-        tension = forces.spring_tension(d.ten_length[ten], d.ten_velocity[ten],
+        tension = forces.spring_tension(d.ten_length[ten], d._impl.ten_velocity[ten],
                                         q["K"], q["D"], q["N"], q["string"])
-        qfrc = -d.ten_J[ten].T @ tension
+        qfrc = -d._impl.ten_J[ten].T @ tension
 
     with jax.named_scope("ground"):  # Eq. (5), at the heel and toe of each foot
         sites = jnp.array(ix.contact_sites)
@@ -194,9 +194,9 @@ def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
             c_n = forces.ground_normal_damping(-pos[:, 2], -vel[:, 2], g.ground_k, g.ground_b,
                                                g.ground_length_unit, g.ground_velocity_unit)
             c_t = forces.ground_tangential_damping((gy > 0) & ~sliding, g.stiction_damping)
-            c_s = forces.spring_damping(d.ten_length[ten], d.ten_velocity[ten],
+            c_s = forces.spring_damping(d.ten_length[ten], d._impl.ten_velocity[ten],
                                         q["K"], q["D"], q["N"], q["string"])
-            rows_j = jnp.concatenate([jacp[:, :, 2], jacp[:, :, 0], d.ten_J[ten]])
+            rows_j = jnp.concatenate([jacp[:, :, 2], jacp[:, :, 0], d._impl.ten_J[ten]])
             damping = jnp.einsum("cv,c,cw->vw", rows_j, jnp.concatenate([c_n, c_t, c_s]), rows_j)
 
     with jax.named_scope("stops"):  # joint stops of the passive joints
