@@ -12,7 +12,6 @@ give bitwise the same metrics.
 from __future__ import annotations
 
 import argparse
-import functools
 import pathlib
 import sys
 import time
@@ -29,10 +28,9 @@ def measure(batch: int, seconds: float, repeat: int) -> dict:
     from biped_opt import simulator as sim
 
     cfg = sim.SimConfig(duration=seconds, settle=min(0.5, seconds / 2))
-    body = lambda b: jax.vmap(functools.partial(sim.rollout, cfg))(b)  # noqa: E731
     b0 = run_batch(batch)
-    plain = jax.jit(body).lower(b0).compile()
-    donated = jax.jit(body, donate_argnums=0).lower(b0).compile()
+    plain = sim.evaluate.lower(cfg, b0).compile()
+    donated = jax.jit(sim.evaluate, static_argnums=0, donate_argnums=1).lower(cfg, b0).compile()
     mem = {}
     for name, c in (("plain", plain), ("donated", donated)):
         m = c.memory_analysis()
