@@ -27,7 +27,8 @@ def main(argv=None) -> int:
     import jax
     import numpy as np
 
-    from biped_opt import params, simulator as sim
+    from biped_opt import params
+    from biped_opt.sim import simulator as sim
 
     fr = params.sample_friction(jax.random.PRNGKey(0), 10)
     batches = {layout: params.cross({k: np.array([params.preset(p)[k] for p in presets])

@@ -19,7 +19,8 @@ import time
 import jax
 import numpy as np
 
-from biped_opt import model, params, simulator as sim
+from biped_opt.sim import model, simulator as sim
+from biped_opt import params
 
 G0 = model.Geometry()
 FR10 = params.sample_friction(jax.random.PRNGKey(0), 10)

@@ -38,7 +38,8 @@ cli.setup_jax()
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from biped_opt import io, model, optim, params, simulator as sim  # noqa: E402
+from biped_opt import io, optim, params
+from biped_opt.sim import model, simulator as sim  # noqa: E402
 
 SPRINGS = model.SPRINGS
 # The search's base: the reading without string offsets (pass 3's R3), whatever the default is.

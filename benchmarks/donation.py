@@ -25,7 +25,7 @@ def measure(batch: int, seconds: float, repeat: int) -> dict:
     import jax
 
     from benchmarks.throughput import run_batch
-    from biped_opt import simulator as sim
+    from biped_opt.sim import simulator as sim
 
     cfg = sim.SimConfig(duration=seconds, settle=min(0.5, seconds / 2))
     b0 = run_batch(batch)

@@ -129,7 +129,7 @@ def main(argv=None):
     sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
     from throughput import run_batch
 
-    from biped_opt import simulator as sim
+    from biped_opt.sim import simulator as sim
 
     cfg = sim.SimConfig(duration=0.1, settle=0.05, jacobian=a.jacobian, unroll=a.unroll)
     text = sim.evaluate.lower(cfg, run_batch(a.batch)).compile().as_text()

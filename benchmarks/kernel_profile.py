@@ -132,7 +132,7 @@ def main(argv=None):
     jax.config.update("jax_enable_compilation_cache", False)
     from throughput import run_batch
 
-    from biped_opt import simulator as sim
+    from biped_opt.sim import simulator as sim
 
     cfg = sim.SimConfig(duration=a.seconds, settle=0.0, jacobian=a.jacobian, unroll=a.unroll)
     batch = run_batch(a.batch)

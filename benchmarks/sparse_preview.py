@@ -28,7 +28,8 @@ def main(argv=None) -> int:
     from biped_opt import cli
 
     with cli.user_errors():
-        from biped_opt import simulator as sim, study as st
+        from biped_opt.sim import simulator as sim
+        from biped_opt import study as st
 
         s = st.load_study(a.study)
         cli.setup_jax()

@@ -6,7 +6,7 @@ One process, the study's whole batch as one chunk (as `biped_opt.study` runs it 
 phase timed on its own with JAX's ahead-of-time API: `evaluate.lower` (tracing to StableHLO),
 `.compile()` (XLA, or a hit in the persistent compilation cache), the call (the rollouts; run
 `--repeat` times, the first may include loading the executable), then the study's table, summary
-and figure written to a scratch folder. `--exported` goes through `biped_opt.exported` instead
+and figure written to a scratch folder. `--exported` goes through `biped_opt.sim.exported` instead
 (as the commands do), whose first call traces and exports or loads an earlier export. Prints one CSV row per phase. Run it twice in a row to see
 a warm cache (the second process's compile phase is the cache load).
 """
@@ -30,7 +30,7 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--unroll", type=int, default=1)
     ap.add_argument("--exported", action="store_true",
-                    help="go through biped_opt.exported (as the commands do): the first call is "
+                    help="go through biped_opt.sim.exported (as the commands do): the first call is "
                          "trace + export, or a load of an earlier process's export, + compile")
     a = ap.parse_args()
     rows = []
@@ -48,7 +48,8 @@ def main() -> int:
     import jax
     import numpy as np
 
-    from biped_opt import sharding, simulator as sim, study as st
+    from biped_opt.sim import sharding, simulator as sim
+    from biped_opt import study as st
     phase("imports")
     s = st.load_study(a.study)
     if a.duration:
@@ -60,7 +61,7 @@ def main() -> int:
     b = sharding.put(padded, jax.numpy.result_type(float))
     phase("batch")
     if a.exported:
-        from biped_opt import exported
+        from biped_opt.sim import exported
         compiled = lambda x: exported.call("evaluate", sim.evaluate, cfg, x)  # noqa: E731
         jax.block_until_ready(compiled(b))
         phase("export_or_load_compile_first_call")

@@ -6,7 +6,7 @@ Usage:
   python benchmarks/throughput.py --batches 610 32768 --variants dense eulerdamp
   python benchmarks/throughput.py --out results/benchmarks.md   # (default) append a section
 
-MJX: `biped_opt.simulator.evaluate` (explicit Eq. 2/5 forces, float32, metrics reduced in the
+MJX: `biped_opt.sim.simulator.evaluate` (explicit Eq. 2/5 forces, float32, metrics reduced in the
 scan) for rollouts of `--seconds` simulated seconds, timed after a warm-up call (compile time is
 reported separately). C engine: `mujoco.rollout` on the native-contact model
 (`model.build_xml(native=True)`, MuJoCo's own soft contacts with 4 solver iterations, tendon
@@ -32,7 +32,8 @@ def run_batch(batch: int) -> dict:
     every device (one per core on the CPU, `cli.use_all_host_cores`)."""
     import jax
 
-    from biped_opt import params, sharding
+    from biped_opt import params
+    from biped_opt.sim import sharding
 
     fr = params.sample_friction(jax.random.PRNGKey(0), batch)
     b = params.broadcast(params.preset("run"), fr)
@@ -52,7 +53,7 @@ def mjx_rate(batch: int, seconds: float, repeats: int = 2, pipeline: str = "lean
              unroll: int = 1, variant: str | None = None) -> dict:
     import jax
 
-    from biped_opt import simulator as sim
+    from biped_opt.sim import simulator as sim
 
     fields = VARIANTS[variant][0] if variant else {}
     cfg = sim.SimConfig(duration=seconds, settle=min(0.5, seconds / 2), pipeline=pipeline,
@@ -80,7 +81,7 @@ def memory_probe(batches: list[int]) -> list[dict]:
     to the first batch that does not fit."""
     import jax
 
-    from biped_opt import simulator as sim
+    from biped_opt.sim import simulator as sim
 
     cfg = sim.SimConfig(duration=0.01, settle=0.0)
     out = []
@@ -104,7 +105,8 @@ def c_rate(batch: int, seconds: float, threads: int) -> dict:
     import mujoco
     from mujoco import rollout
 
-    from biped_opt import model, params, simulator as sim
+    from biped_opt.sim import model, simulator as sim
+    from biped_opt import params
 
     g = model.Geometry()
     dt = sim.SimConfig().dt

@@ -6,6 +6,7 @@ import contextlib
 import os
 import sys
 
+from biped_opt import io
 from biped_opt.params import ParamError
 
 
@@ -22,7 +23,7 @@ def check_dt(dt, name: str = "--dt"):
 
 def use_all_host_cores() -> None:
     """On the CPU, one XLA host device per core (`BIPED_OPT_HOST_DEVICES`, default all cores), so
-    that the batch mesh of `biped_opt.sharding` splits the worlds over every core: XLA runs a
+    that the batch mesh of `biped_opt.sim.sharding` splits the worlds over every core: XLA runs a
     vmapped rollout's fused loop on one thread per device (2.3x on the 2-core machine,
     benchmarks/NOTES.md). Takes effect only before JAX's first computation; an XLA_FLAGS value
     naming a device count is left alone, and accelerators are unaffected."""
@@ -34,23 +35,18 @@ def use_all_host_cores() -> None:
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
 
 
-def cache_dir() -> str:
-    """JAX's persistent compilation cache (and `biped_opt.exported`'s files below it)."""
-    return os.environ.get("BIPED_OPT_CACHE", os.path.join(os.getcwd(), ".cache", "jax"))
-
-
 def setup_jax(x64: bool = False) -> None:
     """Persistent compilation cache in a visible directory, float64 on request, and one host
     device per CPU core."""
     use_all_host_cores()
     import jax
 
-    jax.config.update("jax_compilation_cache_dir", cache_dir())
+    jax.config.update("jax_compilation_cache_dir", io.cache_dir())
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     if x64:
         jax.config.update("jax_enable_x64", True)
-    from biped_opt import sharding
+    from biped_opt.sim import sharding
 
     sharding.maybe_initialize_distributed()  # multi-host runs only (BIPED_OPT_COORDINATOR set)
 

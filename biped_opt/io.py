@@ -10,6 +10,11 @@ import numpy as np
 import pandas as pd
 
 
+def cache_dir() -> str:
+    """JAX's persistent compilation cache (and `biped_opt.sim.exported`'s files below it)."""
+    return os.environ.get("BIPED_OPT_CACHE", os.path.join(os.getcwd(), ".cache", "jax"))
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write then rename, so a reader never sees a half-written file."""
     path = pathlib.Path(path)

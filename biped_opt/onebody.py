@@ -69,7 +69,8 @@ def make_fitness(cfg, n_friction):
     import jax
     import jax.numpy as jnp
 
-    from biped_opt import metrics, objectives, sharding, simulator as sim
+    from biped_opt.sim import metrics, sharding, simulator as sim
+    from biped_opt.problems import objectives
 
     gi = (metrics.GAIT_INDEX["walk"], metrics.GAIT_INDEX["run"])
 
@@ -140,7 +141,7 @@ def best_seed(f, pairs: np.ndarray, lo, hi, key, chunk: int = 64) -> tuple[np.nd
 
 
 def transition(cfg, walk, run, fr, n=21) -> pd.DataFrame:
-    from biped_opt import simulator as sim
+    from biped_opt.sim import simulator as sim
 
     s = np.linspace(0, 1, n)
     des = {k: np.full(n, walk[k]) for k in S_NAMES}
@@ -188,13 +189,15 @@ def main(argv=None) -> int:
         cli.setup_jax()
         import jax
 
-        from biped_opt import optim, plots, simulator as sim
+        from biped_opt import optim
+        from biped_opt.viz import plots
+        from biped_opt.sim import simulator as sim
 
         gpu = jax.default_backend() != "cpu"
         budget = a.budget or (3000 if gpu else 48)
         out = pathlib.Path(a.out)
         ck = out / "checkpoint"
-        from biped_opt import model
+        from biped_opt.sim import model
 
         conf = ({k: v for k, v in vars(a).items() if k not in ("resume", "out")}
                 | {"budget": budget, "model": repr(model.Geometry()),

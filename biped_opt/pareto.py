@@ -32,7 +32,7 @@ Per design point, across its friction samples: `speed` (mean, m/s; a sample that
 diverges counts as 0), `speed_std` (population std of the same, m/s), `stability` = -speed_std
 (higher is better, the spread measure of the paper's Fig. 7), NaN when any sample falls or
 diverges, so such a point is never on a front; `fall_rate` (fraction of samples that fell or
-diverged), `gait` (majority class of `biped_opt.metrics.GAITS`, ties to the earlier class) and
+diverged), `gait` (majority class of `biped_opt.sim.metrics.GAITS`, ties to the earlier class) and
 `gait_share`, `cot` (mean cost of transport over the samples that did not fail, lower is better)
 and means of the other gait metrics, plus every parameter by its dotted name.
 
@@ -81,7 +81,7 @@ import numpy as np
 import pandas as pd
 
 from biped_opt import cli, io, params
-from biped_opt.metrics import GAIT_INDEX, GAITS
+from biped_opt.sim.metrics import GAIT_INDEX, GAITS
 from biped_opt.params import ParamError
 
 RESULTS = pathlib.Path("results/pareto")
@@ -148,7 +148,7 @@ class ParetoConfig:
     min_speed: float = 0.0
 
     def sim_config(self):
-        from biped_opt import simulator as sim
+        from biped_opt.sim import simulator as sim
 
         kw = {"duration": self.duration,
               "settle": self.settle if self.settle is not None else min(1.0, self.duration / 4)}
@@ -232,7 +232,7 @@ def evaluate(sim_cfg, designs: dict[str, np.ndarray], friction: dict, chunk: int
         {metric: (n, F)} numpy arrays (the simulator's metrics) and "gait_idx": (n, F) int8
         index into `metrics.GAITS`.
     """
-    from biped_opt import simulator as sim
+    from biped_opt.sim import simulator as sim
 
     n = len(next(iter(designs.values())))
     F = len(friction["mu_stick"])
@@ -388,7 +388,7 @@ def _frame(x: np.ndarray, space, w: dict, friction: dict, source: str, generatio
 
 def _insert(arch, x: np.ndarray, agg: pd.DataFrame, chunk: int):
     """Insert rows in batches of exactly `chunk` (NaN-quality padding), so it compiles once."""
-    from biped_opt import front
+    from biped_opt.analysis import front
 
     cls = agg["gait"].map(GAIT_INDEX).to_numpy(np.int32)
     speed = agg["speed"].to_numpy(np.float32)
@@ -426,7 +426,7 @@ def explore(cfg: ParetoConfig, out_dir, *, resume: bool = False, max_chunks: int
     """
     import jax
 
-    from biped_opt import front
+    from biped_opt.analysis import front
 
     t_call = time.perf_counter()
     sim_cfg = cfg.sim_config()
@@ -582,7 +582,7 @@ def analyse(cfg: ParetoConfig, ex: Explored) -> dict[str, pd.DataFrame]:
     """
     import jax
 
-    from biped_opt import front as fr_mod
+    from biped_opt.analysis import front as fr_mod
 
     sim_cfg = cfg.sim_config()
     objectives = cfg.objectives()
@@ -762,7 +762,7 @@ def with_multipliers(cfg: ParetoConfig, front: pd.DataFrame) -> pd.DataFrame:
 def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: str,
                   wall_s: float) -> None:
     """Tables, front member parameter files, figures and config.json in `out_dir`."""
-    from biped_opt import plots
+    from biped_opt.viz import plots
 
     out = pathlib.Path(out_dir)
     space = cfg.space()

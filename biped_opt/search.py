@@ -12,7 +12,7 @@ Every candidate is evaluated on F friction samples (default the paper's ten rang
 batched device call per generation; the samples are the same for the whole population of a
 generation and fresh each generation unless --fixed-friction. The budget counts candidates
 (each costs F rollouts). Fitness is minimised internally; tables show each objective in its own
-direction (`biped_opt.objectives`). Outputs: results/search/<name>/ with history.csv,
+direction (`biped_opt.problems.objectives`). Outputs: results/search/<name>/ with history.csv,
 best.json (accepted by `simulate --params` and study files), config.json, final.csv (best
 against the paper's preset on fresh friction samples, every objective), history.png, and
 checkpoint/ (state after every generation; not committed).
@@ -32,7 +32,8 @@ import time
 import numpy as np
 import pandas as pd
 
-from biped_opt import cli, io, objectives, params
+from biped_opt import cli, io, params
+from biped_opt.problems import objectives
 from biped_opt.params import ParamError
 
 RESULTS = pathlib.Path("results/search")
@@ -82,7 +83,7 @@ def make_objective(cfg, space: Space, obj, settings, n_friction: int, fixed_fric
     import jax
     import jax.numpy as jnp
 
-    from biped_opt import metrics, sharding, simulator as sim
+    from biped_opt.sim import metrics, sharding, simulator as sim
 
     names = space.names
     fixed = {k: float(v) for k, v in space.fixed.items()}
@@ -139,7 +140,7 @@ def make_smooth_objective(cfg, space: Space, obj_name: str, settings, fr):
     import jax
     import jax.numpy as jnp
 
-    from biped_opt import simulator as sim
+    from biped_opt.sim import simulator as sim
 
     names = space.names
     fixed = {k: float(v) for k, v in space.fixed.items()}
@@ -171,7 +172,7 @@ def make_smooth_objective(cfg, space: Space, obj_name: str, settings, fr):
 
 
 def _config(a, space: Space) -> dict:
-    from biped_opt import model, simulator  # a resume after a model or numerics change must fail
+    from biped_opt.sim import model, simulator  # a resume after a model or numerics change must fail
 
     return {"model": repr(model.Geometry()), "jacobian": simulator.SimConfig.jacobian, "objective": a.objective, "gait": a.gait, "method": a.method, "from": a.from_,
             "names": list(space.names), "fixed": space.fixed, "lo": space.lo.tolist(),
@@ -194,7 +195,7 @@ def evaluate_designs(cfg, designs: list[dict], fr, settings, gait_hint,
     """
     import jax.numpy as jnp
 
-    from biped_opt import metrics, simulator as sim
+    from biped_opt.sim import metrics, simulator as sim
 
     rows = []
     F = len(fr["mu_stick"])
@@ -322,7 +323,9 @@ def main(argv=None) -> int:
         cli.setup_jax()
         import jax
 
-        from biped_opt import optim, plots, simulator as sim
+        from biped_opt import optim
+        from biped_opt.viz import plots
+        from biped_opt.sim import simulator as sim
 
         gpu = jax.default_backend() != "cpu"
         a.budget = a.budget or (2000 if gpu else 96)
@@ -419,7 +422,7 @@ def _run_method(a, cfg, space, obj, settings, fr_fixed, x0, bounds, key, callbac
 def _finish(a, cfg, space, settings, res, history, fr_fixed, key, out, wall):
     import jax
 
-    from biped_opt import plots
+    from biped_opt.viz import plots
 
     best = space.design(res.best_x)
     hist = pd.DataFrame(history)

@@ -55,7 +55,7 @@ def run(argv=None) -> int:
                 raise params.ParamError(f"{name}={v} must be a positive number")
         cli.check_dt(a.dt)
         label = a.preset or (pathlib.Path(a.params).stem if a.params else "walk")
-        from biped_opt import model
+        from biped_opt.sim import model
 
         if a.export_xml:
             from biped_opt import io
@@ -67,7 +67,7 @@ def run(argv=None) -> int:
         cli.setup_jax(a.x64)
         import jax
 
-        from biped_opt import simulator as sim
+        from biped_opt.sim import simulator as sim
 
         cfg = sim.SimConfig(duration=a.duration, **({"dt": a.dt} if a.dt else {}))
         fr = params.sample_friction(jax.random.PRNGKey(a.seed), a.frictions)
@@ -95,7 +95,8 @@ def run(argv=None) -> int:
 
 
 def _figures(cfg, design, fr, figdir, label):
-    from biped_opt import plots, simulator as sim
+    from biped_opt.viz import plots
+    from biped_opt.sim import simulator as sim
 
     p = dict(design, mu_stick=float(fr["mu_stick"][0]), mu_slide=float(fr["mu_slide"][0]))
     tr = sim.trace(cfg, p)

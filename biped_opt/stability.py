@@ -7,7 +7,7 @@ once per hip period at phase 0, a periodic gait is a fixed point of the *period 
     P(z, p) = reduced state one hip period after z,
 
 and it is orbitally stable when every Floquet multiplier (eigenvalue of dP/dz at the fixed point)
-lies inside the unit circle (`biped_opt.floquet` has the generic machinery).
+lies inside the unit circle (`biped_opt.analysis.floquet` has the generic machinery).
 
 Reduced state z: (19,) = (qpos[1:] (7), qvel (8), anchor - root_x (4)). The forward position
 qpos[0] is left out: nothing in the dynamics depends on it (the ground is flat and uniform), so it
@@ -95,7 +95,7 @@ class StroboscopicMap(NamedTuple):
     they are static jit arguments, and `period_map_for` caches them).
 
     Attributes:
-      period_map: ``(z (n,), params) -> z_next (n,)``, for `biped_opt.floquet`.
+      period_map: ``(z (n,), params) -> z_next (n,)``, for `biped_opt.analysis.floquet`.
       flagged: ``(z, params) -> (z_next, fell () bool, observed)``: the same period plus whether
         any active step reported a fall, and ``observe`` of the final full state.
       period: ``params -> T`` in s.
@@ -198,8 +198,8 @@ def period_map_for(cfg, w_min: float | None = None) -> StroboscopicMap:
     """
     import jax.numpy as jnp
 
-    from biped_opt import model
-    from biped_opt import simulator as sim
+    from biped_opt.sim import model
+    from biped_opt.sim import simulator as sim
 
     w_min = params.SEARCH_BOUNDS["C.w"][0] if w_min is None else float(w_min)
     g, mc = cfg.geometry, cfg.metric
@@ -246,7 +246,7 @@ def reduced_initial_state(cfg, p):
     """z0 (19,) of `simulator.initial_state` (standing, hips at P(0)), for settling."""
     import jax.numpy as jnp
 
-    from biped_opt import simulator as sim
+    from biped_opt.sim import simulator as sim
 
     d, anchor = sim.initial_state(cfg, p)
     return jnp.concatenate([d.qpos[1:], d.qvel, anchor - d.qpos[0]])
@@ -310,7 +310,7 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
     """
     import jax.numpy as jnp
 
-    from biped_opt import floquet
+    from biped_opt.analysis import floquet
 
     say = progress or (lambda s: None)
     z = jnp.asarray(z0)
@@ -538,7 +538,7 @@ def floquet_values(cfg, batch: Mapping[str, Any], *, n_settle_periods: int = 12,
     """
     import jax.numpy as jnp
 
-    from biped_opt import floquet
+    from biped_opt.analysis import floquet
 
     w_min = params.SEARCH_BOUNDS["C.w"][0] if w_min is None else float(w_min)
     pj = _as_params(batch)
@@ -663,8 +663,9 @@ def run(argv=None) -> int:
         cli.setup_jax(a.x64)
         import jax.numpy as jnp
 
-        from biped_opt import floquet, io
-        from biped_opt import simulator as sim
+        from biped_opt.analysis import floquet
+        from biped_opt import io
+        from biped_opt.sim import simulator as sim
 
         cfg = sim.SimConfig(**({"dt": a.dt} if a.dt else {}))
         quiet = a.json or __import__("os").environ.get("BIPED_OPT_NO_PROGRESS") == "1"

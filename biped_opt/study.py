@@ -141,7 +141,7 @@ def designs(study: dict) -> dict[str, np.ndarray]:
 
 def sim_config(study: dict):
     """The study's `simulator.SimConfig` (duration, settling time, its dt if it names one)."""
-    from biped_opt import simulator as sim
+    from biped_opt.sim import simulator as sim
 
     kw = {"duration": study["duration"], "settle": study["settle"]}
     if study["dt"]:
@@ -186,7 +186,7 @@ def run_study(study: dict, out_dir: pathlib.Path, resume: bool = False, chunk: i
     `max_chunks` stops after that many newly computed chunks (returns None), which is how the
     tests interrupt a study.
     """
-    from biped_opt import simulator as sim
+    from biped_opt.sim import simulator as sim
 
     cfg = sim_config(study)
     batch = worlds(study)
@@ -211,7 +211,7 @@ def run_study(study: dict, out_dir: pathlib.Path, resume: bool = False, chunk: i
     todo = [i for i in range(n_chunks) if i not in done]
     computed = 0
     if todo:  # the figure's and table's libraries load while the device computes
-        cli.preload("biped_opt.plots", "pyarrow.parquet")
+        cli.preload("biped_opt.viz.plots", "pyarrow.parquet")
     bar = cli.progress(n, f"study {study['name']}", "rollouts", initial=sum(
         min(size, n - i * size) for i in done))
     t0 = time.perf_counter()
@@ -293,7 +293,8 @@ def text_summary(summary: pd.DataFrame, swept: list[str], name: str) -> str:
 
 
 def write_outputs(study: dict, df: pd.DataFrame, out_dir: pathlib.Path, device: str) -> str:
-    from biped_opt import model, plots
+    from biped_opt.sim import model
+    from biped_opt.viz import plots
 
     swept = list(study["sweep"])
     io.write_table(df, out_dir / "table")

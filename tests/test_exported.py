@@ -5,8 +5,9 @@ import jax
 import numpy as np
 import pytest
 
-from biped_opt import exported, params, sharding
-from biped_opt import simulator as sim
+from biped_opt.sim import exported, sharding
+from biped_opt import params
+from biped_opt.sim import simulator as sim
 
 CFG = sim.SimConfig(duration=0.02, settle=0.005)
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from biped_opt import floquet
+from biped_opt.analysis import floquet
 
 N_STEPS = 200
 

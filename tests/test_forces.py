@@ -3,7 +3,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from biped_opt import forces
+from biped_opt.sim import forces
 
 
 def eq5_vertical_numpy(height, height_rate, k=2.5e5, b=3.3, unit=0.04, vunit=1.0):

@@ -1,4 +1,4 @@
-"""Tests for biped_opt.front: Pareto filtering and the MAP-Elites archive."""
+"""Tests for biped_opt.analysis.front: Pareto filtering and the MAP-Elites archive."""
 
 import itertools
 import time
@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from biped_opt import front
+from biped_opt.analysis import front
 
 
 def brute_force_front(objectives, maximise):

@@ -5,7 +5,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from biped_opt import model, params, simulator as sim
+from biped_opt.sim import model, simulator as sim
+from biped_opt import params
 
 
 def test_damping_matrix_is_minus_the_force_velocity_jacobian():

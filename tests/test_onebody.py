@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from biped_opt import onebody, params
-from biped_opt import simulator as sim
+from biped_opt.sim import simulator as sim
 
 
 def test_joint_vector_splits_into_one_body_with_two_controls():

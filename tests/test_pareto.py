@@ -10,7 +10,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from biped_opt import metrics, params, pareto
+from biped_opt.sim import metrics
+from biped_opt import params, pareto
 
 TINY = pareto.ParetoConfig(points=16, frictions=2, duration=0.2, archive_generations=2, chunk=8)
 FLAGS = ["--points", "16", "--frictions", "2", "--duration", "0.2", "--archive-generations", "2",

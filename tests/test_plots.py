@@ -1,4 +1,4 @@
-"""Tests for biped_opt.plots on synthetic traces and tables (CPU, no simulation)."""
+"""Tests for biped_opt.viz.plots on synthetic traces and tables (CPU, no simulation)."""
 
 import math
 
@@ -7,8 +7,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from biped_opt import model, plots
-from biped_opt.metrics import GAITS
+from biped_opt.sim import model
+from biped_opt.viz import plots
+from biped_opt.sim.metrics import GAITS
 
 PERIOD = 0.8  # s, stride period of the synthetic gait
 STANCE = 0.5  # s, support time of each half-sine force bump

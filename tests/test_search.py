@@ -5,7 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from biped_opt import metrics, objectives, search
+from biped_opt.sim import metrics
+from biped_opt.problems import objectives
+from biped_opt import search
 
 TINY = ["--duration", "0.1", "--frictions", "2", "--popsize", "4", "--budget", "8"]
 
@@ -102,7 +104,9 @@ def test_gradient_of_the_smooth_objective_matches_central_differences():
     """Reverse mode through the MJX rollout against central differences, short horizon, x64."""
     import jax
 
-    from biped_opt import objectives, params, simulator as sim
+    from biped_opt.problems import objectives
+    from biped_opt import params
+    from biped_opt.sim import simulator as sim
 
     with jax.enable_x64(True):
         cfg = sim.SimConfig(duration=0.06, settle=0.02)

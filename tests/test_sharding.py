@@ -7,7 +7,8 @@ import sys
 SCRIPT = r"""
 import json, sys
 import jax, numpy as np
-from biped_opt import params, simulator as sim
+from biped_opt import params
+from biped_opt.sim import simulator as sim
 assert len(jax.devices()) == int(sys.argv[1]), jax.devices()
 cfg = sim.SimConfig(duration=0.2, settle=0.05)
 fr = params.sample_friction(jax.random.PRNGKey(3), 6)       # 6 worlds: not a multiple of 4

@@ -8,8 +8,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from biped_opt import forces, metrics, model, params
-from biped_opt import simulator as sim
+from biped_opt.sim import forces, metrics, model
+from biped_opt import params
+from biped_opt.sim import simulator as sim
 
 
 def _c_engine_rollout(cfg, p, n):
@@ -100,7 +101,7 @@ def test_diverged_world_is_labelled_not_averaged():
 
 
 def test_lean_pipeline_matches_full_pipeline():
-    """The lean stage list (biped_opt.pipeline) computes the same rollout as MJX's full one."""
+    """The lean stage list (biped_opt.sim.pipeline) computes the same rollout as MJX's full one."""
     fr = params.sample_friction(jax.random.PRNGKey(1), 2)
     b = params.broadcast(params.preset("run"), fr)
     lean = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1), b)

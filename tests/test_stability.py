@@ -13,8 +13,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from biped_opt import floquet, params
-from biped_opt import simulator as sim
+from biped_opt.analysis import floquet
+from biped_opt import params
+from biped_opt.sim import simulator as sim
 from biped_opt import stability as st
 
 # ---------------------------------------------------------------------------

@@ -82,7 +82,7 @@ def test_interrupted_study_resumed_equals_uninterrupted(tiny):
 def test_checkpoint_of_another_factorisation_or_step_is_not_resumed(tiny):
     """A chunk checkpointed under other numerics (dense instead of sparse LDL, another dt) has
     another hash, so `--resume` recomputes it instead of mixing the two."""
-    from biped_opt import simulator as sim
+    from biped_opt.sim import simulator as sim
 
     s = tiny[0]
     cfg = study.sim_config(s)

@@ -3,7 +3,7 @@
 `mjx.fwd_position` / `mjx.fwd_velocity` also run camera/light placement, tendon armature,
 collision, constraint assembly, passive springs/dampers and tendon bias. The simulator's model
 has no cameras, no tendon armature, contact and constraints disabled, and computes its springs,
-damping, ground and stops itself (`biped_opt.forces`), so those stages are either no-ops that
+damping, ground and stops itself (`biped_opt.sim.forces`), so those stages are either no-ops that
 still cost kernels or (tendon armature: an 8x8 J^T A J per step) real work on zeros. The lean
 pipeline calls the rest in the same order, so it computes the same state (tested against the
 full pipeline and against MuJoCo's C engine in tests/test_simulator.py).

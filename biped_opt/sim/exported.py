@@ -31,9 +31,7 @@ def enabled() -> bool:
 
 
 def cache_dir() -> pathlib.Path:
-    from biped_opt import cli
-
-    return pathlib.Path(cli.cache_dir()) / "exported"
+    return pathlib.Path(io.cache_dir()) / "exported"
 
 
 @functools.lru_cache(maxsize=1)
@@ -42,8 +40,9 @@ def _source_digest() -> str:
     import mujoco
 
     h = hashlib.sha256()
-    for f in sorted(pathlib.Path(__file__).parent.glob("*.py")):
-        h.update(f.name.encode())
+    package = pathlib.Path(__file__).parents[1]
+    for f in sorted(package.rglob("*.py")):
+        h.update(str(f.relative_to(package)).encode())
         h.update(f.read_bytes())
     h.update(f"{jax.__version__} {jaxlib.__version__} {mujoco.__version__}".encode())
     return h.hexdigest()

@@ -19,7 +19,7 @@ from typing import Callable
 
 import jax.numpy as jnp
 
-from biped_opt import metrics
+from biped_opt.sim import metrics
 from biped_opt.params import ParamError
 
 TIER = 100.0

@@ -19,7 +19,7 @@ import numpy as np
 from mujoco import mjx
 from mujoco.mjx._src import smooth as mjx_smooth  # solve_m: MJX's own (dense or tree) back-substitution
 
-from biped_opt import forces, metrics, model, pipeline
+from biped_opt.sim import forces, metrics, model, pipeline
 
 GRAVITY = 9.81
 
@@ -313,11 +313,11 @@ def evaluate(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Ar
 def evaluate_np(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """`evaluate` on numpy input, numpy output, with the gait class added.
 
-    The batch is split across every device (`biped_opt.sharding`: padded to a multiple of the
+    The batch is split across every device (`biped_opt.sim.sharding`: padded to a multiple of the
     device count, laid out along a one-axis mesh) and the results gathered back. The traced
-    rollout is kept on disk (`biped_opt.exported`), so a later process skips tracing it.
+    rollout is kept on disk (`biped_opt.sim.exported`), so a later process skips tracing it.
     """
-    from biped_opt import exported, sharding
+    from biped_opt.sim import exported, sharding
 
     padded, n = sharding.pad_to_devices(dict(batch))
     b = sharding.put(padded, jnp.result_type(float))

@@ -36,7 +36,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
-from biped_opt.metrics import GAITS
+from biped_opt.sim.metrics import GAITS
 
 __all__ = [
     "GAIT_COLORS",
@@ -312,7 +312,7 @@ def stick_figure(trace: Mapping[str, np.ndarray], path, title: str, t_start: flo
     """Fig. 4: stick figures of a few steps, drawn at their forward positions.
 
     Args:
-        trace: a `biped_opt.simulator.trace` dict; uses t, x, z (T,) and points
+        trace: a `biped_opt.sim.simulator.trace` dict; uses t, x, z (T,) and points
             (T, 2 legs, 5, 2): world (x, z) of hip, knee, ankle, heel, toe, m.
         path: PNG to write.
         title: figure title (put the preset / device here).
@@ -391,7 +391,7 @@ def stick_figure(trace: Mapping[str, np.ndarray], path, title: str, t_start: flo
 
 def _springs():
     """(spring keys in the tension column order, their muscle names), read from the model."""
-    from biped_opt import model
+    from biped_opt.sim import model
 
     keys = tuple(getattr(model, "SPRINGS", tuple(model.MUSCLES)))
     names = {k: str(model.MUSCLES.get(k, "")).split(" (")[0] for k in keys}
@@ -422,7 +422,7 @@ def stance_aligned(trace: Mapping[str, np.ndarray], path, title: str, leg: int =
     every gait.)
 
     Args:
-        trace: a `biped_opt.simulator.trace` dict (t, z, q, grf, tension).
+        trace: a `biped_opt.sim.simulator.trace` dict (t, z, q, grf, tension).
         path: PNG to write.
         title: figure title.
         leg: 0 right, 1 left.
@@ -505,7 +505,7 @@ def phase_plot(trace: Mapping[str, np.ndarray], path, title: str, leg: int = 0,
     leg's ground force, 5% threshold) are marked, which ties the portrait to Fig. 5.
 
     Args:
-        trace: a `biped_opt.simulator.trace` dict (t, q, grf).
+        trace: a `biped_opt.sim.simulator.trace` dict (t, q, grf).
         path: PNG to write.
         title: figure title.
         leg: 0 right, 1 left.
@@ -811,7 +811,7 @@ def archive_map(archive_df: pd.DataFrame, path, title: str) -> Path:
     """A MAP-Elites archive as an image: gait class rows, speed-bin columns, colour = quality.
 
     Args:
-        archive_df: one row per cell (e.g. `biped_opt.front.archive_to_frame`), columns
+        archive_df: one row per cell (e.g. `biped_opt.analysis.front.archive_to_frame`), columns
             ``gait``, ``speed_lo``, ``speed_hi`` (m/s, the bin edges) and ``quality``
             (stability, higher is better). Cells absent, NaN or -inf are empty (white).
         path: PNG to write.

@@ -4,7 +4,7 @@ The model is planar: the body (trunk) slides in x (forward) and z (up; the paper
 rotates (the paper's boom). Each leg is a chain thigh -> shank -> foot with a servo hip and passive
 knee and ankle hinges. The eight tension springs are spatial tendons through sites; their forces
 (Eq. 2), the ground (Eq. 5), the joint stops and the servos' torque limit are all computed
-explicitly in JAX by `biped_opt.forces`, so the generated model has MuJoCo's contact and constraint
+explicitly in JAX by `biped_opt.sim.forces`, so the generated model has MuJoCo's contact and constraint
 stages switched off. `build_xml(geometry, native=True)` instead writes a model with MuJoCo's own
 floor contacts, tendon springs and joint limits, for MuJoCo's viewer and the C-engine benchmark.
 
@@ -213,7 +213,7 @@ def build_xml(g: Geometry = Geometry(), native: bool = False,
     Args:
       g: geometry.
       native: False (the simulator's model): no MuJoCo contacts, constraints or tendon springs;
-        forces come from `biped_opt.forces`. True: MuJoCo's own floor contacts, joint limits and
+        forces come from `biped_opt.sim.forces`. True: MuJoCo's own floor contacts, joint limits and
         dead-band tendon springs (`springlength="0 N"`), for the viewer and the C-engine
         benchmark; its ground and damping only approximate Eq. (2) and (5).
       spring_values: dotted-name parameters (S.K11 ...) used for the native tendon springs.

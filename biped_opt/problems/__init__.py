@@ -1,0 +1,1 @@
+"""The biped as an optimisation problem: objectives, the design space, the batch builder."""

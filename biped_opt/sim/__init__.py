@@ -1,0 +1,1 @@
+"""The biped simulator: the MuJoCo model, explicit forces, MJX pipeline, metrics, devices."""

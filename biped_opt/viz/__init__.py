@@ -1,0 +1,1 @@
+"""Figures: style, the paper's figures, maps."""
