@@ -28,16 +28,17 @@ def main(argv=None) -> int:
     import numpy as np
 
     from biped_opt import params
+    from biped_opt.problems import batches
     from biped_opt.sim import simulator as sim
 
-    fr = params.sample_friction(jax.random.PRNGKey(0), 10)
-    batches = {layout: params.cross({k: np.array([params.preset(p)[k] for p in presets])
+    fr = batches.sample_friction(jax.random.PRNGKey(0), 10)
+    layouts = {layout: batches.cross({k: np.array([params.preset(p)[k] for p in presets])
                                      for k in params.DESIGN_NAMES}, fr)
                for layout, presets in (("batch of 10", ["run"]), ("last 10 of 20", ["walk", "run"]))}
     for jac in ("dense", "sparse"):
         cfg = sim.SimConfig(duration=a.seconds, jacobian=jac)
         out = {layout: np.asarray(sim.evaluate_np(cfg, b)["speed"])[-10:]
-               for layout, b in batches.items()}
+               for layout, b in layouts.items()}
         d = np.abs(out["batch of 10"] - out["last 10 of 20"])
         print(f"{jac} on {cli.device_name()}: run preset, {a.seconds:g} s, largest |speed change| "
               f"between the layouts {d.max():.2e} m/s ({int((d > 0).sum())} of 10 worlds differ)",

@@ -19,11 +19,12 @@ import time
 import jax
 import numpy as np
 
+from biped_opt.problems import batches
 from biped_opt.sim import model, simulator as sim
 from biped_opt import params
 
 G0 = model.Geometry()
-FR10 = params.sample_friction(jax.random.PRNGKey(0), 10)
+FR10 = batches.sample_friction(jax.random.PRNGKey(0), 10)
 
 # Readings tried (geometry overrides relative to the final defaults).
 OLD = dict(hip_front=0.04, hip_back=0.04, string_reference="walk", string_ref_hip=0.0,
@@ -70,8 +71,8 @@ def table():
 
 
 def _run(cfg, designs, fr):
-    b = {k: np.concatenate([params.broadcast(d, fr)[k] for d in designs])
-         for k in params.broadcast(designs[0], fr)}
+    b = {k: np.concatenate([batches.broadcast(d, fr)[k] for d in designs])
+         for k in batches.broadcast(designs[0], fr)}
     return sim.evaluate_np(cfg, b)
 
 
@@ -122,7 +123,7 @@ def integrators(duration=10.0, samples=40,
     """Mean speed and friction spread of both presets per (integrator, dt), against Euler at the
     smallest dt (docs/model.md, "Time step"): 40 seed-0 friction samples, so the irregular run's
     sample noise on its mean (about 0.003 m/s) stays well under the 2 % tolerance."""
-    fr = params.sample_friction(jax.random.PRNGKey(0), samples)
+    fr = batches.sample_friction(jax.random.PRNGKey(0), samples)
     res = {}
     for integ, dt in runs:
         t = time.time()
@@ -152,7 +153,7 @@ PROBE_KEYS = ("speed", "duty", "double_support", "flight", "grf_peaks", "step_fr
 
 def _probe(table: dict, keys=PROBE_KEYS, duration=5.0):
     """One markdown row per (reading, preset): means over the first 3 friction samples, 5 s."""
-    fr = params.sample_friction(jax.random.PRNGKey(0), 3)
+    fr = batches.sample_friction(jax.random.PRNGKey(0), 3)
     for rname, over in table.items():
         cfg = sim.SimConfig(duration=duration, geometry=dataclasses.replace(G0, **over))
         o = _run(cfg, [params.preset("walk"), params.preset("run")], fr)

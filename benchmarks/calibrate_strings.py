@@ -31,6 +31,7 @@ import sys
 import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+from biped_opt.problems import batches
 from biped_opt import cli  # noqa: E402
 
 cli.setup_jax()
@@ -55,7 +56,7 @@ def designs(offsets: np.ndarray, fr) -> dict[str, np.ndarray]:
             p = params.preset(name)
             for s, v in zip(SPRINGS, d):
                 p[f"S.N{s}"] = p[f"S.N{s}"] + float(v)
-            rows.append(params.broadcast(p, fr))
+            rows.append(batches.broadcast(p, fr))
     return {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}
 
 
@@ -132,7 +133,7 @@ def main(argv=None):
         ap.error(f"--bound={a.bound} must be > 0 m and --duration={a.duration} > 1 s (the settling time)")
 
     if a.check is not None:
-        fr = params.sample_friction(jax.random.PRNGKey(0), 10)
+        fr = batches.sample_friction(jax.random.PRNGKey(0), 10)
         cfg = sim.SimConfig(duration=10.0, geometry=G_BASE, **({"dt": a.dt} if a.dt else {}))
         t = time.time()
         o = sim.evaluate_np(cfg, designs(d[None], fr))
@@ -146,7 +147,7 @@ def main(argv=None):
                           for n, row in zip(("walk", "run"), pose_tensions(d[None])[0])))
         return
 
-    fr = params.sample_friction(jax.random.PRNGKey(0), a.frictions)
+    fr = batches.sample_friction(jax.random.PRNGKey(0), a.frictions)
     cfg = sim.SimConfig(duration=a.duration, geometry=G_BASE)
     bounds = optim.Bounds(np.full(4, -a.bound), np.full(4, a.bound))
     state = None

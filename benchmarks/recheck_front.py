@@ -37,6 +37,7 @@ def main(argv=None) -> int:
     import jax
 
     from biped_opt import io, pareto, params
+    from biped_opt.problems import batches
 
     d = pathlib.Path(a.map)
     with cli.user_errors():
@@ -46,7 +47,7 @@ def main(argv=None) -> int:
     # failed samples at 0 m/s).
     cfg = pareto.ParetoConfig(duration=conf["duration"], settle=conf["settle"], dt=conf["dt"],
                               frictions=conf["frictions"], seed=conf["seed"])
-    fr = params.sample_friction(jax.random.PRNGKey(cfg.seed), cfg.frictions)
+    fr = batches.sample_friction(jax.random.PRNGKey(cfg.seed), cfg.frictions)
     designs = {k: front[k].to_numpy(float) for k in params.DESIGN_NAMES}
     w = pareto.evaluate(cfg.sim_config(), designs, fr, chunk=len(front))
     now = pareto.aggregate(w)

@@ -33,10 +33,11 @@ def run_batch(batch: int) -> dict:
     import jax
 
     from biped_opt import params
+    from biped_opt.problems import batches
     from biped_opt.sim import sharding
 
-    fr = params.sample_friction(jax.random.PRNGKey(0), batch)
-    b = params.broadcast(params.preset("run"), fr)
+    fr = batches.sample_friction(jax.random.PRNGKey(0), batch)
+    b = batches.broadcast(params.preset("run"), fr)
     return sharding.put(sharding.pad_to_devices(b)[0], jax.numpy.float32)
 
 
@@ -107,6 +108,7 @@ def c_rate(batch: int, seconds: float, threads: int) -> dict:
 
     from biped_opt.sim import model, simulator as sim
     from biped_opt import params
+    from biped_opt.problems import batches
 
     g = model.Geometry()
     dt = sim.SimConfig().dt

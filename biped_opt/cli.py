@@ -116,3 +116,19 @@ def add_design_args(p: argparse.ArgumentParser) -> None:
                      help="parameter file {dotted name: value} (search and Pareto outputs work)")
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="override one parameter, e.g. --set C.B=-5 (paper units); repeatable")
+
+
+def add_rollout_args(p: argparse.ArgumentParser, *, duration: float = 10.0,
+                     frictions: int | None = 10, seed_help: str = "seed of the friction samples",
+                     dt: bool = True) -> None:
+    """The rollout flags every command shares: --duration, --dt, --frictions, --seed."""
+    p.add_argument("--duration", type=float, default=duration,
+                   help=f"simulated seconds per rollout (default {duration:g})")
+    if dt:
+        p.add_argument("--dt", type=float, default=None,
+                       help="time step, s (default the model's, 0.25 ms)")
+    if frictions is not None:
+        p.add_argument("--frictions", type=int, default=frictions,
+                       help=f"friction samples per design, drawn in the paper's ranges "
+                            f"(default {frictions})")
+    p.add_argument("--seed", type=int, default=0, help=f"{seed_help} (default 0)")

@@ -155,35 +155,3 @@ def resolve(preset_name: str | None = None, params_file: str | None = None,
     p = load_params_file(params_file) if params_file else preset(preset_name or "walk")
     p.update(parse_set(overrides))
     return check_params(p)
-
-
-def sample_friction(key, n: int, ranges: Mapping[str, tuple[float, float]] = FRICTION_RANGE):
-    """n (mu_stick, mu_slide) pairs drawn uniformly in the paper's ranges.
-
-    Returns:
-      dict with "mu_stick", "mu_slide": (n,) float arrays.
-    """
-    import jax
-
-    k1, k2 = jax.random.split(key)
-    lo_s, hi_s = ranges["mu_stick"]
-    lo_d, hi_d = ranges["mu_slide"]
-    return {"mu_stick": np.asarray(jax.random.uniform(k1, (n,), minval=lo_s, maxval=hi_s)),
-            "mu_slide": np.asarray(jax.random.uniform(k2, (n,), minval=lo_d, maxval=hi_d))}
-
-
-def broadcast(design: Mapping[str, float], friction: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """One design over n friction samples -> a batch dict of (n,) arrays."""
-    n = len(next(iter(friction.values())))
-    out = {k: np.full(n, float(v)) for k, v in design.items() if k in DESIGN_NAMES}
-    out.update({k: np.asarray(v, dtype=float) for k, v in friction.items()})
-    return out
-
-
-def cross(designs: Mapping[str, np.ndarray], friction: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Every design (d,) x every friction sample (f,) -> a batch of d*f, design-major."""
-    d = len(next(iter(designs.values())))
-    f = len(next(iter(friction.values())))
-    out = {k: np.repeat(np.asarray(v, dtype=float), f) for k, v in designs.items()}
-    out.update({k: np.tile(np.asarray(v, dtype=float), d) for k, v in friction.items()})
-    return out

@@ -5,6 +5,7 @@ import jax
 import numpy as np
 import pytest
 
+from biped_opt.problems import batches
 from biped_opt.sim import exported, sharding
 from biped_opt import params
 from biped_opt.sim import simulator as sim
@@ -14,9 +15,9 @@ CFG = sim.SimConfig(duration=0.02, settle=0.005)
 
 @pytest.fixture()
 def batch():
-    fr = params.sample_friction(jax.random.PRNGKey(0), 2)
+    fr = batches.sample_friction(jax.random.PRNGKey(0), 2)
     des = {k: np.array([v]) for k, v in params.preset("run").items() if k not in fr}
-    return sharding.put(params.cross(des, fr), jax.numpy.result_type(float))
+    return sharding.put(batches.cross(des, fr), jax.numpy.result_type(float))
 
 
 def test_export_matches_direct_rollout_bitwise(tmp_path, monkeypatch, batch):

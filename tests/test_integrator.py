@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from biped_opt.problems import batches
 from biped_opt.sim import model, simulator as sim
 from biped_opt import params
 
@@ -50,8 +51,8 @@ def test_implicit_step_at_half_a_millisecond_keeps_the_preset_gaits_and_speeds()
     Euler at 0.25 ms, the walk's mean speed within 1 % and the (irregular) run's within 5 %
     (docs/model.md, "Time step", 40 samples of 10 s: the run +1.8 % against Euler at 0.25 ms and
     +2.7 % against Euler at 0.125 ms; Euler at 0.5 ms loses 12 %)."""
-    fr = params.sample_friction(jax.random.PRNGKey(0), 4)
-    both = [params.broadcast(params.preset(p), fr) for p in ("walk", "run")]
+    fr = batches.sample_friction(jax.random.PRNGKey(0), 4)
+    both = [batches.broadcast(params.preset(p), fr) for p in ("walk", "run")]
     b = {k: np.concatenate([x[k] for x in both]) for k in both[0]}
     ref = sim.evaluate_np(sim.SimConfig(duration=6.0), b)
     imp = sim.evaluate_np(sim.SimConfig(duration=6.0, dt=0.0005, integrator="implicit"), b)

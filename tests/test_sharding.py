@@ -7,13 +7,14 @@ import sys
 SCRIPT = r"""
 import json, sys
 import jax, numpy as np
+from biped_opt.problems import batches
 from biped_opt import params
 from biped_opt.sim import simulator as sim
 assert len(jax.devices()) == int(sys.argv[1]), jax.devices()
 cfg = sim.SimConfig(duration=0.2, settle=0.05)
-fr = params.sample_friction(jax.random.PRNGKey(3), 6)       # 6 worlds: not a multiple of 4
+fr = batches.sample_friction(jax.random.PRNGKey(3), 6)       # 6 worlds: not a multiple of 4
 designs = {k: np.full(1, v) for k, v in params.preset("walk").items()}
-out = sim.evaluate_np(cfg, params.cross(designs, fr))
+out = sim.evaluate_np(cfg, batches.cross(designs, fr))
 print(json.dumps({k: np.asarray(v).tolist() for k, v in out.items()}))
 """
 

@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from biped_opt.problems import batches
 from biped_opt.sim import forces, metrics, model
 from biped_opt import params
 from biped_opt.sim import simulator as sim
@@ -80,9 +81,9 @@ def short_cfg():
 
 
 def test_second_call_with_new_values_does_not_recompile(short_cfg):
-    fr = params.sample_friction(jax.random.PRNGKey(0), 2)
-    b1 = params.broadcast(params.preset("walk"), fr)
-    b2 = params.broadcast(dict(params.preset("walk"), **{"C.B": -3.0, "S.K11": 2500.0}), fr)
+    fr = batches.sample_friction(jax.random.PRNGKey(0), 2)
+    b1 = batches.broadcast(params.preset("walk"), fr)
+    b2 = batches.broadcast(dict(params.preset("walk"), **{"C.B": -3.0, "S.K11": 2500.0}), fr)
     sim.evaluate_np(short_cfg, b1)
     n = sim.evaluate._cache_size()
     out = sim.evaluate_np(short_cfg, b2)
@@ -102,8 +103,8 @@ def test_diverged_world_is_labelled_not_averaged():
 
 def test_lean_pipeline_matches_full_pipeline():
     """The lean stage list (biped_opt.sim.pipeline) computes the same rollout as MJX's full one."""
-    fr = params.sample_friction(jax.random.PRNGKey(1), 2)
-    b = params.broadcast(params.preset("run"), fr)
+    fr = batches.sample_friction(jax.random.PRNGKey(1), 2)
+    b = batches.broadcast(params.preset("run"), fr)
     lean = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1), b)
     full = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1, pipeline="full"), b)
     for k in ("speed", "z_mean", "hip_work", "duty"):
@@ -114,8 +115,8 @@ def test_lean_pipeline_matches_full_pipeline():
 def test_sparse_factorisation_matches_the_dense_one():
     """The default sparse LDL of M (since 2026-12-14) gives the dense Cholesky's rollout to float32
     rounding over 0.3 s (over 10 s the irregular run amplifies the rounding: NOTES row 24)."""
-    fr = params.sample_friction(jax.random.PRNGKey(1), 2)
-    b = params.broadcast(params.preset("run"), fr)
+    fr = batches.sample_friction(jax.random.PRNGKey(1), 2)
+    b = batches.broadcast(params.preset("run"), fr)
     assert sim.SimConfig().jacobian == "sparse"
     sparse = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1), b)
     dense = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1, jacobian="dense"), b)
@@ -129,8 +130,8 @@ def test_presets_give_their_gaits_on_the_papers_ten_friction_samples():
     seed-0 friction samples (those of `simulate --preset P` and the studies), `walk` walks
     forward on all ten with double support, no flight, a double-humped stance force and no fall;
     `run` runs forward with flight and a single-humped stance force."""
-    fr = params.sample_friction(jax.random.PRNGKey(0), 10)
-    both = [params.broadcast(params.preset(p), fr) for p in ("walk", "run")]
+    fr = batches.sample_friction(jax.random.PRNGKey(0), 10)
+    both = [batches.broadcast(params.preset(p), fr) for p in ("walk", "run")]
     b = {k: np.concatenate([x[k] for x in both]) for k in both[0]}
     out = sim.evaluate_np(sim.SimConfig(duration=10.0), b)
     walk, run = slice(0, 10), slice(10, 20)
@@ -151,8 +152,8 @@ def test_finite_blow_up_is_labelled_diverged_not_fall():
     """At dt = 2 ms the explicit step blows up while the state stays finite; the velocity bound
     labels it diverged, where a NaN check alone calls it a fall (the blow-up also trips the
     fall flag, which freezes the state, so the speed stays finite)."""
-    fr = params.sample_friction(jax.random.PRNGKey(0), 2)
-    b = params.broadcast(params.preset("run"), fr)
+    fr = batches.sample_friction(jax.random.PRNGKey(0), 2)
+    b = batches.broadcast(params.preset("run"), fr)
     cfg = sim.SimConfig(duration=0.3, settle=0.05, dt=0.002)
     out = sim.evaluate_np(cfg, b)
     assert list(out["gait"]) == ["diverged", "diverged"]

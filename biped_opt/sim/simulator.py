@@ -62,6 +62,12 @@ class SimConfig:
     # step"; benchmarks/NOTES.md), so no command offers it.
     integrator: str = "euler"
 
+    @classmethod
+    def for_duration(cls, duration: float, **kw) -> "SimConfig":
+        """A config for `duration` s whose settle time follows `settle_for` (unless given)."""
+        kw.setdefault("settle", settle_for(duration))
+        return cls(duration=duration, **kw)
+
     @property
     def n_steps(self) -> int:
         return int(round(self.duration / self.dt))
@@ -69,6 +75,12 @@ class SimConfig:
     @property
     def settle_steps(self) -> int:
         return int(round(self.settle / self.dt))
+
+
+def settle_for(duration: float, cap: float = 1.0) -> float:
+    """The settle rule: the first quarter of a rollout, at most `cap` s, is excluded from the
+    metrics (start-up transient)."""
+    return min(cap, duration / 4)
 
 
 def _prepare_model(geometry: model.Geometry, dt: float, jacobian: str,
