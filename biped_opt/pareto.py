@@ -80,6 +80,8 @@ import time
 import numpy as np
 import pandas as pd
 
+from biped_opt.problems import batches
+from biped_opt.problems.space import make_space
 from biped_opt import cli, io, params
 from biped_opt.sim.metrics import GAIT_INDEX, GAITS
 from biped_opt.params import ParamError
@@ -118,7 +120,7 @@ class ParetoConfig:
         sigma: isotropic mutation step, fraction of each bound's width.
         line_sigma: step along the line between two elites (Iso+LineDD).
         fresh_friction: new friction samples each generation instead of the Sobol phase's.
-        fix: names pinned at the `start` values (`search.make_space` syntax: S, C, dotted).
+        fix: names pinned at the `start` values (`problems.space.make_space` syntax: S, C, dotted).
         start: design the pinned names take their values from.
         three: cost of transport (min) as a third objective of the fronts.
         refresh_seed: seed of the fresh friction samples of the re-evaluation (None: seed + 1).
@@ -159,9 +161,7 @@ class ParetoConfig:
         return sim.SimConfig(**kw)
 
     def space(self):
-        from biped_opt import search
-
-        return search.make_space(dict(self.start), list(self.fix))
+        return make_space(dict(self.start), list(self.fix))
 
     def chunk_designs(self) -> int:
         if self.chunk:
@@ -242,7 +242,7 @@ def evaluate(sim_cfg, designs: dict[str, np.ndarray], friction: dict, chunk: int
         m = len(next(iter(part.values())))
         if m < chunk:
             part = {k: np.concatenate([v, np.repeat(v[-1:], chunk - m)]) for k, v in part.items()}
-        out = sim.evaluate_np(sim_cfg, params.cross(part, friction))
+        out = sim.evaluate_np(sim_cfg, batches.cross(part, friction))
         gait = pd.Series(out.pop("gait")).map(GAIT_INDEX).to_numpy(np.int8)
         res = {k: np.asarray(v).reshape(chunk, F)[:m] for k, v in out.items()}
         res["gait_idx"] = gait.reshape(chunk, F)[:m]
@@ -436,7 +436,7 @@ def explore(cfg: ParetoConfig, out_dir, *, resume: bool = False, max_chunks: int
     ckpt = pathlib.Path(out_dir) / "checkpoint"
     done = _open_checkpoint(ckpt, ident, resume)
     key = jax.random.PRNGKey(cfg.seed)
-    fr = params.sample_friction(key, cfg.frictions)
+    fr = batches.sample_friction(key, cfg.frictions)
     n_sobol_chunks = math.ceil(cfg.points / chunk)
     total = n_sobol_chunks + cfg.archive_generations
     state = {"computed": 0, "wall": 0.0}
@@ -496,7 +496,7 @@ def explore(cfg: ParetoConfig, out_dir, *, resume: bool = False, max_chunks: int
             x = np.asarray(front.gaussian_mutation_emitter(
                 k_emit, arch, chunk, cfg.sigma, lo32, hi32, cfg.line_sigma), np.float64)
             x = np.clip(x, space.lo, space.hi)  # the float32 box can poke past the float64 one
-            fr_g = (params.sample_friction(jax.random.fold_in(key, 20_000 + g), cfg.frictions)
+            fr_g = (batches.sample_friction(jax.random.fold_in(key, 20_000 + g), cfg.frictions)
                     if cfg.fresh_friction else fr)
             w = run_chunk(name, x, fr_g)
             bar.update(1)
@@ -615,7 +615,7 @@ def analyse(cfg: ParetoConfig, ex: Explored) -> dict[str, pd.DataFrame]:
 
     # Re-evaluation of the front members (and the presets) on fresh friction samples.
     refresh_seed = cfg.refresh_seed if cfg.refresh_seed is not None else cfg.seed + 1
-    fresh = params.sample_friction(jax.random.PRNGKey(refresh_seed), cfg.frictions)
+    fresh = batches.sample_friction(jax.random.PRNGKey(refresh_seed), cfg.frictions)
     both = pd.concat([front, pre], ignore_index=True)
     wf = evaluate(sim_cfg, {k: both[k].to_numpy(float) for k in params.DESIGN_NAMES}, fresh,
                   ex.chunk)
@@ -762,7 +762,7 @@ def with_multipliers(cfg: ParetoConfig, front: pd.DataFrame) -> pd.DataFrame:
 def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: str,
                   wall_s: float) -> None:
     """Tables, front member parameter files, figures and config.json in `out_dir`."""
-    from biped_opt.viz import plots
+    from biped_opt import viz
 
     out = pathlib.Path(out_dir)
     space = cfg.space()
@@ -804,24 +804,27 @@ def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: s
     pool_s = f"points faster than {cfg.min_speed:g} m/s"
     f2 = res["front2"]
     what = "speed-stability fronts" + (" (2-D; front.csv also minimises cot)" if cfg.three else "")
-    plots.pareto_figure(pool, f2, out / "pareto.png",
-                        f"{what} per gait, Sobol + MAP-Elites, {pool_s}\n{tag}", markers)
+    n_design = int((pts["source"] != "preset").sum())
+    viz.pareto_figure(pool, f2, out / "pareto.png",
+                      f"{what} per gait, Sobol + MAP-Elites, {pool_s}\n{tag}", markers,
+                      evaluated=n_design)
     if len(f2):
         # Far-off unstable points squeeze the fronts against the top; this view keeps a band
         # as deep again as the fronts' own stability range.
         lo = f2["stability"].min()
         cut = lo - max(f2["stability"].max() - lo, 1e-3)
-        plots.pareto_figure(pool[pool["stability"] >= cut], f2, out / "pareto_zoom.png",
-                            f"{what} per gait, {pool_s} with stability >= {cut:.3g}\n{tag}",
-                            markers)
-    plots.pareto_figure(pool[pool["source"] == "sobol"], res["sobol_front"],
-                        out / "pareto_sobol.png",
-                        f"Fronts of the Sobol points alone, {pool_s}\n{tag}", markers)
-    plots.archive_map(res["archive"], out / "archive.png",
-                      f"MAP-Elites archive after {cfg.archive_generations} generations")
-    plots.parallel_coordinates(res["front"], space.names, params.SEARCH_BOUNDS,
-                               out / "front_parallel.png",
-                               f"Front members ({' / '.join(cfg.objectives())})")
+        viz.pareto_figure(pool[pool["stability"] >= cut], f2, out / "pareto_zoom.png",
+                          f"{what} per gait, {pool_s} with stability >= {cut:.3g}\n{tag}",
+                          markers, evaluated=n_design)
+    viz.pareto_figure(pool[pool["source"] == "sobol"], res["sobol_front"],
+                      out / "pareto_sobol.png",
+                      f"Fronts of the Sobol points alone, {pool_s}\n{tag}", markers,
+                      evaluated=int((pts["source"] == "sobol").sum()))
+    viz.archive_map(res["archive"], out / "archive.png",
+                    f"MAP-Elites archive after {cfg.archive_generations} generations")
+    viz.parallel_coordinates(res["front"], space.names, params.SEARCH_BOUNDS,
+                             out / "front_parallel.png",
+                             f"Front members ({' / '.join(cfg.objectives())})")
 
 
 def run(cfg: ParetoConfig, out_dir, *, resume: bool = False, max_chunks: int | None = None,

@@ -32,50 +32,14 @@ import time
 import numpy as np
 import pandas as pd
 
+from biped_opt.problems import batches
 from biped_opt import cli, io, params
 from biped_opt.problems import objectives
+from biped_opt.problems.space import Space, make_space
 from biped_opt.params import ParamError
 
 RESULTS = pathlib.Path("results/search")
 METHODS = ("cmaes", "gradient", "random")
-
-
-@dataclasses.dataclass(frozen=True)
-class Space:
-    """The searched coordinates: names (dim,), bounds, and the fixed remainder of the design."""
-
-    names: tuple[str, ...]
-    lo: np.ndarray
-    hi: np.ndarray
-    fixed: dict
-
-    def design(self, x) -> dict:
-        """A full design dict (numpy) from a point x (dim,) of the space."""
-        d = dict(self.fixed)
-        d.update({n: float(v) for n, v in zip(self.names, np.asarray(x))})
-        return d
-
-
-def make_space(start: dict, fix: list[str] | None) -> Space:
-    fixed_names = set()
-    for item in fix or []:
-        for tok in item.split(","):
-            tok = tok.strip()
-            if not tok:
-                continue
-            if tok in ("S", "C"):
-                fixed_names |= {n for n in params.DESIGN_NAMES if n.startswith(tok + ".")}
-            elif tok in params.DESIGN_NAMES:
-                fixed_names.add(tok)
-            else:
-                raise ParamError(f"--fix {tok!r} is not a searchable parameter; allowed: S, C, "
-                                 f"{', '.join(params.DESIGN_NAMES)}")
-    names = tuple(n for n in params.DESIGN_NAMES if n not in fixed_names)
-    if not names:
-        raise ParamError("--fix pins every parameter; nothing is left to search")
-    lo = np.array([params.SEARCH_BOUNDS[n][0] for n in names])
-    hi = np.array([params.SEARCH_BOUNDS[n][1] for n in names])
-    return Space(names, lo, hi, {n: start[n] for n in params.DESIGN_NAMES if n in fixed_names})
 
 
 def make_objective(cfg, space: Space, obj, settings, n_friction: int, fixed_friction, ranges):
@@ -201,13 +165,13 @@ def evaluate_designs(cfg, designs: list[dict], fr, settings, gait_hint,
     F = len(fr["mu_stick"])
     names = [n for n in objectives.REGISTRY if floquet or n != "floquet"]
     for label, d in designs:
-        out = sim.evaluate_np(cfg, params.broadcast(d, fr))
+        out = sim.evaluate_np(cfg, batches.broadcast(d, fr))
         m = {k: jnp.asarray(v).reshape(1, F) for k, v in out.items() if k != "gait"}
         if floquet:
             from biped_opt import stability
 
             centre = {k: np.array([0.5 * (a + b)]) for k, (a, b) in params.FRICTION_RANGE.items()}
-            b1 = {k: jnp.asarray(v, jnp.float32) for k, v in params.broadcast(d, centre).items()}
+            b1 = {k: jnp.asarray(v, jnp.float32) for k, v in batches.broadcast(d, centre).items()}
             mm = stability.floquet_values(cfg, b1, max_residual=1e-3)
             m["max_multiplier"] = jnp.broadcast_to(jnp.asarray(mm)[:, None], (1, F))
         gi = metrics.classify_index(m, cfg.metric)
@@ -324,7 +288,7 @@ def main(argv=None) -> int:
         import jax
 
         from biped_opt import optim
-        from biped_opt.viz import plots
+        from biped_opt import viz
         from biped_opt.sim import simulator as sim
 
         gpu = jax.default_backend() != "cpu"
@@ -356,7 +320,7 @@ def main(argv=None) -> int:
             cfg_kw["dt"] = a.dt
         cfg = sim.SimConfig(**cfg_kw)
         key = jax.random.PRNGKey(a.seed)
-        fr_fixed = (params.sample_friction(jax.random.fold_in(key, 99), a.frictions)
+        fr_fixed = (batches.sample_friction(jax.random.fold_in(key, 99), a.frictions)
                     if (a.fixed_friction or a.method == "gradient") else None)
         x0 = np.clip(np.array([start[n] for n in space.names]), space.lo, space.hi)
         bounds = optim.Bounds(space.lo, space.hi)
@@ -422,14 +386,14 @@ def _run_method(a, cfg, space, obj, settings, fr_fixed, x0, bounds, key, callbac
 def _finish(a, cfg, space, settings, res, history, fr_fixed, key, out, wall):
     import jax
 
-    from biped_opt.viz import plots
+    from biped_opt import viz
 
     best = space.design(res.best_x)
     hist = pd.DataFrame(history)
     io.write_table(hist, out / "history")
     # Best against the paper's preset of the same gait on fresh friction samples.
     ref_name = a.gait if a.gait in params.PRESETS else (a.from_ if a.from_ in params.PRESETS else "walk")
-    fresh = params.sample_friction(jax.random.fold_in(key, 2024), max(a.frictions, 10))
+    fresh = batches.sample_friction(jax.random.fold_in(key, 2024), max(a.frictions, 10))
     table = evaluate_designs(cfg, [("best found", best), (f"paper {ref_name}", params.preset(ref_name))],
                              fresh, settings, a.gait, floquet=a.objective == "floquet")
     io.write_table(table, out / "final")
@@ -440,8 +404,8 @@ def _finish(a, cfg, space, settings, res, history, fr_fixed, key, out, wall):
                                       "search_best_fitness": float(res.best_f),
                                       "evaluations": res.evaluations, "stop_reason": res.stop_reason,
                                       "wall_s": wall, "device": cli.device_name()})
-    plots.search_history(hist, out / "history.png",
-                         f"{a.method} on {a.objective} (gait {a.gait}), {cli.device_name()}")
+    viz.search_history(hist, out / "history.png",
+                       f"{a.method} on {a.objective} (gait {a.gait}), {cli.device_name()}")
     with pd.option_context("display.width", 200, "display.max_columns", 30):
         print(table.drop(columns=[c for c in table.columns if c.endswith("_tier")]).to_string(
             index=False, float_format=lambda v: f"{v:.4f}"))

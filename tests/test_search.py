@@ -8,6 +8,7 @@ import pytest
 from biped_opt.sim import metrics
 from biped_opt.problems import objectives
 from biped_opt import search
+from biped_opt.problems.space import make_space
 
 TINY = ["--duration", "0.1", "--frictions", "2", "--popsize", "4", "--budget", "8"]
 
@@ -69,7 +70,7 @@ def test_bad_flags_exit_2_with_one_line(flags, word, capsys):
 def test_fix_pins_parameters():
     from biped_opt import params
 
-    sp = search.make_space(params.preset("walk"), ["S"])
+    sp = make_space(params.preset("walk"), ["S"])
     assert sp.names == ("C.A", "C.B", "C.w")
     assert sp.fixed["S.K21"] == 7000.0
     d = sp.design(np.array([10.0, -3.0, 2.0]))
@@ -110,7 +111,7 @@ def test_gradient_of_the_smooth_objective_matches_central_differences():
 
     with jax.enable_x64(True):
         cfg = sim.SimConfig(duration=0.06, settle=0.02)
-        space = search.make_space(params.preset("run"), ["S"])  # C.A, C.B, C.w
+        space = make_space(params.preset("run"), ["S"])  # C.A, C.B, C.w
         fr = {"mu_stick": np.array([0.7, 0.8]), "mu_slide": np.array([0.5, 0.6])}
         vg = search.make_smooth_objective(cfg, space, "speed", objectives.Settings(), fr)
         x = jnp.array([20.0, -5.0, 3.2], jnp.float64)
