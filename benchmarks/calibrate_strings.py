@@ -27,10 +27,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import sys
 import time
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from biped_opt.problems import batches
 from biped_opt import cli  # noqa: E402
 

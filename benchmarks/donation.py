@@ -12,13 +12,11 @@ give bitwise the same metrics.
 from __future__ import annotations
 
 import argparse
-import pathlib
 import sys
 import time
 
 import numpy as np
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 
 def measure(batch: int, seconds: float, repeat: int) -> dict:

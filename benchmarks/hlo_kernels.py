@@ -18,9 +18,7 @@ import json
 import os
 import pathlib
 import re
-import sys
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 # Ops that move no data or only rename it: no kernel.
 FREE = {"parameter", "get-tuple-element", "tuple", "constant", "bitcast", "after-all",
@@ -126,8 +124,7 @@ def main(argv=None):
 
     cli.setup_jax()
 
-    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-    from throughput import run_batch
+    from throughput import run_batch  # a sibling script: its folder is sys.path[0]
 
     from biped_opt.sim import simulator as sim
 

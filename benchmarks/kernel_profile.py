@@ -23,14 +23,10 @@ import glob
 import json
 import pathlib
 import re
-import sys
 import tempfile
 import time
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-
-import hlo_kernels as hk  # noqa: E402
+import hlo_kernels as hk  # a sibling script: its folder is sys.path[0]
 
 # Stages in step order (the named scopes of biped_opt/pipeline.py and simulator.py).
 STAGES = ("kinematics", "com_pos", "tendon", "crb", "factor_m", "transmission", "velocities",

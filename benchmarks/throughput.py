@@ -24,7 +24,6 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 
 def run_batch(batch: int) -> dict:
@@ -108,7 +107,6 @@ def c_rate(batch: int, seconds: float, threads: int) -> dict:
 
     from biped_opt.sim import model, simulator as sim
     from biped_opt import params
-    from biped_opt.problems import batches
 
     g = model.Geometry()
     dt = sim.SimConfig().dt
@@ -147,7 +145,8 @@ def one_device_rate(batch: int, seconds: float) -> dict:
     env = dict(os.environ, BIPED_OPT_HOST_DEVICES="1", JAX_PLATFORMS="cpu")
     env["XLA_FLAGS"] = " ".join(f for f in env.get("XLA_FLAGS", "").split()
                                 if "xla_force_host_platform_device_count" not in f)
-    code = ("import json, sys; sys.path.insert(0, 'benchmarks'); import throughput as t; "
+    env["PYTHONPATH"] = str(pathlib.Path(__file__).resolve().parent)  # to import this script
+    code = ("import json; import throughput as t; "
             "from biped_opt import cli; cli.setup_jax(); "
             f"print(json.dumps(t.mjx_rate({batch}, {seconds})))")
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
