@@ -63,3 +63,9 @@ def test_cache_dir_follows_the_environment(monkeypatch, tmp_path):
     assert io.cache_dir() == str(tmp_path)
     monkeypatch.delenv("BIPED_OPT_CACHE")
     assert io.cache_dir() == os.path.join(os.getcwd(), ".cache", "jax")
+
+
+def test_outputs_are_readable_by_the_group(tmp_path):
+    p = tmp_path / "a.txt"
+    io.atomic_write_text(p, "x")
+    assert p.stat().st_mode & 0o777 == 0o666 & ~io._UMASK
