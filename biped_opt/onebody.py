@@ -190,7 +190,7 @@ def main(argv=None) -> int:
         import jax
 
         from biped_opt import optim
-        from biped_opt.viz import plots
+        from biped_opt import viz
         from biped_opt.sim import simulator as sim
 
         gpu = jax.default_backend() != "cpu"
@@ -274,8 +274,8 @@ def main(argv=None) -> int:
                                           "fitness": res.best_f, "evaluations": res.evaluations,
                                           "fresh_samples": ends, "floquet": mult,
                                           "qualifies": qualifies, "device": cli.device_name()})
-        plots.transition_figure(tr, out / "transition.png",
-                                f"one body, control C1 -> C2 ({cli.device_name()})")
+        viz.transition_figure(tr, out / "transition.png",
+                              f"one body, control C1 -> C2 ({cli.device_name()})")
         lines = [f"one-body search: {res.evaluations} candidates on {cli.device_name()} in "
                  f"{time.perf_counter() - t0:.0f} s; "
                  + ("FOUND a body that walks (C1) and runs (C2), both stable"

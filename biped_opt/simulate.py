@@ -95,7 +95,7 @@ def run(argv=None) -> int:
 
 
 def _figures(cfg, design, fr, figdir, label):
-    from biped_opt.viz import plots
+    from biped_opt import viz
     from biped_opt.sim import simulator as sim
 
     p = dict(design, mu_stick=float(fr["mu_stick"][0]), mu_slide=float(fr["mu_slide"][0]))
@@ -103,13 +103,13 @@ def _figures(cfg, design, fr, figdir, label):
     title = (f"{label}: A={design['C.A']:g} deg, B={design['C.B']:g} deg, w={design['C.w']:g} Hz, "
              f"mu_stick={p['mu_stick']:.2f}")
     # Steady state, not the start-up transient (the run settles into its gait over seconds).
-    plots.stick_figure(tr, figdir / "stick.png", title, t_start=max(cfg.settle, cfg.duration - 0.8))
+    viz.stick_figure(tr, figdir / "stick.png", title, t_start=max(cfg.settle, cfg.duration - 0.8))
     # Stance as the metrics define it (on above 5 %, off below 2 % of body weight), so that
     # the figure's strides are the classifier's, not split at a mid-stance dip.
     w = cfg.geometry.total_mass * sim.GRAVITY
     th = (cfg.metric.contact_on * w, cfg.metric.contact_off * w)
-    plots.stance_aligned(tr, figdir / "stance.png", title, threshold=th)
-    plots.phase_plot(tr, figdir / "phase.png", title, threshold=th)
+    viz.stance_aligned(tr, figdir / "stance.png", title, threshold=th)
+    viz.phase_plot(tr, figdir / "phase.png", title, threshold=th)
 
 
 def main():

@@ -304,7 +304,7 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
       multipliers} and fd_scan (list of the same without multipliers, eps descending),
       fd_best (the scan's row of least relative error) and fd_agrees (its error below
       FD_AGREE_TOL); plus
-      "_eigvals", "_fd_eigvals" (numpy complex, for `floquet.plot_multipliers`; pop them before
+      "_eigvals", "_fd_eigvals" (numpy complex, for `viz.multiplier_figure`; pop them before
       writing JSON). Read the module docstring's "Smoothness" before trusting the multipliers
       of a contact model.
     """
@@ -663,8 +663,7 @@ def run(argv=None) -> int:
         cli.setup_jax(a.x64)
         import jax.numpy as jnp
 
-        from biped_opt.analysis import floquet
-        from biped_opt import io
+        from biped_opt import io, viz
         from biped_opt.sim import simulator as sim
 
         cfg = sim.SimConfig(**({"dt": a.dt} if a.dt else {}))
@@ -686,7 +685,7 @@ def run(argv=None) -> int:
         if a.figure and eig is not None:
             fd_note = f", FD step {r['fd']['eps']:.0e}" if fd_eig is not None else ""
             fp_note = "" if r["converged"] else ", NOT a fixed point"
-            floquet.plot_multipliers(
+            viz.multiplier_figure(
                 eig, a.figure, f"{label} ({dtype}{fd_note}): residual {r['residual']:.1e}{fp_note}",
                 fd_eigvals=fd_eig)
         if a.out != "none":

@@ -211,7 +211,7 @@ def run_study(study: dict, out_dir: pathlib.Path, resume: bool = False, chunk: i
     todo = [i for i in range(n_chunks) if i not in done]
     computed = 0
     if todo:  # the figure's and table's libraries load while the device computes
-        cli.preload("biped_opt.viz.plots", "pyarrow.parquet")
+        cli.preload("biped_opt.viz", "pyarrow.parquet")
     bar = cli.progress(n, f"study {study['name']}", "rollouts", initial=sum(
         min(size, n - i * size) for i in done))
     t0 = time.perf_counter()
@@ -294,7 +294,7 @@ def text_summary(summary: pd.DataFrame, swept: list[str], name: str) -> str:
 
 def write_outputs(study: dict, df: pd.DataFrame, out_dir: pathlib.Path, device: str) -> str:
     from biped_opt.sim import model
-    from biped_opt.viz import plots
+    from biped_opt import viz
 
     swept = list(study["sweep"])
     io.write_table(df, out_dir / "table")
@@ -311,9 +311,9 @@ def write_outputs(study: dict, df: pd.DataFrame, out_dir: pathlib.Path, device: 
     title = f"{study['name']} ({study['preset']} preset, {study['friction_samples']} friction samples)"
     if len(swept) == 1:
         unit = params.SPECS[swept[0]].unit
-        plots.sweep_figure(summ, swept[0], out_dir / "figure.png", title, unit=unit)
+        viz.sweep_figure(summ, swept[0], out_dir / "figure.png", title, unit=unit)
     else:
-        plots.map_figure(summ, swept[0], swept[1], out_dir / "figure.png", title)
+        viz.map_figure(summ, swept[0], swept[1], out_dir / "figure.png", title)
     return text
 
 

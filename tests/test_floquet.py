@@ -366,25 +366,3 @@ def test_batched_fully_batched_params_no_newton(x64):
     np.testing.assert_allclose(out.max_multiplier, np.exp(-cs * np.pi / 1.3), rtol=1e-10)
     assert not bool(jnp.any(out.converged))
     assert float(jnp.max(out.residual)) < 1e-3
-
-
-# ---------------------------------------------------------------------------
-# Plot
-# ---------------------------------------------------------------------------
-
-
-def test_plot_multipliers_writes_png(x64, tmp_path):
-    import matplotlib.image
-
-    p = {n: jnp.asarray(v) for n, v in DUFFING.items()}
-    z, *_ = floquet.newton_fixed_point(duffing_map, jnp.zeros(2), p, iters=40)
-    out = floquet.check_jacobian(duffing_map, z, p)
-    path = floquet.plot_multipliers(
-        out["eigvals"], tmp_path / "sub" / "mult.png", "Duffing", fd_eigvals=out["fd_eigvals"]
-    )
-    assert path.exists()
-    img = matplotlib.image.imread(path)
-    assert img.shape[0] == img.shape[1] == 600  # 5 in x 120 dpi
-    # Unstable multipliers widen the axes instead of falling off the plot.
-    path2 = floquet.plot_multipliers(np.array([2.5 + 0j, 0.1j]), tmp_path / "u.png")
-    assert path2.stat().st_size > 0

@@ -24,13 +24,14 @@ fixing integers) static, so pass the *same* function object to avoid recompiling
 Public API:
     settle, fixed_point_residual, newton_fixed_point, floquet_multipliers,
     max_multiplier, finite_difference_jacobian, check_jacobian,
-    batched_max_multiplier, plot_multipliers
+    batched_max_multiplier
+
+The multipliers' figure is `biped_opt.viz.multiplier_figure` (analysis does not draw).
 """
 
 from __future__ import annotations
 
 import functools
-from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
 import jax
@@ -330,7 +331,7 @@ def check_jacobian(
             eig_err: float, Hausdorff distance between the two spectra
                 (repeated multipliers amplify it to ~ sqrt(max_abs_err)).
             eigvals, fd_eigvals: (n,) complex numpy, sorted |.| descending, ready
-                for :func:`plot_multipliers`.
+                for `biped_opt.viz.multiplier_figure`.
     """
     eig_ad, jac_ad = floquet_multipliers(period_map, z, params)
     jac_fd = finite_difference_jacobian(period_map, z, params, eps)
@@ -421,63 +422,3 @@ def batched_max_multiplier(
         period_map, params, jnp.asarray(z0), tol, damping,
         n_settle, newton_iters, (treedef, tuple(leaves)),
     )
-
-
-# ---------------------------------------------------------------------------
-# Plot
-# ---------------------------------------------------------------------------
-
-
-def plot_multipliers(
-    eigvals,
-    path,
-    title: str = "Floquet multipliers",
-    fd_eigvals=None,
-) -> Path:
-    """Draw multipliers in the complex plane with the unit (stability) circle.
-
-    Uses the Agg canvas directly, so no global matplotlib backend is changed.
-
-    Args:
-        eigvals: (n,) complex autodiff multipliers, drawn as filled dots.
-        path: output file (suffix picks the format); parents are created.
-        title: axes title; max |multiplier| is appended.
-        fd_eigvals: optional (n,) complex finite-difference multipliers, drawn
-            as open circles around the dots.
-
-    Returns:
-        The path written.
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    eig = np.asarray(eigvals).astype(complex)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-
-    fig = Figure(figsize=(5, 5))
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    theta = np.linspace(0, 2 * np.pi, 400)
-    ax.plot(np.cos(theta), np.sin(theta), "k--", lw=1, label="|mu| = 1")
-    ax.axhline(0, color="0.8", lw=0.5)
-    ax.axvline(0, color="0.8", lw=0.5)
-    ax.plot(eig.real, eig.imag, "o", color="C0", ms=6, label="autodiff (jacfwd)")
-    extent = [1.0, *np.abs(eig)]
-    if fd_eigvals is not None:
-        fd = np.asarray(fd_eigvals).astype(complex)
-        ax.plot(fd.real, fd.imag, "o", mfc="none", mec="C3", ms=11, mew=1.5,
-                label="finite differences")
-        extent += list(np.abs(fd))
-    lim = 1.15 * max(extent)
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-lim, lim)
-    ax.set_aspect("equal")
-    ax.set_xlabel("Re mu")
-    ax.set_ylabel("Im mu")
-    rho = float(np.max(np.abs(eig))) if eig.size else float("nan")
-    ax.set_title(f"{title}\nmax |mu| = {rho:.4g}")
-    ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    return path

@@ -1,1 +1,36 @@
-"""Figures: style, the paper's figures, maps."""
+"""Figures: style, the paper's figures, maps.
+
+Every function draws one figure from plain numpy arrays or a tidy DataFrame, writes a PNG at
+``path`` (parent folders created) and returns the path, so a figure can be redrawn from a
+results table alone; ``from biped_opt import viz`` then ``viz.stick_figure(trace, path, title)``.
+
+  * `viz.style` -- the Okabe-Ito palette, one colour and marker per gait class, saving.
+  * `viz.gait` -- figures of one trace: the paper's Figs. 4-6 (Iida, Rummel & Seyfarth, 2007).
+  * `viz.sweeps` -- figures of a sweep table: Fig. 7, a 2-D map, a walk-to-run transition.
+  * `viz.search` -- Pareto fronts, the MAP-Elites archive, parallel coordinates, search history.
+  * `viz.floquet` -- Floquet multipliers in the complex plane.
+"""
+from biped_opt.viz.floquet import multiplier_figure
+from biped_opt.viz.gait import phase_plot, stance_aligned, stick_figure
+from biped_opt.viz.search import archive_map, parallel_coordinates, pareto_figure, search_history
+from biped_opt.viz.style import GAIT_COLORS, GAIT_MARKERS, LEG_COLORS, LEG_NAMES
+from biped_opt.viz.sweeps import map_figure, preferred_values, sweep_figure, transition_figure
+
+__all__ = [
+    "GAIT_COLORS",
+    "GAIT_MARKERS",
+    "LEG_COLORS",
+    "LEG_NAMES",
+    "stick_figure",
+    "stance_aligned",
+    "phase_plot",
+    "preferred_values",
+    "sweep_figure",
+    "map_figure",
+    "transition_figure",
+    "pareto_figure",
+    "archive_map",
+    "parallel_coordinates",
+    "search_history",
+    "multiplier_figure",
+]
