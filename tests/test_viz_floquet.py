@@ -14,7 +14,7 @@ def oscillator_multipliers(k=1.0, c=0.3, w=1.3):
     return np.exp(lam * 2 * np.pi / w)
 
 
-def test_plot_multipliers_writes_png(tmp_path):
+def test_multiplier_figure_writes_png(tmp_path):
     eig = oscillator_multipliers()
     path = viz.multiplier_figure(
         eig, tmp_path / "sub" / "mult.png", "damped oscillator", fd_eigvals=eig * (1 + 1e-3)
