@@ -1,0 +1,683 @@
+"""Closed-form rigid-body dynamics of a planar MuJoCo tree, in straight-line JAX (issue 18).
+
+MuJoCo's generic 3-D algorithms (level-by-level tree scans, gathers, 6-D spatial algebra) become
+~130 XLA kernels per step for the biped. When every joint is a slide in the x-z plane or a hinge
+about +/-y, each quantity those stages compute has a short closed form in the hinge angles:
+
+  * body frames: origin (x, z) and the angle theta about +y, a rotation
+    R(theta) (x, z) = (c x + s z, -s x + c z), c = cos(theta), s = sin(theta);
+  * Jacobian column of a point p for dof j: a hinge of sign sigma (+1 about +y) anchored at a
+    gives sigma (p_z - a_z, -(p_x - a_x)); a slide gives its world axis u;
+  * joint-space inertia M = sum_b m_b Jc_b^T Jc_b + I_b Jr_b^T Jr_b + diag(armature), with I_b
+    the inertia about the body's y axis through its centre of mass (the only inertia component a
+    rotation about y sees) and Jr_b the constant row of hinge signs;
+  * bias force qfrc_bias = sum_b m_b Jc_b^T (a_b - g), a_b the acceleration of body b's centre
+    of mass with qacc = 0: each frame rotating at omega adds -omega^2 times its lever arm, and a
+    slide in a rotating frame adds the Coriolis term 2 omega e_y x u qdot. A rotation about a
+    fixed axis has no gyroscopic torque about that axis, so inertia adds no velocity term.
+
+Every constant comes from the `mujoco.MjModel` through `compile_model`, which refuses anything
+outside that class. The functions below describe ONE system (`qpos`, `qvel`: (nv,)); Python loops
+over bodies and dofs unroll at trace time into elementwise scalar arithmetic with no gathers,
+no dots and no loops, and the caller `vmap`s them over worlds. Constants that are zero at compile
+time are skipped, so XLA sees only the arithmetic this model needs. Sign conventions are
+MuJoCo's: `M qacc + qfrc_bias = qfrc`, tendon Jacobian = d length / d qpos. Passive forces
+(joint springs, dampers) are not modelled here: the simulator computes its own.
+
+Units: metres, radians, kilograms, seconds; forces in N, torques in N m.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+_HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
+_SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
+_TOL = 1e-9  # how far from planar a unit axis or quaternion component may be
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanarModel:
+    """Constants of a planar tree, read from a `mujoco.MjModel` (hashable: a jit static argument).
+
+    Every joint is one dof and its index is its qpos and dof address. Vectors are (x, z) pairs in
+    the frame named; body 0 is the world.
+    """
+
+    nv: int
+    timestep: float  # s
+    gravity: tuple[float, float]  # (x, z), m/s^2; zeros when the model disables gravity
+    body_parent: tuple[int, ...]  # (nbody,)
+    body_pos: tuple[tuple[float, float], ...]  # (nbody,) frame origin in the parent frame, m
+    body_angle: tuple[float, ...]  # (nbody,) rotation about +y relative to the parent, rad
+    body_joints: tuple[tuple[int, ...], ...]  # (nbody,) the body's joints, in MuJoCo's order
+    body_chain: tuple[tuple[int, ...], ...]  # (nbody,) dofs that move the body, root first
+    body_mass: tuple[float, ...]  # (nbody,) kg
+    body_ipos: tuple[tuple[float, float], ...]  # (nbody,) centre of mass in the body frame, m
+    body_inertia: tuple[float, ...]  # (nbody,) about the body's y axis through the com, kg m^2
+    jnt_type: tuple[int, ...]  # (nv,) mjJNT_HINGE or mjJNT_SLIDE
+    jnt_sign: tuple[float, ...]  # (nv,) hinges: +1 about +y, -1 about -y; slides: 0
+    jnt_axis: tuple[tuple[float, float], ...]  # (nv,) slides: unit axis in the body frame
+    jnt_pos: tuple[tuple[float, float], ...]  # (nv,) anchor in the body frame, m
+    qpos0: tuple[float, ...]  # (nv,) the joint reference (zero displacement)
+    dof_armature: tuple[float, ...]  # (nv,) kg m^2 (hinge) or kg (slide)
+    dof_parentid: tuple[int, ...]  # (nv,) -1 at a root
+    site_body: tuple[int, ...]  # (nsite,)
+    site_pos: tuple[tuple[float, float], ...]  # (nsite,) in the body frame, m
+    site_y: tuple[float, ...]  # (nsite,) world y, constant in planar motion, m
+    tendon_sites: tuple[tuple[int, int], ...]  # (ntendon,) the two sites of each spatial tendon
+    actuator_dof: tuple[int, ...]  # (nu,) dof of the joint each actuator drives
+    actuator_gear: tuple[float, ...]  # (nu,)
+    actuator_gain: tuple[float, ...]  # (nu,) gainprm[0]
+    actuator_bias: tuple[tuple[float, float, float], ...]  # (nu,) biasprm[:3]; zeros: no bias
+    actuator_ctrlrange: tuple[tuple[float, float] | None, ...]  # (nu,) None: not clamped
+    actuator_forcerange: tuple[tuple[float, float] | None, ...]  # (nu,) None: not clamped
+    jnt_actfrcrange: tuple[tuple[float, float] | None, ...]  # (nv,) None: not clamped
+
+    @property
+    def nbody(self) -> int:
+        return len(self.body_parent)
+
+    @property
+    def nsite(self) -> int:
+        return len(self.site_body)
+
+    @property
+    def ntendon(self) -> int:
+        return len(self.tendon_sites)
+
+    @property
+    def nu(self) -> int:
+        return len(self.actuator_dof)
+
+
+def _name(m: mujoco.MjModel, obj: mujoco.mjtObj, i: int, kind: str) -> str:
+    name = mujoco.mj_id2name(m, obj, i)
+    return f"{kind} {i}" + (f" ('{name}')" if name else "")
+
+
+def _y_angle(quat: np.ndarray, what: str) -> float:
+    """Angle about +y of a unit quaternion (w, x, y, z) that must be a rotation about y."""
+    if abs(quat[1]) > _TOL or abs(quat[3]) > _TOL:
+        raise ValueError(f"{what}: quat {quat.tolist()} is not a rotation about y; a planar "
+                         "model allows only rotations about y (quat = (cos a/2, 0, sin a/2, 0))")
+    return 2.0 * math.atan2(float(quat[2]), float(quat[0]))
+
+
+def _range(limited, lo_hi) -> tuple[float, float] | None:
+    return (float(lo_hi[0]), float(lo_hi[1])) if limited else None
+
+
+def compile_model(m: mujoco.MjModel) -> PlanarModel:
+    """Read a planar MuJoCo tree into compile-time constants.
+
+    Allowed: slide joints with an axis in the x-z plane, hinge joints about +y or -y, body
+    orientations that are rotations about y (inertial frames may be oriented arbitrarily: only
+    their inertia about y is used), spatial tendons through exactly two sites, and actuators with
+    a joint transmission on a hinge or slide, fixed gain, no or affine bias and no activation
+    dynamics (motor, position and velocity actuators).
+
+    Args:
+      m: the model; its `opt.timestep`, `opt.gravity` and gravity/clampctrl disable flags are read.
+
+    Returns:
+      The model's constants.
+
+    Raises:
+      ValueError: naming the first element outside that class and what is allowed.
+    """
+    if m.nmocap:
+        raise ValueError("mocap bodies are not supported by the planar model")
+    if abs(m.opt.gravity[1]) > _TOL:
+        raise ValueError(f"opt.gravity {m.opt.gravity.tolist()} has a y component; a planar "
+                         "model needs gravity in the x-z plane")
+    if m.nq != m.nv or m.njnt != m.nv:
+        raise ValueError("every joint must be a hinge or slide (one qpos, one dof)")
+    gravity_on = not m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_GRAVITY)
+    clamp_ctrl = not m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
+
+    jnt_sign, jnt_axis = [], []
+    for j in range(m.njnt):
+        what = _name(m, mujoco.mjtObj.mjOBJ_JOINT, j, "joint")
+        axis = m.jnt_axis[j]
+        if m.jnt_qposadr[j] != j or m.jnt_dofadr[j] != j:
+            raise ValueError(f"{what}: qpos/dof address is not the joint index")
+        if m.jnt_type[j] == _HINGE:
+            if abs(axis[0]) > _TOL or abs(axis[2]) > _TOL:
+                raise ValueError(f"{what}: hinge axis {axis.tolist()} is not +/-y; a planar "
+                                 "model allows hinges about 0 1 0 or 0 -1 0 only")
+            jnt_sign.append(1.0 if axis[1] > 0 else -1.0)
+            jnt_axis.append((0.0, 0.0))
+        elif m.jnt_type[j] == _SLIDE:
+            if abs(axis[1]) > _TOL:
+                raise ValueError(f"{what}: slide axis {axis.tolist()} leaves the x-z plane; a "
+                                 "planar model allows slides along x, z or between them")
+            jnt_sign.append(0.0)
+            jnt_axis.append((float(axis[0]), float(axis[2])))
+        else:
+            raise ValueError(f"{what}: type {mujoco.mjtJoint(m.jnt_type[j]).name} is not "
+                             "allowed; a planar model has hinge (about +/-y) and slide joints")
+
+    body_angle, body_inertia, body_y = [0.0], [0.0], [0.0]
+    body_chain: list[tuple[int, ...]] = [()]
+    for b in range(1, m.nbody):
+        what = _name(m, mujoco.mjtObj.mjOBJ_BODY, b, "body")
+        if m.body_gravcomp[b]:
+            raise ValueError(f"{what}: gravcomp is not supported by the planar model")
+        body_angle.append(_y_angle(m.body_quat[b], what))
+        # Inertia about the body's y axis: row y of R diag(I) R^T, R the inertial frame's rotation.
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, m.body_iquat[b])
+        body_inertia.append(float(rot.reshape(3, 3)[1] ** 2 @ m.body_inertia[b]))
+        parent = int(m.body_parentid[b])
+        body_y.append(body_y[parent] + float(m.body_pos[b, 1]))
+        own = tuple(range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]))
+        body_chain.append(body_chain[parent] + own)
+
+    tendon_sites = []
+    for t in range(m.ntendon):
+        what = _name(m, mujoco.mjtObj.mjOBJ_TENDON, t, "tendon")
+        adr, num = m.tendon_adr[t], m.tendon_num[t]
+        site = int(mujoco.mjtWrap.mjWRAP_SITE)
+        if num != 2 or any(m.wrap_type[adr + k] != site for k in range(2)):
+            raise ValueError(f"{what}: only spatial tendons through exactly two sites (no "
+                             "wrapping geoms, pulleys or joint terms) are allowed")
+        if m.tendon_armature[t]:
+            raise ValueError(f"{what}: tendon armature is not supported by the planar model")
+        tendon_sites.append((int(m.wrap_objid[adr]), int(m.wrap_objid[adr + 1])))
+
+    for u in range(m.nu):
+        what = _name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, u, "actuator")
+        if (m.actuator_trntype[u] != int(mujoco.mjtTrn.mjTRN_JOINT)
+                or m.actuator_dyntype[u] != int(mujoco.mjtDyn.mjDYN_NONE)
+                or m.actuator_gaintype[u] != int(mujoco.mjtGain.mjGAIN_FIXED)
+                or m.actuator_biastype[u] not in (int(mujoco.mjtBias.mjBIAS_NONE),
+                                                  int(mujoco.mjtBias.mjBIAS_AFFINE))):
+            raise ValueError(f"{what}: only joint-transmission actuators with fixed gain, no or "
+                             "affine bias and no activation dynamics (motor, position, velocity) "
+                             "are allowed")
+    affine = [m.actuator_biastype[u] == int(mujoco.mjtBias.mjBIAS_AFFINE) for u in range(m.nu)]
+
+    xz = lambda v: (float(v[0]), float(v[2]))
+    return PlanarModel(
+        nv=int(m.nv),
+        timestep=float(m.opt.timestep),
+        gravity=xz(m.opt.gravity) if gravity_on else (0.0, 0.0),
+        body_parent=tuple(int(p) for p in m.body_parentid),
+        body_pos=tuple(xz(p) for p in m.body_pos),
+        body_angle=tuple(body_angle),
+        body_joints=tuple(tuple(range(a, a + n)) for a, n in zip(m.body_jntadr, m.body_jntnum)),
+        body_chain=tuple(body_chain),
+        body_mass=tuple(float(x) for x in m.body_mass),
+        body_ipos=tuple(xz(p) for p in m.body_ipos),
+        body_inertia=tuple(body_inertia),
+        jnt_type=tuple(int(t) for t in m.jnt_type),
+        jnt_sign=tuple(jnt_sign),
+        jnt_axis=tuple(jnt_axis),
+        jnt_pos=tuple(xz(p) for p in m.jnt_pos),
+        qpos0=tuple(float(x) for x in m.qpos0),
+        dof_armature=tuple(float(x) for x in m.dof_armature),
+        dof_parentid=tuple(int(p) for p in m.dof_parentid),
+        site_body=tuple(int(b) for b in m.site_bodyid),
+        site_pos=tuple(xz(p) for p in m.site_pos),
+        site_y=tuple(body_y[b] + float(p[1]) for b, p in zip(m.site_bodyid, m.site_pos)),
+        tendon_sites=tuple(tendon_sites),
+        actuator_dof=tuple(int(m.jnt_dofadr[j]) for j in m.actuator_trnid[:, 0]),
+        actuator_gear=tuple(float(g) for g in m.actuator_gear[:, 0]),
+        actuator_gain=tuple(float(g) for g in m.actuator_gainprm[:, 0]),
+        actuator_bias=tuple(tuple(float(x) for x in m.actuator_biasprm[u, :3]) if affine[u]
+                            else (0.0, 0.0, 0.0) for u in range(m.nu)),
+        actuator_ctrlrange=tuple(_range(clamp_ctrl and m.actuator_ctrllimited[u],
+                                        m.actuator_ctrlrange[u]) for u in range(m.nu)),
+        actuator_forcerange=tuple(_range(m.actuator_forcelimited[u], m.actuator_forcerange[u])
+                                  for u in range(m.nu)),
+        jnt_actfrcrange=tuple(_range(m.jnt_actfrclimited[j], m.jnt_actfrcrange[j])
+                              for j in range(m.njnt)),
+    )
+
+
+# Scalar arithmetic that skips compile-time zeros: a value is a Python float (a constant) or a
+# traced 0-d array. XLA does not fold x * 0.0 (NaN semantics), so the skipping is done here.
+def _zero(x) -> bool:
+    return isinstance(x, float) and x == 0.0
+
+
+def _add(a, b):
+    return b if _zero(a) else a if _zero(b) else a + b
+
+
+def _mul(a, b):
+    return 0.0 if _zero(a) or _zero(b) else a * b
+
+
+def _neg(a):
+    return 0.0 if _zero(a) else -a
+
+
+def _rot(c, s, x: float, z: float):
+    """R(theta) (x, z) for a constant vector, c = cos(theta), s = sin(theta)."""
+    return _add(_mul(c, x), _mul(s, z)), _add(_neg(_mul(s, x)), _mul(c, z))
+
+
+def _trig(theta):
+    if isinstance(theta, float):
+        return math.cos(theta), math.sin(theta)
+    return jnp.cos(theta), jnp.sin(theta)
+
+
+def _stack(values, dtype) -> jax.Array:
+    """Stack nested lists of scalars (constants or traced) into an array of `dtype`."""
+    if isinstance(values, (list, tuple)):
+        return jnp.stack([_stack(v, dtype) for v in values])
+    return jnp.asarray(values, dtype)
+
+
+class _Frame(NamedTuple):
+    """A body frame in the world: origin, angle and its trig, angular velocity, and the origin's
+    acceleration with qacc = 0 (velocity-product terms; zero when velocities were not given).
+    Each entry is a Python float (a compile-time constant) or a traced scalar."""
+
+    x: object
+    z: object
+    theta: object
+    c: object
+    s: object
+    omega: object
+    ax: object
+    az: object
+
+
+class _Tree(NamedTuple):
+    """Forward kinematics of every body and dof (lists of scalars)."""
+
+    frames: list  # (nbody,) _Frame
+    anchor: list  # (nv,) (x, z) world anchor of each joint
+    axis: list  # (nv,) (x, z) world axis of each slide; (0, 0) for hinges
+
+
+def _tree(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array | None) -> _Tree:
+    """Frames, joint anchors and slide axes; with `qvel`, also angular velocities and the
+    velocity-product accelerations of the frame origins (MuJoCo's kinematics order)."""
+    world = _Frame(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
+    frames, anchor, axis = [world], [None] * pm.nv, [(0.0, 0.0)] * pm.nv
+    for b in range(1, pm.nbody):
+        x, z, theta, c, s, omega, ax, az = frames[pm.body_parent[b]]
+        dx, dz = _rot(c, s, *pm.body_pos[b])
+        x, z = _add(x, dx), _add(z, dz)
+        w2 = _mul(omega, omega)
+        # The new origin is a point fixed in the parent frame.
+        ax, az = _add(ax, _neg(_mul(w2, dx))), _add(az, _neg(_mul(w2, dz)))
+        if pm.body_angle[b]:
+            theta = _add(theta, pm.body_angle[b])
+            c, s = _trig(theta)
+        for j in pm.body_joints[b]:
+            q = qpos[j] - pm.qpos0[j] if pm.qpos0[j] else qpos[j]
+            rx, rz = _rot(c, s, *pm.jnt_pos[j])
+            anchor[j] = (_add(x, rx), _add(z, rz))
+            if pm.jnt_type[j] == _HINGE:
+                sign = pm.jnt_sign[j]
+                # The body turns about the anchor: a_anchor = a_o - w^2 r, then o = anchor - R' p.
+                ax, az = _add(ax, _neg(_mul(w2, rx))), _add(az, _neg(_mul(w2, rz)))
+                theta = _add(theta, q if sign > 0 else -q)
+                c, s = _trig(theta)
+                if qvel is not None:
+                    omega = _add(omega, qvel[j] if sign > 0 else -qvel[j])
+                    w2 = omega * omega
+                rx, rz = _rot(c, s, *pm.jnt_pos[j])
+                x, z = _add(anchor[j][0], _neg(rx)), _add(anchor[j][1], _neg(rz))
+                ax, az = _add(ax, _mul(w2, rx)), _add(az, _mul(w2, rz))
+            else:
+                ux, uz = _rot(c, s, *pm.jnt_axis[j])
+                axis[j] = (ux, uz)
+                x, z = _add(x, _mul(ux, q)), _add(z, _mul(uz, q))
+                if qvel is not None:
+                    # Centripetal on the displacement, Coriolis 2 omega e_y x u qdot.
+                    cor = _mul(_mul(2.0, omega), qvel[j])
+                    ax = _add(ax, _add(_neg(_mul(w2, _mul(ux, q))), _mul(cor, uz)))
+                    az = _add(az, _add(_neg(_mul(w2, _mul(uz, q))), _neg(_mul(cor, ux))))
+        frames.append(_Frame(x, z, theta, c, s, omega, ax, az))
+    return _Tree(frames, anchor, axis)
+
+
+def _point(frame: _Frame, local: tuple[float, float]):
+    """World (x, z) of a point fixed in a frame, and its lever arm from the frame origin."""
+    rx, rz = _rot(frame.c, frame.s, *local)
+    return (_add(frame.x, rx), _add(frame.z, rz)), (rx, rz)
+
+
+def _point_jac(pm: PlanarModel, tree: _Tree, body: int, px, pz) -> dict:
+    """Jacobian columns {dof: (d px/dq, d pz/dq)} of a point of `body` (dofs that move it)."""
+    cols = {}
+    for j in pm.body_chain[body]:
+        if pm.jnt_type[j] == _HINGE:
+            sign = pm.jnt_sign[j]
+            hx, hz = pz - tree.anchor[j][1], tree.anchor[j][0] - px
+            cols[j] = (hx, hz) if sign > 0 else (-hx, -hz)
+        else:
+            cols[j] = tree.axis[j]
+    return cols
+
+
+def _dense(cols: dict, nv: int) -> list:
+    """(2, nv) nested list from Jacobian columns, zeros elsewhere."""
+    return [[cols[j][r] if j in cols else 0.0 for j in range(nv)] for r in range(2)]
+
+
+def _dot_qvel(row: list, qvel: jax.Array):
+    out = 0.0
+    for j, v in enumerate(row):
+        out = _add(out, _mul(v, qvel[j]))
+    return out
+
+
+def _sites(pm: PlanarModel, tree: _Tree) -> tuple[list, list]:
+    """World positions and Jacobian columns of every site."""
+    pos, jac = [], []
+    for i, b in enumerate(pm.site_body):
+        (px, pz), _ = _point(tree.frames[b], pm.site_pos[i])
+        pos.append((px, pz))
+        jac.append(_point_jac(pm, tree, b, px, pz))
+    return pos, jac
+
+
+def body_pose(pm: PlanarModel, qpos: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Body frames in the world.
+
+    Args:
+      pm: the planar model.
+      qpos: (nv,) joint positions (m, rad).
+
+    Returns:
+      xpos: (nbody, 2) frame origins (x, z), m (MuJoCo's `xpos[:, [0, 2]]`).
+      angle: (nbody,) rotation about +y, rad.
+    """
+    tree = _tree(pm, qpos, None)
+    return (_stack([(f.x, f.z) for f in tree.frames], qpos.dtype),
+            _stack([f.theta for f in tree.frames], qpos.dtype))
+
+
+def site_pos(pm: PlanarModel, qpos: jax.Array) -> jax.Array:
+    """(nsite, 2) world (x, z) of every site, m (MuJoCo's `site_xpos[:, [0, 2]]`)."""
+    pos, _ = _sites(pm, _tree(pm, qpos, None))
+    return _stack(pos, qpos.dtype)
+
+
+def site_jac(pm: PlanarModel, qpos: jax.Array) -> jax.Array:
+    """(nsite, 2, nv) site Jacobians, x and z rows (MuJoCo's `mj_jacSite` jacp rows 0 and 2)."""
+    _, jac = _sites(pm, _tree(pm, qpos, None))
+    return _stack([_dense(c, pm.nv) for c in jac], qpos.dtype)
+
+
+def site_vel(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array) -> jax.Array:
+    """(nsite, 2) world (x, z) velocity of every site, m/s."""
+    _, jac = _sites(pm, _tree(pm, qpos, None))
+    return _stack([[_dot_qvel(r, qvel) for r in _dense(c, pm.nv)] for c in jac], qpos.dtype)
+
+
+def _tendons(pm: PlanarModel, pos: list, jac: list) -> tuple[list, list]:
+    """Length and Jacobian row of every two-site tendon.
+
+    A dof that moves both sites moves them rigidly (a slide translates both, a hinge turns the
+    segment between them about its axis), so it leaves the length unchanged: only dofs that move
+    one site enter the row.
+    """
+    length, rows = [], []
+    for t, (s0, s1) in enumerate(pm.tendon_sites):
+        dx, dz = pos[s1][0] - pos[s0][0], pos[s1][1] - pos[s0][1]
+        dy = pm.site_y[s1] - pm.site_y[s0]
+        L = jnp.sqrt(dx * dx + dz * dz + dy * dy)
+        ux, uz = dx / L, dz / L
+        row = [0.0] * pm.nv
+        for j in set(jac[s0]) ^ set(jac[s1]):
+            (jx, jz), sign = (jac[s1][j], 1.0) if j in jac[s1] else (jac[s0][j], -1.0)
+            row[j] = sign * (ux * jx + uz * jz)
+        length.append(L)
+        rows.append(row)
+    return length, rows
+
+
+def tendons(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array
+            ) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Tendon lengths, Jacobians and velocities.
+
+    Args:
+      pm: the planar model.
+      qpos, qvel: (nv,) joint positions and velocities.
+
+    Returns:
+      length: (ntendon,) m (MuJoCo's `ten_length`).
+      jac: (ntendon, nv) d length / d qpos (MuJoCo's `ten_J`, dense).
+      velocity: (ntendon,) m/s (MuJoCo's `ten_velocity`).
+    """
+    pos, jac = _sites(pm, _tree(pm, qpos, None))
+    length, rows = _tendons(pm, pos, jac)
+    return (_stack(length, qpos.dtype), _stack(rows, qpos.dtype),
+            _stack([_dot_qvel(r, qvel) for r in rows], qpos.dtype))
+
+
+def _inertia(pm: PlanarModel, tree: _Tree, gravity: bool) -> tuple[list, list]:
+    """Mass matrix (nv x nv nested list) and, when `tree` has velocities, the bias force."""
+    nv = pm.nv
+    M = [[0.0] * nv for _ in range(nv)]
+    for j in range(nv):
+        M[j][j] = pm.dof_armature[j]
+    bias = [0.0] * nv
+    gx, gz = pm.gravity if gravity else (0.0, 0.0)
+    for b in range(1, pm.nbody):
+        mass, inertia, chain = pm.body_mass[b], pm.body_inertia[b], pm.body_chain[b]
+        if not chain or not (mass or inertia):
+            continue
+        f = tree.frames[b]
+        (cx, cz), (rx, rz) = _point(f, pm.body_ipos[b])
+        cols = _point_jac(pm, tree, b, cx, cz)
+        for i in chain:
+            for j in chain:
+                if j < i:
+                    continue
+                mij = _add(_mul(cols[i][0], cols[j][0]), _mul(cols[i][1], cols[j][1]))
+                rot = inertia * pm.jnt_sign[i] * pm.jnt_sign[j]  # Jr columns are the hinge signs
+                M[i][j] = _add(M[i][j], _add(_mul(mass, mij), rot))
+        if mass:
+            w2 = _mul(f.omega, f.omega)
+            acx = _add(_add(f.ax, _neg(_mul(w2, rx))), -gx)  # com acceleration minus gravity
+            acz = _add(_add(f.az, _neg(_mul(w2, rz))), -gz)
+            for j in chain:
+                bias[j] = _add(bias[j], _mul(mass, _add(_mul(cols[j][0], acx),
+                                                        _mul(cols[j][1], acz))))
+    for i in range(nv):
+        for j in range(i):
+            M[i][j] = M[j][i]
+    return M, bias
+
+
+def mass_matrix(pm: PlanarModel, qpos: jax.Array) -> jax.Array:
+    """(nv, nv) joint-space inertia with armature (MuJoCo's `mj_fullM`), kg m^2 / kg m / kg."""
+    M, _ = _inertia(pm, _tree(pm, qpos, None), gravity=False)
+    return _stack(M, qpos.dtype)
+
+
+def bias_force(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array) -> jax.Array:
+    """(nv,) Coriolis, centrifugal and gravity forces (MuJoCo's `qfrc_bias`), N or N m."""
+    _, bias = _inertia(pm, _tree(pm, qpos, qvel), gravity=True)
+    return _stack(bias, qpos.dtype)
+
+
+class Smooth(NamedTuple):
+    """Everything the position and velocity stages give one system (shapes as the functions)."""
+
+    site_xpos: jax.Array  # (nsite, 2) m
+    site_jac: jax.Array  # (nsite, 2, nv)
+    site_vel: jax.Array  # (nsite, 2) m/s
+    ten_length: jax.Array  # (ntendon,) m
+    ten_jac: jax.Array  # (ntendon, nv)
+    ten_velocity: jax.Array  # (ntendon,) m/s
+    M: jax.Array  # (nv, nv)
+    qfrc_bias: jax.Array  # (nv,)
+
+
+def smooth(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array) -> Smooth:
+    """Sites, tendons, mass matrix and bias force from one pass of the kinematics.
+
+    Args:
+      pm: the planar model.
+      qpos, qvel: (nv,) joint positions and velocities.
+    """
+    dtype = qpos.dtype
+    tree = _tree(pm, qpos, qvel)
+    pos, jac = _sites(pm, tree)
+    length, rows = _tendons(pm, pos, jac)
+    dense = [_dense(c, pm.nv) for c in jac]
+    M, bias = _inertia(pm, tree, gravity=True)
+    return Smooth(
+        site_xpos=_stack(pos, dtype),
+        site_jac=_stack(dense, dtype),
+        site_vel=_stack([[_dot_qvel(r, qvel) for r in d] for d in dense], dtype),
+        ten_length=_stack(length, dtype),
+        ten_jac=_stack(rows, dtype),
+        ten_velocity=_stack([_dot_qvel(r, qvel) for r in rows], dtype),
+        M=_stack(M, dtype),
+        qfrc_bias=_stack(bias, dtype),
+    )
+
+
+def _clip(x, lo_hi: tuple[float, float] | None):
+    return x if lo_hi is None else jnp.clip(x, lo_hi[0], lo_hi[1])
+
+
+def actuator_force(pm: PlanarModel, ctrl: jax.Array, qpos: jax.Array,
+                   qvel: jax.Array) -> jax.Array:
+    """(nu,) actuator forces as MuJoCo's `actuator_force`, N or N m.
+
+    gain * ctrl + bias0 + bias1 * length + bias2 * velocity with length = gear * qpos and
+    velocity = gear * qvel of the driven joint; ctrl is clamped to ctrlrange and the force to
+    forcerange where the model limits them.
+
+    Args:
+      pm: the planar model.
+      ctrl: (nu,) controls (a position servo's target angle, rad).
+      qpos, qvel: (nv,) joint positions and velocities.
+    """
+    out = []
+    for u, j in enumerate(pm.actuator_dof):
+        gear, (b0, b1, b2) = pm.actuator_gear[u], pm.actuator_bias[u]
+        force = _mul(pm.actuator_gain[u], _clip(ctrl[u], pm.actuator_ctrlrange[u]))
+        force = _add(force, _add(b0, _add(_mul(b1 * gear, qpos[j]), _mul(b2 * gear, qvel[j]))))
+        out.append(_clip(force, pm.actuator_forcerange[u]))
+    return _stack(out, qpos.dtype)
+
+
+def qfrc_actuator(pm: PlanarModel, force: jax.Array) -> jax.Array:
+    """(nv,) generalised actuator force gear^T force (MuJoCo's `qfrc_actuator`), clamped to the
+    joints' actuatorfrcrange where limited.
+
+    Args:
+      pm: the planar model.
+      force: (nu,) actuator forces (`actuator_force`).
+    """
+    out = [0.0] * pm.nv
+    for u, j in enumerate(pm.actuator_dof):
+        out[j] = _add(out[j], _mul(pm.actuator_gear[u], force[u]))
+    out = [_clip(f, r) if not _zero(f) else f for f, r in zip(out, pm.jnt_actfrcrange)]
+    return _stack(out, force.dtype)
+
+
+def _ancestors(parent: dict[int, int], k: int) -> list[int]:
+    out, i = [], parent[k]
+    while i >= 0:
+        out.append(i)
+        i = parent[i]
+    return out
+
+
+def _tree_solve(M: jax.Array, f: dict, parent: dict[int, int]) -> dict:
+    """Solve M x = f on the dofs of `parent` (ascending, ancestors first) by MuJoCo's
+    tree-sparse L^T D L factorisation (`mj_factorM` / `mj_solveM`): no fill-in, because M's
+    entry (i, j) is nonzero only when one dof is an ancestor of the other."""
+    dofs = sorted(parent)
+    anc = {k: _ancestors(parent, k) for k in dofs}
+    D = {k: M[k, k] for k in dofs}
+    L = {(k, i): M[k, i] for k in dofs for i in anc[k]}
+    # Factorise from the leaves up: eliminate row k from its ancestors' rows.
+    inv_d = {}
+    for k in reversed(dofs):
+        inv_d[k] = 1.0 / D[k]
+        scaled = {i: L[k, i] * inv_d[k] for i in anc[k]}
+        for n, i in enumerate(anc[k]):
+            D[i] = D[i] - scaled[i] * L[k, i]
+            for j in anc[k][n + 1:]:  # the ancestors of i, which are also k's
+                L[i, j] = L[i, j] - scaled[i] * L[k, j]
+        L.update({(k, i): v for i, v in scaled.items()})
+    x = dict(f)
+    for k in reversed(dofs):  # x <- L^-T x
+        for i in anc[k]:
+            x[i] = _add(x[i], _neg(_mul(L[k, i], x[k])))
+    x = {k: _mul(x[k], inv_d[k]) for k in dofs}  # x <- D^-1 x
+    for k in dofs:  # x <- L^-1 x
+        for i in anc[k]:
+            x[k] = _add(x[k], _neg(_mul(L[k, i], x[i])))
+    return x
+
+
+def solve(pm: PlanarModel, M: jax.Array, f: jax.Array) -> jax.Array:
+    """M^-1 f by MuJoCo's tree-structured L^T D L (same operations as `mj_solveM`).
+
+    Args:
+      pm: the planar model (its dof tree).
+      M: (nv, nv) mass matrix (`mass_matrix`).
+      f: (nv,) generalised force.
+
+    Returns:
+      (nv,) the solution (an acceleration when f is a force).
+    """
+    x = _tree_solve(M, {k: f[k] for k in range(pm.nv)}, dict(enumerate(pm.dof_parentid)))
+    return _stack([x[k] for k in range(pm.nv)], f.dtype)
+
+
+def solve_prescribed(pm: PlanarModel, M: jax.Array, f: jax.Array, prescribed: tuple[int, ...],
+                     qacc_prescribed: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Accelerations with some joints driven kinematically, and the torques that drive them.
+
+    Solves M qacc = f + S^T tau with qacc[prescribed] = qacc_prescribed, S the rows of the
+    identity at `prescribed`: the free rows give M_ff qacc_f = f_f - M_fp qacc_p (a tree solve
+    on the free dofs, whose tree links each to its nearest free ancestor), the prescribed rows
+    tau = M_p. qacc - f_p.
+
+    Args:
+      pm: the planar model.
+      M: (nv, nv) mass matrix.
+      f: (nv,) generalised force acting on the system (everything but the drives).
+      prescribed: static dof indices of the driven joints.
+      qacc_prescribed: (len(prescribed),) their accelerations, m/s^2 or rad/s^2.
+
+    Returns:
+      qacc: (nv,) every dof's acceleration (the prescribed ones as given).
+      tau: (len(prescribed),) generalised force each drive supplies, N or N m.
+    """
+    given = {p: qacc_prescribed[n] for n, p in enumerate(prescribed)}
+    full = dict(enumerate(pm.dof_parentid))
+    related = lambda i, j: i in _ancestors(full, j) or j in _ancestors(full, i) or i == j
+    parent = {}
+    for k in range(pm.nv):
+        if k not in given:
+            parent[k] = next((i for i in _ancestors(full, k) if i not in given), -1)
+    rhs = {}
+    for k in parent:
+        rhs[k] = f[k]
+        for p, a in given.items():
+            if related(k, p):
+                rhs[k] = rhs[k] - M[k, p] * a
+    qacc = {**_tree_solve(M, rhs, parent), **given}
+    tau = []
+    for p in prescribed:
+        t = -f[p]
+        for j in range(pm.nv):
+            if related(p, j):
+                t = t + M[p, j] * qacc[j]
+        tau.append(t)
+    return _stack([qacc[k] for k in range(pm.nv)], f.dtype), _stack(tau, f.dtype)
