@@ -1,0 +1,412 @@
+"""Studies: parameter sweeps over friction samples (Fig. 7 and beyond), chunk by chunk.
+
+A study file (TOML) names a base preset, the parameters to sweep (one: a 1-D sweep; two: a grid),
+the friction sampling, the duration and the seed:
+
+    name = "run_speed"
+    preset = "run"
+    duration = 10.0          # s
+    seed = 0
+    [friction]
+    samples = 10             # paper: 0.65 < mu_stick < 0.85, 0.45 < mu_slide < 0.65
+    [sweep]
+    "C.B" = { start = -25.0, stop = 5.0, step = 0.5 }   # or a list: "C.B" = [-10, -5, 0]
+    [set]                    # optional fixed overrides
+    "C.A" = 20.0
+
+`load_study` turns it into one frozen `StudyConfig` (every key checked, nested ones included);
+`run_study` evaluates every (swept value, friction sample) world in fixed-size chunks under one
+`experiments.checkpoint.Checkpoint`, reporting through `progress_fn`; `write_outputs` writes
+table.parquet/.csv (one row per world), summary.parquet/.csv (one row per swept value),
+summary.txt, config.json and figure.png, whose bytes depend only on the config and the device
+class, and the run log run_log.json (wall time, date; not committed).
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import functools
+import itertools
+import math
+import pathlib
+import time
+import tomllib
+from types import MappingProxyType
+from typing import Callable, Mapping
+
+import jax
+import numpy as np
+import pandas as pd
+
+from biped_opt import cli, io, params, viz
+from biped_opt.experiments.checkpoint import Checkpoint, config_hash
+from biped_opt.params import ParamError
+from biped_opt.problems import batches
+from biped_opt.sim import model
+from biped_opt.sim import simulator as sim
+
+KEYS = ("name", "preset", "description", "duration", "seed", "friction", "sweep", "set",
+        "settle", "dt")
+FRICTION_KEYS = ("samples", "mu_stick", "mu_slide")
+RANGE_KEYS = ("start", "stop", "step")
+RUN_LOG = "run_log.json"  # wall time and date of the last run: beside the outputs, not in them
+
+
+@dataclasses.dataclass(frozen=True)
+class StudyConfig:
+    """Everything a study's numbers depend on, as read from its file (immutable).
+
+    Attributes:
+      name: output folder name.
+      preset: the base preset's name ("walk" or "run").
+      description: free text.
+      base: every design name -> value (paper units), the preset with the file's [set].
+      duration: simulated seconds per world.
+      settle: seconds excluded from the metrics (default `simulator.settle_for(duration)`).
+      seed: seed of the friction samples.
+      friction_samples: friction samples per swept value.
+      friction_ranges: {"mu_stick": (lo, hi), "mu_slide": (lo, hi)}.
+      sweep: one or two design names -> their swept values (a grid for two).
+      dt: time step (s), or None for the model's.
+      source: the study file.
+    """
+
+    name: str
+    preset: str
+    description: str
+    base: Mapping[str, float]
+    duration: float
+    settle: float
+    seed: int
+    friction_samples: int
+    friction_ranges: Mapping[str, tuple[float, float]]
+    sweep: Mapping[str, tuple[float, ...]]
+    dt: float | None
+    source: str
+
+    def __post_init__(self):
+        for f in ("base", "friction_ranges", "sweep"):
+            object.__setattr__(self, f, MappingProxyType(dict(getattr(self, f))))
+
+    def to_dict(self) -> dict:
+        """The config as plain JSON-ready values (the head of config.json, in field order)."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["base"] = dict(self.base)
+        d["friction_ranges"] = {k: list(v) for k, v in self.friction_ranges.items()}
+        d["sweep"] = {k: list(v) for k, v in self.sweep.items()}
+        return d
+
+    @functools.cached_property
+    def hash(self) -> str:
+        """16 hex digits of the config (computed once)."""
+        return config_hash(self.to_dict())
+
+    def __hash__(self):
+        return hash(self.hash)
+
+    @property
+    def swept(self) -> list[str]:
+        return list(self.sweep)
+
+
+class StudyRun:
+    """What `run_study` returns: the table and how it was made.
+
+    Attributes:
+      table: one row per world (swept values, friction, seed, metrics, every design name).
+      wall_s: seconds spent computing chunks in this call (not stored in the table).
+      computed: chunks computed in this call (the rest came from the checkpoint).
+      checkpoint: the run's `Checkpoint`, finished by `write_outputs`.
+    """
+
+    def __init__(self, table: pd.DataFrame, wall_s: float, computed: int, checkpoint: Checkpoint):
+        self.table, self.wall_s, self.computed, self.checkpoint = table, wall_s, computed, checkpoint
+
+
+def _unknown(keys, allowed, where: str) -> None:
+    extra = sorted(set(keys) - set(allowed))
+    if extra:
+        raise ParamError(f"study field {where + extra[0]!r} is unknown; allowed: "
+                         f"{', '.join(sorted(allowed))}")
+
+
+def load_study(path) -> StudyConfig:
+    """Parse and validate a study file (every key, nested ones included) into a StudyConfig."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ParamError(f"study file {str(path)!r} does not exist")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ParamError(f"study file {str(path)!r} is not valid TOML ({e})") from None
+    _unknown(raw, KEYS, "")
+    base = params.preset(str(raw.get("preset", "walk")))
+    fixed = raw.get("set", {})
+    if not isinstance(fixed, dict):
+        raise ParamError("study field 'set' must be a table of dotted names")
+    base.update(params.check_params(fixed))
+    duration = _number(raw.get("duration", 10.0), "duration")
+    if duration <= 0:
+        raise ParamError(f"study field 'duration'={duration:g} must be positive (seconds)")
+    settle = _number(raw.get("settle", sim.settle_for(duration)), "settle")
+    if not 0 <= settle < duration:
+        raise ParamError(f"study field 'settle'={settle:g} must be in [0, duration)")
+    seed = raw.get("seed", 0)
+    if not isinstance(seed, int) or seed < 0:
+        raise ParamError(f"study field 'seed'={seed!r} must be a non-negative integer")
+    fric = raw.get("friction", {})
+    if isinstance(fric, dict):
+        _unknown(fric, FRICTION_KEYS, "friction.")
+    n_fric = fric.get("samples", 10) if isinstance(fric, dict) else fric
+    if not isinstance(n_fric, int) or isinstance(n_fric, bool) or n_fric < 1:
+        raise ParamError(f"study field 'friction.samples'={n_fric!r} must be a positive integer")
+    ranges = dict(params.FRICTION_RANGE)
+    for k in ("mu_stick", "mu_slide"):
+        if isinstance(fric, dict) and k in fric:
+            r = fric[k]
+            if not (isinstance(r, list) and len(r) == 2):
+                raise ParamError(f"study field 'friction.{k}'={r!r} must be [lo, hi]")
+            lo, hi = params.check_value(k, r[0]), params.check_value(k, r[1])
+            if not lo <= hi:
+                raise ParamError(f"study field 'friction.{k}'={r!r} must be [lo, hi] with lo <= hi")
+            ranges[k] = (float(lo), float(hi))
+    sweep = raw.get("sweep")
+    if not isinstance(sweep, dict) or not sweep:
+        raise ParamError("study field 'sweep' must name one or two parameters to sweep")
+    if len(sweep) > 2:
+        raise ParamError(f"study field 'sweep' names {len(sweep)} parameters; at most 2 (a grid)")
+    axes = {}
+    for k, spec in sweep.items():
+        if k not in params.DESIGN_NAMES:
+            raise ParamError(f"sweep parameter {k!r} is unknown; allowed: {', '.join(params.DESIGN_NAMES)}")
+        vals = _values(k, spec)
+        for v in vals:
+            params.check_value(k, v)
+        axes[k] = tuple(vals)
+    dt = raw.get("dt")
+    if dt is not None:
+        dt = cli.check_dt(_number(dt, "dt"), "study field 'dt'")
+    return StudyConfig(name=str(raw.get("name", path.stem)), preset=raw.get("preset", "walk"),
+                       description=raw.get("description", ""), base=base, duration=duration,
+                       settle=settle, seed=seed, friction_samples=n_fric, friction_ranges=ranges,
+                       sweep=axes, dt=dt, source=str(path))
+
+
+def with_overrides(config: StudyConfig, duration: float | None = None,
+                   dt: float | None = None) -> StudyConfig:
+    """The config with a command line's --duration / --dt (checked like the file's)."""
+    if duration is not None:
+        if not (math.isfinite(duration) and duration > 0):
+            raise ParamError(f"--duration={duration} must be a positive number of seconds")
+        if duration <= config.settle:
+            raise ParamError(f"--duration={duration:g} must exceed the study's settle time "
+                             f"{config.settle:g} s")
+        config = dataclasses.replace(config, duration=float(duration))
+    if dt is not None:
+        config = dataclasses.replace(config, dt=cli.check_dt(dt))
+    return config
+
+
+def _number(v, field) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ParamError(f"study field {field!r}={v!r} must be a finite number")
+    return float(v)
+
+
+def _values(name, spec) -> list[float]:
+    if isinstance(spec, list):
+        if not spec:
+            raise ParamError(f"sweep {name!r} is an empty list")
+        return [_number(v, f"sweep.{name}") for v in spec]
+    if isinstance(spec, dict):
+        _unknown(spec, RANGE_KEYS, f"sweep.{name}.")
+        if not set(RANGE_KEYS) <= set(spec):
+            raise ParamError(f"sweep {name!r} must be a list or {{start, stop, step}}")
+        a, b, s = (_number(spec[k], f"sweep.{name}.{k}") for k in RANGE_KEYS)
+        if s == 0:
+            raise ParamError(f"sweep {name!r} has step 0")
+        n = math.floor((b - a) / s + 1e-9) + 1
+        if n < 1:
+            raise ParamError(f"sweep {name!r} from {a:g} to {b:g} by {s:g} is an empty range")
+        return [round(a + i * s, 10) for i in range(n)]
+    raise ParamError(f"sweep {name!r} must be a list or {{start, stop, step}}")
+
+
+def designs(config: StudyConfig) -> dict[str, np.ndarray]:
+    """The grid of designs (d,) of every swept combination, base values elsewhere."""
+    combos = list(itertools.product(*config.sweep.values()))
+    out = {k: np.full(len(combos), float(v)) for k, v in config.base.items()}
+    for i, k in enumerate(config.sweep):
+        out[k] = np.array([c[i] for c in combos], dtype=float)
+    return out
+
+
+def sim_config(config: StudyConfig) -> sim.SimConfig:
+    """The study's `simulator.SimConfig` (duration, settling time, its dt if it names one)."""
+    kw = {"duration": config.duration, "settle": config.settle}
+    if config.dt:
+        kw["dt"] = config.dt
+    return sim.SimConfig(**kw)
+
+
+def worlds(config: StudyConfig) -> dict:
+    """Every (design, friction sample) world of the study, as flat arrays (designs x samples)."""
+    fr = batches.sample_friction(jax.random.PRNGKey(config.seed), config.friction_samples,
+                                 config.friction_ranges)
+    return batches.cross(designs(config), fr)
+
+
+def chunk_size(n_worlds: int) -> int:
+    """Fixed chunk size per device class: big batches on accelerators, small on the CPU."""
+    cap = 16384 if jax.default_backend() != "cpu" else 128
+    return max(1, min(cap, n_worlds))
+
+
+def checkpoint_config(config: StudyConfig, cfg: sim.SimConfig, size: int) -> dict:
+    """What a checkpointed chunk's numbers depend on: the study, the chunk size and the
+    simulator's numerics (time step, model reading, mass-matrix factorisation). A resume after
+    any of them changed is refused instead of mixing old and new numbers."""
+    return {**config.to_dict(), "chunk": size, "dt": cfg.dt, "geometry": repr(cfg.geometry),
+            "jacobian": cfg.jacobian}
+
+
+def chunk_hash(config: StudyConfig, cfg: sim.SimConfig, size: int) -> str:
+    return config_hash(checkpoint_config(config, cfg, size))
+
+
+def checkpoint_dir(out_dir) -> pathlib.Path:
+    return pathlib.Path(out_dir) / "checkpoint"
+
+
+def run_study(config: StudyConfig, out_dir, *, resume: bool = False, fresh: bool = False,
+              chunk: int | None = None, max_chunks: int | None = None,
+              progress_fn: Callable[[int, int], None] = lambda done, total: None,
+              ) -> StudyRun | None:
+    """Evaluate a study chunk by chunk under one checkpoint (out_dir/checkpoint).
+
+    Args:
+      config: the study.
+      out_dir: the output folder (the checkpoint lives inside it).
+      resume: continue the checkpoint there (ParamError, naming the folder, if there is none;
+        naming the file, if a chunk is corrupt or of another config).
+      fresh: discard an unfinished checkpoint there (without it, one is a ParamError).
+      chunk: worlds per device batch (default `chunk_size`).
+      max_chunks: stop after that many newly computed chunks and return None (how the tests
+        interrupt a study).
+      progress_fn: called as progress_fn(worlds done, worlds in all) before the first chunk and
+        after each one.
+
+    Returns:
+      StudyRun (the table and how it was made), or None if stopped by `max_chunks`.
+    """
+    cfg = sim_config(config)
+    batch = worlds(config)
+    n = len(batch["mu_stick"])
+    size = chunk or chunk_size(n)
+    n_chunks = math.ceil(n / size)
+    ckpt = Checkpoint(checkpoint_dir(out_dir), checkpoint_config(config, cfg, size),
+                      resume=resume, fresh=fresh)
+    done = {int(name.split("_")[1]): part for name, part in ckpt.parts().items()}
+    progress_fn(sum(min(size, n - i * size) for i in done), n)
+    computed = 0
+    t0 = time.perf_counter()
+    for i in (i for i in range(n_chunks) if i not in done):
+        if max_chunks is not None and computed >= max_chunks:
+            return None
+        lo, hi = i * size, min(n, (i + 1) * size)
+        part = {k: v[lo:hi] for k, v in batch.items()}
+        if hi - lo < size:  # pad to the fixed chunk size: one compile for the whole study
+            part = {k: np.concatenate([v, np.repeat(v[-1:], size - (hi - lo))]) for k, v in part.items()}
+        out = sim.evaluate_np(cfg, part)
+        arrays = {k: np.asarray(v[: hi - lo]) for k, v in out.items() if k != "gait"}
+        arrays["gait"] = np.asarray(out["gait"][: hi - lo]).astype(str)
+        ckpt.save(f"chunk_{i:05d}", arrays)
+        done[i] = arrays
+        computed += 1
+        progress_fn(sum(min(size, n - j * size) for j in done), n)
+    wall = time.perf_counter() - t0
+    metrics_all = {k: np.concatenate([done[i][k] for i in range(n_chunks)]) for k in done[0]}
+    cols = {k: batch[k] for k in config.sweep}
+    cols.update({"mu_stick": batch["mu_stick"], "mu_slide": batch["mu_slide"],
+                 "seed": np.full(n, config.seed), "speed": metrics_all["speed"],
+                 "gait": metrics_all["gait"]})
+    cols.update({k: v for k, v in metrics_all.items() if k not in cols})
+    for k in params.DESIGN_NAMES:
+        if k not in cols:
+            cols[k] = batch[k]
+    return StudyRun(pd.DataFrame(cols), wall, computed, ckpt)
+
+
+def summarise(df: pd.DataFrame, swept: list[str]) -> pd.DataFrame:
+    """One row per swept value: speed across non-failed friction samples, fall rate, gait."""
+    rows = []
+    for key, g in df.groupby(swept, sort=True):
+        key = key if isinstance(key, tuple) else (key,)
+        ok = ~(g["fell"].astype(bool) | g["diverged"].astype(bool))
+        sp = g.loc[ok, "speed"]
+        gaits = g["gait"].value_counts()
+        rows.append({**dict(zip(swept, key)), "n": len(g), "n_ok": int(ok.sum()),
+                     "speed_mean": sp.mean() if len(sp) else np.nan,
+                     "speed_std": sp.std(ddof=0) if len(sp) else np.nan,
+                     "speed_min": sp.min() if len(sp) else np.nan,
+                     "speed_max": sp.max() if len(sp) else np.nan,
+                     "fall_rate": float(g["fell"].astype(bool).mean()),
+                     "diverged": int(g["diverged"].astype(bool).sum()),
+                     "gait_majority": gaits.index[0],
+                     "gait_share": float(gaits.iloc[0] / len(g))})
+    return pd.DataFrame(rows)
+
+
+def preferred(summary: pd.DataFrame, gait: str):
+    """Row of maximum mean speed among swept values whose majority class is `gait` (or None)."""
+    g = summary[summary["gait_majority"] == gait].dropna(subset=["speed_mean"])
+    return None if g.empty else g.loc[g["speed_mean"].idxmax()]
+
+
+def text_summary(summary: pd.DataFrame, swept: list[str], name: str) -> str:
+    """The preferred value and maximum speed of each gait, and its friction sensitivity."""
+    lines = [f"study {name}: {len(summary)} swept values"]
+    for gait, g in summary.groupby("gait_majority"):
+        g = g.dropna(subset=["speed_mean"])
+        best = preferred(summary, gait)
+        if best is None:
+            lines.append(f"  {gait:8s}: no value without falls")
+            continue
+        where = ", ".join(f"{k}={best[k]:g}" for k in swept)
+        lines.append(f"  {gait:8s}: max mean speed {best['speed_mean']:.3f} m/s at {where} "
+                     f"(friction spread std {best['speed_std']:.4f} m/s, "
+                     f"cv {best['speed_std'] / max(abs(best['speed_mean']), 1e-9):.2f}); "
+                     f"median spread over its {len(g)} values {g['speed_std'].median():.4f} m/s")
+    return "\n".join(lines)
+
+
+def write_outputs(config: StudyConfig, run: StudyRun, out_dir, device: str) -> str:
+    """Write the study's outputs (module docstring), then finish its checkpoint.
+
+    Returns:
+      The text summary (as in summary.txt).
+    """
+    out_dir = pathlib.Path(out_dir)
+    df, swept = run.table, config.swept
+    io.write_table(df, out_dir / "table")
+    summ = summarise(df, swept)
+    io.write_table(summ, out_dir / "summary")
+    text = text_summary(summ, swept, config.name)
+    text += f"\n  {len(df)} rollouts of {config.duration:g} s on {device}"
+    io.atomic_write_text(out_dir / "summary.txt", text + "\n")
+    cfg = sim_config(config)
+    io.write_json(out_dir / "config.json", {
+        **config.to_dict(), "device": device, "dt": cfg.dt, "jacobian": cfg.jacobian,
+        "geometry": dataclasses.asdict(model.Geometry())})
+    title = f"{config.name} ({config.preset} preset, {config.friction_samples} friction samples)"
+    if len(swept) == 1:
+        unit = params.SPECS[swept[0]].unit
+        viz.sweep_figure(summ, swept[0], out_dir / "figure.png", title, unit=unit)
+    else:
+        viz.map_figure(summ, swept[0], swept[1], out_dir / "figure.png", title)
+    io.write_json(out_dir / RUN_LOG, {
+        "device": device, "wall_s": run.wall_s, "rollouts": len(df),
+        "chunks_computed": run.computed, "hash": config.hash,
+        "finished": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")})
+    run.checkpoint.finish()
+    return text

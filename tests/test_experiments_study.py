@@ -1,0 +1,145 @@
+"""The study runner end to end on a tiny sweep: table contents, summary, resume, the checkpoint's
+rule, and outputs whose bytes hold no wall time."""
+import dataclasses
+import json
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+import biped_opt
+from biped_opt.experiments import study
+from biped_opt.params import FRICTION_RANGE, ParamError
+
+TINY = """
+name = "tiny"
+preset = "walk"
+duration = 0.3
+settle = 0.1
+seed = 4
+[friction]
+samples = 2
+[sweep]
+"C.B" = { start = -4.0, stop = 4.0, step = 4.0 }
+"""
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    d = tmp_path_factory.mktemp("study")
+    f = d / "tiny.toml"
+    f.write_text(TINY)
+    s = study.load_study(f)
+    run = study.run_study(s, d / "out", chunk=4)
+    study.write_outputs(s, run, d / "out", "cpu")
+    return s, run.table, d
+
+
+def test_tiny_study_table_holds_every_world(tiny):
+    s, df, d = tiny
+    assert len(df) == 3 * 2
+    assert list(df.columns[:6]) == ["C.B", "mu_stick", "mu_slide", "seed", "speed", "gait"]
+    assert sorted(df["C.B"].unique()) == [-4.0, 0.0, 4.0]
+    # The same two friction samples for every swept value, inside the paper's ranges.
+    pairs = df.groupby("C.B")[["mu_stick", "mu_slide"]].apply(lambda g: tuple(map(tuple, g.values)))
+    assert len(set(pairs)) == 1
+    lo, hi = FRICTION_RANGE["mu_stick"]
+    assert df["mu_stick"].between(lo, hi).all()
+    assert (df["seed"] == 4).all()
+    assert df["gait"].isin(["walk", "run", "hop", "stand", "fall", "diverged"]).all()
+    assert np.isfinite(df.loc[~df["diverged"], "speed"]).all()
+    # Fixed parameters are recorded at the preset's values.
+    assert (df["C.w"] == 2.2).all() and (df["S.K21"] == 7000.0).all()
+    # The package loads the written table with one call, identical to what was computed.
+    back = biped_opt.load_table(d / "out")
+    pd.testing.assert_frame_equal(back.reset_index(drop=True), df.reset_index(drop=True),
+                                  check_dtype=False)
+
+
+def test_summary_is_the_mean_and_spread_over_frictions(tiny):
+    s, df, d = tiny
+    summ = pd.read_csv(d / "out" / "summary.csv")
+    assert len(summ) == 3
+    for _, row in summ.iterrows():
+        g = df[df["C.B"] == row["C.B"]]
+        ok = ~(g["fell"] | g["diverged"])
+        assert row["n_ok"] == ok.sum()
+        if ok.any():
+            assert abs(row["speed_mean"] - g.loc[ok, "speed"].mean()) < 1e-6
+            assert abs(row["speed_std"] - g.loc[ok, "speed"].std(ddof=0)) < 1e-6
+        assert row["gait_majority"] == g["gait"].value_counts().index[0]
+    assert (d / "out" / "figure.png").stat().st_size > 10_000
+    assert "max mean speed" in (d / "out" / "summary.txt").read_text()
+
+
+def test_interrupted_study_resumed_equals_uninterrupted(tiny):
+    s, df, d = tiny
+    out = d / "resumed"
+    assert study.run_study(s, out, chunk=4, max_chunks=1) is None  # stop after one chunk
+    assert len(list((out / "checkpoint").glob("chunk_*.npz"))) == 1
+    again = study.run_study(s, out, chunk=4, resume=True)
+    pd.testing.assert_frame_equal(again.table, df)
+    assert again.computed == 1  # the other chunk came from the checkpoint
+
+
+def test_checkpoint_of_another_factorisation_or_step_is_not_resumed(tiny):
+    """A chunk checkpointed under other numerics (dense instead of sparse LDL, another dt) has
+    another hash, so `--resume` refuses it instead of mixing the two."""
+    from biped_opt.sim import simulator as sim
+
+    s = tiny[0]
+    cfg = study.sim_config(s)
+    h = study.chunk_hash(s, cfg, 4)
+    assert h == study.chunk_hash(s, study.sim_config(s), 4)
+    assert h != study.chunk_hash(s, dataclasses.replace(cfg, jacobian="dense"), 4)
+    assert h != study.chunk_hash(s, dataclasses.replace(cfg, dt=cfg.dt / 2), 4)
+    assert h != study.chunk_hash(s, cfg, 8)
+    assert cfg.jacobian == sim.SimConfig().jacobian == "sparse"
+
+
+def test_outputs_hold_no_wall_time_and_the_checkpoint_is_finished(tiny):
+    """A rerun of a study must leave its committed files unchanged: no wall time or date in the
+    table's Parquet metadata, config.json or summary.txt; they live in run_log.json."""
+    s, df, d = tiny
+    out = d / "out"
+    assert not df.attrs
+    meta = pq.read_schema(out / "table.parquet").metadata
+    assert b"PANDAS_ATTRS" not in meta and b"wall" not in meta[b"pandas"]
+    conf = json.loads((out / "config.json").read_text())
+    assert "wall_s" not in conf and conf["device"] == "cpu" and conf["name"] == "tiny"
+    assert conf["sweep"] == {"C.B": [-4.0, 0.0, 4.0]} and conf["dt"] == 0.00025
+    assert (out / "summary.txt").read_text().splitlines()[-1] == "  6 rollouts of 0.3 s on cpu"
+    log = json.loads((out / study.RUN_LOG).read_text())
+    assert log["wall_s"] > 0 and log["rollouts"] == 6 and log["hash"] == s.hash
+    assert not (out / "checkpoint").exists()  # a finished run leaves no checkpoint
+
+
+def test_study_config_is_frozen_and_hashed(tiny):
+    s = tiny[0]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.duration = 1.0
+    with pytest.raises(TypeError):
+        s.sweep["C.B"] = (1.0,)
+    assert hash(s) == hash(study.load_study(s.source)) and s.hash == study.load_study(s.source).hash
+    assert study.with_overrides(s, duration=0.4).hash != s.hash
+    with pytest.raises(ParamError, match="settle"):
+        study.with_overrides(s, duration=0.1)  # not longer than the 0.1 s settle time
+
+
+def test_resume_rule_on_the_runner(tiny, tmp_path):
+    """--resume without a checkpoint names the folder; an unfinished checkpoint is kept unless
+    fresh; a corrupt chunk is an error naming the file, never silently recomputed."""
+    s = tiny[0]
+    out = tmp_path / "r"
+    with pytest.raises(ParamError, match=str(out / "checkpoint")):
+        study.run_study(s, out, chunk=4, resume=True)
+    assert study.run_study(s, out, chunk=4, max_chunks=0) is None  # a checkpoint, no chunk
+    with pytest.raises(ParamError, match="--fresh"):
+        study.run_study(s, out, chunk=4, max_chunks=0)
+    bad = out / "checkpoint" / "chunk_00000.npz"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(ParamError, match=str(bad)):
+        study.run_study(s, out, chunk=4, resume=True)
+    assert study.run_study(s, out, chunk=4, max_chunks=0, fresh=True) is None
+    assert not bad.exists()
