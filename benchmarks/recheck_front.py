@@ -9,9 +9,9 @@ classifier changes after it was made, this says whether its front still stands: 
 member is simulated again with the map's seed, friction count and duration (from its
 config.json), on whatever device exists, and compared with the stored row (gait class, mean
 speed, speed spread, and whether any sample now falls or diverges). `--floquet` adds each
-member's largest Floquet multiplier (`pareto.with_multipliers`, as `pareto --floquet` does for
-a new map: the periodic gait at the centre of the friction ranges, NaN without one) to
-recheck.csv and to the map's front table (front.parquet, front.csv).
+member's largest Floquet multiplier (`biped_opt.experiments.pareto.with_multipliers`, as
+`pareto --floquet` does for a new map: the periodic gait at the centre of the friction ranges,
+NaN without one) to recheck.csv and to the map's front table (front.parquet, front.csv).
 """
 from __future__ import annotations
 
@@ -20,9 +20,14 @@ import json
 import pathlib
 import sys
 
+import jax
 import numpy as np
 import pandas as pd
 
+from biped_opt import cli, io, params
+from biped_opt.analysis.pareto import aggregate
+from biped_opt.experiments.pareto import ParetoConfig, evaluate, with_multipliers
+from biped_opt.problems import batches
 
 
 def main(argv=None) -> int:
@@ -30,13 +35,7 @@ def main(argv=None) -> int:
     ap.add_argument("map", help="a pareto output directory (with front.parquet and config.json)")
     ap.add_argument("--floquet", action="store_true", help="add max_multiplier, floquet_stable")
     a = ap.parse_args(argv)
-    from biped_opt import cli
-
     cli.setup_jax()
-    import jax
-
-    from biped_opt import io, pareto, params
-    from biped_opt.problems import batches
 
     d = pathlib.Path(a.map)
     with cli.user_errors():
@@ -44,12 +43,12 @@ def main(argv=None) -> int:
         conf = json.loads((d / "config.json").read_text())
     # The map's own simulator settings, friction samples and per-point rule (majority class,
     # failed samples at 0 m/s).
-    cfg = pareto.ParetoConfig(duration=conf["duration"], settle=conf["settle"], dt=conf["dt"],
-                              frictions=conf["frictions"], seed=conf["seed"])
+    cfg = ParetoConfig(duration=conf["duration"], settle=conf["settle"], dt=conf["dt"],
+                       frictions=conf["frictions"], seed=conf["seed"])
     fr = batches.sample_friction(jax.random.PRNGKey(cfg.seed), cfg.frictions)
     designs = {k: front[k].to_numpy(float) for k in params.DESIGN_NAMES}
-    w = pareto.evaluate(cfg.sim_config(), designs, fr, chunk=len(front))
-    now = pareto.aggregate(w)
+    w = evaluate(cfg.sim_config(), designs, fr, chunk=len(front))
+    now = aggregate(w)
     df = pd.DataFrame({"member": front["member"].to_numpy(), "gait": front["gait"].to_numpy(),
                        "gait_now": now["gait"].to_numpy(), "speed": front["speed"].to_numpy(),
                        "speed_now": now["speed"].to_numpy(), "speed_std": front["speed_std"].to_numpy(),
@@ -57,7 +56,7 @@ def main(argv=None) -> int:
                        "falls_now": w["fell"].astype(bool).sum(axis=1),
                        "diverged_now": w["diverged"].astype(bool).sum(axis=1)})
     if a.floquet:
-        mm = pareto.with_multipliers(cfg, front)
+        mm = with_multipliers(cfg, front)
         df["max_multiplier"] = mm["max_multiplier"].to_numpy()
         df["floquet_stable"] = mm["floquet_stable"].to_numpy()
         # The front table itself gains the two columns (as `pareto --floquet` writes them).
