@@ -53,7 +53,7 @@ studies: $(STUDY_TARGETS)
 	$(PY) -m biped_opt.report
 
 pareto: $(STAMP)
-	$(PY) -m biped_opt.pareto $(PARETO_FLAGS)
+	$(PY) -m biped_opt.pareto --out results/pareto $(PARETO_FLAGS)
 
 # The committed results/stability (README): float64, 40 settling periods, up to 12 Newton steps.
 STABILITY_FLAGS ?= --x64 --settle-periods 40 --newton-iters 12
