@@ -1,58 +1,111 @@
-"""`python -m biped_opt.report`: results/studies/README.md from the studies' summary tables.
+"""`python -m biped_opt.report`: a README of the studies from their summary tables.
 
 Compares the reproduced Fig. 7 with the paper's two claims: (1) there is a preferred offset B
 with maximum speed inside the swept range, (2) running is less sensitive to friction than
 walking, in particular at its preferred speed. Every number is read from
-results/studies/<name>/summary.csv, which `make study-<name>` regenerates.
+STUDIES/<name>/summary.csv and config.json; every study found there is reported, and every
+study file in --definitions that has not been run is listed as such. The Fig. 7 studies are
+those that sweep the hip offset C.B alone; each is read for the gait of its preset.
 """
 from __future__ import annotations
 
+import argparse
 import json
 import pathlib
 import sys
 
 import pandas as pd
 
-from biped_opt import io, study
+from biped_opt import cli, io, params
+from biped_opt.experiments.study import load_study, preferred
+from biped_opt.params import ParamError
 
-ROOT = pathlib.Path("results/studies")
-
-
-def _load(name):
-    d = ROOT / name
-    if not (d / "summary.csv").is_file():
-        return None, None
-    return pd.read_csv(d / "summary.csv"), json.loads((d / "config.json").read_text())
+STUDIES = pathlib.Path("results/studies")
+DEFINITIONS = pathlib.Path("studies")
 
 
-def fig7_section() -> list[str]:
+def parser() -> argparse.ArgumentParser:
+    p = cli.ArgumentParser(prog="python -m biped_opt.report", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--studies", metavar="DIR", default=str(STUDIES),
+                   help=f"folder of study outputs, one subfolder per study (default {STUDIES})")
+    p.add_argument("--definitions", metavar="DIR", default=str(DEFINITIONS),
+                   help=f"folder of study files (*.toml), to list those not run (default "
+                        f"{DEFINITIONS})")
+    p.add_argument("--out", metavar="FILE", default=None,
+                   help="write the report here (default DIR/README.md of --studies; 'none': "
+                        "print only)")
+    return p
+
+
+def find_studies(root: pathlib.Path) -> dict[str, tuple[pd.DataFrame, dict]]:
+    """{name: (summary, config)} of every study folder under `root` that holds both."""
+    out = {}
+    for d in sorted(p for p in root.glob("*") if p.is_dir()):
+        if (d / "summary.csv").is_file() and (d / "config.json").is_file():
+            try:
+                out[d.name] = pd.read_csv(d / "summary.csv"), json.loads((d / "config.json").read_text())
+            except (OSError, ValueError) as e:
+                raise ParamError(f"study {str(d)!r} cannot be read ({type(e).__name__})") from None
+    return out
+
+
+def defined_studies(folder: pathlib.Path) -> dict[str, dict]:
+    """{name: {"sweep": [...], "preset": ..., "source": ...}} of the valid study files."""
+    out = {}
+    for f in sorted(folder.glob("*.toml")):
+        try:
+            c = load_study(f)
+        except ParamError:
+            continue
+        out[c.name] = {"sweep": c.swept, "preset": c.preset, "source": str(f)}
+    return out
+
+
+def _order(conf: dict, name: str):
+    """1-D before 2-D, by swept parameter, walk before run: the paper's order."""
+    sweep = list(conf["sweep"])
+    return (len(sweep), [params.DESIGN_NAMES.index(k) for k in sweep if k in params.DESIGN_NAMES],
+            conf.get("preset") != "walk", name)
+
+
+def _is_fig7(conf: dict) -> bool:
+    return list(conf["sweep"]) == ["C.B"]
+
+
+def _not_run(name: str, d: dict, root: pathlib.Path) -> str:
+    return (f"- `{name}`: not run yet (`python -m biped_opt.study {d['source']} --out "
+            f"{root / name}`).")
+
+
+def fig7_section(run: dict, defined: dict, root: pathlib.Path) -> list[str]:
     out = ["## Fig. 7: speed against the hip offset B", ""]
     rows = []
-    for name, gait in (("walk_speed", "walk"), ("run_speed", "run")):
-        s, conf = _load(name)
-        if s is None:
-            out.append(f"- `{name}`: not run yet (`make study-{name.replace('_', '-')}`).")
-            continue
-        best = study.preferred(s, gait)
-        lo, hi = s["C.B"].min(), s["C.B"].max()
+    for name, (s, conf) in sorted(((n, v) for n, v in run.items() if _is_fig7(v[1])),
+                                  key=lambda kv: _order(kv[1][1], kv[0])):
+        gait = conf.get("preset", "walk")
+        best = preferred(s, gait)
         classes = s["gait_majority"].value_counts().to_dict()
         if best is None:
             rows.append((name, gait, None, None, None, None, classes, conf))
             continue
-        inside = lo < best["C.B"] < hi
+        inside = s["C.B"].min() < best["C.B"] < s["C.B"].max()
         rows.append((name, gait, best["C.B"], best["speed_mean"], best["speed_std"],
                      inside, classes, conf))
-    out += ["| study | gait | preferred B (deg) | max mean speed (m/s) | friction s.d. at the preferred B (m/s) | "
-            "preferred B inside the range | majority classes over the sweep | device, wall time |",
-            "|---|---|---|---|---|---|---|---|"]
+    out += [_not_run(n, d, root) for n, d in defined.items() if n not in run and d["sweep"] == ["C.B"]]
+    if rows:
+        out += ["| study | gait | preferred B (deg) | max mean speed (m/s) | friction s.d. at the "
+                "preferred B (m/s) | preferred B inside the range | majority classes over the "
+                "sweep | device |", "|---|---|---|---|---|---|---|---|"]
     for name, gait, b, v, sd, inside, classes, conf in rows:
-        dev = f"{conf.get('device', '?')}, {conf.get('wall_s', float('nan')):.1f} s"
+        dev = conf.get("device", "?")
         if b is None:
             out.append(f"| {name} | {gait} | none: no swept value is mostly {gait} | | | | {classes} | {dev} |")
         else:
             out.append(f"| {name} | {gait} | {b:g} | {v:.3f} | {sd:.4f} | {'yes' if inside else 'no'} | "
                        f"{classes} | {dev} |")
     out.append("")
+    ran = {r[1] for r in rows}
     have = {r[1]: r for r in rows if r[2] is not None}
     if "walk" in have and "run" in have:
         w, r = have["walk"], have["run"]
@@ -61,21 +114,19 @@ def fig7_section() -> list[str]:
                    f"speed: **{'reproduced' if agrees else 'not reproduced'}** (s.d. across friction "
                    f"samples {r[4]:.4f} m/s running vs {w[4]:.4f} m/s walking).")
     else:
-        missing = [g for g in ("walk", "run") if g not in have]
-        out.append(f"Paper's claims cannot be checked for: {', '.join(missing)} — the reconstruction's "
-                   f"preset does not give that gait over the sweep (see docs/calibration.md).")
+        why = [f"no {g} study of C.B has been run" if g not in ran else
+               f"the {g} study gives no swept value whose majority class is {g} (the "
+               f"reconstruction's preset does not give that gait over the sweep: see "
+               f"docs/calibration.md)" for g in ("walk", "run") if g not in have]
+        out.append(f"Paper's claim on friction sensitivity cannot be checked: {'; '.join(why)}.")
     out.append("")
     return out
 
 
-def other_section() -> list[str]:
+def other_section(run: dict, defined: dict, root: pathlib.Path) -> list[str]:
     out = ["## Amplitude, frequency and two-dimensional maps", ""]
-    for name in ("walk_amplitude", "run_amplitude", "walk_frequency", "run_frequency",
-                 "walk_map", "run_map"):
-        s, conf = _load(name)
-        if s is None:
-            out.append(f"- `{name}`: not run yet (`make study-{name.replace('_', '-')}`).")
-            continue
+    for name, (s, conf) in sorted(((n, v) for n, v in run.items() if not _is_fig7(v[1])),
+                                  key=lambda kv: _order(kv[1][1], kv[0])):
         swept = list(conf["sweep"])
         ok = s[~s["gait_majority"].isin(["fall", "diverged"])].dropna(subset=["speed_mean"])
         if ok.empty:
@@ -83,25 +134,42 @@ def other_section() -> list[str]:
             continue
         best = ok.loc[ok["speed_mean"].idxmax()]
         where = ", ".join(f"{k} = {best[k]:g}" for k in swept)
-        out.append(f"- `{name}` ({conf.get('device', '?')}, {conf.get('wall_s', float('nan')):.1f} s): "
+        out.append(f"- `{name}` ({conf.get('device', '?')}): "
                    f"mean speed ranges {ok['speed_mean'].min():.3f} to {best['speed_mean']:.3f} m/s over "
                    f"the sweep (values whose majority class is not fall), fastest "
                    f"({best['gait_majority']}) at {where}; "
                    f"classes {s['gait_majority'].value_counts().to_dict()}; "
                    f"figure `{name}/figure.png`.")
+    out += [_not_run(n, d, root) for n, d in defined.items()
+            if n not in run and d["sweep"] != ["C.B"]]
     out.append("")
     return out
 
 
-def main(argv=None) -> int:
+def report(root: pathlib.Path, definitions: pathlib.Path) -> str:
+    """The report's Markdown for the study outputs under `root`."""
+    run, defined = find_studies(root), defined_studies(definitions)
     lines = ["# Study results", "",
              "Generated by `python -m biped_opt.report` from each study's `summary.csv`; every "
              "study is regenerated by `make study-<name>` (tables: `table.parquet`/`.csv`, one row "
-             "per world; `summary.csv`, one row per swept value; `config.json` with the device "
-             "and wall time; `figure.png`).", ""]
-    lines += fig7_section() + other_section()
-    io.atomic_write_text(ROOT / "README.md", "\n".join(lines) + "\n")
-    print("\n".join(lines))
+             "per world; `summary.csv`, one row per swept value; `config.json` with the device; "
+             "`figure.png`; the wall time of the last run in `run_log.json`, not committed).", ""]
+    lines += fig7_section(run, defined, root) + other_section(run, defined, root)
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    a = parser().parse_args(argv)
+    with cli.user_errors():
+        root = pathlib.Path(a.studies)
+        if not root.is_dir():
+            raise ParamError(f"--studies {str(root)!r} is not a folder")
+        text = report(root, pathlib.Path(a.definitions))
+        if a.out != "none":
+            out = pathlib.Path(a.out) if a.out else root / "README.md"
+            io.atomic_write_text(out, text)
+            print(f"wrote {out}", file=sys.stderr)
+        print(text, end="")
     return 0
 
 
