@@ -9,13 +9,19 @@ STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-amplitude run-ampl
 .PHONY: test install report studies $(STUDY_TARGETS) \
         simulate-walk simulate-run pareto study-one-body stability benchmark clean-cache
 
-$(STAMP): pyproject.toml
+# The exact versions behind the committed results (requirements.lock, from `pip freeze
+# --exclude-editable`), then the package itself without resolving its dependencies again.
+JAX_VERSION := $(shell sed -n 's/^jax==//p' requirements.lock)
+
+$(STAMP): pyproject.toml requirements.lock
 	test -x $(PY) || python3 -m venv .venv
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[test]"
-	# On a machine with an NVIDIA GPU, JAX's CUDA build (CPU-only machines keep plain jax).
+	$(PY) -m pip install -q -r requirements.lock
+	$(PY) -m pip install -q --no-deps -e .
+	# On a machine with an NVIDIA GPU, JAX's CUDA build of the locked jax (CPU-only machines keep
+	# plain jax).
 	if command -v nvidia-smi >/dev/null 2>&1 && nvidia-smi -L >/dev/null 2>&1; then \
-	  $(PY) -m pip install -q "jax[cuda12]"; fi
+	  $(PY) -m pip install -q "jax[cuda12]==$(JAX_VERSION)"; fi
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -43,14 +49,15 @@ study-one-body: $(STAMP)
 
 # One target per shipped study: study-walk-speed runs studies/walk_speed.toml, and so on (a static
 # pattern rule: make applies no implicit pattern rule to a .PHONY target, but this one is explicit).
+# A plain `python -m biped_opt.study` writes under runs/; the committed results are these targets'.
 $(STUDY_TARGETS): study-%: $(STAMP)
-	$(PY) -m biped_opt.study studies/$(subst -,_,$*).toml $(STUDY_FLAGS)
+	$(PY) -m biped_opt.study studies/$(subst -,_,$*).toml --out results/studies/$(subst -,_,$*) $(STUDY_FLAGS)
 
 report: $(STAMP)
-	$(PY) -m biped_opt.report
+	$(PY) -m biped_opt.report --studies results/studies
 
 studies: $(STUDY_TARGETS)
-	$(PY) -m biped_opt.report
+	$(PY) -m biped_opt.report --studies results/studies
 
 pareto: $(STAMP)
 	$(PY) -m biped_opt.pareto --out results/pareto $(PARETO_FLAGS)
@@ -58,8 +65,8 @@ pareto: $(STAMP)
 # The committed results/stability (README): float64, 40 settling periods, up to 12 Newton steps.
 STABILITY_FLAGS ?= --x64 --settle-periods 40 --newton-iters 12
 stability: $(STAMP)
-	$(PY) -m biped_opt.stability --preset walk $(STABILITY_FLAGS) --figure results/stability/walk.png
-	$(PY) -m biped_opt.stability --preset run $(STABILITY_FLAGS) --figure results/stability/run.png
+	$(PY) -m biped_opt.stability --preset walk $(STABILITY_FLAGS) --out results/stability --figure results/stability/walk.png
+	$(PY) -m biped_opt.stability --preset run $(STABILITY_FLAGS) --out results/stability --figure results/stability/run.png
 
 benchmark: $(STAMP)
 	$(PY) benchmarks/throughput.py
