@@ -22,7 +22,7 @@ member's file reproduces its numbers with `python -m biped_opt.simulate --params
 Outputs in `--out` (default runs/pareto/<--name or the date>/; `make pareto` writes the
 committed results/pareto/): points.parquet, worlds.parquet (every rollout), front.parquet/.csv
 and front_members/<gait>_<i>.json (for `simulate --params FILE`), archive.parquet/.csv,
-refresh.csv, presets.csv, summary.csv, config.json, run.json (wall and device times),
+refresh.csv, presets.csv, summary.csv, config.json, run_log.json (wall and device times),
 pareto.png, pareto_zoom.png, pareto_sobol.png, archive.png, front_parallel.png, and checkpoint/
 while unfinished. Exit status: 0 done, 2 bad input or a corrupt, foreign or missing checkpoint,
 3 stopped by --time-limit (rerun with --resume: `... --resume --time-limit 540; [ $? = 3 ] && ...`).

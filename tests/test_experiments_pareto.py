@@ -92,8 +92,8 @@ def test_tiny_map_archive_keeps_the_best_of_each_cell(tiny):
 def test_tiny_map_files_and_reports(tiny):
     out, ex, res = tiny
     for f in ("points.parquet", "worlds.parquet", "front.parquet", "front.csv", "archive.parquet",
-              "refresh.csv", "presets.csv", "summary.csv", "config.json", "run.json", "pareto.png",
-              "pareto_sobol.png", "archive.png", "front_parallel.png"):
+              "refresh.csv", "presets.csv", "summary.csv", "config.json", "run_log.json",
+              "pareto.png", "pareto_sobol.png", "archive.png", "front_parallel.png"):
         assert (out / f).is_file(), f
     fr = pd.read_csv(out / "front.csv")
     files = sorted(p.stem for p in (out / "front_members").glob("*.json"))
@@ -144,7 +144,7 @@ def test_finished_map_leaves_no_checkpoint_and_no_times_in_its_tables(tiny):
     assert not (out / "checkpoint").exists()
     conf = json.loads((out / "config.json").read_text())
     assert "wall_s" not in conf and "device_s" not in conf and conf["device"] == "cpu"
-    log = json.loads((out / "run.json").read_text())
+    log = json.loads((out / "run_log.json").read_text())
     assert log["device_s"] == pytest.approx(ex.wall_s) and log["wall_s"] >= log["device_s"]
     assert log["chunks_computed"] == ex.computed == 2 + TINY.archive_generations
 

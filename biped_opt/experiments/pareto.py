@@ -467,7 +467,7 @@ def _write_csv(df: pd.DataFrame, path) -> None:
 def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: str) -> None:
     """Tables, front member parameter files, figures and config.json in `out_dir`.
 
-    Nothing written here holds a wall time or a date (those go to `run.json`, see `run`), so
+    Nothing written here holds a wall time or a date (those go to `run_log.json`, see `run`), so
     the same map on the same device writes the same bytes.
     """
     out = pathlib.Path(out_dir)
@@ -538,7 +538,7 @@ def run(cfg: ParetoConfig, out_dir, *, resume: bool = False, fresh: bool = False
     """The whole map: explore, analyse, write, then drop the checkpoint.
 
     `device` names the hardware in config.json and the figures (None: `cli.device_name()`);
-    the wall and device times go to `out_dir/run.json` beside the tables.
+    the wall and device times go to `out_dir/run_log.json` beside the tables.
 
     Returns:
         (Explored, tables of `analyse`), or None when stopped by `max_chunks` / `time_limit`
@@ -552,7 +552,7 @@ def run(cfg: ParetoConfig, out_dir, *, resume: bool = False, fresh: bool = False
     res = analyse(cfg, ex)
     device = device or device_name()
     write_outputs(cfg, ex, res, out_dir, device)
-    io.write_json(pathlib.Path(out_dir) / "run.json", {
+    io.write_json(pathlib.Path(out_dir) / "run_log.json", {
         "device": device, "wall_s": time.perf_counter() - t0, "device_s": ex.wall_s,
         "chunks_computed": ex.computed, "chunk": ex.chunk,
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
