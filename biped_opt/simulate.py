@@ -1,27 +1,36 @@
 """`python -m biped_opt.simulate`: one parameter set over the paper's ten friction samples.
 
+A plain run writes its figures under runs/simulate/<name>/ and says where; the committed
+results/simulate/ and results/one_body/figures_* are made by make targets (`--figures results/...`).
+
 Examples:
   python -m biped_opt.simulate --preset walk
   python -m biped_opt.simulate --preset run --set C.B=-8 --json
-  python -m biped_opt.simulate --params results/search/best/best.json --figures results/simulate/best
+  python -m biped_opt.simulate --params results/search/best/best.json --figures runs/simulate/best
   python -m biped_opt.simulate --preset walk --export-xml biped_walk.xml
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import pathlib
 import sys
 import time
 
+import jax
 import numpy as np
 import pandas as pd
 
-from biped_opt import cli, params
+from biped_opt import cli, io, params, viz
+from biped_opt.problems import batches
+from biped_opt.sim import model
+from biped_opt.sim import simulator as sim
 
 METRIC_COLUMNS = ("speed", "gait", "duty", "double_support", "flight", "grf_peaks",
                   "step_freq", "step_length", "z_excursion", "grf_peak", "cot", "fell",
                   "diverged")
+RUNS = pathlib.Path("runs/simulate")  # a plain run's figures; make targets pass --figures
 
 
 def parser() -> argparse.ArgumentParser:
@@ -29,16 +38,16 @@ def parser() -> argparse.ArgumentParser:
         prog="python -m biped_opt.simulate", description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     cli.add_design_args(p)
-    p.add_argument("--seed", type=int, default=0, help="seed of the friction samples (default 0)")
-    p.add_argument("--frictions", type=int, default=10,
-                   help="number of (mu_stick, mu_slide) samples (default 10, as in the paper)")
-    p.add_argument("--duration", type=float, default=10.0, help="simulated seconds (default 10)")
-    p.add_argument("--dt", type=float, default=None, help="time step in s (default: the model's)")
+    cli.add_rollout_args(p, duration=10.0, frictions=10)
+    p.add_argument("--settle", type=float, default=None,
+                   help="seconds excluded from the metrics (default: the first quarter of "
+                        "--duration, at most 1 s); --duration must be longer")
     p.add_argument("--json", action="store_true",
-                   help="print a JSON list (one object per friction sample) instead of a table")
+                   help="print a JSON list (one object per friction sample) instead of a table; "
+                        "non-finite values are null, with the reason under 'null_reasons'")
     p.add_argument("--figures", metavar="DIR", default=None,
-                   help="write stick figure, stance-aligned time series and phase plots here "
-                        "(default results/simulate/<preset>; 'none' to skip)")
+                   help=f"write stick figure, stance-aligned time series and phase plots here "
+                        f"(default {RUNS}/<name>; 'none' to skip)")
     p.add_argument("--export-xml", metavar="FILE",
                    help="write the model as MJCF for MuJoCo's viewer (native contacts and "
                         "tendon springs approximating Eq. 2 and 5) and exit")
@@ -46,58 +55,102 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def sim_config(a) -> sim.SimConfig:
+    """The rollout's config from the flags, refusing a duration not longer than the settle time
+    (its metrics would be all zeros, read as a standing gait)."""
+    for name, v in (("--duration", a.duration), ("--frictions", a.frictions)):
+        if not np.isfinite(v) or v <= 0:
+            raise params.ParamError(f"{name}={v} must be a positive number")
+    cli.check_dt(a.dt)
+    kw = {"dt": a.dt} if a.dt else {}
+    if a.settle is not None:
+        if not (math.isfinite(a.settle) and a.settle >= 0):
+            raise params.ParamError(f"--settle={a.settle} must be a non-negative number of seconds")
+        kw["settle"] = a.settle
+    cfg = sim.SimConfig.for_duration(a.duration, **kw)
+    if cfg.n_steps <= cfg.settle_steps:
+        raise params.ParamError(f"--duration={a.duration:g} s must be longer than the settle "
+                                f"time {cfg.settle:g} s, which the metrics exclude")
+    return cfg
+
+
+def json_records(df: pd.DataFrame) -> list[dict]:
+    """One JSON-ready object per row; a non-finite number becomes null, and its reason is
+    given under "null_reasons" (JSON has no NaN or Infinity)."""
+    out = []
+    for rec in df.to_dict(orient="records"):
+        reasons = {}
+        for k, v in rec.items():
+            if isinstance(v, (float, np.floating)) and not math.isfinite(v):
+                reasons[k] = ("not a number: the rollout diverged" if rec.get("diverged")
+                              else "not a number" if math.isnan(v)
+                              else f"{'+' if v > 0 else '-'}infinite"
+                              + (": no forward distance to divide by" if k == "cot" else ""))
+                rec[k] = None
+        if reasons:
+            rec["null_reasons"] = reasons
+        out.append(rec)
+    return out
+
+
+def speed_summary(df: pd.DataFrame) -> dict:
+    """Mean and spread of speed over the samples that neither fell nor diverged; a spread of
+    fewer than two samples is None with a reason (not 0.0)."""
+    ok = ~(df["fell"].astype(bool) | df["diverged"].astype(bool))
+    sp = df.loc[ok, "speed"].to_numpy(dtype=float)
+    s = {"n": len(df), "n_ok": int(ok.sum()),
+         "speed_mean": float(sp.mean()) if len(sp) else None,
+         "speed_std": float(sp.std()) if len(sp) > 1 else None,
+         "gaits": {str(k): int(v) for k, v in df["gait"].value_counts().items()}}
+    if len(sp) < 2:
+        s["null_reasons"] = {"speed_std": f"{len(sp)} sample(s) neither fell nor diverged"}
+        if not len(sp):
+            s["null_reasons"]["speed_mean"] = "every sample fell or diverged"
+    return s
+
+
+def _summary_line(label: str, s: dict, wall: float) -> str:
+    mean = "n/a" if s["speed_mean"] is None else f"{s['speed_mean']:.3f}"
+    std = (f"+- {s['speed_std']:.3f}" if s["speed_std"] is not None
+           else f"(spread n/a: {s['null_reasons']['speed_std']})")
+    return (f"{label}: speed {mean} {std} m/s over {s['n_ok']} of {s['n']} friction samples "
+            f"that did not fall or diverge; gaits: {s['gaits']}; {wall:.1f} s on "
+            f"{cli.device_name()}")
+
+
 def run(argv=None) -> int:
     a = parser().parse_args(argv)
     with cli.user_errors():
         design = params.resolve(a.preset, a.params, a.set)
-        for name, v in (("--duration", a.duration), ("--frictions", a.frictions)):
-            if not np.isfinite(v) or v <= 0:
-                raise params.ParamError(f"{name}={v} must be a positive number")
-        cli.check_dt(a.dt)
+        cfg = sim_config(a)
         label = a.preset or (pathlib.Path(a.params).stem if a.params else "walk")
-        from biped_opt.sim import model
-
         if a.export_xml:
-            from biped_opt import io
-
             io.atomic_write_text(a.export_xml, model.build_xml(model.Geometry(), native=True,
                                                                spring_values=design))
             print(f"wrote {a.export_xml} (open with: python -m mujoco.viewer --mjcf={a.export_xml})")
             return 0
         cli.setup_jax(a.x64)
-        import jax
-
-        from biped_opt.sim import simulator as sim
-
-        cfg = sim.SimConfig(duration=a.duration, **({"dt": a.dt} if a.dt else {}))
-        fr = params.sample_friction(jax.random.PRNGKey(a.seed), a.frictions)
+        fr = batches.sample_friction(jax.random.PRNGKey(a.seed), a.frictions)
         t0 = time.perf_counter()
-        out = sim.evaluate_np(cfg, params.broadcast(design, fr))
+        out = sim.evaluate_np(cfg, batches.broadcast(design, fr))
         wall = time.perf_counter() - t0
         df = pd.DataFrame({"mu_stick": fr["mu_stick"], "mu_slide": fr["mu_slide"],
                            "seed": a.seed, **{k: out[k] for k in out}})
         if a.json:
-            print(json.dumps(df.to_dict(orient="records"), default=float, indent=1))
+            print(json.dumps(json_records(df), default=float, indent=1, allow_nan=False))
         else:
             show = df[["mu_stick", "mu_slide", *METRIC_COLUMNS]]
             print(show.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
-            ok = ~(df["fell"] | df["diverged"])
-            sp = df.loc[ok, "speed"]
-            print(f"\n{label}: speed {sp.mean():.3f} +- {sp.std(ddof=0):.3f} m/s over {ok.sum()} "
-                  f"of {len(df)} friction samples that did not fall or diverge; gaits: "
-                  f"{df['gait'].value_counts().to_dict()}; {wall:.1f} s on {cli.device_name()}",
-                  file=sys.stderr)
+        print(("\n" if not a.json else "") + _summary_line(label, speed_summary(df), wall),
+              file=sys.stderr)
         if a.figures != "none":
-            figdir = pathlib.Path(a.figures or f"results/simulate/{label}")
+            figdir = pathlib.Path(a.figures or RUNS / label)
             _figures(cfg, design, fr, figdir, label)
             print(f"figures in {figdir}/", file=sys.stderr)
     return 0
 
 
 def _figures(cfg, design, fr, figdir, label):
-    from biped_opt import viz
-    from biped_opt.sim import simulator as sim
-
     p = dict(design, mu_stick=float(fr["mu_stick"][0]), mu_slide=float(fr["mu_slide"][0]))
     tr = sim.trace(cfg, p)
     title = (f"{label}: A={design['C.A']:g} deg, B={design['C.B']:g} deg, w={design['C.w']:g} Hz, "

@@ -1,9 +1,17 @@
-"""The simulate command: bad input gets one line and exit 2; --json gives one object per sample."""
+"""The simulate command: bad input gets one line and exit 2; --json gives one object per sample,
+valid JSON; a plain run writes its figures under runs/, not over committed results."""
 import json
+import math
 
+import numpy as np
+import pandas as pd
 import pytest
 
 from biped_opt import simulate
+
+
+def _strict(c):
+    raise AssertionError(f"{c} is not JSON")
 
 
 @pytest.mark.parametrize("args, word", [
@@ -19,6 +27,11 @@ from biped_opt import simulate
     (["--set", "C.B"], "NAME=VALUE"),
     (["--params", "/nonexistent/p.json"], "does not exist"),
     (["--duration", "-1"], "--duration"),
+    # Not longer than the settle time: every metric would be 0, read as "stand".
+    (["--duration", "0.5", "--settle", "1"], "settle time 1 s"),
+    (["--duration", "1", "--settle", "1"], "settle time 1 s"),
+    (["--duration", "0.0001"], "--duration=0.0001"),
+    (["--settle", "-1"], "--settle"),
 ])
 def test_bad_input_one_line_exit_2(args, word, capsys):
     with pytest.raises(SystemExit) as e:
@@ -45,7 +58,7 @@ def test_json_lists_every_friction_sample_with_metrics(tmp_path, capsys):
     p.write_text(json.dumps({"preset": "walk", "C.B": 2.0}))
     assert simulate.run(["--params", str(p), "--frictions", "3", "--duration", "0.3",
                          "--json", "--figures", "none", "--seed", "5"]) == 0
-    rows = json.loads(capsys.readouterr().out)
+    rows = json.loads(capsys.readouterr().out, parse_constant=_strict)
     assert len(rows) == 3
     for r in rows:
         assert {"speed", "gait", "duty", "double_support", "flight", "grf_peaks", "cot",
@@ -62,3 +75,33 @@ def test_export_xml_loads_in_mujoco(tmp_path):
     assert m.ntendon == 8 and m.nu == 2 and m.ngeom > 0
     # The native model carries the springs as dead-band tendon springs (pull only when long).
     assert m.tendon_stiffness.max() == 7000.0
+
+
+def test_json_records_are_valid_json_with_null_reasons():
+    df = pd.DataFrame({"speed": [0.5, np.nan], "cot": [np.inf, 2.0], "fell": [False, True],
+                       "diverged": [False, True], "gait": ["walk", "diverged"]})
+    text = json.dumps(simulate.json_records(df), allow_nan=False)
+    a, b = json.loads(text, parse_constant=_strict)
+    assert a["cot"] is None and "infinite" in a["null_reasons"]["cot"] and a["speed"] == 0.5
+    assert b["speed"] is None and "diverged" in b["null_reasons"]["speed"] and b["cot"] == 2.0
+
+
+def test_speed_spread_of_one_surviving_sample_is_null_not_zero():
+    df = pd.DataFrame({"speed": [0.5, 0.1, 0.2], "fell": [False, True, True],
+                       "diverged": [False, False, False], "gait": ["walk", "fall", "fall"]})
+    s = simulate.speed_summary(df)
+    assert s["speed_mean"] == 0.5 and s["speed_std"] is None and s["n_ok"] == 1
+    assert "1 sample" in s["null_reasons"]["speed_std"]
+    assert "n/a" in simulate._summary_line("walk", s, 1.0)
+    both = simulate.speed_summary(df.assign(fell=False))
+    assert math.isclose(both["speed_std"], np.std([0.5, 0.1, 0.2])) and "null_reasons" not in both
+
+
+def test_plain_run_writes_figures_under_runs_not_results(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert simulate.run(["--preset", "walk", "--frictions", "3", "--duration", "0.3",
+                         "--json"]) == 0
+    figdir = tmp_path / "runs" / "simulate" / "walk"
+    assert sorted(p.name for p in figdir.iterdir()) == ["phase.png", "stance.png", "stick.png"]
+    assert not (tmp_path / "results").exists()
+    assert "figures in runs/simulate/walk/" in capsys.readouterr().err
