@@ -1,0 +1,91 @@
+"""Searches over a box-bounded real vector: CMA-ES (IPOP/BIPOP), random search, gradient.
+
+Generic: nothing here knows the biped. Every objective here is MINIMISED: lower fitness is
+better, everywhere in this package (`best`, `best_f`, `gen_best` and every history column are
+lowest-is-best values).
+
+An objective for the population methods is a batched function
+
+    f(x: (pop, dim) float array) -> (pop,) float array, lower is better,
+
+which may return NaN or +-inf for failed candidates (a fallen biped, a diverged rollout).
+Any non-finite fitness is replaced by +inf before the optimiser sees it and before a best is
+chosen, so a failed candidate can never become the best one.
+
+Design:
+
+* Optimisers follow ask / tell with an explicit state (a NamedTuple pytree of arrays), so a
+  search can be stepped from Python with a checkpoint between generations. `state_to_arrays`
+  and `state_from_arrays` turn any state of this package into a flat dict of numpy arrays
+  (for `np.savez`) and back, bit for bit.
+* Generation g of a run uses the key `jax.random.fold_in(key, g)`, so the random stream does
+  not depend on where a run was interrupted: 10 generations, save, load, 10 more generations
+  give bitwise the same result as 20 uninterrupted ones.
+* One loop (`driver.run_search`) runs every method: budgets, target, callback, stop reason.
+
+Modules:
+
+* `bounds`: `Bounds` and the box transformation `to_box` / `from_box` (pycma's linquad).
+* `common`: non-finite fitness -> +inf, best-so-far, per-generation metrics, dtypes.
+* `driver`: `SearchResult` and the one search loop with its generation builders.
+* `cmaes`: one CMA-ES run over evosax (`CMAState`, init / ask / tell, the jitted generation).
+* `termination`: the tolerances and stop criteria of a CMA-ES run (`STOP_BITS`).
+* `restarts`: IPOP / BIPOP restarts and `run_cmaes`.
+* `random`: uniform random search; `gradient`: multi-start optax adam.
+* `state`: checkpoint serialisation of every state.
+"""
+
+from biped_opt.optim.bounds import MARGIN, Bounds, from_box, to_box
+from biped_opt.optim.cmaes import (
+    CMAState,
+    cmaes_ask,
+    cmaes_init,
+    cmaes_tell,
+    default_popsize,
+    make_cmaes_generation,
+)
+from biped_opt.optim.driver import SearchResult
+from biped_opt.optim.gradient import GradientState, gradient_init, make_gradient_step, run_gradient
+from biped_opt.optim.random import (
+    RandomState,
+    make_random_generation,
+    random_ask,
+    random_init,
+    random_tell,
+    run_random,
+)
+from biped_opt.optim.restarts import cmaes_can_restart, cmaes_restart, run_cmaes
+from biped_opt.optim.state import state_from_arrays, state_to_arrays
+from biped_opt.optim.termination import STOP_BITS, CMATolerances, stop_reasons
+
+__all__ = [
+    "MARGIN",
+    "Bounds",
+    "to_box",
+    "from_box",
+    "SearchResult",
+    "CMATolerances",
+    "CMAState",
+    "STOP_BITS",
+    "cmaes_init",
+    "cmaes_ask",
+    "cmaes_tell",
+    "cmaes_restart",
+    "cmaes_can_restart",
+    "make_cmaes_generation",
+    "run_cmaes",
+    "RandomState",
+    "random_init",
+    "random_ask",
+    "random_tell",
+    "make_random_generation",
+    "run_random",
+    "GradientState",
+    "gradient_init",
+    "make_gradient_step",
+    "run_gradient",
+    "state_to_arrays",
+    "state_from_arrays",
+    "stop_reasons",
+    "default_popsize",
+]

@@ -1,0 +1,259 @@
+"""The one search loop that CMA-ES, random search and the gradient method share.
+
+Owns `SearchResult`, the budgets (generations, evaluations, a fitness target), the callback
+after every generation (where a caller checkpoints), the stop reasons, and the key rule:
+generation g of a run uses `jax.random.fold_in(key, g)`, so the random stream does not depend
+on where a run was interrupted and a resumed search is bitwise the uninterrupted one.
+
+A population method plugs in as a `Method` (its ask, tell and metrics), which
+`compiled_generation` fuses into one jitted generation and `run_population` runs; the
+gradient method hands its own jitted step to `run_search`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import inspect
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from biped_opt.optim.bounds import Bounds, check_bounds_match
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchResult:
+    """Outcome of a search. All fitness values are minimised (lower is better).
+
+    Attributes:
+        best_x: (dim,) float64 best point found, inside the box (NaN if no finite fitness).
+        best_f: lowest finite fitness seen (inf if every evaluation failed).
+        evaluations: objective evaluations in total (single points; a gradient step over n
+            starts counts n).
+        generations: generations (gradient: steps) in total, over all restarts.
+        stop_reason: why the search ended: "generations", "max_evals", "ftarget", or the
+            termination criteria of the last CMA-ES run joined by "+" (see `stop_reasons`).
+        history: one dict per generation run in this call, with keys generation (count of
+            generations completed), best (best so far), gen_best (best of this generation),
+            mean (mean finite fitness of this generation, NaN if none), n_failed (non-finite
+            fitness values), sigma (CMA-ES step size in normalised units; NaN otherwise),
+            evaluations (cumulative), restart (restart index), popsize, regime
+            ("first", "large", "small"; "" outside CMA-ES), stop (criteria met, "" if none).
+            Gradient records add grad_norm and n_nonfinite.
+        state: final optimiser state; pass it back as `state=` to continue the search.
+    """
+
+    best_x: np.ndarray
+    best_f: float
+    evaluations: int
+    generations: int
+    stop_reason: str
+    history: list
+    state: Any = None
+
+
+def require_key(key):
+    """Raise ValueError for a missing PRNG key."""
+    if key is None:
+        raise ValueError("a PRNG key is required (keys are data: pass jax.random.key(seed))")
+
+
+def check_budget(generations, max_evals):
+    """Raise ValueError unless at least one budget is given."""
+    if generations is None and max_evals is None:
+        raise ValueError("give a budget: generations and/or max_evals")
+
+
+def start_state(state, bounds: Bounds, init: Callable[[], Any]):
+    """`init()` for a fresh search, or the given state after checking that its bounds match."""
+    if state is None:
+        return init()
+    check_bounds_match(state, bounds)
+    return state
+
+
+def _budget_reason(state, generations, max_evals) -> str | None:
+    if generations is not None and int(state.generation) >= generations:
+        return "generations"
+    if max_evals is not None and int(state.evaluations) >= max_evals:
+        return "max_evals"
+    return None
+
+
+def _generation_key(key, generation):
+    k = jax.random.fold_in(key, generation)
+    k_ask, _ = jax.random.split(k)
+    return k_ask
+
+
+def _call_objective(f: Callable, x, generation_key):
+    """f(key, x) for a fitness of two arguments (the key first), f(x) for a deterministic one.
+
+    The key is derived from the generation's key, so an objective can draw fresh random
+    conditions each generation (the biped's friction samples) while the whole generation stays
+    one compiled function and resumption stays bitwise exact.
+    """
+    if len(inspect.signature(f).parameters) >= 2:
+        return f(jax.random.fold_in(generation_key, 0x5EED), x)
+    return f(x)
+
+
+class Method(NamedTuple):
+    """How the loop steps one population method (CMA-ES, random search).
+
+    Attributes:
+        ask: jitted ask(key, state) -> (x (pop, dim), state).
+        tell: tell(x, fitness, state) -> state, traced into the compiled generation.
+        tell_jit: the jitted public tell, for a generation around a host objective.
+        metrics: metrics(fitness, state) -> dict of scalars, from the raw (pop,) fitness.
+    """
+
+    ask: Callable
+    tell: Callable
+    tell_jit: Callable
+    metrics: Callable
+
+
+@functools.lru_cache(maxsize=128)
+def compiled_generation(method: Method, f: Callable) -> Callable:
+    """Jitted generation(key, state) -> (state, metrics): ask, evaluate f, tell, metrics.
+
+    `key` is the run's key; generation g uses fold_in(key, g) with g = state.generation.
+    Cached per (method, f): pass the same f object to avoid recompiling; compiles once per
+    population size.
+    """
+
+    def generation(key, state):
+        k = _generation_key(key, state.generation)
+        x, state = method.ask(k, state)
+        fitness = _call_objective(f, x, k)
+        state = method.tell(x, fitness, state)
+        return state, method.metrics(fitness, state)
+
+    return jax.jit(generation)
+
+
+@functools.lru_cache(maxsize=None)
+def _jitted_metrics(metrics: Callable) -> Callable:
+    return jax.jit(metrics)
+
+
+def _host_generation(method: Method, f: Callable) -> Callable:
+    """The same generation for an objective that is not jax-traceable (numpy in, out).
+
+    Reuses the compiled public tell (same numbers as the fused path up to XLA's fusion
+    choices).
+    """
+
+    def generation(key, state):
+        x, state = method.ask(_generation_key(key, state.generation), state)
+        fitness = jnp.asarray(np.asarray(f(np.asarray(x))))
+        state = method.tell_jit(x, fitness, state)
+        return state, _jitted_metrics(method.metrics)(fitness, state)
+
+    return generation
+
+
+def run_population(
+    method: Method,
+    f: Callable,
+    key,
+    state,
+    *,
+    jit_objective: bool = True,
+    **loop,
+) -> SearchResult:
+    """`run_search` over the generations of a population method, keyed by the run's key.
+
+    Args:
+        method: the optimiser's ask / tell / metrics.
+        f: (pop, dim) -> (pop,) fitness, lower is better; NaN / inf for failures.
+        key: the run's PRNG key.
+        state: the state to start from.
+        jit_objective: False for an f that is not jax-traceable (numpy in and out; ask and
+            tell stay jitted).
+        **loop: the budgets, prepare, to_record and callback of `run_search`.
+    """
+    generation = compiled_generation(method, f) if jit_objective else _host_generation(method, f)
+    return run_search(functools.partial(generation, key), state, **loop)
+
+
+def record_from_metrics(metrics: dict) -> dict:
+    """A generation's metrics (jax scalars) as python ints and floats."""
+    m = jax.device_get(metrics)
+    rec = {}
+    for k, v in m.items():
+        v = np.asarray(v)
+        rec[k] = int(v) if np.issubdtype(v.dtype, np.integer) else float(v)
+    return rec
+
+
+def plain_record(metrics: dict) -> dict:
+    """A history record from a generation's metrics, for a method without regimes or stops."""
+    record = record_from_metrics(metrics)
+    record.update(regime="", stop="")
+    return record
+
+
+def run_search(
+    step: Callable,
+    state,
+    *,
+    generations: int | None = None,
+    max_evals: int | None = None,
+    ftarget: float | None = None,
+    prepare: Callable | None = None,
+    to_record: Callable[[dict], dict] = plain_record,
+    callback: Callable | None = None,
+) -> SearchResult:
+    """Step a search until a budget, the target or the method itself ends it.
+
+    Before every generation, in this order: stop with "ftarget" once best_f <= ftarget; stop
+    with "generations" or "max_evals" once a total budget (a resumed state counts its own
+    generations and evaluations) is used up; then `prepare`. A generation is started while the
+    budget is not used up, so max_evals may be overshot by less than one population.
+
+    Args:
+        step: step(state) -> (state, metrics): one generation.
+        state: the state to start from (fields generation, evaluations, best_x, best_f).
+        generations: total generation budget (None: unlimited).
+        max_evals: total evaluation budget (None: unlimited).
+        ftarget: stop as soon as best_f <= ftarget.
+        prepare: prepare(state) -> (state, reason): may replace the state before a generation
+            (a CMA-ES restart) or end the search with a reason (a str; None to go on).
+        to_record: metrics -> the history record (python scalars).
+        callback: callback(state, record) after every generation.
+
+    Returns:
+        `SearchResult` with the history of the generations run in this call.
+    """
+    history = []
+    while True:
+        if ftarget is not None and float(state.best_f) <= ftarget:
+            reason = "ftarget"
+            break
+        reason = _budget_reason(state, generations, max_evals)
+        if reason is not None:
+            break
+        if prepare is not None:
+            state, reason = prepare(state)
+            if reason is not None:
+                break
+        state, metrics = step(state)
+        record = to_record(metrics)
+        history.append(record)
+        if callback is not None:
+            callback(state, record)
+    return SearchResult(
+        best_x=np.asarray(jax.device_get(state.best_x), dtype=np.float64),
+        best_f=float(state.best_f),
+        evaluations=int(state.evaluations),
+        generations=int(state.generation),
+        stop_reason=reason,
+        history=history,
+        state=state,
+    )
