@@ -28,12 +28,12 @@ def main(argv=None) -> int:
 
     with cli.user_errors():
         from biped_opt.sim import simulator as sim
-        from biped_opt import study as st
+        from biped_opt.experiments import study as st
 
         s = st.load_study(a.study)
         cli.setup_jax()
         batch = st.worlds(s)
-        swept = list(s["sweep"])
+        swept = s.swept
         tables = {}
         for jac in ("dense", "sparse"):
             cfg = dataclasses.replace(st.sim_config(s), jacobian=jac)
@@ -53,7 +53,7 @@ def main(argv=None) -> int:
                 tables[jac][1].to_csv(pathlib.Path(a.out) / f"summary_{jac}.csv", index=False)
         d, sp = tables["dense"][0], tables["sparse"][0]
         flips = int((d["gait"].values != sp["gait"].values).sum())
-        print(f"# {s['name']} on {cli.device_name()}: {len(d)} worlds, {flips} change class "
+        print(f"# {s.name} on {cli.device_name()}: {len(d)} worlds, {flips} change class "
               f"({100 * flips / len(d):.1f} %); median |speed change| "
               f"{np.median(np.abs(d['speed'].values - sp['speed'].values)):.2e} m/s")
         print("| gait | factorisation | preferred | mean speed (m/s) | friction s.d. (m/s) |")

@@ -49,14 +49,14 @@ def main() -> int:
     import numpy as np
 
     from biped_opt.sim import sharding, simulator as sim
-    from biped_opt import study as st
+    from biped_opt.experiments import study as st
+    from biped_opt.experiments.checkpoint import Checkpoint
     phase("imports")
     s = st.load_study(a.study)
-    if a.duration:
-        s["duration"] = a.duration
+    if a.duration:  # a short run keeps at most half of itself for settling
+        s = dataclasses.replace(s, duration=a.duration, settle=min(s.settle, a.duration / 2))
     batch = st.worlds(s)
-    cfg = dataclasses.replace(st.sim_config(s), settle=min(s["settle"], s["duration"] / 2),
-                              unroll=a.unroll)
+    cfg = dataclasses.replace(st.sim_config(s), unroll=a.unroll)
     padded, n = sharding.pad_to_devices(dict(batch))
     b = sharding.put(padded, jax.numpy.result_type(float))
     phase("batch")
@@ -78,9 +78,10 @@ def main() -> int:
     host["gait"] = sim.metrics.classify(host, cfg.metric)
     import pandas as pd
     df = pd.DataFrame({**{k: batch[k] for k in batch}, **host})
-    df["seed"] = s["seed"]
+    df["seed"] = s.seed
     with tempfile.TemporaryDirectory() as d:
-        st.write_outputs(s, df, pathlib.Path(d), cli.device_name())
+        run = st.StudyRun(df, 0.0, 0, Checkpoint(pathlib.Path(d) / "checkpoint", s.to_dict()))
+        st.write_outputs(s, run, pathlib.Path(d), cli.device_name())
     phase("outputs")
     steps = n * cfg.n_steps
     best = min(v for k, v in rows if k.startswith("rollouts"))
