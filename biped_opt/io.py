@@ -1,6 +1,7 @@
 """Atomic file writing, checkpoints and result tables."""
 from __future__ import annotations
 
+import io
 import json
 import os
 import pathlib
@@ -8,6 +9,11 @@ import tempfile
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from biped_opt import glossary
+from biped_opt.params import ParamError
 
 
 _UMASK = os.umask(0)
@@ -56,19 +62,24 @@ def write_json(path, obj) -> None:
 
 
 def write_table(df: pd.DataFrame, stem) -> None:
-    """Write `stem`.parquet and `stem`.csv atomically."""
-    import io as _io
-
+    """Write `stem`.parquet and `stem`.csv atomically; the Parquet file carries each known
+    column's unit and description (`biped_opt.glossary`) as field metadata."""
     stem = pathlib.Path(stem)
-    buf = _io.BytesIO()
-    df.to_parquet(buf, index=False)
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    fields = []
+    for field in table.schema:
+        known = glossary.describe(field.name)
+        fields.append(field.with_metadata({"unit": known[0], "description": known[1]})
+                      if known else field)
+    table = table.cast(pa.schema(fields, metadata=table.schema.metadata))
+    buf = io.BytesIO()
+    pq.write_table(table, buf)
     atomic_write_bytes(stem.with_suffix(".parquet"), buf.getvalue())
     atomic_write_text(stem.with_suffix(".csv"), df.to_csv(index=False))
 
 
 def load_table(path) -> pd.DataFrame:
     """Load a result table (a .parquet or .csv file, or a results directory's `table`)."""
-    from biped_opt.params import ParamError
 
     path = pathlib.Path(path)
     if path.is_dir():
@@ -82,9 +93,7 @@ def load_table(path) -> pd.DataFrame:
 
 
 def save_npz(path, arrays: dict) -> None:
-    import io as _io
-
-    buf = _io.BytesIO()
+    buf = io.BytesIO()
     np.savez(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
 

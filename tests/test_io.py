@@ -69,3 +69,16 @@ def test_outputs_are_readable_by_the_group(tmp_path):
     p = tmp_path / "a.txt"
     io.atomic_write_text(p, "x")
     assert p.stat().st_mode & 0o777 == 0o666 & ~io._UMASK
+
+
+def test_parquet_columns_carry_unit_and_meaning(tmp_path):
+    import pyarrow.parquet as pq
+
+    df = pd.DataFrame({"speed": [0.5], "S.K11": [2000.0], "custom": [1]})
+    io.write_table(df, tmp_path / "table")
+    schema = pq.read_schema(tmp_path / "table.parquet")
+    assert schema.field("speed").metadata[b"unit"] == b"m/s"
+    assert schema.field("S.K11").metadata[b"unit"] == b"N/m"
+    assert b"spring constant" in schema.field("S.K11").metadata[b"description"]
+    assert schema.field("custom").metadata is None
+    pd.testing.assert_frame_equal(io.load_table(tmp_path), df)

@@ -1,0 +1,35 @@
+"""The column glossary (biped_opt.glossary) covers every column the simulator reports."""
+import jax
+import numpy as np
+
+from biped_opt import glossary, params
+from biped_opt.sim import metrics
+
+
+def test_every_metric_the_simulator_reports_has_a_unit():
+    acc = metrics.init(jax.numpy.zeros(()), jax.numpy.zeros(()))
+    names = set(metrics.finalize(acc, 0.001, 9.3)) | {"gait"}
+    missing = [n for n in names if glossary.describe(n) is None]
+    assert not missing, missing
+
+
+def test_parameters_take_their_units_from_params():
+    for n in params.NAMES:
+        assert glossary.describe(n) == (params.SPECS[n].unit, params.SPECS[n].description)
+    assert glossary.describe("no_such_column") is None
+
+
+def test_markdown_lists_each_column_once():
+    rows = [r for r in glossary.markdown().splitlines()[2:]]
+    names = [r.split("`")[1] for r in rows]
+    assert len(names) == len(set(names))
+    assert "| `speed` | m/s |" in glossary.markdown()
+    assert np.all([r.count("|") == 4 for r in rows])
+
+
+def test_docs_page_is_the_glossary():
+    from pathlib import Path
+
+    page = (Path(__file__).parents[1] / "docs" / "columns.md").read_text()
+    assert page == glossary.HEADER + glossary.markdown(), \
+        "regenerate with: python -m biped_opt.glossary > docs/columns.md"
