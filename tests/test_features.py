@@ -1,0 +1,256 @@
+"""Tests for biped_opt.analysis.features: each gait feature on a synthetic trace with a known
+answer (tests/synthetic.py's feature_trace), and issue 19's acceptance checks on them."""
+
+import math
+
+import numpy as np
+import pytest
+
+from biped_opt.analysis import features as F
+from synthetic import (FEATURE_DT, FEATURE_SETTLE, FEATURE_WEIGHT, KNEE_TD, PERIOD,
+                       feature_trace)
+
+HIP = 1.0 / PERIOD  # Hz: one stride per hip period
+
+
+def analyse(trace, **kw):
+    kw = {"hip_frequency": HIP, "settle": FEATURE_SETTLE, "weight": FEATURE_WEIGHT, **kw}
+    return F.analyse(trace, **kw)
+
+
+@pytest.fixture(scope="module")
+def heel_walk():
+    return feature_trace()
+
+
+@pytest.fixture(scope="module")
+def heel_walk_features(heel_walk):
+    return analyse(heel_walk)
+
+
+@pytest.fixture(scope="module")
+def toe_walk_features():
+    return analyse(feature_trace(heel="toe", ankle_td=-40.0))
+
+
+@pytest.fixture(scope="module")
+def run():
+    return feature_trace(stance=0.3, humps=1, slack=(0.3,) * 4)
+
+
+STANDING = np.full(8, 25.0)  # N, the run's standing tensions
+
+
+# --- heel, ankle, stops ------------------------------------------------------------------------------
+
+def test_heel_strike_walk_loads_the_heel_and_has_it_down_at_touchdown(heel_walk, heel_walk_features):
+    f, table = heel_walk_features
+    # heel force 0.6 (1 - s) of a stance force symmetric in s: share 0.3
+    assert f["heel_share"] == pytest.approx(0.3, abs=2e-3)
+    np.testing.assert_allclose(table["heel_share"], 0.3, atol=2e-3)
+    assert f["heel_down_td"] == 1.0
+    assert -0.003 < f["heel_height_td"] < 0.0  # sunk about 1 mm under its 3 N at touchdown
+    # the simulator's per-point forces, where given, give the same share
+    g = F.features(heel_walk, hip_frequency=HIP, settle=FEATURE_SETTLE, weight=FEATURE_WEIGHT,
+                   contact_grf=heel_walk["contact_grf"])
+    assert g["heel_share"] == pytest.approx(f["heel_share"], abs=1e-6)
+
+
+def test_toe_walk_has_no_heel_share_and_the_heel_up(toe_walk_features):
+    f, table = toe_walk_features
+    assert f["heel_share"] == 0.0
+    assert f["heel_down_td"] == 0.0
+    assert f["heel_min_height"] == pytest.approx(0.025)
+    np.testing.assert_allclose(table["ankle_td"], -40.0, atol=0.05)
+    assert f["ankle_td_dev_max"] == pytest.approx(40.0, abs=0.05)
+
+
+def test_heel_force_from_geometry_splits_by_depth_cubed():
+    heel = F.heel_force_from_geometry([90.0, 90.0, 5.0], heel_z=[-0.001, 0.01, 0.0],
+                                      toe_z=[-0.002, -0.001, 0.0])
+    np.testing.assert_allclose(heel, [10.0, 0.0, 0.0])  # 1 : 8; heel up; neither point down
+
+
+def test_ankle_at_touchdown_and_never_on_a_stop(heel_walk_features):
+    f, _ = heel_walk_features
+    assert f["ankle_td"] == pytest.approx(-5.0, abs=0.05)
+    assert f["ankle_stop_frac"] == 0.0 and f["knee_stop_frac"] == 0.0
+
+
+def test_stop_fraction_of_a_sinusoid():
+    t = np.linspace(0.0, 1.0, 200001)
+    a = 70.0 * np.sin(2 * np.pi * t)  # past +-60 deg while |sin| > 6/7
+    want = 1.0 - 2.0 / np.pi * math.asin(6.0 / 7.0)
+    assert F.stop_fraction(a, (-60.0, 60.0)) == pytest.approx(want, abs=1e-4)
+    assert F.stop_fraction(a, (-80.0, 60.0)) == pytest.approx(want / 2, abs=1e-4)
+
+
+def test_stop_ranges_default_to_the_models_and_are_arguments(heel_walk):
+    f, _ = analyse(heel_walk, ankle_range=(-3.0, 60.0))  # the ankle sits at -5 deg in swing
+    assert f["ankle_stop_frac"] > 0.3
+
+
+# --- knee ----------------------------------------------------------------------------------------
+
+def test_knee_flexes_8_deg_in_early_stance_then_extends(heel_walk_features):
+    f, table = heel_walk_features
+    assert f["knee_td"] == pytest.approx(KNEE_TD, abs=0.1)
+    np.testing.assert_allclose(table["knee_early_flex"], 8.0, atol=0.1)
+    np.testing.assert_allclose(table["knee_extension"], 8.0, atol=0.1)
+    assert f["knee_early_flex_min"] == pytest.approx(8.0, abs=0.1)
+    assert f["knee_lo"] == pytest.approx(KNEE_TD + 30.0, abs=0.1)
+
+
+def test_knee_pattern_of_a_knee_that_only_flexes():
+    t = np.linspace(0.0, 1.0, 501)
+    knee = 40.0 * t  # deg: flexes all through the stance, never extends
+    k = F.knee_pattern(t, knee, 0.0, 1.0)
+    assert k["knee_early_flex"] == pytest.approx(12.0)  # to the end of the first 30 %
+    assert k["knee_extension"] == 0.0
+    assert k["knee_lo"] == pytest.approx(40.0)
+
+
+# --- touchdowns, strides, springs ------------------------------------------------------------------
+
+def test_touchdowns_per_hip_period_and_regular_strides(heel_walk, heel_walk_features):
+    f, _ = heel_walk_features
+    assert f["touchdowns_per_period"] == pytest.approx(1.0)
+    assert f["stride_mean"] == pytest.approx(PERIOD, abs=FEATURE_DT)
+    assert f["stride_cv"] == pytest.approx(0.0, abs=1e-6)
+    g, _ = analyse(heel_walk, hip_frequency=HIP / 2)  # hip period two strides long
+    assert g["touchdowns_per_period"] == pytest.approx(2.0)
+
+
+def test_stride_regularity_known_spread():
+    mean, cv = F.stride_regularity([[0.0, 0.8, 1.8, 2.6, 3.6], [0.4, 1.2, 2.2]])
+    assert mean == pytest.approx(0.9) and cv == pytest.approx(0.1 / 0.9)
+
+
+def test_spring_slack_fraction_of_each_swing(heel_walk_features, run):
+    _, table = heel_walk_features
+    for s, frac in zip(("11", "12", "21", "22"), (0.1, 0.2, 0.3, 0.4)):
+        np.testing.assert_allclose(table[f"slack_S{s}"].dropna(), frac, atol=0.015)
+    f, table = analyse(run)
+    assert table["slack_S22"].notna().sum() == len(table) - 2  # the last stance of each leg
+    assert f["slack_min"] == pytest.approx(0.3, abs=0.015)
+    assert f["slack_frac_S12"] == pytest.approx(0.3, abs=0.01)
+
+
+def test_static_pretension_from_a_standing_trace_the_first_samples_or_values(run):
+    stand = {"t": np.arange(0.0, 1.0, 0.01), "tension": np.full((100, 8), 99.0)}
+    stand["tension"][-20:] = np.arange(8.0)  # settled in the last 0.2 s
+    np.testing.assert_allclose(F.static_pretension(run, stand, window=0.1), np.arange(8.0))
+    # default: the first samples of the gait's own trace (right leg 50 N, left slack at t = 0)
+    np.testing.assert_allclose(F.static_pretension(run), [50.0] * 4 + [0.0] * 4)
+    f, _ = analyse(run, standing=STANDING)
+    assert f["pretension_max"] == 25.0 and f["pretension_S21"] == 25.0
+    with pytest.raises(ValueError, match=r"\(8,\)"):
+        F.static_pretension(run, np.zeros(4))
+
+
+# --- ground force ----------------------------------------------------------------------------------
+
+def test_two_humps_in_the_walk_one_in_the_run(heel_walk_features, run):
+    f, table = heel_walk_features
+    assert (table["humps"] == 2).all() and f["grf_humps_min"] == 2 and f["multi_hump_frac"] == 1
+    g, table = analyse(run)
+    assert (table["humps"] == 1).all() and g["grf_humps_max"] == 1
+
+
+def test_count_humps_is_the_metrics_rule():
+    s = np.linspace(0.0, 1.0, 501)
+    two = np.sin(np.pi * s) + 0.3 * np.sin(3 * np.pi * s)  # dip of 0.22 under the peaks
+    assert F.count_humps(two, 0.1) == 2
+    assert F.count_humps(two, 0.3) == 1  # the dip does not stand out
+    assert F.count_humps(np.sin(np.pi * s), 0.1) == 1
+    assert F.count_humps(0.05 * np.sin(np.pi * s), 0.1) == 0  # a brush, no hump
+    assert F.count_humps(s, 0.1) == 1  # cut off while rising: the liftoff is the fall
+
+
+def test_lowpass2_is_3_db_down_at_its_corner_frequency():
+    dt, fc = 1e-5, 20.0
+    t = np.arange(0.0, 0.5, dt)
+    y = F.lowpass2(np.sin(2 * np.pi * fc * t), t, fc)
+    assert np.ptp(y[t > 0.3]) / 2 == pytest.approx(1 / math.sqrt(2), rel=0.01)
+
+
+def test_flight_and_double_support(heel_walk_features, run):
+    f, _ = heel_walk_features
+    # stances of 0.5 s every 0.8 s in antiphase: double support (2 * 0.5 - 0.8) / 0.8
+    assert f["double_support"] == pytest.approx(0.25, abs=0.015) and f["flight"] == 0.0
+    g, _ = analyse(run)  # stances of 0.3 s: flight (0.8 - 2 * 0.3) / 0.8
+    assert g["flight"] == pytest.approx(0.25, abs=0.015) and g["double_support"] == 0.0
+
+
+def test_a_light_scuff_in_swing_is_no_touchdown(heel_walk):
+    tr = {k: v.copy() for k, v in heel_walk.items()}
+    t = tr["t"]
+    phase = np.mod(t - 0.1 - 0.65, PERIOD)  # 10 ms half-sines of 8 N mid right swing
+    tr["grf"][:, 0] += np.where(phase < 0.01, 8.0 * np.sin(np.pi * phase / 0.01), 0.0)
+    f, table = analyse(tr)
+    assert table["scuff"].sum() >= 5
+    assert f["touchdowns_per_period"] == pytest.approx(1.0)
+    assert f["scuffs_per_period"] == pytest.approx(0.5, abs=0.1)  # one per right stride
+    assert f["grf_humps_min"] == 2  # scuffs are no stances
+    assert f["stride_mean"] == pytest.approx(PERIOD, abs=FEATURE_DT)
+
+
+# --- periodicity -----------------------------------------------------------------------------------
+
+def test_periodicity_residual_zero_for_a_periodic_trace(heel_walk_features):
+    assert heel_walk_features[0]["periodicity_residual"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_periodicity_residual_of_a_period_two_perturbation(heel_walk):
+    tr = {k: v.copy() for k, v in heel_walk.items()}
+    eps = 0.002
+    tr["q"][:, 1] += eps * np.cos(np.pi * tr["t"] / PERIOD)  # flips sign every hip period
+    f, _ = analyse(tr)
+    counted = tr["t"] >= FEATURE_SETTLE
+    want = 2 * eps / np.ptp(tr["q"][counted, 1])
+    assert f["periodicity_residual"] == pytest.approx(want, rel=1e-6)
+
+
+# --- acceptance checks -----------------------------------------------------------------------------
+
+def failed(table):
+    return set(table.loc[~table["passed"], "feature"])
+
+
+def test_checks_pass_the_heel_strike_walk(heel_walk_features):
+    table = F.checks(heel_walk_features[0], "walk")
+    assert list(table.columns) == ["criterion", "feature", "value", "op", "threshold", "passed"]
+    assert len(table) == 8 and table["passed"].all()
+
+
+def test_checks_fail_the_toe_walk_on_heel_and_ankle(toe_walk_features):
+    assert failed(F.checks(toe_walk_features[0], "walk")) == {"heel_share", "ankle_td_dev_max"}
+
+
+def test_checks_fail_a_walk_without_early_knee_flexion():
+    f, _ = analyse(feature_trace(knee_flex=0.0))
+    assert failed(F.checks(f, "walk")) == {"knee_early_flex_min", "knee_extension_min"}
+
+
+def test_checks_of_the_run(run, heel_walk_features):
+    f, _ = analyse(run, standing=STANDING)
+    assert F.checks(f, "run")["passed"].all()
+    assert failed(F.checks(f, "walk")) == {"double_support", "flight", "grf_humps_min"}
+    g, _ = analyse(run)  # pre-tension from the first samples: a swinging leg's 50 N
+    assert failed(F.checks(g, "run")) == {"pretension_max"}
+    h, _ = analyse(run, hip_frequency=HIP / 2, standing=STANDING)  # two touchdowns per period
+    assert failed(F.checks(h, "run")) == {"touchdowns_per_period"}
+    taut, _ = analyse(feature_trace(stance=0.3, humps=1, slack=(0.3, 0.3, 0.0, 0.3)),
+                      standing=STANDING)
+    assert failed(F.checks(taut, "run")) == {"slack_min"}
+    # the walk: no flight, two humps, and the first samples' 50 N as pre-tension
+    assert failed(F.checks(heel_walk_features[0], "run")) == {"flight", "grf_humps_max",
+                                                              "pretension_max"}
+
+
+def test_checks_nan_fails_and_thresholds_override_and_unknown_gait(heel_walk_features):
+    f = dict(heel_walk_features[0], heel_share=math.nan)
+    assert failed(F.checks(f, "walk")) == {"heel_share"}
+    assert failed(F.checks(heel_walk_features[0], "walk", {"heel_share": 0.4})) == {"heel_share"}
+    with pytest.raises(ValueError, match="allowed: walk, run"):
+        F.checks(f, "hop")
