@@ -2,9 +2,14 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import contextlib
 import os
+import signal
+import socket
 import sys
+import threading
+import traceback
 
 from biped_opt import io
 from biped_opt.params import ParamError
@@ -56,8 +61,7 @@ def preload(*modules: str):
     device: the imports (matplotlib, pyarrow: about 1 s) then overlap the rollouts instead of
     following them. A module that fails to import here fails again, with its error, where the
     command imports it."""
-    import importlib
-    import threading
+
 
     def load():
         for m in modules:
@@ -80,17 +84,62 @@ def device_name() -> str:
     return f"{n}x {kind}" if n > 1 else f"{kind}"
 
 
+INTERRUPTED = "interrupted; finished work is kept (a long command continues with --resume)"
+
+
+def exit_on_interrupt() -> None:
+    """Ctrl-C at any moment, compilation included, exits at once with 130 and one line.
+
+    Python runs its own SIGINT handler only between bytecodes of the main thread, so a Ctrl-C
+    during a long XLA compilation waits for it, and a KeyboardInterrupt raised into JAX's
+    threads can crash the interpreter's teardown. Instead the signal wakes a watcher thread
+    (through `signal.set_wakeup_fd`), which prints the line and leaves with `os._exit(130)`:
+    every file is written atomically, so finished work is intact and nothing half-written
+    remains but a hidden temporary.
+    """
+    if threading.current_thread() is not threading.main_thread() or _WATCHER:
+        return
+    r, w = socket.socketpair()
+    w.setblocking(False)
+    signal.set_wakeup_fd(w.fileno(), warn_on_full_buffer=False)
+    signal.signal(signal.SIGINT, lambda *_: None)  # the watcher acts; Python raises nothing
+
+    def watch():
+        while r.recv(1) != bytes([signal.SIGINT]):
+            pass
+        print(INTERRUPTED, file=sys.stderr, flush=True)
+        os._exit(130)
+
+    _WATCHER.append((r, w, threading.Thread(target=watch, name="biped_opt-sigint", daemon=True)))
+    _WATCHER[0][2].start()
+
+
+_WATCHER: list = []
+
+
 @contextlib.contextmanager
 def user_errors():
-    """Turn ParamError (and argparse-style usage errors) into one line on stderr, exit 2."""
+    """The command-line error contract: a ParamError (bad input) or an OSError (a file or
+    folder that cannot be read or written) is one line on stderr and exit 2; Ctrl-C exits 130
+    (`exit_on_interrupt`); any other exception is a bug: its message first, then the
+    traceback, exit 1."""
+    exit_on_interrupt()
     try:
         yield
     except ParamError as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
+    except OSError as e:
+        where = f" {str(e.filename)!r}" if e.filename else ""
+        print(f"error: cannot access{where}: {e.strerror or e}", file=sys.stderr)
+        raise SystemExit(2) from None
     except KeyboardInterrupt:
-        print("interrupted; finished work is checkpointed (rerun with --resume)", file=sys.stderr)
+        print(INTERRUPTED, file=sys.stderr)
         raise SystemExit(130) from None
+    except Exception as e:  # noqa: BLE001 - a bug: say so in one line before the traceback
+        print(f"internal error (a bug in biped_opt): {type(e).__name__}: {e}", file=sys.stderr)
+        traceback.print_exc()
+        raise SystemExit(1) from None
 
 
 def progress(total: int, desc: str, unit: str = "it", initial: int = 0):
