@@ -21,6 +21,19 @@ them into a number computed from a decimated `biped_opt.sim.simulator.trace` wit
 `stance_table` are its two halves, and `checks` evaluates the issue's acceptance criteria
 ("What it must show") on the dict.
 
+Events are taken on the trace's samples (5 ms at the default `trace_every`): a leg is in stance
+by the metrics' hysteresis on its force (on above 5 %, off at or below 2 % of body weight), a
+touchdown is the first stance sample and a liftoff the first sample after it. A contact whose
+force never reaches `scuff_force` (0.12 body weight) is a scuff, not a stance (the walk preset's
+toe brushes the ground about 10 ms after most liftoffs at 5-7 % of body weight).
+
+What the trace lacks: per-contact-point forces (`contact_grf`, (T, 4)), without which the heel's
+share is estimated from the points' penetration (`heel_force_from_geometry`), and joint
+velocities (`qvel`), without which the periodicity state holds positions only; both are used
+where given. Decimation at 5 ms aliases the feet's 100-150 Hz ringing into the hump filter's pass
+band, so hump counts can differ from a trace taken every step (`trace_every=1`; the run preset:
+at most 1 hump per stance at 5 ms, one stance of 34 with 2 at every step).
+
 Conventions (docs/model.md): angles of `trace["q"]` in rad, knee > 0 flexion, ankle > 0
 dorsiflexion, 0 = foot flat with the shank vertical; reported angles are in degrees. Forces in N,
 times in s, lengths in m; the ground is z = 0. Legs are (right, left), springs per leg
@@ -45,7 +58,7 @@ __all__ = [
     "analyse", "features", "stance_table", "checks",
 ]
 
-GRAVITY = 9.81  # m/s^2, as the MuJoCo model's default gravity
+GRAVITY = 9.81  # m/s^2, sim.simulator.GRAVITY (not imported: that module is the JAX rollout)
 _LEGS = ("r", "l")
 _Q_KNEE = (3, 6)  # columns of trace["q"]: knee_r, knee_l
 _Q_ANKLE = (4, 7)  # ankle_r, ankle_l
