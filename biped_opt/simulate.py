@@ -48,6 +48,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--figures", metavar="DIR", default=None,
                    help=f"write stick figure, stance-aligned time series and phase plots here "
                         f"(default {RUNS}/<name>; 'none' to skip)")
+    p.add_argument("--animate", metavar="FILE",
+                   help="also write an animation of the last 2 s (stick figure and ground "
+                        "forces, first friction sample): FILE.gif, or FILE.mp4 where ffmpeg is "
+                        "installed")
     p.add_argument("--export-xml", metavar="FILE",
                    help="write the model as MJCF for MuJoCo's viewer (native contacts and "
                         "tendon springs approximating Eq. 2 and 5) and exit")
@@ -123,6 +127,8 @@ def run(argv=None) -> int:
     with cli.user_errors():
         design = params.resolve(a.preset, a.params, a.set)
         cfg = sim_config(a)
+        if a.animate:
+            viz.animation.check_path(a.animate)
         label = a.preset or (pathlib.Path(a.params).stem if a.params else "walk")
         if a.export_xml:
             io.atomic_write_text(a.export_xml, model.build_xml(model.Geometry(), native=True,
@@ -143,18 +149,23 @@ def run(argv=None) -> int:
             print(show.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
         print(("\n" if not a.json else "") + _summary_line(label, speed_summary(df), wall),
               file=sys.stderr)
+        if a.figures == "none" and not a.animate:
+            return 0
+        p = dict(design, mu_stick=float(fr["mu_stick"][0]), mu_slide=float(fr["mu_slide"][0]))
+        tr = sim.trace(cfg, p)
+        title = (f"{label}: A={design['C.A']:g} deg, B={design['C.B']:g} deg, "
+                 f"w={design['C.w']:g} Hz, mu_stick={p['mu_stick']:.2f}")
         if a.figures != "none":
             figdir = pathlib.Path(a.figures or RUNS / label)
-            _figures(cfg, design, fr, figdir, label)
+            _figures(cfg, tr, figdir, title)
             print(f"figures in {figdir}/", file=sys.stderr)
+        if a.animate:
+            path, n = viz.animate(tr, a.animate, f"{title}\n{cli.device_name()}")
+            print(f"animation {path} ({n} frames)", file=sys.stderr)
     return 0
 
 
-def _figures(cfg, design, fr, figdir, label):
-    p = dict(design, mu_stick=float(fr["mu_stick"][0]), mu_slide=float(fr["mu_slide"][0]))
-    tr = sim.trace(cfg, p)
-    title = (f"{label}: A={design['C.A']:g} deg, B={design['C.B']:g} deg, w={design['C.w']:g} Hz, "
-             f"mu_stick={p['mu_stick']:.2f}")
+def _figures(cfg, tr, figdir, title):
     # Steady state, not the start-up transient (the run settles into its gait over seconds).
     viz.stick_figure(tr, figdir / "stick.png", title, t_start=max(cfg.settle, cfg.duration - 0.8))
     # Stance as the metrics define it (on above 5 %, off below 2 % of body weight), so that

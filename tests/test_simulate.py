@@ -32,6 +32,7 @@ def _strict(c):
     (["--duration", "1", "--settle", "1"], "settle time 1 s"),
     (["--duration", "0.0001"], "--duration=0.0001"),
     (["--settle", "-1"], "--settle"),
+    (["--animate", "walk.avi"], ".gif or .mp4"),
 ])
 def test_bad_input_one_line_exit_2(args, word, capsys):
     with pytest.raises(SystemExit) as e:
@@ -105,3 +106,15 @@ def test_plain_run_writes_figures_under_runs_not_results(tmp_path, monkeypatch, 
     assert sorted(p.name for p in figdir.iterdir()) == ["phase.png", "stance.png", "stick.png"]
     assert not (tmp_path / "results").exists()
     assert "figures in runs/simulate/walk/" in capsys.readouterr().err
+
+
+def test_animate_writes_a_gif_of_the_last_two_seconds(tmp_path, capsys):
+    from PIL import Image
+
+    gif = tmp_path / "walk.gif"
+    assert simulate.run(["--preset", "walk", "--frictions", "1", "--duration", "0.3",
+                         "--figures", "none", "--animate", str(gif)]) == 0
+    with Image.open(gif) as im:
+        # 0.3 s at 25 frames per second, sampled from the same trace as the figures.
+        assert im.n_frames == 7
+    assert f"animation {gif} (7 frames)" in capsys.readouterr().err

@@ -16,9 +16,22 @@ from biped_opt.params import ParamError
 from biped_opt.viz import style
 from biped_opt.viz.style import LEG_COLORS, LEG_NAMES
 
-__all__ = ["animate", "frame_times"]
+__all__ = ["animate", "check_path", "frame_times"]
 
 GRF_SCALE = 0.04  # m of arrow per newton of vertical ground force
+
+
+def check_path(path) -> Path:
+    """The animation file, if it can be written: ParamError unless it ends in .gif, or in .mp4
+    with ffmpeg installed."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise ParamError(f"--animate {str(path)!r}: the file must end in .gif or .mp4")
+    if suffix == ".mp4" and not animation.writers.is_available("ffmpeg"):
+        raise ParamError(f"--animate {str(path)!r}: MP4 needs ffmpeg, which is not installed; "
+                         "write a .gif instead")
+    return path
 
 
 def frame_times(trace: Mapping[str, np.ndarray], t_start: float | None, duration: float,
@@ -51,13 +64,8 @@ def animate(trace: Mapping[str, np.ndarray], path, title: str, t_start: float | 
     Returns:
         (path written, number of frames).
     """
-    path = Path(path)
+    path = check_path(path)
     suffix = path.suffix.lower()
-    if suffix not in (".gif", ".mp4"):
-        raise ParamError(f"--animate {str(path)!r}: the file must end in .gif or .mp4")
-    if suffix == ".mp4" and not animation.writers.is_available("ffmpeg"):
-        raise ParamError(f"--animate {str(path)!r}: MP4 needs ffmpeg, which is not installed; "
-                         "write a .gif instead")
     t = np.asarray(trace["t"], float)
     times = frame_times(trace, t_start, duration, fps)
     idx = np.clip(np.searchsorted(t, times), 0, t.size - 1)
