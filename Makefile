@@ -32,9 +32,9 @@ test: $(STAMP)
 	JAX_PLATFORMS=cpu BIPED_OPT_NO_PROGRESS=1 BIPED_OPT_HOST_DEVICES=1 BIPED_OPT_EXPORT=0 $(PY) -m pytest tests
 
 simulate-walk: $(STAMP)
-	$(PY) -m biped_opt.simulate --preset walk --figures results/simulate/walk
+	$(PY) -m biped_opt.simulate --preset walk --figures results/simulate/walk --animate results/simulate/walk/walk.gif
 simulate-run: $(STAMP)
-	$(PY) -m biped_opt.simulate --preset run --figures results/simulate/run
+	$(PY) -m biped_opt.simulate --preset run --figures results/simulate/run --animate results/simulate/run/run.gif
 
 # The committed results/one_body: CMA-ES on [S, C1, C2] started from the best pairing of the
 # Pareto map's Floquet-stable walk and run members (about 11 min on 2 CPU cores). Override, e.g.
