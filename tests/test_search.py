@@ -8,6 +8,7 @@ import pytest
 from biped_opt.sim import metrics
 from biped_opt.problems import objectives
 from biped_opt import search
+from biped_opt.problems import fitness
 from biped_opt.problems.space import make_space
 
 TINY = ["--duration", "0.1", "--frictions", "2", "--popsize", "4", "--budget", "8"]
@@ -113,7 +114,7 @@ def test_gradient_of_the_smooth_objective_matches_central_differences():
         cfg = sim.SimConfig(duration=0.06, settle=0.02)
         space = make_space(params.preset("run"), ["S"])  # C.A, C.B, C.w
         fr = {"mu_stick": np.array([0.7, 0.8]), "mu_slide": np.array([0.5, 0.6])}
-        vg = search.make_smooth_objective(cfg, space, "speed", objectives.Settings(), fr)
+        vg = fitness.make_smooth_objective(cfg, space, "speed", objectives.Settings(), fr)
         x = jnp.array([20.0, -5.0, 3.2], jnp.float64)
         vg = jax.jit(vg)
         v, g = vg(x)
@@ -123,3 +124,49 @@ def test_gradient_of_the_smooth_objective_matches_central_differences():
             fd = (f(x + e) - f(x - e)) / (2 * h)
             assert abs(float(g[i]) - float(fd)) <= 1e-4 * max(1.0, abs(float(fd))), (i, g[i], fd)
         assert np.isfinite(float(v)) and float(jnp.abs(g).max()) > 0
+
+
+def _one_error_line(capsys, argv) -> str:
+    with pytest.raises(SystemExit) as e:
+        search.main(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:"), err
+    return err[0]
+
+
+def test_resume_without_a_checkpoint_exits_2_naming_the_folder(tmp_path, capsys):
+    line = _one_error_line(capsys, ["--name", "nothing", "--out", str(tmp_path), "--resume"])
+    assert str(tmp_path / "nothing" / "checkpoint") in line
+
+
+def test_resume_with_only_the_name_continues_and_corrupt_checkpoints_exit_2(tmp_path, capsys,
+                                                                              monkeypatch):
+    """The flags of test_interrupted_search_resumed_equals_uninterrupted (compiled already)."""
+    import shutil
+
+    monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path / "cache"))
+    base = ["--objective", "speed", "--gait", "any", "--fix", "S", "--out", str(tmp_path), *TINY]
+    assert search.main([*base, "--name", "solo", "--stop-after", "1"]) == 0
+    assert "--name solo --resume" in capsys.readouterr().err
+    ck = tmp_path / "solo" / "checkpoint"
+    # Without --resume an unfinished run is not overwritten; with other settings not resumed.
+    assert "--fresh" in _one_error_line(capsys, [*base, "--name", "solo"])
+    line = _one_error_line(capsys, ["--name", "solo", "--out", str(tmp_path), "--resume",
+                                    "--seed", "3"])
+    assert str(ck / "meta.json") in line and "seed" in line
+    # A corrupt state or meta file: one line naming the file.
+    for name, bad in (("state.npz", b"\x00" * 10), ("meta.json", b"{")):
+        shutil.copytree(tmp_path / "solo", tmp_path / f"broken-{name}")
+        path = tmp_path / f"broken-{name}" / "checkpoint" / name
+        path.write_bytes(bad)
+        line = _one_error_line(capsys, ["--name", f"broken-{name}", "--out", str(tmp_path),
+                                        "--resume"])
+        assert str(path) in line
+    # --name and --resume alone continue with the stored settings; a finished run keeps no
+    # checkpoint.
+    assert search.main(["--name", "solo", "--out", str(tmp_path), "--resume"]) == 0
+    best = json.loads((tmp_path / "solo" / "best.json").read_text())
+    assert best["evaluations"] >= 8 and not ck.exists()
+    conf = json.loads((tmp_path / "solo" / "config.json").read_text())
+    assert conf["names"] == ["C.A", "C.B", "C.w"] and conf["frictions"] == 2

@@ -11,6 +11,9 @@ not of the requested `--gait` class (never with `--gait any`), too_slow = mean s
 `min_speed` (objectives that need motion only). |value| < 100 for every objective, so a
 candidate that falls anywhere is worse than every one that does not, and a candidate of another
 gait class is worse than every one of the requested class that does not fall.
+
+An objective may carry a smooth `surrogate` for the gradient method (the tiers have zero
+gradient): a differentiable value of one design's metrics over F samples, lower is better.
 """
 from __future__ import annotations
 
@@ -33,6 +36,8 @@ class Objective:
     description: str
     value: Callable  # (metrics dict of (pop, F), settings) -> (pop,) value in user direction
     needs_motion: bool = True
+    # (metrics dict of (F,), settings) -> scalar to minimise by gradient; None: unsupported
+    surrogate: Callable | None = None
 
     def display(self, fitness):
         """The user-facing value of a fitness (undoes the sign and the tier offset)."""
@@ -52,18 +57,19 @@ def _ok(m):
     return ~(m["fell"] | m["diverged"])
 
 
-def _speed_zero_if_failed(m):
+def speeds(m):
+    """Forward speed per world, (..., F) m/s, with 0 where the world fell or diverged."""
     return jnp.where(_ok(m), jnp.nan_to_num(m["speed"]), 0.0)
 
 
 def _speed(m, s):
-    return jnp.mean(_speed_zero_if_failed(m), axis=-1)
+    return jnp.mean(speeds(m), axis=-1)
 
 
 def _stability(m, s):
     # The paper's measure: the spread of forward speed across friction samples (Fig. 7's bars),
     # as a standard deviation in m/s; higher stability = smaller spread.
-    sp = _speed_zero_if_failed(m)
+    sp = speeds(m)
     return -jnp.std(sp, axis=-1)
 
 
@@ -83,21 +89,44 @@ def _floquet(m, s):
     return jnp.where(jnp.isfinite(mm), mm, 40.0)
 
 
+# Gradient surrogates over one design's F samples (raw metrics, no tiers): a hinge keeps
+# stability and efficiency from being won by standing still.
+def _too_slow(m, s):
+    return jnp.maximum(s.min_speed - jnp.mean(m["speed"]), 0.0)
+
+
+def _speed_surrogate(m, s):
+    return -jnp.mean(m["speed"])
+
+
+def _stability_surrogate(m, s):
+    return jnp.std(m["speed"]) + 10.0 * _too_slow(m, s)
+
+
+def _efficiency_surrogate(m, s):
+    return jnp.mean(m["hip_work"] / jnp.maximum(m["distance"], 1e-2)) + 10.0 * _too_slow(m, s)
+
+
+def _target_surrogate(m, s):
+    return (jnp.mean(m["speed"]) - s.target_speed) ** 2
+
+
 REGISTRY: dict[str, Objective] = {
     "speed": Objective("speed", "max", "m/s",
                        "mean forward speed across friction samples; falls count as zero", _speed,
-                       needs_motion=False),
+                       needs_motion=False, surrogate=_speed_surrogate),
     "stability": Objective("stability", "max", "m/s",
                            "minus the standard deviation of speed across friction samples "
                            "(the paper's Fig. 7 spread), among candidates that never fall and "
-                           "move at least --min-speed", _stability),
+                           "move at least --min-speed", _stability,
+                           surrogate=_stability_surrogate),
     "efficiency": Objective("efficiency", "min", "-",
                             "mechanical cost of transport of the hip servos (mean across "
                             "friction samples), at a mean speed of at least --min-speed",
-                            _efficiency),
+                            _efficiency, surrogate=_efficiency_surrogate),
     "target-speed": Objective("target-speed", "min", "m/s",
                               "|mean speed - --speed V| across friction samples", _target,
-                              needs_motion=False),
+                              needs_motion=False, surrogate=_target_surrogate),
     "floquet": Objective("floquet", "min", "-",
                          "largest Floquet multiplier magnitude of the periodic gait at mu_stick "
                          "= 0.75, mu_slide = 0.55 (jacfwd through one hip period; < 1 is "
@@ -108,9 +137,35 @@ GAIT_CHOICES = ("walk", "run", "any")
 
 
 def get(name: str) -> Objective:
+    """The objective `name`; ParamError listing the registry for an unknown name."""
     if name not in REGISTRY:
         raise ParamError(f"unknown objective {name!r}; allowed: {', '.join(REGISTRY)}")
     return REGISTRY[name]
+
+
+def surrogate_of(name: str) -> Callable:
+    """The gradient surrogate of objective `name`; ParamError listing those that have one."""
+    obj = get(name)
+    if obj.surrogate is None:
+        allowed = ", ".join(n for n, o in REGISTRY.items() if o.surrogate is not None)
+        raise ParamError(f"--method gradient does not support --objective {name} "
+                         f"(allowed: {allowed})")
+    return obj.surrogate
+
+
+def tiers(m: dict, gait_idx, gait: str, slow=None):
+    """The penalty tier (pop,) of metrics (pop, F): 4 * fell + 2 * wrong_gait + 1 * too_slow.
+
+    fell: a fall or divergence on any sample; wrong_gait: some sample not of class `gait`
+    (never for "any"); too_slow: the boolean (pop,) `slow`, or never if None.
+    """
+    fell = jnp.any(~_ok(m), axis=-1)
+    if gait == "any":
+        wrong = jnp.zeros_like(fell)
+    else:
+        wrong = jnp.any(gait_idx != metrics.GAIT_INDEX[gait], axis=-1)
+    slow = jnp.zeros_like(fell) if slow is None else slow
+    return 4.0 * fell + 2.0 * wrong + 1.0 * slow
 
 
 def fitness(obj: Objective, m: dict, gait_idx, s: Settings):
@@ -119,15 +174,10 @@ def fitness(obj: Objective, m: dict, gait_idx, s: Settings):
     signed = -value if obj.direction == "max" else value
     signed = jnp.clip(jnp.nan_to_num(signed, nan=TIER / 2 - 1, posinf=TIER / 2 - 1,
                                      neginf=-(TIER / 2 - 1)), -(TIER / 2 - 1), TIER / 2 - 1)
-    fell = jnp.any(~_ok(m), axis=-1)
-    if s.gait == "any":
-        wrong = jnp.zeros_like(fell)
-    else:
-        wrong = jnp.any(gait_idx != metrics.GAIT_INDEX[s.gait], axis=-1)
-    slow = (_speed(m, s) < s.min_speed) if obj.needs_motion else jnp.zeros_like(fell)
-    tier = 4.0 * fell + 2.0 * wrong + 1.0 * slow
-    return TIER * tier + signed
+    slow = (_speed(m, s) < s.min_speed) if obj.needs_motion else None
+    return TIER * tiers(m, gait_idx, s.gait, slow) + signed
 
 
 def tier_of(f):
+    """The tier of a fitness (what `tiers` added, TIER per unit)."""
     return jnp.floor((jnp.asarray(f) + TIER / 2) / TIER)
