@@ -3,7 +3,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from biped_opt import onebody, params
+from biped_opt import params
+from biped_opt import onebody as onebody_command
+from biped_opt.experiments import onebody
 from biped_opt.sim import simulator as sim
 
 
@@ -40,7 +42,7 @@ def test_fitness_formula_on_synthetic_metrics(monkeypatch):
 
     monkeypatch.setattr(sim, "evaluate", fake_evaluate)
     f = onebody.make_fitness(sim.SimConfig(duration=0.1), F)
-    fit = np.asarray(f(jnp.zeros((pop, 18)), jax.random.PRNGKey(0)))
+    fit = np.asarray(f(jax.random.PRNGKey(0), jnp.zeros((pop, 18))))
     # cand 0: -(0.3) + 10*0 - 0.6 + 10*0.1 = 0.1
     assert abs(fit[0] - 0.1) < 1e-5
     # cand 1: its run sample 0 fell -> +400, a fallen sample is also not a run -> +200, and
@@ -76,8 +78,34 @@ def test_missing_seed_front_exits_2_with_one_line(tmp_path, capsys):
     import pytest
 
     with pytest.raises(SystemExit) as e:
-        onebody.main(["--seed-front", str(tmp_path / "nowhere"), "--budget", "1",
+        onebody_command.main(["--seed-front", str(tmp_path / "nowhere"), "--budget", "1",
                       "--out", str(tmp_path / "out")])
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "nowhere" in err[0]
+
+
+def _one_error_line(capsys, argv) -> str:
+    import pytest
+
+    with pytest.raises(SystemExit) as e:
+        onebody_command.main(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:"), err
+    return err[0]
+
+
+def test_resume_without_checkpoint_and_corrupt_checkpoint_exit_2(tmp_path, capsys):
+    from biped_opt.experiments.checkpoint import Checkpoint
+
+    out = tmp_path / "out"
+    assert str(out / "checkpoint") in _one_error_line(capsys, ["--out", str(out), "--resume"])
+    cfg = onebody.OneBodyConfig(budget=4, frictions=2, duration=0.1)
+    Checkpoint(out / "checkpoint", cfg.record())
+    bad = out / "checkpoint" / "state.npz"
+    bad.write_bytes(b"\x00" * 10)
+    # --resume alone reads the stored settings, then finds the corrupt state.
+    assert str(bad) in _one_error_line(capsys, ["--out", str(out), "--resume"])
+    assert "--fresh" in _one_error_line(capsys, ["--out", str(out), "--budget", "4"])
+    assert bad.exists()

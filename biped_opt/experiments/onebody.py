@@ -1,0 +1,269 @@
+"""One body that walks and runs: the joint search over [S, C1, C2] and its analysis.
+
+CMA-ES searches one spring set S and two controls C1 (walk) and C2 (run), an 18-dimensional
+vector in the bounds of `params.SEARCH_BOUNDS`. The fitness (minimised) of a candidate is
+
+    sum over g in (walk: C1, run: C2) of  TIER * tier_g - speed_g + 10 * spread_g
+
+with tier_g = `objectives.tiers` of gait g's worlds (4 for a fall or divergence on any friction
+sample, 2 for some sample not of class g), speed_g the mean speed (m/s, falls as 0, clipped to
++-5) and spread_g its standard deviation across the samples (the paper's stability). Then, for
+the best body: the Floquet multipliers of both gaits and a walk-to-run transition map (the
+control interpolated linearly from C1 to C2). `run_onebody` writes the outputs; it reports
+through `progress_fn(record)` after every generation and owns no terminal.
+"""
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+
+from biped_opt import cli, io, optim, params, viz
+from biped_opt.analysis import period_map
+from biped_opt.experiments.checkpoint import Checkpoint
+from biped_opt.experiments.runlog import RunLog
+from biped_opt.params import ParamError
+from biped_opt.problems import batches, objectives
+from biped_opt.sim import metrics, model, sharding, simulator as sim
+
+S_NAMES = params.S_NAMES
+C_NAMES = params.C_NAMES
+NAMES = S_NAMES + tuple(f"C1.{n[2:]}" for n in C_NAMES) + tuple(f"C2.{n[2:]}" for n in C_NAMES)
+GAITS = ("walk", "run")  # C1, C2
+
+
+@dataclasses.dataclass(frozen=True)
+class OneBodyConfig:
+    """Everything the one-body search's numbers depend on (flags of `python -m
+    biped_opt.onebody`): budget (candidates; None: 3000 on a GPU, 48 on the CPU), popsize
+    (None: 4 + 3 ln 18), IPOP restarts, sigma0 (fraction of the bounds), frictions (samples per
+    candidate and gait), duration (s), seed, no_floquet (skip the multipliers), seed_front (a
+    Pareto map's folder to seed the start from, or None)."""
+
+    budget: int | None = None
+    popsize: int | None = None
+    restarts: int = 2
+    sigma0: float = 0.15
+    frictions: int = 10
+    duration: float = 10.0
+    seed: int = 0
+    no_floquet: bool = False
+    seed_front: str | None = None
+
+    def __post_init__(self):
+        for flag, v in (("--budget", 1 if self.budget is None else self.budget),
+                        ("--frictions", self.frictions)):
+            if v < 1:
+                raise ParamError(f"{flag}={v} must be a positive integer")
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise ParamError(f"--duration={self.duration} must be a positive number of seconds")
+        if not (0 < self.sigma0 <= 1):
+            raise ParamError(f"--sigma0={self.sigma0} must be in (0, 1]")
+
+    def record(self) -> dict:
+        """What the checkpoint hashes: the fields and the model."""
+        return {**dataclasses.asdict(self), "model": repr(model.Geometry()),
+                "jacobian": sim.SimConfig.jacobian}
+
+
+@dataclasses.dataclass(frozen=True)
+class OneBodyRun:
+    """What `run_onebody` did: the optimiser's result, the best body's walk and run designs,
+    the summary lines (also in summary.txt) and whether it qualifies."""
+
+    result: optim.SearchResult
+    walk: dict
+    run: dict
+    lines: list[str]
+    qualifies: bool
+
+
+def default_budget() -> int:
+    """Candidates without --budget: 3000 on a GPU, 48 on the CPU."""
+    return 3000 if jax.default_backend() != "cpu" else 48
+
+
+def bounds() -> tuple[np.ndarray, np.ndarray]:
+    """The box of the joint vector (18,): S's, C1's and C2's search bounds."""
+    lo = [params.SEARCH_BOUNDS[n][0] for n in S_NAMES + C_NAMES + C_NAMES]
+    hi = [params.SEARCH_BOUNDS[n][1] for n in S_NAMES + C_NAMES + C_NAMES]
+    return np.array(lo), np.array(hi)
+
+
+def split(x) -> tuple[dict, dict]:
+    """A joint vector (18,) -> (walk design, run design) as dotted-name dicts."""
+    x = np.asarray(x, float)
+    s = dict(zip(S_NAMES, x[:12]))
+    walk = {**s, **dict(zip(C_NAMES, x[12:15]))}
+    run = {**s, **dict(zip(C_NAMES, x[15:18]))}
+    return walk, run
+
+
+def start_point() -> np.ndarray:
+    """The run springs with C_walk and C_run: the paper's two controls on one body."""
+    w, r = params.preset("walk"), params.preset("run")
+    return np.array([r[n] for n in S_NAMES] + [w[n] for n in C_NAMES] + [r[n] for n in C_NAMES])
+
+
+def make_fitness(cfg: sim.SimConfig, n_friction: int) -> Callable:
+    """The fitness f(key, x (pop, 18)) -> (pop,) of the module docstring (minimised); key
+    draws the generation's friction samples, the same for every candidate and both gaits."""
+
+    def f(key, x):
+        pop = x.shape[0]
+        fr = batches.friction_samples(key, n_friction)
+        # Designs ordered (candidate, gait): the springs twice, then C1 and C2 in turn.
+        designs = {n: jnp.repeat(x[:, i], 2) for i, n in enumerate(S_NAMES)}
+        for j, n in enumerate(C_NAMES):
+            designs[n] = jnp.stack([x[:, 12 + j], x[:, 15 + j]], axis=1).reshape(-1)
+        m = sim.evaluate(cfg, sharding.constrain(batches.cross(designs, fr)))
+        m = {k: v.reshape(pop, 2, n_friction) for k, v in m.items()}
+        g = metrics.classify_index(m, cfg.metric)
+        total = 0.0
+        for j, gait in enumerate(GAITS):
+            mj = {k: v[:, j] for k, v in m.items()}
+            sp = objectives.speeds(mj)
+            total = total + objectives.TIER * objectives.tiers(mj, g[:, j], gait) \
+                - jnp.clip(jnp.mean(sp, -1), -5, 5) + 10.0 * jnp.std(sp, -1)
+        return total
+
+    return f
+
+
+def front_pairs(front: pd.DataFrame) -> np.ndarray:
+    """Joint start vectors [S, C1, C2] from a Pareto front (`pareto`, `recheck_front.py`).
+
+    Every walk or run member that is Floquet-stable (column `floquet_stable`; all walk and run
+    members if the table has none) keeps its springs and its own control for its own gait, and
+    takes each stable member of the other gait's control for the other one. Returns (n, 18).
+    """
+    cls = front["gait"]
+    ok = front["floquet_stable"].astype(bool) if "floquet_stable" in front else True
+    walks, runs = front[(cls == "walk") & ok], front[(cls == "run") & ok]
+    rows = []
+    for own, other, walk_is_own in ((walks, runs, True), (runs, walks, False)):
+        for _, body in own.iterrows():
+            s = [float(body[n]) for n in S_NAMES]
+            c_own = [float(body[n]) for n in C_NAMES]
+            for _, o in other.iterrows():
+                c_other = [float(o[n]) for n in C_NAMES]
+                rows.append(s + (c_own + c_other if walk_is_own else c_other + c_own))
+    if not rows:
+        raise ParamError("--seed-front: the front has no stable walk or run member to start from")
+    return np.array(rows)
+
+
+def best_seed(f, pairs: np.ndarray, lo, hi, key, chunk: int = 64) -> tuple[np.ndarray, np.ndarray]:
+    """Fitness of every start vector (one friction draw for all); the best one and all values."""
+    x = np.clip(pairs, lo, hi)
+    n = len(x)
+    pad = np.concatenate([x, np.repeat(x[-1:], -n % chunk, axis=0)])
+    vals = np.concatenate([np.asarray(f(key, jnp.asarray(pad[i:i + chunk], jnp.float32)))
+                           for i in range(0, len(pad), chunk)])[:n]
+    return x[int(np.nanargmin(vals))], vals
+
+
+def transition(cfg: sim.SimConfig, walk: dict, run: dict, fr, n: int = 21) -> pd.DataFrame:
+    """The control interpolated from walk's to run's (s = 0 ... 1, n steps) on one body, over
+    the friction samples `fr`: one row per (s, sample) with the metrics."""
+    s = np.linspace(0, 1, n)
+    des = {k: np.full(n, walk[k]) for k in S_NAMES}
+    for k in C_NAMES:
+        des[k] = (1 - s) * walk[k] + s * run[k]
+    batch = batches.cross(des, fr)
+    out = sim.evaluate_np(cfg, batch)
+    F = len(fr["mu_stick"])
+    return pd.DataFrame({"s": np.repeat(s, F), **{k: batch[k] for k in C_NAMES},
+                         "mu_stick": batch["mu_stick"], "mu_slide": batch["mu_slide"], **out})
+
+
+def _ends(tr: pd.DataFrame) -> dict:
+    """Gait classes, speed (falls excluded) and falls at s = 0 (walk) and s = 1 (run)."""
+    ends = {}
+    for label, s_val in (("walk", 0.0), ("run", 1.0)):
+        g = tr[tr["s"] == s_val]
+        ok = ~(g["fell"] | g["diverged"])
+        ends[label] = {"gaits": g["gait"].value_counts().to_dict(),
+                       "speed_mean": float(g.loc[ok, "speed"].mean()) if ok.any() else None,
+                       "speed_std": float(g.loc[ok, "speed"].std(ddof=0)) if ok.any() else None,
+                       "falls": int((~ok).sum())}
+    return ends
+
+
+def _multipliers(cfg, walk: dict, run: dict) -> dict:
+    """Floquet multipliers of both gaits at the centre of the friction ranges."""
+    mult = {}
+    try:
+        for label, d in (("walk", walk), ("run", run)):
+            r = period_map.analyse(cfg, dict(d, mu_stick=0.75, mu_slide=0.55), fd_check=False)
+            mult[label] = {"max_multiplier": float(r["max_multiplier"]),
+                           "stable": bool(r["stable"])}
+    except Exception as e:  # noqa: BLE001 - report, do not lose the search
+        mult = {"error": f"{type(e).__name__}: {e}"}
+    return mult
+
+
+def run_onebody(cfg: OneBodyConfig, out_dir, *, resume: bool = False, fresh: bool = False,
+                progress_fn: Callable[[dict], None] = lambda rec: None,
+                on_seeded: Callable[[str], None] = lambda line: None) -> OneBodyRun:
+    """Run (or continue, `resume`) the one-body search `cfg`, writing its outputs to `out_dir`:
+    best.json, walk.json, run.json, history, transition (table and figure), summary.txt, and
+    seeds (with seed_front). `fresh` discards an unfinished checkpoint; a finished run removes
+    its checkpoint. `on_seeded` gets a line about the seeding from a front."""
+    if cfg.budget is None:
+        cfg = dataclasses.replace(cfg, budget=default_budget())
+    out = pathlib.Path(out_dir)
+    ck = Checkpoint(out / "checkpoint", cfg.record(), resume=resume, fresh=fresh)
+    log = RunLog(ck, resume)
+    scfg = sim.SimConfig.for_duration(cfg.duration)
+    lo, hi = bounds()
+    x0 = np.clip(start_point(), lo, hi)
+    f = make_fitness(scfg, cfg.frictions)
+    if cfg.seed_front and log.state is None:
+        front = io.load_table(pathlib.Path(cfg.seed_front) / "front.parquet")
+        pairs = front_pairs(front)
+        x0, vals = best_seed(f, pairs, lo, hi, jax.random.PRNGKey(cfg.seed + 500))
+        io.write_table(pd.DataFrame(pairs, columns=list(NAMES)).assign(fitness=vals),
+                       out / "seeds")
+        on_seeded(f"seeded from {cfg.seed_front}: {len(pairs)} pairings of stable front members, "
+                  f"best fitness {np.nanmin(vals):.3f}")
+    res = optim.run_cmaes(f, x0, cfg.sigma0, optim.Bounds(lo, hi), popsize=cfg.popsize,
+                          max_evals=cfg.budget, restarts=cfg.restarts,
+                          key=jax.random.PRNGKey(cfg.seed),
+                          callback=lambda st, rec: progress_fn(log.add(st, rec)),
+                          state=log.state, restart_from="x0")
+    walk, run = split(res.best_x)
+    io.write_table(pd.DataFrame(log.history), out / "history")
+    tr = transition(scfg, walk, run, batches.sample_friction(jax.random.PRNGKey(cfg.seed + 1000),
+                                                             cfg.frictions))
+    io.write_table(tr, out / "transition")
+    ends = _ends(tr)
+    for label, d in (("walk", walk), ("run", run)):
+        io.write_json(out / f"{label}.json", {"params": d})
+    mult = {} if cfg.no_floquet else _multipliers(scfg, walk, run)
+    qualifies = (ends["walk"]["gaits"] == {"walk": cfg.frictions}
+                 and ends["run"]["gaits"] == {"run": cfg.frictions}
+                 and all(v.get("stable", False) for v in mult.values() if isinstance(v, dict))
+                 and bool(mult) and "error" not in mult)
+    io.write_json(out / "best.json", {"S": {k: walk[k] for k in S_NAMES},
+                                      "C1": {k: walk[k] for k in C_NAMES},
+                                      "C2": {k: run[k] for k in C_NAMES},
+                                      "fitness": res.best_f, "evaluations": res.evaluations,
+                                      "fresh_samples": ends, "floquet": mult,
+                                      "qualifies": qualifies, "device": cli.device_name()})
+    viz.transition_figure(tr, out / "transition.png",
+                          f"one body, control C1 -> C2 ({cli.device_name()})")
+    lines = [f"one-body search: {res.evaluations} candidates on {cli.device_name()} in "
+             f"{log.wall_s():.0f} s; "
+             + ("FOUND a body that walks (C1) and runs (C2), both stable"
+                if qualifies else "no candidate qualified; closest shown")]
+    for label in ("walk", "run"):
+        lines.append(f"  {label}: {ends[label]} floquet {mult.get(label)}")
+    io.atomic_write_text(out / "summary.txt", "\n".join(lines) + "\n")
+    ck.finish()
+    return OneBodyRun(res, walk, run, lines, qualifies)
