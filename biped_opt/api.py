@@ -1,0 +1,132 @@
+"""The Python API: what the commands do, as functions a notebook can call.
+
+Each function takes the same config objects the commands build (a design dict in paper units,
+`sim.simulator.SimConfig`, `experiments.study.StudyConfig`, `experiments.pareto.ParetoConfig`)
+and returns DataFrames or typed results; the device is set up once, as the commands do
+(`setup`), so a notebook gets the same numbers as the command line.
+
+    from biped_opt import api
+    table = api.simulate_design(api.preset("run"), frictions=10)
+    study = api.run_study("studies/run_speed.toml", out_dir="runs/studies/run_speed")
+    frame = api.load("results/studies/run_speed")
+
+The names differ from the command modules' (`biped_opt.simulate` is the command), so importing
+a command never rebinds an API function.
+"""
+from __future__ import annotations
+
+import json
+import pathlib
+from typing import Any, Callable, Mapping
+
+import jax
+import pandas as pd
+
+from biped_opt import cli, io, params
+from biped_opt.analysis import period_map
+from biped_opt.experiments import pareto as pareto_runner
+from biped_opt.experiments import study as study_runner
+from biped_opt.params import ParamError
+from biped_opt.problems import batches
+from biped_opt.sim import simulator as sim
+
+__all__ = ["setup", "preset", "simulate_design", "trace", "run_study", "pareto_map",
+           "stability", "load"]
+
+_SETUP: list = []
+
+
+def setup(x64: bool = False) -> None:
+    """The commands' device set-up (compilation cache, one host device per CPU core, float64 on
+    request); called by every function here, effective before JAX's first computation."""
+    if not _SETUP:
+        cli.setup_jax(x64)
+        _SETUP.append(x64)
+    elif x64 and not jax.config.jax_enable_x64:
+        jax.config.update("jax_enable_x64", True)
+
+
+def preset(name: str) -> dict[str, float]:
+    """A named design ("walk" or "run"): springs S and control C in paper units."""
+    return params.preset(name)
+
+
+def simulate_design(design: Mapping[str, float], *, frictions: int = 10, seed: int = 0,
+                    config: sim.SimConfig | None = None) -> pd.DataFrame:
+    """One design over `frictions` samples of the paper's friction ranges, as `simulate` does.
+
+    Returns:
+      One row per friction sample: mu_stick, mu_slide, seed and every metric (units in
+      docs/columns.md), with the gait class; a fallen or diverged sample says so in `gait`.
+    """
+    setup()
+    design = params.check_params(design)
+    cfg = config or sim.SimConfig()
+    fr = batches.sample_friction(jax.random.PRNGKey(seed), frictions)
+    out = sim.evaluate_np(cfg, batches.broadcast(design, fr))
+    return pd.DataFrame({"mu_stick": fr["mu_stick"], "mu_slide": fr["mu_slide"], "seed": seed,
+                         **out})
+
+
+def trace(design: Mapping[str, float], *, mu_stick: float = 0.75, mu_slide: float = 0.55,
+          config: sim.SimConfig | None = None) -> dict:
+    """The decimated time series of one rollout (`sim.simulator.trace`), for figures."""
+    setup()
+    p = dict(params.check_params(design), mu_stick=mu_stick, mu_slide=mu_slide)
+    return sim.trace(config or sim.SimConfig(), p)
+
+
+def run_study(study, out_dir=None, *, resume: bool = False, fresh: bool = False,
+              progress_fn: Callable[[int, int], None] = lambda done, total: None
+              ) -> study_runner.StudyRun:
+    """Run a study (a TOML path or a `StudyConfig`) and write its outputs, as `study` does.
+
+    Args:
+      study: path of a study file, or its `StudyConfig`.
+      out_dir: output folder (default runs/studies/<name>).
+      resume, fresh: continue or discard an unfinished checkpoint there.
+      progress_fn: called as progress_fn(worlds done, worlds in all).
+
+    Returns:
+      `StudyRun` (`.table`: one row per world).
+    """
+    setup()
+    config = study if isinstance(study, study_runner.StudyConfig) else study_runner.load_study(study)
+    out = pathlib.Path(out_dir or pathlib.Path("runs/studies") / config.name)
+    run = study_runner.run_study(config, out, resume=resume, fresh=fresh, progress_fn=progress_fn)
+    study_runner.write_outputs(config, run, out, cli.device_name())
+    return run
+
+
+def pareto_map(config: pareto_runner.ParetoConfig, out_dir, **kw):
+    """The speed/stability map (`experiments.pareto.run`; keywords as there)."""
+    setup()
+    return pareto_runner.run(config, out_dir, **kw)
+
+
+def stability(design: Mapping[str, float], *, mu_stick: float = 0.75, mu_slide: float = 0.55,
+              x64: bool = True, config: sim.SimConfig | None = None, **kw) -> dict:
+    """Periodic orbit and Floquet multipliers of one design (`analysis.period_map.analyse`;
+    keywords as there). float64 by default, as `make stability`."""
+    setup(x64)
+    p = dict(params.check_params(design), mu_stick=mu_stick, mu_slide=mu_slide)
+    return period_map.analyse(config or sim.SimConfig(), p, **kw)
+
+
+def load(folder) -> pd.DataFrame | dict[str, Any]:
+    """Any result folder or file: a study, map or search folder's main table as a DataFrame
+    (table, points, history, in that order), a JSON file as a dict, a table file as a
+    DataFrame. ParamError naming the path if there is nothing to read."""
+    path = pathlib.Path(folder)
+    if path.is_file():
+        if path.suffix == ".json":
+            try:
+                return json.loads(path.read_text())
+            except ValueError:
+                raise ParamError(f"{str(path)!r} is not valid JSON") from None
+        return io.load_table(path)
+    for stem in ("table", "points", "history"):
+        for suffix in (".parquet", ".csv"):
+            if (path / f"{stem}{suffix}").is_file():
+                return io.load_table(path / f"{stem}{suffix}")
+    raise ParamError(f"{str(path)!r} holds no result table (table, points or history)")

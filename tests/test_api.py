@@ -1,0 +1,53 @@
+"""The Python API (biped_opt.api) returns what the commands write, and the docs' notebook
+example runs as a script."""
+import json
+import pathlib
+import runpy
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from biped_opt import api, simulate, study
+from biped_opt.params import ParamError
+from biped_opt.sim.simulator import SimConfig
+
+ROOT = pathlib.Path(__file__).parents[1]
+
+
+def test_simulate_design_equals_the_command(capsys):
+    frame = api.simulate_design(api.preset("run"), frictions=3, seed=4,
+                                config=SimConfig.for_duration(0.4))
+    assert simulate.run(["--preset", "run", "--frictions", "3", "--seed", "4",
+                         "--duration", "0.4", "--json", "--figures", "none"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert list(frame["gait"]) == [r["gait"] for r in rows]
+    np.testing.assert_array_equal(frame["speed"].to_numpy(), [r["speed"] for r in rows])
+    np.testing.assert_array_equal(frame["mu_stick"].to_numpy(), [r["mu_stick"] for r in rows])
+
+
+def test_run_study_equals_the_command(tmp_path):
+    f = tmp_path / "mini.toml"
+    f.write_text('name = "mini"\npreset = "walk"\nduration = 0.4\n[friction]\nsamples = 2\n'
+                 '[sweep]\n"C.B" = [0.0, 2.0]\n')
+    run = api.run_study(f, out_dir=tmp_path / "api")
+    assert study.main([str(f), "--out", str(tmp_path / "cmd")]) == 0
+    pd.testing.assert_frame_equal(run.table.reset_index(drop=True),
+                                  api.load(tmp_path / "cmd"), check_dtype=False)
+    pd.testing.assert_frame_equal(api.load(tmp_path / "api"), api.load(tmp_path / "cmd"))
+
+
+def test_load_reads_folders_and_json_and_refuses_nothing(tmp_path):
+    assert len(api.load(ROOT / "results/studies/run_speed")) == 610
+    assert "S.K11" in json.dumps(api.load(ROOT / "results/one_body/run.json"))
+    with pytest.raises(ParamError, match="holds no result table"):
+        api.load(tmp_path)
+
+
+def test_notebook_example_runs_as_a_script(tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    monkeypatch.setenv("QUICK", "1")
+    monkeypatch.setenv("OUT", str(tmp_path))
+    runpy.run_path(str(ROOT / "docs/examples/quickstart.py"), run_name="__main__")
+    assert (tmp_path / "speed.png").stat().st_size > 1000
+    assert len(api.load(tmp_path / "mini_run_speed")) == 3 * 2
