@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import contextlib
 import os
@@ -181,3 +182,19 @@ def add_rollout_args(p: argparse.ArgumentParser, *, duration: float = 10.0,
                        help=f"friction samples per design, drawn in the paper's ranges "
                             f"(default {frictions})")
     p.add_argument("--seed", type=int, default=0, help=f"{seed_help} (default 0)")
+
+
+def config_flags(ns: argparse.Namespace, config_cls) -> dict:
+    """The values in `ns` of the fields of the dataclass `config_cls` (flags whose dest is a
+    field name), {field: value}."""
+    names = {f.name for f in dataclasses.fields(config_cls)}
+    return {k: v for k, v in vars(ns).items() if k in names}
+
+
+def given_flags(p: argparse.ArgumentParser, argv, config_cls) -> dict:
+    """The `config_flags` that `argv` gives explicitly (for --resume: the stored settings with
+    only these on top). argparse keeps attributes already set on the namespace, so a field
+    that starts as None and is still None was not given."""
+    ns = argparse.Namespace(**dict.fromkeys(f.name for f in dataclasses.fields(config_cls)))
+    return {k: v for k, v in config_flags(p.parse_args(argv, ns), config_cls).items()
+            if v is not None}

@@ -40,7 +40,6 @@ from biped_opt.params import ParamError
 
 RESULTS = pathlib.Path("results/one_body")
 D = exp.OneBodyConfig()  # the defaults of every flag that is a config field
-FIELDS = {f.name for f in dataclasses.fields(exp.OneBodyConfig)}
 
 
 def parser():
@@ -72,15 +71,12 @@ def config(argv, a) -> exp.OneBodyConfig:
     """The frozen config: from the flags, or on --resume from the stored config with the flags
     given on top (a checkpoint made otherwise is refused)."""
     if not a.resume:
-        return exp.OneBodyConfig(**{k: v for k, v in vars(a).items() if k in FIELDS})
+        return exp.OneBodyConfig(**cli.config_flags(a, exp.OneBodyConfig))
     if a.fresh:
         raise ParamError("--resume and --fresh exclude each other")
     stored = checkpoint.stored_config(pathlib.Path(a.out) / "checkpoint")
-    # argparse keeps attributes already set: the fields start as None, so only given flags
-    # are not None afterwards.
-    given = parser().parse_args(argv, argparse.Namespace(**dict.fromkeys(FIELDS)))
-    flags = {k: v for k, v in vars(given).items() if k in FIELDS and v is not None}
-    return exp.OneBodyConfig(**{**{k: stored[k] for k in FIELDS if k in stored}, **flags})
+    return exp.OneBodyConfig.from_record(stored, **cli.given_flags(parser(), argv,
+                                                                   exp.OneBodyConfig))
 
 
 def main(argv=None) -> int:

@@ -36,8 +36,6 @@ from biped_opt.problems import objectives
 
 RESULTS = pathlib.Path("results/search")
 D = exp.SearchConfig()  # the defaults of every flag that is a config field
-# Flags that are SearchConfig fields; the others name the run, not its numbers.
-FIELDS = {f.name for f in dataclasses.fields(exp.SearchConfig)}
 
 
 def parser():
@@ -89,27 +87,18 @@ def parser():
     return p
 
 
-def _flags(ns) -> dict:
-    """SearchConfig fields from a namespace (--fix as a tuple)."""
-    kw = {k: v for k, v in vars(ns).items() if k in FIELDS}
-    if "fix" in kw:
-        kw["fix"] = tuple(kw["fix"] or ())
-    return kw
-
-
 def config(argv, a) -> exp.SearchConfig:
     """The frozen config: from the flags, or on --resume from the run's stored config with the
     flags given on top (a checkpoint made otherwise is refused)."""
     if not a.resume:
-        return exp.SearchConfig(**_flags(a))
+        return exp.SearchConfig(**{**cli.config_flags(a, exp.SearchConfig),
+                                   "fix": tuple(a.fix or ())})
     if a.fresh:
         raise ParamError("--resume and --fresh exclude each other")
-    stored = checkpoint.stored_config(_out(a) / "checkpoint")
-    # argparse keeps attributes already set: the fields start as None, so only given flags
-    # are not None afterwards.
-    given = parser().parse_args(argv, argparse.Namespace(**dict.fromkeys(FIELDS)))
-    return exp.SearchConfig.from_record(
-        stored, **{k: v for k, v in _flags(given).items() if v is not None and v != ()})
+    given = cli.given_flags(parser(), argv, exp.SearchConfig)
+    if "fix" in given:  # a list of --fix items
+        given["fix"] = tuple(given["fix"])
+    return exp.SearchConfig.from_record(checkpoint.stored_config(_out(a) / "checkpoint"), **given)
 
 
 def _out(a) -> pathlib.Path:

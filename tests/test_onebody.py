@@ -7,6 +7,7 @@ from biped_opt import params
 from biped_opt import onebody as onebody_command
 from biped_opt.experiments import onebody
 from biped_opt.sim import simulator as sim
+from cli_checks import one_error_line
 
 
 def test_joint_vector_splits_into_one_body_with_two_controls():
@@ -85,27 +86,16 @@ def test_missing_seed_front_exits_2_with_one_line(tmp_path, capsys):
     assert len(err) == 1 and "nowhere" in err[0]
 
 
-def _one_error_line(capsys, argv) -> str:
-    import pytest
-
-    with pytest.raises(SystemExit) as e:
-        onebody_command.main(argv)
-    assert e.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error:"), err
-    return err[0]
-
-
 def test_resume_without_checkpoint_and_corrupt_checkpoint_exit_2(tmp_path, capsys):
     from biped_opt.experiments.checkpoint import Checkpoint
 
-    out = tmp_path / "out"
-    assert str(out / "checkpoint") in _one_error_line(capsys, ["--out", str(out), "--resume"])
+    out, main = tmp_path / "out", onebody_command.main
+    assert str(out / "checkpoint") in one_error_line(capsys, main, ["--out", str(out), "--resume"])
     cfg = onebody.OneBodyConfig(budget=4, frictions=2, duration=0.1)
     Checkpoint(out / "checkpoint", cfg.record())
     bad = out / "checkpoint" / "state.npz"
     bad.write_bytes(b"\x00" * 10)
     # --resume alone reads the stored settings, then finds the corrupt state.
-    assert str(bad) in _one_error_line(capsys, ["--out", str(out), "--resume"])
-    assert "--fresh" in _one_error_line(capsys, ["--out", str(out), "--budget", "4"])
+    assert str(bad) in one_error_line(capsys, main, ["--out", str(out), "--resume"])
+    assert "--fresh" in one_error_line(capsys, main, ["--out", str(out), "--budget", "4"])
     assert bad.exists()

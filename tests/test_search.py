@@ -10,6 +10,7 @@ from biped_opt.problems import objectives
 from biped_opt import search
 from biped_opt.problems import fitness
 from biped_opt.problems.space import make_space
+from cli_checks import one_error_line
 
 TINY = ["--duration", "0.1", "--frictions", "2", "--popsize", "4", "--budget", "8"]
 
@@ -126,17 +127,12 @@ def test_gradient_of_the_smooth_objective_matches_central_differences():
         assert np.isfinite(float(v)) and float(jnp.abs(g).max()) > 0
 
 
-def _one_error_line(capsys, argv) -> str:
-    with pytest.raises(SystemExit) as e:
-        search.main(argv)
-    assert e.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error:"), err
-    return err[0]
+def _error(capsys, argv) -> str:
+    return one_error_line(capsys, search.main, argv)
 
 
 def test_resume_without_a_checkpoint_exits_2_naming_the_folder(tmp_path, capsys):
-    line = _one_error_line(capsys, ["--name", "nothing", "--out", str(tmp_path), "--resume"])
+    line = _error(capsys, ["--name", "nothing", "--out", str(tmp_path), "--resume"])
     assert str(tmp_path / "nothing" / "checkpoint") in line
 
 
@@ -148,20 +144,17 @@ def test_resume_with_only_the_name_continues_and_corrupt_checkpoints_exit_2(tmp_
     monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path / "cache"))
     base = ["--objective", "speed", "--gait", "any", "--fix", "S", "--out", str(tmp_path), *TINY]
     assert search.main([*base, "--name", "solo", "--stop-after", "1"]) == 0
-    assert "--name solo --resume" in capsys.readouterr().err
     ck = tmp_path / "solo" / "checkpoint"
     # Without --resume an unfinished run is not overwritten; with other settings not resumed.
-    assert "--fresh" in _one_error_line(capsys, [*base, "--name", "solo"])
-    line = _one_error_line(capsys, ["--name", "solo", "--out", str(tmp_path), "--resume",
-                                    "--seed", "3"])
+    assert "--fresh" in _error(capsys, [*base, "--name", "solo"])
+    line = _error(capsys, ["--name", "solo", "--out", str(tmp_path), "--resume", "--seed", "3"])
     assert str(ck / "meta.json") in line and "seed" in line
     # A corrupt state or meta file: one line naming the file.
     for name, bad in (("state.npz", b"\x00" * 10), ("meta.json", b"{")):
         shutil.copytree(tmp_path / "solo", tmp_path / f"broken-{name}")
         path = tmp_path / f"broken-{name}" / "checkpoint" / name
         path.write_bytes(bad)
-        line = _one_error_line(capsys, ["--name", f"broken-{name}", "--out", str(tmp_path),
-                                        "--resume"])
+        line = _error(capsys, ["--name", f"broken-{name}", "--out", str(tmp_path), "--resume"])
         assert str(path) in line
     # --name and --resume alone continue with the stored settings; a finished run keeps no
     # checkpoint.

@@ -70,6 +70,12 @@ class OneBodyConfig:
         return {**dataclasses.asdict(self), "model": repr(model.Geometry()),
                 "jacobian": sim.SimConfig.jacobian}
 
+    @classmethod
+    def from_record(cls, rec: dict, **overrides) -> "OneBodyConfig":
+        """The config a `record` was made from, with `overrides`."""
+        kw = {f.name: rec[f.name] for f in dataclasses.fields(cls) if f.name in rec}
+        return cls(**{**kw, **overrides})
+
 
 @dataclasses.dataclass(frozen=True)
 class OneBodyRun:

@@ -78,8 +78,9 @@ class SearchConfig:
                             ("--starts", self.starts, self.starts >= 1)):
             if not ok:
                 raise ParamError(f"{flag}={v} is out of range")
-        for flag, v, lo, hi, closed in (
-                ("--sigma0", self.sigma0, 0, 1, False), ("--duration", self.duration, 0, 600, False),
+        for flag, v, lo, hi, closed in (  # closed: lo itself is allowed
+                ("--sigma0", self.sigma0, 0, 1, False),
+                ("--duration", self.duration, 0, 600, False),
                 ("--speed", self.speed, -5, 5, True), ("--min-speed", self.min_speed, -5, 5, True),
                 ("--lr", self.lr, 0, 1, False), ("--horizon", self.horizon, 0, 600, False)):
             if not (math.isfinite(v) and (lo <= v if closed else lo < v) and v <= hi):
