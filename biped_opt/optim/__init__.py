@@ -1,4 +1,5 @@
-"""Searches over a box-bounded real vector: CMA-ES (IPOP/BIPOP), random search, gradient.
+"""Searches over a box-bounded real vector: CMA-ES (IPOP/BIPOP), evosax's other evolution
+strategies, random search, gradient, smoothed gradient and hybrid; multi-fidelity screening.
 
 Generic: nothing here knows the biped. Every objective here is MINIMISED: lower fitness is
 better, everywhere in this package (`best`, `best_f`, `gen_best` and every history column are
@@ -6,7 +7,10 @@ lowest-is-best values).
 
 An objective for the population methods is a batched function
 
-    f(x: (pop, dim) float array) -> (pop,) float array, lower is better,
+    f(key, x: (pop, dim) float array) -> (pop,) float array, lower is better
+
+(or f(x) for a deterministic one; the key is the generation's, so a noisy objective draws
+fresh conditions each generation and every candidate of a generation shares them),
 
 which may return NaN or +-inf for failed candidates (a fallen biped, a diverged rollout).
 Any non-finite fitness is replaced by +inf before the optimiser sees it and before a best is
@@ -32,6 +36,12 @@ Modules:
 * `termination`: the tolerances and stop criteria of a CMA-ES run (`STOP_BITS`).
 * `restarts`: IPOP / BIPOP restarts and `run_cmaes`.
 * `random`: uniform random search; `gradient`: multi-start optax adam.
+* `strategies`: evosax's Sep-CMA-ES, MA-ES, SNES, xNES, Open-ES, ... in the box
+  (`STRATEGIES`, `run_strategy`).
+* `fidelity`: successive-halving screening over a schedule of fidelities.
+* `smoothing`: zero-, first- and alpha-order gradients of the Gaussian-smoothed objective
+  (Suh et al. 2022) and `run_smoothed_gradient`; `hybrid`: `run_hybrid` (ES, then smoothed
+  gradient).
 * `state`: checkpoint serialisation of every state.
 """
 
@@ -44,7 +54,8 @@ from biped_opt.optim.cmaes import (
     default_popsize,
     make_cmaes_generation,
 )
-from biped_opt.optim.driver import SearchResult
+from biped_opt.optim.driver import SearchResult, reevaluate_incumbent
+from biped_opt.optim.fidelity import FidelitySchedule, Screening, screened, successive_halving
 from biped_opt.optim.gradient import GradientState, gradient_init, make_gradient_step, run_gradient
 from biped_opt.optim.random import (
     RandomState,
@@ -54,8 +65,26 @@ from biped_opt.optim.random import (
     random_tell,
     run_random,
 )
+from biped_opt.optim.hybrid import run_hybrid
 from biped_opt.optim.restarts import cmaes_can_restart, cmaes_restart, run_cmaes
+from biped_opt.optim.smoothing import (
+    GradientEstimate,
+    SmoothState,
+    alpha_rule,
+    run_smoothed_gradient,
+    smoothed_gradient,
+)
 from biped_opt.optim.state import state_from_arrays, state_to_arrays
+from biped_opt.optim.strategies import (
+    STRATEGIES,
+    Strategy,
+    StrategyConfig,
+    StrategyState,
+    get_strategy,
+    run_strategy,
+    strategy_init,
+    strategy_method,
+)
 from biped_opt.optim.termination import STOP_BITS, CMATolerances, stop_reasons
 
 __all__ = [
@@ -88,4 +117,23 @@ __all__ = [
     "state_from_arrays",
     "stop_reasons",
     "default_popsize",
+    "reevaluate_incumbent",
+    "STRATEGIES",
+    "Strategy",
+    "StrategyConfig",
+    "StrategyState",
+    "get_strategy",
+    "strategy_init",
+    "strategy_method",
+    "run_strategy",
+    "FidelitySchedule",
+    "Screening",
+    "successive_halving",
+    "screened",
+    "GradientEstimate",
+    "SmoothState",
+    "alpha_rule",
+    "smoothed_gradient",
+    "run_smoothed_gradient",
+    "run_hybrid",
 ]

@@ -13,7 +13,7 @@ Notes on evosax 0.3.2 (checked against its source):
 * `weights_fitness_shaping_fn` ranks with `rankdata` (average ranks) and truncates to int, so
   tied fitness values share one recombination weight (4 ties at the top of 8: the positive
   weights sum to 1.14, not 1); failed candidates all tie at +inf. We pass ordinal ranks
-  (`_ordinal_weights`) instead.
+  (`ordinal_weights`) instead.
 * `CMA_ES._ask` stores the diagonally loaded C (C + 1e-8 I) back into the state every
   generation, and floors eigenvalues at 1e-8: absolute, not relative, so it matters once C
   itself is ~1e-7 (late in a long run). Harmless on our test problems; left as is.
@@ -120,7 +120,7 @@ class CMAState(NamedTuple):
     tol: CMATolerances
 
 
-def _ordinal_weights(population, fitness, state, params):
+def ordinal_weights(population, fitness, state, params):
     """CMA-ES recombination weights by ordinal rank (ties broken by index).
 
     Replaces evosax's `weights_fitness_shaping_fn`, which ranks with
@@ -145,7 +145,7 @@ def _cma_es(popsize: int, dim: int, dtype_name: str) -> CMA_ES:
         return CMA_ES(
             population_size=popsize,
             solution=jnp.zeros((dim,), dtype=dtype_name),
-            fitness_shaping_fn=_ordinal_weights,
+            fitness_shaping_fn=ordinal_weights,
         )
 
 

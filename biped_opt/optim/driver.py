@@ -84,22 +84,36 @@ def _budget_reason(state, generations, max_evals) -> str | None:
     return None
 
 
-def _generation_key(key, generation):
+def generation_key(key, generation):
+    """The key of generation g of a run: split(fold_in(key, g))[0], whatever was resumed."""
     k = jax.random.fold_in(key, generation)
     k_ask, _ = jax.random.split(k)
     return k_ask
 
 
-def _call_objective(f: Callable, x, generation_key):
+def takes_key(f: Callable) -> bool:
+    """Whether a fitness is noisy, f(key, x) (two arguments, the key first), or f(x)."""
+    return len(inspect.signature(f).parameters) >= 2
+
+
+def evaluate(f: Callable, key, x):
+    """(pop,) fitness of (pop, dim) x: f(key, x), or f(x) for a deterministic f."""
+    return f(key, x) if takes_key(f) else f(x)
+
+
+def objective_key(gen_key):
+    """The key a generation hands its objective (its friction samples, say)."""
+    return jax.random.fold_in(gen_key, 0x5EED)
+
+
+def _call_objective(f: Callable, x, gen_key):
     """f(key, x) for a fitness of two arguments (the key first), f(x) for a deterministic one.
 
     The key is derived from the generation's key, so an objective can draw fresh random
     conditions each generation (the biped's friction samples) while the whole generation stays
     one compiled function and resumption stays bitwise exact.
     """
-    if len(inspect.signature(f).parameters) >= 2:
-        return f(jax.random.fold_in(generation_key, 0x5EED), x)
-    return f(x)
+    return evaluate(f, objective_key(gen_key), x)
 
 
 class Method(NamedTuple):
@@ -118,20 +132,73 @@ class Method(NamedTuple):
     metrics: Callable
 
 
+def _reevaluation_keys(gen_key, k: int):
+    # Fresh: derived apart from the population's objective key (fold_in(., 0x5EED)).
+    return jax.random.split(jax.random.fold_in(gen_key, 0xBE57), k)
+
+
+def reevaluate_incumbent(f: Callable, keys, x, fitness, before, after):
+    """Re-score the incumbent and this generation's best on fresh keys; keep the better mean.
+
+    A single noisy evaluation crowns lucky candidates: the minimum of many noisy values is
+    biased low (the winner's curse). Here the incumbent (best_x of `before`) and the
+    generation's best candidate are both evaluated on each of the k keys (the same keys for
+    both: a paired comparison), and the one with the lower mean becomes best_x, with that
+    mean, an estimate on k fresh keys rather than the selected minimum, as best_f. best_f
+    may therefore go up from one generation to the next. Before any finite incumbent the
+    generation's best wins whenever its mean is finite.
+
+    Args:
+        f: f(key, x (2, dim)) -> (2,) fitness, lower is better (jax-traceable).
+        keys: (k,) PRNG keys, fresh for this generation.
+        x: (pop, dim) the generation's candidates.
+        fitness: (pop,) their fitness as the objective returned it.
+        before: the optimiser state before tell (its best_x, best_f: the incumbent).
+        after: the state after tell; returned with best_x, best_f replaced and
+            evaluations increased by 2 k.
+
+    Returns:
+        `after` with the re-evaluated incumbent.
+    """
+    dtype = after.best_f.dtype
+    fitness = jnp.where(jnp.isfinite(fitness), fitness, jnp.inf)
+    challenger = jnp.asarray(x[jnp.argmin(fitness)], dtype)
+    has_incumbent = jnp.isfinite(before.best_f)
+    incumbent = jnp.where(has_incumbent, before.best_x, challenger)
+    pair = jnp.stack([incumbent, challenger])
+    scores = jnp.stack([jnp.asarray(f(k, pair), dtype) for k in keys])  # (k, 2)
+    means = jnp.mean(jnp.where(jnp.isfinite(scores), scores, jnp.inf), axis=0)
+    means = means.at[0].set(jnp.where(has_incumbent, means[0], jnp.inf))
+    take = means[1] < means[0]
+    return after._replace(
+        best_x=jnp.where(take, challenger, incumbent),
+        best_f=jnp.where(take, means[1], means[0]),
+        evaluations=after.evaluations + 2 * len(keys),
+    )
+
+
 @functools.lru_cache(maxsize=128)
-def compiled_generation(method: Method, f: Callable) -> Callable:
+def compiled_generation(method: Method, f: Callable, reevaluate: int = 0) -> Callable:
     """Jitted generation(key, state) -> (state, metrics): ask, evaluate f, tell, metrics.
 
     `key` is the run's key; generation g uses fold_in(key, g) with g = state.generation.
-    Cached per (method, f): pass the same f object to avoid recompiling; compiles once per
-    population size.
+    Cached per (method, f, reevaluate): pass the same f object to avoid recompiling;
+    compiles once per population size.
+
+    With reevaluate = k > 0, f must take a key (f(key, x)); after tell the incumbent is
+    re-scored on k fresh keys (`reevaluate_incumbent`), 2 k more evaluations a generation.
     """
+    if reevaluate and not takes_key(f):
+        raise ValueError("reevaluate_best needs a noisy objective f(key, x); f takes no key")
 
     def generation(key, state):
-        k = _generation_key(key, state.generation)
-        x, state = method.ask(k, state)
+        k = generation_key(key, state.generation)
+        x, asked = method.ask(k, state)
         fitness = _call_objective(f, x, k)
-        state = method.tell(x, fitness, state)
+        state = method.tell(x, fitness, asked)
+        if reevaluate:
+            keys = _reevaluation_keys(k, reevaluate)
+            state = reevaluate_incumbent(f, keys, x, fitness, asked, state)
         return state, method.metrics(fitness, state)
 
     return jax.jit(generation)
@@ -150,7 +217,7 @@ def _host_generation(method: Method, f: Callable) -> Callable:
     """
 
     def generation(key, state):
-        x, state = method.ask(_generation_key(key, state.generation), state)
+        x, state = method.ask(generation_key(key, state.generation), state)
         fitness = jnp.asarray(np.asarray(f(np.asarray(x))))
         state = method.tell_jit(x, fitness, state)
         return state, _jitted_metrics(method.metrics)(fitness, state)
@@ -165,6 +232,7 @@ def run_population(
     state,
     *,
     jit_objective: bool = True,
+    reevaluate_best: int = 0,
     **loop,
 ) -> SearchResult:
     """`run_search` over the generations of a population method, keyed by the run's key.
@@ -176,9 +244,18 @@ def run_population(
         state: the state to start from.
         jit_objective: False for an f that is not jax-traceable (numpy in and out; ask and
             tell stay jitted).
+        reevaluate_best: k > 0 re-scores the incumbent on k fresh keys every generation
+            (`reevaluate_incumbent`; needs a jax-traceable f(key, x)).
         **loop: the budgets, prepare, to_record and callback of `run_search`.
     """
-    generation = compiled_generation(method, f) if jit_objective else _host_generation(method, f)
+    if jit_objective:
+        # Same call as make_cmaes_generation(f) without re-evaluation: one cache entry.
+        extra = (int(reevaluate_best),) if reevaluate_best else ()
+        generation = compiled_generation(method, f, *extra)
+    elif reevaluate_best:
+        raise ValueError("reevaluate_best needs a jax-traceable objective (jit_objective=True)")
+    else:
+        generation = _host_generation(method, f)
     return run_search(functools.partial(generation, key), state, **loop)
 
 

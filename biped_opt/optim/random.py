@@ -135,6 +135,7 @@ def run_random(
     *,
     ftarget: float | None = None,
     jit_objective: bool = True,
+    reevaluate_best: int = 0,
     dtype=None,
 ) -> SearchResult:
     """Minimise f by uniform sampling in the box (a baseline for the other searches).
@@ -152,6 +153,7 @@ def run_random(
         state: a state to resume from.
         ftarget: stop as soon as best_f <= ftarget.
         jit_objective: False for an objective that is not jax-traceable.
+        reevaluate_best: re-score the incumbent on this many fresh keys every generation.
         dtype: working float dtype.
 
     Returns:
@@ -161,6 +163,7 @@ def run_random(
     check_budget(generations, max_evals)
     state = start_state(state, bounds, lambda: random_init(key, bounds, popsize, dtype=dtype))
     return run_population(
-        RANDOM, f, key, state, jit_objective=jit_objective, callback=callback,
+        RANDOM, f, key, state, jit_objective=jit_objective, reevaluate_best=reevaluate_best,
+        callback=callback,
         generations=generations, max_evals=max_evals, ftarget=ftarget,
     )

@@ -165,6 +165,7 @@ def run_cmaes(
     ftarget: float | None = None,
     restart_from: str = "random",
     jit_objective: bool = True,
+    reevaluate_best: int = 0,
     tolfun: float = 1e-11,
     tolx: float = 1e-11,
     tolxup: float = 1e2,
@@ -206,6 +207,8 @@ def run_cmaes(
         restart_from: initial mean of restarted runs: "random", "x0" or "best".
         jit_objective: False for an objective that is not jax-traceable (it then receives
             and returns numpy arrays; ask and tell stay jitted).
+        reevaluate_best: re-score the incumbent on this many fresh keys every generation
+            (`driver.reevaluate_incumbent`; needs f(key, x)); 0 to trust single values.
         tolfun, tolx, tolxup, tolconditioncov, tolstagnation, dtype: see `cmaes_init`.
 
     Returns:
@@ -224,7 +227,7 @@ def run_cmaes(
         _restart_or_stop, key=key, restarts=restarts, bipop=bipop, restart_from=restart_from
     )
     return run_population(
-        CMAES, f, key, state, jit_objective=jit_objective, callback=callback,
-        generations=generations, max_evals=max_evals, ftarget=ftarget,
+        CMAES, f, key, state, jit_objective=jit_objective, reevaluate_best=reevaluate_best,
+        callback=callback, generations=generations, max_evals=max_evals, ftarget=ftarget,
         prepare=prepare, to_record=_cma_record,
     )

@@ -1,6 +1,7 @@
 """Checkpoint serialisation of every optimiser state here, bit for bit.
 
-`state_to_arrays` turns a `CMAState`, `RandomState` or `GradientState` into a flat dict of
+`state_to_arrays` turns a `CMAState`, `RandomState`, `GradientState`, `StrategyState` (kind
+"strategy:<name>") or `SmoothState` into a flat dict of
 numpy arrays (for `np.savez`); `state_from_arrays` rebuilds it, dtypes included, so a search
 resumed from a checkpoint continues exactly as the uninterrupted one.
 """
@@ -17,12 +18,18 @@ from biped_opt.optim.bounds import Bounds
 from biped_opt.optim.cmaes import CMAState, cmaes_init
 from biped_opt.optim.gradient import GradientState, gradient_optimizer
 from biped_opt.optim.random import RandomState, random_init
+from biped_opt.optim.smoothing import SmoothState, smooth_template
+from biped_opt.optim.strategies import StrategyState, strategy_name, strategy_template
 
 _KIND_KEY = "__kind__"
-_KINDS = {"cmaes": CMAState, "random": RandomState, "gradient": GradientState}
+_KINDS = {"cmaes": CMAState, "random": RandomState, "gradient": GradientState,
+          "smoothed": SmoothState}
+_STRATEGY = "strategy:"
 
 
 def _kind_of(state) -> str:
+    if isinstance(state, StrategyState):
+        return _STRATEGY + strategy_name(state)
     for name, cls in _KINDS.items():
         if isinstance(state, cls):
             return name
@@ -36,7 +43,7 @@ def _flatten(state) -> tuple[list[str], list, Any]:
 
 
 def state_to_arrays(state) -> dict[str, np.ndarray]:
-    """Flatten a CMAState, RandomState or GradientState into a dict of numpy arrays.
+    """Flatten any optimiser state of this package into a dict of numpy arrays.
 
     Keys are field paths ("es_state.mean", "best_f", ...) plus "__kind__"; the dict can go
     straight into `np.savez`. Exact: `state_from_arrays(state_to_arrays(s))` equals s bit
@@ -58,6 +65,11 @@ def _template(kind: str, arrays) -> Any:
         return cmaes_init(
             jax.random.key(0), np.full(dim, 0.5), 0.1, pop, bounds, dtype=dtype
         )
+    if kind.startswith(_STRATEGY):
+        pop, dim = arrays["y"].shape
+        return strategy_template(kind[len(_STRATEGY):], pop, dim, arrays["y"].dtype)
+    if kind == "smoothed":
+        return smooth_template(arrays)
     if kind == "random":
         pop, dim = arrays["x"].shape
         return random_init(None, Bounds(np.zeros(dim), np.ones(dim)), pop, arrays["x"].dtype)
