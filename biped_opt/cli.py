@@ -13,6 +13,7 @@ import threading
 import traceback
 
 from biped_opt import io
+from biped_opt.sim import sharding
 from biped_opt.params import ParamError
 
 
@@ -52,8 +53,6 @@ def setup_jax(x64: bool = False) -> None:
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     if x64:
         jax.config.update("jax_enable_x64", True)
-    from biped_opt.sim import sharding
-
     sharding.maybe_initialize_distributed()  # multi-host runs only (BIPED_OPT_COORDINATOR set)
 
 

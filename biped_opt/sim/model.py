@@ -25,6 +25,8 @@ import math
 import mujoco
 import numpy as np
 
+from biped_opt.params import preset
+
 LEGS = ("r", "l")  # right leg follows Eq. (3), left leg Eq. (4) (shifted by pi)
 # Spring order everywhere: S11, S12, S21, S22 (the paper's Eq. 1 column order).
 SPRINGS = ("11", "12", "21", "22")
@@ -89,6 +91,11 @@ class Geometry:
     servo_kp: float = 100.0  # N m / rad
     servo_kv: float = 0.5  # N m s / rad
     servo_torque: float = 10.0  # N m, torque limit
+    # How the hips follow Eq. (3)-(4): "servo" (the PD position servo above tracks P(t)) or
+    # "prescribed" (the hip angle, rate and acceleration are P(t) and its derivatives exactly, as
+    # SimMechanics drives a joint by motion; the servo's gains are unused and the torque that
+    # realises the motion is solved for and reported; `simulator`).
+    hip_drive: str = "servo"
     hip_armature: float = 2e-4  # kg m^2, reflected rotor inertia of the servo gearbox
     joint_armature: float = 1e-6  # kg m^2, knee and ankle (numerical regularisation only)
     # Joint stops (penalty torques, active only beyond the range).
@@ -194,8 +201,6 @@ def string_lengths(g: Geometry) -> dict[str, float]:
     """Length of the inextensible string in series with each spring (m), per docs/model.md."""
     if g.string_reference is None:
         return {s: 0.0 for s in SPRINGS}
-    from biped_opt.params import preset  # local import: params does not depend on model
-
     ref = preset(g.string_reference)
     off = dict(zip(SPRINGS, g.string_offset))
     return {s: max(0.0, L - float(ref[f"S.N{s}"]) + off[s])
