@@ -49,7 +49,8 @@ def main(argv=None) -> int:
             if not a.summarise_only:
                 search.main(flags)
             best = json.loads((pathlib.Path(a.out) / name / "best.json").read_text())
-            wall = time.perf_counter() - t0 if not a.summarise_only else best["wall_s"]
+            wall = (time.perf_counter() - t0 if not a.summarise_only else json.loads(
+                (pathlib.Path(a.out) / name / "run_log.json").read_text())["wall_s"])
             final = pd.read_csv(pathlib.Path(a.out) / name / "final.csv")
             col = next(c for c in final.columns if c.startswith(obj + " ("))
             rows.append({"objective": obj, "method": method, "evaluations": best["evaluations"],

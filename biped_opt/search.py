@@ -43,8 +43,10 @@ def parser():
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--objective", default=D.objective,
                    help=f"what to optimise: {', '.join(objectives.REGISTRY)} (default speed)")
-    p.add_argument("--gait", default=D.gait, help="walk, run or any (default any): candidates of "
-                   "another class rank below every candidate of this class")
+    p.add_argument("--gait", default=D.gait,
+                   help="walk, run or any: candidates of another class rank below every "
+                        "candidate of this class (default: the class of the start, --from; "
+                        "'any' lets the class change)")
     p.add_argument("--method", default=D.method, help="cmaes (default), gradient or random")
     p.add_argument("--from", dest="from_", default=D.from_, metavar="PRESET|FILE",
                    help="start point: a preset (walk, run) or a parameter JSON file "
@@ -122,7 +124,7 @@ def main(argv=None) -> int:
         def progress(rec):
             done = int(rec["evaluations"])
             bar.n = min(done, cfg.budget)
-            bar.set_postfix(gen=rec["generation"], best=f"{rec['best_value']:.4g}",
+            bar.set_postfix(gen=rec["generation"], best=rec["best_label"],
                             evals_s=f"{done / max(rec['wall_s'], 1e-9):.1f}")
             bar.refresh()
 
@@ -136,11 +138,13 @@ def main(argv=None) -> int:
             return 0
         table, res = run.table, run.result
         with pd.option_context("display.width", 200, "display.max_columns", 30):
-            print(table.drop(columns=[c for c in table.columns if c.endswith("_tier")])
-                  .to_string(index=False, float_format=lambda v: f"{v:.4f}"))
+            print(exp.display_table(table).to_string(index=False,
+                                                     float_format=lambda v: f"{v:.4f}"))
         print(f"\n{res.evaluations} candidates x {cfg.frictions} frictions in {run.wall_s:.1f} s "
-              f"on {cli.device_name()}; stop: {res.stop_reason}; wrote {run.out}/",
-              file=sys.stderr)
+              f"on {cli.device_name()}; gait {cfg.gait}"
+              f"{'' if a.gait else ' (the start' + chr(39) + 's class; --gait any lets it change)'}"
+              f"; stop: {res.stop_reason}; wrote {run.out}/", file=sys.stderr)
+        print(exp.verdict(table, cfg), file=sys.stderr)
     return 0
 
 

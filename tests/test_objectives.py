@@ -75,3 +75,41 @@ def test_surrogates_exist_where_the_gradient_method_supports_them():
     assert abs(float(objectives.surrogate_of("target-speed")(m, s)) - 0.04) < 1e-6
     # work per distance (distance floored at 1 cm): (0.5 + 100) / 2, plus the hinge
     assert abs(float(objectives.surrogate_of("efficiency")(m, s)) - 52.25) < 1e-4
+
+
+def test_penalised_fitness_is_labelled_never_a_plain_number():
+    obj = objectives.get("stability")
+    # A candidate that fell on a sample: tier 4 on top of its (display) value 0.
+    fell = objectives.TIER * 4 + 0.0
+    assert objectives.failures(4) == ["falls or diverges"]
+    assert objectives.failures(7) == ["falls or diverges", "changes gait", "too slow"]
+    assert objectives.failures(0) == []
+    assert objectives.label(obj, fell).startswith("falls or diverges (")
+    assert objectives.label(obj, objectives.TIER * 2 + 0.25) == "changes gait (-0.25)"
+    assert objectives.label(obj, 0.0153) == "-0.0153"
+
+
+def test_search_verdict_warns_when_the_best_falls():
+    import pandas as pd
+
+    from biped_opt.experiments import search as exp
+
+    cfg = exp.SearchConfig(objective="stability", gait="run", from_="run")
+    col = "stability (max, m/s)"
+    table = pd.DataFrame({"candidate": ["best found", "paper run"], col: [-0.0, -0.02],
+                          "stability_tier": [4, 0], "falls": [10, 0],
+                          "gaits": ["fall:10", "run:10"]})
+    assert exp.verdict(table, cfg).startswith("WARNING: the best found falls or diverges")
+    shown = exp.display_table(table)
+    assert shown[col].iloc[0].startswith("falls or diverges") and "stability_tier" not in shown
+    table.loc[0, ["stability_tier", col, "falls", "gaits"]] = [0, -0.01, 0, "run:10"]
+    assert exp.verdict(table, cfg) == ("best found: stability -0.0100 on the fresh samples, "
+                                       "beats paper run (-0.0200)")
+
+
+def test_search_without_gait_keeps_the_start_class():
+    from biped_opt.experiments import search as exp
+
+    assert exp.SearchConfig(objective="stability", from_="run").gait == "run"
+    assert exp.SearchConfig(objective="stability").gait == "walk"
+    assert exp.SearchConfig(objective="stability", gait="any").gait == "any"

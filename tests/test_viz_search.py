@@ -77,7 +77,7 @@ def test_search_history(tmp_path, monkeypatch):
     captured = capture(monkeypatch)
     g = np.arange(1, 51)
     hist = pd.DataFrame({"generation": g, "evaluations": 16 * g,
-                         "best": np.minimum.accumulate(1.0 / g + 0.01 * np.sin(g)),
+                         "best_fitness": np.minimum.accumulate(1.0 / g + 0.01 * np.sin(g)),
                          "mean": 1.5 / g + 0.1, "sigma": 0.3 * np.exp(-g / 15)})
     path = viz.search_history(hist, tmp_path / "hist.png", "CMA-ES")
     check_png(path)

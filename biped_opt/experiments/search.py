@@ -10,6 +10,7 @@ friction samples, every objective), best.json and history.png. It reports throug
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import pathlib
 from typing import Callable
@@ -33,7 +34,8 @@ METHODS = ("cmaes", "gradient", "random")
 class SearchConfig:
     """Everything a search's numbers depend on (flags of `python -m biped_opt.search`).
 
-    Attributes (units in brackets): objective, gait ("walk", "run", "any"), method (METHODS);
+    Attributes (units in brackets): objective; gait ("walk", "run", "any"; None: the class
+    of the start, see `default_gait`); method (METHODS);
     from_: start point, a preset or a parameter file (None: the preset of gait, else walk);
     fix: parameters pinned at the start (items like "S", "C", "S.K11" or comma lists);
     budget: candidates (None: `default_budget()`); popsize (None: the method's default);
@@ -44,7 +46,7 @@ class SearchConfig:
     """
 
     objective: str = "speed"
-    gait: str = "any"
+    gait: str | None = None
     method: str = "cmaes"
     from_: str | None = None
     fix: tuple[str, ...] = ()
@@ -66,6 +68,8 @@ class SearchConfig:
 
     def __post_init__(self):
         objectives.get(self.objective)
+        if self.gait is None:
+            object.__setattr__(self, "gait", default_gait(self.from_))
         if self.gait not in objectives.GAIT_CHOICES:
             raise ParamError(f"--gait {self.gait!r} is unknown; allowed: "
                              f"{', '.join(objectives.GAIT_CHOICES)}")
@@ -128,6 +132,25 @@ class _Stop(Exception):
     """Raised from the per-generation callback to end a session after `stop_after`."""
 
 
+def default_gait(from_: str | None) -> str:
+    """The gait a search keeps when none is given: the class of its start.
+
+    Comparing candidates of different classes is meaningless (a stability search free to
+    change gait ends in a hop), so every objective keeps the start's gait: the preset's class
+    (`params.PRESET_GAIT`), a parameter file's "gait" entry (search outputs carry it), else
+    walk, the default start.
+    """
+    if from_ is None:
+        return "walk"
+    if from_ in params.PRESETS:
+        return params.PRESET_GAIT[from_]
+    try:
+        gait = json.loads(pathlib.Path(from_).read_text()).get("gait")
+    except (OSError, ValueError, AttributeError):
+        gait = None
+    return gait if gait in params.PRESET_GAIT.values() else "walk"
+
+
 def default_budget() -> int:
     """Candidates for a search without --budget: 2000 on a GPU, 96 on the CPU."""
     return 2000 if jax.default_backend() != "cpu" else 96
@@ -179,9 +202,13 @@ def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool 
     session = [0]
 
     def callback(state, record):
-        best = (float(obj.display(record["best"])) if cfg.method != "gradient"
-                else record["best"])
-        progress_fn(log.add(state, record, best_value=best))
+        if cfg.method == "gradient":  # the smooth surrogate's value: no tiers
+            extra = {"best_value": record["best"], "best_label": f"{record['best']:.4g}"}
+        else:
+            extra = {"best_value": float(obj.display(record["best"])),
+                     "best_tier": int(objectives.tier_of(record["best"])),
+                     "best_label": objectives.label(obj, record["best"])}
+        progress_fn(log.add(state, record, **extra))
         session[0] += 1
         if stop_after is not None and session[0] >= stop_after:
             raise _Stop
@@ -194,6 +221,35 @@ def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool 
     table = _finish(cfg, scfg, space, settings, res, log.history, key, out, wall)
     ck.finish()
     return SearchRun(out, res, table, wall, session[0], stopped=False)
+
+
+def display_table(table: pd.DataFrame) -> pd.DataFrame:
+    """The final table as printed: each objective's value, or why it is penalised (a
+    candidate that falls or changes gait never shows as a plain number); tier columns folded
+    into the values."""
+    out = table.copy()
+    for col in [c for c in table.columns if c.endswith("_tier")]:
+        name = col[: -len("_tier")]
+        vcol = next(c for c in table.columns if c.startswith(name + " ("))
+        out[vcol] = [f"{v:.4f}" if t == 0 else f"{' & '.join(objectives.failures(t))} ({v:.4g})"
+                     for v, t in zip(table[vcol], table[col])]
+        out = out.drop(columns=col)
+    return out
+
+
+def verdict(table: pd.DataFrame, cfg: SearchConfig) -> str:
+    """The last line of a search: is the best found a valid candidate of the objective on the
+    fresh friction samples, and does it beat the paper's preset there."""
+    col = next(c for c in table.columns if c.startswith(cfg.objective + " ("))
+    tier = int(table[f"{cfg.objective}_tier"].iloc[0])
+    best, ref = table.iloc[0], table.iloc[1]
+    if tier:
+        return (f"WARNING: the best found {' & '.join(objectives.failures(tier))} on the fresh "
+                f"friction samples ({best['falls']} falls; gaits {best['gaits']}): it is not a "
+                f"valid {cfg.gait} design for {cfg.objective}")
+    better = (best[col] > ref[col]) if "(max," in col else (best[col] < ref[col])
+    return (f"best found: {cfg.objective} {best[col]:.4f} on the fresh samples, "
+            f"{'beats' if better else 'does not beat'} {ref['candidate']} ({ref[col]:.4f})")
 
 
 def _run_method(cfg, scfg, space, obj, settings, fr_fixed, x0, key, callback, state):
@@ -220,7 +276,11 @@ def _run_method(cfg, scfg, space, obj, settings, fr_fixed, x0, key, callback, st
 
 def _finish(cfg, scfg, space, settings, res, history, key, out, wall) -> pd.DataFrame:
     best = space.design(res.best_x)
-    hist = pd.DataFrame(history)
+    # Times are not results: they go to the run log, so a rerun leaves the table's bytes alone.
+    hist = pd.DataFrame(history).rename(columns={"best": "best_fitness"})
+    io.write_json(out / "run_log.json", {"device": cli.device_name(), "wall_s": wall,
+                                         "generation_wall_s": hist.pop("wall_s").tolist()})
+    hist = hist.drop(columns=["best_label"])
     io.write_table(hist, out / "history")
     ref = _reference(cfg)
     fresh = batches.sample_friction(jax.random.fold_in(key, 2024), max(cfg.frictions, 10))
@@ -235,7 +295,7 @@ def _finish(cfg, scfg, space, settings, res, history, key, out, wall) -> pd.Data
                                       "value_on_fresh_samples": float(table[col].iloc[0]),
                                       "search_best_fitness": float(res.best_f),
                                       "evaluations": res.evaluations,
-                                      "stop_reason": res.stop_reason, "wall_s": wall,
+                                      "stop_reason": res.stop_reason,
                                       "device": cli.device_name()})
     viz.search_history(hist, out / "history.png",
                        f"{cfg.method} on {cfg.objective} (gait {cfg.gait}), {cli.device_name()}")

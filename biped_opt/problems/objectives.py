@@ -181,3 +181,25 @@ def fitness(obj: Objective, m: dict, gait_idx, s: Settings):
 def tier_of(f):
     """The tier of a fitness (what `tiers` added, TIER per unit)."""
     return jnp.floor((jnp.asarray(f) + TIER / 2) / TIER)
+
+
+# What each tier bit of `tiers` means, worst first (a tier is their sum).
+TIER_REASONS = ((4, "falls or diverges"), (2, "changes gait"), (1, "too slow"))
+
+
+def failures(tier: int) -> list[str]:
+    """The reasons behind a tier: [] for 0 (a valid candidate)."""
+    t, out = int(tier), []
+    for bit, why in TIER_REASONS:
+        if t >= bit:
+            out.append(why)
+            t -= bit
+    return out
+
+
+def label(obj: Objective, fitness) -> str:
+    """A fitness as a user reads it: the objective's value, and why it is penalised if it is
+    (a candidate that falls never shows as a plain number)."""
+    value = float(obj.display(fitness))
+    why = failures(int(tier_of(fitness)))
+    return f"{value:.4g}" if not why else f"{' & '.join(why)} ({value:.4g})"

@@ -227,7 +227,8 @@ def search_history(history: pd.DataFrame, path, title: str,
     """Best-so-far and generation mean fitness against evaluations, step size on a log axis.
 
     Args:
-        history: one row per generation, columns ``generation``, ``best`` (best so far),
+        history: one row per generation, columns ``generation``, ``best_fitness`` (best so
+            far, with its penalty tier),
             ``mean`` (generation mean), ``sigma`` (CMA-ES step size; all NaN for searches
             without one: then no sigma axis), ``evaluations`` (cumulative).
         path: PNG to write.
@@ -237,14 +238,15 @@ def search_history(history: pd.DataFrame, path, title: str,
     Returns:
         The path written.
     """
-    style.require(history, ["generation", "best", "mean", "sigma", "evaluations"], "search history")
+    style.require(history, ["generation", "best_fitness", "mean", "sigma", "evaluations"],
+                  "search history")
     h = history.sort_values("evaluations")
     ev = h["evaluations"].to_numpy(float)
     fig = style.figure((6.4, 4.0))
     ax = fig.add_subplot()
     lines = [ax.plot(ev, h["mean"].to_numpy(float), color=OKABE_ITO["sky"], lw=1.0,
                      label="generation mean")[0],
-             ax.plot(ev, h["best"].to_numpy(float), color=OKABE_ITO["blue"], lw=2.0,
+             ax.plot(ev, h["best_fitness"].to_numpy(float), color=OKABE_ITO["blue"], lw=2.0,
                      drawstyle="steps-post", label="best so far")[0]]
     ax.set_xlabel("evaluations")
     ax.set_ylabel(ylabel)
