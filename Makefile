@@ -7,7 +7,7 @@ STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-amplitude run-ampl
                  walk-frequency run-frequency walk-map run-map)
 
 .PHONY: test install report studies $(STUDY_TARGETS) \
-        simulate-walk simulate-run pareto study-one-body stability benchmark clean-cache
+        simulate-walk simulate-run pareto study-one-body stability searches benchmark clean-cache
 
 # The exact versions behind the committed results (requirements.lock, from `pip freeze
 # --exclude-editable`), then the package itself without resolving its dependencies again.
@@ -41,7 +41,7 @@ simulate-run: $(STAMP)
 # ONEBODY_FLAGS="--budget 3000" for the unseeded full-size search on a GPU.
 ONEBODY_FLAGS ?= --seed-front results/pareto --budget 192 --popsize 16 --sigma0 0.05 --frictions 4 --duration 6
 study-one-body: $(STAMP)
-	$(PY) -m biped_opt.onebody $(ONEBODY_FLAGS)
+	$(PY) -m biped_opt.onebody $(ONEBODY_FLAGS) --out results/one_body
 	$(PY) -m biped_opt.simulate --params results/one_body/walk.json --figures results/one_body/figures_walk
 	$(PY) -m biped_opt.simulate --params results/one_body/run.json --figures results/one_body/figures_run
 	$(PY) -m biped_opt.stability --params results/one_body/walk.json --x64 --out results/one_body/stability --figure results/one_body/stability/walk.png
@@ -52,6 +52,14 @@ study-one-body: $(STAMP)
 # A plain `python -m biped_opt.study` writes under runs/; the committed results are these targets'.
 $(STUDY_TARGETS): study-%: $(STAMP)
 	$(PY) -m biped_opt.study studies/$(subst -,_,$*).toml --out results/studies/$(subst -,_,$*) $(STUDY_FLAGS)
+
+# The committed results/search: the README's searches (2-core CPU sizes) and the method comparison.
+SEARCH := $(PY) -m biped_opt.search --out results/search --fresh
+searches: $(STAMP)
+	$(SEARCH) --objective stability --gait run --from run --budget 48 --popsize 8 --name stability-run-cpu
+	$(SEARCH) --objective speed --gait walk --from walk --budget 48 --popsize 8 --name speed-walk-cpu
+	$(SEARCH) --objective speed --gait walk --from walk --budget 48 --popsize 8 --sigma0 0.05 --name speed-walk-local-cpu
+	$(PY) benchmarks/compare_methods.py
 
 report: $(STAMP)
 	$(PY) -m biped_opt.report --studies results/studies

@@ -28,24 +28,20 @@ base)
   find results/studies results/search results/stability -name checkpoint -type d -prune -exec rm -rf {} +
   timed simulate-walk make simulate-walk
   timed simulate-run make simulate-run
-  for s in walk_speed run_speed walk_amplitude run_amplitude walk_frequency run_frequency; do
-    timed "$s" $py -m biped_opt.study studies/$s.toml
+  for s in walk-speed run-speed walk-amplitude run-amplitude walk-frequency run-frequency; do
+    timed "$s" make "study-$s"
   done
   timed stability make stability
-  timed search-stability $py -m biped_opt.search --objective stability --gait run --from run --budget 48 --popsize 8 --name stability-run-cpu
-  timed search-speed $py -m biped_opt.search --objective speed --gait walk --from walk --budget 48 --popsize 8 --name speed-walk-cpu
-  timed search-speed-local $py -m biped_opt.search --objective speed --gait walk --from walk --budget 48 --popsize 8 --sigma0 0.05 --name speed-walk-local-cpu
-  timed compare-methods $py benchmarks/compare_methods.py
+  timed searches make searches
   ;;
 maps)
-  for s in walk_map run_map; do
-    timed "$s" $py -m biped_opt.study studies/$s.toml
+  for s in walk-map run-map; do
+    timed "$s" make "study-$s"
   done
   ;;
 front)
   # The front's multipliers first: the one-body search is seeded from its Floquet-stable members.
   timed recheck-front $py benchmarks/recheck_front.py results/pareto --floquet
-  rm -rf results/one_body/checkpoint
   timed one-body make study-one-body
   timed report make report
   ;;

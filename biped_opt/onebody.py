@@ -20,7 +20,7 @@ gaits right. Then, for the best body:
 `--seed-front DIR` starts CMA-ES from the best pairing of a Pareto map's Floquet-stable walk and
 run members (`front_pairs`: one member's springs and control with another member's control for
 the other gait), which is how `make study-one-body` found the committed body.
-Outputs: results/one_body/ (best.json with S, C1, C2 and the walk/run parameter files
+Outputs: runs/one_body/ (`make study-one-body` writes the committed results/one_body/; best.json with S, C1, C2 and the walk/run parameter files
 walk.json and run.json for `simulate --params`, history.csv, transition.csv/.parquet,
 transition.png, multipliers.json, summary.txt) and a checkpoint per generation in
 checkpoint/ (removed when the run finishes). `--resume` continues it with its stored settings
@@ -38,7 +38,7 @@ from biped_opt import cli
 from biped_opt.experiments import checkpoint, onebody as exp
 from biped_opt.params import ParamError
 
-RESULTS = pathlib.Path("results/one_body")
+RUNS = pathlib.Path("runs/one_body")  # a plain run; make study-one-body: --out results/one_body
 D = exp.OneBodyConfig()  # the defaults of every flag that is a config field
 
 
@@ -54,7 +54,7 @@ def parser():
                    help="initial step, fraction of bounds (default 0.15)")
     cli.add_rollout_args(p, duration=D.duration, frictions=D.frictions,
                          seed_help="seed of the search and frictions", dt=False)
-    p.add_argument("--out", default=str(RESULTS), help=f"output folder (default {RESULTS})")
+    p.add_argument("--out", default=str(RUNS), help=f"output folder (default {RUNS})")
     p.add_argument("--resume", action="store_true",
                    help="continue from the checkpoint in --out (its stored settings)")
     p.add_argument("--fresh", action="store_true",

@@ -12,7 +12,8 @@ Every candidate is evaluated on F friction samples (default the paper's ten rang
 batched device call per generation; the samples are the same for the whole population of a
 generation and fresh each generation unless --fixed-friction. The budget counts candidates
 (each costs F rollouts). Fitness is minimised internally; tables show each objective in its own
-direction (`biped_opt.problems.objectives`). Outputs: results/search/<name>/ with history.csv,
+direction (`biped_opt.problems.objectives`). Outputs: runs/search/<name>/ (the committed results/search/ come from `make searches`,
+`--out results/search`) with history.csv,
 best.json (accepted by `simulate --params` and study files), config.json, final.csv (best
 against the paper's preset on fresh friction samples, every objective), history.png, and
 checkpoint/ (state after every generation, removed when the run finishes; not committed).
@@ -34,7 +35,7 @@ from biped_opt.experiments import checkpoint, search as exp
 from biped_opt.params import ParamError
 from biped_opt.problems import objectives
 
-RESULTS = pathlib.Path("results/search")
+RUNS = pathlib.Path("runs/search")  # a plain run; make targets pass --out results/search
 D = exp.SearchConfig()  # the defaults of every flag that is a config field
 
 
@@ -77,12 +78,12 @@ def parser():
                    help="gradient: Adam step, fraction of bound width (default 0.02)")
     p.add_argument("--horizon", type=float, default=D.horizon,
                    help="gradient: truncated horizon of the differentiated rollout, s (default 2)")
-    p.add_argument("--name", default=None, help="results/search/<name> (default: dated)")
+    p.add_argument("--name", default=None, help="the run's folder under --out (default: objective, gait, method and date)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run --name from its checkpoint (its stored settings)")
     p.add_argument("--fresh", action="store_true",
                    help="discard an unfinished run's checkpoint in --name and start over")
-    p.add_argument("--out", default=None, help="output root (default results/search)")
+    p.add_argument("--out", default=None, help="output root (default runs/search; the committed results: --out results/search)")
     p.add_argument("--stop-after", type=int, default=None, metavar="N",
                    help="stop cleanly after N generations of this session (e.g. for a batch "
                         "scheduler); continue later with --resume")
@@ -104,7 +105,7 @@ def config(argv, a) -> exp.SearchConfig:
 
 
 def _out(a) -> pathlib.Path:
-    return pathlib.Path(a.out or RESULTS) / a.name
+    return pathlib.Path(a.out or RUNS) / a.name
 
 
 def main(argv=None) -> int:
