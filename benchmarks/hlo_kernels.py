@@ -7,6 +7,8 @@ not fuse. Nested loops (the step's own small while loops) are counted with their
 unknown, once each.
 
     python benchmarks/hlo_kernels.py --batch 610                 # default step
+    python benchmarks/hlo_kernels.py --batch 610 --engine mjx    # MJX's generic stages
+    python benchmarks/hlo_kernels.py --batch 1024 --engine planar --unroll 4 --json
     python benchmarks/hlo_kernels.py --batch 610 --jacobian sparse --json
     XLA_FLAGS=--xla_gpu_triton_gemm_any=true python benchmarks/hlo_kernels.py --batch 610
 """
@@ -115,6 +117,9 @@ def main(argv=None):
     ap.add_argument("--batch", type=int, default=610)
     ap.add_argument("--jacobian", choices=("dense", "sparse"), default="sparse")
     ap.add_argument("--unroll", type=int, default=1)
+    ap.add_argument("--engine", choices=("planar", "mjx"), default=None,
+                    help="smooth-dynamics engine (default: SimConfig's)")
+    ap.add_argument("--packed", action="store_true", help="scan carry as one flat vector")
     ap.add_argument("--dump", default=None, help="also write the optimised HLO text here")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--out", default=None, help="append the table (or JSON line) to this file")
@@ -128,23 +133,29 @@ def main(argv=None):
 
     from biped_opt.sim import simulator as sim
 
-    cfg = sim.SimConfig(duration=0.1, settle=0.05, jacobian=a.jacobian, unroll=a.unroll)
+    engine = a.engine or sim.SimConfig().engine
+    cfg = sim.SimConfig(duration=0.1, settle=0.05, jacobian=a.jacobian, unroll=a.unroll,
+                        engine=engine, packed=a.packed)
     text = sim.evaluate.lower(cfg, run_batch(a.batch)).compile().as_text()
     if a.dump:
         pathlib.Path(a.dump).write_text(text)
     count = body_ops(text)
     rows = [{"op": op, "kind": kind, "count": n} for (op, kind), n in count.most_common()]
     kernels = sum(r["count"] for r in rows if r["op"] != "while")
-    out = {"device": cli.device_name(), "batch": a.batch, "jacobian": a.jacobian,
-           "unroll": a.unroll, "kernel_ops_per_body": kernels, "ops": rows}
+    # With unroll u the body holds u steps.
+    out = {"device": cli.device_name(), "batch": a.batch, "engine": engine,
+           "jacobian": a.jacobian, "unroll": a.unroll, "packed": a.packed,
+           "kernel_ops_per_body": kernels, "kernel_ops_per_step": kernels / a.unroll, "ops": rows}
     flags = os.environ.get("XLA_FLAGS", "")
     out["xla_flags"] = flags
     if a.json:
         text = json.dumps(out) + "\n"
     else:
-        text = (f"\n# Loop body of the rollout on {out['device']}, batch {a.batch}, jacobian "
-                f"{a.jacobian}, unroll {a.unroll}{', XLA_FLAGS=' + flags if flags else ''}: "
-                f"{kernels} kernel-like ops per step\n\n| op | kind | count |\n|---|---|---|\n"
+        text = (f"\n# Loop body of the rollout on {out['device']}, batch {a.batch}, engine "
+                f"{engine}, jacobian {a.jacobian}, unroll {a.unroll}"
+                f"{', packed' if a.packed else ''}{', XLA_FLAGS=' + flags if flags else ''}: "
+                f"{kernels} kernel-like ops per loop body, {kernels / a.unroll:g} per step"
+                f"\n\n| op | kind | count |\n|---|---|---|\n"
                 + "".join(f"| {r['op']} | {r['kind']} | {r['count']} |\n" for r in rows))
     emit(text, a.out)
 

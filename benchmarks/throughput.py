@@ -1,13 +1,16 @@
-"""Throughput of the batched MJX evaluator against MuJoCo's C engine, on the current device.
+"""Throughput of the batched evaluator (planar and MJX engines) against MuJoCo's C engine.
 
 Usage:
   python benchmarks/throughput.py                      # default batch sizes for the device
+  python benchmarks/throughput.py --engines planar mjx --batches 610 1024 --rounds 3
   python benchmarks/throughput.py --batches 64 256 --seconds 1 --json
   python benchmarks/throughput.py --batches 610 32768 --variants dense eulerdamp
   python benchmarks/throughput.py --out results/benchmarks.md   # (default) append a section
 
-MJX: `biped_opt.sim.simulator.evaluate` (explicit Eq. 2/5 forces, float32, metrics reduced in the
-scan) for rollouts of `--seconds` simulated seconds, timed after a warm-up call (compile time is
+Engines (`--engines`, side by side in one process; with `--rounds R` the timed calls of the
+engines alternate R times and each keeps its best, so a load change on a shared machine hits both):
+`biped_opt.sim.simulator.evaluate` with `SimConfig.engine` planar or mjx (explicit Eq. 2/5
+forces, float32, metrics reduced in the scan) for rollouts of `--seconds` simulated seconds, timed after a warm-up call (compile time is
 reported separately). C engine: `mujoco.rollout` on the native-contact model
 (`model.build_xml(native=True)`, MuJoCo's own soft contacts with 4 solver iterations, tendon
 springs), one MjData per thread, all cores, same dt and step count. Both are reported as physics
@@ -49,30 +52,70 @@ VARIANTS = {  # --variants: other versions of the step, timed side by side with 
 }
 
 
-def mjx_rate(batch: int, seconds: float, repeats: int = 2, pipeline: str = "lean",
-             unroll: int = 1, variant: str | None = None) -> dict:
+def engine_name(engine: str, pipeline: str = "lean", unroll: int = 1,
+                variant: str | None = None) -> str:
+    extra = (f"{f', unroll {unroll}' if unroll > 1 else ''}"
+             f"{f', {VARIANTS[variant][1]}' if variant else ''}")
+    if engine == "planar":
+        return f"planar{f' ({extra[2:]})' if extra else ''}"
+    return f"mjx ({pipeline} pipeline{extra})"
+
+
+def _timer(batch: int, seconds: float, pipeline: str = "lean", unroll: int = 1,
+           variant: str | None = None, engine: str = "mjx"):
+    """Compile and warm `evaluate` for one configuration; returns (row, timed call)."""
     import jax
 
     from biped_opt.sim import simulator as sim
 
     fields = VARIANTS[variant][0] if variant else {}
     cfg = sim.SimConfig(duration=seconds, settle=min(0.5, seconds / 2), pipeline=pipeline,
-                        unroll=unroll, **fields)
+                        unroll=unroll, engine=engine, **fields)
     b = run_batch(batch)
     t0 = time.perf_counter()
     jax.block_until_ready(sim.evaluate(cfg, b))
     compile_s = time.perf_counter() - t0
-    best = np.inf
-    for _ in range(repeats):
+    steps = batch * cfg.n_steps
+
+    def timed() -> float:
         t0 = time.perf_counter()
         jax.block_until_ready(sim.evaluate(cfg, b))
-        best = min(best, time.perf_counter() - t0)
-    steps = batch * cfg.n_steps
-    name = (f"mjx ({pipeline} pipeline{f', unroll {unroll}' if unroll > 1 else ''}"
-            f"{f', {VARIANTS[variant][1]}' if variant else ''})")
-    return {"engine": name, "batch": batch, "steps_per_s": steps / best,
-            "rollouts10_per_s": steps / best / (10.0 / cfg.dt), "wall_s": best,
-            "first_call_s": compile_s, "dt": cfg.dt}
+        return time.perf_counter() - t0
+
+    row = {"engine": engine_name(engine, pipeline, unroll, variant), "batch": batch,
+           "steps": steps, "first_call_s": compile_s, "dt": cfg.dt}
+    return row, timed
+
+
+def _finish(row: dict, best: float) -> dict:
+    row = dict(row, wall_s=best, steps_per_s=row["steps"] / best)
+    row["rollouts10_per_s"] = row["steps_per_s"] / (10.0 / row["dt"])
+    return row
+
+
+def mjx_rate(batch: int, seconds: float, repeats: int = 2, pipeline: str = "lean",
+             unroll: int = 1, variant: str | None = None, engine: str = "mjx") -> dict:
+    row, timed = _timer(batch, seconds, pipeline, unroll, variant, engine)
+    return _finish(row, min(timed() for _ in range(repeats)))
+
+
+def side_by_side(batch: int, seconds: float, engines: list[str], rounds: int,
+                 repeats: int = 2) -> list[dict]:
+    """The engines at one batch, timed alternately `rounds` times (best call of each)."""
+    timers = [_timer(batch, seconds, engine=e) for e in engines]
+    best = [np.inf] * len(engines)
+    for _ in range(rounds):
+        for i, (_, timed) in enumerate(timers):
+            best[i] = min(best[i], min(timed() for _ in range(repeats)))
+    return [_finish(row, t) for (row, _), t in zip(timers, best)]
+
+
+def machine_load() -> str:
+    """The 1, 5 and 15 minute load averages (a shared machine's timings depend on them)."""
+    try:
+        return " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "n/a"
 
 
 def memory_probe(batches: list[int]) -> list[dict]:
@@ -137,7 +180,7 @@ def c_rate(batch: int, seconds: float, threads: int) -> dict:
             "wall_s": wall, "first_call_s": float("nan"), "dt": dt}
 
 
-def one_device_rate(batch: int, seconds: float) -> dict:
+def one_device_rate(batch: int, seconds: float, engine: str = "mjx") -> dict:
     """`mjx_rate` in a child process with one host device (the layout before
     `cli.use_all_host_cores`), for the side-by-side row on the CPU."""
     import subprocess
@@ -148,11 +191,12 @@ def one_device_rate(batch: int, seconds: float) -> dict:
     env["PYTHONPATH"] = str(pathlib.Path(__file__).resolve().parent)  # to import this script
     code = ("import json; import throughput as t; "
             "from biped_opt import cli; cli.setup_jax(); "
-            f"print(json.dumps(t.mjx_rate({batch}, {seconds})))")
+            f"print(json.dumps(t.mjx_rate({batch}, {seconds}, engine={engine!r})))")
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                        cwd=pathlib.Path(__file__).resolve().parents[1], check=True)
     row = json.loads(r.stdout.strip().splitlines()[-1])
-    row["engine"] = "mjx (lean pipeline, one host device)"
+    row["engine"] = ("mjx (lean pipeline, one host device)" if engine == "mjx"
+                     else "planar (one host device)")
     return row
 
 
@@ -163,6 +207,10 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=None,
                     help="simulated seconds per rollout (default 1 on CPU, 2 on GPU)")
     ap.add_argument("--c-batch", type=int, default=None, help="batch of the C-engine run")
+    ap.add_argument("--engines", nargs="*", default=["planar", "mjx"], choices=("planar", "mjx"),
+                    help="simulator engines timed side by side at every batch (default both)")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="alternate the engines' timed calls this many times (default 1)")
     ap.add_argument("--unroll", type=int, nargs="*", default=[],
                     help="also time these scan unroll factors at the smallest batch")
     ap.add_argument("--variants", nargs="*", default=[], choices=sorted(VARIANTS),
@@ -188,13 +236,19 @@ def main(argv=None) -> int:
     device = cli.device_name()
     threads = os.cpu_count() or 1
     rows = []
+    load_before = machine_load()
     for b in batches:
-        r = mjx_rate(b, seconds)
-        r["device"] = device
-        rows.append(r)
-        print(f"mjx batch {b:7d}: {r['steps_per_s'] / 1e6:8.3f} M steps/s, "
-              f"{r['rollouts10_per_s']:9.1f} 10-s rollouts/s (first call {r['first_call_s']:.1f} s)",
-              file=sys.stderr, flush=True)
+        for r in side_by_side(b, seconds, a.engines, a.rounds):
+            r["device"] = device
+            rows.append(r)
+            print(f"{r['engine']:22} batch {b:7d}: {r['steps_per_s'] / 1e6:8.3f} M steps/s, "
+                  f"{r['rollouts10_per_s']:9.1f} 10-s rollouts/s (first call "
+                  f"{r['first_call_s']:.1f} s)", file=sys.stderr, flush=True)
+        if len(a.engines) > 1:
+            by = {x["engine"]: x["steps_per_s"] for x in rows[-len(a.engines):]}
+            if "planar" in by and "mjx (lean pipeline)" in by:
+                print(f"planar / mjx at batch {b}: {by['planar'] / by['mjx (lean pipeline)']:.2f}x",
+                      file=sys.stderr, flush=True)
     full = c = None
     if not a.no_baselines:
         # The previous version of the step (MJX's full fwd_position/fwd_velocity), same run.
@@ -204,17 +258,19 @@ def main(argv=None) -> int:
         print(f"mjx full pipeline batch {max(batches)}: {full['steps_per_s'] / 1e6:.3f} M steps/s",
               file=sys.stderr, flush=True)
     if not gpu and jax.device_count() > 1:  # the previous layout: all worlds on one host device
-        r = one_device_rate(max(batches), seconds)
-        r["device"] = "cpu"
-        rows.append(r)
-        print(f"mjx one host device batch {max(batches)}: {r['steps_per_s'] / 1e6:.3f} M steps/s",
-              file=sys.stderr, flush=True)
+        for e in a.engines:
+            r = one_device_rate(max(batches), seconds, e)
+            r["device"] = "cpu"
+            rows.append(r)
+            print(f"{e} one host device batch {max(batches)}: {r['steps_per_s'] / 1e6:.3f} M "
+                  "steps/s", file=sys.stderr, flush=True)
     for u in a.unroll:  # at the smallest batch, where per-step overheads weigh most
-        r = mjx_rate(min(batches), seconds, unroll=u)
-        r["device"] = device
-        rows.append(r)
-        print(f"mjx unroll {u} batch {min(batches)}: {r['steps_per_s'] / 1e6:.3f} M steps/s",
-              file=sys.stderr, flush=True)
+        for e in a.engines:
+            r = mjx_rate(min(batches), seconds, unroll=u, engine=e)
+            r["device"] = device
+            rows.append(r)
+            print(f"{e} unroll {u} batch {min(batches)}: {r['steps_per_s'] / 1e6:.3f} M steps/s",
+                  file=sys.stderr, flush=True)
     for v in a.variants:
         for b in sorted({min(batches), max(batches)}):
             r = mjx_rate(b, seconds, variant=v)
@@ -233,22 +289,35 @@ def main(argv=None) -> int:
         c["device"] = f"host CPU ({threads} cores)"
         rows.append(c)
         print(f"C engine batch {cb}: {c['steps_per_s'] / 1e6:.3f} M steps/s", file=sys.stderr)
-    best = max((x for x in rows if x["engine"] == "mjx (lean pipeline)"), key=lambda x: x["steps_per_s"])
+    load_after = machine_load()
+    main_rows = [x for x in rows if x["engine"] in ("mjx (lean pipeline)", "planar")]
+    best = max(main_rows, key=lambda x: x["steps_per_s"])
+    best_mjx = max((x for x in rows if x["engine"] == "mjx (lean pipeline)"),
+                   key=lambda x: x["steps_per_s"], default=best)
+    best_planar = max((x for x in rows if x["engine"] == "planar"),
+                      key=lambda x: x["steps_per_s"], default=None)
+    pairs = []
+    for b in batches:
+        by = {x["engine"]: x["steps_per_s"] for x in main_rows if x["batch"] == b}
+        if len(by) == 2:
+            pairs.append((b, by["planar"] / by["mjx (lean pipeline)"]))
     lean_gain = ratio = float("nan")
     if full:
         same = next(x for x in rows if x["engine"] == "mjx (lean pipeline)" and x["batch"] == full["batch"])
         lean_gain = same["steps_per_s"] / full["steps_per_s"]
     if c:
-        ratio = best["steps_per_s"] / c["steps_per_s"]
+        ratio = best_mjx["steps_per_s"] / c["steps_per_s"]
     if a.json:
         print(json.dumps({"rows": rows, "best_mjx_over_c": ratio, "lean_over_full": lean_gain,
+                          "planar_over_mjx": dict(pairs), "load": [load_before, load_after],
                           "memory": mem}, indent=1))
     if a.out:
         lines = [f"\n### {device}, {time.strftime('%Y-%m-%d')}: `python benchmarks/throughput.py"
                  f"{' --batches ' + ' '.join(map(str, a.batches)) if a.batches else ''}"
                  f" --seconds {seconds:g}{' --unroll ' + ' '.join(map(str, a.unroll)) if a.unroll else ''}"
                  f"{' --no-baselines' if a.no_baselines else ''}"
-                 f"{' --variants ' + ' '.join(a.variants) if a.variants else ''}`"
+                 f"{' --variants ' + ' '.join(a.variants) if a.variants else ''}"
+                 f" --engines {' '.join(a.engines)}{f' --rounds {a.rounds}' if a.rounds > 1 else ''}`"
                  f"{' ' + a.label if a.label else ''}\n",
                  "| engine | device | batch | M steps/s | 10-s rollouts/s | timed wall s | first call s |",
                  "|---|---|---|---|---|---|---|"]
@@ -270,8 +339,14 @@ def main(argv=None) -> int:
                 lines.append(f"Default step / {VARIANTS[v][1]} at batch {x['batch']} (same run): "
                              f"{x['default_over_variant']:.2f}x in steps/s; ten-second rollouts per "
                              f"second, this / default: {x['rollouts_gain']:.2f}x.")
+        for b, r in pairs:
+            lines.append(f"Planar / MJX engine at batch {b} (same run, alternating): {r:.2f}x.")
         if c:
             lines.append(f"Best MJX / C engine (same run): {ratio:.2f}x.")
+            if best_planar:
+                lines.append(f"Best planar / C engine (same run): "
+                             f"{best_planar['steps_per_s'] / c['steps_per_s']:.2f}x.")
+        lines.append(f"Load averages (1, 5, 15 min) before / after: {load_before} / {load_after}.")
         lines.append(f"dt = {best['dt'] * 1e3:g} ms, float32, {seconds:g} s rollouts of the `run` preset.\n")
         if mem:
             lines += ["| batch (memory probe) | fits | peak GB | bytes per world |", "|---|---|---|---|"]

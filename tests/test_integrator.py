@@ -4,17 +4,19 @@ within the convergence tolerance of the default Euler step at 0.25 ms (docs/mode
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from biped_opt.problems import batches
 from biped_opt.sim import model, simulator as sim
 from biped_opt import params
 
 
-def test_damping_matrix_is_minus_the_force_velocity_jacobian():
+@pytest.mark.parametrize("engine", sim.ENGINES)
+def test_damping_matrix_is_minus_the_force_velocity_jacobian(engine):
     """C from the implicit step equals -d(qfrc_applied + qfrc_actuator)/d qvel by autodiff of the
     Euler step's forces, at a standing pose with both feet sticking in the ground."""
-    cfg_e = sim.SimConfig(duration=0.01)
-    cfg_i = sim.SimConfig(duration=0.01, integrator="implicit")
+    cfg_e = sim.SimConfig(duration=0.01, engine=engine)
+    cfg_i = sim.SimConfig(duration=0.01, integrator="implicit", engine=engine)
     p = {k: jnp.float32(v) for k, v in params.preset("run").items()}
     p.update(mu_stick=jnp.float32(0.75), mu_slide=jnp.float32(0.55))
     d0, anchor = sim.initial_state(cfg_e, p)

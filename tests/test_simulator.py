@@ -1,4 +1,5 @@
-"""The simulator: MJX against MuJoCo's C engine, recompilation, and the presets' gaits."""
+"""The simulator: both engines against MuJoCo's C engine, recompilation, and the presets' gaits
+(the planar engine against MJX step by step: tests/test_engine.py)."""
 import dataclasses
 import math
 
@@ -49,9 +50,10 @@ def _c_engine_rollout(cfg, p, n):
     return np.array(out)
 
 
-def test_mjx_matches_c_engine_with_ground_off():
+@pytest.mark.parametrize("engine", sim.ENGINES)
+def test_mjx_matches_c_engine_with_ground_off(engine):
     with jax.enable_x64(True):
-        cfg = sim.SimConfig(duration=0.2, ground=False)
+        cfg = sim.SimConfig(duration=0.2, ground=False, engine=engine)
         p = dict(params.preset("run"), mu_stick=0.75, mu_slide=0.55)
         n = 300
         _, mx = sim.cfg_models(cfg)
@@ -105,8 +107,8 @@ def test_lean_pipeline_matches_full_pipeline():
     """The lean stage list (biped_opt.sim.pipeline) computes the same rollout as MJX's full one."""
     fr = batches.sample_friction(jax.random.PRNGKey(1), 2)
     b = batches.broadcast(params.preset("run"), fr)
-    lean = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1), b)
-    full = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1, pipeline="full"), b)
+    lean = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1, engine="mjx"), b)
+    full = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1, pipeline="full", engine="mjx"), b)
     for k in ("speed", "z_mean", "hip_work", "duty"):
         np.testing.assert_allclose(lean[k], full[k], rtol=1e-5, atol=1e-7, err_msg=k)
     assert (lean["gait"] == full["gait"]).all()
@@ -118,14 +120,15 @@ def test_sparse_factorisation_matches_the_dense_one():
     fr = batches.sample_friction(jax.random.PRNGKey(1), 2)
     b = batches.broadcast(params.preset("run"), fr)
     assert sim.SimConfig().jacobian == "sparse"
-    sparse = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1), b)
-    dense = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1, jacobian="dense"), b)
+    sparse = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1, engine="mjx"), b)
+    dense = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1, jacobian="dense", engine="mjx"), b)
     for k in ("speed", "z_mean", "hip_work", "duty"):
         np.testing.assert_allclose(sparse[k], dense[k], rtol=1e-4, atol=1e-6, err_msg=k)
     assert (sparse["gait"] == dense["gait"]).all()
 
 
-def test_presets_give_their_gaits_on_the_papers_ten_friction_samples():
+@pytest.mark.parametrize("engine", sim.ENGINES)
+def test_presets_give_their_gaits_on_the_papers_ten_friction_samples(engine):
     """The acceptance check of the reconstruction (docs/model.md): at the default dt, 10 s,
     seed-0 friction samples (those of `simulate --preset P` and the studies), `walk` walks
     forward on all ten with double support, no flight, a double-humped stance force and no fall;
@@ -133,7 +136,7 @@ def test_presets_give_their_gaits_on_the_papers_ten_friction_samples():
     fr = batches.sample_friction(jax.random.PRNGKey(0), 10)
     both = [batches.broadcast(params.preset(p), fr) for p in ("walk", "run")]
     b = {k: np.concatenate([x[k] for x in both]) for k in both[0]}
-    out = sim.evaluate_np(sim.SimConfig(duration=10.0), b)
+    out = sim.evaluate_np(sim.SimConfig(duration=10.0, engine=engine), b)
     walk, run = slice(0, 10), slice(10, 20)
     assert list(out["gait"][walk]) == ["walk"] * 10
     assert list(out["gait"][run]) == ["run"] * 10
@@ -148,13 +151,14 @@ def test_presets_give_their_gaits_on_the_papers_ten_friction_samples():
     assert (out["speed"][run] > out["speed"][walk]).all()
 
 
-def test_finite_blow_up_is_labelled_diverged_not_fall():
+@pytest.mark.parametrize("engine", sim.ENGINES)
+def test_finite_blow_up_is_labelled_diverged_not_fall(engine):
     """At dt = 2 ms the explicit step blows up while the state stays finite; the velocity bound
     labels it diverged, where a NaN check alone calls it a fall (the blow-up also trips the
     fall flag, which freezes the state, so the speed stays finite)."""
     fr = batches.sample_friction(jax.random.PRNGKey(0), 2)
     b = batches.broadcast(params.preset("run"), fr)
-    cfg = sim.SimConfig(duration=0.3, settle=0.05, dt=0.002)
+    cfg = sim.SimConfig(duration=0.3, settle=0.05, dt=0.002, engine=engine)
     out = sim.evaluate_np(cfg, b)
     assert list(out["gait"]) == ["diverged", "diverged"]
     assert np.isfinite(out["speed"]).all() and out["diverged"].all()

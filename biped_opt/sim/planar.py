@@ -521,6 +521,42 @@ class Smooth(NamedTuple):
     qfrc_bias: jax.Array  # (nv,)
 
 
+class SmoothTerms(NamedTuple):
+    """`Smooth` before stacking: nested lists of scalars, constants (structural zeros included)
+    as Python floats, so a caller can skip them and keep its own arithmetic straight-line."""
+
+    site_xpos: list  # (nsite,) of (x, z)
+    site_jac: list  # (nsite,) of {dof: (d x/dq, d z/dq)}, only the dofs that move the site
+    ten_length: list  # (ntendon,)
+    ten_jac: list  # (ntendon,) of (nv,) rows
+    M: list  # (nv,) of (nv,) rows
+    qfrc_bias: list  # (nv,)
+
+
+def smooth_terms(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array) -> SmoothTerms:
+    """Sites, tendons, mass matrix and bias force from one pass of the kinematics, unstacked.
+
+    Args:
+      pm: the planar model.
+      qpos, qvel: (nv,) joint positions and velocities.
+    """
+    tree = _tree(pm, qpos, qvel)
+    pos, jac = _sites(pm, tree)
+    length, rows = _tendons(pm, pos, jac)
+    M, bias = _inertia(pm, tree, gravity=True)
+    return SmoothTerms(pos, jac, length, rows, M, bias)
+
+
+def dot_qvel(row, qvel: jax.Array):
+    """sum_j row[j] qvel[j], skipping constant zeros (a velocity from a Jacobian row)."""
+    return _dot_qvel(row, qvel)
+
+
+def dense_columns(cols: dict, nv: int) -> list:
+    """(2, nv) nested list of Jacobian columns {dof: (x, z)}, zeros elsewhere."""
+    return _dense(cols, nv)
+
+
 def smooth(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array) -> Smooth:
     """Sites, tendons, mass matrix and bias force from one pass of the kinematics.
 
@@ -529,20 +565,17 @@ def smooth(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array) -> Smooth:
       qpos, qvel: (nv,) joint positions and velocities.
     """
     dtype = qpos.dtype
-    tree = _tree(pm, qpos, qvel)
-    pos, jac = _sites(pm, tree)
-    length, rows = _tendons(pm, pos, jac)
-    dense = [_dense(c, pm.nv) for c in jac]
-    M, bias = _inertia(pm, tree, gravity=True)
+    t = smooth_terms(pm, qpos, qvel)
+    dense = [_dense(c, pm.nv) for c in t.site_jac]
     return Smooth(
-        site_xpos=_stack(pos, dtype),
+        site_xpos=_stack(t.site_xpos, dtype),
         site_jac=_stack(dense, dtype),
         site_vel=_stack([[_dot_qvel(r, qvel) for r in d] for d in dense], dtype),
-        ten_length=_stack(length, dtype),
-        ten_jac=_stack(rows, dtype),
-        ten_velocity=_stack([_dot_qvel(r, qvel) for r in rows], dtype),
-        M=_stack(M, dtype),
-        qfrc_bias=_stack(bias, dtype),
+        ten_length=_stack(t.ten_length, dtype),
+        ten_jac=_stack(t.ten_jac, dtype),
+        ten_velocity=_stack([_dot_qvel(r, qvel) for r in t.ten_jac], dtype),
+        M=_stack(t.M, dtype),
+        qfrc_bias=_stack(t.qfrc_bias, dtype),
     )
 
 
@@ -595,14 +628,30 @@ def _ancestors(parent: dict[int, int], k: int) -> list[int]:
     return out
 
 
-def _tree_solve(M: jax.Array, f: dict, parent: dict[int, int]) -> dict:
+def _at(M, i: int, j: int):
+    """Entry (i, j) of a (nv, nv) array or nested list."""
+    return M[i][j] if isinstance(M, (list, tuple)) else M[i, j]
+
+
+def _dtype(*xs):
+    for x in xs:
+        if isinstance(x, jax.Array) or hasattr(x, "dtype"):
+            return x.dtype
+        if isinstance(x, (list, tuple)):
+            d = _dtype(*x)
+            if d is not None:
+                return d
+    return None
+
+
+def _tree_solve(M, f: dict, parent: dict[int, int]) -> dict:
     """Solve M x = f on the dofs of `parent` (ascending, ancestors first) by MuJoCo's
     tree-sparse L^T D L factorisation (`mj_factorM` / `mj_solveM`): no fill-in, because M's
     entry (i, j) is nonzero only when one dof is an ancestor of the other."""
     dofs = sorted(parent)
     anc = {k: _ancestors(parent, k) for k in dofs}
-    D = {k: M[k, k] for k in dofs}
-    L = {(k, i): M[k, i] for k in dofs for i in anc[k]}
+    D = {k: _at(M, k, k) for k in dofs}
+    L = {(k, i): _at(M, k, i) for k in dofs for i in anc[k]}
     # Factorise from the leaves up: eliminate row k from its ancestors' rows.
     inv_d = {}
     for k in reversed(dofs):
@@ -629,14 +678,14 @@ def solve(pm: PlanarModel, M: jax.Array, f: jax.Array) -> jax.Array:
 
     Args:
       pm: the planar model (its dof tree).
-      M: (nv, nv) mass matrix (`mass_matrix`).
-      f: (nv,) generalised force.
+      M: (nv, nv) mass matrix (`mass_matrix`; or a nested list, as `smooth_terms` gives).
+      f: (nv,) generalised force (an array or a list of scalars).
 
     Returns:
       (nv,) the solution (an acceleration when f is a force).
     """
     x = _tree_solve(M, {k: f[k] for k in range(pm.nv)}, dict(enumerate(pm.dof_parentid)))
-    return _stack([x[k] for k in range(pm.nv)], f.dtype)
+    return _stack([x[k] for k in range(pm.nv)], _dtype(f, M))
 
 
 def solve_prescribed(pm: PlanarModel, M: jax.Array, f: jax.Array, prescribed: tuple[int, ...],
@@ -650,8 +699,9 @@ def solve_prescribed(pm: PlanarModel, M: jax.Array, f: jax.Array, prescribed: tu
 
     Args:
       pm: the planar model.
-      M: (nv, nv) mass matrix.
-      f: (nv,) generalised force acting on the system (everything but the drives).
+      M: (nv, nv) mass matrix (an array or a nested list).
+      f: (nv,) generalised force acting on the system (everything but the drives; an array or
+        a list of scalars).
       prescribed: static dof indices of the driven joints.
       qacc_prescribed: (len(prescribed),) their accelerations, m/s^2 or rad/s^2.
 
@@ -671,13 +721,14 @@ def solve_prescribed(pm: PlanarModel, M: jax.Array, f: jax.Array, prescribed: tu
         rhs[k] = f[k]
         for p, a in given.items():
             if related(k, p):
-                rhs[k] = rhs[k] - M[k, p] * a
+                rhs[k] = rhs[k] - _at(M, k, p) * a
     qacc = {**_tree_solve(M, rhs, parent), **given}
     tau = []
     for p in prescribed:
         t = -f[p]
         for j in range(pm.nv):
             if related(p, j):
-                t = t + M[p, j] * qacc[j]
+                t = t + _at(M, p, j) * qacc[j]
         tau.append(t)
-    return _stack([qacc[k] for k in range(pm.nv)], f.dtype), _stack(tau, f.dtype)
+    dtype = _dtype(f, M)
+    return _stack([qacc[k] for k in range(pm.nv)], dtype), _stack(tau, dtype)

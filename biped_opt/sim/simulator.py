@@ -4,13 +4,22 @@
 the flat dict `p` (dotted names, paper units) and returns scalar summaries reduced inside the
 `lax.scan`. `evaluate(cfg, batch)` is `jax.vmap(rollout)` under one `jax.jit` with `cfg` static,
 so new parameter values never recompile. `trace(cfg, p)` is the decimated time series for figures.
+`step(cfg, q, state, h)` is one time step on the minimal state (qpos, qvel, time, anchor), for
+analysis code.
+
+Two engines compute the smooth dynamics (`SimConfig.engine`): "planar", the closed forms of
+`planar` (straight-line scalar code that XLA fuses into a few kernels per step), and "mjx", MJX's
+generic stages, kept as the oracle. Both read every constant from the MjModel `model.build_xml`
+makes; the force laws (Eq. 2 springs, Eq. 5 ground with stiction anchors, stops), the hip drive
+(`Geometry.hip_drive`: the PD servo or the prescribed Eq. 3-4 motion), the observation and the
+semi-implicit Euler step are written once, in `_core`.
 """
 from __future__ import annotations
 
 import dataclasses
 import functools
 import math
-from typing import Mapping
+from typing import Mapping, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -18,16 +27,24 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 from mujoco.mjx._src import smooth as mjx_smooth  # solve_m: MJX's own (dense or tree) back-substitution
+from mujoco.mjx._src import support as mjx_support  # full_m: MJX's dense mass matrix
 
-from biped_opt.sim import forces, metrics, model, pipeline
+from biped_opt.sim import forces, metrics, model, pipeline, planar
 
 GRAVITY = 9.81
+ENGINES = ("planar", "mjx")
+HIP_DRIVES = ("servo", "prescribed")
 
 
 @dataclasses.dataclass(frozen=True)
 class SimConfig:
     """Static configuration: fixes the shape of the computation (hashable, a jit static arg)."""
 
+    # Smooth dynamics (kinematics, tendons, mass matrix, bias forces, servos, solve): "planar",
+    # the closed forms of `planar` compiled from the same MjModel, or "mjx", MJX's generic
+    # stages (`pipeline`; the oracle: the engines agree to 1e-9 in float64, tests/test_engine.py).
+    # The force laws, the hip drive, the metrics and the Euler step are the same code for both.
+    engine: str = "mjx"
     duration: float = 10.0  # s
     dt: float = 0.00025  # s; 0.5 ms blows up for the calibrated walk (docs/calibration.md, C6)
     settle: float = 1.0  # s excluded from the metrics
@@ -36,9 +53,10 @@ class SimConfig:
     geometry: model.Geometry = model.Geometry()
     metric: metrics.MetricConfig = metrics.MetricConfig()
     drop: float = 0.0005  # m the body starts above the standing height
-    pipeline: str = "lean"  # MJX stages per step: "lean" (only what the model needs) or "full"
+    pipeline: str = "lean"  # MJX stages per step (engine "mjx"): "lean" (only what the model needs) or "full"
     unroll: int = 1  # `lax.scan` unroll of the rollout loop (a throughput lever, benchmarks/)
-    # Mass-matrix factorisation: "sparse" (MJX's tree-structured LDL, elementwise ops XLA can
+    # Mass-matrix factorisation of engine "mjx" (the planar engine always uses the tree LDL):
+    # "sparse" (MJX's tree-structured LDL, elementwise ops XLA can
     # fuse) or "dense" (MJX's default below 60 dof, a batched Cholesky library call: cuSOLVER on a
     # GPU, LAPACK on the CPU). Sparse is 1.16x the throughput at batch 32,768 on an H100 and
     # 1.13-1.42x at a CPU study's 128-world chunk (benchmarks/NOTES.md rows 15 and 25); the two differ in float32
@@ -112,6 +130,16 @@ def _models(geometry: model.Geometry, dt: float, jacobian: str, eulerdamp: bool,
     return _prepare_model(geometry, dt, jacobian, eulerdamp)
 
 
+def planar_model(cfg: SimConfig) -> planar.PlanarModel:
+    """The planar engine's constants, compiled from the same MjModel as MJX's (`cfg_models`)."""
+    return _planar_model(cfg.geometry, cfg.dt)
+
+
+@functools.lru_cache(maxsize=16)
+def _planar_model(geometry: model.Geometry, dt: float) -> planar.PlanarModel:
+    return planar.compile_model(models(geometry, dt, "sparse", False)[0])
+
+
 @functools.lru_cache(maxsize=16)
 def _m_layout(cfg: SimConfig):
     """(rows, cols) of MJX's sparse mass-matrix storage, or (None, None) for the dense one: a
@@ -145,51 +173,225 @@ def hip_targets(t, A, B, omega):
     return jnp.stack([A * jnp.sin(omega * t) + B, A * jnp.sin(omega * t + math.pi) + B])
 
 
-def initial_state(cfg: SimConfig, p: Mapping[str, jax.Array]):
-    """Standing pose, legs straight, hips at P(0) = B, body `drop` above the ground contact."""
+def hip_motion(t, A, B, omega):
+    """Eq. (3) and (4) with their time derivatives, (right, left) each.
+
+    Returns:
+      angle (2,) rad (exactly `hip_targets`), rate (2,) rad/s, acceleration (2,) rad/s^2.
+    """
+    phase = jnp.stack([omega * t, omega * t + math.pi])
+    s, c = jnp.sin(phase), jnp.cos(phase)
+    return A * s + B, A * omega * c, -A * omega * omega * s
+
+
+def _drive(cfg: SimConfig) -> str:
+    drive = cfg.geometry.hip_drive
+    if drive not in HIP_DRIVES:
+        raise ValueError(f"Geometry.hip_drive {drive!r} not known; available: {HIP_DRIVES}")
+    return drive
+
+
+def _initial(cfg: SimConfig, p: Mapping[str, jax.Array]):
+    """The minimal state (qpos, qvel, time, anchor) of `initial_state`."""
     m, mx = cfg_models(cfg)
     ix = model.indices(cfg.geometry)
     q = physical(p, cfg.geometry)
-    d = mjx.make_data(mx)
     dtype = jnp.result_type(float)
+    hips, rates, _ = hip_motion(jnp.zeros((), dtype), q["A"], q["B"], q["omega"])
     qpos = jnp.zeros(m.nq, dtype)
     qpos = qpos.at[ix.root_z].set(cfg.drop)
-    hips = hip_targets(0.0, q["A"], q["B"], q["omega"])
-    qpos = qpos.at[jnp.array(ix.hip)].set(hips)
+    qpos = qpos.at[jnp.array(ix.hip)].set(hip_targets(0.0, q["A"], q["B"], q["omega"]))
     qpos = qpos.at[jnp.array(ix.knee)].set(math.radians(cfg.geometry.init_knee))
     qpos = qpos.at[jnp.array(ix.ankle)].set(math.radians(cfg.geometry.init_ankle))
+    qvel = jnp.zeros(m.nv, dtype)
+    if _drive(cfg) == "prescribed":  # the hips are on the curve from the start, rate included
+        qvel = qvel.at[jnp.array(ix.hip)].set(rates)
     # Straight legs with a hip angle lift the foot; compensate height by the leg's vertical reach.
-    d = d.replace(qpos=qpos, qvel=jnp.zeros(m.nv, dtype))
-    d = mjx.kinematics(mx, d)
-    lowest = jnp.min(d.site_xpos[jnp.array(ix.contact_sites), 2])
-    d = d.replace(qpos=qpos.at[ix.root_z].add(-lowest + cfg.drop))
-    anchor = jnp.zeros(len(ix.contact_sites), dtype)
-    return d, anchor
+    sites = ix.contact_sites
+    if _engine(cfg) == "mjx":
+        d = mjx.kinematics(mx, mjx.make_data(mx).replace(qpos=qpos, qvel=qvel))
+        lowest = jnp.min(d.site_xpos[jnp.array(sites), 2])
+    else:
+        lowest = jnp.min(planar.site_pos(planar_model(cfg), qpos)[jnp.array(sites), 1])
+    qpos = qpos.at[ix.root_z].add(-lowest + cfg.drop)
+    return qpos, qvel, jnp.zeros((), dtype), jnp.zeros(len(sites), dtype)
 
 
-def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
-    """Advance one time step. Returns (d, anchor, obs, extras)."""
-    g = cfg.geometry
-    ix = model.indices(g)
-    position, velocity = pipeline.STAGES[cfg.pipeline]
-    d = position(mx, d)
-    d = velocity(mx, d)
-    with jax.named_scope("servo_targets"):
-        d = d.replace(ctrl=hip_targets(d.time, q["A"], q["B"], q["omega"]))
+def initial_state(cfg: SimConfig, p: Mapping[str, jax.Array]):
+    """Standing pose, legs straight, hips at P(0) = B, body `drop` above the ground contact.
 
-    with jax.named_scope("springs"):  # Eq. (2)
-        ten = jnp.array(ix.tendons)
-        tension = forces.spring_tension(d.ten_length[ten], d._impl.ten_velocity[ten],
-                                        q["K"], q["D"], q["N"], q["string"])
-        qfrc = -d._impl.ten_J[ten].T @ tension
+    Returns:
+      (MJX Data with qpos, qvel and time set, anchor (4,)); `step` takes
+      (d.qpos, d.qvel, d.time, anchor).
+    """
+    _, mx = cfg_models(cfg)
+    qpos, qvel, t, anchor = _initial(cfg, p)
+    return mjx.make_data(mx).replace(qpos=qpos, qvel=qvel, time=t), anchor
 
-    with jax.named_scope("ground"):  # Eq. (5), at the heel and toe of each foot
-        sites = jnp.array(ix.contact_sites)
+
+class _Kinematics(NamedTuple):
+    """What an engine's position and velocity stages give the force laws, for one biped.
+
+    contact_pos, contact_vel: (c, 2) world (x, z) of the contact points (r heel, r toe, l heel,
+    l toe), m and m/s. contact_jac: (c, 2, nv) their x and z Jacobian rows. ten_length,
+    ten_velocity: (t,) the springs' path lengths (m) and rates (m/s), `model.indices` order;
+    ten_jac: (t, nv). bias: (nv,) qfrc_bias. xpos: (nbody, 2) body frame origins (x, z) for stick
+    figures. ctx: what the engine's own later stages need (MJX's Data; the planar terms).
+    """
+
+    contact_pos: jax.Array
+    contact_vel: jax.Array
+    contact_jac: jax.Array
+    ten_length: jax.Array
+    ten_velocity: jax.Array
+    ten_jac: jax.Array
+    bias: jax.Array
+    xpos: jax.Array
+    ctx: object
+
+
+class _MJXEngine:
+    """The smooth dynamics by MJX's generic stages (`pipeline`): the oracle."""
+
+    def __init__(self, cfg: SimConfig, mx: mjx.Model, template: mjx.Data):
+        self.cfg, self.mx, self.template = cfg, mx, template
+        self.ix = model.indices(cfg.geometry)
+
+    def kinematics(self, qpos, qvel, t) -> _Kinematics:
+        mx, ix = self.mx, self.ix
+        position, velocity = pipeline.STAGES[self.cfg.pipeline]
+        d = self.template.replace(qpos=qpos, qvel=qvel, time=t)
+        d = velocity(mx, position(mx, d))
+        ten, sites = jnp.array(ix.tendons), jnp.array(ix.contact_sites)
         pos = d.site_xpos[sites]
         jacp = jax.vmap(lambda pt, b: mjx.jac(mx, d, pt, b)[0])(pos, jnp.array(ix.contact_bodies))
         vel = jnp.einsum("cvk,v->ck", jacp, d.qvel)
+        xz = jnp.array([0, 2])
+        return _Kinematics(pos[:, xz], vel[:, xz], jnp.moveaxis(jacp, 1, 2)[:, xz],
+                           d.ten_length[ten], d._impl.ten_velocity[ten], d._impl.ten_J[ten],
+                           d.qfrc_bias, d.xpos[:, xz], (d, jacp))
+
+    def project(self, kin, tension, fx, gy):
+        """-J_t^T tension + J_c^T (fx, 0, gy) (the order of the old step: bitwise the same)."""
+        _, jacp = kin.ctx
+        qfrc = -kin.ten_jac.T @ tension
+        f3 = jnp.stack([fx, jnp.zeros_like(fx), gy], axis=-1)
+        return qfrc + jnp.einsum("cvk,ck->v", jacp, f3)
+
+    def actuation(self, kin, ctrl, qfrc_applied):
+        """(actuator_force (nu,), qfrc_actuator (nv,), kin) of the hip servos at `ctrl`."""
+        d, jacp = kin.ctx
+        d = mjx.fwd_actuation(self.mx, d.replace(ctrl=ctrl, qfrc_applied=qfrc_applied))
+        return d.actuator_force, d.qfrc_actuator, kin._replace(ctx=(d, jacp))
+
+    def acceleration(self, kin, qfrc_applied, qfrc_actuator):
+        """M^-1 (qfrc_passive - qfrc_bias + qfrc_actuator + qfrc_applied), after `actuation`."""
+        d, _ = kin.ctx
+        return mjx.fwd_acceleration(self.mx, d).qacc_smooth
+
+    def acceleration_damped(self, kin, qfrc_applied, qfrc_actuator, C):
+        """(M + C)^-1 of the same force."""
+        d, _ = kin.ctx
+        d = mjx.fwd_acceleration(self.mx, d)
+        rows, cols = _m_layout(self.cfg)
+        M = d._impl.M + (C[rows, cols] if rows is not None else C)
+        dh = mjx.factor_m(self.mx, d.tree_replace({"_impl.M": M}))
+        return mjx_smooth.solve_m(self.mx, dh, d.qfrc_smooth)
+
+    def acceleration_prescribed(self, kin, qfrc_applied, dofs, qacc_p):
+        """The partitioned solve through MJX's own mass matrix (dense, jnp): M_ff a_f =
+        f_f - M_fp a_p, tau = M_p. a - f_p with f = qfrc_passive - qfrc_bias + qfrc_applied."""
+        d, _ = kin.ctx
+        M = mjx_support.full_m(self.mx, d)
+        f = d.qfrc_passive - d.qfrc_bias + qfrc_applied
+        free = np.array([k for k in range(self.mx.nv) if k not in dofs])
+        pre = np.array(dofs)
+        a_f = jnp.linalg.solve(M[free][:, free], f[free] - M[free][:, pre] @ qacc_p)
+        qacc = jnp.zeros(self.mx.nv, f.dtype).at[free].set(a_f).at[pre].set(qacc_p)
+        return qacc, M[pre] @ qacc - f[pre]
+
+
+class _PlanarEngine:
+    """The smooth dynamics by the planar closed forms (`planar`): straight-line scalar code."""
+
+    def __init__(self, cfg: SimConfig):
+        self.cfg, self.pm = cfg, planar_model(cfg)
+        self.ix = model.indices(cfg.geometry)
+
+    def kinematics(self, qpos, qvel, t) -> _Kinematics:
+        pm, ix, dtype = self.pm, self.ix, qpos.dtype
+        terms = planar.smooth_terms(pm, qpos, qvel)
+        cols = [terms.site_jac[s] for s in ix.contact_sites]
+        dense = [planar.dense_columns(c, pm.nv) for c in cols]
+        rows = [terms.ten_jac[t] for t in ix.tendons]
+        stack = lambda v: planar._stack(v, dtype)
+        xpos, _ = planar.body_pose(pm, qpos)
+        return _Kinematics(
+            contact_pos=stack([terms.site_xpos[s] for s in ix.contact_sites]),
+            contact_vel=stack([[planar.dot_qvel(r, qvel) for r in d] for d in dense]),
+            contact_jac=stack(dense),
+            ten_length=stack([terms.ten_length[t] for t in ix.tendons]),
+            ten_velocity=stack([planar.dot_qvel(r, qvel) for r in rows]),
+            ten_jac=stack(rows), bias=stack(terms.qfrc_bias), xpos=xpos,
+            ctx=(qpos, qvel, terms.M, cols, rows))
+
+    def project(self, kin, tension, fx, gy):
+        """-J_t^T tension + J_c^T (fx, gy), skipping the Jacobians' structural zeros."""
+        *_, cols, rows = kin.ctx
+        out = [0.0] * self.pm.nv
+        add, mul = planar._add, planar._mul
+        for t, row in enumerate(rows):
+            for j, v in enumerate(row):
+                out[j] = add(out[j], planar._neg(mul(v, tension[t])))
+        for c, col in enumerate(cols):
+            for j, (jx, jz) in col.items():
+                out[j] = add(out[j], add(mul(jx, fx[c]), mul(jz, gy[c])))
+        return planar._stack(out, tension.dtype)
+
+    def actuation(self, kin, ctrl, qfrc_applied):
+        qpos, qvel, *_ = kin.ctx
+        force = planar.actuator_force(self.pm, ctrl, qpos, qvel)
+        return force, planar.qfrc_actuator(self.pm, force), kin
+
+    def acceleration(self, kin, qfrc_applied, qfrc_actuator):
+        # MuJoCo's order of the sum: (qfrc_passive - qfrc_bias) + qfrc_actuator + qfrc_applied.
+        return planar.solve(self.pm, kin.ctx[2], (-kin.bias + qfrc_actuator) + qfrc_applied)
+
+    def acceleration_damped(self, kin, qfrc_applied, qfrc_actuator, C):
+        # C couples a dof only with its ancestors (one leg's chain and the slides), M's own
+        # sparsity, so the tree factorisation of M + dt C has no fill-in either.
+        M = planar._stack(kin.ctx[2], kin.bias.dtype) + C
+        return planar.solve(self.pm, M, (-kin.bias + qfrc_actuator) + qfrc_applied)
+
+    def acceleration_prescribed(self, kin, qfrc_applied, dofs, qacc_p):
+        return planar.solve_prescribed(self.pm, kin.ctx[2], -kin.bias + qfrc_applied, dofs,
+                                       qacc_p)
+
+
+def _core(cfg: SimConfig, eng, q: dict, state, h):
+    """One time step of the biped on either engine. The force laws (Eq. 2 springs, Eq. 5 ground
+    with stiction anchors, stops), the hip drive, the observation and the semi-implicit Euler
+    step are written here once; the engine supplies the kinematics, J^T projections, servo
+    forces and solves.
+
+    Returns:
+      (new state, obs, extras, the MJX-Data-like fields {qfrc_applied, qfrc_actuator, qacc}).
+    """
+    g = cfg.geometry
+    ix = model.indices(g)
+    nv = len(state[0])
+    qpos, qvel, t, anchor = state
+    drive = _drive(cfg)
+    kin = eng.kinematics(qpos, qvel, t)
+
+    with jax.named_scope("springs"):  # Eq. (2)
+        tension = forces.spring_tension(kin.ten_length, kin.ten_velocity,
+                                        q["K"], q["D"], q["N"], q["string"])
+
+    with jax.named_scope("ground"):  # Eq. (5), at the heel and toe of each foot
+        pos, vel = kin.contact_pos, kin.contact_vel
         if cfg.ground:
-            gy = forces.ground_normal(-pos[:, 2], -vel[:, 2], g.ground_k, g.ground_b,
+            gy = forces.ground_normal(-pos[:, 1], -vel[:, 1], g.ground_k, g.ground_b,
                                       g.ground_length_unit, g.ground_velocity_unit)
             fx, anchor, sliding = forces.ground_tangential(
                 pos[:, 0], vel[:, 0], anchor, gy, q["mu_stick"], q["mu_slide"],
@@ -198,118 +400,178 @@ def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
             gy = jnp.zeros(len(ix.contact_sites), pos.dtype)
             fx = gy
             sliding = jnp.zeros(gy.shape, bool)
-        f3 = jnp.stack([fx, jnp.zeros_like(fx), gy], axis=-1)
-        qfrc = qfrc + jnp.einsum("cvk,ck->v", jacp, f3)
-        if cfg.integrator == "implicit":
-            # Damping rates c of every damper along its direction J (rows): the ground's normal
-            # and sticking tangential directions at the four points, and the eight springs.
-            c_n = forces.ground_normal_damping(-pos[:, 2], -vel[:, 2], g.ground_k, g.ground_b,
-                                               g.ground_length_unit, g.ground_velocity_unit)
-            c_t = forces.ground_tangential_damping((gy > 0) & ~sliding, g.stiction_damping)
-            c_s = forces.spring_damping(d.ten_length[ten], d._impl.ten_velocity[ten],
-                                        q["K"], q["D"], q["N"], q["string"])
-            rows_j = jnp.concatenate([jacp[:, :, 2], jacp[:, :, 0], d._impl.ten_J[ten]])
-            damping = jnp.einsum("cv,c,cw->vw", rows_j, jnp.concatenate([c_n, c_t, c_s]), rows_j)
+        qfrc = eng.project(kin, tension, fx, gy)
 
     with jax.named_scope("stops"):  # joint stops of the passive joints
-        kn, an = jnp.array(ix.knee), jnp.array(ix.ankle)
         klo, khi = (math.radians(v) for v in g.knee_range)
         alo, ahi = (math.radians(v) for v in g.ankle_range)
-        qfrc = qfrc.at[kn].add(forces.joint_stop_torque(d.qpos[kn], d.qvel[kn], klo, khi,
-                                                        g.knee_stop_stiffness, g.knee_stop_damping))
-        qfrc = qfrc.at[an].add(forces.joint_stop_torque(d.qpos[an], d.qvel[an], alo, ahi,
-                                                        g.ankle_stop_stiffness, g.ankle_stop_damping))
-    d = d.replace(qfrc_applied=qfrc)
-    with jax.named_scope("actuation"):
-        d = mjx.fwd_actuation(mx, d)
+        stops = {}
+        for j in ix.knee:
+            stops[j] = forces.joint_stop_torque(qpos[j], qvel[j], klo, khi, g.knee_stop_stiffness,
+                                                g.knee_stop_damping)
+        for j in ix.ankle:
+            stops[j] = forces.joint_stop_torque(qpos[j], qvel[j], alo, ahi,
+                                                g.ankle_stop_stiffness, g.ankle_stop_damping)
+        qfrc = jnp.stack([qfrc[j] + stops[j] if j in stops else qfrc[j] for j in range(nv)])
+
+    hips = ix.hip
+    with jax.named_scope("hip_drive"):
+        angle, rate, accel = hip_motion(t, q["A"], q["B"], q["omega"])
+        if drive == "servo":
+            force, qfrc_act, kin = eng.actuation(kin, hip_targets(t, q["A"], q["B"], q["omega"]),
+                                                 qfrc)
+            hip_torque = jnp.stack([qfrc_act[j] for j in hips])
+        else:
+            qfrc_act = jnp.zeros(nv, qfrc.dtype)
+
     with jax.named_scope("acceleration"):
-        d = mjx.fwd_acceleration(mx, d)
-        if cfg.integrator == "implicit":
-            # The stops' and the servos' dampers act on single joints (the diagonal).
-            diag = jnp.zeros(mx.nv, qfrc.dtype)
+        if drive == "prescribed":
+            qacc, hip_torque = eng.acceleration_prescribed(kin, qfrc, hips, accel)
+        elif cfg.integrator == "implicit":
+            # Damping rates c of every damper along its direction J (rows): the ground's normal
+            # and sticking tangential directions at the four points, and the eight springs;
+            # the stops' and the servos' dampers act on single joints (the diagonal).
+            c_n = forces.ground_normal_damping(-pos[:, 1], -vel[:, 1], g.ground_k, g.ground_b,
+                                               g.ground_length_unit, g.ground_velocity_unit)
+            c_t = forces.ground_tangential_damping((gy > 0) & ~sliding, g.stiction_damping)
+            c_s = forces.spring_damping(kin.ten_length, kin.ten_velocity,
+                                        q["K"], q["D"], q["N"], q["string"])
+            rows_j = jnp.concatenate([kin.contact_jac[:, 1], kin.contact_jac[:, 0], kin.ten_jac])
+            damping = jnp.einsum("cv,c,cw->vw", rows_j, jnp.concatenate([c_n, c_t, c_s]), rows_j)
+            kn, an = jnp.array(ix.knee), jnp.array(ix.ankle)
+            diag = jnp.zeros(nv, qfrc.dtype)
             diag = diag.at[kn].set(forces.joint_stop_damping(
-                d.qpos[kn], d.qvel[kn], klo, khi, g.knee_stop_damping))
+                qpos[kn], qvel[kn], klo, khi, g.knee_stop_damping))
             diag = diag.at[an].set(forces.joint_stop_damping(
-                d.qpos[an], d.qvel[an], alo, ahi, g.ankle_stop_damping))
-            hips = jnp.array(ix.hip)
-            diag = diag.at[hips].set(jnp.where(jnp.abs(d.actuator_force) < g.servo_torque,
-                                               g.servo_kv, 0.0))
+                qpos[an], qvel[an], alo, ahi, g.ankle_stop_damping))
+            diag = diag.at[jnp.array(hips)].set(
+                jnp.where(jnp.abs(force) < g.servo_torque, g.servo_kv, 0.0))
             # (M + dt C) a = f, factorised as MJX's own Euler step does for joint damping.
             C = cfg.dt * (damping + jnp.diag(diag))
-            rows, cols = _m_layout(cfg)
-            M = d._impl.M + (C[rows, cols] if rows is not None else C)
-            dh = mjx.factor_m(mx, d.tree_replace({"_impl.M": M}))
-            d = d.replace(qacc_smooth=mjx_smooth.solve_m(mx, dh, d.qfrc_smooth))
-    d = d.replace(qacc=d.qacc_smooth)
+            qacc = eng.acceleration_damped(kin, qfrc, qfrc_act, C)
+        else:
+            qacc = eng.acceleration(kin, qfrc, qfrc_act)
+
     with jax.named_scope("observe"):
-        hips = jnp.array(ix.hip)
-        power = jnp.sum(jnp.abs(d.qfrc_actuator[hips] * d.qvel[hips]))
+        power = sum(jnp.abs(hip_torque[i] * qvel[j]) for i, j in enumerate(hips))
         obs = metrics.Obs(
-            x=d.qpos[ix.root_x], z=d.qpos[ix.root_z] + g.stand_height,
+            x=qpos[ix.root_x], z=qpos[ix.root_z] + g.stand_height,
             grf=jnp.stack([gy[0] + gy[1], gy[2] + gy[3]]), heel_grf=gy[0] + gy[2], power=power,
-            knee=d.qpos[kn],
+            knee=jnp.stack([qpos[j] for j in ix.knee]),
             # A velocity beyond any this biped can reach is a numerical blow-up, as a NaN is
             # (abs(NaN) < x is False, so non-finite velocities are caught too).
-            finite=jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.abs(d.qvel) < cfg.metric.blowup_speed))
-    extras = {"tension": tension, "pos": pos, "gy": gy}
-    if cfg.integrator == "implicit":
+            finite=jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.abs(qvel) < cfg.metric.blowup_speed))
+    extras = {"tension": tension, "pos": pos, "gy": gy, "fx": fx, "hip_torque": hip_torque,
+              "ten_length": kin.ten_length, "ten_jac": kin.ten_jac,
+              "contact_jac": kin.contact_jac, "xpos": kin.xpos}
+    if cfg.integrator == "implicit" and drive == "servo":
         extras["damping"] = C / cfg.dt  # -d(applied + actuator force)/d qvel, for the tests
-    with jax.named_scope("euler"):
-        d = mjx.euler(mx, d)
-    return d, anchor, obs, extras
+
+    with jax.named_scope("euler"):  # semi-implicit, as MJX's `euler` (no joint damping)
+        qvel_new = qvel + qacc * h
+        qpos_new = qpos + h * qvel_new
+        t_new = t + h
+        if drive == "prescribed":
+            # Euler on the hip's own acceleration drifts off the curve by O(h) per period (the
+            # discrete qpos += h qvel is not the exact integral of a sinusoid) and the drift
+            # accumulates over a rollout; the reading is that the angle IS P(t), so the hips are
+            # put back on Eq. (3)-(4) at the new time (their acceleration already was exact).
+            a1, r1, _ = hip_motion(t_new, q["A"], q["B"], q["omega"])
+            on = dict(zip(hips, range(len(hips))))
+            qpos_new = jnp.stack([a1[on[j]] if j in on else qpos_new[j] for j in range(nv)])
+            qvel_new = jnp.stack([r1[on[j]] if j in on else qvel_new[j] for j in range(nv)])
+    fields = {"qfrc_applied": qfrc, "qfrc_actuator": qfrc_act, "qacc": qacc}
+    return (qpos_new, qvel_new, t_new, anchor), obs, extras, fields
 
 
-def _advance(cfg: SimConfig, mx, q, template, state):
-    """One step on the minimal state (qpos, qvel, time, anchor).
+def _engine(cfg: SimConfig) -> str:
+    if cfg.engine not in ENGINES:
+        raise ValueError(f"SimConfig.engine {cfg.engine!r} not known; available: {ENGINES}")
+    return cfg.engine
 
-    Only this state travels through `lax.scan` (MJX's Data changes some integer dtypes under
-    float64, which a scan carry does not allow, and the smaller carry is less memory traffic);
-    every other Data field is recomputed from it by the position and velocity stages.
-    Returns (new state, the stepped Data, obs, extras).
+
+def _make_engine(cfg: SimConfig, mx: mjx.Model | None = None, template: mjx.Data | None = None):
+    if _engine(cfg) == "planar":
+        return _PlanarEngine(cfg)
+    if mx is None:
+        _, mx = cfg_models(cfg)
+    return _MJXEngine(cfg, mx, mjx.make_data(mx) if template is None else template)
+
+
+def step(cfg: SimConfig, q: dict, state, h=None):
+    """One time step on the minimal state, on `cfg.engine` (for analysis code).
+
+    Args:
+      cfg: the configuration (engine, geometry, hip drive, ground).
+      q: `physical(p, cfg.geometry)` of one biped.
+      state: (qpos (nv,), qvel (nv,), time (), anchor (4,)) as `initial_state` gives
+        (d.qpos, d.qvel, d.time, anchor).
+      h: time step, s (may be traced); default `cfg.dt`.
+
+    Returns:
+      (new state, metrics.Obs of the step (at the old state), extras: tension (8,) N, pos (4, 2)
+      contact (x, z) m, gy, fx (4,) N, hip_torque (2,) N m, ten_length (8,), ten_jac (8, nv),
+      contact_jac (4, 2, nv), xpos (nbody, 2)).
     """
-    qpos, qvel, t, anchor = state
-    d, anchor, obs, ex = _step(cfg, mx, q, template.replace(qpos=qpos, qvel=qvel, time=t), anchor)
-    return (d.qpos, d.qvel, d.time, anchor), d, obs, ex
+    h = cfg.dt if h is None else h
+    new, obs, extras, _ = _core(cfg, _make_engine(cfg), q, state, h)
+    return new, obs, extras
+
+
+def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
+    """`step` on MJX's Data with the time step `mx.opt.timestep` (the interface of
+    `analysis/period_map.py`). Returns (d, anchor, obs, extras): d has the new qpos, qvel, time
+    and the step's qfrc_applied, qfrc_actuator and qacc."""
+    eng = _make_engine(cfg, mx, d)
+    (qpos, qvel, t, anchor), obs, extras, fields = _core(
+        cfg, eng, q, (d.qpos, d.qvel, d.time, anchor), mx.opt.timestep)
+    return d.replace(qpos=qpos, qvel=qvel, time=t, **fields), anchor, obs, extras
 
 
 def rollout(cfg: SimConfig, p: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
-    """Simulate one biped; returns scalar metrics (see `metrics.finalize`)."""
-    _, mx = cfg_models(cfg)
+    """Simulate one biped; returns scalar metrics (see `metrics.finalize`) and hip_torque_max,
+    the peak |hip torque| of either hip over the counted steps, N m (the servo's torque, or the
+    prescribed drive's)."""
     q = physical(p, cfg.geometry)
-    d0, anchor = initial_state(cfg, p)
+    eng = _make_engine(cfg)
+    state = _initial(cfg, p)
     weight = cfg.geometry.total_mass * GRAVITY
     ix = model.indices(cfg.geometry)
-    acc = metrics.init(d0.qpos[ix.root_x], d0.qpos[ix.root_z] + cfg.geometry.stand_height)
+    acc = metrics.init(state[0][ix.root_x], state[0][ix.root_z] + cfg.geometry.stand_height)
+    peak = jnp.zeros((), state[0].dtype)
 
     def body(carry, k):
-        state, acc = carry
+        state, acc, peak = carry
         t = state[2]
-        new, _, obs, _ = _advance(cfg, mx, q, d0, state)
+        new, obs, ex, _ = _core(cfg, eng, q, state, cfg.dt)
         # A fallen biped is frozen where it fell: the rest of the rollout carries no information
         # and a collapsed chain of soft springs can otherwise run into numerical blow-up.
         with jax.named_scope("metrics"):
             keep = acc.fallen
             state = jax.tree.map(lambda a, b: jnp.where(keep, a, b), state, new)
-            acc = metrics.update(acc, obs, t, k >= cfg.settle_steps, cfg.dt, weight,
+            counting = k >= cfg.settle_steps
+            acc = metrics.update(acc, obs, t, counting, cfg.dt, weight,
                                  cfg.geometry.stand_height, cfg.metric)
-        return (state, acc), None
+            tau = jnp.maximum(jnp.abs(ex["hip_torque"][0]), jnp.abs(ex["hip_torque"][1]))
+            peak = jnp.where(counting, jnp.maximum(peak, tau), peak)
+        return (state, acc, peak), None
 
-    state = (d0.qpos, d0.qvel, d0.time, anchor)
+    carry = (state, acc, peak)
     if cfg.packed:
         from jax.flatten_util import ravel_pytree
 
-        flat, unravel = ravel_pytree((state, acc))
+        flat, unravel = ravel_pytree(carry)
 
         def packed_body(flat, k):
             new, _ = body(unravel(flat), k)
             return ravel_pytree(new)[0], None
 
         flat, _ = jax.lax.scan(packed_body, flat, jnp.arange(cfg.n_steps), unroll=cfg.unroll)
-        state, acc = unravel(flat)
+        carry = unravel(flat)
     else:
-        (state, acc), _ = jax.lax.scan(body, (state, acc), jnp.arange(cfg.n_steps),
-                                      unroll=cfg.unroll)
-    return metrics.finalize(acc, cfg.dt, weight)
+        carry, _ = jax.lax.scan(body, carry, jnp.arange(cfg.n_steps), unroll=cfg.unroll)
+    _, acc, peak = carry
+    return {**metrics.finalize(acc, cfg.dt, weight), "hip_torque_max": peak}
 
 
 @functools.partial(jax.jit, static_argnums=0)
@@ -342,8 +604,8 @@ def trace(cfg: SimConfig, p: Mapping[str, float]) -> dict[str, np.ndarray]:
     """Decimated time series of one biped for figures (every `cfg.trace_every` steps).
 
     Returns dict of numpy arrays: t (T,), x, z (T,), q (T, 8) joint positions, grf (T, 2) per
-    leg, tension (T, 8) springs (r S11, S12, S21, S22, l ...), points (T, 2 legs, 5, 2): hip,
-    knee, ankle, heel, toe (x, z) of each leg.
+    leg, tension (T, 8) springs (r S11, S12, S21, S22, l ...), hip_torque (T, 2) N m (r, l),
+    points (T, 2 legs, 5, 2): hip, knee, ankle, heel, toe (x, z) of each leg.
     """
     dtype = jnp.result_type(float)
     p = {k: jnp.asarray(v, dtype) for k, v in p.items()}
@@ -352,31 +614,30 @@ def trace(cfg: SimConfig, p: Mapping[str, float]) -> dict[str, np.ndarray]:
 
 @functools.partial(jax.jit, static_argnums=0)
 def _trace(cfg: SimConfig, p):
-    _, mx = cfg_models(cfg)
     ix = model.indices(cfg.geometry)
     q = physical(p, cfg.geometry)
-    d0, anchor = initial_state(cfg, p)
+    eng = _make_engine(cfg)
     n_out = cfg.n_steps // cfg.trace_every
     bid = ix.body_ids
 
     def inner(state, _):
-        state, d, obs, ex = _advance(cfg, mx, q, d0, state)
-        return state, (obs, ex, d.xpos)
+        state, obs, ex, _ = _core(cfg, eng, q, state, cfg.dt)
+        return state, (obs, ex)
 
     def outer(state, _):
-        state, (obs, ex, xpos) = jax.lax.scan(inner, state, None, length=cfg.trace_every)
+        state, (obs, ex) = jax.lax.scan(inner, state, None, length=cfg.trace_every)
         last = lambda a: a[-1]
-        xpos = xpos[-1]
+        xpos = ex["xpos"][-1]
         pts = []
         for j, leg in enumerate(model.LEGS):
             hip = xpos[bid[f"thigh_{leg}"]]
             knee = xpos[bid[f"shank_{leg}"]]
             ankle = xpos[bid[f"foot_{leg}"]]
             heel, toe = ex["pos"][-1, 2 * j], ex["pos"][-1, 2 * j + 1]
-            pts.append(jnp.stack([hip, knee, ankle, heel, toe])[:, jnp.array([0, 2])])
+            pts.append(jnp.stack([hip, knee, ankle, heel, toe]))
         return state, {"t": state[2], "x": last(obs.x), "z": last(obs.z), "q": state[0],
                        "grf": last(obs.grf), "tension": last(ex["tension"]),
-                       "points": jnp.stack(pts)}
+                       "hip_torque": last(ex["hip_torque"]), "points": jnp.stack(pts)}
 
-    _, out = jax.lax.scan(outer, (d0.qpos, d0.qvel, d0.time, anchor), None, length=n_out)
+    _, out = jax.lax.scan(outer, _initial(cfg, p), None, length=n_out)
     return out

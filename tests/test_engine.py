@@ -1,0 +1,209 @@
+"""The planar engine against MJX, the oracle (issue 18): trajectories, Jacobians, ground forces,
+gradients, the prescribed hip drive and float32 gait classes."""
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from biped_opt import params
+from biped_opt.problems import batches
+from biped_opt.sim import model, simulator as sim
+
+N_STEPS = 4000  # 1 s at the default dt
+TOL = 1e-9
+
+# Both presets and three other designs: a fast runner, one that stands, one that falls (at
+# about 0.35 s; the steps go on past the fall); each on its own friction pair (the last two
+# slide more easily).
+DESIGNS = {
+    "walk": (params.preset("walk"), 0.75, 0.55),
+    "run": (params.preset("run"), 0.75, 0.55),
+    "fast": (dict(params.preset("run"), **{"C.B": -2.0, "C.w": 3.6}), 0.6, 0.45),
+    "stand": (dict(params.preset("walk"), **{"C.A": 2.0}), 0.5, 0.35),
+    "fall": (dict(params.preset("run"), **{"C.A": 60.0}), 0.4, 0.3),
+}
+
+
+def _batch(designs=DESIGNS):
+    rows = [dict(p, mu_stick=s, mu_slide=k) for p, s, k in designs.values()]
+    return {k: jnp.asarray([r[k] for r in rows], jnp.float64) for k in rows[0]}
+
+
+def _cfgs(**geometry):
+    g = dataclasses.replace(model.Geometry(), **geometry)
+    return (sim.SimConfig(engine="planar", geometry=g), sim.SimConfig(engine="mjx", geometry=g))
+
+
+def _side_by_side(cfg_p, cfg_m, p, n):
+    """Both engines from their own initial state, `n` steps, per-step max |planar - mjx| of each
+    quantity and the planar run's own series (one biped). As in `simulator.rollout`, a fallen
+    biped is frozen where it fell (a collapsed chain amplifies rounding without bound)."""
+    q = sim.physical(p, cfg_p.geometry)
+    mc, stand = cfg_p.metric, cfg_p.geometry.stand_height
+
+    def body(carry, _):
+        sp, sm, fallen = carry
+        sp1, obs, ep = sim.step(cfg_p, q, sp)
+        sm1, _, em = sim.step(cfg_m, q, sm)
+        sp1, sm1 = (jax.tree.map(lambda a, b: jnp.where(fallen, a, b), old, new)
+                    for old, new in ((sp, sp1), (sm, sm1)))
+        fallen = fallen | (obs.z < mc.fall_height * stand) | jnp.any(
+            obs.knee > jnp.deg2rad(mc.knee_fold))
+        diff = lambda a, b: jnp.max(jnp.abs(a - b))
+        out = {"qpos": diff(sp1[0], sm1[0]), "qvel": diff(sp1[1], sm1[1]),
+               "anchor": diff(sp1[3], sm1[3]), "time": diff(sp1[2], sm1[2]),
+               "ten_length": diff(ep["ten_length"], em["ten_length"]),
+               "ten_jac": diff(ep["ten_jac"], em["ten_jac"]),
+               "contact_jac": diff(ep["contact_jac"], em["contact_jac"]),
+               "contact_pos": diff(ep["pos"], em["pos"]), "xpos": diff(ep["xpos"], em["xpos"]),
+               "gy": diff(ep["gy"], em["gy"]), "fx": diff(ep["fx"], em["fx"]),
+               "tension": diff(ep["tension"], em["tension"]),
+               "hip_torque": diff(ep["hip_torque"], em["hip_torque"]),
+               "z": sp1[0][1], "x": sp1[0][0], "gy_max": jnp.max(ep["gy"]),
+               "fx_max": jnp.max(jnp.abs(ep["fx"])), "tension_max": jnp.max(ep["tension"]),
+               "hip_torque_abs": jnp.max(jnp.abs(ep["hip_torque"])),
+               "hip_err": jnp.max(jnp.abs(
+                   jnp.stack([sp1[0][j] for j in model.indices(cfg_p.geometry).hip])
+                   - sim.hip_targets(sp1[2], q["A"], q["B"], q["omega"]))), "fallen": fallen}
+        return (sp1, sm1, fallen), out
+
+    start = (sim._initial(cfg_p, p), sim._initial(cfg_m, p), jnp.zeros((), bool))
+    return jax.lax.scan(body, start, None, length=n)[1]
+
+
+@pytest.fixture(scope="module")
+def servo_runs():
+    with jax.enable_x64(True):
+        cfg_p, cfg_m = _cfgs()
+        run = jax.jit(jax.vmap(lambda p: _side_by_side(cfg_p, cfg_m, p, N_STEPS)))
+        return {k: np.asarray(v) for k, v in run(_batch()).items()}
+
+
+def test_engines_agree_for_4000_steps_on_five_designs(servo_runs):
+    r = servo_runs
+    for k in ("qpos", "qvel", "anchor", "time", "ten_length", "ten_jac", "contact_jac",
+              "contact_pos", "xpos", "gy", "fx", "tension", "hip_torque"):
+        worst = r[k].max(axis=1)
+        assert (worst < TOL).all(), (k, dict(zip(DESIGNS, worst)))
+    # Every force is on: ground contact with stiction and sliding loads, taut springs.
+    assert (r["gy_max"].max(axis=1) > 1.0).all()
+    assert (r["fx_max"].max(axis=1) > 0.1).all()
+    assert (r["tension_max"].max(axis=1) > 1.0).all()
+    # The designs are what they claim: the runners travel, the fall falls, the stand stays
+    # near its start.
+    names = list(DESIGNS)
+    dist = r["x"][:, -1] - r["x"][:, 0]
+    assert min(dist[names.index("fast")], dist[names.index("run")]) > 0.3
+    assert abs(dist[names.index("stand")]) < 0.05
+    assert r["fallen"][names.index("fall")].any()  # (a knee folds past the fall angle)
+    assert not r["fallen"][[names.index(n) for n in ("walk", "run", "fast", "stand")]].any()
+
+
+def _final_x(cfg, theta, n=200):
+    p = dict(params.preset("run"), mu_stick=0.75, mu_slide=0.55)
+    p = {k: jnp.asarray(v, jnp.float64) for k, v in p.items()}
+    p["C.A"], p["S.K22"] = theta[0], theta[1]
+    q = sim.physical(p, cfg.geometry)
+    state = jax.lax.scan(lambda s, _: (sim.step(cfg, q, s)[0], None), sim._initial(cfg, p),
+                         None, length=n)[0]
+    return state[0][0]
+
+
+def test_gradient_agrees_between_engines_and_with_central_differences():
+    with jax.enable_x64(True):
+        cfg_p, cfg_m = _cfgs()
+        # S.K22: the gastrocnemius is taut from the start (S11 is slack for the first 50 ms, so
+        # its gradient is exactly zero on both engines).
+        theta = jnp.asarray([params.preset("run")["C.A"], params.preset("run")["S.K22"]])
+        grads = jax.jit(lambda t: (jax.grad(lambda u: _final_x(cfg_p, u))(t),
+                                   jax.grad(lambda u: _final_x(cfg_m, u))(t)))(theta)
+        gp, gm = (np.asarray(g) for g in grads)
+        f = jax.jit(jax.vmap(lambda t: _final_x(cfg_p, t)))
+        eps = np.array([1e-4, 1e-2])  # deg, N/m
+        pts = np.concatenate([np.asarray(theta) + np.diag(eps), np.asarray(theta) - np.diag(eps)])
+        vals = np.asarray(f(jnp.asarray(pts)))
+        fd = (vals[:2] - vals[2:]) / (2 * eps)
+    assert np.abs(gp).min() > 0  # both parameters move the body within 50 ms
+    np.testing.assert_allclose(gp, gm, rtol=1e-8, atol=0)
+    np.testing.assert_allclose(gp, fd, rtol=1e-5, atol=0)
+
+
+@pytest.fixture(scope="module")
+def prescribed_runs():
+    with jax.enable_x64(True):
+        cfg_p, cfg_m = _cfgs(hip_drive="prescribed")
+        designs = {k: DESIGNS[k] for k in ("walk", "run", "fast")}
+        run = jax.jit(jax.vmap(lambda p: _side_by_side(cfg_p, cfg_m, p, N_STEPS // 2)))
+        return {k: np.asarray(v) for k, v in run(_batch(designs)).items()}
+
+
+def test_prescribed_hips_follow_eq_3_and_4(prescribed_runs):
+    assert prescribed_runs["hip_err"].max() < 1e-12
+
+
+def test_prescribed_drive_agrees_between_engines(prescribed_runs):
+    r = prescribed_runs
+    for k in ("qpos", "qvel", "anchor", "ten_length", "gy", "fx", "tension", "hip_torque"):
+        assert r[k].max() < TOL, (k, r[k].max(axis=1))
+    assert (r["gy_max"].max(axis=1) > 1.0).all()
+
+
+def test_prescribed_rollout_reports_the_drive_torque(prescribed_runs):
+    """The rollout's peak hip torque is the solved drive torque's peak over the counted steps
+    (the fixture's engines agree on that torque to 1e-9), and the hips start on the curve, rate
+    included (no start-up jolt)."""
+    with jax.enable_x64(True):
+        cfg = dataclasses.replace(_cfgs(hip_drive="prescribed")[0], duration=0.25, settle=0.05)
+        b = _batch({"walk": DESIGNS["walk"]})
+        out = sim.evaluate(cfg, b)
+        p0 = {k: v[0] for k, v in b.items()}
+        _, qvel, _, _ = sim._initial(cfg, p0)
+        q = sim.physical(p0, cfg.geometry)
+        _, rate, _ = sim.hip_motion(0.0, q["A"], q["B"], q["omega"])
+    ix = model.indices(cfg.geometry)
+    np.testing.assert_allclose(np.asarray(qvel)[list(ix.hip)], np.asarray(rate), rtol=1e-15)
+    series = prescribed_runs["hip_torque_abs"][0, cfg.settle_steps:cfg.n_steps]
+    np.testing.assert_allclose(float(out["hip_torque_max"][0]), series.max(), rtol=1e-12)
+    assert 0.01 < series.max() < 10.0 and float(out["hip_work"][0]) > 0
+
+
+def test_float32_gait_classes_match_mjx():
+    """Two presets x ten friction samples, 2 s, float32: at least 95 % of worlds in the same
+    gait class as MJX's (rounding differs, so borderline worlds may flip)."""
+    fr = batches.sample_friction(jax.random.PRNGKey(0), 10)
+    both = [batches.broadcast(params.preset(p), fr) for p in ("walk", "run")]
+    b = {k: np.concatenate([x[k] for x in both]) for k in both[0]}
+    out = {e: sim.evaluate_np(sim.SimConfig(duration=2.0, settle=0.5, engine=e), b)
+           for e in sim.ENGINES}
+    same = out["planar"]["gait"] == out["mjx"]["gait"]
+    assert same.mean() >= 0.95, list(zip(out["planar"]["gait"], out["mjx"]["gait"]))
+    np.testing.assert_allclose(out["planar"]["speed"][same], out["mjx"]["speed"][same],
+                               rtol=0.05, atol=0.01)
+
+
+def test_unknown_engine_or_drive_is_an_error_listing_what_exists():
+    p = {k: jnp.asarray(v) for k, v in dict(params.preset("walk"), mu_stick=0.7,
+                                             mu_slide=0.5).items()}
+    with pytest.raises(ValueError, match="planar"):
+        sim._initial(sim.SimConfig(engine="warp"), p)
+    bad = sim.SimConfig(geometry=dataclasses.replace(model.Geometry(), hip_drive="motor"))
+    with pytest.raises(ValueError, match="prescribed"):
+        sim._initial(bad, p)
+
+
+def test_planar_trace_draws_a_rigid_stick_figure():
+    """The trace's stick figure comes from `planar.body_pose` (its agreement with MJX's xpos is
+    the side-by-side test's): segment lengths stay those of the model."""
+    g = model.Geometry()
+    p = dict(params.preset("run"), mu_stick=0.75, mu_slide=0.55)
+    tr = sim.trace(sim.SimConfig(duration=0.1, engine="planar"), p)
+    pts = tr["points"]
+    assert pts.shape == (20, 2, 5, 2) and tr["hip_torque"].shape == (20, 2)
+    seg = lambda i, j: np.linalg.norm(pts[:, :, i] - pts[:, :, j], axis=-1)
+    np.testing.assert_allclose(seg(0, 1), g.thigh, atol=1e-6)
+    np.testing.assert_allclose(seg(1, 2), g.shank, atol=1e-6)
+    np.testing.assert_allclose(seg(2, 3), np.hypot(g.heel, g.ankle_height), atol=1e-6)
+    np.testing.assert_allclose(seg(3, 4), g.heel + g.foot_front, atol=1e-6)
+    assert np.ptp(tr["q"][:, model.indices(g).hip[0]]) > 0.05
