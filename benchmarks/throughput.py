@@ -327,11 +327,11 @@ def main(argv=None) -> int:
         lines.append("")
         if full:
             lines.append(f"Lean / full MJX pipeline at batch {full['batch']} (same run): {lean_gain:.2f}x.")
-        one = next((x for x in rows if "one host device" in x["engine"]), None)
-        if one:
-            top = next(x for x in rows if x["engine"] == "mjx (lean pipeline)" and x["batch"] == one["batch"])
-            lines.append(f"All host cores as devices / one host device at batch {one['batch']} (same run): "
-                         f"{top['steps_per_s'] / one['steps_per_s']:.2f}x.")
+        for one in (x for x in rows if "one host device" in x["engine"]):
+            name = "planar" if one["engine"].startswith("planar") else "mjx (lean pipeline)"
+            top = next(x for x in rows if x["engine"] == name and x["batch"] == one["batch"])
+            lines.append(f"{name}: all host cores as devices / one host device at batch "
+                         f"{one['batch']} (same run): {top['steps_per_s'] / one['steps_per_s']:.2f}x.")
         for x in rows:
             if "default_over_variant" in x:
                 v = next(k for k, (_, text) in VARIANTS.items()

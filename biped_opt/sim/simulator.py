@@ -44,7 +44,7 @@ class SimConfig:
     # the closed forms of `planar` compiled from the same MjModel, or "mjx", MJX's generic
     # stages (`pipeline`; the oracle: the engines agree to 1e-9 in float64, tests/test_engine.py).
     # The force laws, the hip drive, the metrics and the Euler step are the same code for both.
-    engine: str = "mjx"
+    engine: str = "planar"
     duration: float = 10.0  # s
     dt: float = 0.00025  # s; 0.5 ms blows up for the calibrated walk (docs/calibration.md, C6)
     settle: float = 1.0  # s excluded from the metrics
