@@ -1,8 +1,10 @@
 """The biped as a fitness for the optimisers: designs x friction samples -> one value each.
 
-Every fitness here is `f(key, x)`: x (pop, dim) points of a `Space`, key the generation's
-PRNG key (it draws that generation's friction samples; a fitness on fixed samples ignores it),
+Every fitness here is `f(key, u)`: u (pop, dim) points of a `Space` in its search coordinates
+(log for springs and dampers, `Space.to_physical` maps them back), key the generation's PRNG key
+(it draws that generation's friction samples; a fitness on fixed samples ignores it),
 returning (pop,) float, lower is better (`objectives.fitness`: tier offsets, then the value).
+`make_fidelity_objective` adds a fidelity (duration, frictions) for successive halving.
 The batch of worlds is built by `batches.cross` (design-major), the friction samples by
 `batches.friction_samples`.
 """
@@ -16,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from biped_opt import params
+from biped_opt import optim, params
 from biped_opt.analysis import period_map
 from biped_opt.params import DESIGN_NAMES, FRICTION_RANGE
 from biped_opt.problems import batches, objectives
@@ -32,33 +34,145 @@ def _with_multiplier(cfg, m: dict, designs: Mapping, ranges, dtype) -> dict:
     return {**m, "max_multiplier": jnp.broadcast_to(jnp.asarray(mm)[:, None], m["speed"].shape)}
 
 
+def _fitness(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
+             settings: objectives.Settings, u, fr: Mapping, ranges) -> jax.Array:
+    """(pop,) fitness of u (pop, dim) in search coordinates on the friction samples fr (F,)."""
+    fixed = {k: float(v) for k, v in space.fixed.items()}
+    designs = batches.designs_from_x(space.to_physical(u), space.names, fixed)
+    m = sim.evaluate(cfg, sharding.constrain(batches.cross(designs, fr)))
+    m = {k: v.reshape(u.shape[0], -1) for k, v in m.items()}
+    if obj.name == "floquet":
+        m = _with_multiplier(cfg, m, designs, ranges, u.dtype)
+    return objectives.fitness(obj, m, metrics.classify_index(m, cfg.metric), settings)
+
+
+def _draw(key, n_friction: int, const, ranges) -> dict:
+    return const if const is not None else batches.friction_samples(key, n_friction, ranges)
+
+
 def make_objective(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
                    settings: objectives.Settings, n_friction: int, fixed_friction=None,
-                   ranges: Mapping[str, tuple[float, float]] = FRICTION_RANGE) -> Callable:
-    """A batched fitness f(key, x (pop, dim)) -> (pop,) for the optimisers (minimised).
+                   ranges: Mapping[str, tuple[float, float]] = FRICTION_RANGE,
+                   gradient_cfg: sim.SimConfig | None = None) -> Callable:
+    """A batched fitness f(key, u (pop, dim)) -> (pop,) for the optimisers (minimised).
 
-    Each candidate runs on `n_friction` samples drawn from `key` in `ranges`, the same for the
-    whole population, or on `fixed_friction` ({"mu_stick": (F,), "mu_slide": (F,)}) if given.
+    u are points in the space's search coordinates (`Space.to_search`: log for springs and
+    dampers). Each candidate runs on `n_friction` samples drawn from `key` in `ranges`, the same
+    for the whole population (common random numbers), or on `fixed_friction`
+    ({"mu_stick": (F,), "mu_slide": (F,)}) if given.
+
+    gradient_cfg: for the alpha-order smoothed gradient (`optim.smoothing`, alpha "auto"):
+    f's VALUE stays the full rollout's fitness, but its derivative (jax.jvp / jax.grad) is
+    that of the same fitness on rollouts of `gradient_cfg` (a short horizon, where reverse
+    mode through the contacts is affordable), on the same friction samples. The tiers have zero
+    derivative, so this first-order estimate is biased wherever a fall or a gait change is
+    near; Suh et al.'s alpha rule then discounts it against the unbiased zero-order estimate.
+    Evaluating f alone (an evolution strategy) never runs the short rollout.
     """
-    fixed = {k: float(v) for k, v in space.fixed.items()}
     const = None if fixed_friction is None else {k: jnp.asarray(v)
                                                  for k, v in fixed_friction.items()}
 
-    def f(key, x):
-        fr = const if const is not None else batches.friction_samples(key, n_friction, ranges)
-        designs = batches.designs_from_x(x, space.names, fixed)
-        m = sim.evaluate(cfg, sharding.constrain(batches.cross(designs, fr)))
-        m = {k: v.reshape(x.shape[0], -1) for k, v in m.items()}
-        if obj.name == "floquet":
-            m = _with_multiplier(cfg, m, designs, ranges, x.dtype)
-        return objectives.fitness(obj, m, metrics.classify_index(m, cfg.metric), settings)
+    def f(key, u):
+        fr = _draw(key, n_friction, const, ranges)
+        if gradient_cfg is None:
+            return _fitness(cfg, space, obj, settings, u, fr, ranges)
+
+        @jax.custom_jvp
+        def value(u):
+            return _fitness(cfg, space, obj, settings, u, fr, ranges)
+
+        @value.defjvp
+        def value_jvp(primals, tangents):
+            (u,), (t,) = primals, tangents
+            _, dv = jax.jvp(lambda v: _fitness(gradient_cfg, space, obj, settings, v, fr,
+                                               ranges), (u,), (t,))
+            return value(u), dv
+
+        return value(u)
 
     return f
 
 
+def make_fidelity_objective(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
+                            settings: objectives.Settings, n_friction: int,
+                            fixed_friction=None,
+                            ranges: Mapping[str, tuple[float, float]] = FRICTION_RANGE
+                            ) -> Callable:
+    """f(key, u (m, dim), fidelity) -> (m,) for `optim.successive_halving` (minimised).
+
+    fidelity = (duration [s], frictions): rollouts of that length on the FIRST `frictions` of
+    the `n_friction` samples drawn from `key` (or of `fixed_friction`). Every fidelity draws the
+    same n_friction samples from the same key and takes a prefix, so a lower fidelity sees a
+    subset of the conditions of a higher one, and every candidate of a generation the same
+    (common random numbers within a generation and across its fidelities). The full fidelity,
+    (cfg.duration, n_friction), is exactly `make_objective`'s value.
+    """
+    const = None if fixed_friction is None else {k: jnp.asarray(v)
+                                                 for k, v in fixed_friction.items()}
+
+    def f(key, u, fidelity):
+        duration, n = fidelity
+        if not 1 <= int(n) <= n_friction:
+            raise ValueError(f"fidelity frictions {n} outside 1..{n_friction}")
+        fr = {k: v[: int(n)] for k, v in _draw(key, n_friction, const, ranges).items()}
+        return _fitness(at_duration(cfg, duration), space, obj, settings, u, fr, ranges)
+
+    return f
+
+
+def at_duration(cfg: sim.SimConfig, duration: float) -> sim.SimConfig:
+    """cfg with rollouts of `duration` s and the settle rule's settle time for it."""
+    if float(duration) == cfg.duration:
+        return cfg
+    return dataclasses.replace(cfg, duration=float(duration),
+                               settle=sim.settle_for(float(duration)))
+
+
+#: Low fidelity of `screen_schedule`: at most this long [s] and this many friction samples.
+SCREEN_DURATION, SCREEN_FRICTIONS = 2.0, 3
+
+
+def screen_schedule(duration: float, n_friction: int, eta: int = 3):
+    """The biped's successive-halving schedule: (short, few frictions) -> (full, all).
+
+    Low fidelity: min(2 s, duration / 2) rollouts on the first min(3, max(1, F // 2)) friction
+    samples; high: the full duration on all F. eta = 3 (a third advances) and at least 2
+    survivors (so a re-evaluated pair, `--reevaluate`, is scored at full fidelity). Costs are
+    rollout seconds (duration x frictions), so `cost(pop)` is in full-candidate units.
+    """
+    low = (min(SCREEN_DURATION, duration / 2), min(SCREEN_FRICTIONS, max(1, n_friction // 2)))
+    high = (float(duration), int(n_friction))
+    return optim.FidelitySchedule((low, high), eta=eta, min_survivors=2,
+                                  costs=(low[0] * low[1], high[0] * high[1]))
+
+
+def make_screened_objective(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
+                            settings: objectives.Settings, n_friction: int, fixed_friction=None,
+                            ranges: Mapping[str, tuple[float, float]] = FRICTION_RANGE):
+    """f(key, u (pop, dim)) -> (pop,): successive halving over `screen_schedule` (minimised),
+    and the schedule.
+
+    A population of at most 2 (the incumbent and challenger that `--reevaluate` compares) is
+    scored at full fidelity directly: screening a pair would rank one of them by its short
+    rollouts only.
+    """
+    schedule = screen_schedule(cfg.duration, n_friction)
+    f3 = make_fidelity_objective(cfg, space, obj, settings, n_friction, fixed_friction, ranges)
+    g = optim.screened(f3, schedule)
+    top = schedule.fidelities[-1]
+
+    def f(key, u):
+        if u.shape[0] <= 2:  # static shape: decided at trace time
+            return f3(key, u, top)
+        return g(key, u)
+
+    return f, schedule
+
+
 def make_smooth_objective(cfg: sim.SimConfig, space: Space, obj_name: str,
                           settings: objectives.Settings, fr) -> Callable:
-    """A differentiable relaxation for the gradient method: value_and_grad of one x (dim,).
+    """A differentiable relaxation for the gradient method: value_and_grad of one u (dim,)
+    in search coordinates.
 
     The tiers of `objectives.fitness` (falls, gait class) have zero gradient, so the gradient
     method descends the objective's `surrogate` (`objectives.REGISTRY`) plus a soft fall
@@ -70,8 +184,9 @@ def make_smooth_objective(cfg: sim.SimConfig, space: Space, obj_name: str,
     h0 = cfg.geometry.stand_height
     fr = {k: jnp.asarray(v) for k, v in fr.items()}
 
-    def value(x):
-        b = batches.cross(batches.designs_from_x(x[None], space.names, fixed), fr)
+    def value(u):
+        x = space.to_physical(u[None])
+        b = batches.cross(batches.designs_from_x(x, space.names, fixed), fr)
         m = jax.vmap(lambda p: sim.rollout(cfg, p))(b)
         fall_pen = jnp.mean(jnp.maximum(0.8 * h0 - m["z_mean"], 0.0) ** 2) * 1e3
         return surrogate(m, settings) + fall_pen
