@@ -1,17 +1,21 @@
-"""`python -m biped_opt.search`: CMA-ES, gradient and random search over springs S and control C.
+"""`python -m biped_opt.search`: evolution strategies, random search and gradients over springs S
+and control C.
 
 Examples:
   python -m biped_opt.search --objective stability --gait run --from run
   python -m biped_opt.search --objective speed --gait walk --from walk --budget 3000
+  python -m biped_opt.search --objective speed --gait walk --strategy snes --screen
+  python -m biped_opt.search --objective speed --gait walk --method hybrid --alpha auto
   python -m biped_opt.search --objective speed --fix S --from walk           # only C.A, C.B, C.w
   python -m biped_opt.search --objective target-speed --speed 0.3 --method random
   python -m biped_opt.search --objective speed --method gradient --starts 8 --horizon 2
   python -m biped_opt.search --name my_run --resume                          # continue
 
-Every candidate is evaluated on F friction samples (default the paper's ten ranges), all in one
+Springs and dampers are searched on a log scale (--scale linear for physical units;
+`biped_opt.problems.space`). Every candidate is evaluated on F friction samples (default the paper's ten ranges), all in one
 batched device call per generation; the samples are the same for the whole population of a
-generation and fresh each generation unless --fixed-friction. The budget counts candidates
-(each costs F rollouts). Fitness is minimised internally; tables show each objective in its own
+generation and fresh each generation unless --fixed-friction. The budget counts full-fidelity
+candidates (each costs F rollouts of --duration; with --screen a screened candidate costs less). Fitness is minimised internally; tables show each objective in its own
 direction (`biped_opt.problems.objectives`). Outputs: runs/search/<name>/ (the committed results/search/ come from `make searches`,
 `--out results/search`) with history.csv,
 best.json (accepted by `simulate --params` and study files), config.json, final.csv (best
@@ -23,14 +27,13 @@ must match); an unfinished run is not overwritten without --fresh.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import datetime
 import pathlib
 import sys
 
 import pandas as pd
 
-from biped_opt import cli
+from biped_opt import cli, optim
 from biped_opt.experiments import checkpoint, search as exp
 from biped_opt.params import ParamError
 from biped_opt.problems import objectives
@@ -44,11 +47,29 @@ def parser():
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--objective", default=D.objective,
                    help=f"what to optimise: {', '.join(objectives.REGISTRY)} (default speed)")
-    p.add_argument("--gait", default=D.gait,
+    p.add_argument("--gait", default=None,
                    help="walk, run or any: candidates of another class rank below every "
                         "candidate of this class (default: the class of the start, --from; "
                         "'any' lets the class change)")
-    p.add_argument("--method", default=D.method, help="cmaes (default), gradient or random")
+    p.add_argument("--method", default=D.method,
+                   help="cmaes (an evolution strategy, --strategy; default), random, gradient "
+                        "(adam on a smooth surrogate), smoothed (randomised-smoothing gradient, "
+                        "Suh et al. 2022) or hybrid (--strategy for --es-fraction of the budget, "
+                        "then smoothed)")
+    p.add_argument("--strategy", default=D.strategy,
+                   help=f"the evolution strategy of cmaes and hybrid: {', '.join(optim.STRATEGIES)} "
+                        f"(default {D.strategy})")
+    p.add_argument("--scale", default=D.scale,
+                   help="log: springs log(K), dampers log(1 + D) (default); linear: physical units")
+    p.add_argument("--reevaluate", type=int, default=D.reevaluate, metavar="K",
+                   help="re-score the incumbent and the generation's best on K fresh friction "
+                        "draws per generation, keep the better mean (cmaes, random; default 0 "
+                        "on the CPU, 2 on a GPU)")
+    p.add_argument("--screen", action="store_true",
+                   help="successive halving per generation: every candidate on short rollouts "
+                        "(min(2 s, duration/2)) of the first min(3, F/2) friction samples of "
+                        "the generation's draw, the best third on the full rollouts of all F "
+                        "(cmaes, random)")
     p.add_argument("--from", dest="from_", default=D.from_, metavar="PRESET|FILE",
                    help="start point: a preset (walk, run) or a parameter JSON file "
                         "(default: the preset of --gait, else walk)")
@@ -60,12 +81,17 @@ def parser():
     p.add_argument("--popsize", type=int, default=D.popsize,
                    help="CMA-ES initial population / random batch (default 4 + 3 ln dim, "
                         "random: 16)")
-    p.add_argument("--restarts", type=int, default=D.restarts, help="CMA-ES restarts (default 2)")
+    p.add_argument("--restarts", type=int, default=None,
+                   help="CMA-ES restarts (default 2 for cma_es; other strategies: none)")
     p.add_argument("--bipop", action="store_true", help="BIPOP instead of IPOP restarts")
     p.add_argument("--sigma0", type=float, default=D.sigma0,
-                   help="CMA-ES initial step, fraction of each bound's width (default 0.2)")
+                   help="initial step of the strategy, fraction of each coordinate's search "
+                        "box width (log scale for springs: 0.2 of ln(40000/100) = a factor "
+                        "3.3; default 0.2)")
     cli.add_rollout_args(p, duration=D.duration, frictions=D.frictions,
                          seed_help="seed of the search and frictions")
+    p.add_argument("--engine", default=None,
+                   help="simulator engine: mjx or planar (default: the simulator's, mjx)")
     p.add_argument("--fixed-friction", action="store_true",
                    help="the same friction samples every generation (default: fresh each)")
     p.add_argument("--speed", type=float, default=D.speed,
@@ -78,6 +104,18 @@ def parser():
                    help="gradient: Adam step, fraction of bound width (default 0.02)")
     p.add_argument("--horizon", type=float, default=D.horizon,
                    help="gradient: truncated horizon of the differentiated rollout, s (default 2)")
+    p.add_argument("--alpha", default=D.alpha,
+                   help="smoothed, hybrid: weight of the first-order (jax.grad through --horizon "
+                        "s rollouts) estimate against the zero-order one, 0..1, or auto (Suh et "
+                        "al.'s rule; default 0: zero-order only, through the stiff contacts)")
+    p.add_argument("--smooth-sigma", type=float, default=D.smooth_sigma,
+                   help="smoothed: smoothing scale, fraction of the search box's width "
+                        f"(default {D.smooth_sigma}; the hybrid takes the strategy's last step)")
+    p.add_argument("--pairs", type=int, default=D.pairs,
+                   help=f"smoothed, hybrid: antithetic pairs per gradient estimate, 2 n + 1 "
+                        f"candidates a step (default {D.pairs})")
+    p.add_argument("--es-fraction", type=float, default=D.es_fraction,
+                   help=f"hybrid: share of the budget for the strategy (default {D.es_fraction})")
     p.add_argument("--name", default=None, help="the run's folder under --out (default: objective, gait, method and date)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run --name from its checkpoint (its stored settings)")
@@ -116,14 +154,14 @@ def main(argv=None) -> int:
             raise ParamError("--resume needs --name of the run to continue")
         cfg = config(argv, a)
         cli.setup_jax()
-        if cfg.budget is None:
-            cfg = dataclasses.replace(cfg, budget=exp.default_budget())
+        cfg = exp.resolve(cfg)
+        label = exp.method_label(cfg)
         a.name = a.name or datetime.datetime.now().strftime(
-            f"{cfg.objective}-{cfg.gait}-{cfg.method}-%Y%m%d-%H%M%S")
-        bar = cli.progress(cfg.budget, f"{cfg.method} {cfg.objective}", "cand")
+            f"{cfg.objective}-{cfg.gait}-{label}-%Y%m%d-%H%M%S")
+        bar = cli.progress(cfg.budget, f"{label} {cfg.objective}", "cand")
 
         def progress(rec):
-            done = int(rec["evaluations"])
+            done = int(rec["candidates"])
             bar.n = min(done, cfg.budget)
             bar.set_postfix(gen=rec["generation"], best=rec["best_label"],
                             evals_s=f"{done / max(rec['wall_s'], 1e-9):.1f}")
@@ -141,7 +179,10 @@ def main(argv=None) -> int:
         with pd.option_context("display.width", 200, "display.max_columns", 30):
             print(exp.display_table(table).to_string(index=False,
                                                      float_format=lambda v: f"{v:.4f}"))
-        print(f"\n{res.evaluations} candidates x {cfg.frictions} frictions in {run.wall_s:.1f} s "
+        spent = run.history[-1]["candidates"] if run.history else res.evaluations
+        print(f"\n{label}: {spent:.0f} candidates x {cfg.frictions} frictions "
+              f"({res.evaluations} evaluations{', screened' if cfg.screen else ''}) "
+              f"in {run.wall_s:.1f} s "
               f"on {cli.device_name()}; gait {cfg.gait}"
               f"{'' if a.gait else ' (the start' + chr(39) + 's class; --gait any lets it change)'}"
               f"; stop: {res.stop_reason}; wrote {run.out}/", file=sys.stderr)

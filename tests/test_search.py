@@ -163,3 +163,72 @@ def test_resume_with_only_the_name_continues_and_corrupt_checkpoints_exit_2(tmp_
     assert best["evaluations"] >= 8 and not ck.exists()
     conf = json.loads((tmp_path / "solo" / "config.json").read_text())
     assert conf["names"] == ["C.A", "C.B", "C.w"] and conf["frictions"] == 2
+
+
+@pytest.mark.parametrize("flags, word", [
+    (["--strategy", "nope"], "snes"), (["--strategy", "snes", "--method", "random"], "snes"),
+    (["--strategy", "snes", "--restarts", "2"], "--restarts"), (["--reevaluate", "-1"], "--reevaluate"),
+    (["--reevaluate", "2", "--method", "smoothed"], "--reevaluate"),
+    (["--screen", "--method", "hybrid"], "--screen"), (["--alpha", "2"], "--alpha"),
+    (["--alpha", "auto"], "--alpha"), (["--alpha", "auto", "--method", "smoothed",
+                                         "--objective", "floquet"], "floquet"),
+    (["--scale", "cubic"], "cubic"), (["--engine", "bullet"], "bullet"),
+    (["--pairs", "0", "--method", "smoothed"], "--pairs"),
+    (["--es-fraction", "1.5", "--method", "hybrid"], "--es-fraction"),
+    (["--smooth-sigma", "0", "--method", "smoothed"], "--smooth-sigma")])
+def test_new_flags_exit_2_with_one_line(flags, word, capsys):
+    assert word in _error(capsys, flags)
+
+
+def test_unknown_strategy_lists_the_registry(capsys):
+    from biped_opt import optim
+
+    line = _error(capsys, ["--strategy", "nope"])
+    assert all(name in line for name in optim.STRATEGIES)
+
+
+def test_config_defaults_and_the_gait_of_the_start():
+    from biped_opt.experiments import search as exp
+
+    a = search.parser().parse_args(["--from", "run"])
+    cfg = search.config(["--from", "run"], a)
+    assert cfg.gait == "run" and cfg.restarts == 2 and cfg.scale == "log" and cfg.alpha == "0"
+    snes = exp.SearchConfig(strategy="snes")
+    assert snes.restarts == 0
+    assert exp.SearchConfig(method="smoothed", alpha="0.50").alpha == "0.5"
+    assert exp.SearchConfig(method="smoothed", alpha="auto").alpha_value is None
+    r = exp.resolve(exp.SearchConfig())
+    assert r.budget == 96 and r.reevaluate == 0  # the CPU defaults
+    # The record holds every new field, and from_record inverts it.
+    from biped_opt.problems.space import make_space
+    from biped_opt import params
+
+    cfg = exp.SearchConfig(strategy="sep_cma_es", screen=True, reevaluate=1, budget=10)
+    rec = cfg.record(make_space(params.preset("walk"), [], cfg.scale))
+    assert exp.SearchConfig.from_record(rec) == cfg
+
+
+def test_screened_budget_counts_full_fidelity_candidates():
+    from biped_opt.experiments import search as exp
+
+    cfg = exp.SearchConfig(screen=True, popsize=12, duration=10.0, frictions=10)
+    # 12 candidates on 2 s x 3 frictions, the best 4 on 10 s x 10: (12 * 6 + 4 * 100) / 100.
+    assert abs(exp.full_candidates_per_evaluation(cfg, 15) - 4.72 / 12) < 1e-12
+    assert exp.full_candidates_per_evaluation(exp.SearchConfig(), 15) == 1.0
+
+
+def test_resumed_snes_search_equals_an_uninterrupted_one(tmp_path, monkeypatch):
+    monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path / "cache"))
+    base = ["--objective", "speed", "--gait", "any", "--fix", "S", "--strategy", "snes",
+            "--out", str(tmp_path), *TINY]
+    assert search.main([*base, "--name", "full"]) == 0
+    assert search.main([*base, "--name", "cut", "--stop-after", "1"]) == 0
+    assert not (tmp_path / "cut" / "best.json").exists()
+    assert search.main(["--name", "cut", "--out", str(tmp_path), "--resume"]) == 0
+    full = json.loads((tmp_path / "full" / "best.json").read_text())
+    cut = json.loads((tmp_path / "cut" / "best.json").read_text())
+    assert full["params"] == cut["params"]
+    assert full["search_best_fitness"] == cut["search_best_fitness"]
+    assert full["evaluations"] == cut["evaluations"] >= 8
+    conf = json.loads((tmp_path / "cut" / "config.json").read_text())
+    assert conf["strategy"] == "snes" and conf["restarts"] == 0 and conf["scale"] == "log"

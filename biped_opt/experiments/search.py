@@ -1,7 +1,11 @@
 """A search over springs S and control C: its configuration, the run, its outputs.
 
-`run_search(SearchConfig(...), out_dir)` runs CMA-ES, random search or the gradient method on
-one objective of `problems.objectives`, checkpointing after every generation (`Checkpoint`),
+`run_search(SearchConfig(...), out_dir)` runs an evolution strategy (CMA-ES or any of
+`optim.STRATEGIES`, optionally screened by successive halving and with the incumbent
+re-evaluated on fresh frictions), random search, the gradient method, the randomised-smoothing
+gradient or the hybrid (strategy, then smoothed gradient) on one objective of
+`problems.objectives`, in the space's search coordinates (log scale for springs and dampers,
+`problems.space`), checkpointing after every generation (`Checkpoint`),
 and writes to `out_dir`: config.json (the config record, which is also what the checkpoint
 hashes), history.csv/.parquet, final.csv/.parquet (the best against the paper's preset on fresh
 friction samples, every objective), best.json and history.png. It reports through
@@ -24,10 +28,12 @@ from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.experiments.runlog import RunLog
 from biped_opt.params import ParamError
 from biped_opt.problems import batches, fitness, objectives
-from biped_opt.problems.space import Space, make_space
+from biped_opt.problems.space import SCALES, Space, make_space
 from biped_opt.sim import model, simulator as sim
 
-METHODS = ("cmaes", "gradient", "random")
+METHODS = ("cmaes", "random", "gradient", "smoothed", "hybrid")
+#: Methods that take --strategy (the evolution strategy they run).
+ES_METHODS = ("cmaes", "hybrid")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,35 +41,54 @@ class SearchConfig:
     """Everything a search's numbers depend on (flags of `python -m biped_opt.search`).
 
     Attributes (units in brackets): objective; gait ("walk", "run", "any"; None: the class
-    of the start, see `default_gait`); method (METHODS);
+    of the start, see `default_gait`); method (METHODS); strategy: the evolution strategy of
+    cmaes and hybrid (a key of `optim.STRATEGIES`);
     from_: start point, a preset or a parameter file (None: the preset of gait, else walk);
     fix: parameters pinned at the start (items like "S", "C", "S.K11" or comma lists);
-    budget: candidates (None: `default_budget()`); popsize (None: the method's default);
-    restarts, bipop, sigma0 [fraction of bound width]: CMA-ES; frictions: samples per
-    candidate; fixed_friction: the same samples every generation; duration, dt [s];
-    speed [m/s] for target-speed; min_speed [m/s]; starts, lr [fraction of bound width],
-    horizon [s]: the gradient method; seed of the search and its friction samples.
+    scale: "log" (springs and dampers on a log scale, `problems.space`) or "linear";
+    budget: full-fidelity candidates (None: `default_budget()`); popsize (None: the method's
+    default); restarts (None: 2 for cma_es, 0 for the other strategies), bipop, sigma0
+    [fraction of the search box's width]: the strategy; reevaluate: re-score the incumbent on
+    this many fresh friction draws per generation (None: `default_reevaluate()`); screen:
+    successive halving (`fitness.screen_schedule`) before the full evaluation; frictions:
+    samples per candidate; fixed_friction: the same samples every generation; duration, dt
+    [s]; engine: the simulator's ("mjx", "planar"; None: `SimConfig`'s default); speed [m/s]
+    for target-speed; min_speed [m/s]; starts, lr [fraction of box width],
+    horizon [s]: the gradient method (lr and horizon also the smoothed gradient's adam step
+    and, with alpha "auto", its differentiated horizon); alpha: "0" (zero-order smoothing) ...
+    "1" or "auto" (Suh et al.'s rule); smooth_sigma [fraction of box width], pairs: the
+    smoothed gradient's scale and antithetic pairs; es_fraction: the hybrid's share of the
+    budget for the strategy; seed of the search and its friction samples.
     """
 
     objective: str = "speed"
     gait: str | None = None
     method: str = "cmaes"
+    strategy: str = "cma_es"
     from_: str | None = None
     fix: tuple[str, ...] = ()
+    scale: str = "log"
     budget: int | None = None
     popsize: int | None = None
-    restarts: int = 2
+    restarts: int | None = None
     bipop: bool = False
     sigma0: float = 0.2
+    reevaluate: int | None = None
+    screen: bool = False
     frictions: int = 10
     fixed_friction: bool = False
     duration: float = 10.0
     dt: float | None = None
+    engine: str | None = None
     speed: float = 0.3
     min_speed: float = 0.05
     starts: int = 8
     lr: float = 0.02
     horizon: float = 2.0
+    alpha: str = "0"
+    smooth_sigma: float = 0.05
+    pairs: int = 8
+    es_fraction: float = 0.5
     seed: int = 0
 
     def __post_init__(self):
@@ -75,35 +100,79 @@ class SearchConfig:
                              f"{', '.join(objectives.GAIT_CHOICES)}")
         if self.method not in METHODS:
             raise ParamError(f"--method {self.method!r} is unknown; allowed: {', '.join(METHODS)}")
+        if self.strategy not in optim.STRATEGIES:
+            raise ParamError(f"--strategy {self.strategy!r} is unknown; allowed: "
+                             f"{', '.join(optim.STRATEGIES)}")
+        if self.strategy != "cma_es" and self.method not in ES_METHODS:
+            raise ParamError(f"--strategy {self.strategy} needs --method "
+                             f"{' or '.join(ES_METHODS)} (not {self.method})")
+        if self.scale not in SCALES:
+            raise ParamError(f"--scale {self.scale!r} is unknown; allowed: {', '.join(SCALES)}")
+        if self.restarts is None:
+            object.__setattr__(self, "restarts", 2 if self.strategy == "cma_es" else 0)
+        if self.strategy != "cma_es" and (self.restarts or self.bipop):
+            raise ParamError(f"--restarts/--bipop work with --strategy cma_es only, "
+                             f"not {self.strategy}")
+        object.__setattr__(self, "alpha", _alpha(self.alpha))
         for flag, v, ok in (("--budget", self.budget, self.budget is None or self.budget > 0),
                             ("--popsize", self.popsize, self.popsize is None or self.popsize >= 2),
                             ("--restarts", self.restarts, self.restarts >= 0),
+                            ("--reevaluate", self.reevaluate,
+                             self.reevaluate is None or 0 <= self.reevaluate <= 64),
                             ("--frictions", self.frictions, self.frictions >= 1),
-                            ("--starts", self.starts, self.starts >= 1)):
+                            ("--starts", self.starts, self.starts >= 1),
+                            ("--pairs", self.pairs, 1 <= self.pairs <= 4096)):
             if not ok:
                 raise ParamError(f"{flag}={v} is out of range")
         for flag, v, lo, hi, closed in (  # closed: lo itself is allowed
                 ("--sigma0", self.sigma0, 0, 1, False),
                 ("--duration", self.duration, 0, 600, False),
                 ("--speed", self.speed, -5, 5, True), ("--min-speed", self.min_speed, -5, 5, True),
-                ("--lr", self.lr, 0, 1, False), ("--horizon", self.horizon, 0, 600, False)):
+                ("--lr", self.lr, 0, 1, False), ("--horizon", self.horizon, 0, 600, False),
+                ("--smooth-sigma", self.smooth_sigma, 0, 1, False),
+                ("--es-fraction", self.es_fraction, 0, 1, False)):
             if not (math.isfinite(v) and (lo <= v if closed else lo < v) and v <= hi):
                 raise ParamError(f"{flag}={v} must be a finite number in ({lo:g}, {hi:g}]")
         cli.check_dt(self.dt)
+        if self.engine is not None and self.engine not in sim.ENGINES:
+            raise ParamError(f"--engine {self.engine!r} is unknown; allowed: "
+                             f"{', '.join(sim.ENGINES)}")
         if self.method == "gradient":
             objectives.surrogate_of(self.objective)
+        population = ("cmaes", "random")
+        if self.screen and self.method not in population:
+            raise ParamError(f"--screen works with --method {' or '.join(population)} (the "
+                             f"smoothed gradient needs one fidelity), not {self.method}")
+        if self.reevaluate and self.method not in population:
+            raise ParamError(f"--reevaluate works with --method {' or '.join(population)}, "
+                             f"not {self.method}")
+        if self.alpha != "0" and self.method not in ("smoothed", "hybrid"):
+            raise ParamError(f"--alpha applies to --method smoothed or hybrid, not {self.method}")
+        if self.alpha != "0" and self.objective == "floquet":
+            raise ParamError("--alpha other than 0 does not support --objective floquet "
+                             "(its multiplier is not differentiated)")
+
+    @property
+    def alpha_value(self) -> float | None:
+        """The smoothed gradient's alpha: a number in [0, 1], or None for Suh et al.'s rule."""
+        return None if self.alpha == "auto" else float(self.alpha)
 
     def record(self, space: Space) -> dict:
         """The JSON record of config.json and of the checkpoint's hash (with the model)."""
         return {"model": repr(model.Geometry()), "jacobian": sim.SimConfig.jacobian,
                 "objective": self.objective, "gait": self.gait, "method": self.method,
-                "from": self.from_, "names": list(space.names), "fixed": space.fixed,
+                "strategy": self.strategy, "from": self.from_, "names": list(space.names),
+                "fixed": space.fixed, "scale": self.scale,
+                "transforms": list(space.transforms),
                 "lo": space.lo.tolist(), "hi": space.hi.tolist(), "budget": self.budget,
                 "popsize": self.popsize, "frictions": self.frictions,
                 "fixed_friction": self.fixed_friction, "duration": self.duration,
                 "restarts": self.restarts, "bipop": self.bipop, "seed": self.seed,
-                "sigma0": self.sigma0, "speed": self.speed, "min_speed": self.min_speed,
-                "starts": self.starts, "lr": self.lr, "horizon": self.horizon, "dt": self.dt}
+                "sigma0": self.sigma0, "reevaluate": self.reevaluate, "screen": self.screen,
+                "speed": self.speed, "min_speed": self.min_speed,
+                "starts": self.starts, "lr": self.lr, "horizon": self.horizon,
+                "alpha": self.alpha, "smooth_sigma": self.smooth_sigma, "pairs": self.pairs,
+                "es_fraction": self.es_fraction, "dt": self.dt, "engine": self.engine}
 
     @classmethod
     def from_record(cls, rec: dict, **overrides) -> "SearchConfig":
@@ -112,6 +181,26 @@ class SearchConfig:
               if f.name not in ("from_", "fix") and f.name in rec}
         kw.update(from_=rec.get("from"), fix=tuple(rec.get("fixed", ())))
         return cls(**{**kw, **overrides})
+
+
+def _alpha(v) -> str:
+    """--alpha as stored: "auto", or a number in [0, 1] in its shortest form ("0", "0.5")."""
+    if str(v).strip().lower() == "auto":
+        return "auto"
+    try:
+        a = float(v)
+    except (TypeError, ValueError):
+        a = math.nan
+    if not (math.isfinite(a) and 0 <= a <= 1):
+        raise ParamError(f"--alpha={v} must be 'auto' or a number in [0, 1]")
+    return f"{a:g}"
+
+
+def resolve(cfg: SearchConfig) -> SearchConfig:
+    """cfg with its device-dependent defaults filled in (budget, reevaluate)."""
+    return dataclasses.replace(
+        cfg, budget=default_budget() if cfg.budget is None else cfg.budget,
+        reevaluate=default_reevaluate() if cfg.reevaluate is None else cfg.reevaluate)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,6 +215,7 @@ class SearchRun:
     wall_s: float
     session_generations: int
     stopped: bool
+    history: tuple = ()
 
 
 class _Stop(Exception):
@@ -156,6 +246,14 @@ def default_budget() -> int:
     return 2000 if jax.default_backend() != "cpu" else 96
 
 
+def default_reevaluate() -> int:
+    """Fresh friction draws the incumbent is re-scored on per generation without --reevaluate:
+    0 on the CPU (each costs two candidates a generation; a CPU budget of 96 cannot spare
+    them), 2 on a GPU (the best then carries a mean over 2 x F fresh samples, not its luckiest
+    draw). A judgement, not a measurement."""
+    return 2 if jax.default_backend() != "cpu" else 0
+
+
 def start_design(cfg: SearchConfig) -> dict:
     """The start point: cfg.from_ as a preset or parameter file, else the gait's preset."""
     src = cfg.from_ or (cfg.gait if cfg.gait in params.PRESETS else "walk")
@@ -174,6 +272,84 @@ def _reference(cfg: SearchConfig) -> str:
     return cfg.from_ if cfg.from_ in params.PRESETS else "walk"
 
 
+@dataclasses.dataclass(frozen=True)
+class Problem:
+    """The biped as the optimisers see it for one config (cached by `problem`).
+
+    Attributes: space (search coordinates); scfg: the full rollout; obj, settings; f: the
+    search's fitness f(key, u (pop, dim)) -> (pop,), minimised (screened if cfg.screen); full:
+    the unscreened fitness at full fidelity; schedule: the screening schedule or None; x0: (dim,)
+    the start in search coordinates; bounds: the search box.
+    """
+
+    space: Space
+    scfg: sim.SimConfig
+    obj: objectives.Objective
+    settings: objectives.Settings
+    f: Callable
+    full: Callable
+    schedule: optim.FidelitySchedule | None
+    x0: np.ndarray
+    bounds: optim.Bounds
+
+
+def _problem_key(cfg: SearchConfig) -> tuple:
+    """The fields a fitness depends on: one compiled fitness serves every search that shares
+    them (the benchmark's seeds and methods)."""
+    fixed = cfg.fixed_friction or cfg.method == "gradient"
+    return (cfg.objective, cfg.gait, cfg.from_, cfg.fix, cfg.scale, cfg.frictions, fixed,
+            cfg.seed if fixed else None, cfg.duration, cfg.dt, cfg.engine, cfg.speed,
+            cfg.min_speed,
+            cfg.horizon if cfg.alpha != "0" else None, cfg.screen)
+
+
+_PROBLEMS: dict[tuple, Problem] = {}
+
+
+def problem(cfg: SearchConfig) -> Problem:
+    """The `Problem` of cfg, built once per `_problem_key` (the same f object, so the
+    optimisers' compiled generations are reused)."""
+    k = _problem_key(cfg)
+    if k not in _PROBLEMS:
+        start = start_design(cfg)
+        space = make_space(start, list(cfg.fix), cfg.scale)
+        settings = objectives.Settings(gait=cfg.gait, min_speed=cfg.min_speed,
+                                       target_speed=cfg.speed)
+        obj = objectives.get(cfg.objective)
+        scfg = sim.SimConfig.for_duration(cfg.duration, **({"dt": cfg.dt} if cfg.dt else {}),
+                                          **({"engine": cfg.engine} if cfg.engine else {}))
+        fr_fixed = (batches.sample_friction(jax.random.fold_in(jax.random.PRNGKey(cfg.seed), 99),
+                                            cfg.frictions) if k[6] else None)
+        gcfg = fitness.at_duration(scfg, min(cfg.horizon, cfg.duration)) \
+            if cfg.alpha != "0" else None
+        full = fitness.make_objective(scfg, space, obj, settings, cfg.frictions, fr_fixed,
+                                      gradient_cfg=gcfg)
+        schedule = f = None
+        if cfg.screen:
+            f, schedule = fitness.make_screened_objective(scfg, space, obj, settings,
+                                                          cfg.frictions, fr_fixed)
+        _PROBLEMS[k] = Problem(space, scfg, obj, settings, f or full, full, schedule,
+                               space.start(start),
+                               optim.Bounds(space.search_lo, space.search_hi))
+    return _PROBLEMS[k]
+
+
+def population_size(cfg: SearchConfig, dim: int) -> int:
+    """Candidates per generation of a population method (cmaes: the strategy's default)."""
+    if cfg.method == "random":
+        return cfg.popsize or 16
+    return optim.strategies.strategy_popsize(cfg.strategy, cfg.popsize, dim)
+
+
+def full_candidates_per_evaluation(cfg: SearchConfig, dim: int) -> float:
+    """Full-fidelity candidates one optimiser evaluation costs: 1, or with --screen the
+    schedule's cost of a screened population over its size (a screened candidate is cheaper)."""
+    if not cfg.screen:
+        return 1.0
+    pop = population_size(cfg, dim)
+    return fitness.screen_schedule(cfg.duration, cfg.frictions).cost(pop) / pop
+
+
 def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool = False,
                progress_fn: Callable[[dict], None] = lambda rec: None,
                stop_after: int | None = None) -> SearchRun:
@@ -181,24 +357,20 @@ def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool 
 
     `fresh` discards an unfinished checkpoint; `stop_after` ends this session after that many
     generations with the checkpoint kept (continue with resume=True). A finished run removes
-    its checkpoint.
+    its checkpoint. Every progress record carries "candidates": full-fidelity candidates
+    spent so far (the unit of cfg.budget; with --screen fewer than the optimiser's
+    evaluations).
     """
-    if cfg.budget is None:
-        cfg = dataclasses.replace(cfg, budget=default_budget())
+    cfg = resolve(cfg)
     out = pathlib.Path(out_dir)
-    start = start_design(cfg)
-    space = make_space(start, list(cfg.fix))
+    prob = problem(cfg)
+    space, obj = prob.space, prob.obj
     rec = cfg.record(space)
     ck = Checkpoint(out / "checkpoint", rec, resume=resume, fresh=fresh)
     log = RunLog(ck, resume)
     io.write_json(out / "config.json", {**rec, "device": cli.device_name()})
-    settings = objectives.Settings(gait=cfg.gait, min_speed=cfg.min_speed, target_speed=cfg.speed)
-    obj = objectives.get(cfg.objective)
-    scfg = sim.SimConfig.for_duration(cfg.duration, **({"dt": cfg.dt} if cfg.dt else {}))
     key = jax.random.PRNGKey(cfg.seed)
-    fr_fixed = (batches.sample_friction(jax.random.fold_in(key, 99), cfg.frictions)
-                if (cfg.fixed_friction or cfg.method == "gradient") else None)
-    x0 = np.clip(np.array([start[n] for n in space.names]), space.lo, space.hi)
+    ratio = full_candidates_per_evaluation(cfg, len(space.names))
     session = [0]
 
     def callback(state, record):
@@ -208,19 +380,32 @@ def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool 
             extra = {"best_value": float(obj.display(record["best"])),
                      "best_tier": int(objectives.tier_of(record["best"])),
                      "best_label": objectives.label(obj, record["best"])}
+        extra["candidates"] = float(record["evaluations"]) * ratio
         progress_fn(log.add(state, record, **extra))
         session[0] += 1
         if stop_after is not None and session[0] >= stop_after:
             raise _Stop
 
     try:
-        res = _run_method(cfg, scfg, space, obj, settings, fr_fixed, x0, key, callback, log.state)
+        res = optimise(cfg, key, callback=callback, state=log.state)
     except _Stop:
         return SearchRun(out, None, None, log.wall_s(), session[0], stopped=True)
     wall = log.wall_s()
-    table = _finish(cfg, scfg, space, settings, res, log.history, key, out, wall)
+    table = _finish(cfg, prob, res, log.history, key, out, wall)
     ck.finish()
-    return SearchRun(out, res, table, wall, session[0], stopped=False)
+    return SearchRun(out, res, table, wall, session[0], stopped=False,
+                     history=tuple(log.history))
+
+
+def method_label(cfg: SearchConfig) -> str:
+    """The method as a reader names it: "cmaes", "snes", "hybrid(cma_es)", "cmaes+screen"."""
+    name = cfg.method
+    if cfg.method == "cmaes" and cfg.strategy != "cma_es":
+        name = cfg.strategy
+    elif cfg.method == "hybrid":
+        name = f"hybrid({cfg.strategy})"
+    return name + ("+screen" if cfg.screen else "") + \
+        (f"+reeval{cfg.reevaluate}" if cfg.reevaluate else "")
 
 
 def display_table(table: pd.DataFrame) -> pd.DataFrame:
@@ -252,30 +437,73 @@ def verdict(table: pd.DataFrame, cfg: SearchConfig) -> str:
             f"{'beats' if better else 'does not beat'} {ref['candidate']} ({ref[col]:.4f})")
 
 
-def _run_method(cfg, scfg, space, obj, settings, fr_fixed, x0, key, callback, state):
-    bounds = optim.Bounds(space.lo, space.hi)
+def optimise(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.SearchResult:
+    """Run cfg's method on its `problem` (no files): the library call behind `run_search` and
+    benchmarks/compare_methods.py. callback(state, record) after every generation; `state`
+    resumes. Lower fitness is better; best_x is in search coordinates (`Space.to_physical`)."""
+    cfg = resolve(cfg)
     if cfg.method == "gradient":
-        gcfg = dataclasses.replace(scfg, duration=cfg.horizon,
-                                   settle=sim.settle_for(cfg.horizon, cap=0.5))
-        vg = fitness.make_smooth_objective(gcfg, space, cfg.objective, settings, fr_fixed)
-        # Several starts: the given start plus uniform draws in the box.
-        rng = np.random.default_rng(cfg.seed)
-        x0s = np.concatenate([x0[None], rng.uniform(space.lo, space.hi,
-                                                    (cfg.starts - 1, len(x0)))])
-        steps = max(1, math.ceil(cfg.budget / cfg.starts))
-        return optim.run_gradient(vg, x0s, bounds, steps=steps, lr=cfg.lr, clip=1.0, key=key,
-                                  callback=callback, state=state)
-    f = fitness.make_objective(scfg, space, obj, settings, cfg.frictions, fr_fixed)
-    if cfg.method == "cmaes":
+        return _gradient(cfg, key, callback, state)
+    prob = problem(cfg)
+    f, x0, bounds = prob.f, prob.x0, prob.bounds
+    ratio = full_candidates_per_evaluation(cfg, bounds.dim)
+    max_evals = max(1, math.ceil(cfg.budget / ratio))
+    if cfg.method == "cmaes" and cfg.strategy == "cma_es":  # restarts from the start point
         return optim.run_cmaes(f, x0, cfg.sigma0, bounds, popsize=cfg.popsize,
-                               max_evals=cfg.budget, restarts=cfg.restarts, bipop=cfg.bipop,
-                               key=key, callback=callback, state=state, restart_from="x0")
-    return optim.run_random(f, bounds, cfg.popsize or 16, max_evals=cfg.budget, key=key,
-                            callback=callback, state=state)
+                               max_evals=max_evals, restarts=cfg.restarts, bipop=cfg.bipop,
+                               key=key, callback=callback, state=state, restart_from="x0",
+                               reevaluate_best=cfg.reevaluate)
+    if cfg.method == "cmaes":
+        return optim.run_strategy(cfg.strategy, f, x0, bounds, key, sigma0=cfg.sigma0,
+                                  popsize=cfg.popsize, max_evals=max_evals,
+                                  reevaluate_best=cfg.reevaluate, callback=callback, state=state)
+    if cfg.method == "random":
+        return optim.run_random(f, bounds, population_size(cfg, bounds.dim), max_evals=max_evals,
+                                key=key, callback=callback, state=state,
+                                reevaluate_best=cfg.reevaluate)
+    if cfg.method == "smoothed":
+        return optim.run_smoothed_gradient(f, x0, bounds, key, sigma=cfg.smooth_sigma,
+                                           n_pairs=cfg.pairs, lr=cfg.lr, alpha=cfg.alpha_value,
+                                           max_evals=cfg.budget, callback=callback, state=state)
+    return optim.run_hybrid(f, x0, bounds, key, max_evals=cfg.budget,
+                            es_fraction=cfg.es_fraction, strategy=cfg.strategy,
+                            sigma0=cfg.sigma0, popsize=cfg.popsize, n_pairs=cfg.pairs,
+                            # --lr, not the strategy's last step: the adam rate is static in
+                            # the compiled step, so a data-dependent one compiles per run.
+                            lr=cfg.lr, alpha=cfg.alpha_value, callback=callback, state=state)
 
 
-def _finish(cfg, scfg, space, settings, res, history, key, out, wall) -> pd.DataFrame:
-    best = space.design(res.best_x)
+def _gradient(cfg, key, callback, state):
+    prob = problem(cfg)
+    space, bounds = prob.space, prob.bounds
+    gcfg = dataclasses.replace(prob.scfg, duration=cfg.horizon,
+                               settle=sim.settle_for(cfg.horizon, cap=0.5))
+    fr_fixed = batches.sample_friction(jax.random.fold_in(key, 99), cfg.frictions)
+    vg = _smooth_objective(gcfg, space, cfg.objective, prob.settings, fr_fixed)
+    # Several starts: the given start plus uniform draws in the (search) box.
+    rng = np.random.default_rng(cfg.seed)
+    x0s = np.concatenate([prob.x0[None], rng.uniform(bounds.lo, bounds.hi,
+                                                     (cfg.starts - 1, bounds.dim))])
+    steps = max(1, math.ceil(cfg.budget / cfg.starts))
+    return optim.run_gradient(vg, x0s, bounds, steps=steps, lr=cfg.lr, clip=1.0, key=key,
+                              callback=callback, state=state)
+
+
+_SMOOTH: dict = {}
+
+
+def _smooth_objective(gcfg, space, objective, settings, fr):
+    # One value_and_grad object per (config, friction draw): its compiled step is reused.
+    k = (gcfg, space.names, space.transforms, objective, settings,
+         tuple(np.asarray(v).tobytes() for v in fr.values()))
+    if k not in _SMOOTH:
+        _SMOOTH[k] = fitness.make_smooth_objective(gcfg, space, objective, settings, fr)
+    return _SMOOTH[k]
+
+
+def _finish(cfg, prob, res, history, key, out, wall) -> pd.DataFrame:
+    scfg, space, settings = prob.scfg, prob.space, prob.settings
+    best = space.design_of(res.best_x)
     # Times are not results: they go to the run log, so a rerun leaves the table's bytes alone.
     hist = pd.DataFrame(history).rename(columns={"best": "best_fitness"})
     io.write_json(out / "run_log.json", {"device": cli.device_name(), "wall_s": wall,
@@ -295,8 +523,11 @@ def _finish(cfg, scfg, space, settings, res, history, key, out, wall) -> pd.Data
                                       "value_on_fresh_samples": float(table[col].iloc[0]),
                                       "search_best_fitness": float(res.best_f),
                                       "evaluations": res.evaluations,
+                                      "candidates": res.evaluations
+                                      * full_candidates_per_evaluation(cfg, len(space.names)),
                                       "stop_reason": res.stop_reason,
                                       "device": cli.device_name()})
     viz.search_history(hist, out / "history.png",
-                       f"{cfg.method} on {cfg.objective} (gait {cfg.gait}), {cli.device_name()}")
+                       f"{method_label(cfg)} on {cfg.objective} (gait {cfg.gait}), "
+                       f"{cli.device_name()}")
     return table
