@@ -117,8 +117,10 @@ def test_gradient_agrees_between_engines_and_with_central_differences():
         # S.K22: the gastrocnemius is taut from the start (S11 is slack for the first 50 ms, so
         # its gradient is exactly zero on both engines).
         theta = jnp.asarray([params.preset("run")["C.A"], params.preset("run")["S.K22"]])
-        grads = jax.jit(lambda t: (jax.grad(lambda u: _final_x(cfg_p, u))(t),
-                                   jax.grad(lambda u: _final_x(cfg_m, u))(t)))(theta)
+        # Forward mode: reverse mode through the scan takes minutes to compile on a 2-core CPU;
+        # the gradient search's reverse mode is tested in tests/test_search.py.
+        grads = (jax.jit(jax.jacfwd(lambda u: _final_x(cfg_p, u)))(theta),
+                 jax.jit(jax.jacfwd(lambda u: _final_x(cfg_m, u)))(theta))
         gp, gm = (np.asarray(g) for g in grads)
         f = jax.jit(jax.vmap(lambda t: _final_x(cfg_p, t)))
         eps = np.array([1e-4, 1e-2])  # deg, N/m
