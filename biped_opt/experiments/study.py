@@ -264,10 +264,10 @@ def chunk_size(n_worlds: int) -> int:
 
 def checkpoint_config(config: StudyConfig, cfg: sim.SimConfig, size: int) -> dict:
     """What a checkpointed chunk's numbers depend on: the study, the chunk size and the
-    simulator's numerics (time step, model reading, mass-matrix factorisation). A resume after
+    simulator's numerics (engine, time step, model reading, mass-matrix factorisation). A resume after
     any of them changed is refused instead of mixing old and new numbers."""
     return {**config.to_dict(), "chunk": size, "dt": cfg.dt, "geometry": repr(cfg.geometry),
-            "jacobian": cfg.jacobian}
+            "engine": cfg.engine, "jacobian": cfg.jacobian}
 
 
 def chunk_hash(config: StudyConfig, cfg: sim.SimConfig, size: int) -> str:
@@ -396,7 +396,8 @@ def write_outputs(config: StudyConfig, run: StudyRun, out_dir, device: str) -> s
     io.atomic_write_text(out_dir / "summary.txt", text + "\n")
     cfg = sim_config(config)
     io.write_json(out_dir / "config.json", {
-        **config.to_dict(), "device": device, "dt": cfg.dt, "jacobian": cfg.jacobian,
+        **config.to_dict(), "device": device, "dt": cfg.dt, "engine": cfg.engine,
+        "jacobian": cfg.jacobian,
         "geometry": dataclasses.asdict(model.Geometry())})
     title = f"{config.name} ({config.preset} preset, {config.friction_samples} friction samples)"
     if len(swept) == 1:
