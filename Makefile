@@ -27,9 +27,11 @@ $(STAMP): pyproject.toml requirements.lock
 install: $(STAMP)
 
 # One host device and no exported rollouts: each test module compiles once (tests/test_exported.py
-# switches the export back on and checks it against the direct rollout, bit for bit).
+# switches the export back on and checks it against the direct rollout, bit for bit). One pytest
+# worker per core (pytest-xdist), a whole module per worker, so no module compiles twice.
+TEST_WORKERS ?= $(shell nproc 2>/dev/null || echo 2)
 test: $(STAMP)
-	JAX_PLATFORMS=cpu BIPED_OPT_NO_PROGRESS=1 BIPED_OPT_HOST_DEVICES=1 BIPED_OPT_EXPORT=0 $(PY) -m pytest tests
+	JAX_PLATFORMS=cpu BIPED_OPT_NO_PROGRESS=1 BIPED_OPT_HOST_DEVICES=1 BIPED_OPT_EXPORT=0 $(PY) -m pytest tests -n $(TEST_WORKERS) --dist loadfile --durations=15
 
 simulate-walk: $(STAMP)
 	$(PY) -m biped_opt.simulate --preset walk --figures results/simulate/walk --animate results/simulate/walk/walk.gif

@@ -25,12 +25,13 @@ import pandas as pd
 from biped_opt import cli, io, params
 from biped_opt.analysis import period_map
 from biped_opt.experiments import pareto as pareto_runner
+from biped_opt.experiments import search as search_runner
 from biped_opt.experiments import study as study_runner
 from biped_opt.params import ParamError
 from biped_opt.problems import batches
 from biped_opt.sim import simulator as sim
 
-__all__ = ["setup", "preset", "simulate_design", "trace", "run_study", "pareto_map",
+__all__ = ["setup", "preset", "simulate_design", "trace", "run_study", "search", "pareto_map",
            "stability", "load"]
 
 _SETUP: list = []
@@ -96,6 +97,21 @@ def run_study(study, out_dir=None, *, resume: bool = False, fresh: bool = False,
     run = study_runner.run_study(config, out, resume=resume, fresh=fresh, progress_fn=progress_fn)
     study_runner.write_outputs(config, run, out, cli.device_name())
     return run
+
+
+def search(config: search_runner.SearchConfig, out_dir, *, resume: bool = False,
+           fresh: bool = False, progress_fn: Callable[[dict], None] = lambda rec: None
+           ) -> search_runner.SearchRun:
+    """A search (`SearchConfig`: objective, gait, method, budget, ...), as `search` does; writes
+    history, best.json and the final table to `out_dir`.
+
+    Returns:
+      `SearchRun`: `.result` (best point, fitness, evaluations, stop reason) and `.table` (the
+      best found against the paper's preset on fresh friction samples, every objective).
+    """
+    setup()
+    return search_runner.run_search(config, out_dir, resume=resume, fresh=fresh,
+                                    progress_fn=progress_fn)
 
 
 def pareto_map(config: pareto_runner.ParetoConfig, out_dir, **kw):

@@ -51,3 +51,4 @@ def test_notebook_example_runs_as_a_script(tmp_path, monkeypatch):
     runpy.run_path(str(ROOT / "docs/examples/quickstart.py"), run_name="__main__")
     assert (tmp_path / "speed.png").stat().st_size > 1000
     assert len(api.load(tmp_path / "mini_run_speed")) == 3 * 2
+    assert len(api.load(tmp_path / "search")) >= 2  # the search's history, one row a generation

@@ -1,5 +1,5 @@
 # %% [markdown]
-# # biped_opt from Python: a small study and a small search
+# # biped_opt from Python: a study, a search and a figure
 #
 # Run it as a script (`python docs/examples/quickstart.py`) or cell by cell in a notebook
 # (the `# %%` markers are Jupyter/VS Code cells). `QUICK=1` in the environment shrinks every
@@ -64,6 +64,21 @@ ax.set_ylabel("speed (m/s)")
 fig.tight_layout()
 fig.savefig(OUT / "speed.png", dpi=100)
 print(f"figure: {OUT / 'speed.png'}")
+
+# %% [markdown]
+# ## A small search: the most friction-robust run near the preset
+# `SearchConfig` holds every flag of `python -m biped_opt.search`; the gait defaults to the
+# start's class, and a candidate that falls is labelled, never scored as a number.
+
+# %%
+from biped_opt.experiments.search import SearchConfig, verdict  # noqa: E402
+
+cfg = SearchConfig(objective="stability", from_="run", budget=8 if QUICK else 96,
+                   popsize=4 if QUICK else 8, frictions=2 if QUICK else 10,
+                   duration=DURATION, sigma0=0.05)
+found = api.search(cfg, OUT / "search")
+print(found.table[["candidate", "speed_mean", "speed_std", "falls", "gaits"]])
+print(verdict(found.table, cfg))
 
 # %% [markdown]
 # ## Load any committed result
