@@ -93,3 +93,13 @@ def test_screened_fitness_drives_cmaes():
     r = optim.run_cmaes(g, np.full(3, -0.5), 0.3, box, popsize=POP, generations=60,
                         key=jax.random.key(0))
     np.testing.assert_allclose(r.best_x, 0.3, atol=0.05)
+
+
+def test_a_round_that_drops_nobody_keeps_top_fidelity_values():
+    # A pair with min_survivors=2 reaches the top fidelity whole (as --reevaluate sends it).
+    pair = optim.FidelitySchedule(fidelities=(0, 1, 2), eta=3, min_survivors=2)
+    assert pair.sizes(2) == (2, 2, 2)
+    x = jnp.asarray([[0.3, 0.3, 0.3], [0.9, 0.1, 0.5]])
+    s = optim.successive_halving(synthetic, jax.random.key(2), x, pair)
+    np.testing.assert_allclose(s.fitness, truth(x), rtol=1e-6)
+    assert list(np.asarray(s.level)) == [2, 2]

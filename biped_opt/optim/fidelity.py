@@ -139,6 +139,8 @@ def successive_halving(
     advanced = top_v  # values of everyone who reached the round above
     for r in range(len(rounds) - 2, -1, -1):
         r_idx, r_v = rounds[r]
+        if sizes[r + 1] == sizes[r]:  # nobody was dropped in this round: nothing to rank below
+            continue
         out_idx, out_v = r_idx[sizes[r + 1]:], r_v[sizes[r + 1]:].astype(dtype)
         ceiling = jnp.max(jnp.where(jnp.isfinite(advanced), advanced, -jnp.inf))
         floor = jnp.min(out_v)  # +inf if all eliminated failed
