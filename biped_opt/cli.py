@@ -197,3 +197,11 @@ def given_flags(p: argparse.ArgumentParser, argv, config_cls) -> dict:
     ns = argparse.Namespace(**dict.fromkeys(f.name for f in dataclasses.fields(config_cls)))
     return {k: v for k, v in config_flags(p.parse_args(argv, ns), config_cls).items()
             if v is not None}
+
+
+def add_engine_arg(p: argparse.ArgumentParser) -> None:
+    """--engine planar|mjx: the simulator's smooth dynamics (default None: the simulator's
+    default, planar; MJX is the oracle)."""
+    p.add_argument("--engine", default=None, choices=("planar", "mjx"),
+                   help="simulator engine: planar (the default, closed forms compiled from the "
+                        "MuJoCo model) or mjx (MJX's generic pipeline, the reference)")

@@ -90,8 +90,7 @@ def parser():
                         "3.3; default 0.2)")
     cli.add_rollout_args(p, duration=D.duration, frictions=D.frictions,
                          seed_help="seed of the search and frictions")
-    p.add_argument("--engine", default=None,
-                   help="simulator engine: mjx or planar (default: the simulator's, mjx)")
+    cli.add_engine_arg(p)
     p.add_argument("--fixed-friction", action="store_true",
                    help="the same friction samples every generation (default: fresh each)")
     p.add_argument("--speed", type=float, default=D.speed,

@@ -56,6 +56,7 @@ def parser() -> argparse.ArgumentParser:
                    help="write the model as MJCF for MuJoCo's viewer (native contacts and "
                         "tendon springs approximating Eq. 2 and 5) and exit")
     p.add_argument("--x64", action="store_true", help="simulate in float64")
+    cli.add_engine_arg(p)
     return p
 
 
@@ -67,6 +68,8 @@ def sim_config(a) -> sim.SimConfig:
             raise params.ParamError(f"{name}={v} must be a positive number")
     cli.check_dt(a.dt)
     kw = {"dt": a.dt} if a.dt else {}
+    if a.engine:
+        kw["engine"] = a.engine
     if a.settle is not None:
         if not (math.isfinite(a.settle) and a.settle >= 0):
             raise params.ParamError(f"--settle={a.settle} must be a non-negative number of seconds")

@@ -64,6 +64,7 @@ def parser() -> argparse.ArgumentParser:
                    help="print the result as JSON on stdout instead of a table")
     p.add_argument("--figure", metavar="PATH", default=None,
                    help="draw the multipliers (autodiff dots, finite-difference circles) here")
+    cli.add_engine_arg(p)
     p.add_argument("--out", metavar="DIR", default=OUT,
                    help=f"write DIR/<label>.json (default {OUT}; 'none' to skip; the committed "
                         "float64 results: --out results/stability, as `make stability` does)")
@@ -139,7 +140,8 @@ def run(argv=None) -> int:
         p = _check_args(a)
         label = a.preset or (pathlib.Path(a.params).stem if a.params else "walk")
         cli.setup_jax(a.x64)
-        cfg = sim.SimConfig(**({"dt": a.dt} if a.dt else {}))
+        cfg = sim.SimConfig(**({"dt": a.dt} if a.dt else {}),
+                            **({"engine": a.engine} if a.engine else {}))
         quiet = a.json or os.environ.get("BIPED_OPT_NO_PROGRESS") == "1"
         say = (lambda s: None) if quiet else (lambda s: print(f"[{label}] {s} ...",
                                                                file=sys.stderr, flush=True))

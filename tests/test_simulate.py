@@ -118,3 +118,13 @@ def test_animate_writes_a_gif_of_the_last_two_seconds(tmp_path, capsys):
         # 0.3 s at 25 frames per second, sampled from the same trace as the figures.
         assert im.n_frames == 7
     assert f"animation {gif} (7 frames)" in capsys.readouterr().err
+
+
+def test_engine_flag_runs_mjx_and_refuses_an_unknown_engine(capsys):
+    assert simulate.run(["--preset", "walk", "--frictions", "1", "--duration", "0.3",
+                         "--json", "--figures", "none", "--engine", "mjx"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert rows[0]["gait"] in ("walk", "stand", "run", "hop", "fall")
+    with pytest.raises(SystemExit) as e:
+        simulate.run(["--engine", "bullet"])
+    assert e.value.code == 2 and "bullet" in capsys.readouterr().err
