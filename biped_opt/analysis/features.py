@@ -458,7 +458,7 @@ def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: fl
             it and swings after them are not counted.
         weight: body weight, N; default Geometry().total_mass * GRAVITY (0.95 kg: 9.32 N).
         contact_grf: optional (T, 4) vertical force per contact point (r heel, r toe, l heel,
-            l toe), N; without it the heel's force is estimated from the points' heights
+            l toe), N (default the trace's own, which `simulator.trace` records); without it the heel's force is estimated from the points' heights
             (`heel_force_from_geometry`).
         standing: the standing pose's tensions for the static pre-tension (`static_pretension`).
         knee_range, ankle_range: stop ranges, deg; default Geometry()'s.
@@ -494,6 +494,8 @@ def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: fl
     grf = np.asarray(trace["grf"], float)[:n]
     tension = np.asarray(trace["tension"], float)[:n]
     points = np.asarray(trace["points"], float)[:n]
+    if contact_grf is None:
+        contact_grf = trace.get("contact_grf")
     if contact_grf is not None:
         contact_grf = np.asarray(contact_grf, float)[:n]
         if contact_grf.shape != (n, 4):

@@ -78,6 +78,28 @@ def ground_tangential(x, vx, anchor, gy, mu_stick, mu_slide, k_t, c_t):
     return fx, new_anchor, sliding & in_contact
 
 
+def ground_tangential_velocity(x, vx, anchor, gy, mu_stick, mu_slide, k_t, c_t, v_unit):
+    """Eq. (5), horizontal, read literally: the switch is on the foot's velocity.
+
+    G_x = mu_slide x' G_y while mu_slide |x'| G_y > mu_stick G_y (x' = vx / v_unit), else the
+    force required to prevent sliding, realised as the anchored spring-damper of
+    `ground_tangential` with no force cap. The sliding force opposes the motion; while sliding
+    the anchor follows the point, so sticking resumes from zero spring force.
+
+    Args: as `ground_tangential`, plus v_unit (m/s), the unit of x'.
+    Returns:
+      fx (c,) N, new anchor (c,), sliding (c,) bool.
+    """
+    rate = vx / v_unit
+    sliding = mu_slide * jnp.abs(rate) > mu_stick
+    stick = -k_t * (x - anchor) - c_t * vx
+    fx = jnp.where(sliding, -mu_slide * rate * gy, stick)
+    in_contact = gy > 0
+    new_anchor = jnp.where(sliding | ~in_contact, x, anchor)
+    fx = jnp.where(in_contact, fx, 0.0)
+    return fx, new_anchor, sliding & in_contact
+
+
 def joint_stop_torque(q, qd, lo, hi, k, c):
     """Penalty torque of a joint stop: a stiff spring-damper beyond [lo, hi], zero inside.
 

@@ -114,6 +114,13 @@ class Geometry:
     ground_velocity_unit: float = 1.0  # m/s
     stiction_stiffness: float = 5000.0  # N/m, tangential anchor spring
     stiction_damping: float = 20.0  # N s/m
+    # How Eq. (5) switches between stiction and sliding: "force" (the point slides once the
+    # force that holds it exceeds mu_stick G_y, then with mu_slide G_y) or "velocity" (the
+    # paper's words, "switches ... when the velocity of the foot becomes lower or higher than
+    # the specified limit": it slides while mu_slide |x'| > mu_stick, x' in slide_velocity_unit,
+    # with G_x = mu_slide x' G_y, and sticks otherwise with no force cap).
+    stiction_law: str = "force"
+    slide_velocity_unit: float = 1.0  # m/s
     hip_width: float = 0.03  # m, lateral offset of each leg (visual only; the model is planar)
 
     @property

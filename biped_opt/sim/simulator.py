@@ -34,6 +34,7 @@ from biped_opt.sim import forces, metrics, model, pipeline, planar
 GRAVITY = 9.81
 ENGINES = ("planar", "mjx")
 HIP_DRIVES = ("servo", "prescribed")
+STICTION_LAWS = ("force", "velocity")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,18 +155,108 @@ def _m_layout(cfg: SimConfig):
     return rows, np.asarray(m.M_colind, np.int32)
 
 
+# The paper's continuous unknowns that are data, not shape (issue 19): a design may carry any of
+# them as a key "U.<name>" (batched like S and C, so an identification never recompiles); absent,
+# each is the `Geometry` field of the same name. Angles in degrees, as in `Geometry`.
+UNKNOWNS = {
+    "ground_k": "N, Eq. (5) stiffness k of G_y = k y^3 (1 + b y')",
+    "ground_b": "s per velocity unit, Eq. (5) damping b",
+    "ground_length_unit": "m, the length that makes Eq. (5)'s y non-dimensional",
+    "ground_velocity_unit": "m/s, the unit of Eq. (5)'s y'",
+    "stiction_stiffness": "N/m, the tangential anchor spring that realises stiction",
+    "stiction_damping": "N s/m, its damper",
+    "slide_velocity_unit": "m/s, the unit of x' in Eq. (5)'s sliding law (stiction_law 'velocity')",
+    "knee_lo": "deg, knee stop (hyperextension side; 0 = straight)",
+    "knee_hi": "deg, knee stop (flexion side)",
+    "ankle_lo": "deg, ankle stop (plantarflexion side)",
+    "ankle_hi": "deg, ankle stop (dorsiflexion side)",
+    "string_ref_hip": "deg, hip angle of the pose at which the strings are cut",
+    "string_ref_knee": "deg, knee angle of that pose",
+    "string_ref_ankle": "deg, ankle angle of that pose",
+}
+# Per spring (suffix 11, 12, 21, 22): the string's model. "U.string_on<s>" 1 = the spring hangs on
+# an inextensible string cut so that the spring is at "U.string_N<s>" (m; default the natural
+# length of `Geometry.string_reference`'s preset) at the reference pose, 0 = the spring spans its
+# attachment points directly (x = path length, no string).
+STRING_KEYS = ("string_on", "string_N")
+
+
+def unknown_default(geometry: model.Geometry, name: str) -> float:
+    """The `Geometry` value of an unknown of UNKNOWNS (ranges split into their two ends)."""
+    split = {"knee_lo": ("knee_range", 0), "knee_hi": ("knee_range", 1),
+             "ankle_lo": ("ankle_range", 0), "ankle_hi": ("ankle_range", 1)}
+    if name in split:
+        field, i = split[name]
+        return float(getattr(geometry, field)[i])
+    return float(getattr(geometry, name))
+
+
+def _unknown(p, geometry: model.Geometry, name: str):
+    return p[f"U.{name}"] if f"U.{name}" in p else unknown_default(geometry, name)
+
+
+def pose_lengths(geometry: model.Geometry, hip, knee, ankle, dtype=None) -> jax.Array:
+    """Path lengths (4,) m of one leg's springs (S11, S12, S21, S22) at joint angles in degrees
+    (traceable; the planar closed forms of the simulator's own MjModel)."""
+    dtype = dtype or jnp.result_type(float)
+    pm, ix = _planar_model(geometry, 0.00025), model.indices(geometry)
+    qpos = jnp.zeros(pm.nv, dtype)
+    for angle, joints in ((hip, ix.hip), (knee, ix.knee), (ankle, ix.ankle)):
+        qpos = qpos.at[jnp.array(joints)].set(jnp.deg2rad(jnp.asarray(angle, dtype)))
+    return planar.tendons(pm, qpos, jnp.zeros(pm.nv, dtype))[0][jnp.array(ix.tendons[:4])]
+
+
+def pose_tension(p: Mapping[str, jax.Array], geometry: model.Geometry, hip=0.0, knee=0.0,
+                 ankle=0.0) -> jax.Array:
+    """Static tension (4,) N of one leg's springs held at a pose (deg, at rest): Eq. (2) on the
+    design's springs and strings (`physical`)."""
+    q = physical({"mu_stick": 0.0, "mu_slide": 0.0, **p}, geometry)  # friction plays no part
+    length = pose_lengths(geometry, hip, knee, ankle, q["K"].dtype)
+    return forces.spring_tension(length, 0.0, q["K"][:4], q["D"][:4], q["N"][:4],
+                                 q["string"][:4])
+
+
+def _strings(p, geometry: model.Geometry, dtype):
+    """The strings' lengths (4,) m: `model.string_lengths` unless the design carries the string
+    unknowns, then the same rule traced (the reference pose's path lengths from the planar
+    closed forms of the same MjModel, so a batch of string rules needs one compile)."""
+    keys = [f"U.{k}" for k in ("string_ref_hip", "string_ref_knee", "string_ref_ankle")]
+    keys += [f"U.{k}{s}" for k in STRING_KEYS for s in model.SPRINGS]
+    if not any(k in p for k in keys):
+        strings = model.string_lengths(geometry)
+        return jnp.asarray([strings[s] for s in model.SPRINGS], dtype)
+    length = pose_lengths(geometry, *(_unknown(p, geometry, f"string_ref_{j}")
+                                      for j in ("hip", "knee", "ankle")), dtype)
+    ref = (model.preset(geometry.string_reference) if geometry.string_reference
+           else {f"S.N{s}": 0.0 for s in model.SPRINGS})
+    out = []
+    for i, s in enumerate(model.SPRINGS):
+        on = p.get(f"U.string_on{s}", 1.0 if geometry.string_reference else 0.0)
+        n_ref = p.get(f"U.string_N{s}", ref[f"S.N{s}"])
+        out.append(on * jnp.maximum(length[i] - n_ref + geometry.string_offset[i], 0.0))
+    return jnp.stack(out).astype(dtype)
+
+
 def physical(p: Mapping[str, jax.Array], geometry: model.Geometry) -> dict[str, jax.Array]:
-    """Paper units -> simulator units, for one biped: springs tiled over both legs."""
-    strings = model.string_lengths(geometry)
+    """Paper units -> simulator units, for one biped: springs tiled over both legs, the
+    unknowns (UNKNOWNS, `Geometry` defaults unless the design carries them)."""
     K = jnp.stack([p[f"S.K{s}"] for s in model.SPRINGS])
     D = jnp.stack([p[f"S.D{s}"] for s in model.SPRINGS])
     N = jnp.stack([p[f"S.N{s}"] for s in model.SPRINGS])
-    st = jnp.asarray([strings[s] for s in model.SPRINGS], K.dtype)
+    st = _strings(p, geometry, K.dtype)
     two = lambda a: jnp.concatenate([a, a])
-    return {"K": two(K), "D": two(D), "N": two(N), "string": two(st),
-            "A": jnp.deg2rad(p["C.A"]), "B": geometry.hip_offset_sign * jnp.deg2rad(p["C.B"]),
-            "omega": 2 * math.pi * p["C.w"],
-            "mu_stick": p["mu_stick"], "mu_slide": p["mu_slide"]}
+    q = {"K": two(K), "D": two(D), "N": two(N), "string": two(st),
+         "A": jnp.deg2rad(p["C.A"]), "B": geometry.hip_offset_sign * jnp.deg2rad(p["C.B"]),
+         "omega": 2 * math.pi * p["C.w"],
+         "mu_stick": p["mu_stick"], "mu_slide": p["mu_slide"]}
+    for name in UNKNOWNS:
+        if name.startswith("string_ref"):
+            continue
+        v = _unknown(p, geometry, name)
+        if name in ("knee_lo", "knee_hi", "ankle_lo", "ankle_hi"):
+            v = jnp.deg2rad(v) if f"U.{name}" in p else math.radians(v)
+        q[name] = v
+    return q
 
 
 def hip_targets(t, A, B, omega):
@@ -185,6 +276,9 @@ def hip_motion(t, A, B, omega):
 
 
 def _drive(cfg: SimConfig) -> str:
+    if cfg.geometry.stiction_law not in STICTION_LAWS:
+        raise ValueError(f"Geometry.stiction_law {cfg.geometry.stiction_law!r} not known; "
+                         f"available: {STICTION_LAWS}")
     drive = cfg.geometry.hip_drive
     if drive not in HIP_DRIVES:
         raise ValueError(f"Geometry.hip_drive {drive!r} not known; available: {HIP_DRIVES}")
@@ -391,11 +485,16 @@ def _core(cfg: SimConfig, eng, q: dict, state, h):
     with jax.named_scope("ground"):  # Eq. (5), at the heel and toe of each foot
         pos, vel = kin.contact_pos, kin.contact_vel
         if cfg.ground:
-            gy = forces.ground_normal(-pos[:, 1], -vel[:, 1], g.ground_k, g.ground_b,
-                                      g.ground_length_unit, g.ground_velocity_unit)
-            fx, anchor, sliding = forces.ground_tangential(
-                pos[:, 0], vel[:, 0], anchor, gy, q["mu_stick"], q["mu_slide"],
-                g.stiction_stiffness, g.stiction_damping)
+            gy = forces.ground_normal(-pos[:, 1], -vel[:, 1], q["ground_k"], q["ground_b"],
+                                      q["ground_length_unit"], q["ground_velocity_unit"])
+            if g.stiction_law == "force":
+                fx, anchor, sliding = forces.ground_tangential(
+                    pos[:, 0], vel[:, 0], anchor, gy, q["mu_stick"], q["mu_slide"],
+                    q["stiction_stiffness"], q["stiction_damping"])
+            else:
+                fx, anchor, sliding = forces.ground_tangential_velocity(
+                    pos[:, 0], vel[:, 0], anchor, gy, q["mu_stick"], q["mu_slide"],
+                    q["stiction_stiffness"], q["stiction_damping"], q["slide_velocity_unit"])
         else:
             gy = jnp.zeros(len(ix.contact_sites), pos.dtype)
             fx = gy
@@ -403,8 +502,7 @@ def _core(cfg: SimConfig, eng, q: dict, state, h):
         qfrc = eng.project(kin, tension, fx, gy)
 
     with jax.named_scope("stops"):  # joint stops of the passive joints
-        klo, khi = (math.radians(v) for v in g.knee_range)
-        alo, ahi = (math.radians(v) for v in g.ankle_range)
+        klo, khi, alo, ahi = q["knee_lo"], q["knee_hi"], q["ankle_lo"], q["ankle_hi"]
         stops = {}
         for j in ix.knee:
             stops[j] = forces.joint_stop_torque(qpos[j], qvel[j], klo, khi, g.knee_stop_stiffness,
@@ -431,9 +529,10 @@ def _core(cfg: SimConfig, eng, q: dict, state, h):
             # Damping rates c of every damper along its direction J (rows): the ground's normal
             # and sticking tangential directions at the four points, and the eight springs;
             # the stops' and the servos' dampers act on single joints (the diagonal).
-            c_n = forces.ground_normal_damping(-pos[:, 1], -vel[:, 1], g.ground_k, g.ground_b,
-                                               g.ground_length_unit, g.ground_velocity_unit)
-            c_t = forces.ground_tangential_damping((gy > 0) & ~sliding, g.stiction_damping)
+            c_n = forces.ground_normal_damping(-pos[:, 1], -vel[:, 1], q["ground_k"],
+                                               q["ground_b"], q["ground_length_unit"],
+                                               q["ground_velocity_unit"])
+            c_t = forces.ground_tangential_damping((gy > 0) & ~sliding, q["stiction_damping"])
             c_s = forces.spring_damping(kin.ten_length, kin.ten_velocity,
                                         q["K"], q["D"], q["N"], q["string"])
             rows_j = jnp.concatenate([kin.contact_jac[:, 1], kin.contact_jac[:, 0], kin.ten_jac])
@@ -603,8 +702,8 @@ def evaluate_np(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> dict[str, np
 def trace(cfg: SimConfig, p: Mapping[str, float]) -> dict[str, np.ndarray]:
     """Decimated time series of one biped for figures (every `cfg.trace_every` steps).
 
-    Returns dict of numpy arrays: t (T,), x, z (T,), q (T, 8) joint positions, grf (T, 2) per
-    leg, tension (T, 8) springs (r S11, S12, S21, S22, l ...), hip_torque (T, 2) N m (r, l),
+    Returns dict of numpy arrays: t (T,), x, z (T,), q (T, 8) joint positions, qvel (T, 8),
+    grf (T, 2) per leg, contact_grf (T, 4) per contact point (r heel, r toe, l heel, l toe), tension (T, 8) springs (r S11, S12, S21, S22, l ...), hip_torque (T, 2) N m (r, l),
     points (T, 2 legs, 5, 2): hip, knee, ankle, heel, toe (x, z) of each leg.
     """
     dtype = jnp.result_type(float)
@@ -636,7 +735,8 @@ def _trace(cfg: SimConfig, p):
             heel, toe = ex["pos"][-1, 2 * j], ex["pos"][-1, 2 * j + 1]
             pts.append(jnp.stack([hip, knee, ankle, heel, toe]))
         return state, {"t": state[2], "x": last(obs.x), "z": last(obs.z), "q": state[0],
-                       "grf": last(obs.grf), "tension": last(ex["tension"]),
+                       "qvel": state[1], "grf": last(obs.grf), "contact_grf": last(ex["gy"]),
+                       "tension": last(ex["tension"]),
                        "hip_torque": last(ex["hip_torque"]), "points": jnp.stack(pts)}
 
     _, out = jax.lax.scan(outer, _initial(cfg, p), None, length=n_out)

@@ -1,0 +1,112 @@
+"""`python -m biped_opt.calibrate` (`make calibrate`): identify the paper's unknowns.
+
+Which reading of Iida, Rummel & Seyfarth (2007) makes the `walk` preset walk and the `run` preset
+run as the paper describes them? Every combination of the discrete readings (hip drive: servo or
+prescribed; stiction switch: on force or on velocity; spring columns: muscle or front/back
+mapping; strings on all springs or only S22; strings cut for S_run or each preset's own N) gets a
+CMA-ES search over the continuous unknowns (ground constants and units, stiction spring, slide
+velocity unit, joint stops, the strings' cutting pose), scored on both presets at once by in-scan
+metrics on a few friction samples. Each reading's best, and the model's default reading (R6), is
+then checked criterion by criterion (the paper's sentences as features,
+`biped_opt.analysis.features.checks`) on the paper's ten friction samples for 10 s. S and C stay
+the paper's numbers throughout.
+
+Outputs (runs/calibration/; `make calibrate` writes the committed results/calibration/):
+search.parquet/.csv (best unknowns per reading), checks.parquet/.csv (every criterion per
+reading, preset and sample), summary.parquet/.csv (criteria met per reading and preset),
+config.json. A checkpoint after every generation in checkpoint/ (removed at the end);
+`--resume` continues it. The library is `biped_opt.experiments.calibrate`.
+
+Examples:
+  python -m biped_opt.calibrate                                  # every reading (GPU-sized)
+  python -m biped_opt.calibrate --readings prescribed/velocity/muscle/all/own --generations 4
+  python -m biped_opt.calibrate --list                           # the readings and the space
+"""
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+import time
+
+from biped_opt import cli
+from biped_opt.params import ParamError
+
+RUNS = pathlib.Path("runs/calibration")
+
+
+def parser():
+    from biped_opt.experiments.calibrate import CalibrateConfig
+
+    D = CalibrateConfig()
+    p = cli.ArgumentParser(prog="python -m biped_opt.calibrate", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--readings", nargs="+", default=None, metavar="READING",
+                   help="readings to identify, hip/stiction/mapping/strings/cut "
+                        "(default all 32; --list shows them)")
+    p.add_argument("--generations", type=int, default=D.generations,
+                   help=f"CMA-ES generations per reading (default {D.generations})")
+    p.add_argument("--popsize", type=int, default=D.popsize,
+                   help=f"CMA-ES population per reading (default {D.popsize})")
+    p.add_argument("--sigma0", type=float, default=D.sigma0,
+                   help=f"initial step, fraction of each unknown's range (default {D.sigma0})")
+    p.add_argument("--frictions", type=int, default=D.frictions,
+                   help=f"screening friction samples (default {D.frictions})")
+    p.add_argument("--duration", type=float, default=D.duration,
+                   help=f"screening rollout length, s (default {D.duration:g})")
+    p.add_argument("--check-duration", type=float, default=D.check_duration,
+                   help=f"final check rollout length, s (default {D.check_duration:g})")
+    p.add_argument("--check-frictions", type=int, default=D.check_frictions,
+                   help=f"final check friction samples of PRNGKey(0) (default {D.check_frictions})")
+    p.add_argument("--seed", type=int, default=D.seed, help="seed of the search (default 0)")
+    cli.add_engine_arg(p)
+    p.add_argument("--out", default=str(RUNS), help=f"output folder (default {RUNS})")
+    p.add_argument("--resume", action="store_true", help="continue the checkpoint in --out")
+    p.add_argument("--fresh", action="store_true",
+                   help="discard an unfinished run's checkpoint in --out and start over")
+    p.add_argument("--list", action="store_true", help="print the readings and the space, exit")
+    return p
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    a = parser().parse_args(argv)
+    with cli.user_errors():
+        from biped_opt.experiments import calibrate as exp
+
+        if a.list:
+            print("readings (hip/stiction/mapping/strings/cut):")
+            print("\n".join("  " + r for r in exp.reading_names()))
+            print("continuous unknowns (searched per reading):")
+            for n, u in exp.SPACE.items():
+                print(f"  {n:22s} {u.lo:g} .. {u.hi:g} {u.unit}{' (log scale)' if u.log else ''}")
+            return 0
+        if a.resume and a.fresh:
+            raise ParamError("--resume and --fresh exclude each other")
+        cfg = exp.CalibrateConfig(
+            **({"readings": tuple(a.readings)} if a.readings else {}),
+            generations=a.generations, popsize=a.popsize, sigma0=a.sigma0,
+            frictions=a.frictions, duration=a.duration, check_duration=a.check_duration,
+            check_frictions=a.check_frictions, seed=a.seed, engine=a.engine)
+        cli.setup_jax()
+        t0 = time.time()
+        bar = cli.progress(cfg.generations, "calibrate", "gen")
+
+        def progress(gen, best):
+            bar.n = gen
+            bar.set_postfix(best=f"{min(best.values()):.3g}")
+            bar.refresh()
+
+        res = exp.run(cfg, a.out, resume=a.resume, fresh=a.fresh, progress_fn=progress,
+                      check_fn=lambda r: bar.set_description(f"check {r}"))
+        bar.close()
+        s = res["summary"]
+        cols = ["reading", "preset", "criteria_met", "criteria", "speed_mean"]
+        print(s[cols].head(12).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        print(f"{len(cfg.readings)} readings, {time.time() - t0:.0f} s on {cli.device_name()}; "
+              f"tables in {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

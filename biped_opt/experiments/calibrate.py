@@ -1,0 +1,432 @@
+"""Identification of the paper's unknowns: which reading of the robot walks and runs as described.
+
+Iida, Rummel & Seyfarth (2007) give the springs S and the hip rhythm C of both gaits but not
+everything a simulation needs. This study declares the unknowns as a space and scores each
+reading against the paper's checkable sentences on both presets at once (S and C are never
+changed; no per-spring offsets, which would amount to changing N):
+
+- discrete readings (`AXES`), every combination a reading: how the hips follow Eq. (3)-(4)
+  (a PD servo, or prescribed motion as SimMechanics drives a joint), how Eq. (5) switches between
+  stiction and sliding (on the force, or on the foot's velocity as the paper words it), which
+  muscle each paper column S11..S22 is (the muscle assignment of docs/model.md, or front/back
+  x upper/lower), which springs hang on a string (all four, or only the gastrocnemius S22, whose
+  N = 0.065 m cannot span thigh to heel), and for which N the strings are cut (S_run's, one set of
+  strings for both gaits, or each preset's own);
+- continuous unknowns (`SPACE`), searched by CMA-ES per reading: the ground law's constants and
+  units (Eq. 5), the stiction spring, the slide velocity unit, the joint stops and the pose at
+  which the strings are cut. They are batched design keys ("U.<name>", `sim.simulator.UNKNOWNS`),
+  so a whole generation of every reading costs one compile per static combination.
+
+Each generation scores candidates on in-scan metrics (class, GRF humps, flight, heel share,
+touchdowns per hip period, static pre-tension at the standing pose: `score`); the best of each
+reading is then checked on the paper's ten friction samples for 10 s with the trace-based
+features of `biped_opt.analysis.features` (`check`), criterion by criterion.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import itertools
+import math
+from typing import Callable, Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+
+from biped_opt import params
+from biped_opt.analysis import features
+from biped_opt.optim import Bounds, cmaes_ask, cmaes_init, cmaes_tell, state_from_arrays, \
+    state_to_arrays
+from biped_opt.problems import batches
+from biped_opt.sim import model, simulator as sim
+
+PRESETS = ("walk", "run")
+AXES: dict[str, tuple[str, ...]] = {
+    "hip": ("servo", "prescribed"),  # Geometry.hip_drive (static)
+    "stiction": ("force", "velocity"),  # Geometry.stiction_law (static)
+    "mapping": ("muscle", "front_back"),  # which muscle each paper column drives (data)
+    "strings": ("all", "s22"),  # which springs hang on a string (data)
+    "cut": ("run", "own"),  # the N the strings are cut for (data)
+}
+# front_back: S1j are the front springs, S2j the back ones; j = 1 upper (hip to shank),
+# j = 2 lower. The model's muscle slots (S11 BF, S12 TA, S21 RF, S22 GA) then take the paper's
+# columns 21, 12, 11, 22.
+FRONT_BACK = {"11": "21", "12": "12", "21": "11", "22": "22"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Unknown:
+    lo: float
+    hi: float
+    log: bool
+    unit: str
+
+
+SPACE: dict[str, Unknown] = {
+    "ground_k": Unknown(2.5e4, 2.5e6, True, "N"),
+    "ground_b": Unknown(0.33, 33.0, True, "s per velocity unit"),
+    "ground_length_unit": Unknown(0.01, 1.0, True, "m"),
+    "stiction_stiffness": Unknown(1e3, 2e4, True, "N/m"),
+    "slide_velocity_unit": Unknown(0.01, 1.0, True, "m/s"),
+    "knee_lo": Unknown(-10.0, 0.0, False, "deg"),
+    "ankle_lo": Unknown(-80.0, -30.0, False, "deg"),
+    "ankle_hi": Unknown(20.0, 80.0, False, "deg"),
+    "string_ref_hip": Unknown(-10.0, 20.0, False, "deg"),
+    "string_ref_knee": Unknown(0.0, 40.0, False, "deg"),
+    "string_ref_ankle": Unknown(-15.0, 15.0, False, "deg"),
+}
+# The geometry every reading starts from: the model's defaults without the per-spring string
+# offsets of reading R6 (those are what this study replaces).
+BASE = dataclasses.replace(model.Geometry(), string_offset=(0.0, 0.0, 0.0, 0.0))
+
+
+def reading_names() -> list[str]:
+    """Every combination of AXES, as 'servo/force/muscle/all/run'."""
+    return ["/".join(c) for c in itertools.product(*AXES.values())]
+
+
+def parse_reading(name: str) -> dict[str, str]:
+    parts = name.split("/")
+    if len(parts) != len(AXES) or any(v not in AXES[a] for a, v in zip(AXES, parts)):
+        raise params.ParamError(
+            f"reading {name!r} is not known; a reading is one value per axis, "
+            + "/".join("|".join(v) for v in AXES.values()))
+    return dict(zip(AXES, parts))
+
+
+def geometry(reading: Mapping[str, str], base: model.Geometry = BASE) -> model.Geometry:
+    """The static part of a reading."""
+    return dataclasses.replace(base, hip_drive=reading["hip"], stiction_law=reading["stiction"])
+
+
+def mapped(p: Mapping[str, float], mapping: str) -> dict[str, float]:
+    """A design with its paper columns moved to the model's muscle slots."""
+    if mapping == "muscle":
+        return dict(p)
+    out = dict(p)
+    for slot, col in FRONT_BACK.items():
+        for kind in "KDN":
+            out[f"S.{kind}{slot}"] = p[f"S.{kind}{col}"]
+    return out
+
+
+def to_unknowns(x: np.ndarray) -> dict[str, np.ndarray]:
+    """Search coordinates (log10 for log-scaled unknowns) -> physical values, (..., dim)."""
+    x = np.asarray(x, float)
+    return {n: (10.0 ** x[..., i] if u.log else x[..., i]) for i, (n, u) in enumerate(SPACE.items())}
+
+
+def search_bounds() -> Bounds:
+    lo = [math.log10(u.lo) if u.log else u.lo for u in SPACE.values()]
+    hi = [math.log10(u.hi) if u.log else u.hi for u in SPACE.values()]
+    return Bounds(np.array(lo), np.array(hi))
+
+
+def start_point() -> np.ndarray:
+    """The model's defaults (BASE) in search coordinates, clipped into the box."""
+    b = search_bounds()
+    x = [math.log10(sim.unknown_default(BASE, n)) if u.log else sim.unknown_default(BASE, n)
+         for n, u in SPACE.items()]
+    return np.clip(np.array(x), b.lo, b.hi)
+
+
+def designs(reading: Mapping[str, str], unknowns: Mapping[str, np.ndarray],
+            friction: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Both presets under a reading for each candidate, crossed with the friction samples:
+    (pop * 2 * F,), candidate-major, then preset, then friction."""
+    pop = len(next(iter(unknowns.values())))
+    run_n = mapped(params.preset("run"), reading["mapping"])
+    rows = []
+    for i in range(pop):
+        for name in PRESETS:
+            p = mapped(params.preset(name), reading["mapping"])
+            p.update({f"U.{k}": float(v[i]) for k, v in unknowns.items()})
+            for s in model.SPRINGS:
+                p[f"U.string_on{s}"] = 1.0 if (reading["strings"] == "all" or s == "22") else 0.0
+                p[f"U.string_N{s}"] = (run_n if reading["cut"] == "run" else p)[f"S.N{s}"]
+            rows.append(batches.broadcast(p, friction))
+    return {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}
+
+
+@functools.lru_cache(maxsize=8)
+def _tension_fn(geom: model.Geometry):
+    return jax.jit(jax.vmap(lambda p: sim.pose_tension(p, geom)))
+
+
+def standing_tension(geom: model.Geometry, batch: Mapping[str, np.ndarray]) -> np.ndarray:
+    """(B, 4) static tension of each spring at the straight standing pose, N."""
+    keys = [k for k in batch if k.startswith(("S.", "U.", "C."))]
+    return np.asarray(_tension_fn(geom)({k: jnp.asarray(batch[k]) for k in keys}))
+
+
+def score(out: Mapping[str, np.ndarray], tension: np.ndarray, pop: int, nf: int,
+          hip_frequency: Mapping[str, float], duration: float, settle: float) -> np.ndarray:
+    """In-scan score of each candidate (lower is better, 0 meets every screened criterion).
+
+    Per preset and friction sample: a wrong class costs 3, a fall or blow-up 10; the walk adds
+    (1 - multi-humped share of stances), 5 x flight, and the heel-share shortfall below 0.2 in
+    units of 0.2; the run adds its multi-humped share and |touchdowns per leg per hip period - 1|;
+    both add the static pre-tension above 30 N at the standing pose in units of 30 N.
+    """
+    gait = np.asarray(out["gait"]).reshape(pop, 2, nf)
+    get = lambda k: np.asarray(out[k], float).reshape(pop, 2, nf)
+    mp, fl, hs = get("multi_peak_frac"), get("flight"), get("heel_share")
+    td = (get("touchdowns_r") + get("touchdowns_l")) / 2
+    counted = duration - settle
+    walk = ((gait[:, 0] != "walk") * 3.0 + (1 - mp[:, 0]) + 5 * fl[:, 0]
+            + np.maximum(0.0, 0.2 - hs[:, 0]) / 0.2)
+    run = ((gait[:, 1] != "run") * 3.0 + mp[:, 1]
+           + np.abs(td[:, 1] / (counted * hip_frequency["run"]) - 1.0))
+    bad = np.isin(gait, ("fall", "diverged"))
+    walk = np.where(bad[:, 0], 10.0, walk)
+    run = np.where(bad[:, 1], 10.0, run)
+    pre = np.asarray(tension).reshape(pop, 2, nf, 4)[:, :, 0].max(axis=(1, 2))
+    f = (walk + run).mean(axis=1) + np.maximum(0.0, pre - 30.0) / 30.0
+    return np.where(np.isfinite(f), f, np.inf)
+
+
+@dataclasses.dataclass(frozen=True)
+class CalibrateConfig:
+    """What an identification run depends on (hashed for its checkpoint)."""
+
+    readings: tuple[str, ...] = tuple(reading_names())
+    generations: int = 12
+    popsize: int = 16
+    sigma0: float = 0.25  # fraction of each coordinate's box width
+    frictions: int = 3  # screening friction samples (the first of PRNGKey(seed + 1))
+    duration: float = 6.0  # s, screening rollouts
+    check_duration: float = 10.0  # s, the final check on the paper's ten samples
+    check_frictions: int = 10
+    seed: int = 0
+    engine: str = "planar"
+
+    def __post_init__(self):
+        for r in self.readings:
+            parse_reading(r)
+        for name in ("generations", "popsize", "frictions", "check_frictions"):
+            if getattr(self, name) < 1:
+                raise params.ParamError(f"{name}={getattr(self, name)} must be a positive integer")
+        if not (math.isfinite(self.sigma0) and 0 < self.sigma0 <= 1):
+            raise params.ParamError(f"sigma0={self.sigma0} must be in (0, 1]")
+        for name in ("duration", "check_duration"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 2.0):
+                raise params.ParamError(f"{name}={v} must be at least 2 s")
+        if self.engine not in sim.ENGINES:
+            raise params.ParamError(f"engine {self.engine!r} not known; allowed: "
+                                    + ", ".join(sim.ENGINES))
+
+    def to_dict(self) -> dict:
+        return {**dataclasses.asdict(self), "readings": list(self.readings),
+                "space": {n: dataclasses.asdict(u) for n, u in SPACE.items()}}
+
+
+def _groups(readings) -> dict[tuple[str, str], list[str]]:
+    """Readings grouped by their static part (one compiled rollout each)."""
+    out: dict[tuple[str, str], list[str]] = {}
+    for r in readings:
+        d = parse_reading(r)
+        out.setdefault((d["hip"], d["stiction"]), []).append(r)
+    return out
+
+
+def _hip_frequency() -> dict[str, float]:
+    return {n: float(params.preset(n)["C.w"]) for n in PRESETS}
+
+
+def search(cfg: CalibrateConfig, checkpoint=None,
+           progress_fn: Callable[[int, dict], None] = lambda *a: None) -> pd.DataFrame:
+    """CMA-ES over SPACE for every reading, all readings advanced one generation at a time.
+
+    Args:
+      cfg: the run's configuration.
+      checkpoint: an `experiments.checkpoint.Checkpoint`; each reading's optimiser state is
+        stored after every generation and a resumed run continues from it.
+      progress_fn: called after each generation with (generation, {reading: best score}).
+
+    Returns:
+      One row per reading: reading, its axes, best score, generations, evaluations, and the
+      best unknowns (columns named as SPACE).
+    """
+    friction = batches.sample_friction(jax.random.PRNGKey(cfg.seed + 1), cfg.frictions)
+    bounds = search_bounds()
+    key = jax.random.PRNGKey(cfg.seed)
+    states = {}
+    for i, r in enumerate(cfg.readings):
+        stored = checkpoint.load(_part(r)) if checkpoint is not None else None
+        states[r] = (state_from_arrays(stored) if stored is not None else
+                     cmaes_init(jax.random.fold_in(key, i), start_point(), cfg.sigma0,
+                                cfg.popsize, bounds, dtype=jnp.float64
+                                if jax.config.jax_enable_x64 else None))
+    hf = _hip_frequency()
+    sim_cfg = {g: sim.SimConfig.for_duration(cfg.duration, engine=cfg.engine,
+                                             geometry=geometry(dict(hip=g[0], stiction=g[1])))
+               for g in _groups(cfg.readings)}
+    start = min(int(s.generation) for s in states.values())
+    for gen in range(start, cfg.generations):
+        for group, names in _groups(cfg.readings).items():
+            todo = [r for r in names if int(states[r].generation) == gen]
+            if not todo:
+                continue
+            xs, batch = {}, []
+            for r in todo:
+                k = jax.random.fold_in(jax.random.fold_in(key, gen), cfg.readings.index(r))
+                xs[r], states[r] = cmaes_ask(k, states[r])
+                batch.append(designs(parse_reading(r), to_unknowns(np.asarray(xs[r])), friction))
+            b = {k: np.concatenate([d[k] for d in batch]) for k in batch[0]}
+            c = sim_cfg[group]
+            out = sim.evaluate_np(c, b)
+            tension = standing_tension(c.geometry, b)
+            n = cfg.popsize * 2 * cfg.frictions
+            for j, r in enumerate(todo):
+                part = {k: v[j * n:(j + 1) * n] for k, v in out.items()}
+                f = score(part, tension[j * n:(j + 1) * n], cfg.popsize, cfg.frictions, hf,
+                          cfg.duration, c.settle)
+                states[r] = cmaes_tell(xs[r], jnp.asarray(f, xs[r].dtype), states[r])
+                if checkpoint is not None:
+                    checkpoint.save(_part(r), state_to_arrays(states[r]))
+        progress_fn(gen + 1, {r: float(s.best_f) for r, s in states.items()})
+    rows = []
+    for r in cfg.readings:
+        s = states[r]
+        u = to_unknowns(np.asarray(s.best_x))
+        rows.append({"reading": r, **parse_reading(r), "score": float(s.best_f),
+                     "generations": int(s.generation),
+                     "evaluations": int(s.generation) * cfg.popsize,
+                     **{k: float(v) for k, v in u.items()}})
+    return pd.DataFrame(rows)
+
+
+def _part(reading: str) -> str:
+    return "state_" + reading.replace("/", "-")
+
+
+@functools.lru_cache(maxsize=8)
+def _trace_fn(cfg: sim.SimConfig):
+    return jax.jit(jax.vmap(lambda p: sim._trace(cfg, p)))
+
+
+def traces(cfg: sim.SimConfig, batch: Mapping[str, np.ndarray]) -> list[dict[str, np.ndarray]]:
+    """Decimated traces (`sim.trace`) of a batch of designs, one dict per world."""
+    dtype = jnp.result_type(float)
+    out = _trace_fn(cfg)({k: jnp.asarray(v, dtype) for k, v in batch.items()})
+    out = {k: np.asarray(v) for k, v in out.items()}
+    return [{k: v[i] for k, v in out.items()} for i in range(len(batch["C.w"]))]
+
+
+def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConfig,
+          base: model.Geometry = BASE, label: str | None = None) -> pd.DataFrame:
+    """The paper's criteria for both presets under one reading, on `check_frictions` samples of
+    PRNGKey(0) (the paper's ten), `check_duration` s each.
+
+    Args:
+      reading: a reading name (`reading_names`).
+      unknowns: SPACE values, or None for the geometry's own (no "U." keys: `base` as it is).
+      base: the geometry the reading modifies (BASE; `model.Geometry()` for the default R6).
+      label: the name of the row (default the reading).
+
+    Returns:
+      Tidy table, one row per (preset, friction sample, criterion): reading, preset, sample,
+      gait (class), criterion, feature, value, op, threshold, passed; plus a criterion
+      "class" (the preset's own gait) per sample.
+    """
+    r = parse_reading(reading)
+    geom = geometry(r, base)
+    friction = batches.sample_friction(jax.random.PRNGKey(0), cfg.check_frictions)
+    if unknowns is None:
+        rows = [batches.broadcast(mapped(params.preset(n), r["mapping"]), friction)
+                for n in PRESETS]
+        batch = {k: np.concatenate([d[k] for d in rows]) for k in rows[0]}
+    else:
+        batch = designs(r, {k: np.array([v]) for k, v in unknowns.items()}, friction)
+    c = sim.SimConfig.for_duration(cfg.check_duration, engine=cfg.engine, geometry=geom)
+    out = sim.evaluate_np(c, batch)
+    trs = traces(c, batch)
+    hf = _hip_frequency()
+    tension = standing_tension(geom, batch)
+    rows = []
+    nf = cfg.check_frictions
+    for i, tr in enumerate(trs):
+        preset, sample = PRESETS[i // nf], i % nf
+        base_row = {"reading": label or reading, "preset": preset, "sample": sample,
+                    "gait": str(out["gait"][i])}
+        rows.append({**base_row, "criterion": f"classified {preset}", "feature": "gait",
+                     "value": float(out["gait"][i] == preset), "op": "==", "threshold": 1.0,
+                     "passed": bool(out["gait"][i] == preset)})
+        feats = features.features(tr, hip_frequency=hf[preset], settle=c.settle,
+                                  standing=np.tile(tension[i], 2),
+                                  knee_range=(geom.knee_range if unknowns is None else
+                                              (unknowns.get("knee_lo", geom.knee_range[0]),
+                                               geom.knee_range[1])),
+                                  ankle_range=(geom.ankle_range if unknowns is None else
+                                               (unknowns.get("ankle_lo", geom.ankle_range[0]),
+                                                unknowns.get("ankle_hi", geom.ankle_range[1]))))
+        table = features.checks(feats, preset)
+        for rec in table.to_dict("records"):
+            rows.append({**base_row, **rec})
+        rows.append({**base_row, "criterion": "speed (m/s)", "feature": "speed",
+                     "value": float(out["speed"][i]), "op": "info", "threshold": math.nan,
+                     "passed": True})
+    return pd.DataFrame(rows)
+
+
+def summarise(checks: pd.DataFrame) -> pd.DataFrame:
+    """Per reading and preset: samples classified as the preset's gait, criteria met on every
+    sample, and each criterion's share of samples met (wide, one row per reading and preset)."""
+    c = checks[checks["op"] != "info"]
+    share = (c.groupby(["reading", "preset", "criterion"], sort=False)["passed"].mean()
+             .unstack("criterion"))
+    speed = (checks[checks["feature"] == "speed"].groupby(["reading", "preset"], sort=False)
+             ["value"].mean().rename("speed_mean"))
+    out = share.copy()
+    out.insert(0, "criteria_met", (share == 1.0).sum(axis=1))
+    out.insert(1, "criteria", share.notna().sum(axis=1))
+    out = out.join(speed)
+    return out.reset_index()
+
+
+def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
+        progress_fn: Callable[[int, dict], None] = lambda *a: None,
+        check_fn: Callable[[str], None] = lambda *a: None) -> dict[str, pd.DataFrame]:
+    """The whole identification: `search`, then `check` of every reading's best and of the
+    model's default reading (R6, `model.Geometry()`, unknowns as they are), written under `out`:
+
+      search.parquet/.csv   one row per reading: score, generations, best unknowns (SPACE units)
+      checks.parquet/.csv   tidy: reading, preset, sample, gait, criterion, feature, value, passed
+      summary.parquet/.csv  per reading and preset: criteria met on every sample and each
+                        criterion's share of samples (`summarise`), best first
+      config.json       the config and the space
+
+    A checkpoint in out/checkpoint holds each reading's optimiser state after every generation
+    (`experiments.checkpoint` rules; removed when the outputs are written).
+    """
+    import pathlib
+
+    from biped_opt import io
+    from biped_opt.experiments.checkpoint import Checkpoint
+
+    out = pathlib.Path(out)
+    ck = Checkpoint(out / "checkpoint", cfg.to_dict(), resume=resume, fresh=fresh)
+    table = search(cfg, ck, progress_fn)
+    table = table.sort_values("score", kind="stable").reset_index(drop=True)
+    parts = []
+    check_fn("R6")
+    parts.append(check("servo/force/muscle/all/run", None, cfg, base=model.Geometry(),
+                       label="R6 (model default)"))
+    for rec in table.to_dict("records"):
+        check_fn(rec["reading"])
+        parts.append(check(rec["reading"], {k: rec[k] for k in SPACE}, cfg))
+    checks = pd.concat(parts, ignore_index=True)
+    summary = summarise(checks)
+    order = (summary.groupby("reading", sort=False)["criteria_met"].sum()
+             .sort_values(ascending=False, kind="stable"))
+    summary["rank"] = summary["reading"].map({r: i for i, r in enumerate(order.index)})
+    summary = summary.sort_values(["rank", "preset"], kind="stable").drop(columns="rank")
+    io.write_table(table, out / "search")
+    io.write_table(checks, out / "checks")
+    io.write_table(summary, out / "summary")
+    io.write_json(out / "config.json", cfg.to_dict())
+    ck.finish()
+    return {"search": table, "checks": checks, "summary": summary}
