@@ -54,9 +54,10 @@ def cross(designs: Mapping[str, np.ndarray], friction: Mapping[str, np.ndarray])
 
 
 def broadcast(design: Mapping[str, float], friction: Mapping[str, np.ndarray]) -> dict:
-    """One design over n friction samples -> a batch of (n,) arrays (design names only)."""
-    return cross({k: np.array([float(v)]) for k, v in design.items() if k in DESIGN_NAMES},
-                 friction)
+    """One design over n friction samples -> a batch of (n,) arrays (design names and the
+    model unknowns "U.*" of `sim.simulator.UNKNOWNS`; other keys are dropped)."""
+    return cross({k: np.array([float(v)]) for k, v in design.items()
+                  if k in DESIGN_NAMES or k.startswith("U.")}, friction)
 
 
 def designs_from_x(x, names, fixed: Mapping[str, float]) -> dict:
