@@ -90,3 +90,28 @@ def test_damping_rates_are_the_forces_velocity_derivatives():
         jnp.asarray(qd), jnp.asarray(q))
     np.testing.assert_allclose(forces.joint_stop_damping(q, qd, 0.0, 2.6, 0.1), -dS, atol=1e-7)
     assert float(np.max(forces.joint_stop_damping(q, qd, 0.0, 2.6, 0.1))) == np.float32(0.1)
+
+
+def test_velocity_stiction_law_switches_on_the_feet_velocity():
+    """Eq. (5) read literally: sliding while mu_slide |x'| > mu_stick, with G_x = mu_slide x' G_y
+    against the motion; below that the anchor spring holds with no force cap."""
+    mu_st, mu_sl, k_t, c_t, vu = 0.75, 0.55, 5000.0, 20.0, 0.1
+    thr = mu_st / mu_sl * vu  # 0.136 m/s
+    x = jnp.array([0.0, 0.0, 0.0, 0.0])
+    vx = jnp.array([0.5 * thr, 2.0 * thr, -3.0 * thr, 0.5 * thr])
+    anchor = jnp.array([-0.01, -0.01, 0.02, 0.0])
+    gy = jnp.array([10.0, 10.0, 4.0, 0.0])
+    fx, new_anchor, sliding = forces.ground_tangential_velocity(x, vx, anchor, gy, mu_st, mu_sl,
+                                                                k_t, c_t, vu)
+    fx, new_anchor, sliding = map(np.asarray, (fx, new_anchor, sliding))
+    # world 0 sticks: the anchor spring holds -k (x - a) - c x' = -50 - 20 * 0.068, beyond the
+    # force law's mu_stick G_y = 7.5 N (no cap under this law)
+    np.testing.assert_allclose(fx[0], -k_t * 0.01 - c_t * float(vx[0]), rtol=1e-6)
+    assert abs(fx[0]) > mu_st * 10.0 and not sliding[0] and new_anchor[0] == -0.01
+    # worlds 1 and 2 slide, viscous in x' and against it; the anchor follows the point
+    np.testing.assert_allclose(fx[1], -mu_sl * float(vx[1]) / vu * 10.0, rtol=1e-6)
+    np.testing.assert_allclose(fx[2], -mu_sl * float(vx[2]) / vu * 4.0, rtol=1e-6)
+    assert sliding[1] and sliding[2] and fx[1] < 0 < fx[2]
+    np.testing.assert_array_equal(new_anchor[1:3], np.asarray(x[1:3]))
+    # out of contact: no force, the anchor follows the point
+    assert fx[3] == 0.0 and new_anchor[3] == 0.0 and not sliding[3]

@@ -1,0 +1,88 @@
+"""The identification study's pieces: readings, the design batch, the score's known answers."""
+import math
+
+import jax
+import numpy as np
+import pytest
+
+from biped_opt import params
+from biped_opt.experiments import calibrate as cal
+from biped_opt.problems import batches
+from biped_opt.sim import model
+
+
+def test_readings_are_every_combination_and_bad_names_are_refused():
+    names = cal.reading_names()
+    assert len(names) == math.prod(len(v) for v in cal.AXES.values()) == 32
+    assert cal.parse_reading("prescribed/velocity/front_back/s22/own") == {
+        "hip": "prescribed", "stiction": "velocity", "mapping": "front_back", "strings": "s22",
+        "cut": "own"}
+    with pytest.raises(params.ParamError, match="servo\\|prescribed"):
+        cal.parse_reading("servo/force/muscle/all")
+    with pytest.raises(params.ParamError, match="not known"):
+        cal.CalibrateConfig(readings=("servo/glue/muscle/all/run",))
+    with pytest.raises(params.ParamError, match="generations=0"):
+        cal.CalibrateConfig(generations=0)
+
+
+def test_front_back_mapping_swaps_the_upper_springs_only():
+    p = params.preset("run")
+    q = cal.mapped(p, "front_back")
+    for kind in "KDN":
+        assert q[f"S.{kind}11"] == p[f"S.{kind}21"] and q[f"S.{kind}21"] == p[f"S.{kind}11"]
+        assert q[f"S.{kind}12"] == p[f"S.{kind}12"] and q[f"S.{kind}22"] == p[f"S.{kind}22"]
+    assert cal.mapped(p, "muscle") == p
+
+
+def test_search_coordinates_round_trip_and_start_at_the_model_defaults():
+    x = cal.start_point()
+    b = cal.search_bounds()
+    assert np.all(x >= b.lo) and np.all(x <= b.hi)
+    u = cal.to_unknowns(x)
+    assert u["ground_k"] == pytest.approx(model.Geometry().ground_k)
+    assert u["ground_length_unit"] == pytest.approx(0.04)
+    assert u["string_ref_knee"] == pytest.approx(model.Geometry().string_ref_knee)
+
+
+def test_designs_carry_the_string_model_of_the_reading():
+    fr = batches.sample_friction(jax.random.PRNGKey(0), 2)
+    u = {k: np.array([v, v]) for k, v in cal.to_unknowns(cal.start_point()).items()}
+    b = cal.designs(cal.parse_reading("servo/force/front_back/s22/own"), u, fr)
+    assert len(b["C.w"]) == 2 * 2 * 2  # candidates x presets x frictions
+    # candidate-major, then preset (walk, run), then friction
+    np.testing.assert_array_equal(b["C.w"][:4], [2.2, 2.2, 3.2, 3.2])
+    np.testing.assert_array_equal(b["U.string_on22"], 1.0)
+    for s in ("11", "12", "21"):
+        np.testing.assert_array_equal(b[f"U.string_on{s}"], 0.0)
+    # "own": each preset's strings are cut for its own (mapped) N
+    np.testing.assert_array_equal(b["U.string_N11"][:2], params.preset("walk")["S.N21"])
+    np.testing.assert_array_equal(b["U.string_N11"][2:4], params.preset("run")["S.N21"])
+    b = cal.designs(cal.parse_reading("servo/force/muscle/all/run"), u, fr)
+    np.testing.assert_array_equal(b["U.string_N11"], params.preset("run")["S.N11"])
+
+
+def _out(gaits, **cols):
+    n = len(gaits)
+    base = {"multi_peak_frac": np.zeros(n), "flight": np.zeros(n), "heel_share": np.zeros(n),
+            "touchdowns_r": np.zeros(n), "touchdowns_l": np.zeros(n)}
+    base.update({k: np.asarray(v, float) for k, v in cols.items()})
+    return {"gait": np.array(gaits, object), **base}
+
+
+def test_score_is_zero_for_a_paper_like_pair_and_counts_each_shortfall():
+    hf = {"walk": 2.2, "run": 3.2}
+    dur, settle = 6.0, 1.0
+    td_run = 3.2 * (dur - settle)  # one touchdown per leg per hip period
+    good = _out(["walk", "run"], multi_peak_frac=[1.0, 0.0], heel_share=[0.3, 0.0],
+                touchdowns_r=[0, td_run], touchdowns_l=[0, td_run], flight=[0.0, 0.4])
+    tension = np.zeros((2, 4))
+    assert cal.score(good, tension, 1, 1, hf, dur, settle)[0] == pytest.approx(0.0)
+    # a toe walk (heel share 0.1: half the 0.2 asked for), two touchdowns per hip period, and
+    # 60 N standing pre-tension (30 N over, one unit)
+    bad = _out(["walk", "run"], multi_peak_frac=[1.0, 0.0], heel_share=[0.1, 0.0],
+               touchdowns_r=[0, 2 * td_run], touchdowns_l=[0, 2 * td_run], flight=[0.0, 0.4])
+    tension = np.array([[0, 0, 0, 10.0], [0, 0, 0, 60.0]])
+    assert cal.score(bad, tension, 1, 1, hf, dur, settle)[0] == pytest.approx(0.5 + 1.0 + 1.0)
+    # a fall costs 10 whatever else
+    fall = _out(["fall", "run"], touchdowns_r=[0, td_run], touchdowns_l=[0, td_run])
+    assert cal.score(fall, np.zeros((2, 4)), 1, 1, hf, dur, settle)[0] == pytest.approx(10.0)

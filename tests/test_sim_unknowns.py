@@ -1,0 +1,76 @@
+"""The model's unknowns as batched design keys ("U.*", sim.simulator.UNKNOWNS)."""
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from biped_opt import params
+from biped_opt.problems import batches
+from biped_opt.sim import model, simulator as sim
+
+G = model.Geometry()
+CFG = sim.SimConfig.for_duration(0.4)
+
+
+def _batch(extra=None, preset="walk", n=1):
+    fr = batches.sample_friction(jax.random.PRNGKey(0), n)
+    return batches.broadcast({**params.preset(preset), **(extra or {})}, fr)
+
+
+@pytest.fixture(scope="module")
+def defaults_out():
+    return sim.evaluate_np(CFG, _batch())
+
+
+def test_unknowns_at_their_geometry_values_change_nothing(defaults_out):
+    u = {f"U.{n}": sim.unknown_default(G, n) for n in sim.UNKNOWNS}
+    out = sim.evaluate_np(CFG, _batch(u))
+    for k in ("speed", "duty", "z_mean", "heel_share", "grf_peak"):
+        np.testing.assert_allclose(out[k], defaults_out[k], rtol=2e-5, atol=1e-6, err_msg=k)
+
+
+def test_a_softer_ground_sinks_deeper(defaults_out):
+    """Eq. (5): a tenth of k sinks the standing body by about 10^(1/3) = 2.15x as far."""
+    soft = sim.evaluate_np(CFG, _batch({"U.ground_k": 2.5e4}))
+    assert soft["z_mean"][0] < defaults_out["z_mean"][0] - 5e-4
+
+
+def test_traced_strings_equal_the_static_rule():
+    """The traced string rule at the geometry's reference pose gives `model.string_lengths`, and
+    the standing tensions follow Eq. (2) on the static path lengths."""
+    p = {k: jnp.asarray(v) for k, v in params.preset("run").items()}
+    static = sim._strings(p, G, jnp.float32)
+    traced = sim._strings({**p, "U.string_ref_knee": jnp.asarray(G.string_ref_knee)}, G,
+                          jnp.float32)
+    np.testing.assert_allclose(traced, static, atol=1e-7)
+    want = [model.string_lengths(G)[s] for s in model.SPRINGS]
+    np.testing.assert_allclose(static, want, atol=1e-7)
+    L = model.path_lengths(G, 0.0, 0.0, 0.0)
+    ten = np.asarray(sim.pose_tension(p, G))
+    for i, s in enumerate(model.SPRINGS):
+        x = L[s] - want[i] - params.preset("run")[f"S.N{s}"]
+        assert ten[i] == pytest.approx(max(0.0, params.preset("run")[f"S.K{s}"] * x), abs=1e-2)
+
+
+def test_string_off_spans_the_attachment_points_directly():
+    """U.string_on = 0: x is the whole path (the paper's N against the straight path); a string
+    cut at a pose for N = its own leaves that spring exactly at N there, so no tension."""
+    p = {k: jnp.asarray(v) for k, v in params.preset("walk").items()}
+    off = {f"U.string_on{s}": 0.0 for s in model.SPRINGS}
+    L = model.path_lengths(G, 0.0, 0.0, 0.0)
+    ten = np.asarray(sim.pose_tension({**p, **off}, G))
+    for i, s in enumerate(model.SPRINGS):
+        want = max(0.0, params.preset("walk")[f"S.K{s}"] * (L[s] - params.preset("walk")[f"S.N{s}"]))
+        assert ten[i] == pytest.approx(want, rel=1e-4, abs=1e-3)
+    cut = {"U.string_ref_hip": 0.0, "U.string_ref_knee": 0.0, "U.string_ref_ankle": 0.0,
+           **{f"U.string_N{s}": params.preset("walk")[f"S.N{s}"] for s in model.SPRINGS}}
+    g0 = dataclasses.replace(G, string_offset=(0.0, 0.0, 0.0, 0.0))
+    np.testing.assert_allclose(sim.pose_tension({**p, **cut}, g0), 0.0, atol=1e-3)
+
+
+def test_unknown_stiction_law_is_refused():
+    cfg = dataclasses.replace(CFG, geometry=dataclasses.replace(G, stiction_law="glue"))
+    with pytest.raises(ValueError, match="stiction_law 'glue' not known"):
+        sim.evaluate_np(cfg, _batch())
