@@ -7,7 +7,7 @@ STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-amplitude run-ampl
                  walk-frequency run-frequency walk-map run-map)
 
 .PHONY: test install report studies $(STUDY_TARGETS) \
-        simulate-walk simulate-run pareto study-one-body stability searches benchmark clean-cache
+        simulate-walk simulate-run pareto study-one-body stability searches calibrate benchmark clean-cache
 
 # The exact versions behind the committed results (requirements.lock, from `pip freeze
 # --exclude-editable`), then the package itself without resolving its dependencies again.
@@ -71,6 +71,13 @@ studies: $(STUDY_TARGETS)
 
 pareto: $(STAMP)
 	$(PY) -m biped_opt.pareto --out results/pareto $(PARETO_FLAGS)
+
+# The committed results/calibration: the identification of the paper's unknowns over every
+# discrete reading (python -m biped_opt.calibrate --list). GPU-sized; CALIBRATE_FLAGS="--generations
+# 4 --popsize 8 --frictions 1 --duration 4 --check-frictions 4 --check-duration 6" is a CPU probe.
+CALIBRATE_FLAGS ?= --generations 16 --popsize 24 --frictions 3 --duration 6
+calibrate: $(STAMP)
+	$(PY) -m biped_opt.calibrate $(CALIBRATE_FLAGS) --out results/calibration --fresh
 
 # The committed results/stability (README): float64, 40 settling periods, up to 12 Newton steps.
 STABILITY_FLAGS ?= --x64 --settle-periods 40 --newton-iters 12

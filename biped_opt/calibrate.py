@@ -87,7 +87,7 @@ def main(argv=None) -> int:
             **({"readings": tuple(a.readings)} if a.readings else {}),
             generations=a.generations, popsize=a.popsize, sigma0=a.sigma0,
             frictions=a.frictions, duration=a.duration, check_duration=a.check_duration,
-            check_frictions=a.check_frictions, seed=a.seed, engine=a.engine)
+            check_frictions=a.check_frictions, seed=a.seed, engine=a.engine or "planar")
         cli.setup_jax()
         t0 = time.time()
         bar = cli.progress(cfg.generations, "calibrate", "gen")

@@ -63,7 +63,7 @@ def test_designs_carry_the_string_model_of_the_reading():
 
 def _out(gaits, **cols):
     n = len(gaits)
-    base = {"multi_peak_frac": np.zeros(n), "flight": np.zeros(n), "heel_share": np.zeros(n),
+    base = {"multi_peak_frac": np.zeros(n), "speed": np.full(n, 0.5), "flight": np.zeros(n), "heel_share": np.zeros(n),
             "touchdowns_r": np.zeros(n), "touchdowns_l": np.zeros(n)}
     base.update({k: np.asarray(v, float) for k, v in cols.items()})
     return {"gait": np.array(gaits, object), **base}
@@ -83,6 +83,9 @@ def test_score_is_zero_for_a_paper_like_pair_and_counts_each_shortfall():
                touchdowns_r=[0, 2 * td_run], touchdowns_l=[0, 2 * td_run], flight=[0.0, 0.4])
     tension = np.array([[0, 0, 0, 10.0], [0, 0, 0, 60.0]])
     assert cal.score(bad, tension, 1, 1, hf, dur, settle)[0] == pytest.approx(0.5 + 1.0 + 1.0)
+    # standing still costs 2 per preset, half the FORWARD speed 1
+    slow = dict(good, speed=np.array([0.0, cal.FORWARD / 2]))
+    assert cal.score(slow, np.zeros((2, 4)), 1, 1, hf, dur, settle)[0] == pytest.approx(3.0)
     # a fall costs 10 whatever else
     fall = _out(["fall", "run"], touchdowns_r=[0, td_run], touchdowns_l=[0, td_run])
     assert cal.score(fall, np.zeros((2, 4)), 1, 1, hf, dur, settle)[0] == pytest.approx(10.0)

@@ -50,6 +50,7 @@ AXES: dict[str, tuple[str, ...]] = {
     "strings": ("all", "s22"),  # which springs hang on a string (data)
     "cut": ("run", "own"),  # the N the strings are cut for (data)
 }
+FORWARD = 0.1  # m/s: a gait of Fig. 7 goes forward (both of the paper's curves lie above this)
 # front_back: S1j are the front springs, S2j the back ones; j = 1 upper (hip to shank),
 # j = 2 lower. The model's muscle slots (S11 BF, S12 TA, S21 RF, S22 GA) then take the paper's
 # columns 21, 12, 11, 22.
@@ -168,16 +169,18 @@ def score(out: Mapping[str, np.ndarray], tension: np.ndarray, pop: int, nf: int,
     Per preset and friction sample: a wrong class costs 3, a fall or blow-up 10; the walk adds
     (1 - multi-humped share of stances), 5 x flight, and the heel-share shortfall below 0.2 in
     units of 0.2; the run adds its multi-humped share and |touchdowns per leg per hip period - 1|;
-    both add the static pre-tension above 30 N at the standing pose in units of 30 N.
+    both add up to 2 for a mean speed under FORWARD (Fig. 7's gaits go forward: 2 at 0 m/s or
+    backwards), and the static pre-tension above 30 N at the standing pose in units of 30 N.
     """
     gait = np.asarray(out["gait"]).reshape(pop, 2, nf)
     get = lambda k: np.asarray(out[k], float).reshape(pop, 2, nf)
     mp, fl, hs = get("multi_peak_frac"), get("flight"), get("heel_share")
     td = (get("touchdowns_r") + get("touchdowns_l")) / 2
     counted = duration - settle
+    slow = np.clip((FORWARD - get("speed")) / FORWARD, 0.0, 1.0) * 2.0
     walk = ((gait[:, 0] != "walk") * 3.0 + (1 - mp[:, 0]) + 5 * fl[:, 0]
-            + np.maximum(0.0, 0.2 - hs[:, 0]) / 0.2)
-    run = ((gait[:, 1] != "run") * 3.0 + mp[:, 1]
+            + np.maximum(0.0, 0.2 - hs[:, 0]) / 0.2 + slow[:, 0])
+    run = ((gait[:, 1] != "run") * 3.0 + mp[:, 1] + slow[:, 1]
            + np.abs(td[:, 1] / (counted * hip_frequency["run"]) - 1.0))
     bad = np.isin(gait, ("fall", "diverged"))
     walk = np.where(bad[:, 0], 10.0, walk)
@@ -366,16 +369,17 @@ def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConf
         table = features.checks(feats, preset)
         for rec in table.to_dict("records"):
             rows.append({**base_row, **rec})
-        rows.append({**base_row, "criterion": "speed (m/s)", "feature": "speed",
-                     "value": float(out["speed"][i]), "op": "info", "threshold": math.nan,
-                     "passed": True})
+        v = float(out["speed"][i])
+        rows.append({**base_row, "criterion": f"forward (speed >= {FORWARD:g} m/s)",
+                     "feature": "speed", "value": v, "op": ">=", "threshold": FORWARD,
+                     "passed": v >= FORWARD})
     return pd.DataFrame(rows)
 
 
 def summarise(checks: pd.DataFrame) -> pd.DataFrame:
     """Per reading and preset: samples classified as the preset's gait, criteria met on every
     sample, and each criterion's share of samples met (wide, one row per reading and preset)."""
-    c = checks[checks["op"] != "info"]
+    c = checks
     share = (c.groupby(["reading", "preset", "criterion"], sort=False)["passed"].mean()
              .unstack("criterion"))
     speed = (checks[checks["feature"] == "speed"].groupby(["reading", "preset"], sort=False)
