@@ -71,7 +71,7 @@ SPACE: dict[str, Unknown] = {
     "ground_length_unit": Unknown(0.01, 1.0, True, "m"),
     "stiction_stiffness": Unknown(1e3, 2e4, True, "N/m"),
     "slide_velocity_unit": Unknown(0.01, 1.0, True, "m/s"),
-    "knee_lo": Unknown(-10.0, 0.0, False, "deg"),
+    "knee_lo": Unknown(-10.0, 15.0, False, "deg"),  # > 0: a stop that keeps the knee flexed
     "ankle_lo": Unknown(-80.0, -30.0, False, "deg"),
     "ankle_hi": Unknown(20.0, 80.0, False, "deg"),
     "string_ref_hip": Unknown(-10.0, 20.0, False, "deg"),
