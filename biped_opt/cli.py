@@ -18,6 +18,7 @@ from biped_opt.params import ParamError
 
 
 MAX_DT = 0.005  # s: the largest time step any command accepts
+ENGINES = ("planar", "mjx")  # = simulator.ENGINES (without importing MJX here; a test checks)
 
 
 def check_dt(dt, name: str = "--dt"):
@@ -26,6 +27,14 @@ def check_dt(dt, name: str = "--dt"):
     if dt is not None and not 0 < dt <= MAX_DT:
         raise ParamError(f"{name}={dt} must be in (0, {MAX_DT:g}] s")
     return dt
+
+
+def check_engine(engine, name: str = "--engine"):
+    """`engine` if it is None (the simulator's default, planar) or one of `ENGINES`; else a
+    ParamError naming `name` and the allowed values."""
+    if engine is not None and engine not in ENGINES:
+        raise ParamError(f"{name} {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
+    return engine
 
 
 def use_all_host_cores() -> None:
@@ -202,6 +211,6 @@ def given_flags(p: argparse.ArgumentParser, argv, config_cls) -> dict:
 def add_engine_arg(p: argparse.ArgumentParser) -> None:
     """--engine planar|mjx: the simulator's smooth dynamics (default None: the simulator's
     default, planar; MJX is the oracle)."""
-    p.add_argument("--engine", default=None, choices=("planar", "mjx"),
+    p.add_argument("--engine", default=None, choices=ENGINES,
                    help="simulator engine: planar (the default, closed forms compiled from the "
                         "MuJoCo model) or mjx (MJX's generic pipeline, the reference)")

@@ -64,6 +64,7 @@ def parser():
                    help="start from the best pairing of a Pareto map's Floquet-stable walk and run "
                         "members (one body's springs and control, the other gait's control), e.g. "
                         "results/pareto")
+    cli.add_engine_arg(p)
     return p
 
 

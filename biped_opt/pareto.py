@@ -60,6 +60,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--jacobian", choices=("sparse", "dense"), default=None,
                    help="mass-matrix factorisation (default the simulator's, sparse; the committed "
                         "map was made with dense)")
+    cli.add_engine_arg(p)
     p.add_argument("--archive-generations", type=int, default=d.archive_generations,
                    help=f"MAP-Elites generations of --chunk candidates each after the Sobol "
                         f"fill (default {d.archive_generations}; 0: Sobol only)")
@@ -146,7 +147,8 @@ def config_from_args(a) -> ParetoConfig:
         raise ParamError(f"--from {src!r} is neither a preset ({', '.join(params.PRESETS)}) "
                          "nor a parameter file")
     cfg = ParetoConfig(points=a.points, frictions=a.frictions, duration=a.duration,
-                       settle=a.settle, dt=a.dt, jacobian=a.jacobian, seed=a.seed,
+                       settle=a.settle, dt=a.dt, jacobian=a.jacobian, engine=a.engine,
+                       seed=a.seed,
                        archive_generations=a.archive_generations, chunk=a.chunk,
                        speed_bins=a.speed_bins,
                        speed_range=tuple(a.speed_range) if a.speed_range else None,

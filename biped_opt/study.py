@@ -40,6 +40,7 @@ def parser():
     p.add_argument("--dt", type=float, default=None,
                    help="override the time step (s; default the study's, else 0.00025; 0.000125 "
                         "converges walking speeds to 1 %%, docs/model.md)")
+    cli.add_engine_arg(p)  # overrides the study file's `engine`
     return p
 
 
@@ -67,7 +68,7 @@ def main(argv=None) -> int:
             raise ParamError("--resume and --fresh exclude each other")
         if a.chunk is not None and a.chunk < 1:
             raise ParamError(f"--chunk={a.chunk} must be a positive integer")
-        config = with_overrides(load_study(a.study), a.duration, a.dt)
+        config = with_overrides(load_study(a.study), a.duration, a.dt, a.engine)
         cli.setup_jax()
         out_dir = pathlib.Path(a.out) if a.out else RUNS / config.name
         t0 = time.perf_counter()

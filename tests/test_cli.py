@@ -10,6 +10,7 @@ import pytest
 
 from biped_opt import cli
 from biped_opt.params import ParamError
+from cli_checks import one_error_line
 
 ENV = dict(os.environ, JAX_PLATFORMS="cpu", BIPED_OPT_NO_PROGRESS="1", PYTHONUNBUFFERED="1")
 
@@ -68,3 +69,72 @@ def test_ctrl_c_during_compilation_exits_130_with_one_line(tmp_path):
     assert time.monotonic() - t0 < 5  # at once, not after the compilation
     assert err.strip().splitlines()[-1] == cli.INTERRUPTED
     assert "Traceback" not in err and "Segmentation" not in err
+
+
+# --engine on every command that simulates: study, pareto and onebody here (simulate, stability
+# and search have their own tests). A flag reaches the SimConfig of the first rollout, where a
+# stand-in for the simulator records it and stops the command.
+ENGINE_COMMANDS = {
+    "study": lambda tmp: [str(_tiny_study(tmp)), "--out", str(tmp / "out")],
+    "pareto": lambda tmp: ["--points", "4", "--frictions", "1", "--duration", "0.2",
+                           "--archive-generations", "0", "--chunk", "4", "--out", str(tmp / "out")],
+    "onebody": lambda tmp: ["--budget", "4", "--popsize", "4", "--frictions", "1",
+                            "--duration", "0.2", "--out", str(tmp / "out")],
+}
+
+
+def _tiny_study(tmp):
+    f = tmp / "tiny.toml"
+    f.write_text('preset = "walk"\nduration = 0.2\nsettle = 0.1\n[friction]\nsamples = 1\n'
+                 '[sweep]\n"C.B" = [0.0]\n')
+    return f
+
+
+def _main(command):
+    import importlib
+
+    return importlib.import_module(f"biped_opt.{command}").main
+
+
+def test_cli_engines_are_the_simulators():
+    from biped_opt.sim import simulator as sim
+
+    assert cli.ENGINES == sim.ENGINES
+
+
+@pytest.mark.parametrize("command", ENGINE_COMMANDS)
+@pytest.mark.parametrize("engine", [None, "mjx"])
+def test_engine_flag_reaches_the_simulator_config(command, engine, tmp_path, monkeypatch, capsys):
+    from biped_opt.sim import simulator as sim
+
+    seen = []
+
+    def stand_in(cfg, *args, **kw):
+        seen.append(cfg)
+        raise ParamError("stopped by the test")
+
+    monkeypatch.setattr(sim, "evaluate_np", stand_in)
+    monkeypatch.setattr(sim, "evaluate", stand_in)
+    argv = ENGINE_COMMANDS[command](tmp_path) + (["--engine", engine] if engine else [])
+    assert one_error_line(capsys, _main(command), argv) == "error: stopped by the test"
+    assert seen and seen[0].engine == (engine or "planar")
+
+
+@pytest.mark.parametrize("command", ENGINE_COMMANDS)
+def test_unknown_engine_is_one_line_naming_the_engines(command, tmp_path, capsys):
+    line = one_error_line(capsys, _main(command),
+                          ENGINE_COMMANDS[command](tmp_path) + ["--engine", "bullet"])
+    assert "--engine" in line and "bullet" in line and "planar" in line and "mjx" in line
+
+
+def test_unknown_engine_in_a_config_or_study_file_is_a_param_error(tmp_path):
+    from biped_opt.experiments import onebody, pareto, study
+
+    for make in (lambda: pareto.ParetoConfig(engine="bullet"),
+                 lambda: onebody.OneBodyConfig(engine="bullet")):
+        with pytest.raises(ParamError, match="bullet.*allowed: planar, mjx"):
+            make()
+    f = _tiny_study(tmp_path)
+    f.write_text('engine = "bullet"\n' + f.read_text())
+    with pytest.raises(ParamError, match="study field 'engine' 'bullet' is unknown"):
+        study.load_study(f)

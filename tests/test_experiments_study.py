@@ -83,7 +83,7 @@ def test_interrupted_study_resumed_equals_uninterrupted(tiny):
     assert again.computed == 1  # the other chunk came from the checkpoint
 
 
-def test_checkpoint_of_another_factorisation_or_step_is_not_resumed(tiny):
+def test_checkpoint_of_another_factorisation_step_or_engine_is_not_resumed(tiny):
     """A chunk checkpointed under other numerics (dense instead of sparse LDL, another dt) has
     another hash, so `--resume` refuses it instead of mixing the two."""
     from biped_opt.sim import simulator as sim
@@ -96,6 +96,12 @@ def test_checkpoint_of_another_factorisation_or_step_is_not_resumed(tiny):
     assert h != study.chunk_hash(s, dataclasses.replace(cfg, dt=cfg.dt / 2), 4)
     assert h != study.chunk_hash(s, cfg, 8)
     assert cfg.jacobian == sim.SimConfig().jacobian == "sparse"
+    # The engine: --engine planar is the default's checkpoint, --engine mjx another one.
+    planar, mjx = (study.with_overrides(s, engine=e) for e in ("planar", "mjx"))
+    assert study.chunk_hash(planar, study.sim_config(planar), 4) == h
+    assert study.sim_config(mjx).engine == "mjx" and cfg.engine == "planar"
+    assert study.chunk_hash(mjx, study.sim_config(mjx), 4) != h
+    assert "engine" not in s.to_dict() and mjx.to_dict()["engine"] == "mjx"
 
 
 def test_outputs_hold_no_wall_time_and_the_checkpoint_is_finished(tiny):

@@ -99,3 +99,20 @@ def test_resume_without_checkpoint_and_corrupt_checkpoint_exit_2(tmp_path, capsy
     assert str(bad) in one_error_line(capsys, main, ["--out", str(out), "--resume"])
     assert "--fresh" in one_error_line(capsys, main, ["--out", str(out), "--budget", "4"])
     assert bad.exists()
+
+
+def test_checkpoint_of_another_engine_is_not_resumed(tmp_path):
+    import pytest
+
+    from biped_opt.experiments.checkpoint import Checkpoint
+    from biped_opt.params import ParamError
+
+    cfg = onebody.OneBodyConfig(budget=4, frictions=2, duration=0.1)
+    mjx = onebody.OneBodyConfig(budget=4, frictions=2, duration=0.1, engine="mjx")
+    assert cfg.sim_config().engine == "planar" and mjx.sim_config().engine == "mjx"
+    assert onebody.OneBodyConfig(budget=4, frictions=2, duration=0.1,
+                                 engine="planar").record() == cfg.record()
+    Checkpoint(tmp_path / "checkpoint", cfg.record())
+    with pytest.raises(ParamError, match="engine"):
+        Checkpoint(tmp_path / "checkpoint", mjx.record(), resume=True)
+    assert onebody.OneBodyConfig.from_record(mjx.record()) == mjx

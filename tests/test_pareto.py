@@ -8,6 +8,7 @@ import pytest
 from biped_opt import pareto
 from biped_opt.experiments import pareto as runner
 from biped_opt.experiments.checkpoint import Checkpoint
+from biped_opt.params import ParamError
 
 TINY = runner.ParetoConfig(points=16, frictions=2, duration=0.2, archive_generations=2, chunk=8)
 FLAGS = ["--points", "16", "--frictions", "2", "--duration", "0.2", "--archive-generations", "2",
@@ -90,3 +91,14 @@ def test_default_output_is_a_run_folder_not_the_committed_results(tmp_path, monk
     with pytest.raises(SystemExit):
         pareto.main(FLAGS)
     assert seen["out"].parts[:2] == ("runs", "pareto")
+
+
+def test_checkpoint_of_another_engine_is_not_resumed(tmp_path):
+    import dataclasses
+
+    mjx = dataclasses.replace(TINY, engine="mjx")
+    assert mjx.sim_config().engine == "mjx" and TINY.sim_config().engine == "planar"
+    assert runner.identity(dataclasses.replace(TINY, engine="planar"), 8) == runner.identity(TINY, 8)
+    _checkpoint(tmp_path)
+    with pytest.raises(ParamError, match="sim"):
+        Checkpoint(tmp_path / "checkpoint", runner.identity(mjx, 8), resume=True)

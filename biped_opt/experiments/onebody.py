@@ -43,7 +43,8 @@ class OneBodyConfig:
     biped_opt.onebody`): budget (candidates; None: 3000 on a GPU, 48 on the CPU), popsize
     (None: 4 + 3 ln 18), IPOP restarts, sigma0 (fraction of the bounds), frictions (samples per
     candidate and gait), duration (s), seed, no_floquet (skip the multipliers), seed_front (a
-    Pareto map's folder to seed the start from, or None)."""
+    Pareto map's folder to seed the start from, or None), engine (the simulator's, "planar" or
+    "mjx"; None: the simulator's default, planar)."""
 
     budget: int | None = None
     popsize: int | None = None
@@ -54,8 +55,10 @@ class OneBodyConfig:
     seed: int = 0
     no_floquet: bool = False
     seed_front: str | None = None
+    engine: str | None = None
 
     def __post_init__(self):
+        cli.check_engine(self.engine)
         for flag, v in (("--budget", 1 if self.budget is None else self.budget),
                         ("--frictions", self.frictions)):
             if v < 1:
@@ -66,9 +69,15 @@ class OneBodyConfig:
             raise ParamError(f"--sigma0={self.sigma0} must be in (0, 1]")
 
     def record(self) -> dict:
-        """What the checkpoint hashes: the fields and the model."""
+        """What the checkpoint hashes: the fields, the model and the engine resolved (None and
+        "planar" are one engine; a resume on another engine is refused)."""
         return {**dataclasses.asdict(self), "model": repr(model.Geometry()),
-                "jacobian": sim.SimConfig.jacobian}
+                "jacobian": sim.SimConfig.jacobian, "engine": self.sim_config().engine}
+
+    def sim_config(self) -> sim.SimConfig:
+        """The rollouts' `simulator.SimConfig`: `duration` with its settling time, `engine`."""
+        return sim.SimConfig.for_duration(self.duration,
+                                          **({"engine": self.engine} if self.engine else {}))
 
     @classmethod
     def from_record(cls, rec: dict, **overrides) -> "OneBodyConfig":
@@ -226,7 +235,7 @@ def run_onebody(cfg: OneBodyConfig, out_dir, *, resume: bool = False, fresh: boo
     out = pathlib.Path(out_dir)
     ck = Checkpoint(out / "checkpoint", cfg.record(), resume=resume, fresh=fresh)
     log = RunLog(ck, resume)
-    scfg = sim.SimConfig.for_duration(cfg.duration)
+    scfg = cfg.sim_config()
     lo, hi = bounds()
     x0 = np.clip(start_point(), lo, hi)
     f = make_fitness(scfg, cfg.frictions)

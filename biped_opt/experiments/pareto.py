@@ -34,7 +34,7 @@ import numpy as np
 import pandas as pd
 from scipy.stats import qmc
 
-from biped_opt import io, params, viz
+from biped_opt import cli, io, params, viz
 from biped_opt.analysis import archive as me
 from biped_opt.analysis import pareto as tables
 from biped_opt.analysis.period_map import floquet_values
@@ -69,6 +69,7 @@ class ParetoConfig:
         settle: s excluded from the metrics (None: `simulator.settle_for(duration)`).
         dt: time step, s (None: the simulator's).
         jacobian: mass-matrix factorisation, "sparse" or "dense" (None: the simulator's).
+        engine: the simulator's engine, "planar" or "mjx" (None: the simulator's, planar).
         seed: seed of the Sobol scrambling, the friction samples and the emitters.
         archive_generations: MAP-Elites generations after the Sobol fill (each `chunk` designs).
         chunk: designs per device call (None: largest power of two with chunk * frictions <=
@@ -93,6 +94,7 @@ class ParetoConfig:
     settle: float | None = None
     dt: float | None = None
     jacobian: str | None = None
+    engine: str | None = None
     seed: int = 0
     archive_generations: int = 32
     chunk: int | None = None
@@ -108,12 +110,17 @@ class ParetoConfig:
     refresh_seed: int | None = None
     min_speed: float = 0.0
 
+    def __post_init__(self):
+        cli.check_engine(self.engine)
+
     def sim_config(self) -> sim.SimConfig:
         kw = {} if self.settle is None else {"settle": self.settle}
         if self.dt:
             kw["dt"] = self.dt
         if self.jacobian:
             kw["jacobian"] = self.jacobian
+        if self.engine:
+            kw["engine"] = self.engine
         return sim.SimConfig.for_duration(self.duration, **kw)
 
     def space(self) -> Space:

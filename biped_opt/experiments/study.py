@@ -14,6 +14,8 @@ the friction sampling, the duration and the seed:
     [set]                    # optional fixed overrides
     "C.A" = 20.0
 
+and optionally `dt` (s) and `engine` ("planar", the default, or "mjx"; `--engine` overrides it).
+
 `load_study` turns it into one frozen `StudyConfig` (every key checked, nested ones included);
 `run_study` evaluates every (swept value, friction sample) world in fixed-size chunks under one
 `experiments.checkpoint.Checkpoint`, reporting through `progress_fn`; `write_outputs` writes
@@ -46,7 +48,7 @@ from biped_opt.sim import model
 from biped_opt.sim import simulator as sim
 
 KEYS = ("name", "preset", "description", "duration", "seed", "friction", "sweep", "set",
-        "settle", "dt")
+        "settle", "dt", "engine")
 FRICTION_KEYS = ("samples", "mu_stick", "mu_slide")
 RANGE_KEYS = ("start", "stop", "step")
 RUN_LOG = "run_log.json"  # wall time and date of the last run: beside the outputs, not in them
@@ -69,6 +71,9 @@ class StudyConfig:
       sweep: one or two design names -> their swept values (a grid for two).
       dt: time step (s), or None for the model's.
       source: the study file.
+      engine: the simulator's engine (`simulator.ENGINES`), or None for `SimConfig`'s default
+        (planar). Left out of `to_dict` while None, so a study's hash and config.json head are
+        those it had before the engine was a field (config.json records the engine used anyway).
     """
 
     name: str
@@ -83,10 +88,12 @@ class StudyConfig:
     sweep: Mapping[str, tuple[float, ...]]
     dt: float | None
     source: str
+    engine: str | None = None
 
     def __post_init__(self):
         for f in ("base", "friction_ranges", "sweep"):
             object.__setattr__(self, f, MappingProxyType(dict(getattr(self, f))))
+        cli.check_engine(self.engine)
 
     def to_dict(self) -> dict:
         """The config as plain JSON-ready values (the head of config.json, in field order)."""
@@ -94,6 +101,8 @@ class StudyConfig:
         d["base"] = dict(self.base)
         d["friction_ranges"] = {k: list(v) for k, v in self.friction_ranges.items()}
         d["sweep"] = {k: list(v) for k, v in self.sweep.items()}
+        if self.engine is None:
+            del d["engine"]
         return d
 
     @functools.cached_property
@@ -186,15 +195,16 @@ def load_study(path) -> StudyConfig:
     dt = raw.get("dt")
     if dt is not None:
         dt = cli.check_dt(_number(dt, "dt"), "study field 'dt'")
+    engine = cli.check_engine(raw.get("engine"), "study field 'engine'")
     return StudyConfig(name=str(raw.get("name", path.stem)), preset=raw.get("preset", "walk"),
                        description=raw.get("description", ""), base=base, duration=duration,
                        settle=settle, seed=seed, friction_samples=n_fric, friction_ranges=ranges,
-                       sweep=axes, dt=dt, source=str(path))
+                       sweep=axes, dt=dt, source=str(path), engine=engine)
 
 
 def with_overrides(config: StudyConfig, duration: float | None = None,
-                   dt: float | None = None) -> StudyConfig:
-    """The config with a command line's --duration / --dt (checked like the file's)."""
+                   dt: float | None = None, engine: str | None = None) -> StudyConfig:
+    """The config with a command line's --duration / --dt / --engine (checked like the file's)."""
     if duration is not None:
         if not (math.isfinite(duration) and duration > 0):
             raise ParamError(f"--duration={duration} must be a positive number of seconds")
@@ -204,6 +214,8 @@ def with_overrides(config: StudyConfig, duration: float | None = None,
         config = dataclasses.replace(config, duration=float(duration))
     if dt is not None:
         config = dataclasses.replace(config, dt=cli.check_dt(dt))
+    if engine is not None:
+        config = dataclasses.replace(config, engine=cli.check_engine(engine))
     return config
 
 
@@ -242,10 +254,13 @@ def designs(config: StudyConfig) -> dict[str, np.ndarray]:
 
 
 def sim_config(config: StudyConfig) -> sim.SimConfig:
-    """The study's `simulator.SimConfig` (duration, settling time, its dt if it names one)."""
+    """The study's `simulator.SimConfig` (duration, settling time, its dt and engine if it names
+    them)."""
     kw = {"duration": config.duration, "settle": config.settle}
     if config.dt:
         kw["dt"] = config.dt
+    if config.engine:
+        kw["engine"] = config.engine
     return sim.SimConfig(**kw)
 
 
