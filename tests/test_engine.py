@@ -209,3 +209,59 @@ def test_planar_trace_draws_a_rigid_stick_figure():
     np.testing.assert_allclose(seg(2, 3), np.hypot(g.heel, g.ankle_height), atol=1e-6)
     np.testing.assert_allclose(seg(3, 4), g.heel + g.foot_front, atol=1e-6)
     assert np.ptp(tr["q"][:, model.indices(g).hip[0]]) > 0.05
+
+
+def _fixed_point(cfg, p, z0, n_settle, newton_iters=6, tol=1e-11):
+    """One engine's periodic walk: `n_settle` periods from z0, then Newton on P(z) - z until
+    ||P(z) - z||_inf < tol. One compiled function per engine, P(z) and its `jax.jacfwd`
+    Jacobian together (the period map's primal is computed once beside the 19 tangents).
+    Returns (z*, residual, Newton steps taken, multipliers (19,) |.| descending)."""
+    from biped_opt.analysis import floquet, period_map as pm
+
+    smap = pm.period_map_for(cfg, float(p["C.w"]))
+
+    def value_and_jac(z):
+        def both(z):
+            y = smap.period_map(z, p)
+            return y, y
+        jac, y = jax.jacfwd(both, has_aux=True)(z)
+        return y, jac
+
+    vj = jax.jit(value_and_jac)
+    z = z0
+    for _ in range(n_settle):
+        z = vj(z)[0]
+    y, jac = vj(z)
+    steps = 0
+    while float(jnp.max(jnp.abs(y - z))) >= tol and steps < newton_iters:
+        z = z - jnp.linalg.solve(jac - jnp.eye(z.shape[0], dtype=z.dtype), y - z)
+        y, jac = vj(z)
+        steps += 1
+    return (np.asarray(z), float(jnp.max(jnp.abs(y - z))), steps,
+            np.asarray(floquet._sorted_eigvals(jac)))
+
+
+def test_walk_floquet_multipliers_agree_between_engines():
+    """The walking preset's periodic gait and its 19 Floquet multipliers (float64, as
+    `python -m biped_opt.stability --x64` takes them) agree to 1e-6 between the engines (issue
+    18). The planar engine settles 12 hip periods from the standing start and solves for its
+    fixed point; MJX's Newton starts from the planar fixed point (its own settling would only
+    repeat the 4000-step trajectory agreement above, at a minute of CPU time) and must reach its
+    own fixed point, at which its jacfwd Jacobian gives its multipliers."""
+    from scipy.optimize import linear_sum_assignment
+
+    from biped_opt.analysis import period_map as pm
+
+    with jax.enable_x64(True):
+        cfg_p, cfg_m = _cfgs()
+        p = pm._as_params(dict(params.preset("walk"), mu_stick=0.75, mu_slide=0.55))
+        zp, res_p, _, eig_p = _fixed_point(cfg_p, p, pm.reduced_initial_state(cfg_p, p), 12)
+        zm, res_m, _, eig_m = _fixed_point(cfg_m, p, jnp.asarray(zp), 0)
+    assert res_p < 1e-11 and res_m < 1e-11  # each engine at its own periodic orbit
+    assert np.abs(zp - zm).max() < 1e-9
+    # Multipliers paired by least total distance (the 13 at zero are the forgotten stiction
+    # anchors and lost directions; any order among them is a pairing).
+    i, j = linear_sum_assignment(np.abs(eig_p[:, None] - eig_m[None, :]))
+    assert np.abs(eig_p[i] - eig_m[j]).max() < 1e-6
+    assert abs(np.abs(eig_p).max() - np.abs(eig_m).max()) < 1e-6
+    assert 0.0 < np.abs(eig_p).max() < 1.0  # the walk is orbitally stable
