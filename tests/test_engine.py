@@ -119,13 +119,14 @@ def test_gradient_agrees_between_engines_and_with_central_differences():
         theta = jnp.asarray([params.preset("run")["C.A"], params.preset("run")["S.K22"]])
         # Forward mode: reverse mode through the scan takes minutes to compile on a 2-core CPU;
         # the gradient search's reverse mode is tested in tests/test_search.py.
-        grads = (jax.jit(jax.jacfwd(lambda u: _final_x(cfg_p, u)))(theta),
-                 jax.jit(jax.jacfwd(lambda u: _final_x(cfg_m, u)))(theta))
-        gp, gm = (np.asarray(g) for g in grads)
-        f = jax.jit(jax.vmap(lambda t: _final_x(cfg_p, t)))
+        # One compile per engine: the planar function returns its value beside the gradient,
+        # so the central differences reuse it (a separate vmapped rollout was a third compile).
+        value_and_grad = jax.jit(jax.jacfwd(lambda u: (_final_x(cfg_p, u),) * 2, has_aux=True))
+        gp = np.asarray(value_and_grad(theta)[0])
+        gm = np.asarray(jax.jit(jax.jacfwd(lambda u: _final_x(cfg_m, u)))(theta))
         eps = np.array([1e-4, 1e-2])  # deg, N/m
         pts = np.concatenate([np.asarray(theta) + np.diag(eps), np.asarray(theta) - np.diag(eps)])
-        vals = np.asarray(f(jnp.asarray(pts)))
+        vals = np.array([float(value_and_grad(jnp.asarray(t))[1]) for t in pts])
         fd = (vals[:2] - vals[2:]) / (2 * eps)
     assert np.abs(gp).min() > 0  # both parameters move the body within 50 ms
     np.testing.assert_allclose(gp, gm, rtol=1e-8, atol=0)
