@@ -28,7 +28,8 @@ DURATION = 1.0 if QUICK else 10.0
 
 # %%
 run = api.preset("run")
-table = api.simulate_design(run, frictions=3 if QUICK else 10,
+# (QUICK: 6 samples, the size of the study's batch below, so both share one compilation.)
+table = api.simulate_design(run, frictions=6 if QUICK else 10,
                             config=SimConfig.for_duration(DURATION))
 print(table[["mu_stick", "mu_slide", "speed", "gait", "duty", "flight"]])
 
