@@ -127,12 +127,12 @@ def test_sparse_factorisation_matches_the_dense_one():
     assert (sparse["gait"] == dense["gait"]).all()
 
 
-@pytest.mark.parametrize("engine", sim.ENGINES)
-def test_presets_give_their_gaits_on_the_papers_ten_friction_samples(engine):
+def test_presets_give_their_gaits_on_the_papers_ten_friction_samples(engine="planar"):
     """The acceptance check of the reconstruction (docs/model.md): at the default dt, 10 s,
     seed-0 friction samples (those of `simulate --preset P` and the studies), `walk` walks
     forward on all ten with double support, no flight, a double-humped stance force and no fall;
-    `run` runs forward with flight and a single-humped stance force."""
+    `run` runs forward with flight and a single-humped stance force. On the default engine; MJX's
+    gait classes of the presets are checked against it in tests/test_engine.py."""
     fr = batches.sample_friction(jax.random.PRNGKey(0), 10)
     both = [batches.broadcast(params.preset(p), fr) for p in ("walk", "run")]
     b = {k: np.concatenate([x[k] for x in both]) for k in both[0]}
@@ -151,11 +151,11 @@ def test_presets_give_their_gaits_on_the_papers_ten_friction_samples(engine):
     assert (out["speed"][run] > out["speed"][walk]).all()
 
 
-@pytest.mark.parametrize("engine", sim.ENGINES)
-def test_finite_blow_up_is_labelled_diverged_not_fall(engine):
+def test_finite_blow_up_is_labelled_diverged_not_fall(engine="planar"):
     """At dt = 2 ms the explicit step blows up while the state stays finite; the velocity bound
     labels it diverged, where a NaN check alone calls it a fall (the blow-up also trips the
-    fall flag, which freezes the state, so the speed stays finite)."""
+    fall flag, which freezes the state, so the speed stays finite). The labels are the shared
+    metrics' (`sim.metrics`), the same code on both engines."""
     fr = batches.sample_friction(jax.random.PRNGKey(0), 2)
     b = batches.broadcast(params.preset("run"), fr)
     cfg = sim.SimConfig(duration=0.3, settle=0.05, dt=0.002, engine=engine)
