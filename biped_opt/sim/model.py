@@ -57,8 +57,8 @@ class Geometry:
     attach_offset: float = 0.020  # l7: attachment points' offset from the shank/thigh axis
     gastro_origin: float = 0.030  # l8: gastrocnemius origin above the knee, on the thigh
     thigh: float = 0.100  # l9: hip -> knee
-    # l10, l11: hip->shank spring origins in front of / behind the hip axis. Calibrated to Table I's
-    # "spring attach. 0.02 m" instead of the appendix 0.040 (docs/calibration.md, C2).
+    # l10, l11: hip->shank spring origins in front of / behind the hip axis: the appendix's 0.040
+    # (Table I's "spring attach. 0.02 m" gives no run; docs/calibration.md, pass 2).
     hip_front: float = 0.040
     hip_back: float = 0.040
     # Masses (appendix W): w1..w3 are both legs' thighs, shanks and feet together, w4 the body,

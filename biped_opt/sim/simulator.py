@@ -47,7 +47,7 @@ class SimConfig:
     # The force laws, the hip drive, the metrics and the Euler step are the same code for both.
     engine: str = "planar"
     duration: float = 10.0  # s
-    dt: float = 0.00025  # s; 0.5 ms blows up for the calibrated walk (docs/calibration.md, C6)
+    dt: float = 0.00025  # s; converged to < 1 % in the presets' speeds, 0.5 ms is not (docs/calibration.md, C6)
     settle: float = 1.0  # s excluded from the metrics
     trace_every: int = 20  # steps between trace samples (5 ms at the default dt)
     ground: bool = True  # False switches the ground force off (for the C-engine comparison)
