@@ -73,9 +73,9 @@ pareto: $(STAMP)
 	$(PY) -m biped_opt.pareto --out results/pareto $(PARETO_FLAGS)
 
 # The committed results/calibration: the identification of the paper's unknowns over every
-# discrete reading (python -m biped_opt.calibrate --list). GPU-sized; CALIBRATE_FLAGS="--generations
-# 4 --popsize 8 --frictions 1 --duration 4 --check-frictions 4 --check-duration 6" is a CPU probe.
-CALIBRATE_FLAGS ?= --generations 16 --popsize 24 --frictions 3 --duration 6
+# discrete reading (python -m biped_opt.calibrate --list), at a 2-core CPU's size (about 30 min).
+# On a GPU: CALIBRATE_FLAGS="--generations 16 --popsize 24 --frictions 3 --duration 6".
+CALIBRATE_FLAGS ?= --generations 6 --popsize 12 --frictions 2 --duration 5 --check-frictions 4 --check-duration 8
 calibrate: $(STAMP)
 	$(PY) -m biped_opt.calibrate $(CALIBRATE_FLAGS) --out results/calibration --fresh
 

@@ -89,3 +89,37 @@ def test_score_is_zero_for_a_paper_like_pair_and_counts_each_shortfall():
     # a fall costs 10 whatever else
     fall = _out(["fall", "run"], touchdowns_r=[0, td_run], touchdowns_l=[0, td_run])
     assert cal.score(fall, np.zeros((2, 4)), 1, 1, hf, dur, settle)[0] == pytest.approx(10.0)
+
+
+def _checks(rows):
+    import pandas as pd
+    out = []
+    for reading, preset, crit, passed in rows:
+        out.append({"reading": reading, "preset": preset, "sample": 0, "gait": preset,
+                    "criterion": crit, "feature": crit, "value": float(passed), "op": ">=",
+                    "threshold": 1.0, "passed": passed})
+    return pd.DataFrame(out)
+
+
+def test_summary_puts_readings_that_keep_both_classes_first():
+    rows = []
+    # A meets more criteria but its run is not a run; B keeps both classes.
+    rows += [("A", "walk", "classified walk", True), ("A", "walk", "heel share", True),
+             ("A", "walk", "zero flight", True), ("A", "run", "classified run", False)]
+    rows += [("B", "walk", "classified walk", True), ("B", "walk", "heel share", False),
+             ("B", "walk", "zero flight", False), ("B", "run", "classified run", True)]
+    rows += [("C", "walk", "classified walk", True), ("C", "walk", "heel share", True),
+             ("C", "walk", "zero flight", False), ("C", "run", "classified run", True)]
+    s = cal.summarise(_checks(rows))
+    assert list(dict.fromkeys(s["reading"])) == ["C", "B", "A"]
+    c = s[(s.reading == "C") & (s.preset == "walk")].iloc[0]
+    assert c["criteria_met"] == 2 and c["criteria"] == 3 and bool(c["both_classes"])
+
+
+def test_criteria_map_draws_the_summary(tmp_path):
+    from figure_checks import check_png
+    from biped_opt.viz.calibration import criteria_map
+    rows = [(r, p, f"classified {p}", ok) for r, ok in (("A", True), ("B", False))
+            for p in ("walk", "run")]
+    rows += [(r, "walk", "heel share", ok) for r, ok in (("A", False), ("B", True))]
+    check_png(criteria_map(cal.summarise(_checks(rows)), tmp_path / "c.png"), 300, 200)

@@ -377,8 +377,10 @@ def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConf
 
 
 def summarise(checks: pd.DataFrame) -> pd.DataFrame:
-    """Per reading and preset: samples classified as the preset's gait, criteria met on every
-    sample, and each criterion's share of samples met (wide, one row per reading and preset)."""
+    """Per reading and preset: criteria met on every sample and each criterion's share of samples
+    met (wide, one row per reading and preset), best reading first: readings whose presets keep
+    their own gait class on every sample ahead of those that do not, then by the criteria met on
+    both presets together (ties keep the search's order)."""
     c = checks
     share = (c.groupby(["reading", "preset", "criterion"], sort=False)["passed"].mean()
              .unstack("criterion"))
@@ -387,8 +389,17 @@ def summarise(checks: pd.DataFrame) -> pd.DataFrame:
     out = share.copy()
     out.insert(0, "criteria_met", (share == 1.0).sum(axis=1))
     out.insert(1, "criteria", share.notna().sum(axis=1))
-    out = out.join(speed)
-    return out.reset_index()
+    out = out.join(speed).reset_index()
+    own = out.apply(lambda r: r.get(f"classified {r['preset']}", math.nan), axis=1)
+    both = (own == 1.0).groupby(out["reading"], sort=False).all()
+    total = out.groupby("reading", sort=False)["criteria_met"].sum()
+    order = pd.DataFrame({"both": both, "total": total}).sort_values(
+        ["both", "total"], ascending=False, kind="stable")
+    out["both_classes"] = out["reading"].map(both)
+    rank = {r: i for i, r in enumerate(order.index)}
+    out = out.sort_values(["reading", "preset"], key=lambda c: c.map(rank) if c.name == "reading"
+                          else c, kind="stable")
+    return out.reset_index(drop=True)
 
 
 def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
@@ -402,6 +413,7 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
       summary.parquet/.csv  per reading and preset: criteria met on every sample and each
                         criterion's share of samples (`summarise`), best first
       config.json       the config and the space
+      criteria.png      the best readings' criteria as a heat map (`viz.calibration`)
 
     A checkpoint in out/checkpoint holds each reading's optimiser state after every generation
     (`experiments.checkpoint` rules; removed when the outputs are written).
@@ -410,6 +422,7 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
 
     from biped_opt import io
     from biped_opt.experiments.checkpoint import Checkpoint
+    from biped_opt.viz.calibration import criteria_map
 
     out = pathlib.Path(out)
     ck = Checkpoint(out / "checkpoint", cfg.to_dict(), resume=resume, fresh=fresh)
@@ -424,13 +437,10 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
         parts.append(check(rec["reading"], {k: rec[k] for k in SPACE}, cfg))
     checks = pd.concat(parts, ignore_index=True)
     summary = summarise(checks)
-    order = (summary.groupby("reading", sort=False)["criteria_met"].sum()
-             .sort_values(ascending=False, kind="stable"))
-    summary["rank"] = summary["reading"].map({r: i for i, r in enumerate(order.index)})
-    summary = summary.sort_values(["rank", "preset"], kind="stable").drop(columns="rank")
     io.write_table(table, out / "search")
     io.write_table(checks, out / "checks")
     io.write_table(summary, out / "summary")
     io.write_json(out / "config.json", cfg.to_dict())
+    criteria_map(summary, out / "criteria.png")
     ck.finish()
     return {"search": table, "checks": checks, "summary": summary}

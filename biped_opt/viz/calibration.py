@@ -1,0 +1,50 @@
+"""The identification's figure: which reading meets which of the paper's criteria."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from biped_opt.viz.style import figure, require, save, styled
+
+
+@styled
+def criteria_map(summary: pd.DataFrame, path, top: int = 12):
+    """Share of friction samples meeting each criterion (columns; walk's then run's) for the
+    `top` readings of `experiments.calibrate.summarise` (rows, best first), as a heat map.
+
+    Args:
+        summary: the identification's summary table (one row per reading and preset).
+        path: PNG path.
+        top: readings shown.
+    """
+    require(summary, ["reading", "preset", "criteria_met"], "the calibration summary")
+    readings = list(dict.fromkeys(summary["reading"]))[:top]
+    cols, labels = [], []
+    skip = {"reading", "preset", "criteria_met", "criteria", "speed_mean", "both_classes"}
+    for preset in ("walk", "run"):
+        part = summary[summary["preset"] == preset]
+        for c in part.columns:
+            if c not in skip and part[c].notna().any():
+                cols.append((preset, c))
+                labels.append(f"{preset}: {c}")
+    grid = np.full((len(readings), len(cols)), np.nan)
+    for i, r in enumerate(readings):
+        for j, (preset, c) in enumerate(cols):
+            row = summary[(summary["reading"] == r) & (summary["preset"] == preset)]
+            if len(row):
+                grid[i, j] = float(row[c].iloc[0])
+    fig = figure((0.42 * len(cols) + 4.0, 0.34 * len(readings) + 2.6))
+    ax = fig.add_subplot(1, 1, 1)
+    im = ax.imshow(grid, vmin=0, vmax=1, cmap="cividis", aspect="auto")
+    ax.grid(False)
+    ax.set_xticks(range(len(cols)), labels, rotation=60, ha="right", fontsize=7)
+    ax.set_yticks(range(len(readings)), readings, fontsize=7)
+    for i in range(grid.shape[0]):
+        for j in range(grid.shape[1]):
+            if np.isfinite(grid[i, j]):
+                ax.text(j, i, f"{grid[i, j]:.2g}", ha="center", va="center", fontsize=5.5,
+                        color="black" if grid[i, j] > 0.5 else "white")
+    ax.set_title("Paper's criteria met, share of friction samples (rows: readings, best first)",
+                 fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.025, pad=0.01, label="share of samples")
+    return save(fig, path)
