@@ -301,9 +301,55 @@ class _Tree(NamedTuple):
     axis: list  # (nv,) (x, z) world axis of each slide; (0, 0) for hinges
 
 
-def _tree(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array | None) -> _Tree:
+def fence(values, gate):
+    """`values` (a pytree of scalars) with every traced scalar computed once and stored.
+
+    XLA's CPU backend emits one loop fusion per output of a straight-line step and recomputes
+    every shared subexpression inside each (the step's 14 angles became ~200 sin/cos). A
+    conditional is a fusion boundary that survives optimisation (`lax.optimization_barrier`
+    does not): the traced scalars of each dtype are stacked into one array that passes through
+    `lax.cond(gate, identity, zeros)`, so everything after reads them from memory. `gate`
+    must be a traced boolean that is True and not batched under `vmap` (the scan's step index
+    compared with 0), or XLA would fold the conditional away; with `gate` None nothing is done.
+    Python floats (compile-time constants) pass through unchanged.
+    """
+    if gate is None:
+        return values
+    leaves, treedef = jax.tree.flatten(values)
+    idx = [i for i, v in enumerate(leaves) if not isinstance(v, (float, int))]
+    # The branch never taken must differ from the identity: JAX drops a cond whose branches
+    # are the same.
+    stored = jax.lax.cond(gate, lambda a: a, lambda a: jax.tree.map(jnp.zeros_like, a),
+                          [leaves[i] for i in idx])
+    for i, v in zip(idx, stored):
+        leaves[i] = v
+    return jax.tree.unflatten(treedef, leaves)
+
+
+def _angles(pm: PlanarModel, qpos: jax.Array) -> dict:
+    """Angle about +y of each body frame after each of its rotations: key ("body", b) after
+    the body's fixed rotation, ("joint", j) after hinge j (only where they turn the frame)."""
+    theta, out = [0.0] * pm.nbody, {}
+    for b in range(1, pm.nbody):
+        th = theta[pm.body_parent[b]]
+        if pm.body_angle[b]:
+            th = _add(th, pm.body_angle[b])
+            out["body", b] = th
+        for j in pm.body_joints[b]:
+            if pm.jnt_type[j] == _HINGE:
+                q = qpos[j] - pm.qpos0[j] if pm.qpos0[j] else qpos[j]
+                th = _add(th, q if pm.jnt_sign[j] > 0 else -q)
+                out["joint", j] = th
+        theta[b] = th
+    return out
+
+
+def _tree(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array | None, gate=None) -> _Tree:
     """Frames, joint anchors and slide axes; with `qvel`, also angular velocities and the
-    velocity-product accelerations of the frame origins (MuJoCo's kinematics order)."""
+    velocity-product accelerations of the frame origins (MuJoCo's kinematics order). With a
+    `gate` (`fence`), the sines and cosines and then the frames are stored once."""
+    angles = _angles(pm, qpos)
+    trig = fence({k: _trig(v) for k, v in angles.items()}, gate)
     world = _Frame(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
     frames, anchor, axis = [world], [None] * pm.nv, [(0.0, 0.0)] * pm.nv
     for b in range(1, pm.nbody):
@@ -314,8 +360,7 @@ def _tree(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array | None) -> _Tree:
         # The new origin is a point fixed in the parent frame.
         ax, az = _add(ax, _neg(_mul(w2, dx))), _add(az, _neg(_mul(w2, dz)))
         if pm.body_angle[b]:
-            theta = _add(theta, pm.body_angle[b])
-            c, s = _trig(theta)
+            theta, (c, s) = angles["body", b], trig["body", b]
         for j in pm.body_joints[b]:
             q = qpos[j] - pm.qpos0[j] if pm.qpos0[j] else qpos[j]
             rx, rz = _rot(c, s, *pm.jnt_pos[j])
@@ -324,8 +369,7 @@ def _tree(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array | None) -> _Tree:
                 sign = pm.jnt_sign[j]
                 # The body turns about the anchor: a_anchor = a_o - w^2 r, then o = anchor - R' p.
                 ax, az = _add(ax, _neg(_mul(w2, rx))), _add(az, _neg(_mul(w2, rz)))
-                theta = _add(theta, q if sign > 0 else -q)
-                c, s = _trig(theta)
+                theta, (c, s) = angles["joint", j], trig["joint", j]
                 if qvel is not None:
                     omega = _add(omega, qvel[j] if sign > 0 else -qvel[j])
                     w2 = omega * omega
@@ -342,7 +386,7 @@ def _tree(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array | None) -> _Tree:
                     ax = _add(ax, _add(_neg(_mul(w2, _mul(ux, q))), _mul(cor, uz)))
                     az = _add(az, _add(_neg(_mul(w2, _mul(uz, q))), _neg(_mul(cor, ux))))
         frames.append(_Frame(x, z, theta, c, s, omega, ax, az))
-    return _Tree(frames, anchor, axis)
+    return fence(_Tree(frames, anchor, axis), gate)
 
 
 def _point(frame: _Frame, local: tuple[float, float]):
@@ -531,20 +575,23 @@ class SmoothTerms(NamedTuple):
     ten_jac: list  # (ntendon,) of (nv,) rows
     M: list  # (nv,) of (nv,) rows
     qfrc_bias: list  # (nv,)
+    body_xpos: list  # (nbody,) of (x, z) frame origins
 
 
-def smooth_terms(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array) -> SmoothTerms:
+def smooth_terms(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array, gate=None) -> SmoothTerms:
     """Sites, tendons, mass matrix and bias force from one pass of the kinematics, unstacked.
 
     Args:
       pm: the planar model.
       qpos, qvel: (nv,) joint positions and velocities.
+      gate: with a `fence` gate, the trig, the frames and the terms are each stored once.
     """
-    tree = _tree(pm, qpos, qvel)
+    tree = _tree(pm, qpos, qvel, gate)
     pos, jac = _sites(pm, tree)
     length, rows = _tendons(pm, pos, jac)
     M, bias = _inertia(pm, tree, gravity=True)
-    return SmoothTerms(pos, jac, length, rows, M, bias)
+    xpos = [(f.x, f.z) for f in tree.frames]
+    return fence(SmoothTerms(pos, jac, length, rows, M, bias, xpos), gate)
 
 
 def dot_qvel(row, qvel: jax.Array):
@@ -644,10 +691,11 @@ def _dtype(*xs):
     return None
 
 
-def _tree_solve(M, f: dict, parent: dict[int, int]) -> dict:
+def _tree_solve(M, f: dict, parent: dict[int, int], gate=None) -> dict:
     """Solve M x = f on the dofs of `parent` (ascending, ancestors first) by MuJoCo's
     tree-sparse L^T D L factorisation (`mj_factorM` / `mj_solveM`): no fill-in, because M's
-    entry (i, j) is nonzero only when one dof is an ancestor of the other."""
+    entry (i, j) is nonzero only when one dof is an ancestor of the other. With a `gate`
+    (`fence`), the factors and each substitution's result are stored once."""
     dofs = sorted(parent)
     anc = {k: _ancestors(parent, k) for k in dofs}
     D = {k: _at(M, k, k) for k in dofs}
@@ -662,29 +710,30 @@ def _tree_solve(M, f: dict, parent: dict[int, int]) -> dict:
             for j in anc[k][n + 1:]:  # the ancestors of i, which are also k's
                 L[i, j] = L[i, j] - scaled[i] * L[k, j]
         L.update({(k, i): v for i, v in scaled.items()})
-    x = dict(f)
+    L, inv_d, x = fence((L, inv_d, dict(f)), gate)
     for k in reversed(dofs):  # x <- L^-T x
         for i in anc[k]:
             x[i] = _add(x[i], _neg(_mul(L[k, i], x[k])))
-    x = {k: _mul(x[k], inv_d[k]) for k in dofs}  # x <- D^-1 x
+    x = fence({k: _mul(x[k], inv_d[k]) for k in dofs}, gate)  # x <- D^-1 x
     for k in dofs:  # x <- L^-1 x
         for i in anc[k]:
             x[k] = _add(x[k], _neg(_mul(L[k, i], x[i])))
-    return x
+    return fence(x, gate)
 
 
-def solve(pm: PlanarModel, M: jax.Array, f: jax.Array) -> jax.Array:
+def solve(pm: PlanarModel, M: jax.Array, f: jax.Array, gate=None) -> jax.Array:
     """M^-1 f by MuJoCo's tree-structured L^T D L (same operations as `mj_solveM`).
 
     Args:
       pm: the planar model (its dof tree).
       M: (nv, nv) mass matrix (`mass_matrix`; or a nested list, as `smooth_terms` gives).
       f: (nv,) generalised force (an array or a list of scalars).
+      gate: a `fence` gate: the factors and intermediate results are stored once.
 
     Returns:
       (nv,) the solution (an acceleration when f is a force).
     """
-    x = _tree_solve(M, {k: f[k] for k in range(pm.nv)}, dict(enumerate(pm.dof_parentid)))
+    x = _tree_solve(M, {k: f[k] for k in range(pm.nv)}, dict(enumerate(pm.dof_parentid)), gate)
     return _stack([x[k] for k in range(pm.nv)], _dtype(f, M))
 
 

@@ -312,32 +312,40 @@ class _MJXEngine:
 
 
 class _PlanarEngine:
-    """The smooth dynamics by the planar closed forms (`planar`): straight-line scalar code."""
+    """The smooth dynamics by the planar closed forms (`planar`): straight-line scalar code.
 
-    def __init__(self, cfg: SimConfig):
-        self.cfg, self.pm = cfg, planar_model(cfg)
+    With a `gate` (`planar.fence`: a traced True that is not batched, the scan's step index
+    compared with 0) each stage's results are stored once, so XLA's CPU backend does not
+    recompute the kinematics inside every later fusion; None (one step, the trace) fences nothing.
+    """
+
+    def __init__(self, cfg: SimConfig, gate=None):
+        self.cfg, self.pm, self.gate = cfg, planar_model(cfg), gate
         self.ix = model.indices(cfg.geometry)
 
     def kinematics(self, qpos, qvel, t) -> _Kinematics:
         pm, ix, dtype = self.pm, self.ix, qpos.dtype
-        terms = planar.smooth_terms(pm, qpos, qvel)
+        terms = planar.smooth_terms(pm, qpos, qvel, self.gate)
         cols = [terms.site_jac[s] for s in ix.contact_sites]
         dense = [planar.dense_columns(c, pm.nv) for c in cols]
         rows = [terms.ten_jac[t] for t in ix.tendons]
         stack = lambda v: planar._stack(v, dtype)
-        xpos, _ = planar.body_pose(pm, qpos)
+        contact_vel, ten_velocity = planar.fence(
+            ([[planar.dot_qvel(r, qvel) for r in d] for d in dense],
+             [planar.dot_qvel(r, qvel) for r in rows]), self.gate)
         return _Kinematics(
             contact_pos=stack([terms.site_xpos[s] for s in ix.contact_sites]),
-            contact_vel=stack([[planar.dot_qvel(r, qvel) for r in d] for d in dense]),
+            contact_vel=stack(contact_vel),
             contact_jac=stack(dense),
             ten_length=stack([terms.ten_length[t] for t in ix.tendons]),
-            ten_velocity=stack([planar.dot_qvel(r, qvel) for r in rows]),
-            ten_jac=stack(rows), bias=stack(terms.qfrc_bias), xpos=xpos,
+            ten_velocity=stack(ten_velocity),
+            ten_jac=stack(rows), bias=stack(terms.qfrc_bias), xpos=stack(terms.body_xpos),
             ctx=(qpos, qvel, terms.M, cols, rows))
 
     def project(self, kin, tension, fx, gy):
         """-J_t^T tension + J_c^T (fx, gy), skipping the Jacobians' structural zeros."""
         *_, cols, rows = kin.ctx
+        tension, fx, gy = planar.fence((tension, fx, gy), self.gate)
         out = [0.0] * self.pm.nv
         add, mul = planar._add, planar._mul
         for t, row in enumerate(rows):
@@ -346,16 +354,17 @@ class _PlanarEngine:
         for c, col in enumerate(cols):
             for j, (jx, jz) in col.items():
                 out[j] = add(out[j], add(mul(jx, fx[c]), mul(jz, gy[c])))
-        return planar._stack(out, tension.dtype)
+        return planar.fence(planar._stack(out, tension.dtype), self.gate)
 
     def actuation(self, kin, ctrl, qfrc_applied):
         qpos, qvel, *_ = kin.ctx
-        force = planar.actuator_force(self.pm, ctrl, qpos, qvel)
+        force = planar.fence(planar.actuator_force(self.pm, ctrl, qpos, qvel), self.gate)
         return force, planar.qfrc_actuator(self.pm, force), kin
 
     def acceleration(self, kin, qfrc_applied, qfrc_actuator):
         # MuJoCo's order of the sum: (qfrc_passive - qfrc_bias) + qfrc_actuator + qfrc_applied.
-        return planar.solve(self.pm, kin.ctx[2], (-kin.bias + qfrc_actuator) + qfrc_applied)
+        return planar.solve(self.pm, kin.ctx[2], (-kin.bias + qfrc_actuator) + qfrc_applied,
+                            self.gate)
 
     def acceleration_damped(self, kin, qfrc_applied, qfrc_actuator, C):
         # C couples a dof only with its ancestors (one leg's chain and the slides), M's own
@@ -490,9 +499,11 @@ def _engine(cfg: SimConfig) -> str:
     return cfg.engine
 
 
-def _make_engine(cfg: SimConfig, mx: mjx.Model | None = None, template: mjx.Data | None = None):
+def _make_engine(cfg: SimConfig, mx: mjx.Model | None = None, template: mjx.Data | None = None,
+                 gate=None):
+    """The engine of `cfg`; `gate` (the planar engine's `planar.fence`) is ignored by MJX's."""
     if _engine(cfg) == "planar":
-        return _PlanarEngine(cfg)
+        return _PlanarEngine(cfg, gate)
     if mx is None:
         _, mx = cfg_models(cfg)
     return _MJXEngine(cfg, mx, mjx.make_data(mx) if template is None else template)
@@ -528,60 +539,106 @@ def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
     return d.replace(qpos=qpos, qvel=qvel, time=t, **fields), anchor, obs, extras
 
 
+def _start(cfg: SimConfig, p: Mapping[str, jax.Array]):
+    """(q, carry) of one biped's rollout: its physical parameters and the scan's initial carry
+    (state, metric accumulators, peak hip torque)."""
+    q = physical(p, cfg.geometry)
+    state = _initial(cfg, p)
+    ix = model.indices(cfg.geometry)
+    acc = metrics.init(state[0][ix.root_x], state[0][ix.root_z] + cfg.geometry.stand_height)
+    return q, (state, acc, jnp.zeros((), state[0].dtype))
+
+
+def _advance(cfg: SimConfig, q: dict, carry, k):
+    """One step of one biped's rollout: step `k` (not batched) from `carry` to the next carry."""
+    state, acc, peak = carry
+    t = state[2]
+    # k is not batched: a gate for `planar.fence` (the planar engine's stages, and here the
+    # step's results before the metrics read them).
+    gate = k >= 0 if _engine(cfg) == "planar" else None
+    eng = _make_engine(cfg, gate=gate)
+    new, obs, ex, _ = _core(cfg, eng, q, state, cfg.dt)
+    new, obs, hip_torque = planar.fence((new, obs, ex["hip_torque"]), gate)
+    # A fallen biped is frozen where it fell: the rest of the rollout carries no information
+    # and a collapsed chain of soft springs can otherwise run into numerical blow-up.
+    with jax.named_scope("metrics"):
+        keep = acc.fallen
+        state = jax.tree.map(lambda a, b: jnp.where(keep, a, b), state, new)
+        counting = k >= cfg.settle_steps
+        acc = metrics.update(acc, obs, t, counting, cfg.dt, cfg.geometry.total_mass * GRAVITY,
+                             cfg.geometry.stand_height, cfg.metric)
+        tau = jnp.maximum(jnp.abs(hip_torque[0]), jnp.abs(hip_torque[1]))
+        peak = jnp.where(counting, jnp.maximum(peak, tau), peak)
+    return state, acc, peak
+
+
+def _finish(cfg: SimConfig, carry) -> dict[str, jax.Array]:
+    _, acc, peak = carry
+    return {**metrics.finalize(acc, cfg.dt, cfg.geometry.total_mass * GRAVITY),
+            "hip_torque_max": peak}
+
+
+def _scan(cfg: SimConfig, advance, carry):
+    """`cfg.n_steps` of `advance(carry, k)`; with `cfg.packed` the carry travels as one flat
+    float vector per world (`jax.flatten_util.ravel_pytree`, packed per world by `advance`'s
+    own `vmap` in `evaluate`)."""
+    steps = jnp.arange(cfg.n_steps)
+    if not cfg.packed:
+        body = lambda c, k: (advance(c, k), None)
+        return jax.lax.scan(body, carry, steps, unroll=cfg.unroll)[0]
+    from jax.flatten_util import ravel_pytree
+
+    return advance.unpack(jax.lax.scan(lambda f, k: (advance.packed(f, k), None),
+                                       advance.pack(carry), steps, unroll=cfg.unroll)[0])
+
+
+class _Advance:
+    """`_advance` of one biped or, with `batched`, of a batch laid out batch-last: every leaf
+    of the carry and of q is (..., B), so each scalar of the step is one contiguous row of B
+    floats (XLA's CPU loops over a row vectorise; a column of a (B, n) array is strided)."""
+
+    def __init__(self, cfg: SimConfig, q: dict, template, batched: bool):
+        from jax.flatten_util import ravel_pytree
+
+        one = lambda c: jax.tree.map(lambda a: a[..., 0], c) if batched else c
+        self._unravel = ravel_pytree(one(template))[1]
+        wrap = (lambda f, in_axes: jax.vmap(f, in_axes=in_axes, out_axes=-1)) if batched else (
+            lambda f, in_axes: f)
+        self._step = wrap(lambda q, c, k: _advance(cfg, q, c, k), (-1, -1, None))
+        self._packed = wrap(lambda q, f, k: ravel_pytree(_advance(cfg, q, self._unravel(f), k))[0],
+                            (-1, -1, None))
+        self.pack = wrap(lambda c: ravel_pytree(c)[0], -1)
+        self.unpack = wrap(self._unravel, -1)
+        self.q = q
+
+    def __call__(self, carry, k):
+        return self._step(self.q, carry, k)
+
+    def packed(self, flat, k):
+        return self._packed(self.q, flat, k)
+
+
 def rollout(cfg: SimConfig, p: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
     """Simulate one biped; returns scalar metrics (see `metrics.finalize`) and hip_torque_max,
     the peak |hip torque| of either hip over the counted steps, N m (the servo's torque, or the
     prescribed drive's)."""
-    q = physical(p, cfg.geometry)
-    eng = _make_engine(cfg)
-    state = _initial(cfg, p)
-    weight = cfg.geometry.total_mass * GRAVITY
-    ix = model.indices(cfg.geometry)
-    acc = metrics.init(state[0][ix.root_x], state[0][ix.root_z] + cfg.geometry.stand_height)
-    peak = jnp.zeros((), state[0].dtype)
-
-    def body(carry, k):
-        state, acc, peak = carry
-        t = state[2]
-        new, obs, ex, _ = _core(cfg, eng, q, state, cfg.dt)
-        # A fallen biped is frozen where it fell: the rest of the rollout carries no information
-        # and a collapsed chain of soft springs can otherwise run into numerical blow-up.
-        with jax.named_scope("metrics"):
-            keep = acc.fallen
-            state = jax.tree.map(lambda a, b: jnp.where(keep, a, b), state, new)
-            counting = k >= cfg.settle_steps
-            acc = metrics.update(acc, obs, t, counting, cfg.dt, weight,
-                                 cfg.geometry.stand_height, cfg.metric)
-            tau = jnp.maximum(jnp.abs(ex["hip_torque"][0]), jnp.abs(ex["hip_torque"][1]))
-            peak = jnp.where(counting, jnp.maximum(peak, tau), peak)
-        return (state, acc, peak), None
-
-    carry = (state, acc, peak)
-    if cfg.packed:
-        from jax.flatten_util import ravel_pytree
-
-        flat, unravel = ravel_pytree(carry)
-
-        def packed_body(flat, k):
-            new, _ = body(unravel(flat), k)
-            return ravel_pytree(new)[0], None
-
-        flat, _ = jax.lax.scan(packed_body, flat, jnp.arange(cfg.n_steps), unroll=cfg.unroll)
-        carry = unravel(flat)
-    else:
-        carry, _ = jax.lax.scan(body, carry, jnp.arange(cfg.n_steps), unroll=cfg.unroll)
-    _, acc, peak = carry
-    return {**metrics.finalize(acc, cfg.dt, weight), "hip_torque_max": peak}
+    q, carry = _start(cfg, p)
+    return _finish(cfg, _scan(cfg, _Advance(cfg, q, carry, batched=False), carry))
 
 
 @functools.partial(jax.jit, static_argnums=0)
 def evaluate(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
     """Batched rollouts: every leaf of `batch` has a leading batch axis (B,).
 
+    The same computation as `jax.vmap(rollout)`, with the scan outside the `vmap` so that its
+    carry is laid out batch-last (`_Advance`).
+
     Returns:
       dict of (B,) metric arrays.
     """
-    return jax.vmap(functools.partial(rollout, cfg))(batch)
+    q, carry = jax.vmap(functools.partial(_start, cfg), out_axes=-1)(batch)
+    carry = _scan(cfg, _Advance(cfg, q, carry, batched=True), carry)
+    return jax.vmap(functools.partial(_finish, cfg), in_axes=-1)(carry)
 
 
 def evaluate_np(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
