@@ -314,7 +314,7 @@ class _MJXEngine:
 class _PlanarEngine:
     """The smooth dynamics by the planar closed forms (`planar`): straight-line scalar code.
 
-    With a `gate` (`planar.fence`: a traced True that is not batched, the scan's step index
+    With a `gate` (`planar.Gate`: a traced True that is not batched, the scan's step index
     compared with 0) each stage's results are stored once, so XLA's CPU backend does not
     recompute the kinematics inside every later fusion; None (one step, the trace) fences nothing.
     """
@@ -549,13 +549,14 @@ def _start(cfg: SimConfig, p: Mapping[str, jax.Array]):
     return q, (state, acc, jnp.zeros((), state[0].dtype))
 
 
-def _advance(cfg: SimConfig, q: dict, carry, k):
-    """One step of one biped's rollout: step `k` (not batched) from `carry` to the next carry."""
+def _advance(cfg: SimConfig, q: dict, carry, k, batch_last: bool = False):
+    """One step of one biped's rollout: step `k` (not batched) from `carry` to the next carry.
+    `batch_last`: `evaluate`'s own `vmap` over a batch-last carry is the next transformation."""
     state, acc, peak = carry
     t = state[2]
     # k is not batched: a gate for `planar.fence` (the planar engine's stages, and here the
     # step's results before the metrics read them).
-    gate = k >= 0 if _engine(cfg) == "planar" else None
+    gate = planar.Gate(k >= 0, batch_last) if _engine(cfg) == "planar" else None
     eng = _make_engine(cfg, gate=gate)
     new, obs, ex, _ = _core(cfg, eng, q, state, cfg.dt)
     new, obs, hip_torque = planar.fence((new, obs, ex["hip_torque"]), gate)
@@ -604,8 +605,9 @@ class _Advance:
         self._unravel = ravel_pytree(one(template))[1]
         wrap = (lambda f, in_axes: jax.vmap(f, in_axes=in_axes, out_axes=-1)) if batched else (
             lambda f, in_axes: f)
-        self._step = wrap(lambda q, c, k: _advance(cfg, q, c, k), (-1, -1, None))
-        self._packed = wrap(lambda q, f, k: ravel_pytree(_advance(cfg, q, self._unravel(f), k))[0],
+        advance = functools.partial(_advance, cfg, batch_last=batched)
+        self._step = wrap(advance, (-1, -1, None))
+        self._packed = wrap(lambda q, f, k: ravel_pytree(advance(q, self._unravel(f), k))[0],
                             (-1, -1, None))
         self.pack = wrap(lambda c: ravel_pytree(c)[0], -1)
         self.unpack = wrap(self._unravel, -1)
