@@ -557,21 +557,27 @@ def tendons(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array
             _stack([_dot_qvel(r, qvel) for r in rows], qpos.dtype))
 
 
-def _inertia(pm: PlanarModel, tree: _Tree, gravity: bool) -> tuple[list, list]:
-    """Mass matrix (nv x nv nested list) and, when `tree` has velocities, the bias force."""
+def _inertia(pm: PlanarModel, tree: _Tree, gravity: bool, gate=None) -> tuple[list, list]:
+    """Mass matrix (nv x nv nested list) and, when `tree` has velocities, the bias force. With a
+    `gate` (`fence`), every body's centre of mass and Jacobian columns are stored once first
+    (each feeds many entries)."""
     nv = pm.nv
     M = [[0.0] * nv for _ in range(nv)]
     for j in range(nv):
         M[j][j] = pm.dof_armature[j]
     bias = [0.0] * nv
     gx, gz = pm.gravity if gravity else (0.0, 0.0)
-    for b in range(1, pm.nbody):
+    bodies = [b for b in range(1, pm.nbody)
+              if pm.body_chain[b] and (pm.body_mass[b] or pm.body_inertia[b])]
+    coms = {}
+    for b in bodies:
+        (cx, cz), lever = _point(tree.frames[b], pm.body_ipos[b])
+        coms[b] = (lever, _point_jac(pm, tree, b, cx, cz))
+    coms = fence(coms, gate)
+    for b in bodies:
         mass, inertia, chain = pm.body_mass[b], pm.body_inertia[b], pm.body_chain[b]
-        if not chain or not (mass or inertia):
-            continue
         f = tree.frames[b]
-        (cx, cz), (rx, rz) = _point(f, pm.body_ipos[b])
-        cols = _point_jac(pm, tree, b, cx, cz)
+        (rx, rz), cols = coms[b]
         for i in chain:
             for j in chain:
                 if j < i:
@@ -639,9 +645,9 @@ def smooth_terms(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array, gate=None) -
       gate: with a `fence` `Gate`, the trig, the frames and the terms are each stored once.
     """
     tree = _tree(pm, qpos, qvel, gate)
-    pos, jac = _sites(pm, tree)
+    pos, jac = fence(_sites(pm, tree), gate)  # each site's terms feed several tendons
     length, rows = _tendons(pm, pos, jac)
-    M, bias = _inertia(pm, tree, gravity=True)
+    M, bias = _inertia(pm, tree, gravity=True, gate=gate)
     xpos = [(f.x, f.z) for f in tree.frames]
     return fence(SmoothTerms(pos, jac, length, rows, M, bias, xpos), gate)
 
