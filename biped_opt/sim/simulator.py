@@ -2,10 +2,10 @@
 
 `rollout(cfg, p)` simulates one biped for `cfg.duration` seconds with the design and friction in
 the flat dict `p` (dotted names, paper units) and returns scalar summaries reduced inside the
-`lax.scan`. `evaluate(cfg, batch)` is `jax.vmap(rollout)` under one `jax.jit` with `cfg` static,
-so new parameter values never recompile. `trace(cfg, p)` is the decimated time series for figures.
-`step(cfg, q, state, h)` is one time step on the minimal state (qpos, qvel, time, anchor), for
-analysis code.
+`lax.scan`. `evaluate(cfg, batch)` computes `jax.vmap(rollout)` (the scan outside the `vmap`, its
+carry batch-last) under one `jax.jit` with `cfg` static, so new parameter values never recompile.
+`trace(cfg, p)` is the decimated time series for figures. `step(cfg, q, state, h)` is one time
+step on the minimal state (qpos, qvel, time, anchor), for analysis code.
 
 Two engines compute the smooth dynamics (`SimConfig.engine`): "planar", the closed forms of
 `planar` (straight-line scalar code that XLA fuses into a few kernels per step), and "mjx", MJX's
