@@ -35,6 +35,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import mujoco
+from jax import custom_batching
 import numpy as np
 
 _HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
@@ -301,9 +302,106 @@ class _Tree(NamedTuple):
     axis: list  # (nv,) (x, z) world axis of each slide; (0, 0) for hinges
 
 
-def _tree(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array | None) -> _Tree:
+def _identity_cond(gate, values):
+    # The branch never taken must differ from the identity: JAX drops a cond whose branches
+    # are the same.
+    return jax.lax.cond(gate, lambda a: a, lambda a: jax.tree.map(jnp.zeros_like, a), values)
+
+
+@custom_batching.custom_vmap
+def _store(gate, leaves: list) -> list:
+    return _identity_cond(gate, leaves)
+
+
+@_store.def_vmap
+def _store_batched(axis_size: int, in_batched, gate, leaves: list):
+    """Under `vmap`: the batched leaves of each dtype as the rows of one (n, B) array (batch
+    last: a row is contiguous, so the readers' loops stay unit-stride), stored by one cond."""
+    gate_batched, batched = in_batched
+    if gate_batched:
+        raise ValueError("a fence gate must not be batched (under vmap the cond would become a "
+                         "select of both branches, which XLA folds away)")
+    groups: dict = {}
+    for i, (x, b) in enumerate(zip(leaves, batched)):
+        if b:
+            groups.setdefault(x.dtype, []).append(i)
+    rows = [jnp.concatenate([leaves[i].reshape(axis_size, -1).T for i in idx])
+            for idx in groups.values()]
+    stored = _identity_cond(gate, rows)
+    out = list(leaves)
+    for idx, block in zip(groups.values(), stored):
+        start = 0
+        for i in idx:
+            shape = leaves[i].shape
+            size = math.prod(shape[1:])
+            out[i] = block[start:start + size].T.reshape(shape)
+            start += size
+    return out, list(batched)
+
+
+class Gate(NamedTuple):
+    """What `fence` needs from its caller.
+
+    pred: a traced boolean that is True and not batched under `vmap` (a scan's step index
+      compared with 0), so that XLA cannot fold the conditional away.
+    pack: the caller `vmap`s this code directly (no transformation between that `vmap` and
+      `fence`) over a batch-last carry: the values are packed into one batch-last array per
+      dtype (`_store_batched`; its rule is a `custom_vmap`, which reverse mode can
+      differentiate only once `vmap` has applied it). False: one cond over the values as they
+      are (correct under any transformation).
+    """
+
+    pred: jax.Array
+    pack: bool = False
+
+
+def fence(values, gate: Gate | None):
+    """`values` (a pytree of scalars and arrays) with every traced value computed once and
+    stored.
+
+    XLA's CPU backend emits one loop fusion per output of a straight-line step and recomputes
+    every shared subexpression inside each (the step's 14 angles became ~200 sin/cos). A
+    conditional is a fusion boundary that survives optimisation (`lax.optimization_barrier`
+    does not): the traced values pass through `lax.cond(gate.pred, identity, zeros)`, so
+    everything after reads them from memory (with `gate.pack`, packed into one batch-last array
+    per dtype). With `gate` None nothing is done. Python floats (compile-time constants) pass
+    through unchanged.
+    """
+    if gate is None:
+        return values
+    leaves, treedef = jax.tree.flatten(values)
+    idx = [i for i, v in enumerate(leaves) if not isinstance(v, (float, int))]
+    store = _store if gate.pack else _identity_cond
+    stored = store(gate.pred, [leaves[i] for i in idx])
+    for i, v in zip(idx, stored):
+        leaves[i] = v
+    return jax.tree.unflatten(treedef, leaves)
+
+
+def _angles(pm: PlanarModel, qpos: jax.Array) -> dict:
+    """Angle about +y of each body frame after each of its rotations: key ("body", b) after
+    the body's fixed rotation, ("joint", j) after hinge j (only where they turn the frame)."""
+    theta, out = [0.0] * pm.nbody, {}
+    for b in range(1, pm.nbody):
+        th = theta[pm.body_parent[b]]
+        if pm.body_angle[b]:
+            th = _add(th, pm.body_angle[b])
+            out["body", b] = th
+        for j in pm.body_joints[b]:
+            if pm.jnt_type[j] == _HINGE:
+                q = qpos[j] - pm.qpos0[j] if pm.qpos0[j] else qpos[j]
+                th = _add(th, q if pm.jnt_sign[j] > 0 else -q)
+                out["joint", j] = th
+        theta[b] = th
+    return out
+
+
+def _tree(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array | None, gate=None) -> _Tree:
     """Frames, joint anchors and slide axes; with `qvel`, also angular velocities and the
-    velocity-product accelerations of the frame origins (MuJoCo's kinematics order)."""
+    velocity-product accelerations of the frame origins (MuJoCo's kinematics order). With a
+    `gate` (`fence`), the sines and cosines and then the frames are stored once."""
+    angles = _angles(pm, qpos)
+    trig = fence({k: _trig(v) for k, v in angles.items()}, gate)
     world = _Frame(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
     frames, anchor, axis = [world], [None] * pm.nv, [(0.0, 0.0)] * pm.nv
     for b in range(1, pm.nbody):
@@ -314,8 +412,7 @@ def _tree(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array | None) -> _Tree:
         # The new origin is a point fixed in the parent frame.
         ax, az = _add(ax, _neg(_mul(w2, dx))), _add(az, _neg(_mul(w2, dz)))
         if pm.body_angle[b]:
-            theta = _add(theta, pm.body_angle[b])
-            c, s = _trig(theta)
+            theta, (c, s) = angles["body", b], trig["body", b]
         for j in pm.body_joints[b]:
             q = qpos[j] - pm.qpos0[j] if pm.qpos0[j] else qpos[j]
             rx, rz = _rot(c, s, *pm.jnt_pos[j])
@@ -324,8 +421,7 @@ def _tree(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array | None) -> _Tree:
                 sign = pm.jnt_sign[j]
                 # The body turns about the anchor: a_anchor = a_o - w^2 r, then o = anchor - R' p.
                 ax, az = _add(ax, _neg(_mul(w2, rx))), _add(az, _neg(_mul(w2, rz)))
-                theta = _add(theta, q if sign > 0 else -q)
-                c, s = _trig(theta)
+                theta, (c, s) = angles["joint", j], trig["joint", j]
                 if qvel is not None:
                     omega = _add(omega, qvel[j] if sign > 0 else -qvel[j])
                     w2 = omega * omega
@@ -342,7 +438,7 @@ def _tree(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array | None) -> _Tree:
                     ax = _add(ax, _add(_neg(_mul(w2, _mul(ux, q))), _mul(cor, uz)))
                     az = _add(az, _add(_neg(_mul(w2, _mul(uz, q))), _neg(_mul(cor, ux))))
         frames.append(_Frame(x, z, theta, c, s, omega, ax, az))
-    return _Tree(frames, anchor, axis)
+    return fence(_Tree(frames, anchor, axis), gate)
 
 
 def _point(frame: _Frame, local: tuple[float, float]):
@@ -461,21 +557,27 @@ def tendons(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array
             _stack([_dot_qvel(r, qvel) for r in rows], qpos.dtype))
 
 
-def _inertia(pm: PlanarModel, tree: _Tree, gravity: bool) -> tuple[list, list]:
-    """Mass matrix (nv x nv nested list) and, when `tree` has velocities, the bias force."""
+def _inertia(pm: PlanarModel, tree: _Tree, gravity: bool, gate=None) -> tuple[list, list]:
+    """Mass matrix (nv x nv nested list) and, when `tree` has velocities, the bias force. With a
+    `gate` (`fence`), every body's centre of mass and Jacobian columns are stored once first
+    (each feeds many entries)."""
     nv = pm.nv
     M = [[0.0] * nv for _ in range(nv)]
     for j in range(nv):
         M[j][j] = pm.dof_armature[j]
     bias = [0.0] * nv
     gx, gz = pm.gravity if gravity else (0.0, 0.0)
-    for b in range(1, pm.nbody):
+    bodies = [b for b in range(1, pm.nbody)
+              if pm.body_chain[b] and (pm.body_mass[b] or pm.body_inertia[b])]
+    coms = {}
+    for b in bodies:
+        (cx, cz), lever = _point(tree.frames[b], pm.body_ipos[b])
+        coms[b] = (lever, _point_jac(pm, tree, b, cx, cz))
+    coms = fence(coms, gate)
+    for b in bodies:
         mass, inertia, chain = pm.body_mass[b], pm.body_inertia[b], pm.body_chain[b]
-        if not chain or not (mass or inertia):
-            continue
         f = tree.frames[b]
-        (cx, cz), (rx, rz) = _point(f, pm.body_ipos[b])
-        cols = _point_jac(pm, tree, b, cx, cz)
+        (rx, rz), cols = coms[b]
         for i in chain:
             for j in chain:
                 if j < i:
@@ -531,20 +633,23 @@ class SmoothTerms(NamedTuple):
     ten_jac: list  # (ntendon,) of (nv,) rows
     M: list  # (nv,) of (nv,) rows
     qfrc_bias: list  # (nv,)
+    body_xpos: list  # (nbody,) of (x, z) frame origins
 
 
-def smooth_terms(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array) -> SmoothTerms:
+def smooth_terms(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array, gate=None) -> SmoothTerms:
     """Sites, tendons, mass matrix and bias force from one pass of the kinematics, unstacked.
 
     Args:
       pm: the planar model.
       qpos, qvel: (nv,) joint positions and velocities.
+      gate: with a `fence` `Gate`, the trig, the frames and the terms are each stored once.
     """
-    tree = _tree(pm, qpos, qvel)
-    pos, jac = _sites(pm, tree)
+    tree = _tree(pm, qpos, qvel, gate)
+    pos, jac = fence(_sites(pm, tree), gate)  # each site's terms feed several tendons
     length, rows = _tendons(pm, pos, jac)
-    M, bias = _inertia(pm, tree, gravity=True)
-    return SmoothTerms(pos, jac, length, rows, M, bias)
+    M, bias = _inertia(pm, tree, gravity=True, gate=gate)
+    xpos = [(f.x, f.z) for f in tree.frames]
+    return fence(SmoothTerms(pos, jac, length, rows, M, bias, xpos), gate)
 
 
 def dot_qvel(row, qvel: jax.Array):
@@ -644,10 +749,11 @@ def _dtype(*xs):
     return None
 
 
-def _tree_solve(M, f: dict, parent: dict[int, int]) -> dict:
+def _tree_solve(M, f: dict, parent: dict[int, int], gate=None) -> dict:
     """Solve M x = f on the dofs of `parent` (ascending, ancestors first) by MuJoCo's
     tree-sparse L^T D L factorisation (`mj_factorM` / `mj_solveM`): no fill-in, because M's
-    entry (i, j) is nonzero only when one dof is an ancestor of the other."""
+    entry (i, j) is nonzero only when one dof is an ancestor of the other. With a `gate`
+    (`fence`), the factors and each substitution's result are stored once."""
     dofs = sorted(parent)
     anc = {k: _ancestors(parent, k) for k in dofs}
     D = {k: _at(M, k, k) for k in dofs}
@@ -662,29 +768,30 @@ def _tree_solve(M, f: dict, parent: dict[int, int]) -> dict:
             for j in anc[k][n + 1:]:  # the ancestors of i, which are also k's
                 L[i, j] = L[i, j] - scaled[i] * L[k, j]
         L.update({(k, i): v for i, v in scaled.items()})
-    x = dict(f)
+    L, inv_d, x = fence((L, inv_d, dict(f)), gate)
     for k in reversed(dofs):  # x <- L^-T x
         for i in anc[k]:
             x[i] = _add(x[i], _neg(_mul(L[k, i], x[k])))
-    x = {k: _mul(x[k], inv_d[k]) for k in dofs}  # x <- D^-1 x
+    x = fence({k: _mul(x[k], inv_d[k]) for k in dofs}, gate)  # x <- D^-1 x
     for k in dofs:  # x <- L^-1 x
         for i in anc[k]:
             x[k] = _add(x[k], _neg(_mul(L[k, i], x[i])))
-    return x
+    return fence(x, gate)
 
 
-def solve(pm: PlanarModel, M: jax.Array, f: jax.Array) -> jax.Array:
+def solve(pm: PlanarModel, M: jax.Array, f: jax.Array, gate=None) -> jax.Array:
     """M^-1 f by MuJoCo's tree-structured L^T D L (same operations as `mj_solveM`).
 
     Args:
       pm: the planar model (its dof tree).
       M: (nv, nv) mass matrix (`mass_matrix`; or a nested list, as `smooth_terms` gives).
       f: (nv,) generalised force (an array or a list of scalars).
+      gate: a `fence` `Gate`: the factors and intermediate results are stored once.
 
     Returns:
       (nv,) the solution (an acceleration when f is a force).
     """
-    x = _tree_solve(M, {k: f[k] for k in range(pm.nv)}, dict(enumerate(pm.dof_parentid)))
+    x = _tree_solve(M, {k: f[k] for k in range(pm.nv)}, dict(enumerate(pm.dof_parentid)), gate)
     return _stack([x[k] for k in range(pm.nv)], _dtype(f, M))
 
 
