@@ -638,6 +638,15 @@ def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
     return d.replace(qpos=qpos, qvel=qvel, time=t, **fields), anchor, obs, extras
 
 
+def _cpu() -> bool:
+    """Whether the rollout is traced for the CPU. The planar engine's fences (`planar.fence`)
+    and `evaluate`'s batch-last scan answer XLA's CPU fusion, which recomputes shared
+    subexpressions in every fusion (docs/performance.md); on a GPU, where fusion differs and a
+    conditional costs a launch, the rollout keeps the layout measured there (vmap of `rollout`,
+    no fences)."""
+    return jax.default_backend() == "cpu"
+
+
 def _start(cfg: SimConfig, p: Mapping[str, jax.Array]):
     """(q, carry) of one biped's rollout: its physical parameters and the scan's initial carry
     (state, metric accumulators, peak hip torque)."""
@@ -655,7 +664,7 @@ def _advance(cfg: SimConfig, q: dict, carry, k, batch_last: bool = False):
     t = state[2]
     # k is not batched: a gate for `planar.fence` (the planar engine's stages, and here the
     # step's results before the metrics read them).
-    gate = planar.Gate(k >= 0, batch_last) if _engine(cfg) == "planar" else None
+    gate = planar.Gate(k >= 0, batch_last) if _engine(cfg) == "planar" and _cpu() else None
     eng = _make_engine(cfg, gate=gate)
     new, obs, ex, _ = _core(cfg, eng, q, state, cfg.dt)
     new, obs, hip_torque = planar.fence((new, obs, ex["hip_torque"]), gate)
@@ -731,12 +740,15 @@ def rollout(cfg: SimConfig, p: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
 def evaluate(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
     """Batched rollouts: every leaf of `batch` has a leading batch axis (B,).
 
-    The same computation as `jax.vmap(rollout)`, with the scan outside the `vmap` so that its
-    carry is laid out batch-last (`_Advance`).
+    The same computation as `jax.vmap(rollout)`; on the CPU with the scan outside the `vmap`
+    so that its carry is laid out batch-last (`_Advance`), and the planar engine's stages fenced
+    (`_cpu`).
 
     Returns:
       dict of (B,) metric arrays.
     """
+    if not _cpu():
+        return jax.vmap(functools.partial(rollout, cfg))(batch)
     q, carry = jax.vmap(functools.partial(_start, cfg), out_axes=-1)(batch)
     carry = _scan(cfg, _Advance(cfg, q, carry, batched=True), carry)
     return jax.vmap(functools.partial(_finish, cfg), in_axes=-1)(carry)
