@@ -695,8 +695,6 @@ def _scan(cfg: SimConfig, advance, carry):
     if not cfg.packed:
         body = lambda c, k: (advance(c, k), None)
         return jax.lax.scan(body, carry, steps, unroll=cfg.unroll)[0]
-    from jax.flatten_util import ravel_pytree
-
     return advance.unpack(jax.lax.scan(lambda f, k: (advance.packed(f, k), None),
                                        advance.pack(carry), steps, unroll=cfg.unroll)[0])
 
