@@ -123,3 +123,19 @@ def test_criteria_map_draws_the_summary(tmp_path):
             for p in ("walk", "run")]
     rows += [(r, "walk", "heel share", ok) for r, ok in (("A", False), ("B", True))]
     check_png(criteria_map(cal.summarise(_checks(rows)), tmp_path / "c.png"), 300, 200)
+
+
+def test_command_lists_the_space_and_refuses_bad_input_with_exit_2(capsys):
+    from biped_opt import calibrate
+    assert calibrate.main(["--list"]) == 0
+    out = capsys.readouterr().out
+    assert "prescribed/velocity/front_back/s22/own" in out and "ground_k" in out
+    for argv, word in ((["--readings", "servo/glue/muscle/all/run"], "not known"),
+                       (["--generations", "0"], "generations=0"),
+                       (["--duration", "nan"], "duration=nan"),
+                       (["--resume", "--fresh"], "exclude each other")):
+        with pytest.raises(SystemExit) as e:
+            calibrate.main(argv)
+        assert e.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and word in err[0], err
