@@ -147,8 +147,13 @@ def designs(reading: Mapping[str, str], unknowns: Mapping[str, np.ndarray],
             for s in model.SPRINGS:
                 p[f"U.string_on{s}"] = 1.0 if (reading["strings"] == "all" or s == "22") else 0.0
                 p[f"U.string_N{s}"] = (run_n if reading["cut"] == "run" else p)[f"S.N{s}"]
-            rows.append(batches.broadcast(p, friction))
-    return {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}
+            rows.append(p)
+    return batches.cross(_columns(rows), friction)
+
+
+def _columns(rows) -> dict[str, np.ndarray]:
+    """Designs (a list of dicts with the same keys) as one (n,) array per key."""
+    return {k: np.array([r[k] for r in rows], float) for k in rows[0]}
 
 
 @functools.lru_cache(maxsize=8)
@@ -306,19 +311,6 @@ def _part(reading: str) -> str:
     return "state_" + reading.replace("/", "-")
 
 
-@functools.lru_cache(maxsize=8)
-def _trace_fn(cfg: sim.SimConfig):
-    return jax.jit(jax.vmap(lambda p: sim._trace(cfg, p)))
-
-
-def traces(cfg: sim.SimConfig, batch: Mapping[str, np.ndarray]) -> list[dict[str, np.ndarray]]:
-    """Decimated traces (`sim.trace`) of a batch of designs, one dict per world."""
-    dtype = jnp.result_type(float)
-    out = _trace_fn(cfg)({k: jnp.asarray(v, dtype) for k, v in batch.items()})
-    out = {k: np.asarray(v) for k, v in out.items()}
-    return [{k: v[i] for k, v in out.items()} for i in range(len(batch["C.w"]))]
-
-
 def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConfig,
           base: model.Geometry = BASE, label: str | None = None) -> pd.DataFrame:
     """The paper's criteria for both presets under one reading, on `check_frictions` samples of
@@ -339,14 +331,13 @@ def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConf
     geom = geometry(r, base)
     friction = batches.sample_friction(jax.random.PRNGKey(0), cfg.check_frictions)
     if unknowns is None:
-        rows = [batches.broadcast(mapped(params.preset(n), r["mapping"]), friction)
-                for n in PRESETS]
-        batch = {k: np.concatenate([d[k] for d in rows]) for k in rows[0]}
+        batch = batches.cross(_columns([mapped(params.preset(n), r["mapping"])
+                                        for n in PRESETS]), friction)
     else:
         batch = designs(r, {k: np.array([v]) for k, v in unknowns.items()}, friction)
     c = sim.SimConfig.for_duration(cfg.check_duration, engine=cfg.engine, geometry=geom)
     out = sim.evaluate_np(c, batch)
-    trs = traces(c, batch)
+    trs = sim.trace_batch(c, batch)
     hf = _hip_frequency()
     tension = standing_tension(geom, batch)
     rows = []

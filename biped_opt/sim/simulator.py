@@ -199,7 +199,8 @@ def pose_lengths(geometry: model.Geometry, hip, knee, ankle, dtype=None) -> jax.
     """Path lengths (4,) m of one leg's springs (S11, S12, S21, S22) at joint angles in degrees
     (traceable; the planar closed forms of the simulator's own MjModel)."""
     dtype = dtype or jnp.result_type(float)
-    pm, ix = _planar_model(geometry, 0.00025), model.indices(geometry)
+    # Kinematics do not depend on the time step: any dt's compiled model serves.
+    pm, ix = _planar_model(geometry, SimConfig.dt), model.indices(geometry)
     qpos = jnp.zeros(pm.nv, dtype)
     for angle, joints in ((hip, ix.hip), (knee, ix.knee), (ankle, ix.ankle)):
         qpos = qpos.at[jnp.array(joints)].set(jnp.deg2rad(jnp.asarray(angle, dtype)))
@@ -275,10 +276,14 @@ def hip_motion(t, A, B, omega):
     return A * s + B, A * omega * c, -A * omega * omega * s
 
 
+def _stiction_law(cfg: SimConfig) -> str:
+    law = cfg.geometry.stiction_law
+    if law not in STICTION_LAWS:
+        raise ValueError(f"Geometry.stiction_law {law!r} not known; available: {STICTION_LAWS}")
+    return law
+
+
 def _drive(cfg: SimConfig) -> str:
-    if cfg.geometry.stiction_law not in STICTION_LAWS:
-        raise ValueError(f"Geometry.stiction_law {cfg.geometry.stiction_law!r} not known; "
-                         f"available: {STICTION_LAWS}")
     drive = cfg.geometry.hip_drive
     if drive not in HIP_DRIVES:
         raise ValueError(f"Geometry.hip_drive {drive!r} not known; available: {HIP_DRIVES}")
@@ -496,7 +501,7 @@ def _core(cfg: SimConfig, eng, q: dict, state, h):
         if cfg.ground:
             gy = forces.ground_normal(-pos[:, 1], -vel[:, 1], q["ground_k"], q["ground_b"],
                                       q["ground_length_unit"], q["ground_velocity_unit"])
-            if g.stiction_law == "force":
+            if _stiction_law(cfg) == "force":
                 fx, anchor, sliding = forces.ground_tangential(
                     pos[:, 0], vel[:, 0], anchor, gy, q["mu_stick"], q["mu_slide"],
                     q["stiction_stiffness"], q["stiction_damping"])
@@ -772,12 +777,28 @@ def trace(cfg: SimConfig, p: Mapping[str, float]) -> dict[str, np.ndarray]:
     """Decimated time series of one biped for figures (every `cfg.trace_every` steps).
 
     Returns dict of numpy arrays: t (T,), x, z (T,), q (T, 8) joint positions, qvel (T, 8),
-    grf (T, 2) per leg, contact_grf (T, 4) per contact point (r heel, r toe, l heel, l toe), tension (T, 8) springs (r S11, S12, S21, S22, l ...), hip_torque (T, 2) N m (r, l),
+    grf (T, 2) per leg, contact_grf (T, 4) per contact point (r heel, r toe, l heel, l toe),
+    tension (T, 8) springs (r S11, S12, S21, S22, l ...), hip_torque (T, 2) N m (r, l),
     points (T, 2 legs, 5, 2): hip, knee, ankle, heel, toe (x, z) of each leg.
     """
     dtype = jnp.result_type(float)
     p = {k: jnp.asarray(v, dtype) for k, v in p.items()}
     return {k: np.asarray(v) for k, v in _trace(cfg, p).items()}
+
+
+def trace_batch(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> list[dict[str, np.ndarray]]:
+    """`trace` of a batch of worlds (every leaf of `batch` has a leading axis (B,)), one dict
+    per world, in one compiled call."""
+    dtype = jnp.result_type(float)
+    out = _trace_batch(cfg, {k: jnp.asarray(v, dtype) for k, v in batch.items()})
+    out = {k: np.asarray(v) for k, v in out.items()}
+    n = len(next(iter(batch.values())))
+    return [{k: v[i] for k, v in out.items()} for i in range(n)]
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _trace_batch(cfg: SimConfig, batch):
+    return jax.vmap(functools.partial(_trace, cfg))(batch)
 
 
 @functools.partial(jax.jit, static_argnums=0)
