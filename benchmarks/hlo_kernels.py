@@ -120,6 +120,8 @@ def main(argv=None):
     ap.add_argument("--engine", choices=("planar", "mjx"), default=None,
                     help="smooth-dynamics engine (default: SimConfig's)")
     ap.add_argument("--packed", action="store_true", help="scan carry as one flat vector")
+    ap.add_argument("--layout", choices=("auto", "fenced", "vmap"), default="auto",
+                    help="evaluate's batch layout (SimConfig.layout; default auto: the backend's)")
     ap.add_argument("--dump", default=None, help="also write the optimised HLO text here")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--out", default=None, help="append the table (or JSON line) to this file")
@@ -135,7 +137,7 @@ def main(argv=None):
 
     engine = a.engine or sim.SimConfig().engine
     cfg = sim.SimConfig(duration=0.1, settle=0.05, jacobian=a.jacobian, unroll=a.unroll,
-                        engine=engine, packed=a.packed)
+                        engine=engine, packed=a.packed, layout=a.layout)
     text = sim.evaluate.lower(cfg, run_batch(a.batch)).compile().as_text()
     if a.dump:
         pathlib.Path(a.dump).write_text(text)
@@ -144,7 +146,7 @@ def main(argv=None):
     kernels = sum(r["count"] for r in rows if r["op"] != "while")
     # With unroll u the body holds u steps.
     out = {"device": cli.device_name(), "batch": a.batch, "engine": engine,
-           "jacobian": a.jacobian, "unroll": a.unroll, "packed": a.packed,
+           "jacobian": a.jacobian, "unroll": a.unroll, "packed": a.packed, "layout": a.layout,
            "kernel_ops_per_body": kernels, "kernel_ops_per_step": kernels / a.unroll, "ops": rows}
     flags = os.environ.get("XLA_FLAGS", "")
     out["xla_flags"] = flags
@@ -153,7 +155,7 @@ def main(argv=None):
     else:
         text = (f"\n# Loop body of the rollout on {out['device']}, batch {a.batch}, engine "
                 f"{engine}, jacobian {a.jacobian}, unroll {a.unroll}"
-                f"{', packed' if a.packed else ''}{', XLA_FLAGS=' + flags if flags else ''}: "
+                f"{', packed' if a.packed else ''}, layout {a.layout}{', XLA_FLAGS=' + flags if flags else ''}: "
                 f"{kernels} kernel-like ops per loop body, {kernels / a.unroll:g} per step"
                 f"\n\n| op | kind | count |\n|---|---|---|\n"
                 + "".join(f"| {r['op']} | {r['kind']} | {r['count']} |\n" for r in rows))

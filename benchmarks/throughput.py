@@ -49,7 +49,10 @@ VARIANTS = {  # --variants: other versions of the step, timed side by side with 
     "packed": ({"packed": True}, "scan carry packed into one flat vector per world"),
     "implicit": ({"integrator": "implicit"}, "implicit damping"),
     "implicit-0.5ms": ({"integrator": "implicit", "dt": 0.0005}, "implicit damping at dt 0.5 ms"),
+    "fenced": ({"layout": "fenced"}, "batch-last scan, fenced stages (the CPU's layout)"),
+    "vmap": ({"layout": "vmap"}, "vmap of the rollout, no fences (the GPU's layout)"),
 }
+PLANAR_VARIANTS = ("fenced", "vmap")  # layouts of the planar engine; the others are MJX's
 
 
 def engine_name(engine: str, pipeline: str = "lean", unroll: int = 1,
@@ -272,14 +275,16 @@ def main(argv=None) -> int:
             print(f"{e} unroll {u} batch {min(batches)}: {r['steps_per_s'] / 1e6:.3f} M steps/s",
                   file=sys.stderr, flush=True)
     for v in a.variants:
+        e = "planar" if v in PLANAR_VARIANTS else "mjx"
+        base = "planar" if e == "planar" else "mjx (lean pipeline)"
         for b in sorted({min(batches), max(batches)}):
-            r = mjx_rate(b, seconds, variant=v)
+            r = mjx_rate(b, seconds, variant=v, engine=e)
             r["device"] = device
             rows.append(r)
-            same = next(x for x in rows if x["engine"] == "mjx (lean pipeline)" and x["batch"] == b)
+            same = next(x for x in rows if x["engine"] == base and x["batch"] == b)
             r["default_over_variant"] = same["steps_per_s"] / r["steps_per_s"]
             r["rollouts_gain"] = r["rollouts10_per_s"] / same["rollouts10_per_s"]
-            print(f"mjx {v} batch {b}: {r['steps_per_s'] / 1e6:.3f} M steps/s "
+            print(f"{e} {v} batch {b}: {r['steps_per_s'] / 1e6:.3f} M steps/s "
                   f"(default / this: {r['default_over_variant']:.2f}x; ten-second rollouts per "
                   f"second, this / default: {r['rollouts_gain']:.2f}x)", file=sys.stderr, flush=True)
     mem = memory_probe(a.memory) if a.memory else []

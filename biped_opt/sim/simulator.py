@@ -80,6 +80,10 @@ class SimConfig:
     # +2.4 % off and its friction spread a third of the converged one (docs/model.md, "Time
     # step"; benchmarks/NOTES.md), so no command offers it.
     integrator: str = "euler"
+    # How `evaluate` lays the batch out: "auto" (the layout measured best on the backend: on the
+    # CPU a batch-last scan with the planar engine's stages fenced, `planar.fence`; on a GPU
+    # `vmap` of `rollout`), "fenced" or "vmap" (benchmarks: either layout on any backend).
+    layout: str = "auto"
 
     @classmethod
     def for_duration(cls, duration: float, **kw) -> "SimConfig":
@@ -643,6 +647,16 @@ def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
     return d.replace(qpos=qpos, qvel=qvel, time=t, **fields), anchor, obs, extras
 
 
+LAYOUTS = ("auto", "fenced", "vmap")
+
+
+def _fenced(cfg: SimConfig) -> bool:
+    """Whether `evaluate` scans batch-last with fenced stages (`SimConfig.layout`)."""
+    if cfg.layout not in LAYOUTS:
+        raise ValueError(f"SimConfig.layout {cfg.layout!r} not known; available: {LAYOUTS}")
+    return cfg.layout == "fenced" or (cfg.layout == "auto" and _cpu())
+
+
 def _cpu() -> bool:
     """Whether the rollout is traced for the CPU. The planar engine's fences (`planar.fence`)
     and `evaluate`'s batch-last scan answer XLA's CPU fusion, which recomputes shared
@@ -669,7 +683,7 @@ def _advance(cfg: SimConfig, q: dict, carry, k, batch_last: bool = False):
     t = state[2]
     # k is not batched: a gate for `planar.fence` (the planar engine's stages, and here the
     # step's results before the metrics read them).
-    gate = planar.Gate(k >= 0, batch_last) if _engine(cfg) == "planar" and _cpu() else None
+    gate = planar.Gate(k >= 0, batch_last) if _engine(cfg) == "planar" and _fenced(cfg) else None
     eng = _make_engine(cfg, gate=gate)
     new, obs, ex, _ = _core(cfg, eng, q, state, cfg.dt)
     new, obs, hip_torque = planar.fence((new, obs, ex["hip_torque"]), gate)
@@ -750,7 +764,7 @@ def evaluate(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Ar
     Returns:
       dict of (B,) metric arrays.
     """
-    if not _cpu():
+    if not _fenced(cfg):
         return jax.vmap(functools.partial(rollout, cfg))(batch)
     q, carry = jax.vmap(functools.partial(_start, cfg), out_axes=-1)(batch)
     carry = _scan(cfg, _Advance(cfg, q, carry, batched=True), carry)
