@@ -7,7 +7,7 @@ STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-amplitude run-ampl
                  walk-frequency run-frequency walk-map run-map)
 
 .PHONY: test install report studies $(STUDY_TARGETS) \
-        simulate-walk simulate-run pareto study-one-body stability searches calibrate benchmark clean-cache
+        simulate-walk simulate-run pareto study-one-body stability searches calibrate robustness benchmark clean-cache
 
 # The exact versions behind the committed results (requirements.lock, from `pip freeze
 # --exclude-editable`), then the package itself without resolving its dependencies again.
@@ -76,6 +76,12 @@ pareto: $(STAMP)
 # discrete reading (python -m biped_opt.calibrate --list), at a 2-core CPU's size (about 30 min).
 # On a GPU: CALIBRATE_FLAGS="--generations 16 --popsize 24 --frictions 3 --duration 6".
 CALIBRATE_FLAGS ?= --generations 6 --popsize 12 --frictions 2 --duration 5 --check-frictions 4 --check-duration 8
+# The committed results/robustness: both presets over +/-2 mm of each string and +/-50 % ground
+# stiffness on the paper's ten frictions, and the Fig. 7 studies' fall bands (about 2 min on 2
+# CPU cores).
+robustness: $(STAMP)
+	$(PY) -m biped_opt.robustness --studies results/studies --out results/robustness
+
 calibrate: $(STAMP)
 	$(PY) -m biped_opt.calibrate $(CALIBRATE_FLAGS) --out results/calibration --fresh
 

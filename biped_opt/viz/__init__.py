@@ -9,9 +9,11 @@ results table alone; ``from biped_opt import viz`` then ``viz.stick_figure(trace
   * `viz.sweeps` -- figures of a sweep table: Fig. 7, a 2-D map, a walk-to-run transition.
   * `viz.search` -- Pareto fronts, the MAP-Elites archive, parallel coordinates, search history.
   * `viz.floquet` -- Floquet multipliers in the complex plane.
+  * `viz.calibration` -- the identification's criteria map, the robustness report.
   * `viz.animation` -- the stick figure in motion with its ground forces (GIF or MP4).
 """
 from biped_opt.viz.animation import animate
+from biped_opt.viz.calibration import criteria_map, robustness_figure
 from biped_opt.viz.floquet import multiplier_figure
 from biped_opt.viz.gait import phase_plot, stance_aligned, stick_figure
 from biped_opt.viz.search import archive_map, parallel_coordinates, pareto_figure, search_history
@@ -36,4 +38,6 @@ __all__ = [
     "search_history",
     "multiplier_figure",
     "animate",
+    "criteria_map",
+    "robustness_figure",
 ]

@@ -48,3 +48,40 @@ def criteria_map(summary: pd.DataFrame, path, top: int = 12):
                  fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.025, pad=0.01, label="share of samples")
     return save(fig, path)
+
+
+@styled
+def robustness_figure(table: pd.DataFrame, path, title: str):
+    """Samples in the preset's class per perturbation (`experiments.robustness`): one panel per
+    preset, a bar per perturbation, the pass line (9 of 10) dashed, the commonest other class in
+    the bar's label.
+
+    Args:
+        table: the robustness table (preset, perturbation, in_class, samples, fell, passes).
+        path: PNG path.
+        title: figure title.
+    """
+    require(table, ["preset", "perturbation", "in_class", "samples", "other_class", "passes"],
+            "the robustness table")
+    presets = list(dict.fromkeys(table["preset"]))
+    perts = list(dict.fromkeys(table["perturbation"]))
+    fig = figure((9.0, 0.32 * len(perts) + 1.6))
+    for k, preset in enumerate(presets):
+        ax = fig.add_subplot(1, len(presets), k + 1)
+        part = table[table["preset"] == preset].set_index("perturbation").reindex(perts)
+        y = np.arange(len(perts))
+        share = part["in_class"] / part["samples"]
+        colors = ["#009E73" if p else "#D55E00" for p in part["passes"]]
+        ax.barh(y, share, color=colors)
+        ax.axvline(0.9, color="0.3", ls="--", lw=0.8)
+        for yi, (n, s, o) in enumerate(zip(part["in_class"], part["samples"],
+                                           part["other_class"])):
+            ax.text(0.02, yi, f"{int(n)}/{int(s)}" + (f", others mostly {o}" if o else ""),
+                    va="center", fontsize=7, color="white" if n / s > 0.25 else "black")
+        ax.set_yticks(y, perts if k == 0 else [""] * len(perts), fontsize=7)
+        ax.invert_yaxis()
+        ax.set_xlim(0, 1)
+        ax.set_xlabel(f"share of samples in class '{preset}'")
+        ax.set_title(f"{preset} preset", fontsize=9)
+    fig.suptitle(title, fontsize=10)
+    return save(fig, path)

@@ -1,0 +1,191 @@
+"""Robustness of the model reading in force: do the presets keep their gaits when the unknowns move?
+
+The paper gives the springs S and the rhythm C but not the strings' exact lengths nor the
+ground's stiffness (docs/calibration.md). A reading whose gaits hold only at millimetre-tuned
+strings cannot be cited, so this report perturbs each of them within what a builder could not
+tell apart and counts, for both presets, the friction samples that keep the preset's class:
+
+- each spring's string 2 mm longer and 2 mm shorter (one spring at a time, then all four
+  together), through the design key "U.string_N<s>" (`sim.simulator.UNKNOWNS`: cutting a string
+  for a natural length 2 mm shorter lengthens it by 2 mm);
+- the ground stiffness k of Eq. (5) at 0.5x and 1.5x ("U.ground_k").
+
+Every perturbation of both presets on every friction sample is one batched call (the keys are
+data), and the unperturbed rows are the presets as every command simulates them. A reading
+passes a perturbation when the preset keeps its class on at least `PASS_SHARE` of the samples.
+
+`fall_bands` reads a Fig. 7 study's summary: the preferred offset, whether it is interior, and
+how far it lies from the nearest offset where `FALL_BAND` or more of the samples fall.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import jax
+import numpy as np
+import pandas as pd
+
+from biped_opt import params
+from biped_opt.problems import batches
+from biped_opt.sim import model, simulator as sim
+
+PRESETS = ("walk", "run")
+STRING_STEP = 0.002  # m: a string's length is known to about this (a knot, a crimp)
+GROUND_FACTORS = (0.5, 1.5)  # Eq. (5)'s k is not given; +/-50 % spans the readings of docs/model.md
+PASS_SHARE = 0.9  # a preset keeps its class on at least 9 of 10 samples
+FALL_BAND = 0.4  # an offset where this share of samples or more falls is a fall band
+COLUMNS = ("preset", "perturbation", "key", "value", "samples", "in_class", "share", "passes",
+           "backward", "fell", "other_class", "speed_mean", "speed_std")
+
+
+@dataclasses.dataclass(frozen=True)
+class RobustnessConfig:
+    """frictions: samples per (preset, perturbation), drawn from PRNGKey(seed) as the paper's
+    ten (`simulate`'s draw); duration [s]; engine (None: `SimConfig`'s default)."""
+
+    frictions: int = 10
+    duration: float = 10.0
+    seed: int = 0
+    engine: str | None = None
+
+    def sim_config(self) -> sim.SimConfig:
+        kw = {} if self.engine is None else {"engine": self.engine}
+        return sim.SimConfig.for_duration(self.duration, **kw)
+
+
+def perturbations(geometry: model.Geometry = model.Geometry()) -> list[tuple[str, dict]]:
+    """(name, design keys) of each perturbation, the unperturbed "none" first."""
+    ref = model.preset(geometry.string_reference) if geometry.string_reference else None
+    out = [("none", {})]
+    if ref is not None:
+        n = {s: float(ref[f"S.N{s}"]) for s in model.SPRINGS}
+        for sign, word in ((-1, "longer"), (1, "shorter")):
+            for s in model.SPRINGS:
+                out.append((f"string S{s} {STRING_STEP * 1e3:g} mm {word}",
+                            {f"U.string_N{s}": n[s] + sign * STRING_STEP}))
+            out.append((f"all strings {STRING_STEP * 1e3:g} mm {word}",
+                        {f"U.string_N{s}": n[s] + sign * STRING_STEP for s in model.SPRINGS}))
+    k = sim.unknown_default(geometry, "ground_k")
+    out += [(f"ground k x{f:g}", {"U.ground_k": k * f}) for f in GROUND_FACTORS]
+    return out
+
+
+def _designs(geometry: model.Geometry) -> tuple[pd.DataFrame, dict]:
+    """The (preset, perturbation) rows and their designs dict {key: (d,)}: every design carries
+    every perturbed key (the unperturbed ones at their defaults), so one compile serves all."""
+    perts = perturbations(geometry)
+    keys = sorted({k for _, kv in perts for k in kv})
+    defaults = {}
+    for k in keys:
+        name = k[2:]
+        if name.startswith("string_N"):
+            defaults[k] = float(model.preset(geometry.string_reference)[f"S.N{name[-2:]}"])
+        else:
+            defaults[k] = sim.unknown_default(geometry, name)
+    rows, designs = [], {}
+    for preset in PRESETS:
+        p = params.preset(preset)
+        for name, kv in perts:
+            d = {**p, **defaults, **kv}
+            changed = next(iter(kv.items()), ("", np.nan))
+            rows.append({"preset": preset, "perturbation": name,
+                         "key": changed[0] if len(kv) == 1 else ("" if not kv else "U.string_N*"),
+                         "value": float(changed[1]) if len(kv) == 1 else np.nan})
+            for k, v in d.items():
+                if k in params.DESIGN_NAMES or k.startswith("U."):
+                    designs.setdefault(k, []).append(float(v))
+    return pd.DataFrame(rows), {k: np.asarray(v) for k, v in designs.items()}
+
+
+def run(cfg: RobustnessConfig, geometry: model.Geometry = model.Geometry(),
+        progress_fn: Callable[[str], None] = lambda msg: None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Simulate every perturbation of both presets on `cfg.frictions` samples.
+
+    Returns (table, worlds): one row per (preset, perturbation) with `COLUMNS` (share: the
+    fraction of samples in the preset's class; passes: share >= PASS_SHARE; backward: samples in
+    class with a mean speed <= 0; fell: samples that fell or diverged; other_class: the
+    commonest class of the samples out of class ("" if none); speeds over the samples in class,
+    m/s), and one row per world.
+    """
+    rows, designs = _designs(geometry)
+    fr = batches.sample_friction(jax.random.PRNGKey(cfg.seed), cfg.frictions)
+    batch = batches.cross(designs, fr)
+    progress_fn(f"{len(rows)} designs x {cfg.frictions} frictions = {len(rows) * cfg.frictions} "
+                f"worlds of {cfg.duration:g} s")
+    out = sim.evaluate_np(cfg.sim_config(), batch)
+    worlds = rows.loc[rows.index.repeat(cfg.frictions)].reset_index(drop=True)
+    worlds["mu_stick"], worlds["mu_slide"] = batch["mu_stick"], batch["mu_slide"]
+    worlds["gait"], worlds["speed"] = out["gait"], out["speed"]
+    table = summarise(worlds)
+    return table, worlds
+
+
+def summarise(worlds: pd.DataFrame) -> pd.DataFrame:
+    """One row per (preset, perturbation) of a worlds table (columns preset, perturbation, key,
+    value, gait, speed), in the worlds' order."""
+    recs = []
+    for (preset, pert), g in worlds.groupby(["preset", "perturbation"], sort=False):
+        keep = g["gait"] == params.PRESET_GAIT[preset]
+        v = g.loc[keep, "speed"].to_numpy(float)
+        share = float(keep.mean())
+        others = g.loc[~keep, "gait"]
+        recs.append({"preset": preset, "perturbation": pert, "key": g["key"].iloc[0],
+                     "value": g["value"].iloc[0], "samples": len(g), "in_class": int(keep.sum()),
+                     "share": share, "passes": share >= PASS_SHARE - 1e-12,
+                     "backward": int((v <= 0).sum()),
+                     "fell": int(g["gait"].isin(["fall", "diverged"]).sum()),
+                     "other_class": str(others.mode().iloc[0]) if len(others) else "",
+                     "speed_mean": float(v.mean()) if len(v) else np.nan,
+                     "speed_std": float(v.std(ddof=1)) if len(v) > 1 else np.nan})
+    return pd.DataFrame(recs, columns=list(COLUMNS))
+
+
+def fall_bands(summary: pd.DataFrame, param: str, gait: str) -> dict:
+    """Where a Fig. 7 sweep's preferred value lies against its fall bands.
+
+    Args:
+      summary: a study's summary (one row per swept value: `param`, speed_mean, gait_majority,
+        fall_rate).
+      param: the swept column (e.g. "C.B").
+      gait: the class whose preferred value is asked for.
+
+    Returns:
+      {"preferred": value of maximum mean speed among rows of majority `gait` (NaN if none),
+       "speed": its mean speed (m/s), "interior": not at either end of the sweep,
+       "nearest_fall_band": the swept value nearest to it with fall_rate >= FALL_BAND (NaN if
+       none), "distance": |preferred - nearest| (inf if none), "next_to_fall_band": the nearest
+       fall band is the preferred value's neighbour in the sweep or the value itself,
+       "bands": [lo, hi] of each contiguous run of fall-band values}.
+    """
+    s = summary.sort_values(param).reset_index(drop=True)
+    x = s[param].to_numpy(float)
+    rows = s[(s["gait_majority"] == gait) & np.isfinite(s["speed_mean"])]
+    falls = s["fall_rate"].to_numpy(float) >= FALL_BAND
+    bands, start = [], None
+    for i, f in enumerate(falls):
+        if f and start is None:
+            start = i
+        if start is not None and (not f or i == len(falls) - 1):
+            end = i if f else i - 1
+            bands.append([float(x[start]), float(x[end])])
+            start = None
+    if not len(rows):
+        return {"preferred": np.nan, "speed": np.nan, "interior": False,
+                "nearest_fall_band": np.nan, "distance": np.inf, "next_to_fall_band": False,
+                "speed_std": np.nan, "bands": bands}
+    best = rows.loc[rows["speed_mean"].idxmax()]
+    i = int(best.name)
+    pref = float(best[param])
+    fall_x = x[falls]
+    if len(fall_x):
+        j = int(np.argmin(np.abs(fall_x - pref)))
+        nearest, dist = float(fall_x[j]), float(abs(fall_x[j] - pref))
+        idx = int(np.flatnonzero(falls)[j])
+        adjacent = abs(idx - i) <= 1
+    else:
+        nearest, dist, adjacent = np.nan, np.inf, False
+    return {"preferred": pref, "speed": float(best["speed_mean"]),
+            "interior": 0 < i < len(s) - 1, "nearest_fall_band": nearest, "distance": dist,
+            "next_to_fall_band": adjacent, "speed_std": float(best["speed_std"]),
+            "bands": bands}

@@ -1,0 +1,106 @@
+"""`python -m biped_opt.robustness`: do the presets keep their gaits when the model's unknowns move?
+
+Both presets on the paper's friction samples, each string 2 mm longer and shorter (one at a
+time, then all four) and the ground stiffness k of Eq. (5) at 0.5x and 1.5x, in one batched call
+(`biped_opt.experiments.robustness`). A perturbation passes when the preset keeps its class on at
+least 9 of 10 samples. With --studies, each Fig. 7 study's preferred offset is placed against
+its fall bands (offsets where 40 % or more of the samples fall).
+
+A plain run writes runs/robustness/; the committed results/robustness/ come from `make
+robustness`. Outputs: table.parquet/.csv (one row per preset x perturbation), worlds.parquet/.csv
+(one row per world), fall_bands.csv (with --studies), robustness.png, config.json.
+
+Examples:
+  python -m biped_opt.robustness
+  python -m biped_opt.robustness --frictions 4 --duration 4 --out runs/robustness-quick
+  python -m biped_opt.robustness --studies results/studies --out results/robustness
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import pathlib
+import sys
+import time
+
+import pandas as pd
+
+from biped_opt import cli, io
+from biped_opt.params import ParamError
+
+RUNS = pathlib.Path("runs/robustness")
+SWEEPS = {"walk": "walk_speed", "run": "run_speed"}  # the Fig. 7 studies under --studies
+
+
+def parser() -> argparse.ArgumentParser:
+    p = cli.ArgumentParser(prog="python -m biped_opt.robustness", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    cli.add_rollout_args(p, duration=10.0, frictions=10, dt=False)
+    cli.add_engine_arg(p)
+    p.add_argument("--studies", default=None, metavar="DIR",
+                   help="folder of the Fig. 7 studies (walk_speed/, run_speed/ with "
+                        "summary.parquet) for the fall-band check (default: none)")
+    p.add_argument("--out", default=str(RUNS), help=f"output folder (default {RUNS})")
+    return p
+
+
+def _check(a) -> None:
+    if not (math.isfinite(a.duration) and 0.5 <= a.duration <= 120):
+        raise ParamError(f"--duration {a.duration} must be a number of seconds in 0.5..120")
+    if not 2 <= a.frictions <= 1000:
+        raise ParamError(f"--frictions {a.frictions} must be in 2..1000")
+    if a.studies is not None and not pathlib.Path(a.studies).is_dir():
+        raise ParamError(f"--studies {a.studies!r} is not a folder")
+
+
+def _bands(studies: pathlib.Path) -> pd.DataFrame:
+    from biped_opt.experiments import robustness as exp
+
+    rows = []
+    for gait, name in SWEEPS.items():
+        s = io.load_table(studies / name / "summary.parquet")
+        b = exp.fall_bands(s, "C.B", gait)
+        rows.append({"gait": gait, "study": name, **{k: v for k, v in b.items() if k != "bands"},
+                     "bands": "; ".join(f"{lo:g}..{hi:g}" for lo, hi in b["bands"])})
+    return pd.DataFrame(rows)
+
+
+def main(argv=None) -> int:
+    a = parser().parse_args(argv)
+    with cli.user_errors():
+        _check(a)
+        out = pathlib.Path(a.out)
+        out.mkdir(parents=True, exist_ok=True)
+        cli.setup_jax()
+        from biped_opt import viz
+        from biped_opt.experiments import robustness as exp
+
+        cfg = exp.RobustnessConfig(frictions=a.frictions, duration=a.duration, seed=a.seed,
+                                   engine=a.engine)
+        t0 = time.time()
+        table, worlds = exp.run(cfg, progress_fn=lambda m: print(m, file=sys.stderr))
+        wall = time.time() - t0
+        io.write_table(table, out / "table")
+        io.write_table(worlds, out / "worlds")
+        io.write_json(out / "config.json", {**dataclasses.asdict(cfg), "device": cli.device_name(),
+                                            "wall_s": round(wall, 1)})
+        viz.robustness_figure(table, out / "robustness.png",
+                              f"Robustness of the presets ({cfg.frictions} frictions, "
+                              f"{cfg.duration:g} s)")
+        with pd.option_context("display.width", 160):
+            print(table[["preset", "perturbation", "in_class", "samples", "passes", "fell",
+                         "speed_mean"]].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        if a.studies:
+            bands = _bands(pathlib.Path(a.studies))
+            io.atomic_write_text(out / "fall_bands.csv", bands.to_csv(index=False))
+            print(bands.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        n_pass = int(table["passes"].sum())
+        print(f"{n_pass} of {len(table)} (preset, perturbation) rows keep the class on >= "
+              f"{exp.PASS_SHARE:.0%} of samples; {len(worlds)} worlds in {wall:.1f} s on "
+              f"{cli.device_name()}; wrote {out}/", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

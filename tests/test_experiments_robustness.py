@@ -1,0 +1,76 @@
+"""The robustness report: its perturbations, the traced string rule it relies on, fall bands."""
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+import pytest
+
+from biped_opt import robustness as command
+from biped_opt.experiments import robustness as rob
+from biped_opt.sim import model, simulator as sim
+from tests.cli_checks import one_error_line
+
+
+def test_perturbations_move_each_string_and_the_ground_by_the_stated_amounts():
+    g = model.Geometry()
+    perts = dict(rob.perturbations(g))
+    assert len(perts) == 1 + 2 * (4 + 1) + 2 and perts["none"] == {}
+    ref = model.preset(g.string_reference)
+    assert perts["string S21 2 mm longer"] == {"U.string_N21": pytest.approx(ref["S.N21"] - 0.002)}
+    assert perts["ground k x0.5"] == {"U.ground_k": pytest.approx(0.5 * g.ground_k)}
+    # Cutting a string for a natural length 2 mm shorter makes the string 2 mm longer, and the
+    # default keys reproduce the model's own strings (model.string_lengths).
+    base = {f"U.string_N{s}": ref[f"S.N{s}"] for s in model.SPRINGS}
+    plain = sim._strings({}, g, jnp.float32)
+    np.testing.assert_allclose(sim._strings(base, g, jnp.float32), plain, atol=2e-6)
+    moved = sim._strings({**base, **perts["string S21 2 mm longer"]}, g, jnp.float32)
+    np.testing.assert_allclose(moved - plain, [0, 0, 0.002, 0], atol=2e-6)
+
+
+def test_every_perturbation_of_both_presets_is_simulated_and_the_keys_take_effect():
+    cfg = rob.RobustnessConfig(frictions=2, duration=0.6)
+    table, worlds = rob.run(cfg)
+    assert list(table.columns) == list(rob.COLUMNS)
+    assert len(table) == 2 * len(rob.perturbations()) and len(worlds) == 2 * len(table)
+    # every row has its designs' keys (the "none" rows at the defaults, whose strings are the
+    # model's own: test above), frictions from PRNGKey(seed) as the paper's ten
+    assert set(worlds.groupby(["preset", "perturbation"]).size()) == {2}
+    # a perturbation changes the motion (the keys reach the simulator)
+    walk = worlds[worlds["preset"] == "walk"].groupby("perturbation", sort=False)["speed"].mean()
+    assert abs(walk["all strings 2 mm shorter"] - walk["none"]) > 1e-3
+    assert abs(walk["ground k x1.5"] - walk["none"]) > 1e-5
+
+
+def test_summary_counts_the_class_falls_and_direction():
+    worlds = pd.DataFrame({
+        "preset": ["run"] * 10, "perturbation": ["x"] * 10, "key": ["U.ground_k"] * 10,
+        "value": [1.0] * 10, "gait": ["run"] * 8 + ["fall", "hop"],
+        "speed": [0.5] * 7 + [-0.2, 0.0, 0.3]})
+    row = rob.summarise(worlds).iloc[0]
+    assert (row["in_class"], row["samples"], row["fell"], row["backward"]) == (8, 10, 1, 1)
+    assert row["share"] == pytest.approx(0.8) and not row["passes"]
+    assert row["other_class"] in ("fall", "hop")
+    assert row["speed_mean"] == pytest.approx((0.5 * 7 - 0.2) / 8)
+
+
+def test_fall_bands_find_the_preferred_offset_and_its_nearest_band():
+    b = np.arange(-5.0, 5.5, 1.0)  # 11 offsets
+    speed = 1.0 - np.abs(b - 1.0) / 10
+    fall = np.where((b >= 3) | (b == -5), 0.5, 0.0)
+    gait = np.where(fall >= 0.4, "fall", "run")
+    s = pd.DataFrame({"C.B": b, "speed_mean": speed, "speed_std": 0.01, "gait_majority": gait,
+                      "fall_rate": fall})
+    out = rob.fall_bands(s, "C.B", "run")
+    assert out["preferred"] == 1.0 and out["interior"]
+    assert out["bands"] == [[-5.0, -5.0], [3.0, 5.0]]
+    assert out["nearest_fall_band"] == 3.0 and out["distance"] == 2.0
+    assert not out["next_to_fall_band"]
+    s.loc[s["C.B"] == 2.0, "fall_rate"] = 0.4
+    assert rob.fall_bands(s, "C.B", "run")["next_to_fall_band"]
+    assert np.isnan(rob.fall_bands(s, "C.B", "walk")["preferred"])
+
+
+@pytest.mark.parametrize("argv, what", [(["--duration", "nan"], "--duration"),
+                                        (["--frictions", "1"], "--frictions"),
+                                        (["--studies", "/no/such/folder"], "--studies")])
+def test_bad_input_is_one_line_and_exit_2(capsys, argv, what):
+    assert what in one_error_line(capsys, command.main, argv)
