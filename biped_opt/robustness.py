@@ -83,8 +83,7 @@ def main(argv=None) -> int:
         wall = time.time() - t0
         io.write_table(table, out / "table")
         io.write_table(worlds, out / "worlds")
-        io.write_json(out / "config.json", {**dataclasses.asdict(cfg), "device": cli.device_name(),
-                                            "wall_s": round(wall, 1)})
+        io.write_json(out / "config.json", {**dataclasses.asdict(cfg), "device": cli.device_name()})
         viz.robustness_figure(table, out / "robustness.png",
                               f"Robustness of the presets ({cfg.frictions} frictions, "
                               f"{cfg.duration:g} s)")
