@@ -139,3 +139,24 @@ def test_command_lists_the_space_and_refuses_bad_input_with_exit_2(capsys):
         assert e.value.code == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and word in err[0], err
+
+
+def test_conflicts_are_criteria_met_apart_but_never_together():
+    import pandas as pd
+
+    s = pd.DataFrame({
+        "reading": ["A", "A", "B", "B"], "preset": ["walk", "run", "walk", "run"],
+        "criteria_met": [1, 1, 1, 0], "criteria": [2, 1, 2, 1],
+        "heel share": [1.0, None, 0.0, None], "humps": [0.5, None, 1.0, None],
+        "flight": [None, 1.0, None, 0.2], "speed_mean": [0.3, 0.6, 0.2, 0.1],
+        "both_classes": [True, True, True, True]})
+    t = cal.conflicts(s).set_index(["a", "b"])
+    assert len(t) == 3  # three criteria, three pairs
+    heel_humps = t.loc[("walk: heel share", "walk: humps")]
+    assert (heel_humps["met_a"], heel_humps["met_b"], heel_humps["met_both"]) == (1, 1, 0)
+    assert heel_humps["conflict"]
+    heel_flight = t.loc[("walk: heel share", "run: flight")]
+    assert heel_flight["met_both"] == 1 and not heel_flight["conflict"]
+    humps_flight = t.loc[("walk: humps", "run: flight")]  # B has the humps, A the flight
+    assert humps_flight["met_both"] == 0 and humps_flight["conflict"]
+    assert cal.conflicts(s)["conflict"].iloc[0]  # conflicts first

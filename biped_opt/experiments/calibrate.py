@@ -393,6 +393,41 @@ def summarise(checks: pd.DataFrame) -> pd.DataFrame:
     return out.reset_index(drop=True)
 
 
+def conflicts(summary: pd.DataFrame) -> pd.DataFrame:
+    """Which of the paper's criteria no reading meets together.
+
+    A criterion is met by a reading when it holds on every sample of its preset (share 1 in
+    `summarise`'s table). For each pair of criteria (of either preset, named "preset:
+    criterion"), the readings meeting each and both; a pair that readings meet apart but none
+    together is a conflict under the readings checked, a criterion no reading meets is unmet.
+
+    Returns:
+      one row per pair (a, b), a before b in the summary's column order: a, b, met_a, met_b,
+      met_both (readings), conflict (met_a > 0, met_b > 0, met_both == 0), sorted conflicts
+      first, then by met_both.
+    """
+    skip = {"reading", "preset", "criteria_met", "criteria", "speed_mean", "both_classes"}
+    cols = [c for c in summary.columns if c not in skip]
+    met = {}
+    for preset in PRESETS:
+        part = summary[summary["preset"] == preset].set_index("reading")
+        for c in cols:
+            if part[c].notna().any():
+                met[f"{preset}: {c}"] = part[c] == 1.0
+    names = list(met)
+    frame = pd.DataFrame(met).fillna(False).astype(bool)
+    rows = []
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            na, nb = int(frame[a].sum()), int(frame[b].sum())
+            both = int((frame[a] & frame[b]).sum())
+            rows.append({"a": a, "b": b, "met_a": na, "met_b": nb, "met_both": both,
+                         "conflict": na > 0 and nb > 0 and both == 0})
+    out = pd.DataFrame(rows, columns=["a", "b", "met_a", "met_b", "met_both", "conflict"])
+    return out.sort_values(["conflict", "met_both"], ascending=[False, True],
+                           kind="stable").reset_index(drop=True)
+
+
 def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
         progress_fn: Callable[[int, dict], None] = lambda *a: None,
         check_fn: Callable[[str], None] = lambda *a: None) -> dict[str, pd.DataFrame]:
@@ -403,6 +438,7 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
       checks.parquet/.csv   tidy: reading, preset, sample, gait, criterion, feature, value, passed
       summary.parquet/.csv  per reading and preset: criteria met on every sample and each
                         criterion's share of samples (`summarise`), best first
+      conflicts.csv     pairs of criteria no reading meets together (`conflicts`)
       config.json       the config and the space
       criteria.png      the best readings' criteria as a heat map (`viz.calibration`)
 
@@ -431,6 +467,7 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
     io.write_table(table, out / "search")
     io.write_table(checks, out / "checks")
     io.write_table(summary, out / "summary")
+    io.atomic_write_text(out / "conflicts.csv", conflicts(summary).to_csv(index=False))
     io.write_json(out / "config.json", cfg.to_dict())
     criteria_map(summary, out / "criteria.png")
     ck.finish()
