@@ -60,6 +60,9 @@ def parser():
     p.add_argument("--fresh", action="store_true",
                    help="discard an unfinished run's checkpoint in --out and start over")
     p.add_argument("--no-floquet", action="store_true", help="skip the Floquet multipliers")
+    p.add_argument("--no-periodic", dest="periodic", action="store_false",
+                   help="leave periodicity out of the fitness (default: + 1 tier without a "
+                        "period-one orbit, + 0.5 with an unstable one, per gait)")
     p.add_argument("--seed-front", metavar="DIR", default=D.seed_front,
                    help="start from the best pairing of a Pareto map's Floquet-stable walk and run "
                         "members (one body's springs and control, the other gait's control), e.g. "

@@ -42,7 +42,7 @@ def test_fitness_formula_on_synthetic_metrics(monkeypatch):
         return m
 
     monkeypatch.setattr(sim, "evaluate", fake_evaluate)
-    f = onebody.make_fitness(sim.SimConfig(duration=0.1), F)
+    f = onebody.make_fitness(sim.SimConfig(duration=0.1), F, periodic=False)
     fit = np.asarray(f(jax.random.PRNGKey(0), jnp.zeros((pop, 18))))
     # cand 0: -(0.3) + 10*0 - 0.6 + 10*0.1 = 0.1
     assert abs(fit[0] - 0.1) < 1e-5
@@ -52,6 +52,24 @@ def test_fitness_formula_on_synthetic_metrics(monkeypatch):
     # cand 2: the walking control runs -> wrong gait +200
     assert abs(fit[2] - (200 + 0.1)) < 1e-3
     assert np.argsort(fit).tolist() == [0, 2, 1]
+
+    # The periodicity tiers, per (candidate, gait) at the centre friction: a stable orbit adds
+    # nothing, an unstable one 0.5 tier, none (NaN: residual too large, a fall) one tier.
+    mults = jnp.array([0.4, 0.9, 1.3, jnp.nan, 0.2, 0.2])  # (cand 0 walk, cand 0 run, ...)
+    seen = {}
+
+    def fake_floquet(cfg, batch, max_residual=None, **kw):
+        seen["batch"], seen["max_residual"] = batch, max_residual
+        return mults
+
+    monkeypatch.setattr(onebody.period_map, "floquet_values", fake_floquet)
+    fp = np.asarray(onebody.make_fitness(sim.SimConfig(duration=0.1), F)(
+        jax.random.PRNGKey(0), jnp.zeros((pop, 18))))
+    np.testing.assert_allclose(fp - fit, [0.0, 50.0 + 100.0, 0.0], atol=1e-3)
+    assert seen["max_residual"] == onebody.PERIODIC_RESIDUAL
+    # one world per (candidate, gait), at the centre of the paper's friction ranges
+    np.testing.assert_allclose(seen["batch"]["mu_stick"], 0.75, atol=1e-6)
+    assert seen["batch"]["C.w"].shape == (2 * pop,)
 
 
 def test_front_pairs_pair_each_stable_body_with_the_other_gaits_controls():

@@ -7,7 +7,11 @@ vector in the bounds of `params.SEARCH_BOUNDS`. The fitness (minimised) of a can
 
 with tier_g = `objectives.tiers` of gait g's worlds (4 for a fall or divergence on any friction
 sample, 2 for some sample not of class g), speed_g the mean speed (m/s, falls as 0, clipped to
-+-5) and spread_g its standard deviation across the samples (the paper's stability). Then, for
++-5) and spread_g its standard deviation across the samples (the paper's stability). With
+`periodic` (the default) the tier also asks for a period-one gait: + 1 where gait g has no
+period-one orbit at the centre of the friction ranges (Newton's stroboscopic residual above
+`PERIODIC_RESIDUAL`, `period_map.floquet_values`), + 0.5 where it has one that is unstable
+(largest Floquet multiplier >= 1). Then, for
 the best body: the Floquet multipliers of both gaits and a walk-to-run transition map (the
 control interpolated linearly from C1 to C2). `run_onebody` writes the outputs; it reports
 through `progress_fn(record)` after every generation and owns no terminal.
@@ -35,6 +39,7 @@ S_NAMES = params.S_NAMES
 C_NAMES = params.C_NAMES
 NAMES = S_NAMES + tuple(f"C1.{n[2:]}" for n in C_NAMES) + tuple(f"C2.{n[2:]}" for n in C_NAMES)
 GAITS = ("walk", "run")  # C1, C2
+PERIODIC_RESIDUAL = 1e-3  # max |P(z) - z| of a period-one orbit in the float32 fitness (m, rad, m/s)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,7 +47,8 @@ class OneBodyConfig:
     """Everything the one-body search's numbers depend on (flags of `python -m
     biped_opt.onebody`): budget (candidates; None: 3000 on a GPU, 48 on the CPU), popsize
     (None: 4 + 3 ln 18), IPOP restarts, sigma0 (fraction of the bounds), frictions (samples per
-    candidate and gait), duration (s), seed, no_floquet (skip the multipliers), seed_front (a
+    candidate and gait), duration (s), seed, no_floquet (skip the multipliers), periodic (the
+    periodicity tiers in the fitness, module docstring), seed_front (a
     Pareto map's folder to seed the start from, or None), engine (the simulator's, "planar" or
     "mjx"; None: the simulator's default, planar)."""
 
@@ -54,6 +60,7 @@ class OneBodyConfig:
     duration: float = 10.0
     seed: int = 0
     no_floquet: bool = False
+    periodic: bool = True
     seed_front: str | None = None
     engine: str | None = None
 
@@ -125,9 +132,10 @@ def start_point() -> np.ndarray:
     return np.array([r[n] for n in S_NAMES] + [w[n] for n in C_NAMES] + [r[n] for n in C_NAMES])
 
 
-def make_fitness(cfg: sim.SimConfig, n_friction: int) -> Callable:
+def make_fitness(cfg: sim.SimConfig, n_friction: int, periodic: bool = True) -> Callable:
     """The fitness f(key, x (pop, 18)) -> (pop,) of the module docstring (minimised); key
-    draws the generation's friction samples, the same for every candidate and both gaits."""
+    draws the generation's friction samples, the same for every candidate and both gaits;
+    `periodic` adds the periodicity tiers (one Floquet analysis per candidate and gait)."""
 
     def f(key, x):
         pop = x.shape[0]
@@ -140,14 +148,27 @@ def make_fitness(cfg: sim.SimConfig, n_friction: int) -> Callable:
         m = {k: v.reshape(pop, 2, n_friction) for k, v in m.items()}
         g = metrics.classify_index(m, cfg.metric)
         total = 0.0
+        if periodic:
+            mult = periodicity_tier(cfg, designs, x.dtype).reshape(pop, 2)
         for j, gait in enumerate(GAITS):
             mj = {k: v[:, j] for k, v in m.items()}
             sp = objectives.speeds(mj)
-            total = total + objectives.TIER * objectives.tiers(mj, g[:, j], gait) \
+            tier = objectives.tiers(mj, g[:, j], gait) + (mult[:, j] if periodic else 0.0)
+            total = total + objectives.TIER * tier \
                 - jnp.clip(jnp.mean(sp, -1), -5, 5) + 10.0 * jnp.std(sp, -1)
         return total
 
     return f
+
+
+def periodicity_tier(cfg: sim.SimConfig, designs: dict, dtype) -> jax.Array:
+    """(d,) tier of each design at the centre of the friction ranges: 1 without a period-one
+    orbit (residual above PERIODIC_RESIDUAL, a fall while settling, a divergence), 0.5 with an
+    unstable one (largest Floquet multiplier >= 1), 0 with a stable one."""
+    centre = {k: jnp.full((1,), 0.5 * (a + b), dtype) for k, (a, b) in params.FRICTION_RANGE.items()}
+    mm = period_map.floquet_values(cfg, batches.cross(designs, centre),
+                                   max_residual=PERIODIC_RESIDUAL)
+    return jnp.where(jnp.isfinite(mm), jnp.where(mm >= 1.0, 0.5, 0.0), 1.0)
 
 
 def front_pairs(front: pd.DataFrame) -> np.ndarray:
@@ -238,7 +259,7 @@ def run_onebody(cfg: OneBodyConfig, out_dir, *, resume: bool = False, fresh: boo
     scfg = cfg.sim_config()
     lo, hi = bounds()
     x0 = np.clip(start_point(), lo, hi)
-    f = make_fitness(scfg, cfg.frictions)
+    f = make_fitness(scfg, cfg.frictions, cfg.periodic)
     if cfg.seed_front and log.state is None:
         front = io.load_table(pathlib.Path(cfg.seed_front) / "front.parquet")
         pairs = front_pairs(front)
