@@ -29,7 +29,7 @@ class MetricConfig:
     # second-order filter, two cascaded first-order stages, -3 dB at peak_fc): the usual 20-50 Hz
     # low-pass of force-plate data in gait analysis (the paper's Kistler data "were filtered").
     # Contact events keep the fast grf_tau filter. peak_fc <= 0 counts peaks on the event filter.
-    peak_fc: float = 20.0  # Hz (docs/calibration.md, pass 2, M1)
+    peak_fc: float = 20.0  # Hz (docs/calibration.md, M1)
     fall_height: float = 0.55  # fraction of the standing hip height
     knee_fold: float = 135.0  # degrees of knee flexion that count as a folded leg
     stand_speed: float = 0.02  # m/s: slower than this is "stand"

@@ -58,7 +58,7 @@ class Geometry:
     gastro_origin: float = 0.030  # l8: gastrocnemius origin above the knee, on the thigh
     thigh: float = 0.100  # l9: hip -> knee
     # l10, l11: hip->shank spring origins in front of / behind the hip axis: the appendix's 0.040
-    # (Table I's "spring attach. 0.02 m" gives no run; docs/calibration.md, pass 2).
+    # (Table I's "spring attach. 0.02 m" gives no run; docs/calibration.md, C2).
     hip_front: float = 0.040
     hip_back: float = 0.040
     # Masses (appendix W): w1..w3 are both legs' thighs, shanks and feet together, w4 the body,
@@ -79,7 +79,7 @@ class Geometry:
     # Where each string is tied (m; order S11, S12, S21, S22, the same on both legs): moving a
     # tie point along the spring's line of action lengthens the string by d, so d < 0 pre-tensions
     # the spring at the reference pose. Calibrated by CMA-ES with both presets scored together
-    # (docs/calibration.md, pass 4; zeros give pass 3's reading R3).
+    # (docs/calibration.md, R6; zeros give reading R3).
     string_offset: tuple[float, float, float, float] = (-0.0045, -0.0020, 0.0030, -0.0080)
     # Sign of the paper's offset B: +1 reads B > 0 as hip flexion (thigh forward), -1 as extension.
     hip_offset_sign: float = 1.0
@@ -110,7 +110,7 @@ class Geometry:
     # Ground, Eq. (5): G_y = k * y^3 * (1 + b * dy/dt), y = penetration / length_unit.
     ground_k: float = 2.5e5  # N
     ground_b: float = 3.3  # s per velocity_unit
-    ground_length_unit: float = 0.04  # m: y in Eq. (5) is depth over the foot length l1
+    ground_length_unit: float = 0.04  # m: y is depth over the foot length l1 (calibration C0)
     ground_velocity_unit: float = 1.0  # m/s
     stiction_stiffness: float = 5000.0  # N/m, tangential anchor spring
     stiction_damping: float = 20.0  # N s/m
