@@ -73,7 +73,7 @@ pareto: $(STAMP)
 	$(PY) -m biped_opt.pareto --out results/pareto $(PARETO_FLAGS)
 
 # The committed results/calibration: the identification of the paper's unknowns over every
-# discrete reading (python -m biped_opt.calibrate --list), at a 2-core CPU's size (about 30 min).
+# discrete reading (python -m biped_opt.calibrate --list), at the 2-core x86 CPU's size (about 9 min).
 # On a GPU: CALIBRATE_FLAGS="--generations 16 --popsize 24 --frictions 3 --duration 6".
 CALIBRATE_FLAGS ?= --generations 6 --popsize 12 --frictions 2 --duration 5 --check-frictions 4 --check-duration 8
 # The committed results/robustness: both presets over +/-2 mm of each string and +/-50 % ground
