@@ -13,8 +13,8 @@ nvidia-smi -L > "$out/device.txt" 2>&1
   $py benchmarks/hlo_kernels.py --batch 610 --engine planar --layout fenced --out "$out/kernels.md"
   $py benchmarks/hlo_kernels.py --batch 610 --engine mjx --out "$out/kernels.md"
 } > "$out/kernels.log" 2>&1
-$py benchmarks/throughput.py --engines planar mjx --batches 610 4096 32768 131072 \
-  --seconds 2 --rounds 2 --variants fenced --c-batch 256 --out "$out/throughput.md" \
+$py benchmarks/throughput.py --engines planar mjx --batches 610 32768 131072 \
+  --seconds 2 --rounds 1 --variants fenced --c-batch 256 --out "$out/throughput.md" \
   > "$out/throughput.log" 2>&1
 for pass in cold warm; do
   s0=$(date +%s.%N)
