@@ -48,3 +48,31 @@ def test_reevaluation_needs_a_key():
     with pytest.raises(ValueError, match="noisy objective"):
         optim.run_random(lambda x: jnp.sum(x**2, -1), BOX, 8, generations=1,
                          key=jax.random.key(0), reevaluate_best=2)
+
+
+@pytest.mark.parametrize("name", ["cma_es", "sep_cma_es"])
+def test_start_incumbent_keeps_a_start_that_no_candidate_beats(name):
+    # The start is the optimum; the candidates of a wide step all lie far from it. With the
+    # start as the first incumbent (elitism) the paired re-evaluation keeps it; without, the
+    # first generation's best replaces it.
+    x0 = np.zeros(3)
+
+    def slightly_noisy(key, x):
+        return jnp.sum(x**2, axis=-1) + 1e-3 * jax.random.normal(key, x.shape[:1], x.dtype)
+
+    def search(start):
+        return optim.run_strategy(name, slightly_noisy, x0, BOX, jax.random.key(1), sigma0=0.8,
+                                  popsize=4, generations=3, reevaluate_best=4,
+                                  start_incumbent=start)
+
+    kept, plain = search(True), search(False)
+    np.testing.assert_array_equal(kept.best_x, x0)
+    assert np.isfinite(kept.best_f)
+    assert true_value(plain.best_x) > 0
+    assert kept.evaluations == plain.evaluations == 3 * (4 + 2 * 4)
+
+
+def test_start_incumbent_needs_reevaluation():
+    with pytest.raises(ValueError, match="reevaluate_best"):
+        optim.run_cmaes(noisy_sphere, np.zeros(3), 0.3, BOX, popsize=4, generations=1,
+                        key=jax.random.key(0), start_incumbent=True)

@@ -54,7 +54,7 @@ from biped_opt.optim.cmaes import (
     default_popsize,
     make_cmaes_generation,
 )
-from biped_opt.optim.driver import SearchResult, reevaluate_incumbent
+from biped_opt.optim.driver import SearchResult, reevaluate_incumbent, with_start_incumbent
 from biped_opt.optim.fidelity import FidelitySchedule, Screening, screened, successive_halving
 from biped_opt.optim.gradient import GradientState, gradient_init, make_gradient_step, run_gradient
 from biped_opt.optim.random import (
@@ -118,6 +118,7 @@ __all__ = [
     "stop_reasons",
     "default_popsize",
     "reevaluate_incumbent",
+    "with_start_incumbent",
     "STRATEGIES",
     "Strategy",
     "StrategyConfig",

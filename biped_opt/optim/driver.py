@@ -146,7 +146,9 @@ def reevaluate_incumbent(f: Callable, keys, x, fitness, before, after):
     both: a paired comparison), and the one with the lower mean becomes best_x, with that
     mean, an estimate on k fresh keys rather than the selected minimum, as best_f. best_f
     may therefore go up from one generation to the next. Before any finite incumbent the
-    generation's best wins whenever its mean is finite.
+    generation's best wins whenever its mean is finite. An incumbent is a finite best_x, scored
+    or not: a state whose best_x was set to the start point (`with_start_incumbent`) but whose
+    best_f is still inf makes the start compete from the first generation on (elitism).
 
     Args:
         f: f(key, x (2, dim)) -> (2,) fitness, lower is better (jax-traceable).
@@ -163,7 +165,7 @@ def reevaluate_incumbent(f: Callable, keys, x, fitness, before, after):
     dtype = after.best_f.dtype
     fitness = jnp.where(jnp.isfinite(fitness), fitness, jnp.inf)
     challenger = jnp.asarray(x[jnp.argmin(fitness)], dtype)
-    has_incumbent = jnp.isfinite(before.best_f)
+    has_incumbent = jnp.all(jnp.isfinite(before.best_x))
     incumbent = jnp.where(has_incumbent, before.best_x, challenger)
     pair = jnp.stack([incumbent, challenger])
     scores = jnp.stack([jnp.asarray(f(k, pair), dtype) for k in keys])  # (k, 2)
@@ -175,6 +177,21 @@ def reevaluate_incumbent(f: Callable, keys, x, fitness, before, after):
         best_f=jnp.where(take, means[1], means[0]),
         evaluations=after.evaluations + 2 * len(keys),
     )
+
+
+def with_start_incumbent(state, x0):
+    """A fresh state whose incumbent is the start point x0 (in the box), not yet scored.
+
+    With re-evaluation (`reevaluate_incumbent`) x0 is then re-scored against the first
+    generation's best on the same fresh keys, and every generation's best must beat the
+    incumbent's mean to replace it: the search never ends worse than its start by that paired
+    comparison. best_f stays inf until the first re-evaluation; without re-evaluation the
+    first finite fitness replaces x0, as for any unscored incumbent.
+    """
+    x0 = jnp.asarray(x0, state.best_x.dtype)
+    if x0.shape != state.best_x.shape:
+        raise ValueError(f"x0 has shape {x0.shape}, the state's best_x {state.best_x.shape}")
+    return state._replace(best_x=x0)
 
 
 @functools.lru_cache(maxsize=128)

@@ -35,6 +35,7 @@ from biped_opt.optim.driver import (
     require_key,
     run_population,
     start_state,
+    with_start_incumbent,
 )
 from biped_opt.optim.termination import stop_reasons
 
@@ -130,6 +131,11 @@ def cmaes_restart(
     return strong(new)
 
 
+def _scored_start(init: Callable, x0) -> Callable:
+    """init() with x0 as the unscored incumbent (`driver.with_start_incumbent`)."""
+    return lambda: with_start_incumbent(init(), x0)
+
+
 def _cma_record(metrics: dict) -> dict:
     rec = record_from_metrics(metrics)
     rec["regime"] = REGIMES[rec["regime"]]
@@ -166,6 +172,7 @@ def run_cmaes(
     restart_from: str = "random",
     jit_objective: bool = True,
     reevaluate_best: int = 0,
+    start_incumbent: bool = False,
     tolfun: float = 1e-11,
     tolx: float = 1e-11,
     tolxup: float = 1e2,
@@ -209,6 +216,9 @@ def run_cmaes(
             and returns numpy arrays; ask and tell stay jitted).
         reevaluate_best: re-score the incumbent on this many fresh keys every generation
             (`driver.reevaluate_incumbent`; needs f(key, x)); 0 to trust single values.
+        start_incumbent: x0 is the incumbent of a fresh state (`driver.with_start_incumbent`):
+            with reevaluate_best it competes from the first generation on (elitism: the
+            result is never worse than x0 by the paired re-evaluation); needs reevaluate_best.
         tolfun, tolx, tolxup, tolconditioncov, tolstagnation, dtype: see `cmaes_init`.
 
     Returns:
@@ -222,6 +232,11 @@ def run_cmaes(
         cmaes_init, key, x0, sigma0, popsize, bounds, tolfun=tolfun, tolx=tolx, tolxup=tolxup,
         tolconditioncov=tolconditioncov, tolstagnation=tolstagnation, dtype=dtype,
     )
+    if start_incumbent and not reevaluate_best:
+        raise ValueError("start_incumbent needs reevaluate_best > 0 (an unscored start would "
+                         "lose to the first finite fitness)")
+    if start_incumbent:
+        init = _scored_start(init, x0)
     state = start_state(state, bounds, init)
     prepare = functools.partial(
         _restart_or_stop, key=key, restarts=restarts, bipop=bipop, restart_from=restart_from

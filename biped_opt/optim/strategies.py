@@ -52,6 +52,7 @@ from biped_opt.optim.driver import (
     require_key,
     run_population,
     start_state,
+    with_start_incumbent,
 )
 from biped_opt.optim.restarts import run_cmaes
 
@@ -299,6 +300,7 @@ def run_strategy(
     restarts: int = 0,
     bipop: bool = False,
     reevaluate_best: int = 0,
+    start_incumbent: bool = False,
     callback: Callable | None = None,
     state=None,
     jit_objective: bool = True,
@@ -328,6 +330,8 @@ def run_strategy(
         restarts, bipop: CMA-ES restarts (only for "cma_es").
         reevaluate_best: re-score the incumbent on this many fresh keys per generation (see
             `driver.compiled_generation`); 0 to trust single evaluations.
+        start_incumbent: x0 is the first incumbent, re-scored from the first generation on
+            (elitism, `driver.with_start_incumbent`); needs reevaluate_best.
         callback: callback(state, record) after every generation.
         state: a state to resume from.
         jit_objective: False for an f that is not jax-traceable (numpy in and out).
@@ -342,9 +346,12 @@ def run_strategy(
     popsize = strategy_popsize(name, popsize, bounds.dim)
     loop = dict(generations=generations, max_evals=max_evals, ftarget=ftarget, callback=callback,
                 jit_objective=jit_objective, reevaluate_best=reevaluate_best)
+    if start_incumbent and not reevaluate_best:
+        raise ValueError("start_incumbent needs reevaluate_best > 0")
     if spec.es_class is None:
         return run_cmaes(f, x0, sigma0, bounds, popsize=popsize, restarts=restarts, bipop=bipop,
-                         key=key, state=state, dtype=dtype, **loop)
+                         key=key, state=state, dtype=dtype, start_incumbent=start_incumbent,
+                         **loop)
     if restarts or bipop:
         raise ValueError(f"restarts are implemented for cma_es only, not {name!r}")
     config = StrategyConfig(
@@ -355,7 +362,11 @@ def run_strategy(
         sigma0=float(sigma0),
         lr=float(spec.default_lr if lr is None else lr) if spec.default_lr is not None else 0.0,
     )
-    state = start_state(state, bounds, lambda: strategy_init(key, x0, bounds, config))
+    def init():
+        fresh = strategy_init(key, x0, bounds, config)
+        return with_start_incumbent(fresh, x0) if start_incumbent else fresh
+
+    state = start_state(state, bounds, init)
     if strategy_name(state) != name:
         raise ValueError(f"the given state is a {strategy_name(state)} state, not {name}")
     return run_population(strategy_method(config), f, key, state, prepare=_diverged, **loop)
