@@ -63,8 +63,10 @@ def parser():
                    help="log: springs log(K), dampers log(1 + D) (default); linear: physical units")
     p.add_argument("--reevaluate", type=int, default=D.reevaluate, metavar="K",
                    help="re-score the incumbent and the generation's best on K fresh friction "
-                        "draws per generation, keep the better mean (cmaes, random; default 0 "
-                        "on the CPU, 2 on a GPU)")
+                        "draws per generation, keep the better mean; cmaes takes the start as the "
+                        "first incumbent, so it never ends worse than it by that comparison "
+                        "(cmaes, random; default 2, 0 for the other methods; measured: "
+                        "benchmarks/search_defaults.csv)")
     p.add_argument("--screen", action="store_true",
                    help="successive halving per generation: every candidate on short rollouts "
                         "(min(2 s, duration/2)) of the first min(3, F/2) friction samples of "
@@ -77,7 +79,9 @@ def parser():
                    help="pin parameters at the start values: S, C, or dotted names "
                         "(comma-separated, repeatable), e.g. --fix S or --fix C.w,S.N11")
     p.add_argument("--budget", type=int, default=D.budget,
-                   help="candidates to evaluate (default: 2000 on a GPU, 96 on the CPU)")
+                   help="candidates to evaluate, re-evaluations included (default: 2000 on a "
+                        "GPU, 240 on the CPU: about 4 minutes on the idle 2-core CPU; measured: "
+                        "benchmarks/search_defaults.csv)")
     p.add_argument("--popsize", type=int, default=D.popsize,
                    help="CMA-ES initial population / random batch (default 4 + 3 ln dim, "
                         "random: 16)")
@@ -86,8 +90,9 @@ def parser():
     p.add_argument("--bipop", action="store_true", help="BIPOP instead of IPOP restarts")
     p.add_argument("--sigma0", type=float, default=D.sigma0,
                    help="initial step of the strategy, fraction of each coordinate's search "
-                        "box width (log scale for springs: 0.2 of ln(40000/100) = a factor "
-                        "3.3; default 0.2)")
+                        "box width (log scale for springs: 0.05 of ln(40000/100) = a factor "
+                        "1.35; default 0.05, a local search around the start: measured against "
+                        "0.2 in benchmarks/search_defaults.csv)")
     cli.add_rollout_args(p, duration=D.duration, frictions=D.frictions,
                          seed_help="seed of the search and frictions")
     cli.add_engine_arg(p)

@@ -12,7 +12,9 @@ from biped_opt.problems import fitness
 from biped_opt.problems.space import make_space
 from cli_checks import one_error_line
 
-TINY = ["--duration", "0.1", "--frictions", "2", "--popsize", "4", "--budget", "8"]
+# --reevaluate 0: two plain generations (the default re-evaluation would make one of 4 + 4).
+TINY = ["--duration", "0.1", "--frictions", "2", "--popsize", "4", "--budget", "8",
+        "--reevaluate", "0"]
 
 
 def _metrics(speed, fell=None):
@@ -198,7 +200,8 @@ def test_config_defaults_and_the_gait_of_the_start():
     assert exp.SearchConfig(method="smoothed", alpha="0.50").alpha == "0.5"
     assert exp.SearchConfig(method="smoothed", alpha="auto").alpha_value is None
     r = exp.resolve(exp.SearchConfig())
-    assert r.budget == 96 and r.reevaluate == 0  # the CPU defaults
+    assert r.budget == 240 and r.reevaluate == 2 and r.sigma0 == 0.05  # the CPU defaults
+    assert exp.resolve(exp.SearchConfig(method="hybrid")).reevaluate == 0  # it takes none
     # The record holds every new field, and from_record inverts it.
     from biped_opt.problems.space import make_space
     from biped_opt import params

@@ -46,10 +46,12 @@ class SearchConfig:
     from_: start point, a preset or a parameter file (None: the preset of gait, else walk);
     fix: parameters pinned at the start (items like "S", "C", "S.K11" or comma lists);
     scale: "log" (springs and dampers on a log scale, `problems.space`) or "linear";
-    budget: full-fidelity candidates (None: `default_budget()`); popsize (None: the method's
-    default); restarts (None: 2 for cma_es, 0 for the other strategies), bipop, sigma0
-    [fraction of the search box's width]: the strategy; reevaluate: re-score the incumbent on
-    this many fresh friction draws per generation (None: `default_reevaluate()`); screen:
+    budget: full-fidelity candidates, re-evaluations included (None: `default_budget()`);
+    popsize (None: the method's default); restarts (None: 2 for cma_es, 0 for the other
+    strategies), bipop, sigma0 [fraction of the search box's width; default 0.05, a local
+    search around the start, measured against 0.2 in benchmarks/search_defaults.csv]: the
+    strategy; reevaluate: re-score the incumbent on this many fresh friction draws per
+    generation, the start being the first incumbent (None: `default_reevaluate()`); screen:
     successive halving (`fitness.screen_schedule`) before the full evaluation; frictions:
     samples per candidate; fixed_friction: the same samples every generation; duration, dt
     [s]; engine: the simulator's ("mjx", "planar"; None: `SimConfig`'s default); speed [m/s]
@@ -72,7 +74,7 @@ class SearchConfig:
     popsize: int | None = None
     restarts: int | None = None
     bipop: bool = False
-    sigma0: float = 0.2
+    sigma0: float = 0.05
     reevaluate: int | None = None
     screen: bool = False
     frictions: int = 10
@@ -200,7 +202,7 @@ def resolve(cfg: SearchConfig) -> SearchConfig:
     """cfg with its device-dependent defaults filled in (budget, reevaluate)."""
     return dataclasses.replace(
         cfg, budget=default_budget() if cfg.budget is None else cfg.budget,
-        reevaluate=default_reevaluate() if cfg.reevaluate is None else cfg.reevaluate)
+        reevaluate=default_reevaluate(cfg.method) if cfg.reevaluate is None else cfg.reevaluate)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -242,16 +244,37 @@ def default_gait(from_: str | None) -> str:
 
 
 def default_budget() -> int:
-    """Candidates for a search without --budget: 2000 on a GPU, 96 on the CPU."""
-    return 2000 if jax.default_backend() != "cpu" else 96
+    """Candidates for a search without --budget: 2000 on a GPU, 240 on the CPU.
+
+    The CPU number is measured (benchmarks/search_defaults.csv, rerun by
+    benchmarks/search_defaults.py): a candidate is 10 rollouts of 10 s at dt 0.25 ms; 240 of
+    them (15 CMA-ES generations of 12 plus 4 re-evaluations each) with start-up, compilation
+    and the final re-evaluation cost 380-440 s of CPU time on the 2-core CPU, about 4 minutes
+    of wall time when it is idle, so a search still ends within 10 minutes at twice that
+    (the csv's wall times, 11-13 minutes, were taken at a load of 6-9, two searches side by
+    side). At 240 with the other defaults, the speed search from the walk preset and the
+    stability search from the run preset beat their presets on 10 fresh samples (see the csv
+    for each seed), where the committed 48-candidate searches at sigma0 0.2 without
+    re-evaluation lost (results/search/speed-walk-cpu, stability-run-cpu). The old 96 dates
+    from before the planar engine made a candidate about ten times cheaper."""
+    return 2000 if jax.default_backend() != "cpu" else 240
 
 
-def default_reevaluate() -> int:
+def default_reevaluate(method: str = "cmaes") -> int:
     """Fresh friction draws the incumbent is re-scored on per generation without --reevaluate:
-    0 on the CPU (each costs two candidates a generation; a CPU budget of 96 cannot spare
-    them), 2 on a GPU (the best then carries a mean over 2 x F fresh samples, not its luckiest
-    draw). A judgement, not a measurement."""
-    return 2 if jax.default_backend() != "cpu" else 0
+    2 for the population methods (cmaes, random) on every device, 0 for the others (they
+    take none). With it cmaes takes the start as the first incumbent (`optim.with_start_incumbent`):
+    a generation's best replaces the incumbent only when its mean over the 2 x F fresh
+    samples is better, so the search never ends worse than its start by that paired
+    comparison, and a lucky draw does not crown a candidate. It costs 4 candidates a
+    generation (a 12-candidate CMA-ES generation of 15 parameters then costs 16). Measured on
+    the 2-core CPU (benchmarks/search_defaults.csv, rerun by benchmarks/search_defaults.py):
+    with sigma0 0.05 and 240 candidates, the stability search from the run preset, seed 0,
+    ends at a speed spread of 0.0064 m/s on 10 fresh samples against the preset's 0.0217,
+    where the committed 48-candidate search at sigma0 0.2 without re-evaluation ended at 0.109
+    against 0.022 (results/search/stability-run-cpu). No run at 240 without re-evaluation was
+    measured: it is kept for the elitism and the winner's curse, not for a measured gain."""
+    return 2 if method in ("cmaes", "random") else 0
 
 
 def start_design(cfg: SearchConfig) -> dict:
@@ -452,11 +475,14 @@ def optimise(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.Sear
         return optim.run_cmaes(f, x0, cfg.sigma0, bounds, popsize=cfg.popsize,
                                max_evals=max_evals, restarts=cfg.restarts, bipop=cfg.bipop,
                                key=key, callback=callback, state=state, restart_from="x0",
-                               reevaluate_best=cfg.reevaluate)
+                               reevaluate_best=cfg.reevaluate,
+                               start_incumbent=cfg.reevaluate > 0)
     if cfg.method == "cmaes":
         return optim.run_strategy(cfg.strategy, f, x0, bounds, key, sigma0=cfg.sigma0,
                                   popsize=cfg.popsize, max_evals=max_evals,
-                                  reevaluate_best=cfg.reevaluate, callback=callback, state=state)
+                                  reevaluate_best=cfg.reevaluate,
+                                  start_incumbent=cfg.reevaluate > 0, callback=callback,
+                                  state=state)
     if cfg.method == "random":
         return optim.run_random(f, bounds, population_size(cfg, bounds.dim), max_evals=max_evals,
                                 key=key, callback=callback, state=state,
