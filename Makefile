@@ -55,12 +55,12 @@ study-one-body: $(STAMP)
 $(STUDY_TARGETS): study-%: $(STAMP)
 	$(PY) -m biped_opt.study studies/$(subst -,_,$*).toml --out results/studies/$(subst -,_,$*) $(STUDY_FLAGS)
 
-# The committed results/search: the README's searches (2-core CPU sizes) and the method comparison.
+# The committed results/search: the README's two searches as a user types them (defaults, seed 0;
+# each about 4 min on the idle 2-core CPU, 10 min at load 7) and the method comparison.
 SEARCH := $(PY) -m biped_opt.search --out results/search --fresh
 searches: $(STAMP)
-	$(SEARCH) --objective stability --gait run --from run --budget 48 --popsize 8 --name stability-run-cpu
-	$(SEARCH) --objective speed --gait walk --from walk --budget 48 --popsize 8 --name speed-walk-cpu
-	$(SEARCH) --objective speed --gait walk --from walk --budget 48 --popsize 8 --sigma0 0.05 --name speed-walk-local-cpu
+	$(SEARCH) --objective stability --gait run --name stability-run-cpu
+	$(SEARCH) --objective speed --gait walk --name speed-walk-cpu
 	$(PY) benchmarks/compare_methods.py
 
 report: $(STAMP)

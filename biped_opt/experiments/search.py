@@ -254,8 +254,8 @@ def default_budget() -> int:
     (the csv's wall times, 10-13 minutes, were taken at a load of 4-10, two searches side by
     side). At 240 with the other defaults, the speed search from the walk preset and the
     stability search from the run preset beat their presets on 10 fresh samples (see the csv
-    for each seed), where the committed 48-candidate searches at sigma0 0.2 without
-    re-evaluation lost (results/search/speed-walk-cpu, stability-run-cpu). The old 96 dates
+    for each seed), where 48-candidate searches at sigma0 0.2 without re-evaluation lost (the
+    csv's rows of the old defaults). The old 96 dates
     from before the planar engine made a candidate about ten times cheaper."""
     return 2000 if jax.default_backend() != "cpu" else 240
 
@@ -271,8 +271,8 @@ def default_reevaluate(method: str = "cmaes") -> int:
     the 2-core CPU (benchmarks/search_defaults.csv, rerun by benchmarks/search_defaults.py):
     with sigma0 0.05 and 240 candidates, the stability search from the run preset, seed 0,
     ends at a speed spread of 0.0064 m/s on 10 fresh samples against the preset's 0.0217,
-    where the committed 48-candidate search at sigma0 0.2 without re-evaluation ended at 0.109
-    against 0.022 (results/search/stability-run-cpu). No run at 240 without re-evaluation was
+    where a 48-candidate search at sigma0 0.2 without re-evaluation ended at 0.109 against
+    0.022 (the csv's rows of the old defaults). No run at 240 without re-evaluation was
     measured: it is kept for the elitism and the winner's curse, not for a measured gain."""
     return 2 if method in ("cmaes", "random") else 0
 
