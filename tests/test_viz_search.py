@@ -81,10 +81,22 @@ def test_search_history(tmp_path, monkeypatch):
                          "mean": 1.5 / g + 0.1, "sigma": 0.3 * np.exp(-g / 15)})
     path = viz.search_history(hist, tmp_path / "hist.png", "CMA-ES")
     check_png(path)
-    assert len(captured[-1].axes) == 2 and captured[-1].axes[1].get_yscale() == "log"
+    assert len(captured[-1].axes) == 2 and captured[-1].axes[1].get_ylabel() == "step size σ"
     no_sigma = hist.assign(sigma=np.nan)
     viz.search_history(no_sigma, tmp_path / "hist2.png", "random search")
     assert len(captured[-1].axes) == 1
+    # The value panel: the objective in its units; a penalised incumbent (tier > 0) and a
+    # penalised generation best are not drawn as numbers; the reference is a line.
+    tier = np.where(g < 5, 4, 0)
+    vals = hist.assign(best_value=0.1 + 0.01 * g, best_tier=tier)
+    gen = np.where(g % 7 == 0, np.nan, 0.1 + 0.01 * g)
+    viz.search_history(vals, tmp_path / "hist3.png", "CMA-ES", value_label="speed (max, m/s)",
+                       gen_values=gen, reference=("paper walk", 0.344))
+    ax = captured[-1].axes[0]
+    assert ax.get_ylabel() == "speed (max, m/s)"
+    dots, steps, ref = ax.get_lines()
+    assert np.isnan(steps.get_ydata()[:4]).all() and np.isfinite(steps.get_ydata()[4:]).all()
+    assert np.isnan(dots.get_ydata()[6]) and list(ref.get_ydata()) == [0.344, 0.344]
 
 
 def test_pareto_title_counts_evaluated_and_plotted_points(tmp_path, monkeypatch):

@@ -527,6 +527,23 @@ def _smooth_objective(gcfg, space, objective, settings, fr):
     return _SMOOTH[k]
 
 
+def history_figure(cfg: SearchConfig, hist: pd.DataFrame, table: pd.DataFrame, path):
+    """history.png of a search from its history and final tables (`viz.search_history`): the
+    objective in its units, the start preset's value on the fresh samples as the reference."""
+    obj = objectives.get(cfg.objective)
+    col = next(c for c in table.columns if c.startswith(cfg.objective + " ("))
+    gen = None
+    if "gen_best" in hist:
+        g = hist["gen_best"].to_numpy(float)
+        ok = np.isfinite(g) & (np.asarray(objectives.tier_of(np.nan_to_num(g))) == 0)
+        gen = np.where(ok, np.asarray(obj.display(np.where(ok, g, 0.0))), np.nan)
+    return viz.search_history(
+        hist, path, f"{method_label(cfg)} on {cfg.objective} (gait {cfg.gait}), "
+                    f"{cli.device_name()}",
+        value_label=f"{cfg.objective} ({obj.direction}, {obj.unit})", gen_values=gen,
+        reference=(f"{table['candidate'].iloc[1]} on the fresh samples", float(table[col].iloc[1])))
+
+
 def _finish(cfg, prob, res, history, key, out, wall) -> pd.DataFrame:
     scfg, space, settings = prob.scfg, prob.space, prob.settings
     best = space.design_of(res.best_x)
@@ -553,7 +570,5 @@ def _finish(cfg, prob, res, history, key, out, wall) -> pd.DataFrame:
                                       * full_candidates_per_evaluation(cfg, len(space.names)),
                                       "stop_reason": res.stop_reason,
                                       "device": cli.device_name()})
-    viz.search_history(hist, out / "history.png",
-                       f"{method_label(cfg)} on {cfg.objective} (gait {cfg.gait}), "
-                       f"{cli.device_name()}")
+    history_figure(cfg, hist, table, out / "history.png")
     return table

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+import matplotlib.ticker
 import numpy as np
 import pandas as pd
 from matplotlib.collections import LineCollection
@@ -223,17 +224,29 @@ def parallel_coordinates(df: pd.DataFrame, names: Sequence[str],
 
 @style.styled
 def search_history(history: pd.DataFrame, path, title: str,
-                   ylabel: str = "fitness (lower is better)") -> Path:
-    """Best-so-far and generation mean fitness against evaluations, step size on a log axis.
+                   ylabel: str = "fitness (lower is better)", value_label: str | None = None,
+                   gen_values=None, reference: tuple[str, float] | None = None) -> Path:
+    """A search's progress against evaluations.
+
+    With `value_label` (and the history's ``best_value``, ``best_tier`` columns) the top panel
+    shows the objective in its own units: the best so far and each generation's best
+    (`gen_values`, NaN where penalised), with `reference` (label, value) as a dashed line (the
+    start preset on the same fresh samples, say); penalised values (a fall, a gait change) are
+    left out, never drawn as numbers. Without it, the fitness (best so far and generation
+    mean). The bottom panel: the step size (absent for searches without one).
 
     Args:
         history: one row per generation, columns ``generation``, ``best_fitness`` (best so
-            far, with its penalty tier),
-            ``mean`` (generation mean), ``sigma`` (CMA-ES step size; all NaN for searches
-            without one: then no sigma axis), ``evaluations`` (cumulative).
+            far, with its penalty tier), ``mean`` (generation mean), ``sigma`` (CMA-ES step
+            size; all NaN for searches without one), ``evaluations`` (cumulative); for the
+            value panel also ``best_value`` and ``best_tier``.
         path: PNG to write.
         title: figure title.
         ylabel: fitness axis label; biped_opt's searches minimise.
+        value_label: the objective's axis label with its unit and direction.
+        gen_values: (generations,) each generation's best in the objective's units (NaN when
+            penalised).
+        reference: (label, value) drawn as a horizontal line on the value panel.
 
     Returns:
         The path written.
@@ -242,25 +255,39 @@ def search_history(history: pd.DataFrame, path, title: str,
                   "search history")
     h = history.sort_values("evaluations")
     ev = h["evaluations"].to_numpy(float)
-    fig = style.figure((6.4, 4.0))
-    ax = fig.add_subplot()
-    lines = [ax.plot(ev, h["mean"].to_numpy(float), color=OKABE_ITO["sky"], lw=1.0,
-                     label="generation mean")[0],
-             ax.plot(ev, h["best_fitness"].to_numpy(float), color=OKABE_ITO["blue"], lw=2.0,
-                     drawstyle="steps-post", label="best so far")[0]]
-    ax.set_xlabel("evaluations")
-    ax.set_ylabel(ylabel)
     sigma = h["sigma"].to_numpy(float)
-    if np.any(np.isfinite(sigma) & (sigma > 0)):
-        ax2 = ax.twinx()
-        ax2.spines["right"].set_visible(True)
-        ax2.grid(False)
-        lines.append(ax2.plot(ev, np.where(sigma > 0, sigma, np.nan), color=OKABE_ITO["vermillion"],
-                              lw=1.0, ls="--", label="step size σ")[0])
-        ax2.set_yscale("log")
-        ax2.set_ylabel("step size σ (normalised units)", color=OKABE_ITO["vermillion"])
-        ax2.tick_params(axis="y", colors=OKABE_ITO["vermillion"], which="both")
-    ax.legend(handles=lines, loc="upper right")
+    has_sigma = bool(np.any(np.isfinite(sigma) & (sigma > 0)))
+    values = value_label is not None and {"best_value", "best_tier"} <= set(h.columns)
+    fig = style.figure((6.4, 5.2 if has_sigma else 4.0))
+    grid = fig.add_gridspec(2 if has_sigma else 1, 1, height_ratios=[3, 1] if has_sigma else [1])
+    ax = fig.add_subplot(grid[0])
+    if values:
+        best = np.where(h["best_tier"].to_numpy(float) == 0, h["best_value"].to_numpy(float),
+                        np.nan)
+        if gen_values is not None:
+            ax.plot(ev, np.asarray(gen_values, float), color=OKABE_ITO["sky"], lw=0, marker="o",
+                    ms=3.5, label="generation's best")
+        ax.plot(ev, best, color=OKABE_ITO["blue"], lw=2.0, drawstyle="steps-post",
+                label="incumbent (re-scored on fresh draws)")
+        if reference is not None:
+            ax.axhline(reference[1], color="0.25", ls="--", lw=1.0, label=reference[0])
+        ax.set_ylabel(value_label)
+    else:
+        ax.plot(ev, h["mean"].to_numpy(float), color=OKABE_ITO["sky"], lw=1.0,
+                label="generation mean")
+        ax.plot(ev, h["best_fitness"].to_numpy(float), color=OKABE_ITO["blue"], lw=2.0,
+                drawstyle="steps-post", label="best so far")
+        ax.set_ylabel(ylabel)
+    ax.legend(loc="best", fontsize=8)
+    if has_sigma:
+        ax2 = fig.add_subplot(grid[1], sharex=ax)
+        ax2.plot(ev, np.where(sigma > 0, sigma, np.nan), color=OKABE_ITO["vermillion"], lw=1.0)
+        ax2.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(3))
+        ax2.set_ylabel("step size σ", fontsize=8)
+        ax2.set_xlabel("evaluations")
+        ax.tick_params(labelbottom=False)
+    else:
+        ax.set_xlabel("evaluations")
     n_gen = int(h["generation"].max()) if len(h) else 0
     n_ev = int(ev[-1]) if len(ev) else 0
     ax.set_title(f"{title}\n{style.plural(n_gen, 'generation')}, {style.plural(n_ev, 'evaluation')}")
