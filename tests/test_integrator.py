@@ -19,7 +19,8 @@ def test_damping_matrix_is_minus_the_force_velocity_jacobian(engine):
     cfg_i = sim.SimConfig(duration=0.01, integrator="implicit", engine=engine)
     p = {k: jnp.float32(v) for k, v in params.preset("run").items()}
     p.update(mu_stick=jnp.float32(0.75), mu_slide=jnp.float32(0.55))
-    d0, anchor = sim.initial_state(cfg_e, p)
+    # Jitted: op by op, MJX's make_data and kinematics are hundreds of one-op compiles.
+    d0, anchor = jax.jit(sim.initial_state, static_argnums=0)(cfg_e, p)
     ix = model.indices(cfg_e.geometry)
     # Sink the feet 2 mm (all four points loaded) and give every joint some velocity; anchors at
     # the points, so the tangential springs are at rest and every point sticks.

@@ -14,6 +14,10 @@ from biped_opt.sim import forces, metrics, model
 from biped_opt import params
 from biped_opt.sim import simulator as sim
 
+# Jitted: run op by op, MJX's kinematics and make_data are hundreds of one-op compiles (about
+# 30 s of the module on a 2-core CPU, where one compile of the whole is a few seconds).
+_initial_state = jax.jit(sim.initial_state, static_argnums=0)
+
 
 def _c_engine_rollout(cfg, p, n):
     """The same biped in MuJoCo's C engine, forces of Eq. (2) and the stops in NumPy, ground off."""
@@ -22,7 +26,7 @@ def _c_engine_rollout(cfg, p, n):
     m.opt.timestep = cfg.dt
     ix = model.indices(g)
     d = mujoco.MjData(m)
-    d0, _ = sim.initial_state(cfg, {k: jnp.asarray(v) for k, v in p.items()})
+    d0, _ = _initial_state(cfg, {k: jnp.asarray(v) for k, v in p.items()})
     d.qpos[:] = np.asarray(d0.qpos)
     d.qvel[:] = 0
     q = {k: np.asarray(v) for k, v in sim.physical({k: jnp.asarray(v) for k, v in p.items()}, g).items()}
@@ -59,7 +63,7 @@ def test_mjx_matches_c_engine_with_ground_off(engine):
         _, mx = sim.cfg_models(cfg)
         pj = {k: jnp.asarray(v, jnp.float64) for k, v in p.items()}
         q = sim.physical(pj, cfg.geometry)
-        d, anchor = sim.initial_state(cfg, pj)
+        d, anchor = _initial_state(cfg, pj)
 
         @jax.jit
         def run(d, anchor):
