@@ -15,11 +15,16 @@ from biped_opt.sim.simulator import SimConfig
 ROOT = pathlib.Path(__file__).parents[1]
 
 
+# Every rollout of this module is 6 worlds of 1 s (the docs' notebook example's QUICK size), so
+# the module compiles the simulator once.
+N_WORLDS, DURATION = 6, 1.0
+
+
 def test_simulate_design_equals_the_command(capsys):
-    frame = api.simulate_design(api.preset("run"), frictions=3, seed=4,
-                                config=SimConfig.for_duration(0.4))
-    assert simulate.run(["--preset", "run", "--frictions", "3", "--seed", "4",
-                         "--duration", "0.4", "--json", "--figures", "none"]) == 0
+    frame = api.simulate_design(api.preset("run"), frictions=N_WORLDS, seed=4,
+                                config=SimConfig.for_duration(DURATION))
+    assert simulate.run(["--preset", "run", "--frictions", str(N_WORLDS), "--seed", "4",
+                         "--duration", str(DURATION), "--json", "--figures", "none"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert list(frame["gait"]) == [r["gait"] for r in rows]
     np.testing.assert_array_equal(frame["speed"].to_numpy(), [r["speed"] for r in rows])
@@ -28,8 +33,8 @@ def test_simulate_design_equals_the_command(capsys):
 
 def test_run_study_equals_the_command(tmp_path):
     f = tmp_path / "mini.toml"
-    f.write_text('name = "mini"\npreset = "walk"\nduration = 0.4\n[friction]\nsamples = 2\n'
-                 '[sweep]\n"C.B" = [0.0, 2.0]\n')
+    f.write_text(f'name = "mini"\npreset = "walk"\nduration = {DURATION}\n[friction]\n'
+                 'samples = 2\n[sweep]\n"C.B" = [0.0, 2.0, 4.0]\n')  # N_WORLDS worlds
     run = api.run_study(f, out_dir=tmp_path / "api")
     assert study.main([str(f), "--out", str(tmp_path / "cmd")]) == 0
     pd.testing.assert_frame_equal(run.table.reset_index(drop=True),
