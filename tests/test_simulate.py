@@ -112,7 +112,8 @@ def test_animate_writes_a_gif_of_the_last_two_seconds(tmp_path, capsys):
     from PIL import Image
 
     gif = tmp_path / "walk.gif"
-    assert simulate.run(["--preset", "walk", "--frictions", "1", "--duration", "0.3",
+    # Three samples, as the tests above: their compiled rollout serves this one too.
+    assert simulate.run(["--preset", "walk", "--frictions", "3", "--duration", "0.3",
                          "--figures", "none", "--animate", str(gif)]) == 0
     with Image.open(gif) as im:
         # 0.3 s at 25 frames per second, sampled from the same trace as the figures.
