@@ -24,17 +24,24 @@ def defaults_out():
     return sim.evaluate_np(CFG, _batch())
 
 
-def test_unknowns_at_their_geometry_values_change_nothing(defaults_out):
+@pytest.fixture(scope="module")
+def unknowns_out():
+    """One compiled call for the batches that name every unknown: row 0 at the geometry's
+    values, row 1 the same with a tenth of the ground stiffness."""
     u = {f"U.{n}": sim.unknown_default(G, n) for n in sim.UNKNOWNS}
-    out = sim.evaluate_np(CFG, _batch(u))
+    rows = [_batch(u), _batch({**u, "U.ground_k": 2.5e4})]
+    return sim.evaluate_np(CFG, {k: np.concatenate([r[k] for r in rows]) for k in rows[0]})
+
+
+def test_unknowns_at_their_geometry_values_change_nothing(defaults_out, unknowns_out):
     for k in ("speed", "duty", "z_mean", "heel_share", "grf_peak"):
-        np.testing.assert_allclose(out[k], defaults_out[k], rtol=2e-5, atol=1e-6, err_msg=k)
+        np.testing.assert_allclose(unknowns_out[k][:1], defaults_out[k], rtol=2e-5, atol=1e-6,
+                                   err_msg=k)
 
 
-def test_a_softer_ground_sinks_deeper(defaults_out):
+def test_a_softer_ground_sinks_deeper(defaults_out, unknowns_out):
     """Eq. (5): a tenth of k sinks the standing body by about 10^(1/3) = 2.15x as far."""
-    soft = sim.evaluate_np(CFG, _batch({"U.ground_k": 2.5e4}))
-    assert soft["z_mean"][0] < defaults_out["z_mean"][0] - 5e-4
+    assert unknowns_out["z_mean"][1] < defaults_out["z_mean"][0] - 5e-4
 
 
 def test_traced_strings_equal_the_static_rule():
