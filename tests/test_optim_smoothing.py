@@ -18,6 +18,12 @@ SIGMA = 0.5
 X = jnp.array([0.3, -0.7, 1.1])
 
 
+# Jitted (f, n_pairs and the alpha rule static): run op by op, each estimate is dozens of one-op
+# compiles; jitted, one compile per (f, n_pairs, alpha).
+smoothed_gradient = jax.jit(optim.smoothed_gradient, static_argnums=(0, 4),
+                            static_argnames=("alpha", "gamma", "z"))
+
+
 def _within(estimate, se, expected, k=4.0):
     estimate, se, expected = map(np.asarray, (estimate, se, expected))
     assert np.all(np.abs(estimate - expected) <= k * se + 1e-6), (estimate, expected, se)
@@ -47,7 +53,7 @@ def wavy(key, x):
     ids=["quadratic", "abs"],
 )
 def test_both_estimators_match_the_closed_form(f, expected):
-    est = optim.smoothed_gradient(f, jax.random.key(0), X, SIGMA, 4096, alpha=0.5)
+    est = smoothed_gradient(f, jax.random.key(0), X, SIGMA, 4096, alpha=0.5)
     _within(est.zero, est.zero_se, expected)
     _within(est.first, est.first_se, expected)
     assert int(est.n_valid) == 4096 and est.points.shape == (2 * 4096 + 1, 3)
@@ -58,11 +64,11 @@ def test_agrees_with_monte_carlo_reference():
     # Reference: 2^17 first-order pairs (standard error ~1e-3); closed form of the smooth
     # part: E sin(3(x + s e))' = 3 exp(-9 s^2 / 2) cos(3 x); (x0 x1)' = (x1, x0).
     x = X[:2]
-    ref = optim.smoothed_gradient(wavy, jax.random.key(1), x, SIGMA, 2**17, alpha=1.0)
+    ref = smoothed_gradient(wavy, jax.random.key(1), x, SIGMA, 2**17, alpha=1.0)
     closed = 3 * np.exp(-9 * SIGMA**2 / 2) * np.cos(3 * np.asarray(x)) + np.asarray(x)[::-1]
     _within(ref.first, ref.first_se, closed)
     for alpha in (0.0, None):
-        est = optim.smoothed_gradient(wavy, jax.random.key(2), x, SIGMA, 512, alpha=alpha)
+        est = smoothed_gradient(wavy, jax.random.key(2), x, SIGMA, 512, alpha=alpha)
         _within(est.zero, est.zero_se, ref.first)
         if alpha is None:  # smooth f: first-order is consistent, the rule keeps most of it
             assert float(est.alpha) > 0.5
@@ -76,7 +82,7 @@ def step(x):
 def test_step_function_gets_a_useful_gradient():
     x = jnp.array([0.1])
     assert float(jax.grad(lambda v: step(v[None])[0])(x)[0]) == 0.0
-    est = optim.smoothed_gradient(step, jax.random.key(3), x, SIGMA, 1024)
+    est = smoothed_gradient(step, jax.random.key(3), x, SIGMA, 1024)
     expected = math.exp(-0.5 * (0.1 / SIGMA) ** 2) / (SIGMA * math.sqrt(2 * math.pi))
     _within(est.zero, est.zero_se, [expected])
     assert float(est.zero[0]) > 0.5 and float(est.first[0]) == 0.0  # first order is blind
