@@ -56,7 +56,7 @@ $(STUDY_TARGETS): study-%: $(STAMP)
 	$(PY) -m biped_opt.study studies/$(subst -,_,$*).toml --out results/studies/$(subst -,_,$*) $(STUDY_FLAGS)
 
 # The committed results/search: the README's two searches as a user types them (defaults, seed 0;
-# each about 4 min on the idle 2-core CPU, 10 min at load 7) and the method comparison.
+# 235 s and 225 s on the idle 2-core CPU, benchmarks/search_defaults.csv) and the method comparison.
 SEARCH := $(PY) -m biped_opt.search --out results/search --fresh
 searches: $(STAMP)
 	$(SEARCH) --objective stability --gait run --name stability-run-cpu

@@ -249,10 +249,9 @@ def default_budget() -> int:
     The CPU number is measured (benchmarks/search_defaults.csv, rerun by
     benchmarks/search_defaults.py): a candidate is 10 rollouts of 10 s at dt 0.25 ms; 240 of
     them (15 CMA-ES generations of 12 plus 4 re-evaluations each) with start-up, compilation
-    and the final re-evaluation cost 360-450 s of CPU time on the 2-core CPU, about 4 minutes
-    of wall time when it is idle, so a search still ends within 10 minutes at twice that
-    (the csv's wall times, 10-13 minutes, were taken at a load of 4-10, two searches side by
-    side). At 240 with the other defaults, the speed search from the walk preset and the
+    and the final re-evaluation cost 360-450 s of CPU time on the 2-core CPU: 225-235 s of
+    wall time when it is idle (the csv's "defaults-idle" rows), 10-13 minutes at a load of
+    4-10 with two searches side by side. At 240 with the other defaults, the speed search from the walk preset and the
     stability search from the run preset beat their presets on 10 fresh samples (see the csv
     for each seed), where 48-candidate searches at sigma0 0.2 without re-evaluation lost (the
     csv's rows of the old defaults). The old 96 dates
