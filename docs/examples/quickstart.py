@@ -69,14 +69,15 @@ print(f"figure: {OUT / 'speed.png'}")
 # %% [markdown]
 # ## A small search: the most friction-robust run near the preset
 # `SearchConfig` holds every flag of `python -m biped_opt.search`; the gait defaults to the
-# start's class, and a candidate that falls is labelled, never scored as a number.
+# start's class, and a candidate that falls is labelled, never scored as a number. Each
+# generation also re-scores the incumbent (the preset at first) on 2 fresh friction draws.
 
 # %%
 from biped_opt.experiments.search import SearchConfig, verdict  # noqa: E402
 
-cfg = SearchConfig(objective="stability", from_="run", budget=8 if QUICK else 96,
+cfg = SearchConfig(objective="stability", from_="run", budget=16 if QUICK else 96,
                    popsize=4 if QUICK else 8, frictions=2 if QUICK else 10,
-                   duration=DURATION, sigma0=0.05)
+                   duration=DURATION)
 found = api.search(cfg, OUT / "search")
 print(found.table[["candidate", "speed_mean", "speed_std", "falls", "gaits"]])
 print(verdict(found.table, cfg))
