@@ -68,10 +68,20 @@ def check_budget(generations, max_evals):
         raise ValueError("give a budget: generations and/or max_evals")
 
 
-def start_state(state, bounds: Bounds, init: Callable[[], Any]):
-    """`init()` for a fresh search, or the given state after checking that its bounds match."""
+def start_state(state, bounds: Bounds, init: Callable[[], Any], incumbent=None,
+                reevaluate_best: int = 0):
+    """`init()` for a fresh search, or the given state after checking that its bounds match.
+
+    incumbent: a start point x0 made the fresh state's unscored incumbent
+    (`with_start_incumbent`: elitism); it needs reevaluate_best > 0, or the first finite
+    fitness would replace it unscored.
+    """
+    if incumbent is not None and not reevaluate_best:
+        raise ValueError("start_incumbent needs reevaluate_best > 0 (an unscored start would "
+                         "lose to the first finite fitness)")
     if state is None:
-        return init()
+        fresh = init()
+        return fresh if incumbent is None else with_start_incumbent(fresh, incumbent)
     check_bounds_match(state, bounds)
     return state
 

@@ -35,7 +35,6 @@ from biped_opt.optim.driver import (
     require_key,
     run_population,
     start_state,
-    with_start_incumbent,
 )
 from biped_opt.optim.termination import stop_reasons
 
@@ -129,11 +128,6 @@ def cmaes_restart(
         **run,
     )
     return strong(new)
-
-
-def _scored_start(init: Callable, x0) -> Callable:
-    """init() with x0 as the unscored incumbent (`driver.with_start_incumbent`)."""
-    return lambda: with_start_incumbent(init(), x0)
 
 
 def _cma_record(metrics: dict) -> dict:
@@ -232,12 +226,8 @@ def run_cmaes(
         cmaes_init, key, x0, sigma0, popsize, bounds, tolfun=tolfun, tolx=tolx, tolxup=tolxup,
         tolconditioncov=tolconditioncov, tolstagnation=tolstagnation, dtype=dtype,
     )
-    if start_incumbent and not reevaluate_best:
-        raise ValueError("start_incumbent needs reevaluate_best > 0 (an unscored start would "
-                         "lose to the first finite fitness)")
-    if start_incumbent:
-        init = _scored_start(init, x0)
-    state = start_state(state, bounds, init)
+    state = start_state(state, bounds, init, incumbent=x0 if start_incumbent else None,
+                        reevaluate_best=reevaluate_best)
     prepare = functools.partial(
         _restart_or_stop, key=key, restarts=restarts, bipop=bipop, restart_from=restart_from
     )

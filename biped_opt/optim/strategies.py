@@ -52,7 +52,6 @@ from biped_opt.optim.driver import (
     require_key,
     run_population,
     start_state,
-    with_start_incumbent,
 )
 from biped_opt.optim.restarts import run_cmaes
 
@@ -362,11 +361,9 @@ def run_strategy(
         sigma0=float(sigma0),
         lr=float(spec.default_lr if lr is None else lr) if spec.default_lr is not None else 0.0,
     )
-    def init():
-        fresh = strategy_init(key, x0, bounds, config)
-        return with_start_incumbent(fresh, x0) if start_incumbent else fresh
-
-    state = start_state(state, bounds, init)
+    state = start_state(state, bounds, lambda: strategy_init(key, x0, bounds, config),
+                        incumbent=x0 if start_incumbent else None,
+                        reevaluate_best=reevaluate_best)
     if strategy_name(state) != name:
         raise ValueError(f"the given state is a {strategy_name(state)} state, not {name}")
     return run_population(strategy_method(config), f, key, state, prepare=_diverged, **loop)
