@@ -32,7 +32,7 @@ from biped_opt.analysis import period_map
 from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.experiments.runlog import RunLog
 from biped_opt.params import ParamError
-from biped_opt.problems import batches, objectives
+from biped_opt.problems import batches, fitness, objectives
 from biped_opt.sim import metrics, model, sharding, simulator as sim
 
 S_NAMES = params.S_NAMES
@@ -165,9 +165,7 @@ def periodicity_tier(cfg: sim.SimConfig, designs: dict, dtype) -> jax.Array:
     """(d,) tier of each design at the centre of the friction ranges: 1 without a period-one
     orbit (residual above PERIODIC_RESIDUAL, a fall while settling, a divergence), 0.5 with an
     unstable one (largest Floquet multiplier >= 1), 0 with a stable one."""
-    centre = {k: jnp.full((1,), 0.5 * (a + b), dtype) for k, (a, b) in params.FRICTION_RANGE.items()}
-    mm = period_map.floquet_values(cfg, batches.cross(designs, centre),
-                                   max_residual=PERIODIC_RESIDUAL)
+    mm = fitness.centre_multipliers(cfg, designs, dtype, max_residual=PERIODIC_RESIDUAL)
     return jnp.where(jnp.isfinite(mm), jnp.where(mm >= 1.0, 0.5, 0.0), 1.0)
 
 

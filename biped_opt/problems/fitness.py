@@ -26,12 +26,21 @@ from biped_opt.problems.space import Space
 from biped_opt.sim import metrics, sharding, simulator as sim
 
 
-def _with_multiplier(cfg, m: dict, designs: Mapping, ranges, dtype) -> dict:
-    """m plus "max_multiplier" (pop, F): the Floquet multiplier of each design (pop,) at the
-    centre of the friction ranges, repeated over the F samples (one analysis per design)."""
+def centre_multipliers(cfg, designs: Mapping, dtype, ranges=FRICTION_RANGE,
+                       max_residual: float = 1e-3) -> jax.Array:
+    """(d,) largest Floquet multiplier of each design at the centre of the friction ranges
+    (one analysis per design, `period_map.floquet_values`); NaN without a period-one orbit
+    (residual above max_residual), after a fall or a divergence."""
     centre = {k: jnp.full((1,), 0.5 * (a + b), dtype) for k, (a, b) in ranges.items()}
-    mm = period_map.floquet_values(cfg, batches.cross(designs, centre), max_residual=1e-3)
-    return {**m, "max_multiplier": jnp.broadcast_to(jnp.asarray(mm)[:, None], m["speed"].shape)}
+    return jnp.asarray(period_map.floquet_values(cfg, batches.cross(designs, centre),
+                                                 max_residual=max_residual))
+
+
+def _with_multiplier(cfg, m: dict, designs: Mapping, ranges, dtype) -> dict:
+    """m plus "max_multiplier" (pop, F): `centre_multipliers` of each design (pop,), repeated
+    over the F samples."""
+    mm = centre_multipliers(cfg, designs, dtype, ranges)
+    return {**m, "max_multiplier": jnp.broadcast_to(mm[:, None], m["speed"].shape)}
 
 
 def _fitness(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
