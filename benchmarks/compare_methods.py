@@ -248,10 +248,7 @@ def run_all(a) -> pd.DataFrame:
 def _display(obj_name: str, fit):
     from biped_opt.problems import objectives
 
-    obj = objectives.get(obj_name)
-    fit = np.asarray(fit, float)
-    ok = np.isfinite(fit) & (fit < 50.0)
-    return np.where(ok, np.asarray(obj.display(np.where(ok, fit, 0.0))), np.nan)
+    return objectives.plain_values(objectives.get(obj_name), fit)
 
 
 def figure(table: pd.DataFrame, path: pathlib.Path, device: str) -> None:

@@ -113,3 +113,11 @@ def test_search_without_gait_keeps_the_start_class():
     assert exp.SearchConfig(objective="stability", from_="run").gait == "run"
     assert exp.SearchConfig(objective="stability").gait == "walk"
     assert exp.SearchConfig(objective="stability", gait="any").gait == "any"
+
+
+def test_plain_values_keep_tier_0_and_blank_the_penalised():
+    speed = objectives.get("speed")  # maximised: fitness -v at tier 0
+    fit = np.array([-0.5, objectives.TIER * 4 - 0.5, np.inf, np.nan, -0.25])
+    out = objectives.plain_values(speed, fit)
+    np.testing.assert_allclose(out[[0, 4]], [0.5, 0.25], rtol=1e-6)
+    assert np.isnan(out[1:4]).all()  # a fall, no value, NaN: never a plain number

@@ -531,11 +531,7 @@ def history_figure(cfg: SearchConfig, hist: pd.DataFrame, table: pd.DataFrame, p
     objective in its units, the start preset's value on the fresh samples as the reference."""
     obj = objectives.get(cfg.objective)
     col = next(c for c in table.columns if c.startswith(cfg.objective + " ("))
-    gen = None
-    if "gen_best" in hist:
-        g = hist["gen_best"].to_numpy(float)
-        ok = np.isfinite(g) & (np.asarray(objectives.tier_of(np.nan_to_num(g))) == 0)
-        gen = np.where(ok, np.asarray(obj.display(np.where(ok, g, 0.0))), np.nan)
+    gen = objectives.plain_values(obj, hist["gen_best"]) if "gen_best" in hist else None
     return viz.search_history(
         hist, path, f"{method_label(cfg)} on {cfg.objective} (gait {cfg.gait}), "
                     f"{cli.device_name()}",

@@ -21,6 +21,7 @@ import dataclasses
 from typing import Callable
 
 import jax.numpy as jnp
+import numpy as np
 
 from biped_opt.sim import metrics
 from biped_opt.params import ParamError
@@ -181,6 +182,15 @@ def fitness(obj: Objective, m: dict, gait_idx, s: Settings):
 def tier_of(f):
     """The tier of a fitness (what `tiers` added, TIER per unit)."""
     return jnp.floor((jnp.asarray(f) + TIER / 2) / TIER)
+
+
+def plain_values(obj: Objective, fitness) -> np.ndarray:
+    """Fitness values (numpy, any shape) as the objective's own values where they are of tier
+    0 (no fall, gait kept, fast enough), NaN where penalised or not finite: for figures, where
+    a penalised candidate must not be drawn as a number."""
+    f = np.asarray(fitness, float)
+    ok = np.isfinite(f) & (np.asarray(tier_of(np.where(np.isfinite(f), f, 0.0))) == 0)
+    return np.where(ok, np.asarray(obj.display(np.where(ok, f, 0.0))), np.nan)
 
 
 # What each tier bit of `tiers` means, worst first (a tier is their sum).
