@@ -54,48 +54,45 @@ class RobustnessConfig:
         return sim.SimConfig.for_duration(self.duration, **kw)
 
 
+def _defaults(geometry: model.Geometry) -> dict[str, float]:
+    """The perturbed design keys at the model's own values: each string cut for the reference
+    preset's N (none without strings) and Eq. (5)'s k."""
+    out = {}
+    if geometry.string_reference:
+        ref = model.preset(geometry.string_reference)
+        out.update({f"U.string_N{s}": float(ref[f"S.N{s}"]) for s in model.SPRINGS})
+    out["U.ground_k"] = sim.unknown_default(geometry, "ground_k")
+    return out
+
+
 def perturbations(geometry: model.Geometry = model.Geometry()) -> list[tuple[str, dict]]:
     """(name, design keys) of each perturbation, the unperturbed "none" first."""
-    ref = model.preset(geometry.string_reference) if geometry.string_reference else None
+    base = _defaults(geometry)
     out = [("none", {})]
-    if ref is not None:
-        n = {s: float(ref[f"S.N{s}"]) for s in model.SPRINGS}
-        for sign, word in ((-1, "longer"), (1, "shorter")):
-            for s in model.SPRINGS:
-                out.append((f"string S{s} {STRING_STEP * 1e3:g} mm {word}",
-                            {f"U.string_N{s}": n[s] + sign * STRING_STEP}))
-            out.append((f"all strings {STRING_STEP * 1e3:g} mm {word}",
-                        {f"U.string_N{s}": n[s] + sign * STRING_STEP for s in model.SPRINGS}))
-    k = sim.unknown_default(geometry, "ground_k")
-    out += [(f"ground k x{f:g}", {"U.ground_k": k * f}) for f in GROUND_FACTORS]
+    strings = [s for s in model.SPRINGS if f"U.string_N{s}" in base]
+    for sign, word in ((-1, "longer"), (1, "shorter")) if strings else ():
+        moved = {s: base[f"U.string_N{s}"] + sign * STRING_STEP for s in strings}
+        out += [(f"string S{s} {STRING_STEP * 1e3:g} mm {word}", {f"U.string_N{s}": moved[s]})
+                for s in strings]
+        out.append((f"all strings {STRING_STEP * 1e3:g} mm {word}",
+                    {f"U.string_N{s}": moved[s] for s in strings}))
+    out += [(f"ground k x{f:g}", {"U.ground_k": base["U.ground_k"] * f}) for f in GROUND_FACTORS]
     return out
 
 
 def _designs(geometry: model.Geometry) -> tuple[pd.DataFrame, dict]:
     """The (preset, perturbation) rows and their designs dict {key: (d,)}: every design carries
     every perturbed key (the unperturbed ones at their defaults), so one compile serves all."""
-    perts = perturbations(geometry)
-    keys = sorted({k for _, kv in perts for k in kv})
-    defaults = {}
-    for k in keys:
-        name = k[2:]
-        if name.startswith("string_N"):
-            defaults[k] = float(model.preset(geometry.string_reference)[f"S.N{name[-2:]}"])
-        else:
-            defaults[k] = sim.unknown_default(geometry, name)
-    rows, designs = [], {}
+    base = _defaults(geometry)
+    rows, designs = [], []
     for preset in PRESETS:
-        p = params.preset(preset)
-        for name, kv in perts:
-            d = {**p, **defaults, **kv}
-            changed = next(iter(kv.items()), ("", np.nan))
+        for name, kv in perturbations(geometry):
+            key, value = next(iter(kv.items())) if len(kv) == 1 else ("", np.nan)
             rows.append({"preset": preset, "perturbation": name,
-                         "key": changed[0] if len(kv) == 1 else ("" if not kv else "U.string_N*"),
-                         "value": float(changed[1]) if len(kv) == 1 else np.nan})
-            for k, v in d.items():
-                if k in params.DESIGN_NAMES or k.startswith("U."):
-                    designs.setdefault(k, []).append(float(v))
-    return pd.DataFrame(rows), {k: np.asarray(v) for k, v in designs.items()}
+                         "key": "U.string_N*" if len(kv) > 1 else key, "value": float(value)})
+            designs.append({**params.preset(preset), **base, **kv})
+    cols = pd.DataFrame(designs)
+    return pd.DataFrame(rows), {k: cols[k].to_numpy(float) for k in cols}
 
 
 def run(cfg: RobustnessConfig, geometry: model.Geometry = model.Geometry(),
