@@ -5,6 +5,7 @@ Usage:
   python benchmarks/compare_methods.py                   # CPU size (tiny: hours on 2 cores)
   python benchmarks/compare_methods.py --gpu             # GPU size: 10 s x 10 frictions
   python benchmarks/compare_methods.py --summarise-only  # redraw from comparison.parquet
+  python benchmarks/compare_methods.py --resume          # continue an interrupted run
 
 For each objective (stability with --gait run from the run preset; speed with --gait walk from
 the walk preset), each method (cmaes, the evosax strategies sep_cma_es and snes, random search,
@@ -20,6 +21,10 @@ kept only as `search_best_fitness`.
 Wall time: the first run of each (objective, method) is a warm-up on a throwaway budget (it
 compiles), so `wall_s` is the search's own time after compilation, without the held-out
 evaluations.
+
+Each finished search (objective x method x seed) is kept in --out/checkpoint_comparison/ as
+soon as it ends; `--resume` skips the finished ones (same sizes required), `--fresh` discards
+them; the folder is removed once the outputs are written.
 
 Writes to --out (default results/search):
   comparison.parquet / .csv: one row per objective x method x seed x checkpoint (COLUMNS);
@@ -61,6 +66,12 @@ CPU = dict(budget=96, duration=4.0, frictions=4, heldout=10, seeds=5, popsize=8,
            checkpoints=6)
 
 
+def fail(msg: str):
+    """A one-line error naming the value and what is allowed; exit code 2."""
+    print(f"error: {msg}", file=sys.stderr)
+    raise SystemExit(2)
+
+
 def method_fields(name: str) -> dict:
     """SearchConfig fields of a method name: "cmaes", "random", "gradient", "smoothed",
     "hybrid", any `optim.STRATEGIES` name, each optionally with "+screen"."""
@@ -74,11 +85,11 @@ def method_fields(name: str) -> dict:
     elif base in ("random", "gradient", "smoothed", "hybrid"):
         out = {"method": base}
     else:
-        raise SystemExit(f"error: method {name!r} is unknown; allowed: cmaes, random, gradient, "
+        fail(f"method {name!r} is unknown; allowed: cmaes, random, gradient, "
                          f"smoothed, hybrid, {', '.join(optim.STRATEGIES)} (+screen)")
     for fl in flags:
         if fl != "screen":
-            raise SystemExit(f"error: method suffix +{fl} is unknown; allowed: +screen")
+            fail(f"method suffix +{fl} is unknown; allowed: +screen")
         out["screen"] = True
     return out
 
@@ -205,18 +216,47 @@ def run_cell(cfg, grid, heldout, preset_fit, device: str):
     return rows
 
 
-def run_all(a) -> pd.DataFrame:
+#: The settings a checkpointed cell depends on (methods and objectives may be added on resume).
+SIZE_KEYS = ("budget", "duration", "frictions", "heldout", "popsize", "pairs", "checkpoints",
+             "engine")
+
+
+def _save_cell(ck, name: str, rows: list[dict]) -> None:
+    ck.save(name, {c: np.asarray([r[c] for r in rows]) for c in COLUMNS})
+
+
+def _load_cell(ck, name: str) -> list[dict] | None:
+    z = ck.load(name)
+    if z is None:
+        return None
+    n = len(z["objective"])
+    return [{c: z[c][i].item() for c in COLUMNS} for i in range(n)]
+
+
+def run_all(a, progress_fn=None) -> pd.DataFrame:
+    """Every (objective, method, seed) cell of `a`, each kept in the checkpoint as it ends."""
     import jax
 
     from biped_opt import cli
+    from biped_opt.experiments import checkpoint
     from biped_opt.experiments import search as exp
 
     cli.setup_jax()
     device = cli.device_name()
     grid = checkpoint_grid(a.budget, a.checkpoints)
+    ck = checkpoint.Checkpoint(pathlib.Path(a.out) / "checkpoint_comparison",
+                               {k: getattr(a, k) for k in SIZE_KEYS},
+                               resume=a.resume, fresh=a.fresh)
+    say = progress_fn or (lambda msg: print(msg, file=sys.stderr, flush=True))
     rows = []
     for objective in a.objectives:
         gait, start = OBJECTIVES[objective]
+        names = {(m, s): f"{objective}-{m}-{s}" for m in a.methods for s in range(a.seeds)}
+        done = {key: _load_cell(ck, n) for key, n in names.items()}
+        if all(v is not None for v in done.values()):
+            say(f"{objective}: all {len(done)} searches already in the checkpoint")
+            rows += [r for v in done.values() for r in v]
+            continue
         base = dict(objective=objective, gait=gait, from_=start, budget=a.budget,
                     popsize=a.popsize, duration=a.duration, frictions=a.frictions,
                     pairs=a.pairs, reevaluate=0, restarts=0, engine=a.engine)
@@ -224,6 +264,12 @@ def run_all(a) -> pd.DataFrame:
         heldout = _heldout_fn(prob, a.heldout)
         preset_fit = float(heldout(jax.random.PRNGKey(0), prob.x0[None].astype(np.float32))[0])
         for method in a.methods:
+            todo = [s for s in range(a.seeds) if done[(method, s)] is None]
+            rows += [r for s in range(a.seeds) if done[(method, s)] is not None
+                     for r in done[(method, s)]]
+            if not todo:
+                say(f"{objective} {method}: {a.seeds} seeds already in the checkpoint")
+                continue
             fields = method_fields(method)
             kw = {**base, **fields}
             if kw.get("strategy", "cma_es") != "cma_es" or kw["method"] != "cmaes":
@@ -232,17 +278,22 @@ def run_all(a) -> pd.DataFrame:
                                        "seed": 10_000})
             t = time.perf_counter()
             exp.optimise(warm, jax.random.PRNGKey(warm.seed))
-            print(f"{objective} {method}: warm-up (compile) {time.perf_counter() - t:.1f} s",
-                  file=sys.stderr, flush=True)
-            for seed in range(a.seeds):
+            say(f"{objective} {method}: warm-up (compile) {time.perf_counter() - t:.1f} s")
+            for seed in todo:
                 t = time.perf_counter()
-                rows += run_cell(exp.SearchConfig(**{**kw, "seed": seed}), grid, heldout,
-                                 preset_fit, device)
-                r = rows[-1]
-                print(f"{objective} {method} seed {seed}: held-out {r['heldout_value']:.4g} "
-                      f"(tier {r['heldout_tier']}), {time.perf_counter() - t:.1f} s",
-                      file=sys.stderr, flush=True)
-    return pd.DataFrame(rows, columns=list(COLUMNS))
+                cell = run_cell(exp.SearchConfig(**{**kw, "seed": seed}), grid, heldout,
+                                preset_fit, device)
+                _save_cell(ck, names[(method, seed)], cell)
+                rows += cell
+                r = cell[-1]
+                say(f"{objective} {method} seed {seed}: held-out {r['heldout_value']:.4g} "
+                    f"(tier {r['heldout_tier']}), {time.perf_counter() - t:.1f} s")
+    table = pd.DataFrame(rows, columns=list(COLUMNS))
+    order = {m: i for i, m in enumerate(dict.fromkeys(table["method"]))}
+    table = table.sort_values(["objective", "method", "seed", "checkpoint"],
+                              key=lambda c: c.map(order) if c.name == "method" else c,
+                              kind="stable").reset_index(drop=True)
+    return table, ck
 
 
 def _display(obj_name: str, fit):
@@ -367,6 +418,11 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", default="results/search")
     ap.add_argument("--summarise-only", action="store_true",
                     help="redraw comparison.png and .md from comparison.parquet in --out")
+    resume = ap.add_mutually_exclusive_group()
+    resume.add_argument("--resume", action="store_true",
+                        help="continue the checkpoint in --out (same sizes)")
+    resume.add_argument("--fresh", action="store_true",
+                        help="discard a checkpoint in --out and start over")
     return ap
 
 
@@ -382,9 +438,9 @@ def settings(a) -> argparse.Namespace:
         a.engine = size.get("engine")
     for flag in ("budget", "frictions", "heldout", "seeds", "popsize", "pairs", "checkpoints"):
         if getattr(a, flag) < 1:
-            raise SystemExit(f"error: --{flag}={getattr(a, flag)} must be >= 1")
+            fail(f"--{flag}={getattr(a, flag)} must be >= 1")
     if not (math.isfinite(a.duration) and a.duration > 0):
-        raise SystemExit(f"error: --duration={a.duration} must be positive")
+        fail(f"--duration={a.duration} must be positive")
     for m in a.methods:
         method_fields(m)
     return a
@@ -394,19 +450,26 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     a = settings(parser().parse_args(argv))
     from biped_opt import io
+    from biped_opt.params import ParamError
 
     out = pathlib.Path(a.out)
     if a.summarise_only:
         table = pd.read_parquet(out / "comparison.parquet")
     else:
         t = time.perf_counter()
-        table = run_all(a)
+        try:
+            table, ck = run_all(a)
+        except ParamError as e:
+            fail(str(e))
         print(f"comparison: {time.perf_counter() - t:.0f} s", file=sys.stderr)
         io.write_table(table, out / "comparison")
-    command = "python benchmarks/compare_methods.py " + " ".join(argv)
+    shown = [x for x in argv if x not in ("--resume", "--fresh")]  # how the table is made
+    command = "python benchmarks/compare_methods.py " + " ".join(shown)
     md = summary(table, command.strip())
     io.atomic_write_text(out / "comparison.md", md)
     figure(table, out / "comparison.png", table["device"].iloc[0])
+    if not a.summarise_only:
+        ck.finish()  # the outputs are written: the finished searches are no longer needed
     print(md)
     return 0
 

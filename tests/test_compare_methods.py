@@ -108,3 +108,69 @@ def test_run_cell_rows_have_the_table_columns(monkeypatch):
     np.testing.assert_allclose(df["heldout_fitness"], [-0.1, -0.2, -0.5], rtol=1e-6)
     np.testing.assert_allclose(df["heldout_value"], [0.1, 0.2, 0.5], atol=1e-5)
     assert set(df["method"]) == {"cmaes"} and set(df["heldout_tier"]) == {0}
+
+
+def _fake_searches(monkeypatch, calls, crash_at=None):
+    """exp.problem/optimise and the held-out function faked: search (method, seed) has incumbent
+    x = seed / 10 + (0.01 for random) after each of 5 generations; `calls` records the seeds
+    searched (the warm-up is seed 10,000); crash_at=(method, seed) raises there."""
+    from biped_opt import cli, optim
+    from biped_opt.experiments import search as exp
+    from biped_opt.problems import objectives
+
+    monkeypatch.setattr(cli, "setup_jax", lambda *a, **k: None)
+    monkeypatch.setattr(cm, "_heldout_fn", lambda prob, n: (lambda key, u: -np.asarray(u)[:, 0]))
+
+    def problem(cfg):
+        return exp.Problem(space=None, scfg=None, obj=objectives.get(cfg.objective),
+                           settings=None, f=None, full=None, schedule=None, x0=np.zeros(2),
+                           bounds=optim.Bounds(np.zeros(2), np.ones(2)))
+
+    class State:
+        def __init__(self, x):
+            self.best_x = np.array([x, x])
+
+    def optimise(cfg, key, callback=None, state=None):
+        calls.append((cfg.method, cfg.seed))
+        if crash_at == (cfg.method, cfg.seed):
+            raise KeyboardInterrupt
+        for g in range(1, 6):
+            x = cfg.seed / 10 + (0.01 if cfg.method == "random" else 0.0)
+            if callback:
+                callback(State(x), {"evaluations": 8 * g, "best": -x})
+
+    monkeypatch.setattr(exp, "problem", problem)
+    monkeypatch.setattr(exp, "optimise", optimise)
+
+
+def _args(tmp_path, **kw):
+    a = cm.parser().parse_args(["--budget", "40", "--seeds", "3", "--objectives", "speed",
+                                "--methods", "cmaes", "random", "--out", str(tmp_path)]
+                               + [f"--{k}" for k, v in kw.items() if v])
+    return cm.settings(a)
+
+
+def test_an_interrupted_comparison_resumes_without_redoing_finished_searches(monkeypatch,
+                                                                            tmp_path):
+    calls = []
+    _fake_searches(monkeypatch, calls)
+    whole, _ = cm.run_all(_args(tmp_path / "whole"))
+    calls.clear()
+    _fake_searches(monkeypatch, calls, crash_at=("random", 1))
+    with pytest.raises(KeyboardInterrupt):
+        cm.run_all(_args(tmp_path / "cut"))
+    # cmaes's 3 seeds and random's seed 0 are kept; a plain rerun refuses to overwrite them.
+    assert len(list((tmp_path / "cut" / "checkpoint_comparison").glob("*.npz"))) == 4
+    from biped_opt.params import ParamError
+
+    with pytest.raises(ParamError, match="--resume"):
+        cm.run_all(_args(tmp_path / "cut"))
+    calls.clear()
+    _fake_searches(monkeypatch, calls)
+    resumed, ck = cm.run_all(_args(tmp_path / "cut", resume=True))
+    searched = [c for c in calls if c[1] != 10_000]
+    assert searched == [("random", 1), ("random", 2)]  # only what was not finished
+    pd.testing.assert_frame_equal(resumed.drop(columns="wall_s"), whole.drop(columns="wall_s"))
+    assert sorted(set(resumed["seed"])) == [0, 1, 2] and len(resumed) == 2 * 3 * 6
+    ck.finish()
+    assert not (tmp_path / "cut" / "checkpoint_comparison").exists()
