@@ -7,7 +7,7 @@ STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-amplitude run-ampl
                  walk-frequency run-frequency walk-map run-map)
 
 .PHONY: test install report studies $(STUDY_TARGETS) \
-        simulate-walk simulate-run pareto study-one-body stability searches calibrate robustness benchmark clean-cache
+        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches calibrate robustness benchmark clean-cache
 
 # The exact versions behind the committed results (requirements.lock, from `pip freeze
 # --exclude-editable`), then the package itself without resolving its dependencies again.
@@ -71,6 +71,11 @@ studies: $(STUDY_TARGETS)
 
 pareto: $(STAMP)
 	$(PY) -m biped_opt.pareto --out results/pareto $(PARETO_FLAGS)
+
+# The committed results/pareto/recheck.csv: the map's front re-run with the current code on its
+# own friction samples, with every member's Floquet multipliers (about 9 min on 2 CPU cores).
+pareto-recheck: $(STAMP)
+	$(PY) benchmarks/recheck_front.py results/pareto --floquet
 
 # The committed results/calibration: the identification of the paper's unknowns over every
 # discrete reading (python -m biped_opt.calibrate --list), at the 2-core x86 CPU's size (about 9 min).
