@@ -58,11 +58,11 @@ HELDOUT_KEY = 2**31 - 7
 #: Quantile arithmetic stand-in for +inf (a checkpoint with no incumbent yet).
 _INF = 1e30
 
-QUICK = dict(budget=16, duration=0.3, frictions=2, heldout=3, seeds=2, popsize=4, pairs=2,
+QUICK = dict(budget=16, duration=0.3, frictions=2, heldout=3, heldout_duration=0.3, seeds=2, popsize=4, pairs=2,
              checkpoints=3, methods=["cmaes", "random", "smoothed", "hybrid"], engine="planar")
-GPU = dict(budget=600, duration=10.0, frictions=10, heldout=10, seeds=5, popsize=16, pairs=8,
+GPU = dict(budget=600, duration=10.0, frictions=10, heldout=10, heldout_duration=10.0, seeds=5, popsize=16, pairs=8,
            checkpoints=8)
-CPU = dict(budget=96, duration=4.0, frictions=4, heldout=10, seeds=5, popsize=8, pairs=4,
+CPU = dict(budget=96, duration=4.0, frictions=4, heldout=10, heldout_duration=10.0, seeds=5, popsize=8, pairs=4,
            checkpoints=6)
 
 
@@ -161,14 +161,16 @@ def aggregate(table: pd.DataFrame, axis: str = "evaluations", n_grid: int = 20,
     return pd.DataFrame(rows)
 
 
-def _heldout_fn(prob, n_heldout: int):
-    """(fitness of u (m, dim) on the held-out draw, the draw) for a problem."""
+def _heldout_fn(prob, n_heldout: int, duration: float | None = None):
+    """Fitness of u (m, dim) on the held-out draw, rollouts of `duration` s (default the
+    search's), for a problem."""
     import jax
 
     from biped_opt.problems import batches, fitness
 
     fr = batches.sample_friction(jax.random.PRNGKey(HELDOUT_KEY), n_heldout)
-    f = fitness.make_objective(prob.scfg, prob.space, prob.obj, prob.settings, n_heldout, fr)
+    scfg = prob.scfg if duration is None else fitness.at_duration(prob.scfg, duration)
+    f = fitness.make_objective(scfg, prob.space, prob.obj, prob.settings, n_heldout, fr)
     return jax.jit(f)
 
 
@@ -217,8 +219,8 @@ def run_cell(cfg, grid, heldout, preset_fit, device: str):
 
 
 #: The settings a checkpointed cell depends on (methods and objectives may be added on resume).
-SIZE_KEYS = ("budget", "duration", "frictions", "heldout", "popsize", "pairs", "checkpoints",
-             "engine")
+SIZE_KEYS = ("budget", "duration", "frictions", "heldout", "heldout_duration", "popsize",
+             "pairs", "checkpoints", "engine", "reevaluate")
 
 
 def _save_cell(ck, name: str, rows: list[dict]) -> None:
@@ -259,9 +261,9 @@ def run_all(a, progress_fn=None) -> pd.DataFrame:
             continue
         base = dict(objective=objective, gait=gait, from_=start, budget=a.budget,
                     popsize=a.popsize, duration=a.duration, frictions=a.frictions,
-                    pairs=a.pairs, reevaluate=0, restarts=0, engine=a.engine)
+                    pairs=a.pairs, restarts=0, engine=a.engine)
         prob = exp.problem(exp.SearchConfig(**base))
-        heldout = _heldout_fn(prob, a.heldout)
+        heldout = _heldout_fn(prob, a.heldout, a.heldout_duration)
         preset_fit = float(heldout(jax.random.PRNGKey(0), prob.x0[None].astype(np.float32))[0])
         for method in a.methods:
             todo = [s for s in range(a.seeds) if done[(method, s)] is None]
@@ -272,6 +274,10 @@ def run_all(a, progress_fn=None) -> pd.DataFrame:
                 continue
             fields = method_fields(method)
             kw = {**base, **fields}
+            kw["reevaluate"] = (exp.default_reevaluate(kw["method"]) if a.reevaluate == "default"
+                                else int(a.reevaluate))
+            if kw["method"] not in ("cmaes", "random"):
+                kw["reevaluate"] = 0  # the gradient methods take no re-evaluation
             if kw.get("strategy", "cma_es") != "cma_es" or kw["method"] != "cmaes":
                 kw["restarts"] = 0
             warm = exp.SearchConfig(**{**kw, "budget": 2 * max(a.popsize, 2 * a.pairs + 1) + 1,
@@ -361,7 +367,7 @@ def _fmt(obj: str, fit) -> str:
     return objectives.label(objectives.get(obj), fit)
 
 
-def summary(table: pd.DataFrame, command: str) -> str:
+def summary(table: pd.DataFrame, command: str, sizes: str = "") -> str:
     """comparison.md: the final checkpoint per objective and method (median [IQR])."""
     agg = aggregate(table, "evaluations")
     last = agg.loc[agg.groupby(["objective", "method"])["evaluations"].idxmax()]
@@ -369,7 +375,7 @@ def summary(table: pd.DataFrame, command: str) -> str:
             .groupby(["objective", "method"])["wall_s"].median())
     device = table["device"].iloc[0]
     lines = [f"# Search methods on held-out frictions ({device})", "",
-             f"`{command}`", "",
+             f"`{command}`", "", *([sizes, ""] if sizes else []),
              "Every value is the best-so-far point of a search re-evaluated on held-out friction "
              "samples (a fixed draw no search used), in the objective's own direction; a "
              "penalised value names its reason. Median [25 %, 75 %] over "
@@ -403,6 +409,9 @@ def parser() -> argparse.ArgumentParser:
                                                   f"(default {CPU['frictions']})")
     ap.add_argument("--heldout", type=int, help=f"held-out friction samples "
                                                 f"(default {CPU['heldout']})")
+    ap.add_argument("--heldout-duration", type=float,
+                    help=f"rollout length of the held-out evaluations, s (default "
+                         f"{CPU['heldout_duration']:g}: the paper's, as a search's final check)")
     ap.add_argument("--seeds", type=int, help=f"seeds per method (default {CPU['seeds']})")
     ap.add_argument("--popsize", type=int, help=f"population of the strategies and random "
                                                 f"search (default {CPU['popsize']})")
@@ -411,6 +420,11 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--checkpoints", type=int, help=f"geometric checkpoints of the budget "
                                                     f"(default {CPU['checkpoints']})")
     ap.add_argument("--engine", default=None, help="simulator engine (default: the simulator's)")
+    ap.add_argument("--reevaluate", default="default",
+                    help="fresh friction draws the incumbent of cmaes, the evosax strategies and "
+                         "random search is re-scored on per generation, counted in the budget: "
+                         "'default' (the search's own default, as `python -m biped_opt.search` "
+                         "runs: 2) or an integer (0: the bare algorithms)")
     ap.add_argument("--objectives", nargs="*", default=list(OBJECTIVES),
                     choices=list(OBJECTIVES))
     ap.add_argument("--methods", nargs="*", default=None,
@@ -439,8 +453,12 @@ def settings(a) -> argparse.Namespace:
     for flag in ("budget", "frictions", "heldout", "seeds", "popsize", "pairs", "checkpoints"):
         if getattr(a, flag) < 1:
             fail(f"--{flag}={getattr(a, flag)} must be >= 1")
-    if not (math.isfinite(a.duration) and a.duration > 0):
-        fail(f"--duration={a.duration} must be positive")
+    if a.reevaluate != "default" and not (a.reevaluate.isdigit() and int(a.reevaluate) <= 16):
+        fail(f"--reevaluate={a.reevaluate} must be 'default' or an integer from 0 to 16")
+    for flag in ("duration", "heldout_duration"):
+        v = getattr(a, flag)
+        if not (math.isfinite(v) and 0 < v <= 600):
+            fail(f"--{flag.replace('_', '-')}={v} must be in (0, 600] s")
     for m in a.methods:
         method_fields(m)
     return a
@@ -463,9 +481,17 @@ def main(argv=None) -> int:
             fail(str(e))
         print(f"comparison: {time.perf_counter() - t:.0f} s", file=sys.stderr)
         io.write_table(table, out / "comparison")
-    shown = [x for x in argv if x not in ("--resume", "--fresh")]  # how the table is made
+    # How the table is made: the flags without the run's bookkeeping.
+    shown = [x for x in argv if x not in ("--resume", "--fresh", "--summarise-only")]
     command = "python benchmarks/compare_methods.py " + " ".join(shown)
-    md = summary(table, command.strip())
+    reeval = ("each search's default (2 fresh draws a generation for cmaes, the evosax "
+              "strategies and random search; none for the gradient methods)"
+              if a.reevaluate == "default" else f"{a.reevaluate} fresh draws a generation")
+    sizes = (f"Each search: {a.budget} full-fidelity candidates of {a.frictions} friction samples "
+             f"x {a.duration:g} s rollouts, population {a.popsize} ({a.pairs} antithetic pairs "
+             f"for the gradient methods); held-out: {a.heldout} samples x {a.heldout_duration:g} s; the "
+             f"incumbent re-scored on {reeval}, counted in the budget.")
+    md = summary(table, command.strip(), sizes)
     io.atomic_write_text(out / "comparison.md", md)
     figure(table, out / "comparison.png", table["device"].iloc[0])
     if not a.summarise_only:

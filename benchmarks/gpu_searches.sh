@@ -12,9 +12,9 @@ nvidia-smi -L > "$out/device.txt" 2>&1
 export XLA_PYTHON_CLIENT_MEM_FRACTION=0.4 BIPED_OPT_CACHE=/tmp/jax_cache
 s=(--out /tmp/gs/search --fresh --popsize 64)
 t0=$(date +%s)
-timeout 540 $py -m biped_opt.search --objective stability --gait run "${s[@]}" \
+timeout ${LIMIT:-480} $py -m biped_opt.search --objective stability --gait run "${s[@]}" \
   --name stability-run-gpu > "$out/stability.log" 2>&1 &
-timeout 540 $py -m biped_opt.search --objective speed --gait walk "${s[@]}" \
+timeout ${LIMIT:-480} $py -m biped_opt.search --objective speed --gait walk "${s[@]}" \
   --name speed-walk-gpu > "$out/speed.log" 2>&1 &
 wait
 echo "both searches: $(( $(date +%s) - t0 )) s" > "$out/times.txt"

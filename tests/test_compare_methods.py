@@ -119,7 +119,7 @@ def _fake_searches(monkeypatch, calls, crash_at=None):
     from biped_opt.problems import objectives
 
     monkeypatch.setattr(cli, "setup_jax", lambda *a, **k: None)
-    monkeypatch.setattr(cm, "_heldout_fn", lambda prob, n: (lambda key, u: -np.asarray(u)[:, 0]))
+    monkeypatch.setattr(cm, "_heldout_fn", lambda prob, n, d=None: (lambda key, u: -np.asarray(u)[:, 0]))
 
     def problem(cfg):
         return exp.Problem(space=None, scfg=None, obj=objectives.get(cfg.objective),
