@@ -151,9 +151,11 @@ def aggregate(table: pd.DataFrame, axis: str = "evaluations", n_grid: int = 20,
             for _, s in g.groupby("seed"):
                 s = s.sort_values("wall_s")
                 t, v = s["wall_s"].to_numpy(float), _as_inf(s[value])
-                best = np.minimum.accumulate(v)  # best-so-far: never worse later
+                # The incumbent's held-out value at its last checkpoint by t: the search's own
+                # best-so-far, not the best held-out value seen (that would pick by the
+                # held-out samples).
                 i = np.searchsorted(t, grid, side="right") - 1
-                per_seed.append(np.where(i >= 0, best[np.maximum(i, 0)], _INF))
+                per_seed.append(np.where(i >= 0, v[np.maximum(i, 0)], _INF))
             per_seed = np.array(per_seed)
             for j, t in enumerate(grid):
                 rows.append({"objective": obj, "method": method, "wall_s": t,
@@ -314,6 +316,7 @@ def figure(table: pd.DataFrame, path: pathlib.Path, device: str) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     from biped_opt.problems import objectives
 
@@ -340,6 +343,7 @@ def figure(table: pd.DataFrame, path: pathlib.Path, device: str) -> None:
             if len(xs):  # every median may be penalised: no line, but the axis stays readable
                 ax.set_xlim(xs.min() / 1.2, xs.max() * 1.2)
                 ax.set_xscale("log")
+            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())  # no crowded labels
             ax.set_xlabel("full-fidelity candidates" if axis == "evaluations"
                           else "wall time after compilation [s]")
             ax.set_ylabel(f"held-out {obj} ({o.direction}, {o.unit})")

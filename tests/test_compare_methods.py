@@ -64,6 +64,10 @@ def test_wall_time_axis_is_each_seeds_best_so_far_step_function():
     np.testing.assert_allclose(agg["q75"].iloc[1:], [-0.15, -0.25, -0.3])
     with pytest.raises(ValueError, match="axis"):
         cm.aggregate(_table(vals, walls), "generations")
+    # A later incumbent that is worse on the held-out samples counts as it is: the held-out
+    # draw never picks among a search's incumbents.
+    agg = cm.aggregate(_table([[-0.3, -0.1, -0.2]], [[1.0, 2.0, 4.0]]), "wall_s", n_grid=3)
+    np.testing.assert_allclose(agg["median"], [-0.3, -0.1, -0.2])
 
 
 def test_checkpoint_grid_is_geometric_and_ends_at_the_budget():
