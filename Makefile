@@ -7,7 +7,7 @@ STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-amplitude run-ampl
                  walk-frequency run-frequency walk-map run-map)
 
 .PHONY: test install report studies $(STUDY_TARGETS) \
-        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches calibrate robustness benchmark clean-cache
+        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods calibrate robustness benchmark clean-cache
 
 # The exact versions behind the committed results (requirements.lock, from `pip freeze
 # --exclude-editable`), then the package itself without resolving its dependencies again.
@@ -61,6 +61,11 @@ SEARCH := $(PY) -m biped_opt.search --out results/search --fresh
 searches: $(STAMP)
 	$(SEARCH) --objective stability --gait run --name stability-run-cpu
 	$(SEARCH) --objective speed --gait walk --name speed-walk-cpu
+
+# The committed results/search/comparison*: a benchmark, like `make benchmark`. Its held-out
+# values rerun to the same numbers on the same device; its wall_s columns (and the figure's
+# wall-time row) are measurements and differ from run to run (37 min on 2 CPU cores).
+compare-methods: $(STAMP)
 	$(PY) benchmarks/compare_methods.py
 
 report: $(STAMP)
