@@ -35,7 +35,6 @@ Writes to --out (default results/search):
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import pathlib
 import sys
@@ -43,6 +42,8 @@ import time
 
 import numpy as np
 import pandas as pd
+
+from biped_opt.params import ParamError
 
 #: The objectives compared: (gait, start preset).
 OBJECTIVES = {"stability": ("run", "run"), "speed": ("walk", "walk")}
@@ -58,18 +59,13 @@ HELDOUT_KEY = 2**31 - 7
 #: Quantile arithmetic stand-in for +inf (a checkpoint with no incumbent yet).
 _INF = 1e30
 
-QUICK = dict(budget=16, duration=0.3, frictions=2, heldout=3, heldout_duration=0.3, seeds=2, popsize=4, pairs=2,
-             checkpoints=3, methods=["cmaes", "random", "smoothed", "hybrid"], engine="planar")
-GPU = dict(budget=600, duration=10.0, frictions=10, heldout=10, heldout_duration=10.0, seeds=5, popsize=16, pairs=8,
-           checkpoints=8)
-CPU = dict(budget=96, duration=4.0, frictions=4, heldout=10, heldout_duration=10.0, seeds=5, popsize=8, pairs=4,
-           checkpoints=6)
-
-
-def fail(msg: str):
-    """A one-line error naming the value and what is allowed; exit code 2."""
-    print(f"error: {msg}", file=sys.stderr)
-    raise SystemExit(2)
+QUICK = dict(budget=16, duration=0.3, frictions=2, heldout=3, heldout_duration=0.3, seeds=2,
+             popsize=4, pairs=2, checkpoints=3, methods=["cmaes", "random", "smoothed", "hybrid"],
+             engine="planar")
+GPU = dict(budget=600, duration=10.0, frictions=10, heldout=10, heldout_duration=10.0, seeds=5,
+           popsize=16, pairs=8, checkpoints=8)
+CPU = dict(budget=96, duration=4.0, frictions=4, heldout=10, heldout_duration=10.0, seeds=5,
+           popsize=8, pairs=4, checkpoints=6)
 
 
 def method_fields(name: str) -> dict:
@@ -85,11 +81,11 @@ def method_fields(name: str) -> dict:
     elif base in ("random", "gradient", "smoothed", "hybrid"):
         out = {"method": base}
     else:
-        fail(f"method {name!r} is unknown; allowed: cmaes, random, gradient, "
+        raise ParamError(f"method {name!r} is unknown; allowed: cmaes, random, gradient, "
                          f"smoothed, hybrid, {', '.join(optim.STRATEGIES)} (+screen)")
     for fl in flags:
         if fl != "screen":
-            fail(f"method suffix +{fl} is unknown; allowed: +screen")
+            raise ParamError(f"method suffix +{fl} is unknown; allowed: +screen")
         out["screen"] = True
     return out
 
@@ -237,8 +233,12 @@ def _load_cell(ck, name: str) -> list[dict] | None:
     return [{c: z[c][i].item() for c in COLUMNS} for i in range(n)]
 
 
-def run_all(a, progress_fn=None) -> pd.DataFrame:
-    """Every (objective, method, seed) cell of `a`, each kept in the checkpoint as it ends."""
+def run_all(a, progress_fn=None):
+    """Every (objective, method, seed) cell of `a`, each kept in the checkpoint as it ends.
+
+    Returns:
+      (the table, the Checkpoint: `finish()` it once the outputs are written).
+    """
     import jax
 
     from biped_opt import cli
@@ -276,10 +276,8 @@ def run_all(a, progress_fn=None) -> pd.DataFrame:
                 continue
             fields = method_fields(method)
             kw = {**base, **fields}
-            kw["reevaluate"] = (exp.default_reevaluate(kw["method"]) if a.reevaluate == "default"
-                                else int(a.reevaluate))
-            if kw["method"] not in ("cmaes", "random"):
-                kw["reevaluate"] = 0  # the gradient methods take no re-evaluation
+            own = exp.default_reevaluate(kw["method"])  # 0 for the methods that take none
+            kw["reevaluate"] = own if a.reevaluate == "default" or not own else int(a.reevaluate)
             if kw.get("strategy", "cma_es") != "cma_es" or kw["method"] != "cmaes":
                 kw["restarts"] = 0
             warm = exp.SearchConfig(**{**kw, "budget": 2 * max(a.popsize, 2 * a.pairs + 1) + 1,
@@ -456,33 +454,36 @@ def settings(a) -> argparse.Namespace:
         a.engine = size.get("engine")
     for flag in ("budget", "frictions", "heldout", "seeds", "popsize", "pairs", "checkpoints"):
         if getattr(a, flag) < 1:
-            fail(f"--{flag}={getattr(a, flag)} must be >= 1")
+            raise ParamError(f"--{flag}={getattr(a, flag)} must be >= 1")
     if a.reevaluate != "default" and not (a.reevaluate.isdigit() and int(a.reevaluate) <= 16):
-        fail(f"--reevaluate={a.reevaluate} must be 'default' or an integer from 0 to 16")
+        raise ParamError(f"--reevaluate={a.reevaluate} must be 'default' or an integer from 0 "
+                         "to 16")
     for flag in ("duration", "heldout_duration"):
         v = getattr(a, flag)
         if not (math.isfinite(v) and 0 < v <= 600):
-            fail(f"--{flag.replace('_', '-')}={v} must be in (0, 600] s")
+            raise ParamError(f"--{flag.replace('_', '-')}={v} must be in (0, 600] s")
     for m in a.methods:
         method_fields(m)
     return a
 
 
 def main(argv=None) -> int:
+    from biped_opt import cli
+
     argv = sys.argv[1:] if argv is None else list(argv)
-    a = settings(parser().parse_args(argv))
+    with cli.user_errors():  # bad input, a missing table, an unwritable --out: one line, exit 2
+        return _run(argv, settings(parser().parse_args(argv)))
+
+
+def _run(argv: list[str], a) -> int:
     from biped_opt import io
-    from biped_opt.params import ParamError
 
     out = pathlib.Path(a.out)
     if a.summarise_only:
-        table = pd.read_parquet(out / "comparison.parquet")
+        table = io.load_table(out / "comparison.parquet")
     else:
         t = time.perf_counter()
-        try:
-            table, ck = run_all(a)
-        except ParamError as e:
-            fail(str(e))
+        table, ck = run_all(a)
         print(f"comparison: {time.perf_counter() - t:.0f} s", file=sys.stderr)
         io.write_table(table, out / "comparison")
     # How the table is made: the flags without the run's bookkeeping.
@@ -493,8 +494,9 @@ def main(argv=None) -> int:
               if a.reevaluate == "default" else f"{a.reevaluate} fresh draws a generation")
     sizes = (f"Each search: {a.budget} full-fidelity candidates of {a.frictions} friction samples "
              f"x {a.duration:g} s rollouts, population {a.popsize} ({a.pairs} antithetic pairs "
-             f"for the gradient methods); held-out: {a.heldout} samples x {a.heldout_duration:g} s; the "
-             f"incumbent re-scored on {reeval}, counted in the budget.")
+             f"for the gradient methods); held-out: {a.heldout} samples x "
+             f"{a.heldout_duration:g} s; the incumbent re-scored on {reeval}, counted in the "
+             "budget.")
     md = summary(table, command.strip(), sizes)
     io.atomic_write_text(out / "comparison.md", md)
     figure(table, out / "comparison.png", table["device"].iloc[0])
