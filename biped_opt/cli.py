@@ -51,15 +51,23 @@ def use_all_host_cores() -> None:
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
 
 
+def enable_compilation_cache(min_compile_time_secs: float = 1.0) -> None:
+    """JAX's persistent compilation cache in `io.cache_dir()`, for every program that took at
+    least `min_compile_time_secs` to compile."""
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", io.cache_dir())
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", min_compile_time_secs)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
 def setup_jax(x64: bool = False) -> None:
     """Persistent compilation cache in a visible directory, float64 on request, and one host
     device per CPU core."""
     use_all_host_cores()
     import jax
 
-    jax.config.update("jax_compilation_cache_dir", io.cache_dir())
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    enable_compilation_cache()
     if x64:
         jax.config.update("jax_enable_x64", True)
     sharding.maybe_initialize_distributed()  # multi-host runs only (BIPED_OPT_COORDINATOR set)

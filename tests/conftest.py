@@ -5,10 +5,6 @@ compiled once; `make test` points the cache at .cache/jax (BIPED_OPT_CACHE), so 
 recompiles only what changed. The cache only stores compiled XLA executables: every test still
 traces and runs its program.
 """
-import jax
+from biped_opt import cli
 
-from biped_opt import io
-
-jax.config.update("jax_compilation_cache_dir", io.cache_dir())
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+cli.enable_compilation_cache(min_compile_time_secs=0.5)
