@@ -78,7 +78,7 @@ pareto: $(STAMP)
 	$(PY) -m biped_opt.pareto --out results/pareto $(PARETO_FLAGS)
 
 # The committed results/pareto/recheck.csv: the map's front re-run with the current code on its
-# own friction samples, with every member's Floquet multipliers (about 9 min on 2 CPU cores).
+# own friction samples, with every member's Floquet multipliers (2-3 min on 2 CPU cores).
 pareto-recheck: $(STAMP)
 	$(PY) benchmarks/recheck_front.py results/pareto --floquet
 
