@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 import os
 import pathlib
 import re
@@ -127,7 +126,7 @@ def main(argv=None):
     ap.add_argument("--out", default=None, help="append the table (or JSON line) to this file")
     a = ap.parse_args(argv)
 
-    from biped_opt import cli
+    from biped_opt import cli, io as bio
 
     cli.setup_jax()
 
@@ -151,7 +150,7 @@ def main(argv=None):
     flags = os.environ.get("XLA_FLAGS", "")
     out["xla_flags"] = flags
     if a.json:
-        text = json.dumps(out) + "\n"
+        text = bio.dumps(out, indent=None) + "\n"
     else:
         text = (f"\n# Loop body of the rollout on {out['device']}, batch {a.batch}, engine "
                 f"{engine}, jacobian {a.jacobian}, unroll {a.unroll}"

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import collections
 import glob
-import json
 import pathlib
 import re
 import tempfile
@@ -118,7 +117,7 @@ def main(argv=None):
     if a.batch < 1 or not (a.seconds > 0):
         ap.error(f"--batch {a.batch} / --seconds {a.seconds}: both must be positive")
 
-    from biped_opt import cli
+    from biped_opt import cli, io as bio
 
     cli.setup_jax()
     import jax
@@ -166,7 +165,7 @@ def main(argv=None):
            "wall_us_per_step": round(plain / steps * 1e6, 2),
            "wall_us_per_step_profiled": round(wall / steps * 1e6, 2), "stages": rows, "top": top}
     if a.json:
-        text = json.dumps(out) + "\n"
+        text = bio.dumps(out, indent=None) + "\n"
     else:
         text = (f"\n# Step time by stage on {out['device']}, batch {a.batch}, jacobian {a.jacobian}, "
                 f"unroll {a.unroll}: {out['ops_per_step']} ops per step, "

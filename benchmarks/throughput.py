@@ -230,7 +230,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     import jax
 
-    from biped_opt import cli
+    from biped_opt import cli, io as bio
 
     cli.setup_jax()
     gpu = jax.default_backend() != "cpu"
@@ -313,7 +313,7 @@ def main(argv=None) -> int:
     if c:
         ratio = best_mjx["steps_per_s"] / c["steps_per_s"]
     if a.json:
-        print(json.dumps({"rows": rows, "best_mjx_over_c": ratio, "lean_over_full": lean_gain,
+        print(bio.dumps({"rows": rows, "best_mjx_over_c": ratio, "lean_over_full": lean_gain,
                           "planar_over_mjx": dict(pairs), "load": [load_before, load_after],
                           "memory": mem}, indent=1))
     if a.out:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import pathlib
 import tempfile
@@ -57,8 +58,65 @@ def _jsonable(o):
     raise TypeError(f"not JSON serialisable: {type(o)}")
 
 
+def _null_reason(key: str, v: float, record: dict) -> str:
+    """Why a non-finite number became null in a JSON output (JSON has no NaN or Infinity)."""
+    if _plain(record.get("diverged")) is True:
+        return "not a number: the rollout diverged"
+    if math.isnan(v):
+        return "not a number"
+    return (f"{'+' if v > 0 else '-'}infinite"
+            + (": no forward distance to divide by" if key == "cot" else ""))
+
+
+def _plain(o):
+    """o with numpy scalars and arrays as Python values, tuples as lists."""
+    if isinstance(o, (np.generic, np.ndarray)) and not isinstance(o, np.str_):
+        o = o.tolist() if isinstance(o, np.ndarray) else o.item()
+    return list(o) if isinstance(o, tuple) else o
+
+
+def strict(obj):
+    """A copy of `obj` that strict JSON can hold: numpy values become Python ones and every
+    non-finite float becomes None. A dict holding such a value (directly or in a list) gains
+    "null_reasons": {key: why}, merged with any it already had; a non-finite number outside
+    a dict (a bare list element, the top level) becomes None without a reason."""
+    obj = _plain(obj)
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, list):
+        return [strict(v) for v in obj]
+    if not isinstance(obj, dict):
+        return obj
+    out, reasons = {}, {}
+    for k, v in obj.items():
+        v = _plain(v)
+        if isinstance(v, float) and not math.isfinite(v):
+            reasons[k] = _null_reason(k, v, obj)
+        elif isinstance(v, list):
+            bad = [x for x in map(_plain, v) if isinstance(x, float) and not math.isfinite(x)]
+            if bad:
+                reasons[k] = f"{len(bad)} of {len(v)} entries not finite (null): " + \
+                    _null_reason(k, bad[0], obj)
+        out[k] = strict(v)
+    if reasons:
+        out["null_reasons"] = {**(out.get("null_reasons") or {}), **reasons}
+    return out
+
+
+def json_records(df: pd.DataFrame) -> list[dict]:
+    """One strict-JSON object per row of `df` (see :func:`strict`)."""
+    return [strict(rec) for rec in df.to_dict(orient="records")]
+
+
+def dumps(obj, indent: int | None = 2) -> str:
+    """Strict JSON text of `obj` (see :func:`strict`): the one serialiser of every JSON output,
+    files and `--json` alike. Raises TypeError for a value JSON cannot hold."""
+    return json.dumps(strict(obj), indent=indent, default=_jsonable, allow_nan=False)
+
+
 def write_json(path, obj) -> None:
-    atomic_write_text(path, json.dumps(obj, indent=2, default=_jsonable, allow_nan=True) + "\n")
+    """Write `obj` as strict JSON (:func:`dumps`), atomically."""
+    atomic_write_text(path, dumps(obj) + "\n")
 
 
 def write_table(df: pd.DataFrame, stem) -> None:

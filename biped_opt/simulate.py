@@ -12,7 +12,6 @@ Examples:
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import pathlib
 import sys
@@ -23,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from biped_opt import cli, io, params, viz
+from biped_opt.analysis import statistics
 from biped_opt.problems import batches
 from biped_opt.sim import model
 from biped_opt.sim import simulator as sim
@@ -81,39 +81,11 @@ def sim_config(a) -> sim.SimConfig:
     return cfg
 
 
-def json_records(df: pd.DataFrame) -> list[dict]:
-    """One JSON-ready object per row; a non-finite number becomes null, and its reason is
-    given under "null_reasons" (JSON has no NaN or Infinity)."""
-    out = []
-    for rec in df.to_dict(orient="records"):
-        reasons = {}
-        for k, v in rec.items():
-            if isinstance(v, (float, np.floating)) and not math.isfinite(v):
-                reasons[k] = ("not a number: the rollout diverged" if rec.get("diverged")
-                              else "not a number" if math.isnan(v)
-                              else f"{'+' if v > 0 else '-'}infinite"
-                              + (": no forward distance to divide by" if k == "cot" else ""))
-                rec[k] = None
-        if reasons:
-            rec["null_reasons"] = reasons
-        out.append(rec)
-    return out
-
-
 def speed_summary(df: pd.DataFrame) -> dict:
-    """Mean and spread of speed over the samples that neither fell nor diverged; a spread of
-    fewer than two samples is None with a reason (not 0.0)."""
-    ok = ~(df["fell"].astype(bool) | df["diverged"].astype(bool))
-    sp = df.loc[ok, "speed"].to_numpy(dtype=float)
-    s = {"n": len(df), "n_ok": int(ok.sum()),
-         "speed_mean": float(sp.mean()) if len(sp) else None,
-         "speed_std": float(sp.std()) if len(sp) > 1 else None,
-         "gaits": {str(k): int(v) for k, v in df["gait"].value_counts().items()}}
-    if len(sp) < 2:
-        s["null_reasons"] = {"speed_std": f"{len(sp)} sample(s) neither fell nor diverged"}
-        if not len(sp):
-            s["null_reasons"]["speed_mean"] = "every sample fell or diverged"
-    return s
+    """`statistics.json_summary` of the friction samples: mean and spread of speed over the
+    samples that neither fell nor diverged; a spread of fewer than two samples is None with a
+    reason (not 0.0)."""
+    return statistics.json_summary(df["speed"], df["fell"], df["diverged"], df["gait"])
 
 
 def _summary_line(label: str, s: dict, wall: float) -> str:
@@ -146,7 +118,7 @@ def run(argv=None) -> int:
         df = pd.DataFrame({"mu_stick": fr["mu_stick"], "mu_slide": fr["mu_slide"],
                            "seed": a.seed, **{k: out[k] for k in out}})
         if a.json:
-            print(json.dumps(json_records(df), default=float, indent=1, allow_nan=False))
+            print(io.dumps(io.json_records(df), indent=1))
         else:
             show = df[["mu_stick", "mu_slide", *METRIC_COLUMNS]]
             print(show.to_string(index=False, float_format=lambda v: f"{v:.3f}"))

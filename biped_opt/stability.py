@@ -15,7 +15,6 @@ Examples:
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import pathlib
@@ -166,7 +165,7 @@ def run(argv=None) -> int:
         if a.out != "none":
             io.write_json(pathlib.Path(a.out) / f"{label}.json", record)
         if a.json:
-            print(json.dumps(record, indent=1, default=float))
+            print(io.dumps(record, indent=1))
         else:
             print(_summary(label, r, cli.device_name(), wall, dtype))
             if a.figure and eig is not None:

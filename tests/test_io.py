@@ -1,6 +1,7 @@
 """Atomic writes, tables, JSON and npz round trips (biped_opt.io)."""
 import json
 import os
+import pathlib
 
 import numpy as np
 import pandas as pd
@@ -82,3 +83,67 @@ def test_parquet_columns_carry_unit_and_meaning(tmp_path):
     assert b"spring constant" in schema.field("S.K11").metadata[b"description"]
     assert schema.field("custom").metadata is None
     pd.testing.assert_frame_equal(io.load_table(tmp_path), df)
+
+
+def _refuse(constant):
+    raise AssertionError(f"{constant} is not JSON")
+
+
+def _strict_load(text):
+    return json.loads(text, parse_constant=_refuse)
+
+
+NON_FINITE = {"speed": np.float32("nan"), "cot": float("inf"), "low": -np.inf,
+              "z": np.array([0.1, np.nan]), "mode": [{"re": np.nan, "abs": 0.5}],
+              "null_reasons": {"old": "kept"}}
+
+
+def test_every_json_writer_turns_non_finite_numbers_into_null_with_a_reason(tmp_path):
+    io.write_json(tmp_path / "a.json", NON_FINITE)
+    for text in ((tmp_path / "a.json").read_text(), io.dumps(NON_FINITE, indent=None)):
+        r = _strict_load(text)
+        assert r["speed"] is None and r["cot"] is None and r["low"] is None
+        assert r["z"] == [0.1, None] and r["mode"] == [{"re": None, "abs": 0.5,
+                                                         "null_reasons": {"re": "not a number"}}]
+        why = r["null_reasons"]
+        assert why["old"] == "kept" and why["speed"] == "not a number"
+        assert why["cot"] == "+infinite: no forward distance to divide by"
+        assert why["low"] == "-infinite" and why["z"].startswith("1 of 2 entries")
+    rows = io.json_records(pd.DataFrame({"speed": [np.nan, 0.3], "diverged": [True, False]}))
+    assert _strict_load(io.dumps(rows)) == [
+        {"speed": None, "diverged": True,
+         "null_reasons": {"speed": "not a number: the rollout diverged"}},
+        {"speed": 0.3, "diverged": False}]
+    # No path around it: a bare non-finite number is null too, never NaN or Infinity.
+    assert io.dumps([np.nan, np.inf, 1.0], indent=None) == "[null, null, 1.0]"
+
+
+def test_stability_json_and_its_file_are_strict(tmp_path, monkeypatch, capsys):
+    """`stability --json` on a biped that fell: every multiplier is NaN in the analysis."""
+    from biped_opt import stability
+
+    def fell(cfg, p, *args, **kw):
+        nan = float("nan")
+        return {"period_s": 1 / p["C.w"], "dt": cfg.dt, "steps_per_period": 2000.0,
+                "settle_periods": 3, "fell": True, "diverged": False, "fell_period": 2,
+                "settle_history": [0.1, 0.2], "advance_last": nan, "residual": nan,
+                "multipliers": [{"re": nan, "im": nan, "abs": nan}], "max_multiplier": nan,
+                "w_hz": p["C.w"], "speed_settled": nan, "stable": False}
+
+    monkeypatch.setattr(stability, "analyse", fell)
+    assert stability.run(["--preset", "walk", "--json", "--out", str(tmp_path)]) == 0
+    for r in (_strict_load(capsys.readouterr().out),
+              _strict_load((tmp_path / "walk.json").read_text())):
+        assert r["max_multiplier"] is None and r["null_reasons"]["max_multiplier"] == "not a number"
+        assert r["multipliers"][0]["abs"] is None and r["fell"] is True
+
+
+def _committed_json():
+    root = pathlib.Path(__file__).resolve().parents[1]
+    return sorted(p.relative_to(root) for p in (root / "results").rglob("*.json"))
+
+
+@pytest.mark.parametrize("path", _committed_json(), ids=str)
+def test_committed_json_files_are_strict_json(path):
+    root = pathlib.Path(__file__).resolve().parents[1]
+    _strict_load((root / path).read_text())

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from biped_opt import simulate
+from biped_opt import io, simulate
 
 
 def _strict(c):
@@ -81,7 +81,7 @@ def test_export_xml_loads_in_mujoco(tmp_path):
 def test_json_records_are_valid_json_with_null_reasons():
     df = pd.DataFrame({"speed": [0.5, np.nan], "cot": [np.inf, 2.0], "fell": [False, True],
                        "diverged": [False, True], "gait": ["walk", "diverged"]})
-    text = json.dumps(simulate.json_records(df), allow_nan=False)
+    text = io.dumps(io.json_records(df))  # the writer of `simulate --json`
     a, b = json.loads(text, parse_constant=_strict)
     assert a["cot"] is None and "infinite" in a["null_reasons"]["cot"] and a["speed"] == 0.5
     assert b["speed"] is None and "diverged" in b["null_reasons"]["speed"] and b["cot"] == 2.0
