@@ -69,10 +69,10 @@ compare-methods: $(STAMP)
 	$(PY) benchmarks/compare_methods.py
 
 report: $(STAMP)
-	$(PY) -m biped_opt.report --studies results/studies
+	$(PY) -m biped_opt.report --studies results/studies --out results/studies
 
 studies: $(STUDY_TARGETS)
-	$(PY) -m biped_opt.report --studies results/studies
+	$(PY) -m biped_opt.report --studies results/studies --out results/studies
 
 pareto: $(STAMP)
 	$(PY) -m biped_opt.pareto --out results/pareto $(PARETO_FLAGS)

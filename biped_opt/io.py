@@ -6,6 +6,7 @@ import json
 import math
 import os
 import pathlib
+import re
 import tempfile
 
 import numpy as np
@@ -117,6 +118,18 @@ def dumps(obj, indent: int | None = 2) -> str:
 def write_json(path, obj) -> None:
     """Write `obj` as strict JSON (:func:`dumps`), atomically."""
     atomic_write_text(path, dumps(obj) + "\n")
+
+
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}")
+
+
+def check_name(name: str, what: str) -> str:
+    """`name` if it is a plain output folder name (it cannot leave the output root), else
+    ParamError naming `what` (e.g. "--name", "study field 'name'") and what is allowed."""
+    if not (isinstance(name, str) and _NAME.fullmatch(name) and ".." not in name):
+        raise ParamError(f"{what} {name!r} must be a plain folder name of at most 128 letters, "
+                         "digits, '_', '-' and '.' (not first; no path separator, no '..')")
+    return name
 
 
 def write_table(df: pd.DataFrame, stem) -> None:

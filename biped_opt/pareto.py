@@ -37,7 +37,7 @@ import time
 
 import pandas as pd
 
-from biped_opt import cli, params
+from biped_opt import cli, io, params
 from biped_opt.analysis.pareto import preset_sentence
 from biped_opt.experiments.pareto import ParetoConfig, run
 from biped_opt.params import ParamError
@@ -168,7 +168,7 @@ def out_dir(a) -> pathlib.Path:
     if a.out is not None:
         return pathlib.Path(a.out)
     if a.name is not None:
-        return RUNS / a.name
+        return RUNS / io.check_name(a.name, "--name")
     if a.resume:
         runs = sorted(RUNS.glob("*/checkpoint/meta.json"), key=lambda m: m.stat().st_mtime)
         if not runs:

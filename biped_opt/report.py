@@ -6,6 +6,9 @@ walking, in particular at its preferred speed. Every number is read from
 STUDIES/<name>/summary.csv and config.json; every study found there is reported, and every
 study file in --definitions that has not been run is listed as such. The Fig. 7 studies are
 those that sweep the hip offset C.B alone; each is read for the gait of its preset.
+
+A plain run writes runs/studies/README.md; the committed results/studies/README.md is made by
+`make report` (`--out results/studies`).
 """
 from __future__ import annotations
 
@@ -22,6 +25,7 @@ from biped_opt.params import ParamError
 
 STUDIES = pathlib.Path("results/studies")
 DEFINITIONS = pathlib.Path("studies")
+OUT = pathlib.Path("runs/studies")  # a plain run's folder; `make report` passes results/studies
 
 
 def parser() -> argparse.ArgumentParser:
@@ -32,9 +36,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--definitions", metavar="DIR", default=str(DEFINITIONS),
                    help=f"folder of study files (*.toml), to list those not run (default "
                         f"{DEFINITIONS})")
-    p.add_argument("--out", metavar="FILE", default=None,
-                   help="write the report here (default DIR/README.md of --studies; 'none': "
-                        "print only)")
+    p.add_argument("--out", metavar="DIR", default=str(OUT),
+                   help=f"write DIR/README.md (default {OUT}; 'none': print only; the committed "
+                        "report: --out results/studies, as `make report` does)")
     return p
 
 
@@ -166,7 +170,7 @@ def main(argv=None) -> int:
             raise ParamError(f"--studies {str(root)!r} is not a folder")
         text = report(root, pathlib.Path(a.definitions))
         if a.out != "none":
-            out = pathlib.Path(a.out) if a.out else root / "README.md"
+            out = pathlib.Path(a.out) / "README.md"
             io.atomic_write_text(out, text)
             print(f"wrote {out}", file=sys.stderr)
         print(text, end="")

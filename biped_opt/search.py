@@ -33,7 +33,7 @@ import sys
 
 import pandas as pd
 
-from biped_opt import cli, optim
+from biped_opt import cli, io, optim
 from biped_opt.experiments import checkpoint, search as exp
 from biped_opt.params import ParamError
 from biped_opt.problems import objectives
@@ -156,6 +156,8 @@ def main(argv=None) -> int:
     with cli.user_errors():
         if a.resume and not a.name:
             raise ParamError("--resume needs --name of the run to continue")
+        if a.name is not None:
+            io.check_name(a.name, "--name")
         cfg = config(argv, a)
         cli.setup_jax()
         cfg = exp.resolve(cfg)

@@ -147,3 +147,16 @@ def _committed_json():
 def test_committed_json_files_are_strict_json(path):
     root = pathlib.Path(__file__).resolve().parents[1]
     _strict_load((root / path).read_text())
+
+
+@pytest.mark.parametrize("name", ["../../x", "a/b", "a\\b", "..", ".hidden", "x..y", "", "a b",
+                                  "x" * 129])
+def test_output_names_that_could_leave_the_output_root_are_refused(name):
+    with pytest.raises(ParamError, match="must be a plain folder name") as e:
+        io.check_name(name, "--name")
+    assert str(e.value).startswith(f"--name {name!r} ")
+
+
+def test_plain_output_names_pass():
+    for name in ("run_speed", "stability-run-cpu", "v1.2", "A9"):
+        assert io.check_name(name, "--name") == name

@@ -36,6 +36,17 @@ def test_bad_input_exits_2(argv, capsys):
     assert err and "Traceback" not in err
 
 
+@pytest.mark.parametrize("name", ["../../x", "a/b", "..", ".hidden", ""])
+def test_a_name_that_leaves_runs_pareto_is_one_line_exit_2(name, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as e:
+        pareto.main([*FLAGS, "--name", name])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: --name {name!r} must be a plain folder")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_corrupt_or_mismatched_checkpoint_exits_2(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path / "cache"))
     run_dir = tmp_path / "run"

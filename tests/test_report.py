@@ -36,7 +36,8 @@ def test_not_run_and_no_such_gait_are_different_messages(tmp_path, capsys):
                                         + ('"C.B"' if n != "mine" else '"C.A"') + " = [0.0]\n")
     _study(root, "walk_speed", "walk", "C.B", ["fall", "run", "fall"], [0.1, 0.5, 0.2])
     _study(root, "my_new_sweep", "run", "C.w", ["run", "run"], [0.3, 0.4])
-    assert report.main(["--studies", str(root), "--definitions", str(defs)]) == 0
+    assert report.main(["--studies", str(root), "--definitions", str(defs),
+                        "--out", str(root)]) == 0
     text = (root / "README.md").read_text()
     assert text == capsys.readouterr().out
     assert "`run_speed`: not run yet" in text and "`mine`: not run yet" in text
@@ -53,3 +54,17 @@ def test_missing_studies_folder_is_one_line_exit_2(tmp_path, capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "nope" in err[0]
+
+
+def test_plain_run_writes_under_runs_not_over_the_committed_report(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    studies = tmp_path / "results" / "studies"
+    _study(studies, "walk_speed", "walk", "C.B", ["walk", "walk", "walk"], [0.1, 0.5, 0.2])
+    (studies / "README.md").write_text("committed\n")
+    assert report.main(["--studies", str(studies), "--definitions", str(tmp_path)]) == 0
+    assert (studies / "README.md").read_text() == "committed\n"
+    text = (tmp_path / "runs" / "studies" / "README.md").read_text()
+    assert "| walk_speed | walk | 1 | 0.500 |" in text
+    assert capsys.readouterr().err.strip() == "wrote runs/studies/README.md"
+    assert report.main(["--studies", str(studies), "--out", "none"]) == 0
+    assert sorted(p.name for p in tmp_path.rglob("README.md")) == ["README.md", "README.md"]

@@ -62,7 +62,8 @@ def test_target_speed_is_distance_to_target():
     (["--objective", "fastest"], "fastest"), (["--gait", "gallop"], "gallop"),
     (["--method", "sgd"], "sgd"), (["--budget", "-3"], "--budget"),
     (["--fix", "S.K99"], "S.K99"), (["--from", "jog"], "jog"), (["--sigma0", "nan"], "--sigma0"),
-    (["--resume"], "--resume")])
+    (["--resume"], "--resume"), (["--name", "../../x"], "--name '../../x'"),
+    (["--name", "/tmp/x"], "no path separator")])
 def test_bad_flags_exit_2_with_one_line(flags, word, capsys):
     with pytest.raises(SystemExit) as e:
         search.main(flags)

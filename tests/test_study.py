@@ -21,6 +21,9 @@ from biped_opt.params import ParamError
     ('preset = "walk"\n[friction]\nmu_stick = 0.7\n[sweep]\n"C.B" = [0.0]\n', "mu_stick"),
     ('preset = "walk"\n[sweep]\n"C.B" = { start = 0.0, stop = 1.0, step = 1.0, by = 2 }\n',
      "sweep.C.B.by"),
+    # The name is the output folder under runs/studies: it cannot leave it.
+    ('name = "../../x"\npreset = "walk"\n[sweep]\n"C.B" = [0.0]\n', "study field 'name' '../../x'"),
+    ('name = "a/b"\npreset = "walk"\n[sweep]\n"C.B" = [0.0]\n', "no path separator"),
 ])
 def test_bad_study_files_fail_with_one_line_naming_the_field(tmp_path, body, word, capsys):
     f = tmp_path / "bad.toml"
