@@ -55,14 +55,15 @@ def parser() -> argparse.ArgumentParser:
                         "without; units of z: m, rad, m/s, rad/s)")
     p.add_argument("--no-fd", action="store_true", help="skip the finite-difference check")
     p.add_argument("--fd-eps", type=float, default=None,
-                   help="relative step of the headline finite-difference check (default "
-                        "cbrt(machine eps): 6e-6 with --x64); a scan over decades is always "
-                        "added to the JSON")
+                   help="relative step of the headline finite-difference check and of the "
+                        "figure's circles (default: the step of least error in the scan over "
+                        "decades of cbrt(machine eps), which the JSON always holds)")
     p.add_argument("--dt", type=float, default=None, help="time step in s (default: the model's)")
     p.add_argument("--json", action="store_true",
                    help="print the result as JSON on stdout instead of a table")
     p.add_argument("--figure", metavar="PATH", default=None,
-                   help="draw the multipliers (autodiff dots, finite-difference circles) here")
+                   help="draw the multipliers here: jacfwd's (those the headline certifies) as "
+                        "dots, the headline finite-difference check's as circles")
     cli.add_engine_arg(p)
     p.add_argument("--out", metavar="DIR", default=OUT,
                    help=f"write DIR/<label>.json (default {OUT}; 'none' to skip; the committed "
@@ -107,11 +108,13 @@ def _summary(label: str, r: dict, device: str, wall: float, dtype: str) -> str:
                  f"speed {r['speed_fixed_point']:.3f} m/s")
     fd = r.get("fd")
     lines.append(f"  max |mu|    {r['max_multiplier']:.4f} (jacfwd)"
-                 + (f", {fd['max_multiplier']:.4f} (finite differences)" if fd else "")
+                 + (f", {fd['max_multiplier']:.4f} (finite differences, step {fd['eps']:.0e})"
+                    if fd else "")
                  + f" -> {'stable' if r['stable'] else 'not certified stable'}")
     if fd:
-        lines.append(f"  FD check    step {fd['eps']:.1e}: max abs err {fd['max_abs_err']:.2e}, "
-                     f"rel {fd['max_rel_err']:.2e}, eigenvalue err {fd['eig_err']:.2e}")
+        lines.append(f"  FD check    step {fd['eps']:.1e} ({fd.get('step', 'requested')}): max abs "
+                     f"err {fd['max_abs_err']:.2e}, rel {fd['max_rel_err']:.2e}, eigenvalue err "
+                     f"{fd['eig_err']:.2e}")
         lines.append("  FD scan     " + "; ".join(
             f"{row['eps']:.0e}: rel {row['max_rel_err']:.1e}, max|mu| {row['max_multiplier']:.3g}"
             for row in r["fd_scan"]))
@@ -157,11 +160,12 @@ def run(argv=None) -> int:
                                                "fd_eps": a.fd_eps},
                   **r}
         if a.figure and eig is not None:
-            fd_note = f", FD step {r['fd']['eps']:.0e}" if fd_eig is not None else ""
+            fd_note = (f", FD step {r['fd']['eps']:.0e}, {r['fd']['step']}"
+                       if fd_eig is not None else "")
             fp_note = "" if r["converged"] else ", NOT a fixed point"
             viz.multiplier_figure(
                 eig, a.figure, f"{label} ({dtype}{fd_note}): residual {r['residual']:.1e}{fp_note}",
-                fd_eigvals=fd_eig)
+                fd_eigvals=fd_eig, fd_eps=r["fd"]["eps"] if fd_eig is not None else None)
         if a.out != "none":
             io.write_json(pathlib.Path(a.out) / f"{label}.json", record)
         if a.json:

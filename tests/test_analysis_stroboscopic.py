@@ -79,6 +79,36 @@ def test_oscillator_through_analyse_map_gives_exp_lambda_T():
     np.testing.assert_allclose(h[2] / h[1], out["max_multiplier"], rtol=0.2)
 
 
+def test_headline_fd_check_is_the_scans_best_step_unless_one_is_requested(monkeypatch):
+    """A contact model's quotient at cbrt(eps) crosses force switches (the walk preset's gave
+    0.607 against jacfwd's 0.553 at 6e-6, agreeing at 6e-8): here a secant error growing with
+    the step stands in for that, so the smallest step of the scan is the best."""
+    exact = st.floquet.finite_difference_jacobian
+
+    def secant(f, z, p, eps):
+        return exact(f, z, p, eps) + 1e3 * eps  # an error of 1e3 x step in every entry
+
+    monkeypatch.setattr(st.floquet, "finite_difference_jacobian", secant)
+    with jax.enable_x64(True):
+        p = _osc_params()
+        kw = dict(n_settle_periods=3, newton_iters=4, fd_check=True, tol=1e-12)
+        best = st.analyse_map(OSC_MAP, jnp.array([1.0, -2.0]), p, **kw)
+        asked = st.analyse_map(OSC_MAP, jnp.array([1.0, -2.0]), p, fd_eps=6e-6, **kw)
+    smallest = min(r["eps"] for r in best["fd_scan"])
+    assert smallest == pytest.approx(6.06e-10, rel=1e-2)
+    fd = best["fd"]
+    assert fd["step"] == "best of scan" and fd["eps"] == best["fd_best"]["eps"] == smallest
+    assert fd["max_rel_err"] == min(r["max_rel_err"] for r in best["fd_scan"])
+    # The circles drawn are this step's: within 1e-5 of jacfwd's multipliers.
+    eig = np.array([m["re"] + 1j * m["im"] for m in best["multipliers"]])
+    np.testing.assert_allclose(best["_fd_eigvals"], eig, atol=1e-5)
+    assert fd["max_multiplier"] == pytest.approx(best["max_multiplier"], abs=1e-5)
+    # A requested step is the headline (and joins the scan), even when the scan has a better one.
+    assert asked["fd"]["step"] == "requested" and asked["fd"]["eps"] == 6e-6
+    assert 6e-6 in [r["eps"] for r in asked["fd_scan"]] and asked["fd_best"]["eps"] == smallest
+    assert asked["fd"]["max_multiplier"] - asked["max_multiplier"] > 1e-3
+
+
 def test_masked_steps_leave_the_period_unchanged_and_too_long_periods_are_nan():
     with jax.enable_x64(True):
         p = _osc_params()

@@ -30,7 +30,7 @@ def test_multiplier_figure_writes_png(tmp_path):
 def test_multiplier_figure_title_fits_the_figure(tmp_path, monkeypatch):
     """Issue 21: the stability command's title ran off the figure's right edge."""
     captured = capture(monkeypatch)
-    title = "walk (float64, FD step 6e-06): residual 8.4e-13, NOT a fixed point"
+    title = "walk (float64, FD step 6e-08, best of scan): residual 8.4e-13, NOT a fixed point"
     viz.multiplier_figure(oscillator_multipliers(), tmp_path / "m.png", title)
     fig = captured[-1]
     (sup,) = [t for t in fig.texts if t.get_text() == fig.get_suptitle()]

@@ -163,11 +163,14 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
       p: params pytree for the map.
       n_settle_periods: periods iterated before Newton.
       newton_iters: Newton iterations (0: multipliers at the settled state).
-      fd_check: also build central-difference Jacobians and compare: at `fd_eps` (the
-        headline check, "fd") and at each step of FD_SCAN_DECADES ("fd_scan"), which shows the
-        scale below which the map is smooth.
-      fd_eps: relative FD step (`floquet.finite_difference_jacobian`); default cbrt(machine
-        eps), floquet's optimum for a smooth map (6e-6 in float64).
+      fd_check: also build central-difference Jacobians and compare: at each step of
+        FD_SCAN_DECADES around cbrt(machine eps) ("fd_scan"), which shows the scale below
+        which the map is smooth, and at the headline step ("fd").
+      fd_eps: relative FD step of the headline check (`floquet.finite_difference_jacobian`;
+        added to the scan); default the scan's step of least relative error, so the headline
+        and the figure show the step at which finite differences check the Jacobian best (at
+        cbrt(machine eps), a smooth map's optimum, a contact model's quotient crosses force
+        switches: the walk preset's gives 0.607 there against jacfwd's 0.553).
       tol: Newton tolerance on ||P(z) - z||_inf (default: `floquet`'s, by dtype).
       state_names: labels of z's components (for the dominant mode).
       progress: called with a short status line before each stage.
@@ -178,10 +181,10 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
       period), z_star, residual (||P(z*) - z*||_inf), converged, newton_iters_used,
       multipliers (list of {re, im, abs}, |.| descending), max_multiplier, stable (max < 1 at a
       converged fixed point), dominant_mode (largest components of the leading eigenvector) and,
-      with fd_check, fd = {eps, max_abs_err, max_rel_err, eig_err, max_multiplier,
-      multipliers} and fd_scan (list of the same without multipliers, eps descending),
-      fd_best (the scan's row of least relative error) and fd_agrees (its error below
-      FD_AGREE_TOL); plus
+      with fd_check, fd = {eps, step ("best of scan" or "requested"), max_abs_err,
+      max_rel_err, eig_err, max_multiplier, multipliers} and fd_scan (list of the same without
+      step and multipliers, eps descending), fd_best (the scan's row of least relative error;
+      None if no step gave a finite Jacobian) and fd_agrees (its error below FD_AGREE_TOL); plus
       "_eigvals", "_fd_eigvals" (numpy complex, for `viz.multiplier_figure`; pop them before
       writing JSON). Read the module docstring's "Smoothness" before trusting the multipliers
       of a contact model.
@@ -243,22 +246,25 @@ def analyse_map(smap: StroboscopicMap, z0, p, *, n_settle_periods: int, newton_i
     out["_eigvals"] = eig
     if fd_check:
         base = float(np.cbrt(np.finfo(np.asarray(z).dtype).eps))
-        steps = [base * 10.0**k for k in FD_SCAN_DECADES]
-        fd_eps = base if fd_eps is None else float(fd_eps)
-        fd_eig = None
-        scan = []
-        for e in sorted({fd_eps, *steps}, reverse=True):
+        steps = {base * 10.0**k for k in FD_SCAN_DECADES}
+        if fd_eps is not None:
+            steps.add(float(fd_eps))
+        scan, fd_eigs = [], {}
+        for e in sorted(steps, reverse=True):
             fd = np.asarray(floquet.finite_difference_jacobian(smap.period_map, z, p, e))
             row = {"eps": e, **_compare(jac, eig, fd)}
-            if e == fd_eps:
-                fd_eig = row.pop("_fd_eigvals")
-                out["fd"] = dict(row, multipliers=_mult_list(fd_eig))
-            row.pop("_fd_eigvals", None)
+            fd_eigs[e] = row.pop("_fd_eigvals")
             scan.append(row)
-        out["fd_scan"] = scan
-        out["_fd_eigvals"] = fd_eig
         finite = [r for r in scan if r["finite"]]
         best = min(finite, key=lambda r: r["max_rel_err"]) if finite else None
+        # The headline check: the requested step, else the scan's best (its largest step when
+        # none gave a finite Jacobian, so "fd" is NaN rather than missing).
+        head = (next(r for r in scan if r["eps"] == float(fd_eps)) if fd_eps is not None
+                else best or scan[0])
+        out["fd"] = dict(head, step="requested" if fd_eps is not None else "best of scan",
+                         multipliers=_mult_list(fd_eigs[head["eps"]]))
+        out["fd_scan"] = scan
+        out["_fd_eigvals"] = fd_eigs[head["eps"]]
         out["fd_best"] = best
         out["fd_agrees"] = bool(best is not None and best["max_rel_err"] < FD_AGREE_TOL)
     return out

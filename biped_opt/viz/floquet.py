@@ -17,7 +17,7 @@ _TITLE_WIDTH = 58  # characters per title line that fit the 5 in width at the st
 
 @style.styled
 def multiplier_figure(eigvals, path, title: str = "Floquet multipliers",
-                      fd_eigvals=None) -> Path:
+                      fd_eigvals=None, fd_eps: float | None = None) -> Path:
     """Multipliers in the complex plane with the unit (stability) circle.
 
     Args:
@@ -26,6 +26,7 @@ def multiplier_figure(eigvals, path, title: str = "Floquet multipliers",
         title: figure title, wrapped to the figure's width; max |multiplier| is appended.
         fd_eigvals: optional (n,) complex finite-difference multipliers, drawn as open circles
             around the dots.
+        fd_eps: the relative step of `fd_eigvals`, named in the legend.
 
     Returns:
         The path written.
@@ -42,7 +43,7 @@ def multiplier_figure(eigvals, path, title: str = "Floquet multipliers",
     if fd_eigvals is not None:
         fd = np.asarray(fd_eigvals).astype(complex)
         ax.plot(fd.real, fd.imag, "o", mfc="none", mec=OKABE_ITO["vermillion"], ms=11, mew=1.5,
-                label="finite differences")
+                label="finite differences" + (f", step {fd_eps:.0e}" if fd_eps else ""))
         extent += list(np.abs(fd))
     lim = 1.15 * max(extent)
     ax.set_xlim(-lim, lim)
