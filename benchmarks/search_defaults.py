@@ -13,7 +13,8 @@ with the defaults, plus --extra flags for the experiments that chose those defau
 verdict is read from the run's final.csv: the best found and the paper's preset re-evaluated on
 10 fresh friction samples (`experiments.search._finish`: a key, fold_in(PRNGKey(seed), 2024),
 that no generation of the search draws from). A row "beats" when the best is of the requested
-gait on all 10 samples, never falls, and is better than the preset on the objective. The
+gait on all 10 samples, never falls, and is better than the preset on the objective by more
+than the paired margin of `analysis.statistics.compare` (paired_diff above 2 paired_se). The
 machine's 1-minute load average before and after each run is recorded (the 2-core CPU is
 shared: a load above 2 inflates the wall time), and so is the run's CPU time (user + system,
 cpu_s), which load inflates far less: on the idle 2-core machine the wall time is about
@@ -35,6 +36,8 @@ import sys
 import time
 
 import pandas as pd
+
+from biped_opt.analysis import statistics
 
 COMMANDS = {"stability": ("stability", "run"), "speed": ("speed", "walk")}
 COLUMNS = ["date", "tag", "objective", "gait", "seed", "extra", "wall_s", "cpu_s", "load_before",
@@ -68,7 +71,8 @@ def run_one(objective: str, gait: str, seed: int, extra: str, out: pathlib.Path,
     col = next(c for c in table.columns if c.startswith(objective + " ("))
     b, p = table.iloc[0], table.iloc[1]
     ok = int(b[f"{objective}_tier"]) == 0 and b["gaits"] == f"{gait}:10" and int(b["falls"]) == 0
-    better = b[col] > p[col]  # both objectives are maximised (stability = -spread)
+    # both objectives are maximised (stability = -spread); "beats" needs the paired margin
+    better = statistics.compare(float(b["paired_diff"]), float(b["paired_se"]), "max") == "beats"
     value = (lambda v: -v) if objective == "stability" else (lambda v: v)  # spread, speed
     return {"date": datetime.datetime.now().isoformat(timespec="seconds"), "tag": tag,
             "objective": objective, "gait": gait, "seed": seed, "extra": extra,

@@ -10,7 +10,9 @@ from biped_opt import params
 
 # name -> (unit, description). "-" is dimensionless; "bool" a flag; "count" a number of events.
 METRICS: dict[str, tuple[str, str]] = {
-    "speed": ("m/s", "mean forward speed of the body after the settle time"),
+    "speed": ("m/s", "mean forward speed of the body after the settle time; in a table of "
+                     "designs (Pareto points, fronts) the mean over the friction samples with "
+                     "a fall as 0 m/s (`analysis.statistics.score_mean`)"),
     "distance": ("m", "forward distance travelled after the settle time"),
     "z_mean": ("m", "mean body (hip) height"),
     "z_excursion": ("m", "range of body height"),
@@ -38,15 +40,34 @@ METRICS: dict[str, tuple[str, str]] = {
 OTHER: dict[str, tuple[str, str]] = {
     "seed": ("-", "seed of the friction samples"),
     "n": ("count", "friction samples"),
-    "n_ok": ("count", "friction samples that neither fell nor diverged"),
-    "speed_mean": ("m/s", "mean speed over the samples that neither fell nor diverged"),
-    "speed_std": ("m/s", "standard deviation of speed over those samples (friction spread)"),
-    "speed_min": ("m/s", "slowest of those samples"),
-    "speed_max": ("m/s", "fastest of those samples"),
-    "fall_rate": ("-", "fraction of samples that fell or diverged"),
-    "gait_majority": ("class", "most frequent gait class"),
-    "gait_share": ("-", "fraction of samples in the majority class"),
-    "stability": ("m/s", "negative friction spread of speed (higher is more stable)"),
+    "n_ok": ("count", "friction samples that neither fell nor diverged (the survivors)"),
+    "speed_mean": ("m/s", "mean speed of the survivors; NaN if none "
+                          "(`analysis.statistics.speed_stats`)"),
+    "speed_std": ("m/s", "friction spread: standard deviation (ddof 0) of the survivors' "
+                         "speeds; NaN with fewer than 2 survivors, never 0 "
+                         "(`analysis.statistics.speed_stats`)"),
+    "speed_min": ("m/s", "slowest survivor; NaN if none (`analysis.statistics.speed_stats`)"),
+    "speed_max": ("m/s", "fastest survivor; NaN if none (`analysis.statistics.speed_stats`)"),
+    "fall_rate": ("-", "fraction of samples that fell or diverged "
+                       "(`analysis.statistics.speed_stats`)"),
+    "backward": ("count", "survivors with a speed <= 0 (`analysis.statistics.speed_stats`)"),
+    "gait_majority": ("class", "most frequent gait class, ties to the earlier of walk, run, "
+                               "hop, stand, fall, diverged (`analysis.statistics.majority`)"),
+    "gait_share": ("-", "fraction of samples in the majority class "
+                        "(`analysis.statistics.majority`)"),
+    "speed_change": ("-", "robustness: speed_mean / the unperturbed preset's speed_mean - 1"),
+    "passes": ("bool", "robustness: the class on >= 90 % of samples, at most 10 % backward, "
+                       "abs(speed_change) <= the speed tolerance (default 0.25)"),
+    "fail_reason": ("-", "robustness: the checks of `passes` that failed (empty for a pass)"),
+    "paired_diff": ("objective", "search: the objective's value minus the paper preset's on "
+                                 "the same fresh samples, in the objective's unit "
+                                 "(`analysis.statistics.paired_difference`)"),
+    "paired_se": ("objective", "search: paired jackknife standard error of paired_diff; "
+                               "\"beats\" needs paired_diff beyond 2 of them "
+                               "(`analysis.statistics.compare`)"),
+    "stability": ("m/s", "negative friction spread of speed (higher is more stable): the "
+                         "search objective's `analysis.statistics.score_spread`, the Pareto "
+                         "tables' -speed_std where no sample fell or diverged (NaN otherwise)"),
     "max_multiplier": ("-", "largest Floquet multiplier modulus of the periodic gait"),
 }
 

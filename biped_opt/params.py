@@ -82,6 +82,8 @@ PRESETS: dict[str, dict[str, float]] = {
             "C.A": 20.0, "C.B": -5.0, "C.w": 3.2},
 }
 PRESET_GAIT = {"walk": "walk", "run": "run"}
+#: The gait classes of `sim.metrics.classify`, in its index order (docs/model.md).
+GAITS = ("walk", "run", "hop", "stand", "fall", "diverged")
 
 
 def preset(name: str) -> dict[str, float]:

@@ -3,7 +3,8 @@
 Both presets on the paper's friction samples, each string 2 mm longer and shorter (one at a
 time, then all four) and the ground stiffness k of Eq. (5) at 0.5x and 1.5x, in one batched call
 (`biped_opt.experiments.robustness`). A perturbation passes when the preset keeps its class on at
-least 9 of 10 samples. With --studies, each Fig. 7 study's preferred offset is placed against
+least 9 of 10 samples, at most 1 of 10 goes backwards, and its mean speed stays within
+--speed-tolerance (default 25 %) of the unperturbed preset's. With --studies, each Fig. 7 study's preferred offset is placed against
 its fall bands (offsets where 40 % or more of the samples fall).
 
 A plain run writes runs/robustness/; the committed results/robustness/ come from `make
@@ -38,6 +39,9 @@ def parser() -> argparse.ArgumentParser:
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     cli.add_rollout_args(p, duration=10.0, frictions=10, dt=False)
     cli.add_engine_arg(p)
+    p.add_argument("--speed-tolerance", type=float, default=0.25, metavar="FRACTION",
+                   help="a pass needs the mean speed within this fraction of the unperturbed "
+                        "preset's (default 0.25: within 25 %%)")
     p.add_argument("--studies", default=None, metavar="DIR",
                    help="folder of the Fig. 7 studies (walk_speed/, run_speed/ with "
                         "summary.parquet) for the fall-band check (default: none)")
@@ -48,6 +52,9 @@ def parser() -> argparse.ArgumentParser:
 def _check(a) -> None:
     if not (math.isfinite(a.duration) and 0.5 <= a.duration <= 120):
         raise ParamError(f"--duration {a.duration} must be a number of seconds in 0.5..120")
+    if not (math.isfinite(a.speed_tolerance) and a.speed_tolerance > 0):
+        raise ParamError(f"--speed-tolerance {a.speed_tolerance} must be a positive fraction "
+                         "(0.25: within 25 % of the unperturbed speed)")
     if not 2 <= a.frictions <= 1000:
         raise ParamError(f"--frictions {a.frictions} must be in 2..1000")
     if a.studies is not None and not pathlib.Path(a.studies).is_dir():
@@ -77,7 +84,7 @@ def main(argv=None) -> int:
         from biped_opt.experiments import robustness as exp
 
         cfg = exp.RobustnessConfig(frictions=a.frictions, duration=a.duration, seed=a.seed,
-                                   engine=a.engine)
+                                   engine=a.engine, speed_tolerance=a.speed_tolerance)
         t0 = time.time()
         table, worlds = exp.run(cfg, progress_fn=lambda m: print(m, file=sys.stderr))
         wall = time.time() - t0
@@ -88,15 +95,17 @@ def main(argv=None) -> int:
                               f"Robustness of the presets ({cfg.frictions} frictions, "
                               f"{cfg.duration:g} s)")
         with pd.option_context("display.width", 160):
-            print(table[["preset", "perturbation", "in_class", "samples", "passes", "fell",
-                         "speed_mean"]].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+            print(table[["preset", "perturbation", "in_class", "samples", "backward", "fell",
+                         "speed_mean", "speed_change", "passes", "fail_reason"]]
+                  .to_string(index=False, float_format=lambda v: f"{v:.3f}"))
         if a.studies:
             bands = _bands(pathlib.Path(a.studies))
             io.atomic_write_text(out / "fall_bands.csv", bands.to_csv(index=False))
             print(bands.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
         n_pass = int(table["passes"].sum())
-        print(f"{n_pass} of {len(table)} (preset, perturbation) rows keep the class on >= "
-              f"{exp.PASS_SHARE:.0%} of samples; {len(worlds)} worlds in {wall:.1f} s on "
+        print(f"{n_pass} of {len(table)} (preset, perturbation) rows pass: the class on >= "
+              f"{exp.PASS_SHARE:.0%} of samples, forward, speed within "
+              f"{cfg.speed_tolerance:.0%} of the unperturbed; {len(worlds)} worlds in {wall:.1f} s on "
               f"{cli.device_name()}; wrote {out}/", file=sys.stderr)
     return 0
 

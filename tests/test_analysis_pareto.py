@@ -22,8 +22,9 @@ def test_aggregate_counts_falls_as_zero_speed_and_unstable():
                 gaits=[["walk", "run", "run", "walk"], ["run", "fall", "run", "walk"]])
     a = pareto.aggregate(w)
     np.testing.assert_allclose(a["speed"], [0.3, 0.375])  # the fallen 0.9 counts as 0
-    np.testing.assert_allclose(a["speed_std"], [np.std([0.2, 0.4, 0.3, 0.3]),
-                                                np.std([0.5, 0.0, 0.5, 0.5])])
+    # the spread and the extremes are the survivors' (statistics.speed_stats), as in a study
+    np.testing.assert_allclose(a["speed_std"], [np.std([0.2, 0.4, 0.3, 0.3]), 0.0], atol=1e-12)
+    np.testing.assert_allclose(a[["speed_min", "speed_max"]], [[0.2, 0.4], [0.5, 0.5]])
     assert a["stability"].iloc[0] == pytest.approx(-a["speed_std"].iloc[0])
     assert np.isnan(a["stability"].iloc[1])
     np.testing.assert_allclose(a["fall_rate"], [0.0, 0.25])

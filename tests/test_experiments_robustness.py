@@ -40,16 +40,64 @@ def test_every_perturbation_of_both_presets_is_simulated_and_the_keys_take_effec
     assert abs(walk["ground k x1.5"] - walk["none"]) > 1e-5
 
 
+def _worlds(preset, pert, gaits, speeds):
+    n = len(gaits)
+    return pd.DataFrame({"preset": [preset] * n, "perturbation": [pert] * n,
+                         "key": ["U.ground_k"] * n, "value": [1.0] * n, "gait": gaits,
+                         "speed": speeds, "fell": [g == "fall" for g in gaits],
+                         "diverged": [g == "diverged" for g in gaits]})
+
+
 def test_summary_counts_the_class_falls_and_direction():
-    worlds = pd.DataFrame({
-        "preset": ["run"] * 10, "perturbation": ["x"] * 10, "key": ["U.ground_k"] * 10,
-        "value": [1.0] * 10, "gait": ["run"] * 8 + ["fall", "hop"],
-        "speed": [0.5] * 7 + [-0.2, 0.0, 0.3]})
-    row = rob.summarise(worlds).iloc[0]
+    worlds = pd.concat([
+        _worlds("run", "none", ["run"] * 10, [0.5] * 10),
+        _worlds("run", "x", ["run"] * 8 + ["fall", "hop"], [0.5] * 7 + [-0.2, 0.0, 0.3])])
+    row = rob.summarise(worlds).iloc[1]
     assert (row["in_class"], row["samples"], row["fell"], row["backward"]) == (8, 10, 1, 1)
     assert row["share"] == pytest.approx(0.8) and not row["passes"]
+    assert row["fail_reason"] == "class 8/10"
     assert row["other_class"] in ("fall", "hop")
-    assert row["speed_mean"] == pytest.approx((0.5 * 7 - 0.2) / 8)
+    # speeds over the samples that neither fell nor diverged (statistics.speed_stats)
+    assert row["speed_mean"] == pytest.approx((0.5 * 7 - 0.2 + 0.3) / 9)
+    assert row["speed_change"] == pytest.approx(row["speed_mean"] / 0.5 - 1)
+
+
+def test_a_pass_needs_the_class_forward_motion_and_the_speed():
+    worlds = pd.concat([
+        _worlds("walk", "none", ["walk"] * 10, [0.3] * 10),
+        _worlds("walk", "backwards", ["walk"] * 9 + ["hop"], [-0.21] * 10),  # 9 of 10 in class
+        _worlds("walk", "one stumble", ["walk"] * 10, [-0.01] + [0.3] * 9),
+        _worlds("walk", "slower", ["walk"] * 10, [0.3 * 0.7] * 10),
+        _worlds("walk", "a bit slower", ["walk"] * 10, [0.3 * 0.8] * 10),
+        _worlds("walk", "all fell", ["fall"] * 10, [0.0] * 10)])
+    t = rob.summarise(worlds).set_index("perturbation")
+    assert t.loc["none", "passes"] and t.loc["none", "fail_reason"] == ""
+    # the committed walk that went backwards on 9 of 10 samples with its class kept fails
+    assert not t.loc["backwards", "passes"]
+    assert t.loc["backwards", "fail_reason"] == "backward 10/10; speed -170%"
+    assert t.loc["one stumble", "passes"]  # at most 1 in 10 backwards, speed -3 %
+    assert t.loc["slower", "fail_reason"] == "speed -30%"
+    assert t.loc["a bit slower", "passes"]  # within the default 25 %
+    assert not rob.summarise(worlds, speed_tolerance=0.1).set_index("perturbation").loc[
+        "a bit slower", "passes"]
+    assert t.loc["all fell", "fail_reason"] == "class 0/10; speed n/a"
+    assert np.isnan(t.loc["all fell", "speed_std"])
+    assert rob.RobustnessConfig().speed_tolerance == rob.SPEED_TOLERANCE == 0.25
+
+
+def test_terminal_table_shows_the_direction_and_why_a_row_fails(tmp_path, capsys, monkeypatch):
+    worlds = pd.concat([_worlds(p, pert, [p] * 10, [v] * 10) for p in ("walk", "run")
+                        for pert, v in (("none", 0.3), ("backwards", -0.2))])
+    monkeypatch.setattr(rob, "run", lambda cfg, progress_fn=None: (
+        rob.summarise(worlds, cfg.speed_tolerance), worlds))
+    assert command.main(["--out", str(tmp_path), "--speed-tolerance", "0.5"]) == 0
+    out, err = capsys.readouterr()
+    header = out.splitlines()[0].split()
+    assert {"backward", "speed_change", "passes", "fail_reason"} <= set(header)
+    assert "backward 10/10" in out and "2 of 4 (preset, perturbation) rows pass" in err
+    assert "within 50% of the unperturbed" in err
+    saved = pd.read_csv(tmp_path / "table.csv")
+    assert saved["passes"].tolist() == [True, False, True, False]
 
 
 def test_fall_bands_find_the_preferred_offset_and_its_nearest_band():
@@ -71,6 +119,7 @@ def test_fall_bands_find_the_preferred_offset_and_its_nearest_band():
 
 @pytest.mark.parametrize("argv, what", [(["--duration", "nan"], "--duration"),
                                         (["--frictions", "1"], "--frictions"),
+                                        (["--speed-tolerance", "0"], "--speed-tolerance"),
                                         (["--studies", "/no/such/folder"], "--studies")])
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, what):
     assert what in one_error_line(capsys, command.main, argv)

@@ -10,7 +10,7 @@ import pytest
 
 import biped_opt
 from biped_opt.experiments import study
-from biped_opt.params import FRICTION_RANGE, ParamError
+from biped_opt.params import FRICTION_RANGE, GAITS, ParamError
 
 TINY = """
 name = "tiny"
@@ -67,10 +67,52 @@ def test_summary_is_the_mean_and_spread_over_frictions(tiny):
         assert row["n_ok"] == ok.sum()
         if ok.any():
             assert abs(row["speed_mean"] - g.loc[ok, "speed"].mean()) < 1e-6
+        if ok.sum() >= 2:
             assert abs(row["speed_std"] - g.loc[ok, "speed"].std(ddof=0)) < 1e-6
-        assert row["gait_majority"] == g["gait"].value_counts().index[0]
+        else:  # one sample has no spread: NaN, never 0
+            assert np.isnan(row["speed_std"])
+        counts = g["gait"].value_counts()
+        top = counts[counts == counts.max()].index  # a tie goes to the earlier class
+        assert row["gait_majority"] == min(top, key=GAITS.index)
     assert (d / "out" / "figure.png").stat().st_size > 10_000
     assert "max mean speed" in (d / "out" / "summary.txt").read_text()
+
+
+def _worlds(rows):
+    """A study's worlds table from (C.B, speed, gait) triples; fell/diverged from the gait."""
+    b, speed, gait = map(list, zip(*rows))
+    return pd.DataFrame({"C.B": b, "speed": speed, "gait": gait,
+                         "fell": [g == "fall" for g in gait],
+                         "diverged": [g == "diverged" for g in gait]})
+
+
+def test_summary_of_a_single_survivor_a_fall_class_and_a_divergence():
+    df = _worlds([(0.0, 0.40, "walk"), (0.0, 0.50, "walk"), (0.0, 0.45, "walk"),
+                  (1.0, 0.70, "walk"), (1.0, 0.69, "fall"), (1.0, 0.0, "fall"),  # 1 survivor
+                  (2.0, 0.69, "fall"), (2.0, 0.60, "fall"), (2.0, 0.68, "run"),
+                  (3.0, 0.30, "run"), (3.0, 0.32, "run"), (3.0, np.nan, "diverged")])
+    summ = study.summarise(df, ["C.B"]).set_index("C.B")
+    assert summ.loc[0.0, "speed_std"] == pytest.approx(np.std([0.40, 0.50, 0.45]))
+    assert np.isnan(summ.loc[1.0, "speed_std"]) and summ.loc[1.0, "n_ok"] == 1
+    assert summ.loc[1.0, "gait_majority"] == "fall"  # 2 falls, 1 walk
+    # a divergence is a failure: in the fall rate, and also counted on its own
+    assert summ.loc[3.0, "fall_rate"] == pytest.approx(1 / 3) and summ.loc[3.0, "diverged"] == 1
+    text = study.text_summary(study.summarise(df, ["C.B"]), ["C.B"], "t")
+    lines = {ln.split(":")[0].strip(): ln for ln in text.splitlines()[1:]}
+    # the class that fell reports no speed, though one of its values has a survivor at 0.70
+    assert lines["fall"] == "  fall    : 2 values where most samples fell (no max mean speed)"
+    assert "max mean speed 0.450 m/s at C.B=0" in lines["walk"]
+    assert "median spread over its 1 values 0.0408 m/s" in lines["walk"]
+    assert "max mean speed 0.310 m/s at C.B=3" in lines["run"]
+    # a walk value with a single survivor (walk, fall, diverged: a tie goes to walk) has no
+    # spread, and the median skips it instead of counting a 0: median(0.05, 0.10), not 0.05
+    df2 = _worlds([(0.0, 0.40, "walk"), (0.0, 0.50, "walk"),
+                   (1.0, 0.30, "walk"), (1.0, 0.0, "fall"), (1.0, np.nan, "diverged"),
+                   (2.0, 0.20, "walk"), (2.0, 0.40, "walk")])
+    summ2 = study.summarise(df2, ["C.B"])
+    assert list(summ2["gait_majority"]) == ["walk"] * 3 and np.isnan(summ2["speed_std"][1])
+    assert ("median spread over the 2 of its 3 values with a spread 0.0750 m/s"
+            in study.text_summary(summ2, ["C.B"], "t2"))
 
 
 def test_interrupted_study_resumed_equals_uninterrupted(tiny):

@@ -103,8 +103,13 @@ def test_search_verdict_warns_when_the_best_falls():
     shown = exp.display_table(table)
     assert shown[col].iloc[0].startswith("falls or diverges") and "stability_tier" not in shown
     table.loc[0, ["stability_tier", col, "falls", "gaits"]] = [0, -0.01, 0, "run:10"]
-    assert exp.verdict(table, cfg) == ("best found: stability -0.0100 on the fresh samples, "
-                                       "beats paper run (-0.0200)")
+    table["paired_diff"], table["paired_se"] = [0.01, 0.0], [0.002, 0.0]
+    assert exp.verdict(table, cfg) == (
+        "best found: stability -0.0100 on the fresh samples, beats paper run (-0.0200): paired "
+        "difference +0.0100 m/s, standard error 0.0020; beating needs more than 2 SE = 0.0040 "
+        "in the max direction")
+    table.loc[0, "paired_se"] = 0.006  # the same difference within the noise: a tie
+    assert "ties with paper run (-0.0200)" in exp.verdict(table, cfg)
 
 
 def test_search_without_gait_keeps_the_start_class():

@@ -2,6 +2,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from biped_opt import params
 from biped_opt import onebody as onebody_command
@@ -134,3 +135,46 @@ def test_checkpoint_of_another_engine_is_not_resumed(tmp_path):
     with pytest.raises(ParamError, match="engine"):
         Checkpoint(tmp_path / "checkpoint", mjx.record(), resume=True)
     assert onebody.OneBodyConfig.from_record(mjx.record()) == mjx
+
+
+def test_walk_and_run_files_of_a_body_that_does_not_qualify_say_so(tmp_path, monkeypatch):
+    """walk.json and run.json carry best.json's qualifies flag and still load as parameter
+    files; a single surviving sample has no spread (None with a reason), never 0."""
+    import json
+    import types
+
+    import pandas as pd
+
+    x0 = onebody.start_point()
+
+    def fake_cmaes(f, x, sigma0, bounds, callback=None, **kw):
+        callback(None, {"generation": 1, "best": 0.5, "gen_best": 0.5, "evaluations": 4})
+        return types.SimpleNamespace(best_x=x0, best_f=0.5, evaluations=4, stop_reason="fake")
+
+    def fake_transition(cfg, walk, run, fr, n=21):
+        s = np.repeat([0.0, 1.0], 3)
+        return pd.DataFrame({"s": s, "speed": [0.3, 0.32, 0.31, 0.7, 0.0, 0.0],
+                             "fell": [False, False, False, False, True, True],
+                             "diverged": [False] * 6,
+                             "gait": ["walk"] * 3 + ["run", "fall", "fall"]})
+
+    monkeypatch.setattr(onebody, "make_fitness", lambda *a, **k: None)
+    monkeypatch.setattr(onebody.optim, "run_cmaes", fake_cmaes)
+    monkeypatch.setattr(onebody.RunLog, "add", lambda self, st, rec: self.history.append(rec))
+    monkeypatch.setattr(onebody, "transition", fake_transition)
+    monkeypatch.setattr(onebody.viz, "transition_figure", lambda *a, **k: None)
+    cfg = onebody.OneBodyConfig(budget=4, frictions=3, duration=0.1, no_floquet=True)
+    run = onebody.run_onebody(cfg, tmp_path)
+    assert not run.qualifies
+    best = json.loads((tmp_path / "best.json").read_text())
+    assert best["qualifies"] is False
+    ends = best["fresh_samples"]
+    assert ends["walk"]["speed_std"] == pytest.approx(np.std([0.3, 0.32, 0.31]), rel=1e-6)
+    assert ends["run"]["speed_mean"] == 0.7 and ends["run"]["speed_std"] is None
+    assert "only 1 sample" in ends["run"]["null_reasons"]["speed_std"]
+    assert ends["run"]["falls"] == 2
+    for label, d in (("walk", run.walk), ("run", run.run)):
+        saved = json.loads((tmp_path / f"{label}.json").read_text())
+        assert saved["qualifies"] is False and saved["params"] == pytest.approx(d)
+        loaded = params.load_params_file(tmp_path / f"{label}.json")  # `simulate --params`
+        assert loaded["C.B"] == pytest.approx(d["C.B"])

@@ -51,6 +51,46 @@ def test_wrong_gait_ranks_below_requested_gait_and_speed_counts_falls_as_zero():
     assert abs(float(obj.display(f)[2]) - 0.4) < 1e-4
 
 
+def _fake_evaluate_np(offsets, b0):
+    """A walking simulator whose speed is 0.35 + 0.1 mu_stick + offsets[i] (C.B - b0) on sample
+    i: a design at C.B = b0 (the walk preset) and one a hair away differ by offsets."""
+    def evaluate_np(cfg, batch):
+        F = len(batch["mu_stick"])
+        z = np.zeros(F)
+        speed = 0.35 + 0.1 * batch["mu_stick"] + np.asarray(offsets) * (batch["C.B"] - b0)
+        return {"speed": speed, "fell": z.astype(bool), "diverged": z.astype(bool),
+                "cot": z + 1.0, "hip_work": z + 1.0, "distance": z + 1.0, "duty": z + 0.6,
+                "duty_r": z + 0.6, "duty_l": z + 0.6, "double_support": z + 0.2, "flight": z,
+                "grf_peaks": z + 2.5, "step_freq": z + 4.0, "touchdowns_r": z + 20,
+                "touchdowns_l": z + 20, "gait": np.array(["walk"] * F)}
+    return evaluate_np
+
+
+@pytest.mark.parametrize("offsets, word", [([1.0, -1.0, 1.2, -0.9, 1.1, -1.0], "ties with"),
+                                           ([1.0, 0.9, 1.2, 1.1, 1.0, 0.8], "beats")])
+def test_beating_the_preset_needs_a_paired_margin_on_the_same_samples(monkeypatch, offsets,
+                                                                       word):
+    from biped_opt import params
+    from biped_opt.experiments import search as exp
+    from biped_opt.sim import simulator as sim
+
+    walk = params.preset("walk")
+    monkeypatch.setattr(fitness.sim, "evaluate_np", _fake_evaluate_np(offsets, walk["C.B"]))
+    fr = {"mu_stick": np.linspace(0.66, 0.84, 6), "mu_slide": np.linspace(0.46, 0.64, 6)}
+    designs = [("best found", {**walk, "C.B": walk["C.B"] + 1e-3}), ("paper walk", walk)]
+    table = fitness.evaluate_designs(sim.SimConfig(duration=0.1), designs, fr,
+                                     objectives.Settings(), "walk", compare="speed")
+    d = 1e-3 * np.asarray(offsets)  # per-sample speed differences, best - preset
+    # float32 speeds near 0.4 m/s: differences to about 1e-7 m/s
+    assert table["paired_diff"].iloc[0] == pytest.approx(d.mean(), abs=1e-6)
+    assert table["paired_se"].iloc[0] == pytest.approx(d.std(ddof=1) / np.sqrt(6), rel=1e-2)
+    assert (table["paired_diff"].iloc[1], table["paired_se"].iloc[1]) == (0.0, 0.0)
+    col = "speed (max, m/s)"
+    assert table[col].iloc[0] > table[col].iloc[1]  # higher either way: not enough to beat
+    line = exp.verdict(table, exp.SearchConfig(objective="speed", gait="walk"))
+    assert f"{word} paper walk" in line and "2 SE" in line
+
+
 def test_target_speed_is_distance_to_target():
     obj = objectives.get("target-speed")
     f = objectives.fitness(obj, _metrics([[0.25, 0.35]]), jnp.zeros((1, 2), int),

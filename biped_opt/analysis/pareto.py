@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from biped_opt.analysis import statistics
 from biped_opt.analysis.front import fronts_by_class
 from biped_opt.sim.metrics import GAITS
 
@@ -24,41 +25,37 @@ REFRESH_COLUMNS = ["gait", "members", "mean_abs_d_speed", "mean_rel_d_speed",
 
 
 def aggregate(w: dict) -> pd.DataFrame:
-    """Per design point metrics across its friction samples.
+    """Per design point metrics across its friction samples (`statistics`' definitions).
 
     Args:
         w: {metric: (n, F)} per-world arrays (the simulator's metrics, "gait_idx" (n, F) the
             index into `metrics.GAITS`), as `experiments.pareto.evaluate` returns them.
 
     Returns:
-        DataFrame of n rows: gait (majority of GAITS, ties to the earlier class), gait_share,
-        speed (mean, failed samples count 0, m/s, maximised), speed_std (m/s), stability
-        (-speed_std, maximised; NaN if any sample fell or diverged), fall_rate, n_ok,
-        speed_min, speed_max, and the means of `MEAN_METRICS` over the samples that did not fail
-        (cot: lower is better).
+        DataFrame of n rows: gait and gait_share (`statistics.majority_index`: ties to the
+        earlier class of GAITS), speed (`statistics.score_mean`: failed samples count 0, m/s,
+        maximised), speed_std, speed_min, speed_max (`statistics.speed_stats`: over the samples
+        that neither fell nor diverged, m/s; the spread NaN below two of them), stability
+        (-speed_std, maximised; NaN if any sample fell or diverged), fall_rate, n_ok, and the
+        means of `MEAN_METRICS` over the samples that did not fail (cot: lower is better).
     """
-    fail = np.asarray(w["fell"], bool) | np.asarray(w["diverged"], bool)
-    ok = ~fail
-    n, F = fail.shape
-    sp = np.where(ok, np.asarray(w["speed"], np.float64), 0.0)
-    speed_std = sp.std(axis=1)
-    n_ok = ok.sum(axis=1)
-    counts = np.stack([(w["gait_idx"] == i).sum(axis=1) for i in range(len(GAITS))], axis=1)
-    major = counts.argmax(axis=1)
+    fell, diverged = np.asarray(w["fell"], bool), np.asarray(w["diverged"], bool)
+    speed = np.asarray(w["speed"], np.float64)
+    st = statistics.speed_stats(speed, fell, diverged)
+    major, share = statistics.majority_index(w["gait_idx"])
     out = {
         "gait": np.asarray(GAITS, dtype=object)[major],
-        "gait_share": counts[np.arange(n), major] / F,
-        "speed": sp.mean(axis=1),
-        "speed_std": speed_std,
-        "stability": np.where(n_ok == F, -speed_std, np.nan),
-        "fall_rate": fail.mean(axis=1),
-        "n_ok": n_ok.astype(np.int64),
-        "speed_min": sp.min(axis=1),
-        "speed_max": sp.max(axis=1),
+        "gait_share": share,
+        "speed": statistics.score_mean(speed, fell, diverged),
+        "speed_std": st["speed_std"],
+        "stability": np.where(st["n_ok"] == st["n"], -st["speed_std"], np.nan),
+        "fall_rate": st["fall_rate"],
+        "n_ok": st["n_ok"],
+        "speed_min": st["speed_min"],
+        "speed_max": st["speed_max"],
     }
     for k in MEAN_METRICS:
-        v = np.where(ok, np.asarray(w[k], np.float64), 0.0).sum(axis=1)
-        out[k] = np.divide(v, n_ok, out=np.full(n, np.nan), where=n_ok > 0)
+        out[k] = statistics.survivor_mean(w[k], fell, diverged)
     return pd.DataFrame(out)
 
 

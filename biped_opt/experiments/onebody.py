@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 
 from biped_opt import cli, io, optim, params, viz
-from biped_opt.analysis import period_map
+from biped_opt.analysis import period_map, statistics
 from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.experiments.runlog import RunLog
 from biped_opt.params import ParamError
@@ -152,10 +152,11 @@ def make_fitness(cfg: sim.SimConfig, n_friction: int, periodic: bool = True) -> 
             mult = periodicity_tier(cfg, designs, x.dtype).reshape(pop, 2)
         for j, gait in enumerate(GAITS):
             mj = {k: v[:, j] for k, v in m.items()}
-            sp = objectives.speeds(mj)
+            args = (mj["speed"], mj["fell"], mj["diverged"], jnp)
             tier = objectives.tiers(mj, g[:, j], gait) + (mult[:, j] if periodic else 0.0)
             total = total + objectives.TIER * tier \
-                - jnp.clip(jnp.mean(sp, -1), -5, 5) + 10.0 * jnp.std(sp, -1)
+                - jnp.clip(statistics.score_mean(*args), -5, 5) \
+                + 10.0 * statistics.score_spread(*args)
         return total
 
     return f
@@ -217,15 +218,17 @@ def transition(cfg: sim.SimConfig, walk: dict, run: dict, fr, n: int = 21) -> pd
 
 
 def _ends(tr: pd.DataFrame) -> dict:
-    """Gait classes, speed (falls excluded) and falls at s = 0 (walk) and s = 1 (run)."""
+    """At s = 0 (walk) and s = 1 (run): gait classes, `statistics.json_summary`'s speed_mean
+    and speed_std (None with a reason under "null_reasons": no survivor, fewer than two) and
+    the falls (samples that fell or diverged)."""
     ends = {}
     for label, s_val in (("walk", 0.0), ("run", 1.0)):
         g = tr[tr["s"] == s_val]
-        ok = ~(g["fell"] | g["diverged"])
-        ends[label] = {"gaits": g["gait"].value_counts().to_dict(),
-                       "speed_mean": float(g.loc[ok, "speed"].mean()) if ok.any() else None,
-                       "speed_std": float(g.loc[ok, "speed"].std(ddof=0)) if ok.any() else None,
-                       "falls": int((~ok).sum())}
+        st = statistics.json_summary(g["speed"], g["fell"], g["diverged"], g["gait"])
+        ends[label] = {"gaits": st["gaits"], "speed_mean": st["speed_mean"],
+                       "speed_std": st["speed_std"], "falls": st["n"] - st["n_ok"]}
+        if "null_reasons" in st:
+            ends[label]["null_reasons"] = st["null_reasons"]
     return ends
 
 
@@ -277,13 +280,13 @@ def run_onebody(cfg: OneBodyConfig, out_dir, *, resume: bool = False, fresh: boo
                                                              cfg.frictions))
     io.write_table(tr, out / "transition")
     ends = _ends(tr)
-    for label, d in (("walk", walk), ("run", run)):
-        io.write_json(out / f"{label}.json", {"params": d})
     mult = {} if cfg.no_floquet else _multipliers(scfg, walk, run)
     qualifies = (ends["walk"]["gaits"] == {"walk": cfg.frictions}
                  and ends["run"]["gaits"] == {"run": cfg.frictions}
                  and all(v.get("stable", False) for v in mult.values() if isinstance(v, dict))
                  and bool(mult) and "error" not in mult)
+    for label, d in (("walk", walk), ("run", run)):  # `simulate --params` reads "params" only
+        io.write_json(out / f"{label}.json", {"params": d, "qualifies": qualifies})
     io.write_json(out / "best.json", {"S": {k: walk[k] for k in S_NAMES},
                                       "C1": {k: walk[k] for k in C_NAMES},
                                       "C2": {k: run[k] for k in C_NAMES},

@@ -12,7 +12,10 @@ tell apart and counts, for both presets, the friction samples that keep the pres
 
 Every perturbation of both presets on every friction sample is one batched call (the keys are
 data), and the unperturbed rows are the presets as every command simulates them. A reading
-passes a perturbation when the preset keeps its class on at least `PASS_SHARE` of the samples.
+passes a perturbation when the preset keeps its gait: its class on at least `PASS_SHARE` of
+the samples, forward motion (at most 1 - `PASS_SHARE` of the samples survive going backwards,
+`statistics.speed_stats`'s backward) and a mean speed within `RobustnessConfig.speed_tolerance`
+(a fraction, default 0.25) of the unperturbed preset's.
 
 `fall_bands` reads a Fig. 7 study's summary: the preferred offset, whether it is interior, and
 how far it lies from the nearest offset where `FALL_BAND` or more of the samples fall.
@@ -27,6 +30,8 @@ import numpy as np
 import pandas as pd
 
 from biped_opt import params
+from biped_opt.analysis import statistics
+from biped_opt.params import ParamError
 from biped_opt.problems import batches
 from biped_opt.sim import model, simulator as sim
 
@@ -35,19 +40,29 @@ STRING_STEP = 0.002  # m: a string's length is known to about this (a knot, a cr
 GROUND_FACTORS = (0.5, 1.5)  # Eq. (5)'s k is not given; +/-50 % spans the readings of docs/model.md
 PASS_SHARE = 0.9  # a preset keeps its class on at least 9 of 10 samples
 FALL_BAND = 0.4  # an offset where this share of samples or more falls is a fall band
+SPEED_TOLERANCE = 0.25  # a kept gait's mean speed is within 25 % of the unperturbed one's
 COLUMNS = ("preset", "perturbation", "key", "value", "samples", "in_class", "share", "passes",
-           "backward", "fell", "other_class", "speed_mean", "speed_std")
+           "backward", "fell", "other_class", "speed_mean", "speed_std", "speed_change",
+           "fail_reason")
 
 
 @dataclasses.dataclass(frozen=True)
 class RobustnessConfig:
     """frictions: samples per (preset, perturbation), drawn from PRNGKey(seed) as the paper's
-    ten (`simulate`'s draw); duration [s]; engine (None: `SimConfig`'s default)."""
+    ten (`simulate`'s draw); duration [s]; seed; engine (None: `SimConfig`'s default);
+    speed_tolerance: a pass needs |speed_mean / the unperturbed preset's - 1| <= this
+    fraction (default `SPEED_TOLERANCE`, 0.25)."""
 
     frictions: int = 10
     duration: float = 10.0
     seed: int = 0
     engine: str | None = None
+    speed_tolerance: float = SPEED_TOLERANCE
+
+    def __post_init__(self):
+        if not (np.isfinite(self.speed_tolerance) and self.speed_tolerance > 0):
+            raise ParamError(f"--speed-tolerance {self.speed_tolerance} must be a positive "
+                             "fraction of the unperturbed speed")
 
     def sim_config(self) -> sim.SimConfig:
         kw = {} if self.engine is None else {"engine": self.engine}
@@ -99,11 +114,9 @@ def run(cfg: RobustnessConfig, geometry: model.Geometry = model.Geometry(),
         progress_fn: Callable[[str], None] = lambda msg: None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Simulate every perturbation of both presets on `cfg.frictions` samples.
 
-    Returns (table, worlds): one row per (preset, perturbation) with `COLUMNS` (share: the
-    fraction of samples in the preset's class; passes: share >= PASS_SHARE; backward: samples in
-    class with a mean speed <= 0; fell: samples that fell or diverged; other_class: the
-    commonest class of the samples out of class ("" if none); speeds over the samples in class,
-    m/s), and one row per world.
+    Returns (table, worlds): one row per (preset, perturbation) with `COLUMNS` (`summarise`),
+    and one row per world (preset, perturbation, key, value, mu_stick, mu_slide, gait, speed,
+    fell, diverged).
     """
     rows, designs = _designs(geometry)
     fr = batches.sample_friction(jax.random.PRNGKey(cfg.seed), cfg.frictions)
@@ -114,28 +127,57 @@ def run(cfg: RobustnessConfig, geometry: model.Geometry = model.Geometry(),
     worlds = rows.loc[rows.index.repeat(cfg.frictions)].reset_index(drop=True)
     worlds["mu_stick"], worlds["mu_slide"] = batch["mu_stick"], batch["mu_slide"]
     worlds["gait"], worlds["speed"] = out["gait"], out["speed"]
-    table = summarise(worlds)
+    worlds["fell"], worlds["diverged"] = out["fell"], out["diverged"]
+    table = summarise(worlds, cfg.speed_tolerance)
     return table, worlds
 
 
-def summarise(worlds: pd.DataFrame) -> pd.DataFrame:
+def summarise(worlds: pd.DataFrame, speed_tolerance: float = SPEED_TOLERANCE) -> pd.DataFrame:
     """One row per (preset, perturbation) of a worlds table (columns preset, perturbation, key,
-    value, gait, speed), in the worlds' order."""
+    value, gait, speed, and fell, diverged: without them, a world of class "fall" or
+    "diverged" is the failed one), in the worlds' order.
+
+    Columns: share, the fraction of samples in the preset's class (in_class of samples);
+    backward, fell, speed_mean, speed_std: `statistics.speed_stats` (over the samples that
+    neither fell nor diverged, m/s); other_class: the commonest class of the samples out of
+    class ("" if none); speed_change: speed_mean / the preset's unperturbed ("none") speed_mean
+    - 1; passes: share >= PASS_SHARE, backward <= (1 - PASS_SHARE) x samples and
+    |speed_change| <= speed_tolerance (with a positive unperturbed speed); fail_reason: the
+    checks that failed ("" for a pass).
+    """
+    if "fell" not in worlds:
+        worlds = worlds.assign(fell=worlds["gait"] == "fall", diverged=worlds["gait"] == "diverged")
     recs = []
     for (preset, pert), g in worlds.groupby(["preset", "perturbation"], sort=False):
         keep = g["gait"] == params.PRESET_GAIT[preset]
-        v = g.loc[keep, "speed"].to_numpy(float)
-        share = float(keep.mean())
+        st = statistics.speed_stats(g["speed"].to_numpy(float), g["fell"].to_numpy(bool),
+                                    g["diverged"].to_numpy(bool))
         others = g.loc[~keep, "gait"]
         recs.append({"preset": preset, "perturbation": pert, "key": g["key"].iloc[0],
                      "value": g["value"].iloc[0], "samples": len(g), "in_class": int(keep.sum()),
-                     "share": share, "passes": share >= PASS_SHARE - 1e-12,
-                     "backward": int((v <= 0).sum()),
-                     "fell": int(g["gait"].isin(["fall", "diverged"]).sum()),
+                     "share": statistics.in_class_share(g["gait"], params.PRESET_GAIT[preset]),
+                     "backward": int(st["backward"]), "fell": int(st["n"] - st["n_ok"]),
                      "other_class": str(others.mode().iloc[0]) if len(others) else "",
-                     "speed_mean": float(v.mean()) if len(v) else np.nan,
-                     "speed_std": float(v.std(ddof=1)) if len(v) > 1 else np.nan})
-    return pd.DataFrame(recs, columns=list(COLUMNS))
+                     "speed_mean": float(st["speed_mean"]), "speed_std": float(st["speed_std"])})
+    table = pd.DataFrame(recs)
+    ref = table[table["perturbation"] == "none"].set_index("preset")["speed_mean"]
+    base = table["preset"].map(ref).to_numpy(float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        table["speed_change"] = np.where(base > 0, table["speed_mean"] / base - 1.0, np.nan)
+    reasons = []
+    for r in table.itertuples():
+        why = []
+        if r.share < PASS_SHARE - 1e-12:
+            why.append(f"class {r.in_class}/{r.samples}")
+        if r.backward > (1 - PASS_SHARE) * r.samples + 1e-9:
+            why.append(f"backward {r.backward}/{r.samples}")
+        if not abs(r.speed_change) <= speed_tolerance:  # NaN: no forward reference or speed
+            why.append("speed " + (f"{r.speed_change:+.0%}" if np.isfinite(r.speed_change)
+                                   else "n/a"))
+        reasons.append("; ".join(why))
+    table["fail_reason"] = reasons
+    table["passes"] = table["fail_reason"] == ""
+    return table[list(COLUMNS)]
 
 
 def fall_bands(summary: pd.DataFrame, param: str, gait: str) -> dict:
@@ -148,7 +190,7 @@ def fall_bands(summary: pd.DataFrame, param: str, gait: str) -> dict:
       gait: the class whose preferred value is asked for.
 
     Returns:
-      {"preferred": value of maximum mean speed among rows of majority `gait` (NaN if none),
+      {"preferred": the sweep's preferred value, `statistics.preferred` (NaN if none),
        "speed": its mean speed (m/s), "interior": not at either end of the sweep,
        "nearest_fall_band": the swept value nearest to it with fall_rate >= FALL_BAND (NaN if
        none), "distance": |preferred - nearest| (inf if none), "next_to_fall_band": the nearest
@@ -157,7 +199,6 @@ def fall_bands(summary: pd.DataFrame, param: str, gait: str) -> dict:
     """
     s = summary.sort_values(param).reset_index(drop=True)
     x = s[param].to_numpy(float)
-    rows = s[(s["gait_majority"] == gait) & np.isfinite(s["speed_mean"])]
     falls = s["fall_rate"].to_numpy(float) >= FALL_BAND
     bands, start = [], None
     for i, f in enumerate(falls):
@@ -167,11 +208,11 @@ def fall_bands(summary: pd.DataFrame, param: str, gait: str) -> dict:
             end = i if f else i - 1
             bands.append([float(x[start]), float(x[end])])
             start = None
-    if not len(rows):
+    best = statistics.preferred(s, gait)
+    if best is None:
         return {"preferred": np.nan, "speed": np.nan, "interior": False,
                 "nearest_fall_band": np.nan, "distance": np.inf, "next_to_fall_band": False,
                 "speed_std": np.nan, "bands": bands}
-    best = rows.loc[rows["speed_mean"].idxmax()]
     i = int(best.name)
     pref = float(best[param])
     fall_x = x[falls]

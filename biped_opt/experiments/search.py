@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from biped_opt import cli, io, optim, params, viz
+from biped_opt.analysis import statistics
 from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.experiments.runlog import RunLog
 from biped_opt.params import ParamError
@@ -446,7 +447,10 @@ def display_table(table: pd.DataFrame) -> pd.DataFrame:
 
 def verdict(table: pd.DataFrame, cfg: SearchConfig) -> str:
     """The last line of a search: is the best found a valid candidate of the objective on the
-    fresh friction samples, and does it beat the paper's preset there."""
+    fresh friction samples, and does it beat the paper's preset there: "beats" only when the
+    paired difference on those samples (paired_diff, best minus preset) exceeds
+    `statistics.MARGIN_SE` times its standard error (paired_se) in the objective's direction;
+    within that margin it "ties with" the preset; below it, it "does not beat" it."""
     col = next(c for c in table.columns if c.startswith(cfg.objective + " ("))
     tier = int(table[f"{cfg.objective}_tier"].iloc[0])
     best, ref = table.iloc[0], table.iloc[1]
@@ -454,9 +458,13 @@ def verdict(table: pd.DataFrame, cfg: SearchConfig) -> str:
         return (f"WARNING: the best found {' & '.join(objectives.failures(tier))} on the fresh "
                 f"friction samples ({best['falls']} falls; gaits {best['gaits']}): it is not a "
                 f"valid {cfg.gait} design for {cfg.objective}")
-    better = (best[col] > ref[col]) if "(max," in col else (best[col] < ref[col])
-    return (f"best found: {cfg.objective} {best[col]:.4f} on the fresh samples, "
-            f"{'beats' if better else 'does not beat'} {ref['candidate']} ({ref[col]:.4f})")
+    obj = objectives.get(cfg.objective)
+    diff, se = float(best["paired_diff"]), float(best["paired_se"])
+    word = statistics.compare(diff, se, obj.direction)
+    return (f"best found: {cfg.objective} {best[col]:.4f} on the fresh samples, {word} "
+            f"{ref['candidate']} ({ref[col]:.4f}): paired difference {diff:+.4f} {obj.unit}, "
+            f"standard error {se:.4f}; beating needs more than {statistics.MARGIN_SE:g} SE "
+            f"= {statistics.MARGIN_SE * se:.4f} in the {obj.direction} direction")
 
 
 def optimise(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.SearchResult:
@@ -553,7 +561,8 @@ def _finish(cfg, prob, res, history, key, out, wall) -> pd.DataFrame:
     table = fitness.evaluate_designs(scfg, [("best found", best), (f"paper {ref}",
                                                                    params.preset(ref))],
                                      fresh, settings, cfg.gait,
-                                     floquet=cfg.objective == "floquet")
+                                     floquet=cfg.objective == "floquet",
+                                     compare=cfg.objective)
     io.write_table(table, out / "final")
     col = next(c for c in table.columns if c.startswith(cfg.objective + " ("))
     io.write_json(out / "best.json", {"params": best, "objective": cfg.objective,

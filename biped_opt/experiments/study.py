@@ -41,6 +41,7 @@ import numpy as np
 import pandas as pd
 
 from biped_opt import cli, io, params, viz
+from biped_opt.analysis import statistics
 from biped_opt.experiments.checkpoint import Checkpoint, config_hash
 from biped_opt.params import ParamError
 from biped_opt.problems import batches
@@ -353,45 +354,50 @@ def run_study(config: StudyConfig, out_dir, *, resume: bool = False, fresh: bool
 
 
 def summarise(df: pd.DataFrame, swept: list[str]) -> pd.DataFrame:
-    """One row per swept value: speed across non-failed friction samples, fall rate, gait."""
-    rows = []
-    for key, g in df.groupby(swept, sort=True):
-        key = key if isinstance(key, tuple) else (key,)
-        ok = ~(g["fell"].astype(bool) | g["diverged"].astype(bool))
-        sp = g.loc[ok, "speed"]
-        gaits = g["gait"].value_counts()
-        rows.append({**dict(zip(swept, key)), "n": len(g), "n_ok": int(ok.sum()),
-                     "speed_mean": sp.mean() if len(sp) else np.nan,
-                     "speed_std": sp.std(ddof=0) if len(sp) else np.nan,
-                     "speed_min": sp.min() if len(sp) else np.nan,
-                     "speed_max": sp.max() if len(sp) else np.nan,
-                     "fall_rate": float(g["fell"].astype(bool).mean()),
-                     "diverged": int(g["diverged"].astype(bool).sum()),
-                     "gait_majority": gaits.index[0],
-                     "gait_share": float(gaits.iloc[0] / len(g))})
-    return pd.DataFrame(rows)
+    """One row per swept value: `statistics.summarise` of its friction samples (speed over
+    the samples that neither fell nor diverged, its spread NaN below two of them, the fall
+    rate of falls and divergences, the majority gait) and the divergences counted apart."""
+    out = statistics.summarise(df, swept)
+    diverged = df.groupby(swept, sort=True)["diverged"].apply(lambda d: int(d.astype(bool).sum()))
+    cols = [*swept, "n", "n_ok", "speed_mean", "speed_std", "speed_min", "speed_max",
+            "fall_rate"]
+    return out[cols].assign(diverged=diverged.to_numpy(np.int64),
+                            gait_majority=out["gait_majority"], gait_share=out["gait_share"])
 
 
 def preferred(summary: pd.DataFrame, gait: str):
-    """Row of maximum mean speed among swept values whose majority class is `gait` (or None)."""
-    g = summary[summary["gait_majority"] == gait].dropna(subset=["speed_mean"])
-    return None if g.empty else g.loc[g["speed_mean"].idxmax()]
+    """`statistics.preferred`: the row of maximum mean speed among swept values whose majority
+    class is `gait` (None if there is none, and for "fall" and "diverged")."""
+    return statistics.preferred(summary, gait)
 
 
 def text_summary(summary: pd.DataFrame, swept: list[str], name: str) -> str:
-    """The preferred value and maximum speed of each gait, and its friction sensitivity."""
+    """The preferred value and maximum speed of each gait, and its friction sensitivity (the
+    median spread over the values that have one, `statistics.speed_stats`); a failure class
+    (fall, diverged) is counted, with no speed."""
     lines = [f"study {name}: {len(summary)} swept values"]
     for gait, g in summary.groupby("gait_majority"):
-        g = g.dropna(subset=["speed_mean"])
+        if gait in statistics.FAILED_CLASSES:
+            what = "diverged" if gait == "diverged" else "fell"
+            lines.append(f"  {gait:8s}: {len(g)} values where most samples {what} "
+                         f"(no max mean speed)")
+            continue
         best = preferred(summary, gait)
         if best is None:
-            lines.append(f"  {gait:8s}: no value without falls")
+            lines.append(f"  {gait:8s}: no value with a surviving sample")
             continue
         where = ", ".join(f"{k}={best[k]:g}" for k in swept)
         lines.append(f"  {gait:8s}: max mean speed {best['speed_mean']:.3f} m/s at {where} "
-                     f"(friction spread std {best['speed_std']:.4f} m/s, "
-                     f"cv {best['speed_std'] / max(abs(best['speed_mean']), 1e-9):.2f}); "
-                     f"median spread over its {len(g)} values {g['speed_std'].median():.4f} m/s")
+        spread = g["speed_std"].dropna()
+        std = (f"friction spread std {best['speed_std']:.4f} m/s, "
+               f"cv {best['speed_std'] / max(abs(best['speed_mean']), 1e-9):.2f}"
+               if np.isfinite(best["speed_std"]) else
+               f"friction spread n/a: {statistics.NAN_REASONS['speed_std']}")
+        median = (f"median spread over its {len(g)} values {spread.median():.4f} m/s"
+                  if len(spread) == len(g) else
+                  f"median spread over the {len(spread)} of its {len(g)} values with a spread "
+                  f"{spread.median():.4f} m/s" if len(spread) else "no value has a spread")
+                     f"({std}); {median}")
     return "\n".join(lines)
 
 

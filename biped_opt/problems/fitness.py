@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from biped_opt import optim, params
-from biped_opt.analysis import period_map
+from biped_opt.analysis import period_map, statistics
 from biped_opt.params import DESIGN_NAMES, FRICTION_RANGE
 from biped_opt.problems import batches, objectives
 from biped_opt.problems.space import Space
@@ -205,14 +205,21 @@ def make_smooth_objective(cfg: sim.SimConfig, space: Space, obj_name: str,
 
 def evaluate_designs(cfg: sim.SimConfig, designs: list[tuple[str, dict]], fr,
                      settings: objectives.Settings, gait_hint: str,
-                     floquet: bool = False) -> pd.DataFrame:
+                     floquet: bool = False, compare: str | None = None) -> pd.DataFrame:
     """Every objective of each (label, design) on the friction samples `fr` (numpy (F,)).
 
-    One row per design: each objective's value in its own direction with its tier, the mean
-    and spread of speed (falls as 0), the falls and the gait classes. The floquet objective
-    (one fixed-point analysis per design) only with `floquet=True`.
+    One row per design: each objective's value in its own direction with its tier, the
+    `statistics.speed_stats` speed_mean and speed_std (over the samples that neither fell nor
+    diverged; NaN spread below two), the falls (samples that fell or diverged) and the gait
+    classes. The floquet objective (one fixed-point analysis per design) only with
+    `floquet=True`.
+
+    compare: an objective's name: adds paired_diff (that objective's value of the row minus
+    the LAST row's, the reference, on the same samples, in the objective's direction and
+    unit) and paired_se (its paired jackknife standard error, `statistics.paired_difference`);
+    both 0 on the reference row. Needs F >= 2.
     """
-    rows = []
+    rows, worlds = [], []
     F = len(fr["mu_stick"])
     names = [n for n in objectives.REGISTRY if floquet or n != "floquet"]
     s = dataclasses.replace(settings, gait=gait_hint)
@@ -223,6 +230,7 @@ def evaluate_designs(cfg: sim.SimConfig, designs: list[tuple[str, dict]], fr,
             one = {k: jnp.asarray([float(v)], jnp.float32) for k, v in d.items()
                    if k in DESIGN_NAMES}
             m = _with_multiplier(cfg, m, one, params.FRICTION_RANGE, jnp.float32)
+        worlds.append({k: np.asarray(v)[0] for k, v in m.items()})
         gi = metrics.classify_index(m, cfg.metric)
         row = {"candidate": label}
         for name in names:
@@ -230,11 +238,21 @@ def evaluate_designs(cfg: sim.SimConfig, designs: list[tuple[str, dict]], fr,
             fit = objectives.fitness(obj, m, gi, s)
             row[f"{name} ({obj.direction}, {obj.unit})"] = float(obj.display(fit)[0])
             row[f"{name}_tier"] = int(objectives.tier_of(fit)[0])
-        ok = ~(out["fell"] | out["diverged"])
-        row["speed_mean"] = float(np.mean(np.where(ok, out["speed"], 0.0)))
-        row["speed_std"] = float(np.std(np.where(ok, out["speed"], 0.0)))
-        row["falls"] = int((~ok).sum())
+        st = statistics.speed_stats(out["speed"], out["fell"], out["diverged"])
+        row["speed_mean"] = float(st["speed_mean"])
+        row["speed_std"] = float(st["speed_std"])
+        row["falls"] = int(st["n"] - st["n_ok"])
         g = pd.Series(out["gait"]).value_counts()
         row["gaits"] = ", ".join(f"{k}:{v}" for k, v in g.items())
         rows.append(row)
-    return pd.DataFrame(rows)
+    table = pd.DataFrame(rows)
+    if compare is not None:
+        obj = objectives.get(compare)
+
+        def stat(w):
+            return np.asarray(obj.value({k: jnp.asarray(v) for k, v in w.items()}, s))
+
+        pairs = [statistics.paired_difference(stat, w, worlds[-1]) for w in worlds]
+        table["paired_diff"] = [p.diff for p in pairs]
+        table["paired_se"] = [p.se for p in pairs]
+    return table

@@ -23,8 +23,9 @@ from typing import Callable
 import jax.numpy as jnp
 import numpy as np
 
-from biped_opt.sim import metrics
+from biped_opt.analysis import statistics
 from biped_opt.params import ParamError
+from biped_opt.sim import metrics
 
 TIER = 100.0
 
@@ -55,23 +56,23 @@ class Settings:
 
 
 def _ok(m):
-    return ~(m["fell"] | m["diverged"])
+    return ~statistics.failed(m["fell"], m["diverged"], jnp)
 
 
 def speeds(m):
-    """Forward speed per world, (..., F) m/s, with 0 where the world fell or diverged."""
-    return jnp.where(_ok(m), jnp.nan_to_num(m["speed"]), 0.0)
+    """Forward speed per world, (..., F) m/s, with 0 where the world fell or diverged
+    (`statistics.score_speeds`)."""
+    return statistics.score_speeds(m["speed"], m["fell"], m["diverged"], jnp)
 
 
 def _speed(m, s):
-    return jnp.mean(speeds(m), axis=-1)
+    return statistics.score_mean(m["speed"], m["fell"], m["diverged"], jnp)
 
 
 def _stability(m, s):
     # The paper's measure: the spread of forward speed across friction samples (Fig. 7's bars),
-    # as a standard deviation in m/s; higher stability = smaller spread.
-    sp = speeds(m)
-    return -jnp.std(sp, axis=-1)
+    # as a standard deviation in m/s (`statistics.score_spread`); higher = smaller spread.
+    return -statistics.score_spread(m["speed"], m["fell"], m["diverged"], jnp)
 
 
 def _efficiency(m, s):

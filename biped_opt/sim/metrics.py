@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-GAITS = ("walk", "run", "hop", "stand", "fall", "diverged")
+from biped_opt.params import GAITS
 GAIT_INDEX = {g: i for i, g in enumerate(GAITS)}
 
 

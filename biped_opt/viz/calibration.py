@@ -53,8 +53,9 @@ def criteria_map(summary: pd.DataFrame, path, top: int = 12):
 @styled
 def robustness_figure(table: pd.DataFrame, path, title: str):
     """Samples in the preset's class per perturbation (`experiments.robustness`): one panel per
-    preset, a bar per perturbation, the pass line (9 of 10) dashed, the commonest other class in
-    the bar's label.
+    preset, a bar per perturbation (green: passes), the class line (9 of 10) dashed, the
+    commonest other class and the failed checks (fail_reason, if the table has it) in the
+    bar's label.
 
     Args:
         table: the robustness table (preset, perturbation, in_class, samples, fell, passes).
@@ -74,9 +75,11 @@ def robustness_figure(table: pd.DataFrame, path, title: str):
         colors = ["#009E73" if p else "#D55E00" for p in part["passes"]]
         ax.barh(y, share, color=colors)
         ax.axvline(0.9, color="0.3", ls="--", lw=0.8)
-        for yi, (n, s, o) in enumerate(zip(part["in_class"], part["samples"],
-                                           part["other_class"])):
-            ax.text(0.02, yi, f"{int(n)}/{int(s)}" + (f", others mostly {o}" if o else ""),
+        why = part["fail_reason"] if "fail_reason" in part else [""] * len(part)
+        for yi, (n, s, o, w) in enumerate(zip(part["in_class"], part["samples"],
+                                              part["other_class"], why)):
+            ax.text(0.02, yi, f"{int(n)}/{int(s)}" + (f", others mostly {o}" if o else "")
+                    + (f"; fails: {w}" if isinstance(w, str) and w else ""),
                     va="center", fontsize=7, color="white" if n / s > 0.25 else "black")
         ax.set_yticks(y, perts if k == 0 else [""] * len(perts), fontsize=7)
         ax.invert_yaxis()

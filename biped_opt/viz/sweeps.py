@@ -20,6 +20,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
+from biped_opt.analysis import statistics
 from biped_opt.sim.metrics import GAITS
 from biped_opt.viz import style
 from biped_opt.viz.style import GAIT_COLORS, GAIT_MARKERS, HALO
@@ -34,7 +35,8 @@ __all__ = ["preferred_values", "sweep_figure", "map_figure", "transition_figure"
 
 def preferred_values(summary: pd.DataFrame, param: str,
                      gaits: Sequence[str] = ("walk", "run", "hop")) -> dict[str, tuple[float, float]]:
-    """The swept value of maximum mean speed for each gait class (the paper's preferred offset).
+    """The swept value of maximum mean speed for each gait class (the paper's preferred offset,
+    `analysis.statistics.preferred`).
 
     Args:
         summary: one row per swept value with columns ``param``, ``speed_mean`` (m/s),
@@ -48,9 +50,8 @@ def preferred_values(summary: pd.DataFrame, param: str,
     style.require(summary, [param, "speed_mean", "gait_majority"], "sweep summary")
     out = {}
     for g in gaits:
-        rows = summary[(summary["gait_majority"] == g) & np.isfinite(summary["speed_mean"])]
-        if len(rows):
-            best = rows.loc[rows["speed_mean"].idxmax()]
+        best = statistics.preferred(summary, g)
+        if best is not None:
             out[g] = (float(best[param]), float(best["speed_mean"]))
     return out
 
