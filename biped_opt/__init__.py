@@ -2,7 +2,12 @@
 
 Result tables load with one call: `biped_opt.load_table("results/studies/run_speed")`.
 """
-import contextlib as _contextlib
+from biped_opt import interrupt as _interrupt
+
+if _interrupt.is_command():  # Ctrl-C: 130 and one line from here on, the imports below included
+    _interrupt.install_for_command()
+
+import contextlib as _contextlib  # noqa: E402
 import io as _io
 
 # MJX prints a notice about its optional Warp backend on import (to stdout, which would corrupt

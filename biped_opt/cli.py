@@ -6,13 +6,12 @@ import dataclasses
 import importlib
 import contextlib
 import os
-import signal
-import socket
 import sys
 import threading
 import traceback
 
 from biped_opt import io
+from biped_opt.interrupt import INTERRUPTED, exit_on_interrupt  # noqa: F401 - cli's API
 from biped_opt.sim import sharding
 from biped_opt.params import ParamError
 
@@ -99,39 +98,6 @@ def device_name() -> str:
     kind = getattr(d, "device_kind", d.platform)
     n = jax.device_count()
     return f"{n}x {kind}" if n > 1 else f"{kind}"
-
-
-INTERRUPTED = "interrupted; finished work is kept (a long command continues with --resume)"
-
-
-def exit_on_interrupt() -> None:
-    """Ctrl-C at any moment, compilation included, exits at once with 130 and one line.
-
-    Python runs its own SIGINT handler only between bytecodes of the main thread, so a Ctrl-C
-    during a long XLA compilation waits for it, and a KeyboardInterrupt raised into JAX's
-    threads can crash the interpreter's teardown. Instead the signal wakes a watcher thread
-    (through `signal.set_wakeup_fd`), which prints the line and leaves with `os._exit(130)`:
-    every file is written atomically, so finished work is intact and nothing half-written
-    remains but a hidden temporary.
-    """
-    if threading.current_thread() is not threading.main_thread() or _WATCHER:
-        return
-    r, w = socket.socketpair()
-    w.setblocking(False)
-    signal.set_wakeup_fd(w.fileno(), warn_on_full_buffer=False)
-    signal.signal(signal.SIGINT, lambda *_: None)  # the watcher acts; Python raises nothing
-
-    def watch():
-        while r.recv(1) != bytes([signal.SIGINT]):
-            pass
-        print(INTERRUPTED, file=sys.stderr, flush=True)
-        os._exit(130)
-
-    _WATCHER.append((r, w, threading.Thread(target=watch, name="biped_opt-sigint", daemon=True)))
-    _WATCHER[0][2].start()
-
-
-_WATCHER: list = []
 
 
 @contextlib.contextmanager

@@ -1,14 +1,16 @@
 """The command-line error contract (biped_opt.cli): one line and exit 2 for bad input and
 unwritable paths, 130 on Ctrl-C at any moment (compilation included), 1 for bugs."""
 import os
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
 
-from biped_opt import cli
+from biped_opt import cli, interrupt, io
 from biped_opt.params import ParamError
 from cli_checks import one_error_line
 
@@ -53,22 +55,83 @@ def test_read_only_folder_is_one_line_exit_2(tmp_path):
     assert r.returncode == 2 and r.stderr.startswith("error: cannot access")
 
 
-def test_ctrl_c_during_compilation_exits_130_with_one_line(tmp_path):
-    # A 2 s rollout: SIGINT arrives while JAX traces and compiles it (tens of seconds on a
-    # 2-core CPU), after the imports; the process must leave at once, cleanly.
-    p = subprocess.Popen([sys.executable, "-m", "biped_opt.simulate", "--preset", "walk",
-                          "--duration", "2", "--frictions", "2", "--figures", "none"],
-                         env=dict(ENV, BIPED_OPT_CACHE=str(tmp_path)), cwd=tmp_path,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(12)
-    assert p.poll() is None, "finished before the interrupt: make the rollout longer"
-    t0 = time.monotonic()
+# Ctrl-C at three moments, each chosen by an event the command makes visible, never by a sleep:
+# the signal arrives while the package imports JAX and MuJoCo, inside an XLA compilation, and
+# while a compiled rollout runs. Each time: exit 130 at once, with the one line on stderr.
+JAX_LOG = re.compile(r"^(WARNING:jax[\w.]*:)?(Finished |Compiling |Persistent compilation cache)")
+
+
+def _interrupt_when(argv, moment, tmp_path, timeout=600, **env):
+    """Start `python -m <argv>`, send SIGINT once `moment(lines)` is true (`lines`: [(the
+    time.monotonic() it arrived, stderr line)], polled every 20 ms), and return (return code,
+    stderr lines before the signal, stderr lines after it)."""
+    p = subprocess.Popen([sys.executable, "-m", *argv], cwd=tmp_path, text=True,
+                         env=dict(ENV, **env), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    lines, t0 = [], time.monotonic()
+    reader = threading.Thread(target=lambda: lines.extend(
+        (time.monotonic(), line.rstrip("\n")) for line in p.stderr), daemon=True)
+    reader.start()
+    while not moment(list(lines)):
+        assert p.poll() is None, f"exited before the moment arrived: {lines}"
+        assert time.monotonic() - t0 < timeout, "the moment never arrived"
+        time.sleep(0.02)
+    n_before = len(lines)
     p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=60)
-    assert p.returncode == 130, err
-    assert time.monotonic() - t0 < 5  # at once, not after the compilation
-    assert err.strip().splitlines()[-1] == cli.INTERRUPTED
-    assert "Traceback" not in err and "Segmentation" not in err
+    p.wait(timeout=60)
+    reader.join(timeout=10)
+    return p.returncode, [l for _, l in lines[:n_before]], [l for _, l in lines[n_before:]]
+
+
+SIMULATE = ["biped_opt.simulate", "--preset", "walk", "--duration", "2", "--frictions", "2",
+            "--figures", "none"]
+
+
+def test_ctrl_c_during_imports_exits_130_with_one_line(tmp_path):
+    # The handler is installed by biped_opt/__init__.py before its first heavy import, which
+    # takes seconds: the signal arrives during the imports.
+    rc, before, after = _interrupt_when(
+        SIMULATE, lambda lines: any(l == interrupt.READY for _, l in lines), tmp_path,
+        **{interrupt.READY_ENV: "1"})
+    assert (rc, before, after) == (130, [interrupt.READY], [cli.INTERRUPTED])
+
+
+def test_ctrl_c_during_compilation_exits_130_with_one_line(tmp_path):
+    # JAX logs each compilation; two silent seconds after a program's MLIR conversion mean XLA
+    # is compiling it (the rollout's takes tens of seconds on a 2-core CPU, from an empty cache).
+    def compiling(lines):
+        return bool(lines) and "MLIR module conversion" in lines[-1][1] \
+            and time.monotonic() - lines[-1][0] > 2
+
+    rc, before, after = _interrupt_when(SIMULATE, compiling, tmp_path, JAX_LOG_COMPILES="1",
+                                        BIPED_OPT_CACHE=str(tmp_path / "cache"))
+    assert all(JAX_LOG.match(l) for l in before), before
+    # At once: JAX logs nothing more, in particular not the end of the compilation.
+    assert (rc, after) == (130, [cli.INTERRUPTED])
+
+
+def test_ctrl_c_during_rollouts_exits_130_with_one_line_and_keeps_the_finished_chunks(tmp_path):
+    # A study of 6 chunks: once the first chunk's checkpoint is written, the compiled rollout of
+    # the second is running. The suite's compilation cache: compiled once, not on every run.
+    study = tmp_path / "six_chunks.toml"
+    study.write_text('preset = "walk"\nduration = 1.0\n[friction]\nsamples = 2\n'
+                     '[sweep]\n"C.B" = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]\n')
+    ckpt = tmp_path / "out" / "checkpoint"
+    rc, before, after = _interrupt_when(
+        ["biped_opt.study", str(study), "--out", str(tmp_path / "out"), "--chunk", "2"],
+        lambda _: (ckpt / "chunk_00000.npz").exists(), tmp_path, BIPED_OPT_CACHE=io.cache_dir())
+    assert (rc, before, after) == (130, [], [cli.INTERRUPTED])
+    done = sorted(f.name for f in ckpt.glob("chunk_*.npz"))
+    assert done[0] == "chunk_00000.npz" and "chunk_00005.npz" not in done, done
+
+
+def test_importing_the_package_leaves_ctrl_c_alone_outside_the_commands():
+    # A notebook or a script keeps Python's KeyboardInterrupt (and MuJoCo's OpenGL set-up).
+    r = subprocess.run([sys.executable, "-c", "import os, signal, biped_opt; print("
+                        "signal.getsignal(signal.SIGINT) is signal.default_int_handler, "
+                        "'MUJOCO_GL' in os.environ)"],
+                       env={k: v for k, v in ENV.items() if k != "MUJOCO_GL"},
+                       capture_output=True, text=True, timeout=300)
+    assert r.stdout.split() == ["True", "False"], r.stderr
 
 
 # --engine on every command that simulates: study, pareto and onebody here (simulate, stability
