@@ -70,6 +70,265 @@ OTHER: dict[str, tuple[str, str]] = {
                          "tables' -speed_std where no sample fell or diverged (NaN otherwise)"),
     "max_multiplier": ("-", "largest Floquet multiplier modulus of the periodic gait"),
 }
+# The other columns of the committed tables, grouped by the command that writes them.
+_CRITERION = "calibrate (summary): share of the preset's friction samples on which "
+TABLES: dict[str, tuple[str, str]] = {
+    # Shared bookkeeping
+    "preset": ("text", "a paper preset's name (walk or run)"),
+    "label": ("text", "pareto (points, front): the preset's name on a preset row, empty otherwise"),
+    "device": ("text", "the device the numbers were computed on (`cli.device_name`)"),
+    "wall_s": ("s", "wall-clock seconds: of the run so far (one_body history), of the search "
+                    "up to the checkpoint after compilation (compare_methods), of one step "
+                    "(results/gpu/*_timings)"),
+    "step": ("text", "results/gpu/*_timings: the benchmark script's step (a command it timed)"),
+    "rc": ("-", "results/gpu/*_timings: the step's exit status (0: success)"),
+    # Optimiser histories: search history, one_body history (`optim.driver.SearchResult`)
+    "generation": ("count", "generations completed (history); the MAP-Elites generation "
+                            "that produced a Pareto point (-1: a Sobol point or a preset)"),
+    "generations": ("count", "calibrate (search): CMA-ES generations run for the reading"),
+    "evaluations": ("count", "candidates evaluated so far (history; calibrate: generations x "
+                             "popsize); compare_methods: the checkpoint's budget of "
+                             "full-fidelity candidates"),
+    "candidates": ("count", "search history: full-fidelity candidates spent so far (the unit "
+                            "of --budget; fewer than evaluations with --screen)"),
+    "popsize": ("count", "candidates per generation"),
+    "best": ("objective", "one_body history: best fitness so far (minimised, the one-body "
+                          "fitness of `experiments.onebody`)"),
+    "best_fitness": ("objective", "search history: best fitness so far, minimised: 100 x tier "
+                                  "+ the signed value (`problems.objectives`)"),
+    "best_value": ("objective", "search history: that best in the objective's own direction "
+                                "and unit (the tier offset removed)"),
+    "best_tier": ("count", "search history: that best's penalty tier, 4 x fell + 2 x wrong "
+                           "gait + 1 x too slow (0: a valid candidate)"),
+    "gen_best": ("objective", "best fitness of this generation (minimised)"),
+    "mean": ("objective", "mean finite fitness of this generation (minimised; NaN if none)"),
+    "n_failed": ("count", "candidates of this generation with a non-finite fitness"),
+    "sigma": ("-", "CMA-ES step size in normalised units (NaN for a method without one)"),
+    "restart": ("count", "restart index of the CMA-ES run (0: the first)"),
+    "regime": ("text", "BIPOP regime of the CMA-ES run: first, large or small (empty outside "
+                       "CMA-ES)"),
+    "stop": ("text", "termination criteria met this generation, joined by + "
+                     "(`optim.termination.STOP_BITS`; empty if none)"),
+    # search final (`problems.fitness.evaluate_designs`), on fresh friction samples
+    "candidate": ("text", "search final: \"best found\" or \"paper <preset>\", the reference"),
+    "speed (max, m/s)": ("m/s", "search final: the speed objective (mean speed, falls as 0)"),
+    "stability (max, m/s)": ("m/s", "search final: the stability objective (-speed s.d.)"),
+    "efficiency (min, -)": ("-", "search final: the efficiency objective (mean cost of "
+                                 "transport)"),
+    "target-speed (min, m/s)": ("m/s", "search final: the target-speed objective (distance of "
+                                       "the mean speed from --speed)"),
+    "speed_tier": ("count", "search final: the speed objective's penalty tier (0: valid; 4 x "
+                            "fell + 2 x wrong gait + 1 x too slow)"),
+    "stability_tier": ("count", "search final: the stability objective's penalty tier"),
+    "efficiency_tier": ("count", "search final: the efficiency objective's penalty tier"),
+    "target-speed_tier": ("count", "search final: the target-speed objective's penalty tier"),
+    "falls": ("count", "search final: friction samples that fell or diverged"),
+    "gaits": ("text", "search final: the samples' gait classes as class:count, comma-separated"),
+    # compare_methods (benchmarks/compare_methods.py: results/search/comparison)
+    "objective": ("text", "compare_methods: the search objective (`problems.objectives`)"),
+    "method": ("text", "compare_methods: the method as `experiments.search.method_label` "
+                       "names it (cmaes, hybrid(cma_es), ...+reeval2)"),
+    "checkpoint": ("count", "compare_methods: index of the checkpoint on the geometric grid "
+                            "of evaluations"),
+    "evaluations_used": ("count", "compare_methods: full-fidelity candidates spent when the "
+                                  "incumbent was found (NaN: no incumbent yet)"),
+    "search_best_fitness": ("objective", "compare_methods: the search's own best fitness at "
+                                         "the checkpoint (minimised, its training samples)"),
+    "heldout_fitness": ("objective", "compare_methods: the incumbent's fitness on the held-out "
+                                     "friction samples (minimised; inf without an incumbent)"),
+    "heldout_value": ("objective", "compare_methods: that fitness in the objective's own "
+                                   "direction and unit (NaN if not finite)"),
+    "heldout_tier": ("count", "compare_methods: that fitness's penalty tier (-1: not finite)"),
+    "preset_heldout_fitness": ("objective", "compare_methods: the start preset's fitness on "
+                                            "the held-out samples (minimised)"),
+    "preset_heldout_value": ("objective", "compare_methods: the start preset's value there, in "
+                                          "the objective's direction and unit"),
+    # pareto: points, front, archive, presets, refresh, summary; recheck_front
+    "point_id": ("-", "pareto: index of the design point (the presets follow the map's points)"),
+    "source": ("text", "pareto: sobol (the Sobol design), archive (a MAP-Elites mutant) or "
+                       "preset"),
+    "frictions": ("count", "pareto: friction samples each point was evaluated on"),
+    "on_front": ("bool", "pareto: the point is on its gait class's front (among the points "
+                         "faster than --min-speed)"),
+    "member": ("text", "pareto: front member name <gait>_<i>, fastest first (empty off the "
+                       "front)"),
+    "speed_fresh": ("m/s", "pareto: speed on fresh friction samples (--refresh-seed)"),
+    "speed_std_fresh": ("m/s", "pareto: speed_std on the fresh samples"),
+    "stability_fresh": ("m/s", "pareto: stability on the fresh samples"),
+    "fall_rate_fresh": ("-", "pareto: fall_rate on the fresh samples"),
+    "gait_fresh": ("class", "pareto: majority gait class on the fresh samples"),
+    "cot_fresh": ("-", "pareto: cot on the fresh samples"),
+    "nd_fresh": ("bool", "pareto: the member is still non-dominated in its class on the fresh "
+                         "numbers"),
+    "d_speed": ("m/s", "pareto: speed_fresh - speed"),
+    "d_stability": ("m/s", "pareto: stability_fresh - stability"),
+    "floquet_stable": ("bool", "max_multiplier < 1 (a periodic orbit that is locally stable)"),
+    "class_idx": ("-", "pareto archive: index of the cell's gait class in walk, run, hop, "
+                       "stand, fall, diverged"),
+    "speed_bin": ("-", "pareto archive: index of the cell's speed bin"),
+    "speed_lo": ("m/s", "pareto archive: lower edge of the cell's speed bin"),
+    "speed_hi": ("m/s", "pareto archive: upper edge of the cell's speed bin"),
+    "quality": ("m/s", "pareto archive: the elite's MAP-Elites quality, its stability "
+                       "(maximised)"),
+    "dominated": ("bool", "pareto presets: some front member dominates the preset"),
+    "n_dominating": ("count", "pareto presets: front members that dominate the preset"),
+    "n_dominating_same_gait": ("count", "pareto presets: those of the preset's own gait class"),
+    "by_speed_member": ("text", "pareto presets: the dominating member fastest in speed"),
+    "by_speed_gait": ("class", "pareto presets: its gait class"),
+    "by_speed_d_speed": ("m/s", "pareto presets: its speed minus the preset's"),
+    "by_speed_d_stability": ("m/s", "pareto presets: its stability minus the preset's"),
+    "by_stability_member": ("text", "pareto presets: the dominating member most stable"),
+    "by_stability_gait": ("class", "pareto presets: its gait class"),
+    "by_stability_d_speed": ("m/s", "pareto presets: its speed minus the preset's"),
+    "by_stability_d_stability": ("m/s", "pareto presets: its stability minus the preset's"),
+    "members": ("count", "pareto refresh: front members of the gait class"),
+    "mean_abs_d_speed": ("m/s", "pareto refresh: mean abs(d_speed) over the members"),
+    "mean_rel_d_speed": ("-", "pareto refresh: mean abs(d_speed) / abs(speed)"),
+    "mean_abs_d_stability": ("m/s", "pareto refresh: mean abs(d_stability) over the members"),
+    "mean_rel_d_stability": ("-", "pareto refresh: mean abs(d_stability) / abs(stability)"),
+    "fail_on_fresh": ("count", "pareto refresh: members that fell or diverged on a fresh "
+                               "sample (stability_fresh NaN)"),
+    "gait_changed": ("count", "pareto refresh: members whose class changed on the fresh "
+                              "samples"),
+    "still_non_dominated": ("count", "pareto refresh and summary: members with nd_fresh"),
+    "points": ("count", "pareto summary: design points of the gait class"),
+    "stable": ("count", "pareto summary: of those, points with a finite stability (no "
+                        "sample fell or diverged)"),
+    "front": ("count", "pareto summary: front members of the class"),
+    "front_from_archive": ("count", "pareto summary: of those, MAP-Elites mutants"),
+    "front_max_speed": ("m/s", "pareto summary: fastest front member"),
+    "front_max_stability": ("m/s", "pareto summary: most stable front member"),
+    "sobol_front_max_speed": ("m/s", "pareto summary: fastest member of the Sobol points' own "
+                                     "front"),
+    "hv_sobol": ("(m/s)^2", "pareto summary: hypervolume of the Sobol points' "
+                            "speed-stability front above config.json's hv_ref"),
+    "hv_all": ("(m/s)^2", "pareto summary: hypervolume of the speed-stability front of all "
+                          "points above hv_ref"),
+    "archive_cells": ("count", "pareto summary: filled MAP-Elites cells of the class"),
+    "gait_now": ("class", "pareto recheck (benchmarks/recheck_front.py): the member's majority "
+                          "class with the current code on its own samples"),
+    "speed_now": ("m/s", "pareto recheck: its speed now"),
+    "speed_std_now": ("m/s", "pareto recheck: its speed_std now"),
+    "falls_now": ("count", "pareto recheck: its samples that fall now"),
+    "diverged_now": ("count", "pareto recheck: its samples that diverge now"),
+    # onebody: seeds, transition (history: above)
+    "C1.A": ("deg", "one_body: hip amplitude A of the walking control C1 (Eq. 3)"),
+    "C1.B": ("deg", "one_body: hip offset B of C1 (Eq. 3)"),
+    "C1.w": ("Hz", "one_body: hip frequency w of C1 (Eq. 3)"),
+    "C2.A": ("deg", "one_body: hip amplitude A of the running control C2 (Eq. 3)"),
+    "C2.B": ("deg", "one_body: hip offset B of C2 (Eq. 3)"),
+    "C2.w": ("Hz", "one_body: hip frequency w of C2 (Eq. 3)"),
+    "fitness": ("objective", "one_body seeds: the one-body fitness of the pairing (minimised)"),
+    "s": ("-", "one_body transition: control interpolated from C1 (0) to C2 (1)"),
+    # robustness: table, worlds, fall_bands
+    "perturbation": ("text", "robustness: what was perturbed (none, a string 2 mm longer or "
+                             "shorter, the ground stiffness at 0.5x or 1.5x)"),
+    "key": ("text", "robustness: the design key perturbed (U.string_N<s>, U.string_N* for all "
+                    "four, U.ground_k; empty for none)"),
+    "value": ("-", "robustness: the perturbed key's value (m for a string's N, N for "
+                   "ground_k); calibrate (checks): the feature's value, in its own unit"),
+    "samples": ("count", "robustness: friction samples of the row"),
+    "in_class": ("count", "robustness: samples in the preset's own gait class"),
+    "share": ("-", "robustness: in_class / samples (`analysis.statistics.in_class_share`)"),
+    "other_class": ("class", "robustness: commonest class of the samples out of class (empty "
+                             "if none)"),
+    "study": ("text", "robustness fall_bands: the Fig. 7 study read"),
+    "preferred": ("deg", "robustness fall_bands: the sweep's preferred C.B "
+                         "(`analysis.statistics.preferred`; NaN if none)"),
+    "interior": ("bool", "robustness fall_bands: the preferred value is not at an end of the "
+                         "sweep"),
+    "nearest_fall_band": ("deg", "robustness fall_bands: the swept value nearest to the "
+                                 "preferred one where >= 40 % of the samples fall (NaN if none)"),
+    "next_to_fall_band": ("bool", "robustness fall_bands: that value is the preferred one or "
+                                  "its neighbour in the sweep"),
+    "bands": ("text", "robustness fall_bands: each contiguous run of fall-band values as "
+                      "lo..hi, separated by ;"),
+    # calibrate: search (one row per reading), checks (tidy), summary, conflicts
+    "reading": ("text", "calibrate: the model reading hip/stiction/mapping/strings/cut (e.g. "
+                        "servo/force/muscle/all/run), or R6 (model default)"),
+    "hip": ("text", "calibrate: hip drive, servo or prescribed (`Geometry.hip_drive`)"),
+    "stiction": ("text", "calibrate: stiction law, force or velocity "
+                         "(`Geometry.stiction_law`)"),
+    "mapping": ("text", "calibrate: which model spring takes each paper column, muscle or "
+                        "front_back"),
+    "strings": ("text", "calibrate: which springs hang on strings, all or s22"),
+    "cut": ("text", "calibrate: the natural lengths the strings are cut for, run (the run "
+                    "preset's) or own (each preset's)"),
+    "score": ("-", "calibrate: the reading's best screening score (lower is better, 0 meets "
+                   "every screened criterion; `experiments.calibrate.score`)"),
+    "ground_k": ("N", "calibrate: Eq. (5) stiffness k of G_y = k y^3 (1 + b y')"),
+    "ground_b": ("s per velocity unit", "calibrate: Eq. (5) damping b"),
+    "ground_length_unit": ("m", "calibrate: the length that makes Eq. (5)'s y non-dimensional"),
+    "stiction_stiffness": ("N/m", "calibrate: the tangential anchor spring that realises "
+                                  "stiction"),
+    "slide_velocity_unit": ("m/s", "calibrate: the unit of x' in Eq. (5)'s sliding law"),
+    "knee_lo": ("deg", "calibrate: knee stop on the hyperextension side (0 = straight)"),
+    "ankle_lo": ("deg", "calibrate: ankle stop on the plantarflexion side"),
+    "ankle_hi": ("deg", "calibrate: ankle stop on the dorsiflexion side"),
+    "string_ref_hip": ("deg", "calibrate: hip angle of the pose at which the strings are cut"),
+    "string_ref_knee": ("deg", "calibrate: knee angle of that pose"),
+    "string_ref_ankle": ("deg", "calibrate: ankle angle of that pose"),
+    "sample": ("-", "calibrate checks: index of the friction sample (of PRNGKey(0), the "
+                    "paper's ten)"),
+    "criterion": ("text", "calibrate checks: the criterion's name (the summary's columns)"),
+    "feature": ("text", "calibrate checks: the `analysis.features` key it tests"),
+    "op": ("text", "calibrate checks: the comparison of value with threshold (==, >, >=, <=, "
+                   "within 0.1 of)"),
+    "threshold": ("-", "calibrate checks: the criterion's threshold, in the feature's unit"),
+    "passed": ("bool", "calibrate checks: the criterion holds on this sample"),
+    "criteria_met": ("count", "calibrate summary: criteria that hold on every sample of the "
+                              "preset"),
+    "criteria": ("count", "calibrate summary: criteria checked for the preset"),
+    "both_classes": ("bool", "calibrate summary: under this reading both presets keep their "
+                             "own class on every sample"),
+    "classified walk": ("-", _CRITERION + "the walk preset is classified walk"),
+    "classified run": ("-", _CRITERION + "the run preset is classified run"),
+    "double support": ("-", _CRITERION + "walk: double_support above the metrics' "
+                                         "double-support threshold"),
+    "zero flight": ("-", _CRITERION + "walk: flight is 0"),
+    ">= 2 GRF humps every stance": ("-", _CRITERION + "walk: every stance has two or more "
+                                                      "vertical-force humps"),
+    "heel share": ("-", _CRITERION + "walk: heel_share >= 0.2"),
+    "ankle near flat at every touchdown (deg)": ("-", _CRITERION + "walk: the ankle within "
+                                                                   "15 deg of flat at every "
+                                                                   "touchdown"),
+    "ankle never on a stop": ("-", _CRITERION + "walk: the ankle never on a stop in stance"),
+    "knee flexes in early stance (deg, every stance)": ("-", _CRITERION + "walk: >= 5 deg of "
+                                                        "knee flexion in the first 30 % of "
+                                                        "every stance"),
+    "... then extends (deg, every stance)": ("-", _CRITERION + "walk: >= 2 deg of knee "
+                                                  "extension after it, every stance"),
+    "forward (speed >= 0.1 m/s)": ("-", _CRITERION + "speed >= 0.1 m/s"),
+    "single-humped stances": ("-", _CRITERION + "run: no stance has more than one "
+                                                "vertical-force hump"),
+    "one touchdown per leg per hip period": ("-", _CRITERION + "run: touchdowns per leg per "
+                                                  "hip period within 0.1 of 1"),
+    "every spring slack in part of each swing": ("-", _CRITERION + "run: every spring slack "
+                                                      "for part of every swing"),
+    "static pre-tension (N)": ("-", _CRITERION + "run: every spring's static tension at the "
+                                    "standing pose <= 30 N"),
+    "a": ("text", "calibrate conflicts: the first criterion of the pair, as preset: criterion"),
+    "b": ("text", "calibrate conflicts: the second criterion"),
+    "met_a": ("count", "calibrate conflicts: readings meeting a on every sample"),
+    "met_b": ("count", "calibrate conflicts: readings meeting b on every sample"),
+    "met_both": ("count", "calibrate conflicts: readings meeting both"),
+    "conflict": ("bool", "calibrate conflicts: met_a > 0, met_b > 0 and met_both = 0"),
+}
+# What a name of METRICS, OTHER or TABLES means in one table where it is not the usual
+# quantity (appended to its meaning).
+ELSEWHERE: dict[str, str] = {
+    "fell": "robustness (table): the count of samples that fell or diverged",
+    "diverged": "study summary: the count of samples that diverged",
+    "flight": "calibrate (summary): share of the run preset's samples with flight above the "
+              "metrics' flight threshold",
+    "distance": "robustness (fall_bands): abs(preferred - nearest_fall_band), deg (inf if "
+                "none)",
+    "speed": "robustness (fall_bands): the preferred value's speed_mean",
+    "speed_mean": "calibrate (summary): the mean over every sample, falls included",
+    "seed": "compare_methods: the search's seed",
+    "gait": "compare_methods: the requested --gait; pareto refresh and summary: the class "
+            "of the row",
+}
 
 
 def describe(name: str) -> tuple[str, str] | None:
@@ -77,13 +336,15 @@ def describe(name: str) -> tuple[str, str] | None:
     if name in params.SPECS:
         spec = params.SPECS[name]
         return spec.unit, spec.description
-    return METRICS.get(name) or OTHER.get(name)
+    known = METRICS.get(name) or OTHER.get(name) or TABLES.get(name)
+    if known and name in ELSEWHERE:
+        return known[0], f"{known[1]}; {ELSEWHERE[name]}"
+    return known
 
 
 def markdown() -> str:
     """The glossary as a Markdown table (docs/columns.md)."""
-    rows = [(n, s.unit, s.description) for n, s in params.SPECS.items()]
-    rows += [(n, u, d) for n, (u, d) in {**METRICS, **OTHER}.items()]
+    rows = [(n, *describe(n)) for n in (*params.SPECS, *METRICS, *OTHER, *TABLES)]
     lines = ["| column | unit | meaning |", "|---|---|---|"]
     lines += [f"| `{n}` | {u} | {d} |" for n, u, d in rows]
     return "\n".join(lines) + "\n"
