@@ -11,9 +11,10 @@ Examples:
 A scrambled Sobol design of `--points` (S, C) points, then `--archive-generations` MAP-Elites
 generations over (gait class, speed bin) cells, every design on `--frictions` friction samples
 drawn from `--seed` (`biped_opt.experiments.pareto` describes the method). Per design point:
-`speed` (mean, m/s; a sample that falls or diverges counts as 0), `speed_std`, `stability` =
--speed_std (higher is better; NaN when any sample falls or diverges, so such a point is never on
-a front), `fall_rate`, `gait` (majority class), `cot` and the other gait metrics. The fronts are
+`speed` (mean, m/s; a sample that falls or diverges counts as 0), `speed_std`, `speed_min`,
+`speed_max` (over the samples that neither fell nor diverged, `analysis.statistics`), `stability`
+= -speed_std (higher is better; NaN when any sample falls or diverges, so such a point is never
+on a front), `fall_rate`, `gait` (majority class), `cot` and the other gait metrics. The fronts are
 the non-dominated points of each gait class faster than `--min-speed`, re-evaluated on fresh
 friction samples (`--refresh-seed`); the paper's presets are checked for domination. A front
 member's file reproduces its numbers with `python -m biped_opt.simulate --params FILE --seed S

@@ -4,8 +4,9 @@ Both presets on the paper's friction samples, each string 2 mm longer and shorte
 time, then all four) and the ground stiffness k of Eq. (5) at 0.5x and 1.5x, in one batched call
 (`biped_opt.experiments.robustness`). A perturbation passes when the preset keeps its class on at
 least 9 of 10 samples, at most 1 of 10 goes backwards, and its mean speed stays within
---speed-tolerance (default 25 %) of the unperturbed preset's. With --studies, each Fig. 7 study's preferred offset is placed against
-its fall bands (offsets where 40 % or more of the samples fall).
+--speed-tolerance (default 25 %) of the unperturbed preset's. With --studies, each Fig. 7
+study's preferred offset is placed against its fall bands (offsets where 40 % or more of the
+samples fall).
 
 A plain run writes runs/robustness/; the committed results/robustness/ come from `make
 robustness`. Outputs: table.parquet/.csv (one row per preset x perturbation), worlds.parquet/.csv
@@ -105,8 +106,8 @@ def main(argv=None) -> int:
         n_pass = int(table["passes"].sum())
         print(f"{n_pass} of {len(table)} (preset, perturbation) rows pass: the class on >= "
               f"{exp.PASS_SHARE:.0%} of samples, forward, speed within "
-              f"{cfg.speed_tolerance:.0%} of the unperturbed; {len(worlds)} worlds in {wall:.1f} s on "
-              f"{cli.device_name()}; wrote {out}/", file=sys.stderr)
+              f"{cfg.speed_tolerance:.0%} of the unperturbed; {len(worlds)} worlds in "
+              f"{wall:.1f} s on {cli.device_name()}; wrote {out}/", file=sys.stderr)
     return 0
 
 
