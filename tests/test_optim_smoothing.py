@@ -135,12 +135,19 @@ def test_smoothed_descent_solves_sphere_and_resumes(tmp_path):
 
 
 def test_hybrid_solves_sphere():
+    # CMA-ES gets 10 % of the budget (15 generations), so it hands over a point that is still
+    # far from the optimum (f 0.04-0.6 over seeds 0-8): the refinement has work to do, and does
+    # it (f 1e-4-1.3e-3, 80x-7000x lower). With half the budget CMA-ES reaches f ~ 1e-8, closer
+    # to the optimum than the refinement's steps (of its last step size), which then improve
+    # nothing but by rounding luck.
     box = optim.Bounds(-5 * np.ones(4), 5 * np.ones(4))
     r = optim.run_hybrid(sphere, np.full(4, 3.0), box, jax.random.key(0), max_evals=1200,
-                         es_fraction=0.5, popsize=8)
+                         es_fraction=0.1, popsize=8)
     methods = [h["method"] for h in r.history]
     assert methods[0] == "cma_es" and methods[-1] == "smoothed_gradient"
     es_best = [h["best"] for h in r.history if h["method"] == "cma_es"][-1]
-    assert r.best_f < 1e-6 and r.best_f < es_best  # the refinement improved the incumbent
+    assert es_best > 1e-2  # the premise: the gradient phase starts away from the optimum
+    assert r.best_f < es_best / 10  # the refinement improved the incumbent tenfold at least
+    assert r.best_f < 1e-2 and np.abs(r.best_x).max() < 0.1  # the known answer, f = 0 at x = 0
     assert 1200 <= r.evaluations < 1200 + 17
     assert isinstance(r.state, optim.SmoothState)

@@ -5,6 +5,11 @@ budget, then refines its incumbent with `run_smoothed_gradient` (alpha-order gra
 Gaussian-smoothed objective, Suh et al. 2022) for the rest: ES as the workhorse, gradients for
 local refinement. The smoothing scale defaults to the strategy's last step size (its own
 estimate of the local scale). Lower fitness is better.
+
+The refinement samples and steps at that scale (adam moves each coordinate by about its
+learning rate), so it improves an incumbent that is still far from the optimum on that scale;
+one that the strategy brought closer than its own step size (a strategy that converged within
+its share of the budget) it improves only by chance.
 """
 
 from __future__ import annotations
