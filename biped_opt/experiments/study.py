@@ -95,6 +95,7 @@ class StudyConfig:
         for f in ("base", "friction_ranges", "sweep"):
             object.__setattr__(self, f, MappingProxyType(dict(getattr(self, f))))
         cli.check_engine(self.engine)
+        io.check_name(self.name, "study field 'name'")  # the output folder under runs/studies
 
     def to_dict(self) -> dict:
         """The config as plain JSON-ready values (the head of config.json, in field order)."""
@@ -387,7 +388,6 @@ def text_summary(summary: pd.DataFrame, swept: list[str], name: str) -> str:
             lines.append(f"  {gait:8s}: no value with a surviving sample")
             continue
         where = ", ".join(f"{k}={best[k]:g}" for k in swept)
-        lines.append(f"  {gait:8s}: max mean speed {best['speed_mean']:.3f} m/s at {where} "
         spread = g["speed_std"].dropna()
         std = (f"friction spread std {best['speed_std']:.4f} m/s, "
                f"cv {best['speed_std'] / max(abs(best['speed_mean']), 1e-9):.2f}"
@@ -397,6 +397,7 @@ def text_summary(summary: pd.DataFrame, swept: list[str], name: str) -> str:
                   if len(spread) == len(g) else
                   f"median spread over the {len(spread)} of its {len(g)} values with a spread "
                   f"{spread.median():.4f} m/s" if len(spread) else "no value has a spread")
+        lines.append(f"  {gait:8s}: max mean speed {best['speed_mean']:.3f} m/s at {where} "
                      f"({std}); {median}")
     return "\n".join(lines)
 
