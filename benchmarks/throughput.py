@@ -31,7 +31,7 @@ import numpy as np
 
 def run_batch(batch: int) -> dict:
     """`batch` worlds of the `run` preset over as many friction samples, float32, laid out over
-    every device (one per core on the CPU, `cli.use_all_host_cores`)."""
+    every device (one per core on the CPU, `biped_opt.hostdevices`)."""
     import jax
 
     from biped_opt import params
@@ -185,7 +185,7 @@ def c_rate(batch: int, seconds: float, threads: int) -> dict:
 
 def one_device_rate(batch: int, seconds: float, engine: str = "mjx") -> dict:
     """`mjx_rate` in a child process with one host device (the layout before
-    `cli.use_all_host_cores`), for the side-by-side row on the CPU."""
+    `biped_opt.hostdevices`), for the side-by-side row on the CPU."""
     import subprocess
 
     env = dict(os.environ, BIPED_OPT_HOST_DEVICES="1", JAX_PLATFORMS="cpu")

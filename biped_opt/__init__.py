@@ -10,6 +10,12 @@ if _interrupt.is_command():  # Ctrl-C: 130 and one line from here on, the import
 import contextlib as _contextlib  # noqa: E402
 import io as _io
 
+from biped_opt import hostdevices as _hostdevices
+
+# Before anything imports JAX's backend (evosax starts it at import): the same host-device
+# count for every entry point.
+_hostdevices.configure()
+
 # MJX prints a notice about its optional Warp backend on import (to stdout, which would corrupt
 # `--json` output); Warp is not used here.
 with _contextlib.redirect_stdout(_io.StringIO()):

@@ -10,44 +10,12 @@ import sys
 import threading
 import traceback
 
-from biped_opt import io
+from biped_opt import hostdevices, io
 from biped_opt.interrupt import INTERRUPTED, exit_on_interrupt  # noqa: F401 - cli's API
 from biped_opt.sim import sharding
 from biped_opt.params import ParamError
-
-
-MAX_DT = 0.005  # s: the largest time step any command accepts
-ENGINES = ("planar", "mjx")  # = simulator.ENGINES (without importing MJX here; a test checks)
-
-
-def check_dt(dt, name: str = "--dt"):
-    """`dt` if it is None (the model's) or a time step in (0, MAX_DT] s; else a ParamError
-    naming `name` (NaN and inf fail the comparison too)."""
-    if dt is not None and not 0 < dt <= MAX_DT:
-        raise ParamError(f"{name}={dt} must be in (0, {MAX_DT:g}] s")
-    return dt
-
-
-def check_engine(engine, name: str = "--engine"):
-    """`engine` if it is None (the simulator's default, planar) or one of `ENGINES`; else a
-    ParamError naming `name` and the allowed values."""
-    if engine is not None and engine not in ENGINES:
-        raise ParamError(f"{name} {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
-    return engine
-
-
-def use_all_host_cores() -> None:
-    """On the CPU, one XLA host device per core (`BIPED_OPT_HOST_DEVICES`, default all cores), so
-    that the batch mesh of `biped_opt.sim.sharding` splits the worlds over every core: XLA runs a
-    vmapped rollout's fused loop on one thread per device (2.3x on the 2-core machine,
-    benchmarks/NOTES.md). Takes effect only before JAX's first computation; an XLA_FLAGS value
-    naming a device count is left alone, and accelerators are unaffected."""
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_force_host_platform_device_count" in flags:
-        return
-    n = int(os.environ.get("BIPED_OPT_HOST_DEVICES", os.cpu_count() or 1))
-    if n > 1:
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
+# The rollout checks live in params (light, shared with the library); here for the commands.
+from biped_opt.params import ENGINES, MAX_DT, check_dt, check_engine  # noqa: F401
 
 
 def enable_compilation_cache(min_compile_time_secs: float = 1.0) -> None:
@@ -63,7 +31,11 @@ def enable_compilation_cache(min_compile_time_secs: float = 1.0) -> None:
 def setup_jax(x64: bool = False) -> None:
     """Persistent compilation cache in a visible directory, float64 on request, and one host
     device per CPU core."""
-    use_all_host_cores()
+    try:
+        hostdevices.requested()
+    except ValueError as e:
+        raise ParamError(str(e)) from None
+    hostdevices.configure()  # already done by biped_opt/__init__.py; a no-op then
     import jax
 
     enable_compilation_cache()
@@ -98,6 +70,29 @@ def device_name() -> str:
     kind = getattr(d, "device_kind", d.platform)
     n = jax.device_count()
     return f"{n}x {kind}" if n > 1 else f"{kind}"
+
+
+VERSIONED = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "evosax", "optax", "numpy")
+
+
+def environment() -> dict:
+    """What a result's numbers were computed with, for every config.json: the device, the host
+    devices the batch was split over (they change the speed, never the numbers:
+    `sim.sharding`), the float precision and the versions of the numerical packages."""
+    import importlib.metadata as md
+
+    import jax
+
+    def version(name):
+        try:
+            return md.version(name)
+        except md.PackageNotFoundError:
+            return None
+
+    return {"device": device_name(), "backend": jax.default_backend(),
+            "devices": jax.device_count(),
+            "precision": "float64" if jax.config.jax_enable_x64 else "float32",
+            "versions": {n: version(n) for n in VERSIONED}}
 
 
 @contextlib.contextmanager

@@ -91,7 +91,7 @@ def main(argv=None) -> int:
         wall = time.time() - t0
         io.write_table(table, out / "table")
         io.write_table(worlds, out / "worlds")
-        io.write_json(out / "config.json", {**dataclasses.asdict(cfg), "device": cli.device_name()})
+        io.write_json(out / "config.json", {**dataclasses.asdict(cfg), **cli.environment()})
         viz.robustness_figure(table, out / "robustness.png",
                               f"Robustness of the presets ({cfg.frictions} frictions, "
                               f"{cfg.duration:g} s)")

@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from biped_opt import params
+from biped_opt import cli, params
 from biped_opt.analysis import features
 from biped_opt.optim import Bounds, cmaes_ask, cmaes_init, cmaes_tell, state_from_arrays, \
     state_to_arrays
@@ -468,7 +468,7 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
     io.write_table(checks, out / "checks")
     io.write_table(summary, out / "summary")
     io.atomic_write_text(out / "conflicts.csv", conflicts(summary).to_csv(index=False))
-    io.write_json(out / "config.json", cfg.to_dict())
+    io.write_json(out / "config.json", {**cfg.to_dict(), **cli.environment()})
     criteria_map(summary, out / "criteria.png")
     ck.finish()
     return {"search": table, "checks": checks, "summary": summary}

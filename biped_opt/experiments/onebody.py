@@ -33,7 +33,7 @@ from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.experiments.runlog import RunLog
 from biped_opt.params import ParamError
 from biped_opt.problems import batches, fitness, objectives
-from biped_opt.sim import metrics, model, sharding, simulator as sim
+from biped_opt.sim import metrics, model, simulator as sim
 
 S_NAMES = params.S_NAMES
 C_NAMES = params.C_NAMES
@@ -144,7 +144,7 @@ def make_fitness(cfg: sim.SimConfig, n_friction: int, periodic: bool = True) -> 
         designs = {n: jnp.repeat(x[:, i], 2) for i, n in enumerate(S_NAMES)}
         for j, n in enumerate(C_NAMES):
             designs[n] = jnp.stack([x[:, 12 + j], x[:, 15 + j]], axis=1).reshape(-1)
-        m = sim.evaluate(cfg, sharding.constrain(batches.cross(designs, fr)))
+        m = sim.evaluate_sharded(cfg, batches.cross(designs, fr))
         m = {k: v.reshape(pop, 2, n_friction) for k, v in m.items()}
         g = metrics.classify_index(m, cfg.metric)
         total = 0.0
@@ -292,7 +292,7 @@ def run_onebody(cfg: OneBodyConfig, out_dir, *, resume: bool = False, fresh: boo
                                       "C2": {k: run[k] for k in C_NAMES},
                                       "fitness": res.best_f, "evaluations": res.evaluations,
                                       "fresh_samples": ends, "floquet": mult,
-                                      "qualifies": qualifies, "device": cli.device_name()})
+                                      "qualifies": qualifies, **cli.environment()})
     viz.transition_figure(tr, out / "transition.png",
                           f"one body, control C1 -> C2 ({cli.device_name()})")
     lines = [f"one-body search: {res.evaluations} candidates on {cli.device_name()} in "

@@ -502,7 +502,8 @@ def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: s
             "evaluated_on": {"seed": cfg.seed, "frictions": cfg.frictions,
                              "duration": cfg.duration}})
     io.write_json(out / "config.json", {
-        **dataclasses.asdict(cfg), "identity": identity(cfg, ex.chunk), "device": device,
+        **dataclasses.asdict(cfg), "identity": identity(cfg, ex.chunk), **cli.environment(),
+        "device": device,
         "chunk": ex.chunk, "speed_edges": ex.speed_edges.tolist(),
         "hv_ref": list(res["summary"].attrs.get("hv_ref", (np.nan, np.nan))),
         "objectives": cfg.objectives(), "rollouts": len(ex.worlds)})

@@ -391,7 +391,7 @@ def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool 
     rec = cfg.record(space)
     ck = Checkpoint(out / "checkpoint", rec, resume=resume, fresh=fresh)
     log = RunLog(ck, resume)
-    io.write_json(out / "config.json", {**rec, "device": cli.device_name()})
+    io.write_json(out / "config.json", {**rec, **cli.environment()})
     key = jax.random.PRNGKey(cfg.seed)
     ratio = full_candidates_per_evaluation(cfg, len(space.names))
     session = [0]

@@ -418,7 +418,8 @@ def write_outputs(config: StudyConfig, run: StudyRun, out_dir, device: str) -> s
     io.atomic_write_text(out_dir / "summary.txt", text + "\n")
     cfg = sim_config(config)
     io.write_json(out_dir / "config.json", {
-        **config.to_dict(), "device": device, "dt": cfg.dt, "engine": cfg.engine,
+        **config.to_dict(), **cli.environment(), "device": device, "dt": cfg.dt,
+        "engine": cfg.engine,
         "jacobian": cfg.jacobian,
         "geometry": dataclasses.asdict(model.Geometry())})
     title = f"{config.name} ({config.preset} preset, {config.friction_samples} friction samples)"

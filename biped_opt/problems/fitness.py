@@ -23,7 +23,7 @@ from biped_opt.analysis import period_map, statistics
 from biped_opt.params import DESIGN_NAMES, FRICTION_RANGE
 from biped_opt.problems import batches, objectives
 from biped_opt.problems.space import Space
-from biped_opt.sim import metrics, sharding, simulator as sim
+from biped_opt.sim import metrics, simulator as sim
 
 
 def centre_multipliers(cfg, designs: Mapping, dtype, ranges=FRICTION_RANGE,
@@ -48,7 +48,7 @@ def _fitness(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
     """(pop,) fitness of u (pop, dim) in search coordinates on the friction samples fr (F,)."""
     fixed = {k: float(v) for k, v in space.fixed.items()}
     designs = batches.designs_from_x(space.to_physical(u), space.names, fixed)
-    m = sim.evaluate(cfg, sharding.constrain(batches.cross(designs, fr)))
+    m = sim.evaluate_sharded(cfg, batches.cross(designs, fr))
     m = {k: v.reshape(u.shape[0], -1) for k, v in m.items()}
     if obj.name == "floquet":
         m = _with_multiplier(cfg, m, designs, ranges, u.dtype)

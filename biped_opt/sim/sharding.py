@@ -1,11 +1,18 @@
-"""Split batched evaluations across every device with JAX's own sharding.
+"""Split batched evaluations across every device, with the same numbers on any device count.
 
-A 1-D `jax.sharding.Mesh` over all devices (all local GPUs; across hosts, every process's GPUs
-after `jax.distributed.initialize()`) with one axis, "batch". Batches of worlds are padded to a
-multiple of the device count and laid out with `NamedSharding(mesh, P("batch"))`; the jitted,
-vmapped rollout is then partitioned by XLA's SPMD partitioner (each device simulates its slice;
-the rollout has no cross-world communication) and results are gathered back to the host. On one
-device this is a no-op. Nothing in the user's command changes.
+A batch of worlds evaluated from the host (`map_devices`: studies, maps, robustness, simulate)
+is padded to a whole number of `LANES` worlds per device, cut into one equal slice per local
+device, and each slice runs the SAME single-device program on its own device (JAX dispatches
+them asynchronously, so the devices work at once); the results are gathered back. XLA's SPMD
+partitioner is not used for this on one host: its partitioned program rounds differently from
+the single-device one (measured on a 2-core x86 CPU: the same 32 worlds on one and two host
+devices differed by up to 1e-6 relative in speed after 0.3 s, enough to flip the class of
+marginal worlds over 10 s), whereas per-device dispatch gives every world bit for bit the
+numbers of one device (tests/test_sharding.py). Inside a jitted function (a search's fitness)
+a batch runs on one device, padded the same way (`pad_traced`).
+
+Across hosts (`jax.distributed`) the one-axis mesh over every process's devices, "batch", and
+`NamedSharding(mesh, P("batch"))` split the batch instead (`put`), with XLA's partitioner.
 
 Multi-host: start one process per host with the same command, after
 `python -m biped_opt.<cmd> ...` reads `BIPED_OPT_COORDINATOR=host0:1234`, `BIPED_OPT_NUM_PROCESSES`
@@ -42,19 +49,65 @@ def batch_sharding() -> NamedSharding:
     return NamedSharding(mesh(), P("batch"))
 
 
+# Worlds per device slice are padded to a multiple of this. XLA's CPU backend vectorises the
+# rollout across worlds (AVX: 8 float32 lanes, AVX-512: 16) and computes a slice's leftover
+# worlds in scalar code whose rounding differs (FMA contraction, polynomial kernels), so
+# without the padding a world's numbers would depend on where the batch was cut: the chunk
+# size, the device count (54 of a 610-world study's classes changed between one and two
+# devices). Whole multiples of 16 run every world through vector code of the same width on
+# any x86 CPU, so results are bit for bit the same whatever the device count or the chunking
+# (tests/test_sharding.py). A GPU runs one world per thread and pads for nothing but this.
+LANES = 16
+
+
 def n_devices() -> int:
     return len(jax.devices())
 
 
+def batch_multiple() -> int:
+    """The size every evaluated batch is padded to a multiple of: `LANES` per device."""
+    return LANES * n_devices()
+
+
+def padded_size(n: int, multiple: int | None = None) -> int:
+    k = multiple or batch_multiple()
+    return -(-n // k) * k
+
+
 def pad_to_devices(batch: dict, multiple: int | None = None) -> tuple[dict, int]:
-    """Pad every leaf (B, ...) to a multiple of the device count by repeating the last world."""
+    """Pad every leaf (B, ...) to a multiple of `batch_multiple()` (or `multiple`) by repeating
+    the last world; returns (padded batch, B). numpy in, numpy out."""
     n = len(next(iter(batch.values())))
-    k = multiple or n_devices()
-    m = -(-n // k) * k
+    m = padded_size(n, multiple)
     if m == n:
         return batch, n
     return {key: np.concatenate([np.asarray(v), np.repeat(np.asarray(v)[-1:], m - n, axis=0)])
             for key, v in batch.items()}, n
+
+
+def pad_traced(batch: dict) -> tuple[dict, int]:
+    """`pad_to_devices` inside a jitted function (JAX arrays, static shapes)."""
+    n = next(iter(batch.values())).shape[0]
+    m = padded_size(n)
+    if m == n:
+        return batch, n
+    return {key: jnp.concatenate([v, jnp.repeat(v[-1:], m - n, axis=0)])
+            for key, v in batch.items()}, n
+
+
+def map_devices(fn, batch: dict, dtype) -> tuple[dict, int]:
+    """fn(slice) on every local device, each on its own equal slice of `batch` (numpy leaves
+    (B, ...), padded by `pad_to_devices`); returns ({key: (B,) numpy}, B). Several processes
+    (`jax.distributed`): one call over the global mesh (`put`) instead."""
+    padded, n = pad_to_devices(dict(batch))
+    if jax.process_count() > 1:
+        out = fn(put(padded, dtype))
+        return {k: np.asarray(v)[:n] for k, v in out.items()}, n
+    devices = jax.local_devices()
+    m = len(next(iter(padded.values()))) // len(devices)
+    outs = [fn({k: jax.device_put(jnp.asarray(v[i * m:(i + 1) * m], dtype), d)
+                for k, v in padded.items()}) for i, d in enumerate(devices)]
+    return {k: np.concatenate([np.asarray(o[k]) for o in outs])[:n] for k in outs[0]}, n
 
 
 def put(batch: dict, dtype) -> dict:
@@ -64,8 +117,9 @@ def put(batch: dict, dtype) -> dict:
 
 
 def constrain(tree):
-    """Inside a jitted function: ask XLA to split the leading (batch) axis over the mesh."""
-    if n_devices() == 1:
+    """Inside a jitted function: ask XLA to split the leading (batch) axis over the mesh
+    (several processes only: on one host a jitted batch stays on one device, see above)."""
+    if jax.process_count() == 1:
         return tree
     sh = batch_sharding()
     return jax.tree.map(lambda a: jax.lax.with_sharding_constraint(a, sh), tree)

@@ -771,18 +771,29 @@ def evaluate(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Ar
     return jax.vmap(functools.partial(_finish, cfg), in_axes=-1)(carry)
 
 
+def evaluate_sharded(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
+    """`evaluate` inside a jitted function (a search's fitness): the batch padded to whole
+    `sharding.LANES` worlds per device (`sharding.pad_traced`) and cut back, so a world's
+    numbers do not depend on the population size or on the device count."""
+    from biped_opt.sim import sharding
+
+    padded, n = sharding.pad_traced(dict(batch))
+    return {k: v[:n] for k, v in evaluate(cfg, sharding.constrain(padded)).items()}
+
+
 def evaluate_np(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """`evaluate` on numpy input, numpy output, with the gait class added.
 
-    The batch is split across every device (`biped_opt.sim.sharding`: padded to a multiple of the
-    device count, laid out along a one-axis mesh) and the results gathered back. The traced
-    rollout is kept on disk (`biped_opt.sim.exported`), so a later process skips tracing it.
+    The batch is split across every local device (`sharding.map_devices`: padded to whole
+    `sharding.LANES` worlds per device, one slice per device, the same single-device program on
+    each), so a world's numbers do not depend on the batch it came in or on the device count.
+    The traced rollout is kept on disk (`biped_opt.sim.exported`), so a later process skips
+    tracing it.
     """
     from biped_opt.sim import exported, sharding
 
-    padded, n = sharding.pad_to_devices(dict(batch))
-    b = sharding.put(padded, jnp.result_type(float))
-    out = {k: np.asarray(v)[:n] for k, v in exported.call("evaluate", evaluate, cfg, b).items()}
+    out, _ = sharding.map_devices(lambda b: exported.call("evaluate", evaluate, cfg, b), batch,
+                                  jnp.result_type(float))
     out["gait"] = metrics.classify(out, cfg.metric)
     return out
 
