@@ -71,7 +71,7 @@ def parser():
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     a = parser().parse_args(argv)
-    with cli.user_errors():
+    with cli.user_errors(shrink="a smaller --popsize or fewer --frictions"):
         from biped_opt.experiments import calibrate as exp
 
         if a.list:

@@ -95,10 +95,28 @@ def environment() -> dict:
             "versions": {n: version(n) for n in VERSIONED}}
 
 
+SHRINK = "fewer --frictions"  # how to shrink a command's batch, unless it says otherwise
+
+
+def out_of_memory(e: BaseException | None) -> BaseException | None:
+    """The exception, `e` or one it was raised from, that reports exhausted host or device
+    memory: a MemoryError (numpy's _ArrayMemoryError is one) or XLA's RESOURCE_EXHAUSTED
+    (`jax.errors.JaxRuntimeError`); None if there is none."""
+    runtime = getattr(getattr(sys.modules.get("jax"), "errors", None), "JaxRuntimeError", ())
+    while e is not None:
+        if isinstance(e, MemoryError) or (isinstance(e, runtime) and (
+                "RESOURCE_EXHAUSTED" in str(e) or "out of memory" in str(e).lower())):
+            return e
+        e = e.__cause__
+    return None
+
+
 @contextlib.contextmanager
-def user_errors():
+def user_errors(shrink: str = SHRINK):
     """The command-line error contract: a ParamError (bad input) or an OSError (a file or
-    folder that cannot be read or written) is one line on stderr and exit 2; Ctrl-C exits 130
+    folder that cannot be read or written) is one line on stderr and exit 2; so is memory
+    exhausted on the host or the device (`out_of_memory`), with how to make the batch smaller
+    (`shrink`: the command's flags, e.g. "a smaller --chunk"); Ctrl-C exits 130
     (`exit_on_interrupt`); any other exception is a bug: its message first, then the
     traceback, exit 1."""
     exit_on_interrupt()
@@ -115,6 +133,11 @@ def user_errors():
         print(INTERRUPTED, file=sys.stderr)
         raise SystemExit(130) from None
     except Exception as e:  # noqa: BLE001 - a bug: say so in one line before the traceback
+        if (oom := out_of_memory(e)) is not None:
+            what = (str(oom).strip().splitlines() or [type(oom).__name__])[0][:200]
+            print(f"error: the batch did not fit in memory ({what}); make it smaller: {shrink}",
+                  file=sys.stderr)
+            raise SystemExit(2) from None
         print(f"internal error (a bug in biped_opt): {type(e).__name__}: {e}", file=sys.stderr)
         traceback.print_exc()
         raise SystemExit(1) from None

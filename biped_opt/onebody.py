@@ -86,7 +86,7 @@ def config(argv, a) -> exp.OneBodyConfig:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     a = parser().parse_args(argv)
-    with cli.user_errors():
+    with cli.user_errors(shrink="a smaller --popsize or fewer --frictions"):
         cfg = config(argv, a)
         cli.setup_jax()
         if cfg.budget is None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import pathlib
 from typing import Mapping
 
@@ -114,7 +115,96 @@ def check_value(name: str, value) -> float:
 
 
 def check_params(p: Mapping[str, float]) -> dict[str, float]:
+    """Validate every value of `p` (`check_value`); names may be any subset of `NAMES`."""
     return {k: check_value(k, v) for k, v in p.items()}
+
+
+def check_design(p: Mapping[str, float], what: str = "design") -> dict[str, float]:
+    """A complete design: every name of `DESIGN_NAMES`, each valid (`check_value`), and nothing
+    else (friction is sampled, not designed); else a ParamError naming what is missing or
+    extra."""
+    if not isinstance(p, Mapping):
+        raise ParamError(f"{what} must be a mapping of dotted names to values, not "
+                         f"{type(p).__name__}")
+    extra = [k for k in p if k not in DESIGN_NAMES]
+    if extra:
+        raise ParamError(f"{what} names {', '.join(map(repr, extra))}, not design parameters; "
+                         f"allowed: {', '.join(DESIGN_NAMES)}")
+    missing = [n for n in DESIGN_NAMES if n not in p]
+    if missing:
+        raise ParamError(f"{what} lacks {', '.join(missing)} (start from a preset, e.g. "
+                         f"{{**params.preset('walk'), ...}})")
+    return check_params(p)
+
+
+# Checks of the rollout settings every command and `biped_opt.api` share (light: no JAX here, so
+# a command validates before its heavy imports).
+MAX_DT = 0.005  # s: the largest time step any command accepts
+ENGINES = ("planar", "mjx")  # = simulator.ENGINES (without importing MJX here; a test checks)
+#: Host bytes one world needs at the least: its design and friction as float64 inputs, before
+#: the rollout's state and outputs. A batch of more worlds than physical memory / WORLD_BYTES
+#: cannot fit, and XLA aborts the process (rather than raising) on allocations that large.
+WORLD_BYTES = 8 * len(NAMES)
+
+
+def check_dt(dt, name: str = "--dt"):
+    """`dt` if it is None (the model's) or a time step in (0, MAX_DT] s; else a ParamError
+    naming `name` (NaN and inf fail the comparison too)."""
+    if dt is not None and not (_real(dt) and 0 < dt <= MAX_DT):
+        raise ParamError(f"{name}={dt} must be in (0, {MAX_DT:g}] s")
+    return dt
+
+
+def check_engine(engine, name: str = "--engine"):
+    """`engine` if it is None (the simulator's default, planar) or one of `ENGINES`; else a
+    ParamError naming `name` and the allowed values."""
+    return check_choice(engine, ENGINES, name, none_ok=True)
+
+
+def check_choice(value, allowed, name: str, none_ok: bool = False):
+    """`value` if it is one of `allowed` (or None, if `none_ok`); else a ParamError naming
+    `name` and the allowed values."""
+    if not (value is None and none_ok) and value not in allowed:
+        raise ParamError(f"{name} {value!r} is unknown; allowed: {', '.join(allowed)}")
+    return value
+
+
+def check_seconds(value, name: str, *, zero_ok: bool = False) -> float:
+    """`value` as float if it is a finite number of seconds > 0 (>= 0 if `zero_ok`); else a
+    ParamError naming `name`."""
+    if not (_real(value) and math.isfinite(value) and (value >= 0 if zero_ok else value > 0)):
+        raise ParamError(f"{name}={value!r} must be a {'non-negative' if zero_ok else 'positive'}"
+                         f" number of seconds")
+    return float(value)
+
+
+def check_count(value, name: str, lo: int = 1) -> int:
+    """`value` as int if it is a whole number >= lo; else a ParamError naming `name`."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+        raise ParamError(f"{name}={value!r} must be a whole number >= {lo}")
+    return int(value)
+
+
+def check_worlds(n: int, name: str, per_world: int = 1) -> int:
+    """`n` if `n * per_world` worlds (`check_count`) can fit in this machine's physical memory at
+    `WORLD_BYTES` each; else a ParamError naming `name`, the memory needed and the machine's."""
+    n = check_count(n, name)
+    try:
+        memory = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):  # not POSIX: no bound known
+        return n
+    need = n * per_world * WORLD_BYTES
+    if need > memory:
+        most = memory // (per_world * WORLD_BYTES)
+        raise ParamError(f"{name}={n} cannot fit: its worlds' inputs alone take "
+                         f"{need / 2**30:.0f} GiB, more than this machine's "
+                         f"{memory / 2**30:.0f} GiB of memory (at most {most} here; fewer "
+                         f"fit in practice)")
+    return n
+
+
+def _real(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
 
 
 def parse_set(items: list[str] | None) -> dict[str, float]:

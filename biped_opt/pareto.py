@@ -196,7 +196,7 @@ def main(argv=None) -> int:
         if info:
             bar.set_postfix(**info)
 
-    with cli.user_errors():
+    with cli.user_errors(shrink="a smaller --chunk or fewer --frictions"):
         cfg = config_from_args(a)
         out = out_dir(a)
         cli.setup_jax()

@@ -153,7 +153,7 @@ def _out(a) -> pathlib.Path:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     a = parser().parse_args(argv)
-    with cli.user_errors():
+    with cli.user_errors(shrink="a smaller --popsize or fewer --frictions"):
         if a.resume and not a.name:
             raise ParamError("--resume needs --name of the run to continue")
         if a.name is not None:

@@ -66,6 +66,7 @@ def sim_config(a) -> sim.SimConfig:
     for name, v in (("--duration", a.duration), ("--frictions", a.frictions)):
         if not np.isfinite(v) or v <= 0:
             raise params.ParamError(f"{name}={v} must be a positive number")
+    params.check_worlds(a.frictions, "--frictions")
     cli.check_dt(a.dt)
     kw = {"dt": a.dt} if a.dt else {}
     if a.engine:

@@ -63,7 +63,7 @@ def _progress_bar(config: StudyConfig):
 
 def main(argv=None) -> int:
     a = parser().parse_args(argv)
-    with cli.user_errors():
+    with cli.user_errors(shrink="a smaller --chunk"):
         if a.resume and a.fresh:
             raise ParamError("--resume and --fresh exclude each other")
         if a.chunk is not None and a.chunk < 1:

@@ -8,6 +8,8 @@ import sys
 import threading
 import time
 
+import jax.numpy as jnp
+import numpy as np
 import pytest
 
 from biped_opt import cli, interrupt, io
@@ -33,6 +35,56 @@ def test_codes(capsys):
     err = capsys.readouterr().err
     assert err.startswith("internal error (a bug in biped_opt): RuntimeError: boom\n")
     assert "Traceback" in err
+
+
+def _oom_numpy():
+    np.empty((10**14,))  # 800 TB: numpy's _ArrayMemoryError, a MemoryError
+
+
+def _oom_xla():
+    jnp.zeros((2**50,), jnp.float32).block_until_ready()  # 4 PiB: XLA's RESOURCE_EXHAUSTED
+
+
+def _oom_wrapped():
+    try:
+        _oom_numpy()
+    except MemoryError as e:
+        raise RuntimeError("while building the batch") from e
+
+
+@pytest.mark.parametrize("exhaust", [_oom_numpy, _oom_xla, _oom_wrapped])
+def test_exhausted_memory_is_one_line_saying_how_to_shrink_the_batch(exhaust, capsys):
+    # Real allocations that fail on any machine: host memory (numpy) and the device's (XLA).
+    with pytest.raises(SystemExit) as e:
+        with cli.user_errors(shrink="a smaller --chunk"):
+            exhaust()
+    assert e.value.code == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("error: the batch did not fit in memory ("), err
+    assert err[0].endswith("); make it smaller: a smaller --chunk")
+    assert ("RESOURCE_EXHAUSTED" if exhaust is _oom_xla else "Unable to allocate") in err[0]
+
+
+def test_a_batch_that_does_not_fit_during_simulate_is_one_line_naming_frictions(monkeypatch,
+                                                                                capsys):
+    from biped_opt import simulate
+    from biped_opt.sim import simulator as sim
+
+    def exhausted(cfg, batch):
+        _oom_xla()
+
+    monkeypatch.setattr(sim, "evaluate_np", exhausted)
+    line = one_error_line(capsys, simulate.run, ["--frictions", "4", "--figures", "none"])
+    assert line.endswith("make it smaller: fewer --frictions"), line
+
+
+def test_more_frictions_than_memory_can_hold_is_refused_before_any_rollout(tmp_path):
+    # 10^15 worlds: their inputs alone take about 120 PiB. Unchecked, XLA aborted the process.
+    r = subprocess.run([sys.executable, "-m", "biped_opt.simulate", "--frictions", str(10**15)],
+                       env=ENV, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and r.stderr.startswith(
+        f"error: --frictions={10**15} cannot fit: its worlds' inputs alone take"), r.stderr
 
 
 def test_unwritable_output_is_one_line_exit_2(tmp_path):

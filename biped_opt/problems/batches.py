@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from biped_opt.params import DESIGN_NAMES, FRICTION_RANGE
+from biped_opt.params import DESIGN_NAMES, FRICTION_RANGE, check_worlds
 
 
 def friction_samples(key: jax.Array, n: int,
@@ -21,7 +21,12 @@ def friction_samples(key: jax.Array, n: int,
 
     Returns:
       {"mu_stick": (n,), "mu_slide": (n,)} JAX arrays.
+
+    Raises:
+      ParamError: n is not a whole number >= 1, or too many worlds for this machine's memory
+        (`params.check_worlds`; XLA would abort the process, not raise).
     """
+    n = check_worlds(n, "frictions")
     k1, k2 = jax.random.split(key)
     (a, b), (c, d) = ranges["mu_stick"], ranges["mu_slide"]
     return {"mu_stick": jax.random.uniform(k1, (n,), minval=a, maxval=b),
