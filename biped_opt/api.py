@@ -47,6 +47,26 @@ def setup(x64: bool = False) -> None:
         jax.config.update("jax_enable_x64", True)
 
 
+def _config(config) -> sim.SimConfig:
+    """`config`, or the default `SimConfig` for None (a SimConfig validates itself)."""
+    if config is None:
+        return sim.SimConfig()
+    if not isinstance(config, sim.SimConfig):
+        raise ParamError(f"config must be a SimConfig (or None), not {type(config).__name__}")
+    return config
+
+
+def _world(design, mu_stick, mu_slide) -> dict[str, float]:
+    """A complete, valid design with one friction sample (ParamError naming a bad value)."""
+    return dict(params.check_design(design), mu_stick=params.check_value("mu_stick", mu_stick),
+                mu_slide=params.check_value("mu_slide", mu_slide))
+
+
+def _resume_or_fresh(resume, fresh) -> None:
+    if resume and fresh:
+        raise ParamError("resume and fresh exclude each other")
+
+
 def preset(name: str) -> dict[str, float]:
     """A named design ("walk" or "run"): springs S and control C in paper units."""
     return params.preset(name)
@@ -59,10 +79,16 @@ def simulate_design(design: Mapping[str, float], *, frictions: int = 10, seed: i
     Returns:
       One row per friction sample: mu_stick, mu_slide, seed and every metric (units in
       docs/columns.md), with the gait class; a fallen or diverged sample says so in `gait`.
+
+    Raises:
+      ParamError: an incomplete or invalid design, frictions not a whole number >= 1 (or more
+        than memory holds), a negative seed, or a config that is not a SimConfig.
     """
+    design = params.check_design(design)
+    params.check_worlds(frictions, "frictions")
+    params.check_count(seed, "seed", lo=0)
+    cfg = _config(config)
     setup()
-    design = params.check_params(design)
-    cfg = config or sim.SimConfig()
     fr = batches.sample_friction(jax.random.PRNGKey(seed), frictions)
     out = sim.evaluate_np(cfg, batches.broadcast(design, fr))
     return pd.DataFrame({"mu_stick": fr["mu_stick"], "mu_slide": fr["mu_slide"], "seed": seed,
@@ -71,10 +97,12 @@ def simulate_design(design: Mapping[str, float], *, frictions: int = 10, seed: i
 
 def trace(design: Mapping[str, float], *, mu_stick: float = 0.75, mu_slide: float = 0.55,
           config: sim.SimConfig | None = None) -> dict:
-    """The decimated time series of one rollout (`sim.simulator.trace`), for figures."""
+    """The decimated time series of one rollout (`sim.simulator.trace`), for figures.
+    ParamError for an incomplete or invalid design or friction, or a config that is not a
+    SimConfig."""
+    p, cfg = _world(design, mu_stick, mu_slide), _config(config)
     setup()
-    p = dict(params.check_params(design), mu_stick=mu_stick, mu_slide=mu_slide)
-    return sim.trace(config or sim.SimConfig(), p)
+    return sim.trace(cfg, p)
 
 
 def run_study(study, out_dir=None, *, resume: bool = False, fresh: bool = False,
@@ -90,9 +118,13 @@ def run_study(study, out_dir=None, *, resume: bool = False, fresh: bool = False,
 
     Returns:
       `StudyRun` (`.table`: one row per world).
+
+    Raises:
+      ParamError: a bad study file or config (`StudyConfig` checks itself), resume with fresh.
     """
-    setup()
+    _resume_or_fresh(resume, fresh)
     config = study if isinstance(study, study_runner.StudyConfig) else study_runner.load_study(study)
+    setup()
     out = pathlib.Path(out_dir or pathlib.Path("runs/studies") / config.name)
     run = study_runner.run_study(config, out, resume=resume, fresh=fresh, progress_fn=progress_fn)
     study_runner.write_outputs(config, run, out, cli.device_name())
@@ -108,14 +140,25 @@ def search(config: search_runner.SearchConfig, out_dir, *, resume: bool = False,
     Returns:
       `SearchRun`: `.result` (best point, fitness, evaluations, stop reason) and `.table` (the
       best found against the paper's preset on fresh friction samples, every objective).
+
+    Raises:
+      ParamError: a config that is not a `SearchConfig` (which checks itself), resume with
+        fresh.
     """
+    if not isinstance(config, search_runner.SearchConfig):
+        raise ParamError(f"config must be a SearchConfig, not {type(config).__name__}")
+    _resume_or_fresh(resume, fresh)
     setup()
     return search_runner.run_search(config, out_dir, resume=resume, fresh=fresh,
                                     progress_fn=progress_fn)
 
 
 def pareto_map(config: pareto_runner.ParetoConfig, out_dir, **kw):
-    """The speed/stability map (`experiments.pareto.run`; keywords as there)."""
+    """The speed/stability map (`experiments.pareto.run`; keywords as there). ParamError for a
+    config that is not a `ParetoConfig` (which checks itself), or resume with fresh."""
+    if not isinstance(config, pareto_runner.ParetoConfig):
+        raise ParamError(f"config must be a ParetoConfig, not {type(config).__name__}")
+    _resume_or_fresh(kw.get("resume"), kw.get("fresh"))
     setup()
     return pareto_runner.run(config, out_dir, **kw)
 
@@ -123,10 +166,11 @@ def pareto_map(config: pareto_runner.ParetoConfig, out_dir, **kw):
 def stability(design: Mapping[str, float], *, mu_stick: float = 0.75, mu_slide: float = 0.55,
               x64: bool = True, config: sim.SimConfig | None = None, **kw) -> dict:
     """Periodic orbit and Floquet multipliers of one design (`analysis.period_map.analyse`;
-    keywords as there). float64 by default, as `make stability`."""
+    keywords as there). float64 by default, as `make stability`. ParamError for an incomplete
+    or invalid design or friction, or a config that is not a SimConfig."""
+    p, cfg = _world(design, mu_stick, mu_slide), _config(config)
     setup(x64)
-    p = dict(params.check_params(design), mu_stick=mu_stick, mu_slide=mu_slide)
-    return period_map.analyse(config or sim.SimConfig(), p, **kw)
+    return period_map.analyse(cfg, p, **kw)
 
 
 def load(folder) -> pd.DataFrame | dict[str, Any]:

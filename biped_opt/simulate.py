@@ -75,11 +75,11 @@ def sim_config(a) -> sim.SimConfig:
         if not (math.isfinite(a.settle) and a.settle >= 0):
             raise params.ParamError(f"--settle={a.settle} must be a non-negative number of seconds")
         kw["settle"] = a.settle
-    cfg = sim.SimConfig.for_duration(a.duration, **kw)
-    if cfg.n_steps <= cfg.settle_steps:
+    settle, dt = kw.get("settle", sim.settle_for(a.duration)), a.dt or sim.SimConfig.dt
+    if round(a.duration / dt) <= round(settle / dt):  # SimConfig refuses it too, by field names
         raise params.ParamError(f"--duration={a.duration:g} s must be longer than the settle "
-                                f"time {cfg.settle:g} s, which the metrics exclude")
-    return cfg
+                                f"time {settle:g} s, which the metrics exclude")
+    return sim.SimConfig.for_duration(a.duration, **kw)
 
 
 def speed_summary(df: pd.DataFrame) -> dict:

@@ -57,3 +57,132 @@ def test_notebook_example_runs_as_a_script(tmp_path, monkeypatch):
     assert (tmp_path / "speed.png").stat().st_size > 1000
     assert len(api.load(tmp_path / "mini_run_speed")) == 3 * 2
     assert len(api.load(tmp_path / "search")) >= 2  # the search's history, one row a generation
+
+
+# Every public function validates as its command does: one ParamError naming the bad value and
+# what is allowed, before any rollout (these tests compile nothing).
+WALK = api.preset("walk")
+PARTIAL = {k: v for k, v in WALK.items() if k != "C.w"}
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(duration=0.5, settle=1.0), r"duration=0.5 s must be longer than settle=1 s"),
+    (dict(duration=-1.0), r"duration=-1.0 must be a positive number of seconds"),
+    (dict(settle=float("nan")), r"settle=nan must be a non-negative"),
+    (dict(dt=0.0), r"dt=0.0 must be in \(0, 0.005\] s"),
+    (dict(dt=0.01), r"dt=0.01 must be in"),
+    (dict(engine="warp"), r"engine 'warp' is unknown; allowed: planar, mjx"),
+    (dict(layout="rows"), r"layout 'rows' is unknown; allowed: auto, fenced, vmap"),
+    (dict(pipeline="x"), r"pipeline 'x' is unknown; allowed: lean, full"),
+    (dict(jacobian="x"), r"jacobian 'x' is unknown; allowed: sparse, dense"),
+    (dict(integrator="rk4"), r"integrator 'rk4' is unknown; allowed: euler, implicit"),
+    (dict(unroll=0), r"unroll=0 must be a whole number >= 1"),
+])
+def test_sim_config_refuses_every_bad_field(kw, match):
+    with pytest.raises(ParamError, match=match):
+        SimConfig(**kw)
+
+
+def test_sim_config_settle_follows_the_rule_unless_given():
+    # SimConfig(duration=0.5) once kept the 1 s default settle: every metric 0, class "stand".
+    assert SimConfig(duration=0.5).settle == 0.125 and SimConfig().settle == 1.0
+    assert SimConfig(duration=0.5, settle=0.0).settle == 0.0
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(frictions=0), r"frictions=0 must be a whole number >= 1"),  # was an IndexError
+    (dict(frictions=-3), r"frictions=-3 must be a whole number >= 1"),  # was an MLIRError
+    (dict(frictions=2.5), r"frictions=2.5 must be a whole number"),
+    (dict(frictions=10**15), r"frictions=1000000000000000 cannot fit"),
+    (dict(seed=-1), r"seed=-1 must be a whole number >= 0"),
+    (dict(config={"duration": 1.0}), r"config must be a SimConfig \(or None\), not dict"),
+    (dict(design=PARTIAL), r"design lacks C.w \(start from a preset"),  # was a KeyError
+    (dict(design={**WALK, "C.B": 200.0}), r"C.B=200 deg is outside its physical range"),
+    (dict(design={**WALK, "mu_stick": 0.7}), r"design names 'mu_stick', not design parameters"),
+])
+def test_simulate_design_refuses_bad_input(kw, match):
+    kw = dict(kw)  # parametrize shares the dict between cases
+    with pytest.raises(ParamError, match=match):
+        api.simulate_design(kw.pop("design", WALK), **kw)
+
+
+@pytest.mark.parametrize("function", [api.trace, api.stability])
+@pytest.mark.parametrize("kw, match", [
+    (dict(design=PARTIAL), r"design lacks C.w"),
+    (dict(mu_stick=0.0), r"mu_stick=0 - is outside its physical range \(0, 2\)"),
+    (dict(mu_slide=float("nan")), r"mu_slide=nan is not a finite number"),
+    (dict(config=SimConfig), r"config must be a SimConfig \(or None\), not type"),
+])
+def test_trace_and_stability_refuse_bad_input(function, kw, match):
+    kw = dict(kw)  # parametrize shares the dict between cases
+    with pytest.raises(ParamError, match=match):
+        function(kw.pop("design", WALK), **kw)
+
+
+def _study_config(**kw):
+    from biped_opt.experiments.study import StudyConfig
+
+    base = dict(name="s", preset="walk", description="", base=WALK, duration=1.0, settle=0.25,
+                seed=0, friction_samples=2, friction_ranges={}, sweep={"C.B": (0.0, 2.0)},
+                dt=None, source="")
+    return StudyConfig(**{**base, **kw})
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(duration=0.2, settle=0.5), r"duration=0.2 s must be longer than settle=0.5 s"),
+    (dict(dt=1.0), r"dt=1.0 must be in"),
+    (dict(base=PARTIAL), r"study field 'base' lacks C.w"),
+    (dict(seed=-2), r"study field 'seed'=-2 must be a whole number >= 0"),
+    (dict(friction_samples=0), r"study field 'friction.samples'=0 must be a whole number >= 1"),
+    (dict(sweep={"C.B": (0.0, 200.0)}), r"C.B=200 deg is outside its physical range"),
+    (dict(sweep={"mu_stick": (0.7,)}), r"sweep parameter 'mu_stick' is unknown"),
+    (dict(sweep={}), r"study field 'sweep' names 0 parameters; one or two"),
+])
+def test_run_study_refuses_a_bad_hand_built_config(kw, match, tmp_path):
+    with pytest.raises(ParamError, match=match):
+        api.run_study(_study_config(**kw), tmp_path)
+
+
+def test_run_study_search_and_pareto_map_refuse_resume_with_fresh(tmp_path):
+    from biped_opt.experiments.pareto import ParetoConfig
+    from biped_opt.experiments.search import SearchConfig
+
+    with pytest.raises(ParamError, match="resume and fresh exclude each other"):
+        api.run_study(_study_config(), tmp_path, resume=True, fresh=True)
+    with pytest.raises(ParamError, match="resume and fresh exclude each other"):
+        api.search(SearchConfig(), tmp_path, resume=True, fresh=True)
+    with pytest.raises(ParamError, match="resume and fresh exclude each other"):
+        api.pareto_map(ParetoConfig(points=4), tmp_path, resume=True, fresh=True)
+
+
+def test_search_takes_a_search_config_that_checks_itself(tmp_path):
+    from biped_opt.experiments.search import SearchConfig
+
+    with pytest.raises(ParamError, match=r"--frictions=0 is out of range"):
+        SearchConfig(frictions=0)
+    with pytest.raises(ParamError, match="config must be a SearchConfig, not dict"):
+        api.search({"budget": 8}, tmp_path)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(points=0), r"ParetoConfig points=0 must be a whole number >= 1"),
+    (dict(frictions=-1), r"ParetoConfig frictions=-1 must be a whole number >= 1"),
+    (dict(chunk=0), r"ParetoConfig chunk=0 must be a whole number >= 1"),
+    (dict(duration=0.5, settle=2.0), r"duration=0.5 s must be longer than settle=2 s"),
+    (dict(dt=-1e-3), r"dt=-0.001 must be in"),
+    (dict(start=tuple(PARTIAL.items())), r"ParetoConfig start lacks C.w"),
+])
+def test_pareto_map_takes_a_pareto_config_that_checks_itself(kw, match, tmp_path):
+    from biped_opt.experiments.pareto import ParetoConfig
+
+    with pytest.raises(ParamError, match=match):
+        ParetoConfig(**kw)
+    with pytest.raises(ParamError, match="config must be a ParetoConfig, not dict"):
+        api.pareto_map(kw, tmp_path)
+
+
+def test_preset_and_load_name_what_exists(tmp_path):
+    with pytest.raises(ParamError, match="unknown preset 'hop'; allowed: walk, run"):
+        api.preset("hop")
+    with pytest.raises(ParamError, match="holds no result table"):
+        api.load(tmp_path)

@@ -111,7 +111,17 @@ class ParetoConfig:
     min_speed: float = 0.0
 
     def __post_init__(self):
+        """Every field checked (for a config built by hand, as the api does; the command checks
+        its flags first, by their names): the rollout through SimConfig's own checks."""
         cli.check_engine(self.engine)
+        self.sim_config()
+        for name, lo in (("points", 1), ("archive_generations", 0), ("speed_bins", 1),
+                         ("seed", 0)):
+            params.check_count(getattr(self, name), f"ParetoConfig {name}", lo)
+        params.check_worlds(self.frictions, "ParetoConfig frictions")
+        if self.chunk is not None:
+            params.check_worlds(self.chunk, "ParetoConfig chunk", per_world=self.frictions)
+        params.check_design(dict(self.start), "ParetoConfig start")
 
     def sim_config(self) -> sim.SimConfig:
         kw = {} if self.settle is None else {"settle": self.settle}

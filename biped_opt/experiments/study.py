@@ -96,6 +96,25 @@ class StudyConfig:
             object.__setattr__(self, f, MappingProxyType(dict(getattr(self, f))))
         cli.check_engine(self.engine)
         io.check_name(self.name, "study field 'name'")  # the output folder under runs/studies
+        # What `load_study` checks in a file, checked again for a config built by hand (the
+        # api): the rollout through SimConfig's own checks, the rest through params'.
+        sim_config(self)
+        params.check_design(self.base, "study field 'base'")
+        params.check_count(self.seed, "study field 'seed'", lo=0)
+        if not 1 <= len(self.sweep) <= 2:
+            raise ParamError(f"study field 'sweep' names {len(self.sweep)} parameters; one or "
+                             "two (a grid)")
+        for k, vals in self.sweep.items():
+            if k not in params.DESIGN_NAMES:
+                raise ParamError(f"sweep parameter {k!r} is unknown; allowed: "
+                                 f"{', '.join(params.DESIGN_NAMES)}")
+            if not vals:
+                raise ParamError(f"sweep parameter {k!r} has no values")
+            for v in vals:
+                params.check_value(k, v)
+        n_designs = math.prod(len(v) for v in self.sweep.values())
+        params.check_worlds(self.friction_samples, "study field 'friction.samples'",
+                            per_world=n_designs)
 
     def to_dict(self) -> dict:
         """The config as plain JSON-ready values (the head of config.json, in field order)."""

@@ -29,10 +29,13 @@ from mujoco import mjx
 from mujoco.mjx._src import smooth as mjx_smooth  # solve_m: MJX's own (dense or tree) back-substitution
 from mujoco.mjx._src import support as mjx_support  # full_m: MJX's dense mass matrix
 
+from biped_opt import params
 from biped_opt.sim import forces, metrics, model, pipeline, planar
 
 GRAVITY = 9.81
-ENGINES = ("planar", "mjx")
+ENGINES = params.ENGINES  # "planar", "mjx" (named in params, light, for the commands)
+JACOBIANS = ("sparse", "dense")  # SimConfig.jacobian
+INTEGRATORS = ("euler", "implicit")  # SimConfig.integrator
 HIP_DRIVES = ("servo", "prescribed")
 STICTION_LAWS = ("force", "velocity")
 
@@ -48,7 +51,7 @@ class SimConfig:
     engine: str = "planar"
     duration: float = 10.0  # s
     dt: float = 0.00025  # s; converged to < 1 % in the presets' speeds, 0.5 ms is not (docs/calibration.md, C6)
-    settle: float = 1.0  # s excluded from the metrics
+    settle: float | None = None  # s excluded from the metrics (None: `settle_for(duration)`)
     trace_every: int = 20  # steps between trace samples (5 ms at the default dt)
     ground: bool = True  # False switches the ground force off (for the C-engine comparison)
     geometry: model.Geometry = model.Geometry()
@@ -84,6 +87,28 @@ class SimConfig:
     # CPU a batch-last scan with the planar engine's stages fenced, `planar.fence`; on a GPU
     # `vmap` of `rollout`), "fenced" or "vmap" (benchmarks: either layout on any backend).
     layout: str = "auto"
+
+    def __post_init__(self):
+        """Resolve settle None by `settle_for`, and validate every field: one ParamError naming
+        the bad value and what is allowed (a duration not longer than the settle time would
+        give all-zero metrics, read as a standing gait)."""
+        params.check_seconds(self.duration, "SimConfig duration")
+        if self.settle is None:
+            object.__setattr__(self, "settle", settle_for(self.duration))
+        params.check_seconds(self.settle, "SimConfig settle", zero_ok=True)
+        if self.dt is None:
+            raise params.ParamError(f"SimConfig dt=None must be in (0, {params.MAX_DT:g}] s")
+        params.check_dt(self.dt, "SimConfig dt")
+        if self.n_steps <= self.settle_steps:
+            raise params.ParamError(
+                f"SimConfig duration={self.duration:g} s must be longer than settle="
+                f"{self.settle:g} s, which the metrics exclude")
+        params.check_engine(self.engine, "SimConfig engine")
+        for name, allowed in (("pipeline", tuple(pipeline.STAGES)), ("jacobian", JACOBIANS),
+                              ("integrator", INTEGRATORS), ("layout", LAYOUTS)):
+            params.check_choice(getattr(self, name), allowed, f"SimConfig {name}")
+        for name in ("trace_every", "unroll"):
+            params.check_count(getattr(self, name), f"SimConfig {name}")
 
     @classmethod
     def for_duration(cls, duration: float, **kw) -> "SimConfig":
