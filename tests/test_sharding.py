@@ -8,23 +8,33 @@ import sys
 import numpy as np
 import pytest
 
+def _chunked(cuts, n_worlds=37):
+    """The run preset's metrics on n_worlds friction samples, evaluated in chunks cut at `cuts`,
+    as {metric: list}, float metrics as their bit patterns (uint32): equal means equal."""
+    import jax
+
+    from biped_opt import params
+    from biped_opt.problems import batches
+    from biped_opt.sim import simulator as sim
+
+    cfg = sim.SimConfig(duration=0.3, settle=0.05)
+    fr = batches.sample_friction(jax.random.PRNGKey(3), n_worlds)
+    batch = batches.cross({k: np.full(1, v) for k, v in params.preset("run").items()}, fr)
+    edges = [0, *cuts, n_worlds]
+    parts = [sim.evaluate_np(cfg, {k: v[a:b] for k, v in batch.items()})
+             for a, b in zip(edges[:-1], edges[1:])]
+    out = {k: np.concatenate([np.asarray(p[k]) for p in parts]) for k in parts[0]}
+    return {k: (v.tolist() if v.dtype.kind in "OUSb" else v.view(np.uint32).tolist())
+            for k, v in out.items()}
+
+
 SCRIPT = r"""
 import json, sys
-import jax, numpy as np
-from biped_opt.problems import batches
-from biped_opt import params
-from biped_opt.sim import simulator as sim
+import biped_opt, jax  # biped_opt first: it sets the host-device count before JAX starts
+sys.path.insert(0, sys.argv[3])
+from test_sharding import _chunked
 assert len(jax.devices()) == int(sys.argv[1]), jax.devices()
-cuts = json.loads(sys.argv[2])
-cfg = sim.SimConfig(duration=0.3, settle=0.05)
-fr = batches.sample_friction(jax.random.PRNGKey(3), 37)      # 37 worlds: no multiple of anything
-designs = {k: np.full(1, v) for k, v in params.preset("run").items()}
-batch = batches.cross(designs, fr)
-parts = [sim.evaluate_np(cfg, {k: v[a:b] for k, v in batch.items()})
-         for a, b in zip([0] + cuts, cuts + [37])]
-out = {k: np.concatenate([np.asarray(p[k]) for p in parts]) for k in parts[0]}
-print(json.dumps({k: (v.tolist() if v.dtype.kind in "OUSb" else v.view(np.uint32).tolist())
-                  for k, v in out.items()}))
+print(json.dumps(_chunked(json.loads(sys.argv[2]))))
 """
 
 
@@ -34,17 +44,22 @@ def _env(n_devices):
 
 
 def _run(n_devices, cuts=()):
-    r = subprocess.run([sys.executable, "-c", SCRIPT, str(n_devices), json.dumps(list(cuts))],
+    r = subprocess.run([sys.executable, "-c", SCRIPT, str(n_devices), json.dumps(list(cuts)),
+                        os.path.dirname(__file__)],
                        env=_env(n_devices), capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
 def test_every_world_is_bit_for_bit_the_same_on_any_device_count_and_any_chunking():
-    # The float metrics are compared as their bit patterns (uint32): equal, not close.
-    one = _run(1)
+    # This process (one host device under `make test`) in one batch, against three host devices
+    # in chunks of 5, 13 and 19 worlds; float metrics compared as bit patterns.
+    import jax
+
+    assert jax.device_count() != 3
+    one = _chunked(())
     assert len(one["speed"]) == 37
-    other = _run(3, cuts=(5, 18))  # 3 devices, chunks of 5, 13 and 19 worlds
+    other = _run(3, cuts=(5, 18))
     assert other.keys() == one.keys()
     for k in one:
         assert other[k] == one[k], k
@@ -75,11 +90,15 @@ api.search(cfg, sys.argv[2], fresh=True)
 
 def test_a_seeded_search_is_the_same_through_the_command_and_the_api_on_any_device_count(
         tmp_path):
-    cmd = [sys.executable, "-m", "biped_opt.search", "--objective", "speed", "--gait", "any",
-           "--fix", "S", "--duration", "0.1", "--frictions", "2", "--popsize", "4",
-           "--budget", "8", "--reevaluate", "0", "--out", str(tmp_path), "--name", "cmd"]
-    r = subprocess.run(cmd, env=_env(1), capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
+    # The command in this process (one host device under `make test`), the api on three.
+    import jax
+
+    from biped_opt import search
+
+    assert jax.device_count() != 3
+    assert search.main(["--objective", "speed", "--gait", "any", "--fix", "S", "--duration",
+                        "0.1", "--frictions", "2", "--popsize", "4", "--budget", "8",
+                        "--reevaluate", "0", "--out", str(tmp_path), "--name", "cmd"]) == 0
     by_cmd = json.loads((tmp_path / "cmd" / "best.json").read_text())
     r = subprocess.run([sys.executable, "-c", SEARCH, "3", str(tmp_path / "api")], env=_env(3),
                        capture_output=True, text=True, timeout=600)
