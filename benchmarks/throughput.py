@@ -29,6 +29,25 @@ import numpy as np
 
 
 
+def run_slices(batch: int) -> list[dict]:
+    """`run_batch`'s worlds as the commands lay them out (`sharding.map_devices`): padded to
+    whole `sharding.LANES` per device and cut into one slice per local device, each slice's
+    arrays on its own device."""
+    import jax
+    import jax.numpy as jnp
+
+    from biped_opt import params
+    from biped_opt.problems import batches
+    from biped_opt.sim import sharding
+
+    fr = batches.sample_friction(jax.random.PRNGKey(0), batch)
+    padded, _ = sharding.pad_to_devices(batches.broadcast(params.preset("run"), fr))
+    devices = jax.local_devices()
+    m = len(padded["mu_stick"]) // len(devices)
+    return [{k: jax.device_put(jnp.asarray(v[i * m:(i + 1) * m], jnp.float32), d)
+             for k, v in padded.items()} for i, d in enumerate(devices)]
+
+
 def run_batch(batch: int) -> dict:
     """`batch` worlds of the `run` preset over as many friction samples, float32, laid out over
     every device (one per core on the CPU, `biped_opt.hostdevices`)."""
@@ -74,15 +93,15 @@ def _timer(batch: int, seconds: float, pipeline: str = "lean", unroll: int = 1,
     fields = VARIANTS[variant][0] if variant else {}
     cfg = sim.SimConfig(duration=seconds, settle=min(0.5, seconds / 2), pipeline=pipeline,
                         unroll=unroll, engine=engine, **fields)
-    b = run_batch(batch)
+    slices = run_slices(batch)  # every command's layout: one slice per device, dispatched at once
     t0 = time.perf_counter()
-    jax.block_until_ready(sim.evaluate(cfg, b))
+    jax.block_until_ready([sim.evaluate(cfg, s) for s in slices])
     compile_s = time.perf_counter() - t0
     steps = batch * cfg.n_steps
 
     def timed() -> float:
         t0 = time.perf_counter()
-        jax.block_until_ready(sim.evaluate(cfg, b))
+        jax.block_until_ready([sim.evaluate(cfg, s) for s in slices])
         return time.perf_counter() - t0
 
     row = {"engine": engine_name(engine, pipeline, unroll, variant), "batch": batch,
