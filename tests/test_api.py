@@ -11,13 +11,14 @@ import pytest
 from biped_opt import api, simulate, study
 from biped_opt.params import ParamError
 from biped_opt.sim.simulator import SimConfig
+from rollouts import SHORT_DURATION
 
 ROOT = pathlib.Path(__file__).parents[1]
 
 
-# Every rollout of this module is 6 worlds of 1 s (the docs' notebook example's QUICK size), so
-# the module compiles the simulator once.
-N_WORLDS, DURATION = 6, 1.0
+# Every rollout of this module is 6 worlds of 0.3 s (the docs' notebook example's QUICK size,
+# the suite's short rollout: tests/rollouts.py), so the module compiles the simulator once.
+N_WORLDS, DURATION = 6, SHORT_DURATION
 
 
 def test_simulate_design_equals_the_command(capsys):

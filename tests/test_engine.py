@@ -101,38 +101,6 @@ def test_engines_agree_for_4000_steps_on_five_designs(servo_runs):
     assert not r["fallen"][[names.index(n) for n in ("walk", "run", "fast", "stand")]].any()
 
 
-def _final_x(cfg, theta, n=200):
-    p = dict(params.preset("run"), mu_stick=0.75, mu_slide=0.55)
-    p = {k: jnp.asarray(v, jnp.float64) for k, v in p.items()}
-    p["C.A"], p["S.K22"] = theta[0], theta[1]
-    q = sim.physical(p, cfg.geometry)
-    state = jax.lax.scan(lambda s, _: (sim.step(cfg, q, s)[0], None), sim._initial(cfg, p),
-                         None, length=n)[0]
-    return state[0][0]
-
-
-def test_gradient_agrees_between_engines_and_with_central_differences():
-    with jax.enable_x64(True):
-        cfg_p, cfg_m = _cfgs()
-        # S.K22: the gastrocnemius is taut from the start (S11 is slack for the first 50 ms, so
-        # its gradient is exactly zero on both engines).
-        theta = jnp.asarray([params.preset("run")["C.A"], params.preset("run")["S.K22"]])
-        # Forward mode: reverse mode through the scan takes minutes to compile on a 2-core CPU;
-        # the gradient search's reverse mode is tested in tests/test_search.py.
-        # One compile per engine: the planar function returns its value beside the gradient,
-        # so the central differences reuse it (a separate vmapped rollout was a third compile).
-        value_and_grad = jax.jit(jax.jacfwd(lambda u: (_final_x(cfg_p, u),) * 2, has_aux=True))
-        gp = np.asarray(value_and_grad(theta)[0])
-        gm = np.asarray(jax.jit(jax.jacfwd(lambda u: _final_x(cfg_m, u)))(theta))
-        eps = np.array([1e-4, 1e-2])  # deg, N/m
-        pts = np.concatenate([np.asarray(theta) + np.diag(eps), np.asarray(theta) - np.diag(eps)])
-        vals = np.array([float(value_and_grad(jnp.asarray(t))[1]) for t in pts])
-        fd = (vals[:2] - vals[2:]) / (2 * eps)
-    assert np.abs(gp).min() > 0  # both parameters move the body within 50 ms
-    np.testing.assert_allclose(gp, gm, rtol=1e-8, atol=0)
-    np.testing.assert_allclose(gp, fd, rtol=1e-5, atol=0)
-
-
 @pytest.fixture(scope="module")
 def prescribed_runs():
     with jax.enable_x64(True):
@@ -212,57 +180,99 @@ def test_planar_trace_draws_a_rigid_stick_figure():
     assert np.ptp(tr["q"][:, model.indices(g).hip[0]]) > 0.05
 
 
+# The parameters whose gradient both engines' autodiff must agree on (C.A: the hip drive's
+# amplitude; S.K22: the gastrocnemius's stiffness), with their central-difference steps.
+THETA = ("C.A", "S.K22")
+THETA_EPS = np.array([1e-4, 1e-2])  # deg, N/m
+
+
 def _fixed_point(cfg, p, z0, n_settle, newton_iters=6, tol=1e-11):
     """One engine's periodic walk: `n_settle` periods from z0, then Newton on P(z) - z until
-    ||P(z) - z||_inf < tol. One compiled function per engine, P(z) and its `jax.jacfwd`
-    Jacobian together (the period map's primal is computed once beside the 19 tangents).
-    Returns (z*, residual, Newton steps taken, multipliers (19,) |.| descending)."""
+    ||P(z) - z||_inf < tol. One compiled function per engine: P(z, theta) with its `jax.jacfwd`
+    Jacobians in the state z (19 tangents) and in the parameters `THETA` (2 more), together
+    (the period map's primal is computed once beside the 21 tangents).
+    Returns dict: z (z*), residual, steps (Newton steps taken), eig (multipliers (19,) |.|
+    descending), dtheta0 and dtheta (dP/dtheta (19, 2) at z0 and at z*), vj (the compiled
+    function) and theta."""
     from biped_opt.analysis import floquet, period_map as pm
 
     smap = pm.period_map_for(cfg, float(p["C.w"]))
+    theta = jnp.stack([p[k] for k in THETA])
 
-    def value_and_jac(z):
-        def both(z):
-            y = smap.period_map(z, p)
+    def value_and_jac(z, th):
+        def both(z, th):
+            y = smap.period_map(z, dict(p, **dict(zip(THETA, th))))
             return y, y
-        jac, y = jax.jacfwd(both, has_aux=True)(z)
-        return y, jac
+        (jac, dth), y = jax.jacfwd(both, argnums=(0, 1), has_aux=True)(z, th)
+        return y, jac, dth
 
     vj = jax.jit(value_and_jac)
     z = z0
+    y, jac, dtheta = vj(z, theta)
+    dtheta0 = dtheta
     for _ in range(n_settle):
-        z = vj(z)[0]
-    y, jac = vj(z)
+        z = y
+        y, jac, dtheta = vj(z, theta)
     steps = 0
     while float(jnp.max(jnp.abs(y - z))) >= tol and steps < newton_iters:
         z = z - jnp.linalg.solve(jac - jnp.eye(z.shape[0], dtype=z.dtype), y - z)
-        y, jac = vj(z)
+        y, jac, dtheta = vj(z, theta)
         steps += 1
-    return (np.asarray(z), float(jnp.max(jnp.abs(y - z))), steps,
-            np.asarray(floquet._sorted_eigvals(jac)))
+    return dict(z=np.asarray(z), residual=float(jnp.max(jnp.abs(y - z))), steps=steps,
+                eig=np.asarray(floquet._sorted_eigvals(jac)), dtheta0=np.asarray(dtheta0),
+                dtheta=np.asarray(dtheta), vj=vj, theta=theta)
 
 
-def test_walk_floquet_multipliers_agree_between_engines():
-    """The walking preset's periodic gait and its 19 Floquet multipliers (float64, as
-    `python -m biped_opt.stability --x64` takes them) agree to 1e-6 between the engines (issue
-    18). The planar engine settles 12 hip periods from the standing start and solves for its
-    fixed point; MJX's Newton starts from the planar fixed point (its own settling would only
-    repeat the 4000-step trajectory agreement above, at a minute of CPU time) and must reach its
-    own fixed point, at which its jacfwd Jacobian gives its multipliers."""
-    from scipy.optimize import linear_sum_assignment
-
+@pytest.fixture(scope="module")
+def walk_orbits():
+    """The walking preset's periodic gait on both engines (float64, as `python -m
+    biped_opt.stability --x64` takes it). The planar engine settles 12 hip periods from the
+    standing start and solves for its fixed point; MJX's Newton starts from the planar fixed
+    point (its own settling would only repeat the 4000-step trajectory agreement above, at a
+    minute of CPU time) and must reach its own fixed point. MJX's first evaluation is at the
+    planar fixed point, so both engines' parameter Jacobians are taken at the same state."""
     from biped_opt.analysis import period_map as pm
 
     with jax.enable_x64(True):
         cfg_p, cfg_m = _cfgs()
         p = pm._as_params(dict(params.preset("walk"), mu_stick=0.75, mu_slide=0.55))
-        zp, res_p, _, eig_p = _fixed_point(cfg_p, p, pm.reduced_initial_state(cfg_p, p), 12)
-        zm, res_m, _, eig_m = _fixed_point(cfg_m, p, jnp.asarray(zp), 0)
-    assert res_p < 1e-11 and res_m < 1e-11  # each engine at its own periodic orbit
-    assert np.abs(zp - zm).max() < 1e-9
+        planar_orbit = _fixed_point(cfg_p, p, pm.reduced_initial_state(cfg_p, p), 12)
+        zp = jnp.asarray(planar_orbit["z"])
+        mjx_orbit = _fixed_point(cfg_m, p, zp, 0)
+        # Central differences of the planar P(z*, theta) in each parameter (the same compiled
+        # function, new values).
+        vj, theta = planar_orbit["vj"], planar_orbit["theta"]
+        fd = np.stack([(np.asarray(vj(zp, theta + e)[0]) - np.asarray(vj(zp, theta - e)[0]))
+                       / (2 * e[i]) for i, e in enumerate(np.diag(THETA_EPS))], axis=1)
+    return dict(planar=planar_orbit, mjx=mjx_orbit, fd=fd)
+
+
+def test_walk_floquet_multipliers_agree_between_engines(walk_orbits):
+    """The walking preset's periodic gait and its 19 Floquet multipliers agree to 1e-6 between
+    the engines (issue 18); at each engine's own fixed point its jacfwd Jacobian gives its
+    multipliers."""
+    from scipy.optimize import linear_sum_assignment
+
+    rp, rm = walk_orbits["planar"], walk_orbits["mjx"]
+    eig_p, eig_m = rp["eig"], rm["eig"]
+    assert rp["residual"] < 1e-11 and rm["residual"] < 1e-11  # each at its own periodic orbit
+    assert np.abs(rp["z"] - rm["z"]).max() < 1e-9
     # Multipliers paired by least total distance (the 13 at zero are the forgotten stiction
     # anchors and lost directions; any order among them is a pairing).
     i, j = linear_sum_assignment(np.abs(eig_p[:, None] - eig_m[None, :]))
     assert np.abs(eig_p[i] - eig_m[j]).max() < 1e-6
     assert abs(np.abs(eig_p).max() - np.abs(eig_m).max()) < 1e-6
     assert 0.0 < np.abs(eig_p).max() < 1.0  # the walk is orbitally stable
+
+
+def test_gradient_agrees_between_engines_and_with_central_differences(walk_orbits):
+    """d P(z*) / d theta over one walking period, theta = (C.A, S.K22), at the planar fixed
+    point: forward-mode autodiff through the planar engine equals autodiff through MJX and the
+    planar map's central differences. (Reverse mode through the scan takes minutes to compile
+    on a 2-core CPU; the gradient search's reverse mode is tested in tests/test_search.py.)"""
+    gp, gm, fd = walk_orbits["planar"]["dtheta"], walk_orbits["mjx"]["dtheta0"], walk_orbits["fd"]
+    scale = np.abs(gp).max(axis=0)  # per parameter
+    assert (scale > 0).all()  # both parameters move the state within one period
+    # (Measured on a 2-core x86 CPU: 5e-14 between the engines, 1.2e-9 against the differences.)
+    assert (np.abs(gp - gm).max(axis=0) < 1e-8 * scale).all()
+    assert (np.abs(gp - fd).max(axis=0) < 1e-5 * scale).all()

@@ -1,8 +1,9 @@
 """The Pareto map's runner (biped_opt.experiments.pareto): a tiny map end to end, resume after
 an interruption.
 
-One tiny configuration (16 Sobol points, 2 frictions, 0.2 s, 2 generations of 8) is shared, so
-every device call has the same shape and the evaluator compiles once for the whole file.
+One tiny configuration (16 Sobol points, 2 frictions, 0.3 s, 2 generations of 8) is shared, so
+every device call has the same shape (8 designs x 2 frictions: 16 worlds) and the evaluator is
+the suite's short rollout (tests/rollouts.py), compiled once per pytest worker.
 """
 import json
 
@@ -14,8 +15,10 @@ from biped_opt import params
 from biped_opt.analysis.pareto import preset_sentence
 from biped_opt.experiments import pareto
 from biped_opt.sim import metrics
+from rollouts import SHORT_DURATION
 
-TINY = pareto.ParetoConfig(points=16, frictions=2, duration=0.2, archive_generations=2, chunk=8)
+TINY = pareto.ParetoConfig(points=16, frictions=2, duration=SHORT_DURATION, archive_generations=2,
+                          chunk=8)
 
 
 @pytest.fixture(scope="module")

@@ -12,11 +12,11 @@ import biped_opt
 from biped_opt.experiments import study
 from biped_opt.params import FRICTION_RANGE, GAITS, ParamError
 
+# 0.3 s with the default settle time (0.075 s): the suite's short rollout (tests/rollouts.py).
 TINY = """
 name = "tiny"
 preset = "walk"
 duration = 0.3
-settle = 0.1
 seed = 4
 [friction]
 samples = 2
@@ -172,7 +172,7 @@ def test_study_config_is_frozen_and_hashed(tiny):
     assert hash(s) == hash(study.load_study(s.source)) and s.hash == study.load_study(s.source).hash
     assert study.with_overrides(s, duration=0.4).hash != s.hash
     with pytest.raises(ParamError, match="settle"):
-        study.with_overrides(s, duration=0.1)  # not longer than the 0.1 s settle time
+        study.with_overrides(s, duration=0.05)  # not longer than the 0.075 s settle time
 
 
 def test_resume_rule_on_the_runner(tiny, tmp_path):

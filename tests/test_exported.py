@@ -9,15 +9,19 @@ from biped_opt.problems import batches
 from biped_opt.sim import exported, sharding
 from biped_opt import params
 from biped_opt.sim import simulator as sim
+from rollouts import SHORT
 
-CFG = sim.SimConfig(duration=0.02, settle=0.005)
+# The suite's short rollout, padded as `evaluate_np` pads it: the direct rollout below is the
+# program other modules compile (tests/rollouts.py), so only the export compiles here.
+CFG = SHORT
 
 
 @pytest.fixture()
 def batch():
     fr = batches.sample_friction(jax.random.PRNGKey(0), 2)
     des = {k: np.array([v]) for k, v in params.preset("run").items() if k not in fr}
-    return sharding.put(batches.cross(des, fr), jax.numpy.result_type(float))
+    padded, _ = sharding.pad_to_devices(batches.cross(des, fr))
+    return sharding.put(padded, jax.numpy.result_type(float))
 
 
 def test_export_matches_direct_rollout_bitwise(tmp_path, monkeypatch, batch):

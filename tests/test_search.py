@@ -13,7 +13,8 @@ from biped_opt.problems.space import make_space
 from cli_checks import one_error_line
 
 # --reevaluate 0: two plain generations (the default re-evaluation would make one of 4 + 4).
-TINY = ["--duration", "0.1", "--frictions", "2", "--popsize", "4", "--budget", "8",
+# 0.3 s: the closing re-evaluation is the suite's short rollout (tests/rollouts.py).
+TINY = ["--duration", "0.3", "--frictions", "2", "--popsize", "4", "--budget", "8",
         "--reevaluate", "0"]
 
 

@@ -9,9 +9,10 @@ import pytest
 from biped_opt import params
 from biped_opt.problems import batches
 from biped_opt.sim import model, simulator as sim
+from rollouts import SHORT
 
 G = model.Geometry()
-CFG = sim.SimConfig.for_duration(0.4)
+CFG = SHORT  # the defaults' rollout is the suite's short one (tests/rollouts.py)
 
 
 def _batch(extra=None, preset="walk", n=1):

@@ -13,6 +13,7 @@ from biped_opt.problems import batches
 from biped_opt.sim import forces, metrics, model
 from biped_opt import params
 from biped_opt.sim import simulator as sim
+from rollouts import SHORT
 
 # Jitted: run op by op, MJX's kinematics and make_data are hundreds of one-op compiles (about
 # 30 s of the module on a 2-core CPU, where one compile of the whole is a few seconds).
@@ -83,7 +84,7 @@ def test_mjx_matches_c_engine_with_ground_off(engine):
 
 @pytest.fixture(scope="module")
 def short_cfg():
-    return sim.SimConfig(duration=0.3, settle=0.1)
+    return SHORT
 
 
 def test_second_call_with_new_values_does_not_recompile(short_cfg):
@@ -111,8 +112,8 @@ def test_lean_pipeline_matches_full_pipeline():
     """The lean stage list (biped_opt.sim.pipeline) computes the same rollout as MJX's full one."""
     fr = batches.sample_friction(jax.random.PRNGKey(1), 2)
     b = batches.broadcast(params.preset("run"), fr)
-    lean = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1, engine="mjx"), b)
-    full = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1, pipeline="full", engine="mjx"), b)
+    lean = sim.evaluate_np(dataclasses.replace(SHORT, engine="mjx"), b)
+    full = sim.evaluate_np(dataclasses.replace(SHORT, pipeline="full", engine="mjx"), b)
     for k in ("speed", "z_mean", "hip_work", "duty"):
         np.testing.assert_allclose(lean[k], full[k], rtol=1e-5, atol=1e-7, err_msg=k)
     assert (lean["gait"] == full["gait"]).all()
@@ -124,8 +125,8 @@ def test_sparse_factorisation_matches_the_dense_one():
     fr = batches.sample_friction(jax.random.PRNGKey(1), 2)
     b = batches.broadcast(params.preset("run"), fr)
     assert sim.SimConfig().jacobian == "sparse"
-    sparse = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1, engine="mjx"), b)
-    dense = sim.evaluate_np(sim.SimConfig(duration=0.3, settle=0.1, jacobian="dense", engine="mjx"), b)
+    sparse = sim.evaluate_np(dataclasses.replace(SHORT, engine="mjx"), b)  # lean's program above
+    dense = sim.evaluate_np(dataclasses.replace(SHORT, jacobian="dense", engine="mjx"), b)
     for k in ("speed", "z_mean", "hip_work", "duty"):
         np.testing.assert_allclose(sparse[k], dense[k], rtol=1e-4, atol=1e-6, err_msg=k)
     assert (sparse["gait"] == dense["gait"]).all()

@@ -20,7 +20,7 @@ from biped_opt.sim.simulator import SimConfig  # noqa: E402
 
 QUICK = os.environ.get("QUICK") == "1"
 OUT = pathlib.Path(os.environ.get("OUT", tempfile.mkdtemp(prefix="biped_opt_")))
-DURATION = 1.0 if QUICK else 10.0
+DURATION = 0.3 if QUICK else 10.0  # QUICK: the test suite's short rollout (tests/rollouts.py)
 
 # %% [markdown]
 # ## One design on ten floors
