@@ -16,8 +16,9 @@ def _chunked(cuts, n_worlds=37):
     from biped_opt import params
     from biped_opt.problems import batches
     from biped_opt.sim import simulator as sim
+    from rollouts import SHORT  # chunks of <= 16 worlds per device: the suite's one program
 
-    cfg = sim.SimConfig(duration=0.3, settle=0.05)
+    cfg = SHORT
     fr = batches.sample_friction(jax.random.PRNGKey(3), n_worlds)
     batch = batches.cross({k: np.full(1, v) for k, v in params.preset("run").items()}, fr)
     edges = [0, *cuts, n_worlds]
@@ -52,14 +53,14 @@ def _run(n_devices, cuts=()):
 
 
 def test_every_world_is_bit_for_bit_the_same_on_any_device_count_and_any_chunking():
-    # This process (one host device under `make test`) in one batch, against three host devices
-    # in chunks of 5, 13 and 19 worlds; float metrics compared as bit patterns.
+    # This process (one host device under `make test`) against three host devices, cut into
+    # other chunks; float metrics compared as bit patterns.
     import jax
 
     assert jax.device_count() != 3
-    one = _chunked(())
+    one = _chunked((16, 32))  # chunks of 16, 16 and 5 worlds on one device
     assert len(one["speed"]) == 37
-    other = _run(3, cuts=(5, 18))
+    other = _run(3, cuts=(5, 18))  # 5, 13 and 19 worlds, each padded to 16 on each of 3 devices
     assert other.keys() == one.keys()
     for k in one:
         assert other[k] == one[k], k
@@ -82,7 +83,7 @@ from biped_opt import api
 from biped_opt.experiments import search as exp
 import jax
 assert jax.device_count() == int(sys.argv[1]), jax.devices()
-cfg = exp.SearchConfig(objective="speed", gait="any", fix=("S",), duration=0.1, frictions=2,
+cfg = exp.SearchConfig(objective="speed", gait="any", fix=("S",), duration=0.3, frictions=2,
                        popsize=4, budget=8, reevaluate=0)
 api.search(cfg, sys.argv[2], fresh=True)
 """
@@ -96,8 +97,9 @@ def test_a_seeded_search_is_the_same_through_the_command_and_the_api_on_any_devi
     from biped_opt import search
 
     assert jax.device_count() != 3
+    # test_search.py's TINY search: the same compiled programs.
     assert search.main(["--objective", "speed", "--gait", "any", "--fix", "S", "--duration",
-                        "0.1", "--frictions", "2", "--popsize", "4", "--budget", "8",
+                        "0.3", "--frictions", "2", "--popsize", "4", "--budget", "8",
                         "--reevaluate", "0", "--out", str(tmp_path), "--name", "cmd"]) == 0
     by_cmd = json.loads((tmp_path / "cmd" / "best.json").read_text())
     r = subprocess.run([sys.executable, "-c", SEARCH, "3", str(tmp_path / "api")], env=_env(3),
