@@ -39,7 +39,8 @@ def compare(a: pd.DataFrame, b: pd.DataFrame) -> dict:
         x, y = a[c].to_numpy(), b[c].to_numpy()
         eq = (x.view(np.uint64) == y.view(np.uint64)) if x.dtype == np.float64 else (x == y)
         same &= eq | (np.isnan(x) & np.isnan(y))
-        d = np.abs(x - y)
+        with np.errstate(invalid="ignore"):  # inf - inf (the cost of transport of a stand)
+            d = np.abs(x - y)
         worst = max(worst, float(np.nanmax(d)) if np.isfinite(d).any() else 0.0)
     return {"worlds": len(a), "bitwise_equal": int(same.sum()),
             "class_changed": int((a["gait"] != b["gait"]).sum()), "max_abs_diff": worst}
