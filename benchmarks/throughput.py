@@ -34,7 +34,6 @@ def run_slices(batch: int) -> list[dict]:
     whole `sharding.LANES` per device and cut into one slice per local device, each slice's
     arrays on its own device."""
     import jax
-    import jax.numpy as jnp
 
     from biped_opt import params
     from biped_opt.problems import batches
@@ -42,10 +41,7 @@ def run_slices(batch: int) -> list[dict]:
 
     fr = batches.sample_friction(jax.random.PRNGKey(0), batch)
     padded, _ = sharding.pad_to_devices(batches.broadcast(params.preset("run"), fr))
-    devices = jax.local_devices()
-    m = len(padded["mu_stick"]) // len(devices)
-    return [{k: jax.device_put(jnp.asarray(v[i * m:(i + 1) * m], jnp.float32), d)
-             for k, v in padded.items()} for i, d in enumerate(devices)]
+    return sharding.device_slices(padded, jax.numpy.float32)
 
 
 def run_batch(batch: int) -> dict:

@@ -74,39 +74,48 @@ def padded_size(n: int, multiple: int | None = None) -> int:
     return -(-n // k) * k
 
 
-def pad_to_devices(batch: dict, multiple: int | None = None) -> tuple[dict, int]:
-    """Pad every leaf (B, ...) to a multiple of `batch_multiple()` (or `multiple`) by repeating
-    the last world; returns (padded batch, B). numpy in, numpy out."""
+def _pad(batch: dict, multiple: int, xp) -> tuple[dict, int]:
+    """Every leaf (B, ...) padded to a multiple of `multiple` by repeating the last world, with
+    `xp` numpy or jax.numpy; returns (padded batch, B)."""
     n = len(next(iter(batch.values())))
     m = padded_size(n, multiple)
     if m == n:
         return batch, n
-    return {key: np.concatenate([np.asarray(v), np.repeat(np.asarray(v)[-1:], m - n, axis=0)])
+    return {key: xp.concatenate([xp.asarray(v), xp.repeat(xp.asarray(v)[-1:], m - n, axis=0)])
             for key, v in batch.items()}, n
+
+
+def pad_to_devices(batch: dict, multiple: int | None = None) -> tuple[dict, int]:
+    """Pad every leaf (B, ...) to a multiple of `batch_multiple()` (or `multiple`) by repeating
+    the last world; returns (padded batch, B). numpy in, numpy out."""
+    return _pad(batch, multiple or batch_multiple(), np)
 
 
 def pad_traced(batch: dict) -> tuple[dict, int]:
-    """`pad_to_devices` inside a jitted function (JAX arrays, static shapes)."""
-    n = next(iter(batch.values())).shape[0]
-    m = padded_size(n)
-    if m == n:
-        return batch, n
-    return {key: jnp.concatenate([v, jnp.repeat(v[-1:], m - n, axis=0)])
-            for key, v in batch.items()}, n
+    """`pad_to_devices` inside a jitted function (JAX arrays, static shapes). On one host the
+    jitted batch stays on one device (`constrain`), so whole `LANES` suffice; across processes
+    it is split over every device, `batch_multiple()`."""
+    return _pad(batch, LANES if jax.process_count() == 1 else batch_multiple(), jnp)
+
+
+def device_slices(batch: dict, dtype) -> list[dict]:
+    """`batch` (numpy leaves (B, ...), B a multiple of the local device count) cut into one
+    equal slice per local device, each slice's arrays on its own device."""
+    devices = jax.local_devices()
+    m = len(next(iter(batch.values()))) // len(devices)
+    return [{k: jax.device_put(jnp.asarray(v[i * m:(i + 1) * m], dtype), d)
+             for k, v in batch.items()} for i, d in enumerate(devices)]
 
 
 def map_devices(fn, batch: dict, dtype) -> tuple[dict, int]:
     """fn(slice) on every local device, each on its own equal slice of `batch` (numpy leaves
-    (B, ...), padded by `pad_to_devices`); returns ({key: (B,) numpy}, B). Several processes
-    (`jax.distributed`): one call over the global mesh (`put`) instead."""
+    (B, ...), padded by `pad_to_devices`, cut by `device_slices`); returns ({key: (B,) numpy},
+    B). Several processes (`jax.distributed`): one call over the global mesh (`put`) instead."""
     padded, n = pad_to_devices(dict(batch))
     if jax.process_count() > 1:
         out = fn(put(padded, dtype))
         return {k: np.asarray(v)[:n] for k, v in out.items()}, n
-    devices = jax.local_devices()
-    m = len(next(iter(padded.values()))) // len(devices)
-    outs = [fn({k: jax.device_put(jnp.asarray(v[i * m:(i + 1) * m], dtype), d)
-                for k, v in padded.items()}) for i, d in enumerate(devices)]
+    outs = [fn(b) for b in device_slices(padded, dtype)]
     return {k: np.concatenate([np.asarray(o[k]) for o in outs])[:n] for k in outs[0]}, n
 
 

@@ -798,8 +798,8 @@ def evaluate(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Ar
 
 def evaluate_sharded(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
     """`evaluate` inside a jitted function (a search's fitness): the batch padded to whole
-    `sharding.LANES` worlds per device (`sharding.pad_traced`) and cut back, so a world's
-    numbers do not depend on the population size or on the device count."""
+    `sharding.LANES` worlds (`sharding.pad_traced`) and cut back, so a world's numbers do not
+    depend on the population size or on the device count."""
     from biped_opt.sim import sharding
 
     padded, n = sharding.pad_traced(dict(batch))
