@@ -28,6 +28,7 @@ def main(argv=None) -> int:
 
     with cli.user_errors():
         from biped_opt.sim import simulator as sim
+        from biped_opt.analysis import statistics
         from biped_opt.experiments import study as st
 
         s = st.load_study(a.study)
@@ -60,7 +61,7 @@ def main(argv=None) -> int:
         print("|---|---|---|---|---|")
         for gait in sorted(set(tables["dense"][1]["gait_majority"])):
             for jac in ("dense", "sparse"):
-                best = st.preferred(tables[jac][1], gait)
+                best = statistics.preferred(tables[jac][1], gait)
                 if best is None:
                     continue
                 where = ", ".join(f"{k}={best[k]:g}" for k in swept)

@@ -20,7 +20,8 @@ import sys
 import pandas as pd
 
 from biped_opt import cli, io, params
-from biped_opt.experiments.study import load_study, preferred
+from biped_opt.analysis.statistics import preferred
+from biped_opt.experiments.study import load_study
 from biped_opt.params import ParamError
 
 STUDIES = pathlib.Path("results/studies")

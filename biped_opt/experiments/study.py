@@ -385,12 +385,6 @@ def summarise(df: pd.DataFrame, swept: list[str]) -> pd.DataFrame:
                             gait_majority=out["gait_majority"], gait_share=out["gait_share"])
 
 
-def preferred(summary: pd.DataFrame, gait: str):
-    """`statistics.preferred`: the row of maximum mean speed among swept values whose majority
-    class is `gait` (None if there is none, and for "fall" and "diverged")."""
-    return statistics.preferred(summary, gait)
-
-
 def text_summary(summary: pd.DataFrame, swept: list[str], name: str) -> str:
     """The preferred value and maximum speed of each gait, and its friction sensitivity (the
     median spread over the values that have one, `statistics.speed_stats`); a failure class
@@ -402,7 +396,7 @@ def text_summary(summary: pd.DataFrame, swept: list[str], name: str) -> str:
             lines.append(f"  {gait:8s}: {len(g)} values where most samples {what} "
                          f"(no max mean speed)")
             continue
-        best = preferred(summary, gait)
+        best = statistics.preferred(summary, gait)
         if best is None:
             lines.append(f"  {gait:8s}: no value with a surviving sample")
             continue
