@@ -76,7 +76,7 @@ def sim_config(a) -> sim.SimConfig:
             raise params.ParamError(f"--settle={a.settle} must be a non-negative number of seconds")
         kw["settle"] = a.settle
     settle, dt = kw.get("settle", sim.settle_for(a.duration)), a.dt or sim.SimConfig.dt
-    if round(a.duration / dt) <= round(settle / dt):  # SimConfig refuses it too, by field names
+    if sim.steps(a.duration, dt) <= sim.steps(settle, dt):  # as SimConfig, but naming the flags
         raise params.ParamError(f"--duration={a.duration:g} s must be longer than the settle "
                                 f"time {settle:g} s, which the metrics exclude")
     return sim.SimConfig.for_duration(a.duration, **kw)

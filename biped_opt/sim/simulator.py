@@ -118,11 +118,16 @@ class SimConfig:
 
     @property
     def n_steps(self) -> int:
-        return int(round(self.duration / self.dt))
+        return steps(self.duration, self.dt)
 
     @property
     def settle_steps(self) -> int:
-        return int(round(self.settle / self.dt))
+        return steps(self.settle, self.dt)
+
+
+def steps(seconds: float, dt: float) -> int:
+    """Time steps of `dt` in `seconds`, to the nearest step (`SimConfig.n_steps`, `settle_steps`)."""
+    return int(round(seconds / dt))
 
 
 def settle_for(duration: float, cap: float = 1.0) -> float:
