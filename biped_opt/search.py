@@ -120,6 +120,12 @@ def parser():
                         f"candidates a step (default {D.pairs})")
     p.add_argument("--es-fraction", type=float, default=D.es_fraction,
                    help=f"hybrid: share of the budget for the strategy (default {D.es_fraction})")
+    p.add_argument("--seeds", type=int, default=D.seeds, metavar="N",
+                   help="independent searches with seeds --seed, --seed + 1, ... in one batch "
+                        "(each its own --budget; cmaes and random share every generation's "
+                        "rollouts, the other methods run one after another); the table gives "
+                        "each seed's best on the same fresh samples, best.json the best of them "
+                        f"(default {D.seeds}, at most {exp.MAX_SEEDS})")
     p.add_argument("--name", default=None, help="the run's folder under --out (default: objective, gait, method and date)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run --name from its checkpoint (its stored settings)")
@@ -164,12 +170,17 @@ def main(argv=None) -> int:
         label = exp.method_label(cfg)
         a.name = a.name or datetime.datetime.now().strftime(
             f"{cfg.objective}-{cfg.gait}-{label}-%Y%m%d-%H%M%S")
-        bar = cli.progress(cfg.budget, f"{label} {cfg.objective}", "cand")
+        total = cfg.budget * cfg.seeds
+        bar = cli.progress(total, f"{label} {cfg.objective}", "cand")
+        spent: dict[int, float] = {}
 
         def progress(rec):
-            done = int(rec["candidates"])
-            bar.n = min(done, cfg.budget)
-            bar.set_postfix(gen=rec["generation"], best=rec["best_label"],
+            spent[rec["seed"]] = rec["candidates"]
+            done = int(sum(spent.values()))
+            bar.n = min(done, total)
+            extra = {"searches": rec["searches"], "worlds": rec["worlds"]} \
+                if cfg.seeds > 1 else {}
+            bar.set_postfix(gen=rec["generation"], best=rec["best_label"], **extra,
                             evals_s=f"{done / max(rec['wall_s'], 1e-9):.1f}")
             bar.refresh()
 
@@ -185,14 +196,21 @@ def main(argv=None) -> int:
         with pd.option_context("display.width", 200, "display.max_columns", 30):
             print(exp.display_table(table).to_string(index=False,
                                                      float_format=lambda v: f"{v:.4f}"))
-        spent = run.history[-1]["candidates"] if run.history else res.evaluations
-        print(f"\n{label}: {spent:.0f} candidates x {cfg.frictions} frictions "
+        used = run.history[-1]["candidates"] if run.history else res.evaluations
+        seeds = f"{cfg.seeds} seeds x " if cfg.seeds > 1 else ""
+        print(f"\n{label}: {seeds}{used:.0f} candidates x {cfg.frictions} frictions "
               f"({res.evaluations} evaluations{', screened' if cfg.screen else ''}) "
               f"in {run.wall_s:.1f} s "
               f"on {cli.device_name()}; gait {cfg.gait}"
               f"{'' if a.gait else ' (the start' + chr(39) + 's class; --gait any lets it change)'}"
               f"; stop: {res.stop_reason}; wrote {run.out}/", file=sys.stderr)
-        print(exp.verdict(table, cfg), file=sys.stderr)
+        if cfg.seeds == 1:
+            print(exp.verdict(table, cfg), file=sys.stderr)
+        else:
+            for row in range(cfg.seeds):
+                print(exp.verdict(table, cfg, row), file=sys.stderr)
+            print(exp.seeds_summary(table, cfg) + f"; best.json: seed {run.seed}",
+                  file=sys.stderr)
     return 0
 
 

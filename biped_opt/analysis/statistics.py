@@ -22,6 +22,8 @@ each column by naming the function here. The definitions:
   jitted fitness and the tables share one definition.
 - preferred(summary, gait): the swept row of maximum speed_mean among those of majority class
   `gait`; a failure class (`FAILED_CLASSES`) has none.
+- across_seeds: the median and interquartile range of one value over independent searches
+  (seeds), NaN entries (a seed without a valid best) left out.
 - paired_difference / compare: a statistic of one design minus another's on the same samples,
   with its paired jackknife standard error; "beats" needs the difference above `MARGIN_SE`
   standard errors.
@@ -246,3 +248,14 @@ def compare(diff: float, se: float, direction: str) -> str:
     if gain > MARGIN_SE * se:
         return "beats"
     return "does not beat" if gain < -MARGIN_SE * se else "ties with"
+
+
+def across_seeds(values) -> dict[str, float]:
+    """Median, 25th and 75th percentile (numpy's linear interpolation) of one value over
+    independent searches, and n, the finite values they are taken over (NaN without any)."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return {"n": 0, "median": np.nan, "q25": np.nan, "q75": np.nan}
+    q25, med, q75 = np.percentile(v, [25, 50, 75])
+    return {"n": int(len(v)), "median": float(med), "q25": float(q25), "q75": float(q75)}

@@ -21,26 +21,27 @@ _HISTORY, _ELAPSED = "run.history", "run.elapsed_s"
 
 
 class RunLog:
-    """The generations of one optimiser run so far.
+    """The generations of one optimiser run so far, kept in the checkpoint part `part` (one
+    part per search of a batch).
 
     Attributes:
       state: the optimiser state to continue from (None for a fresh run).
       history: one dict per finished generation (python scalars, plus wall_s).
     """
 
-    def __init__(self, ck: Checkpoint, resume: bool):
-        self.ck = ck
+    def __init__(self, ck: Checkpoint, resume: bool, part: str = PART):
+        self.ck, self.part = ck, part
         self.state: Any = None
         self.history: list[dict] = []
         elapsed = 0.0
-        z = ck.load(PART) if resume else None
+        z = ck.load(part) if resume else None
         if z is not None:
             try:
                 self.history = json.loads(str(z.pop(_HISTORY)))
                 elapsed = float(z.pop(_ELAPSED))
                 self.state = optim.state_from_arrays(z)
             except (KeyError, ValueError, TypeError):
-                raise ParamError(f"checkpoint {str(ck.folder / (PART + '.npz'))!r} is corrupt; "
+                raise ParamError(f"checkpoint {str(ck.folder / (part + '.npz'))!r} is corrupt; "
                                  "rerun with --fresh to start over") from None
         self._t0 = time.perf_counter() - elapsed
 
@@ -59,7 +60,7 @@ class RunLog:
         rec["wall_s"] = self.wall_s()
         rec.update(extra)
         self.history.append(rec)
-        self.ck.save(PART, {**optim.state_to_arrays(state),
+        self.ck.save(self.part, {**optim.state_to_arrays(state),
                             _HISTORY: np.array(json.dumps(self.history)),
                             _ELAPSED: np.array(rec["wall_s"])})
         return rec

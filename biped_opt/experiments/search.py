@@ -33,6 +33,11 @@ from biped_opt.problems.space import SCALES, Space, make_space
 from biped_opt.sim import model, simulator as sim
 
 METHODS = ("cmaes", "random", "gradient", "smoothed", "hybrid")
+#: Methods whose searches of one batch (--seeds) share their evaluations
+#: (`optim.run_batch`); the others run their seeds one after another.
+BATCHED_METHODS = ("cmaes", "random")
+#: Most searches one --seeds run holds.
+MAX_SEEDS = 1024
 #: Methods that take --strategy (the evolution strategy they run).
 ES_METHODS = ("cmaes", "hybrid")
 
@@ -47,7 +52,8 @@ class SearchConfig:
     from_: start point, a preset or a parameter file (None: the preset of gait, else walk);
     fix: parameters pinned at the start (items like "S", "C", "S.K11" or comma lists);
     scale: "log" (springs and dampers on a log scale, `problems.space`) or "linear";
-    budget: full-fidelity candidates, re-evaluations included (None: `default_budget()`);
+    budget: full-fidelity candidates per search, re-evaluations included (None:
+    `default_budget()`);
     popsize (None: the method's default); restarts (None: 2 for cma_es, 0 for the other
     strategies), bipop, sigma0 [fraction of the search box's width; default 0.05, a local
     search around the start, measured against 0.2 in benchmarks/search_defaults.csv]: the
@@ -61,7 +67,9 @@ class SearchConfig:
     and, with alpha "auto", its differentiated horizon); alpha: "0" (zero-order smoothing) ...
     "1" or "auto" (Suh et al.'s rule); smooth_sigma [fraction of box width], pairs: the
     smoothed gradient's scale and antithetic pairs; es_fraction: the hybrid's share of the
-    budget for the strategy; seed of the search and its friction samples.
+    budget for the strategy; seed of the search and its friction samples; seeds: independent
+    searches with seeds seed, seed + 1, ..., run in one batch (`optim.run_batch`; the
+    methods of `BATCHED_METHODS`, the others one after another).
     """
 
     objective: str = "speed"
@@ -93,6 +101,7 @@ class SearchConfig:
     pairs: int = 8
     es_fraction: float = 0.5
     seed: int = 0
+    seeds: int = 1
 
     def __post_init__(self):
         objectives.get(self.objective)
@@ -124,9 +133,11 @@ class SearchConfig:
                              self.reevaluate is None or 0 <= self.reevaluate <= 64),
                             ("--frictions", self.frictions, self.frictions >= 1),
                             ("--starts", self.starts, self.starts >= 1),
-                            ("--pairs", self.pairs, 1 <= self.pairs <= 4096)):
+                            ("--pairs", self.pairs, 1 <= self.pairs <= 4096),
+                            ("--seeds", self.seeds, 1 <= self.seeds <= MAX_SEEDS)):
             if not ok:
-                raise ParamError(f"{flag}={v} is out of range")
+                raise ParamError(f"{flag}={v} is out of range" + (
+                    f"; allowed: 1..{MAX_SEEDS}" if flag == "--seeds" else ""))
         for flag, v, lo, hi, closed in (  # closed: lo itself is allowed
                 ("--sigma0", self.sigma0, 0, 1, False),
                 ("--duration", self.duration, 0, 600, False),
@@ -175,7 +186,8 @@ class SearchConfig:
                 "speed": self.speed, "min_speed": self.min_speed,
                 "starts": self.starts, "lr": self.lr, "horizon": self.horizon,
                 "alpha": self.alpha, "smooth_sigma": self.smooth_sigma, "pairs": self.pairs,
-                "es_fraction": self.es_fraction, "dt": self.dt, "engine": self.engine}
+                "es_fraction": self.es_fraction, "dt": self.dt, "engine": self.engine,
+                "seeds": self.seeds}
 
     @classmethod
     def from_record(cls, rec: dict, **overrides) -> "SearchConfig":
@@ -208,9 +220,10 @@ def resolve(cfg: SearchConfig) -> SearchConfig:
 
 @dataclasses.dataclass(frozen=True)
 class SearchRun:
-    """What `run_search` did: the optimiser's result, the final table (None if stopped early),
-    wall seconds over all sessions, generations run in this session, and whether it stopped
-    at `stop_after` with the checkpoint kept."""
+    """What `run_search` did: the optimiser's result (with --seeds, that of the seed whose best
+    is best on the fresh samples, `seed`), the final table (None if stopped early), wall
+    seconds over all sessions, generations run in this session, whether it stopped at
+    `stop_after` with the checkpoint kept, the history of `seed`, and every seed's result."""
 
     out: pathlib.Path
     result: optim.SearchResult | None
@@ -219,6 +232,8 @@ class SearchRun:
     session_generations: int
     stopped: bool
     history: tuple = ()
+    results: tuple = ()
+    seed: int | None = None
 
 
 class _Stop(Exception):
@@ -373,16 +388,37 @@ def full_candidates_per_evaluation(cfg: SearchConfig, dim: int) -> float:
     return fitness.screen_schedule(cfg.duration, cfg.frictions).cost(pop) / pop
 
 
+def seeds_of(cfg: SearchConfig) -> list[int]:
+    """The seeds of cfg's searches: seed, seed + 1, ..., seed + seeds - 1."""
+    return [cfg.seed + i for i in range(cfg.seeds)]
+
+
+def one_seed(cfg: SearchConfig, seed: int) -> SearchConfig:
+    """The single search of `seed` among cfg's (what `--seed seed` alone runs)."""
+    return dataclasses.replace(cfg, seed=seed, seeds=1)
+
+
+def _part(cfg: SearchConfig, seed: int) -> str:
+    """The checkpoint part of one seed's run (a single search keeps RunLog's default)."""
+    return "state" if cfg.seeds == 1 else f"state.seed{seed}"
+
+
 def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool = False,
                progress_fn: Callable[[dict], None] = lambda rec: None,
                stop_after: int | None = None) -> SearchRun:
     """Run (or continue, `resume`) the search `cfg`, writing its outputs to `out_dir`.
 
+    With cfg.seeds > 1 the searches of `seeds_of(cfg)` run in one batch (`optim.run_batch`):
+    each is bit for bit the search its seed runs alone, and each is checkpointed as its own
+    part of the one checkpoint.
+
     `fresh` discards an unfinished checkpoint; `stop_after` ends this session after that many
-    generations with the checkpoint kept (continue with resume=True). A finished run removes
-    its checkpoint. Every progress record carries "candidates": full-fidelity candidates
-    spent so far (the unit of cfg.budget; with --screen fewer than the optimiser's
-    evaluations).
+    generations (of each search) with the checkpoint kept (continue with resume=True). A
+    finished run removes its checkpoint. Every progress record carries "seed" and
+    "candidates": full-fidelity candidates that seed's search spent so far (the unit of
+    cfg.budget; with --screen fewer than the optimiser's evaluations), "searches" (searches
+    in the batch) and "worlds" (rollouts a generation of the batch evaluates: the
+    populations and re-evaluations of every search, times the friction samples).
     """
     cfg = resolve(cfg)
     out = pathlib.Path(out_dir)
@@ -390,34 +426,47 @@ def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool 
     space, obj = prob.space, prob.obj
     rec = cfg.record(space)
     ck = Checkpoint(out / "checkpoint", rec, resume=resume, fresh=fresh)
-    log = RunLog(ck, resume)
+    seeds = seeds_of(cfg)
+    logs = [RunLog(ck, resume, part=_part(cfg, sd)) for sd in seeds]
     io.write_json(out / "config.json", {**rec, **cli.environment()})
-    key = jax.random.PRNGKey(cfg.seed)
     ratio = full_candidates_per_evaluation(cfg, len(space.names))
-    session = [0]
+    session = [0] * len(seeds)
+    popsizes: dict[int, int] = {}
 
-    def callback(state, record):
-        if cfg.method == "gradient":  # the smooth surrogate's value: no tiers
-            extra = {"best_value": record["best"], "best_label": f"{record['best']:.4g}"}
-        else:
-            extra = {"best_value": float(obj.display(record["best"])),
-                     "best_tier": int(objectives.tier_of(record["best"])),
-                     "best_label": objectives.label(obj, record["best"])}
-        extra["candidates"] = float(record["evaluations"]) * ratio
-        progress_fn(log.add(state, record, **extra))
-        session[0] += 1
-        if stop_after is not None and session[0] >= stop_after:
-            raise _Stop
+    def callback_of(i: int):
+        seed, log = seeds[i], logs[i]
 
+        def callback(state, record):
+            if cfg.method == "gradient":  # the smooth surrogate's value: no tiers
+                extra = {"best_value": record["best"], "best_label": f"{record['best']:.4g}"}
+            else:
+                extra = {"best_value": float(obj.display(record["best"])),
+                         "best_tier": int(objectives.tier_of(record["best"])),
+                         "best_label": objectives.label(obj, record["best"])}
+            extra["candidates"] = float(record["evaluations"]) * ratio
+            popsizes[seed] = int(record.get("popsize", 0))
+            worlds = (sum(popsizes.values()) + 2 * cfg.reevaluate * len(popsizes)) * cfg.frictions
+            progress_fn({**log.add(state, record, **extra), "seed": seed,
+                         "searches": len(seeds), "worlds": worlds})
+            session[i] += 1
+            if stop_after is not None and session[i] >= stop_after:
+                raise _Stop
+
+        return callback
+
+    searches = [searcher(one_seed(cfg, sd), jax.random.PRNGKey(sd), callback=callback_of(i),
+                         state=logs[i].state) for i, sd in enumerate(seeds)]
     try:
-        res = optimise(cfg, key, callback=callback, state=log.state)
+        results = optim.run_batch(searches)
     except _Stop:
-        return SearchRun(out, None, None, log.wall_s(), session[0], stopped=True)
-    wall = log.wall_s()
-    table = _finish(cfg, prob, res, log.history, key, out, wall)
+        return SearchRun(out, None, None, max(log.wall_s() for log in logs), max(session),
+                         stopped=True)
+    wall = max(log.wall_s() for log in logs)
+    table, chosen = _finish(cfg, prob, results, [log.history for log in logs], out, wall)
     ck.finish()
-    return SearchRun(out, res, table, wall, session[0], stopped=False,
-                     history=tuple(log.history))
+    return SearchRun(out, results[chosen], table, wall, max(session), stopped=False,
+                     history=tuple(logs[chosen].history), results=tuple(results),
+                     seed=seeds[chosen])
 
 
 def method_label(cfg: SearchConfig) -> str:
@@ -445,55 +494,91 @@ def display_table(table: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def verdict(table: pd.DataFrame, cfg: SearchConfig) -> str:
-    """The last line of a search: is the best found a valid candidate of the objective on the
-    fresh friction samples, and does it beat the paper's preset there: "beats" only when the
-    paired difference on those samples (paired_diff, best minus preset) exceeds
-    `statistics.MARGIN_SE` times its standard error (paired_se) in the objective's direction;
-    within that margin it "ties with" the preset; below it, it "does not beat" it."""
+def verdict(table: pd.DataFrame, cfg: SearchConfig, row: int = 0) -> str:
+    """The last line of a search: is the best found (the table's `row`; with --seeds one
+    row per seed) a valid candidate of the objective on the fresh friction samples, and does
+    it beat the paper's preset (the last row) there: "beats" only when the paired difference
+    on those samples (paired_diff, best minus preset) exceeds `statistics.MARGIN_SE` times its
+    standard error (paired_se) in the objective's direction; within that margin it "ties
+    with" the preset; below it, it "does not beat" it."""
     col = next(c for c in table.columns if c.startswith(cfg.objective + " ("))
-    tier = int(table[f"{cfg.objective}_tier"].iloc[0])
-    best, ref = table.iloc[0], table.iloc[1]
+    tier = int(table[f"{cfg.objective}_tier"].iloc[row])
+    best, ref = table.iloc[row], table.iloc[-1]
     if tier:
-        return (f"WARNING: the best found {' & '.join(objectives.failures(tier))} on the fresh "
+        return (f"WARNING: {best['candidate']} {' & '.join(objectives.failures(tier))} on the fresh "
                 f"friction samples ({best['falls']} falls; gaits {best['gaits']}): it is not a "
                 f"valid {cfg.gait} design for {cfg.objective}")
     obj = objectives.get(cfg.objective)
     diff, se = float(best["paired_diff"]), float(best["paired_se"])
     word = statistics.compare(diff, se, obj.direction)
-    return (f"best found: {cfg.objective} {best[col]:.4f} on the fresh samples, {word} "
+    return (f"{best['candidate']}: {cfg.objective} {best[col]:.4f} on the fresh samples, {word} "
             f"{ref['candidate']} ({ref[col]:.4f}): paired difference {diff:+.4f} {obj.unit}, "
             f"standard error {se:.4f}; beating needs more than {statistics.MARGIN_SE:g} SE "
             f"= {statistics.MARGIN_SE * se:.4f} in the {obj.direction} direction")
 
 
+def seeds_summary(table: pd.DataFrame, cfg: SearchConfig) -> str:
+    """The summary line of a --seeds run: the median and interquartile range of every seed's
+    best on the fresh samples (`statistics.across_seeds`, valid candidates only) and how many
+    seeds beat the preset there by the paired rule."""
+    col = next(c for c in table.columns if c.startswith(cfg.objective + " ("))
+    rows = table.iloc[:-1]
+    valid = rows[f"{cfg.objective}_tier"].to_numpy(int) == 0
+    st = statistics.across_seeds(np.where(valid, rows[col].to_numpy(float), np.nan))
+    beats = int((rows["verdict"] == "beats").sum())
+    return (f"{cfg.seeds} seeds: {cfg.objective} on the fresh samples median {st['median']:.4f}, "
+            f"interquartile range {st['q25']:.4f}-{st['q75']:.4f} over the {st['n']} valid "
+            f"bests; {beats} of {cfg.seeds} beat {table['candidate'].iloc[-1]}")
+
+
 def optimise(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.SearchResult:
-    """Run cfg's method on its `problem` (no files): the library call behind `run_search` and
-    benchmarks/compare_methods.py. callback(state, record) after every generation; `state`
-    resumes. Lower fitness is better; best_x is in search coordinates (`Space.to_physical`)."""
+    """Run cfg's method on its `problem` (no files): `searcher` run to its end. callback(state,
+    record) after every generation; `state` resumes. Lower fitness is better; best_x is in
+    search coordinates (`Space.to_physical`)."""
+    return optim.drive(searcher(cfg, key, callback=callback, state=state))
+
+
+def searcher(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.Search:
+    """cfg's method on its `problem` as a search (`optim.Search`): `optim.drive` runs it alone,
+    `optim.run_batch` with others, their evaluations in one batch (the methods of
+    `BATCHED_METHODS`; the others run whole when first advanced, asking for nothing).
+    The library call behind `run_search` and benchmarks/compare_methods.py."""
     cfg = resolve(cfg)
-    if cfg.method == "gradient":
-        return _gradient(cfg, key, callback, state)
+    if cfg.method not in BATCHED_METHODS:
+        return _whole(lambda: _unbatched(cfg, key, callback, state))
     prob = problem(cfg)
     f, x0, bounds = prob.f, prob.x0, prob.bounds
     ratio = full_candidates_per_evaluation(cfg, bounds.dim)
     max_evals = max(1, math.ceil(cfg.budget / ratio))
     if cfg.method == "cmaes" and cfg.strategy == "cma_es":  # restarts from the start point
-        return optim.run_cmaes(f, x0, cfg.sigma0, bounds, popsize=cfg.popsize,
-                               max_evals=max_evals, restarts=cfg.restarts, bipop=cfg.bipop,
-                               key=key, callback=callback, state=state, restart_from="x0",
-                               reevaluate_best=cfg.reevaluate,
-                               start_incumbent=cfg.reevaluate > 0)
-    if cfg.method == "cmaes":
-        return optim.run_strategy(cfg.strategy, f, x0, bounds, key, sigma0=cfg.sigma0,
-                                  popsize=cfg.popsize, max_evals=max_evals,
+        return optim.cmaes_search(f, x0, cfg.sigma0, bounds, popsize=cfg.popsize,
+                                  max_evals=max_evals, restarts=cfg.restarts, bipop=cfg.bipop,
+                                  key=key, callback=callback, state=state, restart_from="x0",
                                   reevaluate_best=cfg.reevaluate,
-                                  start_incumbent=cfg.reevaluate > 0, callback=callback,
-                                  state=state)
-    if cfg.method == "random":
-        return optim.run_random(f, bounds, population_size(cfg, bounds.dim), max_evals=max_evals,
-                                key=key, callback=callback, state=state,
-                                reevaluate_best=cfg.reevaluate)
+                                  start_incumbent=cfg.reevaluate > 0)
+    if cfg.method == "cmaes":
+        return optim.strategy_search(cfg.strategy, f, x0, bounds, key, sigma0=cfg.sigma0,
+                                     popsize=cfg.popsize, max_evals=max_evals,
+                                     reevaluate_best=cfg.reevaluate,
+                                     start_incumbent=cfg.reevaluate > 0, callback=callback,
+                                     state=state)
+    return optim.random_search(f, bounds, population_size(cfg, bounds.dim), max_evals=max_evals,
+                               key=key, callback=callback, state=state,
+                               reevaluate_best=cfg.reevaluate)
+
+
+def _whole(run: Callable[[], optim.SearchResult]) -> optim.Search:
+    """A search that runs `run()` whole when first advanced and asks for no evaluation."""
+    return run()
+    yield  # a generator
+
+
+def _unbatched(cfg: SearchConfig, key, callback, state) -> optim.SearchResult:
+    """The methods outside `BATCHED_METHODS`: the gradient, smoothed and hybrid searches."""
+    if cfg.method == "gradient":
+        return _gradient(cfg, key, callback, state)
+    prob = problem(cfg)
+    f, x0, bounds = prob.f, prob.x0, prob.bounds
     if cfg.method == "smoothed":
         return optim.run_smoothed_gradient(f, x0, bounds, key, sigma=cfg.smooth_sigma,
                                            n_pairs=cfg.pairs, lr=cfg.lr, alpha=cfg.alpha_value,
@@ -534,45 +619,80 @@ def _smooth_objective(gcfg, space, objective, settings, fr):
     return _SMOOTH[k]
 
 
-def history_figure(cfg: SearchConfig, hist: pd.DataFrame, table: pd.DataFrame, path):
+def history_figure(cfg: SearchConfig, hist: pd.DataFrame, table: pd.DataFrame, path,
+                   seed: int | None = None):
     """history.png of a search from its history and final tables (`viz.search_history`): the
-    objective in its units, the start preset's value on the fresh samples as the reference."""
+    objective in its units, the start preset's value on the fresh samples as the reference
+    (the table's last row); `seed`: the seed drawn, of several."""
     obj = objectives.get(cfg.objective)
     col = next(c for c in table.columns if c.startswith(cfg.objective + " ("))
     gen = objectives.plain_values(obj, hist["gen_best"]) if "gen_best" in hist else None
     return viz.search_history(
         hist, path, f"{method_label(cfg)} on {cfg.objective} (gait {cfg.gait}), "
-                    f"{cli.device_name()}",
+                    + (f"seed {seed} (best of {cfg.seeds}), " if seed is not None else "")
+                    + cli.device_name(),
         value_label=f"{cfg.objective} ({obj.direction}, {obj.unit})", gen_values=gen,
-        reference=(f"{table['candidate'].iloc[1]} on the fresh samples", float(table[col].iloc[1])))
+        reference=(f"{table['candidate'].iloc[-1]} on the fresh samples",
+                   float(table[col].iloc[-1])))
 
 
-def _finish(cfg, prob, res, history, key, out, wall) -> pd.DataFrame:
+def _finish(cfg, prob, results, histories, out, wall) -> tuple[pd.DataFrame, int]:
+    """Write a finished run's outputs; returns (final table, index of the chosen seed).
+
+    Every seed's best and the paper's preset are evaluated on the same fresh friction samples
+    (drawn from the first seed's key), so the seeds compare on one draw; with one seed the
+    table is (best found, preset). The chosen seed is the one whose best is best there (a
+    valid candidate first, `objectives.tier_of`)."""
     scfg, space, settings = prob.scfg, prob.space, prob.settings
-    best = space.design_of(res.best_x)
+    seeds = seeds_of(cfg)
+    bests = [space.design_of(r.best_x) for r in results]
     # Times are not results: they go to the run log, so a rerun leaves the table's bytes alone.
-    hist = pd.DataFrame(history).rename(columns={"best": "best_fitness"})
+    hists = [pd.DataFrame(h).rename(columns={"best": "best_fitness"}) for h in histories]
     io.write_json(out / "run_log.json", {"device": cli.device_name(), "wall_s": wall,
-                                         "generation_wall_s": hist.pop("wall_s").tolist()})
-    hist = hist.drop(columns=["best_label"])
+                                         "generation_wall_s": [h["wall_s"].tolist()
+                                                               for h in hists]
+                                         if cfg.seeds > 1 else hists[0]["wall_s"].tolist()})
+    hists = [h.drop(columns=["wall_s", "best_label"]) for h in hists]
+    if cfg.seeds > 1:
+        hist = pd.concat([h.assign(seed=sd) for h, sd in zip(hists, seeds)], ignore_index=True)
+        hist = hist[["seed"] + [c for c in hist.columns if c != "seed"]]
+    else:
+        hist = hists[0]
     io.write_table(hist, out / "history")
     ref = _reference(cfg)
-    fresh = batches.sample_friction(jax.random.fold_in(key, 2024), max(cfg.frictions, 10))
-    table = fitness.evaluate_designs(scfg, [("best found", best), (f"paper {ref}",
+    fresh = batches.sample_friction(jax.random.fold_in(jax.random.PRNGKey(cfg.seed), 2024),
+                                    max(cfg.frictions, 10))
+    labels = ["best found"] if cfg.seeds == 1 else [f"best found (seed {sd})" for sd in seeds]
+    table = fitness.evaluate_designs(scfg, [*zip(labels, bests), (f"paper {ref}",
                                                                    params.preset(ref))],
                                      fresh, settings, cfg.gait,
                                      floquet=cfg.objective == "floquet",
                                      compare=cfg.objective)
-    io.write_table(table, out / "final")
     col = next(c for c in table.columns if c.startswith(cfg.objective + " ("))
-    io.write_json(out / "best.json", {"params": best, "objective": cfg.objective,
+    obj = objectives.get(cfg.objective)
+    values = table[col].to_numpy(float)[:-1]
+    tiers = table[f"{cfg.objective}_tier"].to_numpy(int)[:-1]
+    signed = np.where(np.isfinite(values), -values if obj.direction == "max" else values, np.inf)
+    chosen = int(np.lexsort((signed, tiers))[0])
+    if cfg.seeds > 1:
+        table.insert(1, "seed", pd.array([*seeds, None], dtype="Int64"))
+        table["verdict"] = [statistics.compare(d, se, obj.direction) if t == 0 else "invalid"
+                            for d, se, t in zip(table["paired_diff"], table["paired_se"],
+                                                table[f"{cfg.objective}_tier"])]
+        table.loc[table.index[-1], "verdict"] = "reference"
+    io.write_table(table, out / "final")
+    res = results[chosen]
+    io.write_json(out / "best.json", {"params": bests[chosen], "objective": cfg.objective,
                                       "gait": cfg.gait, "method": cfg.method,
-                                      "value_on_fresh_samples": float(table[col].iloc[0]),
+                                      "seed": seeds[chosen],
+                                      "value_on_fresh_samples": float(table[col].iloc[chosen]),
                                       "search_best_fitness": float(res.best_f),
                                       "evaluations": res.evaluations,
                                       "candidates": res.evaluations
                                       * full_candidates_per_evaluation(cfg, len(space.names)),
                                       "stop_reason": res.stop_reason,
                                       "device": cli.device_name()})
-    history_figure(cfg, hist, table, out / "history.png")
-    return table
+    two = table.iloc[[chosen, len(table) - 1]]
+    history_figure(cfg, hists[chosen], two, out / "history.png",
+                   seed=seeds[chosen] if cfg.seeds > 1 else None)
+    return table, chosen

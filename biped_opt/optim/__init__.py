@@ -31,7 +31,9 @@ Modules:
 
 * `bounds`: `Bounds` and the box transformation `to_box` / `from_box` (pycma's linquad).
 * `common`: non-finite fitness -> +inf, best-so-far, per-generation metrics, dtypes.
-* `driver`: `SearchResult` and the one search loop with its generation builders.
+* `driver`: `SearchResult` and the one search loop with its generation builders; a search is
+  a generator of evaluation `Request`s (`drive` runs one).
+* `batch`: `run_batch`, many searches whose evaluations are served together each round.
 * `cmaes`: one CMA-ES run over evosax (`CMAState`, init / ask / tell, the jitted generation).
 * `termination`: the tolerances and stop criteria of a CMA-ES run (`STOP_BITS`).
 * `restarts`: IPOP / BIPOP restarts and `run_cmaes`.
@@ -54,7 +56,15 @@ from biped_opt.optim.cmaes import (
     default_popsize,
     make_cmaes_generation,
 )
-from biped_opt.optim.driver import SearchResult, reevaluate_incumbent, with_start_incumbent
+from biped_opt.optim.batch import run_batch
+from biped_opt.optim.driver import (
+    Request,
+    Search,
+    SearchResult,
+    drive,
+    reevaluate_incumbent,
+    with_start_incumbent,
+)
 from biped_opt.optim.fidelity import FidelitySchedule, Screening, screened, successive_halving
 from biped_opt.optim.gradient import GradientState, gradient_init, make_gradient_step, run_gradient
 from biped_opt.optim.random import (
@@ -62,11 +72,12 @@ from biped_opt.optim.random import (
     make_random_generation,
     random_ask,
     random_init,
+    random_search,
     random_tell,
     run_random,
 )
 from biped_opt.optim.hybrid import run_hybrid
-from biped_opt.optim.restarts import cmaes_can_restart, cmaes_restart, run_cmaes
+from biped_opt.optim.restarts import cmaes_can_restart, cmaes_restart, cmaes_search, run_cmaes
 from biped_opt.optim.smoothing import (
     GradientEstimate,
     SmoothState,
@@ -83,6 +94,7 @@ from biped_opt.optim.strategies import (
     get_strategy,
     run_strategy,
     strategy_init,
+    strategy_search,
     strategy_method,
 )
 from biped_opt.optim.termination import STOP_BITS, CMATolerances, stop_reasons
@@ -93,6 +105,13 @@ __all__ = [
     "to_box",
     "from_box",
     "SearchResult",
+    "Search",
+    "Request",
+    "drive",
+    "run_batch",
+    "cmaes_search",
+    "strategy_search",
+    "random_search",
     "CMATolerances",
     "CMAState",
     "STOP_BITS",

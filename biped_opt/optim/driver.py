@@ -5,9 +5,13 @@ after every generation (where a caller checkpoints), the stop reasons, and the k
 generation g of a run uses `jax.random.fold_in(key, g)`, so the random stream does not depend
 on where a run was interrupted and a resumed search is bitwise the uninterrupted one.
 
-A population method plugs in as a `Method` (its ask, tell and metrics), which
-`compiled_generation` fuses into one jitted generation and `run_population` runs; the
-gradient method hands its own jitted step to `run_search`.
+A search is a generator: it yields the evaluations it needs as lists of `Request`s and gets
+their fitness back, so one search (`drive`) and many in one batch (`optim.batch.run_batch`)
+run the same code and, a world's numbers not depending on its batch (`sim.sharding`), the
+same numbers. A population method plugs in as a `Method` (its ask, tell and metrics), which
+`stepped_generation` runs around its evaluations and `population_search` loops over;
+`compiled_generation` fuses one generation with a jax-traceable objective into one jitted
+function; the gradient method hands its own jitted step to `run_search`.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import dataclasses
 import functools
 import inspect
 from collections.abc import Callable
+from collections.abc import Generator
 from typing import Any, NamedTuple
 
 import jax
@@ -172,20 +177,34 @@ def reevaluate_incumbent(f: Callable, keys, x, fitness, before, after):
     Returns:
         `after` with the re-evaluated incumbent.
     """
-    dtype = after.best_f.dtype
+    pair = challenge(x, fitness, before, after.best_f.dtype)
+    scores = jnp.stack([f(k, pair) for k in keys])  # (k, 2)
+    return settle(pair, scores, before, after)
+
+
+def challenge(x, fitness, before, dtype):
+    """(2, dim) the pair `reevaluate_incumbent` re-scores: the incumbent (best_x of `before`;
+    the generation's best while there is none) and the generation's best candidate."""
     fitness = jnp.where(jnp.isfinite(fitness), fitness, jnp.inf)
     challenger = jnp.asarray(x[jnp.argmin(fitness)], dtype)
     has_incumbent = jnp.all(jnp.isfinite(before.best_x))
     incumbent = jnp.where(has_incumbent, before.best_x, challenger)
-    pair = jnp.stack([incumbent, challenger])
-    scores = jnp.stack([jnp.asarray(f(k, pair), dtype) for k in keys])  # (k, 2)
+    return jnp.stack([incumbent, challenger])
+
+
+def settle(pair, scores, before, after):
+    """`after` with the better of `pair` (by its mean of `scores` (k, 2)) as best_x, that mean
+    as best_f and 2 k more evaluations (`reevaluate_incumbent`)."""
+    dtype = after.best_f.dtype
+    scores = jnp.asarray(scores, dtype)
+    has_incumbent = jnp.all(jnp.isfinite(before.best_x))
     means = jnp.mean(jnp.where(jnp.isfinite(scores), scores, jnp.inf), axis=0)
     means = means.at[0].set(jnp.where(has_incumbent, means[0], jnp.inf))
     take = means[1] < means[0]
     return after._replace(
-        best_x=jnp.where(take, challenger, incumbent),
+        best_x=jnp.where(take, pair[1], pair[0]),
         best_f=jnp.where(take, means[1], means[0]),
-        evaluations=after.evaluations + 2 * len(keys),
+        evaluations=after.evaluations + 2 * scores.shape[0],
     )
 
 
@@ -231,28 +250,111 @@ def compiled_generation(method: Method, f: Callable, reevaluate: int = 0) -> Cal
     return jax.jit(generation)
 
 
-@functools.lru_cache(maxsize=None)
-def _jitted_metrics(metrics: Callable) -> Callable:
-    return jax.jit(metrics)
+#: A search: a generator that yields lists of `Request`s, receives their fitness and returns
+#: its `SearchResult` (`search_steps`).
+Search = Generator
 
 
-def _host_generation(method: Method, f: Callable) -> Callable:
-    """The same generation for an objective that is not jax-traceable (numpy in, out).
+class Request(NamedTuple):
+    """One evaluation a search asks for: f(key, x) -> (n,) fitness of x (n, dim).
 
-    Reuses the compiled public tell (same numbers as the fused path up to XLA's fusion
-    choices).
+    A search is a generator that yields lists of requests and receives their fitness (a list
+    of (n,) arrays, in order) back (`drive`, `optim.batch.run_batch`); requests of one f from
+    many searches are served together when f has a `many` method (`serve`).
     """
 
+    f: Callable
+    key: Any
+    x: Any
+
+
+@functools.lru_cache(maxsize=256)
+def _jitted(f: Callable) -> Callable:
+    return jax.jit(lambda key, x: evaluate(f, key, x))
+
+
+def serve(requests: list[Request]) -> list:
+    """The fitness of every request, in order.
+
+    Requests are grouped by their f (the same object); a group is evaluated in one call when
+    f has a method `many(keys, xs) -> [fitness]` (the biped's fitness: one batch of worlds for
+    every population of the group, `problems.fitness.make_objective`), else request by request
+    through one jitted f(key, x) (or f's own `host` flag: numpy in and out).
+    """
+    out: list = [None] * len(requests)
+    groups: dict[int, list[int]] = {}
+    for i, r in enumerate(requests):
+        groups.setdefault(id(r.f), []).append(i)
+    for idx in groups.values():
+        f = requests[idx[0]].f
+        many = getattr(f, "many", None)
+        if many is not None:
+            values = many([requests[i].key for i in idx], [requests[i].x for i in idx])
+        else:
+            one = _jitted(f)
+            values = [one(requests[i].key, requests[i].x) for i in idx]
+        for i, v in zip(idx, values):
+            out[i] = v
+    return out
+
+
+class _Host:
+    """A numpy objective f(x) -> (pop,) as a request's f (served one request at a time)."""
+
+    def __init__(self, f: Callable):
+        self.f = f
+
+    def many(self, keys, xs):
+        return [jnp.asarray(np.asarray(self.f(np.asarray(x)))) for x in xs]
+
+
+@functools.lru_cache(maxsize=128)
+def _stages(method: Method, reevaluate: int):
+    """The jitted stages of a generation around its evaluations: ask (with the generation's
+    objective and re-evaluation keys), tell (with the re-evaluated pair), settle (with the
+    metrics). The same numbers as `compiled_generation` up to XLA's fusion choices."""
+
+    def ask(key, state):
+        k = generation_key(key, state.generation)
+        x, asked = method.ask(k, state)
+        keys = _reevaluation_keys(k, reevaluate) if reevaluate else None
+        return x, asked, objective_key(k), keys
+
+    def tell(x, fitness, asked):
+        state = method.tell(x, fitness, asked)
+        if not reevaluate:
+            return state, method.metrics(fitness, state)
+        return state, challenge(x, fitness, asked, state.best_f.dtype)
+
+    def settled(pair, scores, fitness, asked, state):
+        state = settle(pair, jnp.stack(scores), asked, state)
+        return state, method.metrics(fitness, state)
+
+    return jax.jit(ask), jax.jit(tell), jax.jit(settled)
+
+
+def stepped_generation(method: Method, f: Callable, reevaluate: int = 0) -> Callable:
+    """generation(key, state), a generator that yields its evaluations as `Request`s and
+    returns (state, metrics): ask, evaluate f on the population, tell; with reevaluate = k > 0
+    the incumbent and the generation's best on k fresh keys (`reevaluate_incumbent`).
+    Generation g of a run uses fold_in(key, g), g = state.generation."""
+    if reevaluate and not takes_key(f):
+        raise ValueError("reevaluate_best needs a noisy objective f(key, x); f takes no key")
+    ask, tell, settled = _stages(method, int(reevaluate))
+
     def generation(key, state):
-        x, state = method.ask(generation_key(key, state.generation), state)
-        fitness = jnp.asarray(np.asarray(f(np.asarray(x))))
-        state = method.tell_jit(x, fitness, state)
-        return state, _jitted_metrics(method.metrics)(fitness, state)
+        x, asked, k_obj, keys = ask(key, state)
+        (fitness,) = yield [Request(f, k_obj, x)]
+        state, extra = tell(x, fitness, asked)
+        if not reevaluate:
+            return state, extra
+        scores = yield [Request(f, k, extra) for k in keys]
+        return settled(extra, scores, fitness, asked, state)
 
     return generation
 
 
-def run_population(
+def population_search(
     method: Method,
     f: Callable,
     key,
@@ -261,8 +363,10 @@ def run_population(
     jit_objective: bool = True,
     reevaluate_best: int = 0,
     **loop,
-) -> SearchResult:
-    """`run_search` over the generations of a population method, keyed by the run's key.
+):
+    """The search (a generator of `Request`s returning a `SearchResult`, see `search_steps`)
+    over the generations of a population method, keyed by the run's key. `drive` runs one;
+    `optim.batch.run_batch` runs many in one batch.
 
     Args:
         method: the optimiser's ask / tell / metrics.
@@ -275,15 +379,15 @@ def run_population(
             (`reevaluate_incumbent`; needs a jax-traceable f(key, x)).
         **loop: the budgets, prepare, to_record and callback of `run_search`.
     """
-    if jit_objective:
-        # Same call as make_cmaes_generation(f) without re-evaluation: one cache entry.
-        extra = (int(reevaluate_best),) if reevaluate_best else ()
-        generation = compiled_generation(method, f, *extra)
-    elif reevaluate_best:
+    if reevaluate_best and not jit_objective:
         raise ValueError("reevaluate_best needs a jax-traceable objective (jit_objective=True)")
-    else:
-        generation = _host_generation(method, f)
-    return run_search(functools.partial(generation, key), state, **loop)
+    generation = stepped_generation(method, f if jit_objective else _Host(f), reevaluate_best)
+    return search_steps(functools.partial(generation, key), state, **loop)
+
+
+def run_population(method: Method, f: Callable, key, state, **kw) -> SearchResult:
+    """`population_search` run to its end (`drive`)."""
+    return drive(population_search(method, f, key, state, **kw))
 
 
 def record_from_metrics(metrics: dict) -> dict:
@@ -303,7 +407,28 @@ def plain_record(metrics: dict) -> dict:
     return record
 
 
-def run_search(
+def run_search(step: Callable, state, **loop) -> SearchResult:
+    """`search_steps` of a plain step(state) -> (state, metrics) (one jitted generation, the
+    gradient method's step), run to its end."""
+
+    def generation(state):
+        return step(state)
+        yield  # a generator that asks for no evaluation
+
+    return drive(search_steps(generation, state, **loop))
+
+
+def drive(search) -> SearchResult:
+    """Run one search (a generator of `Request` lists) to its end, serving every request."""
+    try:
+        requests = next(search)
+        while True:
+            requests = search.send(serve(requests))
+    except StopIteration as done:
+        return done.value
+
+
+def search_steps(
     step: Callable,
     state,
     *,
@@ -314,7 +439,10 @@ def run_search(
     to_record: Callable[[dict], dict] = plain_record,
     callback: Callable | None = None,
 ) -> SearchResult:
-    """Step a search until a budget, the target or the method itself ends it.
+    """A search: step it until a budget, the target or the method itself ends it.
+
+    A generator: it yields the `Request` lists of its generations and returns the
+    `SearchResult` (`drive` runs one search, `optim.batch.run_batch` many together).
 
     Before every generation, in this order: stop with "ftarget" once best_f <= ftarget; stop
     with "generations" or "max_evals" once a total budget (a resumed state counts its own
@@ -322,7 +450,8 @@ def run_search(
     budget is not used up, so max_evals may be overshot by less than one population.
 
     Args:
-        step: step(state) -> (state, metrics): one generation.
+        step: step(state), a generator of `Request` lists returning (state, metrics):
+            one generation (`stepped_generation`).
         state: the state to start from (fields generation, evaluations, best_x, best_f).
         generations: total generation budget (None: unlimited).
         max_evals: total evaluation budget (None: unlimited).
@@ -347,7 +476,7 @@ def run_search(
             state, reason = prepare(state)
             if reason is not None:
                 break
-        state, metrics = step(state)
+        state, metrics = yield from step(state)
         record = to_record(metrics)
         history.append(record)
         if callback is not None:

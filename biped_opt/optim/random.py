@@ -20,7 +20,9 @@ from biped_opt.optim.driver import (
     check_budget,
     compiled_generation,
     require_key,
-    run_population,
+    Search,
+    drive,
+    population_search,
     start_state,
 )
 
@@ -123,7 +125,7 @@ def make_random_generation(f: Callable) -> Callable:
     return compiled_generation(RANDOM, f)
 
 
-def run_random(
+def random_search(
     f: Callable,
     bounds: Bounds,
     popsize: int,
@@ -137,7 +139,7 @@ def run_random(
     jit_objective: bool = True,
     reevaluate_best: int = 0,
     dtype=None,
-) -> SearchResult:
+) -> Search:
     """Minimise f by uniform sampling in the box (a baseline for the other searches).
 
     Same budget, key, callback, resume and record conventions as `run_cmaes`.
@@ -157,13 +159,19 @@ def run_random(
         dtype: working float dtype.
 
     Returns:
-        `SearchResult`.
+        The search (`driver.search_steps`: `driver.drive` runs it to its `SearchResult`,
+        `optim.batch.run_batch` runs it with others in one batch).
     """
     require_key(key)
     check_budget(generations, max_evals)
     state = start_state(state, bounds, lambda: random_init(key, bounds, popsize, dtype=dtype))
-    return run_population(
+    return population_search(
         RANDOM, f, key, state, jit_objective=jit_objective, reevaluate_best=reevaluate_best,
         callback=callback,
         generations=generations, max_evals=max_evals, ftarget=ftarget,
     )
+
+
+def run_random(*args, **kwargs) -> SearchResult:
+    """`random_search` run to its end (`driver.drive`): the same arguments, the `SearchResult`."""
+    return drive(random_search(*args, **kwargs))

@@ -33,7 +33,9 @@ from biped_opt.optim.driver import (
     check_budget,
     record_from_metrics,
     require_key,
-    run_population,
+    Search,
+    drive,
+    population_search,
     start_state,
 )
 from biped_opt.optim.termination import stop_reasons
@@ -148,7 +150,7 @@ def _restart_or_stop(state: CMAState, *, key, restarts, bipop, restart_from):
     return cmaes_restart(k_restart, state, bipop=bipop, restart_from=restart_from), None
 
 
-def run_cmaes(
+def cmaes_search(
     f: Callable,
     x0: np.ndarray,
     sigma0: float,
@@ -173,7 +175,7 @@ def run_cmaes(
     tolconditioncov: float | None = None,
     tolstagnation: int | None = None,
     dtype=None,
-) -> SearchResult:
+) -> Search:
     """Minimise a batched objective over the box with CMA-ES and IPOP / BIPOP restarts.
 
     Each generation: ask (x = to_box(y)), evaluate, tell (NaN -> +inf), check the run's
@@ -216,7 +218,8 @@ def run_cmaes(
         tolfun, tolx, tolxup, tolconditioncov, tolstagnation, dtype: see `cmaes_init`.
 
     Returns:
-        `SearchResult` (best_x in the box, minimised best_f, ...).
+        The search (`driver.search_steps`: `driver.drive` runs it to its `SearchResult`,
+        `optim.batch.run_batch` runs it with others in one batch).
     """
     require_key(key)
     check_budget(generations, max_evals)
@@ -231,8 +234,13 @@ def run_cmaes(
     prepare = functools.partial(
         _restart_or_stop, key=key, restarts=restarts, bipop=bipop, restart_from=restart_from
     )
-    return run_population(
+    return population_search(
         CMAES, f, key, state, jit_objective=jit_objective, reevaluate_best=reevaluate_best,
         callback=callback, generations=generations, max_evals=max_evals, ftarget=ftarget,
         prepare=prepare, to_record=_cma_record,
     )
+
+
+def run_cmaes(*args, **kwargs) -> SearchResult:
+    """`cmaes_search` run to its end (`driver.drive`): the same arguments, the `SearchResult`."""
+    return drive(cmaes_search(*args, **kwargs))

@@ -50,10 +50,12 @@ from biped_opt.optim.driver import (
     SearchResult,
     check_budget,
     require_key,
-    run_population,
+    Search,
+    drive,
+    population_search,
     start_state,
 )
-from biped_opt.optim.restarts import run_cmaes
+from biped_opt.optim.restarts import cmaes_search
 
 #: Open-ES step size and learning rate: geometric decay per generation, down to this fraction
 #: of their initial values (see the module notes).
@@ -283,7 +285,7 @@ def _diverged(state: StrategyState):
     return state, None if bool(ok) else "nonfinite"
 
 
-def run_strategy(
+def strategy_search(
     name: str,
     f: Callable,
     x0: np.ndarray,
@@ -304,7 +306,7 @@ def run_strategy(
     state=None,
     jit_objective: bool = True,
     dtype=None,
-) -> SearchResult:
+) -> Search:
     """Minimise a batched objective over the box with a registered evolution strategy.
 
     The same loop, keys, budgets, callback, resume and record as `run_cmaes`: generation g
@@ -337,7 +339,8 @@ def run_strategy(
         dtype: working float dtype; None for JAX's default float.
 
     Returns:
-        `SearchResult` (best_x in the box, minimised best_f, ...).
+        The search (`driver.search_steps`: `driver.drive` runs it to its `SearchResult`,
+        `optim.batch.run_batch` runs it with others in one batch).
     """
     spec = get_strategy(name)
     require_key(key)
@@ -348,7 +351,7 @@ def run_strategy(
     if start_incumbent and not reevaluate_best:
         raise ValueError("start_incumbent needs reevaluate_best > 0")
     if spec.es_class is None:
-        return run_cmaes(f, x0, sigma0, bounds, popsize=popsize, restarts=restarts, bipop=bipop,
+        return cmaes_search(f, x0, sigma0, bounds, popsize=popsize, restarts=restarts, bipop=bipop,
                          key=key, state=state, dtype=dtype, start_incumbent=start_incumbent,
                          **loop)
     if restarts or bipop:
@@ -366,7 +369,12 @@ def run_strategy(
                         reevaluate_best=reevaluate_best)
     if strategy_name(state) != name:
         raise ValueError(f"the given state is a {strategy_name(state)} state, not {name}")
-    return run_population(strategy_method(config), f, key, state, prepare=_diverged, **loop)
+    return population_search(strategy_method(config), f, key, state, prepare=_diverged, **loop)
+
+
+def run_strategy(*args, **kwargs) -> SearchResult:
+    """`strategy_search` run to its end (`driver.drive`): the same arguments, the `SearchResult`."""
+    return drive(strategy_search(*args, **kwargs))
 
 
 def _state_class(spec: Strategy) -> type:

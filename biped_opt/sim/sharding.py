@@ -91,6 +91,30 @@ def pad_to_devices(batch: dict, multiple: int | None = None) -> tuple[dict, int]
     return _pad(batch, multiple or batch_multiple(), np)
 
 
+def pad_to(batch: dict, size: int) -> tuple[dict, int]:
+    """Pad every leaf (B, ...) to `size` >= B rows by repeating the last world; returns
+    (padded batch, B). numpy in, numpy out."""
+    n = len(next(iter(batch.values())))
+    if size < n:
+        raise ValueError(f"cannot pad a batch of {n} worlds to {size}")
+    return _pad(batch, size, np) if size != n else (batch, n)
+
+
+#: Worlds per call of a batched evaluation (`max_worlds`), per device: on the CPU about the
+#: batch of the best measured throughput (3.8 M steps/s at 4,096 worlds against 1.1 M at
+#: 16,384 on a 2-core x86 CPU, benchmarks/throughput.py), on a GPU the efficient range
+#: (915 M steps/s at 131,072 worlds on one H100, where a world's rollout holds a few hundred
+#: floats and no trace).
+MAX_WORLDS = {"cpu": 2048, "gpu": 131072}
+
+
+def max_worlds() -> int:
+    """Most worlds one batched evaluation runs in one call, over every local device (a
+    multiple of `batch_multiple()`): `MAX_WORLDS` of the platform per device."""
+    per = MAX_WORLDS["cpu" if jax.default_backend() == "cpu" else "gpu"]
+    return padded_size(per * n_devices())
+
+
 def pad_traced(batch: dict) -> tuple[dict, int]:
     """`pad_to_devices` inside a jitted function (JAX arrays, static shapes). On one host the
     jitted batch stays on one device (`constrain`), so whole `LANES` suffice; across processes
