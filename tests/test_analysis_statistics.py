@@ -142,6 +142,25 @@ def test_compare_needs_the_margin_in_the_objectives_direction():
     assert st.compare(np.nan, 0.01, "max") == "ties with"
 
 
+def test_interquartile_mean_cuts_a_quarter_at_each_end_and_its_interval_brackets_it():
+    r = st.interquartile_mean(np.arange(15.0))  # cut 3 at each end: mean of 3..11
+    assert r["n"] == 15 and r["iqm"] == pytest.approx(7.0)
+    assert 3.0 < r["low"] < 7.0 < r["high"] < 11.0
+    assert st.interquartile_mean(np.arange(15.0)) == r  # a fixed resampling generator
+    # Up to floor(n / 4) failed runs (mapped to a huge value) are cut: the IQM is the valid
+    # runs'; the upper bound comes from resamples holding more of them.
+    failed = st.interquartile_mean(np.r_[np.arange(12.0), [1e30] * 3])
+    assert failed["iqm"] == pytest.approx(7.0) and failed["high"] > 1e20
+    # A normal sample: the interval about the IQM is near +-2 of its standard errors (a
+    # midmean's SE at n = 400 is about 1.09 / sqrt(n) = 0.055: width about 0.21).
+    big = st.interquartile_mean(np.random.default_rng(1).normal(size=400))
+    assert big["low"] < big["iqm"] < big["high"]
+    assert 0.15 < big["high"] - big["low"] < 0.30
+    one = st.interquartile_mean([2.0])
+    assert one["iqm"] == 2.0 and math.isnan(one["low"]) and math.isnan(one["high"])
+    with pytest.raises(ValueError, match="finite"):
+        st.interquartile_mean([1.0, np.inf])
+
 def test_the_module_imports_no_jax():
     src = pathlib.Path(st.__file__).read_text()
     names = {a.name.split(".")[0] for n in ast.walk(ast.parse(src))

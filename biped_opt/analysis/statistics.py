@@ -24,6 +24,10 @@ each column by naming the function here. The definitions:
   `gait`; a failure class (`FAILED_CLASSES`) has none.
 - across_seeds: the median and interquartile range of one value over independent searches
   (seeds), NaN entries (a seed without a valid best) left out.
+- interquartile_mean: the mean of the middle half of one value over independent searches
+  (scipy's trim_mean, 25 % cut at each end) with a 95 % percentile-bootstrap interval over the
+  searches (resampled with replacement), rliable's recommended summary of few runs (Agarwal
+  et al. 2021).
 - paired_difference / compare: a statistic of one design minus another's on the same samples,
   with its paired jackknife standard error; "beats" needs the difference above `MARGIN_SE`
   standard errors.
@@ -259,3 +263,50 @@ def across_seeds(values) -> dict[str, float]:
         return {"n": 0, "median": np.nan, "q25": np.nan, "q75": np.nan}
     q25, med, q75 = np.percentile(v, [25, 50, 75])
     return {"n": int(len(v)), "median": float(med), "q25": float(q25), "q75": float(q75)}
+
+
+#: Share of the values cut at each end for the interquartile mean.
+IQM_CUT = 0.25
+#: Bootstrap resamples of `interquartile_mean` (rliable draws 2,000 for its intervals too).
+BOOTSTRAP_RESAMPLES = 2000
+
+
+def interquartile_mean(values, confidence: float = 0.95, n_resamples: int = BOOTSTRAP_RESAMPLES,
+                       seed: int = 0) -> dict[str, float]:
+    """Interquartile mean (IQM) of one value over independent runs, with a bootstrap interval.
+
+    The IQM is `scipy.stats.trim_mean(values, 0.25)`: the mean of what remains after cutting
+    floor(n / 4) values at each end (rliable's recommended point estimate for few runs: robust
+    to a quarter of outliers, less noisy than the median). The interval is the percentile
+    bootstrap (`scipy.stats.bootstrap`, method "percentile" as rliable's) of that statistic
+    over the runs resampled with replacement, with a fixed generator (`seed`), so a table
+    redrawn from the same values has the same interval. Every value must be finite: a caller
+    maps a failed run to a value worse than every valid one (the IQM then stays that of the
+    valid runs while at most floor(n / 4) fail).
+
+    Args:
+        values: (n,) one value per run (seed), any direction.
+        confidence: the interval's coverage.
+        n_resamples: bootstrap resamples.
+        seed: seed of the resampling generator.
+
+    Returns:
+        {"n", "iqm", "low", "high"}; low and high NaN for fewer than 2 runs.
+    """
+    import scipy.stats
+
+    v = np.asarray(values, float).reshape(-1)
+    if not len(v):
+        return {"n": 0, "iqm": np.nan, "low": np.nan, "high": np.nan}
+    if not np.all(np.isfinite(v)):
+        raise ValueError("interquartile_mean needs finite values (map a failed run to a "
+                         "finite value worse than every valid one)")
+    iqm = float(scipy.stats.trim_mean(v, IQM_CUT))
+    if len(v) < 2:
+        return {"n": 1, "iqm": iqm, "low": np.nan, "high": np.nan}
+    res = scipy.stats.bootstrap(
+        (v,), lambda x, axis: scipy.stats.trim_mean(x, IQM_CUT, axis=axis), vectorized=True,
+        n_resamples=n_resamples, confidence_level=confidence, method="percentile",
+        rng=np.random.default_rng(seed))
+    low, high = res.confidence_interval
+    return {"n": int(len(v)), "iqm": iqm, "low": float(low), "high": float(high)}
