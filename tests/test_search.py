@@ -219,7 +219,8 @@ def test_resume_with_only_the_name_continues_and_corrupt_checkpoints_exit_2(tmp_
     (["--scale", "cubic"], "cubic"), (["--engine", "bullet"], "bullet"),
     (["--pairs", "0", "--method", "smoothed"], "--pairs"),
     (["--es-fraction", "1.5", "--method", "hybrid"], "--es-fraction"),
-    (["--smooth-sigma", "0", "--method", "smoothed"], "--smooth-sigma")])
+    (["--smooth-sigma", "0", "--method", "smoothed"], "--smooth-sigma"),
+    (["--seeds", "0"], "--seeds=0"), (["--seeds", "5000"], "1..1024")])
 def test_new_flags_exit_2_with_one_line(flags, word, capsys):
     assert word in _error(capsys, flags)
 
@@ -277,3 +278,32 @@ def test_resumed_snes_search_equals_an_uninterrupted_one(tmp_path, monkeypatch):
     assert full["evaluations"] == cut["evaluations"] >= 8
     conf = json.loads((tmp_path / "cut" / "config.json").read_text())
     assert conf["strategy"] == "snes" and conf["restarts"] == 0 and conf["scale"] == "log"
+
+
+def test_seeds_in_one_batch_equal_single_searches_and_resume_exactly(tmp_path, monkeypatch):
+    """--seeds 3: one batch of three searches; each seed's history is bit for bit that of the
+    seed's own search, the table ranks every seed's best against the preset on one fresh draw,
+    best.json names the seed it took; interrupted and resumed, the batch ends the same."""
+    import pandas as pd
+
+    monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path / "cache"))
+    base = ["--objective", "speed", "--gait", "any", "--fix", "S", "--out", str(tmp_path), *TINY]
+    assert search.main([*base, "--name", "three", "--seeds", "3"]) == 0
+    assert search.main([*base, "--name", "one", "--seed", "1"]) == 0
+    hist = pd.read_csv(tmp_path / "three" / "history.csv")
+    assert sorted(hist["seed"].unique()) == [0, 1, 2]
+    mine = hist[hist["seed"] == 1].drop(columns="seed").reset_index(drop=True)
+    assert mine.equals(pd.read_csv(tmp_path / "one" / "history.csv"))
+    final = pd.read_csv(tmp_path / "three" / "final.csv")
+    assert list(final["candidate"]) == [f"best found (seed {i})" for i in range(3)] + ["paper walk"]
+    assert final["verdict"].iloc[-1] == "reference"
+    best = json.loads((tmp_path / "three" / "best.json").read_text())
+    col = next(c for c in final.columns if c.startswith("speed ("))
+    valid = final.iloc[:-1][final["speed_tier"].iloc[:-1] == 0]
+    assert best["seed"] == int(valid.loc[valid[col].idxmax(), "seed"])
+    assert best["value_on_fresh_samples"] == pytest.approx(float(valid[col].max()), rel=1e-6)
+    assert search.main([*base, "--name", "cut", "--seeds", "3", "--stop-after", "1"]) == 0
+    assert not (tmp_path / "cut" / "best.json").exists()
+    assert search.main([*base, "--name", "cut", "--resume"]) == 0
+    assert pd.read_csv(tmp_path / "cut" / "history.csv").equals(hist)
+    assert json.loads((tmp_path / "cut" / "best.json").read_text())["params"] == best["params"]
