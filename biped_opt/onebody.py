@@ -50,6 +50,12 @@ def parser():
     p.add_argument("--popsize", type=int, default=D.popsize,
                    help="CMA-ES population (default 4+3 ln 18)")
     p.add_argument("--restarts", type=int, default=D.restarts, help="IPOP restarts (default 2)")
+    p.add_argument("--seeds", type=int, default=D.seeds, metavar="N",
+                   help="independent searches (seeds --seed, --seed + 1, ...; each its own "
+                        "--budget and --restarts) in one batch: every generation's rollouts of "
+                        "all of them run together; the body kept is the best of their bests on "
+                        f"fresh samples, searches.csv lists them (default {D.seeds}, at most "
+                        f"{exp.MAX_SEEDS})")
     p.add_argument("--sigma0", type=float, default=D.sigma0,
                    help="initial step, fraction of bounds (default 0.15)")
     cli.add_rollout_args(p, duration=D.duration, frictions=D.frictions,
@@ -91,11 +97,15 @@ def main(argv=None) -> int:
         cli.setup_jax()
         if cfg.budget is None:
             cfg = dataclasses.replace(cfg, budget=exp.default_budget())
-        bar = cli.progress(cfg.budget, "one body", "cand")
+        total = cfg.budget * cfg.seeds
+        bar = cli.progress(total, "one body", "cand")
+        spent: dict[int, int] = {}
 
         def progress(rec):
-            bar.n = min(int(rec["evaluations"]), cfg.budget)
-            bar.set_postfix(best=f"{rec['best']:.3g}")
+            spent[rec["seed"]] = int(rec["evaluations"])
+            bar.n = min(sum(spent.values()), total)
+            bar.set_postfix(best=f"{rec['best']:.3g}",
+                            **({"searches": cfg.seeds} if cfg.seeds > 1 else {}))
             bar.refresh()
 
         run = exp.run_onebody(cfg, a.out, resume=a.resume, fresh=a.fresh, progress_fn=progress,

@@ -147,9 +147,10 @@ def test_walk_and_run_files_of_a_body_that_does_not_qualify_say_so(tmp_path, mon
 
     x0 = onebody.start_point()
 
-    def fake_cmaes(f, x, sigma0, bounds, callback=None, **kw):
+    def fake_cmaes(f, x, sigma0, bounds, callback=None, **kw):  # a search asking for nothing
         callback(None, {"generation": 1, "best": 0.5, "gen_best": 0.5, "evaluations": 4})
         return types.SimpleNamespace(best_x=x0, best_f=0.5, evaluations=4, stop_reason="fake")
+        yield
 
     def fake_transition(cfg, walk, run, fr, n=21):
         s = np.repeat([0.0, 1.0], 3)
@@ -159,8 +160,9 @@ def test_walk_and_run_files_of_a_body_that_does_not_qualify_say_so(tmp_path, mon
                              "gait": ["walk"] * 3 + ["run", "fall", "fall"]})
 
     monkeypatch.setattr(onebody, "make_fitness", lambda *a, **k: None)
-    monkeypatch.setattr(onebody.optim, "run_cmaes", fake_cmaes)
-    monkeypatch.setattr(onebody.RunLog, "add", lambda self, st, rec: self.history.append(rec))
+    monkeypatch.setattr(onebody.optim, "cmaes_search", fake_cmaes)
+    monkeypatch.setattr(onebody.RunLog, "add",
+                        lambda self, st, rec: self.history.append(rec) or rec)
     monkeypatch.setattr(onebody, "transition", fake_transition)
     monkeypatch.setattr(onebody.viz, "transition_figure", lambda *a, **k: None)
     cfg = onebody.OneBodyConfig(budget=4, frictions=3, duration=0.1, no_floquet=True)
@@ -178,3 +180,28 @@ def test_walk_and_run_files_of_a_body_that_does_not_qualify_say_so(tmp_path, mon
         assert saved["qualifies"] is False and saved["params"] == pytest.approx(d)
         loaded = params.load_params_file(tmp_path / f"{label}.json")  # `simulate --params`
         assert loaded["C.B"] == pytest.approx(d["C.B"])
+
+
+def test_seeds_run_in_one_batch_and_each_equals_its_own_search(tmp_path, monkeypatch):
+    """--seeds 2: both searches in one batch; the second seed's history is bit for bit the
+    single search of that seed; searches.csv ranks both bests on one fresh draw and best.json
+    names the seed kept."""
+    import json
+
+    import pandas as pd
+
+    monkeypatch.setattr(onebody, "transition", lambda cfg, walk, run, fr, n=21: pd.DataFrame(
+        {"s": [0.0, 1.0], "speed": [0.3, 0.7], "fell": [False] * 2, "diverged": [False] * 2,
+         "gait": ["walk", "run"]}))
+    monkeypatch.setattr(onebody.viz, "transition_figure", lambda *a, **k: None)
+    small = dict(budget=8, popsize=4, frictions=2, duration=0.3, no_floquet=True, periodic=False)
+    onebody.run_onebody(onebody.OneBodyConfig(**small, seeds=2), tmp_path / "two")
+    onebody.run_onebody(onebody.OneBodyConfig(**small, seed=1), tmp_path / "one")
+    hist = pd.read_csv(tmp_path / "two" / "history.csv")
+    mine = hist[hist["seed"] == 1].drop(columns="seed").reset_index(drop=True)
+    alone = pd.read_csv(tmp_path / "one" / "history.csv").drop(columns="wall_s")
+    assert mine.drop(columns="wall_s").equals(alone)
+    searches = pd.read_csv(tmp_path / "two" / "searches.csv")
+    assert list(searches["seed"]) == [0, 1] and searches["chosen"].sum() == 1
+    kept = int(searches.loc[searches["fresh_fitness"].idxmin(), "seed"])
+    assert json.loads((tmp_path / "two" / "best.json").read_text())["seed"] == kept

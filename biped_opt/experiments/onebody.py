@@ -39,6 +39,7 @@ S_NAMES = params.S_NAMES
 C_NAMES = params.C_NAMES
 NAMES = S_NAMES + tuple(f"C1.{n[2:]}" for n in C_NAMES) + tuple(f"C2.{n[2:]}" for n in C_NAMES)
 GAITS = ("walk", "run")  # C1, C2
+MAX_SEEDS = 256  # most searches one --seeds run holds
 PERIODIC_RESIDUAL = 1e-3  # max |P(z) - z| of a period-one orbit in the float32 fitness (m, rad, m/s)
 
 
@@ -50,7 +51,9 @@ class OneBodyConfig:
     candidate and gait), duration (s), seed, no_floquet (skip the multipliers), periodic (the
     periodicity tiers in the fitness, module docstring), seed_front (a
     Pareto map's folder to seed the start from, or None), engine (the simulator's, "planar" or
-    "mjx"; None: the simulator's default, planar)."""
+    "mjx"; None: the simulator's default, planar), seeds (independent searches with seeds
+    seed, seed + 1, ..., each its own budget and IPOP restarts, in one batch,
+    `optim.run_batch`; the body kept is the best of their bests on fresh samples)."""
 
     budget: int | None = None
     popsize: int | None = None
@@ -63,9 +66,12 @@ class OneBodyConfig:
     periodic: bool = True
     seed_front: str | None = None
     engine: str | None = None
+    seeds: int = 1
 
     def __post_init__(self):
         cli.check_engine(self.engine)
+        if not 1 <= self.seeds <= MAX_SEEDS:
+            raise ParamError(f"--seeds={self.seeds} is out of range; allowed: 1..{MAX_SEEDS}")
         for flag, v in (("--budget", 1 if self.budget is None else self.budget),
                         ("--frictions", self.frictions)):
             if v < 1:
@@ -77,8 +83,12 @@ class OneBodyConfig:
 
     def record(self) -> dict:
         """What the checkpoint hashes: the fields, the model and the engine resolved (None and
-        "planar" are one engine; a resume on another engine is refused)."""
-        return {**dataclasses.asdict(self), "model": repr(model.Geometry()),
+        "planar" are one engine; a resume on another engine is refused); seeds only when
+        several (a single search's record is unchanged)."""
+        fields = dataclasses.asdict(self)
+        if self.seeds == 1:
+            del fields["seeds"]
+        return {**fields, "model": repr(model.Geometry()),
                 "jacobian": sim.SimConfig.jacobian, "engine": self.sim_config().engine}
 
     def sim_config(self) -> sim.SimConfig:
@@ -132,24 +142,31 @@ def start_point() -> np.ndarray:
     return np.array([r[n] for n in S_NAMES] + [w[n] for n in C_NAMES] + [r[n] for n in C_NAMES])
 
 
+def _designs(x) -> dict:
+    """The designs of candidates x (pop, 18), ordered (candidate, gait): the springs twice,
+    then C1 and C2 in turn."""
+    designs = {n: jnp.repeat(x[:, i], 2) for i, n in enumerate(S_NAMES)}
+    for j, n in enumerate(C_NAMES):
+        designs[n] = jnp.stack([x[:, 12 + j], x[:, 15 + j]], axis=1).reshape(-1)
+    return designs
+
+
 def make_fitness(cfg: sim.SimConfig, n_friction: int, periodic: bool = True) -> Callable:
     """The fitness f(key, x (pop, 18)) -> (pop,) of the module docstring (minimised); key
     draws the generation's friction samples, the same for every candidate and both gaits;
-    `periodic` adds the periodicity tiers (one Floquet analysis per candidate and gait)."""
+    `periodic` adds the periodicity tiers (one Floquet analysis per candidate and gait).
+    f.many serves many searches' requests in one batch of worlds (`fitness.Many`)."""
 
-    def f(key, x):
+    def worlds(key, x):
+        return batches.cross(_designs(x), batches.friction_samples(key, n_friction))
+
+    def score(x, m):
         pop = x.shape[0]
-        fr = batches.friction_samples(key, n_friction)
-        # Designs ordered (candidate, gait): the springs twice, then C1 and C2 in turn.
-        designs = {n: jnp.repeat(x[:, i], 2) for i, n in enumerate(S_NAMES)}
-        for j, n in enumerate(C_NAMES):
-            designs[n] = jnp.stack([x[:, 12 + j], x[:, 15 + j]], axis=1).reshape(-1)
-        m = sim.evaluate_sharded(cfg, batches.cross(designs, fr))
         m = {k: v.reshape(pop, 2, n_friction) for k, v in m.items()}
         g = metrics.classify_index(m, cfg.metric)
         total = 0.0
         if periodic:
-            mult = periodicity_tier(cfg, designs, x.dtype).reshape(pop, 2)
+            mult = periodicity_tier(cfg, _designs(x), x.dtype).reshape(pop, 2)
         for j, gait in enumerate(GAITS):
             mj = {k: v[:, j] for k, v in m.items()}
             args = (mj["speed"], mj["fell"], mj["diverged"], jnp)
@@ -159,6 +176,10 @@ def make_fitness(cfg: sim.SimConfig, n_friction: int, periodic: bool = True) -> 
                 + 10.0 * statistics.score_spread(*args)
         return total
 
+    def f(key, x):
+        return score(x, sim.evaluate_sharded(cfg, worlds(key, x)))
+
+    f.many = fitness.Many(cfg, worlds, score)
     return f
 
 
@@ -269,13 +290,36 @@ def run_onebody(cfg: OneBodyConfig, out_dir, *, resume: bool = False, fresh: boo
                        out / "seeds")
         on_seeded(f"seeded from {cfg.seed_front}: {len(pairs)} pairings of stable front members, "
                   f"best fitness {np.nanmin(vals):.3f}")
-    res = optim.run_cmaes(f, x0, cfg.sigma0, optim.Bounds(lo, hi), popsize=cfg.popsize,
-                          max_evals=cfg.budget, restarts=cfg.restarts,
-                          key=jax.random.PRNGKey(cfg.seed),
-                          callback=lambda st, rec: progress_fn(log.add(st, rec)),
-                          state=log.state, restart_from="x0")
+    seeds = [cfg.seed + i for i in range(cfg.seeds)]
+    logs = [log] + [RunLog(ck, resume, part=f"state.seed{sd}") for sd in seeds[1:]]
+
+    def callback_of(i):
+        return lambda st, rec: progress_fn({**logs[i].add(st, rec), "seed": seeds[i]})
+
+    searches = [optim.cmaes_search(f, x0, cfg.sigma0, optim.Bounds(lo, hi), popsize=cfg.popsize,
+                                   max_evals=cfg.budget, restarts=cfg.restarts,
+                                   key=jax.random.PRNGKey(sd), callback=callback_of(i),
+                                   state=logs[i].state, restart_from="x0")
+                for i, sd in enumerate(seeds)]
+    results = optim.run_batch(searches)
+    chosen = 0
+    if cfg.seeds > 1:
+        # Every seed's best on one fresh draw of frictions (with the periodicity tiers).
+        key = jax.random.PRNGKey(cfg.seed + 2000)
+        xs = np.stack([r.best_x for r in results])
+        fresh = np.asarray(f.many([key], [jnp.asarray(xs, jnp.float32)])[0], float)
+        chosen = int(np.argmin(np.where(np.isfinite(fresh), fresh, np.inf)))
+        io.write_table(pd.DataFrame({
+            "seed": seeds, "search_best_fitness": [r.best_f for r in results],
+            "fresh_fitness": fresh, "evaluations": [r.evaluations for r in results],
+            "stop_reason": [r.stop_reason for r in results],
+            "chosen": [i == chosen for i in range(cfg.seeds)]}), out / "searches")
+        log = logs[chosen]
+    res = results[chosen]
     walk, run = split(res.best_x)
-    io.write_table(pd.DataFrame(log.history), out / "history")
+    hist = [pd.DataFrame(lg.history).assign(seed=sd) for lg, sd in zip(logs, seeds)]
+    io.write_table(pd.concat(hist, ignore_index=True) if cfg.seeds > 1
+                   else pd.DataFrame(log.history), out / "history")
     tr = transition(scfg, walk, run, batches.sample_friction(jax.random.PRNGKey(cfg.seed + 1000),
                                                              cfg.frictions))
     io.write_table(tr, out / "transition")
@@ -292,10 +336,13 @@ def run_onebody(cfg: OneBodyConfig, out_dir, *, resume: bool = False, fresh: boo
                                       "C2": {k: run[k] for k in C_NAMES},
                                       "fitness": res.best_f, "evaluations": res.evaluations,
                                       "fresh_samples": ends, "floquet": mult,
-                                      "qualifies": qualifies, **cli.environment()})
+                                      "qualifies": qualifies,
+                                      **({"seed": seeds[chosen]} if cfg.seeds > 1 else {}),
+                                      **cli.environment()})
     viz.transition_figure(tr, out / "transition.png",
                           f"one body, control C1 -> C2 ({cli.device_name()})")
-    lines = [f"one-body search: {res.evaluations} candidates on {cli.device_name()} in "
+    of = f"seed {seeds[chosen]} of {cfg.seeds} searches in one batch, " if cfg.seeds > 1 else ""
+    lines = [f"one-body search: {of}{res.evaluations} candidates on {cli.device_name()} in "
              f"{log.wall_s():.0f} s; "
              + ("FOUND a body that walks (C1) and runs (C2), both stable"
                 if qualifies else "no candidate qualified; closest shown")]

@@ -100,44 +100,32 @@ def make_objective(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
         return value(u)
 
     if gradient_cfg is None:
-        f.many = _Many(cfg, space, obj, settings, n_friction, const, ranges)
+        f.many = _many(cfg, space, obj, settings, n_friction, const, ranges)
     return f
 
 
-class _Many:
-    """`make_objective`'s f for many requests at once: many(keys, us) -> [(pop,) fitness].
+class Many:
+    """A fitness for many requests at once: many(keys, us) -> [(pop,) fitness], as
+    `optim.driver.serve` calls it (`make_objective`'s f and the one-body fitness carry one).
 
-    Every request's worlds (its designs x its friction samples) are concatenated into one
-    batch, evaluated by `sim.evaluate_np` (over every device, in calls of at most
-    `sharding.max_worlds()` worlds) and split back; each request is then scored as f scores
-    it. A world's numbers do not depend on the batch it runs in (`sim.sharding`), so a search
-    served here alone or with others gets the same fitness bit for bit. A batch reuses the
-    smallest program already compiled that holds it (the rest padded), so a batch that
-    shrinks, a search of many having finished, does not compile again.
+    `worlds(key, u) -> {name: (n,)}` builds a request's worlds (its designs x its friction
+    samples), `score(u, m) -> (pop,)` scores them from their metrics {name: (n,)}; both are
+    jitted here. Every request's worlds are concatenated into one batch, evaluated by
+    `sim.evaluate_np` (over every device, in calls of at most `sharding.max_worlds()` worlds)
+    and split back. A world's numbers do not depend on the batch it runs in (`sim.sharding`),
+    so a search served here alone or with others gets the same fitness bit for bit. A batch
+    reuses the smallest program already compiled that holds it (the rest padded), so a batch
+    that shrinks, a search of many having finished, does not compile again.
     """
 
-    def __init__(self, cfg, space, obj, settings, n_friction, const, ranges):
-        fixed = {k: float(v) for k, v in space.fixed.items()}
+    def __init__(self, cfg: sim.SimConfig, worlds: Callable, score: Callable):
         self.cfg = cfg
         self.sizes: list[int] = []
-
-        def worlds(key, u):
-            fr = _draw(key, n_friction, const, ranges)
-            return batches.cross(batches.designs_from_x(space.to_physical(u), space.names, fixed),
-                                 fr)
-
-        def score(u, m):
-            m = {k: v.reshape(u.shape[0], -1) for k, v in m.items()}
-            if obj.name == "floquet":
-                designs = batches.designs_from_x(space.to_physical(u), space.names, fixed)
-                m = _with_multiplier(cfg, m, designs, ranges, u.dtype)
-            return objectives.fitness(obj, m, metrics.classify_index(m, cfg.metric), settings)
-
         self.worlds, self.score = jax.jit(worlds), jax.jit(score)
 
     def __call__(self, keys, us) -> list:
         parts = [jax.device_get(self.worlds(k, u)) for k, u in zip(keys, us)]
-        counts = [len(p["mu_stick"]) for p in parts]
+        counts = [len(next(iter(p.values()))) for p in parts]
         flat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         m = self.rollouts(flat)
         out, at = [], 0
@@ -150,24 +138,43 @@ class _Many:
         """`sim.evaluate_np` of `batch` (without the gait names), in calls of at most
         `sharding.max_worlds()` worlds, each padded to a size compiled before where one holds
         it."""
-        n = len(batch["mu_stick"])
+        n = len(next(iter(batch.values())))
         cap = sharding.max_worlds()
         out = []
         for lo in range(0, n, cap):
             part = {k: v[lo:lo + cap] for k, v in batch.items()}
-            size = self.size_for(len(part["mu_stick"]))
-            padded, k = sharding.pad_to(part, size)
+            padded, k = sharding.pad_to(part, self.size_for(min(cap, n - lo)))
             m = sim.evaluate_np(self.cfg, padded)
             out.append({key: v[:k] for key, v in m.items() if key != "gait"})
         return {k: np.concatenate([o[k] for o in out]) for k in out[0]}
 
     def size_for(self, n: int) -> int:
+        """The batch size n worlds run at: the smallest compiled size that holds them, else
+        n padded to whole `sharding.LANES` per device (then compiled)."""
         fits = [s for s in self.sizes if s >= n]
         if fits:
             return min(fits)
         size = sharding.padded_size(n)
         self.sizes.append(size)
         return size
+
+
+def _many(cfg, space, obj, settings, n_friction, const, ranges) -> Many:
+    """`make_objective`'s f as a `Many`."""
+    fixed = {k: float(v) for k, v in space.fixed.items()}
+
+    def worlds(key, u):
+        fr = _draw(key, n_friction, const, ranges)
+        return batches.cross(batches.designs_from_x(space.to_physical(u), space.names, fixed), fr)
+
+    def score(u, m):
+        m = {k: v.reshape(u.shape[0], -1) for k, v in m.items()}
+        if obj.name == "floquet":
+            designs = batches.designs_from_x(space.to_physical(u), space.names, fixed)
+            m = _with_multiplier(cfg, m, designs, ranges, u.dtype)
+        return objectives.fitness(obj, m, metrics.classify_index(m, cfg.metric), settings)
+
+    return Many(cfg, worlds, score)
 
 
 def make_fidelity_objective(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
