@@ -77,9 +77,11 @@ TABLES: dict[str, tuple[str, str]] = {
     "preset": ("text", "a paper preset's name (walk or run)"),
     "label": ("text", "pareto (points, front): the preset's name on a preset row, empty otherwise"),
     "device": ("text", "the device the numbers were computed on (`cli.device_name`)"),
-    "wall_s": ("s", "wall-clock seconds: of the run so far (one_body history), of the search "
-                    "up to the checkpoint after compilation (compare_methods), of one step "
-                    "(results/gpu/*_timings)"),
+    "wall_s": ("s", "wall-clock seconds: of the run so far (one_body history), of one step "
+                    "(results/gpu/*_timings); compare_methods: of the search's batch up to the "
+                    "checkpoint, compilation included, where batch_searches > 1 (the batch's "
+                    "searches share one clock), of the search alone after compilation where "
+                    "it is 1 (comparison_summary: the median over seeds)"),
     "step": ("text", "results/gpu/*_timings: the benchmark script's step (a command it timed)"),
     "rc": ("-", "results/gpu/*_timings: the step's exit status (0: success)"),
     # Optimiser histories: search history, one_body history (`optim.driver.SearchResult`)
@@ -143,6 +145,32 @@ TABLES: dict[str, tuple[str, str]] = {
                                             "the held-out samples (minimised)"),
     "preset_heldout_value": ("objective", "compare_methods: the start preset's value there, in "
                                           "the objective's direction and unit"),
+    "batch_searches": ("count", "compare_methods: searches of the batch the search ran in "
+                                "(`optim.run_batch`; 1: run alone; comparison_summary: the "
+                                "largest)"),
+    "n_seeds": ("count", "compare_methods summary: seeds (searches) the statistics are over"),
+    "n_valid": ("count", "compare_methods summary: seeds whose incumbent is valid (tier 0) on "
+                         "the held-out samples"),
+    "iqm_fitness": ("objective", "compare_methods summary: interquartile mean over seeds of "
+                                 "heldout_fitness (minimised; a penalised or missing value "
+                                 "ranked below every valid one; inf where the IQM holds one; "
+                                 "`analysis.statistics.interquartile_mean`)"),
+    "ci_low_fitness": ("objective", "compare_methods summary: lower (better) end of the IQM's "
+                                    "95 % percentile-bootstrap interval over seeds (minimised; "
+                                    "inf as iqm_fitness)"),
+    "ci_high_fitness": ("objective", "compare_methods summary: upper (worse) end of that "
+                                     "interval (minimised; inf where a resample at the bound "
+                                     "holds a penalised seed in its middle half)"),
+    "iqm_value": ("objective", "compare_methods summary: iqm_fitness in the objective's own "
+                               "direction and unit (NaN where inf)"),
+    "ci_best_value": ("objective", "compare_methods summary: the interval's better end in the "
+                                   "objective's own direction and unit (NaN where inf)"),
+    "ci_worst_value": ("objective", "compare_methods summary: the interval's worse end in the "
+                                    "objective's own direction and unit (NaN where inf)"),
+    "targets_reached": ("-", "compare_methods summary: share of (seed, target) pairs whose "
+                             "incumbent reaches the target on the held-out samples, 10 targets "
+                             "from the start preset's value to the best any search reached "
+                             "(the COCO-style ECDF at that checkpoint)"),
     # pareto: points, front, archive, presets, refresh, summary; recheck_front
     "point_id": ("-", "pareto: index of the design point (the presets follow the map's points)"),
     "source": ("text", "pareto: sobol (the Sobol design), archive (a MAP-Elites mutant) or "

@@ -25,7 +25,7 @@ _ONE = jax.jit(_noisy_sphere)
 
 
 class Batched:
-    """The noisy sphere with `many`: records the requests of every call."""
+    """The noisy sphere with `many` (itself): records the requests of every call."""
 
     def __init__(self):
         self.calls = []
@@ -33,9 +33,9 @@ class Batched:
     def __call__(self, key, x):
         return _noisy_sphere(key, x)
 
-    def many(self, keys, xs):
-        self.calls.append([int(x.shape[0]) for x in xs])
-        return [_ONE(k, x) for k, x in zip(keys, xs)]
+    def many(self, requests):
+        self.calls.append([int(r.x.shape[0]) for r in requests])
+        return [_ONE(r.key, r.x) for r in requests]
 
 
 def _searches(f, budgets, seeds=(0, 1, 2), callback=None):

@@ -155,7 +155,7 @@ def make_fitness(cfg: sim.SimConfig, n_friction: int, periodic: bool = True) -> 
     """The fitness f(key, x (pop, 18)) -> (pop,) of the module docstring (minimised); key
     draws the generation's friction samples, the same for every candidate and both gaits;
     `periodic` adds the periodicity tiers (one Floquet analysis per candidate and gait).
-    f.many serves many searches' requests in one batch of worlds (`fitness.Many`)."""
+    Batchable (`fitness.batched`): many searches' requests run as one batch of worlds."""
 
     def worlds(key, x):
         return batches.cross(_designs(x), batches.friction_samples(key, n_friction))
@@ -179,8 +179,7 @@ def make_fitness(cfg: sim.SimConfig, n_friction: int, periodic: bool = True) -> 
     def f(key, x):
         return score(x, sim.evaluate_sharded(cfg, worlds(key, x)))
 
-    f.many = fitness.Many(cfg, worlds, score)
-    return f
+    return fitness.batched(f, cfg, worlds, score)
 
 
 def periodicity_tier(cfg: sim.SimConfig, designs: dict, dtype) -> jax.Array:
@@ -307,7 +306,8 @@ def run_onebody(cfg: OneBodyConfig, out_dir, *, resume: bool = False, fresh: boo
         # Every seed's best on one fresh draw of frictions (with the periodicity tiers).
         key = jax.random.PRNGKey(cfg.seed + 2000)
         xs = np.stack([r.best_x for r in results])
-        fresh = np.asarray(f.many([key], [jnp.asarray(xs, jnp.float32)])[0], float)
+        fresh = np.asarray(optim.serve([optim.Request(f, key, jnp.asarray(xs, jnp.float32))])[0],
+                           float)
         chosen = int(np.argmin(np.where(np.isfinite(fresh), fresh, np.inf)))
         io.write_table(pd.DataFrame({
             "seed": seeds, "search_best_fitness": [r.best_f for r in results],

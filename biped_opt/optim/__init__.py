@@ -62,6 +62,7 @@ from biped_opt.optim.driver import (
     Search,
     SearchResult,
     drive,
+    serve,
     reevaluate_incumbent,
     with_start_incumbent,
 )
@@ -108,6 +109,7 @@ __all__ = [
     "Search",
     "Request",
     "drive",
+    "serve",
     "run_batch",
     "cmaes_search",
     "strategy_search",

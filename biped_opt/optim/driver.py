@@ -259,8 +259,8 @@ class Request(NamedTuple):
     """One evaluation a search asks for: f(key, x) -> (n,) fitness of x (n, dim).
 
     A search is a generator that yields lists of requests and receives their fitness (a list
-    of (n,) arrays, in order) back (`drive`, `optim.batch.run_batch`); requests of one f from
-    many searches are served together when f has a `many` method (`serve`).
+    of (n,) arrays, in order) back (`drive`, `optim.batch.run_batch`); requests of many
+    searches are served together where their fs share a `many` (`serve`).
     """
 
     f: Callable
@@ -276,20 +276,19 @@ def _jitted(f: Callable) -> Callable:
 def serve(requests: list[Request]) -> list:
     """The fitness of every request, in order.
 
-    Requests are grouped by their f (the same object); a group is evaluated in one call when
-    f has a method `many(keys, xs) -> [fitness]` (the biped's fitness: one batch of worlds for
-    every population of the group, `problems.fitness.make_objective`), else request by request
-    through one jitted f(key, x) (or f's own `host` flag: numpy in and out).
+    Requests whose f has a `many` (the same object for several fs: the biped's fitnesses on
+    one rollout configuration, `problems.fitness.Rollouts`) are served together by one call
+    many(requests) -> [fitness]; the others request by request through one jitted f(key, x).
     """
     out: list = [None] * len(requests)
-    groups: dict[int, list[int]] = {}
+    groups: dict[Any, list[int]] = {}  # keyed by the many (or f) itself, kept alive here
     for i, r in enumerate(requests):
-        groups.setdefault(id(r.f), []).append(i)
+        groups.setdefault(getattr(r.f, "many", r.f), []).append(i)
     for idx in groups.values():
         f = requests[idx[0]].f
         many = getattr(f, "many", None)
         if many is not None:
-            values = many([requests[i].key for i in idx], [requests[i].x for i in idx])
+            values = many([requests[i] for i in idx])
         else:
             one = _jitted(f)
             values = [one(requests[i].key, requests[i].x) for i in idx]
@@ -304,8 +303,8 @@ class _Host:
     def __init__(self, f: Callable):
         self.f = f
 
-    def many(self, keys, xs):
-        return [jnp.asarray(np.asarray(self.f(np.asarray(x)))) for x in xs]
+    def many(self, requests):
+        return [jnp.asarray(np.asarray(self.f(np.asarray(r.x)))) for r in requests]
 
 
 @functools.lru_cache(maxsize=128)

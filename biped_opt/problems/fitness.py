@@ -100,37 +100,39 @@ def make_objective(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
         return value(u)
 
     if gradient_cfg is None:
-        f.many = _many(cfg, space, obj, settings, n_friction, const, ranges)
+        return _batchable(f, cfg, space, obj, settings, n_friction, const, ranges)
     return f
 
 
-class Many:
-    """A fitness for many requests at once: many(keys, us) -> [(pop,) fitness], as
-    `optim.driver.serve` calls it (`make_objective`'s f and the one-body fitness carry one).
+class Rollouts:
+    """The shared rollouts of batched objectives: serves many requests at once,
+    `rollouts(requests) -> [(pop,) fitness]`, as `optim.driver.serve` calls an objective's
+    `many` (`make_objective`'s f and the one-body fitness carry one, `rollouts_for`).
 
-    `worlds(key, u) -> {name: (n,)}` builds a request's worlds (its designs x its friction
-    samples), `score(u, m) -> (pop,)` scores them from their metrics {name: (n,)}; both are
-    jitted here. Every request's worlds are concatenated into one batch, evaluated by
-    `sim.evaluate_np` (over every device, in calls of at most `sharding.max_worlds()` worlds)
-    and split back. A world's numbers do not depend on the batch it runs in (`sim.sharding`),
-    so a search served here alone or with others gets the same fitness bit for bit. A batch
-    reuses the smallest program already compiled that holds it (the rest padded), so a batch
-    that shrinks, a search of many having finished, does not compile again.
+    Each request's objective builds its worlds, `r.f.worlds(key, u) -> {name: (n,)}` (its
+    designs x its friction samples), and scores them, `r.f.score(u, m) -> (pop,)` from their
+    metrics {name: (n,)} (`batched`). Every request's worlds are concatenated into one batch,
+    evaluated by `sim.evaluate_np` (over every device, in calls of at most
+    `sharding.max_worlds()` worlds) and split back, so requests of different objectives on
+    one `SimConfig` (several searches, seeds, methods, objectives) share one batch. A world's
+    numbers do not depend on the batch it runs in (`sim.sharding`), so a search served here
+    alone or with others gets the same fitness bit for bit. A batch reuses the smallest
+    program already compiled that holds it (the rest padded), so a batch that shrinks, a
+    search of many having finished, does not compile again.
     """
 
-    def __init__(self, cfg: sim.SimConfig, worlds: Callable, score: Callable):
+    def __init__(self, cfg: sim.SimConfig):
         self.cfg = cfg
         self.sizes: list[int] = []
-        self.worlds, self.score = jax.jit(worlds), jax.jit(score)
 
-    def __call__(self, keys, us) -> list:
-        parts = [jax.device_get(self.worlds(k, u)) for k, u in zip(keys, us)]
+    def __call__(self, requests) -> list:
+        parts = [jax.device_get(r.f.worlds(r.key, r.x)) for r in requests]
         counts = [len(next(iter(p.values()))) for p in parts]
         flat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         m = self.rollouts(flat)
         out, at = [], 0
-        for u, n in zip(us, counts):
-            out.append(self.score(u, {k: jnp.asarray(v[at:at + n]) for k, v in m.items()}))
+        for r, n in zip(requests, counts):
+            out.append(r.f.score(r.x, {k: jnp.asarray(v[at:at + n]) for k, v in m.items()}))
             at += n
         return out
 
@@ -159,8 +161,25 @@ class Many:
         return size
 
 
-def _many(cfg, space, obj, settings, n_friction, const, ranges) -> Many:
-    """`make_objective`'s f as a `Many`."""
+_ROLLOUTS: dict = {}
+
+
+def rollouts_for(cfg: sim.SimConfig) -> Rollouts:
+    """The one `Rollouts` of `cfg` in this process (objectives on one config share batches)."""
+    if cfg not in _ROLLOUTS:
+        _ROLLOUTS[cfg] = Rollouts(cfg)
+    return _ROLLOUTS[cfg]
+
+
+def batched(f: Callable, cfg: sim.SimConfig, worlds: Callable, score: Callable) -> Callable:
+    """f made batchable: f.worlds, f.score (jitted) and f.many, the shared `Rollouts` of
+    cfg; f(key, u) itself must equal score(u, rollouts of worlds(key, u))."""
+    f.worlds, f.score, f.many = jax.jit(worlds), jax.jit(score), rollouts_for(cfg)
+    return f
+
+
+def _batchable(f, cfg, space, obj, settings, n_friction, const, ranges) -> Callable:
+    """`make_objective`'s f with its worlds and score (`batched`)."""
     fixed = {k: float(v) for k, v in space.fixed.items()}
 
     def worlds(key, u):
@@ -174,7 +193,7 @@ def _many(cfg, space, obj, settings, n_friction, const, ranges) -> Many:
             m = _with_multiplier(cfg, m, designs, ranges, u.dtype)
         return objectives.fitness(obj, m, metrics.classify_index(m, cfg.metric), settings)
 
-    return Many(cfg, worlds, score)
+    return batched(f, cfg, worlds, score)
 
 
 def make_fidelity_objective(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
