@@ -35,7 +35,8 @@ def parser():
                    help="discard the checkpoint of an interrupted run and start over")
     p.add_argument("--out", default=None, help=f"output directory (default {RUNS}/<name>)")
     p.add_argument("--chunk", type=int, default=None,
-                   help="worlds per device batch (default: 16384 on a GPU, 128 on the CPU)")
+                   help="worlds per call (default: the whole study, up to 2048 worlds per "
+                        "device on the CPU and 131072 on a GPU: sharding.max_worlds)")
     p.add_argument("--duration", type=float, default=None, help="override the study's duration (s)")
     p.add_argument("--dt", type=float, default=None,
                    help="override the time step (s; default the study's, else 0.00025; 0.000125 "

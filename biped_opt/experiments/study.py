@@ -45,7 +45,7 @@ from biped_opt.analysis import statistics
 from biped_opt.experiments.checkpoint import Checkpoint, config_hash
 from biped_opt.params import ParamError
 from biped_opt.problems import batches
-from biped_opt.sim import model
+from biped_opt.sim import model, sharding
 from biped_opt.sim import simulator as sim
 
 KEYS = ("name", "preset", "description", "duration", "seed", "friction", "sweep", "set",
@@ -293,9 +293,10 @@ def worlds(config: StudyConfig) -> dict:
 
 
 def chunk_size(n_worlds: int) -> int:
-    """Fixed chunk size per device class: big batches on accelerators, small on the CPU."""
-    cap = 16384 if jax.default_backend() != "cpu" else 128
-    return max(1, min(cap, n_worlds))
+    """Worlds per chunk: the whole study where one call holds it, else calls of
+    `sharding.max_worlds()` (the device's efficient batch, every device together). A world's
+    numbers do not depend on the chunking (`sim.sharding`)."""
+    return max(1, min(sharding.max_worlds(), n_worlds))
 
 
 def checkpoint_config(config: StudyConfig, cfg: sim.SimConfig, size: int) -> dict:
