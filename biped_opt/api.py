@@ -139,7 +139,9 @@ def search(config: search_runner.SearchConfig, out_dir, *, resume: bool = False,
 
     Returns:
       `SearchRun`: `.result` (best point, fitness, evaluations, stop reason) and `.table` (the
-      best found against the paper's preset on fresh friction samples, every objective).
+      best found against the paper's preset on fresh friction samples, every objective); with
+      `SearchConfig(seeds=N)` the N searches run in one batch, `.table` has one row per seed,
+      `.results` holds every seed's result and `.seed` the seed kept.
 
     Raises:
       ParamError: a config that is not a `SearchConfig` (which checks itself), resume with
