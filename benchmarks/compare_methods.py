@@ -1,40 +1,65 @@
 """Anytime comparison of the search methods, the COCO/BBOB way: best-so-far on held-out frictions.
 
 Usage:
-  python benchmarks/compare_methods.py --quick           # CPU smoke run, 1-3 minutes
-  python benchmarks/compare_methods.py                   # CPU size (tiny: hours on 2 cores)
-  python benchmarks/compare_methods.py --gpu             # GPU size: 10 s x 10 frictions
+  python benchmarks/compare_methods.py --quick           # CPU smoke run, a few minutes
+  python benchmarks/compare_methods.py                   # CPU size, 15 seeds: ~30 min, 2 cores
+  python benchmarks/compare_methods.py --gpu             # GPU size: 2,000 candidates, 15 seeds
   python benchmarks/compare_methods.py --summarise-only  # redraw from comparison.parquet
   python benchmarks/compare_methods.py --resume          # continue an interrupted run
 
 For each objective (stability with --gait run from the run preset; speed with --gait walk from
-the walk preset), each method (cmaes, the evosax strategies sep_cma_es and snes, random search,
-the zero-order smoothed gradient and the CMA-ES + smoothed-gradient hybrid by default; any
-`optim.STRATEGIES` name, gradient, or a name with "+screen" also works) and each seed, one
-search runs through `experiments.search.optimise` (the library call of `python -m
-biped_opt.search`, with the same config) at an equal budget of full-fidelity candidates. At
-checkpoints on a geometric grid of evaluations, the best-so-far point of the search (its
-incumbent) is re-evaluated on HELD-OUT friction samples: a fixed draw from a key no search uses.
-Every number in the outputs is such a held-out value; the searches' own fitness values are
-kept only as `search_best_fitness`.
+the walk preset), each method (cmaes, evosax's own CMA-ES as a cross-check of it, the evosax
+strategies sep_cma_es and snes, random search, the zero-order smoothed gradient and the
+CMA-ES + smoothed-gradient hybrid by default; any `optim.STRATEGIES` name, gradient, or a name
+with "+screen" also works) and each seed, one search runs through `experiments.search.searcher`
+(the library call of `python -m biped_opt.search`, with the same config) at an equal budget
+of full-fidelity candidates. The population methods of one objective (cmaes, the strategies,
+random search: `experiments.search.BATCHED_METHODS`), every seed of each, run as ONE batch
+(`optim.run_batch`): each generation evaluates all their populations as one batch of worlds,
+and each search returns bit for bit what it returns alone. The smoothed, hybrid and gradient
+methods run one search after another.
 
-Wall time: the first run of each (objective, method) is a warm-up on a throwaway budget (it
-compiles), so `wall_s` is the search's own time after compilation, without the held-out
-evaluations.
+At checkpoints on a geometric grid of evaluations, the best-so-far point of each search (its
+incumbent) is re-evaluated on HELD-OUT friction samples: a fixed draw from a key no search
+uses, every incumbent of an objective in one batch after its searches ended. Every number in
+the outputs is such a held-out value; the searches' own fitness values are kept only as
+`search_best_fitness`.
 
-Each finished search (objective x method x seed) is kept in --out/checkpoint_comparison/ as
-soon as it ends; `--resume` skips the finished ones (same sizes required), `--fresh` discards
-them; the folder is removed once the outputs are written.
+Summary (rliable's protocol for few runs, Agarwal et al. 2021): per objective, method and
+checkpoint, the interquartile mean (IQM) of the held-out value over seeds with a 95 %
+percentile-bootstrap interval (`analysis.statistics.interquartile_mean`). A seed whose incumbent
+is penalised (falls, changes gait, too slow) or missing counts as worse than every valid one,
+so the IQM stays a valid value while at most a quarter of the seeds fail. Each objective is
+its own task and is summarised alone, so the stratified bootstrap over tasks that rliable
+prescribes is, per objective, the ordinary bootstrap over seeds. And the COCO-style empirical
+cumulative distribution: for a ladder of `TARGETS` held-out values from the start preset's to
+the best any search reached, the share of (seed, target) pairs whose incumbent reaches the
+target on the held-out frictions, against evaluations.
+
+Wall time: a batch's searches share one clock, so `wall_s` of a batched search is the batch's
+elapsed time (compilation included) when the search's last generation within the checkpoint
+ended, and `batch_searches` says how many searches that batch ran; a search run alone
+(`batch_searches` 1: smoothed, hybrid, gradient) has its own time after a warm-up run of its
+method compiled it. Held-out evaluations are in neither.
+
+Each finished batch, and each search run alone, is kept in --out/checkpoint_comparison/ as soon
+as it ends (its incumbents; the held-out values are recomputed, bit for bit, at the end);
+`--resume` skips the finished ones (same sizes required), `--fresh` discards them; the folder
+is removed once the outputs are written.
 
 Writes to --out (default results/search):
   comparison.parquet / .csv: one row per objective x method x seed x checkpoint (COLUMNS);
-  comparison.png: median lines with interquartile bands, one panel per objective, against
-    evaluations (top) and wall time (bottom);
-  comparison.md: the final checkpoint per objective and method, the device, the command.
+  comparison_summary.parquet / .csv: one row per objective x method x checkpoint
+    (SUMMARY_COLUMNS): IQM and its interval, share of targets reached, batch wall time;
+  comparison.png: the IQM with its 95 % interval, one panel per objective, against evaluations;
+  comparison_ecdf.png: the share of (seed, target) pairs reached against evaluations;
+  comparison.md: the final checkpoint and the IQM at every checkpoint per objective and
+    method, the targets, the CMA-ES cross-check, the device, the command.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import pathlib
 import sys
@@ -47,32 +72,60 @@ from biped_opt.params import ParamError
 
 #: The objectives compared: (gait, start preset).
 OBJECTIVES = {"stability": ("run", "run"), "speed": ("walk", "walk")}
-DEFAULT_METHODS = ("cmaes", "sep_cma_es", "snes", "random", "smoothed", "hybrid")
+#: evosax's own CMA-ES (`evosax.algorithms.CMA_ES`) in the project's box, ordinal weights,
+#: re-evaluation and loop, without restarts: the cross-check of the project's CMA-ES
+#: (`optim.cmaes`, "cmaes" here, also without restarts) on the same problems.
+EVOSAX_CMA_ES = "evosax_cma_es"
+DEFAULT_METHODS = ("cmaes", EVOSAX_CMA_ES, "sep_cma_es", "snes", "random", "smoothed", "hybrid")
 #: Columns of comparison.parquet: one row per objective x method x seed x checkpoint.
 COLUMNS = ("objective", "gait", "method", "seed", "checkpoint", "evaluations",
-           "evaluations_used", "wall_s", "search_best_fitness", "heldout_fitness",
-           "heldout_value", "heldout_tier", "preset_heldout_fitness", "preset_heldout_value",
-           "device")
+           "evaluations_used", "wall_s", "batch_searches", "search_best_fitness",
+           "heldout_fitness", "heldout_value", "heldout_tier", "preset_heldout_fitness",
+           "preset_heldout_value", "device")
+#: Columns of comparison_summary.parquet: one row per objective x method x checkpoint.
+SUMMARY_COLUMNS = ("objective", "gait", "method", "checkpoint", "evaluations", "n_seeds",
+                   "n_valid", "iqm_fitness", "ci_low_fitness", "ci_high_fitness", "iqm_value",
+                   "ci_best_value", "ci_worst_value", "targets_reached", "wall_s",
+                   "batch_searches", "preset_heldout_value", "device")
 #: Seeds of the held-out friction draw: no search uses keys from it (searches fold their
 #: generation number into PRNGKey(seed) for small seeds).
 HELDOUT_KEY = 2**31 - 7
-#: Quantile arithmetic stand-in for +inf (a checkpoint with no incumbent yet).
+#: Stand-in for a penalised or missing held-out value in the IQM: worse than every valid one
+#: (valid fitness values are below 50), large enough that any mean holding one is above
+#: _PENALISED.
 _INF = 1e30
+_PENALISED = 1e20
+#: Targets of the ECDF per objective: this many held-out values, equally spaced from the start
+#: preset's (excluded) to the best any search reached (included).
+TARGETS = 10
 
-QUICK = dict(budget=16, duration=0.3, frictions=2, heldout=3, heldout_duration=0.3, seeds=2,
-             popsize=4, pairs=2, checkpoints=3, methods=["cmaes", "random", "smoothed", "hybrid"],
-             engine="planar")
-GPU = dict(budget=600, duration=10.0, frictions=10, heldout=10, heldout_duration=10.0, seeds=5,
-           popsize=16, pairs=8, checkpoints=8)
-CPU = dict(budget=96, duration=4.0, frictions=4, heldout=10, heldout_duration=10.0, seeds=5,
+QUICK = dict(budget=16, duration=0.3, frictions=2, heldout=3, heldout_duration=0.3, seeds=4,
+             popsize=4, pairs=2, checkpoints=3,
+             methods=["cmaes", EVOSAX_CMA_ES, "random", "smoothed", "hybrid"], engine="planar")
+GPU = dict(budget=2000, duration=10.0, frictions=10, heldout=10, heldout_duration=10.0,
+           seeds=15, popsize=16, pairs=8, checkpoints=8)
+CPU = dict(budget=96, duration=3.0, frictions=4, heldout=10, heldout_duration=10.0, seeds=15,
            popsize=8, pairs=4, checkpoints=6)
+
+
+def _register_evosax_cma_es() -> None:
+    """Put evosax's CMA-ES in the strategy registry under EVOSAX_CMA_ES, if it is not there."""
+    from evosax import algorithms as ea
+
+    from biped_opt.optim import strategies
+
+    if EVOSAX_CMA_ES not in strategies.STRATEGIES:
+        strategies.STRATEGIES[EVOSAX_CMA_ES] = strategies.Strategy(
+            EVOSAX_CMA_ES, "evosax's CMA-ES (Hansen 2016), in the box, no restarts", ea.CMA_ES)
 
 
 def method_fields(name: str) -> dict:
     """SearchConfig fields of a method name: "cmaes", "random", "gradient", "smoothed",
-    "hybrid", any `optim.STRATEGIES` name, each optionally with "+screen"."""
+    "hybrid", any `optim.STRATEGIES` name (EVOSAX_CMA_ES among them), each optionally with
+    "+screen"."""
     from biped_opt import optim
 
+    _register_evosax_cma_es()
     base, *flags = name.split("+")
     if base in ("cmaes", "cma_es"):
         out = {"method": "cmaes"}
@@ -96,119 +149,197 @@ def checkpoint_grid(budget: int, n: int) -> np.ndarray:
     return g
 
 
-def _as_inf(v):
-    v = np.asarray(v, float)
-    return np.where(np.isfinite(v), v, _INF)
+def _valid(fit) -> np.ndarray:
+    """Whether held-out fitness values are finite and of tier 0 (no fall, gait kept, fast
+    enough: fitness below TIER / 2 = 50)."""
+    f = np.asarray(fit, float)
+    return np.isfinite(f) & (f < 50.0)
 
 
-def _quantiles(values) -> dict:
-    v = _as_inf(values)
-    # Empirical quantiles (a value some seed attained): interpolating between a fall (+400)
-    # and a valid value would be a fitness nobody had.
-    q = np.quantile(v, [0.25, 0.5, 0.75], method="inverted_cdf")
-    q = np.where(q >= _INF / 10, np.inf, q)
-    return {"q25": q[0], "median": q[1], "q75": q[2], "n_seeds": len(v),
-            "n_valid": int(np.sum(v < 50.0))}  # fitness < 50: tier 0 (TIER = 100)
+def _ranked(fit) -> np.ndarray:
+    """Held-out fitness with every penalised or missing value replaced by _INF."""
+    f = np.asarray(fit, float)
+    return np.where(_valid(f), f, _INF)
 
 
-def aggregate(table: pd.DataFrame, axis: str = "evaluations", n_grid: int = 20,
-              value: str = "heldout_fitness") -> pd.DataFrame:
-    """Median and interquartile range across seeds of the held-out best-so-far.
-
-    axis "evaluations": at each checkpoint's evaluation count (every seed has a row there).
-    axis "wall_s": on a geometric grid of n_grid times per objective (shared by its methods),
-    each seed's value at time t being that of its last checkpoint reached by t (+inf before
-    its first). A missing or non-finite value counts as +inf (worse than anything), as COCO
-    counts an unsolved run; a median of +inf means at least half the seeds have none yet.
-    Quantiles are empirical (numpy's "inverted_cdf": the smallest value attained by a share q
-    of the seeds), never an interpolation between penalty tiers.
-
-    Returns:
-      columns objective, method, <axis>, q25, median, q75 (minimised, like `value`), n_seeds,
-      n_valid (seeds whose value is of tier 0, i.e. below 50).
-    """
-    rows = []
-    if axis == "evaluations":
-        for (obj, method, ev), g in table.groupby(["objective", "method", "evaluations"],
-                                                  sort=True):
-            rows.append({"objective": obj, "method": method, "evaluations": ev,
-                         **_quantiles(g[value])})
-        return pd.DataFrame(rows)
-    if axis != "wall_s":
-        raise ValueError(f"axis must be evaluations or wall_s, got {axis!r}")
-    for obj, g_obj in table.groupby("objective", sort=True):
-        w = g_obj["wall_s"].to_numpy(float)
-        w = w[np.isfinite(w) & (w > 0)]
-        if not len(w):
+def targets(table: pd.DataFrame) -> dict[str, np.ndarray]:
+    """The ECDF's targets per objective, as held-out fitness (minimised): TARGETS values equally
+    spaced from the start preset's (the worst valid incumbent's if the preset is penalised;
+    excluded) to the lowest valid held-out fitness of any search and checkpoint (included).
+    An objective with no valid incumbent has none."""
+    out = {}
+    for obj, g in table.groupby("objective", sort=True):
+        fit = g["heldout_fitness"].to_numpy(float)
+        ok = fit[_valid(fit)]
+        if not len(ok):
+            out[obj] = np.empty(0)
             continue
-        grid = np.geomspace(w.min(), w.max(), n_grid)
-        for method, g in g_obj.groupby("method", sort=True):
-            per_seed = []
-            for _, s in g.groupby("seed"):
-                s = s.sort_values("wall_s")
-                t, v = s["wall_s"].to_numpy(float), _as_inf(s[value])
-                # The incumbent's held-out value at its last checkpoint by t: the search's own
-                # best-so-far, not the best held-out value seen (that would pick by the
-                # held-out samples).
-                i = np.searchsorted(t, grid, side="right") - 1
-                per_seed.append(np.where(i >= 0, v[np.maximum(i, 0)], _INF))
-            per_seed = np.array(per_seed)
-            for j, t in enumerate(grid):
-                rows.append({"objective": obj, "method": method, "wall_s": t,
-                             **_quantiles(per_seed[:, j])})
-    return pd.DataFrame(rows)
+        pre = float(g["preset_heldout_fitness"].iloc[0])
+        start = pre if _valid(pre) else float(ok.max())
+        out[obj] = start + (ok.min() - start) * np.arange(1, TARGETS + 1) / TARGETS
+    return out
+
+
+def summarise(table: pd.DataFrame) -> pd.DataFrame:
+    """comparison_summary: per objective, method and checkpoint, over the seeds.
+
+    iqm_fitness and its 95 % interval ci_low_fitness <= iqm_fitness <= ci_high_fitness
+    (minimised; `analysis.statistics.interquartile_mean` with penalised or missing held-out
+    values ranked worse than every valid one; +inf where the statistic holds such a seed, in
+    the IQM's middle half or in the bootstrap resamples at the bound); iqm_value, ci_best_value,
+    ci_worst_value: the same in the objective's own direction and unit (NaN where +inf);
+    targets_reached: the share of (seed, target) pairs of `targets` reached (held-out fitness
+    <= target) by the incumbent at that checkpoint; wall_s: the median over seeds (see the
+    module docstring), batch_searches: the largest batch.
+    """
+    from biped_opt.analysis import statistics
+    from biped_opt.problems import objectives
+
+    ladder = targets(table)
+    rows = []
+    for (obj, method, ck), g in table.groupby(["objective", "method", "checkpoint"], sort=True):
+        o = objectives.get(obj)
+        fit = g["heldout_fitness"].to_numpy(float)
+        st = statistics.interquartile_mean(_ranked(fit))
+        est = {k: (st[k] if st[k] < _PENALISED else np.inf) for k in ("iqm", "low", "high")}
+
+        def value(f):
+            # A finite statistic here is of valid (tier 0) values, whose fitness is the signed
+            # value itself: display's tier offset is 0. In float64 (display computes in
+            # float32, 4e-6 coarse at its tier offset of 50).
+            return (-f if o.direction == "max" else f) if np.isfinite(f) else np.nan
+
+        best, worst = value(est["low"]), value(est["high"])
+        t = ladder[obj]
+        reached = float(np.mean(np.nan_to_num(fit, nan=np.inf)[:, None] <= t[None, :])) \
+            if len(t) else np.nan
+        rows.append({
+            "objective": obj, "gait": g["gait"].iloc[0], "method": method, "checkpoint": ck,
+            "evaluations": int(g["evaluations"].iloc[0]), "n_seeds": int(len(g)),
+            "n_valid": int(_valid(fit).sum()), "iqm_fitness": est["iqm"],
+            "ci_low_fitness": est["low"], "ci_high_fitness": est["high"],
+            "iqm_value": value(est["iqm"]), "ci_best_value": best, "ci_worst_value": worst,
+            "targets_reached": reached, "wall_s": float(np.median(g["wall_s"])),
+            "batch_searches": int(g["batch_searches"].max()),
+            "preset_heldout_value": float(g["preset_heldout_value"].iloc[0]),
+            "device": g["device"].iloc[0]})
+    out = pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
+    order = {m: i for i, m in enumerate(dict.fromkeys(table["method"]))}
+    return out.sort_values(["objective", "method", "checkpoint"],
+                           key=lambda c: c.map(order) if c.name == "method" else c,
+                           kind="stable").reset_index(drop=True)
 
 
 def _heldout_fn(prob, n_heldout: int, duration: float | None = None):
-    """Fitness of u (m, dim) on the held-out draw, rollouts of `duration` s (default the
-    search's), for a problem."""
+    """u (m, dim) -> (m,) fitness on the held-out draw, rollouts of `duration` s (default the
+    search's), for a problem: every point in one batch of worlds (`optim.serve`)."""
     import jax
 
+    from biped_opt import optim
     from biped_opt.problems import batches, fitness
 
     fr = batches.sample_friction(jax.random.PRNGKey(HELDOUT_KEY), n_heldout)
     scfg = prob.scfg if duration is None else fitness.at_duration(prob.scfg, duration)
     f = fitness.make_objective(scfg, prob.space, prob.obj, prob.settings, n_heldout, fr)
-    return jax.jit(f)
+
+    def heldout(u):
+        request = optim.Request(f, jax.random.PRNGKey(0), np.asarray(u, np.float32))
+        return np.asarray(optim.serve([request])[0], float)
+
+    return heldout
 
 
-def run_cell(cfg, grid, heldout, preset_fit, device: str):
-    """One search cfg; its rows (one per checkpoint of `grid`)."""
+def incumbents(trace: list, grid, x0, batch_searches: int) -> dict[str, np.ndarray]:
+    """The incumbent of a search at each checkpoint of `grid`: that after its last generation
+    within the checkpoint's budget.
+
+    Args:
+        trace: (candidates, wall_s, best_x (dim,), best_f) after every generation.
+        grid: (n,) the checkpoints' budgets in full-fidelity candidates.
+        x0: (dim,) the start, standing in for a missing incumbent (its held-out value is then
+            replaced by inf).
+        batch_searches: searches of the batch the search ran in.
+
+    Returns:
+        {"used", "wall", "fbest": (n,), "u": (n, dim), "batch_searches": ()}, used NaN and
+        fbest inf where there is no incumbent yet: the checkpoint's record.
+    """
+    dim = len(x0)
+    used, walls, fbest, us = [], [], [], []
+    for e in grid:
+        within = [t for t in trace if t[0] <= e + 1e-9]
+        last = within[-1] if within else (np.nan, np.nan, np.full(dim, np.nan), np.inf)
+        used.append(last[0]), walls.append(last[1]), fbest.append(last[3])
+        us.append(np.where(np.isfinite(last[2]), last[2], x0))
+    return {"used": np.asarray(used, float), "wall": np.asarray(walls, float),
+            "fbest": np.asarray(fbest, float), "u": np.asarray(us, float),
+            "batch_searches": np.asarray(batch_searches)}
+
+
+def _tracer(trace: list, ratio: float, t0: list):
+    """A search callback appending (candidates, wall_s since t0[0], best_x, best_f) to trace."""
     import jax
-
-    from biped_opt.experiments import search as exp
-    from biped_opt.problems import objectives
-
-    prob = exp.problem(cfg)
-    ratio = exp.full_candidates_per_evaluation(cfg, prob.bounds.dim)
-    trace = []  # (candidates, wall_s, best_x, best_f) after every generation
-    t0 = [time.perf_counter()]
 
     def callback(state, record):
         trace.append((float(record["evaluations"]) * ratio, time.perf_counter() - t0[0],
                       np.asarray(jax.device_get(state.best_x), float), float(record["best"])))
 
+    return callback
+
+
+def run_batched(cfgs: list, grid, progress_fn=lambda rec: None) -> list[dict]:
+    """The searches `cfgs` in one batch (`optim.run_batch`); each one's `incumbents`.
+    progress_fn(record) after every round (`run_batch`'s record plus elapsed_s)."""
+    import jax
+
+    from biped_opt import optim
+    from biped_opt.experiments import search as exp
+
+    traces = [[] for _ in cfgs]
+    t0 = [0.0]
+    searches = []
+    for cfg, trace in zip(cfgs, traces):
+        dim = exp.problem(cfg).bounds.dim
+        cb = _tracer(trace, exp.full_candidates_per_evaluation(cfg, dim), t0)
+        searches.append(exp.searcher(cfg, jax.random.PRNGKey(cfg.seed), callback=cb))
     t0[0] = time.perf_counter()
-    exp.optimise(cfg, jax.random.PRNGKey(cfg.seed), callback=callback)
-    # The incumbent at each checkpoint: that after the last generation within its budget.
-    dim = prob.bounds.dim
-    us, used, walls, fbest = [], [], [], []
-    for e in grid:
-        within = [t for t in trace if t[0] <= e + 1e-9]
-        last = within[-1] if within else (np.nan, np.nan, np.full(dim, np.nan), np.inf)
-        used.append(last[0]), walls.append(last[1]), fbest.append(last[3])
-        us.append(np.where(np.isfinite(last[2]), last[2], prob.x0))
-    fit = np.asarray(heldout(jax.random.PRNGKey(0), np.asarray(us, np.float32)), float)
-    fit = np.where(np.isfinite(used), fit, np.inf)  # no incumbent yet
-    obj = prob.obj
+    optim.run_batch(searches, lambda rec: progress_fn(
+        {**rec, "elapsed_s": time.perf_counter() - t0[0]}))
+    return [incumbents(tr, grid, exp.problem(cfg).x0, len(cfgs)) for cfg, tr in zip(cfgs, traces)]
+
+
+def run_alone(cfg, grid) -> dict:
+    """One search (`experiments.search.optimise`); its `incumbents` (batch_searches 1)."""
+    import jax
+
+    from biped_opt.experiments import search as exp
+
+    prob = exp.problem(cfg)
+    trace: list = []
+    t0 = [time.perf_counter()]
+    exp.optimise(cfg, jax.random.PRNGKey(cfg.seed),
+                 callback=_tracer(trace, exp.full_candidates_per_evaluation(cfg, prob.bounds.dim),
+                                  t0))
+    return incumbents(trace, grid, prob.x0, 1)
+
+
+def cell_rows(cfg, cell: dict, grid, fit, preset_fit: float, device: str) -> list[dict]:
+    """A search's rows (one per checkpoint of `grid`) from its `incumbents` record and their
+    held-out fitness `fit` (n,)."""
+    from biped_opt.experiments import search as exp
+    from biped_opt.problems import objectives
+
+    obj = objectives.get(cfg.objective)
+    fit = np.where(np.isfinite(cell["used"]), np.asarray(fit, float), np.inf)  # none yet
     rows = []
     for i, e in enumerate(grid):
         finite = np.isfinite(fit[i])
         rows.append({
             "objective": cfg.objective, "gait": cfg.gait, "method": exp.method_label(cfg),
             "seed": cfg.seed, "checkpoint": i, "evaluations": int(e),
-            "evaluations_used": used[i], "wall_s": walls[i],
-            "search_best_fitness": fbest[i], "heldout_fitness": fit[i],
+            "evaluations_used": float(cell["used"][i]), "wall_s": float(cell["wall"][i]),
+            "batch_searches": int(cell["batch_searches"]),
+            "search_best_fitness": float(cell["fbest"][i]), "heldout_fitness": float(fit[i]),
             "heldout_value": float(obj.display(fit[i])) if finite else np.nan,
             "heldout_tier": int(objectives.tier_of(fit[i])) if finite else -1,
             "preset_heldout_fitness": preset_fit,
@@ -216,25 +347,40 @@ def run_cell(cfg, grid, heldout, preset_fit, device: str):
     return rows
 
 
-#: The settings a checkpointed cell depends on (methods and objectives may be added on resume).
+#: The settings a checkpointed search depends on (methods, objectives and seeds may be added
+#: on resume).
 SIZE_KEYS = ("budget", "duration", "frictions", "heldout", "heldout_duration", "popsize",
              "pairs", "checkpoints", "engine", "reevaluate")
+_CELL_KEYS = ("used", "wall", "fbest", "u", "batch_searches")
 
 
-def _save_cell(ck, name: str, rows: list[dict]) -> None:
-    ck.save(name, {c: np.asarray([r[c] for r in rows]) for c in COLUMNS})
+def _save_cell(ck, name: str, cell: dict) -> None:
+    ck.save(name, {k: np.asarray(cell[k]) for k in _CELL_KEYS})
 
 
-def _load_cell(ck, name: str) -> list[dict] | None:
+def _load_cell(ck, name: str) -> dict | None:
     z = ck.load(name)
-    if z is None:
-        return None
-    n = len(z["objective"])
-    return [{c: z[c][i].item() for c in COLUMNS} for i in range(n)]
+    return None if z is None else {k: z[k] for k in _CELL_KEYS}
+
+
+def search_config(a, objective: str, method: str, seed: int):
+    """The SearchConfig of one search of the comparison `a`."""
+    from biped_opt.experiments import search as exp
+
+    gait, start = OBJECTIVES[objective]
+    kw = dict(objective=objective, gait=gait, from_=start, budget=a.budget, popsize=a.popsize,
+              duration=a.duration, frictions=a.frictions, pairs=a.pairs, restarts=0,
+              engine=a.engine, seed=seed, **method_fields(method))
+    own = exp.default_reevaluate(kw["method"])  # 0 for the methods that take none
+    kw["reevaluate"] = own if a.reevaluate == "default" or not own else int(a.reevaluate)
+    return exp.SearchConfig(**kw)
 
 
 def run_all(a, progress_fn=None):
-    """Every (objective, method, seed) cell of `a`, each kept in the checkpoint as it ends.
+    """Every (objective, method, seed) search of `a`: per objective the population methods'
+    searches in one batch, kept in the checkpoint when it ends, the others one after another,
+    each kept as it ends; then every incumbent of the objective on the held-out draw in one
+    batch.
 
     Returns:
       (the table, the Checkpoint: `finish()` it once the outputs are written).
@@ -254,46 +400,54 @@ def run_all(a, progress_fn=None):
     say = progress_fn or (lambda msg: print(msg, file=sys.stderr, flush=True))
     rows = []
     for objective in a.objectives:
-        gait, start = OBJECTIVES[objective]
-        names = {(m, s): f"{objective}-{m}-{s}" for m in a.methods for s in range(a.seeds)}
-        done = {key: _load_cell(ck, n) for key, n in names.items()}
-        if all(v is not None for v in done.values()):
-            say(f"{objective}: all {len(done)} searches already in the checkpoint")
-            rows += [r for v in done.values() for r in v]
-            continue
-        base = dict(objective=objective, gait=gait, from_=start, budget=a.budget,
-                    popsize=a.popsize, duration=a.duration, frictions=a.frictions,
-                    pairs=a.pairs, restarts=0, engine=a.engine)
-        prob = exp.problem(exp.SearchConfig(**base))
-        heldout = _heldout_fn(prob, a.heldout, a.heldout_duration)
-        preset_fit = float(heldout(jax.random.PRNGKey(0), prob.x0[None].astype(np.float32))[0])
-        for method in a.methods:
-            todo = [s for s in range(a.seeds) if done[(method, s)] is None]
-            rows += [r for s in range(a.seeds) if done[(method, s)] is not None
-                     for r in done[(method, s)]]
-            if not todo:
-                say(f"{objective} {method}: {a.seeds} seeds already in the checkpoint")
-                continue
-            fields = method_fields(method)
-            kw = {**base, **fields}
-            own = exp.default_reevaluate(kw["method"])  # 0 for the methods that take none
-            kw["reevaluate"] = own if a.reevaluate == "default" or not own else int(a.reevaluate)
-            if kw.get("strategy", "cma_es") != "cma_es" or kw["method"] != "cmaes":
-                kw["restarts"] = 0
-            warm = exp.SearchConfig(**{**kw, "budget": 2 * max(a.popsize, 2 * a.pairs + 1) + 1,
-                                       "seed": 10_000})
+        keys = [(m, s) for m in a.methods for s in range(a.seeds)]
+        cfgs = {k: search_config(a, objective, *k) for k in keys}
+        names = {k: f"{objective}-{k[0]}-{k[1]}" for k in keys}
+        cells = {k: _load_cell(ck, names[k]) for k in keys}
+        if all(v is not None for v in cells.values()):
+            say(f"{objective}: all {len(cells)} searches already in the checkpoint")
+        batch = [k for k in keys if cells[k] is None and cfgs[k].method in exp.BATCHED_METHODS]
+        if batch:
+            n_methods = len({m for m, _ in batch})
+            t = time.perf_counter()
+
+            def progress(rec, objective=objective, n=len(batch)):
+                say(f"{objective} batch of {n} searches: round {rec['round']}, "
+                    f"{rec['searches']} asked, {rec['running']} running, {rec['points']} "
+                    f"candidates, {rec['elapsed_s']:.0f} s")
+
+            done = run_batched([cfgs[k] for k in batch], grid, progress)
+            for k, cell in zip(batch, done):
+                _save_cell(ck, names[k], cell)
+                cells[k] = cell
+            say(f"{objective}: {len(batch)} searches of {n_methods} methods in one batch, "
+                f"{time.perf_counter() - t:.1f} s")
+        for method in dict.fromkeys(m for m, s in keys if cells[(m, s)] is None):
+            warm = dataclasses.replace(cfgs[(method, 0)], seed=10_000,
+                                       budget=2 * max(a.popsize, 2 * a.pairs + 1) + 1)
             t = time.perf_counter()
             exp.optimise(warm, jax.random.PRNGKey(warm.seed))
             say(f"{objective} {method}: warm-up (compile) {time.perf_counter() - t:.1f} s")
-            for seed in todo:
+            for s in [s for m, s in keys if m == method and cells[(m, s)] is None]:
                 t = time.perf_counter()
-                cell = run_cell(exp.SearchConfig(**{**kw, "seed": seed}), grid, heldout,
-                                preset_fit, device)
-                _save_cell(ck, names[(method, seed)], cell)
-                rows += cell
-                r = cell[-1]
-                say(f"{objective} {method} seed {seed}: held-out {r['heldout_value']:.4g} "
-                    f"(tier {r['heldout_tier']}), {time.perf_counter() - t:.1f} s")
+                cells[(method, s)] = run_alone(cfgs[(method, s)], grid)
+                _save_cell(ck, names[(method, s)], cells[(method, s)])
+                say(f"{objective} {method} seed {s}: {time.perf_counter() - t:.1f} s")
+        # Every incumbent (and the start preset) on the held-out draw, in one batch: a
+        # world's numbers do not depend on its batch, so this equals one call per search.
+        prob = exp.problem(cfgs[keys[0]])
+        heldout = _heldout_fn(prob, a.heldout, a.heldout_duration)
+        points = np.concatenate([prob.x0[None]] + [cells[k]["u"] for k in keys])
+        uniq, inv = np.unique(points, axis=0, return_inverse=True)
+        t = time.perf_counter()
+        fit = heldout(uniq)[inv.reshape(-1)]
+        say(f"{objective}: {len(uniq)} distinct incumbents on the held-out samples, "
+            f"{time.perf_counter() - t:.1f} s")
+        preset_fit, at = float(fit[0]), 1
+        for k in keys:
+            n = len(cells[k]["u"])
+            rows += cell_rows(cfgs[k], cells[k], grid, fit[at:at + n], preset_fit, device)
+            at += n
     table = pd.DataFrame(rows, columns=list(COLUMNS))
     order = {m: i for i, m in enumerate(dict.fromkeys(table["method"]))}
     table = table.sort_values(["objective", "method", "seed", "checkpoint"],
@@ -302,98 +456,185 @@ def run_all(a, progress_fn=None):
     return table, ck
 
 
-def _display(obj_name: str, fit):
-    from biped_opt.problems import objectives
-
-    return objectives.plain_values(objectives.get(obj_name), fit)
-
-
-def figure(table: pd.DataFrame, path: pathlib.Path, device: str) -> None:
-    """Median held-out best-so-far with IQR bands: columns objectives, rows evaluations / wall."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+def _finish_figure(fig, path: pathlib.Path) -> None:
     import matplotlib.pyplot as plt
-    import matplotlib.ticker
 
-    from biped_opt.problems import objectives
-
-    objs = list(dict.fromkeys(table["objective"]))
-    fig, axes = plt.subplots(2, len(objs), figsize=(5.5 * len(objs), 7.5), squeeze=False)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for axis_i, axis in enumerate(("evaluations", "wall_s")):
-        agg = aggregate(table, axis)
-        for j, obj in enumerate(objs):
-            ax = axes[axis_i, j]
-            o = objectives.get(obj)
-            for k, (method, g) in enumerate(agg[agg["objective"] == obj].groupby("method",
-                                                                              sort=False)):
-                x = g[axis].to_numpy(float)
-                c = colors[k % len(colors)]
-                ax.plot(x, _display(obj, g["median"]), color=c, lw=2, marker="o", ms=3,
-                        label=method)
-                ax.fill_between(x, _display(obj, g["q25"]), _display(obj, g["q75"]),
-                                color=c, alpha=0.2, lw=0)
-            pre = table.loc[table["objective"] == obj, "preset_heldout_value"].iloc[0]
-            ax.axhline(pre, color="k", ls="--", lw=1, label="start preset")
-            xs = agg.loc[agg["objective"] == obj, axis].to_numpy(float)
-            xs = xs[np.isfinite(xs) & (xs > 0)]
-            if len(xs):  # every median may be penalised: no line, but the axis stays readable
-                ax.set_xlim(xs.min() / 1.2, xs.max() * 1.2)
-                ax.set_xscale("log")
-            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())  # no crowded labels
-            ax.set_xlabel("full-fidelity candidates" if axis == "evaluations"
-                          else "wall time after compilation [s]")
-            ax.set_ylabel(f"held-out {obj} ({o.direction}, {o.unit})")
-            ax.set_title(f"{obj} ({table.loc[table['objective'] == obj, 'gait'].iloc[0]})")
-            ax.grid(alpha=0.3)
-            if axis_i == 0 and j == 0:
-                ax.legend(fontsize=8)
-    fig.suptitle(f"best-so-far on held-out frictions: median and IQR over "
-                 f"{table['seed'].nunique()} seeds ({device}); gaps: median penalised "
-                 f"(falls, gait change or too slow)", fontsize=10)
-    fig.tight_layout()
     from biped_opt import io
 
+    fig.tight_layout()
     tmp = path.with_suffix(".tmp.png")
     fig.savefig(tmp, dpi=120)
     plt.close(fig)
     io.atomic_replace(tmp, path) if hasattr(io, "atomic_replace") else tmp.replace(path)
 
 
+def _panels(summ: pd.DataFrame):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    objs = list(dict.fromkeys(summ["objective"]))
+    fig, axes = plt.subplots(1, len(objs), figsize=(5.5 * len(objs), 4.2), squeeze=False)
+    return fig, axes[0], objs, plt.rcParams["axes.prop_cycle"].by_key()["color"]
+
+
+def _log_evaluations(ax, x) -> None:
+    import matplotlib.ticker
+
+    x = np.asarray(x, float)
+    ax.set_xlim(x.min() / 1.2, x.max() * 1.2)
+    ax.set_xscale("log")
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())  # no crowded labels
+    ax.set_xlabel("full-fidelity candidates")
+    ax.grid(alpha=0.3)
+
+
+def figure(summ: pd.DataFrame, path: pathlib.Path, device: str) -> None:
+    """comparison.png: the IQM of the held-out best-so-far with its 95 % bootstrap interval
+    against evaluations, one panel per objective (`summarise`'s table)."""
+    from biped_opt.problems import objectives
+
+    fig, axes, objs, colors = _panels(summ)
+    for ax, obj in zip(axes, objs):
+        o = objectives.get(obj)
+        g_obj = summ[summ["objective"] == obj]
+        for k, (method, g) in enumerate(g_obj.groupby("method", sort=False)):
+            x, c = g["evaluations"].to_numpy(float), colors[k % len(colors)]
+            ax.plot(x, g["iqm_value"], color=c, lw=2, marker="o", ms=3, label=method)
+            ax.fill_between(x, g["ci_best_value"], g["ci_worst_value"], color=c, alpha=0.15,
+                            lw=0)
+        ax.axhline(g_obj["preset_heldout_value"].iloc[0], color="k", ls="--", lw=1,
+                   label="start preset")
+        _log_evaluations(ax, g_obj["evaluations"])
+        ax.set_ylabel(f"held-out {obj} ({o.direction}, {o.unit})")
+        ax.set_title(f"{obj} ({g_obj['gait'].iloc[0]})")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"best-so-far on held-out frictions: IQM and 95 % bootstrap interval over "
+                 f"{int(summ['n_seeds'].max())} seeds ({device}); gaps: a penalised seed in "
+                 "the statistic", fontsize=9)
+    _finish_figure(fig, path)
+
+
+def ecdf_figure(summ: pd.DataFrame, ladder: dict, path: pathlib.Path, device: str) -> None:
+    """comparison_ecdf.png: the share of (seed, target) pairs whose incumbent reaches the
+    target on the held-out frictions, against evaluations, per method (COCO's runtime ECDF,
+    at the checkpoints)."""
+    fig, axes, objs, colors = _panels(summ)
+    for ax, obj in zip(axes, objs):
+        g_obj = summ[summ["objective"] == obj]
+        for k, (method, g) in enumerate(g_obj.groupby("method", sort=False)):
+            ax.plot(g["evaluations"], g["targets_reached"], color=colors[k % len(colors)],
+                    lw=2, marker="o", ms=3, drawstyle="steps-post", label=method)
+        _log_evaluations(ax, g_obj["evaluations"])
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_ylabel(f"share of (seed, target) pairs reached")
+        ax.set_title(f"{obj} ({g_obj['gait'].iloc[0]}): {len(ladder.get(obj, []))} targets "
+                     "from the preset to the best")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"held-out targets reached by the incumbent, {int(summ['n_seeds'].max())} "
+                 f"seeds ({device})", fontsize=9)
+    _finish_figure(fig, path)
+
+
 def _fmt(obj: str, fit) -> str:
     from biped_opt.problems import objectives
 
     if not np.isfinite(fit):
-        return "none yet"
+        return "penalised"
     return objectives.label(objectives.get(obj), fit)
 
 
-def summary(table: pd.DataFrame, command: str, sizes: str = "") -> str:
-    """comparison.md: the final checkpoint per objective and method (median [IQR])."""
-    agg = aggregate(table, "evaluations")
-    last = agg.loc[agg.groupby(["objective", "method"])["evaluations"].idxmax()]
-    wall = (table[table["checkpoint"] == table["checkpoint"].max()]
-            .groupby(["objective", "method"])["wall_s"].median())
+def _interval(obj: str, r) -> str:
+    """ "IQM [better, worse]" of a summary row, in the objective's own direction."""
+    return f"{_fmt(obj, r.iqm_fitness)} [{_fmt(obj, r.ci_low_fitness)}, " \
+           f"{_fmt(obj, r.ci_high_fitness)}]"
+
+
+def _cross_check(table: pd.DataFrame, summ: pd.DataFrame, obj: str) -> str | None:
+    """The line comparing the project's CMA-ES with evosax's: their IQMs at the final budget
+    and, seed by seed at every checkpoint (the same keys), how often their incumbents' held-out
+    values agree."""
+    last = summ[(summ["objective"] == obj) & (summ["checkpoint"] == summ["checkpoint"].max())]
+    ours = last[last["method"].str.match(r"cmaes(\+|$)")]
+    theirs = last[last["method"].str.startswith(EVOSAX_CMA_ES)]
+    if ours.empty or theirs.empty:
+        return None
+    a, b = ours.iloc[0], theirs.iloc[0]
+    lo, hi = max(a.ci_low_fitness, b.ci_low_fitness), min(a.ci_high_fitness, b.ci_high_fitness)
+    word = "overlap" if lo <= hi else "do not overlap"
+    t = table[table["objective"] == obj].set_index(["seed", "checkpoint"])
+    fa = t.loc[t["method"] == a.method, "heldout_fitness"]
+    fb = t.loc[t["method"] == b.method, "heldout_fitness"].reindex(fa.index)
+    same = int((fa.to_numpy() == fb.to_numpy()).sum())
+    both = _valid(fa.to_numpy()) & _valid(fb.to_numpy())
+    gap = np.abs(fa.to_numpy() - fb.to_numpy())[both]
+    return (f"- {obj}: {a.method} {_interval(obj, a)}, {b.method} {_interval(obj, b)}: the "
+            f"intervals {word}. Seed by seed, the two incumbents' held-out values are equal at "
+            f"{same} of {len(fa)} (seed, checkpoint) pairs"
+            + (f"; where both are valid the largest difference is {gap.max():.3g}." if len(gap)
+               else "."))
+
+
+def summary(table: pd.DataFrame, summ: pd.DataFrame, command: str, sizes: str = "") -> str:
+    """comparison.md: the final checkpoint per objective and method, the IQM at every
+    checkpoint, the targets and the CMA-ES cross-check."""
+    last = summ[summ["checkpoint"] == summ["checkpoint"].max()]
     device = table["device"].iloc[0]
+    n_seeds = int(summ["n_seeds"].max())
+    ladder = targets(table)
     lines = [f"# Search methods on held-out frictions ({device})", "",
              f"`{command}`", "", *([sizes, ""] if sizes else []),
-             "Every value is the best-so-far point of a search re-evaluated on held-out friction "
-             "samples (a fixed draw no search used), in the objective's own direction; a "
-             "penalised value names its reason. Median [25 %, 75 %] over "
-             f"{table['seed'].nunique()} seeds at the final budget of "
-             f"{int(table['evaluations'].max())} full-fidelity candidates; valid = seeds "
-             "whose incumbent neither falls, changes gait nor is too slow there. Wall: median "
-             "search seconds after compilation. The table and figure: comparison.parquet, "
-             "comparison.png.", "",
-             "| objective | method | median | 25 % | 75 % | valid | wall s | start preset |",
+             "Every value is the best-so-far point of a search (its incumbent) re-evaluated on "
+             "held-out friction samples (a fixed draw no search used), in the objective's own "
+             f"direction. IQM: the interquartile mean over {n_seeds} seeds with its 95 % "
+             "percentile-bootstrap interval [better, worse] (rliable's protocol; each objective "
+             "is summarised alone, so the bootstrap over seeds is the stratified one per "
+             "task); a seed whose incumbent falls, changes gait, is too slow or is missing "
+             "ranks below every valid one, and \"penalised\" marks a statistic that holds such "
+             "a seed. valid: seeds whose incumbent is valid on the held-out samples. Targets: "
+             f"the share of (seed, target) pairs reached by the incumbent, {TARGETS} targets "
+             "per objective from the start preset's held-out value to the best any search "
+             "reached (comparison_ecdf.png). Batch wall: the median seconds of a search's "
+             "batch up to the checkpoint (compilation included) for the population methods, "
+             "which run every seed and method of an objective as one batch (searches in the "
+             "batch), and its own seconds after compilation for a method run alone (1). The "
+             "tables and figures: comparison.parquet, comparison_summary.parquet, "
+             "comparison.png, comparison_ecdf.png.", "",
+             f"## At the final budget of {int(summ['evaluations'].max())} full-fidelity "
+             "candidates", "",
+             "| objective | method | IQM [95 % interval] | valid | targets | batch wall s | "
+             "searches in batch | start preset |",
              "|---|---|---|---|---|---|---|---|"]
     for r in last.itertuples(index=False):
         pre = table.loc[table["objective"] == r.objective, "preset_heldout_fitness"].iloc[0]
-        lines.append(f"| {r.objective} | {r.method} | {_fmt(r.objective, r.median)} | "
-                     f"{_fmt(r.objective, r.q25)} | {_fmt(r.objective, r.q75)} | "
-                     f"{r.n_valid}/{r.n_seeds} | {wall[(r.objective, r.method)]:.1f} | "
-                     f"{_fmt(r.objective, pre)} |")
+        lines.append(f"| {r.objective} | {r.method} | {_interval(r.objective, r)} | "
+                     f"{r.n_valid}/{r.n_seeds} | {r.targets_reached:.0%} | {r.wall_s:.1f} | "
+                     f"{r.batch_searches} | {_fmt(r.objective, pre)} |")
+    checks = [_cross_check(table, summ, o) for o in dict.fromkeys(summ["objective"])]
+    checks = [c for c in checks if c]
+    if checks:
+        lines += ["", "## CMA-ES cross-check", "",
+                  "The project's CMA-ES (`optim.cmaes`) and evosax's own (`evosax.algorithms."
+                  f"CMA_ES`, as {EVOSAX_CMA_ES}: the same box, ordinal weights, start, step "
+                  "size, population, re-evaluation and budget, neither restarting) on the same "
+                  "problems and seeds. Both implement Hansen's (2016) update and draw their "
+                  "candidates alike from the same keys, so they agree to float32 rounding at "
+                  "first and part where rounding or a penalty tier tips a selection; the "
+                  "project's also stops at its termination criteria (`optim.termination`), "
+                  "evosax's spends the whole budget. At the final budget:", "", *checks]
+    for obj, g in summ.groupby("objective", sort=False):
+        evals = sorted(g["evaluations"].unique())
+        t = ladder.get(obj, np.empty(0))
+        lines += ["", f"## {obj}: IQM [95 % interval] by budget", "",
+                  "| method | " + " | ".join(str(e) for e in evals) + " |",
+                  "|---|" + "---|" * len(evals)]
+        for method, gm in g.groupby("method", sort=False):
+            lines.append(f"| {method} | " + " | ".join(_interval(obj, r) for r in
+                                                       gm.itertuples(index=False)) + " |")
+        if len(t):
+            lines += ["", f"Targets: {_fmt(obj, t[0])} to {_fmt(obj, t[-1])} in {len(t)} "
+                          "equal steps."]
     return "\n".join(lines) + "\n"
 
 
@@ -481,6 +722,10 @@ def _run(argv: list[str], a) -> int:
     out = pathlib.Path(a.out)
     if a.summarise_only:
         table = io.load_table(out / "comparison.parquet")
+        missing = [c for c in COLUMNS if c not in table.columns]
+        if missing:
+            raise ParamError(f"{out / 'comparison.parquet'} lacks the columns {missing}: it "
+                             "was written by an older version; rerun the comparison")
     else:
         t = time.perf_counter()
         table, ck = run_all(a)
@@ -497,9 +742,13 @@ def _run(argv: list[str], a) -> int:
              f"for the gradient methods); held-out: {a.heldout} samples x "
              f"{a.heldout_duration:g} s; the incumbent re-scored on {reeval}, counted in the "
              "budget.")
-    md = summary(table, command.strip(), sizes)
+    summ = summarise(table)
+    io.write_table(summ, out / "comparison_summary")
+    md = summary(table, summ, command.strip(), sizes)
     io.atomic_write_text(out / "comparison.md", md)
-    figure(table, out / "comparison.png", table["device"].iloc[0])
+    device = table["device"].iloc[0]
+    figure(summ, out / "comparison.png", device)
+    ecdf_figure(summ, targets(table), out / "comparison_ecdf.png", device)
     if not a.summarise_only:
         ck.finish()  # the outputs are written: the finished searches are no longer needed
     print(md)

@@ -1,11 +1,14 @@
-"""benchmarks/compare_methods.py: its aggregation (median, IQR, +inf rule) and its table's
-columns, on synthetic data (no search runs)."""
+"""benchmarks/compare_methods.py: its summary (IQM, bootstrap interval, targets reached, the
++inf rule) and its table's columns on synthetic data; the checkpoint and resume of batches and
+lone searches on faked searches; and one tiny real comparison whose batched searches equal
+single searches bit for bit."""
 import importlib.util
 import pathlib
 
 import numpy as np
 import pandas as pd
 import pytest
+import scipy.stats
 
 _PATH = pathlib.Path(__file__).parents[1] / "benchmarks" / "compare_methods.py"
 _spec = importlib.util.spec_from_file_location("compare_methods", _PATH)
@@ -13,61 +16,59 @@ cm = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(cm)
 
 
-def _table(values, walls, evaluations=(10, 20, 40)):
-    """values[s][c], walls[s][c]: seed s at checkpoint c of one objective and method."""
+def _table(values, evaluations=(10, 20, 40), preset=-0.3, method="cmaes"):
+    """values[s][c]: held-out fitness of seed s at checkpoint c of one objective and method."""
     rows = []
-    for s, (vs, ws) in enumerate(zip(values, walls)):
-        for c, (v, w, e) in enumerate(zip(vs, ws, evaluations)):
-            rows.append({"objective": "speed", "gait": "walk", "method": "cmaes", "seed": s,
+    for s, vs in enumerate(values):
+        for c, (v, e) in enumerate(zip(vs, evaluations)):
+            rows.append({"objective": "speed", "gait": "walk", "method": method, "seed": s,
                          "checkpoint": c, "evaluations": e, "evaluations_used": e,
-                         "wall_s": w, "search_best_fitness": v, "heldout_fitness": v,
-                         "heldout_value": -v, "heldout_tier": 0,
-                         "preset_heldout_fitness": -0.3, "preset_heldout_value": 0.3,
+                         "wall_s": 1.0 + c, "batch_searches": 4, "search_best_fitness": v,
+                         "heldout_fitness": v, "heldout_value": -v, "heldout_tier": 0,
+                         "preset_heldout_fitness": preset, "preset_heldout_value": -preset,
                          "device": "cpu"})
     return pd.DataFrame(rows, columns=list(cm.COLUMNS))
 
 
-def test_median_and_iqr_over_seeds_at_each_evaluation_count():
-    vals = [[-0.1, -0.2, -0.3], [-0.2, -0.3, -0.4], [-0.3, -0.4, -0.5], [-0.4, -0.5, -0.6],
-            [-0.5, -0.6, -0.7]]
-    walls = [[1, 2, 4]] * 5
-    agg = cm.aggregate(_table(vals, walls), "evaluations")
-    assert list(agg.columns) == ["objective", "method", "evaluations", "q25", "median", "q75",
-                                 "n_seeds", "n_valid"]
-    last = agg[agg["evaluations"] == 40].iloc[0]
-    col = np.array(vals)[:, 2]
-    assert last["median"] == pytest.approx(np.median(col))
-    assert last["q25"] == pytest.approx(np.quantile(col, 0.25))
-    assert last["q75"] == pytest.approx(np.quantile(col, 0.75))
-    assert last["n_seeds"] == 5 and last["n_valid"] == 5
+def test_summary_is_the_iqm_with_a_bootstrap_interval_per_checkpoint():
+    rng = np.random.default_rng(0)
+    vals = -0.4 - 0.1 * rng.random((8, 3)) - np.array([0.0, 0.1, 0.2])
+    summ = cm.summarise(_table(vals))
+    assert list(summ.columns) == list(cm.SUMMARY_COLUMNS) and len(summ) == 3
+    last = summ.iloc[-1]
+    col = vals[:, 2]
+    assert last["iqm_fitness"] == pytest.approx(scipy.stats.trim_mean(col, 0.25))
+    assert last["ci_low_fitness"] < last["iqm_fitness"] < last["ci_high_fitness"]
+    # The speed objective is maximised: its value is -fitness, the better bound the higher.
+    assert last["iqm_value"] == -last["iqm_fitness"]
+    assert last["ci_best_value"] == -last["ci_low_fitness"]
+    assert last["n_seeds"] == 8 and last["n_valid"] == 8 and last["batch_searches"] == 4
+    assert list(summ["wall_s"]) == [1.0, 2.0, 3.0]
 
 
-def test_missing_values_count_as_worse_than_anything():
-    # Two of four seeds have no incumbent at the first checkpoint; one falls (tier 4) there.
-    vals = [[np.inf, -0.2, -0.3], [np.nan, -0.3, -0.4], [400.0, -0.4, -0.5], [-0.1, -0.5, -0.6]]
-    agg = cm.aggregate(_table(vals, [[1, 2, 4]] * 4), "evaluations")
-    first = agg[agg["evaluations"] == 10].iloc[0]
-    # Empirical quantiles of (-0.1, 400, inf, inf): values some seed had, never in between.
-    assert (first["q25"], first["median"], first["q75"]) == (-0.1, 400.0, np.inf)
-    assert first["n_valid"] == 1
+def test_penalised_seeds_rank_below_every_valid_one_and_a_quarter_of_them_is_cut():
+    # 8 seeds, 2 penalised (a fall, 400.x; no incumbent, inf) at the last checkpoint: cut.
+    col = [-0.5, -0.6, -0.55, -0.45, -0.65, -0.5, 400.2, np.inf]
+    vals = [[np.inf, -0.2, c] for c in col]
+    summ = cm.summarise(_table(vals))
+    last = summ.iloc[-1]
+    assert last["iqm_fitness"] == pytest.approx(scipy.stats.trim_mean(col[:6] + [9, 9], 0.25))
+    assert last["n_valid"] == 6 and np.isinf(last["ci_high_fitness"])
+    assert np.isnan(last["ci_worst_value"]) and np.isfinite(last["ci_best_value"])
+    # No incumbent anywhere at the first checkpoint: every statistic penalised.
+    first = summ.iloc[0]
+    assert np.isinf(first["iqm_fitness"]) and np.isnan(first["iqm_value"])
 
 
-def test_wall_time_axis_is_each_seeds_best_so_far_step_function():
-    vals = [[-0.1, -0.2, -0.3], [-0.15, -0.25, -0.35]]
-    walls = [[1.0, 2.0, 4.0], [2.0, 4.0, 8.0]]
-    agg = cm.aggregate(_table(vals, walls), "wall_s", n_grid=4)  # grid 1, 2, 4, 8 s
-    np.testing.assert_allclose(agg["wall_s"], [1, 2, 4, 8])
-    # At 1 s seed 1 has nothing yet (+inf): the upper quartile is +inf, the median seed 0's.
-    assert agg["q75"].iloc[0] == np.inf and agg["median"].iloc[0] == pytest.approx(-0.1)
-    # Each seed's best so far at 2, 4, 8 s: (-0.2, -0.15), (-0.3, -0.25), (-0.3, -0.35).
-    np.testing.assert_allclose(agg["median"].iloc[1:], [-0.2, -0.3, -0.35])
-    np.testing.assert_allclose(agg["q75"].iloc[1:], [-0.15, -0.25, -0.3])
-    with pytest.raises(ValueError, match="axis"):
-        cm.aggregate(_table(vals, walls), "generations")
-    # A later incumbent that is worse on the held-out samples counts as it is: the held-out
-    # draw never picks among a search's incumbents.
-    agg = cm.aggregate(_table([[-0.3, -0.1, -0.2]], [[1.0, 2.0, 4.0]]), "wall_s", n_grid=3)
-    np.testing.assert_allclose(agg["median"], [-0.3, -0.1, -0.2])
+def test_targets_ladder_from_the_preset_to_the_best_and_the_share_reached():
+    vals = [[-0.35, -0.4, -0.5], [-0.2, -0.3, -0.41], [np.inf, 400.0, -0.33]]
+    table = _table(vals, preset=-0.3)
+    t = cm.targets(table)["speed"]
+    np.testing.assert_allclose(t, -0.3 - 0.2 * np.arange(1, 11) / 10)
+    summ = cm.summarise(table)
+    reached = [np.mean(np.array(v)[:, None] <= t[None, :]) for v in np.array(vals).T]
+    np.testing.assert_allclose(summ["targets_reached"], reached)
+    assert summ["targets_reached"].iloc[-1] == pytest.approx((10 + 5 + 1) / 30)
 
 
 def test_checkpoint_grid_is_geometric_and_ends_at_the_budget():
@@ -76,54 +77,30 @@ def test_checkpoint_grid_is_geometric_and_ends_at_the_budget():
     assert list(cm.checkpoint_grid(4, 6)) == [1, 2, 3, 4]
 
 
-def test_run_cell_rows_have_the_table_columns(monkeypatch):
-    """run_cell on a fake search: one row per checkpoint, the incumbent of the last generation
-    within each checkpoint's budget, held-out values from the held-out function."""
-    from biped_opt.experiments import search as exp
-    from biped_opt import optim
-    from biped_opt.problems import objectives
-
-    class State:
-        def __init__(self, x):
-            self.best_x = np.array([x, x])
-
-    fake = exp.Problem(space=None, scfg=None, obj=objectives.get("speed"), settings=None,
-                       f=None, full=None, schedule=None, x0=np.zeros(2),
-                       bounds=optim.Bounds(np.zeros(2), np.ones(2)))
-    monkeypatch.setattr(exp, "problem", lambda cfg: fake)
-
-    def optimise(cfg, key, callback=None, state=None):
-        for g in range(1, 6):  # 8 evaluations a generation, incumbent x = g / 10
-            callback(State(g / 10), {"evaluations": 8 * g, "best": -g / 10})
-
-    monkeypatch.setattr(exp, "optimise", optimise)
-    seen = []
-
-    def heldout(key, u):
-        seen.append(np.asarray(u))
-        return -u[:, 0]
-
-    cfg = exp.SearchConfig(budget=40, gait="walk")
-    rows = cm.run_cell(cfg, cm.checkpoint_grid(40, 3), heldout, -0.3, "cpu")
-    df = pd.DataFrame(rows, columns=list(cm.COLUMNS))
-    assert list(df.columns) == list(cm.COLUMNS) and not df.isna().any().any()
-    assert list(df["evaluations"]) == [10, 20, 40]
-    assert list(df["evaluations_used"]) == [8, 16, 40]
-    np.testing.assert_allclose(df["heldout_fitness"], [-0.1, -0.2, -0.5], rtol=1e-6)
-    np.testing.assert_allclose(df["heldout_value"], [0.1, 0.2, 0.5], atol=1e-5)
-    assert set(df["method"]) == {"cmaes"} and set(df["heldout_tier"]) == {0}
+def test_incumbents_are_those_of_the_last_generation_within_each_budget():
+    trace = [(8.0 * g, 0.5 * g, np.array([g / 10, g / 10]), -g / 10) for g in range(1, 6)]
+    cell = cm.incumbents(trace, cm.checkpoint_grid(40, 3), np.zeros(2), 7)
+    np.testing.assert_array_equal(cell["used"], [8, 16, 40])
+    np.testing.assert_array_equal(cell["wall"], [0.5, 1.0, 2.5])
+    np.testing.assert_allclose(cell["u"][:, 0], [0.1, 0.2, 0.5])
+    assert int(cell["batch_searches"]) == 7
+    # Before the first generation: no incumbent (used NaN, fitness inf), the start stands in.
+    early = cm.incumbents(trace, np.array([4, 8]), np.full(2, 0.3), 1)
+    assert np.isnan(early["used"][0]) and early["fbest"][0] == np.inf
+    np.testing.assert_array_equal(early["u"][0], [0.3, 0.3])
 
 
 def _fake_searches(monkeypatch, calls, crash_at=None):
-    """exp.problem/optimise and the held-out function faked: search (method, seed) has incumbent
-    x = seed / 10 + (0.01 for random) after each of 5 generations; `calls` records the seeds
-    searched (the warm-up is seed 10,000); crash_at=(method, seed) raises there."""
+    """exp.problem, exp.searcher (the batched methods) and exp.optimise (the others) and the
+    held-out function faked: search (method, seed) has incumbent x = seed / 10 (+ 0.01 for
+    smoothed) after each of 5 generations; `calls` records the searches started (the warm-up
+    is seed 10,000); crash_at=(method, seed) raises there."""
     from biped_opt import cli, optim
     from biped_opt.experiments import search as exp
     from biped_opt.problems import objectives
 
     monkeypatch.setattr(cli, "setup_jax", lambda *a, **k: None)
-    monkeypatch.setattr(cm, "_heldout_fn", lambda prob, n, d=None: (lambda key, u: -np.asarray(u)[:, 0]))
+    monkeypatch.setattr(cm, "_heldout_fn", lambda prob, n, d=None: (lambda u: -np.asarray(u)[:, 0]))
 
     def problem(cfg):
         return exp.Problem(space=None, scfg=None, obj=objectives.get(cfg.objective),
@@ -139,18 +116,24 @@ def _fake_searches(monkeypatch, calls, crash_at=None):
         if crash_at == (cfg.method, cfg.seed):
             raise KeyboardInterrupt
         for g in range(1, 6):
-            x = cfg.seed / 10 + (0.01 if cfg.method == "random" else 0.0)
+            x = cfg.seed / 10 + (0.01 if cfg.method == "smoothed" else 0.0)
             if callback:
                 callback(State(x), {"evaluations": 8 * g, "best": -x})
 
+    def searcher(cfg, key, callback=None, state=None):
+        optimise(cfg, key, callback, state)
+        return
+        yield  # a search that asks for nothing
+
     monkeypatch.setattr(exp, "problem", problem)
     monkeypatch.setattr(exp, "optimise", optimise)
+    monkeypatch.setattr(exp, "searcher", searcher)
 
 
-def _args(tmp_path, **kw):
+def _args(tmp_path, *extra):
     a = cm.parser().parse_args(["--budget", "40", "--seeds", "3", "--objectives", "speed",
-                                "--methods", "cmaes", "random", "--out", str(tmp_path)]
-                               + [f"--{k}" for k, v in kw.items() if v])
+                                "--methods", "cmaes", "random", "smoothed",
+                                "--out", str(tmp_path), *extra])
     return cm.settings(a)
 
 
@@ -159,22 +142,54 @@ def test_an_interrupted_comparison_resumes_without_redoing_finished_searches(mon
     calls = []
     _fake_searches(monkeypatch, calls)
     whole, _ = cm.run_all(_args(tmp_path / "whole"))
+    assert set(whole.loc[whole["method"] == "smoothed", "batch_searches"]) == {1}
+    assert set(whole.loc[whole["method"] != "smoothed", "batch_searches"]) == {6}
     calls.clear()
-    _fake_searches(monkeypatch, calls, crash_at=("random", 1))
+    _fake_searches(monkeypatch, calls, crash_at=("smoothed", 1))
     with pytest.raises(KeyboardInterrupt):
         cm.run_all(_args(tmp_path / "cut"))
-    # cmaes's 3 seeds and random's seed 0 are kept; a plain rerun refuses to overwrite them.
-    assert len(list((tmp_path / "cut" / "checkpoint_comparison").glob("*.npz"))) == 4
+    # The batch of cmaes and random (3 seeds each) and smoothed's seed 0 are kept; a plain
+    # rerun refuses to overwrite them.
+    assert len(list((tmp_path / "cut" / "checkpoint_comparison").glob("*.npz"))) == 7
     from biped_opt.params import ParamError
 
     with pytest.raises(ParamError, match="--resume"):
         cm.run_all(_args(tmp_path / "cut"))
     calls.clear()
     _fake_searches(monkeypatch, calls)
-    resumed, ck = cm.run_all(_args(tmp_path / "cut", resume=True))
+    resumed, ck = cm.run_all(_args(tmp_path / "cut", "--resume"))
     searched = [c for c in calls if c[1] != 10_000]
-    assert searched == [("random", 1), ("random", 2)]  # only what was not finished
+    assert searched == [("smoothed", 1), ("smoothed", 2)]  # only what was not finished
     pd.testing.assert_frame_equal(resumed.drop(columns="wall_s"), whole.drop(columns="wall_s"))
-    assert sorted(set(resumed["seed"])) == [0, 1, 2] and len(resumed) == 2 * 3 * 6
+    assert sorted(set(resumed["seed"])) == [0, 1, 2]
+    assert len(resumed) == 3 * 3 * len(cm.checkpoint_grid(40, 6))
     ck.finish()
     assert not (tmp_path / "cut" / "checkpoint_comparison").exists()
+
+
+def test_a_tiny_comparison_batches_searches_that_equal_single_searches(tmp_path):
+    """Two seeds of cmaes and random in one batch (the quick sizes, 0.3 s rollouts): the
+    tables have the IQM and interval columns, and seed 1 of cmaes equals the same search run
+    alone (`experiments.search.optimise`) bit for bit: incumbents, its own fitness and the
+    held-out values."""
+    from biped_opt.experiments import search as exp
+
+    a = cm.settings(cm.parser().parse_args(
+        ["--quick", "--seeds", "2", "--budget", "8", "--objectives", "stability",
+         "--methods", "cmaes", "random", "--out", str(tmp_path)]))
+    table, ck = cm.run_all(a)
+    ck.finish()
+    summ = cm.summarise(table)
+    assert {"iqm_value", "ci_best_value", "ci_worst_value", "targets_reached"} <= set(summ)
+    assert set(table["batch_searches"]) == {4} and len(summ) == 2 * len(set(table["checkpoint"]))
+    md = cm.summary(table, summ, "python benchmarks/compare_methods.py --quick")
+    assert "IQM [95 % interval]" in md and "stability: IQM" in md
+    cfg = cm.search_config(a, "stability", "cmaes", 1)
+    grid = cm.checkpoint_grid(a.budget, a.checkpoints)
+    alone = cm.run_alone(cfg, grid)
+    prob = exp.problem(cfg)
+    fit = cm._heldout_fn(prob, a.heldout, a.heldout_duration)(alone["u"])
+    rows = pd.DataFrame(cm.cell_rows(cfg, alone, grid, fit, 0.0, "cpu"))
+    batched = table[(table["method"] == exp.method_label(cfg)) & (table["seed"] == 1)]
+    for col in ("evaluations_used", "search_best_fitness", "heldout_fitness"):
+        np.testing.assert_array_equal(batched[col].to_numpy(), rows[col].to_numpy(), col)
