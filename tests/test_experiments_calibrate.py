@@ -160,3 +160,26 @@ def test_conflicts_are_criteria_met_apart_but_never_together():
     humps_flight = t.loc[("walk: humps", "run: flight")]  # B has the humps, A the flight
     assert humps_flight["met_both"] == 0 and humps_flight["conflict"]
     assert cal.conflicts(s)["conflict"].iloc[0]  # conflicts first
+
+
+def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp_path):
+    """Two readings of one static group, two seeds each, in one batch: seed 0's rows equal the
+    one-seed run's bit for bit, and a run interrupted after one generation and resumed from its
+    checkpoint equals the uninterrupted one."""
+    from biped_opt.experiments.checkpoint import Checkpoint
+
+    readings = ("servo/force/muscle/all/run", "servo/force/front_back/all/run")
+    small = dict(readings=readings, generations=2, popsize=4, frictions=1, duration=2.0)
+    one = cal.search(cal.CalibrateConfig(**small))
+    two_cfg = cal.CalibrateConfig(**small, seeds=2)
+    seen = []
+    two = cal.search(two_cfg, progress_fn=lambda gen, best: seen.append((gen, sorted(best))))
+    assert len(two) == 4 and sorted(two["seed"].unique()) == [0, 1]
+    assert two[two["seed"] == 0].reset_index(drop=True).equals(one)
+    assert [g for g, _ in seen] == [1, 2] and seen[-1][1] == sorted(readings)
+    assert (two["evaluations"] == 8).all() and (two["generations"] == 2).all()
+    cut_cfg = cal.CalibrateConfig(**{**small, "generations": 1}, seeds=2)
+    ck = Checkpoint(tmp_path / "ck", two_cfg.to_dict())
+    cal.search(cut_cfg, ck)
+    resumed = cal.search(two_cfg, Checkpoint(tmp_path / "ck", two_cfg.to_dict(), resume=True))
+    assert resumed.equals(two)

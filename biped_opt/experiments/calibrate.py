@@ -35,12 +35,11 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from biped_opt import cli, params
+from biped_opt import cli, optim, params
 from biped_opt.analysis import features
-from biped_opt.optim import Bounds, cmaes_ask, cmaes_init, cmaes_tell, state_from_arrays, \
-    state_to_arrays
-from biped_opt.problems import batches
-from biped_opt.sim import model, simulator as sim
+from biped_opt.optim import Bounds, state_from_arrays, state_to_arrays
+from biped_opt.problems import batches, fitness
+from biped_opt.sim import metrics, model, simulator as sim
 
 PRESETS = ("walk", "run")
 AXES: dict[str, tuple[str, ...]] = {
@@ -209,11 +208,12 @@ class CalibrateConfig:
     check_frictions: int = 10
     seed: int = 0
     engine: str = "planar"
+    seeds: int = 1  # independent searches per reading (seed, seed + 1, ...), in one batch
 
     def __post_init__(self):
         for r in self.readings:
             parse_reading(r)
-        for name in ("generations", "popsize", "frictions", "check_frictions"):
+        for name in ("generations", "popsize", "frictions", "check_frictions", "seeds"):
             if getattr(self, name) < 1:
                 raise params.ParamError(f"{name}={getattr(self, name)} must be a positive integer")
         if not (math.isfinite(self.sigma0) and 0 < self.sigma0 <= 1):
@@ -227,7 +227,10 @@ class CalibrateConfig:
                                     + ", ".join(sim.ENGINES))
 
     def to_dict(self) -> dict:
-        return {**dataclasses.asdict(self), "readings": list(self.readings),
+        fields = dataclasses.asdict(self)
+        if self.seeds == 1:  # a single search per reading: the record as before
+            del fields["seeds"]
+        return {**fields, "readings": list(self.readings),
                 "space": {n: dataclasses.asdict(u) for n, u in SPACE.items()}}
 
 
@@ -244,71 +247,111 @@ def _hip_frequency() -> dict[str, float]:
     return {n: float(params.preset(n)["C.w"]) for n in PRESETS}
 
 
+class _Reading:
+    """One reading's screening fitness as the batched driver serves it (`fitness.Rollouts`):
+    worlds(key, x) -> its candidates' worlds (both presets x the screening frictions; the key
+    is not used: the frictions are fixed), score(x, m) -> `score` of each candidate. Readings
+    of one static group share the group's rollouts, so a round of every reading of a group is
+    one batch of worlds."""
+
+    def __init__(self, reading: str, cfg: CalibrateConfig, scfg: sim.SimConfig, friction,
+                 hip_frequency):
+        self.reading, self.cfg, self.scfg = parse_reading(reading), cfg, scfg
+        self.friction, self.hf = friction, hip_frequency
+        self.many = fitness.rollouts_for(scfg)
+
+    def worlds(self, key, x):
+        return designs(self.reading, to_unknowns(np.asarray(x)), self.friction)
+
+    def score(self, x, m):
+        out = {k: np.asarray(v) for k, v in m.items()}
+        out["gait"] = metrics.classify(out, self.scfg.metric)
+        tension = standing_tension(self.scfg.geometry, self.worlds(None, x))
+        return jnp.asarray(score(out, tension, len(x), self.cfg.frictions, self.hf,
+                                 self.cfg.duration, self.scfg.settle))
+
+    def __call__(self, key, x):  # the same fitness, one request
+        return self.many([optim.Request(self, key, x)])[0]
+
+
 def search(cfg: CalibrateConfig, checkpoint=None,
            progress_fn: Callable[[int, dict], None] = lambda *a: None) -> pd.DataFrame:
-    """CMA-ES over SPACE for every reading, all readings advanced one generation at a time.
+    """CMA-ES over SPACE for every reading and seed, all of them in one batch
+    (`optim.run_batch`): a generation of every reading of one static group (hip drive,
+    stiction law: one compiled rollout) is one batch of worlds.
+
+    Reading i with seed s runs `optim.cmaes_search` (no restarts, the strategy's own
+    termination) from `start_point()` with the key fold_in(PRNGKey(s), i), for
+    `cfg.generations` generations.
 
     Args:
       cfg: the run's configuration.
-      checkpoint: an `experiments.checkpoint.Checkpoint`; each reading's optimiser state is
-        stored after every generation and a resumed run continues from it.
-      progress_fn: called after each generation with (generation, {reading: best score}).
+      checkpoint: an `experiments.checkpoint.Checkpoint`; each search's optimiser state is
+        stored after every generation and a resumed run continues from it, bit for bit.
+      progress_fn: called as each generation is finished by every search with (generation,
+        {reading: best score over its seeds}).
 
     Returns:
-      One row per reading: reading, its axes, best score, generations, evaluations, and the
-      best unknowns (columns named as SPACE).
+      One row per reading and seed: reading, its axes, seed, best score, generations,
+      evaluations, stop reason and the best unknowns (columns named as SPACE).
     """
     friction = batches.sample_friction(jax.random.PRNGKey(cfg.seed + 1), cfg.frictions)
     bounds = search_bounds()
-    key = jax.random.PRNGKey(cfg.seed)
-    states = {}
-    for i, r in enumerate(cfg.readings):
-        stored = checkpoint.load(_part(r)) if checkpoint is not None else None
-        states[r] = (state_from_arrays(stored) if stored is not None else
-                     cmaes_init(jax.random.fold_in(key, i), start_point(), cfg.sigma0,
-                                cfg.popsize, bounds, dtype=jnp.float64
-                                if jax.config.jax_enable_x64 else None))
     hf = _hip_frequency()
     sim_cfg = {g: sim.SimConfig.for_duration(cfg.duration, engine=cfg.engine,
                                              geometry=geometry(dict(hip=g[0], stiction=g[1])))
                for g in _groups(cfg.readings)}
-    start = min(int(s.generation) for s in states.values())
-    for gen in range(start, cfg.generations):
-        for group, names in _groups(cfg.readings).items():
-            todo = [r for r in names if int(states[r].generation) == gen]
-            if not todo:
-                continue
-            xs, batch = {}, []
-            for r in todo:
-                k = jax.random.fold_in(jax.random.fold_in(key, gen), cfg.readings.index(r))
-                xs[r], states[r] = cmaes_ask(k, states[r])
-                batch.append(designs(parse_reading(r), to_unknowns(np.asarray(xs[r])), friction))
-            b = {k: np.concatenate([d[k] for d in batch]) for k in batch[0]}
-            c = sim_cfg[group]
-            out = sim.evaluate_np(c, b)
-            tension = standing_tension(c.geometry, b)
-            n = cfg.popsize * 2 * cfg.frictions
-            for j, r in enumerate(todo):
-                part = {k: v[j * n:(j + 1) * n] for k, v in out.items()}
-                f = score(part, tension[j * n:(j + 1) * n], cfg.popsize, cfg.frictions, hf,
-                          cfg.duration, c.settle)
-                states[r] = cmaes_tell(xs[r], jnp.asarray(f, xs[r].dtype), states[r])
-                if checkpoint is not None:
-                    checkpoint.save(_part(r), state_to_arrays(states[r]))
-        progress_fn(gen + 1, {r: float(s.best_f) for r, s in states.items()})
+    dtype = jnp.float64 if jax.config.jax_enable_x64 else None
+    runs = [(r, sd) for sd in seeds_of(cfg) for r in cfg.readings]
+    best: dict[tuple[str, int], float] = {}
+    done: dict[tuple[str, int], int] = {}
+    reported = [0]
+
+    def callback_of(r: str, sd: int):
+        def callback(state, record):
+            if checkpoint is not None:
+                checkpoint.save(_part(r, sd, cfg), state_to_arrays(state))
+            best[r, sd], done[r, sd] = float(state.best_f), int(state.generation)
+            gen = min(done.get(k, 0) for k in runs)
+            if gen > reported[0]:
+                reported[0] = gen
+                progress_fn(gen, {q: min(v for (qq, _), v in best.items() if qq == q)
+                                  for q in cfg.readings if any(k[0] == q for k in best)})
+        return callback
+
+    searches = []
+    for r, sd in runs:
+        stored = checkpoint.load(_part(r, sd, cfg)) if checkpoint is not None else None
+        state = state_from_arrays(stored) if stored is not None else None
+        if state is not None:
+            done[r, sd], best[r, sd] = int(state.generation), float(state.best_f)
+        d = parse_reading(r)
+        f = _Reading(r, cfg, sim_cfg[d["hip"], d["stiction"]], friction, hf)
+        searches.append(optim.cmaes_search(
+            f, start_point(), cfg.sigma0, bounds, popsize=cfg.popsize,
+            generations=cfg.generations, key=jax.random.fold_in(jax.random.PRNGKey(sd),
+                                                                cfg.readings.index(r)),
+            callback=callback_of(r, sd), state=state, dtype=dtype))
+    reported[0] = min((done.get(k, 0) for k in runs), default=0)
+    results = optim.run_batch(searches)
     rows = []
-    for r in cfg.readings:
-        s = states[r]
-        u = to_unknowns(np.asarray(s.best_x))
-        rows.append({"reading": r, **parse_reading(r), "score": float(s.best_f),
-                     "generations": int(s.generation),
-                     "evaluations": int(s.generation) * cfg.popsize,
-                     **{k: float(v) for k, v in u.items()}})
+    for (r, sd), res in zip(runs, results):
+        u = to_unknowns(np.asarray(res.best_x))
+        rows.append({"reading": r, **parse_reading(r), "seed": sd, "score": float(res.best_f),
+                     "generations": res.generations, "evaluations": res.evaluations,
+                     "stop_reason": res.stop_reason, **{k: float(v) for k, v in u.items()}})
     return pd.DataFrame(rows)
 
 
-def _part(reading: str) -> str:
-    return "state_" + reading.replace("/", "-")
+def seeds_of(cfg: CalibrateConfig) -> list[int]:
+    """The seeds of every reading's searches: seed, seed + 1, ..., seed + seeds - 1."""
+    return [cfg.seed + i for i in range(cfg.seeds)]
+
+
+def _part(reading: str, seed: int, cfg: CalibrateConfig) -> str:
+    """The checkpoint part of one reading's search (and seed, of several)."""
+    name = "state_" + reading.replace("/", "-")
+    return name if cfg.seeds == 1 else f"{name}.seed{seed}"
 
 
 def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConfig,
@@ -434,7 +477,9 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
     """The whole identification: `search`, then `check` of every reading's best and of the
     model's default reading (R6, `model.Geometry()`, unknowns as they are), written under `out`:
 
-      search.parquet/.csv   one row per reading: score, generations, best unknowns (SPACE units)
+      search.parquet/.csv   one row per reading and seed: score, generations, evaluations,
+                        stop reason, best unknowns (SPACE units); the checks take each
+                        reading's best seed
       checks.parquet/.csv   tidy: reading, preset, sample, gait, criterion, feature, value, passed
       summary.parquet/.csv  per reading and preset: criteria met on every sample and each
                         criterion's share of samples (`summarise`), best first
@@ -459,7 +504,7 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
     check_fn("R6")
     parts.append(check("servo/force/muscle/all/run", None, cfg, base=model.Geometry(),
                        label="R6 (model default)"))
-    for rec in table.to_dict("records"):
+    for rec in table.drop_duplicates("reading").to_dict("records"):  # each reading's best seed
         check_fn(rec["reading"])
         parts.append(check(rec["reading"], {k: rec[k] for k in SPACE}, cfg))
     checks = pd.concat(parts, ignore_index=True)
