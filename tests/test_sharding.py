@@ -29,14 +29,31 @@ def _chunked(cuts, n_worlds=37):
             for k, v in out.items()}
 
 
-SCRIPT = r"""
+OTHER_DEVICES = 2  # host devices of the other side (this process: one under `make test`)
+
+# The other side of every comparison, in one subprocess on OTHER_DEVICES host devices: each
+# subprocess pays the imports, and each device compiles its own copy of a program (a CPU
+# program is compiled for one device), so one subprocess on two devices is the cheapest other
+# side. It imports the optimisers (evosax) first, as a notebook might.
+OTHER = r"""
 import json, sys
-import biped_opt, jax  # biped_opt first: it sets the host-device count before JAX starts
-sys.path.insert(0, sys.argv[3])
-from test_sharding import _chunked
-assert len(jax.devices()) == int(sys.argv[1]), jax.devices()
-print(json.dumps(_chunked(json.loads(sys.argv[2]))))
+import biped_opt.optim.cmaes, biped_opt.api, jax  # evosax starts JAX's backend at import
+devices = jax.device_count()
+sys.path.insert(0, sys.argv[1])
+from test_sharding import _chunked, TINY_SEARCH
+from biped_opt import api
+from biped_opt.experiments import search as exp
+chunked = _chunked(json.loads(sys.argv[2]))
+api.search(exp.SearchConfig(**TINY_SEARCH), sys.argv[3], fresh=True)
+print(json.dumps({"devices": devices, "chunked": chunked}))
 """
+
+# test_search.py's TINY search (the same compiled programs), as SearchConfig fields and as the
+# command's flags.
+TINY_SEARCH = dict(objective="speed", gait="any", fix=("S",), duration=0.3, frictions=2,
+                   popsize=4, budget=8, reevaluate=0)
+TINY_FLAGS = ["--objective", "speed", "--gait", "any", "--fix", "S", "--duration", "0.3",
+              "--frictions", "2", "--popsize", "4", "--budget", "8", "--reevaluate", "0"]
 
 
 def _env(n_devices):
@@ -44,23 +61,27 @@ def _env(n_devices):
     return dict(e, BIPED_OPT_HOST_DEVICES=str(n_devices), JAX_PLATFORMS="cpu")
 
 
-def _run(n_devices, cuts=()):
-    r = subprocess.run([sys.executable, "-c", SCRIPT, str(n_devices), json.dumps(list(cuts)),
-                        os.path.dirname(__file__)],
-                       env=_env(n_devices), capture_output=True, text=True, timeout=600)
+@pytest.fixture(scope="module")
+def other_side(tmp_path_factory):
+    """The subprocess's results on OTHER_DEVICES host devices: its device count, the 37 worlds
+    cut into chunks of 5, 13 and 19 (`_chunked`), and the folder of its `api.search`."""
+    out = tmp_path_factory.mktemp("other_side") / "api"
+    r = subprocess.run([sys.executable, "-c", OTHER, os.path.dirname(__file__),
+                        json.dumps([5, 18]), str(out)],
+                       env=_env(OTHER_DEVICES), capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    return dict(json.loads(r.stdout.strip().splitlines()[-1]), search=out)
 
 
-def test_every_world_is_bit_for_bit_the_same_on_any_device_count_and_any_chunking():
-    # This process (one host device under `make test`) against three host devices, cut into
+def test_every_world_is_bit_for_bit_the_same_on_any_device_count_and_any_chunking(other_side):
+    # This process (one host device under `make test`) against two host devices, cut into
     # other chunks; float metrics compared as bit patterns.
     import jax
 
-    assert jax.device_count() != 3
+    assert jax.device_count() != OTHER_DEVICES == other_side["devices"]
     one = _chunked((16, 32))  # chunks of 16, 16 and 5 worlds on one device
     assert len(one["speed"]) == 37
-    other = _run(3, cuts=(5, 18))  # 5, 13 and 19 worlds, each padded to 16 on each of 3 devices
+    other = other_side["chunked"]  # 5, 13 and 19 worlds, each padded to 16 on each device
     assert other.keys() == one.keys()
     for k in one:
         assert other[k] == one[k], k
@@ -77,39 +98,21 @@ def test_the_padding_makes_every_slice_whole_vector_lanes():
     assert np.all(padded["a"][5:] == 4.0) and np.all(padded["b"][5:] == 8.0)
 
 
-SEARCH = r"""
-import json, sys
-from biped_opt import api
-from biped_opt.experiments import search as exp
-import jax
-assert jax.device_count() == int(sys.argv[1]), jax.devices()
-cfg = exp.SearchConfig(objective="speed", gait="any", fix=("S",), duration=0.3, frictions=2,
-                       popsize=4, budget=8, reevaluate=0)
-api.search(cfg, sys.argv[2], fresh=True)
-"""
-
-
 def test_a_seeded_search_is_the_same_through_the_command_and_the_api_on_any_device_count(
-        tmp_path):
-    # The command in this process (one host device under `make test`), the api on three.
+        tmp_path, other_side):
+    # The command in this process (one host device under `make test`), the api on two.
     import jax
 
     from biped_opt import search
 
-    assert jax.device_count() != 3
-    # test_search.py's TINY search: the same compiled programs.
-    assert search.main(["--objective", "speed", "--gait", "any", "--fix", "S", "--duration",
-                        "0.3", "--frictions", "2", "--popsize", "4", "--budget", "8",
-                        "--reevaluate", "0", "--out", str(tmp_path), "--name", "cmd"]) == 0
+    assert jax.device_count() != OTHER_DEVICES == other_side["devices"]
+    assert search.main([*TINY_FLAGS, "--out", str(tmp_path), "--name", "cmd"]) == 0
     by_cmd = json.loads((tmp_path / "cmd" / "best.json").read_text())
-    r = subprocess.run([sys.executable, "-c", SEARCH, "3", str(tmp_path / "api")], env=_env(3),
-                       capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
-    by_api = json.loads((tmp_path / "api" / "best.json").read_text())
+    by_api = json.loads((other_side["search"] / "best.json").read_text())
     assert by_api["params"] == by_cmd["params"]
     assert by_api["search_best_fitness"] == by_cmd["search_best_fitness"]
     hist_cmd = (tmp_path / "cmd" / "history.csv").read_text()
-    hist_api = (tmp_path / "api" / "history.csv").read_text()
+    hist_api = (other_side["search"] / "history.csv").read_text()
     assert len(hist_cmd.splitlines()) >= 3  # a header and two generations
     import pandas as pd
 
@@ -137,19 +140,16 @@ def test_commands_use_one_host_device_per_core_unless_told():
         return int(r.stdout.strip().splitlines()[-1])
 
     assert devices() == (os.cpu_count() or 1)
-    assert devices(BIPED_OPT_HOST_DEVICES="3") == 3
+    # (BIPED_OPT_HOST_DEVICES=N: the other side's subprocess asks for two, and gets them.)
     # An explicit XLA device count wins over the default.
     assert devices(XLA_FLAGS="--xla_force_host_platform_device_count=1") == 1
 
 
-def test_every_entry_point_gets_the_device_count_even_when_evosax_comes_first():
+def test_every_entry_point_gets_the_device_count_even_when_evosax_comes_first(other_side):
     # evosax runs a computation at import, which starts JAX's backend: biped_opt/__init__.py
-    # sets the count before that, so a notebook importing the optimisers first still gets it.
-    code = ("import biped_opt.optim.cmaes, biped_opt.api, jax; print(jax.device_count())")
-    r = subprocess.run([sys.executable, "-c", code], env=_env(3), capture_output=True,
-                       text=True, timeout=120)
-    assert r.returncode == 0, r.stderr[-2000:]
-    assert int(r.stdout.strip().splitlines()[-1]) == 3
+    # sets the count before that, so a notebook importing the optimisers first still gets it
+    # (the subprocess imports biped_opt.optim.cmaes, then biped_opt.api, then counts).
+    assert other_side["devices"] == OTHER_DEVICES
 
 
 def test_a_bad_device_count_is_one_line_and_exit_2():
