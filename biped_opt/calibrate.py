@@ -59,6 +59,10 @@ def parser():
     p.add_argument("--check-frictions", type=int, default=D.check_frictions,
                    help=f"final check friction samples of PRNGKey(0) (default {D.check_frictions})")
     p.add_argument("--seed", type=int, default=D.seed, help="seed of the search (default 0)")
+    p.add_argument("--seeds", type=int, default=D.seeds, metavar="N",
+                   help="independent searches per reading (seeds --seed ... --seed + N - 1), all "
+                        "readings and seeds in one batch; the checks take each reading's best "
+                        f"(default {D.seeds})")
     cli.add_engine_arg(p)
     p.add_argument("--out", default=str(RUNS), help=f"output folder (default {RUNS})")
     p.add_argument("--resume", action="store_true", help="continue the checkpoint in --out")
@@ -87,7 +91,8 @@ def main(argv=None) -> int:
             **({"readings": tuple(a.readings)} if a.readings else {}),
             generations=a.generations, popsize=a.popsize, sigma0=a.sigma0,
             frictions=a.frictions, duration=a.duration, check_duration=a.check_duration,
-            check_frictions=a.check_frictions, seed=a.seed, engine=a.engine or "planar")
+            check_frictions=a.check_frictions, seed=a.seed, seeds=a.seeds,
+            engine=a.engine or "planar")
         cli.setup_jax()
         t0 = time.time()
         bar = cli.progress(cfg.generations, "calibrate", "gen")
@@ -103,7 +108,8 @@ def main(argv=None) -> int:
         s = res["summary"]
         cols = ["reading", "preset", "criteria_met", "criteria", "speed_mean"]
         print(s[cols].head(12).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
-        print(f"{len(cfg.readings)} readings, {time.time() - t0:.0f} s on {cli.device_name()}; "
+        print(f"{len(cfg.readings)} readings x {cfg.seeds} seeds in one batch, "
+              f"{time.time() - t0:.0f} s on {cli.device_name()}; "
               f"tables in {a.out}")
     return 0
 
