@@ -8,10 +8,10 @@ out=${1:?output directory}; mkdir -p "$out"
 export PYTHONUNBUFFERED=1 BIPED_OPT_NO_PROGRESS=1 BIPED_OPT_EXPORT=0
 if [ -d .whl ]; then pip install -q --no-deps .whl/*.whl >"$out/pip.txt" 2>&1; fi
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader >"$out/gpu.txt" 2>&1
-# 15 seeds of the speed search at 96 candidates each, 2 s rollouts: on the GPU a small batch is
+# 15 seeds of the speed search at 48 candidates each (3 generations), 2 s rollouts: on the GPU a small batch is
 # bound by per-step launches, so the sequential side runs at the cost of the batched one per
 # generation, K times over.
-timeout 330 python3 benchmarks/batched_search.py --seeds 15 --budget 96 --duration 2 \
+timeout 330 python3 benchmarks/batched_search.py --seeds 15 --budget 48 --duration 2 \
   --out "$out/batched_search_gpu.csv" >"$out/batched_search.txt" 2>&1
 # A generation's worlds: one search (12 + 4 re-evaluations) x 10 frictions = 160; 15 seeds:
 # 2,400; the GPU budget's 15 x 2000-candidate comparison at popsize 12: the same 2,400 per round.
