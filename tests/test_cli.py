@@ -15,6 +15,7 @@ import pytest
 from biped_opt import cli, interrupt, io
 from biped_opt.params import ParamError
 from cli_checks import one_error_line
+from rollouts import SHORT_DURATION
 
 ENV = dict(os.environ, JAX_PLATFORMS="cpu", BIPED_OPT_NO_PROGRESS="1", PYTHONUNBUFFERED="1")
 
@@ -162,18 +163,20 @@ def test_ctrl_c_during_compilation_exits_130_with_one_line(tmp_path):
 
 
 def test_ctrl_c_during_rollouts_exits_130_with_one_line_and_keeps_the_finished_chunks(tmp_path):
-    # A study of 6 chunks: once the first chunk's checkpoint is written, the compiled rollout of
-    # the second is running. The suite's compilation cache: compiled once, not on every run.
-    study = tmp_path / "six_chunks.toml"
-    study.write_text('preset = "walk"\nduration = 1.0\n[friction]\nsamples = 2\n'
-                     '[sweep]\n"C.B" = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]\n')
+    # A study of 12 chunks: once the first chunk's checkpoint is written, the compiled rollout of
+    # the second is running. The suite's short rollout (tests/rollouts.SHORT, 2 worlds padded to
+    # 16) from the suite's compilation cache: the same program as a dozen other tests'.
+    study = tmp_path / "twelve_chunks.toml"
+    sweep = ", ".join(f"{0.5 * i:g}" for i in range(12))
+    study.write_text(f'preset = "walk"\nduration = {SHORT_DURATION}\n[friction]\nsamples = 2\n'
+                     f'[sweep]\n"C.B" = [{sweep}]\n')
     ckpt = tmp_path / "out" / "checkpoint"
     rc, before, after = _interrupt_when(
         ["biped_opt.study", str(study), "--out", str(tmp_path / "out"), "--chunk", "2"],
         lambda _: (ckpt / "chunk_00000.npz").exists(), tmp_path, BIPED_OPT_CACHE=io.cache_dir())
     assert (rc, before, after) == (130, [], [cli.INTERRUPTED])
     done = sorted(f.name for f in ckpt.glob("chunk_*.npz"))
-    assert done[0] == "chunk_00000.npz" and "chunk_00005.npz" not in done, done
+    assert done[0] == "chunk_00000.npz" and "chunk_00011.npz" not in done, done
 
 
 def test_importing_the_package_leaves_ctrl_c_alone_outside_the_commands():
