@@ -134,6 +134,13 @@ TABLES: dict[str, tuple[str, str]] = {
                             "of evaluations"),
     "evaluations_used": ("count", "compare_methods: full-fidelity candidates spent when the "
                                   "incumbent was found (NaN: no incumbent yet)"),
+    "verdict": ("text", "search --seeds (final): the seed's best against the preset by the "
+                "paired rule (`analysis.statistics.compare`): beats, ties with, does not beat; "
+                "invalid (penalised on the fresh samples); reference (the preset's row)"),
+    "stop_reason": ("text", "why a search ended (`optim.SearchResult.stop_reason`)"),
+    "fresh_fitness": ("objective", "onebody --seeds (searches): the seed's best body's fitness "
+                      "on one fresh friction draw, minimised; the lowest is kept"),
+    "chosen": ("bool", "onebody --seeds (searches): the seed whose body is kept"),
     "search_best_fitness": ("objective", "compare_methods: the search's own best fitness at "
                                          "the checkpoint (minimised, its training samples)"),
     "heldout_fitness": ("objective", "compare_methods: the incumbent's fitness on the held-out "
@@ -353,7 +360,8 @@ ELSEWHERE: dict[str, str] = {
                 "none)",
     "speed": "robustness (fall_bands): the preferred value's speed_mean",
     "speed_mean": "calibrate (summary): the mean over every sample, falls included",
-    "seed": "compare_methods: the search's seed",
+    "seed": "compare_methods, search --seeds (history, final), onebody --seeds (searches), "
+            "calibrate (search): the search's seed (empty on the preset's row)",
     "gait": "compare_methods: the requested --gait; pareto refresh and summary: the class "
             "of the row",
 }
