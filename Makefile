@@ -63,8 +63,9 @@ searches: $(STAMP)
 	$(SEARCH) --objective speed --gait walk --name speed-walk-cpu
 
 # The committed results/search/comparison*: a benchmark, like `make benchmark`. Its held-out
-# values rerun to the same numbers on the same device; its wall_s columns (and the figure's
-# wall-time row) are measurements and differ from run to run (37 min on 2 CPU cores).
+# values rerun to the same numbers on the same device; its wall_s columns are measurements
+# and differ from run to run (15 seeds, the population methods batched: about 30 min on 2 CPU
+# cores, estimated from a reduced run).
 compare-methods: $(STAMP)
 	$(PY) benchmarks/compare_methods.py
 

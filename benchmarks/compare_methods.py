@@ -104,7 +104,7 @@ QUICK = dict(budget=16, duration=0.3, frictions=2, heldout=3, heldout_duration=0
              methods=["cmaes", EVOSAX_CMA_ES, "random", "smoothed", "hybrid"], engine="planar")
 GPU = dict(budget=2000, duration=10.0, frictions=10, heldout=10, heldout_duration=10.0,
            seeds=15, popsize=16, pairs=8, checkpoints=8)
-CPU = dict(budget=96, duration=3.0, frictions=4, heldout=10, heldout_duration=10.0, seeds=15,
+CPU = dict(budget=80, duration=3.0, frictions=4, heldout=10, heldout_duration=10.0, seeds=15,
            popsize=8, pairs=4, checkpoints=6)
 
 
@@ -201,7 +201,8 @@ def summarise(table: pd.DataFrame) -> pd.DataFrame:
         o = objectives.get(obj)
         fit = g["heldout_fitness"].to_numpy(float)
         st = statistics.interquartile_mean(_ranked(fit))
-        est = {k: (st[k] if st[k] < _PENALISED else np.inf) for k in ("iqm", "low", "high")}
+        # NaN (no interval of one seed) stays NaN.
+        est = {k: (np.inf if st[k] >= _PENALISED else st[k]) for k in ("iqm", "low", "high")}
 
         def value(f):
             # A finite statistic here is of valid (tier 0) values, whose fitness is the signed
@@ -479,6 +480,11 @@ def _panels(summ: pd.DataFrame):
     return fig, axes[0], objs, plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
 
+def _style(method: str) -> str:
+    # evosax's CMA-ES dashed: it follows the project's CMA-ES closely and would hide under it.
+    return "--" if method.startswith(EVOSAX_CMA_ES) else "-"
+
+
 def _log_evaluations(ax, x) -> None:
     import matplotlib.ticker
 
@@ -499,20 +505,33 @@ def figure(summ: pd.DataFrame, path: pathlib.Path, device: str) -> None:
     for ax, obj in zip(axes, objs):
         o = objectives.get(obj)
         g_obj = summ[summ["objective"] == obj]
-        for k, (method, g) in enumerate(g_obj.groupby("method", sort=False)):
-            x, c = g["evaluations"].to_numpy(float), colors[k % len(colors)]
-            ax.plot(x, g["iqm_value"], color=c, lw=2, marker="o", ms=3, label=method)
-            ax.fill_between(x, g["ci_best_value"], g["ci_worst_value"], color=c, alpha=0.15,
-                            lw=0)
+        groups = list(g_obj.groupby("method", sort=False))
+        for k, (method, g) in enumerate(groups):
+            ax.plot(g["evaluations"], g["iqm_value"], color=colors[k % len(colors)], lw=2,
+                    marker="o", ms=3, label=method, ls=_style(method))
         ax.axhline(g_obj["preset_heldout_value"].iloc[0], color="k", ls="--", lw=1,
                    label="start preset")
+        # An interval whose worse end is penalised runs off the axis on the worse side.
+        ys = g_obj[["iqm_value", "ci_best_value", "ci_worst_value",
+                    "preset_heldout_value"]].to_numpy(float)
+        ys = ys[np.isfinite(ys)]
+        pad = 0.05 * (ys.max() - ys.min()) if len(ys) else 1.0
+        lo, hi = (ys.min() - pad, ys.max() + pad) if len(ys) else ax.get_ylim()
+        off = lo if o.direction == "max" else hi
+        for k, (method, g) in enumerate(groups):
+            best = g["ci_best_value"].to_numpy(float)
+            worst = np.where(np.isnan(g["ci_worst_value"]) & np.isfinite(best), off,
+                             g["ci_worst_value"])
+            ax.fill_between(g["evaluations"], best, worst, color=colors[k % len(colors)],
+                            alpha=0.12, lw=0)
+        ax.set_ylim(lo, hi)
         _log_evaluations(ax, g_obj["evaluations"])
         ax.set_ylabel(f"held-out {obj} ({o.direction}, {o.unit})")
         ax.set_title(f"{obj} ({g_obj['gait'].iloc[0]})")
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"best-so-far on held-out frictions: IQM and 95 % bootstrap interval over "
-                 f"{int(summ['n_seeds'].max())} seeds ({device}); gaps: a penalised seed in "
-                 "the statistic", fontsize=9)
+    fig.suptitle(f"best-so-far on held-out frictions, {int(summ['n_seeds'].max())} seeds "
+                 f"({device}):\nIQM and 95 % bootstrap interval (off the axis: a penalised "
+                 "end; gaps: a penalised IQM)", fontsize=9)
     _finish_figure(fig, path)
 
 
@@ -525,14 +544,15 @@ def ecdf_figure(summ: pd.DataFrame, ladder: dict, path: pathlib.Path, device: st
         g_obj = summ[summ["objective"] == obj]
         for k, (method, g) in enumerate(g_obj.groupby("method", sort=False)):
             ax.plot(g["evaluations"], g["targets_reached"], color=colors[k % len(colors)],
-                    lw=2, marker="o", ms=3, drawstyle="steps-post", label=method)
+                    lw=2, marker="o", ms=3, drawstyle="steps-post", label=method,
+                    ls=_style(method))
         _log_evaluations(ax, g_obj["evaluations"])
         ax.set_ylim(-0.02, 1.02)
         ax.set_ylabel(f"share of (seed, target) pairs reached")
-        ax.set_title(f"{obj} ({g_obj['gait'].iloc[0]}): {len(ladder.get(obj, []))} targets "
-                     "from the preset to the best")
+        ax.set_title(f"{obj} ({g_obj['gait'].iloc[0]}): {len(ladder.get(obj, []))} targets\n"
+                     "from the preset to the best", fontsize=10)
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"held-out targets reached by the incumbent, {int(summ['n_seeds'].max())} "
+    fig.suptitle(f"held-out targets reached by the incumbent,\n{int(summ['n_seeds'].max())} "
                  f"seeds ({device})", fontsize=9)
     _finish_figure(fig, path)
 
@@ -540,6 +560,8 @@ def ecdf_figure(summ: pd.DataFrame, ladder: dict, path: pathlib.Path, device: st
 def _fmt(obj: str, fit) -> str:
     from biped_opt.problems import objectives
 
+    if np.isnan(fit):
+        return "-"
     if not np.isfinite(fit):
         return "penalised"
     return objectives.label(objectives.get(obj), fit)
@@ -561,14 +583,18 @@ def _cross_check(table: pd.DataFrame, summ: pd.DataFrame, obj: str) -> str | Non
     if ours.empty or theirs.empty:
         return None
     a, b = ours.iloc[0], theirs.iloc[0]
-    lo, hi = max(a.ci_low_fitness, b.ci_low_fitness), min(a.ci_high_fitness, b.ci_high_fitness)
-    word = "overlap" if lo <= hi else "do not overlap"
+    lows, highs = (a.ci_low_fitness, b.ci_low_fitness), (a.ci_high_fitness, b.ci_high_fitness)
+    if np.isnan([*lows, *highs]).any():
+        word = "are not defined (one seed)"
+    else:
+        word = "overlap" if max(lows) <= min(highs) else "do not overlap"
     t = table[table["objective"] == obj].set_index(["seed", "checkpoint"])
     fa = t.loc[t["method"] == a.method, "heldout_fitness"]
     fb = t.loc[t["method"] == b.method, "heldout_fitness"].reindex(fa.index)
-    same = int((fa.to_numpy() == fb.to_numpy()).sum())
-    both = _valid(fa.to_numpy()) & _valid(fb.to_numpy())
-    gap = np.abs(fa.to_numpy() - fb.to_numpy())[both]
+    va, vb = fa.to_numpy(), fb.to_numpy()
+    same = int((va == vb).sum())
+    both = _valid(va) & _valid(vb)
+    gap = np.abs(va[both] - vb[both])
     return (f"- {obj}: {a.method} {_interval(obj, a)}, {b.method} {_interval(obj, b)}: the "
             f"intervals {word}. Seed by seed, the two incumbents' held-out values are equal at "
             f"{same} of {len(fa)} (seed, checkpoint) pairs"

@@ -168,22 +168,23 @@ def test_an_interrupted_comparison_resumes_without_redoing_finished_searches(mon
 
 
 def test_a_tiny_comparison_batches_searches_that_equal_single_searches(tmp_path):
-    """Two seeds of cmaes and random in one batch (the quick sizes, 0.3 s rollouts): the
-    tables have the IQM and interval columns, and seed 1 of cmaes equals the same search run
-    alone (`experiments.search.optimise`) bit for bit: incumbents, its own fitness and the
-    held-out values."""
+    """Two seeds of cmaes, evosax's CMA-ES and random in one batch (the quick sizes, 0.3 s
+    rollouts): the tables have the IQM and interval columns and the cross-check, and seed 1 of
+    cmaes equals the same search run alone (`experiments.search.optimise`) bit for bit:
+    incumbents, its own fitness and the held-out values."""
     from biped_opt.experiments import search as exp
 
     a = cm.settings(cm.parser().parse_args(
         ["--quick", "--seeds", "2", "--budget", "8", "--objectives", "stability",
-         "--methods", "cmaes", "random", "--out", str(tmp_path)]))
+         "--methods", "cmaes", cm.EVOSAX_CMA_ES, "random", "--out", str(tmp_path)]))
     table, ck = cm.run_all(a)
     ck.finish()
     summ = cm.summarise(table)
     assert {"iqm_value", "ci_best_value", "ci_worst_value", "targets_reached"} <= set(summ)
-    assert set(table["batch_searches"]) == {4} and len(summ) == 2 * len(set(table["checkpoint"]))
+    assert set(table["batch_searches"]) == {6} and len(summ) == 3 * len(set(table["checkpoint"]))
     md = cm.summary(table, summ, "python benchmarks/compare_methods.py --quick")
     assert "IQM [95 % interval]" in md and "stability: IQM" in md
+    assert "- stability: cmaes+reeval2 " in md and "evosax_cma_es+reeval2" in md
     cfg = cm.search_config(a, "stability", "cmaes", 1)
     grid = cm.checkpoint_grid(a.budget, a.checkpoints)
     alone = cm.run_alone(cfg, grid)
