@@ -102,9 +102,10 @@ def pad_to(batch: dict, size: int) -> tuple[dict, int]:
 
 #: Worlds per call of a batched evaluation (`max_worlds`), per device: on the CPU about the
 #: batch of the best measured throughput (3.8 M steps/s at 4,096 worlds against 1.1 M at
-#: 16,384 on a 2-core x86 CPU, benchmarks/throughput.py), on a GPU the efficient range
-#: (915 M steps/s at 131,072 worlds on one H100, where a world's rollout holds a few hundred
-#: floats and no trace).
+#: 16,384 on a 2-core x86 CPU, benchmarks/throughput.py), on a GPU the top of the efficient
+#: range (the planar engine's throughput on one H100 rises up to 131,072 worlds), far below
+#: its memory (a rollout without a trace takes about 4 KB per world: 12.6 M worlds fit in
+#: 80 GB, `throughput.py --memory`, docs/performance.md).
 MAX_WORLDS = {"cpu": 2048, "gpu": 131072}
 
 
