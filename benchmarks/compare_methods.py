@@ -108,24 +108,12 @@ CPU = dict(budget=80, duration=3.0, frictions=4, heldout=10, heldout_duration=10
            popsize=8, pairs=4, checkpoints=6)
 
 
-def _register_evosax_cma_es() -> None:
-    """Put evosax's CMA-ES in the strategy registry under EVOSAX_CMA_ES, if it is not there."""
-    from evosax import algorithms as ea
-
-    from biped_opt.optim import strategies
-
-    if EVOSAX_CMA_ES not in strategies.STRATEGIES:
-        strategies.STRATEGIES[EVOSAX_CMA_ES] = strategies.Strategy(
-            EVOSAX_CMA_ES, "evosax's CMA-ES (Hansen 2016), in the box, no restarts", ea.CMA_ES)
-
-
 def method_fields(name: str) -> dict:
     """SearchConfig fields of a method name: "cmaes", "random", "gradient", "smoothed",
     "hybrid", any `optim.STRATEGIES` name (EVOSAX_CMA_ES among them), each optionally with
     "+screen"."""
     from biped_opt import optim
 
-    _register_evosax_cma_es()
     base, *flags = name.split("+")
     if base in ("cmaes", "cma_es"):
         out = {"method": "cmaes"}

@@ -88,6 +88,8 @@ STRATEGIES: dict[str, Strategy] = {
     s.name: s
     for s in (
         Strategy("cma_es", "CMA-ES, full covariance, IPOP/BIPOP restarts (Hansen 2016)", None),
+        Strategy("evosax_cma_es", "evosax's own CMA-ES (Hansen 2016) in the box, no restarts: "
+                 "the cross-check of cma_es", ea.CMA_ES),
         Strategy("sep_cma_es", "separable (diagonal) CMA-ES (Ros & Hansen 2008)", ea.Sep_CMA_ES),
         Strategy("ma_es", "matrix-adaptation ES (Beyer & Sendhoff 2017)", ea.MA_ES),
         Strategy("lm_ma_es", "limited-memory MA-ES (Loshchilov et al. 2017)", ea.LM_MA_ES),
