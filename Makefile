@@ -29,6 +29,10 @@ install: $(STAMP)
 # One host device and no exported rollouts: each test module compiles once (tests/test_exported.py
 # switches the export back on and checks it against the direct rollout, bit for bit). One pytest
 # worker per core (pytest-xdist), a whole module per worker, so no module compiles twice.
+# The tests compile with most of XLA's optimisations off (tests/conftest.py: faster compiles,
+# slower programs), except those marked `optimised` (the bit-for-bit device-count checks, the
+# float64 Floquet agreement, the presets' acceptance check); results/ come from the commands'
+# optimised programs. JAX_DISABLE_MOST_OPTIMIZATIONS=0 make test compiles every test optimised.
 TEST_WORKERS ?= $(shell nproc 2>/dev/null || echo 2)
 test: $(STAMP)
 	JAX_PLATFORMS=cpu BIPED_OPT_NO_PROGRESS=1 BIPED_OPT_HOST_DEVICES=1 BIPED_OPT_EXPORT=0 $(PY) -m pytest tests -n $(TEST_WORKERS) --dist loadfile --durations=15

@@ -4,10 +4,46 @@ A program that several modules compile (the same rollout at the same size and se
 compiled once; `make test` points the cache at .cache/jax (BIPED_OPT_CACHE), so a second run
 recompiles only what changed. The cache only stores compiled XLA executables: every test still
 traces and runs its program.
-"""
-from biped_opt import cli
 
+Most of the suite's time is XLA compiling programs that then run for a fraction of a second, so
+the tests compile with most of XLA's optimisations off (JAX_DISABLE_MOST_OPTIMIZATIONS, set here
+for this process and the subprocesses it starts; JAX_DISABLE_MOST_OPTIMIZATIONS=0 turns them
+back on): the same computation, compiled faster into a slower program. A test marked
+`optimised` (the long float64 rollouts, the presets' 10 s acceptance check) runs with the default
+optimisation the commands and results/ use.
+"""
+import os
+
+import pytest
+
+os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")  # before JAX reads it
+
+import jax  # noqa: E402
+
+from biped_opt import cli  # noqa: E402
+
+FAST_COMPILE = os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"].lower() in ("1", "true", "yes", "on")
+jax.config.update("jax_disable_most_optimizations", FAST_COMPILE)
+_fast = [FAST_COMPILE]  # the setting now (JAX's config does not expose a flag's value)
 cli.enable_compilation_cache(min_compile_time_secs=0.5)
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers", "optimised: compile with XLA's default optimisation (the commands' programs)")
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_protocol(item, nextitem):
+    """An `optimised` test, its fixtures included, compiles with the default optimisation. The
+    flag is no part of JAX's in-memory cache key, so a switch clears those caches (a program
+    compiled the other way is not reused; the persistent cache keys on the flag)."""
+    fast = FAST_COMPILE and item.get_closest_marker("optimised") is None
+    if fast != _fast[0]:
+        jax.clear_caches()
+        jax.config.update("jax_disable_most_optimizations", fast)
+        _fast[0] = fast
+
 
 # The modules that take longest from an empty cache (measured on a 2-core x86 CPU, CPU seconds),
 # first: pytest-xdist's --dist loadfile hands modules out in collection order, so the long ones

@@ -247,6 +247,9 @@ def walk_orbits():
     return dict(planar=planar_orbit, mjx=mjx_orbit, fd=fd)
 
 
+# Optimised (tests/conftest.py): Newton's iterations run the float64 period map dozens of
+# times, 5x slower unoptimised (371 s against 70 s of the fixture under make test).
+@pytest.mark.optimised
 def test_walk_floquet_multipliers_agree_between_engines(walk_orbits):
     """The walking preset's periodic gait and its 19 Floquet multipliers agree to 1e-6 between
     the engines (issue 18); at each engine's own fixed point its jacfwd Jacobian gives its
@@ -265,6 +268,7 @@ def test_walk_floquet_multipliers_agree_between_engines(walk_orbits):
     assert 0.0 < np.abs(eig_p).max() < 1.0  # the walk is orbitally stable
 
 
+@pytest.mark.optimised  # as the multipliers' test: the same fixture
 def test_gradient_agrees_between_engines_and_with_central_differences(walk_orbits):
     """d P(z*) / d theta over one walking period, theta = (C.A, S.K22), at the planar fixed
     point: forward-mode autodiff through the planar engine equals autodiff through MJX and the

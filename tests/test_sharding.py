@@ -8,6 +8,10 @@ import sys
 import numpy as np
 import pytest
 
+# With XLA's default optimisation, in this process and the subprocesses (tests/conftest.py): the
+# lane padding exists for the optimised programs' vector remainders, which an unoptimised program
+# need not have, so only the commands' programs can show that it works.
+pytestmark = pytest.mark.optimised
 def _chunked(cuts, n_worlds=37):
     """The run preset's metrics on n_worlds friction samples, evaluated in chunks cut at `cuts`,
     as {metric: list}, float metrics as their bit patterns (uint32): equal means equal."""
@@ -58,7 +62,8 @@ TINY_FLAGS = ["--objective", "speed", "--gait", "any", "--fix", "S", "--duration
 
 def _env(n_devices):
     e = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "BIPED_OPT_HOST_DEVICES")}
-    return dict(e, BIPED_OPT_HOST_DEVICES=str(n_devices), JAX_PLATFORMS="cpu")
+    return dict(e, BIPED_OPT_HOST_DEVICES=str(n_devices), JAX_PLATFORMS="cpu",
+                JAX_DISABLE_MOST_OPTIMIZATIONS="0")
 
 
 @pytest.fixture(scope="module")

@@ -132,6 +132,7 @@ def test_sparse_factorisation_matches_the_dense_one():
     assert (sparse["gait"] == dense["gait"]).all()
 
 
+@pytest.mark.optimised  # the acceptance check runs the commands' program (tests/conftest.py)
 def test_presets_give_their_gaits_on_the_papers_ten_friction_samples(engine="planar"):
     """The acceptance check of the reconstruction (docs/model.md): at the default dt, 10 s,
     seed-0 friction samples (those of `simulate --preset P` and the studies), `walk` walks
