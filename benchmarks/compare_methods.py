@@ -13,11 +13,12 @@ strategies sep_cma_es and snes, random search, the zero-order smoothed gradient 
 CMA-ES + smoothed-gradient hybrid by default; any `optim.STRATEGIES` name, gradient, or a name
 with "+screen" also works) and each seed, one search runs through `experiments.search.searcher`
 (the library call of `python -m biped_opt.search`, with the same config) at an equal budget
-of full-fidelity candidates. The population methods of one objective (cmaes, the strategies,
-random search: `experiments.search.BATCHED_METHODS`), every seed of each, run as ONE batch
-(`optim.run_batch`): each generation evaluates all their populations as one batch of worlds,
-and each search returns bit for bit what it returns alone. The smoothed, hybrid and gradient
-methods run one search after another.
+of full-fidelity candidates. Every method of one objective that asks for its evaluations
+(cmaes, the strategies, random search, the zero-order smoothed gradient and the hybrid:
+`experiments.search.batched`), every seed of each, runs in ONE batch (`optim.run_batch`):
+each round evaluates all their populations and perturbations as one batch of worlds, and
+each search returns bit for bit what it returns alone. The gradient method (and --alpha other
+than 0) runs one search after another.
 
 At checkpoints on a geometric grid of evaluations, the best-so-far point of each search (its
 incumbent) is re-evaluated on HELD-OUT friction samples: a fixed draw from a key no search
@@ -39,7 +40,7 @@ target on the held-out frictions, against evaluations.
 Wall time: a batch's searches share one clock, so `wall_s` of a batched search is the batch's
 elapsed time (compilation included) when the search's last generation within the checkpoint
 ended, and `batch_searches` says how many searches that batch ran; a search run alone
-(`batch_searches` 1: smoothed, hybrid, gradient) has its own time after a warm-up run of its
+(`batch_searches` 1: the gradient method) has its own time after a warm-up run of its
 method compiled it. Held-out evaluations are in neither.
 
 Each finished batch, and each search run alone, is kept in --out/checkpoint_comparison/ as soon
@@ -395,7 +396,7 @@ def run_all(a, progress_fn=None):
         cells = {k: _load_cell(ck, names[k]) for k in keys}
         if all(v is not None for v in cells.values()):
             say(f"{objective}: all {len(cells)} searches already in the checkpoint")
-        batch = [k for k in keys if cells[k] is None and cfgs[k].method in exp.BATCHED_METHODS]
+        batch = [k for k in keys if cells[k] is None and exp.batched(cfgs[k])]
         if batch:
             n_methods = len({m for m, _ in batch})
             t = time.perf_counter()

@@ -93,7 +93,7 @@ def test_incumbents_are_those_of_the_last_generation_within_each_budget():
 def _fake_searches(monkeypatch, calls, crash_at=None):
     """exp.problem, exp.searcher (the batched methods) and exp.optimise (the others) and the
     held-out function faked: search (method, seed) has incumbent x = seed / 10 (+ 0.01 for
-    smoothed) after each of 5 generations; `calls` records the searches started (the warm-up
+    gradient) after each of 5 generations; `calls` records the searches started (the warm-up
     is seed 10,000); crash_at=(method, seed) raises there."""
     from biped_opt import cli, optim
     from biped_opt.experiments import search as exp
@@ -116,7 +116,7 @@ def _fake_searches(monkeypatch, calls, crash_at=None):
         if crash_at == (cfg.method, cfg.seed):
             raise KeyboardInterrupt
         for g in range(1, 6):
-            x = cfg.seed / 10 + (0.01 if cfg.method == "smoothed" else 0.0)
+            x = cfg.seed / 10 + (0.01 if cfg.method == "gradient" else 0.0)
             if callback:
                 callback(State(x), {"evaluations": 8 * g, "best": -x})
 
@@ -132,7 +132,7 @@ def _fake_searches(monkeypatch, calls, crash_at=None):
 
 def _args(tmp_path, *extra):
     a = cm.parser().parse_args(["--budget", "40", "--seeds", "3", "--objectives", "speed",
-                                "--methods", "cmaes", "random", "smoothed",
+                                "--methods", "cmaes", "random", "gradient",
                                 "--out", str(tmp_path), *extra])
     return cm.settings(a)
 
@@ -142,13 +142,13 @@ def test_an_interrupted_comparison_resumes_without_redoing_finished_searches(mon
     calls = []
     _fake_searches(monkeypatch, calls)
     whole, _ = cm.run_all(_args(tmp_path / "whole"))
-    assert set(whole.loc[whole["method"] == "smoothed", "batch_searches"]) == {1}
-    assert set(whole.loc[whole["method"] != "smoothed", "batch_searches"]) == {6}
+    assert set(whole.loc[whole["method"] == "gradient", "batch_searches"]) == {1}
+    assert set(whole.loc[whole["method"] != "gradient", "batch_searches"]) == {6}
     calls.clear()
-    _fake_searches(monkeypatch, calls, crash_at=("smoothed", 1))
+    _fake_searches(monkeypatch, calls, crash_at=("gradient", 1))
     with pytest.raises(KeyboardInterrupt):
         cm.run_all(_args(tmp_path / "cut"))
-    # The batch of cmaes and random (3 seeds each) and smoothed's seed 0 are kept; a plain
+    # The batch of cmaes and random (3 seeds each) and gradient's seed 0 are kept; a plain
     # rerun refuses to overwrite them.
     assert len(list((tmp_path / "cut" / "checkpoint_comparison").glob("*.npz"))) == 7
     from biped_opt.params import ParamError
@@ -159,7 +159,7 @@ def test_an_interrupted_comparison_resumes_without_redoing_finished_searches(mon
     _fake_searches(monkeypatch, calls)
     resumed, ck = cm.run_all(_args(tmp_path / "cut", "--resume"))
     searched = [c for c in calls if c[1] != 10_000]
-    assert searched == [("smoothed", 1), ("smoothed", 2)]  # only what was not finished
+    assert searched == [("gradient", 1), ("gradient", 2)]  # only what was not finished
     pd.testing.assert_frame_equal(resumed.drop(columns="wall_s"), whole.drop(columns="wall_s"))
     assert sorted(set(resumed["seed"])) == [0, 1, 2]
     assert len(resumed) == 3 * 3 * len(cm.checkpoint_grid(40, 6))

@@ -109,3 +109,21 @@ def test_plain_objectives_are_served_one_request_at_a_time():
     plain = [optim.drive(s) for s in _searches(_noisy_sphere, (30, 30, 30))]
     for a, b in zip(plain, optim.run_batch(_searches(_noisy_sphere, (30, 30, 30)))):
         _same(a, b)
+
+
+def test_zero_order_smoothed_and_hybrid_searches_batch_too():
+    f = Batched()
+
+    def searches():
+        return [optim.smoothed_search(f, X0, BOX, jax.random.key(0), n_pairs=3, alpha=0.0,
+                                      max_evals=35),
+                optim.hybrid_search(f, X0, BOX, jax.random.key(1), max_evals=40, popsize=6,
+                                    n_pairs=3, alpha=0.0)]
+
+    alone = [optim.drive(s) for s in searches()]
+    f.calls.clear()
+    for a, b in zip(alone, optim.run_batch(searches())):
+        _same(a, b)
+    # A smoothed step's 2 n + 1 = 7 points and the hybrid's CMA-ES generation in one call.
+    assert f.calls[0] == [7, 6]
+    assert any(c == [7, 7] for c in f.calls)  # both in their smoothed phase

@@ -34,8 +34,10 @@ from biped_opt.sim import model, simulator as sim
 
 METHODS = ("cmaes", "random", "gradient", "smoothed", "hybrid")
 #: Methods whose searches of one batch (--seeds) share their evaluations
-#: (`optim.run_batch`); the others run their seeds one after another.
-BATCHED_METHODS = ("cmaes", "random")
+#: (`optim.run_batch`): the population methods, and the smoothed gradient and the hybrid with
+#: --alpha 0 (zero-order: a step is one batch of points); the gradient method and --alpha
+#: other than 0 (jax.grad through the rollout) run their seeds one after another.
+BATCHED_METHODS = ("cmaes", "random", "smoothed", "hybrid")
 #: Most searches one --seeds run holds.
 MAX_SEEDS = 1024
 #: Methods that take --strategy (the evolution strategy they run).
@@ -544,7 +546,7 @@ def searcher(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.Sear
     `BATCHED_METHODS`; the others run whole when first advanced, asking for nothing).
     The library call behind `run_search` and benchmarks/compare_methods.py."""
     cfg = resolve(cfg)
-    if cfg.method not in BATCHED_METHODS:
+    if not batched(cfg):
         return _whole(lambda: _unbatched(cfg, key, callback, state))
     prob = problem(cfg)
     f, x0, bounds = prob.f, prob.x0, prob.bounds
@@ -556,6 +558,16 @@ def searcher(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.Sear
                                   key=key, callback=callback, state=state, restart_from="x0",
                                   reevaluate_best=cfg.reevaluate,
                                   start_incumbent=cfg.reevaluate > 0)
+    if cfg.method == "smoothed":
+        return optim.smoothed_search(f, x0, bounds, key, sigma=cfg.smooth_sigma,
+                                     n_pairs=cfg.pairs, lr=cfg.lr, alpha=cfg.alpha_value,
+                                     max_evals=cfg.budget, callback=callback, state=state)
+    if cfg.method == "hybrid":
+        return optim.hybrid_search(f, x0, bounds, key, max_evals=cfg.budget,
+                                   es_fraction=cfg.es_fraction, strategy=cfg.strategy,
+                                   sigma0=cfg.sigma0, popsize=cfg.popsize, n_pairs=cfg.pairs,
+                                   lr=cfg.lr, alpha=cfg.alpha_value, callback=callback,
+                                   state=state)
     if cfg.method == "cmaes":
         return optim.strategy_search(cfg.strategy, f, x0, bounds, key, sigma0=cfg.sigma0,
                                      popsize=cfg.popsize, max_evals=max_evals,
@@ -567,6 +579,13 @@ def searcher(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.Sear
                                reevaluate_best=cfg.reevaluate)
 
 
+def batched(cfg: SearchConfig) -> bool:
+    """Whether cfg's searches ask for their evaluations, so several share one batch: the
+    methods of `BATCHED_METHODS`, the smoothed ones with --alpha 0."""
+    return cfg.method in BATCHED_METHODS and (cfg.method not in ("smoothed", "hybrid")
+                                               or cfg.alpha == "0")
+
+
 def _whole(run: Callable[[], optim.SearchResult]) -> optim.Search:
     """A search that runs `run()` whole when first advanced and asks for no evaluation."""
     return run()
@@ -574,7 +593,8 @@ def _whole(run: Callable[[], optim.SearchResult]) -> optim.Search:
 
 
 def _unbatched(cfg: SearchConfig, key, callback, state) -> optim.SearchResult:
-    """The methods outside `BATCHED_METHODS`: the gradient, smoothed and hybrid searches."""
+    """The searches that are not `batched`: the gradient method, and the smoothed gradient and
+    the hybrid with --alpha other than 0."""
     if cfg.method == "gradient":
         return _gradient(cfg, key, callback, state)
     prob = problem(cfg)

@@ -77,7 +77,7 @@ from biped_opt.optim.random import (
     random_tell,
     run_random,
 )
-from biped_opt.optim.hybrid import run_hybrid
+from biped_opt.optim.hybrid import hybrid_search, run_hybrid
 from biped_opt.optim.restarts import cmaes_can_restart, cmaes_restart, cmaes_search, run_cmaes
 from biped_opt.optim.smoothing import (
     GradientEstimate,
@@ -85,6 +85,7 @@ from biped_opt.optim.smoothing import (
     alpha_rule,
     run_smoothed_gradient,
     smoothed_gradient,
+    smoothed_search,
 )
 from biped_opt.optim.state import state_from_arrays, state_to_arrays
 from biped_opt.optim.strategies import (
@@ -158,4 +159,6 @@ __all__ = [
     "smoothed_gradient",
     "run_smoothed_gradient",
     "run_hybrid",
+    "hybrid_search",
+    "smoothed_search",
 ]

@@ -406,15 +406,21 @@ def plain_record(metrics: dict) -> dict:
     return record
 
 
-def run_search(step: Callable, state, **loop) -> SearchResult:
-    """`search_steps` of a plain step(state) -> (state, metrics) (one jitted generation, the
-    gradient method's step), run to its end."""
+def plain_generation(step: Callable) -> Callable:
+    """A plain step(state) -> (state, metrics) (one jitted generation) as a generation of
+    `search_steps` that asks for no evaluation."""
 
     def generation(state):
         return step(state)
-        yield  # a generator that asks for no evaluation
+        yield  # a generator
 
-    return drive(search_steps(generation, state, **loop))
+    return generation
+
+
+def run_search(step: Callable, state, **loop) -> SearchResult:
+    """`search_steps` of a plain step(state) -> (state, metrics) (one jitted generation, the
+    gradient method's step), run to its end."""
+    return drive(search_steps(plain_generation(step), state, **loop))
 
 
 def drive(search) -> SearchResult:

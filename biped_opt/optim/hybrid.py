@@ -21,9 +21,9 @@ import jax
 import numpy as np
 
 from biped_opt.optim.bounds import Bounds
-from biped_opt.optim.driver import SearchResult, require_key
-from biped_opt.optim.smoothing import SmoothState, run_smoothed_gradient, smooth_init
-from biped_opt.optim.strategies import run_strategy
+from biped_opt.optim.driver import Search, SearchResult, drive, require_key
+from biped_opt.optim.smoothing import SmoothState, smooth_init, smoothed_search
+from biped_opt.optim.strategies import strategy_search
 
 #: Smoothing scale of the refinement, in normalised units, when the strategy's last step
 #: size is not available (a resumed refinement keeps its own).
@@ -32,7 +32,7 @@ DEFAULT_SIGMA = 0.02
 SIGMA_RANGE = (1e-4, 0.1)
 
 
-def run_hybrid(
+def hybrid_search(
     f: Callable,
     x0: np.ndarray,
     bounds: Bounds,
@@ -52,7 +52,7 @@ def run_hybrid(
     callback: Callable | None = None,
     state=None,
     dtype=None,
-) -> SearchResult:
+) -> Search:
     """Minimise with a strategy for es_fraction of max_evals, then the smoothed gradient.
 
     Phase 1: `run_strategy(strategy, ...)` with max_evals = es_fraction * max_evals (it may
@@ -83,15 +83,25 @@ def run_hybrid(
         dtype: working float dtype.
 
     Returns:
-        `SearchResult` over both phases; every history record carries "method" (the
-        strategy's name, or "smoothed_gradient").
+        The search (`driver.search_steps` of both phases in turn; `driver.drive` runs it to its
+        `SearchResult` over both phases, every history record carrying "method": the
+        strategy's name, or "smoothed_gradient"). Both phases ask for their evaluations
+        (the smoothed one with alpha 0), so many hybrids share a batch (`optim.run_batch`).
     """
     require_key(key)
     if not 0.0 < es_fraction <= 1.0:
         raise ValueError(f"es_fraction must lie in (0, 1], got {es_fraction}")
+    return _phases(f, x0, bounds, key, max_evals=max_evals, es_fraction=es_fraction,
+                   strategy=strategy, sigma0=sigma0, popsize=popsize,
+                   smoothing_sigma=smoothing_sigma, n_pairs=n_pairs, lr=lr, alpha=alpha,
+                   gamma=gamma, ftarget=ftarget, callback=callback, state=state, dtype=dtype)
+
+
+def _phases(f, x0, bounds, key, *, max_evals, es_fraction, strategy, sigma0, popsize,
+            smoothing_sigma, n_pairs, lr, alpha, gamma, ftarget, callback, state, dtype):
     history = []
     if not isinstance(state, SmoothState):
-        es = run_strategy(
+        es = yield from strategy_search(
             strategy, f, x0, bounds, key, sigma0=sigma0, popsize=popsize,
             max_evals=max(1, int(es_fraction * max_evals)), ftarget=ftarget,
             callback=callback, state=state, dtype=dtype,
@@ -109,9 +119,15 @@ def run_hybrid(
             generation=int(s.generation), evaluations=int(s.evaluations), dtype=s.best_f.dtype,
         )
     rate = float(state.sigma) if lr is None else lr
-    refined = run_smoothed_gradient(
+    refined = yield from smoothed_search(
         f, None, bounds, key, n_pairs=n_pairs, lr=rate, alpha=alpha, gamma=gamma,
         max_evals=max_evals, ftarget=ftarget, callback=callback, state=state,
     )
     history += [{**h, "method": "smoothed_gradient"} for h in refined.history]
     return dataclasses.replace(refined, history=history)
+
+
+def run_hybrid(*args, **kwargs) -> SearchResult:
+    """`hybrid_search` run to its end (`driver.drive`): the same arguments, the
+    `SearchResult`."""
+    return drive(hybrid_search(*args, **kwargs))

@@ -45,13 +45,17 @@ import optax
 from biped_opt.optim import common
 from biped_opt.optim.bounds import Bounds, box_arrays, from_box, to_box
 from biped_opt.optim.driver import (
+    Request,
+    Search,
     SearchResult,
     check_budget,
+    drive,
     evaluate,
     generation_key,
     objective_key,
+    plain_generation,
     require_key,
-    run_search,
+    search_steps,
     start_state,
 )
 
@@ -154,10 +158,7 @@ def smoothed_gradient(
     """
     x = jnp.asarray(x)
     dtype = x.dtype
-    k_eps, k_f = jax.random.split(key)
-    sigma = jnp.asarray(sigma, dtype)
-    eps = jax.random.normal(k_eps, (n_pairs, x.shape[-1]), dtype)
-    points = jnp.concatenate([x[None], x + sigma * eps, x - sigma * eps])
+    points, eps, k_f = _perturb(key, x, sigma, n_pairs)
 
     def values_of(p):
         v = jnp.asarray(evaluate(f, k_f, p), dtype)
@@ -168,6 +169,24 @@ def smoothed_gradient(
         grads = jnp.zeros_like(points)
     else:
         (_, values), grads = jax.value_and_grad(values_of, has_aux=True)(points)
+    return _estimate(points, values, grads, eps, sigma, n_pairs, alpha, gamma, z)
+
+
+def _perturb(key, x, sigma, n_pairs: int):
+    """(points (2 n + 1, dim): x, x + sigma eps, x - sigma eps; eps (n, dim); the objective's
+    key) of `smoothed_gradient`."""
+    k_eps, k_f = jax.random.split(key)
+    sigma = jnp.asarray(sigma, x.dtype)
+    eps = jax.random.normal(k_eps, (n_pairs, x.shape[-1]), x.dtype)
+    return jnp.concatenate([x[None], x + sigma * eps, x - sigma * eps]), eps, k_f
+
+
+def _estimate(points, values, grads, eps, sigma, n_pairs: int, alpha, gamma, z
+              ) -> GradientEstimate:
+    """`smoothed_gradient`'s estimate from the values (and gradients) at its points."""
+    dtype = points.dtype
+    sigma = jnp.asarray(sigma, dtype)
+    values = jnp.asarray(values, dtype)
     plus, minus = values[1 : n_pairs + 1], values[n_pairs + 1 :]
     g_plus, g_minus = grads[1 : n_pairs + 1], grads[n_pairs + 1 :]
     valid = jnp.isfinite(plus) & jnp.isfinite(minus)
@@ -281,6 +300,29 @@ def smooth_template(arrays) -> SmoothState:
     return smooth_init(np.full(dim, 0.5), box, 0.1, 0.1, dtype=arrays["y"].dtype)
 
 
+def _update(state: SmoothState, est: GradientEstimate, config: SmoothingConfig):
+    """One adam step on the estimate and the best of its points: (state, metrics)."""
+    opt = optax.adam(config.lr)
+    n = config.n_pairs
+    values = common.finite_or_inf(est.values, state.y.dtype)
+    xs = to_box(est.points, state.lo, state.hi)
+    best_x, best_f = common.update_best(xs, values, state.best_x, state.best_f)
+    updates, opt_state = opt.update(est.grad, state.opt_state, state.y)
+    state = common.strong(state._replace(
+        y=optax.apply_updates(state.y, updates), opt_state=opt_state,
+        best_x=best_x, best_f=best_f, generation=state.generation + 1,
+        evaluations=state.evaluations + (2 * n + 1),
+    ))
+    metrics = {
+        **common.generation_metrics(values, state, popsize=2 * n + 1, sigma=state.sigma,
+                                    restart=jnp.int32(0)),
+        "alpha": est.alpha,
+        "grad_norm": jnp.linalg.norm(est.grad),
+        "n_valid": est.n_valid,
+    }
+    return state, metrics
+
+
 @functools.lru_cache(maxsize=64)
 def make_smoothed_step(f: Callable, config: SmoothingConfig) -> Callable:
     """Jitted step(key, state) -> (state, metrics): estimate, one adam step, best so far.
@@ -288,7 +330,6 @@ def make_smoothed_step(f: Callable, config: SmoothingConfig) -> Callable:
     `key` is the run's key; step g uses the generation key of g (as every search here).
     Cached per (f, config).
     """
-    opt = optax.adam(config.lr)
     n = config.n_pairs
 
     def step(key, state: SmoothState):
@@ -300,28 +341,44 @@ def make_smoothed_step(f: Callable, config: SmoothingConfig) -> Callable:
         est = smoothed_gradient(
             g, k, state.y, state.sigma, n, alpha=config.alpha, gamma=config.gamma
         )
-        values = common.finite_or_inf(est.values, state.y.dtype)
-        xs = to_box(est.points, state.lo, state.hi)
-        best_x, best_f = common.update_best(xs, values, state.best_x, state.best_f)
-        updates, opt_state = opt.update(est.grad, state.opt_state, state.y)
-        state = common.strong(state._replace(
-            y=optax.apply_updates(state.y, updates), opt_state=opt_state,
-            best_x=best_x, best_f=best_f, generation=state.generation + 1,
-            evaluations=state.evaluations + (2 * n + 1),
-        ))
-        metrics = {
-            **common.generation_metrics(values, state, popsize=2 * n + 1, sigma=state.sigma,
-                                        restart=jnp.int32(0)),
-            "alpha": est.alpha,
-            "grad_norm": jnp.linalg.norm(est.grad),
-            "n_valid": est.n_valid,
-        }
-        return state, metrics
+        return _update(state, est, config)
 
     return jax.jit(step)
 
 
-def run_smoothed_gradient(
+@functools.lru_cache(maxsize=64)
+def _zero_order_stages(config: SmoothingConfig):
+    """The jitted stages of a zero-order step around its evaluation (`stepped_smoothing`)."""
+    n = config.n_pairs
+
+    def ask(key, state: SmoothState):
+        k = generation_key(key, state.generation)
+        points, eps, _ = _perturb(k, state.y, state.sigma, n)
+        return to_box(points, state.lo, state.hi), points, eps, objective_key(k)
+
+    def tell(values, points, eps, state: SmoothState):
+        est = _estimate(points, values, jnp.zeros_like(points), eps, state.sigma, n, 0.0,
+                        config.gamma, Z95)
+        return _update(state, est, config)
+
+    return jax.jit(ask), jax.jit(tell)
+
+
+def stepped_smoothing(f: Callable, config: SmoothingConfig) -> Callable:
+    """The zero-order step (alpha 0) as a generation that yields its evaluation, the 2 n + 1
+    points, as a `driver.Request` (so many such searches share one batch,
+    `optim.run_batch`); the same estimate, adam step and best as `make_smoothed_step`."""
+    ask, tell = _zero_order_stages(config)
+
+    def generation(key, state):
+        xs, points, eps, k_obj = ask(key, state)
+        (values,) = yield [Request(f, k_obj, xs)]
+        return tell(values, points, eps, state)
+
+    return generation
+
+
+def smoothed_search(
     f: Callable,
     x0: np.ndarray,
     bounds: Bounds,
@@ -338,7 +395,7 @@ def run_smoothed_gradient(
     callback: Callable | None = None,
     state: SmoothState | None = None,
     dtype=None,
-) -> SearchResult:
+) -> Search:
     """Minimise the Gaussian-smoothed objective with adam on its alpha-order gradient.
 
     Each step: estimate grad F at the iterate from n antithetic pairs (`smoothed_gradient`,
@@ -366,13 +423,26 @@ def run_smoothed_gradient(
         dtype: working float dtype.
 
     Returns:
-        `SearchResult`; history records add alpha, grad_norm and n_valid.
+        The search (`driver.search_steps`; `driver.drive` runs it to its `SearchResult`,
+        whose history records add alpha, grad_norm and n_valid). With alpha 0 a step's
+        2 n + 1 points are one `driver.Request` (`stepped_smoothing`), so many such searches
+        share a batch (`optim.run_batch`); otherwise the whole step is one jitted function
+        (`make_smoothed_step`, through jax.grad) and asks for nothing.
     """
     require_key(key)
     check_budget(generations, max_evals)
     state = start_state(state, bounds, lambda: smooth_init(x0, bounds, sigma, lr, dtype=dtype))
     config = SmoothingConfig(int(n_pairs), float(lr), None if alpha is None else float(alpha),
                              None if gamma is None else float(gamma))
-    step = functools.partial(make_smoothed_step(f, config), key)
-    return run_search(step, state, generations=generations, max_evals=max_evals,
-                      ftarget=ftarget, callback=callback)
+    if config.alpha == 0.0:
+        step = functools.partial(stepped_smoothing(f, config), key)
+    else:
+        step = plain_generation(functools.partial(make_smoothed_step(f, config), key))
+    return search_steps(step, state, generations=generations, max_evals=max_evals,
+                        ftarget=ftarget, callback=callback)
+
+
+def run_smoothed_gradient(*args, **kwargs) -> SearchResult:
+    """`smoothed_search` run to its end (`driver.drive`): the same arguments, the
+    `SearchResult`."""
+    return drive(smoothed_search(*args, **kwargs))
