@@ -155,8 +155,11 @@ def test_ctrl_c_during_compilation_exits_130_with_one_line(tmp_path):
         return bool(lines) and "MLIR module conversion" in lines[-1][1] \
             and time.monotonic() - lines[-1][0] > 2
 
+    # Optimised (tests/conftest.py turns most optimisations off): the longer compile keeps the
+    # signal well inside it; the process is stopped two seconds in either way.
     rc, before, after = _interrupt_when(SIMULATE, compiling, tmp_path, JAX_LOG_COMPILES="1",
-                                        BIPED_OPT_CACHE=str(tmp_path / "cache"))
+                                        BIPED_OPT_CACHE=str(tmp_path / "cache"),
+                                        JAX_DISABLE_MOST_OPTIMIZATIONS="0")
     assert all(JAX_LOG.match(l) for l in before), before
     # At once: JAX logs nothing more, in particular not the end of the compilation.
     assert (rc, after) == (130, [cli.INTERRUPTED])
