@@ -60,11 +60,13 @@ $(STUDY_TARGETS): study-%: $(STAMP)
 	$(PY) -m biped_opt.study studies/$(subst -,_,$*).toml --out results/studies/$(subst -,_,$*) $(STUDY_FLAGS)
 
 # The committed results/search: the README's two searches as a user types them (defaults, seed 0;
-# 235 s and 225 s on the idle 2-core CPU, benchmarks/search_defaults.csv) and the method comparison.
+# 235 s and 225 s on the idle 2-core CPU, benchmarks/search_defaults.csv), the stability search
+# with five seeds in one batch, and the method comparison.
 SEARCH := $(PY) -m biped_opt.search --out results/search --fresh
 searches: $(STAMP)
 	$(SEARCH) --objective stability --gait run --name stability-run-cpu
 	$(SEARCH) --objective speed --gait walk --name speed-walk-cpu
+	$(SEARCH) --objective stability --gait run --seeds 5 --name stability-run-seeds5-cpu
 
 # The committed results/search/comparison*: a benchmark, like `make benchmark`. Its held-out
 # values rerun to the same numbers on the same device; its wall_s columns are measurements
