@@ -507,7 +507,8 @@ def verdict(table: pd.DataFrame, cfg: SearchConfig, row: int = 0) -> str:
     tier = int(table[f"{cfg.objective}_tier"].iloc[row])
     best, ref = table.iloc[row], table.iloc[-1]
     if tier:
-        return (f"WARNING: the {best['candidate']} {' & '.join(objectives.failures(tier))} on the fresh "
+        return (f"WARNING: the {best['candidate']} {' & '.join(objectives.failures(tier))} "
+                f"on the fresh "
                 f"friction samples ({best['falls']} falls; gaits {best['gaits']}): it is not a "
                 f"valid {cfg.gait} design for {cfg.objective}")
     obj = objectives.get(cfg.objective)
