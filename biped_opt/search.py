@@ -122,8 +122,9 @@ def parser():
                    help=f"hybrid: share of the budget for the strategy (default {D.es_fraction})")
     p.add_argument("--seeds", type=int, default=D.seeds, metavar="N",
                    help="independent searches with seeds --seed, --seed + 1, ... in one batch "
-                        "(each its own --budget; cmaes and random share every generation's "
-                        "rollouts, the other methods run one after another); the table gives "
+                        "(each its own --budget; every generation's rollouts of all of them "
+                        "run together, except for --method gradient and --alpha other than 0, "
+                        "which run one after another); the table gives "
                         "each seed's best on the same fresh samples, best.json the best of them "
                         f"(default {D.seeds}, at most {exp.MAX_SEEDS})")
     p.add_argument("--name", default=None, help="the run's folder under --out (default: objective, gait, method and date)")
