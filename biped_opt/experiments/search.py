@@ -433,7 +433,11 @@ def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool 
     io.write_json(out / "config.json", {**rec, **cli.environment()})
     ratio = full_candidates_per_evaluation(cfg, len(space.names))
     session = [0] * len(seeds)
-    popsizes: dict[int, int] = {}
+    # Each seed's population (CMA-ES restarts change it); the first generation's until a seed
+    # has reported, so the first progress lines count every seed.
+    first = (2 * cfg.pairs + 1 if cfg.method == "smoothed"
+             else population_size(cfg, len(space.names)) if batched(cfg) else 0)
+    popsizes = {sd: first for sd in seeds}
 
     def callback_of(i: int):
         seed, log = seeds[i], logs[i]
@@ -447,7 +451,7 @@ def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool 
                          "best_label": objectives.label(obj, record["best"])}
             extra["candidates"] = float(record["evaluations"]) * ratio
             popsizes[seed] = int(record.get("popsize", 0))
-            worlds = (sum(popsizes.values()) + 2 * cfg.reevaluate * len(popsizes)) * cfg.frictions
+            worlds = (sum(popsizes.values()) + 2 * cfg.reevaluate * len(seeds)) * cfg.frictions
             progress_fn({**log.add(state, record, **extra), "seed": seed,
                          "searches": len(seeds), "worlds": worlds})
             session[i] += 1
