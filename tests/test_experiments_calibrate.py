@@ -133,6 +133,7 @@ def test_command_lists_the_space_and_refuses_bad_input_with_exit_2(capsys):
     for argv, word in ((["--readings", "servo/glue/muscle/all/run"], "not known"),
                        (["--generations", "0"], "generations=0"),
                        (["--duration", "nan"], "duration=nan"),
+                       (["--seeds", "0"], "seeds=0"),
                        (["--resume", "--fresh"], "exclude each other")):
         with pytest.raises(SystemExit) as e:
             calibrate.main(argv)

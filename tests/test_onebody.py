@@ -105,6 +105,15 @@ def test_missing_seed_front_exits_2_with_one_line(tmp_path, capsys):
     assert len(err) == 1 and "nowhere" in err[0]
 
 
+def test_bad_seeds_exit_2_with_one_line(tmp_path, capsys):
+    from cli_checks import one_error_line
+
+    for n in ("0", "300"):
+        line = one_error_line(capsys, onebody_command.main,
+                              ["--seeds", n, "--out", str(tmp_path / "out")])
+        assert f"--seeds={n}" in line and "1..256" in line
+
+
 def test_resume_without_checkpoint_and_corrupt_checkpoint_exit_2(tmp_path, capsys):
     from biped_opt.experiments.checkpoint import Checkpoint
 
