@@ -43,16 +43,27 @@ def _with_multiplier(cfg, m: dict, designs: Mapping, ranges, dtype) -> dict:
     return {**m, "max_multiplier": jnp.broadcast_to(mm[:, None], m["speed"].shape)}
 
 
+def _designs(space: Space, u) -> dict:
+    """The designs of u (pop, dim) in search coordinates (the space's fixed values added)."""
+    fixed = {k: float(v) for k, v in space.fixed.items()}
+    return batches.designs_from_x(space.to_physical(u), space.names, fixed)
+
+
+def _score(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
+           settings: objectives.Settings, u, m: Mapping, ranges) -> jax.Array:
+    """(pop,) fitness of u (pop, dim) from the metrics m {name: (pop * F,)} of its worlds
+    (`batches.cross` of its designs and F friction samples)."""
+    m = {k: v.reshape(u.shape[0], -1) for k, v in m.items()}
+    if obj.name == "floquet":
+        m = _with_multiplier(cfg, m, _designs(space, u), ranges, u.dtype)
+    return objectives.fitness(obj, m, metrics.classify_index(m, cfg.metric), settings)
+
+
 def _fitness(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
              settings: objectives.Settings, u, fr: Mapping, ranges) -> jax.Array:
     """(pop,) fitness of u (pop, dim) in search coordinates on the friction samples fr (F,)."""
-    fixed = {k: float(v) for k, v in space.fixed.items()}
-    designs = batches.designs_from_x(space.to_physical(u), space.names, fixed)
-    m = sim.evaluate_sharded(cfg, batches.cross(designs, fr))
-    m = {k: v.reshape(u.shape[0], -1) for k, v in m.items()}
-    if obj.name == "floquet":
-        m = _with_multiplier(cfg, m, designs, ranges, u.dtype)
-    return objectives.fitness(obj, m, metrics.classify_index(m, cfg.metric), settings)
+    m = sim.evaluate_sharded(cfg, batches.cross(_designs(space, u), fr))
+    return _score(cfg, space, obj, settings, u, m, ranges)
 
 
 def _draw(key, n_friction: int, const, ranges) -> dict:
@@ -179,19 +190,13 @@ def batched(f: Callable, cfg: sim.SimConfig, worlds: Callable, score: Callable) 
 
 
 def _batchable(f, cfg, space, obj, settings, n_friction, const, ranges) -> Callable:
-    """`make_objective`'s f with its worlds and score (`batched`)."""
-    fixed = {k: float(v) for k, v in space.fixed.items()}
+    """`make_objective`'s f with its worlds and score (`batched`): the pieces of `_fitness`."""
 
     def worlds(key, u):
-        fr = _draw(key, n_friction, const, ranges)
-        return batches.cross(batches.designs_from_x(space.to_physical(u), space.names, fixed), fr)
+        return batches.cross(_designs(space, u), _draw(key, n_friction, const, ranges))
 
     def score(u, m):
-        m = {k: v.reshape(u.shape[0], -1) for k, v in m.items()}
-        if obj.name == "floquet":
-            designs = batches.designs_from_x(space.to_physical(u), space.names, fixed)
-            m = _with_multiplier(cfg, m, designs, ranges, u.dtype)
-        return objectives.fitness(obj, m, metrics.classify_index(m, cfg.metric), settings)
+        return _score(cfg, space, obj, settings, u, m, ranges)
 
     return batched(f, cfg, worlds, score)
 
