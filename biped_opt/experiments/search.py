@@ -548,11 +548,12 @@ def optimise(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.Sear
 def searcher(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.Search:
     """cfg's method on its `problem` as a search (`optim.Search`): `optim.drive` runs it alone,
     `optim.run_batch` with others, their evaluations in one batch (the methods of
-    `BATCHED_METHODS`; the others run whole when first advanced, asking for nothing).
+    `BATCHED_METHODS`; the gradient method runs whole when first advanced, asking for nothing,
+    and a smoothed step with --alpha other than 0 is one jitted function through jax.grad).
     The library call behind `run_search` and benchmarks/compare_methods.py."""
     cfg = resolve(cfg)
-    if not batched(cfg):
-        return _whole(lambda: _unbatched(cfg, key, callback, state))
+    if cfg.method == "gradient":
+        return _whole(lambda: _gradient(cfg, key, callback, state))
     prob = problem(cfg)
     f, x0, bounds = prob.f, prob.x0, prob.bounds
     ratio = full_candidates_per_evaluation(cfg, bounds.dim)
@@ -571,6 +572,8 @@ def searcher(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.Sear
         return optim.hybrid_search(f, x0, bounds, key, max_evals=cfg.budget,
                                    es_fraction=cfg.es_fraction, strategy=cfg.strategy,
                                    sigma0=cfg.sigma0, popsize=cfg.popsize, n_pairs=cfg.pairs,
+                                   # --lr, not the strategy's last step: the adam rate is static
+                                   # in the compiled step, so a data-dependent one compiles per run.
                                    lr=cfg.lr, alpha=cfg.alpha_value, callback=callback,
                                    state=state)
     if cfg.method == "cmaes":
@@ -595,25 +598,6 @@ def _whole(run: Callable[[], optim.SearchResult]) -> optim.Search:
     """A search that runs `run()` whole when first advanced and asks for no evaluation."""
     return run()
     yield  # a generator
-
-
-def _unbatched(cfg: SearchConfig, key, callback, state) -> optim.SearchResult:
-    """The searches that are not `batched`: the gradient method, and the smoothed gradient and
-    the hybrid with --alpha other than 0."""
-    if cfg.method == "gradient":
-        return _gradient(cfg, key, callback, state)
-    prob = problem(cfg)
-    f, x0, bounds = prob.f, prob.x0, prob.bounds
-    if cfg.method == "smoothed":
-        return optim.run_smoothed_gradient(f, x0, bounds, key, sigma=cfg.smooth_sigma,
-                                           n_pairs=cfg.pairs, lr=cfg.lr, alpha=cfg.alpha_value,
-                                           max_evals=cfg.budget, callback=callback, state=state)
-    return optim.run_hybrid(f, x0, bounds, key, max_evals=cfg.budget,
-                            es_fraction=cfg.es_fraction, strategy=cfg.strategy,
-                            sigma0=cfg.sigma0, popsize=cfg.popsize, n_pairs=cfg.pairs,
-                            # --lr, not the strategy's last step: the adam rate is static in
-                            # the compiled step, so a data-dependent one compiles per run.
-                            lr=cfg.lr, alpha=cfg.alpha_value, callback=callback, state=state)
 
 
 def _gradient(cfg, key, callback, state):
