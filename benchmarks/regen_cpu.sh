@@ -3,7 +3,7 @@
 # dependency order; the GPU-sized ones come from `bash benchmarks/gpu_session.sh regen OUT`.
 #
 #   bash benchmarks/regen_cpu.sh base     # presets, the six CPU studies, stability, searches, method comparison
-#   bash benchmarks/regen_cpu.sh maps     # the two B-w maps on the CPU (about 11 min each) when no GPU is lent
+#   bash benchmarks/regen_cpu.sh maps     # the two B-w maps on the CPU (about 11 min each) on a machine without a GPU
 #   bash benchmarks/regen_cpu.sh front    # after a new results/pareto: one body, the front's multipliers, the report
 #
 # Each step's wall time goes to results/regen_cpu_timings.csv (not committed) and its output to
