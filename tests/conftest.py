@@ -11,12 +11,25 @@ for this process and the subprocesses it starts; JAX_DISABLE_MOST_OPTIMIZATIONS=
 back on): the same computation, compiled faster into a slower program. A test marked
 `optimised` (the long float64 rollouts, the presets' 10 s acceptance check) runs with the default
 optimisation the commands and results/ use.
+
+XLA's CPU backend also emits its fusions through the older elemental emitters here
+(`--xla_cpu_use_fusion_emitters=false` in XLA_FLAGS, for this process and its subprocesses;
+BIPED_OPT_TEST_FUSION_EMITTERS=1 keeps the default): the rollout compiles 4-5x faster (2.2 s
+against 10.3 s for the float32 `evaluate`, measured on a 2-core x86 CPU) and runs as fast. The
+flag is read once per process, so it holds for the `optimised` tests too. Both emitters compute
+the same operations in float arithmetic, but not to the same last bit (a chaotic 2 s rollout
+ends within rounding-sized differences), so the suite's bit-for-bit comparisons are made within
+one setting, as they are between runs of the commands.
 """
 import os
 
 import pytest
 
 os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")  # before JAX reads it
+FUSION_FLAG = "--xla_cpu_use_fusion_emitters=false"
+if (os.environ.get("BIPED_OPT_TEST_FUSION_EMITTERS", "0") != "1"
+        and FUSION_FLAG not in os.environ.get("XLA_FLAGS", "")):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {FUSION_FLAG}".strip()
 
 import jax  # noqa: E402
 

@@ -140,6 +140,7 @@ def test_prescribed_rollout_reports_the_drive_torque(prescribed_runs):
     assert 0.01 < series.max() < 10.0 and float(out["hip_work"][0]) > 0
 
 
+@pytest.mark.optimised  # MJX's 8,000 steps run 4x faster optimised, for 1.5x the compile
 def test_float32_gait_classes_match_mjx():
     """Two presets x ten friction samples, 2 s, float32: at least 95 % of worlds in the same
     gait class as MJX's (rounding differs, so borderline worlds may flip)."""

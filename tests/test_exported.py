@@ -1,5 +1,8 @@
 """The on-disk cache of traced rollouts: same numbers as the direct rollout, reused across processes."""
 import functools
+import os
+import subprocess
+import sys
 
 import jax
 import numpy as np
@@ -16,25 +19,47 @@ from rollouts import SHORT
 CFG = SHORT
 
 
-@pytest.fixture()
-def batch():
+def _batch():
     fr = batches.sample_friction(jax.random.PRNGKey(0), 2)
     des = {k: np.array([v]) for k, v in params.preset("run").items() if k not in fr}
     padded, _ = sharding.pad_to_devices(batches.cross(des, fr))
     return sharding.put(padded, jax.numpy.result_type(float))
 
 
-def test_export_matches_direct_rollout_bitwise(tmp_path, monkeypatch, batch):
-    monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path))
-    monkeypatch.setenv("BIPED_OPT_EXPORT", "1")  # `make test` switches it off for the other modules
-    monkeypatch.setattr(exported, "_LOADED", {})
+def _export_equals_direct():
+    """The exported rollout (BIPED_OPT_CACHE and BIPED_OPT_EXPORT set by the caller) against
+    the direct one, bit for bit."""
+    batch = _batch()
     out = exported.call("evaluate", sim.evaluate, CFG, batch)
-    files = list((tmp_path / "exported").glob("evaluate-*.bin"))
+    files = list(exported.cache_dir().glob("evaluate-*.bin"))
     assert len(files) == 1
     ref = sim.evaluate(CFG, batch)
     for k in ref:  # the same computation, bit for bit
         np.testing.assert_array_equal(np.asarray(out[k]), np.asarray(ref[k]))
     assert float(np.asarray(ref["distance"]).min()) != 0.0  # the rollout moved the body
+
+
+# The suite compiles with XLA's older CPU fusion emitters (tests/conftest.py), under which a
+# program called through a deserialised export is fused differently from the direct one and
+# need not agree to the last bit; the commands compile with the default emitters, so the
+# comparison runs in a subprocess that does.
+SUBPROCESS = r"""
+import sys
+sys.path.insert(0, sys.argv[1])
+from test_exported import _export_equals_direct
+_export_equals_direct()
+print("equal")
+"""
+
+
+def test_export_matches_direct_rollout_bitwise(tmp_path):
+    flags = [f for f in os.environ.get("XLA_FLAGS", "").split()
+             if f != "--xla_cpu_use_fusion_emitters=false"]
+    env = dict(os.environ, BIPED_OPT_CACHE=str(tmp_path), BIPED_OPT_EXPORT="1",
+               XLA_FLAGS=" ".join(flags))
+    r = subprocess.run([sys.executable, "-c", SUBPROCESS, os.path.dirname(__file__)], env=env,
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0 and r.stdout.strip().endswith("equal"), r.stderr[-3000:]
 
 
 @functools.partial(jax.jit, static_argnums=0)

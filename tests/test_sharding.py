@@ -60,10 +60,19 @@ TINY_FLAGS = ["--objective", "speed", "--gait", "any", "--fix", "S", "--duration
               "--frictions", "2", "--popsize", "4", "--budget", "8", "--reevaluate", "0"]
 
 
+def _without_device_count():
+    """This process's environment without a host-device count: neither BIPED_OPT_HOST_DEVICES
+    nor XLA's device-count flag (the suite's other XLA flags, tests/conftest.py, are kept, so
+    both sides of a comparison compile alike)."""
+    e = {k: v for k, v in os.environ.items() if k != "BIPED_OPT_HOST_DEVICES"}
+    flags = [f for f in e.pop("XLA_FLAGS", "").split()
+             if not f.startswith("--xla_force_host_platform_device_count")]
+    return dict(e, XLA_FLAGS=" ".join(flags)) if flags else e
+
+
 def _env(n_devices):
-    e = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "BIPED_OPT_HOST_DEVICES")}
-    return dict(e, BIPED_OPT_HOST_DEVICES=str(n_devices), JAX_PLATFORMS="cpu",
-                JAX_DISABLE_MOST_OPTIMIZATIONS="0")
+    return dict(_without_device_count(), BIPED_OPT_HOST_DEVICES=str(n_devices),
+                JAX_PLATFORMS="cpu", JAX_DISABLE_MOST_OPTIMIZATIONS="0")
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +147,9 @@ def test_commands_use_one_host_device_per_core_unless_told():
     code = "from biped_opt import cli; cli.setup_jax(); import jax; print(jax.device_count())"
 
     def devices(**env):
-        e = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "BIPED_OPT_HOST_DEVICES")}
+        e = _without_device_count()
+        if "XLA_FLAGS" in env:
+            env = dict(env, XLA_FLAGS=f"{e.get('XLA_FLAGS', '')} {env['XLA_FLAGS']}".strip())
         r = subprocess.run([sys.executable, "-c", code], env=dict(e, JAX_PLATFORMS="cpu", **env),
                            capture_output=True, text=True, timeout=120)
         assert r.returncode == 0, r.stderr[-2000:]
