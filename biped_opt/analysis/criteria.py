@@ -1,0 +1,251 @@
+"""The paper's statements about its two gaits, as signed margins in their own units.
+
+Iida, Rummel & Seyfarth (2007) describe the walk and the run of their model in sentences; each
+`Criterion` here encodes one of them as a threshold on a gait feature, with the sentence next to
+it. A criterion's margin is signed in the feature's unit (deg, share, touchdowns per period, N,
+m/s): positive, or zero for a non-strict bound, when the statement holds, and its size says by how
+much it holds or fails. The identification (`biped_opt.experiments.calibrate`) searches for the
+reading whose margins are all non-negative and reports them.
+
+Every criterion is computed from a trace (`biped_opt.analysis.features.features`, 5 ms
+samples); those marked `scan` are also computed inside the rollout's scan (`SimConfig.metric
+.shape`, every step, the same names), which is what the screening search scores. The in-scan
+value of the same feature is a running reduction: it agrees with the trace's to the precision
+stated in tests/test_metrics_shape.py, not to the bit.
+
+Sources: "paper" is a statement of the paper, quoted; "project" is a plausibility limit of this
+project (a real spring string or servo, a walk that is not a shuffle), reported beside the
+paper's and never counted as the paper's.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Mapping
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["Criterion", "CRITERIA", "PRESETS", "SOURCES", "for_preset", "derived", "margin",
+           "table", "shortfall"]
+
+PRESETS = ("walk", "run")
+SOURCES = ("paper", "project")
+OPS = (">=", "<=", ">", "within")
+
+
+@dataclasses.dataclass(frozen=True)
+class Criterion:
+    """One statement as a bound on one feature.
+
+    Attributes:
+      key: "<preset>.<name>", unique.
+      statement: the paper's words (source "paper") or the project's reason (source "project").
+      feature: the feature's key (features.FEATURE_DOC, or `derived`).
+      op: ">=", "<=", ">" (strict) or "within" (|value - threshold| <= tol).
+      threshold, tol: in `unit`.
+      unit: the feature's unit ("" for a share or a count).
+      scale: the shortfall that counts as one unit of the search score (`shortfall`).
+      source: "paper" or "project".
+      scan: whether the in-scan metrics carry the feature (the screening score uses it).
+      scan_feature, scan_op, scan_threshold, scan_scale: the in-scan metric that encodes the
+        same statement where its name or bound differs from the trace's (None: the same).
+    """
+
+    key: str
+    statement: str
+    feature: str
+    op: str
+    threshold: float
+    unit: str
+    scale: float
+    source: str = "paper"
+    scan: bool = True
+    tol: float = 0.0
+    scan_feature: str | None = None
+    scan_op: str | None = None
+    scan_threshold: float | None = None
+    scan_scale: float | None = None
+
+    @property
+    def preset(self) -> str:
+        return self.key.split(".", 1)[0]
+
+    @property
+    def name(self) -> str:
+        return self.key.split(".", 1)[1]
+
+    def bound(self, scan: bool = False) -> tuple[str, str, float, float]:
+        """(feature, op, threshold, scale) of the trace's or the scan's form."""
+        if not scan:
+            return self.feature, self.op, self.threshold, self.scale
+        return (self.scan_feature or self.feature, self.scan_op or self.op,
+                self.threshold if self.scan_threshold is None else self.scan_threshold,
+                self.scale if self.scan_scale is None else self.scan_scale)
+
+
+_W, _R = "walk.", "run."
+CRITERIA: tuple[Criterion, ...] = (
+    # --- the walk -------------------------------------------------------------------------------
+    Criterion(_W + "class", "With S_walk and C_walk the model exhibits a stable walking gait",
+              "is_walk", ">=", 1.0, "", 1 / 3),
+    Criterion(_W + "forward", "Fig. 7: the walk goes forward at 0.2-0.5 m/s over its hip range "
+              "(at least 0.1 m/s here)", "speed", ">=", 0.1, "m/s", 0.05),
+    Criterion(_W + "double_support", "a walk: both feet on the ground for part of each step",
+              "double_support", ">", 0.02, "", 0.02),
+    Criterion(_W + "zero_flight", "a walk: never both feet off the ground", "flight", "<=", 0.0,
+              "", 0.01),
+    Criterion(_W + "humps", "The ground reaction force shows multiple humps during walking",
+              "grf_humps_min", ">=", 2.0, "", 1.0,
+              scan_feature="multi_peak_frac", scan_threshold=1.0, scan_scale=0.25),
+    Criterion(_W + "heel_share", "the ankle joint extends toward the swing phase resulting in "
+              "heel up (a heel-to-toe stance: the heel carries at least 0.2 of the load)",
+              "heel_share", ">=", 0.2, "", 0.2),
+    Criterion(_W + "ankle_flat_td", "Fig. 4-5: the foot lands near flat (|ankle| within 15 deg at "
+              "every touchdown)", "ankle_td_dev_max", "<=", 15.0, "deg", 15.0),
+    Criterion(_W + "ankle_free", "Fig. 4-5: the ankle moves freely, never on a joint stop",
+              "ankle_stop_frac", "<=", 0.0, "", 0.05),
+    Criterion(_W + "knee_early_flex", "the knee joint starts slightly flexing at the beginning of "
+              "stance phase (at least 2 deg in the first 30 %, every stance)",
+              "knee_early_flex_min", ">=", 2.0, "deg", 2.0),
+    Criterion(_W + "knee_then_extends", "... extending and flexing again toward the end (at least "
+              "2 deg of extension after that flexion, every stance)", "knee_extension_min", ">=",
+              2.0, "deg", 2.0),
+    Criterion(_W + "knee_bent_td", "Fig. 9: at the beginning of touchdown, the knee joint is bent "
+              "(at least 2 deg, mean)", "knee_td", ">=", 2.0, "deg", 2.0),
+    Criterion(_W + "knee_extended_lo", "Fig. 9: the knee joint is extended at the take off "
+              "(less flexed at liftoff than at touchdown, mean)", "knee_lo_minus_td", "<=", 0.0,
+              "deg", 5.0),
+    Criterion(_W + "end_stance_springs", "for the walking gait, S22 and S21 are active at the end "
+              "of stance phase (both at least 10 N over its last 20 %, every stance)",
+              "end_tension_S21_S22", ">=", 10.0, "N", 10.0),
+    Criterion(_W + "not_a_shuffle", "a walk, not a shuffle: double support under 40 % of the time",
+              "double_support", "<=", 0.4, "", 0.1, source="project"),
+    # --- the run --------------------------------------------------------------------------------
+    Criterion(_R + "class", "With S_run and C_run the behavior of this model is changed into a "
+              "running gait", "is_run", ">=", 1.0, "", 1 / 3),
+    Criterion(_R + "forward", "Fig. 7: the run goes forward at 0.5-0.9 m/s over its hip range "
+              "(at least 0.1 m/s here)", "speed", ">=", 0.1, "m/s", 0.05),
+    Criterion(_R + "flight", "a running gait with clear flight phases (over 2 % of the time)",
+              "flight", ">", 0.02, "", 0.05),
+    Criterion(_R + "single_hump", "there is a large bell curve in running (one GRF hump, every "
+              "stance)", "grf_humps_max", "<=", 1.0, "", 1.0,
+              scan_feature="multi_peak_frac", scan_threshold=0.0, scan_scale=0.25),
+    Criterion(_R + "one_touchdown", "a period-one run: one touchdown per leg per hip period "
+              "(within 0.1)", "touchdowns_per_period", "within", 1.0, "", 0.1, tol=0.1),
+    Criterion(_R + "z_min_mid_stance", "the lowest peak of the body vertical excursion occurs at "
+              "the middle of stance phase (within 0.15 of it, mean)", "z_min_phase", "within",
+              0.5, "", 0.15, tol=0.15),
+    Criterion(_R + "ankle_ext_stance", "the ankle joint extends ... at the beginning of stance "
+              "phase (at least 2 deg in the first 30 %, every stance)", "ankle_early_ext_min",
+              ">=", 2.0, "deg", 2.0),
+    Criterion(_R + "ankle_ext_flight", "... and in the flight phase (at least 2 deg before each "
+              "touchdown, every swing)", "ankle_swing_ext_min", ">=", 2.0, "deg", 2.0),
+    Criterion(_R + "springs_slack", "a real tension spring on a string goes slack: every spring "
+              "slack (under 10 N) in part of each swing", "slack_min", ">", 0.0, "", 0.1,
+              source="project"),
+    # --- both presets: the robot's springs at rest ------------------------------------------------
+    Criterion(_W + "pretension", "a spring string cut near its natural length: static "
+              "pre-tension at the standing pose at most 30 N", "pretension_max", "<=", 30.0, "N",
+              30.0, source="project"),
+    Criterion(_R + "pretension", "a spring string cut near its natural length: static "
+              "pre-tension at the standing pose at most 30 N", "pretension_max", "<=", 30.0, "N",
+              30.0, source="project"),
+)
+_KEYS = [c.key for c in CRITERIA]
+assert len(set(_KEYS)) == len(_KEYS)
+assert all(c.op in OPS and (c.scan_op or c.op) in OPS and c.source in SOURCES
+           and c.preset in PRESETS and c.scale > 0 for c in CRITERIA)
+
+
+def for_preset(preset: str, *, scan: bool | None = None,
+               source: str | None = None) -> tuple[Criterion, ...]:
+    """The criteria of one preset, optionally only the in-scan ones or one source."""
+    if preset not in PRESETS:
+        raise ValueError(f"preset {preset!r} not known; allowed: {', '.join(PRESETS)}")
+    return tuple(c for c in CRITERIA if c.preset == preset
+                 and (scan is None or c.scan == scan) and (source is None or c.source == source))
+
+
+def derived(values: Mapping[str, object], gait=None) -> dict[str, object]:
+    """`values` (a features dict, or in-scan metrics of one or many worlds) with the criteria's
+    derived features added where their inputs exist: is_walk/is_run (1.0 when `gait`, the
+    class, is that gait), knee_lo_minus_td (deg), end_tension_S21_S22 (N, the smaller of the
+    two)."""
+    out = dict(values)
+    if gait is not None:
+        g = np.asarray(gait)
+        out["is_walk"] = (g == "walk").astype(float)
+        out["is_run"] = (g == "run").astype(float)
+    if "knee_lo" in out and "knee_td" in out:
+        out["knee_lo_minus_td"] = np.asarray(out["knee_lo"], float) - np.asarray(out["knee_td"],
+                                                                                 float)
+    if "end_tension_S21" in out and "end_tension_S22" in out:
+        out["end_tension_S21_S22"] = np.minimum(np.asarray(out["end_tension_S21"], float),
+                                                np.asarray(out["end_tension_S22"], float))
+    return out
+
+
+def margin(c: Criterion, value, scan: bool = False):
+    """Signed margin of `value` (scalar or array) against `c`, in its unit: >= 0 (> 0 for ">")
+    when the statement holds. nan stays nan (the statement cannot be evaluated: not met)."""
+    _, op, thr, _ = c.bound(scan)
+    v = np.asarray(value, float)
+    if op in (">=", ">"):
+        m = v - thr
+    elif op == "<=":
+        m = thr - v
+    else:  # within
+        m = c.tol - np.abs(v - thr)
+    return float(m) if m.ndim == 0 else m
+
+
+def met(c: Criterion, m, scan: bool = False):
+    """Whether a margin `m` (from `margin`) meets the criterion (nan does not)."""
+    m = np.asarray(m, float)
+    ok = (m > 0) if c.bound(scan)[1] == ">" else (m >= 0)
+    return bool(ok) if ok.ndim == 0 else ok
+
+
+def shortfall(c: Criterion, m, scan: bool = True, cap: float = 3.0):
+    """The search score's term of one criterion: max(0, -margin) / scale, capped at `cap`; a
+    strict bound met only at equality counts as 1 % of a scale short; nan (not evaluable)
+    counts as `cap`."""
+    _, op, _, scale = c.bound(scan)
+    m = np.asarray(m, float)
+    s = np.maximum(0.0, -m) / scale
+    if op == ">":
+        s = np.where(m <= 0, np.maximum(s, 0.01), s)
+    return np.minimum(np.where(np.isfinite(m), s, cap), cap)
+
+
+def table(feats: Mapping[str, float], preset: str, gait: str | None = None) -> pd.DataFrame:
+    """Every criterion of `preset` evaluated on one trace's features (`features.features`; the
+    pre-tension from its `standing` argument), with `gait` the world's class.
+
+    Returns:
+      one row per criterion: criterion (key), source, statement, feature, value, op, threshold,
+      unit, margin (signed, in unit), passed.
+    """
+    values = derived(feats, gait)
+    rows = []
+    for c in for_preset(preset):
+        v = float(np.asarray(values.get(c.feature, math.nan), float))
+        m = margin(c, v)
+        rows.append({"criterion": c.key, "source": c.source, "statement": c.statement,
+                     "feature": c.feature, "value": v,
+                     "op": c.op if c.op != "within" else f"within {c.tol:g} of",
+                     "threshold": c.threshold, "unit": c.unit, "margin": m,
+                     "passed": bool(met(c, m))})
+    return pd.DataFrame(rows, columns=["criterion", "source", "statement", "feature", "value",
+                                       "op", "threshold", "unit", "margin", "passed"])
+
+
+def reference() -> pd.DataFrame:
+    """The criteria as one table (docs/calibration.md): key, preset, source, statement, feature,
+    op, threshold, unit, scale, scan."""
+    return pd.DataFrame([{"criterion": c.key, "preset": c.preset, "source": c.source,
+                          "statement": c.statement, "feature": c.feature,
+                          "op": c.op if c.op != "within" else f"within {c.tol:g} of",
+                          "threshold": c.threshold, "unit": c.unit, "scale": c.scale,
+                          "scan": c.scan} for c in CRITERIA])
