@@ -1,13 +1,18 @@
 """Tests for biped_opt.analysis.features: each gait feature on a synthetic trace with a known
-answer (tests/synthetic.py's feature_trace), and issue 19's acceptance checks on them."""
+answer (tests/synthetic.py's feature_trace), issue 19's acceptance checks on them, and issue 29's
+features on short traces of the walk and run presets."""
 
 import math
 
+import jax
 import numpy as np
 import pytest
 
+from biped_opt import params
 from biped_opt.analysis import features as F
-from synthetic import (FEATURE_DT, FEATURE_SETTLE, FEATURE_WEIGHT, KNEE_TD, PERIOD,
+from biped_opt.problems import batches
+from biped_opt.sim import simulator as sim
+from synthetic import (FEATURE_DT, FEATURE_SETTLE, FEATURE_WEIGHT, KNEE_TD, OFFSET, PERIOD,
                        feature_trace)
 
 HIP = 1.0 / PERIOD  # Hz: one stride per hip period
@@ -209,6 +214,121 @@ def test_periodicity_residual_of_a_period_two_perturbation(heel_walk):
     counted = tr["t"] >= FEATURE_SETTLE
     want = 2 * eps / np.ptp(tr["q"][counted, 1])
     assert f["periodicity_residual"] == pytest.approx(want, rel=1e-6)
+
+
+# --- ankle extension, end-of-stance tension, body minimum (issue 29) -------------------------------
+
+NEW = ("ankle_early_ext_min", "ankle_swing_ext_min", "end_tension_S21", "end_tension_S22",
+       "z_min_phase")
+
+
+def test_ankle_pattern_extension_early_in_stance_and_before_touchdown():
+    t = np.linspace(0.0, 1.0, 501)  # 2 ms samples; stance [0, 0.6], swing [0.6, 1.0]
+    stance = -10.0 + 20.0 * ((t - 0.1) / 0.1) ** 2  # 10 deg at touchdown, -10 deg at 0.1 s
+    swing = 10.0 + 15.0 * np.sin(np.pi * (t - 0.6) / 0.5)  # 25 deg at 0.85 s, then extends
+    a = F.ankle_pattern(t, np.where(t < 0.6, stance, swing), 0.0, 0.6, t_next=1.0)
+    assert a["ankle_early_ext"] == pytest.approx(20.0)
+    assert a["ankle_swing_ext"] == pytest.approx(15.0 * (1.0 - np.sin(0.8 * np.pi)))
+    # an ankle that only plantarflexes: the window's end is interpolated (30 % of 0.5 s)
+    b = F.ankle_pattern(t, -40.0 * t, 0.2, 0.7)
+    assert b["ankle_early_ext"] == pytest.approx(40.0 * 0.15)
+    assert math.isnan(b["ankle_swing_ext"])  # no next touchdown
+    # ... and one that only dorsiflexes: nothing extends
+    c = F.ankle_pattern(t, 40.0 * t, 0.0, 0.5, t_next=0.9)
+    assert c["ankle_early_ext"] == 0.0 and c["ankle_swing_ext"] == 0.0
+
+
+def test_end_tension_averages_the_last_fifth_of_stance():
+    t = np.linspace(0.0, 1.0, 501)
+    tension = np.column_stack([100.0 * t, np.full(t.size, 7.0)])  # N: a ramp, a constant
+    np.testing.assert_allclose(F.end_tension(t, tension, 0.0, 1.0), [90.0, 7.0])
+    # ends between samples: [0.6005, 0.7005] of a stance [0.2005, 0.7005]
+    np.testing.assert_allclose(F.end_tension(t, tension, 0.2005, 0.7005), [65.05, 7.0])
+    np.testing.assert_allclose(F.end_tension(t, tension, 0.2, 0.7, late=0.5), [57.5, 7.0])
+
+
+def test_z_min_phase_of_a_parabola_and_of_monotone_heights():
+    t = np.linspace(0.0, 1.0, 501)
+    assert F.z_min_phase(t, (t - 0.37) ** 2, 0.1, 0.9) == pytest.approx(0.27 / 0.8)
+    assert F.z_min_phase(t, -t, 0.1, 0.9) == pytest.approx(1.0)  # still sinking at liftoff
+    assert F.z_min_phase(t, t, 0.1, 0.9) == 0.0  # lowest at touchdown
+
+
+def test_new_features_of_the_synthetic_gaits(heel_walk, run):
+    f, table = analyse(run)
+    assert set(NEW) <= set(f) and set(NEW) <= set(F.FEATURE_DOC)
+    # z = 0.2 + 0.005 cos(4 pi t / PERIOD): lowest at 0.2 s + k PERIOD / 2, a stance's only one
+    t_min = 0.2 + PERIOD / 2 * np.round((table["t_on"] - 0.1) / (PERIOD / 2))
+    want = (t_min - table["t_on"]) / table["duration"]
+    np.testing.assert_allclose(table["z_min_phase"], want, atol=1e-6)
+    assert f["z_min_phase"] == pytest.approx(want.mean(), abs=1e-6)
+    assert f["z_min_phase"] == pytest.approx(1 / 3, abs=0.02)
+    no_z = analyse({k: v for k, v in run.items() if k != "z"})[0]  # q's root_z column instead
+    assert no_z["z_min_phase"] == f["z_min_phase"]
+    # the ankle dorsiflexes through early stance and is held in swing: nothing extends
+    assert f["ankle_early_ext_min"] == 0.0
+    assert f["ankle_swing_ext_min"] == pytest.approx(0.0, abs=0.01)
+    # a copy whose ankle extends 6 deg early in stance and 10 deg before touchdown, whose S21
+    # unloads linearly to 0 N at liftoff and whose S22 holds 30 N
+    tr = {k: v.copy() for k, v in heel_walk.items()}
+    for leg, offset in enumerate((OFFSET, OFFSET + PERIOD / 2)):
+        phase = np.mod(tr["t"] - offset, PERIOD)
+        on = phase < 0.5
+        s, u = phase / 0.5, (phase - 0.5) / (PERIOD - 0.5)
+        early = -5.0 - 6.0 * np.sin(np.pi * np.minimum(s, 0.3) / 0.3) ** 2
+        ankle = np.where(on, early, -5.0 + 10.0 * np.sin(np.pi * u) ** 2)
+        tr["q"][:, 4 + 3 * leg] = np.radians(ankle)
+        tr["tension"][:, 4 * leg + 2] = np.where(on, 50.0 * (1.0 - s), 0.0)
+        tr["tension"][:, 4 * leg + 3] = 30.0
+    g, table = analyse(tr)
+    np.testing.assert_allclose(table["ankle_early_ext"], 6.0, atol=0.1)  # touchdown 4 ms late
+    np.testing.assert_allclose(table["ankle_swing_ext"].dropna(), 10.0, atol=0.1)
+    assert g["ankle_early_ext_min"] == pytest.approx(6.0, abs=0.1)
+    assert g["ankle_swing_ext_min"] == pytest.approx(10.0, abs=0.1)
+    # S21: the mean of 50 (1 - s) over the stance's last fifth (s of its midpoint)
+    offset = OFFSET + PERIOD / 2 * (table["leg"] == "l")
+    s_mid = np.mod(table["t_off"] - 0.1 * table["duration"] - offset, PERIOD) / 0.5
+    np.testing.assert_allclose(table["end_tension_S21"], 50.0 * (1.0 - s_mid), atol=1e-6)
+    assert g["end_tension_S21"] == pytest.approx(table["end_tension_S21"].min())
+    assert 4.5 < g["end_tension_S21"] < 5.5 and g["end_tension_S22"] == pytest.approx(30.0)
+    # nothing counted: nan
+    h, _ = analyse(tr, settle=5.5)
+    assert all(math.isnan(h[k]) for k in NEW)
+
+
+@pytest.fixture(scope="module")
+def preset_traces():
+    """The walk and run presets on the paper's first friction sample, 2.5 s (one program)."""
+    cfg = sim.SimConfig(duration=2.5)
+    fr = batches.sample_friction(jax.random.PRNGKey(0), 1)
+    mu = {k: float(fr[k][0]) for k in ("mu_stick", "mu_slide")}
+    return {g: (cfg, sim.trace(cfg, dict(params.preset(g), **mu))) for g in ("walk", "run")}
+
+
+@pytest.mark.parametrize("gait", ["walk", "run"])
+def test_new_features_of_the_presets_are_in_range(preset_traces, gait):
+    cfg, tr = preset_traces[gait]
+    f, table = F.analyse(tr, hip_frequency=params.preset(gait)["C.w"], settle=cfg.settle)
+    st = table[~table["scuff"]]
+    assert len(st) >= 6
+    assert st["z_min_phase"].between(0.0, 1.0).all()
+    for s in ("21", "22"):
+        assert (st[f"end_tension_S{s}"] >= 0.0).all()
+        assert f[f"end_tension_S{s}"] == st[f"end_tension_S{s}"].min()
+    assert (st["ankle_early_ext"] >= 0.0).all() and (st["ankle_swing_ext"].dropna() >= 0.0).all()
+    if gait == "walk":  # measured 2.5 s: z 0.43, S21 17 N, S22 0 N, ankle 0 and 29 deg
+        assert 0.3 < f["z_min_phase"] < 0.6  # lowest near mid-stance
+        assert 5.0 < f["end_tension_S21"] < 40.0
+        assert f["end_tension_S22"] < 1.0  # slack at the end of every stance (toe walk)
+        assert f["ankle_early_ext_min"] < 1.0  # dorsiflexes early in stance
+        assert f["ankle_swing_ext_min"] > 15.0  # extends toward touchdown in every swing
+    else:  # 2 contacts per leg per hip period: a 50 ms stance, lowest at 0.3-0.4, a 20 ms
+        # bounce, still sinking at its liftoff (1.0); measured 2.5 s: z 0.62, S21 15-17 N, S22 31 N
+        main = st[st["duration"] >= 0.04]
+        assert main["z_min_phase"].between(0.2, 0.5).all()
+        assert 0.4 < f["z_min_phase"] < 0.8
+        assert f["end_tension_S22"] > 10.0 and main["end_tension_S21"].min() > 100.0
+        assert f["ankle_early_ext_min"] < 1.0  # the ankle does not extend early in stance
 
 
 # --- acceptance checks -----------------------------------------------------------------------------

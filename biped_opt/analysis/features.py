@@ -9,8 +9,12 @@ them into a number computed from a decimated `biped_opt.sim.simulator.trace` wit
 - "the knee joint starts slightly flexing at the beginning of stance phase, extending and flexing
   again toward the end": `knee_pattern` (flexion over the first 30 % of stance, extension after
   it, knee angle at liftoff);
+- "S22 and S21 are active at the end of stance" (walk): `end_tension`, each spring's tension
+  averaged over the last 20 % of stance;
 - the run touches down once per leg and hip cycle, regularly (`touchdowns_per_period`,
   `stride_regularity`), with slack springs in swing (`slack_fraction`) and little pre-tension;
+  its ankle extends early in stance and in flight (`ankle_pattern`) and its body is lowest at
+  mid-stance (`z_min_phase`);
 - "the ground reaction force shows multiple humps during walking while there is a large bell curve
   in running" (`count_humps`, the in-scan rule of `biped_opt.sim.metrics`), flight and double
   support (`contact_state`);
@@ -53,8 +57,8 @@ from biped_opt.sim.model import SPRINGS, Geometry
 __all__ = [
     "GRAVITY", "FEATURE_DOC", "THRESHOLDS",
     "contact_state", "lowpass2", "count_humps", "heel_force_from_geometry", "stop_fraction",
-    "knee_pattern", "slack_fraction", "touchdowns_per_period", "stride_regularity",
-    "periodicity_residual", "static_pretension",
+    "knee_pattern", "ankle_pattern", "end_tension", "z_min_phase", "slack_fraction",
+    "touchdowns_per_period", "stride_regularity", "periodicity_residual", "static_pretension",
     "analyse", "features", "stance_table", "checks",
 ]
 
@@ -87,6 +91,11 @@ FEATURE_DOC: dict[str, str] = {
     "knee_extension": "deg, knee extension after that early maximum, within the stance (mean)",
     "knee_extension_min": "deg, the same, smallest over stances",
     "knee_lo": "deg, knee flexion at liftoff (mean)",
+    "ankle_early_ext_min": "deg, ankle at touchdown minus its smallest angle in the first `early` of stance (>= 0), smallest over stances",
+    "ankle_swing_ext_min": "deg, largest ankle angle in a swing minus the angle at the touchdown ending it (>= 0), smallest over swings",
+    "end_tension_S21": "N, S21's tension averaged over the last `late` (20 %) of a stance, smallest over stances",
+    "end_tension_S22": "N, S22's tension averaged over the last `late` (20 %) of a stance, smallest over stances",
+    "z_min_phase": "share of stance at which the body is lowest (0 touchdown, 0.5 mid-stance; mean over stances)",
     "touchdowns_per_period": "touchdowns per leg per hip period 1 / hip_frequency",
     "stride_mean": "s, mean stride time (touchdown to touchdown of one leg)",
     "stride_cv": "std / mean of the stride time, both legs pooled (0 = regular)",
@@ -278,6 +287,20 @@ def _at(t, y, when):
     return (1 - f) * np.asarray(y[i], float) + f * np.asarray(y[i + 1], float)
 
 
+def _window(t, y, t_start: float, t_end: float) -> tuple[np.ndarray, np.ndarray]:
+    """y (T, ...) on [t_start, t_end]: the samples strictly inside, both ends interpolated (`_at`).
+
+    Returns:
+        (times (m,), values (m, ...)), m >= 2, in time order.
+    """
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    inside = (t > t_start) & (t < t_end)
+    times = np.concatenate([[t_start], t[inside], [t_end]])
+    vals = np.concatenate([_at(t, y, t_start)[None], y[inside], _at(t, y, t_end)[None]])
+    return times, vals
+
+
 def knee_pattern(t, knee_deg, t_on: float, t_off: float, early: float = 0.3) -> dict[str, float]:
     """The walk's knee sentence for one stance: flex early, extend, (flex again toward the end).
 
@@ -295,16 +318,79 @@ def knee_pattern(t, knee_deg, t_on: float, t_off: float, early: float = 0.3) -> 
     t = np.asarray(t, float)
     knee_deg = np.asarray(knee_deg, float)
     k_on, k_off = float(_at(t, knee_deg, t_on)), float(_at(t, knee_deg, t_off))
-    t_early = t_on + early * (t_off - t_on)
-    win = (t > t_on) & (t < t_early)
-    times = np.concatenate([[t_on], t[win], [t_early]])
-    vals = np.concatenate([[k_on], knee_deg[win], [_at(t, knee_deg, t_early)]])
+    times, vals = _window(t, knee_deg, t_on, t_on + early * (t_off - t_on))
     i = int(np.argmax(vals))
     k_max, t_max = float(vals[i]), float(times[i])
     after = (t > t_max) & (t < t_off)
     k_min_after = min([k_max, k_off, *knee_deg[after]])
     return {"knee_td": k_on, "knee_early_flex": k_max - k_on,
             "knee_extension": k_max - float(k_min_after), "knee_lo": k_off}
+
+
+def ankle_pattern(t, ankle_deg, t_on: float, t_off: float, t_next: float = math.nan,
+                  early: float = 0.3) -> dict[str, float]:
+    """The run's ankle sentence for one stance and the swing after it: the ankle extends early in
+    stance and in flight (ankle > 0 is dorsiflexion, so extension is a fall of the angle).
+
+    Args:
+        t: (T,) sample times, s.
+        ankle_deg: (T,) ankle angle, deg (> 0 dorsiflexed).
+        t_on, t_off: touchdown and liftoff of the stance, s.
+        t_next: the same leg's next touchdown, s (nan: no complete swing follows).
+        early: the early part of stance, as a fraction of its duration.
+
+    Returns:
+        ankle_early_ext (deg: the ankle at touchdown minus its smallest angle in [t_on, t_on +
+        early * duration], >= 0) and ankle_swing_ext (deg: the largest angle in [t_off, t_next]
+        minus the angle at t_next, >= 0; nan when t_next is nan).
+    """
+    t = np.asarray(t, float)
+    ankle_deg = np.asarray(ankle_deg, float)
+    _, early_vals = _window(t, ankle_deg, t_on, t_on + early * (t_off - t_on))
+    out = {"ankle_early_ext": float(early_vals[0] - early_vals.min()), "ankle_swing_ext": math.nan}
+    if math.isfinite(t_next):
+        _, swing_vals = _window(t, ankle_deg, t_off, t_next)
+        out["ankle_swing_ext"] = float(swing_vals.max() - swing_vals[-1])
+    return out
+
+
+def end_tension(t, tension, t_on: float, t_off: float, late: float = 0.2) -> np.ndarray:
+    """Each spring's tension averaged over the last part of one stance ("active at the end").
+
+    The time average of the linearly interpolated tension over [t_off - late * duration, t_off]
+    (trapezoidal rule on the samples inside, the ends interpolated).
+
+    Args:
+        t: (T,) sample times, s.
+        tension: (T, n) spring tensions, N.
+        t_on, t_off: touchdown and liftoff of the stance, s.
+        late: the end of stance averaged, as a fraction of its duration (0 < late <= 1).
+
+    Returns:
+        (n,) mean tensions, N.
+    """
+    t_start = t_off - late * (t_off - t_on)
+    times, vals = _window(t, np.asarray(tension, float), t_start, t_off)
+    if t_off <= t_start:
+        return vals[-1]
+    area = np.sum((vals[1:] + vals[:-1]) / 2 * np.diff(times)[:, None], axis=0)  # np.trapezoid needs numpy 2
+    return area / (t_off - t_start)
+
+
+def z_min_phase(t, z, t_on: float, t_off: float) -> float:
+    """Phase of stance at which the body is lowest (0 touchdown, 0.5 mid-stance, 1 liftoff).
+
+    Args:
+        t: (T,) sample times, s.
+        z: (T,) body height, m.
+        t_on, t_off: touchdown and liftoff of the stance, s (t_off > t_on).
+
+    Returns:
+        (time of the smallest z on [t_on, t_off] - t_on) / (t_off - t_on), on the samples (the
+        ends interpolated); the first of equal minima.
+    """
+    times, vals = _window(t, z, t_on, t_off)
+    return float((times[int(np.argmin(vals))] - t_on) / (t_off - t_on))
 
 
 def slack_fraction(t, tension, t_start: float, t_end: float, threshold: float = 10.0) -> np.ndarray:
@@ -443,8 +529,8 @@ def _finite_prefix(trace: Mapping[str, np.ndarray]) -> int:
 def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: float = 1.0,
             weight: float | None = None, contact_grf=None, standing=None,
             knee_range: Sequence[float] | None = None, ankle_range: Sequence[float] | None = None,
-            early: float = 0.3, heel_tol: float = 0.003, scuff_force: float = _MC.peak_prominence,
-            slack_threshold: float = 10.0,
+            early: float = 0.3, late: float = 0.2, heel_tol: float = 0.003,
+            scuff_force: float = _MC.peak_prominence, slack_threshold: float = 10.0,
             pretension_window: float = 0.01, contact_on: float = _MC.contact_on,
             contact_off: float = _MC.contact_off, peak_prominence: float = _MC.peak_prominence,
             peak_fc: float = _MC.peak_fc) -> tuple[dict[str, float], pd.DataFrame]:
@@ -452,7 +538,8 @@ def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: fl
 
     Args:
         trace: dict of `simulator.trace`: t (T,), q (T, 8), grf (T, 2), tension (T, 8), points
-            (T, 2, 5, 2); an optional qvel (T, 8) joins the periodicity state.
+            (T, 2, 5, 2); an optional qvel (T, 8) joins the periodicity state; the body height z
+            (T,) is read from z, else from q's root_z column (the same up to a constant).
         hip_frequency: C.w, Hz (hip period 1 / C.w).
         settle: s at the start left out (the metrics' settle time); stances touching down before
             it and swings after them are not counted.
@@ -462,7 +549,9 @@ def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: fl
             (`heel_force_from_geometry`).
         standing: the standing pose's tensions for the static pre-tension (`static_pretension`).
         knee_range, ankle_range: stop ranges, deg; default Geometry()'s.
-        early: fraction of stance in which the knee's early flexion is looked for.
+        early: fraction of stance in which the knee's early flexion and the ankle's early
+            extension are looked for.
+        late: fraction of stance at its end over which `end_tension` averages.
         heel_tol: m; the heel is "down" at touchdown when it is lower than this.
         scuff_force: fraction of body weight; a contact whose largest force stays under it is a
             scuff (a toe brushing the ground in swing: a single-step contact force under 0.12 W
@@ -482,8 +571,9 @@ def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: fl
         table one row per complete counted contact: leg, t_on, t_off, duration, scuff,
         peak_grf (N), heel_share,
         heel_height_td, heel_down_td, heel_min_height, ankle_td, foot_pitch_td, knee_td,
-        knee_early_flex, knee_extension, knee_lo, humps, and for the swing that follows it
-        (liftoff to the next touchdown; nan for the last stance) swing, slack_S11..slack_S22.
+        knee_early_flex, knee_extension, knee_lo, humps, ankle_early_ext, end_tension_S21,
+        end_tension_S22, z_min_phase, and for the swing that follows it (liftoff to the next
+        touchdown; nan for the last stance) swing, ankle_swing_ext, slack_S11..slack_S22.
     """
     weight = _GEOMETRY.total_mass * GRAVITY if weight is None else float(weight)
     knee_range = _GEOMETRY.knee_range if knee_range is None else tuple(knee_range)
@@ -494,6 +584,7 @@ def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: fl
     grf = np.asarray(trace["grf"], float)[:n]
     tension = np.asarray(trace["tension"], float)[:n]
     points = np.asarray(trace["points"], float)[:n]
+    z = np.asarray(trace["z"], float)[:n] if "z" in trace else q[:, 1]
     if contact_grf is None:
         contact_grf = trace.get("contact_grf")
     if contact_grf is not None:
@@ -546,6 +637,9 @@ def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: fl
                    "ankle_td": float(ankle[r]), "foot_pitch_td": float(pitch[r]),
                    **knee_pattern(t, knee, t_on, t_off, early),
                    "humps": count_humps(fp[sl], peak_prominence * weight)}
+            end = end_tension(t, tension[:, 4 * j + 2:4 * j + 4], t_on, t_off, late)
+            row.update({f"end_tension_S{s}": float(v) for s, v in zip(SPRINGS[2:], end)})
+            row["z_min_phase"] = z_min_phase(t, z, t_on, t_off)
             nxt = rises[real & (rises > f)]
             if nxt.size:  # the swing runs to the next touchdown that is not a scuff
                 t_next = float(t[nxt[0]])
@@ -553,13 +647,17 @@ def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: fl
                                        slack_threshold)
                 row["swing"] = t_next - t_off
             else:
+                t_next = math.nan
                 slack = np.full(4, math.nan)
                 row["swing"] = math.nan
+            row.update(ankle_pattern(t, ankle, t_on, t_off, t_next, early))
             row.update({f"slack_S{s}": float(v) for s, v in zip(SPRINGS, slack)})
             rows.append(row)
     cols = ["leg", "t_on", "t_off", "duration", "scuff", "peak_grf", "heel_share",
             "heel_height_td", "heel_down_td", "heel_min_height", "ankle_td", "foot_pitch_td",
-            "knee_td", "knee_early_flex", "knee_extension", "knee_lo", "humps", "swing"]
+            "knee_td", "knee_early_flex", "knee_extension", "knee_lo", "humps",
+            "ankle_early_ext", "end_tension_S21", "end_tension_S22", "z_min_phase", "swing",
+            "ankle_swing_ext"]
     cols += [f"slack_S{s}" for s in SPRINGS]
     table = pd.DataFrame(rows, columns=cols)
     stances = table[~table["scuff"].astype(bool)]
@@ -594,6 +692,11 @@ def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: fl
         out[c] = leg_mean(c)
     out["knee_early_flex_min"] = leg_mean("knee_early_flex", "min")
     out["knee_extension_min"] = leg_mean("knee_extension", "min")
+    out["ankle_early_ext_min"] = leg_mean("ankle_early_ext", "min")
+    out["ankle_swing_ext_min"] = leg_mean("ankle_swing_ext", "min")
+    for s in SPRINGS[2:]:
+        out[f"end_tension_S{s}"] = leg_mean(f"end_tension_S{s}", "min")
+    out["z_min_phase"] = leg_mean("z_min_phase")
     out["touchdowns_per_period"] = touchdowns_per_period(touchdowns, window, hip_frequency)
     out["stride_mean"], out["stride_cv"] = stride_regularity(touchdowns)
     for s in SPRINGS:
