@@ -41,6 +41,11 @@ class MetricConfig:
     # step that blows up reaches 1e4 and more within a few steps while still finite (a falling
     # run at C.B = -24.5 once travelled 279 km in one step and was tabled as a 31 km/s 'fall').
     blowup_speed: float = 500.0
+    # Also reduce the gait-shape metrics (`SHAPE_KEYS`: knee and ankle at the stance events,
+    # the time on an ankle stop, spring slack in swing, end-of-stance tension, the body's
+    # lowest point in stance). Off, the accumulators and the compiled rollout are those without
+    # them.
+    shape: bool = False
 
 
 class Obs(NamedTuple):
@@ -53,6 +58,60 @@ class Obs(NamedTuple):
     power: jax.Array  # absolute mechanical power of both hip servos, W
     knee: jax.Array  # (2,) knee angles, rad
     finite: jax.Array  # bool, state finite
+    # Read only with MetricConfig.shape (None otherwise):
+    ankle: jax.Array | None = None  # (2,) ankle angles, rad (> 0 dorsiflexion)
+    ankle_stop: jax.Array | None = None  # (2,) bool, the ankle beyond its stop range
+    tension: jax.Array | None = None  # (8,) spring tensions, N (r S11, S12, S21, S22, l ...)
+
+
+# The gait-shape metrics (MetricConfig.shape): the in-scan counterparts of the trace features
+# of the same names (`biped_opt.analysis.features`; docs/model.md, "Gait-shape metrics").
+SHAPE_KEYS = ("knee_td", "knee_lo", "knee_early_flex_min", "knee_extension_min",
+              "ankle_td_dev_max", "ankle_stop_frac", "slack_min", "end_tension_S21",
+              "end_tension_S22", "ankle_early_ext_min", "ankle_swing_ext_min", "z_min_phase")
+EARLY = 0.3  # the early part of a stance, as a fraction of the leg's previous stance
+FIRST_STANCE = 0.25  # s, the "previous stance" of a leg that has had none
+SLACK_TENSION = 10.0  # N: a spring under this tension is slack
+END_TAU = 0.02  # s, time constant of the low-pass of S21 and S22 read at liftoff
+_END_SPRINGS = slice(2, 4)  # S21, S22 among a leg's four springs
+
+
+class Shape(NamedTuple):
+    """Per-leg state and reductions of the gait-shape metrics: (2,) arrays (right, left)
+    unless noted; angles rad, tensions N. A stance or swing counts if its stance touched
+    down after the settle time."""
+
+    # The stance in progress
+    counted: jax.Array  # bool, it touched down while counting
+    steps: jax.Array  # steps since its touchdown (0 at the touchdown step)
+    prev: jax.Array  # s, duration of the leg's previous stance (its early window's base)
+    knee_td: jax.Array
+    knee_max: jax.Array  # largest knee flexion of the early window so far
+    knee_min_after: jax.Array  # smallest knee flexion since that maximum
+    ankle_td: jax.Array
+    ankle_min: jax.Array  # smallest ankle angle of the early window so far
+    z_low: jax.Array  # m, the body's lowest height in the stance so far
+    z_low_steps: jax.Array  # steps from touchdown to it
+    end_tension: jax.Array  # (2, 2) S21, S22 low-passed with END_TAU
+    # The swing in progress (liftoff of a counted stance to the leg's next touchdown)
+    swing: jax.Array  # bool
+    swing_steps: jax.Array
+    slack_steps: jax.Array  # (2, 4) steps each spring was under SLACK_TENSION
+    ankle_swing_max: jax.Array
+    # Reductions over counted stances and swings
+    stances: jax.Array
+    swings: jax.Array
+    knee_td_sum: jax.Array
+    knee_lo_sum: jax.Array
+    z_phase_sum: jax.Array
+    knee_flex_min: jax.Array
+    knee_ext_min: jax.Array
+    ankle_early_min: jax.Array
+    ankle_td_dev: jax.Array  # largest |ankle| at a touchdown
+    end_tension_min: jax.Array  # (2, 2)
+    slack_min: jax.Array
+    ankle_swing_min: jax.Array
+    stop_steps: jax.Array  # counted steps the ankle is beyond its stop range
 
 
 class Acc(NamedTuple):
@@ -83,9 +142,10 @@ class Acc(NamedTuple):
     fallen: jax.Array
     fall_time: jax.Array
     diverged: jax.Array
+    shape: Shape | None = None  # with MetricConfig.shape
 
 
-def init(x, z) -> Acc:
+def init(x, z, shape: bool = False) -> Acc:
     f = jnp.zeros((), x.dtype)
     f2 = jnp.zeros((2,), x.dtype)
     b2 = jnp.zeros((2,), bool)
@@ -93,7 +153,87 @@ def init(x, z) -> Acc:
                stance_steps=f2, double_steps=f, flight_steps=f, touchdowns=f2, rising=b2,
                extreme=f2, peaks_now=f2, stances=f2, peaks_total=f2, multi_peak=f2,
                grf_peak=f, impulse=f, heel_impulse=f, work=f, fallen=jnp.zeros((), bool), fall_time=f - 1.0,
-               diverged=jnp.zeros((), bool))
+               diverged=jnp.zeros((), bool), shape=_shape_init(f) if shape else None)
+
+
+def _shape_init(f) -> Shape:
+    """The gait-shape state before the first step (`f`: a zero scalar of the rollout's dtype)."""
+    leg = jnp.zeros((2,), f.dtype)
+    inf = leg + jnp.inf
+    return Shape(counted=leg > 0, steps=leg, prev=leg + FIRST_STANCE, knee_td=leg, knee_max=leg,
+                 knee_min_after=leg, ankle_td=leg, ankle_min=leg, z_low=leg, z_low_steps=leg,
+                 end_tension=jnp.zeros((2, 2), f.dtype), swing=leg > 0, swing_steps=leg,
+                 slack_steps=jnp.zeros((2, 4), f.dtype), ankle_swing_max=leg, stances=leg,
+                 swings=leg, knee_td_sum=leg, knee_lo_sum=leg, z_phase_sum=leg,
+                 knee_flex_min=inf, knee_ext_min=inf, ankle_early_min=inf, ankle_td_dev=-inf,
+                 end_tension_min=jnp.zeros((2, 2), f.dtype) + jnp.inf, slack_min=inf,
+                 ankle_swing_min=inf, stop_steps=leg)
+
+
+def _shape_update(sh: Shape, o: Obs, on, touchdown, liftoff, counting, dt: float) -> Shape:
+    """One step of the gait-shape reductions, on `update`'s stance events (`on`, `touchdown`,
+    `liftoff`, (2,) bool). Per stance (touchdown to the first step off the ground): the knee and
+    ankle at touchdown and liftoff; in the early window (EARLY x the leg's previous stance,
+    since the current one's length is not known yet) the knee's largest flexion and the ankle's
+    smallest angle; the smallest knee flexion after that maximum up to liftoff; the body's
+    lowest point; S21 and S22 low-passed and read at liftoff. Per swing (liftoff to the next
+    touchdown, both steps included): each spring's steps under SLACK_TENSION and the ankle's
+    largest angle."""
+    knee, ankle, z = o.knee, o.ankle, o.z
+    steps = jnp.where(touchdown, 0.0, sh.steps + 1.0)
+    early = on & (steps * dt <= EARLY * sh.prev)
+    new_max = touchdown | (early & (knee > sh.knee_max))
+    knee_max = jnp.where(new_max, knee, sh.knee_max)
+    # Reset at each new maximum and also taken at the liftoff step (the knee at liftoff).
+    knee_min_after = jnp.where(new_max, knee, jnp.minimum(sh.knee_min_after, knee))
+    ankle_min = jnp.where(touchdown, ankle, jnp.where(early, jnp.minimum(sh.ankle_min, ankle),
+                                                      sh.ankle_min))
+    lower = touchdown | (on & (z < sh.z_low))
+    z_low = jnp.where(lower, z, sh.z_low)
+    z_low_steps = jnp.where(lower, steps, sh.z_low_steps)
+    beta = dt / (END_TAU + dt)
+    end_tension = sh.end_tension + beta * (o.tension.reshape(2, 4)[:, _END_SPRINGS]
+                                           - sh.end_tension)
+    knee_td = jnp.where(touchdown, knee, sh.knee_td)
+    ankle_td = jnp.where(touchdown, ankle, sh.ankle_td)
+    # A counted stance ends: its sums and extremes. `steps` is its duration in steps here.
+    done = liftoff & sh.counted
+    d = done.astype(knee.dtype)
+    least = lambda old, v: jnp.where(done, jnp.minimum(old, v), old)
+    # A counted swing starts at that liftoff and ends at the leg's next touchdown.
+    slack = (o.tension.reshape(2, 4) < SLACK_TENSION).astype(knee.dtype)
+    swing_steps = jnp.where(liftoff, 1.0, sh.swing_steps + 1.0)
+    slack_steps = jnp.where(liftoff[:, None], slack, sh.slack_steps + slack)
+    ankle_swing_max = jnp.where(liftoff, ankle, jnp.maximum(sh.ankle_swing_max, ankle))
+    landed = touchdown & sh.swing
+    slack_frac = jnp.min(slack_steps, axis=1) / swing_steps
+    return Shape(
+        counted=jnp.where(touchdown, counting, sh.counted),
+        steps=steps,
+        prev=jnp.where(liftoff, steps * dt, sh.prev),
+        knee_td=knee_td, knee_max=knee_max, knee_min_after=knee_min_after,
+        ankle_td=ankle_td, ankle_min=ankle_min, z_low=z_low, z_low_steps=z_low_steps,
+        end_tension=end_tension,
+        swing=jnp.where(liftoff, sh.counted, sh.swing & ~touchdown),
+        swing_steps=swing_steps, slack_steps=slack_steps, ankle_swing_max=ankle_swing_max,
+        stances=sh.stances + d,
+        swings=sh.swings + landed,
+        knee_td_sum=sh.knee_td_sum + d * knee_td,
+        knee_lo_sum=sh.knee_lo_sum + d * knee,
+        z_phase_sum=sh.z_phase_sum + d * z_low_steps / jnp.maximum(steps, 1.0),
+        knee_flex_min=least(sh.knee_flex_min, knee_max - knee_td),
+        knee_ext_min=least(sh.knee_ext_min, knee_max - knee_min_after),
+        ankle_early_min=least(sh.ankle_early_min, ankle_td - ankle_min),
+        ankle_td_dev=jnp.where(done, jnp.maximum(sh.ankle_td_dev, jnp.abs(ankle_td)),
+                               sh.ankle_td_dev),
+        end_tension_min=jnp.where(done[:, None], jnp.minimum(sh.end_tension_min, end_tension),
+                                  sh.end_tension_min),
+        slack_min=jnp.where(landed, jnp.minimum(sh.slack_min, slack_frac), sh.slack_min),
+        ankle_swing_min=jnp.where(landed, jnp.minimum(sh.ankle_swing_min,
+                                                      ankle_swing_max - ankle),
+                                  sh.ankle_swing_min),
+        stop_steps=sh.stop_steps + (counting & o.ankle_stop),
+    )
 
 
 def update(acc: Acc, o: Obs, t, counting, dt: float, weight: float, stand_height: float,
@@ -164,11 +304,45 @@ def update(acc: Acc, o: Obs, t, counting, dt: float, weight: float, stand_height
         fallen=acc.fallen | fall_now,
         fall_time=jnp.where(newly_fallen, t, acc.fall_time),
         diverged=acc.diverged | ~o.finite,
+        shape=(_shape_update(acc.shape, o, on, touchdown, liftoff, counting, dt) if mc.shape
+               else None),
     )
 
 
+def _shape_finalize(sh: Shape, n) -> dict[str, jax.Array]:
+    """The gait-shape metrics (SHAPE_KEYS; angles deg, tensions N, shares of [0, 1]) from
+    their reductions and the counted steps `n`; nan without a counted stance (or swing)."""
+    deg = 180.0 / np.pi
+    nan = jnp.asarray(jnp.nan, sh.stances.dtype)
+    has = sh.stances > 0
+
+    def leg_mean(total):  # mean per leg over its stances, averaged over the legs that had one
+        per_leg = jnp.where(has, total / jnp.maximum(sh.stances, 1.0), 0.0)
+        return jnp.where(has.any(), jnp.sum(per_leg) / jnp.maximum(jnp.sum(has), 1), nan)
+
+    def smallest(v, count):  # over both legs (and springs)
+        return jnp.where(jnp.sum(count) > 0, jnp.min(v), nan)
+
+    end = [smallest(sh.end_tension_min[:, i], sh.stances) for i in range(2)]
+    return {
+        "knee_td": deg * leg_mean(sh.knee_td_sum),
+        "knee_lo": deg * leg_mean(sh.knee_lo_sum),
+        "knee_early_flex_min": deg * smallest(sh.knee_flex_min, sh.stances),
+        "knee_extension_min": deg * smallest(sh.knee_ext_min, sh.stances),
+        "ankle_td_dev_max": deg * jnp.where(has.any(), jnp.max(sh.ankle_td_dev), nan),
+        "ankle_stop_frac": jnp.where(n > 0, jnp.mean(sh.stop_steps) / jnp.maximum(n, 1.0), nan),
+        "slack_min": smallest(sh.slack_min, sh.swings),
+        "end_tension_S21": end[0],
+        "end_tension_S22": end[1],
+        "ankle_early_ext_min": deg * smallest(sh.ankle_early_min, sh.stances),
+        "ankle_swing_ext_min": deg * smallest(sh.ankle_swing_min, sh.swings),
+        "z_min_phase": leg_mean(sh.z_phase_sum),
+    }
+
+
 def finalize(acc: Acc, dt: float, weight: float) -> dict[str, jax.Array]:
-    """Per-world scalar metrics (units in the names' docs, docs/model.md)."""
+    """Per-world scalar metrics (units in the names' docs, docs/model.md); the gait-shape
+    metrics (SHAPE_KEYS) too where the accumulator carries them (`init(..., shape=True)`)."""
     n = jnp.maximum(acc.n, 1.0)
     T = n * dt
     speed = (acc.x1 - acc.x0) / T
@@ -201,6 +375,7 @@ def finalize(acc: Acc, dt: float, weight: float) -> dict[str, jax.Array]:
         "fell": acc.fallen,
         "fall_time": acc.fall_time,
         "diverged": acc.diverged | ~jnp.isfinite(speed),
+        **({} if acc.shape is None else _shape_finalize(acc.shape, acc.n)),
     }
 
 

@@ -608,6 +608,11 @@ def _core(cfg: SimConfig, eng, q: dict, state, h):
             # A velocity beyond any this biped can reach is a numerical blow-up, as a NaN is
             # (abs(NaN) < x is False, so non-finite velocities are caught too).
             finite=jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.abs(qvel) < cfg.metric.blowup_speed))
+        if cfg.metric.shape:
+            ankle = jnp.stack([qpos[j] for j in ix.ankle])
+            # The stops' own limits (per-world unknowns U.ankle_lo/hi where the design has them).
+            obs = obs._replace(ankle=ankle, ankle_stop=(ankle < alo) | (ankle > ahi),
+                               tension=tension)
     extras = {"tension": tension, "pos": pos, "gy": gy, "fx": fx, "hip_torque": hip_torque,
               "ten_length": kin.ten_length, "ten_jac": kin.ten_jac,
               "contact_jac": kin.contact_jac, "xpos": kin.xpos}
@@ -702,7 +707,8 @@ def _start(cfg: SimConfig, p: Mapping[str, jax.Array]):
     q = physical(p, cfg.geometry)
     state = _initial(cfg, p)
     ix = model.indices(cfg.geometry)
-    acc = metrics.init(state[0][ix.root_x], state[0][ix.root_z] + cfg.geometry.stand_height)
+    acc = metrics.init(state[0][ix.root_x], state[0][ix.root_z] + cfg.geometry.stand_height,
+                       shape=cfg.metric.shape)
     return q, (state, acc, jnp.zeros((), state[0].dtype))
 
 
