@@ -37,6 +37,33 @@ METRICS: dict[str, tuple[str, str]] = {
     "diverged": ("bool", "the state became non-finite or implausibly fast"),
     "gait": ("class", "gait class: walk, run, hop, stand, fall or diverged"),
 }
+# The gait-shape metrics (`MetricConfig.shape`), also the trace features of the same names
+# (`analysis.features`; docs/model.md, "Gait-shape metrics in the scan"). knee_lo is in TABLES
+# (calibrate's knee stop) with this meaning in ELSEWHERE.
+_SHAPE = "gait shape (in the scan with MetricConfig.shape; also a trace feature): "
+METRICS.update({
+    "knee_td": ("deg", _SHAPE + "knee flexion at touchdown, mean over the counted stances "
+                                "(per leg, then over legs)"),
+    "knee_early_flex_min": ("deg", _SHAPE + "largest knee flexion in the first 30 % of a "
+                                            "stance minus at touchdown, smallest over stances"),
+    "knee_extension_min": ("deg", _SHAPE + "that largest flexion minus the smallest after it "
+                                           "up to liftoff, smallest over stances"),
+    "ankle_td_dev_max": ("deg", _SHAPE + "largest abs(ankle angle) at a touchdown (from flat)"),
+    "ankle_stop_frac": ("-", _SHAPE + "fraction of the counted time an ankle is beyond its "
+                                      "stop range, legs averaged"),
+    "slack_min": ("-", _SHAPE + "smallest fraction of a swing with a spring's tension under "
+                                "10 N, over swings, legs and springs"),
+    "end_tension_S21": ("N", _SHAPE + "S21's tension at the end of stance, smallest over "
+                                      "stances (scan: low-passed, 0.02 s, at liftoff; trace: "
+                                      "mean over the last 20 % of stance)"),
+    "end_tension_S22": ("N", _SHAPE + "S22's, as end_tension_S21"),
+    "ankle_early_ext_min": ("deg", _SHAPE + "ankle at touchdown minus its smallest angle in "
+                                            "the first 30 % of stance, smallest over stances"),
+    "ankle_swing_ext_min": ("deg", _SHAPE + "largest ankle angle in a swing minus the angle at "
+                                            "the touchdown ending it, smallest over swings"),
+    "z_min_phase": ("-", _SHAPE + "share of stance at which the body is lowest (0 touchdown, "
+                                  "0.5 mid-stance), mean over stances"),
+})
 OTHER: dict[str, tuple[str, str]] = {
     "seed": ("-", "seed of the friction samples"),
     "n": ("count", "friction samples"),
@@ -352,6 +379,8 @@ TABLES: dict[str, tuple[str, str]] = {
 # What a name of METRICS, OTHER or TABLES means in one table where it is not the usual
 # quantity (appended to its meaning).
 ELSEWHERE: dict[str, str] = {
+    "knee_lo": _SHAPE + "knee flexion at liftoff, deg, mean over the counted stances (per leg, "
+                        "then over legs)",
     "fell": "robustness (table): the count of samples that fell or diverged",
     "diverged": "study summary: the count of samples that diverged",
     "flight": "calibrate (summary): share of the run preset's samples with flight above the "

@@ -7,8 +7,9 @@ from biped_opt.sim import metrics
 
 
 def test_every_metric_the_simulator_reports_has_a_unit():
-    acc = metrics.init(jax.numpy.zeros(()), jax.numpy.zeros(()))
+    acc = metrics.init(jax.numpy.zeros(()), jax.numpy.zeros(()), shape=True)
     names = set(metrics.finalize(acc, 0.001, 9.3)) | {"gait"}
+    assert set(metrics.SHAPE_KEYS) <= names
     missing = [n for n in names if glossary.describe(n) is None]
     assert not missing, missing
 

@@ -379,6 +379,10 @@ def finalize(acc: Acc, dt: float, weight: float) -> dict[str, jax.Array]:
     }
 
 
+CLASSIFY_KEYS = ("diverged", "fell", "speed", "touchdowns_r", "touchdowns_l", "step_freq",
+                 "duty", "duty_r", "duty_l", "flight", "double_support", "grf_peaks")
+
+
 def classify_index(m: dict, mc: MetricConfig = MetricConfig()):
     """Gait class index into GAITS per world (jnp; traceable, vectorised over arrays in `m`).
 
@@ -392,7 +396,7 @@ def classify_index(m: dict, mc: MetricConfig = MetricConfig()):
       walk      mean duty factor >= 0.5 and double support, or a multi-peaked stance GRF;
       otherwise run if the stance GRF is single-peaked (grounded running), else walk.
     """
-    g = {k: jnp.asarray(v) for k, v in m.items()}
+    g = {k: jnp.asarray(m[k]) for k in CLASSIFY_KEYS}  # other keys of `m` are not read
     td_r, td_l = g["touchdowns_r"], g["touchdowns_l"]
     hi, lo = jnp.maximum(td_r, td_l), jnp.minimum(td_r, td_l)
     # Counted time = touchdowns / step frequency (touchdowns per second of both legs).
