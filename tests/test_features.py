@@ -331,46 +331,47 @@ def test_new_features_of_the_presets_are_in_range(preset_traces, gait):
         assert f["ankle_early_ext_min"] < 1.0  # the ankle does not extend early in stance
 
 
-# --- acceptance checks -----------------------------------------------------------------------------
+# --- the criteria on these traces (biped_opt.analysis.criteria) -------------------------------------
 
-def failed(table):
+def failed(feats, preset, gait=None):
+    from biped_opt.analysis import criteria
+
+    table = criteria.table(feats, preset, gait or preset)
     return set(table.loc[~table["passed"], "feature"])
 
 
-def test_checks_pass_the_heel_strike_walk(heel_walk_features):
-    table = F.checks(heel_walk_features[0], "walk")
-    assert list(table.columns) == ["criterion", "feature", "value", "op", "threshold", "passed"]
-    assert len(table) == 8 and table["passed"].all()
+def test_criteria_tell_the_toe_walk_from_the_heel_strike_walk(heel_walk_features,
+                                                              toe_walk_features):
+    heel, toe = failed(heel_walk_features[0], "walk"), failed(toe_walk_features[0], "walk")
+    assert toe - heel == {"heel_share", "ankle_td_dev_max"}
+    assert not heel & {"double_support", "flight", "grf_humps_min", "knee_early_flex_min",
+                       "knee_extension_min", "heel_share", "ankle_td_dev_max",
+                       "ankle_stop_frac"}
 
 
-def test_checks_fail_the_toe_walk_on_heel_and_ankle(toe_walk_features):
-    assert failed(F.checks(toe_walk_features[0], "walk")) == {"heel_share", "ankle_td_dev_max"}
-
-
-def test_checks_fail_a_walk_without_early_knee_flexion():
+def test_criteria_fail_a_walk_without_early_knee_flexion(heel_walk_features):
     f, _ = analyse(feature_trace(knee_flex=0.0))
-    assert failed(F.checks(f, "walk")) == {"knee_early_flex_min", "knee_extension_min"}
+    assert failed(f, "walk") - failed(heel_walk_features[0], "walk") == {
+        "knee_early_flex_min", "knee_extension_min"}
 
 
-def test_checks_of_the_run(run, heel_walk_features):
+def test_criteria_of_the_run(run, heel_walk_features):
     f, _ = analyse(run, standing=STANDING)
-    assert F.checks(f, "run")["passed"].all()
-    assert failed(F.checks(f, "walk")) == {"double_support", "flight", "grf_humps_min"}
+    base = failed(f, "run")
+    assert not base & {"flight", "grf_humps_max", "touchdowns_per_period", "slack_min",
+                       "pretension_max"}
+    assert failed(f, "walk", "run") >= {"is_walk", "double_support", "flight", "grf_humps_min"}
     g, _ = analyse(run)  # pre-tension from the first samples: a swinging leg's 50 N
-    assert failed(F.checks(g, "run")) == {"pretension_max"}
+    assert failed(g, "run") - base == {"pretension_max"}
     h, _ = analyse(run, hip_frequency=HIP / 2, standing=STANDING)  # two touchdowns per period
-    assert failed(F.checks(h, "run")) == {"touchdowns_per_period"}
+    assert failed(h, "run") - base == {"touchdowns_per_period"}
     taut, _ = analyse(feature_trace(stance=0.3, humps=1, slack=(0.3, 0.3, 0.0, 0.3)),
                       standing=STANDING)
-    assert failed(F.checks(taut, "run")) == {"slack_min"}
+    assert "slack_min" in failed(taut, "run")
     # the walk: no flight, two humps, and the first samples' 50 N as pre-tension
-    assert failed(F.checks(heel_walk_features[0], "run")) == {"flight", "grf_humps_max",
-                                                              "pretension_max"}
+    assert failed(heel_walk_features[0], "run") >= {"flight", "grf_humps_max", "pretension_max"}
 
 
-def test_checks_nan_fails_and_thresholds_override_and_unknown_gait(heel_walk_features):
+def test_a_nan_feature_fails_its_criterion(heel_walk_features):
     f = dict(heel_walk_features[0], heel_share=math.nan)
-    assert failed(F.checks(f, "walk")) == {"heel_share"}
-    assert failed(F.checks(heel_walk_features[0], "walk", {"heel_share": 0.4})) == {"heel_share"}
-    with pytest.raises(ValueError, match="allowed: walk, run"):
-        F.checks(f, "hop")
+    assert failed(f, "walk") - failed(heel_walk_features[0], "walk") == {"heel_share"}

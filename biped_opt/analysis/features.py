@@ -22,8 +22,8 @@ them into a number computed from a decimated `biped_opt.sim.simulator.trace` wit
   cheap trace-based stand-in for the Newton fixed point of `biped_opt.analysis.period_map`).
 
 `analyse` computes all of them (a leg-averaged dict and a tidy per-stance table), `features` and
-`stance_table` are its two halves, and `checks` evaluates the issue's acceptance criteria
-("What it must show") on the dict.
+`stance_table` are its two halves; `biped_opt.analysis.criteria` turns the dict into the
+paper's statements as signed margins.
 
 Events are taken on the trace's samples (5 ms at the default `trace_every`): a leg is in stance
 by the metrics' hysteresis on its force (on above 5 %, off at or below 2 % of body weight), a
@@ -55,11 +55,11 @@ from biped_opt.sim.metrics import MetricConfig
 from biped_opt.sim.model import SPRINGS, Geometry
 
 __all__ = [
-    "GRAVITY", "FEATURE_DOC", "THRESHOLDS",
+    "GRAVITY", "FEATURE_DOC",
     "contact_state", "lowpass2", "count_humps", "heel_force_from_geometry", "stop_fraction",
     "knee_pattern", "ankle_pattern", "end_tension", "z_min_phase", "slack_fraction",
     "touchdowns_per_period", "stride_regularity", "periodicity_residual", "static_pretension",
-    "analyse", "features", "stance_table", "checks",
+    "analyse", "features", "stance_table",
 ]
 
 GRAVITY = 9.81  # m/s^2, sim.simulator.GRAVITY (not imported: that module is the JAX rollout)
@@ -116,49 +116,6 @@ FEATURE_DOC.update({f"slack_frac_S{s}": f"fraction of each swing S{s} is under s
                     for s in SPRINGS[1:]})
 FEATURE_DOC.update({f"pretension_S{s}": f"N, static pre-tension of S{s}, legs averaged"
                     for s in SPRINGS[1:]})
-
-# Acceptance criteria of issue 19 ("What it must show"): gait -> (criterion, feature, op, threshold).
-# op: ">=", "<=", ">" or "~" (within THRESHOLDS["touchdowns_tol"] of the threshold).
-THRESHOLDS: dict[str, float] = {
-    "double_min": _MC.double_min,  # fraction of time with both feet down that makes double support
-    "flight_max_walk": 0.0,  # "zero flight"
-    "flight_min_run": _MC.flight_min,
-    "humps_walk": 2.0,  # "at least two GRF humps per stance": every stance
-    "humps_run": 1.0,  # "single-humped stances": every stance
-    "heel_share": 0.2,
-    "ankle_td_dev": 15.0,  # deg from flat, at every touchdown
-    "ankle_stop": 0.0,  # "never on a stop"
-    "knee_early_flex": 5.0,  # deg in the first 30 % of stance, every stance
-    "knee_extension": 2.0,  # deg of extension after it ("followed by extension"), every stance
-    "touchdowns": 1.0,  # per leg per hip period
-    "touchdowns_tol": 0.1,
-    "slack_min": 0.0,  # every spring under slack_threshold for part (> 0) of each swing
-    "pretension": 30.0,  # N
-}
-
-
-def _criteria(th: Mapping[str, float]) -> dict[str, list[tuple[str, str, str, float]]]:
-    return {
-        "walk": [
-            ("double support", "double_support", ">", th["double_min"]),
-            ("zero flight", "flight", "<=", th["flight_max_walk"]),
-            (">= 2 GRF humps every stance", "grf_humps_min", ">=", th["humps_walk"]),
-            ("heel share", "heel_share", ">=", th["heel_share"]),
-            ("ankle near flat at every touchdown (deg)", "ankle_td_dev_max", "<=", th["ankle_td_dev"]),
-            ("ankle never on a stop", "ankle_stop_frac", "<=", th["ankle_stop"]),
-            ("knee flexes in early stance (deg, every stance)", "knee_early_flex_min", ">=",
-             th["knee_early_flex"]),
-            ("... then extends (deg, every stance)", "knee_extension_min", ">=", th["knee_extension"]),
-        ],
-        "run": [
-            ("flight", "flight", ">", th["flight_min_run"]),
-            ("single-humped stances", "grf_humps_max", "<=", th["humps_run"]),
-            ("one touchdown per leg per hip period", "touchdowns_per_period", "~", th["touchdowns"]),
-            ("every spring slack in part of each swing", "slack_min", ">", th["slack_min"]),
-            ("static pre-tension (N)", "pretension_max", "<=", th["pretension"]),
-        ],
-    }
-
 
 # --- building blocks (each one leg or one signal) -------------------------------------------------
 
@@ -734,43 +691,3 @@ def features(trace: Mapping[str, np.ndarray], *, hip_frequency: float, **kw) -> 
 def stance_table(trace: Mapping[str, np.ndarray], *, hip_frequency: float, **kw) -> pd.DataFrame:
     """The per-stance details of one trace (one row per counted stance); `analyse`'s args."""
     return analyse(trace, hip_frequency=hip_frequency, **kw)[1]
-
-
-def checks(feats: Mapping[str, float], gait: str,
-           thresholds: Mapping[str, float] | None = None) -> pd.DataFrame:
-    """Issue 19's acceptance criteria for a gait, evaluated on `features`' dict.
-
-    Per-stance criteria hold for every counted stance (the table's min or max), as the issue
-    words them ("at least two GRF humps per stance", "never on a stop", "each swing"). A nan
-    value fails. The Newton/Floquet and friction-sample criteria need the simulator and are not
-    here.
-
-    Args:
-        feats: dict of `features`.
-        gait: "walk" or "run".
-        thresholds: overrides of THRESHOLDS.
-
-    Returns:
-        DataFrame with columns criterion, feature, value, op, threshold, passed (one row each).
-    """
-    th = {**THRESHOLDS, **(thresholds or {})}
-    table = _criteria(th)
-    if gait not in table:
-        raise ValueError(f"unknown gait {gait!r}; allowed: {', '.join(table)}")
-    rows = []
-    for name, key, op, thr in table[gait]:
-        v = float(feats[key])
-        if not math.isfinite(v):
-            ok = False
-        elif op == ">=":
-            ok = v >= thr
-        elif op == "<=":
-            ok = v <= thr
-        elif op == ">":
-            ok = v > thr
-        else:  # "~"
-            ok = abs(v - thr) <= th["touchdowns_tol"]
-        rows.append({"criterion": name, "feature": key, "value": v,
-                     "op": op if op != "~" else f"within {th['touchdowns_tol']:g} of",
-                     "threshold": thr, "passed": bool(ok)})
-    return pd.DataFrame(rows, columns=["criterion", "feature", "value", "op", "threshold", "passed"])
