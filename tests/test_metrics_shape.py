@@ -13,7 +13,7 @@ from rollouts import SHORT
 from biped_opt import params
 from biped_opt.analysis import features as F
 from biped_opt.problems import batches
-from biped_opt.sim import metrics
+from biped_opt.sim import metrics, model
 from biped_opt.sim import simulator as sim
 
 SHAPE = metrics.MetricConfig(shape=True)
@@ -43,6 +43,31 @@ def test_shape_off_leaves_the_rollout_unchanged():
     # classify reads its own keys only
     assert list(metrics.classify(on)) == list(off["gait"])
     assert np.all(np.isfinite(on["knee_td"])) and np.all(on["ankle_stop_frac"] >= 0)
+
+
+def test_the_step_reports_ankles_stops_and_tensions():
+    """`_core`'s observation with shape on: the ankle angles, each ankle beyond the stop limits
+    the force law uses (the world's U.ankle_lo/hi where given, deg) and the eight tensions."""
+    cfg = dataclasses.replace(SHORT, metric=SHAPE)
+    ix = model.indices(cfg.geometry)
+    p0 = dict(params.preset("walk"), mu_stick=0.8, mu_slide=0.6)
+    d, anchor = sim.initial_state(cfg, {k: jnp.asarray(v) for k, v in p0.items()})
+    qpos, qvel, t = d.qpos, d.qvel, d.time
+    qpos = qpos.at[ix.ankle[0]].set(np.radians(-30.0)).at[ix.ankle[1]].set(np.radians(10.0))
+    step = jax.jit(lambda p: sim.step(cfg, sim.physical(p, cfg.geometry),
+                                      (qpos, qvel, t, anchor)))
+    stops = {}
+    for name, lim in (("default", {}), ("lo -20", {"U.ankle_lo": -20.0}),
+                      ("hi 5", {"U.ankle_hi": 5.0})):
+        p = {k: jnp.asarray(v, jnp.float32) for k, v in dict(p0, **lim).items()}
+        _, obs, ex = step(p)
+        np.testing.assert_allclose(DEG(np.asarray(obs.ankle)), [-30.0, 10.0], atol=1e-4)
+        np.testing.assert_array_equal(np.asarray(obs.tension), np.asarray(ex["tension"]))
+        stops[name] = np.asarray(obs.ankle_stop).tolist()
+    assert stops == {"default": [False, False], "lo -20": [True, False], "hi 5": [False, True]}
+    # Off, the observation carries none of them.
+    _, obs, _ = sim.step(SHORT, sim.physical(p0, SHORT.geometry), (qpos, qvel, t, anchor))
+    assert obs.ankle is None and obs.ankle_stop is None and obs.tension is None
 
 
 # --- a hand-made sequence with known answers ------------------------------------------------
