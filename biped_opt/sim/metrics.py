@@ -3,6 +3,8 @@
 Per step the simulator hands `update` a small observation; the accumulator holds running sums,
 so a 10 s rollout of thousands of worlds stores no time series. `finalize` turns the sums into
 the per-world metrics; `classify` maps metrics to a gait class by the rule in docs/model.md.
+With `MetricConfig.shape` the scan also reduces the gait-shape metrics (`SHAPE_KEYS`: knee and
+ankle at the stance events, spring slack and end tension, the body's lowest point in stance).
 """
 from __future__ import annotations
 
@@ -146,6 +148,8 @@ class Acc(NamedTuple):
 
 
 def init(x, z, shape: bool = False) -> Acc:
+    """The accumulator before the first step (x, z: body position, m); `shape` adds the
+    gait-shape state (`MetricConfig.shape`; `update` must be given the same setting)."""
     f = jnp.zeros((), x.dtype)
     f2 = jnp.zeros((2,), x.dtype)
     b2 = jnp.zeros((2,), bool)
