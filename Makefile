@@ -90,9 +90,12 @@ pareto-recheck: $(STAMP)
 	$(PY) benchmarks/recheck_front.py results/pareto --floquet
 
 # The committed results/calibration: the identification of the paper's unknowns over every
-# discrete reading (python -m biped_opt.calibrate --list), at the 2-core x86 CPU's size (about 9 min).
-# On a GPU: CALIBRATE_FLAGS="--generations 16 --popsize 24 --frictions 3 --duration 6".
-CALIBRATE_FLAGS ?= --generations 6 --popsize 12 --frictions 2 --duration 5 --check-frictions 4 --check-duration 8
+# discrete reading (python -m biped_opt.calibrate --list) in the three modes (walk, run, both), two
+# seeds each, all 192 searches in one batch, at the 2-core x86 CPU's size (120 candidates per
+# search; docs/calibration.md gives the time). On a GPU, the issue's budget (2,016 candidates, 3
+# seeds, 3 frictions x 6 s, the paper's 10 x 10 s check):
+# CALIBRATE_FLAGS="--generations 84 --popsize 24 --seeds 3 --frictions 3 --duration 6 --check-frictions 10 --check-duration 10".
+CALIBRATE_FLAGS ?= --generations 10 --popsize 12 --seeds 2 --frictions 2 --duration 5 --check-frictions 4 --check-duration 8
 # The committed results/robustness: both presets over +/-2 mm of each string and +/-50 % ground
 # stiffness on the paper's ten frictions, and the Fig. 7 studies' fall bands (about 2 min on 2
 # CPU cores).

@@ -5,17 +5,21 @@ run as the paper describes them? Every combination of the discrete readings (hip
 prescribed; stiction switch: on force or on velocity; spring columns: muscle or front/back
 mapping; strings on all springs or only S22; strings cut for S_run or each preset's own N) gets a
 CMA-ES search over the continuous unknowns (ground constants and units, stiction spring, slide
-velocity unit, joint stops, the strings' cutting pose), scored on both presets at once by in-scan
-metrics on a few friction samples. Each reading's best, and the model's default reading (R6), is
-then checked criterion by criterion (the paper's sentences as features,
-`biped_opt.analysis.features.checks`) on the paper's ten friction samples for 10 s. S and C stay
-the paper's numbers throughout.
+velocity unit, joint stops, the strings' cutting pose) in each mode: the walk's criteria alone,
+the run's alone, and both presets together (`--modes`), so that tensions inside a gait and
+between the presets are told apart. Every criterion (the paper's statements as signed margins,
+`biped_opt.analysis.criteria`; the project's plausibility limits beside them) is in the
+screening score, computed inside the rollouts on a few friction samples. Each search's best, and
+the model's default reading (R6), is then checked criterion by criterion on trace-based
+features on the paper's ten friction samples for 10 s. S and C stay the paper's numbers.
 
 Outputs (runs/calibration/; `make calibrate` writes the committed results/calibration/):
-search.parquet/.csv (best unknowns per reading), checks.parquet/.csv (every criterion per
-reading, preset and sample), summary.parquet/.csv (criteria met per reading and preset),
-config.json. A checkpoint after every generation in checkpoint/ (removed at the end);
-`--resume` continues it. The library is `biped_opt.experiments.calibrate`.
+search.parquet/.csv (best unknowns per reading, mode and seed), checks.parquet/.csv (every
+criterion's margin per search, preset and sample), summary.parquet/.csv (criteria met per
+search and preset), margins.parquet/.csv (each criterion's margin per search), together.csv
+(pairs of criteria met together or not found together at the budget), criteria.csv,
+config.json, criteria.png. A checkpoint after every generation in checkpoint/ (removed at the
+end); `--resume` continues it. The library is `biped_opt.experiments.calibrate`.
 
 Examples:
   python -m biped_opt.calibrate                                  # every reading (GPU-sized)
@@ -58,11 +62,14 @@ def parser():
                    help=f"final check rollout length, s (default {D.check_duration:g})")
     p.add_argument("--check-frictions", type=int, default=D.check_frictions,
                    help=f"final check friction samples of PRNGKey(0) (default {D.check_frictions})")
+    p.add_argument("--modes", nargs="+", default=list(D.modes), metavar="MODE",
+                   help="what each search scores: walk (the walk preset's criteria), run, both "
+                        f"(default: {' '.join(D.modes)})")
     p.add_argument("--seed", type=int, default=D.seed, help="seed of the search (default 0)")
     p.add_argument("--seeds", type=int, default=D.seeds, metavar="N",
-                   help="independent searches per reading (seeds --seed ... --seed + N - 1), all "
-                        "readings and seeds in one batch; the checks take each reading's best "
-                        f"(default {D.seeds})")
+                   help="independent searches per reading and mode (seeds --seed ... --seed + "
+                        "N - 1), all of them in one batch; the checks take each reading and "
+                        f"mode's best (default {D.seeds})")
     cli.add_engine_arg(p)
     p.add_argument("--out", default=str(RUNS), help=f"output folder (default {RUNS})")
     p.add_argument("--resume", action="store_true", help="continue the checkpoint in --out")
@@ -92,6 +99,7 @@ def main(argv=None) -> int:
             generations=a.generations, popsize=a.popsize, sigma0=a.sigma0,
             frictions=a.frictions, duration=a.duration, check_duration=a.check_duration,
             check_frictions=a.check_frictions, seed=a.seed, seeds=a.seeds,
+            modes=tuple(a.modes),
             engine=a.engine or "planar")
         cli.setup_jax()
         t0 = time.time()
@@ -106,9 +114,11 @@ def main(argv=None) -> int:
                       check_fn=lambda r: bar.set_description(f"check {r}"))
         bar.close()
         s = res["summary"]
-        cols = ["reading", "preset", "criteria_met", "criteria", "speed_mean"]
+        cols = ["reading", "mode", "preset", "paper_met", "paper_criteria", "project_met",
+                "project_criteria", "speed_mean"]
         print(s[cols].head(12).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
-        print(f"{len(cfg.readings)} readings x {cfg.seeds} seeds in one batch, "
+        print(f"{len(cfg.readings)} readings x {len(cfg.modes)} modes x {cfg.seeds} seeds in "
+              "one batch, "
               f"{time.time() - t0:.0f} s on {cli.device_name()}; "
               f"tables in {a.out}")
     return 0

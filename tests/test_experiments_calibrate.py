@@ -61,67 +61,126 @@ def test_designs_carry_the_string_model_of_the_reading():
     np.testing.assert_array_equal(b["U.string_N11"], params.preset("run")["S.N11"])
 
 
-def _out(gaits, **cols):
-    n = len(gaits)
-    base = {"multi_peak_frac": np.zeros(n), "speed": np.full(n, 0.5), "flight": np.zeros(n), "heel_share": np.zeros(n),
-            "touchdowns_r": np.zeros(n), "touchdowns_l": np.zeros(n)}
-    base.update({k: np.asarray(v, float) for k, v in cols.items()})
-    return {"gait": np.array(gaits, object), **base}
+HF = {"walk": 2.2, "run": 3.2}
+COUNTED = 5.0  # s counted of a 6 s screening rollout
+# A walk and a run that meet every criterion, as in-scan metrics (SCAN_METRIC's keys).
+GOOD = {
+    "walk": dict(gait="walk", speed=0.3, double_support=0.2, flight=0.0, multi_peak_frac=1.0,
+                 heel_share=0.3, ankle_td_dev_max=5.0, ankle_stop_frac=0.0,
+                 knee_early_flex_min=4.0, knee_extension_min=4.0, knee_td=5.0, knee_lo=3.0,
+                 end_tension_S21=20.0, end_tension_S22=20.0, touchdowns_r=11.0,
+                 touchdowns_l=11.0, z_min_phase=0.3, ankle_early_ext_min=0.0,
+                 ankle_swing_ext_min=0.0, slack_min=0.0),
+    "run": dict(gait="run", speed=0.7, double_support=0.0, flight=0.3, multi_peak_frac=0.0,
+                heel_share=0.0, ankle_td_dev_max=20.0, ankle_stop_frac=0.1,
+                knee_early_flex_min=0.0, knee_extension_min=0.0, knee_td=10.0, knee_lo=20.0,
+                end_tension_S21=0.0, end_tension_S22=0.0, touchdowns_r=3.2 * COUNTED,
+                touchdowns_l=3.2 * COUNTED, z_min_phase=0.5, ankle_early_ext_min=4.0,
+                ankle_swing_ext_min=4.0, slack_min=0.2),
+}
+
+
+def _out(worlds):
+    """In-scan metrics of worlds given as (preset, overrides) in the score's order."""
+    rows = [dict(GOOD[p], **kw) for p, kw in worlds]
+    return {k: np.array([r[k] for r in rows], object if k == "gait" else float) for k in rows[0]}
+
+
+def _score(worlds, tension, presets=cal.PRESETS):
+    return cal.score(_out(worlds), np.asarray(tension, float), 1, 1, HF, COUNTED, presets)[0]
 
 
 def test_score_is_zero_for_a_paper_like_pair_and_counts_each_shortfall():
-    hf = {"walk": 2.2, "run": 3.2}
-    dur, settle = 6.0, 1.0
-    td_run = 3.2 * (dur - settle)  # one touchdown per leg per hip period
-    good = _out(["walk", "run"], multi_peak_frac=[1.0, 0.0], heel_share=[0.3, 0.0],
-                touchdowns_r=[0, td_run], touchdowns_l=[0, td_run], flight=[0.0, 0.4])
-    tension = np.zeros((2, 4))
-    assert cal.score(good, tension, 1, 1, hf, dur, settle)[0] == pytest.approx(0.0)
-    # a toe walk (heel share 0.1: half the 0.2 asked for), two touchdowns per hip period, and
-    # 60 N standing pre-tension (30 N over, one unit)
-    bad = _out(["walk", "run"], multi_peak_frac=[1.0, 0.0], heel_share=[0.1, 0.0],
-               touchdowns_r=[0, 2 * td_run], touchdowns_l=[0, 2 * td_run], flight=[0.0, 0.4])
+    ok = np.full((2, 4), 10.0)
+    assert _score([("walk", {}), ("run", {})], ok) == pytest.approx(0.0)
+    # A toe walk (heel share 0.1: half of the 0.2 asked, 0.5), two touchdowns per leg per hip
+    # period (0.9 outside the 0.1 band: 9 scales, capped at 3) and 60 N of standing pre-tension
+    # on the run (30 N over, one scale).
+    bad = [("walk", dict(heel_share=0.1)),
+           ("run", dict(touchdowns_r=6.4 * COUNTED, touchdowns_l=6.4 * COUNTED))]
     tension = np.array([[0, 0, 0, 10.0], [0, 0, 0, 60.0]])
-    assert cal.score(bad, tension, 1, 1, hf, dur, settle)[0] == pytest.approx(0.5 + 1.0 + 1.0)
-    # standing still costs 2 per preset, half the FORWARD speed 1
-    slow = dict(good, speed=np.array([0.0, cal.FORWARD / 2]))
-    assert cal.score(slow, np.zeros((2, 4)), 1, 1, hf, dur, settle)[0] == pytest.approx(3.0)
-    # a fall costs 10 whatever else
-    fall = _out(["fall", "run"], touchdowns_r=[0, td_run], touchdowns_l=[0, td_run])
-    assert cal.score(fall, np.zeros((2, 4)), 1, 1, hf, dur, settle)[0] == pytest.approx(10.0)
+    assert _score(bad, tension) == pytest.approx(0.5 + 3.0 + 1.0)
+    # The knee pattern reversed (1 deg of early flexion of 2: 0.5; flexed 25 deg more at
+    # liftoff than at touchdown: 5 scales, capped at 3) and S21 slack at the end of stance
+    # (5 N of 10: 0.5).
+    knee = [("walk", dict(knee_early_flex_min=1.0, knee_lo=30.0, end_tension_S21=5.0)),
+            ("run", {})]
+    assert _score(knee, ok) == pytest.approx(0.5 + 3.0 + 0.5)
+    # Standing still costs 2 per preset (speed 0.1 m/s short, in units of 0.05 m/s), half the
+    # forward speed 1.
+    slow = [("walk", dict(speed=0.0)), ("run", dict(speed=0.05))]
+    assert _score(slow, ok) == pytest.approx(3.0)
+    # A criterion that cannot be evaluated (nan) counts as its cap: a nan knee angle at
+    # touchdown leaves both "bent at touchdown" and "extended at take-off" unevaluable.
+    assert _score([("walk", dict(knee_td=np.nan)), ("run", {})], ok) == pytest.approx(6.0)
+    # A fall costs FALL_PENALTY whatever else.
+    assert _score([("walk", dict(gait="fall")), ("run", {})], ok) == pytest.approx(
+        cal.FALL_PENALTY)
+    # A walk-only search scores the walk's criteria alone.
+    assert _score([("walk", dict(heel_share=0.1))], ok[:1], ("walk",)) == pytest.approx(0.5)
+
+
+def test_every_criterion_is_in_the_screening_score():
+    """Each criterion moves the score when its in-scan feature leaves its bound."""
+    from biped_opt.analysis import criteria
+
+    ok = np.full((2, 4), 10.0)
+    for c in criteria.CRITERIA:
+        name, op, thr, scale = c.bound(scan=True)
+        if name in ("is_walk", "is_run"):
+            kw = dict(gait="stand")
+        elif name == "pretension_max":
+            continue  # from the standing tensions: the test above
+        elif name == "touchdowns_per_period":
+            kw = dict(touchdowns_r=0.0, touchdowns_l=0.0)
+        elif name == "knee_lo_minus_td":
+            kw = dict(knee_lo=GOOD[c.preset]["knee_td"] + 10.0)
+        elif name == "end_tension_S21_S22":
+            kw = dict(end_tension_S22=0.0)
+        else:
+            kw = {name: thr - scale if op in (">=", ">") else
+                  thr + scale if op == "<=" else thr + c.tol + scale}
+        worlds = [(p, kw if p == c.preset else {}) for p in cal.PRESETS]
+        assert _score(worlds, ok) > 0.5, c.key
 
 
 def _checks(rows):
     import pandas as pd
     out = []
     for reading, preset, crit, passed in rows:
-        out.append({"reading": reading, "preset": preset, "sample": 0, "gait": preset,
-                    "criterion": crit, "feature": crit, "value": float(passed), "op": ">=",
-                    "threshold": 1.0, "passed": passed})
+        out.append({"reading": reading, "mode": "both", "preset": preset, "sample": 0,
+                    "gait": preset, "speed": 0.5, "criterion": crit,
+                    "source": "project" if crit.endswith("pretension") else "paper",
+                    "feature": crit, "value": float(passed), "op": ">=", "threshold": 1.0,
+                    "unit": "", "margin": 1.0 if passed else -1.0, "passed": passed})
     return pd.DataFrame(out)
 
 
 def test_summary_puts_readings_that_keep_both_classes_first():
     rows = []
     # A meets more criteria but its run is not a run; B keeps both classes.
-    rows += [("A", "walk", "classified walk", True), ("A", "walk", "heel share", True),
-             ("A", "walk", "zero flight", True), ("A", "run", "classified run", False)]
-    rows += [("B", "walk", "classified walk", True), ("B", "walk", "heel share", False),
-             ("B", "walk", "zero flight", False), ("B", "run", "classified run", True)]
-    rows += [("C", "walk", "classified walk", True), ("C", "walk", "heel share", True),
-             ("C", "walk", "zero flight", False), ("C", "run", "classified run", True)]
+    rows += [("A", "walk", "walk.class", True), ("A", "walk", "walk.heel_share", True),
+             ("A", "walk", "walk.zero_flight", True), ("A", "run", "run.class", False)]
+    rows += [("B", "walk", "walk.class", True), ("B", "walk", "walk.heel_share", False),
+             ("B", "walk", "walk.zero_flight", False), ("B", "run", "run.class", True)]
+    rows += [("C", "walk", "walk.class", True), ("C", "walk", "walk.heel_share", True),
+             ("C", "walk", "walk.zero_flight", False), ("C", "run", "run.class", True),
+             ("C", "walk", "walk.pretension", False)]
     s = cal.summarise(_checks(rows))
     assert list(dict.fromkeys(s["reading"])) == ["C", "B", "A"]
     c = s[(s.reading == "C") & (s.preset == "walk")].iloc[0]
-    assert c["criteria_met"] == 2 and c["criteria"] == 3 and bool(c["both_classes"])
+    assert c["paper_met"] == 2 and c["paper_criteria"] == 3 and bool(c["both_classes"])
+    assert c["project_met"] == 0 and c["project_criteria"] == 1
+    m = cal.margin_table(_checks(rows))
+    assert set(m.columns) >= {"margin_min", "margin_median", "share_met", "source", "unit"}
 
 
 def test_criteria_map_draws_the_summary(tmp_path):
     from figure_checks import check_png
     from biped_opt.viz.calibration import criteria_map
-    rows = [(r, p, f"classified {p}", ok) for r, ok in (("A", True), ("B", False))
+    rows = [(r, p, f"{p}.class", ok) for r, ok in (("A", True), ("B", False))
             for p in ("walk", "run")]
-    rows += [(r, "walk", "heel share", ok) for r, ok in (("A", False), ("B", True))]
+    rows += [(r, "walk", "walk.heel_share", ok) for r, ok in (("A", False), ("B", True))]
     check_png(criteria_map(cal.summarise(_checks(rows)), tmp_path / "c.png"), 300, 200)
 
 
@@ -134,6 +193,7 @@ def test_command_lists_the_space_and_refuses_bad_input_with_exit_2(capsys):
                        (["--generations", "0"], "generations=0"),
                        (["--duration", "nan"], "duration=nan"),
                        (["--seeds", "0"], "seeds=0"),
+                       (["--modes", "hop"], "modes ['hop'] not allowed"),
                        (["--resume", "--fresh"], "exclude each other")):
         with pytest.raises(SystemExit) as e:
             calibrate.main(argv)
@@ -142,41 +202,43 @@ def test_command_lists_the_space_and_refuses_bad_input_with_exit_2(capsys):
         assert len(err) == 1 and word in err[0], err
 
 
-def test_conflicts_are_criteria_met_apart_but_never_together():
+def test_pairs_met_apart_are_not_found_together_never_a_conflict():
     import pandas as pd
 
     s = pd.DataFrame({
-        "reading": ["A", "A", "B", "B"], "preset": ["walk", "run", "walk", "run"],
-        "criteria_met": [1, 1, 1, 0], "criteria": [2, 1, 2, 1],
-        "heel share": [1.0, None, 0.0, None], "humps": [0.5, None, 1.0, None],
-        "flight": [None, 1.0, None, 0.2], "speed_mean": [0.3, 0.6, 0.2, 0.1],
-        "both_classes": [True, True, True, True]})
-    t = cal.conflicts(s).set_index(["a", "b"])
-    assert len(t) == 3  # three criteria, three pairs
-    heel_humps = t.loc[("walk: heel share", "walk: humps")]
+        "reading": ["A", "A", "B", "B"], "mode": ["walk", "walk", "both", "both"],
+        "preset": ["walk", "run", "walk", "run"],
+        "walk.heel_share": [1.0, None, 0.0, None], "walk.humps": [0.5, None, 1.0, None],
+        "run.flight": [None, 1.0, None, 0.2], "walk.pretension": [0.0, None, 0.0, None]})
+    t = cal.together(s, "72 candidates x 1 seed")
+    assert len(t) == 3  # three of the paper's criteria (the project's pre-tension is not one)
+    t = t.set_index(["a", "b"])
+    heel_humps = t.loc[("walk.humps", "walk.heel_share")]
     assert (heel_humps["met_a"], heel_humps["met_b"], heel_humps["met_both"]) == (1, 1, 0)
-    assert heel_humps["conflict"]
-    heel_flight = t.loc[("walk: heel share", "run: flight")]
-    assert heel_flight["met_both"] == 1 and not heel_flight["conflict"]
-    humps_flight = t.loc[("walk: humps", "run: flight")]  # B has the humps, A the flight
-    assert humps_flight["met_both"] == 0 and humps_flight["conflict"]
-    assert cal.conflicts(s)["conflict"].iloc[0]  # conflicts first
+    assert heel_humps["finding"] == "not found together at 72 candidates x 1 seed"
+    heel_flight = t.loc[("walk.heel_share", "run.flight")]
+    assert heel_flight["met_both"] == 1 and heel_flight["finding"] == "met together"
+    assert not t["finding"].str.contains("conflict").any()
+    assert cal.together(s, "N")["finding"].iloc[0].startswith("not found")  # those first
 
 
 def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp_path):
-    """Two readings of one static group, two seeds each, in one batch: seed 0's rows equal the
-    one-seed run's bit for bit, and a run interrupted after one generation and resumed from its
-    checkpoint equals the uninterrupted one."""
+    """Two readings of one static group in two modes, two seeds each, in one batch: seed 0's
+    rows equal the one-seed run's bit for bit, and a run interrupted after one generation and
+    resumed from its checkpoint equals the uninterrupted one."""
     from biped_opt.experiments.checkpoint import Checkpoint
 
     readings = ("servo/force/muscle/all/run", "servo/force/front_back/all/run")
-    small = dict(readings=readings, generations=2, popsize=4, frictions=1, duration=2.0)
+    small = dict(readings=readings, generations=2, popsize=4, frictions=1, duration=2.0,
+                 modes=("walk", "both"))
     one = cal.search(cal.CalibrateConfig(**small))
     two_cfg = cal.CalibrateConfig(**small, seeds=2)
     seen = []
     two = cal.search(two_cfg, progress_fn=lambda gen, best: seen.append((gen, sorted(best))))
-    assert len(two) == 4 and sorted(two["seed"].unique()) == [0, 1]
+    assert len(two) == 8 and sorted(two["seed"].unique()) == [0, 1]
+    assert sorted(two["mode"].unique()) == ["both", "walk"]
     assert two[two["seed"] == 0].reset_index(drop=True).equals(one)
+    assert np.isfinite(two["score"]).all() and (two["score"] > 0).all()
     assert [g for g, _ in seen] == [1, 2] and seen[-1][1] == sorted(readings)
     assert (two["evaluations"] == 8).all() and (two["generations"] == 2).all()
     cut_cfg = cal.CalibrateConfig(**{**small, "generations": 1}, seeds=2)

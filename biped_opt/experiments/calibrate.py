@@ -36,12 +36,15 @@ import numpy as np
 import pandas as pd
 
 from biped_opt import cli, optim, params
-from biped_opt.analysis import features
+from biped_opt.analysis import criteria, features
 from biped_opt.optim import Bounds, state_from_arrays, state_to_arrays
 from biped_opt.problems import batches, fitness
 from biped_opt.sim import metrics, model, simulator as sim
 
-PRESETS = ("walk", "run")
+PRESETS = criteria.PRESETS
+# What a search scores: one preset's criteria alone (tensions inside a gait), or both presets'
+# together (the tension between the presets through the unknowns they share).
+MODES: dict[str, tuple[str, ...]] = {"walk": ("walk",), "run": ("run",), "both": PRESETS}
 AXES: dict[str, tuple[str, ...]] = {
     "hip": ("servo", "prescribed"),  # Geometry.hip_drive (static)
     "stiction": ("force", "velocity"),  # Geometry.stiction_law (static)
@@ -133,14 +136,15 @@ def start_point() -> np.ndarray:
 
 
 def designs(reading: Mapping[str, str], unknowns: Mapping[str, np.ndarray],
-            friction: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Both presets under a reading for each candidate, crossed with the friction samples:
-    (pop * 2 * F,), candidate-major, then preset, then friction."""
+            friction: Mapping[str, np.ndarray],
+            presets: tuple[str, ...] = PRESETS) -> dict[str, np.ndarray]:
+    """The presets under a reading for each candidate, crossed with the friction samples:
+    (pop * len(presets) * F,), candidate-major, then preset, then friction."""
     pop = len(next(iter(unknowns.values())))
     run_n = mapped(params.preset("run"), reading["mapping"])
     rows = []
     for i in range(pop):
-        for name in PRESETS:
+        for name in presets:
             p = mapped(params.preset(name), reading["mapping"])
             p.update({f"U.{k}": float(v[i]) for k, v in unknowns.items()})
             for s in model.SPRINGS:
@@ -166,31 +170,54 @@ def standing_tension(geom: model.Geometry, batch: Mapping[str, np.ndarray]) -> n
     return np.asarray(_tension_fn(geom)({k: jnp.asarray(batch[k]) for k in keys}))
 
 
-def score(out: Mapping[str, np.ndarray], tension: np.ndarray, pop: int, nf: int,
-          hip_frequency: Mapping[str, float], duration: float, settle: float) -> np.ndarray:
-    """In-scan score of each candidate (lower is better, 0 meets every screened criterion).
+SCAN_METRIC = metrics.MetricConfig(shape=True)  # the screening rollouts' metrics
+FALL_PENALTY = 10.0  # score of a preset's world that falls or blows up (no margin to measure)
 
-    Per preset and friction sample: a wrong class costs 3, a fall or blow-up 10; the walk adds
-    (1 - multi-humped share of stances), 5 x flight, and the heel-share shortfall below 0.2 in
-    units of 0.2; the run adds its multi-humped share and |touchdowns per leg per hip period - 1|;
-    both add up to 2 for a mean speed under FORWARD (Fig. 7's gaits go forward: 2 at 0 m/s or
-    backwards), and the static pre-tension above 30 N at the standing pose in units of 30 N.
+
+def scan_values(out: Mapping[str, np.ndarray], tension: np.ndarray, hip_frequency: float,
+                counted: float) -> dict[str, np.ndarray]:
+    """One preset's worlds' in-scan metrics (`evaluate_np` with SCAN_METRIC, class included)
+    as the criteria's features (`criteria.derived`): touchdowns per leg per hip period from the
+    counted time `counted` (s), pretension_max from the standing tensions (B, 4), N."""
+    v = {k: np.asarray(x) for k, x in out.items()}
+    td = (np.asarray(v["touchdowns_r"], float) + np.asarray(v["touchdowns_l"], float)) / 2
+    v["touchdowns_per_period"] = td / (counted * hip_frequency)
+    v["pretension_max"] = np.asarray(tension, float).max(axis=-1)
+    return criteria.derived(v, v["gait"])
+
+
+def margins(out: Mapping[str, np.ndarray], tension: np.ndarray, preset: str,
+            hip_frequency: float, counted: float) -> dict[str, np.ndarray]:
+    """{criterion key: signed in-scan margin per world} of one preset's criteria (`criteria`:
+    every criterion of the preset, each in its scan form)."""
+    v = scan_values(out, tension, hip_frequency, counted)
+    return {c.key: np.asarray(criteria.margin(c, v[c.bound(scan=True)[0]], scan=True), float)
+            for c in criteria.for_preset(preset, scan=True)}
+
+
+def score(out: Mapping[str, np.ndarray], tension: np.ndarray, pop: int, nf: int,
+          hip_frequency: Mapping[str, float], counted: float,
+          presets: tuple[str, ...] = PRESETS) -> np.ndarray:
+    """In-scan score of each candidate (lower is better; 0 meets every criterion of `presets`).
+
+    The worlds are candidate-major, then preset, then friction sample (`designs`). Per preset
+    and sample: the sum over the preset's criteria of their shortfalls (`criteria.shortfall`:
+    the negative part of the margin in units of the criterion's scale, at most 3 each), or
+    FALL_PENALTY for a world that falls or blows up; averaged over the samples, summed over the
+    presets.
     """
-    gait = np.asarray(out["gait"]).reshape(pop, 2, nf)
-    get = lambda k: np.asarray(out[k], float).reshape(pop, 2, nf)
-    mp, fl, hs = get("multi_peak_frac"), get("flight"), get("heel_share")
-    td = (get("touchdowns_r") + get("touchdowns_l")) / 2
-    counted = duration - settle
-    slow = np.clip((FORWARD - get("speed")) / FORWARD, 0.0, 1.0) * 2.0
-    walk = ((gait[:, 0] != "walk") * 3.0 + (1 - mp[:, 0]) + 5 * fl[:, 0]
-            + np.maximum(0.0, 0.2 - hs[:, 0]) / 0.2 + slow[:, 0])
-    run = ((gait[:, 1] != "run") * 3.0 + mp[:, 1] + slow[:, 1]
-           + np.abs(td[:, 1] / (counted * hip_frequency["run"]) - 1.0))
-    bad = np.isin(gait, ("fall", "diverged"))
-    walk = np.where(bad[:, 0], 10.0, walk)
-    run = np.where(bad[:, 1], 10.0, run)
-    pre = np.asarray(tension).reshape(pop, 2, nf, 4)[:, :, 0].max(axis=(1, 2))
-    f = (walk + run).mean(axis=1) + np.maximum(0.0, pre - 30.0) / 30.0
+    gait = np.asarray(out["gait"]).reshape(pop, len(presets), nf)
+    ten = np.asarray(tension, float).reshape(pop, len(presets), nf, -1)
+    f = np.zeros(pop)
+    for j, preset in enumerate(presets):
+        part = {k: np.asarray(v).reshape(pop, len(presets), nf)[:, j].ravel()
+                for k, v in out.items()}
+        m = margins(part, ten[:, j].reshape(pop * nf, -1), preset, hip_frequency[preset],
+                    counted)
+        total = sum(criteria.shortfall(c, m[c.key])
+                    for c in criteria.for_preset(preset, scan=True)).reshape(pop, nf)
+        bad = np.isin(gait[:, j], ("fall", "diverged"))
+        f += np.where(bad, FALL_PENALTY, total).mean(axis=1)
     return np.where(np.isfinite(f), f, np.inf)
 
 
@@ -208,11 +235,15 @@ class CalibrateConfig:
     check_frictions: int = 10
     seed: int = 0
     engine: str = "planar"
-    seeds: int = 1  # independent searches per reading (seed, seed + 1, ...), in one batch
+    seeds: int = 1  # independent searches per reading and mode (seed, seed + 1, ...), one batch
+    modes: tuple[str, ...] = tuple(MODES)  # what each search scores (MODES)
 
     def __post_init__(self):
         for r in self.readings:
             parse_reading(r)
+        if not self.modes or any(m not in MODES for m in self.modes):
+            raise params.ParamError(f"modes {list(self.modes)} not allowed; each one of "
+                                    + ", ".join(MODES))
         for name in ("generations", "popsize", "frictions", "check_frictions", "seeds"):
             if getattr(self, name) < 1:
                 raise params.ParamError(f"{name}={getattr(self, name)} must be a positive integer")
@@ -228,10 +259,9 @@ class CalibrateConfig:
 
     def to_dict(self) -> dict:
         fields = dataclasses.asdict(self)
-        if self.seeds == 1:  # a single search per reading: the record as before
-            del fields["seeds"]
-        return {**fields, "readings": list(self.readings),
-                "space": {n: dataclasses.asdict(u) for n, u in SPACE.items()}}
+        return {**fields, "readings": list(self.readings), "modes": list(self.modes),
+                "space": {n: dataclasses.asdict(u) for n, u in SPACE.items()},
+                "criteria": [c.key for c in criteria.CRITERIA]}
 
 
 def _groups(readings) -> dict[tuple[str, str], list[str]]:
@@ -248,27 +278,29 @@ def _hip_frequency() -> dict[str, float]:
 
 
 class _Reading:
-    """One reading's screening fitness as the batched driver serves it (`fitness.Rollouts`):
-    worlds(key, x) -> its candidates' worlds (both presets x the screening frictions; the key
-    is not used: the frictions are fixed), score(x, m) -> `score` of each candidate. Readings
-    of one static group share the group's rollouts, so a round of every reading of a group is
-    one batch of worlds."""
+    """One reading's screening fitness in one mode as the batched driver serves it
+    (`fitness.Rollouts`): worlds(key, x) -> its candidates' worlds (the mode's presets x the
+    screening frictions; the key is not used: the frictions are fixed), score(x, m) -> `score`
+    of each candidate. Readings of one static group share the group's rollouts, so a round of
+    every reading, mode and seed of a group is one batch of worlds."""
 
-    def __init__(self, reading: str, cfg: CalibrateConfig, scfg: sim.SimConfig, friction,
-                 hip_frequency):
-        self.reading, self.cfg, self.scfg = parse_reading(reading), cfg, scfg
+    def __init__(self, reading: str, mode: str, cfg: CalibrateConfig, scfg: sim.SimConfig,
+                 friction, hip_frequency):
+        self.reading, self.presets, self.cfg, self.scfg = (parse_reading(reading), MODES[mode],
+                                                           cfg, scfg)
         self.friction, self.hf = friction, hip_frequency
         self.many = fitness.rollouts_for(scfg)
 
     def worlds(self, key, x):
-        return designs(self.reading, to_unknowns(np.asarray(x)), self.friction)
+        return designs(self.reading, to_unknowns(np.asarray(x)), self.friction, self.presets)
 
     def score(self, x, m):
         out = {k: np.asarray(v) for k, v in m.items()}
         out["gait"] = metrics.classify(out, self.scfg.metric)
         tension = standing_tension(self.scfg.geometry, self.worlds(None, x))
-        return jnp.asarray(score(out, tension, len(x), self.cfg.frictions, self.hf,
-                                 self.cfg.duration, self.scfg.settle))
+        counted = self.cfg.duration - self.scfg.settle
+        return jnp.asarray(score(out, tension, len(x), self.cfg.frictions, self.hf, counted,
+                                 self.presets))
 
     def __call__(self, key, x):  # the same fitness, one request
         return self.many([optim.Request(self, key, x)])[0]
@@ -276,71 +308,80 @@ class _Reading:
 
 def search(cfg: CalibrateConfig, checkpoint=None,
            progress_fn: Callable[[int, dict], None] = lambda *a: None) -> pd.DataFrame:
-    """CMA-ES over SPACE for every reading and seed, all of them in one batch
-    (`optim.run_batch`): a generation of every reading of one static group (hip drive,
+    """CMA-ES over SPACE for every reading, mode and seed, all of them in one batch
+    (`optim.run_batch`): a generation of every search of one static group (hip drive,
     stiction law: one compiled rollout) is one batch of worlds.
 
-    Reading i with seed s runs `optim.cmaes_search` (no restarts, the strategy's own
-    termination) from `start_point()` with the key fold_in(PRNGKey(s), i), for
-    `cfg.generations` generations.
+    Reading i in mode j with seed s runs `optim.cmaes_search` (no restarts, the strategy's own
+    termination) from `start_point()` with the key fold_in(fold_in(PRNGKey(s), i), j) (mode
+    "both", j = 2: fold_in(PRNGKey(s), i) alone), for `cfg.generations` generations.
 
     Args:
       cfg: the run's configuration.
       checkpoint: an `experiments.checkpoint.Checkpoint`; each search's optimiser state is
         stored after every generation and a resumed run continues from it, bit for bit.
       progress_fn: called as each generation is finished by every search with (generation,
-        {reading: best score over its seeds}).
+        {reading: best score over its modes and seeds}).
 
     Returns:
-      One row per reading and seed: reading, its axes, seed, best score, generations,
-      evaluations, stop reason and the best unknowns (columns named as SPACE).
+      One row per reading, mode and seed: reading, its axes, mode, seed, best score,
+      generations, evaluations, stop reason and the best unknowns (columns named as SPACE).
     """
     friction = batches.sample_friction(jax.random.PRNGKey(cfg.seed + 1), cfg.frictions)
     bounds = search_bounds()
     hf = _hip_frequency()
-    sim_cfg = {g: sim.SimConfig.for_duration(cfg.duration, engine=cfg.engine,
-                                             geometry=geometry(dict(hip=g[0], stiction=g[1])))
-               for g in _groups(cfg.readings)}
+    sim_cfg = {g: screening_config(cfg, g) for g in _groups(cfg.readings)}
     dtype = jnp.float64 if jax.config.jax_enable_x64 else None
-    runs = [(r, sd) for sd in seeds_of(cfg) for r in cfg.readings]
-    best: dict[tuple[str, int], float] = {}
-    done: dict[tuple[str, int], int] = {}
+    runs = [(r, m, sd) for sd in seeds_of(cfg) for m in cfg.modes for r in cfg.readings]
+    best: dict[tuple[str, str, int], float] = {}
+    done: dict[tuple[str, str, int], int] = {}
     reported = [0]
 
-    def callback_of(r: str, sd: int):
+    def callback_of(run):
         def callback(state, record):
             if checkpoint is not None:
-                checkpoint.save(_part(r, sd, cfg), state_to_arrays(state))
-            best[r, sd], done[r, sd] = float(state.best_f), int(state.generation)
+                checkpoint.save(_part(*run), state_to_arrays(state))
+            best[run], done[run] = float(state.best_f), int(state.generation)
             gen = min(done.get(k, 0) for k in runs)
             if gen > reported[0]:
                 reported[0] = gen
-                progress_fn(gen, {q: min(v for (qq, _), v in best.items() if qq == q)
+                progress_fn(gen, {q: min(v for k, v in best.items() if k[0] == q)
                                   for q in cfg.readings if any(k[0] == q for k in best)})
         return callback
 
     searches = []
-    for r, sd in runs:
-        stored = checkpoint.load(_part(r, sd, cfg)) if checkpoint is not None else None
+    for run in runs:
+        r, mode, sd = run
+        stored = checkpoint.load(_part(*run)) if checkpoint is not None else None
         state = state_from_arrays(stored) if stored is not None else None
         if state is not None:
-            done[r, sd], best[r, sd] = int(state.generation), float(state.best_f)
+            done[run], best[run] = int(state.generation), float(state.best_f)
         d = parse_reading(r)
-        f = _Reading(r, cfg, sim_cfg[d["hip"], d["stiction"]], friction, hf)
+        f = _Reading(r, mode, cfg, sim_cfg[d["hip"], d["stiction"]], friction, hf)
+        key = jax.random.fold_in(jax.random.PRNGKey(sd), cfg.readings.index(r))
+        if mode != "both":
+            key = jax.random.fold_in(key, list(MODES).index(mode))
         searches.append(optim.cmaes_search(
             f, start_point(), cfg.sigma0, bounds, popsize=cfg.popsize,
-            generations=cfg.generations, key=jax.random.fold_in(jax.random.PRNGKey(sd),
-                                                                cfg.readings.index(r)),
-            callback=callback_of(r, sd), state=state, dtype=dtype))
+            generations=cfg.generations, key=key, callback=callback_of(run), state=state,
+            dtype=dtype))
     reported[0] = min((done.get(k, 0) for k in runs), default=0)
     results = optim.run_batch(searches)
     rows = []
-    for (r, sd), res in zip(runs, results):
+    for (r, mode, sd), res in zip(runs, results):
         u = to_unknowns(np.asarray(res.best_x))
-        rows.append({"reading": r, **parse_reading(r), "seed": sd, "score": float(res.best_f),
-                     "generations": res.generations, "evaluations": res.evaluations,
-                     "stop_reason": res.stop_reason, **{k: float(v) for k, v in u.items()}})
+        rows.append({"reading": r, **parse_reading(r), "mode": mode, "seed": sd,
+                     "score": float(res.best_f), "generations": res.generations,
+                     "evaluations": res.evaluations, "stop_reason": res.stop_reason,
+                     **{k: float(v) for k, v in u.items()}})
     return pd.DataFrame(rows)
+
+
+def screening_config(cfg: CalibrateConfig, group: tuple[str, str]) -> sim.SimConfig:
+    """The screening rollouts of one static group (hip drive, stiction law): `cfg.duration`
+    s with the gait-shape metrics every criterion needs (SCAN_METRIC)."""
+    return sim.SimConfig.for_duration(cfg.duration, engine=cfg.engine, metric=SCAN_METRIC,
+                                      geometry=geometry(dict(hip=group[0], stiction=group[1])))
 
 
 def seeds_of(cfg: CalibrateConfig) -> list[int]:
@@ -348,27 +389,30 @@ def seeds_of(cfg: CalibrateConfig) -> list[int]:
     return [cfg.seed + i for i in range(cfg.seeds)]
 
 
-def _part(reading: str, seed: int, cfg: CalibrateConfig) -> str:
-    """The checkpoint part of one reading's search (and seed, of several)."""
-    name = "state_" + reading.replace("/", "-")
-    return name if cfg.seeds == 1 else f"{name}.seed{seed}"
+def _part(reading: str, mode: str, seed: int) -> str:
+    """The checkpoint part of one search: reading, mode and seed."""
+    return f"state_{reading.replace('/', '-')}.{mode}.seed{seed}"
 
 
 def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConfig,
-          base: model.Geometry = BASE, label: str | None = None) -> pd.DataFrame:
-    """The paper's criteria for both presets under one reading, on `check_frictions` samples of
-    PRNGKey(0) (the paper's ten), `check_duration` s each.
+          base: model.Geometry = BASE, label: str | None = None,
+          mode: str = "") -> pd.DataFrame:
+    """Every criterion (`analysis.criteria`) of both presets under one reading, on the
+    trace-based features (`analysis.features`) of `check_frictions` samples of PRNGKey(0) (the
+    paper's ten), `check_duration` s each. Both presets are checked whatever mode found the
+    unknowns: a walk-only search's unknowns show what they do to the run.
 
     Args:
       reading: a reading name (`reading_names`).
       unknowns: SPACE values, or None for the geometry's own (no "U." keys: `base` as it is).
       base: the geometry the reading modifies (BASE; `model.Geometry()` for the default R6).
       label: the name of the row (default the reading).
+      mode: the mode of the search that found `unknowns` ("" for none).
 
     Returns:
-      Tidy table, one row per (preset, friction sample, criterion): reading, preset, sample,
-      gait (class), criterion, feature, value, op, threshold, passed; plus a criterion
-      "class" (the preset's own gait) per sample.
+      Tidy table, one row per (preset, friction sample, criterion): reading, mode, preset,
+      sample, gait (class), speed (m/s), criterion, source, statement, feature, value, op,
+      threshold, unit, margin (signed, in unit), passed.
     """
     r = parse_reading(reading)
     geom = geometry(r, base)
@@ -383,111 +427,130 @@ def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConf
     trs = sim.trace_batch(c, batch)
     hf = _hip_frequency()
     tension = standing_tension(geom, batch)
-    rows = []
+    knee = geom.knee_range if unknowns is None else (
+        unknowns.get("knee_lo", geom.knee_range[0]), geom.knee_range[1])
+    ankle = geom.ankle_range if unknowns is None else (
+        unknowns.get("ankle_lo", geom.ankle_range[0]), unknowns.get("ankle_hi", geom.ankle_range[1]))
+    parts = []
     nf = cfg.check_frictions
     for i, tr in enumerate(trs):
         preset, sample = PRESETS[i // nf], i % nf
-        base_row = {"reading": label or reading, "preset": preset, "sample": sample,
-                    "gait": str(out["gait"][i])}
-        rows.append({**base_row, "criterion": f"classified {preset}", "feature": "gait",
-                     "value": float(out["gait"][i] == preset), "op": "==", "threshold": 1.0,
-                     "passed": bool(out["gait"][i] == preset)})
         feats = features.features(tr, hip_frequency=hf[preset], settle=c.settle,
-                                  standing=np.tile(tension[i], 2),
-                                  knee_range=(geom.knee_range if unknowns is None else
-                                              (unknowns.get("knee_lo", geom.knee_range[0]),
-                                               geom.knee_range[1])),
-                                  ankle_range=(geom.ankle_range if unknowns is None else
-                                               (unknowns.get("ankle_lo", geom.ankle_range[0]),
-                                                unknowns.get("ankle_hi", geom.ankle_range[1]))))
-        table = features.checks(feats, preset)
-        for rec in table.to_dict("records"):
-            rows.append({**base_row, **rec})
-        v = float(out["speed"][i])
-        rows.append({**base_row, "criterion": f"forward (speed >= {FORWARD:g} m/s)",
-                     "feature": "speed", "value": v, "op": ">=", "threshold": FORWARD,
-                     "passed": v >= FORWARD})
-    return pd.DataFrame(rows)
+                                  standing=np.tile(tension[i], 2), knee_range=knee,
+                                  ankle_range=ankle)
+        feats["speed"] = float(out["speed"][i])
+        t = criteria.table(feats, preset, str(out["gait"][i]))
+        t.insert(0, "speed", float(out["speed"][i]))
+        t.insert(0, "gait", str(out["gait"][i]))
+        t.insert(0, "sample", sample)
+        t.insert(0, "preset", preset)
+        t.insert(0, "mode", mode)
+        t.insert(0, "reading", label or reading)
+        parts.append(t)
+    return pd.concat(parts, ignore_index=True)
 
 
 def summarise(checks: pd.DataFrame) -> pd.DataFrame:
-    """Per reading and preset: criteria met on every sample and each criterion's share of samples
-    met (wide, one row per reading and preset), best reading first: readings whose presets keep
-    their own gait class on every sample ahead of those that do not, then by the criteria met on
+    """Per reading, mode and preset: the paper's criteria met on every sample (paper_met of
+    paper_criteria), the project's plausibility limits likewise (project_met of
+    project_criteria), the mean speed, and each criterion's share of samples met (wide, one
+    column per criterion key). Best first: searches whose unknowns keep both presets in their
+    own class on every sample ahead of those that do not, then by the paper's criteria met on
     both presets together (ties keep the search's order)."""
-    c = checks
-    share = (c.groupby(["reading", "preset", "criterion"], sort=False)["passed"].mean()
+    keys = ["reading", "mode", "preset"]
+    share = (checks.groupby([*keys, "criterion"], sort=False)["passed"].mean()
              .unstack("criterion"))
-    speed = (checks[checks["feature"] == "speed"].groupby(["reading", "preset"], sort=False)
-             ["value"].mean().rename("speed_mean"))
+    source = checks.drop_duplicates("criterion").set_index("criterion")["source"]
     out = share.copy()
-    out.insert(0, "criteria_met", (share == 1.0).sum(axis=1))
-    out.insert(1, "criteria", share.notna().sum(axis=1))
+    for i, src in enumerate(criteria.SOURCES):
+        cols = [c for c in share.columns if source[c] == src]
+        out.insert(2 * i, f"{src}_met", (share[cols] == 1.0).sum(axis=1))
+        out.insert(2 * i + 1, f"{src}_criteria", share[cols].notna().sum(axis=1))
+    speed = checks.groupby(keys, sort=False)["speed"].mean().rename("speed_mean")
     out = out.join(speed).reset_index()
-    own = out.apply(lambda r: r.get(f"classified {r['preset']}", math.nan), axis=1)
-    both = (own == 1.0).groupby(out["reading"], sort=False).all()
-    total = out.groupby("reading", sort=False)["criteria_met"].sum()
+    own = out.apply(lambda r: r.get(f"{r['preset']}.class", math.nan), axis=1)
+    unit = out["reading"] + "|" + out["mode"]
+    both = (own == 1.0).groupby(unit, sort=False).all()
+    total = out.groupby(unit, sort=False)["paper_met"].sum()
     order = pd.DataFrame({"both": both, "total": total}).sort_values(
         ["both", "total"], ascending=False, kind="stable")
-    out["both_classes"] = out["reading"].map(both)
+    out["both_classes"] = unit.map(both)
     rank = {r: i for i, r in enumerate(order.index)}
-    out = out.sort_values(["reading", "preset"], key=lambda c: c.map(rank) if c.name == "reading"
-                          else c, kind="stable")
-    return out.reset_index(drop=True)
+    out = out.assign(_rank=unit.map(rank)).sort_values(["_rank", "preset"], kind="stable")
+    return out.drop(columns="_rank").reset_index(drop=True)
 
 
-def conflicts(summary: pd.DataFrame) -> pd.DataFrame:
-    """Which of the paper's criteria no reading meets together.
+def margin_table(checks: pd.DataFrame) -> pd.DataFrame:
+    """Tidy: per reading, mode, preset and criterion, the signed margin's minimum and median
+    over the samples (in the criterion's unit) and the share of samples met."""
+    keys = ["reading", "mode", "preset", "criterion", "source", "unit"]
+    g = checks.groupby(keys, sort=False)
+    return pd.DataFrame({"margin_min": g["margin"].min(), "margin_median": g["margin"].median(),
+                         "share_met": g["passed"].mean()}).reset_index()
 
-    A criterion is met by a reading when it holds on every sample of its preset (share 1 in
-    `summarise`'s table). For each pair of criteria (of either preset, named "preset:
-    criterion"), the readings meeting each and both; a pair that readings meet apart but none
-    together is a conflict under the readings checked, a criterion no reading meets is unmet.
+
+def together(summary: pd.DataFrame, budget: str) -> pd.DataFrame:
+    """Which pairs of the paper's criteria the searches' bests meet together.
+
+    A search's best meets a criterion when it holds on every checked sample of its preset
+    (share 1 in `summarise`'s table); the units counted are the (reading, mode) rows. For each
+    pair of the paper's criteria, the units meeting each and both. A pair met apart but never
+    together is reported as "not found together at <budget>" (`budget`: the candidates per
+    search and the seeds, e.g. "72 candidates x 1 seed"), not as a conflict: a conflict needs the front of
+    the two margins at a converged budget, which this table is not.
 
     Returns:
-      one row per pair (a, b), a before b in the summary's column order: a, b, met_a, met_b,
-      met_both (readings), conflict (met_a > 0, met_b > 0, met_both == 0), sorted conflicts
-      first, then by met_both.
+      one row per pair (a, b): a, b, met_a, met_b, met_both (units), finding, sorted with
+      the pairs not found together first.
     """
-    skip = {"reading", "preset", "criteria_met", "criteria", "speed_mean", "both_classes"}
-    cols = [c for c in summary.columns if c not in skip]
-    met = {}
+    met: dict[str, pd.Series] = {}
+    units = summary["reading"] + "|" + summary["mode"]
     for preset in PRESETS:
-        part = summary[summary["preset"] == preset].set_index("reading")
-        for c in cols:
-            if part[c].notna().any():
-                met[f"{preset}: {c}"] = part[c] == 1.0
-    names = list(met)
+        part = summary[summary["preset"] == preset].set_index(units[summary["preset"] == preset])
+        for c in criteria.for_preset(preset, source="paper"):
+            if c.key in part and part[c.key].notna().any():
+                met[c.key] = part[c.key] == 1.0
     frame = pd.DataFrame(met).fillna(False).astype(bool)
-    rows = []
+    names, rows = list(met), []
     for i, a in enumerate(names):
         for b in names[i + 1:]:
             na, nb = int(frame[a].sum()), int(frame[b].sum())
             both = int((frame[a] & frame[b]).sum())
+            if both:
+                finding = "met together"
+            elif na and nb:
+                finding = f"not found together at {budget}"
+            else:
+                finding = "one of them never met"
             rows.append({"a": a, "b": b, "met_a": na, "met_b": nb, "met_both": both,
-                         "conflict": na > 0 and nb > 0 and both == 0})
-    out = pd.DataFrame(rows, columns=["a", "b", "met_a", "met_b", "met_both", "conflict"])
-    return out.sort_values(["conflict", "met_both"], ascending=[False, True],
-                           kind="stable").reset_index(drop=True)
+                         "finding": finding})
+    out = pd.DataFrame(rows, columns=["a", "b", "met_a", "met_b", "met_both", "finding"])
+    first = out["finding"].str.startswith("not found")
+    return out.assign(_f=~first).sort_values(["_f", "met_both"], kind="stable").drop(
+        columns="_f").reset_index(drop=True)
 
 
 def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
         progress_fn: Callable[[int, dict], None] = lambda *a: None,
         check_fn: Callable[[str], None] = lambda *a: None) -> dict[str, pd.DataFrame]:
-    """The whole identification: `search`, then `check` of every reading's best and of the
-    model's default reading (R6, `model.Geometry()`, unknowns as they are), written under `out`:
+    """The whole identification: `search`, then `check` of every reading and mode's best seed
+    and of the model's default reading (R6, `model.Geometry()`, unknowns as they are), written
+    under `out`:
 
-      search.parquet/.csv   one row per reading and seed: score, generations, evaluations,
-                        stop reason, best unknowns (SPACE units); the checks take each
-                        reading's best seed
-      checks.parquet/.csv   tidy: reading, preset, sample, gait, criterion, feature, value, passed
-      summary.parquet/.csv  per reading and preset: criteria met on every sample and each
-                        criterion's share of samples (`summarise`), best first
-      conflicts.csv     pairs of criteria no reading meets together (`conflicts`)
+      search.parquet/.csv   one row per reading, mode and seed: score, generations,
+                        evaluations, stop reason, best unknowns (SPACE units)
+      checks.parquet/.csv   tidy: reading, mode, preset, sample, gait, speed, criterion,
+                        source, statement, feature, value, op, threshold, unit, margin, passed
+      summary.parquet/.csv  per reading, mode and preset: criteria met on every sample and
+                        each criterion's share of samples (`summarise`), best first
+      margins.parquet/.csv  per reading, mode, preset and criterion: the margin's minimum and
+                        median over the samples (`margin_table`)
+      together.csv      pairs of the paper's criteria met together or not (`together`)
+      criteria.csv      the criteria: statement, feature, bound, unit, source
       config.json       the config and the space
-      criteria.png      the best readings' criteria as a heat map (`viz.calibration`)
+      criteria.png      the best searches' criteria as a heat map (`viz.calibration`)
 
-    A checkpoint in out/checkpoint holds each reading's optimiser state after every generation
+    A checkpoint in out/checkpoint holds each search's optimiser state after every generation
     (`experiments.checkpoint` rules; removed when the outputs are written).
     """
     import pathlib
@@ -504,15 +567,19 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
     check_fn("R6")
     parts.append(check("servo/force/muscle/all/run", None, cfg, base=model.Geometry(),
                        label="R6 (model default)"))
-    for rec in table.drop_duplicates("reading").to_dict("records"):  # each reading's best seed
-        check_fn(rec["reading"])
-        parts.append(check(rec["reading"], {k: rec[k] for k in SPACE}, cfg))
+    for rec in table.drop_duplicates(["reading", "mode"]).to_dict("records"):  # best seed
+        check_fn(f"{rec['reading']} {rec['mode']}")
+        parts.append(check(rec["reading"], {k: rec[k] for k in SPACE}, cfg, mode=rec["mode"]))
     checks = pd.concat(parts, ignore_index=True)
     summary = summarise(checks)
     io.write_table(table, out / "search")
     io.write_table(checks, out / "checks")
     io.write_table(summary, out / "summary")
-    io.atomic_write_text(out / "conflicts.csv", conflicts(summary).to_csv(index=False))
+    io.write_table(margin_table(checks), out / "margins")
+    budget = (f"{cfg.generations * cfg.popsize} candidates x {cfg.seeds} "
+              f"seed{'s' if cfg.seeds > 1 else ''}")
+    io.atomic_write_text(out / "together.csv", together(summary, budget).to_csv(index=False))
+    io.atomic_write_text(out / "criteria.csv", criteria.reference().to_csv(index=False))
     io.write_json(out / "config.json", {**cfg.to_dict(), **cli.environment()})
     criteria_map(summary, out / "criteria.png")
     ck.finish()

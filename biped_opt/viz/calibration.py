@@ -9,28 +9,31 @@ from biped_opt.viz.style import figure, require, save, styled
 
 @styled
 def criteria_map(summary: pd.DataFrame, path, top: int = 12):
-    """Share of friction samples meeting each criterion (columns; walk's then run's) for the
-    `top` readings of `experiments.calibrate.summarise` (rows, best first), as a heat map.
+    """Share of friction samples meeting each criterion (columns; walk's then run's, the
+    project's plausibility limits marked "(project)") for the `top` searches (reading and
+    mode) of `experiments.calibrate.summarise` (rows, best first), as a heat map.
 
     Args:
         summary: the identification's summary table (one row per reading and preset).
         path: PNG path.
         top: readings shown.
     """
-    require(summary, ["reading", "preset", "criteria_met"], "the calibration summary")
-    readings = list(dict.fromkeys(summary["reading"]))[:top]
+    from biped_opt.analysis import criteria
+
+    require(summary, ["reading", "mode", "preset", "paper_met"], "the calibration summary")
+    unit = summary["reading"] + "|" + summary["mode"]
+    units = list(dict.fromkeys(unit))[:top]
     cols, labels = [], []
-    skip = {"reading", "preset", "criteria_met", "criteria", "speed_mean", "both_classes"}
-    for preset in ("walk", "run"):
-        part = summary[summary["preset"] == preset]
-        for c in part.columns:
-            if c not in skip and part[c].notna().any():
-                cols.append((preset, c))
-                labels.append(f"{preset}: {c}")
-    grid = np.full((len(readings), len(cols)), np.nan)
-    for i, r in enumerate(readings):
+    for c in criteria.CRITERIA:
+        part = summary[summary["preset"] == c.preset]
+        if c.key in part and part[c.key].notna().any():
+            cols.append((c.preset, c.key))
+            labels.append(c.key + (" (project)" if c.source == "project" else ""))
+    grid = np.full((len(units), len(cols)), np.nan)
+    readings = [u.replace("|", " ") if not u.endswith("|") else u[:-1] for u in units]
+    for i, r in enumerate(units):
         for j, (preset, c) in enumerate(cols):
-            row = summary[(summary["reading"] == r) & (summary["preset"] == preset)]
+            row = summary[(unit == r) & (summary["preset"] == preset)]
             if len(row):
                 grid[i, j] = float(row[c].iloc[0])
     fig = figure((0.42 * len(cols) + 4.0, 0.34 * len(readings) + 2.6))
@@ -44,7 +47,8 @@ def criteria_map(summary: pd.DataFrame, path, top: int = 12):
             if np.isfinite(grid[i, j]):
                 ax.text(j, i, f"{grid[i, j]:.2g}", ha="center", va="center", fontsize=5.5,
                         color="black" if grid[i, j] > 0.5 else "white")
-    ax.set_title("Paper's criteria met, share of friction samples (rows: readings, best first)",
+    ax.set_title("Criteria met, share of friction samples (rows: reading and search mode, best "
+                 "first)",
                  fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.025, pad=0.01, label="share of samples")
     return save(fig, path)
