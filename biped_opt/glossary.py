@@ -7,6 +7,7 @@ still says what its numbers are. Parameter columns take their units from `params
 from __future__ import annotations
 
 from biped_opt import params
+from biped_opt.analysis import criteria as _criteria
 
 # name -> (unit, description). "-" is dimensionless; "bool" a flag; "count" a number of events.
 METRICS: dict[str, tuple[str, str]] = {
@@ -332,53 +333,57 @@ TABLES: dict[str, tuple[str, str]] = {
     "string_ref_ankle": ("deg", "calibrate: ankle angle of that pose"),
     "sample": ("-", "calibrate checks: index of the friction sample (of PRNGKey(0), the "
                     "paper's ten)"),
-    "criterion": ("text", "calibrate checks: the criterion's name (the summary's columns)"),
+    "criterion": ("text", "calibrate checks: the criterion's key, preset.name "
+                          "(`analysis.criteria`; the summary's columns)"),
     "feature": ("text", "calibrate checks: the `analysis.features` key it tests"),
-    "op": ("text", "calibrate checks: the comparison of value with threshold (==, >, >=, <=, "
-                   "within 0.1 of)"),
+    "op": ("text", "calibrate checks: the comparison of value with threshold (>, >=, <=, "
+                   "within d of)"),
     "threshold": ("-", "calibrate checks: the criterion's threshold, in the feature's unit"),
     "passed": ("bool", "calibrate checks: the criterion holds on this sample"),
-    "criteria_met": ("count", "calibrate summary: criteria that hold on every sample of the "
-                              "preset"),
-    "criteria": ("count", "calibrate summary: criteria checked for the preset"),
+    "mode": ("text", "calibrate: what the search scored: walk (the walk preset's criteria), "
+                     "run, or both presets together (empty for R6)"),
+    "statement": ("text", "calibrate criteria: the paper's words the criterion encodes "
+                          "(source paper), or the project's reason (source project)"),
+    "unit": ("text", "calibrate checks and margins: the unit of value, threshold and margin "
+                     "(empty for a share or a count)"),
+    "margin": ("-", "calibrate checks: the signed margin of value against the threshold, in "
+                    "the criterion's unit: >= 0 (> 0 for a strict bound) when the statement "
+                    "holds (`analysis.criteria.margin`)"),
+    "margin_min": ("-", "calibrate margins: the smallest margin over the checked samples, in "
+                        "the criterion's unit"),
+    "margin_median": ("-", "calibrate margins: the median margin over the checked samples"),
+    "share_met": ("-", "calibrate margins: share of the checked samples meeting the criterion"),
+    "paper_met": ("count", "calibrate summary: the paper's criteria of the preset that hold on "
+                           "every sample"),
+    "paper_criteria": ("count", "calibrate summary: the paper's criteria checked for the "
+                                "preset"),
+    "project_met": ("count", "calibrate summary: the project's plausibility limits of the "
+                             "preset that hold on every sample"),
+    "project_criteria": ("count", "calibrate summary: the project's plausibility limits "
+                                  "checked for the preset"),
     "both_classes": ("bool", "calibrate summary: under this reading both presets keep their "
                              "own class on every sample"),
-    "classified walk": ("-", _CRITERION + "the walk preset is classified walk"),
-    "classified run": ("-", _CRITERION + "the run preset is classified run"),
-    "double support": ("-", _CRITERION + "walk: double_support above the metrics' "
-                                         "double-support threshold"),
-    "zero flight": ("-", _CRITERION + "walk: flight is 0"),
-    ">= 2 GRF humps every stance": ("-", _CRITERION + "walk: every stance has two or more "
-                                                      "vertical-force humps"),
-    "heel share": ("-", _CRITERION + "walk: heel_share >= 0.2"),
-    "ankle near flat at every touchdown (deg)": ("-", _CRITERION + "walk: the ankle within "
-                                                                   "15 deg of flat at every "
-                                                                   "touchdown"),
-    "ankle never on a stop": ("-", _CRITERION + "walk: the ankle never on a stop in stance"),
-    "knee flexes in early stance (deg, every stance)": ("-", _CRITERION + "walk: >= 5 deg of "
-                                                        "knee flexion in the first 30 % of "
-                                                        "every stance"),
-    "... then extends (deg, every stance)": ("-", _CRITERION + "walk: >= 2 deg of knee "
-                                                  "extension after it, every stance"),
-    "forward (speed >= 0.1 m/s)": ("-", _CRITERION + "speed >= 0.1 m/s"),
-    "single-humped stances": ("-", _CRITERION + "run: no stance has more than one "
-                                                "vertical-force hump"),
-    "one touchdown per leg per hip period": ("-", _CRITERION + "run: touchdowns per leg per "
-                                                  "hip period within 0.1 of 1"),
-    "every spring slack in part of each swing": ("-", _CRITERION + "run: every spring slack "
-                                                      "for part of every swing"),
-    "static pre-tension (N)": ("-", _CRITERION + "run: every spring's static tension at the "
-                                    "standing pose <= 30 N"),
-    "a": ("text", "calibrate conflicts: the first criterion of the pair, as preset: criterion"),
-    "b": ("text", "calibrate conflicts: the second criterion"),
-    "met_a": ("count", "calibrate conflicts: readings meeting a on every sample"),
-    "met_b": ("count", "calibrate conflicts: readings meeting b on every sample"),
-    "met_both": ("count", "calibrate conflicts: readings meeting both"),
-    "conflict": ("bool", "calibrate conflicts: met_a > 0, met_b > 0 and met_both = 0"),
+    **{c.key: ("-", _CRITERION + f"{c.key} ({c.source}): {c.statement}")
+       for c in _criteria.CRITERIA},
+    "a": ("text", "calibrate together: the first criterion of the pair (a criterion key)"),
+    "b": ("text", "calibrate together: the second criterion"),
+    "met_a": ("count", "calibrate together: searches (reading and mode) whose best meets a on "
+                       "every sample"),
+    "met_b": ("count", "calibrate together: searches whose best meets b on every sample"),
+    "met_both": ("count", "calibrate together: searches whose best meets both"),
+    "finding": ("text", "calibrate together: met together, not found together at the budget "
+                        "(candidates x seeds per search; not a proven conflict), or one of "
+                        "them never met"),
+    "scale": ("-", "calibrate criteria: the shortfall, in the criterion's unit, that counts "
+                   "one unit of the screening score (`analysis.criteria.shortfall`)"),
+    "scan": ("bool", "calibrate criteria: the in-scan metrics carry the feature (it is in the "
+                     "screening score)"),
 }
 # What a name of METRICS, OTHER or TABLES means in one table where it is not the usual
 # quantity (appended to its meaning).
 ELSEWHERE: dict[str, str] = {
+    "source": "calibrate (checks, margins, criteria): paper (a statement of the paper) or "
+              "project (a plausibility limit of this project, not the paper's)",
     "knee_lo": _SHAPE + "knee flexion at liftoff, deg, mean over the counted stances (per leg, "
                         "then over legs)",
     "fell": "robustness (table): the count of samples that fell or diverged",

@@ -71,3 +71,11 @@ def test_every_criterion_names_a_known_feature_and_the_project_limits_are_labell
     assert len(ref) == len(criteria.CRITERIA) and set(ref["source"]) == {"paper", "project"}
     with pytest.raises(ValueError, match="allowed: walk, run"):
         criteria.for_preset("hop")
+
+
+def test_docs_list_every_criterion():
+    import pathlib
+
+    page = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "calibration.md").read_text()
+    for c in criteria.CRITERIA:
+        assert f"| `{c.key}` | {c.source} |" in page, c.key

@@ -34,7 +34,7 @@ def documented() -> set[str]:
 def test_committed_tables_are_found():
     cols = committed_columns()
     # The study tables, the Pareto map, the searches and the calibration are all read.
-    assert {"speed", "gait_majority", "member", "best_fitness", "criteria_met"} <= set(cols)
+    assert {"speed", "gait_majority", "member", "best_fitness", "paper_met"} <= set(cols)
     assert len(cols) > 200
 
 

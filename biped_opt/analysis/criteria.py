@@ -89,8 +89,8 @@ CRITERIA: tuple[Criterion, ...] = (
     # --- the walk -------------------------------------------------------------------------------
     Criterion(_W + "class", "With S_walk and C_walk the model exhibits a stable walking gait",
               "is_walk", ">=", 1.0, "", 1 / 3),
-    Criterion(_W + "forward", "Fig. 7: the walk goes forward at 0.2-0.5 m/s over its hip range "
-              "(at least 0.1 m/s here)", "speed", ">=", 0.1, "m/s", 0.05),
+    Criterion(_W + "forward", "Fig. 7: forward velocity of walking behavior (the walk goes "
+              "forward; at least 0.1 m/s here)", "speed", ">=", 0.1, "m/s", 0.05),
     Criterion(_W + "double_support", "a walk: both feet on the ground for part of each step",
               "double_support", ">", 0.02, "", 0.02),
     Criterion(_W + "zero_flight", "a walk: never both feet off the ground", "flight", "<=", 0.0,
@@ -101,8 +101,8 @@ CRITERIA: tuple[Criterion, ...] = (
     Criterion(_W + "heel_share", "the ankle joint extends toward the swing phase resulting in "
               "heel up (a heel-to-toe stance: the heel carries at least 0.2 of the load)",
               "heel_share", ">=", 0.2, "", 0.2),
-    Criterion(_W + "ankle_flat_td", "Fig. 4-5: the foot lands near flat (|ankle| within 15 deg at "
-              "every touchdown)", "ankle_td_dev_max", "<=", 15.0, "deg", 15.0),
+    Criterion(_W + "ankle_flat_td", "Fig. 4-5: the foot lands near flat (the ankle within 15 deg "
+              "of flat at every touchdown)", "ankle_td_dev_max", "<=", 15.0, "deg", 15.0),
     Criterion(_W + "ankle_free", "Fig. 4-5: the ankle moves freely, never on a joint stop",
               "ankle_stop_frac", "<=", 0.0, "", 0.05),
     Criterion(_W + "knee_early_flex", "the knee joint starts slightly flexing at the beginning of "
@@ -124,8 +124,8 @@ CRITERIA: tuple[Criterion, ...] = (
     # --- the run --------------------------------------------------------------------------------
     Criterion(_R + "class", "With S_run and C_run the behavior of this model is changed into a "
               "running gait", "is_run", ">=", 1.0, "", 1 / 3),
-    Criterion(_R + "forward", "Fig. 7: the run goes forward at 0.5-0.9 m/s over its hip range "
-              "(at least 0.1 m/s here)", "speed", ">=", 0.1, "m/s", 0.05),
+    Criterion(_R + "forward", "Fig. 7: forward velocity of running behavior (the run goes "
+              "forward; at least 0.1 m/s here)", "speed", ">=", 0.1, "m/s", 0.05),
     Criterion(_R + "flight", "a running gait with clear flight phases (over 2 % of the time)",
               "flight", ">", 0.02, "", 0.05),
     Criterion(_R + "single_hump", "there is a large bell curve in running (one GRF hump, every "

@@ -411,8 +411,8 @@ def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConf
 
     Returns:
       Tidy table, one row per (preset, friction sample, criterion): reading, mode, preset,
-      sample, gait (class), speed (m/s), criterion, source, statement, feature, value, op,
-      threshold, unit, margin (signed, in unit), passed.
+      sample, gait (class), speed (m/s), criterion, source, feature, value, op, threshold,
+      unit, margin (signed, in unit), passed (the statements: `criteria.reference`).
     """
     r = parse_reading(reading)
     geom = geometry(r, base)
@@ -439,7 +439,7 @@ def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConf
                                   standing=np.tile(tension[i], 2), knee_range=knee,
                                   ankle_range=ankle)
         feats["speed"] = float(out["speed"][i])
-        t = criteria.table(feats, preset, str(out["gait"][i]))
+        t = criteria.table(feats, preset, str(out["gait"][i])).drop(columns="statement")
         t.insert(0, "speed", float(out["speed"][i]))
         t.insert(0, "gait", str(out["gait"][i]))
         t.insert(0, "sample", sample)
@@ -540,7 +540,7 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
       search.parquet/.csv   one row per reading, mode and seed: score, generations,
                         evaluations, stop reason, best unknowns (SPACE units)
       checks.parquet/.csv   tidy: reading, mode, preset, sample, gait, speed, criterion,
-                        source, statement, feature, value, op, threshold, unit, margin, passed
+                        source, feature, value, op, threshold, unit, margin, passed
       summary.parquet/.csv  per reading, mode and preset: criteria met on every sample and
                         each criterion's share of samples (`summarise`), best first
       margins.parquet/.csv  per reading, mode, preset and criterion: the margin's minimum and
