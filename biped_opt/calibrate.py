@@ -114,8 +114,8 @@ def main(argv=None) -> int:
                       check_fn=lambda r: bar.set_description(f"check {r}"))
         bar.close()
         s = res["summary"]
-        cols = ["reading", "mode", "preset", "paper_met", "paper_criteria", "project_met",
-                "project_criteria", "speed_mean"]
+        cols = ["reading", "mode", "budget", "preset", "paper_met", "paper_criteria",
+                "project_met", "project_criteria", "speed_mean"]
         print(s[cols].head(12).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
         print(f"{len(cfg.readings)} readings x {len(cfg.modes)} modes x {cfg.seeds} seeds in "
               "one batch, "

@@ -342,6 +342,9 @@ TABLES: dict[str, tuple[str, str]] = {
     "passed": ("bool", "calibrate checks: the criterion holds on this sample"),
     "mode": ("text", "calibrate: what the search scored: walk (the walk preset's criteria), "
                      "run, or both presets together (empty for R6)"),
+    "budget": ("text", "calibrate: half (the search's best after half its generations) or "
+                       "full (after all of them; empty for R6): whether the answer moves when "
+                       "the budget doubles"),
     "statement": ("text", "calibrate criteria: the paper's words the criterion encodes "
                           "(source paper), or the project's reason (source project)"),
     "unit": ("text", "calibrate checks and margins: the unit of value, threshold and margin "

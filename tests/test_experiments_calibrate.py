@@ -148,7 +148,8 @@ def _checks(rows):
     import pandas as pd
     out = []
     for reading, preset, crit, passed in rows:
-        out.append({"reading": reading, "mode": "both", "preset": preset, "sample": 0,
+        out.append({"reading": reading, "mode": "both", "budget": "full", "preset": preset,
+                    "sample": 0,
                     "gait": preset, "speed": 0.5, "criterion": crit,
                     "source": "project" if crit.endswith("pretension") else "paper",
                     "feature": crit, "value": float(passed), "op": ">=", "threshold": 1.0,
@@ -235,14 +236,25 @@ def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp
     two_cfg = cal.CalibrateConfig(**small, seeds=2)
     seen = []
     two = cal.search(two_cfg, progress_fn=lambda gen, best: seen.append((gen, sorted(best))))
-    assert len(two) == 8 and sorted(two["seed"].unique()) == [0, 1]
+    assert len(two) == 16 and sorted(two["seed"].unique()) == [0, 1]
     assert sorted(two["mode"].unique()) == ["both", "walk"]
     assert two[two["seed"] == 0].reset_index(drop=True).equals(one)
     assert np.isfinite(two["score"]).all() and (two["score"] > 0).all()
+    # Each search at half its budget (1 generation) and at the full one: never worse at full.
+    half, full = (two[two["budget"] == b].reset_index(drop=True) for b in ("half", "full"))
+    assert (half["generations"] == 1).all() and (full["score"] <= half["score"]).all()
     assert [g for g, _ in seen] == [1, 2] and seen[-1][1] == sorted(readings)
-    assert (two["evaluations"] == 8).all() and (two["generations"] == 2).all()
+    assert (full["evaluations"] == 8).all() and (full["generations"] == 2).all()
     cut_cfg = cal.CalibrateConfig(**{**small, "generations": 1}, seeds=2)
     ck = Checkpoint(tmp_path / "ck", two_cfg.to_dict())
     cal.search(cut_cfg, ck)
-    resumed = cal.search(two_cfg, Checkpoint(tmp_path / "ck", two_cfg.to_dict(), resume=True))
+    ck2 = Checkpoint(tmp_path / "ck", two_cfg.to_dict(), resume=True)
+    resumed = cal.search(two_cfg, ck2)
     assert resumed.equals(two)
+    # The anytime curve survives the interruption: both generations of every search, the best
+    # never worse, ending at the search's best.
+    curve = cal.anytime(two_cfg, ck2)
+    assert len(curve) == 8 * 2 and (curve.groupby(["reading", "mode", "seed"])["score"]
+                                    .apply(lambda f: (np.diff(f) <= 0).all())).all()
+    last = curve[curve["generation"] == 2].reset_index(drop=True)
+    np.testing.assert_array_equal(last["score"], full["score"])

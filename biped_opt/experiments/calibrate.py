@@ -324,8 +324,9 @@ def search(cfg: CalibrateConfig, checkpoint=None,
         {reading: best score over its modes and seeds}).
 
     Returns:
-      One row per reading, mode and seed: reading, its axes, mode, seed, best score,
-      generations, evaluations, stop reason and the best unknowns (columns named as SPACE).
+      Two rows per reading, mode and seed, at budget "half" (the best after half the
+      generations) and "full": reading, its axes, mode, seed, budget, best score, generations,
+      evaluations, stop reason and the best unknowns (columns named as SPACE).
     """
     friction = batches.sample_friction(jax.random.PRNGKey(cfg.seed + 1), cfg.frictions)
     bounds = search_bounds()
@@ -335,12 +336,21 @@ def search(cfg: CalibrateConfig, checkpoint=None,
     runs = [(r, m, sd) for sd in seeds_of(cfg) for m in cfg.modes for r in cfg.readings]
     best: dict[tuple[str, str, int], float] = {}
     done: dict[tuple[str, str, int], int] = {}
+    # Per search: the best score after each generation and the best point at half the
+    # generations (the half budget), kept in the checkpoint beside the optimiser's state.
+    trail: dict[tuple[str, str, int], dict] = {}
+    half = max(1, cfg.generations // 2)
     reported = [0]
 
     def callback_of(run):
         def callback(state, record):
+            t = trail[run]
+            t["best_f"] = np.append(t["best_f"], float(state.best_f))
+            if int(state.generation) == half:
+                t["half_x"] = np.asarray(state.best_x, float)
             if checkpoint is not None:
                 checkpoint.save(_part(*run), state_to_arrays(state))
+                checkpoint.save(_part(*run) + ".trail", t)
             best[run], done[run] = float(state.best_f), int(state.generation)
             gen = min(done.get(k, 0) for k in runs)
             if gen > reported[0]:
@@ -354,8 +364,10 @@ def search(cfg: CalibrateConfig, checkpoint=None,
         r, mode, sd = run
         stored = checkpoint.load(_part(*run)) if checkpoint is not None else None
         state = state_from_arrays(stored) if stored is not None else None
+        trail[run] = {"best_f": np.zeros(0), "half_x": np.full(len(SPACE), np.nan)}
         if state is not None:
             done[run], best[run] = int(state.generation), float(state.best_f)
+            trail[run] = dict(checkpoint.load(_part(*run) + ".trail"))
         d = parse_reading(r)
         f = _Reading(r, mode, cfg, sim_cfg[d["hip"], d["stiction"]], friction, hf)
         key = jax.random.fold_in(jax.random.PRNGKey(sd), cfg.readings.index(r))
@@ -369,11 +381,33 @@ def search(cfg: CalibrateConfig, checkpoint=None,
     results = optim.run_batch(searches)
     rows = []
     for (r, mode, sd), res in zip(runs, results):
-        u = to_unknowns(np.asarray(res.best_x))
-        rows.append({"reading": r, **parse_reading(r), "mode": mode, "seed": sd,
-                     "score": float(res.best_f), "generations": res.generations,
-                     "evaluations": res.evaluations, "stop_reason": res.stop_reason,
-                     **{k: float(v) for k, v in u.items()}})
+        t = trail[r, mode, sd]
+        h = min(half, len(t["best_f"]))  # a search that stopped before half its generations
+        half_x = t["half_x"] if np.isfinite(t["half_x"]).all() else res.best_x
+        ends = {"half": (h, float(t["best_f"][h - 1]), np.asarray(half_x)),
+                "full": (res.generations, float(res.best_f), np.asarray(res.best_x))}
+        for budget, (gens, f_best, x) in ends.items():
+            u = to_unknowns(x)
+            rows.append({"reading": r, **parse_reading(r), "mode": mode, "seed": sd,
+                         "budget": budget, "score": f_best, "generations": gens,
+                         "evaluations": gens * cfg.popsize,
+                         "stop_reason": res.stop_reason if budget == "full" else "budget",
+                         **{k: float(v) for k, v in u.items()}})
+    return pd.DataFrame(rows)
+
+
+def anytime(cfg: CalibrateConfig, checkpoint) -> pd.DataFrame:
+    """Each search's best screening score after each generation (the anytime curve), from the
+    trails `search` kept in `checkpoint`: reading, mode, seed, generation, evaluations,
+    score."""
+    rows = []
+    for sd in seeds_of(cfg):
+        for mode in cfg.modes:
+            for r in cfg.readings:
+                t = checkpoint.load(_part(r, mode, sd) + ".trail")
+                for g, f in enumerate(np.asarray(t["best_f"]), start=1):
+                    rows.append({"reading": r, "mode": mode, "seed": sd, "generation": g,
+                                 "evaluations": g * cfg.popsize, "score": float(f)})
     return pd.DataFrame(rows)
 
 
@@ -396,7 +430,7 @@ def _part(reading: str, mode: str, seed: int) -> str:
 
 def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConfig,
           base: model.Geometry = BASE, label: str | None = None,
-          mode: str = "") -> pd.DataFrame:
+          mode: str = "", budget: str = "") -> pd.DataFrame:
     """Every criterion (`analysis.criteria`) of both presets under one reading, on the
     trace-based features (`analysis.features`) of `check_frictions` samples of PRNGKey(0) (the
     paper's ten), `check_duration` s each. Both presets are checked whatever mode found the
@@ -408,9 +442,10 @@ def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConf
       base: the geometry the reading modifies (BASE; `model.Geometry()` for the default R6).
       label: the name of the row (default the reading).
       mode: the mode of the search that found `unknowns` ("" for none).
+      budget: "half" or "full", the search's budget at which they were found ("" for none).
 
     Returns:
-      Tidy table, one row per (preset, friction sample, criterion): reading, mode, preset,
+      Tidy table, one row per (preset, friction sample, criterion): reading, mode, budget, preset,
       sample, gait (class), speed (m/s), criterion, source, feature, value, op, threshold,
       unit, margin (signed, in unit), passed (the statements: `criteria.reference`).
     """
@@ -444,6 +479,7 @@ def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConf
         t.insert(0, "gait", str(out["gait"][i]))
         t.insert(0, "sample", sample)
         t.insert(0, "preset", preset)
+        t.insert(0, "budget", budget)
         t.insert(0, "mode", mode)
         t.insert(0, "reading", label or reading)
         parts.append(t)
@@ -457,7 +493,7 @@ def summarise(checks: pd.DataFrame) -> pd.DataFrame:
     column per criterion key). Best first: searches whose unknowns keep both presets in their
     own class on every sample ahead of those that do not, then by the paper's criteria met on
     both presets together (ties keep the search's order)."""
-    keys = ["reading", "mode", "preset"]
+    keys = ["reading", "mode", "budget", "preset"]
     share = (checks.groupby([*keys, "criterion"], sort=False)["passed"].mean()
              .unstack("criterion"))
     source = checks.drop_duplicates("criterion").set_index("criterion")["source"]
@@ -469,7 +505,7 @@ def summarise(checks: pd.DataFrame) -> pd.DataFrame:
     speed = checks.groupby(keys, sort=False)["speed"].mean().rename("speed_mean")
     out = out.join(speed).reset_index()
     own = out.apply(lambda r: r.get(f"{r['preset']}.class", math.nan), axis=1)
-    unit = out["reading"] + "|" + out["mode"]
+    unit = out["reading"] + "|" + out["mode"] + "|" + out["budget"]
     both = (own == 1.0).groupby(unit, sort=False).all()
     total = out.groupby(unit, sort=False)["paper_met"].sum()
     order = pd.DataFrame({"both": both, "total": total}).sort_values(
@@ -483,7 +519,7 @@ def summarise(checks: pd.DataFrame) -> pd.DataFrame:
 def margin_table(checks: pd.DataFrame) -> pd.DataFrame:
     """Tidy: per reading, mode, preset and criterion, the signed margin's minimum and median
     over the samples (in the criterion's unit) and the share of samples met."""
-    keys = ["reading", "mode", "preset", "criterion", "source", "unit"]
+    keys = ["reading", "mode", "budget", "preset", "criterion", "source", "unit"]
     g = checks.groupby(keys, sort=False)
     return pd.DataFrame({"margin_min": g["margin"].min(), "margin_median": g["margin"].median(),
                          "share_met": g["passed"].mean()}).reset_index()
@@ -505,6 +541,8 @@ def together(summary: pd.DataFrame, budget: str) -> pd.DataFrame:
     """
     met: dict[str, pd.Series] = {}
     units = summary["reading"] + "|" + summary["mode"]
+    if "budget" in summary:
+        units = units + "|" + summary["budget"]
     for preset in PRESETS:
         part = summary[summary["preset"] == preset].set_index(units[summary["preset"] == preset])
         for c in criteria.for_preset(preset, source="paper"):
@@ -533,19 +571,22 @@ def together(summary: pd.DataFrame, budget: str) -> pd.DataFrame:
 def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
         progress_fn: Callable[[int, dict], None] = lambda *a: None,
         check_fn: Callable[[str], None] = lambda *a: None) -> dict[str, pd.DataFrame]:
-    """The whole identification: `search`, then `check` of every reading and mode's best seed
-    and of the model's default reading (R6, `model.Geometry()`, unknowns as they are), written
+    """The whole identification: `search`, then `check` of every reading and mode's best seed,
+    at half and at the full budget (whether the answer moves when the budget doubles), and of
+    the model's default reading (R6, `model.Geometry()`, unknowns as they are), written
     under `out`:
 
-      search.parquet/.csv   one row per reading, mode and seed: score, generations,
-                        evaluations, stop reason, best unknowns (SPACE units)
+      search.parquet/.csv   per reading, mode and seed, at half and at the full budget:
+                        score, generations, evaluations, stop reason, best unknowns
+      anytime.parquet/.csv  each search's best score after each generation
       checks.parquet/.csv   tidy: reading, mode, preset, sample, gait, speed, criterion,
                         source, feature, value, op, threshold, unit, margin, passed
       summary.parquet/.csv  per reading, mode and preset: criteria met on every sample and
                         each criterion's share of samples (`summarise`), best first
       margins.parquet/.csv  per reading, mode, preset and criterion: the margin's minimum and
                         median over the samples (`margin_table`)
-      together.csv      pairs of the paper's criteria met together or not (`together`)
+      together.csv      pairs of the paper's criteria met together or not (`together`), at
+                        half and at the full budget
       criteria.csv      the criteria: statement, feature, bound, unit, source
       config.json       the config and the space
       criteria.png      the best searches' criteria as a heat map (`viz.calibration`)
@@ -567,20 +608,27 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
     check_fn("R6")
     parts.append(check("servo/force/muscle/all/run", None, cfg, base=model.Geometry(),
                        label="R6 (model default)"))
-    for rec in table.drop_duplicates(["reading", "mode"]).to_dict("records"):  # best seed
-        check_fn(f"{rec['reading']} {rec['mode']}")
-        parts.append(check(rec["reading"], {k: rec[k] for k in SPACE}, cfg, mode=rec["mode"]))
+    for rec in table.drop_duplicates(["reading", "mode", "budget"]).to_dict("records"):
+        check_fn(f"{rec['reading']} {rec['mode']} {rec['budget']}")  # the best seed of each
+        parts.append(check(rec["reading"], {k: rec[k] for k in SPACE}, cfg, mode=rec["mode"],
+                           budget=rec["budget"]))
     checks = pd.concat(parts, ignore_index=True)
     summary = summarise(checks)
     io.write_table(table, out / "search")
+    io.write_table(anytime(cfg, ck), out / "anytime")
     io.write_table(checks, out / "checks")
     io.write_table(summary, out / "summary")
     io.write_table(margin_table(checks), out / "margins")
-    budget = (f"{cfg.generations * cfg.popsize} candidates x {cfg.seeds} "
-              f"seed{'s' if cfg.seeds > 1 else ''}")
-    io.atomic_write_text(out / "together.csv", together(summary, budget).to_csv(index=False))
+    pairs = []
+    for budget, gens in (("half", max(1, cfg.generations // 2)), ("full", cfg.generations)):
+        part = summary[summary["budget"].isin([budget, ""])]
+        label = (f"{gens * cfg.popsize} candidates x {cfg.seeds} "
+                 f"seed{'s' if cfg.seeds > 1 else ''}")
+        pairs.append(together(part, label).assign(budget=budget))
+    io.atomic_write_text(out / "together.csv",
+                         pd.concat(pairs, ignore_index=True).to_csv(index=False))
     io.atomic_write_text(out / "criteria.csv", criteria.reference().to_csv(index=False))
     io.write_json(out / "config.json", {**cfg.to_dict(), **cli.environment()})
-    criteria_map(summary, out / "criteria.png")
+    criteria_map(summary[summary["budget"] != "half"], out / "criteria.png")
     ck.finish()
     return {"search": table, "checks": checks, "summary": summary}
