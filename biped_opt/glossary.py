@@ -342,6 +342,20 @@ TABLES: dict[str, tuple[str, str]] = {
     "passed": ("bool", "calibrate checks: the criterion holds on this sample"),
     "mode": ("text", "calibrate: what the search scored: walk (the walk preset's criteria), "
                      "run, or both presets together (empty for R6)"),
+    "unknown": ("text", "calibrate sensitivity, identifiability: the continuous unknown (a "
+                        "name of `experiments.calibrate.SPACE`)"),
+    "slope": ("-", "calibrate sensitivity: the margin's central-difference slope over +/- 2 % "
+                   "of the unknown's box, in the criterion's unit per search-coordinate unit "
+                   "(per decade for a log-scaled unknown)"),
+    "scaled_slope": ("-", "calibrate sensitivity: the slope times the unknown's box width over "
+                          "the criterion's scale: shortfall units per box width"),
+    "pull": ("-", "calibrate identifiability: the norm of the unknown's scaled slopes over all "
+                  "criteria (shortfall units per box width)"),
+    "pinned": ("bool", "calibrate identifiability: pull >= 0.1, the criteria constrain the "
+                       "unknown at the chosen point"),
+    "partner": ("text", "calibrate identifiability: the unknown most correlated with this one "
+                        "in the Gauss-Newton covariance pinv(J^T J)"),
+    "correlation": ("-", "calibrate identifiability: the correlation with the partner"),
     "budget": ("text", "calibrate: half (the search's best after half its generations) or "
                        "full (after all of them; empty for R6): whether the answer moves when "
                        "the budget doubles"),

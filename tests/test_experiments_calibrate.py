@@ -258,3 +258,33 @@ def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp
                                     .apply(lambda f: (np.diff(f) <= 0).all())).all()
     last = curve[curve["generation"] == 2].reset_index(drop=True)
     np.testing.assert_array_equal(last["score"], full["score"])
+
+
+def test_identifiability_finds_the_unpinned_and_the_correlated_unknowns():
+    import pandas as pd
+
+    names = list(cal.SPACE)
+    rng = np.random.default_rng(0)
+    J = rng.normal(size=(20, len(names)))
+    J[:, 1] = 0.0  # ground_b moves no margin
+    J[:, 3] = J[:, 2]  # stiction_stiffness moves every margin as ground_length_unit does
+    rows = [{"criterion": f"c{i}", "unknown": n, "scaled_slope": J[i, j]}
+            for i in range(20) for j, n in enumerate(names)]
+    t = cal.identifiability(pd.DataFrame(rows)).set_index("unknown")
+    assert not t.loc["ground_b", "pinned"] and t.loc["ground_b", "pull"] == 0.0
+    assert t.loc["ground_k", "pinned"]
+    assert t.loc["ground_length_unit", "partner"] == "stiction_stiffness"
+    assert abs(t.loc["ground_length_unit", "correlation"]) > 0.99
+
+
+def test_sensitivity_slopes_are_central_differences_of_the_margins():
+    cfg = cal.CalibrateConfig(readings=("servo/force/muscle/all/run",), check_frictions=1,
+                              check_duration=2.0)
+    x = cal.start_point()
+    s = cal.sensitivity("servo/force/muscle/all/run", x, cfg, presets=("walk",))
+    from biped_opt.analysis import criteria
+    assert len(s) == len(criteria.for_preset("walk")) * len(cal.SPACE)
+    assert set(s["unknown"]) == set(cal.SPACE)
+    # The ground stiffness moves some margin of the walk (the springs and the ground carry it).
+    assert (s[s["unknown"] == "ground_k"]["slope"].abs() > 0).any()
+    np.testing.assert_allclose(cal.to_search(cal.to_unknowns(x)), x)

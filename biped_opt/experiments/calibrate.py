@@ -121,6 +121,12 @@ def to_unknowns(x: np.ndarray) -> dict[str, np.ndarray]:
     return {n: (10.0 ** x[..., i] if u.log else x[..., i]) for i, (n, u) in enumerate(SPACE.items())}
 
 
+def to_search(values: Mapping[str, float]) -> np.ndarray:
+    """Physical values of SPACE (a search row) -> search coordinates (`to_unknowns`' inverse)."""
+    return np.array([math.log10(values[n]) if u.log else float(values[n])
+                     for n, u in SPACE.items()])
+
+
 def search_bounds() -> Bounds:
     lo = [math.log10(u.lo) if u.log else u.lo for u in SPACE.values()]
     hi = [math.log10(u.hi) if u.log else u.hi for u in SPACE.values()]
@@ -568,6 +574,107 @@ def together(summary: pd.DataFrame, budget: str) -> pd.DataFrame:
         columns="_f").reset_index(drop=True)
 
 
+def sensitivity(reading: str, x: np.ndarray, cfg: CalibrateConfig,
+                presets: tuple[str, ...] = PRESETS, step: float = 0.02) -> pd.DataFrame:
+    """The sensitivity of every criterion's in-scan margin to every continuous unknown at a
+    point `x` (search coordinates, `to_unknowns`), by central differences of `step` times each
+    coordinate's box width, on the check samples (`check_frictions` of PRNGKey(0),
+    `check_duration` s), margins averaged over the samples.
+
+    The margins are piecewise smooth (a stance that appears or vanishes moves them in a jump),
+    so a derivative here is the slope over +/- `step` of the box, not a local derivative.
+
+    Returns:
+      tidy: criterion, unknown, margin (at x, in the criterion's unit), slope (margin unit per
+      search-coordinate unit: per decade for a log-scaled unknown), scaled_slope (slope x box
+      width / the criterion's scale: the shortfall units one box width moves).
+    """
+    b = search_bounds()
+    width = b.hi - b.lo
+    pts = [np.asarray(x, float)]
+    for i in range(len(x)):
+        for sgn in (1.0, -1.0):
+            p = np.array(x, float)
+            p[i] = np.clip(p[i] + sgn * step * width[i], b.lo[i], b.hi[i])
+            pts.append(p)
+    pts = np.stack(pts)
+    r = parse_reading(reading)
+    friction = batches.sample_friction(jax.random.PRNGKey(0), cfg.check_frictions)
+    scfg = sim.SimConfig.for_duration(cfg.check_duration, engine=cfg.engine, metric=SCAN_METRIC,
+                                      geometry=geometry(r))
+    batch = designs(r, to_unknowns(pts), friction, presets)
+    out = sim.evaluate_np(scfg, batch)
+    tension = standing_tension(scfg.geometry, batch)
+    n, nf, hf = len(pts), cfg.check_frictions, _hip_frequency()
+    counted = cfg.check_duration - scfg.settle
+    rows = []
+    for j, preset in enumerate(presets):
+        sel = (np.arange(n * len(presets) * nf).reshape(n, len(presets), nf)[:, j]).ravel()
+        part = {k: np.asarray(v)[sel] for k, v in out.items()}
+        m = margins(part, tension[sel], preset, hf[preset], counted)
+        for c in criteria.for_preset(preset, scan=True):
+            mean = np.nanmean(m[c.key].reshape(n, nf), axis=1) if np.isfinite(
+                m[c.key]).any() else np.full(n, np.nan)
+            scale = c.bound(scan=True)[3]
+            for i, name in enumerate(SPACE):
+                hi, lo = pts[1 + 2 * i, i], pts[2 + 2 * i, i]
+                slope = (mean[1 + 2 * i] - mean[2 + 2 * i]) / (hi - lo) if hi > lo else np.nan
+                rows.append({"criterion": c.key, "unknown": name, "margin": float(mean[0]),
+                             "slope": float(slope),
+                             "scaled_slope": float(slope * width[i] / scale)})
+    return pd.DataFrame(rows)
+
+
+def identifiability(sens: pd.DataFrame, pinned: float = 0.1) -> pd.DataFrame:
+    """Which unknowns the criteria pin down at a point, from `sensitivity`'s scaled slopes J
+    (criteria x unknowns; undefined slopes as 0).
+
+    Returns:
+      one row per unknown: unknown, pull (the norm of its column of J: shortfall units per box
+      width over all criteria), pinned (pull >= `pinned`), partner (the unknown most correlated
+      with it in the Gauss-Newton covariance pinv(J^T J)), correlation (with that partner).
+    """
+    J = sens.pivot(index="criterion", columns="unknown", values="scaled_slope")
+    J = J[list(SPACE)].fillna(0.0)
+    A = J.to_numpy()
+    pull = np.linalg.norm(A, axis=0)
+    cov = np.linalg.pinv(A.T @ A)
+    sd = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
+    corr = cov / np.outer(sd, sd)
+    np.fill_diagonal(corr, 0.0)
+    rows = []
+    for i, name in enumerate(SPACE):
+        k = int(np.argmax(np.abs(corr[i])))
+        rows.append({"unknown": name, "pull": float(pull[i]), "pinned": bool(pull[i] >= pinned),
+                     "partner": list(SPACE)[k], "correlation": float(corr[i, k])})
+    return pd.DataFrame(rows)
+
+
+def write_sensitivity(cfg: CalibrateConfig, table: pd.DataFrame, summary: pd.DataFrame, out,
+                      check_fn: Callable[[str], None] = lambda *a: None) -> None:
+    """sensitivity.csv and identifiability.csv under `out` for the chosen search: the best at
+    the full budget that keeps both presets in their class on every sample (none: nothing
+    written)."""
+    import pathlib
+
+    from biped_opt import io
+
+    chosen = summary[(summary["budget"] == "full") & summary["both_classes"].astype(bool)
+                     & (summary["mode"] != "")]
+    if not len(chosen):
+        return
+    c0 = chosen.iloc[0]
+    rec = table[(table["reading"] == c0["reading"]) & (table["mode"] == c0["mode"])
+                & (table["budget"] == "full")].sort_values("score", kind="stable").iloc[0]
+    check_fn(f"sensitivity {rec['reading']} {rec['mode']}")
+    sens = sensitivity(rec["reading"], to_search(rec), cfg)
+    out = pathlib.Path(out)
+    label = dict(reading=rec["reading"], mode=rec["mode"], seed=int(rec["seed"]))
+    io.atomic_write_text(out / "sensitivity.csv", sens.assign(**label).to_csv(index=False))
+    io.atomic_write_text(out / "identifiability.csv",
+                         identifiability(sens).assign(**label).to_csv(index=False))
+
+
 def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
         progress_fn: Callable[[int, dict], None] = lambda *a: None,
         check_fn: Callable[[str], None] = lambda *a: None) -> dict[str, pd.DataFrame]:
@@ -587,6 +694,9 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
                         median over the samples (`margin_table`)
       together.csv      pairs of the paper's criteria met together or not (`together`), at
                         half and at the full budget
+      sensitivity.csv   the chosen search's (the best keeping both classes) margin slopes per
+                        unknown (`sensitivity`); identifiability.csv: which unknowns the
+                        criteria pin down and their correlations (`identifiability`)
       criteria.csv      the criteria: statement, feature, bound, unit, source
       config.json       the config and the space
       criteria.png      the best searches' criteria as a heat map (`viz.calibration`)
@@ -619,6 +729,7 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
     io.write_table(checks, out / "checks")
     io.write_table(summary, out / "summary")
     io.write_table(margin_table(checks), out / "margins")
+    write_sensitivity(cfg, table, summary, out, check_fn)
     pairs = []
     for budget, gens in (("half", max(1, cfg.generations // 2)), ("full", cfg.generations)):
         part = summary[summary["budget"].isin([budget, ""])]
