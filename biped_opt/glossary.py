@@ -370,6 +370,10 @@ TABLES: dict[str, tuple[str, str]] = {
                         "the criterion's unit"),
     "margin_median": ("-", "calibrate margins: the median margin over the checked samples"),
     "share_met": ("-", "calibrate margins: share of the checked samples meeting the criterion"),
+    "margin_change": ("-", "robustness margins: the perturbation's median margin minus the "
+                           "unperturbed preset's, in the criterion's unit"),
+    "share_met_unperturbed": ("-", "robustness margins: share of the unperturbed preset's "
+                                   "samples meeting the criterion"),
     "paper_met": ("count", "calibrate summary: the paper's criteria of the preset that hold on "
                            "every sample"),
     "paper_criteria": ("count", "calibrate summary: the paper's criteria checked for the "
@@ -399,6 +403,9 @@ TABLES: dict[str, tuple[str, str]] = {
 # What a name of METRICS, OTHER or TABLES means in one table where it is not the usual
 # quantity (appended to its meaning).
 ELSEWHERE: dict[str, str] = {
+    "margin_median": "robustness (margins): the median in-scan margin over the samples that "
+                     "neither fell nor diverged",
+    "share_met": "robustness (margins): share of all samples (falls included) meeting it",
     "source": "calibrate (checks, margins, criteria): paper (a statement of the paper) or "
               "project (a plausibility limit of this project, not the paper's)",
     "knee_lo": _SHAPE + "knee flexion at liftoff, deg, mean over the counted stances (per leg, "

@@ -10,7 +10,9 @@ samples fall).
 
 A plain run writes runs/robustness/; the committed results/robustness/ come from `make
 robustness`. Outputs: table.parquet/.csv (one row per preset x perturbation), worlds.parquet/.csv
-(one row per world), fall_bands.csv (with --studies), robustness.png, config.json.
+(one row per world), margins.parquet/.csv (each criterion's median margin per preset and
+perturbation, and its change from the unperturbed), fall_bands.csv (with --studies),
+robustness.png, config.json.
 
 Examples:
   python -m biped_opt.robustness
@@ -87,10 +89,11 @@ def main(argv=None) -> int:
         cfg = exp.RobustnessConfig(frictions=a.frictions, duration=a.duration, seed=a.seed,
                                    engine=a.engine, speed_tolerance=a.speed_tolerance)
         t0 = time.time()
-        table, worlds = exp.run(cfg, progress_fn=lambda m: print(m, file=sys.stderr))
+        table, worlds, margins = exp.run(cfg, progress_fn=lambda m: print(m, file=sys.stderr))
         wall = time.time() - t0
         io.write_table(table, out / "table")
         io.write_table(worlds, out / "worlds")
+        io.write_table(margins, out / "margins")
         io.write_json(out / "config.json", {**dataclasses.asdict(cfg), **cli.environment()})
         viz.robustness_figure(table, out / "robustness.png",
                               f"Robustness of the presets ({cfg.frictions} frictions, "

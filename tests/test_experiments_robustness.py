@@ -13,10 +13,11 @@ from tests.cli_checks import one_error_line
 def test_perturbations_move_each_string_and_the_ground_by_the_stated_amounts():
     g = model.Geometry()
     perts = dict(rob.perturbations(g))
-    assert len(perts) == 1 + 2 * (4 + 1) + 2 and perts["none"] == {}
+    assert len(perts) == 1 + 2 * (4 + 1) + 2 + 2 and perts["none"] == {}
     ref = model.preset(g.string_reference)
     assert perts["string S21 2 mm longer"] == {"U.string_N21": pytest.approx(ref["S.N21"] - 0.002)}
     assert perts["ground k x0.5"] == {"U.ground_k": pytest.approx(0.5 * g.ground_k)}
+    assert perts["ground b x1.5"] == {"U.ground_b": pytest.approx(1.5 * g.ground_b)}
     # Cutting a string for a natural length 2 mm shorter makes the string 2 mm longer, and the
     # default keys reproduce the model's own strings (model.string_lengths).
     base = {f"U.string_N{s}": ref[f"S.N{s}"] for s in model.SPRINGS}
@@ -28,7 +29,7 @@ def test_perturbations_move_each_string_and_the_ground_by_the_stated_amounts():
 
 def test_every_perturbation_of_both_presets_is_simulated_and_the_keys_take_effect():
     cfg = rob.RobustnessConfig(frictions=2, duration=0.6)
-    table, worlds = rob.run(cfg)
+    table, worlds, margins = rob.run(cfg)
     assert list(table.columns) == list(rob.COLUMNS)
     assert len(table) == 2 * len(rob.perturbations()) and len(worlds) == 2 * len(table)
     # every row has its designs' keys (the "none" rows at the defaults, whose strings are the
@@ -38,6 +39,17 @@ def test_every_perturbation_of_both_presets_is_simulated_and_the_keys_take_effec
     walk = worlds[worlds["preset"] == "walk"].groupby("perturbation", sort=False)["speed"].mean()
     assert abs(walk["all strings 2 mm shorter"] - walk["none"]) > 1e-3
     assert abs(walk["ground k x1.5"] - walk["none"]) > 1e-5
+    # Every criterion of each preset, on every perturbation; the unperturbed rows change
+    # nothing by definition, and a perturbation that moves the motion moves some margin.
+    from biped_opt.analysis import criteria
+    n = sum(len(criteria.for_preset(p)) for p in rob.PRESETS) * len(rob.perturbations())
+    assert len(margins) == n
+    none = margins[margins["perturbation"] == "none"]
+    assert (none["margin_change"].fillna(0.0) == 0.0).all()
+    moved = margins[(margins["preset"] == "walk")
+                    & (margins["perturbation"] == "all strings 2 mm shorter")]
+    assert (moved["margin_change"].abs() > 1e-6).any()
+    assert margins["share_met"].between(0, 1).all()
 
 
 def _worlds(preset, pert, gaits, speeds):
@@ -88,8 +100,10 @@ def test_a_pass_needs_the_class_forward_motion_and_the_speed():
 def test_terminal_table_shows_the_direction_and_why_a_row_fails(tmp_path, capsys, monkeypatch):
     worlds = pd.concat([_worlds(p, pert, [p] * 10, [v] * 10) for p in ("walk", "run")
                         for pert, v in (("none", 0.3), ("backwards", -0.2))])
+    margins = pd.DataFrame({"preset": ["walk"], "perturbation": ["none"],
+                            "criterion": ["walk.heel_share"], "margin_median": [0.0]})
     monkeypatch.setattr(rob, "run", lambda cfg, progress_fn=None: (
-        rob.summarise(worlds, cfg.speed_tolerance), worlds))
+        rob.summarise(worlds, cfg.speed_tolerance), worlds, margins))
     assert command.main(["--out", str(tmp_path), "--speed-tolerance", "0.5"]) == 0
     out, err = capsys.readouterr()
     header = out.splitlines()[0].split()

@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 __all__ = ["Criterion", "CRITERIA", "PRESETS", "SOURCES", "for_preset", "derived", "margin",
-           "table", "shortfall"]
+           "table", "shortfall", "scan_margins"]
 
 PRESETS = ("walk", "run")
 SOURCES = ("paper", "project")
@@ -217,6 +217,22 @@ def shortfall(c: Criterion, m, scan: bool = True, cap: float = 3.0):
     if op == ">":
         s = np.where(m <= 0, np.maximum(s, 0.01), s)
     return np.minimum(np.where(np.isfinite(m), s, cap), cap)
+
+
+def scan_margins(out: Mapping[str, np.ndarray], preset: str, hip_frequency: float,
+                 counted: float, pretension) -> dict[str, np.ndarray]:
+    """{criterion key: signed margin per world} of one preset's worlds from their in-scan
+    metrics (`simulator.evaluate_np` with `MetricConfig(shape=True)`, the class `gait`
+    included), each criterion in its scan form: touchdowns per leg per hip period from the
+    counted time `counted` (s) and the hip frequency (Hz), `pretension` the worlds' largest
+    static spring tension at the standing pose (B,), N."""
+    v = {k: np.asarray(x) for k, x in out.items()}
+    td = (np.asarray(v["touchdowns_r"], float) + np.asarray(v["touchdowns_l"], float)) / 2
+    v["touchdowns_per_period"] = td / (counted * hip_frequency)
+    v["pretension_max"] = np.asarray(pretension, float)
+    v = derived(v, v["gait"])
+    return {c.key: np.asarray(margin(c, v[c.bound(scan=True)[0]], scan=True), float)
+            for c in for_preset(preset, scan=True)}
 
 
 def table(feats: Mapping[str, float], preset: str, gait: str | None = None) -> pd.DataFrame:

@@ -25,7 +25,6 @@ features of `biped_opt.analysis.features` (`check`), criterion by criterion.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import itertools
 import math
 from typing import Callable, Mapping
@@ -165,40 +164,19 @@ def _columns(rows) -> dict[str, np.ndarray]:
     return {k: np.array([r[k] for r in rows], float) for k in rows[0]}
 
 
-@functools.lru_cache(maxsize=8)
-def _tension_fn(geom: model.Geometry):
-    return jax.jit(jax.vmap(lambda p: sim.pose_tension(p, geom)))
-
-
-def standing_tension(geom: model.Geometry, batch: Mapping[str, np.ndarray]) -> np.ndarray:
-    """(B, 4) static tension of each spring at the straight standing pose, N."""
-    keys = [k for k in batch if k.startswith(("S.", "U.", "C."))]
-    return np.asarray(_tension_fn(geom)({k: jnp.asarray(batch[k]) for k in keys}))
+standing_tension = sim.standing_tension  # (B, 4) N at the straight standing pose
 
 
 SCAN_METRIC = metrics.MetricConfig(shape=True)  # the screening rollouts' metrics
 FALL_PENALTY = 10.0  # score of a preset's world that falls or blows up (no margin to measure)
 
 
-def scan_values(out: Mapping[str, np.ndarray], tension: np.ndarray, hip_frequency: float,
-                counted: float) -> dict[str, np.ndarray]:
-    """One preset's worlds' in-scan metrics (`evaluate_np` with SCAN_METRIC, class included)
-    as the criteria's features (`criteria.derived`): touchdowns per leg per hip period from the
-    counted time `counted` (s), pretension_max from the standing tensions (B, 4), N."""
-    v = {k: np.asarray(x) for k, x in out.items()}
-    td = (np.asarray(v["touchdowns_r"], float) + np.asarray(v["touchdowns_l"], float)) / 2
-    v["touchdowns_per_period"] = td / (counted * hip_frequency)
-    v["pretension_max"] = np.asarray(tension, float).max(axis=-1)
-    return criteria.derived(v, v["gait"])
-
-
 def margins(out: Mapping[str, np.ndarray], tension: np.ndarray, preset: str,
             hip_frequency: float, counted: float) -> dict[str, np.ndarray]:
-    """{criterion key: signed in-scan margin per world} of one preset's criteria (`criteria`:
-    every criterion of the preset, each in its scan form)."""
-    v = scan_values(out, tension, hip_frequency, counted)
-    return {c.key: np.asarray(criteria.margin(c, v[c.bound(scan=True)[0]], scan=True), float)
-            for c in criteria.for_preset(preset, scan=True)}
+    """{criterion key: signed in-scan margin per world} of one preset's worlds
+    (`criteria.scan_margins`; `tension` the standing tensions (B, 4), N)."""
+    return criteria.scan_margins(out, preset, hip_frequency, counted,
+                                 np.asarray(tension, float).max(axis=-1))
 
 
 def score(out: Mapping[str, np.ndarray], tension: np.ndarray, pop: int, nf: int,

@@ -8,14 +8,19 @@ tell apart and counts, for both presets, the friction samples that keep the pres
 - each spring's string 2 mm longer and 2 mm shorter (one spring at a time, then all four
   together), through the design key "U.string_N<s>" (`sim.simulator.UNKNOWNS`: cutting a string
   for a natural length 2 mm shorter lengthens it by 2 mm);
-- the ground stiffness k of Eq. (5) at 0.5x and 1.5x ("U.ground_k").
+- the ground stiffness k of Eq. (5) at 0.5x and 1.5x ("U.ground_k"), and its damping b
+  likewise ("U.ground_b").
 
 Every perturbation of both presets on every friction sample is one batched call (the keys are
 data), and the unperturbed rows are the presets as every command simulates them. A reading
 passes a perturbation when the preset keeps its gait: its class on at least `PASS_SHARE` of
 the samples, forward motion (at most 1 - `PASS_SHARE` of the samples survive going backwards,
 `statistics.speed_stats`'s backward) and a mean speed within `RobustnessConfig.speed_tolerance`
-(a fraction, default 0.25) of the unperturbed preset's.
+(a fraction, default 0.25) of the unperturbed preset's. Beside the labels, every criterion of the
+paper's statements (`analysis.criteria`, in-scan margins of the gait-shape metrics) is measured
+on every world: `margins` gives each criterion's median margin per perturbation and its change
+from the unperturbed preset's, so a perturbation that keeps the class but loses the heel strike
+(or gains it) shows.
 
 `fall_bands` reads a Fig. 7 study's summary: the preferred offset, whether it is interior, and
 how far it lies from the nearest offset where `FALL_BAND` or more of the samples fall.
@@ -30,10 +35,10 @@ import numpy as np
 import pandas as pd
 
 from biped_opt import params
-from biped_opt.analysis import statistics
+from biped_opt.analysis import criteria, statistics
 from biped_opt.params import ParamError
 from biped_opt.problems import batches
-from biped_opt.sim import model, simulator as sim
+from biped_opt.sim import metrics, model, simulator as sim
 
 PRESETS = ("walk", "run")
 STRING_STEP = 0.002  # m: a string's length is known to about this (a knot, a crimp)
@@ -65,8 +70,10 @@ class RobustnessConfig:
                              "fraction of the unperturbed speed")
 
     def sim_config(self) -> sim.SimConfig:
+        """The rollouts: `duration` s with the gait-shape metrics the criteria read."""
         kw = {} if self.engine is None else {"engine": self.engine}
-        return sim.SimConfig.for_duration(self.duration, **kw)
+        return sim.SimConfig.for_duration(self.duration, metric=metrics.MetricConfig(shape=True),
+                                          **kw)
 
 
 def _defaults(geometry: model.Geometry) -> dict[str, float]:
@@ -77,6 +84,7 @@ def _defaults(geometry: model.Geometry) -> dict[str, float]:
         ref = model.preset(geometry.string_reference)
         out.update({f"U.string_N{s}": float(ref[f"S.N{s}"]) for s in model.SPRINGS})
     out["U.ground_k"] = sim.unknown_default(geometry, "ground_k")
+    out["U.ground_b"] = sim.unknown_default(geometry, "ground_b")
     return out
 
 
@@ -92,6 +100,7 @@ def perturbations(geometry: model.Geometry = model.Geometry()) -> list[tuple[str
         out.append((f"all strings {STRING_STEP * 1e3:g} mm {word}",
                     {f"U.string_N{s}": moved[s] for s in strings}))
     out += [(f"ground k x{f:g}", {"U.ground_k": base["U.ground_k"] * f}) for f in GROUND_FACTORS]
+    out += [(f"ground b x{f:g}", {"U.ground_b": base["U.ground_b"] * f}) for f in GROUND_FACTORS]
     return out
 
 
@@ -111,12 +120,13 @@ def _designs(geometry: model.Geometry) -> tuple[pd.DataFrame, dict]:
 
 
 def run(cfg: RobustnessConfig, geometry: model.Geometry = model.Geometry(),
-        progress_fn: Callable[[str], None] = lambda msg: None) -> tuple[pd.DataFrame, pd.DataFrame]:
+        progress_fn: Callable[[str], None] = lambda msg: None
+        ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Simulate every perturbation of both presets on `cfg.frictions` samples.
 
-    Returns (table, worlds): one row per (preset, perturbation) with `COLUMNS` (`summarise`),
-    and one row per world (preset, perturbation, key, value, mu_stick, mu_slide, gait, speed,
-    fell, diverged).
+    Returns (table, worlds, margins): one row per (preset, perturbation) with `COLUMNS`
+    (`summarise`); one row per world (preset, perturbation, key, value, mu_stick, mu_slide,
+    gait, speed, fell, diverged); and `margins`' table of the criteria.
     """
     rows, designs = _designs(geometry)
     fr = batches.sample_friction(jax.random.PRNGKey(cfg.seed), cfg.frictions)
@@ -128,8 +138,45 @@ def run(cfg: RobustnessConfig, geometry: model.Geometry = model.Geometry(),
     worlds["mu_stick"], worlds["mu_slide"] = batch["mu_stick"], batch["mu_slide"]
     worlds["gait"], worlds["speed"] = out["gait"], out["speed"]
     worlds["fell"], worlds["diverged"] = out["fell"], out["diverged"]
+    pre = sim.standing_tension(geometry, batch).max(axis=1)
+    counted = cfg.duration - cfg.sim_config().settle
+    for preset in PRESETS:
+        rows_p = (worlds["preset"] == preset).to_numpy()
+        part = {k: np.asarray(v)[rows_p] for k, v in out.items()}
+        m = criteria.scan_margins(part, preset, float(params.preset(preset)["C.w"]), counted,
+                                  pre[rows_p])
+        for key, v in m.items():
+            if key not in worlds:
+                worlds[key] = np.nan
+            worlds.loc[rows_p, key] = v
     table = summarise(worlds, cfg.speed_tolerance)
-    return table, worlds
+    keys = [c.key for c in criteria.CRITERIA if c.key in worlds]
+    return table, worlds.drop(columns=keys), margins(worlds)
+
+
+def margins(worlds: pd.DataFrame) -> pd.DataFrame:
+    """Tidy: per preset, perturbation and criterion (the preset's, `analysis.criteria`; the
+    worlds table carries each criterion's in-scan margin as a column named by its key), the
+    median in-scan margin over the samples that neither fell nor diverged (in the criterion's
+    unit), its change from the unperturbed preset's median, and the share of all samples
+    meeting it (a fall meets nothing)."""
+    recs = []
+    for (preset, pert), g in worlds.groupby(["preset", "perturbation"], sort=False):
+        ok = ~(g["fell"].astype(bool) | g["diverged"].astype(bool))
+        for c in criteria.for_preset(preset, scan=True):
+            m = g[c.key].to_numpy(float)
+            met = criteria.met(c, m, scan=True) & ok.to_numpy()
+            recs.append({"preset": preset, "perturbation": pert, "criterion": c.key,
+                         "source": c.source, "unit": c.unit,
+                         "margin_median": (float(np.nanmedian(m[ok]))
+                                           if np.isfinite(m[ok]).any() else np.nan),
+                         "share_met": float(np.mean(met))})
+    out = pd.DataFrame(recs)
+    ref = out[out["perturbation"] == "none"].set_index(["preset", "criterion"])
+    key = list(zip(out["preset"], out["criterion"]))
+    out["margin_change"] = out["margin_median"].to_numpy() - ref.loc[key, "margin_median"].to_numpy()
+    out["share_met_unperturbed"] = ref.loc[key, "share_met"].to_numpy()
+    return out
 
 
 def summarise(worlds: pd.DataFrame, speed_tolerance: float = SPEED_TOLERANCE) -> pd.DataFrame:

@@ -251,6 +251,18 @@ def pose_tension(p: Mapping[str, jax.Array], geometry: model.Geometry, hip=0.0, 
                                  q["string"][:4])
 
 
+@functools.lru_cache(maxsize=8)
+def _pose_tension_batch(geometry: model.Geometry):
+    return jax.jit(jax.vmap(lambda p: pose_tension(p, geometry)))
+
+
+def standing_tension(geometry: model.Geometry, batch: Mapping[str, np.ndarray]) -> np.ndarray:
+    """(B, 4) static tension of each world's springs at the straight standing pose, N
+    (`pose_tension` of every design of `batch`; its S., C. and U. keys are read)."""
+    keys = [k for k in batch if k.startswith(("S.", "U.", "C."))]
+    return np.asarray(_pose_tension_batch(geometry)({k: jnp.asarray(batch[k]) for k in keys}))
+
+
 def _strings(p, geometry: model.Geometry, dtype):
     """The strings' lengths (4,) m: `model.string_lengths` unless the design carries the string
     unknowns, then the same rule traced (the reference pose's path lengths from the planar
