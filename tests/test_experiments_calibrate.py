@@ -275,6 +275,8 @@ def test_identifiability_finds_the_unpinned_and_the_correlated_unknowns():
     assert t.loc["ground_k", "pinned"]
     assert t.loc["ground_length_unit", "partner"] == "stiction_stiffness"
     assert abs(t.loc["ground_length_unit", "correlation"]) > 0.99
+    assert np.isnan(t.loc["ground_b", "correlation"]) and t.loc["ground_b", "partner"] == ""
+    assert t["correlation"].dropna().between(-1, 1).all()
 
 
 def test_sensitivity_slopes_are_central_differences_of_the_margins():

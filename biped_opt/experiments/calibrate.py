@@ -610,21 +610,29 @@ def identifiability(sens: pd.DataFrame, pinned: float = 0.1) -> pd.DataFrame:
     Returns:
       one row per unknown: unknown, pull (the norm of its column of J: shortfall units per box
       width over all criteria), pinned (pull >= `pinned`), partner (the unknown most correlated
-      with it in the Gauss-Newton covariance pinv(J^T J)), correlation (with that partner).
+      with it in the Gauss-Newton covariance pinv(J^T J) of the unknowns some margin moves;
+      "" for an unknown none moves), correlation (with that partner, in [-1, 1]; nan for "").
     """
     J = sens.pivot(index="criterion", columns="unknown", values="scaled_slope")
     J = J[list(SPACE)].fillna(0.0)
     A = J.to_numpy()
     pull = np.linalg.norm(A, axis=0)
-    cov = np.linalg.pinv(A.T @ A)
-    sd = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
-    corr = cov / np.outer(sd, sd)
+    moved = np.flatnonzero(pull > 0)  # an unknown no margin moves has no covariance to speak of
+    cov = np.linalg.pinv(A[:, moved].T @ A[:, moved])
+    sd = np.sqrt(np.diag(cov))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = np.clip(cov / np.outer(sd, sd), -1.0, 1.0)
     np.fill_diagonal(corr, 0.0)
+    names = list(SPACE)
     rows = []
-    for i, name in enumerate(SPACE):
-        k = int(np.argmax(np.abs(corr[i])))
+    for i, name in enumerate(names):
+        partner, r = "", math.nan
+        if i in moved and len(moved) > 1:
+            row = corr[list(moved).index(i)]
+            k = int(np.nanargmax(np.abs(row)))
+            partner, r = names[moved[k]], float(row[k])
         rows.append({"unknown": name, "pull": float(pull[i]), "pinned": bool(pull[i] >= pinned),
-                     "partner": list(SPACE)[k], "correlation": float(corr[i, k])})
+                     "partner": partner, "correlation": r})
     return pd.DataFrame(rows)
 
 
