@@ -231,13 +231,13 @@ def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp
 
     readings = ("servo/force/muscle/all/run", "servo/force/front_back/all/run")
     small = dict(readings=readings, generations=2, popsize=4, frictions=1, duration=2.0,
-                 modes=("walk", "both"))
+                 modes=("walk", "run"))  # one preset each: the smallest batches
     one = cal.search(cal.CalibrateConfig(**small))
     two_cfg = cal.CalibrateConfig(**small, seeds=2)
     seen = []
     two = cal.search(two_cfg, progress_fn=lambda gen, best: seen.append((gen, sorted(best))))
     assert len(two) == 16 and sorted(two["seed"].unique()) == [0, 1]
-    assert sorted(two["mode"].unique()) == ["both", "walk"]
+    assert sorted(two["mode"].unique()) == ["run", "walk"]
     assert two[two["seed"] == 0].reset_index(drop=True).equals(one)
     assert np.isfinite(two["score"]).all() and (two["score"] > 0).all()
     # Each search at half its budget (1 generation) and at the full one: never worse at full.
