@@ -208,7 +208,7 @@ def test_pairs_met_apart_are_not_found_together_never_a_conflict():
 
     s = pd.DataFrame({
         "reading": ["A", "A", "B", "B"], "mode": ["walk", "walk", "both", "both"],
-        "preset": ["walk", "run", "walk", "run"],
+        "budget": ["full"] * 4, "preset": ["walk", "run", "walk", "run"],
         "walk.heel_share": [1.0, None, 0.0, None], "walk.humps": [0.5, None, 1.0, None],
         "run.flight": [None, 1.0, None, 0.2], "walk.pretension": [0.0, None, 0.0, None]})
     t = cal.together(s, "72 candidates x 1 seed")

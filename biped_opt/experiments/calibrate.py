@@ -164,9 +164,6 @@ def _columns(rows) -> dict[str, np.ndarray]:
     return {k: np.array([r[k] for r in rows], float) for k in rows[0]}
 
 
-standing_tension = sim.standing_tension  # (B, 4) N at the straight standing pose
-
-
 SCAN_METRIC = metrics.MetricConfig(shape=True)  # the screening rollouts' metrics
 FALL_PENALTY = 10.0  # score of a preset's world that falls or blows up (no margin to measure)
 
@@ -177,6 +174,12 @@ def margins(out: Mapping[str, np.ndarray], tension: np.ndarray, preset: str,
     (`criteria.scan_margins`; `tension` the standing tensions (B, 4), N)."""
     return criteria.scan_margins(out, preset, hip_frequency, counted,
                                  np.asarray(tension, float).max(axis=-1))
+
+
+def _preset_worlds(n: int, presets: tuple[str, ...], nf: int, j: int) -> np.ndarray:
+    """Indices of preset `presets[j]`'s worlds among `designs`' n * len(presets) * nf worlds
+    (candidate-major, then preset, then friction), candidate-major."""
+    return np.arange(n * len(presets) * nf).reshape(n, len(presets), nf)[:, j].ravel()
 
 
 def score(out: Mapping[str, np.ndarray], tension: np.ndarray, pop: int, nf: int,
@@ -190,17 +193,15 @@ def score(out: Mapping[str, np.ndarray], tension: np.ndarray, pop: int, nf: int,
     FALL_PENALTY for a world that falls or blows up; averaged over the samples, summed over the
     presets.
     """
-    gait = np.asarray(out["gait"]).reshape(pop, len(presets), nf)
-    ten = np.asarray(tension, float).reshape(pop, len(presets), nf, -1)
     f = np.zeros(pop)
     for j, preset in enumerate(presets):
-        part = {k: np.asarray(v).reshape(pop, len(presets), nf)[:, j].ravel()
-                for k, v in out.items()}
-        m = margins(part, ten[:, j].reshape(pop * nf, -1), preset, hip_frequency[preset],
+        idx = _preset_worlds(pop, presets, nf, j)
+        part = {k: np.asarray(v)[idx] for k, v in out.items()}
+        m = margins(part, np.asarray(tension, float)[idx], preset, hip_frequency[preset],
                     counted)
         total = sum(criteria.shortfall(c, m[c.key])
                     for c in criteria.for_preset(preset, scan=True)).reshape(pop, nf)
-        bad = np.isin(gait[:, j], ("fall", "diverged"))
+        bad = np.isin(part["gait"], ("fall", "diverged")).reshape(pop, nf)
         f += np.where(bad, FALL_PENALTY, total).mean(axis=1)
     return np.where(np.isfinite(f), f, np.inf)
 
@@ -281,7 +282,7 @@ class _Reading:
     def score(self, x, m):
         out = {k: np.asarray(v) for k, v in m.items()}
         out["gait"] = metrics.classify(out, self.scfg.metric)
-        tension = standing_tension(self.scfg.geometry, self.worlds(None, x))
+        tension = sim.standing_tension(self.scfg.geometry, self.worlds(None, x))
         counted = self.cfg.duration - self.scfg.settle
         return jnp.asarray(score(out, tension, len(x), self.cfg.frictions, self.hf, counted,
                                  self.presets))
@@ -445,7 +446,7 @@ def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConf
     out = sim.evaluate_np(c, batch)
     trs = sim.trace_batch(c, batch)
     hf = _hip_frequency()
-    tension = standing_tension(geom, batch)
+    tension = sim.standing_tension(geom, batch)
     knee = geom.knee_range if unknowns is None else (
         unknowns.get("knee_lo", geom.knee_range[0]), geom.knee_range[1])
     ankle = geom.ankle_range if unknowns is None else (
@@ -470,6 +471,11 @@ def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConf
     return pd.concat(parts, ignore_index=True)
 
 
+def _search_of(frame: pd.DataFrame) -> pd.Series:
+    """The search each row of a checks or summary table is about: reading|mode|budget."""
+    return frame["reading"] + "|" + frame["mode"] + "|" + frame["budget"]
+
+
 def summarise(checks: pd.DataFrame) -> pd.DataFrame:
     """Per reading, mode and preset: the paper's criteria met on every sample (paper_met of
     paper_criteria), the project's plausibility limits likewise (project_met of
@@ -489,7 +495,7 @@ def summarise(checks: pd.DataFrame) -> pd.DataFrame:
     speed = checks.groupby(keys, sort=False)["speed"].mean().rename("speed_mean")
     out = out.join(speed).reset_index()
     own = out.apply(lambda r: r.get(f"{r['preset']}.class", math.nan), axis=1)
-    unit = out["reading"] + "|" + out["mode"] + "|" + out["budget"]
+    unit = _search_of(out)
     both = (own == 1.0).groupby(unit, sort=False).all()
     total = out.groupby(unit, sort=False)["paper_met"].sum()
     order = pd.DataFrame({"both": both, "total": total}).sort_values(
@@ -524,9 +530,7 @@ def together(summary: pd.DataFrame, budget: str) -> pd.DataFrame:
       the pairs not found together first.
     """
     met: dict[str, pd.Series] = {}
-    units = summary["reading"] + "|" + summary["mode"]
-    if "budget" in summary:
-        units = units + "|" + summary["budget"]
+    units = _search_of(summary)
     for preset in PRESETS:
         part = summary[summary["preset"] == preset].set_index(units[summary["preset"] == preset])
         for c in criteria.for_preset(preset, source="paper"):
@@ -582,12 +586,12 @@ def sensitivity(reading: str, x: np.ndarray, cfg: CalibrateConfig,
                                       geometry=geometry(r))
     batch = designs(r, to_unknowns(pts), friction, presets)
     out = sim.evaluate_np(scfg, batch)
-    tension = standing_tension(scfg.geometry, batch)
+    tension = sim.standing_tension(scfg.geometry, batch)
     n, nf, hf = len(pts), cfg.check_frictions, _hip_frequency()
     counted = cfg.check_duration - scfg.settle
     rows = []
     for j, preset in enumerate(presets):
-        sel = (np.arange(n * len(presets) * nf).reshape(n, len(presets), nf)[:, j]).ravel()
+        sel = _preset_worlds(n, presets, nf, j)
         part = {k: np.asarray(v)[sel] for k, v in out.items()}
         m = margins(part, tension[sel], preset, hf[preset], counted)
         for c in criteria.for_preset(preset, scan=True):

@@ -140,18 +140,16 @@ def run(cfg: RobustnessConfig, geometry: model.Geometry = model.Geometry(),
     worlds["fell"], worlds["diverged"] = out["fell"], out["diverged"]
     pre = sim.standing_tension(geometry, batch).max(axis=1)
     counted = cfg.duration - cfg.sim_config().settle
+    scan = pd.DataFrame(index=worlds.index)  # each criterion's in-scan margin per world
     for preset in PRESETS:
         rows_p = (worlds["preset"] == preset).to_numpy()
         part = {k: np.asarray(v)[rows_p] for k, v in out.items()}
         m = criteria.scan_margins(part, preset, float(params.preset(preset)["C.w"]), counted,
                                   pre[rows_p])
         for key, v in m.items():
-            if key not in worlds:
-                worlds[key] = np.nan
-            worlds.loc[rows_p, key] = v
+            scan.loc[rows_p, key] = v
     table = summarise(worlds, cfg.speed_tolerance)
-    keys = [c.key for c in criteria.CRITERIA if c.key in worlds]
-    return table, worlds.drop(columns=keys), margins(worlds)
+    return table, worlds, margins(worlds.join(scan))
 
 
 def margins(worlds: pd.DataFrame) -> pd.DataFrame:

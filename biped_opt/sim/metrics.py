@@ -149,7 +149,7 @@ class Acc(NamedTuple):
 
 def init(x, z, shape: bool = False) -> Acc:
     """The accumulator before the first step (x, z: body position, m); `shape` adds the
-    gait-shape state (`MetricConfig.shape`; `update` must be given the same setting)."""
+    gait-shape state (`MetricConfig.shape`), which `update` then advances."""
     f = jnp.zeros((), x.dtype)
     f2 = jnp.zeros((2,), x.dtype)
     b2 = jnp.zeros((2,), bool)
@@ -308,8 +308,8 @@ def update(acc: Acc, o: Obs, t, counting, dt: float, weight: float, stand_height
         fallen=acc.fallen | fall_now,
         fall_time=jnp.where(newly_fallen, t, acc.fall_time),
         diverged=acc.diverged | ~o.finite,
-        shape=(_shape_update(acc.shape, o, on, touchdown, liftoff, counting, dt) if mc.shape
-               else None),
+        shape=(None if acc.shape is None else
+               _shape_update(acc.shape, o, on, touchdown, liftoff, counting, dt)),
     )
 
 

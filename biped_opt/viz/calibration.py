@@ -21,17 +21,16 @@ def criteria_map(summary: pd.DataFrame, path, top: int = 12):
     from biped_opt.analysis import criteria
 
     require(summary, ["reading", "mode", "preset", "paper_met"], "the calibration summary")
-    unit = summary["reading"] + "|" + summary["mode"]
-    units = list(dict.fromkeys(unit))[:top]
+    unit = (summary["reading"] + " " + summary["mode"]).str.strip()  # R6 has no mode
+    readings = list(dict.fromkeys(unit))[:top]
     cols, labels = [], []
     for c in criteria.CRITERIA:
         part = summary[summary["preset"] == c.preset]
         if c.key in part and part[c.key].notna().any():
             cols.append((c.preset, c.key))
             labels.append(c.key + (" (project)" if c.source == "project" else ""))
-    grid = np.full((len(units), len(cols)), np.nan)
-    readings = [u.replace("|", " ") if not u.endswith("|") else u[:-1] for u in units]
-    for i, r in enumerate(units):
+    grid = np.full((len(readings), len(cols)), np.nan)
+    for i, r in enumerate(readings):
         for j, (preset, c) in enumerate(cols):
             row = summary[(unit == r) & (summary["preset"] == preset)]
             if len(row):
