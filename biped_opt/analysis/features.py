@@ -330,8 +330,7 @@ def end_tension(t, tension, t_on: float, t_off: float, late: float = 0.2) -> np.
     times, vals = _window(t, np.asarray(tension, float), t_start, t_off)
     if t_off <= t_start:
         return vals[-1]
-    area = np.sum((vals[1:] + vals[:-1]) / 2 * np.diff(times)[:, None], axis=0)  # np.trapezoid needs numpy 2
-    return area / (t_off - t_start)
+    return np.trapezoid(vals, times, axis=0) / (t_off - t_start)
 
 
 def z_min_phase(t, z, t_on: float, t_off: float) -> float:
