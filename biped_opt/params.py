@@ -11,6 +11,7 @@ This module is the one documented place for the search bounds (`SEARCH_BOUNDS`).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 import os
@@ -85,6 +86,104 @@ PRESETS: dict[str, dict[str, float]] = {
 PRESET_GAIT = {"walk": "walk", "run": "run"}
 #: The gait classes of `sim.metrics.classify`, in its index order (docs/model.md).
 GAITS = ("walk", "run", "hop", "stand", "fall", "diverged")
+
+
+# Readings of the paper (docs/calibration.md, "The identification"): what the paper leaves open,
+# as discrete axes (every combination a reading, named "hip/stiction/mapping/strings/cut", e.g.
+# "servo/force/front_back/s22/own") and continuous unknowns, a design's "U.<name>" keys. The
+# model's own reading is DEFAULT_READING (`model.Geometry()` as it is: R6 of docs/calibration.md).
+# The heavy part (the reading's Geometry, its design) is `biped_opt.sim.reading`.
+READING_AXES: dict[str, tuple[str, ...]] = {
+    "hip": ("servo", "prescribed"),  # Geometry.hip_drive (static)
+    "stiction": ("force", "velocity"),  # Geometry.stiction_law (static)
+    "mapping": ("muscle", "front_back"),  # which muscle each paper column drives (data)
+    "strings": ("all", "s22"),  # which springs hang on a string (data)
+    "cut": ("run", "own"),  # the N the strings are cut for (data)
+}
+DEFAULT_READING = "R6"
+READING_FORMAT = (f"{DEFAULT_READING} (the model's own) or one value per axis, "
+                  + "/".join("|".join(v) for v in READING_AXES.values()))
+
+
+@dataclasses.dataclass(frozen=True)
+class Unknown:
+    """A continuous unknown's search box in the identification (physical units; `log`: searched
+    on log10)."""
+
+    lo: float
+    hi: float
+    log: bool
+    unit: str
+
+
+# The identification's box of the continuous unknowns (name without "U.").
+UNKNOWN_SPACE: dict[str, Unknown] = {
+    "ground_k": Unknown(2.5e4, 2.5e6, True, "N"),
+    "ground_b": Unknown(0.33, 33.0, True, "s per velocity unit"),
+    "ground_length_unit": Unknown(0.01, 1.0, True, "m"),
+    "stiction_stiffness": Unknown(1e3, 2e4, True, "N/m"),
+    "slide_velocity_unit": Unknown(0.01, 1.0, True, "m/s"),
+    "knee_lo": Unknown(-10.0, 15.0, False, "deg"),  # > 0: a stop that keeps the knee flexed
+    "ankle_lo": Unknown(-80.0, -30.0, False, "deg"),
+    "ankle_hi": Unknown(20.0, 80.0, False, "deg"),
+    "string_ref_hip": Unknown(-10.0, 20.0, False, "deg"),
+    "string_ref_knee": Unknown(0.0, 40.0, False, "deg"),
+    "string_ref_ankle": Unknown(-15.0, 15.0, False, "deg"),
+}
+# The physical ranges of a design's "U.*" keys (the unknowns the simulator reads,
+# `sim.simulator.UNKNOWNS` and its per-spring string keys; a test checks they are the
+# simulator's). Wider than the identification's box: a value outside it is a reading too.
+UNKNOWN_SPECS: dict[str, Spec] = {
+    "U.ground_k": Spec("N", "Eq. (5) stiffness k", 0.0, 1e9, open_lo=True),
+    "U.ground_b": Spec("s per velocity unit", "Eq. (5) damping b", 0.0, 1e4),
+    "U.ground_length_unit": Spec("m", "the length that makes Eq. (5)'s y non-dimensional",
+                                 0.0, 1.0, open_lo=True),
+    "U.ground_velocity_unit": Spec("m/s", "the unit of Eq. (5)'s y'", 0.0, 100.0, open_lo=True),
+    "U.stiction_stiffness": Spec("N/m", "the tangential anchor spring of stiction", 0.0, 1e7,
+                                 open_lo=True),
+    "U.stiction_damping": Spec("N s/m", "its damper", 0.0, 1e4),
+    "U.slide_velocity_unit": Spec("m/s", "the unit of x' in Eq. (5)'s sliding law", 0.0, 100.0,
+                                  open_lo=True),
+    "U.knee_lo": Spec("deg", "knee stop, hyperextension side (0 = straight)", -90.0, 180.0),
+    "U.knee_hi": Spec("deg", "knee stop, flexion side", -90.0, 180.0),
+    "U.ankle_lo": Spec("deg", "ankle stop, plantarflexion side", -90.0, 90.0),
+    "U.ankle_hi": Spec("deg", "ankle stop, dorsiflexion side", -90.0, 90.0),
+    "U.string_ref_hip": Spec("deg", "hip angle of the pose the strings are cut at", -90.0, 90.0),
+    "U.string_ref_knee": Spec("deg", "knee angle of that pose", -90.0, 180.0),
+    "U.string_ref_ankle": Spec("deg", "ankle angle of that pose", -90.0, 90.0),
+}
+for _s, _m in _SPRING_NAMES.items():
+    UNKNOWN_SPECS[f"U.string_on{_s}"] = Spec("-", f"1: S{_s} hangs on a string, 0: it spans its "
+                                                  "attachments directly", 0.0, 1.0)
+    UNKNOWN_SPECS[f"U.string_N{_s}"] = Spec("m", f"the N S{_s}'s string is cut for", 0.0, 1.0,
+                                            open_lo=True)
+UNKNOWN_NAMES = tuple(UNKNOWN_SPECS)
+
+
+def reading_names() -> list[str]:
+    """Every combination of READING_AXES, as 'servo/force/muscle/all/run'."""
+    return ["/".join(c) for c in itertools.product(*READING_AXES.values())]
+
+
+def reading_axes(name: str) -> dict[str, str]:
+    """{axis: value} of a reading name (not DEFAULT_READING); ParamError listing the format."""
+    parts = name.split("/") if isinstance(name, str) else []
+    if len(parts) != len(READING_AXES) or any(v not in READING_AXES[a]
+                                              for a, v in zip(READING_AXES, parts)):
+        raise ParamError(f"reading {name!r} is not known; a reading is one value per axis, "
+                         + "/".join("|".join(v) for v in READING_AXES.values()))
+    return dict(zip(READING_AXES, parts))
+
+
+def check_reading(name, what: str = "--reading") -> str:
+    """`name` if it is DEFAULT_READING or a reading of READING_AXES; else a ParamError naming
+    `what` and the format."""
+    if name != DEFAULT_READING:
+        try:
+            reading_axes(name)
+        except ParamError:
+            raise ParamError(f"{what} {name!r} is not known; allowed: {READING_FORMAT}") from None
+    return name
 
 
 def preset(name: str) -> dict[str, float]:

@@ -25,7 +25,6 @@ features of `biped_opt.analysis.features` (`check`), criterion by criterion.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 from typing import Callable, Mapping
 
@@ -39,79 +38,17 @@ from biped_opt.analysis import criteria, features
 from biped_opt.optim import Bounds, state_from_arrays, state_to_arrays
 from biped_opt.problems import batches, fitness
 from biped_opt.sim import metrics, model, simulator as sim
+from biped_opt.sim import reading as sim_reading
+# The readings (discrete axes, continuous unknowns and their box, the static geometry, the
+# design under a reading) are one concept of the simulator's, `sim.reading`.
+from biped_opt.sim.reading import (AXES, BASE, FRONT_BACK, SPACE, Unknown,  # noqa: F401
+                                   geometry, mapped, parse_reading, reading_names)
 
 PRESETS = criteria.PRESETS
 # What a search scores: one preset's criteria alone (tensions inside a gait), or both presets'
 # together (the tension between the presets through the unknowns they share).
 MODES: dict[str, tuple[str, ...]] = {"walk": ("walk",), "run": ("run",), "both": PRESETS}
-AXES: dict[str, tuple[str, ...]] = {
-    "hip": ("servo", "prescribed"),  # Geometry.hip_drive (static)
-    "stiction": ("force", "velocity"),  # Geometry.stiction_law (static)
-    "mapping": ("muscle", "front_back"),  # which muscle each paper column drives (data)
-    "strings": ("all", "s22"),  # which springs hang on a string (data)
-    "cut": ("run", "own"),  # the N the strings are cut for (data)
-}
 FORWARD = 0.1  # m/s: a gait of Fig. 7 goes forward (both of the paper's curves lie above this)
-# front_back: S1j are the front springs, S2j the back ones; j = 1 upper (hip to shank),
-# j = 2 lower. The model's muscle slots (S11 BF, S12 TA, S21 RF, S22 GA) then take the paper's
-# columns 21, 12, 11, 22.
-FRONT_BACK = {"11": "21", "12": "12", "21": "11", "22": "22"}
-
-
-@dataclasses.dataclass(frozen=True)
-class Unknown:
-    lo: float
-    hi: float
-    log: bool
-    unit: str
-
-
-SPACE: dict[str, Unknown] = {
-    "ground_k": Unknown(2.5e4, 2.5e6, True, "N"),
-    "ground_b": Unknown(0.33, 33.0, True, "s per velocity unit"),
-    "ground_length_unit": Unknown(0.01, 1.0, True, "m"),
-    "stiction_stiffness": Unknown(1e3, 2e4, True, "N/m"),
-    "slide_velocity_unit": Unknown(0.01, 1.0, True, "m/s"),
-    "knee_lo": Unknown(-10.0, 15.0, False, "deg"),  # > 0: a stop that keeps the knee flexed
-    "ankle_lo": Unknown(-80.0, -30.0, False, "deg"),
-    "ankle_hi": Unknown(20.0, 80.0, False, "deg"),
-    "string_ref_hip": Unknown(-10.0, 20.0, False, "deg"),
-    "string_ref_knee": Unknown(0.0, 40.0, False, "deg"),
-    "string_ref_ankle": Unknown(-15.0, 15.0, False, "deg"),
-}
-# The geometry every reading starts from: the model's defaults without the per-spring string
-# offsets of reading R6 (those are what this study replaces).
-BASE = dataclasses.replace(model.Geometry(), string_offset=(0.0, 0.0, 0.0, 0.0))
-
-
-def reading_names() -> list[str]:
-    """Every combination of AXES, as 'servo/force/muscle/all/run'."""
-    return ["/".join(c) for c in itertools.product(*AXES.values())]
-
-
-def parse_reading(name: str) -> dict[str, str]:
-    parts = name.split("/")
-    if len(parts) != len(AXES) or any(v not in AXES[a] for a, v in zip(AXES, parts)):
-        raise params.ParamError(
-            f"reading {name!r} is not known; a reading is one value per axis, "
-            + "/".join("|".join(v) for v in AXES.values()))
-    return dict(zip(AXES, parts))
-
-
-def geometry(reading: Mapping[str, str], base: model.Geometry = BASE) -> model.Geometry:
-    """The static part of a reading."""
-    return dataclasses.replace(base, hip_drive=reading["hip"], stiction_law=reading["stiction"])
-
-
-def mapped(p: Mapping[str, float], mapping: str) -> dict[str, float]:
-    """A design with its paper columns moved to the model's muscle slots."""
-    if mapping == "muscle":
-        return dict(p)
-    out = dict(p)
-    for slot, col in FRONT_BACK.items():
-        for kind in "KDN":
-            out[f"S.{kind}{slot}"] = p[f"S.{kind}{col}"]
-    return out
 
 
 def to_unknowns(x: np.ndarray) -> dict[str, np.ndarray]:
@@ -143,19 +80,12 @@ def start_point() -> np.ndarray:
 def designs(reading: Mapping[str, str], unknowns: Mapping[str, np.ndarray],
             friction: Mapping[str, np.ndarray],
             presets: tuple[str, ...] = PRESETS) -> dict[str, np.ndarray]:
-    """The presets under a reading for each candidate, crossed with the friction samples:
-    (pop * len(presets) * F,), candidate-major, then preset, then friction."""
+    """The presets under a reading for each candidate (`sim.reading.apply`), crossed with the
+    friction samples: (pop * len(presets) * F,), candidate-major, then preset, then friction."""
     pop = len(next(iter(unknowns.values())))
-    run_n = mapped(params.preset("run"), reading["mapping"])
-    rows = []
-    for i in range(pop):
-        for name in presets:
-            p = mapped(params.preset(name), reading["mapping"])
-            p.update({f"U.{k}": float(v[i]) for k, v in unknowns.items()})
-            for s in model.SPRINGS:
-                p[f"U.string_on{s}"] = 1.0 if (reading["strings"] == "all" or s == "22") else 0.0
-                p[f"U.string_N{s}"] = (run_n if reading["cut"] == "run" else p)[f"S.N{s}"]
-            rows.append(p)
+    rows = [sim_reading.apply(params.preset(name), reading,
+                              {k: float(v[i]) for k, v in unknowns.items()})
+            for i in range(pop) for name in presets]
     return batches.cross(_columns(rows), friction)
 
 
