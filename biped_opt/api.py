@@ -7,6 +7,8 @@ and returns DataFrames or typed results; the device is set up once, as the comma
 
     from biped_opt import api
     table = api.simulate_design(api.preset("run"), frictions=10)
+    table = api.simulate_design({**api.preset("walk"), "U.ground_k": 1e5},
+                                reading="servo/force/front_back/s22/own")
     study = api.run_study("studies/run_speed.toml", out_dir="runs/studies/run_speed")
     frame = api.load("results/studies/run_speed")
 
@@ -29,6 +31,7 @@ from biped_opt.experiments import search as search_runner
 from biped_opt.experiments import study as study_runner
 from biped_opt.params import ParamError
 from biped_opt.problems import batches
+from biped_opt.sim import reading as sim_reading
 from biped_opt.sim import simulator as sim
 
 __all__ = ["setup", "preset", "simulate_design", "trace", "run_study", "search", "pareto_map",
@@ -47,19 +50,22 @@ def setup(x64: bool = False) -> None:
         jax.config.update("jax_enable_x64", True)
 
 
-def _config(config) -> sim.SimConfig:
-    """`config`, or the default `SimConfig` for None (a SimConfig validates itself)."""
+def _config(config, reading: str = params.DEFAULT_READING) -> sim.SimConfig:
+    """`config`, or the default `SimConfig` for None (a SimConfig validates itself), with the
+    reading's geometry (`sim.reading.configure`)."""
     if config is None:
-        return sim.SimConfig()
+        config = sim.SimConfig()
     if not isinstance(config, sim.SimConfig):
         raise ParamError(f"config must be a SimConfig (or None), not {type(config).__name__}")
-    return config
+    return sim_reading.configure(config, params.check_reading(reading, "reading"))
 
 
-def _world(design, mu_stick, mu_slide) -> dict[str, float]:
-    """A complete, valid design with one friction sample (ParamError naming a bad value)."""
-    return dict(params.check_design(design), mu_stick=params.check_value("mu_stick", mu_stick),
-                mu_slide=params.check_value("mu_slide", mu_slide))
+def _world(design, mu_stick, mu_slide, reading: str = params.DEFAULT_READING) -> dict[str, float]:
+    """A complete, valid design with one friction sample, under the reading
+    (`sim.reading.apply`; ParamError naming a bad value)."""
+    p = dict(params.check_design(design), mu_stick=params.check_value("mu_stick", mu_stick),
+             mu_slide=params.check_value("mu_slide", mu_slide))
+    return sim_reading.apply(p, params.check_reading(reading, "reading"))
 
 
 def _resume_or_fresh(resume, fresh) -> None:
@@ -73,8 +79,13 @@ def preset(name: str) -> dict[str, float]:
 
 
 def simulate_design(design: Mapping[str, float], *, frictions: int = 10, seed: int = 0,
-                    config: sim.SimConfig | None = None) -> pd.DataFrame:
+                    config: sim.SimConfig | None = None,
+                    reading: str = params.DEFAULT_READING) -> pd.DataFrame:
     """One design over `frictions` samples of the paper's friction ranges, as `simulate` does.
+
+    The design (S and C in the paper's columns, optionally unknowns "U.*") is simulated under
+    `reading` (`params.READING_FORMAT`; default the model's own): its geometry replaces the
+    config's, and the design is the reading's (`sim.reading.apply`).
 
     Returns:
       One row per friction sample: mu_stick, mu_slide, seed and every metric (units in
@@ -82,25 +93,26 @@ def simulate_design(design: Mapping[str, float], *, frictions: int = 10, seed: i
 
     Raises:
       ParamError: an incomplete or invalid design, frictions not a whole number >= 1 (or more
-        than memory holds), a negative seed, or a config that is not a SimConfig.
+        than memory holds), a negative seed, a config that is not a SimConfig, or an unknown
+        reading.
     """
     design = params.check_design(design)
     params.check_worlds(frictions, "frictions")
     params.check_count(seed, "seed", lo=0)
-    cfg = _config(config)
+    cfg = _config(config, reading)
     setup()
     fr = batches.sample_friction(jax.random.PRNGKey(seed), frictions)
-    out = sim.evaluate_np(cfg, batches.broadcast(design, fr))
+    out = sim.evaluate_np(cfg, batches.broadcast(sim_reading.apply(design, reading), fr))
     return pd.DataFrame({"mu_stick": fr["mu_stick"], "mu_slide": fr["mu_slide"], "seed": seed,
                          **out})
 
 
 def trace(design: Mapping[str, float], *, mu_stick: float = 0.75, mu_slide: float = 0.55,
-          config: sim.SimConfig | None = None) -> dict:
-    """The decimated time series of one rollout (`sim.simulator.trace`), for figures.
-    ParamError for an incomplete or invalid design or friction, or a config that is not a
-    SimConfig."""
-    p, cfg = _world(design, mu_stick, mu_slide), _config(config)
+          config: sim.SimConfig | None = None, reading: str = params.DEFAULT_READING) -> dict:
+    """The decimated time series of one rollout (`sim.simulator.trace`) under `reading` (as
+    `simulate_design`), for figures. ParamError for an incomplete or invalid design or
+    friction, a config that is not a SimConfig, or an unknown reading."""
+    p, cfg = _world(design, mu_stick, mu_slide, reading), _config(config, reading)
     setup()
     return sim.trace(cfg, p)
 
@@ -166,11 +178,13 @@ def pareto_map(config: pareto_runner.ParetoConfig, out_dir, **kw):
 
 
 def stability(design: Mapping[str, float], *, mu_stick: float = 0.75, mu_slide: float = 0.55,
-              x64: bool = True, config: sim.SimConfig | None = None, **kw) -> dict:
-    """Periodic orbit and Floquet multipliers of one design (`analysis.period_map.analyse`;
-    keywords as there). float64 by default, as `make stability`. ParamError for an incomplete
-    or invalid design or friction, or a config that is not a SimConfig."""
-    p, cfg = _world(design, mu_stick, mu_slide), _config(config)
+              x64: bool = True, config: sim.SimConfig | None = None,
+              reading: str = params.DEFAULT_READING, **kw) -> dict:
+    """Periodic orbit and Floquet multipliers of one design under `reading` (as
+    `simulate_design`; `analysis.period_map.analyse`, keywords as there). float64 by default,
+    as `make stability`. ParamError for an incomplete or invalid design or friction, a config
+    that is not a SimConfig, or an unknown reading."""
+    p, cfg = _world(design, mu_stick, mu_slide, reading), _config(config, reading)
     setup(x64)
     return period_map.analyse(cfg, p, **kw)
 

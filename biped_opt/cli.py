@@ -10,7 +10,7 @@ import sys
 import threading
 import traceback
 
-from biped_opt import hostdevices, io
+from biped_opt import hostdevices, io, params
 from biped_opt.interrupt import INTERRUPTED, exit_on_interrupt  # noqa: F401 - cli's API
 from biped_opt.sim import sharding
 from biped_opt.params import ParamError
@@ -165,7 +165,18 @@ def add_design_args(p: argparse.ArgumentParser) -> None:
     src.add_argument("--params", metavar="FILE.json",
                      help="parameter file {dotted name: value} (search and Pareto outputs work)")
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="override one parameter, e.g. --set C.B=-5 (paper units); repeatable")
+                   help="override one parameter, e.g. --set C.B=-5 (paper units) or an unknown "
+                        "of the reading, --set U.ground_k=1e5 (params.UNKNOWN_SPECS); repeatable")
+    add_reading_arg(p)
+
+
+def add_reading_arg(p: argparse.ArgumentParser) -> None:
+    """--reading NAME (`params.check_reading`; default the parameter file's, else the model's)."""
+    p.add_argument("--reading", default=None, metavar="NAME",
+                   help=f"the reading of the paper to simulate: {params.READING_FORMAT}, e.g. "
+                        "servo/force/front_back/s22/own (docs/calibration.md); default: the "
+                        f"--params file's \"reading\", else {params.DEFAULT_READING}, the model's "
+                        "own")
 
 
 def add_rollout_args(p: argparse.ArgumentParser, *, duration: float = 10.0,

@@ -194,16 +194,20 @@ def preset(name: str) -> dict[str, float]:
 
 
 def check_value(name: str, value) -> float:
-    """Validate one parameter value; raises ParamError naming it and its allowed range."""
-    if name not in SPECS:
-        raise ParamError(f"unknown parameter {name!r}; allowed: {', '.join(NAMES)}")
+    """Validate one parameter value (a name of SPECS, or an unknown of UNKNOWN_SPECS: "U.*");
+    raises ParamError naming it and its allowed range."""
+    sp = SPECS.get(name) or UNKNOWN_SPECS.get(name)
+    if sp is None:
+        raise ParamError(f"unknown parameter {name!r}; allowed: {', '.join(NAMES)}, and the "
+                         f"unknowns {', '.join(UNKNOWN_NAMES)}")
     try:
         v = float(value)
     except (TypeError, ValueError):
         raise ParamError(f"{name}={value!r} is not a number") from None
     if not math.isfinite(v):
         raise ParamError(f"{name}={value!r} is not a finite number")
-    sp = SPECS[name]
+    if name.startswith("U.string_on") and v not in (0.0, 1.0):
+        raise ParamError(f"{name}={v:g} must be 0 (no string) or 1 (a string)")
     bad_lo = v <= sp.lo if sp.open_lo else v < sp.lo
     bad_hi = v >= sp.hi if sp.open_hi else v > sp.hi
     if bad_lo or bad_hi:
@@ -214,21 +218,23 @@ def check_value(name: str, value) -> float:
 
 
 def check_params(p: Mapping[str, float]) -> dict[str, float]:
-    """Validate every value of `p` (`check_value`); names may be any subset of `NAMES`."""
+    """Validate every value of `p` (`check_value`); names may be any subset of `NAMES` and
+    `UNKNOWN_NAMES`."""
     return {k: check_value(k, v) for k, v in p.items()}
 
 
 def check_design(p: Mapping[str, float], what: str = "design") -> dict[str, float]:
-    """A complete design: every name of `DESIGN_NAMES`, each valid (`check_value`), and nothing
-    else (friction is sampled, not designed); else a ParamError naming what is missing or
-    extra."""
+    """A complete design: every name of `DESIGN_NAMES`, optionally unknowns ("U.*" of
+    `UNKNOWN_NAMES`), each valid (`check_value`), and nothing else (friction is sampled, not
+    designed); else a ParamError naming what is missing or extra."""
     if not isinstance(p, Mapping):
         raise ParamError(f"{what} must be a mapping of dotted names to values, not "
                          f"{type(p).__name__}")
-    extra = [k for k in p if k not in DESIGN_NAMES]
+    extra = [k for k in p if k not in DESIGN_NAMES and k not in UNKNOWN_SPECS]
     if extra:
         raise ParamError(f"{what} names {', '.join(map(repr, extra))}, not design parameters; "
-                         f"allowed: {', '.join(DESIGN_NAMES)}")
+                         f"allowed: {', '.join(DESIGN_NAMES)}, and the unknowns "
+                         f"{', '.join(UNKNOWN_NAMES)}")
     missing = [n for n in DESIGN_NAMES if n not in p]
     if missing:
         raise ParamError(f"{what} lacks {', '.join(missing)} (start from a preset, e.g. "
@@ -318,7 +324,16 @@ def parse_set(items: list[str] | None) -> dict[str, float]:
 
 
 def load_params_file(path: str | pathlib.Path) -> dict[str, float]:
-    """Load a parameter JSON file: {dotted name: value} or {"params": {...}} (search output)."""
+    """Load a parameter JSON file: {dotted name: value} or {"params": {...}} (search output);
+    the design only (its reading: `read_params_file`)."""
+    return read_params_file(path)[0]
+
+
+def read_params_file(path: str | pathlib.Path) -> tuple[dict[str, float], str | None]:
+    """A parameter JSON file's design and reading: {dotted name: value} or {"params": {...}}
+    (search output), optionally with "preset" (the design to start from), "reading" (a
+    reading name, `check_reading`) and unknowns ("U.*" keys). Returns (design, reading or
+    None where the file names none)."""
     path = pathlib.Path(path)
     if not path.is_file():
         raise ParamError(f"parameter file {str(path)!r} does not exist")
@@ -326,18 +341,22 @@ def load_params_file(path: str | pathlib.Path) -> dict[str, float]:
         data = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise ParamError(f"parameter file {str(path)!r} is not valid JSON ({e.msg if hasattr(e, 'msg') else e})") from None
+    reading = data.get("reading") if isinstance(data, dict) else None
     if isinstance(data, dict) and isinstance(data.get("params"), dict):
-        data = data["params"]
+        data = data["params"]  # a record (search, stability): the reading beside its params
     if not isinstance(data, dict):
         raise ParamError(f"parameter file {str(path)!r} must hold a JSON object of dotted names")
     base = preset(data.pop("preset")) if isinstance(data.get("preset"), str) else {}
+    reading = data.pop("reading", reading)
+    if reading is not None:
+        check_reading(reading, f"parameter file {str(path)!r}'s reading")
     data = {k: v for k, v in data.items() if k in SPECS or not k.startswith(("gait", "_"))}
     base.update(check_params(data))
     missing = [n for n in DESIGN_NAMES if n not in base]
     if missing:
         raise ParamError(f"parameter file {str(path)!r} lacks {', '.join(missing)} "
                          "(give them, or a \"preset\" to start from)")
-    return base
+    return base, reading
 
 
 def resolve(preset_name: str | None = None, params_file: str | None = None,
@@ -346,3 +365,13 @@ def resolve(preset_name: str | None = None, params_file: str | None = None,
     p = load_params_file(params_file) if params_file else preset(preset_name or "walk")
     p.update(parse_set(overrides))
     return check_params(p)
+
+
+def resolve_reading(reading: str | None = None, params_file: str | None = None) -> str:
+    """The reading a command simulates: `reading` (--reading) if given, else the parameter
+    file's "reading", else DEFAULT_READING; checked (`check_reading`)."""
+    if reading is not None:
+        return check_reading(reading)
+    if params_file:
+        return read_params_file(params_file)[1] or DEFAULT_READING
+    return DEFAULT_READING

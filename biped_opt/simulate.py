@@ -7,6 +7,8 @@ Examples:
   python -m biped_opt.simulate --preset walk
   python -m biped_opt.simulate --preset run --set C.B=-8 --json
   python -m biped_opt.simulate --params results/search/best/best.json --figures runs/simulate/best
+  python -m biped_opt.simulate --preset walk --reading servo/force/front_back/s22/own --set U.ground_k=1e5
+  python -m biped_opt.simulate --params results/calibration/best/<search>.json   # an identified reading
   python -m biped_opt.simulate --preset walk --export-xml biped_walk.xml
 """
 from __future__ import annotations
@@ -25,6 +27,7 @@ from biped_opt import cli, io, params, viz
 from biped_opt.analysis import statistics
 from biped_opt.problems import batches
 from biped_opt.sim import model
+from biped_opt.sim import reading as sim_reading
 from biped_opt.sim import simulator as sim
 
 METRIC_COLUMNS = ("speed", "gait", "duty", "double_support", "flight", "grf_peaks",
@@ -60,9 +63,20 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def sim_config(a) -> sim.SimConfig:
-    """The rollout's config from the flags, refusing a duration not longer than the settle time
-    (its metrics would be all zeros, read as a standing gait)."""
+def resolve(a) -> tuple[sim.SimConfig, dict[str, float], str]:
+    """What the flags ask to simulate: the rollout's config (`sim_config`, with the reading's
+    geometry), the model's design (the design of --preset/--params/--set under the reading,
+    `sim.reading.apply`) and the reading's name (--reading, else the file's, else the model's
+    own)."""
+    design = params.resolve(a.preset, a.params, a.set)
+    reading = params.resolve_reading(a.reading, a.params)
+    return sim_config(a, reading), sim_reading.apply(design, reading), reading
+
+
+def sim_config(a, reading: str = params.DEFAULT_READING) -> sim.SimConfig:
+    """The rollout's config from the flags and the reading's geometry (`sim.reading.geometry`),
+    refusing a duration not longer than the settle time (its metrics would be all zeros, read
+    as a standing gait)."""
     for name, v in (("--duration", a.duration), ("--frictions", a.frictions)):
         if not np.isfinite(v) or v <= 0:
             raise params.ParamError(f"{name}={v} must be a positive number")
@@ -79,7 +93,7 @@ def sim_config(a) -> sim.SimConfig:
     if sim.steps(a.duration, dt) <= sim.steps(settle, dt):  # as SimConfig, but naming the flags
         raise params.ParamError(f"--duration={a.duration:g} s must be longer than the settle "
                                 f"time {settle:g} s, which the metrics exclude")
-    return sim.SimConfig.for_duration(a.duration, **kw)
+    return sim.SimConfig.for_duration(a.duration, geometry=sim_reading.geometry(reading), **kw)
 
 
 def speed_summary(df: pd.DataFrame) -> dict:
@@ -101,13 +115,12 @@ def _summary_line(label: str, s: dict, wall: float) -> str:
 def run(argv=None) -> int:
     a = parser().parse_args(argv)
     with cli.user_errors():
-        design = params.resolve(a.preset, a.params, a.set)
-        cfg = sim_config(a)
+        cfg, design, reading = resolve(a)
         if a.animate:
             viz.animation.check_path(a.animate)
         label = a.preset or (pathlib.Path(a.params).stem if a.params else "walk")
         if a.export_xml:
-            io.atomic_write_text(a.export_xml, model.build_xml(model.Geometry(), native=True,
+            io.atomic_write_text(a.export_xml, model.build_xml(cfg.geometry, native=True,
                                                                spring_values=design))
             print(f"wrote {a.export_xml} (open with: python -m mujoco.viewer --mjcf={a.export_xml})")
             return 0
@@ -123,7 +136,8 @@ def run(argv=None) -> int:
         else:
             show = df[["mu_stick", "mu_slide", *METRIC_COLUMNS]]
             print(show.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
-        print(("\n" if not a.json else "") + _summary_line(label, speed_summary(df), wall),
+        named = label if reading == params.DEFAULT_READING else f"{label} (reading {reading})"
+        print(("\n" if not a.json else "") + _summary_line(named, speed_summary(df), wall),
               file=sys.stderr)
         if a.figures == "none" and not a.animate:
             return 0

@@ -11,6 +11,8 @@ Examples:
   python -m biped_opt.stability --preset walk --x64 --figure runs/stability/walk.png
   python -m biped_opt.stability --preset run --set C.B=-8 --json
   python -m biped_opt.stability --params results/search/best/best.json --settle-periods 20
+  python -m biped_opt.stability --params results/calibration/best/<search>.json --x64
+  python -m biped_opt.stability --preset run --reading prescribed/force/muscle/all/run --set U.ground_k=1e5
 """
 from __future__ import annotations
 
@@ -28,6 +30,7 @@ from biped_opt.analysis.period_map import DEFAULT_NEWTON_ITERS, DEFAULT_SETTLE_S
 # Kept importable from here until search, pareto and onebody import it from analysis.period_map.
 from biped_opt.analysis.period_map import floquet_values  # noqa: F401
 from biped_opt.analysis.stroboscopic import FD_AGREE_TOL
+from biped_opt.sim import reading as sim_reading
 from biped_opt.sim import simulator as sim
 
 OUT = "runs/stability"  # a plain run's folder; committed results come from `make stability`
@@ -71,8 +74,12 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _check_args(a) -> dict:
+def _check_args(a) -> tuple[dict, dict, str]:
+    """The world to analyse (the design under its reading, `sim.reading.apply`, with the
+    friction), the design as given (paper columns, with the friction: what the record stores)
+    and the reading's name, every flag checked."""
     design = params.resolve(a.preset, a.params, a.set)
+    reading = params.resolve_reading(a.reading, a.params)
     p = dict(design, mu_stick=params.check_value("mu_stick", a.mu_stick),
              mu_slide=params.check_value("mu_slide", a.mu_slide))
     if a.settle_periods is not None and not 0 <= a.settle_periods <= 10000:
@@ -87,7 +94,15 @@ def _check_args(a) -> dict:
     if a.figure is not None and pathlib.Path(a.figure).suffix.lower() not in (
             ".png", ".pdf", ".svg"):
         raise params.ParamError(f"--figure={a.figure!r} must end in .png, .pdf or .svg")
-    return p
+    return sim_reading.apply(p, reading), p, reading
+
+
+def sim_config(a, reading: str = params.DEFAULT_READING) -> sim.SimConfig:
+    """The analysis's rollout config: --dt, --engine and the reading's geometry
+    (`sim.reading.geometry`)."""
+    return sim.SimConfig(**({"dt": a.dt} if a.dt else {}),
+                         **({"engine": a.engine} if a.engine else {}),
+                         geometry=sim_reading.geometry(reading))
 
 
 def _summary(label: str, r: dict, device: str, wall: float, dtype: str) -> str:
@@ -139,21 +154,21 @@ def _summary(label: str, r: dict, device: str, wall: float, dtype: str) -> str:
 def run(argv=None) -> int:
     a = parser().parse_args(argv)
     with cli.user_errors():
-        p = _check_args(a)
+        world, p, reading = _check_args(a)
         label = a.preset or (pathlib.Path(a.params).stem if a.params else "walk")
         cli.setup_jax(a.x64)
-        cfg = sim.SimConfig(**({"dt": a.dt} if a.dt else {}),
-                            **({"engine": a.engine} if a.engine else {}))
+        cfg = sim_config(a, reading)
         quiet = a.json or os.environ.get("BIPED_OPT_NO_PROGRESS") == "1"
         say = (lambda s: None) if quiet else (lambda s: print(f"[{label}] {s} ...",
                                                                file=sys.stderr, flush=True))
         t0 = time.perf_counter()
-        r = analyse(cfg, p, a.settle_periods, a.newton_iters, not a.no_fd, a.fd_eps, a.tol,
+        r = analyse(cfg, world, a.settle_periods, a.newton_iters, not a.no_fd, a.fd_eps, a.tol,
                     progress=say)
         wall = time.perf_counter() - t0
         eig, fd_eig = r.pop("_eigvals", None), r.pop("_fd_eigvals", None)
         dtype = str(jnp.result_type(float))
-        record = {"label": label, "params": p, "dtype": dtype, "device": cli.device_name(),
+        record = {"label": label, "reading": reading, "params": p, "dtype": dtype,
+                  "device": cli.device_name(),
                   "wall_s": wall, "settings": {"settle_periods": r["settle_periods"],
                                                "newton_iters": a.newton_iters, "tol": a.tol,
                                                "dt": cfg.dt, "fd_check": not a.no_fd,

@@ -30,7 +30,7 @@ from biped_opt.params import (DEFAULT_READING, READING_AXES as AXES, UNKNOWN_SPA
 from biped_opt.sim import model
 
 __all__ = ["AXES", "SPACE", "Unknown", "DEFAULT_READING", "BASE", "FRONT_BACK",
-           "reading_names", "parse_reading", "geometry", "mapped", "apply"]
+           "reading_names", "parse_reading", "geometry", "mapped", "apply", "configure"]
 
 # front_back: S1j are the front springs, S2j the back ones; j = 1 upper (hip to shank),
 # j = 2 lower. The model's muscle slots (S11 BF, S12 TA, S21 RF, S22 GA) then take the paper's
@@ -117,3 +117,9 @@ def apply(design: Mapping, reading: str | Mapping[str, str],
         p.setdefault(f"U.string_N{s}",
                      _like(ref, run_n[f"S.N{s}"]) if r["cut"] == "run" else p[f"S.N{s}"])
     return p
+
+
+def configure(cfg, reading: str | Mapping[str, str]):
+    """`cfg` (a `simulator.SimConfig`) with the reading's geometry (`geometry`); the default
+    reading leaves it as it is."""
+    return cfg if _axes(reading) is None else dataclasses.replace(cfg, geometry=geometry(reading))
