@@ -18,7 +18,8 @@ search.parquet/.csv (best unknowns per reading, mode and seed), checks.parquet/.
 criterion's margin per search, preset and sample), summary.parquet/.csv (criteria met per
 search and preset), margins.parquet/.csv (each criterion's margin per search), together.csv
 (pairs of criteria met together or not found together at the budget), criteria.csv,
-config.json, criteria.png. A checkpoint after every generation in checkpoint/ (removed at the
+config.json, criteria.png, and best/*.json: a parameter file of every checked best per preset
+(the preset, the reading and its unknowns), which every command takes (`simulate --params`). A checkpoint after every generation in checkpoint/ (removed at the
 end); `--resume` continues it. The library is `biped_opt.experiments.calibrate`.
 
 Examples:

@@ -94,6 +94,11 @@ def parser() -> argparse.ArgumentParser:
                         "(comma-separated, repeatable)")
     p.add_argument("--from", dest="from_", default="walk", metavar="PRESET|FILE",
                    help="where pinned parameters take their values (default walk)")
+    p.add_argument("--reading", default=None, metavar="NAME",
+                   help=f"the reading of the paper to map under: {params.READING_FORMAT} "
+                        "(default: the --from file's \"reading\", else "
+                        f"{params.DEFAULT_READING}, the model's own); the --from file's "
+                        "unknowns (U.* keys) hold for every design point")
     p.add_argument("--refresh-seed", type=int, default=None,
                    help="seed of the fresh friction samples of the re-evaluation (default seed+1)")
     p.add_argument("--out", default=None,
@@ -139,11 +144,12 @@ def config_from_args(a) -> ParetoConfig:
         raise ParamError(f"--min-speed={a.min_speed} must be a finite speed in [-5, 5] m/s")
     if a.time_limit is not None and not (math.isfinite(a.time_limit) and a.time_limit > 0):
         raise ParamError(f"--time-limit={a.time_limit} must be a positive number of seconds")
-    src = a.from_
+    src, reading = a.from_, a.reading
     if src in params.PRESETS:
         start = params.preset(src)
     elif src.endswith(".json") or pathlib.Path(src).exists():
-        start = params.load_params_file(src)
+        start, file_reading = params.read_params_file(src)
+        reading = reading if reading is not None else file_reading
     else:
         raise ParamError(f"--from {src!r} is neither a preset ({', '.join(params.PRESETS)}) "
                          "nor a parameter file")
@@ -155,9 +161,12 @@ def config_from_args(a) -> ParetoConfig:
                        speed_range=tuple(a.speed_range) if a.speed_range else None,
                        sigma=a.sigma, line_sigma=a.line_sigma, fresh_friction=a.fresh_friction,
                        fix=tuple(a.fix or ()),
-                       start=tuple((k, float(start[k])) for k in params.DESIGN_NAMES),
+                       start=tuple((k, float(start[k])) for k in params.DESIGN_NAMES)
+                       + tuple((k, float(v)) for k, v in start.items()
+                               if k in params.UNKNOWN_SPECS),
                        three=a.three, floquet=a.floquet, refresh_seed=a.refresh_seed,
-                       min_speed=a.min_speed)
+                       min_speed=a.min_speed,
+                       reading=None if reading is None else params.check_reading(reading))
     cfg.space()  # an unknown --fix name fails here, before anything runs
     return cfg
 

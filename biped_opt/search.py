@@ -33,7 +33,7 @@ import sys
 
 import pandas as pd
 
-from biped_opt import cli, io, optim
+from biped_opt import cli, io, optim, params
 from biped_opt.experiments import checkpoint, search as exp
 from biped_opt.params import ParamError
 from biped_opt.problems import objectives
@@ -75,6 +75,11 @@ def parser():
     p.add_argument("--from", dest="from_", default=D.from_, metavar="PRESET|FILE",
                    help="start point: a preset (walk, run) or a parameter JSON file "
                         "(default: the preset of --gait, else walk)")
+    p.add_argument("--reading", default=D.reading, metavar="NAME",
+                   help=f"the reading of the paper to search under: {params.READING_FORMAT} "
+                        "(default: the --from file's \"reading\", else "
+                        f"{params.DEFAULT_READING}, the model's own); the start's unknowns "
+                        "(U.* keys of the --from file) are pinned")
     p.add_argument("--fix", action="append", metavar="NAMES",
                    help="pin parameters at the start values: S, C, or dotted names "
                         "(comma-separated, repeatable), e.g. --fix S or --fix C.w,S.N11")

@@ -17,7 +17,7 @@ import pathlib
 import sys
 import time
 
-from biped_opt import cli
+from biped_opt import cli, params
 from biped_opt.experiments.study import (StudyConfig, load_study, run_study, with_overrides,
                                          write_outputs)
 from biped_opt.params import ParamError
@@ -42,6 +42,10 @@ def parser():
                    help="override the time step (s; default the study's, else 0.00025; 0.000125 "
                         "converges walking speeds to 1 %%, docs/model.md)")
     cli.add_engine_arg(p)  # overrides the study file's `engine`
+    p.add_argument("--reading", default=None, metavar="NAME",
+                   help=f"override the study's reading of the paper: {params.READING_FORMAT} "
+                        "(default: the file's `reading`, else "
+                        f"{params.DEFAULT_READING}, the model's own)")
     return p
 
 
@@ -69,7 +73,7 @@ def main(argv=None) -> int:
             raise ParamError("--resume and --fresh exclude each other")
         if a.chunk is not None and a.chunk < 1:
             raise ParamError(f"--chunk={a.chunk} must be a positive integer")
-        config = with_overrides(load_study(a.study), a.duration, a.dt, a.engine)
+        config = with_overrides(load_study(a.study), a.duration, a.dt, a.engine, a.reading)
         cli.setup_jax()
         out_dir = pathlib.Path(a.out) if a.out else RUNS / config.name
         t0 = time.perf_counter()

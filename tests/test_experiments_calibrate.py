@@ -290,3 +290,38 @@ def test_sensitivity_slopes_are_central_differences_of_the_margins():
     # The ground stiffness moves some margin of the walk (the springs and the ground carry it).
     assert (s[s["unknown"] == "ground_k"]["slope"].abs() > 0).any()
     np.testing.assert_allclose(cal.to_search(cal.to_unknowns(x)), x)
+
+
+def test_the_checked_bests_are_parameter_files_every_command_reads(tmp_path):
+    """best/<reading>.<mode>.<preset>.json holds the best seed's unknowns at the full budget
+    and chosen.<preset>.json the chosen search's; `params.read_params_file` reads them back as
+    the preset, the reading and its U.* keys."""
+    import pandas as pd
+
+    u = cal.to_unknowns(cal.start_point())
+    rows = []
+    for r, score in (("servo/force/muscle/all/run", 1.0), ("prescribed/force/muscle/s22/own", 2.0)):
+        for seed, ds in ((0, 0.5), (1, 0.0)):
+            for budget in ("half", "full"):
+                rows.append({"reading": r, "mode": "both", "seed": seed, "budget": budget,
+                             "score": score + ds + (budget == "half"),
+                             **{k: float(v) for k, v in u.items()},
+                             "ground_k": float(u["ground_k"]) * (1 + seed)})
+    table = pd.DataFrame(rows)
+    summary = pd.DataFrame({"reading": ["prescribed/force/muscle/s22/own"] * 2
+                            + ["servo/force/muscle/all/run"] * 2, "mode": "both",
+                            "budget": "full", "preset": ["walk", "run"] * 2,
+                            "both_classes": [True, True, False, False]})
+    (tmp_path / "best").mkdir()
+    (tmp_path / "best" / "stale.json").write_text("{}")
+    cal.write_best(table, summary, tmp_path)
+    names = sorted(p.name for p in (tmp_path / "best").iterdir())
+    assert names == sorted(["chosen.walk.json", "chosen.run.json"] + [
+        f"{r}.both.{p}.json" for r in ("servo-force-muscle-all-run",
+                                       "prescribed-force-muscle-s22-own")
+        for p in ("walk", "run")])
+    design, reading = params.read_params_file(tmp_path / "best" / "chosen.run.json")
+    assert reading == "prescribed/force/muscle/s22/own"  # the first keeping both classes
+    assert {k: v for k, v in design.items() if not k.startswith("U.")} == params.preset("run")
+    assert design["U.ground_k"] == pytest.approx(2 * u["ground_k"], rel=1e-12)  # seed 1's
+    assert set(k[2:] for k in design if k.startswith("U.")) == set(cal.SPACE)

@@ -570,6 +570,51 @@ def identifiability(sens: pd.DataFrame, pinned: float = 0.1) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def chosen(table: pd.DataFrame, summary: pd.DataFrame) -> pd.Series | None:
+    """The chosen search's best (its row of `search`'s table, the best seed): the search first in
+    `summarise`'s order at the full budget that keeps both presets in their class on every
+    sample; None if no search does."""
+    keep = summary[(summary["budget"] == "full") & summary["both_classes"].astype(bool)
+                   & (summary["mode"] != "")]
+    if not len(keep):
+        return None
+    c0 = keep.iloc[0]
+    return table[(table["reading"] == c0["reading"]) & (table["mode"] == c0["mode"])
+                 & (table["budget"] == "full")].sort_values("score", kind="stable").iloc[0]
+
+
+def best_params(rec: Mapping, preset: str) -> dict:
+    """A parameter file (`params.read_params_file`: `simulate --params FILE`) of one search's
+    best for one preset: the preset, the reading, the best unknowns as "U.*" keys, and the
+    search it came from under "_search" (not read as parameters)."""
+    return {"preset": preset, "reading": rec["reading"],
+            **{f"U.{k}": float(rec[k]) for k in SPACE},
+            "_search": {"mode": rec["mode"], "seed": int(rec["seed"]), "budget": rec["budget"],
+                        "score": float(rec["score"])}}
+
+
+def write_best(table: pd.DataFrame, summary: pd.DataFrame, out) -> None:
+    """Parameter files of the checked bests under out/best/ (`best_params`), for both presets:
+    <reading>.<mode>.<preset>.json (the reading's "/" as "-") of every reading and mode's best
+    seed at the full budget, and chosen.<preset>.json of the chosen search (`chosen`; none if
+    no search keeps both classes). Files of an earlier run are removed first."""
+    import pathlib
+
+    from biped_opt import io
+
+    best = pathlib.Path(out) / "best"
+    for f in best.glob("*.json") if best.exists() else ():
+        f.unlink()
+    full = table[table["budget"] == "full"].sort_values("score", kind="stable")
+    for rec in full.drop_duplicates(["reading", "mode"]).to_dict("records"):
+        for preset in PRESETS:
+            io.write_json(best / f"{rec['reading'].replace('/', '-')}.{rec['mode']}.{preset}.json",
+                          best_params(rec, preset))
+    rec = chosen(table, summary)
+    for preset in PRESETS if rec is not None else ():
+        io.write_json(best / f"chosen.{preset}.json", best_params(rec, preset))
+
+
 def write_sensitivity(cfg: CalibrateConfig, table: pd.DataFrame, summary: pd.DataFrame, out,
                       check_fn: Callable[[str], None] = lambda *a: None) -> None:
     """sensitivity.csv and identifiability.csv under `out` for the chosen search: the best at
@@ -579,13 +624,9 @@ def write_sensitivity(cfg: CalibrateConfig, table: pd.DataFrame, summary: pd.Dat
 
     from biped_opt import io
 
-    chosen = summary[(summary["budget"] == "full") & summary["both_classes"].astype(bool)
-                     & (summary["mode"] != "")]
-    if not len(chosen):
+    rec = chosen(table, summary)
+    if rec is None:
         return
-    c0 = chosen.iloc[0]
-    rec = table[(table["reading"] == c0["reading"]) & (table["mode"] == c0["mode"])
-                & (table["budget"] == "full")].sort_values("score", kind="stable").iloc[0]
     check_fn(f"sensitivity {rec['reading']} {rec['mode']}")
     sens = sensitivity(rec["reading"], to_search(rec), cfg)
     out = pathlib.Path(out)
@@ -614,6 +655,8 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
                         median over the samples (`margin_table`)
       together.csv      pairs of the paper's criteria met together or not (`together`), at
                         half and at the full budget
+      best/*.json       parameter files of the checked bests (`write_best`): the preset, the
+                        reading and its unknowns, for `simulate --params` and every command
       sensitivity.csv   the chosen search's (the best keeping both classes) margin slopes per
                         unknown (`sensitivity`); identifiability.csv: which unknowns the
                         criteria pin down and their correlations (`identifiability`)
@@ -650,6 +693,7 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
     io.write_table(summary, out / "summary")
     io.write_table(margin_table(checks), out / "margins")
     write_sensitivity(cfg, table, summary, out, check_fn)
+    write_best(table, summary, out)
     pairs = []
     for budget, gens in (("half", max(1, cfg.generations // 2)), ("full", cfg.generations)):
         part = summary[summary["budget"].isin([budget, ""])]

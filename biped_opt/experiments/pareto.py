@@ -42,6 +42,7 @@ from biped_opt.cli import device_name
 from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.problems import batches
 from biped_opt.problems.space import Space, make_space
+from biped_opt.sim import reading as sim_reading
 from biped_opt.sim import simulator as sim
 from biped_opt.sim.metrics import GAIT_INDEX, GAITS
 
@@ -80,12 +81,15 @@ class ParetoConfig:
         line_sigma: step along the line between two elites (Iso+LineDD).
         fresh_friction: new friction samples each generation instead of the Sobol phase's.
         fix: names pinned at the `start` values (`problems.space.make_space` syntax: S, C, dotted).
-        start: design the pinned names take their values from.
+        start: design the pinned names take their values from; its unknowns ("U.*" keys) hold
+            for every design point.
         three: cost of transport (min) as a third objective of the fronts.
         floquet: max |Floquet multiplier| of every front member (`with_multipliers`).
         refresh_seed: seed of the fresh friction samples of the re-evaluation (None: seed + 1).
         min_speed: m/s; only points faster than this are front candidates, and the archive's
             default speed bins start here (backward or standing designs are no locomotion).
+        reading: the reading of the paper every design is simulated under
+            (`params.check_reading`; None: the model's own).
     """
 
     points: int = 32768
@@ -109,11 +113,14 @@ class ParetoConfig:
     floquet: bool = False
     refresh_seed: int | None = None
     min_speed: float = 0.0
+    reading: str | None = None
 
     def __post_init__(self):
         """Every field checked (for a config built by hand, as the api does; the command checks
         its flags first, by their names): the rollout through SimConfig's own checks."""
         cli.check_engine(self.engine)
+        if self.reading is not None:
+            params.check_reading(self.reading, "ParetoConfig reading")
         self.sim_config()
         for name, lo in (("points", 1), ("archive_generations", 0), ("speed_bins", 1),
                          ("seed", 0)):
@@ -131,10 +138,20 @@ class ParetoConfig:
             kw["jacobian"] = self.jacobian
         if self.engine:
             kw["engine"] = self.engine
-        return sim.SimConfig.for_duration(self.duration, **kw)
+        return sim.SimConfig.for_duration(self.duration, geometry=sim_reading.geometry(
+            self.reading or params.DEFAULT_READING), **kw)
 
     def space(self) -> Space:
-        return make_space(dict(self.start), list(self.fix))
+        return make_space(dict(self.start), list(self.fix),
+                          reading=self.reading or params.DEFAULT_READING)
+
+    def model_designs(self, designs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """A batch of designs {name: (n,)} (paper columns) as the simulator reads them: the
+        start's unknowns added, under the reading (`sim.reading.apply`)."""
+        n = len(next(iter(designs.values())))
+        unknowns = {k: np.full(n, float(v)) for k, v in self.start
+                    if k in params.UNKNOWN_SPECS}
+        return sim_reading.apply({**designs, **unknowns}, self.reading or params.DEFAULT_READING)
 
     def chunk_designs(self) -> int:
         if self.chunk:
@@ -225,7 +242,8 @@ def identity(cfg: ParetoConfig, chunk: int) -> dict:
             "lo": space.lo.tolist(), "hi": space.hi.tolist(), "speed_bins": cfg.speed_bins,
             "speed_range": list(cfg.speed_range) if cfg.speed_range else None,
             "sigma": cfg.sigma, "line_sigma": cfg.line_sigma,
-            "fresh_friction": cfg.fresh_friction, "min_speed": cfg.min_speed}
+            "fresh_friction": cfg.fresh_friction, "min_speed": cfg.min_speed,
+            **({"reading": cfg.reading} if cfg.reading else {})}
 
 
 # --------------------------------------------------------------------------------------------
@@ -340,7 +358,7 @@ def explore(cfg: ParetoConfig, out_dir, *, resume: bool = False, fresh: bool = F
 
     def run_chunk(name: str, x: np.ndarray, friction: dict) -> dict:
         t0 = time.perf_counter()
-        w = evaluate(sim_cfg, _designs(x, space), friction, chunk)
+        w = evaluate(sim_cfg, cfg.model_designs(_designs(x, space)), friction, chunk)
         state["wall"] += time.perf_counter() - t0
         ckpt.save(name, {**w, "x": x, "mu_stick": friction["mu_stick"],
                          "mu_slide": friction["mu_slide"]})
@@ -428,7 +446,7 @@ def analyse(cfg: ParetoConfig, ex: Explored) -> dict[str, pd.DataFrame]:
     # The paper's presets, on the search's friction samples.
     names = list(params.PRESETS)
     pdes = {k: np.array([params.preset(n)[k] for n in names]) for k in params.DESIGN_NAMES}
-    w = evaluate(sim_cfg, pdes, ex.friction, ex.chunk)
+    w = evaluate(sim_cfg, cfg.model_designs(pdes), ex.friction, ex.chunk)
     pre = pd.DataFrame({"point_id": len(ex.points) + np.arange(len(names)), "source": "preset",
                         "generation": -1, "label": names, "seed": cfg.seed,
                         "frictions": cfg.frictions, **pdes})
@@ -442,8 +460,8 @@ def analyse(cfg: ParetoConfig, ex: Explored) -> dict[str, pd.DataFrame]:
     # Re-evaluation of the front members (and the presets) on fresh friction samples.
     fresh = batches.sample_friction(jax.random.PRNGKey(cfg.refresh_key_seed()), cfg.frictions)
     both = pd.concat([front, pre], ignore_index=True)
-    wf = evaluate(sim_cfg, {k: both[k].to_numpy(float) for k in params.DESIGN_NAMES}, fresh,
-                  ex.chunk)
+    wf = evaluate(sim_cfg, cfg.model_designs({k: both[k].to_numpy(float)
+                                              for k in params.DESIGN_NAMES}), fresh, ex.chunk)
     front, pre = tables.with_fresh(front, pre, tables.aggregate(wf), objectives)
 
     summary = tables.summary_table(pts, front, front2, sobol_front, ex.archive)
@@ -456,7 +474,8 @@ def analyse(cfg: ParetoConfig, ex: Explored) -> dict[str, pd.DataFrame]:
 def with_multipliers(cfg: ParetoConfig, front: pd.DataFrame) -> pd.DataFrame:
     """Add `max_multiplier` (periodic gait at the centre of the friction ranges; NaN: no
     periodic orbit or a fall) to every front member, one batched `floquet_values` call."""
-    batch = {n: jnp.asarray(front[n].to_numpy(), jnp.float32) for n in params.DESIGN_NAMES}
+    designs = cfg.model_designs({n: front[n].to_numpy() for n in params.DESIGN_NAMES})
+    batch = {n: jnp.asarray(v, jnp.float32) for n, v in designs.items()}
     for k, (a, b) in params.FRICTION_RANGE.items():
         batch[k] = jnp.full(len(front), 0.5 * (a + b), jnp.float32)
     mm = np.asarray(floquet_values(cfg.sim_config(), batch, max_residual=1e-3))
@@ -505,7 +524,9 @@ def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: s
             f.unlink()
     for _, r in res["front"].iterrows():
         io.write_json(members / f"{r['member']}.json", {
-            "params": {k: float(r[k]) for k in params.DESIGN_NAMES},
+            "params": {**{k: float(r[k]) for k in params.DESIGN_NAMES},
+                       **{k: float(v) for k, v in cfg.start if k in params.UNKNOWN_SPECS}},
+            **({"reading": cfg.reading} if cfg.reading else {}),
             "member": r["member"], "gait": r["gait"], "speed": float(r["speed"]),
             "speed_std": float(r["speed_std"]), "stability": float(r["stability"]),
             "cot": float(r["cot"]), "source": r["source"], "point_id": int(r["point_id"]),

@@ -30,7 +30,8 @@ from biped_opt.experiments.runlog import RunLog
 from biped_opt.params import ParamError
 from biped_opt.problems import batches, fitness, objectives
 from biped_opt.problems.space import SCALES, Space, make_space
-from biped_opt.sim import model, simulator as sim
+from biped_opt.sim import reading as sim_reading
+from biped_opt.sim import simulator as sim
 
 METHODS = ("cmaes", "random", "gradient", "smoothed", "hybrid")
 #: Methods whose searches of one batch (--seeds) share their evaluations
@@ -71,7 +72,10 @@ class SearchConfig:
     smoothed gradient's scale and antithetic pairs; es_fraction: the hybrid's share of the
     budget for the strategy; seed of the search and its friction samples; seeds: independent
     searches with seeds seed, seed + 1, ..., run in one batch (`optim.run_batch`; the
-    methods of `BATCHED_METHODS`, the others one after another).
+    methods of `BATCHED_METHODS`, the others one after another); reading: the reading of the
+    paper the designs are simulated under (`params.check_reading`; None: the parameter file
+    from_'s "reading", else the model's own), whose unknowns the start's "U.*" keys give
+    (pinned, never searched).
     """
 
     objective: str = "speed"
@@ -104,9 +108,17 @@ class SearchConfig:
     es_fraction: float = 0.5
     seed: int = 0
     seeds: int = 1
+    reading: str | None = None
 
     def __post_init__(self):
         objectives.get(self.objective)
+        if self.reading is None and self.from_ and self.from_ not in params.PRESETS:
+            try:
+                object.__setattr__(self, "reading", params.read_params_file(self.from_)[1])
+            except ParamError:
+                pass  # a bad file is reported, naming it, where the start is read
+        if self.reading is not None:
+            params.check_reading(self.reading)
         if self.gait is None:
             object.__setattr__(self, "gait", default_gait(self.from_))
         if self.gait not in objectives.GAIT_CHOICES:
@@ -175,21 +187,25 @@ class SearchConfig:
 
     def record(self, space: Space) -> dict:
         """The JSON record of config.json and of the checkpoint's hash (with the model)."""
-        return {"model": repr(model.Geometry()), "jacobian": sim.SimConfig.jacobian,
-                "objective": self.objective, "gait": self.gait, "method": self.method,
-                "strategy": self.strategy, "from": self.from_, "names": list(space.names),
-                "fixed": space.fixed, "scale": self.scale,
-                "transforms": list(space.transforms),
-                "lo": space.lo.tolist(), "hi": space.hi.tolist(), "budget": self.budget,
-                "popsize": self.popsize, "frictions": self.frictions,
-                "fixed_friction": self.fixed_friction, "duration": self.duration,
-                "restarts": self.restarts, "bipop": self.bipop, "seed": self.seed,
-                "sigma0": self.sigma0, "reevaluate": self.reevaluate, "screen": self.screen,
-                "speed": self.speed, "min_speed": self.min_speed,
-                "starts": self.starts, "lr": self.lr, "horizon": self.horizon,
-                "alpha": self.alpha, "smooth_sigma": self.smooth_sigma, "pairs": self.pairs,
-                "es_fraction": self.es_fraction, "dt": self.dt, "engine": self.engine,
-                "seeds": self.seeds}
+        rec = {"model": repr(sim_reading.geometry(reading_of(self))),
+               "jacobian": sim.SimConfig.jacobian,
+               "objective": self.objective, "gait": self.gait, "method": self.method,
+               "strategy": self.strategy, "from": self.from_, "names": list(space.names),
+               "fixed": space.fixed, "scale": self.scale,
+               "transforms": list(space.transforms),
+               "lo": space.lo.tolist(), "hi": space.hi.tolist(), "budget": self.budget,
+               "popsize": self.popsize, "frictions": self.frictions,
+               "fixed_friction": self.fixed_friction, "duration": self.duration,
+               "restarts": self.restarts, "bipop": self.bipop, "seed": self.seed,
+               "sigma0": self.sigma0, "reevaluate": self.reevaluate, "screen": self.screen,
+               "speed": self.speed, "min_speed": self.min_speed,
+               "starts": self.starts, "lr": self.lr, "horizon": self.horizon,
+               "alpha": self.alpha, "smooth_sigma": self.smooth_sigma, "pairs": self.pairs,
+               "es_fraction": self.es_fraction, "dt": self.dt, "engine": self.engine,
+               "seeds": self.seeds}
+        if self.reading is not None:  # absent while None: the record a search had before
+            rec["reading"] = self.reading
+        return rec
 
     @classmethod
     def from_record(cls, rec: dict, **overrides) -> "SearchConfig":
@@ -305,6 +321,16 @@ def start_design(cfg: SearchConfig) -> dict:
                      "nor a parameter file")
 
 
+def reading_of(cfg: SearchConfig) -> str:
+    """The reading cfg's designs are simulated under (the model's own where it names none)."""
+    return cfg.reading or params.DEFAULT_READING
+
+
+def _unknowns(design: dict) -> dict:
+    """The unknowns ("U.*" keys) of a design."""
+    return {k: v for k, v in design.items() if k in params.UNKNOWN_SPECS}
+
+
 def _reference(cfg: SearchConfig) -> str:
     """The paper's preset the best is compared with: that of the gait, else the start's."""
     if cfg.gait in params.PRESETS:
@@ -340,7 +366,7 @@ def _problem_key(cfg: SearchConfig) -> tuple:
     return (cfg.objective, cfg.gait, cfg.from_, cfg.fix, cfg.scale, cfg.frictions, fixed,
             cfg.seed if fixed else None, cfg.duration, cfg.dt, cfg.engine, cfg.speed,
             cfg.min_speed,
-            cfg.horizon if cfg.alpha != "0" else None, cfg.screen)
+            cfg.horizon if cfg.alpha != "0" else None, cfg.screen, cfg.reading)
 
 
 _PROBLEMS: dict[tuple, Problem] = {}
@@ -352,12 +378,13 @@ def problem(cfg: SearchConfig) -> Problem:
     k = _problem_key(cfg)
     if k not in _PROBLEMS:
         start = start_design(cfg)
-        space = make_space(start, list(cfg.fix), cfg.scale)
+        space = make_space(start, list(cfg.fix), cfg.scale, reading_of(cfg))
         settings = objectives.Settings(gait=cfg.gait, min_speed=cfg.min_speed,
                                        target_speed=cfg.speed)
         obj = objectives.get(cfg.objective)
         scfg = sim.SimConfig.for_duration(cfg.duration, **({"dt": cfg.dt} if cfg.dt else {}),
-                                          **({"engine": cfg.engine} if cfg.engine else {}))
+                                          **({"engine": cfg.engine} if cfg.engine else {}),
+                                          geometry=sim_reading.geometry(reading_of(cfg)))
         fr_fixed = (batches.sample_friction(jax.random.fold_in(jax.random.PRNGKey(cfg.seed), 99),
                                             cfg.frictions) if k[6] else None)
         gcfg = fitness.at_duration(scfg, min(cfg.horizon, cfg.duration)) \
@@ -672,8 +699,11 @@ def _finish(cfg, prob, results, histories, out, wall) -> tuple[pd.DataFrame, int
     fresh = batches.sample_friction(jax.random.fold_in(jax.random.PRNGKey(cfg.seed), 2024),
                                     max(cfg.frictions, 10))
     labels = ["best found"] if cfg.seeds == 1 else [f"best found (seed {sd})" for sd in seeds]
-    table = fitness.evaluate_designs(scfg, [*zip(labels, bests), (f"paper {ref}",
-                                                                   params.preset(ref))],
+    # The paper's preset under the same reading and unknowns as the start.
+    paper = {**params.preset(ref), **_unknowns(start_design(cfg))}
+    table = fitness.evaluate_designs(scfg, [(label, sim_reading.apply(d, reading_of(cfg)))
+                                            for label, d in [*zip(labels, bests),
+                                                             (f"paper {ref}", paper)]],
                                      fresh, settings, cfg.gait,
                                      floquet=cfg.objective == "floquet",
                                      compare=cfg.objective)
@@ -691,7 +721,9 @@ def _finish(cfg, prob, results, histories, out, wall) -> tuple[pd.DataFrame, int
         table.loc[table.index[-1], "verdict"] = "reference"
     io.write_table(table, out / "final")
     res = results[chosen]
-    io.write_json(out / "best.json", {"params": bests[chosen], "objective": cfg.objective,
+    io.write_json(out / "best.json", {"params": bests[chosen],
+                                      **({"reading": cfg.reading} if cfg.reading else {}),
+                                      "objective": cfg.objective,
                                       "gait": cfg.gait, "method": cfg.method,
                                       "seed": seeds[chosen],
                                       "value_on_fresh_samples": float(table[col].iloc[chosen]),

@@ -14,7 +14,9 @@ the friction sampling, the duration and the seed:
     [set]                    # optional fixed overrides
     "C.A" = 20.0
 
-and optionally `dt` (s) and `engine` ("planar", the default, or "mjx"; `--engine` overrides it).
+and optionally `dt` (s), `engine` ("planar", the default, or "mjx"; `--engine` overrides it) and
+`reading` (a reading of the paper, `params.READING_FORMAT`; default the model's own; `--reading`
+overrides it), whose unknowns ("U.*" keys) [set] may give and [sweep] may sweep.
 
 `load_study` turns it into one frozen `StudyConfig` (every key checked, nested ones included);
 `run_study` evaluates every (swept value, friction sample) world in fixed-size chunks under one
@@ -45,13 +47,15 @@ from biped_opt.analysis import statistics
 from biped_opt.experiments.checkpoint import Checkpoint, config_hash
 from biped_opt.params import ParamError
 from biped_opt.problems import batches
-from biped_opt.sim import model, sharding
+from biped_opt.sim import reading as sim_reading
+from biped_opt.sim import sharding
 from biped_opt.sim import simulator as sim
 
 KEYS = ("name", "preset", "description", "duration", "seed", "friction", "sweep", "set",
-        "settle", "dt", "engine")
+        "settle", "dt", "engine", "reading")
 FRICTION_KEYS = ("samples", "mu_stick", "mu_slide")
 RANGE_KEYS = ("start", "stop", "step")
+SWEEPABLE = params.DESIGN_NAMES + params.UNKNOWN_NAMES  # what [sweep] may name
 RUN_LOG = "run_log.json"  # wall time and date of the last run: beside the outputs, not in them
 
 
@@ -63,18 +67,21 @@ class StudyConfig:
       name: output folder name.
       preset: the base preset's name ("walk" or "run").
       description: free text.
-      base: every design name -> value (paper units), the preset with the file's [set].
+      base: every design name -> value (paper units), the preset with the file's [set] (which
+        may add unknowns, "U.*" keys).
       duration: simulated seconds per world.
       settle: seconds excluded from the metrics (default `simulator.settle_for(duration)`).
       seed: seed of the friction samples.
       friction_samples: friction samples per swept value.
       friction_ranges: {"mu_stick": (lo, hi), "mu_slide": (lo, hi)}.
-      sweep: one or two design names -> their swept values (a grid for two).
+      sweep: one or two design names or unknowns -> their swept values (a grid for two).
       dt: time step (s), or None for the model's.
       source: the study file.
       engine: the simulator's engine (`simulator.ENGINES`), or None for `SimConfig`'s default
         (planar). Left out of `to_dict` while None, so a study's hash and config.json head are
         those it had before the engine was a field (config.json records the engine used anyway).
+      reading: the reading of the paper (`params.check_reading`), or None for the model's own;
+        left out of `to_dict` while None, as `engine`.
     """
 
     name: str
@@ -90,11 +97,14 @@ class StudyConfig:
     dt: float | None
     source: str
     engine: str | None = None
+    reading: str | None = None
 
     def __post_init__(self):
         for f in ("base", "friction_ranges", "sweep"):
             object.__setattr__(self, f, MappingProxyType(dict(getattr(self, f))))
         cli.check_engine(self.engine)
+        if self.reading is not None:
+            params.check_reading(self.reading, "study field 'reading'")
         io.check_name(self.name, "study field 'name'")  # the output folder under runs/studies
         # What `load_study` checks in a file, checked again for a config built by hand (the
         # api): the rollout through SimConfig's own checks, the rest through params'.
@@ -105,9 +115,9 @@ class StudyConfig:
             raise ParamError(f"study field 'sweep' names {len(self.sweep)} parameters; one or "
                              "two (a grid)")
         for k, vals in self.sweep.items():
-            if k not in params.DESIGN_NAMES:
+            if k not in SWEEPABLE:
                 raise ParamError(f"sweep parameter {k!r} is unknown; allowed: "
-                                 f"{', '.join(params.DESIGN_NAMES)}")
+                                 f"{', '.join(SWEEPABLE)}")
             if not vals:
                 raise ParamError(f"sweep parameter {k!r} has no values")
             for v in vals:
@@ -122,8 +132,9 @@ class StudyConfig:
         d["base"] = dict(self.base)
         d["friction_ranges"] = {k: list(v) for k, v in self.friction_ranges.items()}
         d["sweep"] = {k: list(v) for k, v in self.sweep.items()}
-        if self.engine is None:
-            del d["engine"]
+        for f in ("engine", "reading"):
+            if d[f] is None:
+                del d[f]
         return d
 
     @functools.cached_property
@@ -207,8 +218,8 @@ def load_study(path) -> StudyConfig:
         raise ParamError(f"study field 'sweep' names {len(sweep)} parameters; at most 2 (a grid)")
     axes = {}
     for k, spec in sweep.items():
-        if k not in params.DESIGN_NAMES:
-            raise ParamError(f"sweep parameter {k!r} is unknown; allowed: {', '.join(params.DESIGN_NAMES)}")
+        if k not in SWEEPABLE:
+            raise ParamError(f"sweep parameter {k!r} is unknown; allowed: {', '.join(SWEEPABLE)}")
         vals = _values(k, spec)
         for v in vals:
             params.check_value(k, v)
@@ -217,15 +228,20 @@ def load_study(path) -> StudyConfig:
     if dt is not None:
         dt = cli.check_dt(_number(dt, "dt"), "study field 'dt'")
     engine = cli.check_engine(raw.get("engine"), "study field 'engine'")
+    reading = raw.get("reading")
+    if reading is not None:
+        params.check_reading(reading, "study field 'reading'")
     return StudyConfig(name=str(raw.get("name", path.stem)), preset=raw.get("preset", "walk"),
                        description=raw.get("description", ""), base=base, duration=duration,
                        settle=settle, seed=seed, friction_samples=n_fric, friction_ranges=ranges,
-                       sweep=axes, dt=dt, source=str(path), engine=engine)
+                       sweep=axes, dt=dt, source=str(path), engine=engine, reading=reading)
 
 
 def with_overrides(config: StudyConfig, duration: float | None = None,
-                   dt: float | None = None, engine: str | None = None) -> StudyConfig:
-    """The config with a command line's --duration / --dt / --engine (checked like the file's)."""
+                   dt: float | None = None, engine: str | None = None,
+                   reading: str | None = None) -> StudyConfig:
+    """The config with a command line's --duration / --dt / --engine / --reading (checked like
+    the file's)."""
     if duration is not None:
         if not (math.isfinite(duration) and duration > 0):
             raise ParamError(f"--duration={duration} must be a positive number of seconds")
@@ -237,6 +253,8 @@ def with_overrides(config: StudyConfig, duration: float | None = None,
         config = dataclasses.replace(config, dt=cli.check_dt(dt))
     if engine is not None:
         config = dataclasses.replace(config, engine=cli.check_engine(engine))
+    if reading is not None:
+        config = dataclasses.replace(config, reading=params.check_reading(reading))
     return config
 
 
@@ -274,10 +292,16 @@ def designs(config: StudyConfig) -> dict[str, np.ndarray]:
     return out
 
 
+def reading_of(config: StudyConfig) -> str:
+    """The study's reading (the model's own where it names none)."""
+    return config.reading or params.DEFAULT_READING
+
+
 def sim_config(config: StudyConfig) -> sim.SimConfig:
     """The study's `simulator.SimConfig` (duration, settling time, its dt and engine if it names
-    them)."""
-    kw = {"duration": config.duration, "settle": config.settle}
+    them, its reading's geometry)."""
+    kw = {"duration": config.duration, "settle": config.settle,
+          "geometry": sim_reading.geometry(reading_of(config))}
     if config.dt:
         kw["dt"] = config.dt
     if config.engine:
@@ -286,7 +310,8 @@ def sim_config(config: StudyConfig) -> sim.SimConfig:
 
 
 def worlds(config: StudyConfig) -> dict:
-    """Every (design, friction sample) world of the study, as flat arrays (designs x samples)."""
+    """Every (design, friction sample) world of the study, as flat arrays (designs x samples),
+    in the paper's columns (the simulator's: `sim.reading.apply` under the study's reading)."""
     fr = batches.sample_friction(jax.random.PRNGKey(config.seed), config.friction_samples,
                                  config.friction_ranges)
     return batches.cross(designs(config), fr)
@@ -338,6 +363,7 @@ def run_study(config: StudyConfig, out_dir, *, resume: bool = False, fresh: bool
     """
     cfg = sim_config(config)
     batch = worlds(config)
+    model_batch = sim_reading.apply(batch, reading_of(config))
     n = len(batch["mu_stick"])
     size = chunk or chunk_size(n)
     n_chunks = math.ceil(n / size)
@@ -351,7 +377,7 @@ def run_study(config: StudyConfig, out_dir, *, resume: bool = False, fresh: bool
         if max_chunks is not None and computed >= max_chunks:
             return None
         lo, hi = i * size, min(n, (i + 1) * size)
-        part = {k: v[lo:hi] for k, v in batch.items()}
+        part = {k: v[lo:hi] for k, v in model_batch.items()}
         if hi - lo < size:  # pad to the fixed chunk size: one compile for the whole study
             part = {k: np.concatenate([v, np.repeat(v[-1:], size - (hi - lo))]) for k, v in part.items()}
         out = sim.evaluate_np(cfg, part)
@@ -435,10 +461,10 @@ def write_outputs(config: StudyConfig, run: StudyRun, out_dir, device: str) -> s
         **config.to_dict(), **cli.environment(), "device": device, "dt": cfg.dt,
         "engine": cfg.engine,
         "jacobian": cfg.jacobian,
-        "geometry": dataclasses.asdict(model.Geometry())})
+        "geometry": dataclasses.asdict(cfg.geometry)})
     title = f"{config.name} ({config.preset} preset, {config.friction_samples} friction samples)"
     if len(swept) == 1:
-        unit = params.SPECS[swept[0]].unit
+        unit = (params.SPECS.get(swept[0]) or params.UNKNOWN_SPECS[swept[0]]).unit
         viz.sweep_figure(summ, swept[0], out_dir / "figure.png", title, unit=unit)
     else:
         viz.map_figure(summ, swept[0], swept[1], out_dir / "figure.png", title)

@@ -24,6 +24,7 @@ from biped_opt.params import DESIGN_NAMES, FRICTION_RANGE
 from biped_opt.problems import batches, objectives
 from biped_opt.problems.space import Space
 from biped_opt.sim import metrics, sharding, simulator as sim
+from biped_opt.sim import reading as sim_reading
 
 
 def centre_multipliers(cfg, designs: Mapping, dtype, ranges=FRICTION_RANGE,
@@ -44,9 +45,11 @@ def _with_multiplier(cfg, m: dict, designs: Mapping, ranges, dtype) -> dict:
 
 
 def _designs(space: Space, u) -> dict:
-    """The designs of u (pop, dim) in search coordinates (the space's fixed values added)."""
+    """The model's designs of u (pop, dim) in search coordinates (the space's fixed values
+    added, under its reading: `sim.reading.apply`)."""
     fixed = {k: float(v) for k, v in space.fixed.items()}
-    return batches.designs_from_x(space.to_physical(u), space.names, fixed)
+    return sim_reading.apply(batches.designs_from_x(space.to_physical(u), space.names, fixed),
+                             space.reading)
 
 
 def _score(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
@@ -294,7 +297,8 @@ def make_smooth_objective(cfg: sim.SimConfig, space: Space, obj_name: str,
 
     def value(u):
         x = space.to_physical(u[None])
-        b = batches.cross(batches.designs_from_x(x, space.names, fixed), fr)
+        b = batches.cross(sim_reading.apply(batches.designs_from_x(x, space.names, fixed),
+                                            space.reading), fr)
         m = jax.vmap(lambda p: sim.rollout(cfg, p))(b)
         fall_pen = jnp.mean(jnp.maximum(0.8 * h0 - m["z_mean"], 0.0) ** 2) * 1e3
         return surrogate(m, settings) + fall_pen
@@ -327,7 +331,7 @@ def evaluate_designs(cfg: sim.SimConfig, designs: list[tuple[str, dict]], fr,
         m = {k: jnp.asarray(v).reshape(1, F) for k, v in out.items() if k != "gait"}
         if floquet:
             one = {k: jnp.asarray([float(v)], jnp.float32) for k, v in d.items()
-                   if k in DESIGN_NAMES}
+                   if k in DESIGN_NAMES or k.startswith("U.")}
             m = _with_multiplier(cfg, m, one, params.FRICTION_RANGE, jnp.float32)
         worlds.append({k: np.asarray(v)[0] for k, v in m.items()})
         gi = metrics.classify_index(m, cfg.metric)

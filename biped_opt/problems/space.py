@@ -57,8 +57,10 @@ class Space:
     Attributes:
       names: (dim,) searched design names.
       lo, hi: (dim,) physical bounds (`params.SEARCH_BOUNDS`).
-      fixed: {name: value} the pinned remainder.
+      fixed: {name: value} the pinned remainder (the start's unknowns, "U.*", among it).
       transforms: (dim,) "linear", "log" or "log1p" (empty: all linear).
+      reading: the reading of the paper the designs are simulated under (`params.check_reading`;
+        the fitness maps each design to the model's, `sim.reading.apply`).
     """
 
     names: tuple[str, ...]
@@ -66,6 +68,7 @@ class Space:
     hi: np.ndarray
     fixed: dict
     transforms: tuple[str, ...] = ()
+    reading: str = params.DEFAULT_READING
 
     def _each(self, v, which: int):
         ts = self.transforms or ("linear",) * len(self.names)
@@ -110,10 +113,12 @@ class Space:
         return np.clip(self.to_search(x), self.search_lo, self.search_hi)
 
 
-def make_space(start: dict, fix: list[str] | None, scale: str = "log") -> Space:
+def make_space(start: dict, fix: list[str] | None, scale: str = "log",
+               reading: str = params.DEFAULT_READING) -> Space:
     """The space of every design parameter except those pinned by `fix` (items like "S",
-    "C", "S.K11" or comma lists), boxed by `params.SEARCH_BOUNDS`, the pinned ones at `start`,
-    each searched coordinate on `scale` ("log": see the module docstring; "linear")."""
+    "C", "S.K11" or comma lists), boxed by `params.SEARCH_BOUNDS`, the pinned ones and the
+    start's unknowns ("U.*" keys: never searched) at `start`, each searched coordinate on
+    `scale` ("log": see the module docstring; "linear"), simulated under `reading`."""
     fixed_names = set()
     for item in fix or []:
         for tok in item.split(","):
@@ -136,5 +141,6 @@ def make_space(start: dict, fix: list[str] | None, scale: str = "log") -> Space:
     for n, t, a in zip(names, transforms, lo):
         if t == "log" and a <= 0:
             raise ParamError(f"{n}'s search bound {a:g} is not positive: no log scale")
-    return Space(names, lo, hi, {n: start[n] for n in params.DESIGN_NAMES if n in fixed_names},
-                 transforms)
+    fixed = {n: start[n] for n in params.DESIGN_NAMES if n in fixed_names}
+    fixed.update({k: v for k, v in start.items() if k in params.UNKNOWN_SPECS})
+    return Space(names, lo, hi, fixed, transforms, params.check_reading(reading))
