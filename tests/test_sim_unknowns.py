@@ -82,3 +82,49 @@ def test_unknown_stiction_law_is_refused():
     cfg = dataclasses.replace(CFG, geometry=dataclasses.replace(G, stiction_law="glue"))
     with pytest.raises(ValueError, match="stiction_law 'glue' not known"):
         sim.evaluate_np(cfg, _batch())
+
+
+@pytest.mark.optimised
+def test_servo_gain_at_its_geometry_value_is_bitwise_the_default():
+    """A design carrying U.servo_kp at the `Geometry` value runs the servo from the key (traced)
+    and gives bitwise the rollout of the MjModel's constants, in the optimised programs the
+    commands run (the suite's unoptimised ones differ in the last bits: another fusion); half
+    the gain moves the motion (the key reaches the step). kv and the torque limit at their
+    values agree to rounding (test above)."""
+    rows = [_batch(), _batch({"U.servo_kp": G.servo_kp}), _batch({"U.servo_kp": 0.5 * G.servo_kp})]
+    plain = sim.evaluate_np(CFG, rows[0])
+    out = sim.evaluate_np(CFG, {k: np.concatenate([r[k] for r in rows[1:]]) for k in rows[1]})
+    for k, v in plain.items():
+        np.testing.assert_array_equal(out[k][:1], v, err_msg=k)
+    assert abs(out["hip_torque_max"][1] - out["hip_torque_max"][0]) > 1e-3
+    assert abs(out["speed"][1] - out["speed"][0]) > 1e-4
+
+
+@pytest.mark.parametrize("engine", ["planar", "mjx"])
+def test_servo_torque_follows_the_keys_gains_up_to_the_limit(engine):
+    """One step from the standing pose with both hips `err` rad behind P(0) at hip rate `rate`:
+    the hip torque is kp err - kv rate, clipped at the torque limit (MJCF's position servo), with
+    the gains from the keys; without keys (the planar engine) the Geometry's kp = 100 N m/rad."""
+    cfg = dataclasses.replace(CFG, engine=engine)
+    hips = jnp.array(model.indices(G).hip)
+    p = {k: jnp.asarray(v) for k, v in {**params.preset("walk"), "mu_stick": 1.0,
+                                        "mu_slide": 0.8}.items()}
+    d, anchor = sim.initial_state(CFG, p)  # the planar engine's (the same pose, cheaper)
+
+    @jax.jit
+    def torque(keys, err, rate):
+        q = sim.physical({**p, **keys}, G)
+        state = (d.qpos.at[hips].add(-err), d.qvel.at[hips].set(rate), d.time, anchor)
+        return sim.step(cfg, q, state)[2]["hip_torque"]
+
+    def servo(kp=G.servo_kp, kv=G.servo_kv, limit=G.servo_torque):
+        return {"U.servo_kp": jnp.asarray(kp), "U.servo_kv": jnp.asarray(kv),
+                "U.servo_torque": jnp.asarray(limit)}
+
+    np.testing.assert_allclose(torque(servo(), 0.01, 0.0), [1.0, 1.0], rtol=1e-5)
+    np.testing.assert_allclose(torque(servo(kp=40.0), 0.01, 0.0), [0.4, 0.4], rtol=1e-5)
+    np.testing.assert_allclose(torque(servo(kv=2.0), 0.0, 0.1), [-0.2, -0.2], rtol=1e-5)
+    np.testing.assert_allclose(torque(servo(limit=1.3), 0.2, 0.0), [1.3, 1.3], rtol=1e-6)
+    if engine == "planar":
+        np.testing.assert_allclose(torque({}, 0.01, 0.0), [1.0, 1.0], rtol=1e-5)
+        np.testing.assert_allclose(torque({}, 0.2, 0.0), [G.servo_torque] * 2, rtol=1e-6)

@@ -689,7 +689,7 @@ def _clip(x, lo_hi: tuple[float, float] | None):
 
 
 def actuator_force(pm: PlanarModel, ctrl: jax.Array, qpos: jax.Array,
-                   qvel: jax.Array) -> jax.Array:
+                   qvel: jax.Array, servo=None) -> jax.Array:
     """(nu,) actuator forces as MuJoCo's `actuator_force`, N or N m.
 
     gain * ctrl + bias0 + bias1 * length + bias2 * velocity with length = gear * qpos and
@@ -700,13 +700,20 @@ def actuator_force(pm: PlanarModel, ctrl: jax.Array, qpos: jax.Array,
       pm: the planar model.
       ctrl: (nu,) controls (a position servo's target angle, rad).
       qpos, qvel: (nv,) joint positions and velocities.
+      servo: None (the model's own gains), or (kp, kv, limit) (scalars, may be traced): every
+        actuator a position servo with these, as MJCF's `<position kp kv forcerange="-limit
+        limit">` (gain kp, bias (0, -kp, -kv)).
     """
     out = []
     for u, j in enumerate(pm.actuator_dof):
         gear, (b0, b1, b2) = pm.actuator_gear[u], pm.actuator_bias[u]
-        force = _mul(pm.actuator_gain[u], _clip(ctrl[u], pm.actuator_ctrlrange[u]))
+        gain, frange = pm.actuator_gain[u], pm.actuator_forcerange[u]
+        if servo is not None:
+            kp, kv, limit = servo
+            gain, b0, b1, b2, frange = kp, 0.0, -kp, -kv, (-limit, limit)
+        force = _mul(gain, _clip(ctrl[u], pm.actuator_ctrlrange[u]))
         force = _add(force, _add(b0, _add(_mul(b1 * gear, qpos[j]), _mul(b2 * gear, qvel[j]))))
-        out.append(_clip(force, pm.actuator_forcerange[u]))
+        out.append(_clip(force, frange))
     return _stack(out, qpos.dtype)
 
 

@@ -207,7 +207,14 @@ UNKNOWNS = {
     "string_ref_hip": "deg, hip angle of the pose at which the strings are cut",
     "string_ref_knee": "deg, knee angle of that pose",
     "string_ref_ankle": "deg, ankle angle of that pose",
+    "servo_kp": "N m/rad, the hip servos' position gain (hip_drive 'servo')",
+    "servo_kv": "N m s/rad, their velocity gain",
+    "servo_torque": "N m, their torque limit",
 }
+# The servo unknowns reach the step only when a design carries one of them (the others then at
+# their `Geometry` values); without them the servos are the MjModel's own constants, so a design
+# without servo keys runs the same program as before they existed.
+SERVO_KEYS = ("servo_kp", "servo_kv", "servo_torque")
 # Per spring (suffix 11, 12, 21, 22): the string's model. "U.string_on<s>" 1 = the spring hangs on
 # an inextensible string cut so that the spring is at "U.string_N<s>" (m; default the natural
 # length of `Geometry.string_reference`'s preset) at the reference pose, 0 = the spring spans its
@@ -286,7 +293,8 @@ def _strings(p, geometry: model.Geometry, dtype):
 
 def physical(p: Mapping[str, jax.Array], geometry: model.Geometry) -> dict[str, jax.Array]:
     """Paper units -> simulator units, for one biped: springs tiled over both legs, the
-    unknowns (UNKNOWNS, `Geometry` defaults unless the design carries them)."""
+    unknowns (UNKNOWNS, `Geometry` defaults unless the design carries them; the servo's three
+    only when the design carries one of them, `SERVO_KEYS`)."""
     K = jnp.stack([p[f"S.K{s}"] for s in model.SPRINGS])
     D = jnp.stack([p[f"S.D{s}"] for s in model.SPRINGS])
     N = jnp.stack([p[f"S.N{s}"] for s in model.SPRINGS])
@@ -296,8 +304,9 @@ def physical(p: Mapping[str, jax.Array], geometry: model.Geometry) -> dict[str, 
          "A": jnp.deg2rad(p["C.A"]), "B": geometry.hip_offset_sign * jnp.deg2rad(p["C.B"]),
          "omega": 2 * math.pi * p["C.w"],
          "mu_stick": p["mu_stick"], "mu_slide": p["mu_slide"]}
+    servo = any(f"U.{n}" in p for n in SERVO_KEYS)
     for name in UNKNOWNS:
-        if name.startswith("string_ref"):
+        if name.startswith("string_ref") or (name in SERVO_KEYS and not servo):
             continue
         v = _unknown(p, geometry, name)
         if name in ("knee_lo", "knee_hi", "ankle_lo", "ankle_hi"):
@@ -423,10 +432,20 @@ class _MJXEngine:
         f3 = jnp.stack([fx, jnp.zeros_like(fx), gy], axis=-1)
         return qfrc + jnp.einsum("cvk,ck->v", jacp, f3)
 
-    def actuation(self, kin, ctrl, qfrc_applied):
-        """(actuator_force (nu,), qfrc_actuator (nv,), kin) of the hip servos at `ctrl`."""
+    def actuation(self, kin, ctrl, qfrc_applied, servo=None):
+        """(actuator_force (nu,), qfrc_actuator (nv,), kin) of the hip servos at `ctrl`;
+        `servo` (kp, kv, torque limit) replaces the model's gains and force range (the model
+        edit of MuJoCo Playground's domain randomisation), None keeps them."""
         d, jacp = kin.ctx
-        d = mjx.fwd_actuation(self.mx, d.replace(ctrl=ctrl, qfrc_applied=qfrc_applied))
+        mx = self.mx
+        if servo is not None:
+            kp, kv, limit = (jnp.asarray(v, mx.actuator_gainprm.dtype) for v in servo)
+            mx = mx.replace(
+                actuator_gainprm=mx.actuator_gainprm.at[:, 0].set(kp),
+                actuator_biasprm=mx.actuator_biasprm.at[:, 1].set(-kp).at[:, 2].set(-kv),
+                actuator_forcerange=jnp.broadcast_to(jnp.stack([-limit, limit]),
+                                                     mx.actuator_forcerange.shape))
+        d = mjx.fwd_actuation(mx, d.replace(ctrl=ctrl, qfrc_applied=qfrc_applied))
         return d.actuator_force, d.qfrc_actuator, kin._replace(ctx=(d, jacp))
 
     def acceleration(self, kin, qfrc_applied, qfrc_actuator):
@@ -501,9 +520,9 @@ class _PlanarEngine:
                 out[j] = add(out[j], add(mul(jx, fx[c]), mul(jz, gy[c])))
         return planar.fence(planar._stack(out, tension.dtype), self.gate)
 
-    def actuation(self, kin, ctrl, qfrc_applied):
+    def actuation(self, kin, ctrl, qfrc_applied, servo=None):
         qpos, qvel, *_ = kin.ctx
-        force = planar.fence(planar.actuator_force(self.pm, ctrl, qpos, qvel), self.gate)
+        force = planar.fence(planar.actuator_force(self.pm, ctrl, qpos, qvel, servo), self.gate)
         return force, planar.qfrc_actuator(self.pm, force), kin
 
     def acceleration(self, kin, qfrc_applied, qfrc_actuator):
@@ -575,9 +594,11 @@ def _core(cfg: SimConfig, eng, q: dict, state, h):
     hips = ix.hip
     with jax.named_scope("hip_drive"):
         angle, rate, accel = hip_motion(t, q["A"], q["B"], q["omega"])
+        # The servo unknowns where the design carries them (`physical`), else the MjModel's.
+        servo = tuple(q[n] for n in SERVO_KEYS) if SERVO_KEYS[0] in q else None
         if drive == "servo":
             force, qfrc_act, kin = eng.actuation(kin, hip_targets(t, q["A"], q["B"], q["omega"]),
-                                                 qfrc)
+                                                 qfrc, servo)
             hip_torque = jnp.stack([qfrc_act[j] for j in hips])
         else:
             qfrc_act = jnp.zeros(nv, qfrc.dtype)
@@ -603,8 +624,8 @@ def _core(cfg: SimConfig, eng, q: dict, state, h):
                 qpos[kn], qvel[kn], klo, khi, g.knee_stop_damping))
             diag = diag.at[an].set(forces.joint_stop_damping(
                 qpos[an], qvel[an], alo, ahi, g.ankle_stop_damping))
-            diag = diag.at[jnp.array(hips)].set(
-                jnp.where(jnp.abs(force) < g.servo_torque, g.servo_kv, 0.0))
+            _, kv, limit = servo if servo is not None else (None, g.servo_kv, g.servo_torque)
+            diag = diag.at[jnp.array(hips)].set(jnp.where(jnp.abs(force) < limit, kv, 0.0))
             # (M + dt C) a = f, factorised as MJX's own Euler step does for joint damping.
             C = cfg.dt * (damping + jnp.diag(diag))
             qacc = eng.acceleration_damped(kin, qfrc, qfrc_act, C)
