@@ -586,8 +586,9 @@ def chosen(table: pd.DataFrame, summary: pd.DataFrame) -> pd.Series | None:
 def best_params(rec: Mapping, preset: str) -> dict:
     """A parameter file (`params.read_params_file`: `simulate --params FILE`) of one search's
     best for one preset: the preset, the reading, the best unknowns as "U.*" keys, and the
-    search it came from under "_search" (not read as parameters)."""
-    return {"preset": preset, "reading": rec["reading"],
+    search it came from under "_search" (not read as parameters); "gait", the preset's class,
+    is the class `search --from FILE` keeps."""
+    return {"preset": preset, "reading": rec["reading"], "gait": params.PRESET_GAIT[preset],
             **{f"U.{k}": float(rec[k]) for k in SPACE},
             "_search": {"mode": rec["mode"], "seed": int(rec["seed"]), "budget": rec["budget"],
                         "score": float(rec["score"])}}

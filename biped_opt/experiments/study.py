@@ -462,7 +462,8 @@ def write_outputs(config: StudyConfig, run: StudyRun, out_dir, device: str) -> s
         "engine": cfg.engine,
         "jacobian": cfg.jacobian,
         "geometry": dataclasses.asdict(cfg.geometry)})
-    title = f"{config.name} ({config.preset} preset, {config.friction_samples} friction samples)"
+    title = (f"{config.name} ({config.preset} preset, {config.friction_samples} friction samples"
+             + (f", reading {config.reading})" if config.reading else ")"))
     if len(swept) == 1:
         unit = (params.SPECS.get(swept[0]) or params.UNKNOWN_SPECS[swept[0]]).unit
         viz.sweep_figure(summ, swept[0], out_dir / "figure.png", title, unit=unit)
