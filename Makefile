@@ -96,9 +96,10 @@ pareto-recheck: $(STAMP)
 # seeds, 3 frictions x 6 s, the paper's 10 x 10 s check):
 # CALIBRATE_FLAGS="--generations 84 --popsize 24 --seeds 3 --frictions 3 --duration 6 --check-frictions 10 --check-duration 10".
 CALIBRATE_FLAGS ?= --generations 10 --popsize 12 --seeds 2 --frictions 2 --duration 5 --check-frictions 4 --check-duration 8
-# The committed results/robustness: both presets over +/-2 mm of each string and +/-50 % ground
-# stiffness on the paper's ten frictions, and the Fig. 7 studies' fall bands (about 2 min on 2
-# CPU cores).
+# The committed results/robustness: both presets over +/-2 mm of each string and of each spring
+# attachment, +/-50 % ground k and b and servo gain on the paper's ten frictions, and the Fig. 7
+# studies' fall bands (of the order of 10 min on 2 CPU cores, most of it the 12 attachment
+# geometries' compiles).
 robustness: $(STAMP)
 	$(PY) -m biped_opt.robustness --studies results/studies --out results/robustness
 

@@ -284,12 +284,18 @@ TABLES: dict[str, tuple[str, str]] = {
     "fitness": ("objective", "one_body seeds: the one-body fitness of the pairing (minimised)"),
     "s": ("-", "one_body transition: control interpolated from C1 (0) to C2 (1)"),
     # robustness: table, worlds, fall_bands
-    "perturbation": ("text", "robustness: what was perturbed (none, a string 2 mm longer or "
-                             "shorter, the ground stiffness at 0.5x or 1.5x)"),
+    "perturbation": ("text", "robustness: what was perturbed (none, a string or all four 2 mm "
+                             "longer or shorter, the ground's k or b at 0.5x or 1.5x, the servo "
+                             "gain kp at 0.5x or 1.5x, an attachment length 2 mm longer or "
+                             "shorter)"),
     "key": ("text", "robustness: the design key perturbed (U.string_N<s>, U.string_N* for all "
-                    "four, U.ground_k; empty for none)"),
-    "value": ("-", "robustness: the perturbed key's value (m for a string's N, N for "
-                   "ground_k); calibrate (checks): the feature's value, in its own unit"),
+                    "four, U.ground_k, U.ground_b, U.servo_kp), or the Geometry field of an "
+                    "attachment (hip_front, hip_back, gastro_origin, attach_offset, "
+                    "shank_upper, shank_lower); empty for none"),
+    "value": ("-", "robustness: the perturbed key's value (m for a string's N or an "
+                   "attachment length, N for ground_k, s per velocity unit for ground_b, "
+                   "N m/rad for servo_kp); calibrate (checks): the feature's value, in its own "
+                   "unit"),
     "samples": ("count", "robustness: friction samples of the row"),
     "in_class": ("count", "robustness: samples in the preset's own gait class"),
     "share": ("-", "robustness: in_class / samples (`analysis.statistics.in_class_share`)"),
@@ -375,9 +381,17 @@ TABLES: dict[str, tuple[str, str]] = {
     "share_met_unperturbed": ("-", "robustness margins: share of the unperturbed preset's "
                                    "samples meeting the criterion"),
     "paper_met": ("count", "calibrate summary: the paper's criteria of the preset that hold on "
-                           "every sample"),
+                           "every sample; robustness (table): likewise, its in-scan criteria, "
+                           "per perturbation"),
     "paper_criteria": ("count", "calibrate summary: the paper's criteria checked for the "
-                                "preset"),
+                                "preset; robustness (table): its in-scan ones"),
+    "paper_met_change": ("count", "robustness: paper_met minus the unperturbed preset's"),
+    "worst_criterion": ("text", "robustness: the paper's criterion whose median margin fell "
+                                "furthest from the unperturbed preset's, in units of its scale "
+                                "(empty if none fell; criteria with every sample fallen are "
+                                "left out)"),
+    "worst_change": ("-", "robustness: that criterion's margin_change, in its unit (0 if none "
+                          "fell)"),
     "project_met": ("count", "calibrate summary: the project's plausibility limits of the "
                              "preset that hold on every sample"),
     "project_criteria": ("count", "calibrate summary: the project's plausibility limits "

@@ -151,6 +151,9 @@ UNKNOWN_SPECS: dict[str, Spec] = {
     "U.string_ref_hip": Spec("deg", "hip angle of the pose the strings are cut at", -90.0, 90.0),
     "U.string_ref_knee": Spec("deg", "knee angle of that pose", -90.0, 180.0),
     "U.string_ref_ankle": Spec("deg", "ankle angle of that pose", -90.0, 90.0),
+    "U.servo_kp": Spec("N m/rad", "the hip servos' position gain", 0.0, 1e4, open_lo=True),
+    "U.servo_kv": Spec("N m s/rad", "their velocity gain", 0.0, 1e3),
+    "U.servo_torque": Spec("N m", "their torque limit", 0.0, 1e3, open_lo=True),
 }
 for _s, _m in _SPRING_NAMES.items():
     UNKNOWN_SPECS[f"U.string_on{_s}"] = Spec("-", f"1: S{_s} hangs on a string, 0: it spans its "

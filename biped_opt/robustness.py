@@ -1,12 +1,16 @@
 """`python -m biped_opt.robustness`: do the presets keep their gaits when the model's unknowns move?
 
-Both presets on the paper's friction samples, each string 2 mm longer and shorter (one at a
-time, then all four) and the ground stiffness k of Eq. (5) at 0.5x and 1.5x, in one batched call
-(`biped_opt.experiments.robustness`). A perturbation passes when the preset keeps its class on at
-least 9 of 10 samples, at most 1 of 10 goes backwards, and its mean speed stays within
---speed-tolerance (default 25 %) of the unperturbed preset's. With --studies, each Fig. 7
-study's preferred offset is placed against its fall bands (offsets where 40 % or more of the
-samples fall).
+Both presets on the paper's friction samples (`biped_opt.experiments.robustness`), perturbed
+by family (--families): strings, each string 2 mm longer and shorter (one at a time, then all
+four); ground, Eq. (5)'s k and b at 0.5x and 1.5x; servo, the hip servos' gain kp at 0.5x and
+1.5x (these three are design keys, one batched call); attachments, each spring attachment length
+2 mm longer and shorter (one compiled call per geometry, 12 in all). A perturbation passes when
+the preset keeps its class on at least 9 of 10 samples, at most 1 of 10 goes backwards, and its
+mean speed stays within --speed-tolerance (default 25 %) of the unperturbed preset's; beside the
+verdict, the table counts the paper's criteria met on every sample against the unperturbed
+preset's and names the criterion whose margin fell furthest. With --studies, each Fig. 7 study's
+preferred offset is placed against its fall bands (offsets where 40 % or more of the samples
+fall).
 
 A plain run writes runs/robustness/; the committed results/robustness/ come from `make
 robustness`. Outputs: table.parquet/.csv (one row per preset x perturbation), worlds.parquet/.csv
@@ -17,6 +21,7 @@ robustness.png, config.json.
 Examples:
   python -m biped_opt.robustness
   python -m biped_opt.robustness --frictions 4 --duration 4 --out runs/robustness-quick
+  python -m biped_opt.robustness --families strings,servo
   python -m biped_opt.robustness --studies results/studies --out results/robustness
 """
 from __future__ import annotations
@@ -34,6 +39,7 @@ from biped_opt import cli, io
 from biped_opt.params import ParamError
 
 RUNS = pathlib.Path("runs/robustness")
+FAMILIES = ("strings", "ground", "servo", "attachments")  # = experiments.robustness.FAMILIES
 SWEEPS = {"walk": "walk_speed", "run": "run_speed"}  # the Fig. 7 studies under --studies
 
 
@@ -45,6 +51,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--speed-tolerance", type=float, default=0.25, metavar="FRACTION",
                    help="a pass needs the mean speed within this fraction of the unperturbed "
                         "preset's (default 0.25: within 25 %%)")
+    p.add_argument("--families", default=",".join(FAMILIES), metavar="LIST",
+                   help="comma-separated perturbation families, of " + ", ".join(FAMILIES)
+                        + " (default all; attachments is 12 compiled calls, the rest one)")
     p.add_argument("--studies", default=None, metavar="DIR",
                    help="folder of the Fig. 7 studies (walk_speed/, run_speed/ with "
                         "summary.parquet) for the fall-band check (default: none)")
@@ -60,6 +69,10 @@ def _check(a) -> None:
                          "(0.25: within 25 % of the unperturbed speed)")
     if not 2 <= a.frictions <= 1000:
         raise ParamError(f"--frictions {a.frictions} must be in 2..1000")
+    families = a.families.split(",")
+    if not a.families or any(f not in FAMILIES for f in families):
+        raise ParamError(f"--families {a.families!r} must be one or more of "
+                         f"{','.join(FAMILIES)}, comma-separated")
     if a.studies is not None and not pathlib.Path(a.studies).is_dir():
         raise ParamError(f"--studies {a.studies!r} is not a folder")
 
@@ -87,7 +100,8 @@ def main(argv=None) -> int:
         from biped_opt.experiments import robustness as exp
 
         cfg = exp.RobustnessConfig(frictions=a.frictions, duration=a.duration, seed=a.seed,
-                                   engine=a.engine, speed_tolerance=a.speed_tolerance)
+                                   engine=a.engine, speed_tolerance=a.speed_tolerance,
+                                   families=tuple(a.families.split(",")))
         t0 = time.time()
         table, worlds, margins = exp.run(cfg, progress_fn=lambda m: print(m, file=sys.stderr))
         wall = time.time() - t0
@@ -98,9 +112,12 @@ def main(argv=None) -> int:
         viz.robustness_figure(table, out / "robustness.png",
                               f"Robustness of the presets ({cfg.frictions} frictions, "
                               f"{cfg.duration:g} s)")
-        with pd.option_context("display.width", 160):
-            print(table[["preset", "perturbation", "in_class", "samples", "backward", "fell",
-                         "speed_mean", "speed_change", "passes", "fail_reason"]]
+        shown = table.assign(paper=[f"{m}/{n} ({c:+d})" for m, n, c in zip(
+            table["paper_met"], table["paper_criteria"], table["paper_met_change"])])
+        with pd.option_context("display.width", 200):
+            print(shown[["preset", "perturbation", "in_class", "samples", "backward", "fell",
+                         "speed_mean", "speed_change", "paper", "worst_criterion",
+                         "worst_change", "passes", "fail_reason"]]
                   .to_string(index=False, float_format=lambda v: f"{v:.3f}"))
         if a.studies:
             bands = _bands(pathlib.Path(a.studies))

@@ -1,23 +1,36 @@
 """The robustness report: its perturbations, the traced string rule it relies on, fall bands."""
+import math
+
 import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 import pytest
 
 from biped_opt import robustness as command
+from biped_opt.analysis import criteria
 from biped_opt.experiments import robustness as rob
+from biped_opt.params import ParamError
 from biped_opt.sim import model, simulator as sim
 from tests.cli_checks import one_error_line
 
 
-def test_perturbations_move_each_string_and_the_ground_by_the_stated_amounts():
+def test_perturbations_move_each_string_the_ground_and_the_servo_by_the_stated_amounts():
     g = model.Geometry()
     perts = dict(rob.perturbations(g))
-    assert len(perts) == 1 + 2 * (4 + 1) + 2 + 2 and perts["none"] == {}
+    assert len(perts) == 1 + 2 * (4 + 1) + 2 + 2 + 2 and perts["none"] == {}
     ref = model.preset(g.string_reference)
     assert perts["string S21 2 mm longer"] == {"U.string_N21": pytest.approx(ref["S.N21"] - 0.002)}
     assert perts["ground k x0.5"] == {"U.ground_k": pytest.approx(0.5 * g.ground_k)}
     assert perts["ground b x1.5"] == {"U.ground_b": pytest.approx(1.5 * g.ground_b)}
+    assert perts["servo kp x0.5"] == {"U.servo_kp": pytest.approx(0.5 * g.servo_kp)}
+    assert perts["servo kp x1.5"] == {"U.servo_kp": pytest.approx(1.5 * g.servo_kp)}
+    assert [n for n, _ in rob.perturbations(g, ("servo",))] == ["none", "servo kp x0.5",
+                                                               "servo kp x1.5"]
+    # the command's light list of families is the experiment's
+    assert command.FAMILIES == rob.FAMILIES
+    assert rob.RobustnessConfig(families=("servo", "strings")).families == ("strings", "servo")
+    with pytest.raises(ParamError, match="--families 'wind'"):
+        rob.RobustnessConfig(families=("wind",))
     # Cutting a string for a natural length 2 mm shorter makes the string 2 mm longer, and the
     # default keys reproduce the model's own strings (model.string_lengths).
     base = {f"U.string_N{s}": ref[f"S.N{s}"] for s in model.SPRINGS}
@@ -27,11 +40,52 @@ def test_perturbations_move_each_string_and_the_ground_by_the_stated_amounts():
     np.testing.assert_allclose(moved - plain, [0, 0, 0.002, 0], atol=2e-6)
 
 
-def test_every_perturbation_of_both_presets_is_simulated_and_the_keys_take_effect():
+def test_an_attachment_2_mm_longer_moves_its_spring_paths_and_keeps_the_strings():
+    """Physics of `attachment_geometry`: at the straight standing pose S22 runs vertically from
+    its thigh origin (x = -attach_offset) to the heel (x = -heel, the same 0.02 m), so its origin
+    2 mm further from the knee lengthens it by exactly 2 mm; the shank's upper attachments 2 mm
+    lower lengthen S11 and S21 by the change of their hypotenuse (hip_front = hip_back = 0.04 m
+    ahead/behind, attach_offset 0.02 m). The strings keep the lengths cut for the unperturbed
+    geometry, so each spring's stretch and its Eq. (2) tension move with the path."""
+    g = model.Geometry()
+    base = np.asarray(sim.pose_lengths(g, 0.0, 0.0, 0.0))
+    p = {k: jnp.asarray(v) for k, v in model.preset("walk").items()}
+    strings = np.asarray(sim._strings(p, g, jnp.float32))
+    for field, want in (
+            ("gastro_origin", {"22": 0.002}),
+            ("shank_upper", {s: math.hypot(g.hip_front - g.attach_offset, g.thigh + 0.035)
+                             - math.hypot(g.hip_front - g.attach_offset, g.thigh + 0.033)
+                             for s in ("11", "21")})):
+        moved = rob.attachment_geometry(g, field, 0.002)
+        assert getattr(moved, field) == pytest.approx(getattr(g, field) + 0.002)
+        assert moved.shank == pytest.approx(g.shank) and moved.thigh == g.thigh
+        delta = np.asarray(sim.pose_lengths(moved, 0.0, 0.0, 0.0)) - base
+        np.testing.assert_allclose(delta, [want.get(s, 0.0) for s in model.SPRINGS], atol=2e-7)
+        np.testing.assert_allclose(sim._strings(p, moved, jnp.float32), strings, atol=2e-7)
+        stretch = np.asarray(sim.pose_lengths(moved, 0.0, 0.0, 0.0)) - strings - [
+            model.preset("walk")[f"S.N{s}"] for s in model.SPRINGS]
+        K = np.array([model.preset("walk")[f"S.K{s}"] for s in model.SPRINGS])
+        np.testing.assert_allclose(sim.pose_tension(p, moved), K * np.maximum(stretch, 0.0),
+                                   rtol=1e-4, atol=1e-3)
+    names = [n for n, *_ in rob.attachments(g)]
+    assert len(names) == 2 * len(rob.ATTACHMENTS) == 12
+    assert "attachment hip_back 2 mm shorter" in names
+    with pytest.raises(ValueError, match="attachment 'heel' not known"):
+        rob.attachment_geometry(g, "heel", 0.002)
+
+
+def test_every_perturbation_of_both_presets_is_simulated_and_the_keys_take_effect(monkeypatch):
+    # One attachment (two geometries) stands for the twelve: each is one more compiled call.
+    monkeypatch.setattr(rob, "ATTACHMENTS", ("gastro_origin",))
     cfg = rob.RobustnessConfig(frictions=2, duration=0.6)
     table, worlds, margins = rob.run(cfg)
     assert list(table.columns) == list(rob.COLUMNS)
-    assert len(table) == 2 * len(rob.perturbations()) and len(worlds) == 2 * len(table)
+    n_pert = len(rob.perturbations()) + 2
+    assert len(table) == 2 * n_pert and len(worlds) == 2 * len(table)
+    assert list(table["preset"]) == ["walk"] * n_pert + ["run"] * n_pert
+    att = table[table["perturbation"] == "attachment gastro_origin 2 mm longer"]
+    assert list(att["preset"]) == ["walk", "run"] and (att["key"] == "gastro_origin").all()
+    assert att["value"].to_numpy() == pytest.approx([0.032, 0.032])
     # every row has its designs' keys (the "none" rows at the defaults, whose strings are the
     # model's own: test above), frictions from PRNGKey(seed) as the paper's ten
     assert set(worlds.groupby(["preset", "perturbation"]).size()) == {2}
@@ -39,10 +93,12 @@ def test_every_perturbation_of_both_presets_is_simulated_and_the_keys_take_effec
     walk = worlds[worlds["preset"] == "walk"].groupby("perturbation", sort=False)["speed"].mean()
     assert abs(walk["all strings 2 mm shorter"] - walk["none"]) > 1e-3
     assert abs(walk["ground k x1.5"] - walk["none"]) > 1e-5
+    assert abs(walk["servo kp x0.5"] - walk["none"]) > 1e-3
+    assert abs(walk["attachment gastro_origin 2 mm shorter"] - walk["none"]) > 1e-3
     # Every criterion of each preset, on every perturbation; the unperturbed rows change
     # nothing by definition, and a perturbation that moves the motion moves some margin.
     from biped_opt.analysis import criteria
-    n = sum(len(criteria.for_preset(p)) for p in rob.PRESETS) * len(rob.perturbations())
+    n = sum(len(criteria.for_preset(p)) for p in rob.PRESETS) * n_pert
     assert len(margins) == n
     none = margins[margins["perturbation"] == "none"]
     assert (none["margin_change"].fillna(0.0) == 0.0).all()
@@ -50,6 +106,38 @@ def test_every_perturbation_of_both_presets_is_simulated_and_the_keys_take_effec
                     & (margins["perturbation"] == "all strings 2 mm shorter")]
     assert (moved["margin_change"].abs() > 1e-6).any()
     assert margins["share_met"].between(0, 1).all()
+    # the criteria columns: the unperturbed rows lose nothing, every count within its preset's
+    none = table[table["perturbation"] == "none"]
+    assert (none["paper_met_change"] == 0).all() and (none["worst_criterion"] == "").all()
+    assert list(none["paper_criteria"]) == [len(criteria.for_preset(p, scan=True, source="paper"))
+                                           for p in rob.PRESETS]
+    assert table["paper_met"].between(0, table["paper_criteria"]).all()
+
+
+def test_criteria_columns_count_the_papers_criteria_met_and_name_the_worst_drop():
+    """paper_met counts the paper's criteria met on every sample (a project limit is not
+    counted); worst_criterion is the largest drop in units of each criterion's scale."""
+    w = {c.key: c for c in criteria.for_preset("walk", scan=True)}
+    heel, humps, flat = w["walk.heel_share"], w["walk.humps"], w["walk.ankle_flat_td"]
+    shuffle = w["walk.not_a_shuffle"]  # source "project"
+    rows = []
+    for pert, share, change in (("none", (1.0, 1.0, 0.9, 1.0), (0.0, 0.0, 0.0, 0.0)),
+                                ("x", (0.5, 1.0, 1.0, 0.0), (-0.1, -0.2, 3.0, -9.0))):
+        for c, s, d in zip((heel, humps, flat, shuffle), share, change):
+            rows.append({"preset": "walk", "perturbation": pert, "criterion": c.key,
+                         "share_met": s, "margin_change": d})
+    table = pd.DataFrame({"preset": ["walk", "walk"], "perturbation": ["none", "x"],
+                          **{k: [0, 0] for k in rob.SUMMARY_COLUMNS if k not in
+                             ("preset", "perturbation")}})
+    t = rob.with_criteria(table, pd.DataFrame(rows)).set_index("perturbation")
+    assert list(t.columns) == [c for c in rob.COLUMNS if c != "perturbation"]
+    assert (t.loc["none", "paper_met"], t.loc["x", "paper_met"]) == (2, 2)  # heel lost, flat won
+    assert t.loc["none", "paper_criteria"] == 3 and t.loc["x", "paper_met_change"] == 0
+    # heel: -0.1 / 0.2 = -0.5 scales; humps: -0.2 / 0.25 = -0.8 scales (in-scan scale)
+    assert humps.bound(scan=True)[3] == 0.25 and heel.bound(scan=True)[3] == 0.2
+    assert t.loc["x", "worst_criterion"] == "walk.humps"
+    assert t.loc["x", "worst_change"] == pytest.approx(-0.2)
+    assert t.loc["none", "worst_criterion"] == "" and t.loc["none", "worst_change"] == 0.0
 
 
 def _worlds(preset, pert, gaits, speeds):
@@ -100,15 +188,28 @@ def test_a_pass_needs_the_class_forward_motion_and_the_speed():
 def test_terminal_table_shows_the_direction_and_why_a_row_fails(tmp_path, capsys, monkeypatch):
     worlds = pd.concat([_worlds(p, pert, [p] * 10, [v] * 10) for p in ("walk", "run")
                         for pert, v in (("none", 0.3), ("backwards", -0.2))])
-    margins = pd.DataFrame({"preset": ["walk"], "perturbation": ["none"],
-                            "criterion": ["walk.heel_share"], "margin_median": [0.0]})
-    monkeypatch.setattr(rob, "run", lambda cfg, progress_fn=None: (
-        rob.summarise(worlds, cfg.speed_tolerance), worlds, margins))
-    assert command.main(["--out", str(tmp_path), "--speed-tolerance", "0.5"]) == 0
+    margins = pd.DataFrame([{"preset": p, "perturbation": pert, "criterion": f"{p}.forward",
+                             "margin_median": 0.1, "share_met": float(pert == "none"),
+                             "margin_change": 0.0 if pert == "none" else -0.5}
+                            for p in ("walk", "run") for pert in ("none", "backwards")])
+    seen = {}
+
+    def fake_run(cfg, progress_fn=None):
+        seen["families"] = cfg.families
+        return rob.with_criteria(rob.summarise(worlds, cfg.speed_tolerance), margins), worlds, \
+            margins
+
+    monkeypatch.setattr(rob, "run", fake_run)
+    assert command.main(["--out", str(tmp_path), "--speed-tolerance", "0.5",
+                         "--families", "servo,strings"]) == 0
+    assert seen["families"] == ("strings", "servo")
     out, err = capsys.readouterr()
     header = out.splitlines()[0].split()
-    assert {"backward", "speed_change", "passes", "fail_reason"} <= set(header)
-    assert "backward 10/10" in out and "2 of 4 (preset, perturbation) rows pass" in err
+    assert {"backward", "speed_change", "paper", "worst_criterion", "passes",
+            "fail_reason"} <= set(header)
+    # the row that keeps its class but loses the criterion shows it: 0/1 (-1), the worst drop
+    assert "backward 10/10" in out and "0/1 (-1)" in out and "walk.forward" in out
+    assert "2 of 4 (preset, perturbation) rows pass" in err
     assert "within 50% of the unperturbed" in err
     saved = pd.read_csv(tmp_path / "table.csv")
     assert saved["passes"].tolist() == [True, False, True, False]
@@ -134,6 +235,8 @@ def test_fall_bands_find_the_preferred_offset_and_its_nearest_band():
 @pytest.mark.parametrize("argv, what", [(["--duration", "nan"], "--duration"),
                                         (["--frictions", "1"], "--frictions"),
                                         (["--speed-tolerance", "0"], "--speed-tolerance"),
-                                        (["--studies", "/no/such/folder"], "--studies")])
+                                        (["--studies", "/no/such/folder"], "--studies"),
+                                        (["--families", "strings,wind"], "--families"),
+                                        (["--families", ""], "--families")])
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, what):
     assert what in one_error_line(capsys, command.main, argv)

@@ -9,10 +9,16 @@ tell apart and counts, for both presets, the friction samples that keep the pres
   together), through the design key "U.string_N<s>" (`sim.simulator.UNKNOWNS`: cutting a string
   for a natural length 2 mm shorter lengthens it by 2 mm);
 - the ground stiffness k of Eq. (5) at 0.5x and 1.5x ("U.ground_k"), and its damping b
-  likewise ("U.ground_b").
+  likewise ("U.ground_b");
+- the hip servos' position gain kp at 0.5x and 1.5x ("U.servo_kp");
+- each spring attachment length of `Geometry` (`ATTACHMENTS`) 2 mm longer and 2 mm shorter, one
+  at a time, each a geometry of its own with the strings kept at the lengths cut for the
+  unperturbed geometry (`attachment_geometry`).
 
-Every perturbation of both presets on every friction sample is one batched call (the keys are
-data), and the unperturbed rows are the presets as every command simulates them. A reading
+The perturbations that are design keys (strings, ground, servo), of both presets on every
+friction sample, are one batched call (the keys are data); each attachment geometry is one more
+compiled call of both presets on the same samples. The unperturbed rows are the presets as every
+command simulates them. `RobustnessConfig.families` selects the families (`FAMILIES`). A reading
 passes a perturbation when the preset keeps its gait: its class on at least `PASS_SHARE` of
 the samples, forward motion (at most 1 - `PASS_SHARE` of the samples survive going backwards,
 `statistics.speed_stats`'s backward) and a mean speed within `RobustnessConfig.speed_tolerance`
@@ -41,14 +47,33 @@ from biped_opt.problems import batches
 from biped_opt.sim import metrics, model, simulator as sim
 
 PRESETS = ("walk", "run")
+FAMILIES = ("strings", "ground", "servo", "attachments")
 STRING_STEP = 0.002  # m: a string's length is known to about this (a knot, a crimp)
 GROUND_FACTORS = (0.5, 1.5)  # Eq. (5)'s k is not given; +/-50 % spans the readings of docs/model.md
+# The paper names the servo (an HS-9454 class hobby servo) but gives no gain: kp is a calibration
+# (docs/calibration.md, C1), as unknown as the ground's k, so +/-50 % as the ground's. Its damping
+# kv and torque limit are keys too (`sim.simulator.UNKNOWNS`) but not perturbed here: the issue's
+# list names the gain; the limit is the servo's rating, a reading of its own (docs/model.md: the
+# HS-9454's 1.3 N m), not a tolerance; kv would be one more pair of designs in the batched call.
+SERVO_FACTORS = (0.5, 1.5)
+ATTACHMENT_STEP = 0.002  # m: an attachment point is drilled to about this, as a string is cut
+# Each Geometry length that places a spring attachment point and nothing else (`model
+# ._site_positions`): hip_front, hip_back (S21's and S11's origins on the body), gastro_origin
+# (S22's on the thigh), attach_offset (the four thigh and shank attachments' offset from the
+# axis), shank_upper (knee -> S11's and S21's insertions) and shank_lower (S12's origin ->
+# ankle); the two on the shank move against shank_mid, so the shank keeps its length. The foot's
+# heel and foot_front place the contact points too (a reading of the foot, not a tolerance).
+ATTACHMENTS = ("hip_front", "hip_back", "gastro_origin", "attach_offset", "shank_upper",
+               "shank_lower")
 PASS_SHARE = 0.9  # a preset keeps its class on at least 9 of 10 samples
 FALL_BAND = 0.4  # an offset where this share of samples or more falls is a fall band
 SPEED_TOLERANCE = 0.25  # a kept gait's mean speed is within 25 % of the unperturbed one's
-COLUMNS = ("preset", "perturbation", "key", "value", "samples", "in_class", "share", "passes",
-           "backward", "fell", "other_class", "speed_mean", "speed_std", "speed_change",
-           "fail_reason")
+SUMMARY_COLUMNS = ("preset", "perturbation", "key", "value", "samples", "in_class", "share",
+                   "passes", "backward", "fell", "other_class", "speed_mean", "speed_std",
+                   "speed_change", "fail_reason")
+CRITERIA_COLUMNS = ("paper_met", "paper_criteria", "paper_met_change", "worst_criterion",
+                    "worst_change")
+COLUMNS = SUMMARY_COLUMNS + CRITERIA_COLUMNS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,24 +81,32 @@ class RobustnessConfig:
     """frictions: samples per (preset, perturbation), drawn from PRNGKey(seed) as the paper's
     ten (`simulate`'s draw); duration [s]; seed; engine (None: `SimConfig`'s default);
     speed_tolerance: a pass needs |speed_mean / the unperturbed preset's - 1| <= this
-    fraction (default `SPEED_TOLERANCE`, 0.25)."""
+    fraction (default `SPEED_TOLERANCE`, 0.25); families: the perturbation families simulated,
+    a subset of `FAMILIES` (default all), in `FAMILIES`' order."""
 
     frictions: int = 10
     duration: float = 10.0
     seed: int = 0
     engine: str | None = None
     speed_tolerance: float = SPEED_TOLERANCE
+    families: tuple[str, ...] = FAMILIES
 
     def __post_init__(self):
         if not (np.isfinite(self.speed_tolerance) and self.speed_tolerance > 0):
             raise ParamError(f"--speed-tolerance {self.speed_tolerance} must be a positive "
                              "fraction of the unperturbed speed")
+        bad = [f for f in self.families if f not in FAMILIES]
+        if bad or not self.families:
+            raise ParamError(f"--families {','.join(self.families)!r} must be one or more of "
+                             f"{','.join(FAMILIES)}, comma-separated")
+        object.__setattr__(self, "families", tuple(f for f in FAMILIES if f in self.families))
 
-    def sim_config(self) -> sim.SimConfig:
-        """The rollouts: `duration` s with the gait-shape metrics the criteria read."""
+    def sim_config(self, geometry: model.Geometry = model.Geometry()) -> sim.SimConfig:
+        """The rollouts of `geometry`: `duration` s with the gait-shape metrics the criteria
+        read."""
         kw = {} if self.engine is None else {"engine": self.engine}
         return sim.SimConfig.for_duration(self.duration, metric=metrics.MetricConfig(shape=True),
-                                          **kw)
+                                          geometry=geometry, **kw)
 
 
 def _defaults(geometry: model.Geometry) -> dict[str, float]:
@@ -85,32 +118,73 @@ def _defaults(geometry: model.Geometry) -> dict[str, float]:
         out.update({f"U.string_N{s}": float(ref[f"S.N{s}"]) for s in model.SPRINGS})
     out["U.ground_k"] = sim.unknown_default(geometry, "ground_k")
     out["U.ground_b"] = sim.unknown_default(geometry, "ground_b")
+    out["U.servo_kp"] = sim.unknown_default(geometry, "servo_kp")
     return out
 
 
-def perturbations(geometry: model.Geometry = model.Geometry()) -> list[tuple[str, dict]]:
-    """(name, design keys) of each perturbation, the unperturbed "none" first."""
+def perturbations(geometry: model.Geometry = model.Geometry(),
+                  families: tuple[str, ...] = FAMILIES) -> list[tuple[str, dict]]:
+    """(name, design keys) of each perturbation of the key families among `families`
+    (strings, ground, servo), the unperturbed "none" first."""
     base = _defaults(geometry)
     out = [("none", {})]
-    strings = [s for s in model.SPRINGS if f"U.string_N{s}" in base]
+    strings = [s for s in model.SPRINGS if f"U.string_N{s}" in base and "strings" in families]
     for sign, word in ((-1, "longer"), (1, "shorter")) if strings else ():
         moved = {s: base[f"U.string_N{s}"] + sign * STRING_STEP for s in strings}
         out += [(f"string S{s} {STRING_STEP * 1e3:g} mm {word}", {f"U.string_N{s}": moved[s]})
                 for s in strings]
         out.append((f"all strings {STRING_STEP * 1e3:g} mm {word}",
                     {f"U.string_N{s}": moved[s] for s in strings}))
-    out += [(f"ground k x{f:g}", {"U.ground_k": base["U.ground_k"] * f}) for f in GROUND_FACTORS]
-    out += [(f"ground b x{f:g}", {"U.ground_b": base["U.ground_b"] * f}) for f in GROUND_FACTORS]
+    if "ground" in families:
+        out += [(f"ground k x{f:g}", {"U.ground_k": base["U.ground_k"] * f})
+                for f in GROUND_FACTORS]
+        out += [(f"ground b x{f:g}", {"U.ground_b": base["U.ground_b"] * f})
+                for f in GROUND_FACTORS]
+    if "servo" in families:
+        out += [(f"servo kp x{f:g}", {"U.servo_kp": base["U.servo_kp"] * f})
+                for f in SERVO_FACTORS]
     return out
 
 
-def _designs(geometry: model.Geometry) -> tuple[pd.DataFrame, dict]:
+def attachment_geometry(geometry: model.Geometry, field: str, step: float) -> model.Geometry:
+    """`geometry` with the attachment length `field` (`ATTACHMENTS`) `step` m longer (shank_upper
+    and shank_lower against shank_mid, so the shank keeps its length), and each string tied
+    (`Geometry.string_offset`) so that its length is the one cut for `geometry`: the strings
+    rule would re-cut them at the reference pose and absorb part of the error, a built robot's
+    strings do not know that a hole moved."""
+    if field not in ATTACHMENTS:
+        raise ValueError(f"attachment {field!r} not known; available: {', '.join(ATTACHMENTS)}")
+    moved = {field: getattr(geometry, field) + step}
+    if field in ("shank_upper", "shank_lower"):
+        moved["shank_mid"] = geometry.shank_mid - step
+    g = dataclasses.replace(geometry, **moved)
+    before, after = model.reference_path_lengths(geometry), model.reference_path_lengths(g)
+    offset = tuple(o + before[s] - after[s] for o, s in zip(geometry.string_offset,
+                                                               model.SPRINGS))
+    return dataclasses.replace(g, string_offset=offset)
+
+
+def attachments(geometry: model.Geometry = model.Geometry()
+                ) -> list[tuple[str, str, float, model.Geometry]]:
+    """(name, Geometry field, its perturbed value in m, the geometry) of each attachment length
+    `ATTACHMENT_STEP` longer and shorter."""
+    out = []
+    for word, sign in (("longer", 1), ("shorter", -1)):
+        for field in ATTACHMENTS:
+            g = attachment_geometry(geometry, field, sign * ATTACHMENT_STEP)
+            out.append((f"attachment {field} {ATTACHMENT_STEP * 1e3:g} mm {word}", field,
+                        float(getattr(g, field)), g))
+    return out
+
+
+def _designs(geometry: model.Geometry, families: tuple[str, ...] = FAMILIES
+             ) -> tuple[pd.DataFrame, dict]:
     """The (preset, perturbation) rows and their designs dict {key: (d,)}: every design carries
     every perturbed key (the unperturbed ones at their defaults), so one compile serves all."""
     base = _defaults(geometry)
     rows, designs = [], []
     for preset in PRESETS:
-        for name, kv in perturbations(geometry):
+        for name, kv in perturbations(geometry, families):
             key, value = next(iter(kv.items())) if len(kv) == 1 else ("", np.nan)
             rows.append({"preset": preset, "perturbation": name,
                          "key": "U.string_N*" if len(kv) > 1 else key, "value": float(value)})
@@ -122,24 +196,50 @@ def _designs(geometry: model.Geometry) -> tuple[pd.DataFrame, dict]:
 def run(cfg: RobustnessConfig, geometry: model.Geometry = model.Geometry(),
         progress_fn: Callable[[str], None] = lambda msg: None
         ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
-    """Simulate every perturbation of both presets on `cfg.frictions` samples.
+    """Simulate every perturbation of `cfg.families` of both presets on `cfg.frictions`
+    samples: the design-key perturbations in one call, each attachment geometry in one more.
 
     Returns (table, worlds, margins): one row per (preset, perturbation) with `COLUMNS`
-    (`summarise`); one row per world (preset, perturbation, key, value, mu_stick, mu_slide,
-    gait, speed, fell, diverged); and `margins`' table of the criteria.
+    (`summarise`, then `with_criteria`); one row per world (preset, perturbation, key, value,
+    mu_stick, mu_slide, gait, speed, fell, diverged); and `margins`' table of the criteria.
     """
-    rows, designs = _designs(geometry)
     fr = batches.sample_friction(jax.random.PRNGKey(cfg.seed), cfg.frictions)
-    batch = batches.cross(designs, fr)
-    progress_fn(f"{len(rows)} designs x {cfg.frictions} frictions = {len(rows) * cfg.frictions} "
-                f"worlds of {cfg.duration:g} s")
-    out = sim.evaluate_np(cfg.sim_config(), batch)
-    worlds = rows.loc[rows.index.repeat(cfg.frictions)].reset_index(drop=True)
+    calls = [(geometry, *_designs(geometry, cfg.families))]
+    if "attachments" in cfg.families:
+        base = _defaults(geometry)
+        for name, field, value, g in attachments(geometry):
+            rows = pd.DataFrame([{"preset": preset, "perturbation": name, "key": field,
+                                  "value": value} for preset in PRESETS])
+            designs = pd.DataFrame([{**params.preset(preset), **base} for preset in PRESETS])
+            calls.append((g, rows, {k: designs[k].to_numpy(float) for k in designs}))
+    n = sum(len(rows) for _, rows, _ in calls) * cfg.frictions
+    parts = []
+    for i, (g, rows, designs) in enumerate(calls):
+        progress_fn(f"call {i + 1} of {len(calls)}: {len(rows)} designs x {cfg.frictions} "
+                    f"frictions of {cfg.duration:g} s ({n} worlds in all)")
+        parts.append(_simulate(cfg, g, rows, batches.cross(designs, fr)))
+    worlds = pd.concat(parts, ignore_index=True).sort_values(  # each preset's rows together
+        "preset", key=lambda c: c.map(PRESETS.index), kind="stable", ignore_index=True)
+    scan = [c.key for p in PRESETS for c in criteria.for_preset(p, scan=True)]
+    table = summarise(worlds, cfg.speed_tolerance)
+    m = margins(worlds)
+    return with_criteria(table, m), worlds.drop(columns=scan), m
+
+
+def _simulate(cfg: RobustnessConfig, geometry: model.Geometry, rows: pd.DataFrame,
+              batch: dict) -> pd.DataFrame:
+    """One compiled call: the worlds of `batch` (rows x frictions, `batches.cross`) under
+    `geometry`, one row each, with each criterion's in-scan margin as a column named by its key
+    (NaN for the other preset's)."""
+    sc = cfg.sim_config(geometry)
+    out = sim.evaluate_np(sc, batch)
+    frictions = len(batch["mu_stick"]) // len(rows)
+    worlds = rows.loc[rows.index.repeat(frictions)].reset_index(drop=True)
     worlds["mu_stick"], worlds["mu_slide"] = batch["mu_stick"], batch["mu_slide"]
     worlds["gait"], worlds["speed"] = out["gait"], out["speed"]
     worlds["fell"], worlds["diverged"] = out["fell"], out["diverged"]
     pre = sim.standing_tension(geometry, batch).max(axis=1)
-    counted = cfg.duration - cfg.sim_config().settle
+    counted = cfg.duration - sc.settle
     scan = pd.DataFrame(index=worlds.index)  # each criterion's in-scan margin per world
     for preset in PRESETS:
         rows_p = (worlds["preset"] == preset).to_numpy()
@@ -148,8 +248,7 @@ def run(cfg: RobustnessConfig, geometry: model.Geometry = model.Geometry(),
                                   pre[rows_p])
         for key, v in m.items():
             scan.loc[rows_p, key] = v
-    table = summarise(worlds, cfg.speed_tolerance)
-    return table, worlds, margins(worlds.join(scan))
+    return worlds.join(scan)
 
 
 def margins(worlds: pd.DataFrame) -> pd.DataFrame:
@@ -222,7 +321,36 @@ def summarise(worlds: pd.DataFrame, speed_tolerance: float = SPEED_TOLERANCE) ->
         reasons.append("; ".join(why))
     table["fail_reason"] = reasons
     table["passes"] = table["fail_reason"] == ""
-    return table[list(COLUMNS)]
+    return table[list(SUMMARY_COLUMNS)]
+
+
+def with_criteria(table: pd.DataFrame, margins: pd.DataFrame) -> pd.DataFrame:
+    """`table` (`summarise`) with the paper's criteria of `margins` (`margins`; the project's
+    plausibility limits are not counted) per (preset, perturbation), in `COLUMNS`' order:
+    paper_met, the preset's in-scan criteria of source "paper" met on every sample (calibrate's
+    count); paper_criteria, how many there are; paper_met_change, paper_met minus the
+    unperturbed preset's; worst_criterion, the criterion whose median margin fell furthest in
+    units of its scale (`Criterion.scale`, the search score's unit; "" if none fell, criteria
+    whose median is NaN, every sample fallen, left out: paper_met counts those); worst_change,
+    its margin_change in its unit (0 if none fell)."""
+    scale = {c.key: c.bound(scan=True)[3] for c in criteria.CRITERIA}
+    paper = {c.key for c in criteria.CRITERIA if c.source == "paper"}
+    recs = []
+    for (preset, pert), g in margins.groupby(["preset", "perturbation"], sort=False):
+        g = g[g["criterion"].isin(paper)]
+        drop = (g["margin_change"] / g["criterion"].map(scale)).to_numpy(float)
+        fell = np.isfinite(drop) & (drop < 0)
+        worst = int(np.argmin(np.where(fell, drop, np.inf))) if fell.any() else None
+        recs.append({"preset": preset, "perturbation": pert,
+                     "paper_met": int((g["share_met"] == 1.0).sum()), "paper_criteria": len(g),
+                     "worst_criterion": "" if worst is None else g["criterion"].iloc[worst],
+                     "worst_change": 0.0 if worst is None
+                     else float(g["margin_change"].iloc[worst])})
+    counts = pd.DataFrame(recs)
+    ref = counts[counts["perturbation"] == "none"].set_index("preset")["paper_met"]
+    counts["paper_met_change"] = counts["paper_met"] - counts["preset"].map(ref)
+    return table.merge(counts, on=["preset", "perturbation"], how="left",
+                       validate="one_to_one")[list(COLUMNS)]
 
 
 def fall_bands(summary: pd.DataFrame, param: str, gait: str) -> dict:

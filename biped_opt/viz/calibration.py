@@ -58,7 +58,10 @@ def robustness_figure(table: pd.DataFrame, path, title: str):
     """Samples in the preset's class per perturbation (`experiments.robustness`): one panel per
     preset, a bar per perturbation (green: passes), the class line (9 of 10) dashed, the
     commonest other class and the failed checks (fail_reason, if the table has it) in the
-    bar's label.
+    bar's label; where the table has the criteria columns (`robustness.with_criteria`), a grey
+    bar under each at the share of the paper's criteria met on every sample, labelled with that
+    count, its change from the unperturbed preset's and the criterion whose margin fell
+    furthest.
 
     Args:
         table: the robustness table (preset, perturbation, in_class, samples, fell, passes).
@@ -69,25 +72,36 @@ def robustness_figure(table: pd.DataFrame, path, title: str):
             "the robustness table")
     presets = list(dict.fromkeys(table["preset"]))
     perts = list(dict.fromkeys(table["perturbation"]))
-    fig = figure((9.0, 0.32 * len(perts) + 1.6))
+    crit = "paper_met" in table
+    fig = figure((9.0, (0.42 if crit else 0.32) * len(perts) + 1.6))
     for k, preset in enumerate(presets):
         ax = fig.add_subplot(1, len(presets), k + 1)
         part = table[table["preset"] == preset].set_index("perturbation").reindex(perts)
         y = np.arange(len(perts))
+        yc = y - 0.2 if crit else y  # the class bar, above the criteria bar
         share = part["in_class"] / part["samples"]
         colors = ["#009E73" if p else "#D55E00" for p in part["passes"]]
-        ax.barh(y, share, color=colors)
+        ax.barh(yc, share, height=0.45 if crit else 0.8, color=colors)
         ax.axvline(0.9, color="0.3", ls="--", lw=0.8)
         why = part["fail_reason"] if "fail_reason" in part else [""] * len(part)
-        for yi, (n, s, o, w) in enumerate(zip(part["in_class"], part["samples"],
-                                              part["other_class"], why)):
+        for yi, n, s, o, w in zip(yc, part["in_class"], part["samples"], part["other_class"],
+                                  why):
             ax.text(0.02, yi, f"{int(n)}/{int(s)}" + (f", others mostly {o}" if o else "")
                     + (f"; fails: {w}" if isinstance(w, str) and w else ""),
-                    va="center", fontsize=7, color="white" if n / s > 0.25 else "black")
+                    va="center", fontsize=6, color="white" if n / s > 0.25 else "black")
+        if crit:
+            ax.barh(y + 0.2, part["paper_met"] / part["paper_criteria"], height=0.3,
+                    color="0.8")
+            for yi, m, c, d, w in zip(y + 0.2, part["paper_met"], part["paper_criteria"],
+                                      part["paper_met_change"], part["worst_criterion"]):
+                ax.text(0.02, yi, f"paper's criteria {int(m)}/{int(c)} ({int(d):+d})"
+                        + (f", worst {w}" if isinstance(w, str) and w else ""),
+                        va="center", fontsize=5.5, color="black")
         ax.set_yticks(y, perts if k == 0 else [""] * len(perts), fontsize=7)
         ax.invert_yaxis()
         ax.set_xlim(0, 1)
-        ax.set_xlabel(f"share of samples in class '{preset}'")
+        ax.set_xlabel(f"share of samples in class '{preset}'"
+                      + ("\ngrey: share of the paper's criteria met" if crit else ""))
         ax.set_title(f"{preset} preset", fontsize=9)
     fig.suptitle(title, fontsize=10)
     return save(fig, path)
