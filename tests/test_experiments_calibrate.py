@@ -223,19 +223,25 @@ def test_pairs_met_apart_are_not_found_together_never_a_conflict():
     assert cal.together(s, "N")["finding"].iloc[0].startswith("not found")  # those first
 
 
+SMALL = dict(readings=("servo/force/muscle/all/run", "servo/force/front_back/all/run"),
+             generations=2, popsize=4, frictions=1, duration=2.0,
+             modes=("walk", "run"))  # one preset each: the smallest batches
+
+
 def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp_path):
     """Two readings of one static group in two modes, two seeds each, in one batch: seed 0's
     rows equal the one-seed run's bit for bit, and a run interrupted after one generation and
-    resumed from its checkpoint equals the uninterrupted one."""
+    resumed from its checkpoint equals the uninterrupted one, its archive of every candidate's
+    margins included."""
+    from biped_opt.analysis import criteria
     from biped_opt.experiments.checkpoint import Checkpoint
 
-    readings = ("servo/force/muscle/all/run", "servo/force/front_back/all/run")
-    small = dict(readings=readings, generations=2, popsize=4, frictions=1, duration=2.0,
-                 modes=("walk", "run"))  # one preset each: the smallest batches
-    one = cal.search(cal.CalibrateConfig(**small))
+    readings, small = SMALL["readings"], SMALL
+    one = cal.search(cal.CalibrateConfig(**small)).table
     two_cfg = cal.CalibrateConfig(**small, seeds=2)
     seen = []
-    two = cal.search(two_cfg, progress_fn=lambda gen, best: seen.append((gen, sorted(best))))
+    found = cal.search(two_cfg, progress_fn=lambda gen, best: seen.append((gen, sorted(best))))
+    two = found.table
     assert len(two) == 16 and sorted(two["seed"].unique()) == [0, 1]
     assert sorted(two["mode"].unique()) == ["run", "walk"]
     assert two[two["seed"] == 0].reset_index(drop=True).equals(one)
@@ -245,12 +251,27 @@ def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp
     assert (half["generations"] == 1).all() and (full["score"] <= half["score"]).all()
     assert [g for g, _ in seen] == [1, 2] and seen[-1][1] == sorted(readings)
     assert (full["evaluations"] == 8).all() and (full["generations"] == 2).all()
+    # The archive: every candidate of every search (8 searches x 2 generations x 4), its
+    # mode's criteria and no other's, and its best score the search's best.
+    arch = found.archive
+    assert len(arch) == 8 * 2 * 4 and (arch["stage"] == 2).all() and found.screen.empty
+    walk = arch[arch["mode"] == "walk"]
+    assert walk[[c.key for c in criteria.for_preset("run")]].isna().all().all()
+    # One friction sample, one preset: a fallen world scores FALL_PENALTY and leaves every
+    # margin nan (not met); the class's margin is defined on every other world.
+    fell = walk["score"] == cal.FALL_PENALTY
+    assert fell.any() and (~fell).any()
+    assert (walk["walk.class"].isna() == fell).all() and walk.loc[fell, "walk.humps"].isna().all()
+    best = arch.groupby(["reading", "mode", "seed"], sort=False)["score"].min()
+    for rec in full.itertuples():
+        assert best[rec.reading, rec.mode, rec.seed] == rec.score
     cut_cfg = cal.CalibrateConfig(**{**small, "generations": 1}, seeds=2)
     ck = Checkpoint(tmp_path / "ck", two_cfg.to_dict())
     cal.search(cut_cfg, ck)
     ck2 = Checkpoint(tmp_path / "ck", two_cfg.to_dict(), resume=True)
     resumed = cal.search(two_cfg, ck2)
-    assert resumed.equals(two)
+    assert resumed.table.equals(two)
+    assert resumed.archive.equals(arch)
     # The anytime curve survives the interruption: both generations of every search, the best
     # never worse, ending at the search's best.
     curve = cal.anytime(two_cfg, ck2)
@@ -258,6 +279,17 @@ def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp
                                     .apply(lambda f: (np.diff(f) <= 0).all())).all()
     last = curve[curve["generation"] == 2].reset_index(drop=True)
     np.testing.assert_array_equal(last["score"], full["score"])
+    # Per-criterion anytime curves: the best margin never falls, and ends at the archive's.
+    crit = cal.anytime_criteria(arch, two_cfg.popsize)
+    assert len(crit) == 2 * 2 * 2 * sum(len(cal.criteria_of(m)) for m in ("walk", "run"))
+    assert set(crit["unit"]) <= {c.unit for c in criteria.CRITERIA}
+    for _, g in crit.groupby(["reading", "mode", "seed", "criterion"]):
+        v = g.sort_values("generation")["best_margin"].to_numpy()
+        assert (np.diff(v[np.isfinite(v)]) >= 0).all()
+    end = crit[crit["generation"] == 2].set_index(["reading", "mode", "seed", "criterion"])
+    top = arch.groupby(["reading", "mode", "seed"]).max(numeric_only=True)
+    for (r, m, sd, c), v in end["best_margin"].items():
+        np.testing.assert_equal(v, top.loc[(r, m, sd), c])
 
 
 def test_identifiability_finds_the_unpinned_and_the_correlated_unknowns():

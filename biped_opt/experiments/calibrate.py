@@ -112,6 +112,39 @@ def _preset_worlds(n: int, presets: tuple[str, ...], nf: int, j: int) -> np.ndar
     return np.arange(n * len(presets) * nf).reshape(n, len(presets), nf)[:, j].ravel()
 
 
+def criteria_of(mode: str) -> tuple[criteria.Criterion, ...]:
+    """The in-scan criteria a search of `mode` scores, its presets' in order (the margins of
+    the archive, `assess`)."""
+    return tuple(c for p in MODES[mode] for c in criteria.for_preset(p, scan=True))
+
+
+def assess(out: Mapping[str, np.ndarray], tension: np.ndarray, pop: int, nf: int,
+           hip_frequency: Mapping[str, float], counted: float,
+           presets: tuple[str, ...] = PRESETS) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """`score` of each candidate and its in-scan margins, from one pass over its worlds.
+
+    Returns:
+      (score (pop,), lower is better; {criterion key: (pop,) margin}) where a candidate's
+      margin of a criterion of `presets` is the worst (smallest) of its preset's `nf`
+      friction samples, in the criterion's unit, and nan where a sample falls or blows up or
+      the margin cannot be evaluated (not met: `criteria.met`).
+    """
+    f = np.zeros(pop)
+    worst: dict[str, np.ndarray] = {}
+    for j, preset in enumerate(presets):
+        idx = _preset_worlds(pop, presets, nf, j)
+        part = {k: np.asarray(v)[idx] for k, v in out.items()}
+        m = margins(part, np.asarray(tension, float)[idx], preset, hip_frequency[preset],
+                    counted)
+        scored = criteria.for_preset(preset, scan=True)
+        total = sum(criteria.shortfall(c, m[c.key]) for c in scored).reshape(pop, nf)
+        bad = np.isin(part["gait"], ("fall", "diverged")).reshape(pop, nf)
+        f += np.where(bad, FALL_PENALTY, total).mean(axis=1)
+        for c in scored:  # np.min keeps a nan: one fallen sample leaves the margin unmet
+            worst[c.key] = np.where(bad, np.nan, m[c.key].reshape(pop, nf)).min(axis=1)
+    return np.where(np.isfinite(f), f, np.inf), worst
+
+
 def score(out: Mapping[str, np.ndarray], tension: np.ndarray, pop: int, nf: int,
           hip_frequency: Mapping[str, float], counted: float,
           presets: tuple[str, ...] = PRESETS) -> np.ndarray:
@@ -123,22 +156,22 @@ def score(out: Mapping[str, np.ndarray], tension: np.ndarray, pop: int, nf: int,
     FALL_PENALTY for a world that falls or blows up; averaged over the samples, summed over the
     presets.
     """
-    f = np.zeros(pop)
-    for j, preset in enumerate(presets):
-        idx = _preset_worlds(pop, presets, nf, j)
-        part = {k: np.asarray(v)[idx] for k, v in out.items()}
-        m = margins(part, np.asarray(tension, float)[idx], preset, hip_frequency[preset],
-                    counted)
-        total = sum(criteria.shortfall(c, m[c.key])
-                    for c in criteria.for_preset(preset, scan=True)).reshape(pop, nf)
-        bad = np.isin(part["gait"], ("fall", "diverged")).reshape(pop, nf)
-        f += np.where(bad, FALL_PENALTY, total).mean(axis=1)
-    return np.where(np.isfinite(f), f, np.inf)
+    return assess(out, tension, pop, nf, hip_frequency, counted, presets)[0]
 
 
 @dataclasses.dataclass(frozen=True)
 class CalibrateConfig:
-    """What an identification run depends on (hashed for its checkpoint)."""
+    """What an identification run depends on (hashed for its checkpoint).
+
+    Stages (successive halving): with `screen_generations` > 0, stage 1 screens every reading
+    x mode x seed for `screen_generations` generations at low fidelity (`screen_frictions`
+    samples of `screen_duration` s); the drop rule then keeps, per mode, the `keep` readings
+    with the lowest stage-1 score (the best over the seeds; every reading tied with the
+    `keep`-th is kept too), and stage 2 continues those readings' searches (every seed) for
+    `generations` more at full fidelity (`frictions` x `duration` s). With 0, stage 2 alone
+    runs every reading from the start. `screen_check` dropped readings per mode (the best by
+    stage-1 score) are checked beside the survivors (`run`), so the rule is tested.
+    """
 
     readings: tuple[str, ...] = tuple(reading_names())
     generations: int = 12
@@ -152,6 +185,11 @@ class CalibrateConfig:
     engine: str = "planar"
     seeds: int = 1  # independent searches per reading and mode (seed, seed + 1, ...), one batch
     modes: tuple[str, ...] = tuple(MODES)  # what each search scores (MODES)
+    screen_generations: int = 0  # stage 1's generations (0: no screening stage)
+    screen_frictions: int = 2  # stage 1's friction samples (PRNGKey(seed + 1))
+    screen_duration: float = 4.0  # s, stage 1's rollouts
+    keep: int = 4  # readings per mode that stage 2 continues (ties with the keep-th kept)
+    screen_check: int = 2  # dropped readings per mode checked beside the survivors
 
     def __post_init__(self):
         for r in self.readings:
@@ -159,18 +197,41 @@ class CalibrateConfig:
         if not self.modes or any(m not in MODES for m in self.modes):
             raise params.ParamError(f"modes {list(self.modes)} not allowed; each one of "
                                     + ", ".join(MODES))
-        for name in ("generations", "popsize", "frictions", "check_frictions", "seeds"):
+        for name in ("generations", "popsize", "frictions", "check_frictions", "seeds",
+                     "screen_frictions", "keep"):
             if getattr(self, name) < 1:
                 raise params.ParamError(f"{name}={getattr(self, name)} must be a positive integer")
+        for name in ("screen_generations", "screen_check"):
+            if getattr(self, name) < 0:
+                raise params.ParamError(f"{name}={getattr(self, name)} must be a non-negative "
+                                        "integer")
         if not (math.isfinite(self.sigma0) and 0 < self.sigma0 <= 1):
             raise params.ParamError(f"sigma0={self.sigma0} must be in (0, 1]")
-        for name in ("duration", "check_duration"):
+        for name in ("duration", "check_duration", "screen_duration"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 2.0):
                 raise params.ParamError(f"{name}={v} must be at least 2 s")
         if self.engine not in sim.ENGINES:
             raise params.ParamError(f"engine {self.engine!r} not known; allowed: "
                                     + ", ".join(sim.ENGINES))
+
+    @property
+    def stages(self) -> tuple[int, ...]:
+        """The stages that run: (1, 2) with a screening stage, (2,) without."""
+        return (1, 2) if self.screen_generations else (2,)
+
+    def fidelity(self, stage: int) -> tuple[int, float]:
+        """(friction samples, rollout duration in s) of a stage's searches."""
+        if stage == 1:
+            return self.screen_frictions, self.screen_duration
+        return self.frictions, self.duration
+
+    def span(self, stage: int) -> tuple[int, int]:
+        """(generations before the stage, generations at its end), counted over the stages:
+        stage 2 continues stage 1's CMA-ES states, so its generations follow stage 1's."""
+        if stage == 1:
+            return 0, self.screen_generations
+        return self.screen_generations, self.screen_generations + self.generations
 
     def to_dict(self) -> dict:
         fields = dataclasses.asdict(self)
@@ -195,16 +256,19 @@ def _hip_frequency() -> dict[str, float]:
 class _Reading:
     """One reading's screening fitness in one mode as the batched driver serves it
     (`fitness.Rollouts`): worlds(key, x) -> its candidates' worlds (the mode's presets x the
-    screening frictions; the key is not used: the frictions are fixed), score(x, m) -> `score`
-    of each candidate. Readings of one static group share the group's rollouts, so a round of
-    every reading, mode and seed of a group is one batch of worlds."""
+    stage's `nf` frictions; the key is not used: the frictions are fixed), score(x, m) ->
+    `score` of each candidate. Readings of one static group share the group's rollouts, so a
+    round of every reading, mode and seed of a group is one batch of worlds. `last` holds the
+    last population scored, (x (pop, dim), score (pop,), margins (pop, len(criteria_of(mode)))),
+    the archive's rows of that generation (one search, one `_Reading`)."""
 
-    def __init__(self, reading: str, mode: str, cfg: CalibrateConfig, scfg: sim.SimConfig,
-                 friction, hip_frequency):
-        self.reading, self.presets, self.cfg, self.scfg = (parse_reading(reading), MODES[mode],
-                                                           cfg, scfg)
-        self.friction, self.hf = friction, hip_frequency
+    def __init__(self, reading: str, mode: str, scfg: sim.SimConfig, friction, nf: int,
+                 hip_frequency):
+        self.reading, self.presets, self.scfg = parse_reading(reading), MODES[mode], scfg
+        self.keys = [c.key for c in criteria_of(mode)]
+        self.friction, self.nf, self.hf = friction, nf, hip_frequency
         self.many = fitness.rollouts_for(scfg)
+        self.last = None
 
     def worlds(self, key, x):
         return designs(self.reading, to_unknowns(np.asarray(x)), self.friction, self.presets)
@@ -213,93 +277,171 @@ class _Reading:
         out = {k: np.asarray(v) for k, v in m.items()}
         out["gait"] = metrics.classify(out, self.scfg.metric)
         tension = sim.standing_tension(self.scfg.geometry, self.worlds(None, x))
-        counted = self.cfg.duration - self.scfg.settle
-        return jnp.asarray(score(out, tension, len(x), self.cfg.frictions, self.hf, counted,
-                                 self.presets))
+        counted = self.scfg.duration - self.scfg.settle
+        f, worst = assess(out, tension, len(x), self.nf, self.hf, counted, self.presets)
+        f = jnp.asarray(f)
+        # The score as the optimiser sees it (its dtype), so the archive's best is best_f.
+        self.last = (np.asarray(x, float), np.asarray(f, float),
+                     np.stack([worst[k] for k in self.keys], axis=1))
+        return f
 
     def __call__(self, key, x):  # the same fitness, one request
         return self.many([optim.Request(self, key, x)])[0]
 
 
-def search(cfg: CalibrateConfig, checkpoint=None,
-           progress_fn: Callable[[int, dict], None] = lambda *a: None) -> pd.DataFrame:
-    """CMA-ES over SPACE for every reading, mode and seed, all of them in one batch
-    (`optim.run_batch`): a generation of every search of one static group (hip drive,
-    stiction law: one compiled rollout) is one batch of worlds.
+Run = tuple[str, str, int]  # (reading, mode, seed): one search
 
-    Reading i in mode j with seed s runs `optim.cmaes_search` (no restarts, the strategy's own
-    termination) from `start_point()` with the key fold_in(fold_in(PRNGKey(s), i), j) (mode
-    "both", j = 2: fold_in(PRNGKey(s), i) alone), for `cfg.generations` generations.
 
-    Args:
-      cfg: the run's configuration.
-      checkpoint: an `experiments.checkpoint.Checkpoint`; each search's optimiser state is
-        stored after every generation and a resumed run continues from it, bit for bit.
-      progress_fn: called as each generation is finished by every search with (generation,
-        {reading: best score over its modes and seeds}).
+@dataclasses.dataclass
+class _Stage:
+    """One stage's searches: their results, trails (best score after each generation of the
+    stage, the best point at its half) and archives (per generation: x, score, margins)."""
 
-    Returns:
-      Two rows per reading, mode and seed, at budget "half" (the best after half the
-      generations) and "full": reading, its axes, mode, seed, budget, best score, generations,
-      evaluations, stop reason and the best unknowns (columns named as SPACE).
-    """
-    friction = batches.sample_friction(jax.random.PRNGKey(cfg.seed + 1), cfg.frictions)
+    results: dict
+    trails: dict
+    archives: dict
+
+
+def _at_new_fidelity(state):
+    """A CMA-ES state continued at another fidelity: its distribution (mean, step size,
+    covariance, paths) kept, its best and its termination record reset (best_x nan, best_f,
+    run_best_f and the fitness history inf, no stall, no stop), since scores of another
+    fidelity are not comparable."""
+    inf = jnp.full_like(state.best_f, jnp.inf)
+    return state._replace(best_x=jnp.full_like(state.best_x, jnp.nan), best_f=inf,
+                          run_best_f=jnp.full_like(state.run_best_f, jnp.inf),
+                          run_stall=jnp.zeros_like(state.run_stall),
+                          fhist=jnp.full_like(state.fhist, jnp.inf),
+                          stop=jnp.zeros_like(state.stop))
+
+
+def _stage(cfg: CalibrateConfig, stage: int, runs: list, checkpoint, progress_fn,
+           starts: Mapping | None = None) -> _Stage:
+    """Run one stage's searches in one batch (`search`); `starts`: the states stage 2
+    continues (stage 1's, `_at_new_fidelity`), for the searches not yet in the checkpoint."""
+    nf, _ = cfg.fidelity(stage)
+    first, last = cfg.span(stage)
+    half = first + max(1, (last - first) // 2)
+    friction = batches.sample_friction(jax.random.PRNGKey(cfg.seed + 1), nf)
     bounds = search_bounds()
     hf = _hip_frequency()
-    sim_cfg = {g: screening_config(cfg, g) for g in _groups(cfg.readings)}
+    sim_cfg = {g: screening_config(cfg, g, stage) for g in _groups(r for r, _, _ in runs)}
     dtype = jnp.float64 if jax.config.jax_enable_x64 else None
-    runs = [(r, m, sd) for sd in seeds_of(cfg) for m in cfg.modes for r in cfg.readings]
-    best: dict[tuple[str, str, int], float] = {}
-    done: dict[tuple[str, str, int], int] = {}
-    # Per search: the best score after each generation and the best point at half the
-    # generations (the half budget), kept in the checkpoint beside the optimiser's state.
-    trail: dict[tuple[str, str, int], dict] = {}
-    half = max(1, cfg.generations // 2)
-    reported = [0]
+    best: dict[Run, float] = {}
+    done: dict[Run, int] = {}
+    trails: dict[Run, dict] = {}
+    archives: dict[Run, list] = {}
+    objectives: dict[Run, _Reading] = {}
+    reported = [first]
 
     def callback_of(run):
         def callback(state, record):
-            t = trail[run]
+            gen = int(state.generation)
+            x, f, m = objectives[run].last
+            archives[run].append((x, f, m))
+            t = trails[run]
             t["best_f"] = np.append(t["best_f"], float(state.best_f))
-            if int(state.generation) == half:
+            if gen == half:
                 t["half_x"] = np.asarray(state.best_x, float)
-            if checkpoint is not None:
-                checkpoint.save(_part(*run), state_to_arrays(state))
-                checkpoint.save(_part(*run) + ".trail", t)
-            best[run], done[run] = float(state.best_f), int(state.generation)
-            gen = min(done.get(k, 0) for k in runs)
-            if gen > reported[0]:
-                reported[0] = gen
-                progress_fn(gen, {q: min(v for k, v in best.items() if k[0] == q)
-                                  for q in cfg.readings if any(k[0] == q for k in best)})
+            if checkpoint is not None:  # the generation's archive first, then the state
+                checkpoint.save(f"{_part(*run, stage)}.g{gen:04d}",
+                                {"x": x, "score": f, "margins": m})
+                checkpoint.save(_part(*run, stage), state_to_arrays(state))
+                checkpoint.save(_part(*run, stage) + ".trail", t)
+            best[run], done[run] = float(state.best_f), gen
+            now = min(done.get(k, first) for k in runs)
+            if now > reported[0]:
+                reported[0] = now
+                progress_fn(now, {q: min(v for k, v in best.items() if k[0] == q)
+                                  for q in dict.fromkeys(r for r, _, _ in runs)
+                                  if any(k[0] == q for k in best)})
         return callback
 
     searches = []
     for run in runs:
         r, mode, sd = run
-        stored = checkpoint.load(_part(*run)) if checkpoint is not None else None
+        stored = checkpoint.load(_part(*run, stage)) if checkpoint is not None else None
         state = state_from_arrays(stored) if stored is not None else None
-        trail[run] = {"best_f": np.zeros(0), "half_x": np.full(len(SPACE), np.nan)}
+        trails[run] = {"best_f": np.zeros(0), "half_x": np.full(len(SPACE), np.nan)}
+        archives[run] = []
         if state is not None:
             done[run], best[run] = int(state.generation), float(state.best_f)
-            trail[run] = dict(checkpoint.load(_part(*run) + ".trail"))
+            trails[run] = dict(checkpoint.load(_part(*run, stage) + ".trail"))
+            for g in range(first + 1, done[run] + 1):
+                a = checkpoint.load(f"{_part(*run, stage)}.g{g:04d}")
+                archives[run].append((a["x"], a["score"], a["margins"]))
+        elif starts is not None:
+            state = _at_new_fidelity(starts[run])
         d = parse_reading(r)
-        f = _Reading(r, mode, cfg, sim_cfg[d["hip"], d["stiction"]], friction, hf)
+        objectives[run] = _Reading(r, mode, sim_cfg[d["hip"], d["stiction"]], friction, nf, hf)
         key = jax.random.fold_in(jax.random.PRNGKey(sd), cfg.readings.index(r))
         if mode != "both":
             key = jax.random.fold_in(key, list(MODES).index(mode))
         searches.append(optim.cmaes_search(
-            f, start_point(), cfg.sigma0, bounds, popsize=cfg.popsize,
-            generations=cfg.generations, key=key, callback=callback_of(run), state=state,
-            dtype=dtype))
-    reported[0] = min((done.get(k, 0) for k in runs), default=0)
-    results = optim.run_batch(searches)
+            objectives[run], start_point(), cfg.sigma0, bounds, popsize=cfg.popsize,
+            generations=last, key=key, callback=callback_of(run), state=state, dtype=dtype))
+    reported[0] = min((done.get(k, first) for k in runs), default=first)
+    results = dict(zip(runs, optim.run_batch(searches)))
+    return _Stage(results, trails, archives)
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchRun:
+    """What `search` found.
+
+    Attributes:
+      table: two rows per stage-2 search (reading, mode, seed), at budget "half" (the best
+        after half of stage 2's generations) and "full": reading, its axes, mode, seed, budget,
+        best score (lower is better), generations and evaluations (counted over both stages),
+        stop reason and the best unknowns (columns named as SPACE).
+      archive: every candidate every search evaluated, in evaluation order: reading, mode,
+        seed, stage, generation (over both stages), candidate (its index in the generation),
+        score (the optimiser's fitness, lower is better), one column per criterion key
+        (`criteria_of(mode)`: the worst in-scan margin over the stage's friction samples, in
+        the criterion's unit, nan for a fallen or diverged sample and for the criteria another
+        mode scores) and the unknowns (columns named as SPACE, physical values).
+      screen: stage 1 per reading and mode (empty without a screening stage): reading, mode,
+        seed (the best), score (the best over the seeds), rank (in the mode, 1 the best; ties
+        share the lower rank), kept (`keep_rule`), and the best seed's unknowns.
+    """
+
+    table: pd.DataFrame
+    archive: pd.DataFrame
+    screen: pd.DataFrame
+
+    def __repr__(self) -> str:
+        return (f"SearchRun({len(self.table)} rows at half and full budget, "
+                f"{len(self.archive)} candidates archived, "
+                f"{int(self.screen['kept'].sum()) if len(self.screen) else 0} of "
+                f"{len(self.screen)} screened kept)")
+
+
+def keep_rule(scores: pd.DataFrame, keep: int) -> pd.Series:
+    """The drop rule of stage 1: per mode, keep the `keep` readings with the lowest score (the
+    best over their seeds); a reading tied with the `keep`-th is kept too.
+
+    Args:
+      scores: one row per reading and mode: mode, score (lower is better; inf for none).
+      keep: readings per mode.
+
+    Returns:
+      (rank, kept): the rank of each row in its mode (1 the best, ties the lower rank) and
+      whether it is kept (rank <= keep), as two Series on scores' index.
+    """
+    rank = scores.groupby("mode", sort=False)["score"].rank(method="min").astype(int)
+    return rank, rank <= keep
+
+
+def _rows(cfg: CalibrateConfig, runs: list, st: _Stage) -> list[dict]:
+    first, last = cfg.span(2)
+    half = max(1, (last - first) // 2)
     rows = []
-    for (r, mode, sd), res in zip(runs, results):
-        t = trail[r, mode, sd]
+    for run in runs:
+        r, mode, sd = run
+        res, t = st.results[run], st.trails[run]
         h = min(half, len(t["best_f"]))  # a search that stopped before half its generations
         half_x = t["half_x"] if np.isfinite(t["half_x"]).all() else res.best_x
-        ends = {"half": (h, float(t["best_f"][h - 1]), np.asarray(half_x)),
+        ends = {"half": (first + h, float(t["best_f"][h - 1]), np.asarray(half_x)),
                 "full": (res.generations, float(res.best_f), np.asarray(res.best_x))}
         for budget, (gens, f_best, x) in ends.items():
             u = to_unknowns(x)
@@ -308,28 +450,263 @@ def search(cfg: CalibrateConfig, checkpoint=None,
                          "evaluations": gens * cfg.popsize,
                          "stop_reason": res.stop_reason if budget == "full" else "budget",
                          **{k: float(v) for k, v in u.items()}})
-    return pd.DataFrame(rows)
+    return rows
+
+
+def _archive(cfg: CalibrateConfig, stages: Mapping[int, _Stage]) -> pd.DataFrame:
+    """The archive table of `SearchRun` from the stages' per-generation records."""
+    keys = [c.key for c in criteria.CRITERIA]
+    parts = []
+    for stage, st in stages.items():
+        first, _ = cfg.span(stage)
+        for (r, mode, sd), gens in st.archives.items():
+            names = [c.key for c in criteria_of(mode)]
+            for g, (x, f, m) in enumerate(gens, start=first + 1):
+                cols = {k: np.full(len(f), np.nan) for k in keys}
+                cols.update({k: m[:, i] for i, k in enumerate(names)})
+                parts.append(pd.DataFrame({
+                    "reading": r, "mode": mode, "seed": sd, "stage": stage, "generation": g,
+                    "candidate": np.arange(len(f)), "score": f, **cols,
+                    **{k: np.asarray(v, float) for k, v in to_unknowns(x).items()}}))
+    if not parts:
+        return pd.DataFrame(columns=["reading", "mode", "seed", "stage", "generation",
+                                     "candidate", "score", *keys, *SPACE])
+    return pd.concat(parts, ignore_index=True)
+
+
+SCREEN_COLUMNS = ["reading", "mode", "seed", "score", "rank", "kept", *SPACE]
+
+
+def _screen(cfg: CalibrateConfig, st: _Stage) -> pd.DataFrame:
+    """Stage 1's table of `SearchRun` (the best seed of each reading and mode, `keep_rule`)."""
+    rows = []
+    for mode in cfg.modes:
+        for r in cfg.readings:
+            res = {sd: st.results[r, mode, sd] for sd in seeds_of(cfg)}
+            sd = min(res, key=lambda s: (res[s].best_f, s))
+            rows.append({"reading": r, "mode": mode, "seed": sd, "score": res[sd].best_f,
+                         **{k: float(v) for k, v in to_unknowns(res[sd].best_x).items()}})
+    out = pd.DataFrame(rows)
+    rank, kept = keep_rule(out, cfg.keep)
+    out.insert(4, "rank", rank)
+    out.insert(5, "kept", kept)
+    return out[SCREEN_COLUMNS]
+
+
+def search(cfg: CalibrateConfig, checkpoint=None,
+           progress_fn: Callable[[int, dict], None] = lambda *a: None) -> SearchRun:
+    """CMA-ES over SPACE for every reading, mode and seed, all of them in one batch
+    (`optim.run_batch`): a generation of every search of one static group (hip drive,
+    stiction law: one compiled rollout) is one batch of worlds.
+
+    Reading i in mode j with seed s runs `optim.cmaes_search` (no restarts, the strategy's own
+    termination) from `start_point()` with the key fold_in(fold_in(PRNGKey(s), i), j) (mode
+    "both", j = 2: fold_in(PRNGKey(s), i) alone). With a screening stage
+    (`cfg.screen_generations` > 0) every search first runs that many generations at low
+    fidelity (stage 1); the drop rule (`keep_rule`) picks the readings per mode whose searches
+    stage 2 continues at full fidelity for `cfg.generations` more, from stage 1's CMA-ES state
+    (its distribution kept, its best reset: `_at_new_fidelity`; the key stream goes on at
+    generation screen_generations + 1). Without one, stage 2 runs every search from the start.
+
+    Args:
+      cfg: the run's configuration.
+      checkpoint: an `experiments.checkpoint.Checkpoint`; each search's optimiser state, trail
+        and the generation's archive are stored after every generation of each stage, and a
+        resumed run continues from them, bit for bit (finished stages are not rerun).
+      progress_fn: called as each generation is finished by every search of the stage with
+        (generation counted over both stages, {reading: best score over its modes and seeds
+        in the stage}).
+
+    Returns:
+      the `SearchRun`: the stage-2 table at half and full budget, the archive of every
+      candidate, the screening table.
+    """
+    runs = [(r, m, sd) for sd in seeds_of(cfg) for m in cfg.modes for r in cfg.readings]
+    stages: dict[int, _Stage] = {}
+    screen = pd.DataFrame(columns=SCREEN_COLUMNS)
+    starts = None
+    if cfg.screen_generations:
+        stages[1] = _stage(cfg, 1, runs, checkpoint, progress_fn)
+        screen = _screen(cfg, stages[1])
+        kept = set(zip(screen.loc[screen["kept"], "reading"], screen.loc[screen["kept"], "mode"]))
+        runs = [run for run in runs if run[:2] in kept]
+        starts = {run: stages[1].results[run].state for run in runs}
+    stages[2] = _stage(cfg, 2, runs, checkpoint, progress_fn, starts)
+    return SearchRun(pd.DataFrame(_rows(cfg, runs, stages[2])), _archive(cfg, stages), screen)
 
 
 def anytime(cfg: CalibrateConfig, checkpoint) -> pd.DataFrame:
-    """Each search's best screening score after each generation (the anytime curve), from the
-    trails `search` kept in `checkpoint`: reading, mode, seed, generation, evaluations,
-    score."""
+    """Each search's best score after each generation (the anytime curve), from the trails
+    `search` kept in `checkpoint`: reading, mode, seed, stage, generation (over both stages),
+    evaluations, score (the best in the stage: stage 2 restarts it at its fidelity)."""
     rows = []
-    for sd in seeds_of(cfg):
-        for mode in cfg.modes:
-            for r in cfg.readings:
-                t = checkpoint.load(_part(r, mode, sd) + ".trail")
-                for g, f in enumerate(np.asarray(t["best_f"]), start=1):
-                    rows.append({"reading": r, "mode": mode, "seed": sd, "generation": g,
-                                 "evaluations": g * cfg.popsize, "score": float(f)})
+    for stage in cfg.stages:
+        first, _ = cfg.span(stage)
+        for sd in seeds_of(cfg):
+            for mode in cfg.modes:
+                for r in cfg.readings:
+                    t = checkpoint.load(_part(r, mode, sd, stage) + ".trail")
+                    for g, f in enumerate(np.asarray(t["best_f"]) if t is not None else (),
+                                          start=first + 1):  # none: dropped at the screen
+                        rows.append({"reading": r, "mode": mode, "seed": sd, "stage": stage,
+                                     "generation": g, "evaluations": g * cfg.popsize,
+                                     "score": float(f)})
     return pd.DataFrame(rows)
 
 
-def screening_config(cfg: CalibrateConfig, group: tuple[str, str]) -> sim.SimConfig:
-    """The screening rollouts of one static group (hip drive, stiction law): `cfg.duration`
-    s with the gait-shape metrics every criterion needs (SCAN_METRIC)."""
-    return sim.SimConfig.for_duration(cfg.duration, engine=cfg.engine, metric=SCAN_METRIC,
+def anytime_criteria(archive: pd.DataFrame, popsize: int) -> pd.DataFrame:
+    """Per-criterion anytime curves from `search`'s archive: per reading, mode, seed, stage and
+    criterion of the mode (`criteria_of`), the best (largest) in-scan margin found after each
+    generation, in the criterion's unit; nan until some candidate's margin is finite. The best
+    is taken within a stage (stage 2's margins are of another fidelity).
+
+    Returns:
+      tidy: reading, mode, seed, stage, criterion, generation (over both stages), evaluations
+      (generation x popsize), best_margin, unit; non-decreasing in generation where finite.
+    """
+    cols = ["reading", "mode", "seed", "stage", "criterion", "generation", "evaluations",
+            "best_margin", "unit"]
+    parts = []
+    for (r, mode, sd, stage), g in archive.groupby(["reading", "mode", "seed", "stage"],
+                                                    sort=False):
+        per_gen = g.groupby("generation", sort=True)
+        gens = np.asarray(list(per_gen.groups), int)
+        for c in criteria_of(mode):
+            gen_best = per_gen[c.key].max().to_numpy(float)  # nan-skipping, nan if all nan
+            parts.append(pd.DataFrame({
+                "reading": r, "mode": mode, "seed": sd, "stage": stage, "criterion": c.key,
+                "generation": gens, "evaluations": gens * popsize,
+                "best_margin": np.fmax.accumulate(gen_best), "unit": c.unit}))
+    return pd.concat(parts, ignore_index=True)[cols] if parts else pd.DataFrame(columns=cols)
+
+
+FRONT_TOLERANCE = 0.05  # scale units: a front whose best compromise moves less has converged
+MIN_SEEDS = 3  # a conflict is claimed only over at least this many seeds
+
+
+def pareto_front(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Indices of the non-dominated points of (a, b), both maximised, among the finite ones:
+    one index per distinct point (its first), ordered by a descending (b ascending)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    ok = np.flatnonzero(np.isfinite(a) & np.isfinite(b))
+    order = ok[np.lexsort((ok, -b[ok], -a[ok]))]  # a descending, then b descending
+    front, top = [], -np.inf
+    for i in order:  # a point is dominated iff a point of larger-or-equal a has b >= its b
+        if b[i] > top:
+            front.append(i)
+            top = b[i]
+    return np.asarray(front, int)
+
+
+def compromise(a: np.ndarray, b: np.ndarray, scale_a: float, scale_b: float) -> float:
+    """The best compromise of two margins: max over points of min(a / scale_a, b / scale_b),
+    in scale units (>= 0 when some point meets both; the front's points attain it); nan for
+    no finite point."""
+    v = np.minimum(np.asarray(a, float) / scale_a, np.asarray(b, float) / scale_b)
+    v = v[np.isfinite(v)]
+    return float(v.max()) if len(v) else math.nan
+
+
+def front_finding(met_both: int, met_a: int, met_b: int, seeds: int, budget: str,
+                  compromise_half: float, compromise_full: float,
+                  tolerance: float = FRONT_TOLERANCE) -> str:
+    """The wording of a pair of criteria from its front (`fronts`).
+
+    "met together in-scan (n candidates)" when some candidate meets both; "one of them never
+    met in-scan" when no candidate meets one of them; "conflict" only when, on top of none
+    meeting both at the full budget, the searches ran over at least MIN_SEEDS seeds and the
+    front has converged: its best compromise (`compromise`) moved by less than `tolerance`
+    scale units from half to full budget; otherwise "not found together at <budget>" (e.g.
+    "120 candidates x 2 seeds").
+    """
+    if met_both:
+        return f"met together in-scan ({met_both} candidates)"
+    if not (met_a and met_b):
+        return "one of them never met in-scan"
+    moved = abs(compromise_full - compromise_half)
+    if seeds >= MIN_SEEDS and np.isfinite(moved) and moved < tolerance:
+        return "conflict"
+    return f"not found together at {budget}"
+
+
+FRONT_COLUMNS = ["mode", "a", "b", "budget", "margin_a", "margin_b", "reading", "seed",
+                 "generation"]
+FRONT_SUMMARY_COLUMNS = [
+    "mode", "a", "b", "candidates", "seeds", "readings", "met_a", "met_b", "met_both_half",
+    "met_both", "front_half", "front", "compromise_half", "compromise", "tolerance",
+    "converged", "finding"]
+
+
+def fronts(cfg: CalibrateConfig, archive: pd.DataFrame,
+           tolerance: float = FRONT_TOLERANCE) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Fronts of every pair of the paper's in-scan criteria, per mode, over the stage-2
+    archive (every reading and seed of the mode's full-fidelity searches), at half (the
+    first half of stage 2's generations) and at the full budget.
+
+    A candidate meets a criterion when its in-scan margin does (`criteria.met`, the worst
+    over the stage's friction samples; nan does not).
+
+    Returns:
+      (points, summary). points, tidy: mode, a, b (criterion keys), budget ("half", "full"),
+      margin_a, margin_b (in each criterion's unit), reading, seed, generation: the
+      non-dominated candidates (`pareto_front`, both margins maximised). summary, one row per
+      mode and pair: candidates (per search at the full budget, stage 2), seeds, readings,
+      met_a, met_b (candidates meeting each at full), met_both_half, met_both (both, at half
+      and at full), front_half, front (front points), compromise_half, compromise (`compromise`,
+      scale units), tolerance, converged (moved by less than it), finding (`front_finding`).
+    """
+    first, last = cfg.span(2)
+    half_gen = first + max(1, (last - first) // 2)
+    arch = archive[archive["stage"] == 2]
+    points, rows = [], []
+    for mode in cfg.modes:
+        part = arch[arch["mode"] == mode]
+        crits = [c for c in criteria_of(mode) if c.source == "paper"]
+        seeds, readings = part["seed"].nunique(), part["reading"].nunique()
+        candidates = (last - first) * cfg.popsize
+        label = (f"{candidates} candidates x {seeds} seed{'s' if seeds != 1 else ''}"
+                 + (f" ({readings} readings)" if readings > 1 else ""))
+        half = (part["generation"] <= half_gen).to_numpy()
+        for i, ca in enumerate(crits):
+            for cb in crits[i + 1:]:
+                ma, mb = part[ca.key].to_numpy(float), part[cb.key].to_numpy(float)
+                sa, sb = ca.bound(scan=True)[3], cb.bound(scan=True)[3]
+                ok_a, ok_b = criteria.met(ca, ma, scan=True), criteria.met(cb, mb, scan=True)
+                found = {}
+                for budget, sel in (("half", half), ("full", np.ones(len(part), bool))):
+                    idx = np.flatnonzero(sel)[pareto_front(ma[sel], mb[sel])]
+                    found[budget] = (int((ok_a & ok_b & sel).sum()), len(idx),
+                                     compromise(ma[sel], mb[sel], sa, sb))
+                    points.append(pd.DataFrame({
+                        "mode": mode, "a": ca.key, "b": cb.key, "budget": budget,
+                        "margin_a": ma[idx], "margin_b": mb[idx],
+                        "reading": part["reading"].to_numpy()[idx],
+                        "seed": part["seed"].to_numpy()[idx],
+                        "generation": part["generation"].to_numpy()[idx]}))
+                (both_h, front_h, comp_h), (both, front, comp) = found["half"], found["full"]
+                moved = abs(comp - comp_h)
+                rows.append({
+                    "mode": mode, "a": ca.key, "b": cb.key, "candidates": candidates,
+                    "seeds": seeds, "readings": readings, "met_a": int(ok_a.sum()),
+                    "met_b": int(ok_b.sum()), "met_both_half": both_h, "met_both": both,
+                    "front_half": front_h, "front": front, "compromise_half": comp_h,
+                    "compromise": comp, "tolerance": tolerance,
+                    "converged": bool(np.isfinite(moved) and moved < tolerance),
+                    "finding": front_finding(both, int(ok_a.sum()), int(ok_b.sum()), seeds,
+                                             label, comp_h, comp, tolerance)})
+    pts = (pd.concat(points, ignore_index=True)[FRONT_COLUMNS] if points
+           else pd.DataFrame(columns=FRONT_COLUMNS))
+    return pts, pd.DataFrame(rows, columns=FRONT_SUMMARY_COLUMNS)
+
+
+def screening_config(cfg: CalibrateConfig, group: tuple[str, str],
+                     stage: int = 2) -> sim.SimConfig:
+    """The screening rollouts of one static group (hip drive, stiction law) in one stage: the
+    stage's duration (`cfg.fidelity`) with the gait-shape metrics every criterion needs
+    (SCAN_METRIC). The duration is data of the compiled rollout (`sim.simulator.program`), so
+    the two stages share one program per group."""
+    _, duration = cfg.fidelity(stage)
+    return sim.SimConfig.for_duration(duration, engine=cfg.engine, metric=SCAN_METRIC,
                                       geometry=geometry(dict(hip=group[0], stiction=group[1])))
 
 
@@ -338,9 +715,11 @@ def seeds_of(cfg: CalibrateConfig) -> list[int]:
     return [cfg.seed + i for i in range(cfg.seeds)]
 
 
-def _part(reading: str, mode: str, seed: int) -> str:
-    """The checkpoint part of one search: reading, mode and seed."""
-    return f"state_{reading.replace('/', '-')}.{mode}.seed{seed}"
+def _part(reading: str, mode: str, seed: int, stage: int = 2) -> str:
+    """The checkpoint part of one search in one stage: reading, mode, seed (stage 1 adds
+    ".screen")."""
+    return f"state_{reading.replace('/', '-')}.{mode}.seed{seed}" + (".screen" if stage == 1
+                                                                     else "")
 
 
 def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConfig,
@@ -637,6 +1016,54 @@ def write_sensitivity(cfg: CalibrateConfig, table: pd.DataFrame, summary: pd.Dat
                          identifiability(sens).assign(**label).to_csv(index=False))
 
 
+def _checked(checkpoint, name: str, fn: Callable[[], pd.DataFrame]) -> pd.DataFrame:
+    """`fn()`, a check's table, kept in the checkpoint as part "check_<name>" (its columns as
+    arrays) so that a resumed run does not check it again."""
+    part = "check_" + name.replace("/", "-").replace(" ", "_")
+    stored = checkpoint.load(part) if checkpoint is not None else None
+    if stored is not None:
+        return pd.DataFrame({k: v.astype(object) if v.dtype.kind == "U" else v
+                             for k, v in stored.items()})
+    t = fn()
+    if checkpoint is not None:
+        checkpoint.save(part, {k: (t[k].to_numpy(str) if t[k].dtype == object
+                                   else t[k].to_numpy()) for k in t})
+    return t
+
+
+SCREEN_CHECK_COLUMNS = [*SCREEN_COLUMNS[:6], "checked", "paper_met", "paper_criteria"]
+
+
+def screen_checks(cfg: CalibrateConfig, screen: pd.DataFrame, checkpoint=None,
+                  check_fn: Callable[[str], None] = lambda *a: None) -> pd.DataFrame:
+    """The test of the drop rule: `check` of the stage-1 best (the best seed) of every kept
+    reading and of the `cfg.screen_check` best dropped readings per mode, at stage 1's budget
+    and fidelity for all of them, so the rule's ranking is what is compared.
+
+    Returns:
+      screen's rows (reading, mode, seed, score, rank, kept) with checked, paper_met and
+      paper_criteria (the paper's criteria of the mode's presets met on every check sample,
+      and their number; nan where not checked), in screen's order.
+    """
+    out = screen[SCREEN_COLUMNS[:6]].copy()
+    out["checked"] = False
+    out["paper_met"], out["paper_criteria"] = math.nan, math.nan
+    for mode in cfg.modes:
+        part = screen[screen["mode"] == mode]
+        dropped = part[~part["kept"].astype(bool)].sort_values(["score", "rank"], kind="stable")
+        for i in [*part.index[part["kept"].astype(bool)], *dropped.index[:cfg.screen_check]]:
+            rec = screen.loc[i]
+            check_fn(f"screen {rec['reading']} {mode}")
+            t = _checked(checkpoint, f"{rec['reading']}.{mode}.screen", lambda rec=rec: check(
+                rec["reading"], {k: float(rec[k]) for k in SPACE}, cfg, mode=mode,
+                budget="screen"))
+            s = summarise(t)
+            s = s[s["preset"].isin(MODES[mode])]
+            out.loc[i, ["checked", "paper_met", "paper_criteria"]] = (
+                True, float(s["paper_met"].sum()), float(s["paper_criteria"].sum()))
+    return out[SCREEN_CHECK_COLUMNS]
+
+
 def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
         progress_fn: Callable[[int, dict], None] = lambda *a: None,
         check_fn: Callable[[str], None] = lambda *a: None) -> dict[str, pd.DataFrame]:
@@ -645,9 +1072,18 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
     the model's default reading (R6, `model.Geometry()`, unknowns as they are), written
     under `out`:
 
-      search.parquet/.csv   per reading, mode and seed, at half and at the full budget:
-                        score, generations, evaluations, stop reason, best unknowns
-      anytime.parquet/.csv  each search's best score after each generation
+      search.parquet/.csv   per stage-2 reading, mode and seed, at half and at the full
+                        budget: score, generations, evaluations, stop reason, best unknowns
+      anytime.parquet/.csv  each search's best score after each generation (`anytime`)
+      anytime_criteria.parquet/.csv  each search's best in-scan margin per criterion after
+                        each generation (`anytime_criteria`, from the archive)
+      screen.parquet/.csv   stage 1 (with a screening stage only): per reading and mode the
+                        best score, rank, kept, and the checked ones' paper criteria met
+                        (`screen_checks`)
+      fronts.parquet/.csv   the fronts of every pair of the paper's in-scan criteria per mode
+                        at half and full budget (`fronts`); fronts_summary.parquet/.csv:
+                        per pair, candidates meeting both, the best compromise and the
+                        finding ("conflict" only with a converged front over >= 3 seeds)
       checks.parquet/.csv   tidy: reading, mode, preset, sample, gait, speed, criterion,
                         source, feature, value, op, threshold, unit, margin, passed
       summary.parquet/.csv  per reading, mode and preset: criteria met on every sample and
@@ -664,47 +1100,64 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
       criteria.csv      the criteria: statement, feature, bound, unit, source
       config.json       the config and the space
       criteria.png      the best searches' criteria as a heat map (`viz.calibration`)
+      fronts.png        the fronts of the pairs not met together (`viz.calibration`)
 
-    A checkpoint in out/checkpoint holds each search's optimiser state after every generation
-    (`experiments.checkpoint` rules; removed when the outputs are written).
+    The archive of every candidate's margins (`SearchRun.archive`) is not written: the tables
+    above are what is drawn from it. A checkpoint in out/checkpoint holds each search's
+    optimiser state, trail and archive after every generation of each stage, and every check
+    once done (`experiments.checkpoint` rules; removed when the outputs are written), so
+    `resume` skips finished work.
     """
     import pathlib
 
     from biped_opt import io
     from biped_opt.experiments.checkpoint import Checkpoint
-    from biped_opt.viz.calibration import criteria_map
+    from biped_opt.viz.calibration import criteria_map, fronts_figure
 
     out = pathlib.Path(out)
     ck = Checkpoint(out / "checkpoint", cfg.to_dict(), resume=resume, fresh=fresh)
-    table = search(cfg, ck, progress_fn)
-    table = table.sort_values("score", kind="stable").reset_index(drop=True)
+    found = search(cfg, ck, progress_fn)
+    table = found.table.sort_values("score", kind="stable").reset_index(drop=True)
     parts = []
     check_fn("R6")
-    parts.append(check("servo/force/muscle/all/run", None, cfg, base=model.Geometry(),
-                       label="R6 (model default)"))
+    parts.append(_checked(ck, "R6", lambda: check(
+        "servo/force/muscle/all/run", None, cfg, base=model.Geometry(),
+        label="R6 (model default)")))
     for rec in table.drop_duplicates(["reading", "mode", "budget"]).to_dict("records"):
         check_fn(f"{rec['reading']} {rec['mode']} {rec['budget']}")  # the best seed of each
-        parts.append(check(rec["reading"], {k: rec[k] for k in SPACE}, cfg, mode=rec["mode"],
-                           budget=rec["budget"]))
+        parts.append(_checked(ck, f"{rec['reading']}.{rec['mode']}.{rec['budget']}",
+                              lambda rec=rec: check(rec["reading"], {k: rec[k] for k in SPACE},
+                                                    cfg, mode=rec["mode"],
+                                                    budget=rec["budget"])))
     checks = pd.concat(parts, ignore_index=True)
     summary = summarise(checks)
+    screen = screen_checks(cfg, found.screen, ck, check_fn)
     io.write_table(table, out / "search")
     io.write_table(anytime(cfg, ck), out / "anytime")
+    io.write_table(anytime_criteria(found.archive, cfg.popsize), out / "anytime_criteria")
     io.write_table(checks, out / "checks")
     io.write_table(summary, out / "summary")
     io.write_table(margin_table(checks), out / "margins")
+    if cfg.screen_generations:
+        io.write_table(screen, out / "screen")
     write_sensitivity(cfg, table, summary, out, check_fn)
     write_best(table, summary, out)
+    first, last = cfg.span(2)
     pairs = []
-    for budget, gens in (("half", max(1, cfg.generations // 2)), ("full", cfg.generations)):
+    for budget, gens in (("half", max(1, (last - first) // 2)), ("full", last - first)):
         part = summary[summary["budget"].isin([budget, ""])]
         label = (f"{gens * cfg.popsize} candidates x {cfg.seeds} "
                  f"seed{'s' if cfg.seeds > 1 else ''}")
         pairs.append(together(part, label).assign(budget=budget))
     io.atomic_write_text(out / "together.csv",
                          pd.concat(pairs, ignore_index=True).to_csv(index=False))
+    points, front_summary = fronts(cfg, found.archive)
+    io.write_table(points, out / "fronts")
+    io.write_table(front_summary, out / "fronts_summary")
     io.atomic_write_text(out / "criteria.csv", criteria.reference().to_csv(index=False))
     io.write_json(out / "config.json", {**cfg.to_dict(), **cli.environment()})
     criteria_map(summary[summary["budget"] != "half"], out / "criteria.png")
+    fronts_figure(points, front_summary, out / "fronts.png")
     ck.finish()
-    return {"search": table, "checks": checks, "summary": summary}
+    return {"search": table, "checks": checks, "summary": summary, "screen": screen,
+            "fronts": front_summary}

@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from biped_opt.viz.style import figure, require, save, styled
+from biped_opt.viz.style import (OKABE_ITO, axis_label, figure, message_figure, require,
+                                 save, styled, wrap)
 
 
 @styled
@@ -50,6 +51,60 @@ def criteria_map(summary: pd.DataFrame, path, top: int = 12):
                  "first)",
                  fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.025, pad=0.01, label="share of samples")
+    return save(fig, path)
+
+
+@styled
+def fronts_figure(points: pd.DataFrame, summary: pd.DataFrame, path, top: int = 16):
+    """The fronts of the pairs of criteria no candidate meets together at the full budget
+    (`experiments.calibrate.fronts`): one panel per pair (the first `top`, by mode and the
+    summary's order), the non-dominated margins at half budget (light) and at the full budget
+    (dark), the quadrant where both are met shaded, the finding in the panel's title.
+
+    Args:
+        points: the fronts table (mode, a, b, budget, margin_a, margin_b).
+        summary: the fronts summary (mode, a, b, met_both, finding).
+        path: PNG path.
+        top: panels drawn at most.
+    """
+    from biped_opt.analysis import criteria
+
+    require(points, ["mode", "a", "b", "budget", "margin_a", "margin_b"], "the fronts table")
+    require(summary, ["mode", "a", "b", "met_both", "finding"], "the fronts summary")
+    apart = summary[summary["met_both"] == 0].head(top)
+    if not len(apart):
+        return message_figure(path, "Fronts of the paper's criteria",
+                              "every pair of the paper's in-scan criteria is met together by "
+                              "some candidate" if len(summary) else "no front computed")
+    units = {c.key: c.unit for c in criteria.CRITERIA}
+    cols = min(4, len(apart))
+    rows = -(-len(apart) // cols)
+    fig = figure((3.0 * cols, 2.7 * rows + 0.5))
+    for k, rec in enumerate(apart.itertuples()):
+        ax = fig.add_subplot(rows, cols, k + 1)
+        pts = points[(points["mode"] == rec.mode) & (points["a"] == rec.a)
+                     & (points["b"] == rec.b)]
+        for budget, colour, label in (("half", OKABE_ITO["sky"], "half budget"),
+                                      ("full", OKABE_ITO["blue"], "full budget")):
+            p = pts[pts["budget"] == budget].sort_values("margin_a")
+            ax.plot(p["margin_a"], p["margin_b"], "o-", ms=3, lw=0.8, color=colour, label=label,
+                    drawstyle="steps-post" if len(p) > 1 else "default")
+        x0, x1 = ax.get_xlim()
+        y0, y1 = ax.get_ylim()
+        x1, y1 = max(x1, abs(x0) * 0.2, 1e-3), max(y1, abs(y0) * 0.2, 1e-3)
+        ax.fill_between([0, x1], 0, y1, color=OKABE_ITO["green"], alpha=0.15, lw=0,
+                        label="both met")
+        ax.set_xlim(min(x0, 0), x1)
+        ax.set_ylim(min(y0, 0), y1)
+        ax.axhline(0, color="0.5", lw=0.6)
+        ax.axvline(0, color="0.5", lw=0.6)
+        ax.set_xlabel(axis_label(f"{rec.a} margin", units.get(rec.a, "")), fontsize=7)
+        ax.set_ylabel(axis_label(f"{rec.b} margin", units.get(rec.b, "")), fontsize=7)
+        ax.set_title(wrap(f"{rec.mode} mode: {rec.finding}", 48), fontsize=7)
+        if k == 0:
+            ax.legend(fontsize=6, loc="lower left")
+    fig.suptitle("Fronts of the pairs of the paper's criteria not met together in-scan "
+                 "(non-dominated candidates)", fontsize=9)
     return save(fig, path)
 
 
