@@ -1,4 +1,5 @@
 """The identification study's pieces: readings, the design batch, the score's known answers."""
+import dataclasses
 import math
 
 import jax
@@ -195,6 +196,11 @@ def test_command_lists_the_space_and_refuses_bad_input_with_exit_2(capsys):
                        (["--duration", "nan"], "duration=nan"),
                        (["--seeds", "0"], "seeds=0"),
                        (["--modes", "hop"], "modes ['hop'] not allowed"),
+                       (["--screen-generations", "-1"], "screen_generations=-1"),
+                       (["--screen-frictions", "0"], "screen_frictions=0"),
+                       (["--screen-duration", "1"], "screen_duration=1.0"),
+                       (["--keep", "0"], "keep=0"),
+                       (["--screen-check", "-2"], "screen_check=-2"),
                        (["--resume", "--fresh"], "exclude each other")):
         with pytest.raises(SystemExit) as e:
             calibrate.main(argv)
@@ -357,3 +363,186 @@ def test_the_checked_bests_are_parameter_files_every_command_reads(tmp_path):
     assert {k: v for k, v in design.items() if not k.startswith("U.")} == params.preset("run")
     assert design["U.ground_k"] == pytest.approx(2 * u["ground_k"], rel=1e-12)  # seed 1's
     assert set(k[2:] for k in design if k.startswith("U.")) == set(cal.SPACE)
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_stages_screen_every_reading_and_continue_the_kept_ones_exactly(tmp_path):
+    """Stage 1 screens both readings in both modes, the drop rule keeps one per mode, stage 2
+    continues its searches from stage 1's states (generations counted on), and a run
+    interrupted at the end of stage 1 or inside stage 2 resumes to the same tables and
+    archive bit for bit."""
+    from biped_opt.experiments.checkpoint import Checkpoint
+
+    cfg = cal.CalibrateConfig(**SMALL, seeds=2, screen_generations=1, screen_frictions=1,
+                              screen_duration=2.0, keep=1)
+    found = cal.search(cfg)
+    sc = found.screen
+    assert len(sc) == 4 and list(sc.columns) == cal.SCREEN_COLUMNS
+    for mode, part in sc.groupby("mode"):
+        assert part["kept"].sum() == 1  # distinct scores here: exactly `keep` per mode
+        assert part.loc[part["kept"], "score"].iloc[0] == part["score"].min()
+    kept = set(zip(sc.loc[sc["kept"], "reading"], sc.loc[sc["kept"], "mode"]))
+    t = found.table
+    assert set(zip(t["reading"], t["mode"])) == kept and len(t) == 2 * 2 * 2
+    full = t[t["budget"] == "full"]
+    assert (full["generations"] == 3).all() and (full["evaluations"] == 12).all()
+    arch = found.archive
+    one = arch[arch["stage"] == 1]
+    assert len(one) == 8 * 4 and (one["generation"] == 1).all()
+    two = arch[arch["stage"] == 2]
+    assert set(two["generation"]) == {2, 3} and len(two) == 4 * 2 * 4
+    # Stage 2's best is of its own fidelity: the minimum of its own candidates.
+    best = two.groupby(["reading", "mode", "seed"])["score"].min()
+    for rec in full.itertuples():
+        assert best[rec.reading, rec.mode, rec.seed] == rec.score
+    # The screening best is the best over the seeds of stage 1's candidates.
+    s1 = one.groupby(["reading", "mode"])["score"].min()
+    for rec in sc.itertuples():
+        assert s1[rec.reading, rec.mode] == rec.score
+    for stop_at in (1, 2):  # the end of stage 1; the first generation of stage 2
+
+        def stop(gen, best, stop_at=stop_at):
+            if gen == stop_at:
+                raise _Stop
+
+        ck = Checkpoint(tmp_path / f"ck{stop_at}", cfg.to_dict())
+        with pytest.raises(_Stop):
+            cal.search(cfg, ck, stop)
+        again = cal.search(cfg, Checkpoint(tmp_path / f"ck{stop_at}", cfg.to_dict(),
+                                           resume=True))
+        assert again.table.equals(found.table) and again.screen.equals(found.screen)
+        assert again.archive.equals(found.archive)
+    curve = cal.anytime(cfg, Checkpoint(tmp_path / "ck2", cfg.to_dict(), resume=True))
+    assert set(curve["stage"]) == {1, 2} and len(curve) == 8 * 1 + 4 * 2
+
+
+def test_the_drop_rule_keeps_the_keep_best_per_mode_and_ties():
+    import pandas as pd
+
+    scores = pd.DataFrame({"mode": ["walk"] * 5 + ["run"] * 4,
+                           "score": [3.0, 1.0, 2.5, 2.0, np.inf, 0.5, 0.7, 0.6, 0.9]})
+    rank, kept = cal.keep_rule(scores, 2)
+    assert list(kept) == [False, True, False, True, False, True, False, True, False]
+    assert list(rank) == [4, 1, 3, 2, 5, 1, 3, 2, 4]
+    scores.loc[2, "score"] = 2.0  # tied with the 2nd best: kept too
+    assert list(cal.keep_rule(scores, 2)[1][:5]) == [False, True, True, True, False]
+    assert cal.keep_rule(scores, 9)[1].all()
+
+
+def test_the_drop_rule_is_checked_on_the_best_dropped_readings(monkeypatch):
+    import pandas as pd
+
+    names = cal.reading_names()[:5]
+    screen = pd.DataFrame({"reading": names, "mode": "walk", "seed": 0,
+                           "score": [4.0, 1.0, 3.0, 2.0, 5.0]})
+    screen["rank"], screen["kept"] = cal.keep_rule(screen, 2)
+    for k, v in cal.to_unknowns(cal.start_point()).items():
+        screen[k] = float(v)
+    seen = []
+
+    def fake_check(reading, unknowns, cfg, mode="", budget=""):
+        seen.append(reading)
+        met = names.index(reading) % 2 == 0  # some criteria met or not, per reading
+        return _checks([(reading, "walk", "walk.class", True),
+                        (reading, "walk", "walk.heel_share", met),
+                        (reading, "run", "run.class", met)]).assign(mode=mode, budget=budget)
+
+    monkeypatch.setattr(cal, "check", fake_check)
+    cfg = cal.CalibrateConfig(readings=tuple(names), modes=("walk",), screen_generations=1,
+                              keep=2, screen_check=2)
+    out = cal.screen_checks(cfg, screen).set_index("reading")
+    # Kept: the readings of score 1 and 2; checked beside them: the best two dropped (3, 4).
+    assert sorted(seen) == sorted(names[:4])
+    assert list(out["checked"]) == [True, True, True, True, False]
+    assert np.isnan(out.loc[names[4], "paper_met"])
+    # The walk mode counts the walk preset's paper criteria only (2 here, not the run's).
+    assert out.loc[names[0], "paper_met"] == 2 and out.loc[names[1], "paper_met"] == 1
+    assert (out["paper_criteria"].dropna() == 2).all()
+
+
+def test_pareto_front_is_non_dominated_and_holds_each_criterion_best():
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(size=300), rng.normal(size=300)
+    a[:5], b[5:9] = np.nan, np.nan  # not evaluable: never on a front
+    a[10], b[10] = a[11], b[11]  # a duplicate point: once on the front
+    idx = cal.pareto_front(a, b)
+    ok = np.isfinite(a) & np.isfinite(b)
+    for i in idx:
+        assert ok[i]
+        assert not np.any(ok & (a >= a[i]) & (b >= b[i]) & ((a > a[i]) | (b > b[i])))
+    for j in np.flatnonzero(ok):  # every point off the front is dominated by one on it
+        if j not in idx:
+            assert np.any((a[idx] >= a[j]) & (b[idx] >= b[j]))
+    assert np.nanargmax(np.where(ok, a, np.nan)) in idx
+    assert np.nanargmax(np.where(ok, b, np.nan)) in idx
+    assert len(set(zip(a[idx], b[idx]))) == len(idx)
+    # The best compromise is attained on the front.
+    assert cal.compromise(a, b, 2.0, 0.5) == cal.compromise(a[idx], b[idx], 2.0, 0.5)
+    assert np.isnan(cal.compromise(a[:5], b[:5], 1.0, 1.0))
+
+
+def test_a_conflict_needs_three_seeds_and_a_converged_front():
+    f = cal.front_finding
+    assert f(4, 10, 10, 3, "N", -0.2, -0.2) == "met together in-scan (4 candidates)"
+    assert f(0, 0, 10, 3, "N", -0.2, -0.2) == "one of them never met in-scan"
+    assert f(0, 10, 10, 3, "120 candidates x 3 seeds", -0.5, -0.48) == "conflict"
+    # Two seeds, or a front still moving, or no front at all: not a conflict.
+    assert f(0, 10, 10, 2, "120 candidates x 2 seeds", -0.5, -0.48) == (
+        "not found together at 120 candidates x 2 seeds")
+    assert f(0, 10, 10, 3, "N", -0.5, -0.4).startswith("not found together")
+    assert f(0, 10, 10, 3, "N", np.nan, -0.4).startswith("not found together")
+    assert f(0, 10, 10, 3, "N", -0.5, -0.4, tolerance=0.2) == "conflict"
+
+
+def test_fronts_of_a_synthetic_archive(tmp_path):
+    """Two walk criteria traded off along a line over three seeds: no candidate meets both,
+    the front is the line's points, and with the half budget's compromise as good as the
+    full's it is a conflict; another pair met together is said so."""
+    import pandas as pd
+    from figure_checks import check_png
+
+    from biped_opt.analysis import criteria
+    from biped_opt.viz.calibration import fronts_figure
+
+    cfg = cal.CalibrateConfig(readings=cal.reading_names()[:2], modes=("walk",), generations=2,
+                              popsize=4, seeds=3)
+    rng = np.random.default_rng(0)
+    n = 2 * 3 * 2 * 4  # readings x seeds x generations x popsize
+    arch = pd.DataFrame({"reading": np.repeat(cfg.readings, n // 2), "mode": "walk",
+                         "seed": np.tile(np.repeat([0, 1, 2], 8), 2), "stage": 2,
+                         "generation": np.tile(np.repeat([1, 2], 4), 6), "candidate": 0,
+                         "score": 1.0})
+    for c in criteria.CRITERIA:
+        arch[c.key] = rng.uniform(0.1, 1.0, n) if c.preset == "walk" else np.nan
+    # Humps against heel share on a line: humps met at t = 0 only, heel share from t = 0.75.
+    # Generation 2 repeats generation 1's points 0.01 worse in both: the full budget adds
+    # nothing to the front.
+    first = (arch["generation"] == 1).to_numpy()
+    t = np.zeros(n)
+    t[first] = np.linspace(0, 1, n // 2)
+    t[~first] = t[first]
+    arch["walk.humps"] = -0.25 * t - 0.01 * ~first
+    arch["walk.heel_share"] = 0.2 * t - 0.15 - 0.01 * ~first
+    points, summary = cal.fronts(cfg, arch)
+    s = summary.set_index(["a", "b"])
+    row = s.loc[("walk.humps", "walk.heel_share")]
+    assert (row["met_a"], row["met_both"]) == (1, 0)
+    assert row["met_b"] == (arch["walk.heel_share"] >= 0).sum() == 11
+    assert row["seeds"] == 3 and row["readings"] == 2 and row["candidates"] == 8
+    assert row["compromise"] == row["compromise_half"] < 0 and row["converged"]
+    assert row["finding"] == "conflict"
+    other = s.loc[("walk.double_support", "walk.zero_flight")]
+    assert other["met_both"] == n and other["finding"] == f"met together in-scan ({n} candidates)"
+    p = points[(points["a"] == "walk.humps") & (points["b"] == "walk.heel_share")]
+    full = p[p["budget"] == "full"]
+    assert (full["generation"] == 1).all() and len(full) == n // 2  # generation 2 dominated
+    np.testing.assert_array_equal(full["margin_a"], -0.25 * t[first])
+    assert list(points.columns) == cal.FRONT_COLUMNS
+    # Over two seeds the same front is not a conflict.
+    two = cal.fronts(dataclasses.replace(cfg, seeds=2), arch[arch["seed"] < 2])[1]
+    assert two.set_index(["a", "b"]).loc[("walk.humps", "walk.heel_share"), "finding"] == (
+        "not found together at 8 candidates x 2 seeds (2 readings)")
+    check_png(fronts_figure(points, summary, tmp_path / "f.png"), 300, 200)
