@@ -38,7 +38,7 @@ def main(argv=None) -> int:
          for k, v in batches.broadcast(params.preset("run"), fr).items()}
     cfg = sim.SimConfig(duration=0.3, settle=0.1, engine=a.engine)
     t = time.perf_counter()
-    low = sim.evaluate.lower(cfg, b)
+    low = sim.lowered(cfg, b)
     print(f"engine {a.engine}: trace and lower {time.perf_counter() - t:.2f} s")
     print("| options | compile s | run s | speed of world 0 (m/s) |")
     print("|---|---|---|---|")

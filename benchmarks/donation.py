@@ -27,8 +27,9 @@ def measure(batch: int, seconds: float, repeat: int) -> dict:
 
     cfg = sim.SimConfig(duration=seconds, settle=min(0.5, seconds / 2))
     b0 = run_batch(batch)
-    plain = sim.evaluate.lower(cfg, b0).compile()
-    donated = jax.jit(sim.evaluate, static_argnums=0, donate_argnums=1).lower(cfg, b0).compile()
+    plain = sim.lowered(cfg, b0).compile()
+    donated = jax.jit(sim.evaluate_program, static_argnums=0, donate_argnums=1).lower(
+        sim.program(cfg), (b0, sim.clock(cfg))).compile()
     mem = {}
     for name, c in (("plain", plain), ("donated", donated)):
         m = c.memory_analysis()

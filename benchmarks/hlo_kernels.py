@@ -137,7 +137,7 @@ def main(argv=None):
     engine = a.engine or sim.SimConfig().engine
     cfg = sim.SimConfig(duration=0.1, settle=0.05, jacobian=a.jacobian, unroll=a.unroll,
                         engine=engine, packed=a.packed, layout=a.layout)
-    text = sim.evaluate.lower(cfg, run_batch(a.batch)).compile().as_text()
+    text = sim.lowered(cfg, run_batch(a.batch)).compile().as_text()
     if a.dump:
         pathlib.Path(a.dump).write_text(text)
     count = body_ops(text)

@@ -131,7 +131,7 @@ def main(argv=None):
 
     cfg = sim.SimConfig(duration=a.seconds, settle=0.0, jacobian=a.jacobian, unroll=a.unroll)
     batch = run_batch(a.batch)
-    compiled = sim.evaluate.lower(cfg, batch).compile()
+    compiled = sim.lowered(cfg, batch).compile()
     text = compiled.as_text()
     if a.dump:
         pathlib.Path(a.dump).write_text(text)

@@ -62,11 +62,12 @@ def main() -> int:
     phase("batch")
     if a.exported:
         from biped_opt.sim import exported
-        compiled = lambda x: exported.call("evaluate", sim.evaluate, cfg, x)  # noqa: E731
+        compiled = lambda x: exported.call(  # noqa: E731
+            "evaluate", sim.evaluate_program, sim.program(cfg), (x, sim.clock(cfg)))
         jax.block_until_ready(compiled(b))
         phase("export_or_load_compile_first_call")
     else:
-        lowered = sim.evaluate.lower(cfg, b)
+        lowered = sim.lowered(cfg, b)
         phase("trace")
         compiled = lowered.compile()
         phase("compile")

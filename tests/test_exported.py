@@ -30,7 +30,7 @@ def _export_equals_direct():
     """The exported rollout (BIPED_OPT_CACHE and BIPED_OPT_EXPORT set by the caller) against
     the direct one, bit for bit."""
     batch = _batch()
-    out = exported.call("evaluate", sim.evaluate, CFG, batch)
+    out = exported.call("evaluate", sim.evaluate_program, sim.program(CFG), (batch, sim.clock(CFG)))
     files = list(exported.cache_dir().glob("evaluate-*.bin"))
     assert len(files) == 1
     ref = sim.evaluate(CFG, batch)

@@ -28,9 +28,11 @@ def defaults_out():
 @pytest.fixture(scope="module")
 def unknowns_out():
     """One compiled call for the batches that name every unknown: row 0 at the geometry's
-    values, row 1 the same with a tenth of the ground stiffness."""
+    values (the servo's gains and limit included), row 1 the same with a tenth of the ground
+    stiffness, row 2 with half the servo gain."""
     u = {f"U.{n}": sim.unknown_default(G, n) for n in sim.UNKNOWNS}
-    rows = [_batch(u), _batch({**u, "U.ground_k": 2.5e4})]
+    rows = [_batch(u), _batch({**u, "U.ground_k": 2.5e4}),
+            _batch({**u, "U.servo_kp": 0.5 * G.servo_kp})]
     return sim.evaluate_np(CFG, {k: np.concatenate([r[k] for r in rows]) for k in rows[0]})
 
 
@@ -84,20 +86,13 @@ def test_unknown_stiction_law_is_refused():
         sim.evaluate_np(cfg, _batch())
 
 
-@pytest.mark.optimised
-def test_servo_gain_at_its_geometry_value_is_bitwise_the_default():
-    """A design carrying U.servo_kp at the `Geometry` value runs the servo from the key (traced)
-    and gives bitwise the rollout of the MjModel's constants, in the optimised programs the
-    commands run (the suite's unoptimised ones differ in the last bits: another fusion); half
-    the gain moves the motion (the key reaches the step). kv and the torque limit at their
-    values agree to rounding (test above)."""
-    rows = [_batch(), _batch({"U.servo_kp": G.servo_kp}), _batch({"U.servo_kp": 0.5 * G.servo_kp})]
-    plain = sim.evaluate_np(CFG, rows[0])
-    out = sim.evaluate_np(CFG, {k: np.concatenate([r[k] for r in rows[1:]]) for k in rows[1]})
-    for k, v in plain.items():
-        np.testing.assert_array_equal(out[k][:1], v, err_msg=k)
-    assert abs(out["hip_torque_max"][1] - out["hip_torque_max"][0]) > 1e-3
-    assert abs(out["speed"][1] - out["speed"][0]) > 1e-4
+def test_half_the_servo_gain_reaches_the_step(defaults_out, unknowns_out):
+    """U.servo_kp is read by the step: half the gain moves the hips' torque and the motion (at
+    the Geometry's value the rollout is the default's: the test above). A design without the
+    servo keys lowers to the program the commands compiled before the keys existed (the same
+    StableHLO), so their results are unchanged."""
+    assert abs(unknowns_out["hip_torque_max"][2] - defaults_out["hip_torque_max"][0]) > 1e-3
+    assert abs(unknowns_out["speed"][2] - defaults_out["speed"][0]) > 1e-4
 
 
 @pytest.mark.parametrize("engine", ["planar", "mjx"])

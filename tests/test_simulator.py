@@ -92,9 +92,9 @@ def test_second_call_with_new_values_does_not_recompile(short_cfg):
     b1 = batches.broadcast(params.preset("walk"), fr)
     b2 = batches.broadcast(dict(params.preset("walk"), **{"C.B": -3.0, "S.K11": 2500.0}), fr)
     sim.evaluate_np(short_cfg, b1)
-    n = sim.evaluate._cache_size()
+    n = sim.evaluate_program._cache_size()
     out = sim.evaluate_np(short_cfg, b2)
-    assert sim.evaluate._cache_size() == n
+    assert sim.evaluate_program._cache_size() == n
     assert np.isfinite(out["speed"]).all()
 
 

@@ -745,8 +745,9 @@ def _start(cfg: SimConfig, p: Mapping[str, jax.Array]):
     return q, (state, acc, jnp.zeros((), state[0].dtype))
 
 
-def _advance(cfg: SimConfig, q: dict, carry, k, batch_last: bool = False):
-    """One step of one biped's rollout: step `k` (not batched) from `carry` to the next carry.
+def _advance(cfg: SimConfig, q: dict, carry, k, settle, batch_last: bool = False):
+    """One step of one biped's rollout: step `k` (not batched) from `carry` to the next carry;
+    the metrics count the steps from `settle` on (an int, or a traced int32 scalar: `_clock`).
     `batch_last`: `evaluate`'s own `vmap` over a batch-last carry is the next transformation."""
     state, acc, peak = carry
     t = state[2]
@@ -761,7 +762,7 @@ def _advance(cfg: SimConfig, q: dict, carry, k, batch_last: bool = False):
     with jax.named_scope("metrics"):
         keep = acc.fallen
         state = jax.tree.map(lambda a, b: jnp.where(keep, a, b), state, new)
-        counting = k >= cfg.settle_steps
+        counting = k >= settle
         acc = metrics.update(acc, obs, t, counting, cfg.dt, cfg.geometry.total_mass * GRAVITY,
                              cfg.geometry.stand_height, cfg.metric)
         tau = jnp.maximum(jnp.abs(hip_torque[0]), jnp.abs(hip_torque[1]))
@@ -775,16 +776,38 @@ def _finish(cfg: SimConfig, carry) -> dict[str, jax.Array]:
             "hip_torque_max": peak}
 
 
-def _scan(cfg: SimConfig, advance, carry):
-    """`cfg.n_steps` of `advance(carry, k)`; with `cfg.packed` the carry travels as one flat
-    float vector per world (`jax.flatten_util.ravel_pytree`, packed per world by `advance`'s
-    own `vmap` in `evaluate`)."""
-    steps = jnp.arange(cfg.n_steps)
+def _clock(cfg: SimConfig):
+    """The rollout's length and settle time in steps, (n_steps, settle_steps)."""
+    return cfg.n_steps, cfg.settle_steps
+
+
+def program(cfg: SimConfig) -> SimConfig:
+    """The configuration `evaluate` compiles for `cfg`: its duration and settle time are data of
+    the compiled rollout (`clock`), so every duration shares one program; with `unroll` > 1
+    the loop needs a static length and `cfg` is its own program."""
+    if cfg.unroll != 1:
+        return cfg
+    return dataclasses.replace(cfg, duration=1.0, settle=0.5)
+
+
+def _scan(cfg: SimConfig, advance, carry, clock=None):
+    """`n` steps of `advance(carry, k, settle)`, (n, settle) = `clock` (default `_clock(cfg)`;
+    traced int32 scalars give a loop whose length is data, as `evaluate` compiles it); with
+    `cfg.packed` the carry travels as one flat float vector per world
+    (`jax.flatten_util.ravel_pytree`, packed per world by `advance`'s own `vmap` in
+    `evaluate`)."""
+    n, settle = _clock(cfg) if clock is None else clock
+    if cfg.unroll != 1:  # a static length (`program`)
+        steps = jnp.arange(n)
+        if not cfg.packed:
+            return jax.lax.scan(lambda c, k: (advance(c, k, settle), None), carry, steps,
+                                unroll=cfg.unroll)[0]
+        return advance.unpack(jax.lax.scan(lambda f, k: (advance.packed(f, k, settle), None),
+                                           advance.pack(carry), steps, unroll=cfg.unroll)[0])
     if not cfg.packed:
-        body = lambda c, k: (advance(c, k), None)
-        return jax.lax.scan(body, carry, steps, unroll=cfg.unroll)[0]
-    return advance.unpack(jax.lax.scan(lambda f, k: (advance.packed(f, k), None),
-                                       advance.pack(carry), steps, unroll=cfg.unroll)[0])
+        return jax.lax.fori_loop(0, n, lambda k, c: advance(c, k, settle), carry)
+    return advance.unpack(jax.lax.fori_loop(0, n, lambda k, f: advance.packed(f, k, settle),
+                                            advance.pack(carry)))
 
 
 class _Advance:
@@ -800,43 +823,65 @@ class _Advance:
         wrap = (lambda f, in_axes: jax.vmap(f, in_axes=in_axes, out_axes=-1)) if batched else (
             lambda f, in_axes: f)
         advance = functools.partial(_advance, cfg, batch_last=batched)
-        self._step = wrap(advance, (-1, -1, None))
-        self._packed = wrap(lambda q, f, k: ravel_pytree(advance(q, self._unravel(f), k))[0],
-                            (-1, -1, None))
+        self._step = wrap(advance, (-1, -1, None, None))
+        self._packed = wrap(
+            lambda q, f, k, settle: ravel_pytree(advance(q, self._unravel(f), k, settle))[0],
+            (-1, -1, None, None))
         self.pack = wrap(lambda c: ravel_pytree(c)[0], -1)
         self.unpack = wrap(self._unravel, -1)
         self.q = q
 
-    def __call__(self, carry, k):
-        return self._step(self.q, carry, k)
+    def __call__(self, carry, k, settle):
+        return self._step(self.q, carry, k, settle)
 
-    def packed(self, flat, k):
-        return self._packed(self.q, flat, k)
+    def packed(self, flat, k, settle):
+        return self._packed(self.q, flat, k, settle)
 
 
-def rollout(cfg: SimConfig, p: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
+def rollout(cfg: SimConfig, p: Mapping[str, jax.Array], clock=None) -> dict[str, jax.Array]:
     """Simulate one biped; returns scalar metrics (see `metrics.finalize`) and hip_torque_max,
     the peak |hip torque| of either hip over the counted steps, N m (the servo's torque, or the
-    prescribed drive's)."""
+    prescribed drive's). `clock`: (n_steps, settle_steps), default `cfg`'s."""
     q, carry = _start(cfg, p)
-    return _finish(cfg, _scan(cfg, _Advance(cfg, q, carry, batched=False), carry))
+    return _finish(cfg, _scan(cfg, _Advance(cfg, q, carry, batched=False), carry, clock))
 
 
-@functools.partial(jax.jit, static_argnums=0)
 def evaluate(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
     """Batched rollouts: every leaf of `batch` has a leading batch axis (B,).
 
     The same computation as `jax.vmap(rollout)`; on the CPU with the scan outside the `vmap`
     so that its carry is laid out batch-last (`_Advance`), and the planar engine's stages fenced
-    (`_cpu`).
+    (`_cpu`). One compiled program serves every duration and settle time (`program`: they are
+    its data), so a test, a fidelity schedule or a study of another length does not recompile.
 
     Returns:
       dict of (B,) metric arrays.
     """
+    return evaluate_program(program(cfg), (batch, clock(cfg)))
+
+
+def clock(cfg: SimConfig):
+    """The rollout's length and settle time as `evaluate_program`'s data: (n_steps, settle_steps)
+    as int32 scalars (None for a static-length program, `program`)."""
+    if program(cfg) is cfg:
+        return None
+    return tuple(np.asarray(v, np.int32) for v in _clock(cfg))
+
+
+def lowered(cfg: SimConfig, batch: Mapping[str, jax.Array]):
+    """`evaluate`'s program lowered for `batch` (JAX's ahead-of-time API: `.compile()`,
+    `.as_text()`), for the benchmarks."""
+    return evaluate_program.lower(program(cfg), (batch, clock(cfg)))
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def evaluate_program(cfg: SimConfig, args) -> dict[str, jax.Array]:
+    """`evaluate` of `program(cfg)`: args = (batch, clock or None for cfg's own)."""
+    batch, n_settle = args
     if not _fenced(cfg):
-        return jax.vmap(functools.partial(rollout, cfg))(batch)
+        return jax.vmap(functools.partial(rollout, cfg, clock=n_settle))(batch)
     q, carry = jax.vmap(functools.partial(_start, cfg), out_axes=-1)(batch)
-    carry = _scan(cfg, _Advance(cfg, q, carry, batched=True), carry)
+    carry = _scan(cfg, _Advance(cfg, q, carry, batched=True), carry, n_settle)
     return jax.vmap(functools.partial(_finish, cfg), in_axes=-1)(carry)
 
 
@@ -861,8 +906,10 @@ def evaluate_np(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> dict[str, np
     """
     from biped_opt.sim import exported, sharding
 
-    out, _ = sharding.map_devices(lambda b: exported.call("evaluate", evaluate, cfg, b), batch,
-                                  jnp.result_type(float))
+    steps_data = clock(cfg)
+    out, _ = sharding.map_devices(
+        lambda b: exported.call("evaluate", evaluate_program, program(cfg), (b, steps_data)),
+        batch, jnp.result_type(float))
     out["gait"] = metrics.classify(out, cfg.metric)
     return out
 
