@@ -7,7 +7,7 @@ STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-amplitude run-ampl
                  walk-frequency run-frequency walk-map run-map)
 
 .PHONY: test install report studies $(STUDY_TARGETS) \
-        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods calibrate robustness benchmark clean-cache
+        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods calibrate calibrate-gpu robustness benchmark clean-cache
 
 # The exact versions behind the committed results (requirements.lock, from `pip freeze
 # --exclude-editable`), then the package itself without resolving its dependencies again.
@@ -90,12 +90,22 @@ pareto-recheck: $(STAMP)
 	$(PY) benchmarks/recheck_front.py results/pareto --floquet
 
 # The committed results/calibration: the identification of the paper's unknowns over every
-# discrete reading (python -m biped_opt.calibrate --list) in the three modes (walk, run, both), two
-# seeds each, all 192 searches in one batch, at the 2-core x86 CPU's size (120 candidates per
-# search; docs/calibration.md gives the time). On a GPU, the issue's budget (2,016 candidates, 3
-# seeds, 3 frictions x 6 s, the paper's 10 x 10 s check):
-# CALIBRATE_FLAGS="--generations 84 --popsize 24 --seeds 3 --frictions 3 --duration 6 --check-frictions 10 --check-duration 10".
-CALIBRATE_FLAGS ?= --generations 10 --popsize 12 --seeds 2 --frictions 2 --duration 5 --check-frictions 4 --check-duration 8
+# discrete reading (python -m biped_opt.calibrate --list) in the three modes (walk, run, both),
+# three seeds each, staged for the 2-core x86 CPU (about 40 min, estimated from one timed
+# generation of each stage; docs/calibration.md): stage 1 screens all 32 readings x 3 modes x 3
+# seeds (288 searches in one batch) for 10 generations of 12 on 2 frictions x 4 s; per mode the
+# 4 best readings (best stage-1 score over seeds) continue for 30 generations on 3 frictions x
+# 6 s (360 candidates per reading, mode and seed at full fidelity); the survivors and the 2 best
+# dropped readings per mode are checked on 4 frictions x 8 s.
+CALIBRATE_FLAGS ?= --screen-generations 10 --screen-frictions 2 --screen-duration 4 --keep 4 \
+                   --screen-check 2 --generations 30 --popsize 12 --seeds 3 --frictions 3 \
+                   --duration 6 --check-frictions 4 --check-duration 8
+# The issue's budget on one GPU, every reading at full fidelity in one batch (no screening):
+# 84 generations of 24 = 2,016 candidates per reading, mode and seed, 3 seeds, 3 frictions x
+# 6 s, the best checked on the paper's 10 frictions x 10 s: 288 searches, about 5.6e10 physics steps
+# (not run).
+CALIBRATE_GPU_FLAGS ?= --generations 84 --popsize 24 --seeds 3 --frictions 3 --duration 6 \
+                       --check-frictions 10 --check-duration 10
 # The committed results/robustness: both presets over +/-2 mm of each string and of each spring
 # attachment, +/-50 % ground k and b and servo gain on the paper's ten frictions, and the Fig. 7
 # studies' fall bands (of the order of 10 min on 2 CPU cores, most of it the 12 attachment
@@ -105,6 +115,9 @@ robustness: $(STAMP)
 
 calibrate: $(STAMP)
 	$(PY) -m biped_opt.calibrate $(CALIBRATE_FLAGS) --out results/calibration --fresh
+
+calibrate-gpu: $(STAMP)
+	$(PY) -m biped_opt.calibrate $(CALIBRATE_GPU_FLAGS) --out results/calibration --fresh
 
 # The committed results/stability (README): float64, 40 settling periods, up to 12 Newton steps.
 STABILITY_FLAGS ?= --x64 --settle-periods 40 --newton-iters 12

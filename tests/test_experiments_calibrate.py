@@ -487,6 +487,7 @@ def test_pareto_front_is_non_dominated_and_holds_each_criterion_best():
 def test_a_conflict_needs_three_seeds_and_a_converged_front():
     f = cal.front_finding
     assert f(4, 10, 10, 3, "N", -0.2, -0.2) == "met together in-scan (4 candidates)"
+    assert f(1, 1, 1, 1, "N", 0.0, 0.0) == "met together in-scan (1 candidate)"
     assert f(0, 0, 10, 3, "N", -0.2, -0.2) == "one of them never met in-scan"
     assert f(0, 10, 10, 3, "120 candidates x 3 seeds", -0.5, -0.48) == "conflict"
     # Two seeds, or a front still moving, or no front at all: not a conflict.

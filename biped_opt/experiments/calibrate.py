@@ -620,7 +620,7 @@ def front_finding(met_both: int, met_a: int, met_b: int, seeds: int, budget: str
     "120 candidates x 2 seeds").
     """
     if met_both:
-        return f"met together in-scan ({met_both} candidates)"
+        return f"met together in-scan ({met_both} candidate{'s' if met_both != 1 else ''})"
     if not (met_a and met_b):
         return "one of them never met in-scan"
     moved = abs(compromise_full - compromise_half)

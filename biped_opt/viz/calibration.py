@@ -56,10 +56,12 @@ def criteria_map(summary: pd.DataFrame, path, top: int = 12):
 
 @styled
 def fronts_figure(points: pd.DataFrame, summary: pd.DataFrame, path, top: int = 16):
-    """The fronts of the pairs of criteria no candidate meets together at the full budget
-    (`experiments.calibrate.fronts`): one panel per pair (the first `top`, by mode and the
-    summary's order), the non-dominated margins at half budget (light) and at the full budget
-    (dark), the quadrant where both are met shaded, the finding in the panel's title.
+    """The fronts of the pairs of criteria met apart but by no candidate together at the full
+    budget (`experiments.calibrate.fronts`): one panel per pair (the first `top`, in the
+    summary's order), the non-dominated margins at half budget (light, open) and at the full
+    budget (dark), the quadrant where both are met shaded, the finding in the panel's title.
+    Pairs with a criterion no candidate meets are not drawn (their front says nothing about
+    the pair).
 
     Args:
         points: the fronts table (mode, a, b, budget, margin_a, margin_b).
@@ -70,12 +72,17 @@ def fronts_figure(points: pd.DataFrame, summary: pd.DataFrame, path, top: int = 
     from biped_opt.analysis import criteria
 
     require(points, ["mode", "a", "b", "budget", "margin_a", "margin_b"], "the fronts table")
-    require(summary, ["mode", "a", "b", "met_both", "finding"], "the fronts summary")
-    apart = summary[summary["met_both"] == 0].head(top)
+    require(summary, ["mode", "a", "b", "met_a", "met_b", "met_both", "finding"],
+            "the fronts summary")
+    apart = summary[(summary["met_both"] == 0) & (summary["met_a"] > 0)
+                    & (summary["met_b"] > 0)].head(top)
     if not len(apart):
+        never = int(((summary["met_a"] == 0) | (summary["met_b"] == 0)).sum())
         return message_figure(path, "Fronts of the paper's criteria",
-                              "every pair of the paper's in-scan criteria is met together by "
-                              "some candidate" if len(summary) else "no front computed")
+                              "every pair of the paper's in-scan criteria met apart is met "
+                              f"together by some candidate ({never} of {len(summary)} pairs "
+                              "hold a criterion no candidate meets)" if len(summary)
+                              else "no front computed")
     units = {c.key: c.unit for c in criteria.CRITERIA}
     cols = min(4, len(apart))
     rows = -(-len(apart) // cols)
@@ -84,11 +91,12 @@ def fronts_figure(points: pd.DataFrame, summary: pd.DataFrame, path, top: int = 
         ax = fig.add_subplot(rows, cols, k + 1)
         pts = points[(points["mode"] == rec.mode) & (points["a"] == rec.a)
                      & (points["b"] == rec.b)]
-        for budget, colour, label in (("half", OKABE_ITO["sky"], "half budget"),
-                                      ("full", OKABE_ITO["blue"], "full budget")):
+        for budget, colour, ms, fill, label in (
+                ("half", OKABE_ITO["sky"], 6, "none", "half budget"),
+                ("full", OKABE_ITO["blue"], 3, OKABE_ITO["blue"], "full budget")):
             p = pts[pts["budget"] == budget].sort_values("margin_a")
-            ax.plot(p["margin_a"], p["margin_b"], "o-", ms=3, lw=0.8, color=colour, label=label,
-                    drawstyle="steps-post" if len(p) > 1 else "default")
+            ax.plot(p["margin_a"], p["margin_b"], "o-", ms=ms, mfc=fill, lw=0.8, color=colour,
+                    label=label)
         x0, x1 = ax.get_xlim()
         y0, y1 = ax.get_ylim()
         x1, y1 = max(x1, abs(x0) * 0.2, 1e-3), max(y1, abs(y0) * 0.2, 1e-3)
