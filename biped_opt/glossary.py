@@ -115,7 +115,8 @@ TABLES: dict[str, tuple[str, str]] = {
     # Optimiser histories: search history, one_body history (`optim.driver.SearchResult`)
     "generation": ("count", "generations completed (history); the MAP-Elites generation "
                             "that produced a Pareto point (-1: a Sobol point or a preset)"),
-    "generations": ("count", "calibrate (search): CMA-ES generations run for the reading"),
+    "generations": ("count", "calibrate (search): CMA-ES generations run for the reading, "
+                             "counted over both stages (stage 2 continues stage 1's)"),
     "evaluations": ("count", "candidates evaluated so far (history; calibrate: generations x "
                              "popsize); compare_methods: the checkpoint's budget of "
                              "full-fidelity candidates"),
@@ -400,15 +401,50 @@ TABLES: dict[str, tuple[str, str]] = {
                              "own class on every sample"),
     **{c.key: ("-", _CRITERION + f"{c.key} ({c.source}): {c.statement}")
        for c in _criteria.CRITERIA},
-    "a": ("text", "calibrate together: the first criterion of the pair (a criterion key)"),
-    "b": ("text", "calibrate together: the second criterion"),
+    "a": ("text", "calibrate together, fronts, fronts_summary: the first criterion of the pair "
+                  "(a criterion key)"),
+    "b": ("text", "calibrate together, fronts, fronts_summary: the second criterion"),
     "met_a": ("count", "calibrate together: searches (reading and mode) whose best meets a on "
-                       "every sample"),
-    "met_b": ("count", "calibrate together: searches whose best meets b on every sample"),
-    "met_both": ("count", "calibrate together: searches whose best meets both"),
+                       "every sample; fronts_summary: stage-2 candidates of the mode whose "
+                       "in-scan margin meets a (full budget)"),
+    "met_b": ("count", "calibrate together: searches whose best meets b on every sample; "
+                       "fronts_summary: candidates meeting b in-scan"),
+    "met_both": ("count", "calibrate together: searches whose best meets both; fronts_summary: "
+                          "candidates meeting both in-scan at the full budget"),
+    "met_both_half": ("count", "calibrate fronts_summary: candidates meeting both in-scan "
+                               "among the first half of stage 2's generations"),
     "finding": ("text", "calibrate together: met together, not found together at the budget "
                         "(candidates x seeds per search; not a proven conflict), or one of "
-                        "them never met"),
+                        "them never met; fronts_summary: met together in-scan (n "
+                        "candidates), one of them never met in-scan, not found together at "
+                        "<candidates per search> x <seeds>, or conflict (none meets both at "
+                        "the full budget, at least 3 seeds, the front converged)"),
+    "stage": ("count", "calibrate anytime, anytime_criteria: 1 the screening stage (low "
+                       "fidelity), 2 the full-fidelity search (the only one without screening)"),
+    "best_margin": ("-", "calibrate anytime_criteria: the largest in-scan margin of the "
+                         "criterion among the search's candidates of this stage so far (the "
+                         "worst over the stage's friction samples per candidate), in the "
+                         "criterion's unit; empty until one is finite"),
+    "margin_a": ("-", "calibrate fronts: the front point's in-scan margin of a (worst over the "
+                      "friction samples), in a's unit"),
+    "margin_b": ("-", "calibrate fronts: the front point's in-scan margin of b, in b's unit"),
+    "seeds": ("count", "calibrate fronts_summary: seeds of the mode's stage-2 searches"),
+    "readings": ("count", "calibrate fronts_summary: readings of the mode in stage 2"),
+    "front_half": ("count", "calibrate fronts_summary: points of the front at half budget"),
+    "compromise": ("-", "calibrate fronts_summary: the best compromise at the full budget, max "
+                        "over the candidates of min(margin_a / scale_a, margin_b / scale_b), "
+                        "in scale units (>= 0 when one meets both)"),
+    "compromise_half": ("-", "calibrate fronts_summary: the best compromise at half budget"),
+    "tolerance": ("-", "calibrate fronts_summary: the change of the best compromise, in scale "
+                       "units, below which the front counts as converged"),
+    "converged": ("bool", "calibrate fronts_summary: the best compromise moved by less than "
+                          "the tolerance from half to full budget"),
+    "rank": ("count", "calibrate screen: the reading's rank in its mode by stage-1 score (1 the "
+                      "best; ties share the lower rank)"),
+    "kept": ("bool", "calibrate screen: the drop rule keeps the reading for stage 2 (rank <= "
+                     "--keep)"),
+    "checked": ("bool", "calibrate screen: the reading's stage-1 best was checked (every kept "
+                        "one and the --screen-check best dropped per mode)"),
     "scale": ("-", "calibrate criteria: the shortfall, in the criterion's unit, that counts "
                    "one unit of the screening score (`analysis.criteria.shortfall`)"),
     "scan": ("bool", "calibrate criteria: the in-scan metrics carry the feature (it is in the "
@@ -433,7 +469,19 @@ ELSEWHERE: dict[str, str] = {
     "speed": "robustness (fall_bands): the preferred value's speed_mean",
     "speed_mean": "calibrate (summary): the mean over every sample, falls included",
     "seed": "compare_methods, search --seeds (history, final), onebody --seeds (searches), "
-            "calibrate (search): the search's seed (empty on the preset's row)",
+            "calibrate (search, anytime, anytime_criteria, fronts): the search's seed (empty "
+            "on the preset's row; screen: the seed of the best stage-1 score)",
+    "front": "calibrate fronts_summary: points of the pair's front (non-dominated candidates, "
+             "both margins maximised) at the full budget",
+    "candidates": "calibrate fronts_summary: candidates per stage-2 search (reading, mode and "
+                  "seed) at the full budget",
+    "score": "calibrate screen: the reading's best stage-1 score over its seeds (the drop "
+             "rule's key); anytime: the best score after the generation, within the stage",
+    "paper_met": "calibrate screen: the paper's criteria of the mode's presets met on every "
+                 "check sample by the stage-1 best (empty if not checked)",
+    "paper_criteria": "calibrate screen: the paper's criteria of the mode's presets checked",
+    "unit": "calibrate anytime_criteria: the unit of best_margin",
+    "criterion": "calibrate anytime_criteria: the criterion whose best margin the row holds",
     "gait": "compare_methods: the requested --gait; pareto refresh and summary: the class "
             "of the row",
 }
