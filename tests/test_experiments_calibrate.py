@@ -482,6 +482,7 @@ def test_pareto_front_is_non_dominated_and_holds_each_criterion_best():
     # The best compromise is attained on the front.
     assert cal.compromise(a, b, 2.0, 0.5) == cal.compromise(a[idx], b[idx], 2.0, 0.5)
     assert np.isnan(cal.compromise(a[:5], b[:5], 1.0, 1.0))
+    assert len(cal.pareto_front(a[:5], b[:5])) == 0  # no finite point: an empty front
 
 
 def test_a_conflict_needs_three_seeds_and_a_converged_front():

@@ -21,6 +21,14 @@ Each generation scores candidates on in-scan metrics (class, GRF humps, flight, 
 touchdowns per hip period, static pre-tension at the standing pose: `score`); the best of each
 reading is then checked on the paper's ten friction samples for 10 s with the trace-based
 features of `biped_opt.analysis.features` (`check`), criterion by criterion.
+
+Convergence, not a snapshot: every candidate's in-scan margins are archived (`search`'s
+`SearchRun.archive`), drawn as per-criterion anytime curves (`anytime_criteria`) and as the
+Pareto fronts of every pair of the paper's criteria at half and at the full budget (`fronts`);
+a pair is called a conflict only when no candidate meets both, over at least 3 seeds, with a
+front that no longer moves (`front_finding`). The budget is staged (`CalibrateConfig`): a
+low-fidelity screen of every reading, a stated drop rule (`keep_rule`) checked on a sample of
+the dropped readings (`screen_checks`), then the full-fidelity search of the survivors.
 """
 from __future__ import annotations
 
@@ -590,12 +598,11 @@ def pareto_front(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     a, b = np.asarray(a, float), np.asarray(b, float)
     ok = np.flatnonzero(np.isfinite(a) & np.isfinite(b))
     order = ok[np.lexsort((ok, -b[ok], -a[ok]))]  # a descending, then b descending
-    front, top = [], -np.inf
-    for i in order:  # a point is dominated iff a point of larger-or-equal a has b >= its b
-        if b[i] > top:
-            front.append(i)
-            top = b[i]
-    return np.asarray(front, int)
+    if not len(order):
+        return order.astype(int)
+    # A point is dominated (or a repeat) iff one before it in this order has b >= its b.
+    before = np.concatenate([[-np.inf], np.maximum.accumulate(b[order])[:-1]])
+    return order[b[order] > before].astype(int)
 
 
 def compromise(a: np.ndarray, b: np.ndarray, scale_a: float, scale_b: float) -> float:
