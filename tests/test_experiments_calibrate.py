@@ -432,8 +432,12 @@ def test_the_drop_rule_keeps_the_keep_best_per_mode_and_ties():
     assert cal.keep_rule(scores, 9)[1].all()
 
 
-def test_the_drop_rule_is_checked_on_the_best_dropped_readings(monkeypatch):
+def test_the_drop_rule_is_checked_on_the_best_dropped_readings(monkeypatch, tmp_path):
+    """The kept readings and the best dropped ones are checked; a resumed run takes the checks
+    from the checkpoint instead of checking again, the same tables."""
     import pandas as pd
+
+    from biped_opt.experiments.checkpoint import Checkpoint
 
     names = cal.reading_names()[:5]
     screen = pd.DataFrame({"reading": names, "mode": "walk", "seed": 0,
@@ -453,7 +457,9 @@ def test_the_drop_rule_is_checked_on_the_best_dropped_readings(monkeypatch):
     monkeypatch.setattr(cal, "check", fake_check)
     cfg = cal.CalibrateConfig(readings=tuple(names), modes=("walk",), screen_generations=1,
                               keep=2, screen_check=2)
-    out = cal.screen_checks(cfg, screen).set_index("reading")
+    ck = Checkpoint(tmp_path / "ck", cfg.to_dict())
+    first = cal.screen_checks(cfg, screen, ck)
+    out = first.set_index("reading")
     # Kept: the readings of score 1 and 2; checked beside them: the best two dropped (3, 4).
     assert sorted(seen) == sorted(names[:4])
     assert list(out["checked"]) == [True, True, True, True, False]
@@ -461,6 +467,14 @@ def test_the_drop_rule_is_checked_on_the_best_dropped_readings(monkeypatch):
     # The walk mode counts the walk preset's paper criteria only (2 here, not the run's).
     assert out.loc[names[0], "paper_met"] == 2 and out.loc[names[1], "paper_met"] == 1
     assert (out["paper_criteria"].dropna() == 2).all()
+    seen.clear()
+    again = cal.screen_checks(cfg, screen, Checkpoint(tmp_path / "ck", cfg.to_dict(),
+                                                      resume=True))
+    assert seen == [] and again.equals(first)
+    name = f"{names[0]}.walk.screen"
+    stored = cal._checked(Checkpoint(tmp_path / "ck", cfg.to_dict(), resume=True), name,
+                          lambda: None)
+    assert stored.equals(fake_check(names[0], None, cfg, mode="walk", budget="screen"))
 
 
 def test_pareto_front_is_non_dominated_and_holds_each_criterion_best():

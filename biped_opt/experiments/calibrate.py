@@ -1025,16 +1025,16 @@ def write_sensitivity(cfg: CalibrateConfig, table: pd.DataFrame, summary: pd.Dat
 
 def _checked(checkpoint, name: str, fn: Callable[[], pd.DataFrame]) -> pd.DataFrame:
     """`fn()`, a check's table, kept in the checkpoint as part "check_<name>" (its columns as
-    arrays) so that a resumed run does not check it again."""
+    arrays, text as fixed-width strings) so that a resumed run does not check it again."""
     part = "check_" + name.replace("/", "-").replace(" ", "_")
     stored = checkpoint.load(part) if checkpoint is not None else None
     if stored is not None:
-        return pd.DataFrame({k: v.astype(object) if v.dtype.kind == "U" else v
-                             for k, v in stored.items()})
+        return pd.DataFrame(stored)
     t = fn()
     if checkpoint is not None:
-        checkpoint.save(part, {k: (t[k].to_numpy(str) if t[k].dtype == object
-                                   else t[k].to_numpy()) for k in t})
+        plain = pd.api.types.is_numeric_dtype  # bool included
+        checkpoint.save(part, {k: t[k].to_numpy() if plain(t[k]) else t[k].to_numpy(str)
+                               for k in t})
     return t
 
 

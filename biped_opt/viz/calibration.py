@@ -58,10 +58,11 @@ def criteria_map(summary: pd.DataFrame, path, top: int = 12):
 def fronts_figure(points: pd.DataFrame, summary: pd.DataFrame, path, top: int = 16):
     """The fronts of the pairs of criteria met apart but by no candidate together at the full
     budget (`experiments.calibrate.fronts`): one panel per pair (the first `top`, in the
-    summary's order), the non-dominated margins at half budget (light, open) and at the full
+    order below), the non-dominated margins at half budget (light, open) and at the full
     budget (dark), the quadrant where both are met shaded, the finding in the panel's title.
-    Pairs with a criterion no candidate meets are not drawn (their front says nothing about
-    the pair).
+    Conflicts come first, then the pairs by best compromise (nearest to being met together
+    first). Pairs with a criterion no candidate meets are not drawn (their front says nothing
+    about the pair).
 
     Args:
         points: the fronts table (mode, a, b, budget, margin_a, margin_b).
@@ -75,7 +76,11 @@ def fronts_figure(points: pd.DataFrame, summary: pd.DataFrame, path, top: int = 
     require(summary, ["mode", "a", "b", "met_a", "met_b", "met_both", "finding"],
             "the fronts summary")
     apart = summary[(summary["met_both"] == 0) & (summary["met_a"] > 0)
-                    & (summary["met_b"] > 0)].head(top)
+                    & (summary["met_b"] > 0)]
+    if "compromise" in apart:  # conflicts first, then the pairs nearest to being met together
+        apart = apart.assign(_c=apart["finding"] != "conflict").sort_values(
+            ["_c", "compromise"], ascending=[True, False], kind="stable")
+    apart = apart.head(top)
     if not len(apart):
         never = int(((summary["met_a"] == 0) | (summary["met_b"] == 0)).sum())
         return message_figure(path, "Fronts of the paper's criteria",
