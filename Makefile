@@ -7,7 +7,7 @@ STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-amplitude run-ampl
                  walk-frequency run-frequency walk-map run-map)
 
 .PHONY: test install report studies $(STUDY_TARGETS) \
-        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods calibrate calibrate-gpu robustness benchmark clean-cache
+        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods calibrate calibrate-gpu adoption robustness benchmark clean-cache
 
 # The exact versions behind the committed results (requirements.lock, from `pip freeze
 # --exclude-editable`), then the package itself without resolving its dependencies again.
@@ -118,6 +118,16 @@ calibrate: $(STAMP)
 
 calibrate-gpu: $(STAMP)
 	$(PY) -m biped_opt.calibrate $(CALIBRATE_GPU_FLAGS) --out results/calibration --fresh
+
+# The committed results/calibration/adoption: R6 against the identification's chosen reading
+# (results/calibration/best/chosen.{walk,run}.json, so after `make calibrate`) on the paper's
+# ten frictions x 10 s: every trace criterion, the Fig. 7 sweeps of both studies' full B grids
+# (1,020 worlds per reading) and the four float64 period-one orbits (of the order of 15 min on
+# the idle 2-core x86 CPU, estimated from the committed studies' and stability's wall times).
+# ADOPTION_FLAGS="--fig7-every 4 --no-stability" is a coarser look in a few minutes.
+ADOPTION_FLAGS ?=
+adoption: $(STAMP)
+	$(PY) -m biped_opt.adoption $(ADOPTION_FLAGS) --out results/calibration/adoption
 
 # The committed results/stability (README): float64, 40 settling periods, up to 12 Newton steps.
 STABILITY_FLAGS ?= --x64 --settle-periods 40 --newton-iters 12

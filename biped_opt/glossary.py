@@ -449,25 +449,72 @@ TABLES: dict[str, tuple[str, str]] = {
                    "one unit of the screening score (`analysis.criteria.shortfall`)"),
     "scan": ("bool", "calibrate criteria: the in-scan metrics carry the feature (it is in the "
                      "screening score)"),
+    # adoption (results/calibration/adoption): R6 against the candidate reading
+    "kind": ("text", "adoption criteria, verdict: what the criterion's feature is computed "
+                     "from (`analysis.criteria.KINDS`): trace (one world's trace, per friction "
+                     "sample), sweep (a Fig. 7 sweep of B) or orbit (the period map's fixed "
+                     "point)"),
+    "met": ("bool", "adoption criteria: the criterion holds on every sample (trace) or on the "
+                    "reading's one value (sweep, orbit)"),
+    "offsets": ("count", "adoption fig7: C.B values swept"),
+    "B_lo": ("deg", "adoption fig7: the smallest C.B swept"),
+    "B_hi": ("deg", "adoption fig7: the largest C.B swept"),
+    "end_distance": ("deg", "adoption fig7: the preferred B's distance to the nearer end of the "
+                            "swept range (0 at an end, NaN without a preferred B; the feature "
+                            "fig7_end_distance)"),
+    "settle_periods": ("count", "adoption orbits: hip periods iterated before Newton (up to a "
+                                "fall)"),
+    "newton_iters": ("count", "adoption orbits: Newton iterations used"),
+    "residual": ("-", "adoption orbits: the Newton residual max abs(P(z*) - z*) in float64, units "
+                      "of the reduced state (m, rad, m/s, rad/s); a period-one orbit below "
+                      "1e-6 (`analysis.criteria.ORBIT_RESIDUAL`); NaN after a fall"),
+    "speed_fixed_point": ("m/s", "adoption orbits: forward advance over one period from the "
+                                 "fixed point / the period"),
+    "margin_R6": ("-", "adoption verdict: R6's margin, in the criterion's unit (trace: the "
+                       "worst sample's)"),
+    "margin_candidate": ("-", "adoption verdict: the candidate's margin, likewise"),
+    "met_R6": ("bool", "adoption verdict: R6 meets the criterion (trace: on every sample); "
+                       "counts: the criteria R6 meets (count)"),
+    "met_candidate": ("bool", "adoption verdict: the candidate meets it; counts: the criteria "
+                              "it meets (count)"),
+    "criteria": ("count", "adoption counts: criteria of the preset (walk, run or total) and "
+                          "source"),
 }
 # What a name of METRICS, OTHER or TABLES means in one table where it is not the usual
 # quantity (appended to its meaning).
 ELSEWHERE: dict[str, str] = {
     "margin_median": "robustness (margins): the median in-scan margin over the samples that "
-                     "neither fell nor diverged",
-    "share_met": "robustness (margins): share of all samples (falls included) meeting it",
-    "source": "calibrate (checks, margins, criteria): paper (a statement of the paper) or "
-              "project (a plausibility limit of this project, not the paper's)",
+                     "neither fell nor diverged; adoption (criteria): the margin itself for a "
+                     "sweep or orbit criterion",
+    "margin_min": "adoption (criteria): the margin itself for a sweep or orbit criterion",
+    "share_met": "robustness (margins): share of all samples (falls included) meeting it; "
+                 "adoption (criteria): 1 or 0 for a sweep or orbit criterion",
+    "source": "calibrate (checks, margins, criteria) and adoption: paper (a statement of the "
+              "paper) or project (a plausibility limit of this project, not the paper's)",
+    "value": "adoption (criteria): the feature's median over the samples (trace) or its one "
+             "value (sweep, orbit), in the criterion's unit",
+    "preferred": "adoption (fig7): the same, of the preset's class in the reading's sweep",
+    "interior": "adoption (fig7): likewise",
+    "nearest_fall_band": "adoption (fig7): likewise",
+    "speed_std": "adoption (fig7): at the preferred B",
+    "gait_share": "adoption (fig7): at the preferred B (the preset's class there)",
+    "converged": "adoption (orbits): Newton's residual fell below its tolerance (1e-10 in "
+                 "float64)",
+    "max_multiplier": "adoption (orbits): at Newton's last iterate (jacfwd), float64",
+    "wall_s": "adoption (orbits): of the orbit's analysis, compilation included",
     "knee_lo": _SHAPE + "knee flexion at liftoff, deg, mean over the counted stances (per leg, "
                         "then over legs)",
-    "fell": "robustness (table): the count of samples that fell or diverged",
+    "fell": "robustness (table): the count of samples that fell or diverged; adoption "
+            "(orbits): fell or diverged while settling, or fell over the period from the fixed "
+            "point",
     "diverged": "study summary: the count of samples that diverged",
     "flight": "calibrate (summary): share of the run preset's samples with flight above the "
               "metrics' flight threshold",
     "distance": "robustness (fall_bands): abs(preferred - nearest_fall_band), deg (inf if "
                 "none)",
     "speed": "robustness (fall_bands): the preferred value's speed_mean",
-    "speed_mean": "calibrate (summary): the mean over every sample, falls included",
+    "speed_mean": "calibrate (summary): the mean over every sample, falls included; adoption "
+                  "(fig7): at the preferred B",
     "seed": "compare_methods, search --seeds (history, final), onebody --seeds (searches), "
             "calibrate (search, anytime, anytime_criteria, fronts): the search's seed (empty "
             "on the preset's row; screen: the seed of the best stage-1 score)",

@@ -16,6 +16,14 @@ stated in tests/test_metrics_shape.py, not to the bit.
 Sources: "paper" is a statement of the paper, quoted; "project" is a plausibility limit of this
 project (a real spring string or servo, a walk that is not a shuffle), reported beside the
 paper's and never counted as the paper's.
+
+A few statements are about a sweep or an orbit, not one trace (`STUDY_CRITERIA`, kind "sweep"
+or "orbit", never in the scan): Fig. 7's interior preferred offset B of each gait and the run's
+smaller friction spread at its preferred B, and a stable period-one orbit of each preset in
+float64. `biped_opt.experiments.adoption` computes their features (`fig7_end_distance`,
+`fig7_spread_walk_minus_run`, `orbit_max_multiplier`) and evaluates them with the same
+`margin` and `met`; `CRITERIA`, which the identification scores and checks, holds the trace
+criteria only.
 """
 from __future__ import annotations
 
@@ -26,12 +34,17 @@ from typing import Mapping
 import numpy as np
 import pandas as pd
 
-__all__ = ["Criterion", "CRITERIA", "PRESETS", "SOURCES", "for_preset", "derived", "margin",
-           "table", "shortfall", "scan_margins"]
+__all__ = ["Criterion", "CRITERIA", "STUDY_CRITERIA", "PRESETS", "SOURCES", "KINDS",
+           "ORBIT_RESIDUAL", "for_preset", "derived", "margin", "table", "shortfall",
+           "scan_margins", "orbit_multiplier"]
 
 PRESETS = ("walk", "run")
 SOURCES = ("paper", "project")
-OPS = (">=", "<=", ">", "within")
+OPS = (">=", "<=", ">", "<", "within")
+KINDS = ("trace", "sweep", "orbit")  # what a criterion's feature is computed from
+# float64 Newton residual max|P(z*) - z*| (units of z: m, rad, m/s, rad/s) below which the
+# period map has a period-one orbit (the issue's bound; `python -m biped_opt.stability --x64`)
+ORBIT_RESIDUAL = 1e-6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,7 +55,7 @@ class Criterion:
       key: "<preset>.<name>", unique.
       statement: the paper's words (source "paper") or the project's reason (source "project").
       feature: the feature's key (features.FEATURE_DOC, or `derived`).
-      op: ">=", "<=", ">" (strict) or "within" (|value - threshold| <= tol).
+      op: ">=", "<=", ">" or "<" (strict) or "within" (|value - threshold| <= tol).
       threshold, tol: in `unit`.
       unit: the feature's unit ("" for a share or a count).
       scale: the shortfall that counts as one unit of the search score (`shortfall`).
@@ -50,6 +63,9 @@ class Criterion:
       scan: whether the in-scan metrics carry the feature (the screening score uses it).
       scan_feature, scan_op, scan_threshold, scan_scale: the in-scan metric that encodes the
         same statement where its name or bound differs from the trace's (None: the same).
+      kind: what the feature is computed from (`KINDS`): "trace" (one world's trace,
+        `features.features`), "sweep" (a Fig. 7 sweep of B over friction samples) or "orbit"
+        (the period map's fixed point).
     """
 
     key: str
@@ -66,6 +82,7 @@ class Criterion:
     scan_op: str | None = None
     scan_threshold: float | None = None
     scan_scale: float | None = None
+    kind: str = "trace"
 
     @property
     def preset(self) -> str:
@@ -157,14 +174,57 @@ assert len(set(_KEYS)) == len(_KEYS)
 assert all(c.op in OPS and (c.scan_op or c.op) in OPS and c.source in SOURCES
            and c.preset in PRESETS and c.scale > 0 for c in CRITERIA)
 
+_FIG7_PREFERRED = ("In both walking and running, it is clearly shown that the forward velocity "
+                   "is significantly influenced by the offset angle, and there exists a "
+                   "preferred offset angle with which the system gains the maximum velocity")
+# Statements about a sweep or an orbit (module docstring): evaluated by the adoption check
+# (`experiments.adoption`), never in the scan, never in the identification's score or check.
+STUDY_CRITERIA: tuple[Criterion, ...] = (
+    Criterion(_W + "fig7_interior", _FIG7_PREFERRED + " (Fig. 7a: the walk's preferred B, "
+              "`statistics.preferred`, inside the swept range, not at an end)",
+              "fig7_end_distance", ">", 0.0, "deg", 0.5, scan=False, kind="sweep"),
+    Criterion(_R + "fig7_interior", _FIG7_PREFERRED + " (Fig. 7b: the run's preferred B inside "
+              "the swept range, not at an end)", "fig7_end_distance", ">", 0.0, "deg", 0.5,
+              scan=False, kind="sweep"),
+    Criterion(_R + "fig7_spread", "In general, the running gait has less variance against "
+              "different ground friction than that of walking, which indicates the running gait "
+              "is more stable. In particular, it exhibits more stable behavior at the preferred "
+              "velocity (the s.d. of the run's speed over the friction samples at its preferred "
+              "B below the walk's at its own)", "fig7_spread_walk_minus_run", ">", 0.0, "m/s",
+              0.01, scan=False, kind="sweep"),
+    Criterion(_W + "stable_orbit", "the model exhibits stable walking gait (a period-one orbit: "
+              "float64 Newton residual below 1e-6, every Floquet multiplier inside the unit "
+              "circle)", "orbit_max_multiplier", "<", 1.0, "", 0.1, scan=False, kind="orbit"),
+    Criterion(_R + "stable_orbit", "the robot is able to self-organize itself into, at least, "
+              "two stable gait patterns (the run: a period-one orbit, float64 Newton residual "
+              "below 1e-6, with its largest Floquet multiplier below 1)",
+              "orbit_max_multiplier", "<", 1.0, "", 0.1, scan=False, kind="orbit"),
+)
+_ALL_KEYS = _KEYS + [c.key for c in STUDY_CRITERIA]
+assert len(set(_ALL_KEYS)) == len(_ALL_KEYS)
+assert all(c.op in OPS and c.source in SOURCES and c.preset in PRESETS and c.scale > 0
+           and c.kind in KINDS and not c.scan for c in STUDY_CRITERIA)
+assert all(c.kind == "trace" for c in CRITERIA)
 
-def for_preset(preset: str, *, scan: bool | None = None,
-               source: str | None = None) -> tuple[Criterion, ...]:
-    """The criteria of one preset, optionally only the in-scan ones or one source."""
+
+def for_preset(preset: str, *, scan: bool | None = None, source: str | None = None,
+               study: bool = False) -> tuple[Criterion, ...]:
+    """The criteria of one preset, optionally only the in-scan ones or one source; with
+    `study`, those over a sweep or an orbit (`STUDY_CRITERIA`) instead of the trace's."""
     if preset not in PRESETS:
         raise ValueError(f"preset {preset!r} not known; allowed: {', '.join(PRESETS)}")
-    return tuple(c for c in CRITERIA if c.preset == preset
+    return tuple(c for c in (STUDY_CRITERIA if study else CRITERIA) if c.preset == preset
                  and (scan is None or c.scan == scan) and (source is None or c.source == source))
+
+
+def orbit_multiplier(residual: float, max_multiplier: float, fell: bool = False) -> float:
+    """The feature `orbit_max_multiplier`: the largest |Floquet multiplier| (-) of a period-one
+    orbit, i.e. `max_multiplier` where the Newton residual (max|P(z*) - z*|, units of z) is
+    below `ORBIT_RESIDUAL` and the biped did not fall (`fell`: while settling or over the
+    period from the fixed point), else nan (no orbit found: the statement is not met)."""
+    r, m = float(residual), float(max_multiplier)
+    ok = not fell and math.isfinite(r) and r < ORBIT_RESIDUAL and math.isfinite(m)
+    return m if ok else math.nan
 
 
 def derived(values: Mapping[str, object], gait=None) -> dict[str, object]:
@@ -193,7 +253,7 @@ def margin(c: Criterion, value, scan: bool = False):
     v = np.asarray(value, float)
     if op in (">=", ">"):
         m = v - thr
-    elif op == "<=":
+    elif op in ("<=", "<"):
         m = thr - v
     else:  # within
         m = c.tol - np.abs(v - thr)
@@ -203,7 +263,7 @@ def margin(c: Criterion, value, scan: bool = False):
 def met(c: Criterion, m, scan: bool = False):
     """Whether a margin `m` (from `margin`) meets the criterion (nan does not)."""
     m = np.asarray(m, float)
-    ok = (m > 0) if c.bound(scan)[1] == ">" else (m >= 0)
+    ok = (m > 0) if c.bound(scan)[1] in (">", "<") else (m >= 0)
     return bool(ok) if ok.ndim == 0 else ok
 
 
@@ -214,7 +274,7 @@ def shortfall(c: Criterion, m, scan: bool = True, cap: float = 3.0):
     _, op, _, scale = c.bound(scan)
     m = np.asarray(m, float)
     s = np.maximum(0.0, -m) / scale
-    if op == ">":
+    if op in (">", "<"):
         s = np.where(m <= 0, np.maximum(s, 0.01), s)
     return np.minimum(np.where(np.isfinite(m), s, cap), cap)
 
@@ -235,9 +295,11 @@ def scan_margins(out: Mapping[str, np.ndarray], preset: str, hip_frequency: floa
             for c in for_preset(preset, scan=True)}
 
 
-def table(feats: Mapping[str, float], preset: str, gait: str | None = None) -> pd.DataFrame:
+def table(feats: Mapping[str, float], preset: str, gait: str | None = None,
+          study: bool = False) -> pd.DataFrame:
     """Every criterion of `preset` evaluated on one trace's features (`features.features`; the
-    pre-tension from its `standing` argument), with `gait` the world's class.
+    pre-tension from its `standing` argument), with `gait` the world's class; with `study`,
+    every criterion of `STUDY_CRITERIA` of `preset` on the features of its sweeps and orbit.
 
     Returns:
       one row per criterion: criterion (key), source, statement, feature, value, op, threshold,
@@ -245,7 +307,7 @@ def table(feats: Mapping[str, float], preset: str, gait: str | None = None) -> p
     """
     values = derived(feats, gait)
     rows = []
-    for c in for_preset(preset):
+    for c in for_preset(preset, study=study):
         v = float(np.asarray(values.get(c.feature, math.nan), float))
         m = margin(c, v)
         rows.append({"criterion": c.key, "source": c.source, "statement": c.statement,
@@ -257,11 +319,11 @@ def table(feats: Mapping[str, float], preset: str, gait: str | None = None) -> p
                                        "op", "threshold", "unit", "margin", "passed"])
 
 
-def reference() -> pd.DataFrame:
+def reference(study: bool = False) -> pd.DataFrame:
     """The criteria as one table (docs/calibration.md): key, preset, source, statement, feature,
-    op, threshold, unit, scale, scan."""
+    op, threshold, unit, scale, scan; with `study`, those of `STUDY_CRITERIA`."""
     return pd.DataFrame([{"criterion": c.key, "preset": c.preset, "source": c.source,
                           "statement": c.statement, "feature": c.feature,
                           "op": c.op if c.op != "within" else f"within {c.tol:g} of",
                           "threshold": c.threshold, "unit": c.unit, "scale": c.scale,
-                          "scan": c.scan} for c in CRITERIA])
+                          "scan": c.scan} for c in (STUDY_CRITERIA if study else CRITERIA)])
