@@ -319,10 +319,10 @@ def study_rows(label: str, feats: Mapping[str, Mapping[str, float]],
     """`CRITERIA_COLUMNS` rows of the study criteria of `kinds` on their features
     ({preset: {feature: value}}, `criteria.table` with study=True): one value per reading, so
     margin_min = margin_median = the margin and share_met is 1 or 0."""
+    kind = {c.key: c.kind for c in criteria.STUDY_CRITERIA}
     parts = []
     for preset in PRESETS:
         t = criteria.table(feats.get(preset, {}), preset, study=True)
-        kind = {c.key: c.kind for c in criteria.STUDY_CRITERIA}
         t = t[t["criterion"].map(kind).isin(kinds)]
         parts.append(pd.DataFrame({
             "reading": label, "preset": preset, "criterion": t["criterion"],
