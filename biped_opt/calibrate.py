@@ -18,7 +18,7 @@ search.parquet/.csv (best unknowns per reading, mode and seed), checks.parquet/.
 criterion's margin per search, preset and sample), summary.parquet/.csv (criteria met per
 search and preset), margins.parquet/.csv (each criterion's margin per search), together.csv
 (pairs of the checked bests' criteria met together or not found together at the budget),
-anytime.csv and anytime_criteria.csv (the best score and the best margin per criterion after
+anytime.csv and anytime_criteria.parquet (the best score and the best margin per criterion after
 each generation), fronts.csv, fronts_summary.csv and fronts.png (the fronts of every pair of the
 paper's in-scan criteria over every candidate; "conflict" only with a converged front over at
 least 3 seeds), screen.csv (with a screening stage: the drop rule and its check), criteria.csv,

@@ -132,9 +132,10 @@ def check_name(name: str, what: str) -> str:
     return name
 
 
-def write_table(df: pd.DataFrame, stem) -> None:
-    """Write `stem`.parquet and `stem`.csv atomically; the Parquet file carries each known
-    column's unit and description (`biped_opt.glossary`) as field metadata."""
+def write_table(df: pd.DataFrame, stem, csv: bool = True) -> None:
+    """Write `stem`.parquet and (with `csv`) `stem`.csv atomically; the Parquet file carries
+    each known column's unit and description (`biped_opt.glossary`) as field metadata. A long
+    table (hundreds of thousands of rows) is better kept as Parquet alone (csv False)."""
     stem = pathlib.Path(stem)
     table = pa.Table.from_pandas(df, preserve_index=False)
     fields = []
@@ -146,7 +147,8 @@ def write_table(df: pd.DataFrame, stem) -> None:
     buf = io.BytesIO()
     pq.write_table(table, buf)
     atomic_write_bytes(stem.with_suffix(".parquet"), buf.getvalue())
-    atomic_write_text(stem.with_suffix(".csv"), df.to_csv(index=False))
+    if csv:
+        atomic_write_text(stem.with_suffix(".csv"), df.to_csv(index=False))
 
 
 def load_table(path) -> pd.DataFrame:

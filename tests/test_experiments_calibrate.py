@@ -504,7 +504,10 @@ def test_a_conflict_needs_three_seeds_and_a_converged_front():
     assert f(4, 10, 10, 3, "N", -0.2, -0.2) == "met together in-scan (4 candidates)"
     assert f(1, 1, 1, 1, "N", 0.0, 0.0) == "met together in-scan (1 candidate)"
     assert f(0, 0, 10, 3, "N", -0.2, -0.2) == "one of them never met in-scan"
-    assert f(0, 10, 10, 3, "120 candidates x 3 seeds", -0.5, -0.48) == "conflict"
+    assert f(0, 10, 10, 3, "2000 candidates x 3 seeds", -0.5, -0.48) == "conflict"
+    # A converged front below the converged budget (cal.MIN_CANDIDATES per search) is not one.
+    assert f(0, 10, 10, 3, "360 candidates x 3 seeds", -0.5, -0.48, candidates=360) == (
+        "not found together at 360 candidates x 3 seeds (front converged)")
     # Two seeds, or a front still moving, or no front at all: not a conflict.
     assert f(0, 10, 10, 2, "120 candidates x 2 seeds", -0.5, -0.48) == (
         "not found together at 120 candidates x 2 seeds")
@@ -549,7 +552,9 @@ def test_fronts_of_a_synthetic_archive(tmp_path):
     assert row["met_b"] == (arch["walk.heel_share"] >= 0).sum() == 11
     assert row["seeds"] == 3 and row["readings"] == 2 and row["candidates"] == 8
     assert row["compromise"] == row["compromise_half"] < 0 and row["converged"]
-    assert row["finding"] == "conflict"
+    # 8 candidates per search: a converged front, short of a conflict's budget (MIN_CANDIDATES).
+    assert row["finding"] == ("not found together at 8 candidates x 3 seeds (2 readings) "
+                              "(front converged)")
     other = s.loc[("walk.double_support", "walk.zero_flight")]
     assert other["met_both"] == n and other["finding"] == f"met together in-scan ({n} candidates)"
     p = points[(points["a"] == "walk.humps") & (points["b"] == "walk.heel_share")]

@@ -590,6 +590,10 @@ def anytime_criteria(archive: pd.DataFrame, popsize: int) -> pd.DataFrame:
 
 FRONT_TOLERANCE = 0.05  # scale units: a front whose best compromise moves less has converged
 MIN_SEEDS = 3  # a conflict is claimed only over at least this many seeds
+# ... and at least this many candidates per search (reading, mode and seed): the issue's
+# converged budget, of the order of 10^2-10^3 x the 11 unknowns for CMA-ES. Below it a front
+# that did not move from half to full budget is reported as converged, not as a conflict.
+MIN_CANDIDATES = 2000
 
 
 def pareto_front(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -616,24 +620,27 @@ def compromise(a: np.ndarray, b: np.ndarray, scale_a: float, scale_b: float) -> 
 
 def front_finding(met_both: int, met_a: int, met_b: int, seeds: int, budget: str,
                   compromise_half: float, compromise_full: float,
-                  tolerance: float = FRONT_TOLERANCE) -> str:
+                  tolerance: float = FRONT_TOLERANCE,
+                  candidates: int = MIN_CANDIDATES) -> str:
     """The wording of a pair of criteria from its front (`fronts`).
 
     "met together in-scan (n candidates)" when some candidate meets both; "one of them never
     met in-scan" when no candidate meets one of them; "conflict" only when, on top of none
-    meeting both at the full budget, the searches ran over at least MIN_SEEDS seeds and the
-    front has converged: its best compromise (`compromise`) moved by less than `tolerance`
-    scale units from half to full budget; otherwise "not found together at <budget>" (e.g.
-    "120 candidates x 2 seeds").
+    meeting both at the full budget, the searches ran `candidates` >= MIN_CANDIDATES per
+    search over at least MIN_SEEDS seeds and the front has converged: its best compromise
+    (`compromise`) moved by less than `tolerance` scale units from half to full budget;
+    otherwise "not found together at <budget>" (e.g. "120 candidates x 2 seeds"), with
+    "(front converged)" where only the budget is short of a conflict's.
     """
     if met_both:
         return f"met together in-scan ({met_both} candidate{'s' if met_both != 1 else ''})"
     if not (met_a and met_b):
         return "one of them never met in-scan"
     moved = abs(compromise_full - compromise_half)
-    if seeds >= MIN_SEEDS and np.isfinite(moved) and moved < tolerance:
+    converged = seeds >= MIN_SEEDS and bool(np.isfinite(moved)) and moved < tolerance
+    if converged and candidates >= MIN_CANDIDATES:
         return "conflict"
-    return f"not found together at {budget}"
+    return f"not found together at {budget}" + (" (front converged)" if converged else "")
 
 
 FRONT_COLUMNS = ["mode", "a", "b", "budget", "margin_a", "margin_b", "reading", "seed",
@@ -700,7 +707,7 @@ def fronts(cfg: CalibrateConfig, archive: pd.DataFrame,
                     "compromise": comp, "tolerance": tolerance,
                     "converged": bool(np.isfinite(moved) and moved < tolerance),
                     "finding": front_finding(both, int(ok_a.sum()), int(ok_b.sum()), seeds,
-                                             label, comp_h, comp, tolerance)})
+                                             label, comp_h, comp, tolerance, candidates)})
     pts = (pd.concat(points, ignore_index=True)[FRONT_COLUMNS] if points
            else pd.DataFrame(columns=FRONT_COLUMNS))
     return pts, pd.DataFrame(rows, columns=FRONT_SUMMARY_COLUMNS)
@@ -1082,7 +1089,7 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
       search.parquet/.csv   per stage-2 reading, mode and seed, at half and at the full
                         budget: score, generations, evaluations, stop reason, best unknowns
       anytime.parquet/.csv  each search's best score after each generation (`anytime`)
-      anytime_criteria.parquet/.csv  each search's best in-scan margin per criterion after
+      anytime_criteria.parquet  each search's best in-scan margin per criterion after
                         each generation (`anytime_criteria`, from the archive)
       screen.parquet/.csv   stage 1 (with a screening stage only): per reading and mode the
                         best score, rank, kept, and the checked ones' paper criteria met
@@ -1141,7 +1148,8 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
     screen = screen_checks(cfg, found.screen, ck, check_fn)
     io.write_table(table, out / "search")
     io.write_table(anytime(cfg, ck), out / "anytime")
-    io.write_table(anytime_criteria(found.archive, cfg.popsize), out / "anytime_criteria")
+    io.write_table(anytime_criteria(found.archive, cfg.popsize), out / "anytime_criteria",
+                   csv=False)  # 10^5 rows: Parquet alone
     io.write_table(checks, out / "checks")
     io.write_table(summary, out / "summary")
     io.write_table(margin_table(checks), out / "margins")
