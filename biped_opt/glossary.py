@@ -350,7 +350,7 @@ TABLES: dict[str, tuple[str, str]] = {
     "mode": ("text", "calibrate: what the search scored: walk (the walk preset's criteria), "
                      "run, or both presets together (empty for R6)"),
     "unknown": ("text", "calibrate sensitivity, identifiability: the continuous unknown (a "
-                        "name of `experiments.calibrate.SPACE`)"),
+                        "name of `params.UNKNOWN_SPACE`)"),
     "slope": ("-", "calibrate sensitivity: the margin's central-difference slope over +/- 2 % "
                    "of the unknown's box, in the criterion's unit per search-coordinate unit "
                    "(per decade for a log-scaled unknown)"),
