@@ -113,6 +113,12 @@ CALIBRATE_GPU_FLAGS ?= --generations 84 --popsize 24 --seeds 3 --frictions 3 --d
 robustness: $(STAMP)
 	$(PY) -m biped_opt.robustness --studies results/studies --out results/robustness
 
+# The identified reading's presets (results/calibration/best/chosen.walk.json: its reading and
+# unknowns) under the same string, ground and servo perturbations (attachments: R6 only).
+robustness-candidate: $(STAMP)
+	$(PY) -m biped_opt.robustness --reading-from results/calibration/best/chosen.walk.json \
+	  --families strings,ground,servo --out results/robustness/candidate
+
 calibrate: $(STAMP)
 	$(PY) -m biped_opt.calibrate $(CALIBRATE_FLAGS) --out results/calibration --fresh
 

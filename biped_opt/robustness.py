@@ -35,7 +35,7 @@ import time
 
 import pandas as pd
 
-from biped_opt import cli, io
+from biped_opt import cli, io, params
 from biped_opt.params import ParamError
 
 RUNS = pathlib.Path("runs/robustness")
@@ -54,6 +54,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--families", default=",".join(FAMILIES), metavar="LIST",
                    help="comma-separated perturbation families, of " + ", ".join(FAMILIES)
                         + " (default all; attachments is 12 compiled calls, the rest one)")
+    p.add_argument("--reading-from", default=None, metavar="FILE",
+                   help="a parameter file (e.g. results/calibration/best/chosen.walk.json) whose "
+                        "reading and U.* unknowns are the robot perturbed; S and C stay the "
+                        "presets' (default: the model's own reading, R6)")
     p.add_argument("--studies", default=None, metavar="DIR",
                    help="folder of the Fig. 7 studies (walk_speed/, run_speed/ with "
                         "summary.parquet) for the fall-band check (default: none)")
@@ -99,9 +103,16 @@ def main(argv=None) -> int:
         from biped_opt import viz
         from biped_opt.experiments import robustness as exp
 
+        robot = {}
+        if a.reading_from is not None:
+            design, reading = params.read_params_file(a.reading_from)
+            unknowns = tuple((k[2:], float(v)) for k, v in design.items()
+                             if k.startswith("U.") and not k.startswith(("U.string_on",
+                                                                         "U.string_N")))
+            robot = dict(reading=reading or params.DEFAULT_READING, unknowns=unknowns)
         cfg = exp.RobustnessConfig(frictions=a.frictions, duration=a.duration, seed=a.seed,
                                    engine=a.engine, speed_tolerance=a.speed_tolerance,
-                                   families=tuple(a.families.split(",")))
+                                   families=tuple(a.families.split(",")), **robot)
         t0 = time.time()
         table, worlds, margins = exp.run(cfg, progress_fn=lambda m: print(m, file=sys.stderr))
         wall = time.time() - t0
@@ -109,8 +120,9 @@ def main(argv=None) -> int:
         io.write_table(worlds, out / "worlds")
         io.write_table(margins, out / "margins")
         io.write_json(out / "config.json", {**dataclasses.asdict(cfg), **cli.environment()})
+        named = "" if cfg.reading == params.DEFAULT_READING else f", reading {cfg.reading}"
         viz.robustness_figure(table, out / "robustness.png",
-                              f"Robustness of the presets ({cfg.frictions} frictions, "
+                              f"Robustness of the presets{named} ({cfg.frictions} frictions, "
                               f"{cfg.duration:g} s)")
         shown = table.assign(paper=[f"{m}/{n} ({c:+d})" for m, n, c in zip(
             table["paper_met"], table["paper_criteria"], table["paper_met_change"])])

@@ -1,12 +1,13 @@
 """The robustness report: its perturbations, the traced string rule it relies on, fall bands."""
 import math
+import pathlib
 
 import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 import pytest
 
-from biped_opt import robustness as command
+from biped_opt import params, robustness as command
 from biped_opt.analysis import criteria
 from biped_opt.experiments import robustness as rob
 from biped_opt.params import ParamError
@@ -232,11 +233,38 @@ def test_fall_bands_find_the_preferred_offset_and_its_nearest_band():
     assert np.isnan(rob.fall_bands(s, "C.B", "walk")["preferred"])
 
 
+# The identification's chosen reading, as `make robustness-candidate` takes it.
+CHOSEN = pathlib.Path(__file__).parents[1] / "results/calibration/best/chosen.walk.json"
+
+
 @pytest.mark.parametrize("argv, what", [(["--duration", "nan"], "--duration"),
                                         (["--frictions", "1"], "--frictions"),
                                         (["--speed-tolerance", "0"], "--speed-tolerance"),
                                         (["--studies", "/no/such/folder"], "--studies"),
                                         (["--families", "strings,wind"], "--families"),
-                                        (["--families", ""], "--families")])
+                                        (["--families", ""], "--families"),
+                                        (["--reading-from", "/no/such.json"], "/no/such.json"),
+                                        (["--reading-from", str(CHOSEN)],
+                                         "attachments needs the model's own reading")])
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, what):
     assert what in one_error_line(capsys, command.main, argv)
+
+
+def test_a_reading_is_perturbed_from_its_own_values():
+    """Under a reading the perturbed keys start from the reading's design: its unknowns (ground
+    k, servo kp) and only its springs on a string (reading strings 's22': S22 alone); the model's
+    own reading keeps today's designs; attachments need the model's own reading."""
+    cfg = rob.RobustnessConfig(frictions=2, duration=0.6, families=("strings", "ground"),
+                               reading="servo/force/front_back/s22/own",
+                               unknowns=(("ground_k", 3e5),))
+    design = cfg.design("run")
+    base = rob._defaults(cfg.geometry(), design)
+    assert base["U.ground_k"] == 3e5 and base["U.string_N22"] == design["U.string_N22"]
+    assert not any(f"U.string_N{s}" in base for s in ("11", "12", "21"))
+    names = [n for n, _ in rob.perturbations(cfg.geometry(), cfg.families, design)]
+    assert "string S22 2 mm longer" in names and "string S11 2 mm longer" not in names
+    own = rob.RobustnessConfig(frictions=2, duration=0.6)
+    assert own.design("walk") == params.preset("walk")
+    assert rob._defaults(own.geometry(), own.design("walk")) == rob._defaults(own.geometry())
+    with pytest.raises(ParamError, match="attachments needs the model's own reading"):
+        rob.RobustnessConfig(reading="servo/force/front_back/s22/own")

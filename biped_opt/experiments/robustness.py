@@ -44,7 +44,7 @@ from biped_opt import params
 from biped_opt.analysis import criteria, statistics
 from biped_opt.params import ParamError
 from biped_opt.problems import batches
-from biped_opt.sim import metrics, model, simulator as sim
+from biped_opt.sim import metrics, model, reading as sim_reading, simulator as sim
 
 PRESETS = ("walk", "run")
 FAMILIES = ("strings", "ground", "servo", "attachments")
@@ -82,7 +82,11 @@ class RobustnessConfig:
     ten (`simulate`'s draw); duration [s]; seed; engine (None: `SimConfig`'s default);
     speed_tolerance: a pass needs |speed_mean / the unperturbed preset's - 1| <= this
     fraction (default `SPEED_TOLERANCE`, 0.25); families: the perturbation families simulated,
-    a subset of `FAMILIES` (default all), in `FAMILIES`' order."""
+    a subset of `FAMILIES` (default all), in `FAMILIES`' order; reading and unknowns: the robot
+    whose presets are perturbed (default the model's own, R6; another reading with its
+    continuous unknowns as (name, value) pairs, `sim.reading`: S and C stay the presets',
+    every perturbation moves its keys from the reading's own values; the attachments family
+    needs the model's own reading, whose strings are tied by `Geometry.string_offset`)."""
 
     frictions: int = 10
     duration: float = 10.0
@@ -90,6 +94,8 @@ class RobustnessConfig:
     engine: str | None = None
     speed_tolerance: float = SPEED_TOLERANCE
     families: tuple[str, ...] = FAMILIES
+    reading: str = params.DEFAULT_READING
+    unknowns: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
         if not (np.isfinite(self.speed_tolerance) and self.speed_tolerance > 0):
@@ -100,6 +106,21 @@ class RobustnessConfig:
             raise ParamError(f"--families {','.join(self.families)!r} must be one or more of "
                              f"{','.join(FAMILIES)}, comma-separated")
         object.__setattr__(self, "families", tuple(f for f in FAMILIES if f in self.families))
+        params.check_reading(self.reading, "robustness reading")
+        for name, value in self.unknowns:
+            params.check_value(f"U.{name}", value)
+        if self.reading != params.DEFAULT_READING and "attachments" in self.families:
+            raise ParamError(f"--families attachments needs the model's own reading "
+                             f"({params.DEFAULT_READING}), not {self.reading!r}: choose among "
+                             "strings,ground,servo")
+
+    def design(self, preset: str) -> dict[str, float]:
+        """A preset's design under the reading (`sim.reading.apply`)."""
+        return sim_reading.apply(params.preset(preset), self.reading, dict(self.unknowns))
+
+    def geometry(self) -> model.Geometry:
+        """The reading's static part (`sim.reading.geometry`)."""
+        return sim_reading.geometry(self.reading)
 
     def sim_config(self, geometry: model.Geometry = model.Geometry()) -> sim.SimConfig:
         """The rollouts of `geometry`: `duration` s with the gait-shape metrics the criteria
@@ -109,24 +130,29 @@ class RobustnessConfig:
                                           geometry=geometry, **kw)
 
 
-def _defaults(geometry: model.Geometry) -> dict[str, float]:
-    """The perturbed design keys at the model's own values: each string cut for the reference
-    preset's N (none without strings) and Eq. (5)'s k."""
+def _defaults(geometry: model.Geometry, design=None) -> dict[str, float]:
+    """The perturbed design keys at the robot's own values: each string cut for the reference
+    preset's N (none without strings) and Eq. (5)'s k, b and the servo's kp; a `design` that
+    carries any of them (a reading's, `RobustnessConfig.design`) gives its own, and only its
+    springs on a string ("U.string_on<s>" 1) have a string to perturb."""
+    design = design or {}
     out = {}
-    if geometry.string_reference:
+    if any(f"U.string_N{s}" in design for s in model.SPRINGS):
+        out.update({f"U.string_N{s}": float(design[f"U.string_N{s}"]) for s in model.SPRINGS
+                    if design.get(f"U.string_on{s}", 1.0) == 1.0})
+    elif geometry.string_reference:
         ref = model.preset(geometry.string_reference)
         out.update({f"U.string_N{s}": float(ref[f"S.N{s}"]) for s in model.SPRINGS})
-    out["U.ground_k"] = sim.unknown_default(geometry, "ground_k")
-    out["U.ground_b"] = sim.unknown_default(geometry, "ground_b")
-    out["U.servo_kp"] = sim.unknown_default(geometry, "servo_kp")
+    for name in ("ground_k", "ground_b", "servo_kp"):
+        out[f"U.{name}"] = float(design.get(f"U.{name}", sim.unknown_default(geometry, name)))
     return out
 
 
 def perturbations(geometry: model.Geometry = model.Geometry(),
-                  families: tuple[str, ...] = FAMILIES) -> list[tuple[str, dict]]:
+                  families: tuple[str, ...] = FAMILIES, design=None) -> list[tuple[str, dict]]:
     """(name, design keys) of each perturbation of the key families among `families`
-    (strings, ground, servo), the unperturbed "none" first."""
-    base = _defaults(geometry)
+    (strings, ground, servo), the unperturbed "none" first, from the values of `_defaults`."""
+    base = _defaults(geometry, design)
     out = [("none", {})]
     strings = [s for s in model.SPRINGS if f"U.string_N{s}" in base and "strings" in families]
     for sign, word in ((-1, "longer"), (1, "shorter")) if strings else ():
@@ -177,23 +203,23 @@ def attachments(geometry: model.Geometry = model.Geometry()
     return out
 
 
-def _designs(geometry: model.Geometry, families: tuple[str, ...] = FAMILIES
-             ) -> tuple[pd.DataFrame, dict]:
+def _designs(geometry: model.Geometry, cfg: "RobustnessConfig") -> tuple[pd.DataFrame, dict]:
     """The (preset, perturbation) rows and their designs dict {key: (d,)}: every design carries
     every perturbed key (the unperturbed ones at their defaults), so one compile serves all."""
-    base = _defaults(geometry)
     rows, designs = [], []
     for preset in PRESETS:
-        for name, kv in perturbations(geometry, families):
+        design = cfg.design(preset)
+        base = _defaults(geometry, design)
+        for name, kv in perturbations(geometry, cfg.families, design):
             key, value = next(iter(kv.items())) if len(kv) == 1 else ("", np.nan)
             rows.append({"preset": preset, "perturbation": name,
                          "key": "U.string_N*" if len(kv) > 1 else key, "value": float(value)})
-            designs.append({**params.preset(preset), **base, **kv})
+            designs.append({**design, **base, **kv})
     cols = pd.DataFrame(designs)
     return pd.DataFrame(rows), {k: cols[k].to_numpy(float) for k in cols}
 
 
-def run(cfg: RobustnessConfig, geometry: model.Geometry = model.Geometry(),
+def run(cfg: RobustnessConfig, geometry: model.Geometry | None = None,
         progress_fn: Callable[[str], None] = lambda msg: None
         ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Simulate every perturbation of `cfg.families` of both presets on `cfg.frictions`
@@ -203,8 +229,9 @@ def run(cfg: RobustnessConfig, geometry: model.Geometry = model.Geometry(),
     (`summarise`, then `with_criteria`); one row per world (preset, perturbation, key, value,
     mu_stick, mu_slide, gait, speed, fell, diverged); and `margins`' table of the criteria.
     """
+    geometry = cfg.geometry() if geometry is None else geometry
     fr = batches.sample_friction(jax.random.PRNGKey(cfg.seed), cfg.frictions)
-    calls = [(geometry, *_designs(geometry, cfg.families))]
+    calls = [(geometry, *_designs(geometry, cfg))]
     if "attachments" in cfg.families:
         base = _defaults(geometry)
         for name, field, value, g in attachments(geometry):
