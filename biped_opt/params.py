@@ -220,6 +220,11 @@ def check_value(name: str, value) -> float:
     return v
 
 
+def unknowns(design: Mapping[str, float]) -> dict[str, float]:
+    """The unknowns of a design: its "U.*" keys (`UNKNOWN_SPECS`) and their values."""
+    return {k: v for k, v in design.items() if k in UNKNOWN_SPECS}
+
+
 def check_params(p: Mapping[str, float]) -> dict[str, float]:
     """Validate every value of `p` (`check_value`); names may be any subset of `NAMES` and
     `UNKNOWN_NAMES`."""

@@ -162,8 +162,7 @@ def config_from_args(a) -> ParetoConfig:
                        sigma=a.sigma, line_sigma=a.line_sigma, fresh_friction=a.fresh_friction,
                        fix=tuple(a.fix or ()),
                        start=tuple((k, float(start[k])) for k in params.DESIGN_NAMES)
-                       + tuple((k, float(v)) for k, v in start.items()
-                               if k in params.UNKNOWN_SPECS),
+                       + tuple((k, float(v)) for k, v in params.unknowns(start).items()),
                        three=a.three, floquet=a.floquet, refresh_seed=a.refresh_seed,
                        min_speed=a.min_speed,
                        reading=None if reading is None else params.check_reading(reading))

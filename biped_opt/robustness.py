@@ -106,9 +106,7 @@ def main(argv=None) -> int:
         robot = {}
         if a.reading_from is not None:
             design, reading = params.read_params_file(a.reading_from)
-            unknowns = tuple((k[2:], float(v)) for k, v in design.items()
-                             if k.startswith("U.") and not k.startswith(("U.string_on",
-                                                                         "U.string_N")))
+            unknowns = tuple((k[2:], float(v)) for k, v in params.unknowns(design).items())
             robot = dict(reading=reading or params.DEFAULT_READING, unknowns=unknowns)
         cfg = exp.RobustnessConfig(frictions=a.frictions, duration=a.duration, seed=a.seed,
                                    engine=a.engine, speed_tolerance=a.speed_tolerance,

@@ -110,7 +110,7 @@ def read_candidate(files: Mapping[str, str]) -> Candidate:
                              f"the {preset} preset; the adoption check compares readings of "
                              "the paper's presets (S and C as given)")
         readings[preset] = reading
-        unknowns[preset] = {k[2:]: float(v) for k, v in design.items() if k.startswith("U.")}
+        unknowns[preset] = {k[2:]: float(v) for k, v in params.unknowns(design).items()}
     if readings["walk"] != readings["run"] or unknowns["walk"] != unknowns["run"]:
         raise ParamError(f"parameter files {files['walk']!r} and {files['run']!r} hold different "
                          "readings or unknowns; a candidate is one robot (one reading, one set "

@@ -149,8 +149,8 @@ class ParetoConfig:
         """A batch of designs {name: (n,)} (paper columns) as the simulator reads them: the
         start's unknowns added, under the reading (`sim.reading.apply`)."""
         n = len(next(iter(designs.values())))
-        unknowns = {k: np.full(n, float(v)) for k, v in self.start
-                    if k in params.UNKNOWN_SPECS}
+        unknowns = {k: np.full(n, float(v))
+                    for k, v in params.unknowns(dict(self.start)).items()}
         return sim_reading.apply({**designs, **unknowns}, self.reading or params.DEFAULT_READING)
 
     def chunk_designs(self) -> int:
@@ -525,7 +525,7 @@ def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: s
     for _, r in res["front"].iterrows():
         io.write_json(members / f"{r['member']}.json", {
             "params": {**{k: float(r[k]) for k in params.DESIGN_NAMES},
-                       **{k: float(v) for k, v in cfg.start if k in params.UNKNOWN_SPECS}},
+                       **{k: float(v) for k, v in params.unknowns(dict(cfg.start)).items()}},
             **({"reading": cfg.reading} if cfg.reading else {}),
             "member": r["member"], "gait": r["gait"], "speed": float(r["speed"]),
             "speed_std": float(r["speed_std"]), "stability": float(r["stability"]),

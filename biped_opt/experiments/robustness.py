@@ -233,11 +233,12 @@ def run(cfg: RobustnessConfig, geometry: model.Geometry | None = None,
     fr = batches.sample_friction(jax.random.PRNGKey(cfg.seed), cfg.frictions)
     calls = [(geometry, *_designs(geometry, cfg))]
     if "attachments" in cfg.families:
-        base = _defaults(geometry)
+        unperturbed = [cfg.design(preset) for preset in PRESETS]
+        unperturbed = [{**d, **_defaults(geometry, d)} for d in unperturbed]
         for name, field, value, g in attachments(geometry):
             rows = pd.DataFrame([{"preset": preset, "perturbation": name, "key": field,
                                   "value": value} for preset in PRESETS])
-            designs = pd.DataFrame([{**params.preset(preset), **base} for preset in PRESETS])
+            designs = pd.DataFrame(unperturbed)
             calls.append((g, rows, {k: designs[k].to_numpy(float) for k in designs}))
     n = sum(len(rows) for _, rows, _ in calls) * cfg.frictions
     parts = []

@@ -326,11 +326,6 @@ def reading_of(cfg: SearchConfig) -> str:
     return cfg.reading or params.DEFAULT_READING
 
 
-def _unknowns(design: dict) -> dict:
-    """The unknowns ("U.*" keys) of a design."""
-    return {k: v for k, v in design.items() if k in params.UNKNOWN_SPECS}
-
-
 def _reference(cfg: SearchConfig) -> str:
     """The paper's preset the best is compared with: that of the gait, else the start's."""
     if cfg.gait in params.PRESETS:
@@ -700,7 +695,7 @@ def _finish(cfg, prob, results, histories, out, wall) -> tuple[pd.DataFrame, int
                                     max(cfg.frictions, 10))
     labels = ["best found"] if cfg.seeds == 1 else [f"best found (seed {sd})" for sd in seeds]
     # The paper's preset under the same reading and unknowns as the start.
-    paper = {**params.preset(ref), **_unknowns(start_design(cfg))}
+    paper = {**params.preset(ref), **params.unknowns(start_design(cfg))}
     table = fitness.evaluate_designs(scfg, [(label, sim_reading.apply(d, reading_of(cfg)))
                                             for label, d in [*zip(labels, bests),
                                                              (f"paper {ref}", paper)]],

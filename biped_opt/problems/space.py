@@ -142,5 +142,5 @@ def make_space(start: dict, fix: list[str] | None, scale: str = "log",
         if t == "log" and a <= 0:
             raise ParamError(f"{n}'s search bound {a:g} is not positive: no log scale")
     fixed = {n: start[n] for n in params.DESIGN_NAMES if n in fixed_names}
-    fixed.update({k: v for k, v in start.items() if k in params.UNKNOWN_SPECS})
+    fixed.update(params.unknowns(start))
     return Space(names, lo, hi, fixed, transforms, params.check_reading(reading))

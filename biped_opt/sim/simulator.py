@@ -747,7 +747,7 @@ def _start(cfg: SimConfig, p: Mapping[str, jax.Array]):
 
 def _advance(cfg: SimConfig, q: dict, carry, k, settle, batch_last: bool = False):
     """One step of one biped's rollout: step `k` (not batched) from `carry` to the next carry;
-    the metrics count the steps from `settle` on (an int, or a traced int32 scalar: `_clock`).
+    the metrics count the steps from `settle` on (an int, or a traced int32 scalar: `clock`).
     `batch_last`: `evaluate`'s own `vmap` over a batch-last carry is the next transformation."""
     state, acc, peak = carry
     t = state[2]
