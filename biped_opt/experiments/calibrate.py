@@ -43,6 +43,7 @@ import pandas as pd
 
 from biped_opt import cli, optim, params
 from biped_opt.analysis import criteria, features
+from biped_opt.analysis.front import non_dominated_mask
 from biped_opt.optim import Bounds, state_from_arrays, state_to_arrays
 from biped_opt.problems import batches, fitness
 from biped_opt.sim import metrics, model, simulator as sim
@@ -597,16 +598,15 @@ MIN_CANDIDATES = 2000
 
 
 def pareto_front(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Indices of the non-dominated points of (a, b), both maximised, among the finite ones:
-    one index per distinct point (its first), ordered by a descending (b ascending)."""
+    """Indices of the non-dominated points of (a, b), both maximised, among the finite ones
+    (`analysis.front.non_dominated_mask`): one index per distinct point (its first), ordered by a
+    descending (b ascending)."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     ok = np.flatnonzero(np.isfinite(a) & np.isfinite(b))
-    order = ok[np.lexsort((ok, -b[ok], -a[ok]))]  # a descending, then b descending
-    if not len(order):
-        return order.astype(int)
-    # A point is dominated (or a repeat) iff one before it in this order has b >= its b.
-    before = np.concatenate([[-np.inf], np.maximum.accumulate(b[order])[:-1]])
-    return order[b[order] > before].astype(int)
+    on = ok[non_dominated_mask(np.column_stack([a[ok], b[ok]]), (True, True))]
+    order = on[np.lexsort((on, -b[on], -a[on]))]  # a descending, then b, then first index
+    repeat = (np.diff(a[order]) == 0) & (np.diff(b[order]) == 0)
+    return order[np.concatenate([[True], ~repeat])].astype(int) if len(order) else order
 
 
 def compromise(a: np.ndarray, b: np.ndarray, scale_a: float, scale_b: float) -> float:
