@@ -1,0 +1,416 @@
+"""A closed jaxpr of small static shapes -> the source of a plain Python function over scalars.
+
+The whole-rollout kernel (`biped_opt.sim.kernel`) runs the JAX step itself, not a second copy of
+it: the step is traced once (`jax.make_jaxpr`) and every equation is written out as Python over
+scalars. Every array value becomes a row-major array of scalar local names (an (8,) leaf is eight
+names); elementwise operations expand per element; slice, squeeze, stack, broadcast, reshape and
+concatenate only rearrange names; reductions chain their elements left to right; nested `jit`
+(and custom-derivative calls) are inlined; `cond` becomes if/elif/else over its inlined branches,
+or selects when every branch is a few equations (branch-free code, which LLVM can vectorise).
+Constants carry their dtype (`np.float32(0.5)`), so a float32 program computes in float32 in
+Python (numpy scalars) and in Numba alike. The source is valid Python; Numba compiles it
+(`error_model="numpy"`: a division by zero gives inf or nan, as in JAX).
+
+A primitive outside `SUPPORTED` raises NotImplementedError naming it.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# Elementwise primitives: a format of their operands' scalar atoms (float semantics as lax's:
+# max/min propagate NaN, sign of NaN is NaN).
+_UNARY = {
+    "neg": "(-{0})", "sin": "np.sin({0})", "cos": "np.cos({0})", "tan": "np.tan({0})",
+    "sqrt": "np.sqrt({0})", "exp": "np.exp({0})", "log": "np.log({0})",
+    "log1p": "np.log1p({0})", "expm1": "np.expm1({0})", "tanh": "np.tanh({0})",
+    "abs": "np.abs({0})", "sign": "np.sign({0})", "floor": "np.floor({0})",
+    "ceil": "np.ceil({0})", "is_finite": "np.isfinite({0})", "square": "({0} * {0})",
+    "atan": "np.arctan({0})", "asin": "np.arcsin({0})", "acos": "np.arccos({0})",
+}
+_BINARY = {
+    "add": "({0} + {1})", "sub": "({0} - {1})", "mul": "({0} * {1})",
+    "max": "({0} if ({0} >= {1} or {0} != {0}) else {1})",
+    "min": "({0} if ({0} <= {1} or {0} != {0}) else {1})",
+    "lt": "({0} < {1})", "le": "({0} <= {1})", "gt": "({0} > {1})", "ge": "({0} >= {1})",
+    "eq": "({0} == {1})", "ne": "({0} != {1})", "pow": "({0} ** {1})",
+    "atan2": "np.arctan2({0}, {1})", "nextafter": "np.nextafter({0}, {1})",
+}
+_LOGICAL = {"and": "({0} & {1})", "or": "({0} | {1})", "xor": "({0} ^ {1})"}
+# Primitives that only rename (their operand, same dtype and value).
+_IDENTITY = ("copy", "copy_p", "optimization_barrier")
+# Primitives whose body is one closed or open jaxpr, inlined.
+_CALLS = {"jit": "jaxpr", "pjit": "jaxpr", "closed_call": "call_jaxpr", "core_call": "call_jaxpr",
+          "custom_jvp_call": "call_jaxpr", "custom_vjp_call": "call_jaxpr",
+          "custom_vjp_call_jaxpr": "fun_jaxpr", "checkpoint": "jaxpr", "remat": "jaxpr"}
+_SHAPE = ("slice", "squeeze", "stack", "broadcast_in_dim", "reshape", "concatenate",
+          "transpose", "expand_dims", "rev")
+_REDUCE = ("reduce_sum", "reduce_max", "reduce_min", "reduce_prod", "reduce_and", "reduce_or")
+_OTHER = ("split", "div", "rem", "integer_pow", "select_n", "convert_element_type", "not", "clamp",
+          "cond")
+SUPPORTED = tuple(sorted({*_UNARY, *_BINARY, *_LOGICAL, *_IDENTITY, *_CALLS, *_SHAPE, *_REDUCE,
+                          *_OTHER}))
+# A `cond` whose every branch has at most this many equations becomes selects (see module doc).
+SELECT_EQNS = 8
+
+
+def literal(value, dtype) -> str:
+    """The source of one scalar constant of `dtype` (`np.float32(0.5)`, `True`, `np.int32(3)`)."""
+    dtype = np.dtype(dtype)
+    if dtype == np.bool_:
+        return "True" if bool(value) else "False"
+    if np.issubdtype(dtype, np.floating):
+        v = float(value)
+        text = ("np.nan" if math.isnan(v) else "np.inf" if v == math.inf
+                else "(-np.inf)" if v == -math.inf else repr(v))
+        return f"np.{dtype.name}({text})"
+    if np.issubdtype(dtype, np.integer):
+        return f"np.{dtype.name}({int(value)})"
+    raise NotImplementedError(f"codegen: constants of dtype {dtype} are not supported")
+
+
+class _Value:
+    """An array value: `atoms`, an object ndarray (the value's shape) of scalar sources (local
+    names or literals), and its dtype."""
+
+    __slots__ = ("atoms", "dtype")
+
+    def __init__(self, atoms: np.ndarray, dtype):
+        self.atoms, self.dtype = atoms, np.dtype(dtype)
+
+
+class _Stmt:
+    """`targets` = `expr` (one line), or an if-chain: `branches` [(test or None, [stmts])]."""
+
+    __slots__ = ("targets", "expr", "uses", "branches")
+
+    def __init__(self, targets, expr=None, uses=(), branches=None):
+        self.targets, self.expr, self.uses, self.branches = tuple(targets), expr, set(uses), branches
+
+
+class _Writer:
+    def __init__(self, prefix: str):
+        self.prefix, self.count = prefix, 0
+
+    def fresh(self) -> str:
+        self.count += 1
+        return f"{self.prefix}{self.count}"
+
+
+def _names_in(expr: str, known) -> set:
+    import re
+
+    return {w for w in re.findall(r"[A-Za-z_][A-Za-z_0-9]*", expr) if w in known}
+
+
+class _Translator:
+    def __init__(self, prefix: str, select_eqns: int):
+        self.w = _Writer(prefix)
+        self.select_eqns = select_eqns
+        self.defined: set[str] = set()
+
+    # -- statements --------------------------------------------------------------------------
+    def emit(self, stmts: list, expr: str, uses_from) -> str:
+        name = self.w.fresh()
+        self.defined.add(name)
+        stmts.append(_Stmt([name], expr, _names_in(expr, self.defined | uses_from)))
+        return name
+
+    def elementwise(self, stmts, fmt: str, operands: list[_Value], dtype, shape) -> _Value:
+        arrays = [np.broadcast_to(o.atoms, shape) for o in operands]
+        out = np.empty(shape, object)
+        for idx in np.ndindex(*shape):
+            out[idx] = self.emit(stmts, fmt.format(*(a[idx] for a in arrays)), self.inputs)
+        return _Value(out, dtype)
+
+    # -- jaxprs ------------------------------------------------------------------------------
+    def jaxpr(self, jaxpr, consts, args: list[_Value], stmts: list) -> list[_Value]:
+        env = {}
+
+        def read(v):
+            if hasattr(v, "val"):  # a Literal
+                return _const(v.val, v.aval.dtype, v.aval.shape)
+            return env[v]
+
+        for v, c in zip(jaxpr.constvars, consts):
+            env[v] = _const(c, v.aval.dtype, v.aval.shape)
+        for v, a in zip(jaxpr.invars, args):
+            env[v] = a
+        for eqn in jaxpr.eqns:
+            outs = self.eqn(eqn, [read(v) for v in eqn.invars], stmts)
+            for v, o in zip(eqn.outvars, outs):
+                env[v] = o
+        return [read(v) for v in jaxpr.outvars]
+
+    def eqn(self, eqn, ins: list[_Value], stmts) -> list[_Value]:
+        name, p = eqn.primitive.name, eqn.params
+        avals = [v.aval for v in eqn.outvars]
+        shape = tuple(avals[0].shape) if avals else ()
+        dtype = avals[0].dtype if avals else None
+        if name in _UNARY:
+            return [self.elementwise(stmts, _UNARY[name], ins, dtype, shape)]
+        if name in _BINARY:
+            return [self.elementwise(stmts, _BINARY[name], ins, dtype, shape)]
+        if name in _LOGICAL:
+            return [self.elementwise(stmts, _LOGICAL[name], ins, dtype, shape)]
+        if name == "not":
+            fmt = "(not {0})" if ins[0].dtype == np.bool_ else "(~{0})"
+            return [self.elementwise(stmts, fmt, ins, dtype, shape)]
+        if name == "div":
+            if np.issubdtype(dtype, np.integer):  # lax rounds toward zero, Python's // floors
+                fmt = f"np.{np.dtype(dtype).name}(np.trunc({{0}} / {{1}}))"
+            else:
+                fmt = "({0} / {1})"
+            return [self.elementwise(stmts, fmt, ins, dtype, shape)]
+        if name == "rem":
+            return [self.elementwise(stmts, "np.fmod({0}, {1})", ins, dtype, shape)]
+        if name == "integer_pow":
+            return [self.integer_pow(stmts, ins[0], p["y"], dtype, shape)]
+        if name == "clamp":  # clamp(lo, x, hi)
+            lo, x, hi = ins
+            m = self.elementwise(stmts, _BINARY["max"], [x, lo], dtype, shape)
+            return [self.elementwise(stmts, _BINARY["min"], [m, hi], dtype, shape)]
+        if name == "select_n":
+            return [self.select(stmts, ins[0], ins[1:], dtype, shape)]
+        if name == "convert_element_type":
+            return [self.convert(stmts, ins[0], np.dtype(p["new_dtype"]), shape)]
+        if name in _IDENTITY:
+            return list(ins)
+        if name in _CALLS:
+            return self.call(p[_CALLS[name]], ins, stmts)
+        if name in _SHAPE:
+            return [self.rearrange(name, p, ins, dtype, shape)]
+        if name == "split":
+            cuts = np.cumsum(p["sizes"])[:-1]
+            return [_Value(np.array(part, object), dtype)
+                    for part in np.split(ins[0].atoms, cuts, axis=p["axis"])]
+        if name in _REDUCE:
+            return [self.reduce(stmts, name, p["axes"], ins[0], dtype)]
+        if name == "cond":
+            return self.cond(stmts, p["branches"], ins[0], ins[1:], avals)
+        raise NotImplementedError(
+            f"codegen: primitive {name!r} is not supported (supported: {', '.join(SUPPORTED)})")
+
+    def call(self, sub, ins, stmts):
+        if hasattr(sub, "jaxpr"):  # a ClosedJaxpr
+            return self.jaxpr(sub.jaxpr, sub.consts, ins, stmts)
+        return self.jaxpr(sub, (), ins, stmts)
+
+    def integer_pow(self, stmts, x: _Value, y: int, dtype, shape) -> _Value:
+        # lax's own lowering (binary powering), so the products round as XLA's do.
+        if y == 0:
+            return _const(1, dtype, shape)
+        recip, y = y < 0, abs(y)
+        acc = None
+        while y > 0:
+            if y & 1:
+                acc = x if acc is None else self.elementwise(stmts, _BINARY["mul"], [acc, x],
+                                                             dtype, shape)
+            y >>= 1
+            if y > 0:
+                x = self.elementwise(stmts, _BINARY["mul"], [x, x], dtype, shape)
+        if recip:
+            acc = self.elementwise(stmts, "({0} / {1})", [_const(1, dtype, shape), acc], dtype,
+                                   shape)
+        return acc
+
+    def select(self, stmts, which: _Value, cases: list[_Value], dtype, shape) -> _Value:
+        if len(cases) == 2:  # which is a bool (or 0/1)
+            return self.elementwise(stmts, "({2} if {0} else {1})", [which, *cases], dtype, shape)
+        fmt = "{%d}" % len(cases)
+        for i in range(len(cases) - 2, -1, -1):
+            fmt = f"({{{i + 1}}} if {{0}} == {i} else {fmt})"
+        return self.elementwise(stmts, fmt, [which, *cases], dtype, shape)
+
+    def convert(self, stmts, x: _Value, new: np.dtype, shape) -> _Value:
+        if new == x.dtype:
+            return _Value(x.atoms, new)
+        fmt = "({0} != 0)" if new == np.bool_ else f"np.{new.name}({{0}})"
+        return self.elementwise(stmts, fmt, [x], new, shape)
+
+    def rearrange(self, name, p, ins, dtype, shape) -> _Value:
+        a = ins[0].atoms
+        if name == "slice":
+            strides = p["strides"] or (1,) * a.ndim
+            out = a[tuple(slice(s, e, st) for s, e, st in
+                          zip(p["start_indices"], p["limit_indices"], strides))]
+        elif name == "stack":
+            out = np.stack([i.atoms for i in ins], axis=p["axis"])
+        elif name == "concatenate":
+            out = np.concatenate([i.atoms for i in ins], axis=p["dimension"])
+        elif name == "transpose":
+            out = np.transpose(a, p["permutation"])
+        elif name == "rev":
+            out = np.flip(a, p["dimensions"])
+        elif name == "broadcast_in_dim":
+            dims = p["broadcast_dimensions"]
+            expanded = a.reshape([a.shape[dims.index(d)] if d in dims else 1
+                                  for d in range(len(shape))])
+            out = np.broadcast_to(expanded, shape)
+        else:  # squeeze, reshape, expand_dims: the same elements in row-major order
+            out = a.reshape(shape)
+        return _Value(np.array(out, object).reshape(shape), dtype)
+
+    def reduce(self, stmts, name, axes, x: _Value, dtype) -> _Value:
+        fmt = {"reduce_sum": "({0} + {1})", "reduce_prod": "({0} * {1})",
+               "reduce_max": _BINARY["max"], "reduce_min": _BINARY["min"],
+               "reduce_and": "({0} & {1})", "reduce_or": "({0} | {1})"}[name]
+        a = np.moveaxis(x.atoms, axes, range(-len(axes), 0))
+        keep = a.shape[:a.ndim - len(axes)]
+        a = a.reshape(keep + (-1,))
+        out = np.empty(keep, object)
+        for idx in np.ndindex(*keep):
+            row = a[idx]
+            if len(row) == 0:
+                init = {"reduce_sum": 0, "reduce_prod": 1, "reduce_and": True,
+                        "reduce_or": False, "reduce_max": -np.inf, "reduce_min": np.inf}[name]
+                out[idx] = literal(init, dtype)
+                continue
+            acc = row[0]
+            for atom in row[1:]:
+                acc = self.emit(stmts, fmt.format(acc, atom), self.inputs)
+            out[idx] = acc
+        return _Value(out, dtype)
+
+    def cond(self, stmts, branches, index: _Value, operands, avals) -> list[_Value]:
+        idx = index.atoms.reshape(())[()]
+        if max(len(b.jaxpr.eqns) for b in branches) <= self.select_eqns:
+            results = [self.jaxpr(b.jaxpr, b.consts, operands, stmts) for b in branches]
+            idx_value = _Value(np.array(idx, object), index.dtype)
+            return [self.select(stmts, idx_value, [r[i] for r in results], a.dtype,
+                                tuple(a.shape)) for i, a in enumerate(avals)]
+        outs = [_Value(np.empty(tuple(a.shape), object), a.dtype) for a in avals]
+        for o in outs:
+            for i in np.ndindex(*o.atoms.shape):
+                o.atoms[i] = self.w.fresh()
+        targets = [t for o in outs for t in o.atoms.ravel()]
+        chain = []
+        for k, b in enumerate(branches):
+            body: list = []
+            res = self.jaxpr(b.jaxpr, b.consts, operands, body)
+            for o, r in zip(outs, res):
+                for i in np.ndindex(*o.atoms.shape):
+                    atom = r.atoms[i]
+                    body.append(_Stmt([o.atoms[i]], atom,
+                                      _names_in(atom, self.defined | self.inputs)))
+            test = (None if k == len(branches) - 1 else
+                    f"{idx} <= 0" if k == 0 else f"{idx} == {k}")  # lax.cond clamps the index
+            chain.append((test, body))
+        self.defined.update(targets)
+        uses = {idx} & (self.defined | self.inputs)
+        for _, body in chain:
+            uses |= _free(body)
+        stmts.append(_Stmt(targets, uses=uses, branches=chain))
+        return outs
+
+
+def _const(value, dtype, shape) -> _Value:
+    arr = np.broadcast_to(np.asarray(value), tuple(shape))
+    atoms = np.empty(tuple(shape), object)
+    for i in np.ndindex(*atoms.shape):
+        atoms[i] = literal(arr[i], dtype)
+    return _Value(atoms, dtype)
+
+
+def _free(stmts) -> set:
+    """Names a block reads (a superset: reads of names the block itself defines included)."""
+    out = set()
+    for s in stmts:
+        out |= s.uses
+    return out
+
+
+def _prune(stmts: list, live: set) -> list:
+    """Dead-code elimination, last statement first; `live` is updated in place."""
+    kept = []
+    for s in reversed(stmts):
+        needed = [t for t in s.targets if t in live]
+        if not needed:
+            continue
+        if s.branches is None:
+            kept.append(s)
+            live.update(s.uses)
+            continue
+        inner_live = set(needed)
+        chain = []
+        for test, body in s.branches:
+            branch_live = set(inner_live)
+            chain.append((test, _prune(body, branch_live)))
+            live.update(branch_live - set(needed))
+        s = _Stmt(needed, uses=s.uses, branches=chain)
+        kept.append(s)
+        for test, _ in chain:
+            if test is not None:
+                live.add(test.split(" ")[0])
+    return kept[::-1]
+
+
+def _render(stmts, indent: str, out: list[str]) -> None:
+    for s in stmts:
+        if s.branches is None:
+            out.append(f"{indent}{s.targets[0]} = {s.expr}")
+            continue
+        for k, (test, body) in enumerate(s.branches):
+            head = "else:" if test is None else f"{'if' if k == 0 else 'elif'} {test}:"
+            out.append(f"{indent}{head}")
+            _render(body, indent + "    ", out)
+            if not body:
+                out.append(f"{indent}    pass")
+
+
+def body(closed, inputs: list[list[str]], indent: str = "", prefix: str = "t",
+         select_eqns: int = SELECT_EQNS) -> tuple[list[str], list[str]]:
+    """The statements of `closed` (a ClosedJaxpr) over scalar names.
+
+    Args:
+      closed: the jaxpr; its inputs and outputs of static shapes.
+      inputs: per jaxpr input, the names of its scalars in row-major order (a () input: one).
+      indent: prefix of every line.
+      prefix: of the temporaries' names (`t1`, `t2`, ...); must not begin any input's name.
+      select_eqns: a `cond` with branches of at most this many equations becomes selects.
+
+    Returns:
+      (lines, outputs): the source lines, and per output scalar (the jaxpr's outputs flattened
+      row-major, in order) its source atom: a temporary, an input's name or a literal.
+    """
+    tr = _Translator(prefix, select_eqns)
+    jaxpr = closed.jaxpr
+    if len(inputs) != len(jaxpr.invars):
+        raise ValueError(f"codegen: {len(inputs)} inputs given, the jaxpr takes "
+                         f"{len(jaxpr.invars)}")
+    args = []
+    for v, names in zip(jaxpr.invars, inputs):
+        shape = tuple(v.aval.shape)
+        if len(names) != int(np.prod(shape, dtype=int)):
+            raise ValueError(f"codegen: input of shape {shape} given {len(names)} names")
+        args.append(_Value(np.array(list(names), object).reshape(shape), v.aval.dtype))
+    tr.inputs = {n for names in inputs for n in names}
+    stmts: list = []
+    outs = tr.jaxpr(jaxpr, closed.consts, args, stmts)
+    atoms = [str(a) for o in outs for a in o.atoms.ravel()]
+    live = {a for a in atoms if a in tr.defined}
+    lines: list[str] = []
+    _render(_prune(stmts, live), indent, lines)
+    return lines, atoms
+
+
+def scalar_source(closed, name: str = "step", select_eqns: int = SELECT_EQNS) -> str:
+    """Source of `def <name>(x0, x1, ...): ... return (y0, y1, ...)`: the arguments are the
+    jaxpr's inputs flattened to scalars (row-major, in order), the result its outputs flattened
+    the same way, as a tuple. Needs `numpy as np` in the namespace it is executed in."""
+    sizes = [int(np.prod(v.aval.shape, dtype=int)) for v in closed.jaxpr.invars]
+    names, inputs = [], []
+    for s in sizes:
+        inputs.append([f"x{len(names) + i}" for i in range(s)])
+        names += inputs[-1]
+    lines, outs = body(closed, inputs, "    ", select_eqns=select_eqns)
+    ret = ", ".join(outs) + ("," if len(outs) == 1 else "")
+    return "\n".join([f"def {name}({', '.join(names)}):", *lines, f"    return ({ret})", ""])
+
+
+def compile_python(closed, name: str = "step"):
+    """`scalar_source` executed: a plain Python function over numpy scalars (tests, debugging)."""
+    namespace = {"np": np}
+    exec(compile(scalar_source(closed, name), f"<codegen {name}>", "exec"), namespace)
+    return namespace[name]
