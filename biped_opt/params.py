@@ -99,10 +99,15 @@ READING_AXES: dict[str, tuple[str, ...]] = {
     "mapping": ("muscle", "front_back"),  # which muscle each paper column drives (data)
     "strings": ("all", "s22"),  # which springs hang on a string (data)
     "cut": ("run", "own"),  # the N the strings are cut for (data)
+    "spring": ("tension", "printed"),  # how Eq. (2) is read: a tension spring, or as printed (data)
 }
+# A reading's name leaves out an axis at its first value when the axis is the last one: the
+# five-part names (".../run") are the tension-spring readings, ".../run/printed" Eq. (2) as
+# printed.
 DEFAULT_READING = "R6"
 READING_FORMAT = (f"{DEFAULT_READING} (the model's own) or one value per axis, "
-                  + "/".join("|".join(v) for v in READING_AXES.values()))
+                  + "/".join("|".join(v) for v in READING_AXES.values())
+                  + f" (the last may be left out: {tuple(READING_AXES.values())[-1][0]})")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,7 +124,8 @@ class Unknown:
 # The identification's box of the continuous unknowns (name without "U.").
 UNKNOWN_SPACE: dict[str, Unknown] = {
     "ground_k": Unknown(2.5e4, 2.5e6, True, "N"),
-    "ground_b": Unknown(0.33, 33.0, True, "s per velocity unit"),
+    # to 100: Eq. (5) with y' in the unit of y (per second) is b = 3.3 / 0.04 m = 82.5 s/m
+    "ground_b": Unknown(0.33, 100.0, True, "s per velocity unit"),
     "ground_length_unit": Unknown(0.01, 1.0, True, "m"),
     "stiction_stiffness": Unknown(1e3, 2e4, True, "N/m"),
     "slide_velocity_unit": Unknown(0.01, 1.0, True, "m/s"),
@@ -129,6 +135,10 @@ UNKNOWN_SPACE: dict[str, Unknown] = {
     "string_ref_hip": Unknown(-10.0, 20.0, False, "deg"),
     "string_ref_knee": Unknown(0.0, 40.0, False, "deg"),
     "string_ref_ankle": Unknown(-15.0, 15.0, False, "deg"),
+    # the robot's Conrad HS-9454 gives about 1.3 N m; the model's default servo is 100, 0.5, 10
+    "servo_kp": Unknown(3.0, 300.0, True, "N m/rad"),
+    "servo_kv": Unknown(0.01, 2.0, True, "N m s/rad"),
+    "servo_torque": Unknown(0.5, 20.0, True, "N m"),
 }
 # The physical ranges of a design's "U.*" keys (the unknowns the simulator reads,
 # `sim.simulator.UNKNOWNS` and its per-spring string keys; a test checks they are the
@@ -154,6 +164,8 @@ UNKNOWN_SPECS: dict[str, Spec] = {
     "U.servo_kp": Spec("N m/rad", "the hip servos' position gain", 0.0, 1e4, open_lo=True),
     "U.servo_kv": Spec("N m s/rad", "their velocity gain", 0.0, 1e3),
     "U.servo_torque": Spec("N m", "their torque limit", 0.0, 1e3, open_lo=True),
+    "U.spring_law": Spec("-", "Eq. (2): 0 a tension spring (acts above N), 1 as printed (acts "
+                         "for x > 0: a spring on no string pushes below N)", 0.0, 1.0),
 }
 for _s, _m in _SPRING_NAMES.items():
     UNKNOWN_SPECS[f"U.string_on{_s}"] = Spec("-", f"1: S{_s} hangs on a string, 0: it spans its "
@@ -164,18 +176,30 @@ UNKNOWN_NAMES = tuple(UNKNOWN_SPECS)
 
 
 def reading_names() -> list[str]:
-    """Every combination of READING_AXES, as 'servo/force/muscle/all/run'."""
-    return ["/".join(c) for c in itertools.product(*READING_AXES.values())]
+    """Every distinct combination of READING_AXES, as 'servo/force/muscle/all/run' (a
+    tension-spring reading) or 'servo/force/muscle/s22/run/printed' (printed only with strings
+    s22: with every spring on a string none can push)."""
+    last = tuple(READING_AXES.values())[-1][0]
+    return ["/".join(c[:-1] if c[-1] == last else c)
+            for c in itertools.product(*READING_AXES.values())
+            if not (c[3] == "all" and c[5] == "printed")]
 
 
 def reading_axes(name: str) -> dict[str, str]:
     """{axis: value} of a reading name (not DEFAULT_READING); ParamError listing the format."""
     parts = name.split("/") if isinstance(name, str) else []
+    if len(parts) == len(READING_AXES) - 1:  # the last axis at its first value
+        parts.append(tuple(READING_AXES.values())[-1][0])
     if len(parts) != len(READING_AXES) or any(v not in READING_AXES[a]
                                               for a, v in zip(READING_AXES, parts)):
         raise ParamError(f"reading {name!r} is not known; a reading is one value per axis, "
-                         + "/".join("|".join(v) for v in READING_AXES.values()))
-    return dict(zip(READING_AXES, parts))
+                         + READING_FORMAT.split("one value per axis, ", 1)[1])
+    axes = dict(zip(READING_AXES, parts))
+    if axes["strings"] == "all" and axes["spring"] == "printed":
+        raise ParamError(f"reading {name!r} is the robot of {'/'.join(parts[:-1])!r}: with every "
+                         "spring on a string none can push, so Eq. (2) as printed changes "
+                         "nothing (printed needs strings s22)")
+    return axes
 
 
 def check_reading(name, what: str = "--reading") -> str:

@@ -14,10 +14,21 @@ from biped_opt.sim import model
 
 def test_readings_are_every_combination_and_bad_names_are_refused():
     names = cal.reading_names()
-    assert len(names) == math.prod(len(v) for v in cal.AXES.values()) == 32
+    # printed only with strings s22 (every spring on a string: none can push, the same robot)
+    assert len(names) == math.prod(len(v) for v in cal.AXES.values()) * 3 // 4 == 48
+    assert len(set(names)) == 48 and not any(n.endswith("/printed") and "/all/" in n for n in names)
     assert cal.parse_reading("prescribed/velocity/front_back/s22/own") == {
         "hip": "prescribed", "stiction": "velocity", "mapping": "front_back", "strings": "s22",
-        "cut": "own"}
+        "cut": "own", "spring": "tension"}
+    # The last axis at its first value is left out of a name: the five-part names are the
+    # tension-spring readings, and each reading has one name.
+    assert "servo/force/muscle/all/run" in names and "servo/force/muscle/s22/run/printed" in names
+    assert "servo/force/muscle/s22/run/tension" not in names
+    assert cal.parse_reading("servo/force/muscle/s22/run/tension") == cal.parse_reading(
+        "servo/force/muscle/s22/run")
+    assert cal.parse_reading("servo/force/muscle/s22/run/printed")["spring"] == "printed"
+    with pytest.raises(params.ParamError, match="printed needs strings s22"):
+        cal.parse_reading("servo/force/muscle/all/run/printed")
     with pytest.raises(params.ParamError, match="servo\\|prescribed"):
         cal.parse_reading("servo/force/muscle/all")
     with pytest.raises(params.ParamError, match="not known"):
@@ -370,7 +381,7 @@ class _Stop(Exception):
 
 
 def test_stages_screen_every_reading_and_continue_the_kept_ones_exactly(tmp_path):
-    """Stage 1 screens both readings in both modes, the drop rule keeps one per mode, stage 2
+    """Stage 1 screens both readings in both modes, the drop rule keeps the best per mode, stage 2
     continues its searches from stage 1's states (generations counted on), and a run
     interrupted at the end of stage 1 or inside stage 2 resumes to the same tables and
     archive bit for bit."""
@@ -381,19 +392,21 @@ def test_stages_screen_every_reading_and_continue_the_kept_ones_exactly(tmp_path
     found = cal.search(cfg)
     sc = found.screen
     assert len(sc) == 4 and list(sc.columns) == cal.SCREEN_COLUMNS
-    for mode, part in sc.groupby("mode"):
-        assert part["kept"].sum() == 1  # distinct scores here: exactly `keep` per mode
-        assert part.loc[part["kept"], "score"].iloc[0] == part["score"].min()
+    for mode, part in sc.groupby("mode"):  # keep=1: the best, and any reading tied with it
+        assert part["kept"].sum() >= 1
+        assert (part.loc[part["kept"], "score"] == part["score"].min()).all()
+        assert (part.loc[~part["kept"], "score"] > part["score"].min()).all()
     kept = set(zip(sc.loc[sc["kept"], "reading"], sc.loc[sc["kept"], "mode"]))
+    n = len(kept)  # searches continued: n readings x 2 seeds
     t = found.table
-    assert set(zip(t["reading"], t["mode"])) == kept and len(t) == 2 * 2 * 2
+    assert set(zip(t["reading"], t["mode"])) == kept and len(t) == n * 2 * 2
     full = t[t["budget"] == "full"]
     assert (full["generations"] == 3).all() and (full["evaluations"] == 12).all()
     arch = found.archive
     one = arch[arch["stage"] == 1]
     assert len(one) == 8 * 4 and (one["generation"] == 1).all()
     two = arch[arch["stage"] == 2]
-    assert set(two["generation"]) == {2, 3} and len(two) == 4 * 2 * 4
+    assert set(two["generation"]) == {2, 3} and len(two) == n * 2 * 2 * 4
     # Stage 2's best is of its own fidelity: the minimum of its own candidates.
     best = two.groupby(["reading", "mode", "seed"])["score"].min()
     for rec in full.itertuples():
@@ -416,7 +429,7 @@ def test_stages_screen_every_reading_and_continue_the_kept_ones_exactly(tmp_path
         assert again.table.equals(found.table) and again.screen.equals(found.screen)
         assert again.archive.equals(found.archive)
     curve = cal.anytime(cfg, Checkpoint(tmp_path / "ck2", cfg.to_dict(), resume=True))
-    assert set(curve["stage"]) == {1, 2} and len(curve) == 8 * 1 + 4 * 2
+    assert set(curve["stage"]) == {1, 2} and len(curve) == 8 * 1 + n * 2 * 2
 
 
 def test_the_drop_rule_keeps_the_keep_best_per_mode_and_ties():

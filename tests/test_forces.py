@@ -47,6 +47,28 @@ def test_springs_never_push_and_follow_eq2():
     np.testing.assert_allclose(T[taut], want[taut], rtol=1e-5, atol=1e-5)
 
 
+def test_printed_springs_follow_eq2_as_printed_and_push_below_n():
+    # Eq. (2) as printed: K (x - N) - D x' (as tension: + D x') whenever x > 0, so a spring
+    # shorter than N pushes; where not `printed` the tension spring's law is unchanged.
+    rng = np.random.default_rng(2)
+    n = 1000
+    L, Ld = rng.uniform(0.05, 0.2, n), rng.uniform(-2, 2, n)
+    K, D, N = rng.uniform(0, 2e4, n), rng.uniform(0, 20, n), rng.uniform(0.05, 0.2, n)
+    s = np.where(np.arange(n) % 3 == 0, 0.0, rng.uniform(0, 0.1, n))
+    printed = (np.arange(n) % 2).astype(float)
+    T = np.asarray(forces.spring_tension(*map(jnp.asarray, (L, Ld, K, D, N, s, printed))))
+    plain = np.asarray(forces.spring_tension(*map(jnp.asarray, (L, Ld, K, D, N, s))))
+    x = L - s
+    want = np.where(x > 0, K * (x - N) + D * Ld, 0.0)
+    on = printed == 1
+    np.testing.assert_allclose(T[on], want[on], rtol=1e-5, atol=1e-3)
+    np.testing.assert_array_equal(T[~on], plain[~on])
+    pushing = on & (x > 0) & (K * (x - N) + D * Ld < -1.0)
+    assert pushing.sum() > 100 and (T[pushing] < 0).all()
+    C = np.asarray(forces.spring_damping(*map(jnp.asarray, (L, Ld, K, D, N, s, printed))))
+    np.testing.assert_allclose(C[on], np.where(x > 0, D, 0.0)[on], rtol=1e-6)
+
+
 def test_stiction_holds_below_mu_stick_and_slides_above():
     gy = jnp.array([10.0, 10.0])
     # A point displaced 1 mm from its anchor at rest: 5000 N/m * 1 mm = 5 N < 0.75 * 10 N: sticks.

@@ -108,12 +108,13 @@ def test_apply_on_a_batch_is_apply_on_each_design():
 
 def test_unknown_specs_are_the_simulators_and_hold_the_identifications_box():
     names = {f"U.{k}" for k in sim.UNKNOWNS}
-    names |= {f"U.{k}{s}" for k in sim.STRING_KEYS for s in model.SPRINGS}
+    names |= {f"U.{k}{s}" for k in sim.STRING_KEYS for s in model.SPRINGS} | {
+        f"U.{sim.SPRING_LAW}"}
     assert set(params.UNKNOWN_NAMES) <= names
     for k, u in params.UNKNOWN_SPACE.items():
         for v in (u.lo, u.hi, sim.unknown_default(model.Geometry(), k)):
             assert params.check_value(f"U.{k}", v) == v
-    assert set(params.UNKNOWN_SPACE) == set(cal.SPACE) and len(params.reading_names()) == 32
+    assert set(params.UNKNOWN_SPACE) == set(cal.SPACE) and len(params.reading_names()) == 48
 
 
 @pytest.mark.parametrize("run, argv, word", [

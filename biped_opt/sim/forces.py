@@ -9,7 +9,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 
-def spring_tension(length, velocity, K, D, N, string):
+def spring_tension(length, velocity, K, D, N, string, printed=None):
     """Eq. (2): tension of a spring in series with an inextensible string.
 
     The spring's own length is x = path length - string. It pulls with K (x - N) + D dx/dt while
@@ -17,16 +17,24 @@ def spring_tension(length, velocity, K, D, N, string):
     taut spring into a pushing one (the tension is clipped at zero). Eq. (2) writes the damping
     as "- D x'" for the force on the segment; as tension it adds.
 
+    `printed` (8,) 1 where a spring follows Eq. (2) as printed instead: K (x - N) + D dx/dt
+    whenever x > 0, so below N it pushes (a negative tension). The simulator sets it only for
+    springs on no string (a string cannot push).
+
     Args:
       length, velocity: (8,) tendon path length (m) and its rate (m/s).
       K, D, N, string: (8,) N/m, N s/m, m, m.
+      printed: None (every spring a tension spring) or (8,) 0/1.
     Returns:
-      (8,) tension in N, >= 0.
+      (8,) tension in N, >= 0 where not `printed`.
     """
     stretch = length - string - N
     taut = stretch > 0
     t = K * stretch + D * velocity
-    return jnp.where(taut, jnp.maximum(t, 0.0), 0.0)
+    tension = jnp.where(taut, jnp.maximum(t, 0.0), 0.0)
+    if printed is None:
+        return tension
+    return jnp.where(printed > 0, jnp.where(length - string > 0, t, 0.0), tension)
 
 
 def ground_normal(depth, depth_rate, k, b, length_unit, velocity_unit):
@@ -118,11 +126,15 @@ def joint_stop_torque(q, qd, lo, hi, k, c):
 # step solves (M + dt C) a = f.
 
 
-def spring_damping(length, velocity, K, D, N, string):
-    """d tension / d length rate of `spring_tension`: D while taut and pulling, else 0."""
+def spring_damping(length, velocity, K, D, N, string, printed=None):
+    """d tension / d length rate of `spring_tension`: D while taut and pulling (or, `printed`,
+    while x > 0), else 0."""
     stretch = length - string - N
     t = K * stretch + D * velocity
-    return jnp.where((stretch > 0) & (t > 0), D, 0.0)
+    c = jnp.where((stretch > 0) & (t > 0), D, 0.0)
+    if printed is None:
+        return c
+    return jnp.where(printed > 0, jnp.where(length - string > 0, D, 0.0), c)
 
 
 def ground_normal_damping(depth, depth_rate, k, b, length_unit, velocity_unit):

@@ -1,15 +1,16 @@
 """A reading of the paper: what Iida, Rummel & Seyfarth (2007) leave open, fixed one way.
 
-A reading is a name (`params.READING_AXES`: "hip/stiction/mapping/strings/cut", e.g.
-"servo/force/front_back/s22/own", or `params.DEFAULT_READING`, the model's own) and the values of
-its continuous unknowns (`params.UNKNOWN_SPACE`, a design's "U.<name>" keys). It has two parts:
+A reading is a name (`params.READING_AXES`: "hip/stiction/mapping/strings/cut[/spring]", e.g.
+"servo/force/front_back/s22/own" or ".../own/printed", or `params.DEFAULT_READING`, the model's
+own) and the values of its continuous unknowns (`params.UNKNOWN_SPACE`, a design's "U.<name>" keys). It has two parts:
 
 - static (`geometry`): how the hips follow Eq. (3)-(4) and how Eq. (5) switches between
   stiction and sliding, fields of `model.Geometry` that fix the compiled rollout;
 - data (`apply`): the design the simulator reads, batched like S and C: which muscle slot each
   of the paper's columns S11..S22 drives (`mapped`), the unknowns as "U.*" keys, and the string
   model of each spring ("U.string_on<s>", "U.string_N<s>": which springs hang on a string and
-  the N it is cut for, the run preset's or the design's own).
+  the N it is cut for, the run preset's or the design's own) and how Eq. (2) is read
+  ("U.spring_law": a tension spring, or as printed).
 
 The default reading is `model.Geometry()` with the design as it is (its per-spring string
 offsets are R6 of docs/calibration.md); every other reading starts from `BASE`, the same
@@ -100,8 +101,9 @@ def apply(design: Mapping, reading: str | Mapping[str, str],
     Returns:
       the design with S mapped to the model's muscle slots (`mapped`), the unknowns, and per
       spring "U.string_on<s>" (1 if it hangs on a string under the reading's strings axis) and
-      "U.string_N<s>" (m: the N it is cut for, the mapped S_run's or the design's own); string
-      keys the design already carries are kept.
+      "U.string_N<s>" (m: the N it is cut for, the mapped S_run's or the design's own), and
+      "U.spring_law" (1 under spring "printed", else 0); such keys the design already carries
+      are kept.
     """
     r = _axes(reading)
     extra = {f"U.{k}": v for k, v in (unknowns or {}).items()}
@@ -116,6 +118,7 @@ def apply(design: Mapping, reading: str | Mapping[str, str],
         p.setdefault(f"U.string_on{s}", _like(ref, on))
         p.setdefault(f"U.string_N{s}",
                      _like(ref, run_n[f"S.N{s}"]) if r["cut"] == "run" else p[f"S.N{s}"])
+    p.setdefault("U.spring_law", _like(ref, 1.0 if r["spring"] == "printed" else 0.0))
     return p
 
 

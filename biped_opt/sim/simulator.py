@@ -220,6 +220,10 @@ SERVO_KEYS = ("servo_kp", "servo_kv", "servo_torque")
 # length of `Geometry.string_reference`'s preset) at the reference pose, 0 = the spring spans its
 # attachment points directly (x = path length, no string).
 STRING_KEYS = ("string_on", "string_N")
+# "U.spring_law": how Eq. (2) is read. 0 (or absent) = every spring a tension spring (it acts
+# while longer than N and never pushes); 1 = as printed (it acts whenever its length x > 0, so a
+# spring on no string pushes below N). A design without the key runs the program it always did.
+SPRING_LAW = "spring_law"
 
 
 def unknown_default(geometry: model.Geometry, name: str) -> float:
@@ -254,8 +258,9 @@ def pose_tension(p: Mapping[str, jax.Array], geometry: model.Geometry, hip=0.0, 
     design's springs and strings (`physical`)."""
     q = physical({"mu_stick": 0.0, "mu_slide": 0.0, **p}, geometry)  # friction plays no part
     length = pose_lengths(geometry, hip, knee, ankle, q["K"].dtype)
+    printed = q.get("printed")
     return forces.spring_tension(length, 0.0, q["K"][:4], q["D"][:4], q["N"][:4],
-                                 q["string"][:4])
+                                 q["string"][:4], None if printed is None else printed[:4])
 
 
 @functools.lru_cache(maxsize=8)
@@ -304,6 +309,10 @@ def physical(p: Mapping[str, jax.Array], geometry: model.Geometry) -> dict[str, 
          "A": jnp.deg2rad(p["C.A"]), "B": geometry.hip_offset_sign * jnp.deg2rad(p["C.B"]),
          "omega": 2 * math.pi * p["C.w"],
          "mu_stick": p["mu_stick"], "mu_slide": p["mu_slide"]}
+    if f"U.{SPRING_LAW}" in p:  # Eq. (2) as printed for the springs on no string (`forces`)
+        off = [1.0 - p.get(f"U.string_on{s}", 1.0 if geometry.string_reference else 0.0)
+               for s in model.SPRINGS]
+        q["printed"] = two(p[f"U.{SPRING_LAW}"] * jnp.stack(off).astype(K.dtype))
     servo = any(f"U.{n}" in p for n in SERVO_KEYS)
     for name in UNKNOWNS:
         if name.startswith("string_ref") or (name in SERVO_KEYS and not servo):
@@ -559,7 +568,7 @@ def _core(cfg: SimConfig, eng, q: dict, state, h):
 
     with jax.named_scope("springs"):  # Eq. (2)
         tension = forces.spring_tension(kin.ten_length, kin.ten_velocity,
-                                        q["K"], q["D"], q["N"], q["string"])
+                                        q["K"], q["D"], q["N"], q["string"], q.get("printed"))
 
     with jax.named_scope("ground"):  # Eq. (5), at the heel and toe of each foot
         pos, vel = kin.contact_pos, kin.contact_vel
@@ -615,7 +624,7 @@ def _core(cfg: SimConfig, eng, q: dict, state, h):
                                                q["ground_velocity_unit"])
             c_t = forces.ground_tangential_damping((gy > 0) & ~sliding, q["stiction_damping"])
             c_s = forces.spring_damping(kin.ten_length, kin.ten_velocity,
-                                        q["K"], q["D"], q["N"], q["string"])
+                                        q["K"], q["D"], q["N"], q["string"], q.get("printed"))
             rows_j = jnp.concatenate([kin.contact_jac[:, 1], kin.contact_jac[:, 0], kin.ten_jac])
             damping = jnp.einsum("cv,c,cw->vw", rows_j, jnp.concatenate([c_n, c_t, c_s]), rows_j)
             kn, an = jnp.array(ix.knee), jnp.array(ix.ankle)
