@@ -212,8 +212,10 @@ def given_flags(p: argparse.ArgumentParser, argv, config_cls) -> dict:
 
 
 def add_engine_arg(p: argparse.ArgumentParser) -> None:
-    """--engine planar|mjx: the simulator's smooth dynamics (default None: the simulator's
-    default, planar; MJX is the oracle)."""
+    """--engine planar|mjx|planar-kernel: the simulator's smooth dynamics (default None: the
+    simulator's default, planar; MJX is the oracle)."""
     p.add_argument("--engine", default=None, choices=ENGINES,
                    help="simulator engine: planar (the default, closed forms compiled from the "
-                        "MuJoCo model) or mjx (MJX's generic pipeline, the reference)")
+                        "MuJoCo model), mjx (MJX's generic pipeline, the reference) or "
+                        "planar-kernel (the planar step as one compiled loop per world on the "
+                        "CPU, Numba; no gradients)")

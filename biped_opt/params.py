@@ -277,7 +277,9 @@ def check_design(p: Mapping[str, float], what: str = "design") -> dict[str, floa
 # Checks of the rollout settings every command and `biped_opt.api` share (light: no JAX here, so
 # a command validates before its heavy imports).
 MAX_DT = 0.005  # s: the largest time step any command accepts
-ENGINES = ("planar", "mjx")  # = simulator.ENGINES (without importing MJX here; a test checks)
+# = simulator.ENGINES (without importing MJX here; a test checks): "planar-kernel" runs the
+# planar step as one compiled loop per world on the CPU (`biped_opt.sim.kernel`).
+ENGINES = ("planar", "mjx", "planar-kernel")
 #: Host bytes one world needs at the least: its design and friction as float64 inputs, before
 #: the rollout's state and outputs. A batch of more worlds than physical memory / WORLD_BYTES
 #: cannot fit, and XLA aborts the process (rather than raising) on allocations that large.

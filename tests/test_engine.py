@@ -148,7 +148,7 @@ def test_float32_gait_classes_match_mjx():
     both = [batches.broadcast(params.preset(p), fr) for p in ("walk", "run")]
     b = {k: np.concatenate([x[k] for x in both]) for k in both[0]}
     out = {e: sim.evaluate_np(sim.SimConfig(duration=2.0, settle=0.5, engine=e), b)
-           for e in sim.ENGINES}
+           for e in sim.STEP_ENGINES}
     same = out["planar"]["gait"] == out["mjx"]["gait"]
     assert same.mean() >= 0.95, list(zip(out["planar"]["gait"], out["mjx"]["gait"]))
     np.testing.assert_allclose(out["planar"]["speed"][same], out["mjx"]["speed"][same],

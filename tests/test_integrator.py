@@ -11,7 +11,7 @@ from biped_opt.sim import model, simulator as sim
 from biped_opt import params
 
 
-@pytest.mark.parametrize("engine", sim.ENGINES)
+@pytest.mark.parametrize("engine", sim.STEP_ENGINES)
 def test_damping_matrix_is_minus_the_force_velocity_jacobian(engine):
     """C from the implicit step equals -d(qfrc_applied + qfrc_actuator)/d qvel by autodiff of the
     Euler step's forces, at a standing pose with both feet sticking in the ground."""

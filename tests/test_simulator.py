@@ -55,7 +55,7 @@ def _c_engine_rollout(cfg, p, n):
     return np.array(out)
 
 
-@pytest.mark.parametrize("engine", sim.ENGINES)
+@pytest.mark.parametrize("engine", sim.STEP_ENGINES)
 def test_mjx_matches_c_engine_with_ground_off(engine):
     with jax.enable_x64(True):
         cfg = sim.SimConfig(duration=0.2, ground=False, engine=engine)

@@ -86,7 +86,8 @@ class _Stmt:
     __slots__ = ("targets", "expr", "uses", "branches")
 
     def __init__(self, targets, expr=None, uses=(), branches=None):
-        self.targets, self.expr, self.uses, self.branches = tuple(targets), expr, set(uses), branches
+        self.targets, self.expr, self.uses = tuple(targets), expr, set(uses)
+        self.branches = branches
 
 
 class _Writer:

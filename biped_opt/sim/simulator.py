@@ -9,10 +9,12 @@ step on the minimal state (qpos, qvel, time, anchor), for analysis code.
 
 Two engines compute the smooth dynamics (`SimConfig.engine`): "planar", the closed forms of
 `planar` (straight-line scalar code that XLA fuses into a few kernels per step), and "mjx", MJX's
-generic stages, kept as the oracle. Both read every constant from the MjModel `model.build_xml`
-makes; the force laws (Eq. 2 springs, Eq. 5 ground with stiction anchors, stops), the hip drive
-(`Geometry.hip_drive`: the PD servo or the prescribed Eq. 3-4 motion), the observation and the
-semi-implicit Euler step are written once, in `_core`.
+generic stages, kept as the oracle; "planar-kernel" is the planar step with `evaluate`'s loop
+run as one host kernel (`kernel`: generated from the same JAX step, on the CPU). Both engines
+read every constant from the MjModel `model.build_xml` makes; the force laws (Eq. 2 springs,
+Eq. 5 ground with stiction anchors, stops), the hip drive (`Geometry.hip_drive`: the PD servo or
+the prescribed Eq. 3-4 motion), the observation and the semi-implicit Euler step are written
+once, in `_core`.
 """
 from __future__ import annotations
 
@@ -33,7 +35,9 @@ from biped_opt import params
 from biped_opt.sim import forces, metrics, model, pipeline, planar
 
 GRAVITY = 9.81
-ENGINES = params.ENGINES  # "planar", "mjx" (named in params, light, for the commands)
+ENGINES = params.ENGINES  # "planar", "mjx", "planar-kernel" (named in params, for the commands)
+STEP_ENGINES = ("planar", "mjx")  # the engines with a step of their own (`_engine`)
+KERNEL = "planar-kernel"  # the planar step as one compiled loop per world (`kernel`)
 JACOBIANS = ("sparse", "dense")  # SimConfig.jacobian
 INTEGRATORS = ("euler", "implicit")  # SimConfig.integrator
 HIP_DRIVES = ("servo", "prescribed")
@@ -48,6 +52,8 @@ class SimConfig:
     # the closed forms of `planar` compiled from the same MjModel, or "mjx", MJX's generic
     # stages (`pipeline`; the oracle: the engines agree to 1e-9 in float64, tests/test_engine.py).
     # The force laws, the hip drive, the metrics and the Euler step are the same code for both.
+    # "planar-kernel": the planar step, but `evaluate` runs its loop as one compiled kernel
+    # per world on the CPU (`kernel`, generated from the planar step; no derivatives).
     engine: str = "planar"
     duration: float = 10.0  # s
     dt: float = 0.00025  # s; converged to < 1 % in the presets' speeds, 0.5 ms is not (docs/calibration.md, C6)
@@ -679,9 +685,12 @@ def _core(cfg: SimConfig, eng, q: dict, state, h):
 
 
 def _engine(cfg: SimConfig) -> str:
+    """The engine whose step `cfg` runs (`STEP_ENGINES`): "planar" for "planar-kernel", whose
+    kernel is generated from the planar step and which runs it wherever it is not the batched
+    evaluator's loop (`step`, `rollout`, `trace`, gradients)."""
     if cfg.engine not in ENGINES:
         raise ValueError(f"SimConfig.engine {cfg.engine!r} not known; available: {ENGINES}")
-    return cfg.engine
+    return "planar" if cfg.engine == KERNEL else cfg.engine
 
 
 def _make_engine(cfg: SimConfig, mx: mjx.Model | None = None, template: mjx.Data | None = None,
@@ -887,6 +896,12 @@ def lowered(cfg: SimConfig, batch: Mapping[str, jax.Array]):
 def evaluate_program(cfg: SimConfig, args) -> dict[str, jax.Array]:
     """`evaluate` of `program(cfg)`: args = (batch, clock or None for cfg's own)."""
     batch, n_settle = args
+    if cfg.engine == KERNEL:  # `_start` and `_finish` in JAX, the loop one host call
+        from biped_opt.sim import kernel
+
+        n, settle = _clock(cfg) if n_settle is None else n_settle
+        q, carry = jax.vmap(functools.partial(_start, cfg))(batch)
+        return jax.vmap(functools.partial(_finish, cfg))(kernel.rollout(cfg, q, carry, n, settle))
     if not _fenced(cfg):
         return jax.vmap(functools.partial(rollout, cfg, clock=n_settle))(batch)
     q, carry = jax.vmap(functools.partial(_start, cfg), out_axes=-1)(batch)
@@ -916,8 +931,12 @@ def evaluate_np(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> dict[str, np
     from biped_opt.sim import exported, sharding
 
     steps_data = clock(cfg)
+    # The kernel is a host callback, which `jax.export` cannot serialise (and tracing it is
+    # milliseconds): it is called directly.
+    call = (exported.call if cfg.engine != KERNEL else
+            lambda name, fn, static, args: fn(static, args))
     out, _ = sharding.map_devices(
-        lambda b: exported.call("evaluate", evaluate_program, program(cfg), (b, steps_data)),
+        lambda b: call("evaluate", evaluate_program, program(cfg), (b, steps_data)),
         batch, jnp.result_type(float))
     out["gait"] = metrics.classify(out, cfg.metric)
     return out

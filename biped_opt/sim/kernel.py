@@ -1,0 +1,261 @@
+"""The planar engine's whole-rollout kernel on the CPU (`SimConfig(engine="planar-kernel")`).
+
+XLA's CPU backend runs the planar step as hundreds of loop fusions per step, each a pass over the
+batch through memory (docs/performance.md). Here every world runs all its steps in one compiled
+loop with its state in local variables: the JAX step itself (`simulator._advance` of one biped,
+packed as `simulator._Advance.packed` packs it) is traced once and written out as scalar Python
+(`codegen`), wrapped in a Numba driver that loops over a range of worlds and, for each, over
+the `n` steps, and writes only the final packed carry; one range per core runs in a thread of
+its own (the driver releases the GIL). There is one definition of the step: the kernel is
+generated from the JAX function that the "planar" engine compiles. (A `prange` driver compiled
+4x slower, and a block of worlds stepped together, for LLVM to vectorise across them, ran
+0.85x as fast: docs/performance.md.)
+
+The generated module is written under the cache directory (`io.cache_dir()/kernels`, named by a
+hash of its source, written atomically) and imported from there, so Numba's own on-disk cache
+(`cache=True`, beside the module) lets a later process skip the compile.
+
+The kernel is a `jax.pure_callback` (`rollout`): `evaluate_program` keeps `_start` and `_finish`
+in JAX and replaces only the step loop. It has no derivatives: `jax.grad`, `jax.jvp` and
+`jax.jacfwd` through it raise one ParamError naming the "planar" engine.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import importlib.util
+import os
+import platform
+import sys
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
+
+from biped_opt import io, params
+from biped_opt.sim import codegen
+
+ENGINE = "planar-kernel"
+_LOCK = threading.Lock()  # one kernel call at a time (host devices call back concurrently)
+# MXCSR's flush-to-zero and denormals-are-zero bits (x86's SSE control register).
+_FTZ_DAZ = 0x8040
+
+
+def _mxcsr_intrinsics():
+    """(flush_denormals, restore_mxcsr) as Numba intrinsics: the first sets MXCSR's
+    flush-to-zero and denormals-are-zero bits and returns the previous register, the second
+    puts it back. Off x86 both do nothing (returning 0)."""
+    import numba
+    from llvmlite import ir
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    x86 = platform.machine().lower() in ("x86_64", "amd64", "i686", "x86")
+
+    def mxcsr_call(builder, name, slot):
+        i8p = ir.IntType(8).as_pointer()
+        fn = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(ir.VoidType(), [i8p]), name)
+        builder.call(fn, [builder.bitcast(slot, i8p)])
+
+    @intrinsic
+    def flush_denormals(typingctx):
+        def codegen(context, builder, signature, args):
+            if not x86:
+                return ir.Constant(ir.IntType(32), 0)
+            slot = cgutils.alloca_once(builder, ir.IntType(32))
+            mxcsr_call(builder, "llvm.x86.sse.stmxcsr", slot)
+            old = builder.load(slot)
+            builder.store(builder.or_(old, ir.Constant(ir.IntType(32), _FTZ_DAZ)), slot)
+            mxcsr_call(builder, "llvm.x86.sse.ldmxcsr", slot)
+            return old
+        return numba.types.uint32(), codegen
+
+    @intrinsic
+    def restore_mxcsr(typingctx, value):
+        def codegen(context, builder, signature, args):
+            if x86:
+                slot = cgutils.alloca_once(builder, ir.IntType(32))
+                builder.store(args[0], slot)
+                mxcsr_call(builder, "llvm.x86.sse.ldmxcsr", slot)
+            return context.get_dummy_value()
+        return numba.types.void(numba.types.uint32), codegen
+
+    return flush_denormals, restore_mxcsr
+
+
+def __getattr__(name):
+    # The intrinsics import Numba, which only the kernel needs: made on first use (by the
+    # generated module's import).
+    if name in ("flush_denormals", "restore_mxcsr"):
+        globals()["flush_denormals"], globals()["restore_mxcsr"] = _mxcsr_intrinsics()
+        return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def step_config(cfg):
+    """The configuration whose step the kernel runs: `cfg` on the JAX planar engine, unfenced
+    (`layout="vmap"`: `planar.fence` is a fusion boundary for XLA, an identity for the values)."""
+    return dataclasses.replace(cfg, engine="planar", layout="vmap")
+
+
+def step_jaxpr(cfg, q, carry):
+    """The closed jaxpr of one biped's packed step, (q (nq,), carry (nc,), k, settle) ->
+    carry (nc,), for the leaves' shapes and dtypes of `q` and `carry` (one world's)."""
+    from biped_opt.sim import simulator as sim
+
+    step_cfg = step_config(cfg)
+    q = jax.tree.map(lambda a: jnp.zeros(jnp.shape(a), jnp.result_type(a)), q)
+    carry = jax.tree.map(lambda a: jnp.zeros(jnp.shape(a), jnp.result_type(a)), carry)
+    qf, unravel_q = ravel_pytree(q)
+    cf, unravel_c = ravel_pytree(carry)
+
+    def packed(qf, cf, k, settle):
+        return ravel_pytree(sim._advance(step_cfg, unravel_q(qf), unravel_c(cf), k, settle))[0]
+
+    return jax.make_jaxpr(packed)(qf, cf, jnp.int32(0), jnp.int32(0))
+
+
+def source(closed) -> str:
+    """The kernel module's source for the packed step `closed` (`step_jaxpr`).
+
+    `rollout(q, c, n, settle, lo, hi)` runs `n` steps of worlds lo..hi-1 from their packed carry
+    c (B, nc), in place, with their parameters q (B, nq); steps from `settle` on count in the
+    metrics. One world at a time, its state in local variables for all `n` steps; denormal
+    results flush to zero for the call's duration (`flush_denormals`), as XLA's CPU backend
+    computes (and gradual underflow is about 2x slower here).
+    """
+    nq, nc = (int(np.prod(v.aval.shape, dtype=int)) for v in closed.jaxpr.invars[:2])
+    qn = [f"q{i}" for i in range(nq)]
+    cn = [f"c{i}" for i in range(nc)]
+    lines, outs = codegen.body(closed, [qn, cn, ["k"], ["settle"]], " " * 12)
+    head = [
+        "# Generated by biped_opt.sim.kernel from the JAX planar step; do not edit.",
+        "import numba",
+        "import numpy as np",
+        "",
+        "from biped_opt.sim.kernel import flush_denormals, restore_mxcsr",
+        "",
+        "",
+        '@numba.njit(cache=True, error_model="numpy", nogil=True)',
+        "def rollout(q, c, n, settle, lo, hi):",
+        "    mxcsr = flush_denormals()",
+        "    for w in range(lo, hi):",
+        *(f"        {name} = q[w, {i}]" for i, name in enumerate(qn)),
+        *(f"        {name} = c[w, {i}]" for i, name in enumerate(cn)),
+        "        for k in range(n):",
+    ]
+    tail = [
+        f"            {', '.join(cn)} = {', '.join(outs)}",
+        *(f"        c[w, {i}] = {name}" for i, name in enumerate(cn)),
+        "    restore_mxcsr(mxcsr)",
+        "    return c",
+        "",
+    ]
+    return "\n".join(head + lines + tail)
+
+
+def load(src: str):
+    """The `rollout` of a kernel module's source: written once under `io.cache_dir()/kernels`
+    (named by its hash) and imported from there, so Numba caches its compile beside it."""
+    digest = hashlib.sha256(src.encode()).hexdigest()[:20]
+    name = f"biped_opt_kernel_{digest}"
+    if name in sys.modules:
+        return sys.modules[name].rollout
+    path = os.path.join(io.cache_dir(), "kernels", f"{name}.py")
+    if not os.path.exists(path):
+        io.atomic_write_text(path, src)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    sys.modules[name] = module
+    return module.rollout
+
+
+@functools.lru_cache(maxsize=16)
+def _compiled(cfg, structure):
+    """The kernel for one world's (q, carry) structure: ((shape, dtype) of each leaf, treedefs)."""
+    (q_leaves, q_def), (c_leaves, c_def) = structure
+    q = q_def.unflatten([np.zeros(s, d) for s, d in q_leaves])
+    carry = c_def.unflatten([np.zeros(s, d) for s, d in c_leaves])
+    return load(source(step_jaxpr(cfg, q, carry)))
+
+
+def _structure(tree):
+    leaves, treedef = jax.tree.flatten(tree)
+    return tuple((tuple(np.shape(a)), np.dtype(jnp.result_type(a))) for a in leaves), treedef
+
+
+def threads() -> int:
+    """Threads a kernel call runs on: one per core this process may use."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+@functools.lru_cache(maxsize=1)
+def _pool() -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(threads(), thread_name_prefix="biped_opt_kernel")
+
+
+def _host_call(fn, dtype, q, c, n, settle):
+    """fn over every world of (q, c), in `threads()` contiguous ranges at once (the kernel
+    releases the GIL). q and c come as the uint32 words of `dtype` arrays (see `_callback`)."""
+    q = np.ascontiguousarray(np.asarray(q)).view(dtype)
+    c = np.array(np.asarray(c), order="C").view(dtype)  # a copy: written in place
+    cuts = np.linspace(0, len(c), min(threads(), len(c)) + 1).astype(int)
+    with _LOCK:
+        list(_pool().map(lambda i: fn(q, c, int(n), int(settle), cuts[i], cuts[i + 1]),
+                         range(len(cuts) - 1)))
+    return c.view(np.uint32)  # see `_callback`
+
+
+def rollout(cfg, q, carry, n, settle):
+    """`n` steps of every world of a batch, from `carry` (every leaf (B, ...)), on the kernel.
+
+    Args:
+      cfg: the simulator configuration (its step: `step_config`).
+      q: `simulator.physical` of each world, every leaf (B, ...).
+      carry: the rollout's carry (`simulator._start`), every leaf (B, ...).
+      n, settle: steps to run and the first step the metrics count (ints or int32 scalars).
+
+    Returns:
+      the carry after `n` steps, as `carry`.
+    """
+    one = lambda tree: jax.tree.map(lambda a: a[0], tree)
+    fn = _compiled(cfg, (_structure(one(q)), _structure(one(carry))))
+    unravel_c = ravel_pytree(one(carry))[1]
+    qf = jax.vmap(lambda t: ravel_pytree(t)[0])(q)
+    cf = jax.vmap(lambda t: ravel_pytree(t)[0])(carry)
+    out = _callback(functools.partial(_host_call, fn, np.dtype(cf.dtype)), qf, cf,
+                    jnp.asarray(n, jnp.int32),
+                    jnp.asarray(settle, jnp.int32))
+    return jax.vmap(unravel_c)(out)
+
+
+def _words(a):
+    """a (B, n) float as its bytes, (B, n * itemsize / 4) uint32."""
+    w = jax.lax.bitcast_convert_type(a, jnp.uint32)
+    return w.reshape(a.shape[0], -1)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _callback(host, qf, cf, n, settle):
+    # The floats cross as their bytes in uint32 words: the callback runs in a thread where a
+    # caller's `jax.enable_x64` context does not hold, and there JAX would convert a float64
+    # argument, or check a float64 result, as float32.
+    out = jax.pure_callback(host, jax.ShapeDtypeStruct(_words(cf).shape, jnp.uint32),
+                            _words(qf), _words(cf), n, settle, vmap_method="sequential")
+    words = cf.dtype.itemsize // 4
+    if words > 1:
+        out = out.reshape(cf.shape[0], cf.shape[1], words)
+    return jax.lax.bitcast_convert_type(out, cf.dtype)
+
+
+@_callback.defjvp
+def _no_derivatives(host, primals, tangents):
+    raise params.ParamError(
+        f"engine {ENGINE!r} has no derivatives (jax.grad, jax.jacfwd): use engine 'planar' for "
+        "gradient searches and Floquet analysis")
