@@ -74,8 +74,8 @@ def engine_name(engine: str, pipeline: str = "lean", unroll: int = 1,
                 variant: str | None = None) -> str:
     extra = (f"{f', unroll {unroll}' if unroll > 1 else ''}"
              f"{f', {VARIANTS[variant][1]}' if variant else ''}")
-    if engine == "planar":
-        return f"planar{f' ({extra[2:]})' if extra else ''}"
+    if engine in ("planar", "planar-kernel"):
+        return f"{engine}{f' ({extra[2:]})' if extra else ''}"
     return f"mjx ({pipeline} pipeline{extra})"
 
 
@@ -214,7 +214,7 @@ def one_device_rate(batch: int, seconds: float, engine: str = "mjx") -> dict:
                        cwd=pathlib.Path(__file__).resolve().parents[1], check=True)
     row = json.loads(r.stdout.strip().splitlines()[-1])
     row["engine"] = ("mjx (lean pipeline, one host device)" if engine == "mjx"
-                     else "planar (one host device)")
+                     else f"{engine} (one host device)")
     return row
 
 
@@ -225,8 +225,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=None,
                     help="simulated seconds per rollout (default 1 on CPU, 2 on GPU)")
     ap.add_argument("--c-batch", type=int, default=None, help="batch of the C-engine run")
-    ap.add_argument("--engines", nargs="*", default=["planar", "mjx"], choices=("planar", "mjx"),
-                    help="simulator engines timed side by side at every batch (default both)")
+    ap.add_argument("--engines", nargs="*", default=["planar", "mjx"],
+                    choices=("planar", "mjx", "planar-kernel"),
+                    help="simulator engines timed side by side at every batch (default planar "
+                         "and mjx; planar-kernel: the planar step as one Numba kernel per world, "
+                         "its first call includes the Numba compile or its cache load)")
     ap.add_argument("--rounds", type=int, default=1,
                     help="alternate the engines' timed calls this many times (default 1)")
     ap.add_argument("--unroll", type=int, nargs="*", default=[],
@@ -267,6 +270,9 @@ def main(argv=None) -> int:
             if "planar" in by and "mjx (lean pipeline)" in by:
                 print(f"planar / mjx at batch {b}: {by['planar'] / by['mjx (lean pipeline)']:.2f}x",
                       file=sys.stderr, flush=True)
+            if "planar" in by and "planar-kernel" in by:
+                print(f"planar-kernel / planar at batch {b}: "
+                      f"{by['planar-kernel'] / by['planar']:.2f}x", file=sys.stderr, flush=True)
     full = c = None
     if not a.no_baselines:
         # The previous version of the step (MJX's full fwd_position/fwd_velocity), same run.
@@ -311,7 +317,7 @@ def main(argv=None) -> int:
         print(f"C engine batch {cb}: {c['steps_per_s'] / 1e6:.3f} M steps/s", file=sys.stderr)
     load_after = machine_load()
     main_rows = [x for x in rows if x["engine"] in ("mjx (lean pipeline)", "planar")]
-    best = max(main_rows, key=lambda x: x["steps_per_s"])
+    best = max(main_rows or rows, key=lambda x: x["steps_per_s"])
     best_mjx = max((x for x in rows if x["engine"] == "mjx (lean pipeline)"),
                    key=lambda x: x["steps_per_s"], default=best)
     best_planar = max((x for x in rows if x["engine"] == "planar"),
@@ -361,6 +367,11 @@ def main(argv=None) -> int:
                              f"second, this / default: {x['rollouts_gain']:.2f}x.")
         for b, r in pairs:
             lines.append(f"Planar / MJX engine at batch {b} (same run, alternating): {r:.2f}x.")
+        for b in batches:
+            by = {x["engine"]: x["steps_per_s"] for x in rows if x["batch"] == b}
+            if "planar" in by and "planar-kernel" in by:
+                lines.append(f"planar-kernel / planar at batch {b} (same run): "
+                             f"{by['planar-kernel'] / by['planar']:.2f}x.")
         if c:
             lines.append(f"Best MJX / C engine (same run): {ratio:.2f}x.")
             if best_planar:

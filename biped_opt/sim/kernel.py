@@ -171,8 +171,8 @@ def load(src: str):
         io.atomic_write_text(path, src)
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # Numba's cache imports the module by name when it loads
     spec.loader.exec_module(module)
-    sys.modules[name] = module
     return module.rollout
 
 
