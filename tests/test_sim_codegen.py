@@ -76,3 +76,28 @@ def test_unsupported_primitive_is_named():
     closed = jax.make_jaxpr(lambda a, b: jnp.dot(a, b))(jnp.ones(3), jnp.ones(3))
     with pytest.raises(NotImplementedError, match="primitive 'dot_general' is not supported"):
         codegen.scalar_source(closed)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("name", ["sin", "cos"])
+def test_inline_sin_and_cos_are_within_an_ulp_of_numpy(dtype, name):
+    """The kernel's straight-line sin and cos (`inline_trig`), over +-700 rad (a 10 s rollout's
+    hip phase stays below 130 rad): within 1 ulp of numpy's (float32) or 2e-16 (float64), and
+    NaN for NaN and inf."""
+    with jax.enable_x64(True):
+        closed = jax.make_jaxpr(getattr(jnp, name))(dtype(0.3))
+    lines, outs = codegen.body(closed, [["x"]], "    ", inline_trig=True)
+    assert not any(f"np.{name}(" in line for line in lines)
+    namespace = {"np": np}
+    exec("def f(x):\n" + "\n".join(lines) + f"\n    return {outs[0]}\n", namespace)
+    x = np.concatenate([np.linspace(-700, 700, 4001), np.linspace(-4, 4, 801),
+                        [0.0, -0.0, 1e-30, np.pi / 4, np.pi / 2, np.pi]]).astype(dtype)
+    got = np.array([namespace["f"](v) for v in x])
+    want = getattr(np, name)(x)
+    assert got.dtype == dtype
+    if dtype == np.float32:
+        assert np.all(np.abs(got - want) <= np.spacing(np.abs(want)))
+    else:
+        np.testing.assert_allclose(got, want, rtol=0, atol=2e-16)
+    with np.errstate(invalid="ignore"):
+        assert np.isnan(namespace["f"](dtype(np.nan))) and np.isnan(namespace["f"](dtype(np.inf)))

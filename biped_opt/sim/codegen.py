@@ -106,9 +106,10 @@ def _names_in(expr: str, known) -> set:
 
 
 class _Translator:
-    def __init__(self, prefix: str, select_eqns: int):
+    def __init__(self, prefix: str, select_eqns: int, inline_trig: bool = False):
         self.w = _Writer(prefix)
         self.select_eqns = select_eqns
+        self.inline_trig = inline_trig
         self.defined: set[str] = set()
 
     # -- statements --------------------------------------------------------------------------
@@ -149,6 +150,8 @@ class _Translator:
         avals = [v.aval for v in eqn.outvars]
         shape = tuple(avals[0].shape) if avals else ()
         dtype = avals[0].dtype if avals else None
+        if name in ("sin", "cos") and self.inline_trig:
+            return [self.sincos(stmts, name, ins[0], dtype, shape)]
         if name in _UNARY:
             return [self.elementwise(stmts, _UNARY[name], ins, dtype, shape)]
         if name in _BINARY:
@@ -197,6 +200,49 @@ class _Translator:
         if hasattr(sub, "jaxpr"):  # a ClosedJaxpr
             return self.jaxpr(sub.jaxpr, sub.consts, ins, stmts)
         return self.jaxpr(sub, (), ins, stmts)
+
+    def sincos(self, stmts, name, x: _Value, dtype, shape) -> _Value:
+        """sin or cos as straight-line arithmetic (`_SINCOS`), per element."""
+        out = np.empty(shape, object)
+        xs = np.broadcast_to(x.atoms, shape)
+        for idx in np.ndindex(*shape):
+            out[idx] = self.polynomial_sincos(stmts, name, xs[idx], np.dtype(dtype))
+        return _Value(out, dtype)
+
+    def polynomial_sincos(self, stmts, name, x: str, dtype: np.dtype) -> str:
+        if dtype not in _SINCOS:
+            raise NotImplementedError(f"codegen: inline {name} of dtype {dtype} is not supported")
+        c = _SINCOS[dtype]
+        f = lambda v: literal(v, dtype)
+        i = lambda v: literal(v, np.int32)
+        e = lambda expr: self.emit(stmts, expr, self.inputs)
+        # Cephes' reduction: j = the octant of |x| rounded up to even, z = |x| - j pi/4 in three
+        # parts (Cody-Waite), then the sine or cosine polynomial on z by the octant, all selects.
+        ax = e(f"np.abs({x})")
+        y = e(f"np.floor({ax} * {f(4 / np.pi)})")
+        j = e(f"np.int32({y} - np.floor({y} * {f(0.125)}) * {f(8.0)})")  # octant mod 8
+        odd = e(f"({j} & {i(1)})")
+        j = e(f"({j} + {odd})")
+        y = e(f"({y} + np.{dtype.name}({odd}))")
+        j = e(f"({j} & {i(7)})")
+        z = e(f"((({ax} - {y} * {f(c['dp'][0])}) - {y} * {f(c['dp'][1])}) - {y} * {f(c['dp'][2])})")
+        zz = e(f"({z} * {z})")
+        ps = c["sin"][0]
+        for k in c["sin"][1:]:
+            ps = e(f"({f(ps) if isinstance(ps, float) else ps} * {zz} + {f(k)})")
+        sin_poly = e(f"({z} + {z} * {zz} * {ps})")
+        pc = c["cos"][0]
+        for k in c["cos"][1:]:
+            pc = e(f"({f(pc) if isinstance(pc, float) else pc} * {zz} + {f(k)})")
+        cos_poly = e(f"(({f(1.0)} - {zz} * {f(0.5)}) + {zz} * {zz} * {pc})")
+        if name == "sin":  # sin(-x) = -sin(x); octants 4-7 flip the sign
+            use_cos = e(f"(({j} & {i(3)}) == {i(1)}) | (({j} & {i(3)}) == {i(2)})")
+            neg = e(f"({j} > {i(3)}) ^ ({x} < {f(0.0)})")
+        else:  # cos(-x) = cos(x); octants 2-5 are negative
+            use_cos = e(f"(({j} & {i(3)}) == {i(0)}) | (({j} & {i(3)}) == {i(3)})")
+            neg = e(f"(({j} + {i(2)}) & {i(7)}) > {i(3)}")
+        v = e(f"({cos_poly} if {use_cos} else {sin_poly})")
+        return e(f"((-{v}) if {neg} else {v})")
 
     def integer_pow(self, stmts, x: _Value, y: int, dtype, shape) -> _Value:
         # lax's own lowering (binary powering), so the products round as XLA's do.
@@ -306,6 +352,26 @@ class _Translator:
         return outs
 
 
+# Cephes' sinf/cosf (float32) and sin/cos (float64): pi/4 in three parts for the reduction, the
+# sine and cosine polynomials in z^2 (highest power first), about 1 ulp for |x| below 8192
+# (float32) or 1e9 (float64); NaN and inf give NaN.
+_SINCOS = {
+    np.dtype(np.float32): {
+        "dp": (0.78515625, 2.4187564849853515625e-4, 3.77489497744594108e-8),
+        "sin": (-1.9515295891e-4, 8.3321608736e-3, -1.6666654611e-1),
+        "cos": (2.443315711809948e-5, -1.388731625493765e-3, 4.166664568298827e-2)},
+    np.dtype(np.float64): {
+        "dp": (7.85398125648498535156e-1, 3.77489470793079817668e-8,
+               2.69515142907905952645e-15),
+        "sin": (1.58962301576546568060e-10, -2.50507477628578072866e-8,
+                2.75573136213857245213e-6, -1.98412698295895385996e-4,
+                8.33333333332211858878e-3, -1.66666666666666307295e-1),
+        "cos": (-1.13585365213876817300e-11, 2.08757008419747316778e-9,
+                -2.75573141792967388112e-7, 2.48015872888517045348e-5,
+                -1.38888888888730564116e-3, 4.16666666666665929218e-2)},
+}
+
+
 def _const(value, dtype, shape) -> _Value:
     arr = np.broadcast_to(np.asarray(value), tuple(shape))
     atoms = np.empty(tuple(shape), object)
@@ -361,7 +427,8 @@ def _render(stmts, indent: str, out: list[str]) -> None:
 
 
 def body(closed, inputs: list[list[str]], indent: str = "", prefix: str = "t",
-         select_eqns: int = SELECT_EQNS) -> tuple[list[str], list[str]]:
+         select_eqns: int = SELECT_EQNS,
+         inline_trig: bool = False) -> tuple[list[str], list[str]]:
     """The statements of `closed` (a ClosedJaxpr) over scalar names.
 
     Args:
@@ -370,12 +437,14 @@ def body(closed, inputs: list[list[str]], indent: str = "", prefix: str = "t",
       indent: prefix of every line.
       prefix: of the temporaries' names (`t1`, `t2`, ...); must not begin any input's name.
       select_eqns: a `cond` with branches of at most this many equations becomes selects.
+      inline_trig: sin and cos as straight-line polynomials (`_SINCOS`) instead of calls, so a
+        loop over worlds around the code has no call in it (LLVM can vectorise it).
 
     Returns:
       (lines, outputs): the source lines, and per output scalar (the jaxpr's outputs flattened
       row-major, in order) its source atom: a temporary, an input's name or a literal.
     """
-    tr = _Translator(prefix, select_eqns)
+    tr = _Translator(prefix, select_eqns, inline_trig)
     jaxpr = closed.jaxpr
     if len(inputs) != len(jaxpr.invars):
         raise ValueError(f"codegen: {len(inputs)} inputs given, the jaxpr takes "
