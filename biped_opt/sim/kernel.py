@@ -207,8 +207,9 @@ def _compiled(cfg, structure):
 
 
 def _structure(tree):
+    """((shape, dtype) of each leaf, treedef) of arrays, tracers or `jax.ShapeDtypeStruct`s."""
     leaves, treedef = jax.tree.flatten(tree)
-    return tuple((tuple(np.shape(a)), np.dtype(jnp.result_type(a))) for a in leaves), treedef
+    return tuple((tuple(a.shape), np.dtype(a.dtype)) for a in leaves), treedef
 
 
 def threads() -> int:
@@ -257,9 +258,61 @@ def rollout(cfg, q, carry, n, settle):
 
 
 def _words(a):
-    """a (B, n) float as its bytes, (B, n * itemsize / 4) uint32."""
+    """a (B, n) float as its bytes, (B, n * itemsize / 4) uint32 (numpy in, numpy out)."""
+    if isinstance(a, np.ndarray):
+        return np.ascontiguousarray(a).view(np.uint32)
     w = jax.lax.bitcast_convert_type(a, jnp.uint32)
     return w.reshape(a.shape[0], -1)
+
+
+def evaluate_host(cfg, batch, clock) -> dict:
+    """`simulator.evaluate_program` of the kernel from the host, without a callback: `_start`
+    and `_finish` are jitted programs of their own (JAX's persistent compilation cache keeps
+    them; it keeps no program with a host callback, whose compile, about 5 s, a command would
+    otherwise pay in every process) and the kernel is called directly in between.
+
+    Args:
+      cfg: the program's configuration (`simulator.program`).
+      batch: every leaf (B, ...), on one device.
+      clock: (n_steps, settle_steps), or None for cfg's own.
+
+    Returns:
+      dict of (B,) metric arrays.
+    """
+    from biped_opt.sim import simulator as sim
+
+    n, settle = sim._clock(cfg) if clock is None else clock
+    q, carry = _one_world(cfg, batch)
+    fn = _compiled(cfg, (_structure(q), _structure(carry)))
+    qf, cf = (np.asarray(a) for a in _start_packed(cfg, batch))
+    out = _host_call(fn, cf.dtype, _words(qf), _words(cf), n, settle).view(cf.dtype)
+    return _finish_packed(cfg, batch, jnp.asarray(out))
+
+
+def _one_world(cfg, batch):
+    """(q, carry) of one world of `batch`, as shapes (`jax.eval_shape`)."""
+    from biped_opt.sim import simulator as sim
+
+    return jax.eval_shape(lambda b: sim._start(cfg, b), {k: v[0] for k, v in batch.items()})
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _start_packed(cfg, batch):
+    """q and the carry of every world, packed: (B, nq), (B, nc)."""
+    from biped_opt.sim import simulator as sim
+
+    q, carry = jax.vmap(functools.partial(sim._start, cfg))(batch)
+    pack = jax.vmap(lambda t: ravel_pytree(t)[0])
+    return pack(q), pack(carry)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _finish_packed(cfg, batch, cf):
+    from biped_opt.sim import simulator as sim
+
+    _, carry = _one_world(cfg, batch)
+    zeros = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), carry)
+    return jax.vmap(functools.partial(sim._finish, cfg))(jax.vmap(ravel_pytree(zeros)[1])(cf))
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))

@@ -931,13 +931,13 @@ def evaluate_np(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> dict[str, np
     from biped_opt.sim import exported, sharding
 
     steps_data = clock(cfg)
-    # The kernel is a host callback, which `jax.export` cannot serialise (and tracing it is
-    # milliseconds): it is called directly.
-    call = (exported.call if cfg.engine != KERNEL else
-            lambda name, fn, static, args: fn(static, args))
-    out, _ = sharding.map_devices(
-        lambda b: call("evaluate", evaluate_program, program(cfg), (b, steps_data)),
-        batch, jnp.result_type(float))
+    if cfg.engine == KERNEL:  # from the host: no callback, `_start` and `_finish` cached
+        from biped_opt.sim import kernel
+
+        run = lambda b: kernel.evaluate_host(program(cfg), b, steps_data)
+    else:
+        run = lambda b: exported.call("evaluate", evaluate_program, program(cfg), (b, steps_data))
+    out, _ = sharding.map_devices(run, batch, jnp.result_type(float))
     out["gait"] = metrics.classify(out, cfg.metric)
     return out
 
