@@ -72,9 +72,18 @@ def test_dead_code_is_left_out_and_unused_inputs_pass():
     assert "sin" not in src and src.count(" = ") == 1
 
 
+def test_dot_general_sums_products_as_einsum():
+    with jax.enable_x64(True):
+        f = lambda a, b, c: (a @ b, jnp.einsum("cv,c,cw->vw", b.T, c, b.T), jnp.dot(c, c))
+        args = (jnp.arange(6.0).reshape(2, 3) - 2.5, jnp.linspace(-1, 2, 12).reshape(3, 4),
+                jnp.array([0.5, -1.5, 2.0, 3.0]))
+        want, got = _run(f, *args)
+    np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-15)
+
+
 def test_unsupported_primitive_is_named():
-    closed = jax.make_jaxpr(lambda a, b: jnp.dot(a, b))(jnp.ones(3), jnp.ones(3))
-    with pytest.raises(NotImplementedError, match="primitive 'dot_general' is not supported"):
+    closed = jax.make_jaxpr(jnp.sort)(jnp.ones(3))
+    with pytest.raises(NotImplementedError, match="primitive 'sort' is not supported"):
         codegen.scalar_source(closed)
 
 

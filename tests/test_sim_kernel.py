@@ -91,6 +91,8 @@ def test_derivatives_through_the_kernel_are_refused():
     assert sim._engine(cfg) == "planar"
 
 
-def test_unknown_engine_lists_the_kernel():
+def test_unknown_engine_lists_the_kernel_and_its_integrator_is_checked():
     with pytest.raises(params.ParamError, match="planar-kernel"):
         sim.SimConfig(engine="planar-kernal")
+    with pytest.raises(params.ParamError, match="runs integrator 'euler' only, not 'implicit'"):
+        sim.SimConfig(engine=sim.KERNEL, integrator="implicit")

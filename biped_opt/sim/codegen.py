@@ -47,7 +47,7 @@ _CALLS = {"jit": "jaxpr", "pjit": "jaxpr", "closed_call": "call_jaxpr", "core_ca
 _SHAPE = ("slice", "squeeze", "stack", "broadcast_in_dim", "reshape", "concatenate",
           "transpose", "expand_dims", "rev")
 _REDUCE = ("reduce_sum", "reduce_max", "reduce_min", "reduce_prod", "reduce_and", "reduce_or")
-_OTHER = ("split", "div", "rem", "integer_pow", "select_n", "convert_element_type", "not", "clamp",
+_OTHER = ("dot_general", "split", "div", "rem", "integer_pow", "select_n", "convert_element_type", "not", "clamp",
           "cond")
 SUPPORTED = tuple(sorted({*_UNARY, *_BINARY, *_LOGICAL, *_IDENTITY, *_CALLS, *_SHAPE, *_REDUCE,
                           *_OTHER}))
@@ -185,6 +185,8 @@ class _Translator:
             return self.call(p[_CALLS[name]], ins, stmts)
         if name in _SHAPE:
             return [self.rearrange(name, p, ins, dtype, shape)]
+        if name == "dot_general":
+            return [self.dot_general(stmts, p["dimension_numbers"], ins, dtype, shape)]
         if name == "split":
             cuts = np.cumsum(p["sizes"])[:-1]
             return [_Value(np.array(part, object), dtype)
@@ -243,6 +245,28 @@ class _Translator:
             neg = e(f"(({j} + {i(2)}) & {i(7)}) > {i(3)}")
         v = e(f"({cos_poly} if {use_cos} else {sin_poly})")
         return e(f"((-{v}) if {neg} else {v})")
+
+    def dot_general(self, stmts, dims, ins, dtype, shape) -> _Value:
+        """Batch, then lhs free, then rhs free dimensions (lax's order); each element a sum of
+        products over the contracting dimensions, left to right."""
+        (lc, rc), (lb, rb) = dims
+        a, b = (np.asarray(v.atoms, object) for v in ins)
+        lf = [d for d in range(a.ndim) if d not in lc and d not in lb]
+        rf = [d for d in range(b.ndim) if d not in rc and d not in rb]
+        size = lambda arr, ds: int(np.prod([arr.shape[d] for d in ds], dtype=int))
+        nb, k = size(a, lb), size(a, lc)
+        A = np.transpose(a, [*lb, *lf, *lc]).reshape(nb, size(a, lf), k)
+        B = np.transpose(b, [*rb, *rf, *rc]).reshape(nb, size(b, rf), k)
+        out = np.empty((nb, A.shape[1], B.shape[1]), object)
+        for idx in np.ndindex(*out.shape):
+            n, i, j = idx
+            terms = [self.emit(stmts, f"({A[n, i, t]} * {B[n, j, t]})", self.inputs)
+                     for t in range(k)]
+            acc = terms[0] if terms else literal(0, dtype)
+            for t in terms[1:]:
+                acc = self.emit(stmts, f"({acc} + {t})", self.inputs)
+            out[idx] = acc
+        return _Value(out.reshape(shape), dtype)
 
     def integer_pow(self, stmts, x: _Value, y: int, dtype, shape) -> _Value:
         # lax's own lowering (binary powering), so the products round as XLA's do.

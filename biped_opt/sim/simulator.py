@@ -110,6 +110,9 @@ class SimConfig:
                 f"SimConfig duration={self.duration:g} s must be longer than settle="
                 f"{self.settle:g} s, which the metrics exclude")
         params.check_engine(self.engine, "SimConfig engine")
+        if self.engine == KERNEL and self.integrator != "euler":
+            raise params.ParamError(f"SimConfig engine={KERNEL!r} runs integrator 'euler' only, "
+                                    f"not {self.integrator!r}")
         for name, allowed in (("pipeline", tuple(pipeline.STAGES)), ("jacobian", JACOBIANS),
                               ("integrator", INTEGRATORS), ("layout", LAYOUTS)):
             params.check_choice(getattr(self, name), allowed, f"SimConfig {name}")
