@@ -107,19 +107,22 @@ def step_config(cfg):
 
 def step_jaxpr(cfg, q, carry):
     """The closed jaxpr of one biped's packed step, (q (nq,), carry (nc,), k, settle) ->
-    carry (nc,), for the leaves' shapes and dtypes of `q` and `carry` (one world's)."""
+    carry (nc,), for the leaves' shapes and dtypes of `q` and `carry` (one world's: arrays or
+    `jax.ShapeDtypeStruct`s; traced abstractly, so nothing is compiled)."""
     from biped_opt.sim import simulator as sim
 
     step_cfg = step_config(cfg)
-    q = jax.tree.map(lambda a: jnp.zeros(jnp.shape(a), jnp.result_type(a)), q)
-    carry = jax.tree.map(lambda a: jnp.zeros(jnp.shape(a), jnp.result_type(a)), carry)
-    qf, unravel_q = ravel_pytree(q)
-    cf, unravel_c = ravel_pytree(carry)
+    spec = lambda tree: jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype), tree)
+    zeros = lambda tree: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), tree)
+    flat = lambda tree: jax.eval_shape(lambda t: ravel_pytree(t)[0], spec(tree))
 
     def packed(qf, cf, k, settle):
+        unravel_q = ravel_pytree(zeros(q))[1]  # (the zeros are dead code, left out by codegen)
+        unravel_c = ravel_pytree(zeros(carry))[1]
         return ravel_pytree(sim._advance(step_cfg, unravel_q(qf), unravel_c(cf), k, settle))[0]
 
-    return jax.make_jaxpr(packed)(qf, cf, jnp.int32(0), jnp.int32(0))
+    scalar = jax.ShapeDtypeStruct((), jnp.int32)
+    return jax.make_jaxpr(packed)(flat(q), flat(carry), scalar, scalar)
 
 
 def source(closed) -> str:
@@ -201,8 +204,8 @@ def load(src: str):
 def _compiled(cfg, structure):
     """The kernel for one world's (q, carry) structure: ((shape, dtype) of each leaf, treedefs)."""
     (q_leaves, q_def), (c_leaves, c_def) = structure
-    q = q_def.unflatten([np.zeros(s, d) for s, d in q_leaves])
-    carry = c_def.unflatten([np.zeros(s, d) for s, d in c_leaves])
+    q = q_def.unflatten([jax.ShapeDtypeStruct(s, d) for s, d in q_leaves])
+    carry = c_def.unflatten([jax.ShapeDtypeStruct(s, d) for s, d in c_leaves])
     return load(source(step_jaxpr(cfg, q, carry)))
 
 
