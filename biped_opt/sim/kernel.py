@@ -112,8 +112,9 @@ def step_jaxpr(cfg, q, carry):
     from biped_opt.sim import simulator as sim
 
     step_cfg = step_config(cfg)
-    spec = lambda tree: jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype), tree)
-    zeros = lambda tree: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), tree)
+    spec = lambda tree: jax.tree.map(  # (a Python float is a scalar of the default float)
+        lambda a: jax.ShapeDtypeStruct(np.shape(a), jnp.result_type(a)), tree)
+    zeros = lambda tree: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), spec(tree))
     flat = lambda tree: jax.eval_shape(lambda t: ravel_pytree(t)[0], spec(tree))
 
     def packed(qf, cf, k, settle):
