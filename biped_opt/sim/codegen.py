@@ -6,8 +6,9 @@ scalars. Every array value becomes a row-major array of scalar local names (an (
 names); elementwise operations expand per element; slice, squeeze, stack, broadcast, reshape and
 concatenate only rearrange names; reductions chain their elements left to right; nested `jit`
 (and custom-derivative calls) are inlined; `cond` becomes if/elif/else over its inlined branches,
-or selects when every branch is a few equations (branch-free code, which LLVM can vectorise).
-Constants carry their dtype (`np.float32(0.5)`), so a float32 program computes in float32 in
+or selects when every branch is a few equations (branch-free code, which LLVM can vectorise);
+`dot_general` sums its products left to right; with `inline_trig`, sin and cos are Cephes'
+polynomials written out (no call left for LLVM to refuse vectorising). Constants carry their dtype (`np.float32(0.5)`), so a float32 program computes in float32 in
 Python (numpy scalars) and in Numba alike. The source is valid Python; Numba compiles it
 (`error_model="numpy"`: a division by zero gives inf or nan, as in JAX).
 
@@ -47,8 +48,8 @@ _CALLS = {"jit": "jaxpr", "pjit": "jaxpr", "closed_call": "call_jaxpr", "core_ca
 _SHAPE = ("slice", "squeeze", "stack", "broadcast_in_dim", "reshape", "concatenate",
           "transpose", "expand_dims", "rev")
 _REDUCE = ("reduce_sum", "reduce_max", "reduce_min", "reduce_prod", "reduce_and", "reduce_or")
-_OTHER = ("dot_general", "split", "div", "rem", "integer_pow", "select_n", "convert_element_type", "not", "clamp",
-          "cond")
+_OTHER = ("dot_general", "split", "div", "rem", "integer_pow", "select_n",
+          "convert_element_type", "not", "clamp", "cond")
 SUPPORTED = tuple(sorted({*_UNARY, *_BINARY, *_LOGICAL, *_IDENTITY, *_CALLS, *_SHAPE, *_REDUCE,
                           *_OTHER}))
 # A `cond` whose every branch has at most this many equations becomes selects (see module doc).

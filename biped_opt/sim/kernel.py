@@ -1,22 +1,23 @@
 """The planar engine's whole-rollout kernel on the CPU (`SimConfig(engine="planar-kernel")`).
 
 XLA's CPU backend runs the planar step as hundreds of loop fusions per step, each a pass over the
-batch through memory (docs/performance.md). Here every world runs all its steps in one compiled
-loop with its state in local variables: the JAX step itself (`simulator._advance` of one biped,
-packed as `simulator._Advance.packed` packs it) is traced once and written out as scalar Python
-(`codegen`), wrapped in a Numba driver that runs a range of worlds through all `n` steps and
-writes only the final packed carry; one range per core runs in a thread of its own (the driver
-releases the GIL). There is one definition of the step: the kernel is
-generated from the JAX function that the "planar" engine compiles. Within a thread, blocks of
-`LANES` worlds step together in a loop over the lanes that LLVM vectorises (`source`).
+batch through memory (docs/performance.md). Here the worlds run all their steps in one compiled
+loop: the JAX step itself (`simulator._advance` of one biped, packed as `simulator._Advance`
+packs it) is traced once and written out as scalar Python (`codegen`), so there is one
+definition of the step, the JAX function the "planar" engine compiles. A Numba driver
+(`source`) runs a range of worlds through all `n` steps and writes only the final packed carry;
+within the range, blocks of `LANES` worlds step together in a loop over the lanes that LLVM
+vectorises; one range per core runs in a thread of its own (the driver releases the GIL).
 
 The generated module is written under the cache directory (`io.cache_dir()/kernels`, named by a
 hash of its source, written atomically) and imported from there, so Numba's own on-disk cache
 (`cache=True`, beside the module) lets a later process skip the compile.
 
-The kernel is a `jax.pure_callback` (`rollout`): `evaluate_program` keeps `_start` and `_finish`
-in JAX and replaces only the step loop. It has no derivatives: `jax.grad`, `jax.jvp` and
-`jax.jacfwd` through it raise one ParamError naming the "planar" engine.
+`_start` and `_finish` stay JAX. The commands call the kernel from the host between them
+(`evaluate_host`, through `simulator.evaluate_np`); inside a jitted function
+(`simulator.evaluate_program`) it is one `jax.pure_callback` (`rollout`). It has no
+derivatives: `jax.grad`, `jax.jvp` and `jax.jacfwd` through it raise one ParamError naming the
+"planar" engine, whose step `simulator.step`, `rollout` and `trace` run for this engine too.
 """
 from __future__ import annotations
 
@@ -312,6 +313,8 @@ def _start_packed(cfg, batch):
 
 @functools.partial(jax.jit, static_argnums=0)
 def _finish_packed(cfg, batch, cf):
+    """The metrics (`simulator._finish`) of every world's packed carry cf (B, nc); `batch` gives
+    the carry's structure."""
     from biped_opt.sim import simulator as sim
 
     _, carry = _one_world(cfg, batch)
