@@ -62,8 +62,9 @@ def pytest_runtest_protocol(item, nextitem):
 # first: pytest-xdist's --dist loadfile hands modules out in collection order, so the long ones
 # start at once and the short ones fill in behind them (longest first), instead of a long module
 # drawn last bounding the wall time. Within a module the order is unchanged.
-SLOW_FIRST = ("test_engine.py", "test_sharding.py", "test_simulator.py", "test_search.py",
-              "test_cli.py", "test_analysis_period_map.py", "test_integrator.py", "test_api.py",
+SLOW_FIRST = ("test_engine.py", "test_sharding.py", "test_simulator.py", "test_sim_kernel.py",
+              "test_search.py", "test_cli.py", "test_analysis_period_map.py", "test_integrator.py",
+              "test_api.py",
               "test_simulate.py", "test_floquet.py", "test_sim_unknowns.py",
               "test_optim_strategies.py")
 
