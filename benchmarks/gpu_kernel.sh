@@ -2,12 +2,12 @@
 # One GPU call for the planar kernel through numba-cuda (UNTESTED: written without a GPU;
 # docs/performance.md, "The whole-rollout kernel on the CPU"): the kernel against the JAX
 # planar step at a study's 610 worlds and two large batches, float32, and float64 agreement.
-# The device machine reaches no package index: numba-cuda (and cuda-bindings) come as wheels
-# in .whl/ (pip download numba-cuda cuda-bindings -d .whl, carried with the tree).
+# numba, numba-cuda and cuda-bindings are in the device image; mujoco, mjx and evosax come as
+# wheels in .whl/ (bash ../shared/tools/device-wheels.sh, carried with the tree).
 #   bash benchmarks/gpu_kernel.sh OUTDIR
 set -u
 out=${1:?output directory}; mkdir -p "$out"
-export PYTHONUNBUFFERED=1 BIPED_OPT_NO_PROGRESS=1 BIPED_OPT_EXPORT=0 BIPED_OPT_CACHE="$out/cache"
+export PYTHONUNBUFFERED=1 BIPED_OPT_NO_PROGRESS=1 BIPED_OPT_EXPORT=0 BIPED_OPT_CACHE=/tmp/biped_opt_cache
 if [ -d .whl ]; then pip install -q --no-deps .whl/*.whl >"$out/pip.txt" 2>&1; fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader >"$out/gpu.txt" 2>&1
 python3 -c "import numba, numba.cuda as c; print(numba.__version__, c.is_available()); c.detect()" \
