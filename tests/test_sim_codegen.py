@@ -7,10 +7,10 @@ import pytest
 from biped_opt.sim import codegen
 
 
-def _run(f, *args):
+def _run(f, *args, helpers=False):
     """(JAX's outputs flattened, the generated function's outputs) of `f` at `args`."""
     closed = jax.make_jaxpr(f)(*args)
-    g = codegen.compile_python(closed)
+    g = codegen.compile_python(closed, helpers=helpers)
     flat = [np.asarray(a).dtype.type(x) for a in args for x in np.asarray(a).ravel()]
     with np.errstate(all="ignore"):  # divisions by zero give inf, as in JAX
         got = g(*flat)
@@ -35,10 +35,12 @@ def _mixed(x, y, i):
             jnp.arctan2(y, x), jnp.fmod(y, 0.7), (i * 7) // 2, -(i * 7) // 2, ~(i > 1))
 
 
+@pytest.mark.parametrize("helpers", [False, True])  # selects and max/min as helper calls
 @pytest.mark.parametrize("i", [-1, 0, 1, 2, 5])  # out-of-range switch indices clamp, as lax's
-def test_generated_function_equals_jax_in_float64(i):
+def test_generated_function_equals_jax_in_float64(i, helpers):
     with jax.enable_x64(True):
-        want, got = _run(_mixed, jnp.float64(0.7), jnp.array([1.0, -2.0, 3.0]), jnp.int32(i))
+        want, got = _run(_mixed, jnp.float64(0.7), jnp.array([1.0, -2.0, 3.0]), jnp.int32(i),
+                         helpers=helpers)
     assert len(got) == len(want)
     src = codegen.scalar_source(jax.make_jaxpr(_mixed)(0.7, jnp.ones(3), 0))
     assert src.count("elif ") == 1 and src.count("else:") == 1  # the switch; the cond: selects
@@ -58,12 +60,15 @@ def test_float32_program_stays_float32():
         jax.make_jaxpr(f)(jnp.float32(0.3), jnp.zeros(2, jnp.float32)))
 
 
-def test_max_and_min_propagate_nan_as_lax_does():
+@pytest.mark.parametrize("helpers", [False, True])
+def test_max_and_min_propagate_nan_as_lax_does(helpers):
     with jax.enable_x64(True):
         f = lambda a, b: (jnp.maximum(a, b), jnp.minimum(a, b), jnp.maximum(b, a), jnp.max(
             jnp.stack([a, b])))
-        want, got = _run(f, jnp.float64(np.nan), jnp.float64(1.0))
+        want, got = _run(f, jnp.float64(np.nan), jnp.float64(1.0), helpers=helpers)
     assert all(np.isnan(want)) and all(np.isnan(got))
+    src = codegen.scalar_source(jax.make_jaxpr(f)(1.0, 2.0), helpers=helpers)
+    assert (" if " in src) != helpers and ("_max(" in src) == helpers
 
 
 def test_dead_code_is_left_out_and_unused_inputs_pass():

@@ -106,12 +106,43 @@ def _names_in(expr: str, known) -> set:
     return {w for w in re.findall(r"[A-Za-z_][A-Za-z_0-9]*", expr) if w in known}
 
 
+# With `helpers`, selects and max/min are calls of these (defined by the module that runs the
+# code, `HELPERS`): a conditional expression is a branch in Numba's IR, whose passes (SSA,
+# reaching definitions, type inference) grow with the branches, while a call of a small jitted
+# function is one instruction there and is inlined by LLVM.
+_HELPER_FORMATS = {"select": "_sel({0}, {1}, {2})", "max": "_max({0}, {1})",
+                   "min": "_min({0}, {1})"}
+HELPERS = """\
+def _sel(c, a, b):
+    return a if c else b
+
+
+def _max(a, b):
+    return a if (a >= b or a != a) else b
+
+
+def _min(a, b):
+    return a if (a <= b or a != a) else b
+"""
+
+
 class _Translator:
-    def __init__(self, prefix: str, select_eqns: int, inline_trig: bool = False):
+    def __init__(self, prefix: str, select_eqns: int, inline_trig: bool = False,
+                 helpers: bool = False):
         self.w = _Writer(prefix)
         self.select_eqns = select_eqns
         self.inline_trig = inline_trig
+        self.helpers = helpers
         self.defined: set[str] = set()
+
+    def sel(self, c: str, a: str, b: str) -> str:
+        """The expression `a if c else b` (a call of `_sel` with `helpers`)."""
+        return (_HELPER_FORMATS["select"].format(c, a, b) if self.helpers
+                else f"({a} if {c} else {b})")
+
+    def binary(self, name: str) -> str:
+        """The format of a binary primitive (max and min as helper calls with `helpers`)."""
+        return _HELPER_FORMATS[name] if self.helpers and name in ("max", "min") else _BINARY[name]
 
     # -- statements --------------------------------------------------------------------------
     def emit(self, stmts: list, expr: str, uses_from) -> str:
@@ -156,7 +187,7 @@ class _Translator:
         if name in _UNARY:
             return [self.elementwise(stmts, _UNARY[name], ins, dtype, shape)]
         if name in _BINARY:
-            return [self.elementwise(stmts, _BINARY[name], ins, dtype, shape)]
+            return [self.elementwise(stmts, self.binary(name), ins, dtype, shape)]
         if name in _LOGICAL:
             return [self.elementwise(stmts, _LOGICAL[name], ins, dtype, shape)]
         if name == "not":
@@ -174,8 +205,8 @@ class _Translator:
             return [self.integer_pow(stmts, ins[0], p["y"], dtype, shape)]
         if name == "clamp":  # clamp(lo, x, hi)
             lo, x, hi = ins
-            m = self.elementwise(stmts, _BINARY["max"], [x, lo], dtype, shape)
-            return [self.elementwise(stmts, _BINARY["min"], [m, hi], dtype, shape)]
+            m = self.elementwise(stmts, self.binary("max"), [x, lo], dtype, shape)
+            return [self.elementwise(stmts, self.binary("min"), [m, hi], dtype, shape)]
         if name == "select_n":
             return [self.select(stmts, ins[0], ins[1:], dtype, shape)]
         if name == "convert_element_type":
@@ -244,8 +275,8 @@ class _Translator:
         else:  # cos(-x) = cos(x); octants 2-5 are negative
             use_cos = e(f"(({j} & {i(3)}) == {i(0)}) | (({j} & {i(3)}) == {i(3)})")
             neg = e(f"(({j} + {i(2)}) & {i(7)}) > {i(3)}")
-        v = e(f"({cos_poly} if {use_cos} else {sin_poly})")
-        return e(f"((-{v}) if {neg} else {v})")
+        v = e(self.sel(use_cos, cos_poly, sin_poly))
+        return e(self.sel(neg, f"(-{v})", v))
 
     def dot_general(self, stmts, dims, ins, dtype, shape) -> _Value:
         """Batch, then lhs free, then rhs free dimensions (lax's order); each element a sum of
@@ -289,10 +320,11 @@ class _Translator:
 
     def select(self, stmts, which: _Value, cases: list[_Value], dtype, shape) -> _Value:
         if len(cases) == 2:  # which is a bool (or 0/1)
-            return self.elementwise(stmts, "({2} if {0} else {1})", [which, *cases], dtype, shape)
+            return self.elementwise(stmts, self.sel("{0}", "{2}", "{1}"), [which, *cases], dtype,
+                                    shape)
         fmt = "{%d}" % len(cases)
         for i in range(len(cases) - 2, -1, -1):
-            fmt = f"({{{i + 1}}} if {{0}} == {i} else {fmt})"
+            fmt = self.sel(f"({{0}} == {i})", f"{{{i + 1}}}", fmt)
         return self.elementwise(stmts, fmt, [which, *cases], dtype, shape)
 
     def convert(self, stmts, x: _Value, new: np.dtype, shape) -> _Value:
@@ -326,7 +358,7 @@ class _Translator:
 
     def reduce(self, stmts, name, axes, x: _Value, dtype) -> _Value:
         fmt = {"reduce_sum": "({0} + {1})", "reduce_prod": "({0} * {1})",
-               "reduce_max": _BINARY["max"], "reduce_min": _BINARY["min"],
+               "reduce_max": self.binary("max"), "reduce_min": self.binary("min"),
                "reduce_and": "({0} & {1})", "reduce_or": "({0} | {1})"}[name]
         a = np.moveaxis(x.atoms, axes, range(-len(axes), 0))
         keep = a.shape[:a.ndim - len(axes)]
@@ -452,8 +484,8 @@ def _render(stmts, indent: str, out: list[str]) -> None:
 
 
 def body(closed, inputs: list[list[str]], indent: str = "", prefix: str = "t",
-         select_eqns: int = SELECT_EQNS,
-         inline_trig: bool = False) -> tuple[list[str], list[str]]:
+         select_eqns: int = SELECT_EQNS, inline_trig: bool = False,
+         helpers: bool = False) -> tuple[list[str], list[str]]:
     """The statements of `closed` (a ClosedJaxpr) over scalar names.
 
     Args:
@@ -464,12 +496,14 @@ def body(closed, inputs: list[list[str]], indent: str = "", prefix: str = "t",
       select_eqns: a `cond` with branches of at most this many equations becomes selects.
       inline_trig: sin and cos as straight-line polynomials (`_SINCOS`) instead of calls, so a
         loop over worlds around the code has no call in it (LLVM can vectorise it).
+      helpers: selects, max and min as calls of `HELPERS`' functions, which the code's module
+        defines (Numba compiles a few branches instead of hundreds).
 
     Returns:
       (lines, outputs): the source lines, and per output scalar (the jaxpr's outputs flattened
       row-major, in order) its source atom: a temporary, an input's name or a literal.
     """
-    tr = _Translator(prefix, select_eqns, inline_trig)
+    tr = _Translator(prefix, select_eqns, inline_trig, helpers)
     jaxpr = closed.jaxpr
     if len(inputs) != len(jaxpr.invars):
         raise ValueError(f"codegen: {len(inputs)} inputs given, the jaxpr takes "
@@ -490,22 +524,25 @@ def body(closed, inputs: list[list[str]], indent: str = "", prefix: str = "t",
     return lines, atoms
 
 
-def scalar_source(closed, name: str = "step", select_eqns: int = SELECT_EQNS) -> str:
+def scalar_source(closed, name: str = "step", select_eqns: int = SELECT_EQNS,
+                  helpers: bool = False) -> str:
     """Source of `def <name>(x0, x1, ...): ... return (y0, y1, ...)`: the arguments are the
     jaxpr's inputs flattened to scalars (row-major, in order), the result its outputs flattened
-    the same way, as a tuple. Needs `numpy as np` in the namespace it is executed in."""
+    the same way, as a tuple. Needs `numpy as np` (and, with `helpers`, `HELPERS`' functions)
+    in the namespace it is executed in."""
     sizes = [int(np.prod(v.aval.shape, dtype=int)) for v in closed.jaxpr.invars]
     names, inputs = [], []
     for s in sizes:
         inputs.append([f"x{len(names) + i}" for i in range(s)])
         names += inputs[-1]
-    lines, outs = body(closed, inputs, "    ", select_eqns=select_eqns)
+    lines, outs = body(closed, inputs, "    ", select_eqns=select_eqns, helpers=helpers)
     ret = ", ".join(outs) + ("," if len(outs) == 1 else "")
     return "\n".join([f"def {name}({', '.join(names)}):", *lines, f"    return ({ret})", ""])
 
 
-def compile_python(closed, name: str = "step"):
+def compile_python(closed, name: str = "step", helpers: bool = False):
     """`scalar_source` executed: a plain Python function over numpy scalars (tests, debugging)."""
     namespace = {"np": np}
-    exec(compile(scalar_source(closed, name), f"<codegen {name}>", "exec"), namespace)
+    src = (HELPERS + "\n\n" if helpers else "") + scalar_source(closed, name, helpers=helpers)
+    exec(compile(src, f"<codegen {name}>", "exec"), namespace)
     return namespace[name]

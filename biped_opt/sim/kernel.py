@@ -143,7 +143,8 @@ def source(closed) -> str:
     nq, nc = (int(np.prod(v.aval.shape, dtype=int)) for v in closed.jaxpr.invars[:2])
     qn = [f"q{i}" for i in range(nq)]
     cn = [f"c{i}" for i in range(nc)]
-    lines, outs = codegen.body(closed, [qn, cn, ["k"], ["settle"]], " " * 16, inline_trig=True)
+    lines, outs = codegen.body(closed, [qn, cn, ["k"], ["settle"]], " " * 16, inline_trig=True,
+                               helpers=True)
     w, off = LANES, nq * LANES
     # Unsigned indices: Numba then adds no negative-index wraparound, which would keep LLVM
     # from proving the lanes' loads and stores independent.
@@ -156,6 +157,7 @@ def source(closed) -> str:
         "from biped_opt.sim.kernel import flush_denormals, restore_mxcsr",
         "",
         "",
+        *_jitted_helpers(),
         '@numba.njit(cache=True, error_model="numpy", nogil=True, boundscheck=False)',
         "def rollout(q, c, n, settle, lo, hi):",
         "    mxcsr = flush_denormals()",
@@ -183,6 +185,16 @@ def source(closed) -> str:
         "",
     ]
     return "\n".join(head + lines + tail)
+
+
+def _jitted_helpers() -> list[str]:
+    """`codegen.HELPERS` as Numba functions (each line of the source; LLVM inlines them)."""
+    out = []
+    for line in codegen.HELPERS.splitlines():
+        if line.startswith("def "):
+            out.append('@numba.njit(cache=True, error_model="numpy", nogil=True)')
+        out.append(line)
+    return [*out, "", ""]
 
 
 def load(src: str):
