@@ -26,7 +26,7 @@ def main(argv=None) -> int:
     p.add_argument("--cuts", type=int, nargs="+", default=[128, 250, 400])
     p.add_argument("--json", help="also write the table here")
     a = p.parse_args(argv)
-    from biped_opt import cli, io, params
+    from biped_opt import cli, io, params, provenance
 
     cli.setup_jax()
     import jax
@@ -52,7 +52,7 @@ def main(argv=None) -> int:
                      "all_metrics_equal": int(min(same.values())),
                      "speed_equal": same["speed"],
                      "class_changed": int(np.sum(first["gait"] != other["gait"]))})
-    out = {"device": cli.device_name(), "duration_s": a.duration, "rows": rows}
+    out = {"device": provenance.device_name(), "duration_s": a.duration, "rows": rows}
     for r in rows:
         print(f"{out['device']}: {r['comparison']}: {r['all_metrics_equal']}/{r['worlds']} worlds "
               f"equal in every metric ({r['speed_equal']} in speed), "

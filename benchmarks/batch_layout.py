@@ -19,7 +19,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per rollout")
     a = ap.parse_args(argv)
-    from biped_opt import cli
+    from biped_opt import cli, provenance
 
     cli.setup_jax()
     import jax
@@ -38,7 +38,7 @@ def main(argv=None) -> int:
         out = {layout: np.asarray(sim.evaluate_np(cfg, b)["speed"])[-10:]
                for layout, b in layouts.items()}
         d = np.abs(out["batch of 10"] - out["last 10 of 20"])
-        print(f"{jac} on {cli.device_name()}: run preset, {a.seconds:g} s, largest |speed change| "
+        print(f"{jac} on {provenance.device_name()}: run preset, {a.seconds:g} s, largest |speed change| "
               f"between the layouts {d.max():.2e} m/s ({int((d > 0).sum())} of 10 worlds differ)",
               flush=True)
     return 0

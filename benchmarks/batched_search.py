@@ -43,7 +43,7 @@ def main(argv=None) -> int:
 
     import jax
 
-    from biped_opt import cli, optim
+    from biped_opt import cli, optim, provenance
     from biped_opt.experiments import search as es
 
     cli.setup_jax()
@@ -86,7 +86,7 @@ def main(argv=None) -> int:
         {"layout": "batched", "searches": a.seeds,
          "worlds_per_generation": per_gen * cfg.frictions * a.seeds, "wall_s": t_bat}])
     summary["speedup"] = t_seq / summary["wall_s"]
-    summary["device"] = cli.device_name()
+    summary["device"] = provenance.device_name()
     summary["budget"] = a.budget
     summary["all_bitwise_equal"] = bool(table["bitwise_equal"].all())
     # The machine's load while each side ran (other work slows both sides, not the same way).

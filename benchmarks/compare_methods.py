@@ -377,12 +377,12 @@ def run_all(a, progress_fn=None):
     """
     import jax
 
-    from biped_opt import cli
+    from biped_opt import cli, provenance
     from biped_opt.experiments import checkpoint
     from biped_opt.experiments import search as exp
 
     cli.setup_jax()
-    device = cli.device_name()
+    device = provenance.device_name()
     grid = checkpoint_grid(a.budget, a.checkpoints)
     ck = checkpoint.Checkpoint(pathlib.Path(a.out) / "checkpoint_comparison",
                                {k: getattr(a, k) for k in SIZE_KEYS},

@@ -58,10 +58,10 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--out", default=None, help="append the table to this Markdown file")
     a = ap.parse_args(argv)
-    from biped_opt import cli
+    from biped_opt import cli, provenance
 
     cli.setup_jax()
-    lines = [f"\n### Donated batch buffers ({cli.device_name()}, `python benchmarks/donation.py "
+    lines = [f"\n### Donated batch buffers ({provenance.device_name()}, `python benchmarks/donation.py "
              f"--batches {' '.join(map(str, a.batches))} --seconds {a.seconds:g}`)\n",
              "| batch | plain s | donated s | plain / donated | output bytes | aliased bytes "
              "(donated) | temp bytes plain / donated | bitwise same |",

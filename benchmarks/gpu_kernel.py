@@ -4,7 +4,7 @@ written without a GPU; `bash benchmarks/gpu_kernel.sh OUTDIR` is its one device 
 The same generated step as the CPU kernel (`biped_opt.sim.kernel.step_jaxpr`, written out by
 `biped_opt.sim.codegen` with sin and cos inlined), in a CUDA kernel of one thread per world that
 keeps the world's state in registers for all `n` steps and writes only the final carry.
-`_start` and `_finish` stay JAX (`kernel._start_packed`, `kernel._finish_packed`). Denormals are
+`rollout_start` and `rollout_finish` stay JAX (`kernel._start_packed`, `kernel._finish_packed`). Denormals are
 not flushed (numba-cuda flushes them only with fastmath, which also changes division and
 square roots), so marginal worlds may round differently from XLA's.
 
@@ -76,7 +76,7 @@ def evaluate_cuda(cfg, batch, clock):
 
     from biped_opt.sim import kernel, simulator as sim
 
-    n, settle = sim._clock(cfg) if clock is None else clock
+    n, settle = sim.rollout_clock(cfg) if clock is None else clock
     q, carry = kernel._one_world(cfg, batch)
     fn = _cuda_kernel(cfg, (kernel._structure(q), kernel._structure(carry)))
     qf, cf = (np.asarray(a) for a in kernel._start_packed(cfg, batch))
@@ -120,13 +120,13 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     import jax
 
-    from biped_opt import cli
+    from biped_opt import cli, provenance
     from biped_opt.sim import metrics, simulator as sim
 
     cli.setup_jax()
     cfg = sim.SimConfig(duration=a.seconds, settle=min(0.5, a.seconds / 2))
     prog, clock = sim.program(cfg), sim.clock(cfg)
-    rows = [f"### {cli.device_name()}: `python benchmarks/gpu_kernel.py --batches "
+    rows = [f"### {provenance.device_name()}: `python benchmarks/gpu_kernel.py --batches "
             f"{' '.join(map(str, a.batches))} --seconds {a.seconds:g}`", "",
             "| batch | planar M steps/s | numba-cuda kernel M steps/s | kernel / planar | "
             "same class | kernel first call s |", "|---|---|---|---|---|---|"]

@@ -126,7 +126,7 @@ def main(argv=None):
     ap.add_argument("--out", default=None, help="append the table (or JSON line) to this file")
     a = ap.parse_args(argv)
 
-    from biped_opt import cli, io as bio
+    from biped_opt import cli, io as bio, provenance
 
     cli.setup_jax()
 
@@ -144,7 +144,7 @@ def main(argv=None):
     rows = [{"op": op, "kind": kind, "count": n} for (op, kind), n in count.most_common()]
     kernels = sum(r["count"] for r in rows if r["op"] != "while")
     # With unroll u the body holds u steps.
-    out = {"device": cli.device_name(), "batch": a.batch, "engine": engine,
+    out = {"device": provenance.device_name(), "batch": a.batch, "engine": engine,
            "jacobian": a.jacobian, "unroll": a.unroll, "packed": a.packed, "layout": a.layout,
            "kernel_ops_per_body": kernels, "kernel_ops_per_step": kernels / a.unroll, "ops": rows}
     flags = os.environ.get("XLA_FLAGS", "")

@@ -117,7 +117,7 @@ def main(argv=None):
     if a.batch < 1 or not (a.seconds > 0):
         ap.error(f"--batch {a.batch} / --seconds {a.seconds}: both must be positive")
 
-    from biped_opt import cli, io as bio
+    from biped_opt import cli, io as bio, provenance
 
     cli.setup_jax()
     import jax
@@ -159,7 +159,7 @@ def main(argv=None):
                          "share": round(per_stage.get(s, 0.0) / max(total, 1), 4)})
     top = [{"op": op, "stage": _resolve(op, stage),
             "us_per_step": round(t / steps / 1e3, 3)} for op, t in ns.most_common(a.top)]
-    out = {"device": cli.device_name(), "batch": a.batch, "jacobian": a.jacobian,
+    out = {"device": provenance.device_name(), "batch": a.batch, "jacobian": a.jacobian,
            "unroll": a.unroll, "steps": steps, "ops_per_step": sum(count.values()),
            "profiled_us_per_step": round(total / steps / 1e3, 2),
            "wall_us_per_step": round(plain / steps * 1e6, 2),

@@ -24,7 +24,7 @@ import jax
 import numpy as np
 import pandas as pd
 
-from biped_opt import cli, io, params
+from biped_opt import cli, io, params, provenance
 from biped_opt.analysis.pareto import aggregate
 from biped_opt.experiments.pareto import ParetoConfig, evaluate, with_multipliers
 from biped_opt.problems import batches
@@ -68,7 +68,7 @@ def main(argv=None) -> int:
     io.atomic_write_text(d / "recheck.csv", df.to_csv(index=False))
     same = (df.gait == df.gait_now).mean()
     rel = (np.abs(df.speed_now - df.speed) / np.abs(df.speed).clip(1e-9)).median()
-    print(f"{len(df)} front members re-run on {cli.device_name()}: same majority class {same:.0%}, "
+    print(f"{len(df)} front members re-run on {provenance.device_name()}: same majority class {same:.0%}, "
           f"median relative speed change {rel:.1%}, samples now falling {df.falls_now.sum()}, "
           f"now diverged {df.diverged_now.sum()} (of {len(df) * cfg.frictions}); wrote {d / 'recheck.csv'}")
     return 0

@@ -24,7 +24,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="also write both summaries as CSV here")
     a = ap.parse_args(argv)
 
-    from biped_opt import cli
+    from biped_opt import cli, provenance
 
     with cli.user_errors():
         from biped_opt.sim import simulator as sim
@@ -54,7 +54,7 @@ def main(argv=None) -> int:
                 tables[jac][1].to_csv(pathlib.Path(a.out) / f"summary_{jac}.csv", index=False)
         d, sp = tables["dense"][0], tables["sparse"][0]
         flips = int((d["gait"].values != sp["gait"].values).sum())
-        print(f"# {s.name} on {cli.device_name()}: {len(d)} worlds, {flips} change class "
+        print(f"# {s.name} on {provenance.device_name()}: {len(d)} worlds, {flips} change class "
               f"({100 * flips / len(d):.1f} %); median |speed change| "
               f"{np.median(np.abs(d['speed'].values - sp['speed'].values)):.2e} m/s")
         print("| gait | factorisation | preferred | mean speed (m/s) | friction s.d. (m/s) |")

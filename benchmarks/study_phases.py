@@ -43,7 +43,7 @@ def main() -> int:
         print(f"{name},{now - t:.3f}", flush=True)
         t = now
 
-    from biped_opt import cli
+    from biped_opt import cli, provenance
     cli.setup_jax()
     import jax
     import numpy as np
@@ -82,11 +82,11 @@ def main() -> int:
     df["seed"] = s.seed
     with tempfile.TemporaryDirectory() as d:
         run = st.StudyRun(df, 0.0, 0, Checkpoint(pathlib.Path(d) / "checkpoint", s.to_dict()))
-        st.write_outputs(s, run, pathlib.Path(d), cli.device_name())
+        st.write_outputs(s, run, pathlib.Path(d), provenance.device_name())
     phase("outputs")
     steps = n * cfg.n_steps
     best = min(v for k, v in rows if k.startswith("rollouts"))
-    print(f"# {cli.device_name()}: {n} worlds x {cfg.n_steps} steps; process total "
+    print(f"# {provenance.device_name()}: {n} worlds x {cfg.n_steps} steps; process total "
           f"{time.perf_counter() - T_START:.1f} s; rollouts {best:.2f} s = "
           f"{1e3 * best / cfg.n_steps:.3f} ms per step, {steps / best / 1e6:.2f} M steps/s",
           flush=True)

@@ -248,13 +248,13 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     import jax
 
-    from biped_opt import cli, io as bio
+    from biped_opt import cli, io as bio, provenance
 
     cli.setup_jax()
     gpu = jax.default_backend() != "cpu"
     batches = a.batches or ([1024, 4096, 16384, 32768, 65536, 131072] if gpu else [16, 64, 256])
     seconds = a.seconds or (2.0 if gpu else 1.0)
-    device = cli.device_name()
+    device = provenance.device_name()
     threads = os.cpu_count() or 1
     rows = []
     load_before = machine_load()

@@ -31,7 +31,7 @@ import math
 import pathlib
 import sys
 
-from biped_opt import cli
+from biped_opt import cli, provenance
 from biped_opt.params import ParamError
 
 RUNS = pathlib.Path("runs/adoption")
@@ -126,7 +126,7 @@ def main(argv=None) -> int:
         bar.close()
         out = exp.write(res, a.out)
         print(exp.text(res))
-        print(f"{res.wall_s:.0f} s on {cli.device_name()}; wrote {out}/", file=sys.stderr)
+        print(f"{res.wall_s:.0f} s on {provenance.device_name()}; wrote {out}/", file=sys.stderr)
     return 0
 
 

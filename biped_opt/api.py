@@ -24,7 +24,7 @@ from typing import Any, Callable, Mapping
 import jax
 import pandas as pd
 
-from biped_opt import cli, io, params
+from biped_opt import cli, io, params, provenance
 from biped_opt.analysis import period_map
 from biped_opt.experiments import pareto as pareto_runner
 from biped_opt.experiments import search as search_runner
@@ -139,7 +139,7 @@ def run_study(study, out_dir=None, *, resume: bool = False, fresh: bool = False,
     setup()
     out = pathlib.Path(out_dir or pathlib.Path("runs/studies") / config.name)
     run = study_runner.run_study(config, out, resume=resume, fresh=fresh, progress_fn=progress_fn)
-    study_runner.write_outputs(config, run, out, cli.device_name())
+    study_runner.write_outputs(config, run, out, provenance.device_name())
     return run
 
 

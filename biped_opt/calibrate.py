@@ -40,7 +40,7 @@ import pathlib
 import sys
 import time
 
-from biped_opt import cli
+from biped_opt import cli, provenance
 from biped_opt.params import ParamError
 
 RUNS = pathlib.Path("runs/calibration")
@@ -156,7 +156,7 @@ def main(argv=None) -> int:
               f"in-scan, {int((f['finding'] == 'conflict').sum())} conflicts")
         print(f"{len(cfg.readings)} readings x {len(cfg.modes)} modes x {cfg.seeds} seeds in "
               "one batch, "
-              f"{time.time() - t0:.0f} s on {cli.device_name()}; "
+              f"{time.time() - t0:.0f} s on {provenance.device_name()}; "
               f"tables in {a.out}")
     return 0
 

@@ -1,4 +1,4 @@
-"""Shared command-line plumbing: one-line errors with exit code 2, device info, progress bars."""
+"""Shared command-line plumbing: one-line errors with exit code 2, JAX set-up, progress bars, shared flags."""
 from __future__ import annotations
 
 import argparse
@@ -14,8 +14,7 @@ from biped_opt import hostdevices, io, params
 from biped_opt.interrupt import INTERRUPTED, exit_on_interrupt  # noqa: F401 - cli's API
 from biped_opt.sim import sharding
 from biped_opt.params import ParamError
-# The rollout checks live in params (light, shared with the library); here for the commands.
-from biped_opt.params import ENGINES, MAX_DT, check_dt, check_engine  # noqa: F401
+from biped_opt.vocabulary import ENGINES
 
 
 def enable_compilation_cache(min_compile_time_secs: float = 1.0) -> None:
@@ -61,38 +60,6 @@ def preload(*modules: str):
     t = threading.Thread(target=load, name="biped_opt-preload", daemon=True)
     t.start()
     return t
-
-
-def device_name() -> str:
-    import jax
-
-    d = jax.devices()[0]
-    kind = getattr(d, "device_kind", d.platform)
-    n = jax.device_count()
-    return f"{n}x {kind}" if n > 1 else f"{kind}"
-
-
-VERSIONED = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "evosax", "optax", "numpy")
-
-
-def environment() -> dict:
-    """What a result's numbers were computed with, for every config.json: the device, the host
-    devices the batch was split over (they change the speed, never the numbers:
-    `sim.sharding`), the float precision and the versions of the numerical packages."""
-    import importlib.metadata as md
-
-    import jax
-
-    def version(name):
-        try:
-            return md.version(name)
-        except md.PackageNotFoundError:
-            return None
-
-    return {"device": device_name(), "backend": jax.default_backend(),
-            "devices": jax.device_count(),
-            "precision": "float64" if jax.config.jax_enable_x64 else "float32",
-            "versions": {n: version(n) for n in VERSIONED}}
 
 
 SHRINK = "fewer --frictions"  # how to shrink a command's batch, unless it says otherwise

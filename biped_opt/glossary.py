@@ -104,7 +104,7 @@ TABLES: dict[str, tuple[str, str]] = {
     # Shared bookkeeping
     "preset": ("text", "a paper preset's name (walk or run)"),
     "label": ("text", "pareto (points, front): the preset's name on a preset row, empty otherwise"),
-    "device": ("text", "the device the numbers were computed on (`cli.device_name`)"),
+    "device": ("text", "the device the numbers were computed on (`provenance.device_name`)"),
     "wall_s": ("s", "wall-clock seconds: of the run so far (one_body history), of one step "
                     "(results/gpu/*_timings); compare_methods: of the search's batch up to the "
                     "checkpoint, compilation included, where batch_searches > 1 (the batch's "

@@ -20,6 +20,8 @@ from typing import Mapping
 
 import numpy as np
 
+from biped_opt.vocabulary import ENGINES, HIP_DRIVES, MUSCLE_NAMES, STICTION_LAWS
+
 
 class ParamError(ValueError):
     """A user-facing parameter error; the command line prints it on one line and exits 2."""
@@ -35,14 +37,12 @@ class Spec:
     open_hi: bool = False
 
 
-_SPRING_NAMES = {"11": "biceps femoris", "12": "tibialis anterior",
-                 "21": "rectus femoris", "22": "gastrocnemius"}
 SPECS: dict[str, Spec] = {}
-for _s, _m in _SPRING_NAMES.items():
+for _s, _m in MUSCLE_NAMES.items():
     SPECS[f"S.K{_s}"] = Spec("N/m", f"spring constant of S{_s} ({_m})", 0.0, 1e6)
-for _s, _m in _SPRING_NAMES.items():
+for _s, _m in MUSCLE_NAMES.items():
     SPECS[f"S.D{_s}"] = Spec("N s/m", f"damping of S{_s} ({_m})", 0.0, 1e4)
-for _s, _m in _SPRING_NAMES.items():
+for _s, _m in MUSCLE_NAMES.items():
     SPECS[f"S.N{_s}"] = Spec("m", f"natural length of S{_s} ({_m})", 0.0, 1.0, open_lo=True)
 SPECS["C.A"] = Spec("deg", "hip oscillation amplitude A (Eq. 3)", 0.0, 90.0)
 SPECS["C.B"] = Spec("deg", "hip oscillation offset B (Eq. 3); > 0 is forward", -90.0, 90.0)
@@ -84,8 +84,6 @@ PRESETS: dict[str, dict[str, float]] = {
             "C.A": 20.0, "C.B": -5.0, "C.w": 3.2},
 }
 PRESET_GAIT = {"walk": "walk", "run": "run"}
-#: The gait classes of `sim.metrics.classify`, in its index order (docs/model.md).
-GAITS = ("walk", "run", "hop", "stand", "fall", "diverged")
 
 
 # Readings of the paper (docs/calibration.md, "The identification"): what the paper leaves open,
@@ -94,8 +92,8 @@ GAITS = ("walk", "run", "hop", "stand", "fall", "diverged")
 # model's own reading is DEFAULT_READING (`model.Geometry()` as it is: R6 of docs/calibration.md).
 # The heavy part (the reading's Geometry, its design) is `biped_opt.sim.reading`.
 READING_AXES: dict[str, tuple[str, ...]] = {
-    "hip": ("servo", "prescribed"),  # Geometry.hip_drive (static)
-    "stiction": ("force", "velocity"),  # Geometry.stiction_law (static)
+    "hip": HIP_DRIVES,  # Geometry.hip_drive (static)
+    "stiction": STICTION_LAWS,  # Geometry.stiction_law (static)
     "mapping": ("muscle", "front_back"),  # which muscle each paper column drives (data)
     "strings": ("all", "s22"),  # which springs hang on a string (data)
     "cut": ("run", "own"),  # the N the strings are cut for (data)
@@ -167,7 +165,7 @@ UNKNOWN_SPECS: dict[str, Spec] = {
     "U.spring_law": Spec("-", "Eq. (2): 0 a tension spring (acts above N), 1 as printed (acts "
                          "for x > 0: a spring on no string pushes below N)", 0.0, 1.0),
 }
-for _s, _m in _SPRING_NAMES.items():
+for _s, _m in MUSCLE_NAMES.items():
     UNKNOWN_SPECS[f"U.string_on{_s}"] = Spec("-", f"1: S{_s} hangs on a string, 0: it spans its "
                                                   "attachments directly", 0.0, 1.0)
     UNKNOWN_SPECS[f"U.string_N{_s}"] = Spec("m", f"the N S{_s}'s string is cut for", 0.0, 1.0,
@@ -277,9 +275,6 @@ def check_design(p: Mapping[str, float], what: str = "design") -> dict[str, floa
 # Checks of the rollout settings every command and `biped_opt.api` share (light: no JAX here, so
 # a command validates before its heavy imports).
 MAX_DT = 0.005  # s: the largest time step any command accepts
-# = simulator.ENGINES (without importing MJX here; a test checks): "planar-kernel" runs the
-# planar step as one compiled loop per world on the CPU (`biped_opt.sim.kernel`).
-ENGINES = ("planar", "mjx", "planar-kernel")
 #: Host bytes one world needs at the least: its design and friction as float64 inputs, before
 #: the rollout's state and outputs. A batch of more worlds than physical memory / WORLD_BYTES
 #: cannot fit, and XLA aborts the process (rather than raising) on allocations that large.
@@ -294,10 +289,11 @@ def check_dt(dt, name: str = "--dt"):
     return dt
 
 
-def check_engine(engine, name: str = "--engine"):
-    """`engine` if it is None (the simulator's default, planar) or one of `ENGINES`; else a
-    ParamError naming `name` and the allowed values."""
-    return check_choice(engine, ENGINES, name, none_ok=True)
+def check_engine(engine, name: str = "--engine", none_ok: bool = True):
+    """`engine` if it is one of `vocabulary.ENGINES` (or None, the simulator's default, planar,
+    if `none_ok`); else a ParamError naming `name` and the allowed values. The one check of an
+    engine name: `sim.simulator.SimConfig`, the runners' configs and the commands call it."""
+    return check_choice(engine, ENGINES, name, none_ok=none_ok)
 
 
 def check_choice(value, allowed, name: str, none_ok: bool = False):

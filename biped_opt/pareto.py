@@ -38,7 +38,7 @@ import time
 
 import pandas as pd
 
-from biped_opt import cli, io, params
+from biped_opt import cli, io, params, provenance
 from biped_opt.analysis.pareto import preset_sentence
 from biped_opt.experiments.pareto import ParetoConfig, run
 from biped_opt.params import ParamError
@@ -131,7 +131,7 @@ def config_from_args(a) -> ParetoConfig:
         raise ParamError(f"--duration={a.duration} must be a number of seconds in (0, 600]")
     if a.settle is not None and not (math.isfinite(a.settle) and 0 <= a.settle < a.duration):
         raise ParamError(f"--settle={a.settle} must be in [0, duration) s")
-    cli.check_dt(a.dt)
+    params.check_dt(a.dt)
     if not (math.isfinite(a.sigma) and 0 < a.sigma <= 1):
         raise ParamError(f"--sigma={a.sigma} must be in (0, 1]")
     if not (math.isfinite(a.line_sigma) and 0 <= a.line_sigma <= 10):
@@ -211,7 +211,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         try:
             got = run(cfg, out, resume=a.resume, fresh=a.fresh, progress_fn=progress,
-                      time_limit=a.time_limit, device=cli.device_name())
+                      time_limit=a.time_limit, device=provenance.device_name())
         finally:
             if bar is not None:
                 bar.close()
@@ -230,7 +230,7 @@ def main(argv=None) -> int:
         n_pts = int((res["points"]["source"] != "preset").sum())
         print(f"\n{n_pts} design points x {cfg.frictions} frictions of {cfg.duration:g} s "
               f"({ex.computed} chunks of {ex.chunk} computed in {ex.wall_s:.1f} s device calls, "
-              f"{time.perf_counter() - t0:.1f} s total) on {cli.device_name()}; wrote {out}/",
+              f"{time.perf_counter() - t0:.1f} s total) on {provenance.device_name()}; wrote {out}/",
               file=sys.stderr)
     return 0
 

@@ -35,11 +35,11 @@ import time
 
 import pandas as pd
 
-from biped_opt import cli, io, params
+from biped_opt import cli, io, params, provenance
 from biped_opt.params import ParamError
+from biped_opt.vocabulary import PERTURBATION_FAMILIES as FAMILIES
 
 RUNS = pathlib.Path("runs/robustness")
-FAMILIES = ("strings", "ground", "servo", "attachments")  # = experiments.robustness.FAMILIES
 SWEEPS = {"walk": "walk_speed", "run": "run_speed"}  # the Fig. 7 studies under --studies
 
 
@@ -117,7 +117,7 @@ def main(argv=None) -> int:
         io.write_table(table, out / "table")
         io.write_table(worlds, out / "worlds")
         io.write_table(margins, out / "margins")
-        io.write_json(out / "config.json", {**dataclasses.asdict(cfg), **cli.environment()})
+        io.write_json(out / "config.json", {**dataclasses.asdict(cfg), **provenance.environment()})
         named = "" if cfg.reading == params.DEFAULT_READING else f", reading {cfg.reading}"
         viz.robustness_figure(table, out / "robustness.png",
                               f"Robustness of the presets{named} ({cfg.frictions} frictions, "
@@ -137,7 +137,7 @@ def main(argv=None) -> int:
         print(f"{n_pass} of {len(table)} (preset, perturbation) rows pass: the class on >= "
               f"{exp.PASS_SHARE:.0%} of samples, forward, speed within "
               f"{cfg.speed_tolerance:.0%} of the unperturbed; {len(worlds)} worlds in "
-              f"{wall:.1f} s on {cli.device_name()}; wrote {out}/", file=sys.stderr)
+              f"{wall:.1f} s on {provenance.device_name()}; wrote {out}/", file=sys.stderr)
     return 0
 
 

@@ -33,7 +33,7 @@ import sys
 
 import pandas as pd
 
-from biped_opt import cli, io, optim, params
+from biped_opt import cli, io, optim, params, provenance
 from biped_opt.experiments import checkpoint, search as exp
 from biped_opt.params import ParamError
 from biped_opt.problems import objectives
@@ -207,7 +207,7 @@ def main(argv=None) -> int:
         print(f"\n{label}: {seeds}{used:.0f} candidates x {cfg.frictions} frictions "
               f"({res.evaluations} evaluations{', screened' if cfg.screen else ''}) "
               f"in {run.wall_s:.1f} s "
-              f"on {cli.device_name()}; gait {cfg.gait}"
+              f"on {provenance.device_name()}; gait {cfg.gait}"
               f"{'' if a.gait else ' (the start' + chr(39) + 's class; --gait any lets it change)'}"
               f"; stop: {res.stop_reason}; wrote {run.out}/", file=sys.stderr)
         if cfg.seeds == 1:

@@ -23,7 +23,7 @@ import jax
 import numpy as np
 import pandas as pd
 
-from biped_opt import cli, io, params, viz
+from biped_opt import cli, io, params, provenance, viz
 from biped_opt.analysis import statistics
 from biped_opt.problems import batches
 from biped_opt.sim import model
@@ -81,7 +81,7 @@ def sim_config(a, reading: str = params.DEFAULT_READING) -> sim.SimConfig:
         if not np.isfinite(v) or v <= 0:
             raise params.ParamError(f"{name}={v} must be a positive number")
     params.check_worlds(a.frictions, "--frictions")
-    cli.check_dt(a.dt)
+    params.check_dt(a.dt)
     kw = {"dt": a.dt} if a.dt else {}
     if a.engine:
         kw["engine"] = a.engine
@@ -109,7 +109,7 @@ def _summary_line(label: str, s: dict, wall: float) -> str:
            else f"(spread n/a: {s['null_reasons']['speed_std']})")
     return (f"{label}: speed {mean} {std} m/s over {s['n_ok']} of {s['n']} friction samples "
             f"that did not fall or diverge; gaits: {s['gaits']}; {wall:.1f} s on "
-            f"{cli.device_name()}")
+            f"{provenance.device_name()}")
 
 
 def run(argv=None) -> int:
@@ -150,7 +150,7 @@ def run(argv=None) -> int:
             _figures(cfg, tr, figdir, title)
             print(f"figures in {figdir}/", file=sys.stderr)
         if a.animate:
-            path, n = viz.animate(tr, a.animate, f"{title}\n{cli.device_name()}")
+            path, n = viz.animate(tr, a.animate, f"{title}\n{provenance.device_name()}")
             print(f"animation {path} ({n} frames)", file=sys.stderr)
     return 0
 

@@ -25,7 +25,7 @@ import time
 
 import jax.numpy as jnp
 
-from biped_opt import cli, io, params, viz
+from biped_opt import cli, io, params, provenance, viz
 from biped_opt.analysis.period_map import DEFAULT_NEWTON_ITERS, DEFAULT_SETTLE_S, analyse
 # Kept importable from here until search, pareto and onebody import it from analysis.period_map.
 from biped_opt.analysis.period_map import floquet_values  # noqa: F401
@@ -90,7 +90,7 @@ def _check_args(a) -> tuple[dict, dict, str]:
         raise params.ParamError(f"--tol={a.tol} must be a positive number")
     if a.fd_eps is not None and not (math.isfinite(a.fd_eps) and 0 < a.fd_eps < 1):
         raise params.ParamError(f"--fd-eps={a.fd_eps} must be in (0, 1)")
-    cli.check_dt(a.dt)
+    params.check_dt(a.dt)
     if a.figure is not None and pathlib.Path(a.figure).suffix.lower() not in (
             ".png", ".pdf", ".svg"):
         raise params.ParamError(f"--figure={a.figure!r} must end in .png, .pdf or .svg")
@@ -168,7 +168,7 @@ def run(argv=None) -> int:
         eig, fd_eig = r.pop("_eigvals", None), r.pop("_fd_eigvals", None)
         dtype = str(jnp.result_type(float))
         record = {"label": label, "reading": reading, "params": p, "dtype": dtype,
-                  "device": cli.device_name(),
+                  "device": provenance.device_name(),
                   "wall_s": wall, "settings": {"settle_periods": r["settle_periods"],
                                                "newton_iters": a.newton_iters, "tol": a.tol,
                                                "dt": cfg.dt, "fd_check": not a.no_fd,
@@ -186,7 +186,7 @@ def run(argv=None) -> int:
         if a.json:
             print(io.dumps(record, indent=1))
         else:
-            print(_summary(label, r, cli.device_name(), wall, dtype))
+            print(_summary(label, r, provenance.device_name(), wall, dtype))
             if a.figure and eig is not None:
                 print(f"figure: {a.figure}", file=sys.stderr)
             if a.out != "none":

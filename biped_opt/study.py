@@ -17,7 +17,7 @@ import pathlib
 import sys
 import time
 
-from biped_opt import cli, params
+from biped_opt import cli, params, provenance
 from biped_opt.experiments.study import (StudyConfig, load_study, run_study, with_overrides,
                                          write_outputs)
 from biped_opt.params import ParamError
@@ -84,10 +84,10 @@ def main(argv=None) -> int:
                             progress_fn=progress_fn)
         finally:
             close()
-        text = write_outputs(config, run, out_dir, cli.device_name())
+        text = write_outputs(config, run, out_dir, provenance.device_name())
         print(text)
         print(f"wrote {out_dir}/ (table, summary, config, figure; rollouts {run.wall_s:.1f} s) "
-              f"in {time.perf_counter() - t0:.1f} s total on {cli.device_name()}", file=sys.stderr)
+              f"in {time.perf_counter() - t0:.1f} s total on {provenance.device_name()}", file=sys.stderr)
     return 0
 
 

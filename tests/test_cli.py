@@ -217,10 +217,21 @@ def _main(command):
     return importlib.import_module(f"biped_opt.{command}").main
 
 
-def test_cli_engines_are_the_simulators():
+def test_engine_flag_offers_the_engines_the_simulator_accepts():
+    """--engine's choices are the vocabulary's engines, each one a SimConfig accepts; the config
+    names its field when the engine is unknown or missing (the one check, `params.check_engine`)."""
+    from biped_opt import vocabulary
     from biped_opt.sim import simulator as sim
 
-    assert cli.ENGINES == sim.ENGINES
+    p = cli.ArgumentParser()
+    cli.add_engine_arg(p)
+    assert tuple(p.parse_args(["--engine", e]).engine for e in vocabulary.ENGINES) == (
+        "planar", "mjx", "planar-kernel")
+    assert [sim.SimConfig(engine=e).engine for e in vocabulary.ENGINES] == list(vocabulary.ENGINES)
+    for bad in ("warp", None):
+        with pytest.raises(ParamError, match=f"SimConfig engine {bad!r} is unknown; allowed: "
+                                             "planar, mjx, planar-kernel"):
+            sim.SimConfig(engine=bad)
 
 
 @pytest.mark.parametrize("command", ENGINE_COMMANDS)

@@ -69,7 +69,8 @@ def _side_by_side(cfg_p, cfg_m, p, n):
                    - sim.hip_targets(sp1[2], q["A"], q["B"], q["omega"]))), "fallen": fallen}
         return (sp1, sm1, fallen), out
 
-    start = (sim._initial(cfg_p, p), sim._initial(cfg_m, p), jnp.zeros((), bool))
+    start = (sim.initial_minimal_state(cfg_p, p), sim.initial_minimal_state(cfg_m, p),
+             jnp.zeros((), bool))
     return jax.lax.scan(body, start, None, length=n)[1]
 
 
@@ -130,7 +131,7 @@ def test_prescribed_rollout_reports_the_drive_torque(prescribed_runs):
         b = _batch({"walk": DESIGNS["walk"]})
         out = sim.evaluate(cfg, b)
         p0 = {k: v[0] for k, v in b.items()}
-        _, qvel, _, _ = sim._initial(cfg, p0)
+        _, qvel, _, _ = sim.initial_minimal_state(cfg, p0)
         q = sim.physical(p0, cfg.geometry)
         _, rate, _ = sim.hip_motion(0.0, q["A"], q["B"], q["omega"])
     ix = model.indices(cfg.geometry)
@@ -159,10 +160,10 @@ def test_unknown_engine_or_drive_is_an_error_listing_what_exists():
     p = {k: jnp.asarray(v) for k, v in dict(params.preset("walk"), mu_stick=0.7,
                                              mu_slide=0.5).items()}
     with pytest.raises(ValueError, match="planar"):
-        sim._initial(sim.SimConfig(engine="warp"), p)
+        sim.initial_minimal_state(sim.SimConfig(engine="warp"), p)
     bad = sim.SimConfig(geometry=dataclasses.replace(model.Geometry(), hip_drive="motor"))
     with pytest.raises(ValueError, match="prescribed"):
-        sim._initial(bad, p)
+        sim.initial_minimal_state(bad, p)
 
 
 def test_planar_trace_draws_a_rigid_stick_figure():

@@ -27,8 +27,6 @@ def test_perturbations_move_each_string_the_ground_and_the_servo_by_the_stated_a
     assert perts["servo kp x1.5"] == {"U.servo_kp": pytest.approx(1.5 * g.servo_kp)}
     assert [n for n, _ in rob.perturbations(g, ("servo",))] == ["none", "servo kp x0.5",
                                                                "servo kp x1.5"]
-    # the command's light list of families is the experiment's
-    assert command.FAMILIES == rob.FAMILIES
     assert rob.RobustnessConfig(families=("servo", "strings")).families == ("strings", "servo")
     with pytest.raises(ParamError, match="--families 'wind'"):
         rob.RobustnessConfig(families=("wind",))

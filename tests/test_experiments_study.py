@@ -10,7 +10,8 @@ import pytest
 
 import biped_opt
 from biped_opt.experiments import study
-from biped_opt.params import FRICTION_RANGE, GAITS, ParamError
+from biped_opt.params import FRICTION_RANGE, ParamError
+from biped_opt.vocabulary import GAITS
 
 # 0.3 s with the default settle time (0.075 s): the suite's short rollout (tests/rollouts.py).
 TINY = """

@@ -34,12 +34,12 @@ def test_damping_matrix_is_minus_the_force_velocity_jacobian(engine):
     anchor_at_points = dk.site_xpos[jnp.array(ix.contact_sites), 0]
 
     def forces_of(v):
-        d, _, _, _ = sim._step(cfg_e, mx, q, d0.replace(qpos=qpos, qvel=v), anchor_at_points)
+        d, _, _, _ = sim.step_data(cfg_e, mx, q, d0.replace(qpos=qpos, qvel=v), anchor_at_points)
         return d.qfrc_applied + d.qfrc_actuator
 
     jac = np.asarray(jax.jit(jax.jacfwd(forces_of))(qvel))
     _, mx_i = sim.cfg_models(cfg_i)
-    damping = jax.jit(lambda v: sim._step(cfg_i, mx_i, q, d0.replace(qpos=qpos, qvel=v),
+    damping = jax.jit(lambda v: sim.step_data(cfg_i, mx_i, q, d0.replace(qpos=qpos, qvel=v),
                                           anchor_at_points)[3]["damping"])
     C = np.asarray(damping(qvel))
     assert np.abs(C).max() > 10.0  # the loaded ground's damping is there

@@ -87,3 +87,24 @@ def test_params_file_forms(tmp_path):
 def test_friction_range_is_the_papers():
     assert params.FRICTION_RANGE == {"mu_stick": (0.65, 0.85), "mu_slide": (0.45, 0.65)}
     assert all(math.isfinite(v) for r in params.FRICTION_RANGE.values() for v in r)
+
+
+def test_check_engine_is_the_one_check_of_an_engine_name():
+    from biped_opt.vocabulary import ENGINES
+
+    assert [params.check_engine(e) for e in ENGINES] == list(ENGINES)
+    assert params.check_engine(None) is None  # a command's default: the simulator's
+    with pytest.raises(ParamError, match="engine None is unknown; allowed: planar, mjx, "
+                                         "planar-kernel"):
+        params.check_engine(None, "engine", none_ok=False)
+    with pytest.raises(ParamError, match="--engine 'warp' is unknown"):
+        params.check_engine("warp")
+
+
+def test_spring_descriptions_name_the_vocabularys_muscles():
+    from biped_opt.vocabulary import MUSCLE_NAMES, SPRINGS
+
+    assert [params.SPECS[f"S.K{s}"].description for s in SPRINGS] == [
+        "spring constant of S11 (biceps femoris)", "spring constant of S12 (tibialis anterior)",
+        "spring constant of S21 (rectus femoris)", "spring constant of S22 (gastrocnemius)"]
+    assert MUSCLE_NAMES["22"] == "gastrocnemius"

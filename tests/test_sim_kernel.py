@@ -21,18 +21,18 @@ TOL = 1e-9
 def _jax_final(cfg, batch, clock):
     """(final state, metrics) of `evaluate_program`'s JAX loop (the CPU's fenced, batch-last
     layout), worlds first."""
-    q, carry = jax.vmap(functools.partial(sim._start, cfg), out_axes=-1)(batch)
+    q, carry = jax.vmap(functools.partial(sim.rollout_start, cfg), out_axes=-1)(batch)
     carry = sim._scan(cfg, sim._Advance(cfg, q, carry, batched=True), carry, clock)
     state = jax.tree.map(lambda a: jnp.moveaxis(a, -1, 0), carry[0])
-    return state, jax.vmap(functools.partial(sim._finish, cfg), in_axes=-1)(carry)
+    return state, jax.vmap(functools.partial(sim.rollout_finish, cfg), in_axes=-1)(carry)
 
 
 @functools.partial(jax.jit, static_argnums=0)
 def _kernel_final(cfg, batch, clock):
     """The same through the kernel (`evaluate_program`'s path for engine "planar-kernel")."""
-    q, carry = jax.vmap(functools.partial(sim._start, cfg))(batch)
+    q, carry = jax.vmap(functools.partial(sim.rollout_start, cfg))(batch)
     carry = kernel.rollout(cfg, q, carry, *clock)
-    return carry[0], jax.vmap(functools.partial(sim._finish, cfg))(carry)
+    return carry[0], jax.vmap(functools.partial(sim.rollout_finish, cfg))(carry)
 
 
 def test_float64_states_and_metrics_match_the_jax_step():

@@ -71,7 +71,7 @@ def test_mjx_matches_c_engine_with_ground_off(engine):
             # Carry only the state (MJX's Data changes some integer dtypes under x64).
             def body(c, _):
                 qpos, qvel, t, a = c
-                d1, a, _, _ = sim._step(cfg, mx, q, d.replace(qpos=qpos, qvel=qvel, time=t), a)
+                d1, a, _, _ = sim.step_data(cfg, mx, q, d.replace(qpos=qpos, qvel=qvel, time=t), a)
                 return (d1.qpos, d1.qvel, d1.time, a), d1.qpos
             return jax.lax.scan(body, (d.qpos, d.qvel, d.time, anchor), None, length=n)[1]
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from biped_opt import viz
-from biped_opt.sim import model
+from biped_opt.vocabulary import MUSCLE_NAMES
 from figure_checks import capture, check_png, gids
 from synthetic import OFFSET, PEAK, PERIOD, STANCE, synthetic_trace
 
@@ -40,8 +40,8 @@ def test_stance_aligned_spring_panels_follow_paper_order(trace, tmp_path, monkey
     viz.stance_aligned(trace, tmp_path / "fig5_left.png", "left", leg=1)
     labels = [ax.get_ylabel().split("\n") for ax in captured[-1].axes[4:]]
     assert [l[0] for l in labels] == ["F22 (N)", "F11 (N)", "F21 (N)", "F12 (N)"]
-    # Muscle names are read from the model, not hard-coded.
-    assert [l[1] for l in labels] == [model.MUSCLES[k].split(" (")[0] for k in ("22", "11", "21", "12")]
+    # Muscle names are the vocabulary's, not hard-coded.
+    assert [l[1] for l in labels] == [MUSCLE_NAMES[k] for k in ("22", "11", "21", "12")]
     assert labels[0][1] == "gastrocnemius"
     # F22 of the left leg is tension column 4 + SPRINGS.index("22") = 7.
     mean22 = [l for l in captured[-1].axes[4].get_lines() if l.get_gid() == "mean"][0]

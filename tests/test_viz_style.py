@@ -5,7 +5,7 @@ import pytest
 from PIL import Image
 
 from biped_opt import viz
-from biped_opt.sim.metrics import GAITS
+from biped_opt.vocabulary import GAITS
 from synthetic import sweep_summary
 
 

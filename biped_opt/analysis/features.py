@@ -52,7 +52,8 @@ import numpy as np
 import pandas as pd
 
 from biped_opt.sim.metrics import MetricConfig
-from biped_opt.sim.model import SPRINGS, Geometry
+from biped_opt.sim.model import Geometry
+from biped_opt.vocabulary import GRAVITY, LEGS, SPRINGS
 
 __all__ = [
     "GRAVITY", "FEATURE_DOC",
@@ -62,8 +63,6 @@ __all__ = [
     "analyse", "features", "stance_table",
 ]
 
-GRAVITY = 9.81  # m/s^2, sim.simulator.GRAVITY (not imported: that module is the JAX rollout)
-_LEGS = ("r", "l")
 _Q_KNEE = (3, 6)  # columns of trace["q"]: knee_r, knee_l
 _Q_ANKLE = (4, 7)  # ankle_r, ankle_l
 _HEEL, _TOE = 3, 4  # indices into trace["points"][:, leg]
@@ -554,7 +553,7 @@ def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: fl
     on = np.stack([contact_state(grf[:, j], contact_on * weight, contact_off * weight)
                    for j in range(2)], axis=1)
     rows, touchdowns, heel_imp, imp, scuffs = [], [], np.zeros(2), np.zeros(2), 0
-    for j, leg in enumerate(_LEGS):
+    for j, leg in enumerate(LEGS):
         st = on[:, j].astype(np.int8)
         rises = np.flatnonzero(np.diff(st) == 1) + 1  # first stance sample
         falls = np.flatnonzero(np.diff(st) == -1) + 1  # first sample after the stance

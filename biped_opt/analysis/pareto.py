@@ -13,7 +13,7 @@ import pandas as pd
 
 from biped_opt.analysis import statistics
 from biped_opt.analysis.front import fronts_by_class
-from biped_opt.sim.metrics import GAITS
+from biped_opt.vocabulary import GAITS
 
 # Means over the friction samples that did not fall or diverge (NaN when all did).
 MEAN_METRICS = ("cot", "duty", "double_support", "flight", "grf_peaks", "step_freq",
@@ -29,7 +29,7 @@ def aggregate(w: dict) -> pd.DataFrame:
 
     Args:
         w: {metric: (n, F)} per-world arrays (the simulator's metrics, "gait_idx" (n, F) the
-            index into `metrics.GAITS`), as `experiments.pareto.evaluate` returns them.
+            index into `vocabulary.GAITS`), as `experiments.pareto.evaluate` returns them.
 
     Returns:
         DataFrame of n rows: gait and gait_share (`statistics.majority_index`: ties to the

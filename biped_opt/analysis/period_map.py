@@ -97,7 +97,7 @@ def period_map_for(cfg, w_min: float | None = None) -> StroboscopicMap:
         # under float64, which a scan carry does not allow.
         d = template.replace(qpos=qpos, qvel=qvel, time=jnp.asarray(t, qpos.dtype))
         mxh = mx.replace(opt=mx.opt.replace(timestep=jnp.asarray(h, qpos.dtype)))
-        d, anchor, obs, _ = sim._step(cfg, mxh, q, d, anchor)
+        d, anchor, obs, _ = sim.step_data(cfg, mxh, q, d, anchor)
         fell = (obs.z < fall_z) | jnp.any(obs.knee > fold) | ~obs.finite
         return (d.qpos, d.qvel, anchor), fell
 

@@ -13,7 +13,7 @@ each column by naming the function here. The definitions:
 - speed_min, speed_max: the survivors' slowest and fastest [m/s]; NaN when none survive.
 - fall_rate: share of all samples that failed.
 - backward: survivors whose speed is <= 0 (count); backward_share: that count over all samples.
-- gait_majority: the commonest class, ties to the earlier class of `params.GAITS`;
+- gait_majority: the commonest class, ties to the earlier class of `vocabulary.GAITS`;
   gait_share: its share of all samples; in_class_share(c): the share of class c.
 - the score speeds of the search objectives (`score_speeds`, `score_mean`, `score_spread`):
   every sample, a failed one counted as 0 m/s, so each fall lowers a design's score (the
@@ -42,7 +42,7 @@ from typing import Callable, Mapping
 import numpy as np
 import pandas as pd
 
-from biped_opt.params import GAITS
+from biped_opt.vocabulary import GAITS
 
 SPREAD_DDOF = 0  # the standard deviation of the samples drawn (numpy's default)
 MIN_SPREAD_SAMPLES = 2  # fewer survivors than this: the spread is NaN, not 0
@@ -106,7 +106,7 @@ def backward_share(speed, fell, diverged) -> np.ndarray:
 
 def majority(gaits) -> tuple[str, float]:
     """(gait_majority, gait_share) of a sequence of class names: the commonest class, ties to
-    the earlier class of `params.GAITS` (unknown names after them, alphabetically)."""
+    the earlier class of `vocabulary.GAITS` (unknown names after them, alphabetically)."""
     counts = pd.Series(np.asarray(gaits, dtype=object)).value_counts()
     order = {g: i for i, g in enumerate(GAITS)}
     ranked = sorted(counts.items(), key=lambda kv: (-kv[1], order.get(kv[0], len(order)), kv[0]))
@@ -114,7 +114,7 @@ def majority(gaits) -> tuple[str, float]:
 
 
 def majority_index(gait_idx, n_classes: int = len(GAITS)) -> tuple[np.ndarray, np.ndarray]:
-    """`majority` of class indices (n, F) into `params.GAITS`: ((n,) index, (n,) share)."""
+    """`majority` of class indices (n, F) into `vocabulary.GAITS`: ((n,) index, (n,) share)."""
     g = np.asarray(gait_idx)
     counts = np.stack([(g == i).sum(axis=-1) for i in range(n_classes)], axis=-1)
     major = counts.argmax(axis=-1)  # argmax takes the first maximum: the earlier class

@@ -40,7 +40,7 @@ import jax
 import numpy as np
 import pandas as pd
 
-from biped_opt import cli, io, params
+from biped_opt import io, params, provenance
 from biped_opt.analysis import criteria, period_map
 from biped_opt.experiments import calibrate, robustness, study
 from biped_opt.params import ParamError
@@ -182,7 +182,7 @@ class AdoptionConfig:
             raise ParamError(f"settle_periods={self.settle_periods} must be in [0, 10000]")
         if not 0 <= self.newton_iters <= 200:
             raise ParamError(f"newton_iters={self.newton_iters} must be in [0, 200]")
-        cli.check_engine(self.engine, "engine")
+        params.check_engine(self.engine, "engine", none_ok=False)
         for name in ("walk_offsets", "run_offsets"):
             object.__setattr__(self, name, _offsets(getattr(self, name)))
         for path in (self.walk_study, self.run_study):
@@ -529,7 +529,7 @@ def write(res: AdoptionRun, out) -> pathlib.Path:
         **res.config.to_dict(), "candidate": {"reading": res.candidate.reading,
                                               "unknowns": dict(res.candidate.unknowns)},
         "criteria": [c.key for c in criteria.CRITERIA + criteria.STUDY_CRITERIA],
-        **cli.environment(), "wall_s": res.wall_s})
+        **provenance.environment(), "wall_s": res.wall_s})
     for (label, preset), s in res.fig7_summary.groupby(["reading", "preset"], sort=False):
         role = "R6" if label == BASELINE else "candidate"
         viz.sweep_figure(s, "C.B", out / f"fig7_{preset}_{role}.png",

@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from biped_opt import cli, optim, params
+from biped_opt import optim, params, provenance
 from biped_opt.analysis import criteria, features
 from biped_opt.analysis.front import non_dominated_mask
 from biped_opt.optim import Bounds, state_from_arrays, state_to_arrays
@@ -220,9 +220,7 @@ class CalibrateConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 2.0):
                 raise params.ParamError(f"{name}={v} must be at least 2 s")
-        if self.engine not in sim.ENGINES:
-            raise params.ParamError(f"engine {self.engine!r} not known; allowed: "
-                                    + ", ".join(sim.ENGINES))
+        params.check_engine(self.engine, "engine", none_ok=False)
 
     @property
     def stages(self) -> tuple[int, ...]:
@@ -1170,7 +1168,7 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
     io.write_table(points, out / "fronts")
     io.write_table(front_summary, out / "fronts_summary")
     io.atomic_write_text(out / "criteria.csv", criteria.reference().to_csv(index=False))
-    io.write_json(out / "config.json", {**cfg.to_dict(), **cli.environment()})
+    io.write_json(out / "config.json", {**cfg.to_dict(), **provenance.environment()})
     criteria_map(summary[summary["budget"] != "half"], out / "criteria.png")
     fronts_figure(points, front_summary, out / "fronts.png")
     ck.finish()

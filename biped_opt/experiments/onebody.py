@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from biped_opt import cli, io, optim, params, viz
+from biped_opt import io, optim, params, provenance, viz
 from biped_opt.analysis import period_map, statistics
 from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.experiments.runlog import RunLog
@@ -69,7 +69,7 @@ class OneBodyConfig:
     seeds: int = 1
 
     def __post_init__(self):
-        cli.check_engine(self.engine)
+        params.check_engine(self.engine)
         if not 1 <= self.seeds <= MAX_SEEDS:
             raise ParamError(f"--seeds={self.seeds} is out of range; allowed: 1..{MAX_SEEDS}")
         for flag, v in (("--budget", 1 if self.budget is None else self.budget),
@@ -338,11 +338,11 @@ def run_onebody(cfg: OneBodyConfig, out_dir, *, resume: bool = False, fresh: boo
                                       "fresh_samples": ends, "floquet": mult,
                                       "qualifies": qualifies,
                                       **({"seed": seeds[chosen]} if cfg.seeds > 1 else {}),
-                                      **cli.environment()})
+                                      **provenance.environment()})
     viz.transition_figure(tr, out / "transition.png",
-                          f"one body, control C1 -> C2 ({cli.device_name()})")
+                          f"one body, control C1 -> C2 ({provenance.device_name()})")
     of = f"seed {seeds[chosen]} of {cfg.seeds} searches in one batch, " if cfg.seeds > 1 else ""
-    lines = [f"one-body search: {of}{res.evaluations} candidates on {cli.device_name()} in "
+    lines = [f"one-body search: {of}{res.evaluations} candidates on {provenance.device_name()} in "
              f"{log.wall_s():.0f} s; "
              + ("FOUND a body that walks (C1) and runs (C2), both stable"
                 if qualifies else "no candidate qualified; closest shown")]

@@ -34,11 +34,10 @@ import numpy as np
 import pandas as pd
 from scipy.stats import qmc
 
-from biped_opt import cli, io, params, viz
+from biped_opt import io, params, provenance, viz
 from biped_opt.analysis import archive as me
 from biped_opt.analysis import pareto as tables
 from biped_opt.analysis.period_map import floquet_values
-from biped_opt.cli import device_name
 from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.problems import batches
 from biped_opt.problems.space import Space, make_space
@@ -118,7 +117,7 @@ class ParetoConfig:
     def __post_init__(self):
         """Every field checked (for a config built by hand, as the api does; the command checks
         its flags first, by their names): the rollout through SimConfig's own checks."""
-        cli.check_engine(self.engine)
+        params.check_engine(self.engine)
         if self.reading is not None:
             params.check_reading(self.reading, "ParetoConfig reading")
         self.sim_config()
@@ -213,7 +212,7 @@ def evaluate(sim_cfg: sim.SimConfig, designs: dict[str, np.ndarray], friction: d
 
     Returns:
         {metric: (n, F)} numpy arrays (the simulator's metrics) and "gait_idx": (n, F) int8
-        index into `metrics.GAITS`.
+        index into `vocabulary.GAITS`.
     """
     n = len(next(iter(designs.values())))
     F = len(friction["mu_stick"])
@@ -533,7 +532,7 @@ def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: s
             "evaluated_on": {"seed": cfg.seed, "frictions": cfg.frictions,
                              "duration": cfg.duration}})
     io.write_json(out / "config.json", {
-        **dataclasses.asdict(cfg), "identity": identity(cfg, ex.chunk), **cli.environment(),
+        **dataclasses.asdict(cfg), "identity": identity(cfg, ex.chunk), **provenance.environment(),
         "device": device,
         "chunk": ex.chunk, "speed_edges": ex.speed_edges.tolist(),
         "hv_ref": list(res["summary"].attrs.get("hv_ref", (np.nan, np.nan))),
@@ -576,8 +575,9 @@ def run(cfg: ParetoConfig, out_dir, *, resume: bool = False, fresh: bool = False
         time_limit: float | None = None, device: str | None = None):
     """The whole map: explore, analyse, write, then drop the checkpoint.
 
-    `device` names the hardware in config.json and the figures (None: `cli.device_name()`);
-    the wall and device times go to `out_dir/run_log.json` beside the tables.
+    `device` names the hardware in config.json and the figures (None:
+    `provenance.device_name()`); the wall and device times go to `out_dir/run_log.json` beside
+    the tables.
 
     Returns:
         (Explored, tables of `analyse`), or None when stopped by `max_chunks` / `time_limit`
@@ -589,7 +589,7 @@ def run(cfg: ParetoConfig, out_dir, *, resume: bool = False, fresh: bool = False
     if ex is None:
         return None
     res = analyse(cfg, ex)
-    device = device or device_name()
+    device = device or provenance.device_name()
     write_outputs(cfg, ex, res, out_dir, device)
     io.write_json(pathlib.Path(out_dir) / "run_log.json", {
         "device": device, "wall_s": time.perf_counter() - t0, "device_s": ex.wall_s,

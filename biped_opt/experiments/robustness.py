@@ -45,9 +45,9 @@ from biped_opt.analysis import criteria, statistics
 from biped_opt.params import ParamError
 from biped_opt.problems import batches
 from biped_opt.sim import metrics, model, reading as sim_reading, simulator as sim
+from biped_opt.vocabulary import PERTURBATION_FAMILIES as FAMILIES
 
 PRESETS = ("walk", "run")
-FAMILIES = ("strings", "ground", "servo", "attachments")
 STRING_STEP = 0.002  # m: a string's length is known to about this (a knot, a crimp)
 GROUND_FACTORS = (0.5, 1.5)  # Eq. (5)'s k is not given; +/-50 % spans the readings of docs/model.md
 # The paper names the servo (an HS-9454 class hobby servo) but gives no gain: kp is a calibration

@@ -23,7 +23,7 @@ import jax
 import numpy as np
 import pandas as pd
 
-from biped_opt import cli, io, optim, params, viz
+from biped_opt import io, optim, params, provenance, viz
 from biped_opt.analysis import statistics
 from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.experiments.runlog import RunLog
@@ -161,10 +161,8 @@ class SearchConfig:
                 ("--es-fraction", self.es_fraction, 0, 1, False)):
             if not (math.isfinite(v) and (lo <= v if closed else lo < v) and v <= hi):
                 raise ParamError(f"{flag}={v} must be a finite number in ({lo:g}, {hi:g}]")
-        cli.check_dt(self.dt)
-        if self.engine is not None and self.engine not in sim.ENGINES:
-            raise ParamError(f"--engine {self.engine!r} is unknown; allowed: "
-                             f"{', '.join(sim.ENGINES)}")
+        params.check_dt(self.dt)
+        params.check_engine(self.engine)
         if self.method == "gradient":
             objectives.surrogate_of(self.objective)
         population = ("cmaes", "random")
@@ -452,7 +450,7 @@ def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool 
     ck = Checkpoint(out / "checkpoint", rec, resume=resume, fresh=fresh)
     seeds = seeds_of(cfg)
     logs = [RunLog(ck, resume, part=_part(cfg, sd)) for sd in seeds]
-    io.write_json(out / "config.json", {**rec, **cli.environment()})
+    io.write_json(out / "config.json", {**rec, **provenance.environment()})
     ratio = full_candidates_per_evaluation(cfg, len(space.names))
     session = [0] * len(seeds)
     # Each seed's population (CMA-ES restarts change it); the first generation's until a seed
@@ -661,7 +659,7 @@ def history_figure(cfg: SearchConfig, hist: pd.DataFrame, table: pd.DataFrame, p
     return viz.search_history(
         hist, path, f"{method_label(cfg)} on {cfg.objective} (gait {cfg.gait}), "
                     + (f"seed {seed} (best of {cfg.seeds}), " if seed is not None else "")
-                    + cli.device_name(),
+                    + provenance.device_name(),
         value_label=f"{cfg.objective} ({obj.direction}, {obj.unit})", gen_values=gen,
         reference=(f"{table['candidate'].iloc[-1]} on the fresh samples",
                    float(table[col].iloc[-1])))
@@ -679,7 +677,7 @@ def _finish(cfg, prob, results, histories, out, wall) -> tuple[pd.DataFrame, int
     bests = [space.design_of(r.best_x) for r in results]
     # Times are not results: they go to the run log, so a rerun leaves the table's bytes alone.
     hists = [pd.DataFrame(h).rename(columns={"best": "best_fitness"}) for h in histories]
-    io.write_json(out / "run_log.json", {"device": cli.device_name(), "wall_s": wall,
+    io.write_json(out / "run_log.json", {"device": provenance.device_name(), "wall_s": wall,
                                          "generation_wall_s": [h["wall_s"].tolist()
                                                                for h in hists]
                                          if cfg.seeds > 1 else hists[0]["wall_s"].tolist()})
@@ -727,7 +725,7 @@ def _finish(cfg, prob, results, histories, out, wall) -> tuple[pd.DataFrame, int
                                       "candidates": res.evaluations
                                       * full_candidates_per_evaluation(cfg, len(space.names)),
                                       "stop_reason": res.stop_reason,
-                                      "device": cli.device_name()})
+                                      "device": provenance.device_name()})
     two = table.iloc[[chosen, len(table) - 1]]
     history_figure(cfg, hists[chosen], two, out / "history.png",
                    seed=seeds[chosen] if cfg.seeds > 1 else None)

@@ -42,7 +42,7 @@ import jax
 import numpy as np
 import pandas as pd
 
-from biped_opt import cli, io, params, viz
+from biped_opt import io, params, provenance, viz
 from biped_opt.analysis import statistics
 from biped_opt.experiments.checkpoint import Checkpoint, config_hash
 from biped_opt.params import ParamError
@@ -102,7 +102,7 @@ class StudyConfig:
     def __post_init__(self):
         for f in ("base", "friction_ranges", "sweep"):
             object.__setattr__(self, f, MappingProxyType(dict(getattr(self, f))))
-        cli.check_engine(self.engine)
+        params.check_engine(self.engine)
         if self.reading is not None:
             params.check_reading(self.reading, "study field 'reading'")
         io.check_name(self.name, "study field 'name'")  # the output folder under runs/studies
@@ -226,8 +226,8 @@ def load_study(path) -> StudyConfig:
         axes[k] = tuple(vals)
     dt = raw.get("dt")
     if dt is not None:
-        dt = cli.check_dt(_number(dt, "dt"), "study field 'dt'")
-    engine = cli.check_engine(raw.get("engine"), "study field 'engine'")
+        dt = params.check_dt(_number(dt, "dt"), "study field 'dt'")
+    engine = params.check_engine(raw.get("engine"), "study field 'engine'")
     reading = raw.get("reading")
     if reading is not None:
         params.check_reading(reading, "study field 'reading'")
@@ -250,9 +250,9 @@ def with_overrides(config: StudyConfig, duration: float | None = None,
                              f"{config.settle:g} s")
         config = dataclasses.replace(config, duration=float(duration))
     if dt is not None:
-        config = dataclasses.replace(config, dt=cli.check_dt(dt))
+        config = dataclasses.replace(config, dt=params.check_dt(dt))
     if engine is not None:
-        config = dataclasses.replace(config, engine=cli.check_engine(engine))
+        config = dataclasses.replace(config, engine=params.check_engine(engine))
     if reading is not None:
         config = dataclasses.replace(config, reading=params.check_reading(reading))
     return config
@@ -458,7 +458,7 @@ def write_outputs(config: StudyConfig, run: StudyRun, out_dir, device: str) -> s
     io.atomic_write_text(out_dir / "summary.txt", text + "\n")
     cfg = sim_config(config)
     io.write_json(out_dir / "config.json", {
-        **config.to_dict(), **cli.environment(), "device": device, "dt": cfg.dt,
+        **config.to_dict(), **provenance.environment(), "device": device, "dt": cfg.dt,
         "engine": cfg.engine,
         "jacobian": cfg.jacobian,
         "geometry": dataclasses.asdict(cfg.geometry)})

@@ -2,7 +2,7 @@
 
 XLA's CPU backend runs the planar step as hundreds of loop fusions per step, each a pass over the
 batch through memory (docs/performance.md). Here the worlds run all their steps in one compiled
-loop: the JAX step itself (`simulator._advance` of one biped, packed as `simulator._Advance`
+loop: the JAX step itself (`simulator.rollout_advance` of one biped, packed as `simulator._Advance`
 packs it) is traced once and written out as scalar Python (`codegen`), so there is one
 definition of the step, the JAX function the "planar" engine compiles. A Numba driver
 (`source`) runs a range of worlds through all `n` steps and writes only the final packed carry;
@@ -13,8 +13,8 @@ The generated module is written under the cache directory (`io.cache_dir()/kerne
 hash of its source, written atomically) and imported from there, so Numba's own on-disk cache
 (`cache=True`, beside the module) lets a later process skip the compile.
 
-`_start` and `_finish` stay JAX. The commands call the kernel from the host between them
-(`evaluate_host`, through `simulator.evaluate_np`); inside a jitted function
+`rollout_start` and `rollout_finish` stay JAX. The commands call the kernel from the host
+between them (`evaluate_host`, through `simulator.evaluate_np`); inside a jitted function
 (`simulator.evaluate_program`) it is one `jax.pure_callback` (`rollout`). It has no
 derivatives: `jax.grad`, `jax.jvp` and `jax.jacfwd` through it raise one ParamError naming the
 "planar" engine, whose step `simulator.step`, `rollout` and `trace` run for this engine too.
@@ -121,7 +121,8 @@ def step_jaxpr(cfg, q, carry):
     def packed(qf, cf, k, settle):
         unravel_q = ravel_pytree(zeros(q))[1]  # (the zeros are dead code, left out by codegen)
         unravel_c = ravel_pytree(zeros(carry))[1]
-        return ravel_pytree(sim._advance(step_cfg, unravel_q(qf), unravel_c(cf), k, settle))[0]
+        new = sim.rollout_advance(step_cfg, unravel_q(qf), unravel_c(cf), k, settle)
+        return ravel_pytree(new)[0]
 
     scalar = jax.ShapeDtypeStruct((), jnp.int32)
     return jax.make_jaxpr(packed)(flat(q), flat(carry), scalar, scalar)
@@ -257,7 +258,7 @@ def rollout(cfg, q, carry, n, settle):
     Args:
       cfg: the simulator configuration (its step: `step_config`).
       q: `simulator.physical` of each world, every leaf (B, ...).
-      carry: the rollout's carry (`simulator._start`), every leaf (B, ...).
+      carry: the rollout's carry (`simulator.rollout_start`), every leaf (B, ...).
       n, settle: steps to run and the first step the metrics count (ints or int32 scalars).
 
     Returns:
@@ -283,8 +284,8 @@ def _words(a):
 
 
 def evaluate_host(cfg, batch, clock) -> dict:
-    """`simulator.evaluate_program` of the kernel from the host, without a callback: `_start`
-    and `_finish` are jitted programs of their own (JAX's persistent compilation cache keeps
+    """`simulator.evaluate_program` of the kernel from the host, without a callback: `rollout_start`
+    and `rollout_finish` are jitted programs of their own (JAX's persistent compilation cache keeps
     them; it keeps no program with a host callback, whose compile, about 5 s, a command would
     otherwise pay in every process) and the kernel is called directly in between.
 
@@ -298,7 +299,7 @@ def evaluate_host(cfg, batch, clock) -> dict:
     """
     from biped_opt.sim import simulator as sim
 
-    n, settle = sim._clock(cfg) if clock is None else clock
+    n, settle = sim.rollout_clock(cfg) if clock is None else clock
     q, carry = _one_world(cfg, batch)
     fn = _compiled(cfg, (_structure(q), _structure(carry)))
     qf, cf = (np.asarray(a) for a in _start_packed(cfg, batch))
@@ -310,7 +311,7 @@ def _one_world(cfg, batch):
     """(q, carry) of one world of `batch`, as shapes (`jax.eval_shape`)."""
     from biped_opt.sim import simulator as sim
 
-    return jax.eval_shape(lambda b: sim._start(cfg, b), {k: v[0] for k, v in batch.items()})
+    return jax.eval_shape(lambda b: sim.rollout_start(cfg, b), {k: v[0] for k, v in batch.items()})
 
 
 @functools.partial(jax.jit, static_argnums=0)
@@ -318,20 +319,21 @@ def _start_packed(cfg, batch):
     """q and the carry of every world, packed: (B, nq), (B, nc)."""
     from biped_opt.sim import simulator as sim
 
-    q, carry = jax.vmap(functools.partial(sim._start, cfg))(batch)
+    q, carry = jax.vmap(functools.partial(sim.rollout_start, cfg))(batch)
     pack = jax.vmap(lambda t: ravel_pytree(t)[0])
     return pack(q), pack(carry)
 
 
 @functools.partial(jax.jit, static_argnums=0)
 def _finish_packed(cfg, batch, cf):
-    """The metrics (`simulator._finish`) of every world's packed carry cf (B, nc); `batch` gives
-    the carry's structure."""
+    """The metrics (`simulator.rollout_finish`) of every world's packed carry cf (B, nc); `batch`
+    gives the carry's structure."""
     from biped_opt.sim import simulator as sim
 
     _, carry = _one_world(cfg, batch)
     zeros = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), carry)
-    return jax.vmap(functools.partial(sim._finish, cfg))(jax.vmap(ravel_pytree(zeros)[1])(cf))
+    carry = jax.vmap(ravel_pytree(zeros)[1])(cf)
+    return jax.vmap(functools.partial(sim.rollout_finish, cfg))(carry)
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from biped_opt.params import GAITS
+from biped_opt.vocabulary import GAITS
 GAIT_INDEX = {g: i for i, g in enumerate(GAITS)}
 
 

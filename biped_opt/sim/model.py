@@ -26,17 +26,9 @@ import mujoco
 import numpy as np
 
 from biped_opt.params import preset
-
-LEGS = ("r", "l")  # right leg follows Eq. (3), left leg Eq. (4) (shifted by pi)
-# Spring order everywhere: S11, S12, S21, S22 (the paper's Eq. 1 column order).
-SPRINGS = ("11", "12", "21", "22")
-MUSCLES = {
-    "11": "biceps femoris (hip back -> shank back, biarticular)",
-    "12": "tibialis anterior (shank front -> foot front, monoarticular)",
-    "21": "rectus femoris (hip front -> shank front, biarticular)",
-    "22": "gastrocnemius (thigh back -> heel, biarticular)",
-}
-CONTACTS = ("heel", "toe")
+# The legs (right Eq. 3, left Eq. 4), the springs in Eq. (1)'s column order and their muscles,
+# the contact points of a foot.
+from biped_opt.vocabulary import CONTACTS, LEGS, MUSCLES, SPRINGS  # noqa: F401
 
 
 @dataclasses.dataclass(frozen=True)

@@ -244,26 +244,27 @@ def compile_model(m: mujoco.MjModel) -> PlanarModel:
 
 
 # Scalar arithmetic that skips compile-time zeros: a value is a Python float (a constant) or a
-# traced 0-d array. XLA does not fold x * 0.0 (NaN semantics), so the skipping is done here.
+# traced 0-d array. XLA does not fold x * 0.0 (NaN semantics), so the skipping is done here
+# (and in the simulator's force assembly, which uses the same four).
 def _zero(x) -> bool:
     return isinstance(x, float) and x == 0.0
 
 
-def _add(a, b):
+def add(a, b):
     return b if _zero(a) else a if _zero(b) else a + b
 
 
-def _mul(a, b):
+def mul(a, b):
     return 0.0 if _zero(a) or _zero(b) else a * b
 
 
-def _neg(a):
+def neg(a):
     return 0.0 if _zero(a) else -a
 
 
 def _rot(c, s, x: float, z: float):
     """R(theta) (x, z) for a constant vector, c = cos(theta), s = sin(theta)."""
-    return _add(_mul(c, x), _mul(s, z)), _add(_neg(_mul(s, x)), _mul(c, z))
+    return add(mul(c, x), mul(s, z)), add(neg(mul(s, x)), mul(c, z))
 
 
 def _trig(theta):
@@ -272,10 +273,10 @@ def _trig(theta):
     return jnp.cos(theta), jnp.sin(theta)
 
 
-def _stack(values, dtype) -> jax.Array:
+def stack(values, dtype) -> jax.Array:
     """Stack nested lists of scalars (constants or traced) into an array of `dtype`."""
     if isinstance(values, (list, tuple)):
-        return jnp.stack([_stack(v, dtype) for v in values])
+        return jnp.stack([stack(v, dtype) for v in values])
     return jnp.asarray(values, dtype)
 
 
@@ -385,12 +386,12 @@ def _angles(pm: PlanarModel, qpos: jax.Array) -> dict:
     for b in range(1, pm.nbody):
         th = theta[pm.body_parent[b]]
         if pm.body_angle[b]:
-            th = _add(th, pm.body_angle[b])
+            th = add(th, pm.body_angle[b])
             out["body", b] = th
         for j in pm.body_joints[b]:
             if pm.jnt_type[j] == _HINGE:
                 q = qpos[j] - pm.qpos0[j] if pm.qpos0[j] else qpos[j]
-                th = _add(th, q if pm.jnt_sign[j] > 0 else -q)
+                th = add(th, q if pm.jnt_sign[j] > 0 else -q)
                 out["joint", j] = th
         theta[b] = th
     return out
@@ -407,36 +408,36 @@ def _tree(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array | None, gate=None) -
     for b in range(1, pm.nbody):
         x, z, theta, c, s, omega, ax, az = frames[pm.body_parent[b]]
         dx, dz = _rot(c, s, *pm.body_pos[b])
-        x, z = _add(x, dx), _add(z, dz)
-        w2 = _mul(omega, omega)
+        x, z = add(x, dx), add(z, dz)
+        w2 = mul(omega, omega)
         # The new origin is a point fixed in the parent frame.
-        ax, az = _add(ax, _neg(_mul(w2, dx))), _add(az, _neg(_mul(w2, dz)))
+        ax, az = add(ax, neg(mul(w2, dx))), add(az, neg(mul(w2, dz)))
         if pm.body_angle[b]:
             theta, (c, s) = angles["body", b], trig["body", b]
         for j in pm.body_joints[b]:
             q = qpos[j] - pm.qpos0[j] if pm.qpos0[j] else qpos[j]
             rx, rz = _rot(c, s, *pm.jnt_pos[j])
-            anchor[j] = (_add(x, rx), _add(z, rz))
+            anchor[j] = (add(x, rx), add(z, rz))
             if pm.jnt_type[j] == _HINGE:
                 sign = pm.jnt_sign[j]
                 # The body turns about the anchor: a_anchor = a_o - w^2 r, then o = anchor - R' p.
-                ax, az = _add(ax, _neg(_mul(w2, rx))), _add(az, _neg(_mul(w2, rz)))
+                ax, az = add(ax, neg(mul(w2, rx))), add(az, neg(mul(w2, rz)))
                 theta, (c, s) = angles["joint", j], trig["joint", j]
                 if qvel is not None:
-                    omega = _add(omega, qvel[j] if sign > 0 else -qvel[j])
+                    omega = add(omega, qvel[j] if sign > 0 else -qvel[j])
                     w2 = omega * omega
                 rx, rz = _rot(c, s, *pm.jnt_pos[j])
-                x, z = _add(anchor[j][0], _neg(rx)), _add(anchor[j][1], _neg(rz))
-                ax, az = _add(ax, _mul(w2, rx)), _add(az, _mul(w2, rz))
+                x, z = add(anchor[j][0], neg(rx)), add(anchor[j][1], neg(rz))
+                ax, az = add(ax, mul(w2, rx)), add(az, mul(w2, rz))
             else:
                 ux, uz = _rot(c, s, *pm.jnt_axis[j])
                 axis[j] = (ux, uz)
-                x, z = _add(x, _mul(ux, q)), _add(z, _mul(uz, q))
+                x, z = add(x, mul(ux, q)), add(z, mul(uz, q))
                 if qvel is not None:
                     # Centripetal on the displacement, Coriolis 2 omega e_y x u qdot.
-                    cor = _mul(_mul(2.0, omega), qvel[j])
-                    ax = _add(ax, _add(_neg(_mul(w2, _mul(ux, q))), _mul(cor, uz)))
-                    az = _add(az, _add(_neg(_mul(w2, _mul(uz, q))), _neg(_mul(cor, ux))))
+                    cor = mul(mul(2.0, omega), qvel[j])
+                    ax = add(ax, add(neg(mul(w2, mul(ux, q))), mul(cor, uz)))
+                    az = add(az, add(neg(mul(w2, mul(uz, q))), neg(mul(cor, ux))))
         frames.append(_Frame(x, z, theta, c, s, omega, ax, az))
     return fence(_Tree(frames, anchor, axis), gate)
 
@@ -444,7 +445,7 @@ def _tree(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array | None, gate=None) -
 def _point(frame: _Frame, local: tuple[float, float]):
     """World (x, z) of a point fixed in a frame, and its lever arm from the frame origin."""
     rx, rz = _rot(frame.c, frame.s, *local)
-    return (_add(frame.x, rx), _add(frame.z, rz)), (rx, rz)
+    return (add(frame.x, rx), add(frame.z, rz)), (rx, rz)
 
 
 def _point_jac(pm: PlanarModel, tree: _Tree, body: int, px, pz) -> dict:
@@ -468,7 +469,7 @@ def _dense(cols: dict, nv: int) -> list:
 def _dot_qvel(row: list, qvel: jax.Array):
     out = 0.0
     for j, v in enumerate(row):
-        out = _add(out, _mul(v, qvel[j]))
+        out = add(out, mul(v, qvel[j]))
     return out
 
 
@@ -494,26 +495,26 @@ def body_pose(pm: PlanarModel, qpos: jax.Array) -> tuple[jax.Array, jax.Array]:
       angle: (nbody,) rotation about +y, rad.
     """
     tree = _tree(pm, qpos, None)
-    return (_stack([(f.x, f.z) for f in tree.frames], qpos.dtype),
-            _stack([f.theta for f in tree.frames], qpos.dtype))
+    return (stack([(f.x, f.z) for f in tree.frames], qpos.dtype),
+            stack([f.theta for f in tree.frames], qpos.dtype))
 
 
 def site_pos(pm: PlanarModel, qpos: jax.Array) -> jax.Array:
     """(nsite, 2) world (x, z) of every site, m (MuJoCo's `site_xpos[:, [0, 2]]`)."""
     pos, _ = _sites(pm, _tree(pm, qpos, None))
-    return _stack(pos, qpos.dtype)
+    return stack(pos, qpos.dtype)
 
 
 def site_jac(pm: PlanarModel, qpos: jax.Array) -> jax.Array:
     """(nsite, 2, nv) site Jacobians, x and z rows (MuJoCo's `mj_jacSite` jacp rows 0 and 2)."""
     _, jac = _sites(pm, _tree(pm, qpos, None))
-    return _stack([_dense(c, pm.nv) for c in jac], qpos.dtype)
+    return stack([_dense(c, pm.nv) for c in jac], qpos.dtype)
 
 
 def site_vel(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array) -> jax.Array:
     """(nsite, 2) world (x, z) velocity of every site, m/s."""
     _, jac = _sites(pm, _tree(pm, qpos, None))
-    return _stack([[_dot_qvel(r, qvel) for r in _dense(c, pm.nv)] for c in jac], qpos.dtype)
+    return stack([[_dot_qvel(r, qvel) for r in _dense(c, pm.nv)] for c in jac], qpos.dtype)
 
 
 def _tendons(pm: PlanarModel, pos: list, jac: list) -> tuple[list, list]:
@@ -553,8 +554,8 @@ def tendons(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array
     """
     pos, jac = _sites(pm, _tree(pm, qpos, None))
     length, rows = _tendons(pm, pos, jac)
-    return (_stack(length, qpos.dtype), _stack(rows, qpos.dtype),
-            _stack([_dot_qvel(r, qvel) for r in rows], qpos.dtype))
+    return (stack(length, qpos.dtype), stack(rows, qpos.dtype),
+            stack([_dot_qvel(r, qvel) for r in rows], qpos.dtype))
 
 
 def _inertia(pm: PlanarModel, tree: _Tree, gravity: bool, gate=None) -> tuple[list, list]:
@@ -582,16 +583,16 @@ def _inertia(pm: PlanarModel, tree: _Tree, gravity: bool, gate=None) -> tuple[li
             for j in chain:
                 if j < i:
                     continue
-                mij = _add(_mul(cols[i][0], cols[j][0]), _mul(cols[i][1], cols[j][1]))
+                mij = add(mul(cols[i][0], cols[j][0]), mul(cols[i][1], cols[j][1]))
                 rot = inertia * pm.jnt_sign[i] * pm.jnt_sign[j]  # Jr columns are the hinge signs
-                M[i][j] = _add(M[i][j], _add(_mul(mass, mij), rot))
+                M[i][j] = add(M[i][j], add(mul(mass, mij), rot))
         if mass:
-            w2 = _mul(f.omega, f.omega)
-            acx = _add(_add(f.ax, _neg(_mul(w2, rx))), -gx)  # com acceleration minus gravity
-            acz = _add(_add(f.az, _neg(_mul(w2, rz))), -gz)
+            w2 = mul(f.omega, f.omega)
+            acx = add(add(f.ax, neg(mul(w2, rx))), -gx)  # com acceleration minus gravity
+            acz = add(add(f.az, neg(mul(w2, rz))), -gz)
             for j in chain:
-                bias[j] = _add(bias[j], _mul(mass, _add(_mul(cols[j][0], acx),
-                                                        _mul(cols[j][1], acz))))
+                bias[j] = add(bias[j], mul(mass, add(mul(cols[j][0], acx),
+                                                        mul(cols[j][1], acz))))
     for i in range(nv):
         for j in range(i):
             M[i][j] = M[j][i]
@@ -601,13 +602,13 @@ def _inertia(pm: PlanarModel, tree: _Tree, gravity: bool, gate=None) -> tuple[li
 def mass_matrix(pm: PlanarModel, qpos: jax.Array) -> jax.Array:
     """(nv, nv) joint-space inertia with armature (MuJoCo's `mj_fullM`), kg m^2 / kg m / kg."""
     M, _ = _inertia(pm, _tree(pm, qpos, None), gravity=False)
-    return _stack(M, qpos.dtype)
+    return stack(M, qpos.dtype)
 
 
 def bias_force(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array) -> jax.Array:
     """(nv,) Coriolis, centrifugal and gravity forces (MuJoCo's `qfrc_bias`), N or N m."""
     _, bias = _inertia(pm, _tree(pm, qpos, qvel), gravity=True)
-    return _stack(bias, qpos.dtype)
+    return stack(bias, qpos.dtype)
 
 
 class Smooth(NamedTuple):
@@ -673,14 +674,14 @@ def smooth(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array) -> Smooth:
     t = smooth_terms(pm, qpos, qvel)
     dense = [_dense(c, pm.nv) for c in t.site_jac]
     return Smooth(
-        site_xpos=_stack(t.site_xpos, dtype),
-        site_jac=_stack(dense, dtype),
-        site_vel=_stack([[_dot_qvel(r, qvel) for r in d] for d in dense], dtype),
-        ten_length=_stack(t.ten_length, dtype),
-        ten_jac=_stack(t.ten_jac, dtype),
-        ten_velocity=_stack([_dot_qvel(r, qvel) for r in t.ten_jac], dtype),
-        M=_stack(t.M, dtype),
-        qfrc_bias=_stack(t.qfrc_bias, dtype),
+        site_xpos=stack(t.site_xpos, dtype),
+        site_jac=stack(dense, dtype),
+        site_vel=stack([[_dot_qvel(r, qvel) for r in d] for d in dense], dtype),
+        ten_length=stack(t.ten_length, dtype),
+        ten_jac=stack(t.ten_jac, dtype),
+        ten_velocity=stack([_dot_qvel(r, qvel) for r in t.ten_jac], dtype),
+        M=stack(t.M, dtype),
+        qfrc_bias=stack(t.qfrc_bias, dtype),
     )
 
 
@@ -711,10 +712,10 @@ def actuator_force(pm: PlanarModel, ctrl: jax.Array, qpos: jax.Array,
         if servo is not None:
             kp, kv, limit = servo
             gain, b0, b1, b2, frange = kp, 0.0, -kp, -kv, (-limit, limit)
-        force = _mul(gain, _clip(ctrl[u], pm.actuator_ctrlrange[u]))
-        force = _add(force, _add(b0, _add(_mul(b1 * gear, qpos[j]), _mul(b2 * gear, qvel[j]))))
+        force = mul(gain, _clip(ctrl[u], pm.actuator_ctrlrange[u]))
+        force = add(force, add(b0, add(mul(b1 * gear, qpos[j]), mul(b2 * gear, qvel[j]))))
         out.append(_clip(force, frange))
-    return _stack(out, qpos.dtype)
+    return stack(out, qpos.dtype)
 
 
 def qfrc_actuator(pm: PlanarModel, force: jax.Array) -> jax.Array:
@@ -727,9 +728,9 @@ def qfrc_actuator(pm: PlanarModel, force: jax.Array) -> jax.Array:
     """
     out = [0.0] * pm.nv
     for u, j in enumerate(pm.actuator_dof):
-        out[j] = _add(out[j], _mul(pm.actuator_gear[u], force[u]))
+        out[j] = add(out[j], mul(pm.actuator_gear[u], force[u]))
     out = [_clip(f, r) if not _zero(f) else f for f, r in zip(out, pm.jnt_actfrcrange)]
-    return _stack(out, force.dtype)
+    return stack(out, force.dtype)
 
 
 def _ancestors(parent: dict[int, int], k: int) -> list[int]:
@@ -778,11 +779,11 @@ def _tree_solve(M, f: dict, parent: dict[int, int], gate=None) -> dict:
     L, inv_d, x = fence((L, inv_d, dict(f)), gate)
     for k in reversed(dofs):  # x <- L^-T x
         for i in anc[k]:
-            x[i] = _add(x[i], _neg(_mul(L[k, i], x[k])))
-    x = fence({k: _mul(x[k], inv_d[k]) for k in dofs}, gate)  # x <- D^-1 x
+            x[i] = add(x[i], neg(mul(L[k, i], x[k])))
+    x = fence({k: mul(x[k], inv_d[k]) for k in dofs}, gate)  # x <- D^-1 x
     for k in dofs:  # x <- L^-1 x
         for i in anc[k]:
-            x[k] = _add(x[k], _neg(_mul(L[k, i], x[i])))
+            x[k] = add(x[k], neg(mul(L[k, i], x[i])))
     return fence(x, gate)
 
 
@@ -799,7 +800,7 @@ def solve(pm: PlanarModel, M: jax.Array, f: jax.Array, gate=None) -> jax.Array:
       (nv,) the solution (an acceleration when f is a force).
     """
     x = _tree_solve(M, {k: f[k] for k in range(pm.nv)}, dict(enumerate(pm.dof_parentid)), gate)
-    return _stack([x[k] for k in range(pm.nv)], _dtype(f, M))
+    return stack([x[k] for k in range(pm.nv)], _dtype(f, M))
 
 
 def solve_prescribed(pm: PlanarModel, M: jax.Array, f: jax.Array, prescribed: tuple[int, ...],
@@ -845,4 +846,4 @@ def solve_prescribed(pm: PlanarModel, M: jax.Array, f: jax.Array, prescribed: tu
                 t = t + _at(M, p, j) * qacc[j]
         tau.append(t)
     dtype = _dtype(f, M)
-    return _stack([qacc[k] for k in range(pm.nv)], dtype), _stack(tau, dtype)
+    return stack([qacc[k] for k in range(pm.nv)], dtype), stack(tau, dtype)

@@ -33,15 +33,13 @@ from mujoco.mjx._src import support as mjx_support  # full_m: MJX's dense mass m
 
 from biped_opt import params
 from biped_opt.sim import forces, metrics, model, pipeline, planar
+# The engines (`STEP_ENGINES`: those with a step of their own, `_engine`; `KERNEL`: the planar
+# step as one compiled loop per world, `kernel`), the hip drives and stiction laws, gravity.
+from biped_opt.vocabulary import (ENGINES, GRAVITY, HIP_DRIVES, KERNEL,  # noqa: F401
+                                  STEP_ENGINES, STICTION_LAWS)
 
-GRAVITY = 9.81
-ENGINES = params.ENGINES  # "planar", "mjx", "planar-kernel" (named in params, for the commands)
-STEP_ENGINES = ("planar", "mjx")  # the engines with a step of their own (`_engine`)
-KERNEL = "planar-kernel"  # the planar step as one compiled loop per world (`kernel`)
 JACOBIANS = ("sparse", "dense")  # SimConfig.jacobian
 INTEGRATORS = ("euler", "implicit")  # SimConfig.integrator
-HIP_DRIVES = ("servo", "prescribed")
-STICTION_LAWS = ("force", "velocity")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,7 +107,7 @@ class SimConfig:
             raise params.ParamError(
                 f"SimConfig duration={self.duration:g} s must be longer than settle="
                 f"{self.settle:g} s, which the metrics exclude")
-        params.check_engine(self.engine, "SimConfig engine")
+        params.check_engine(self.engine, "SimConfig engine", none_ok=False)
         if self.engine == KERNEL and self.integrator != "euler":
             raise params.ParamError(f"SimConfig engine={KERNEL!r} runs integrator 'euler' only, "
                                     f"not {self.integrator!r}")
@@ -363,8 +361,9 @@ def _drive(cfg: SimConfig) -> str:
     return drive
 
 
-def _initial(cfg: SimConfig, p: Mapping[str, jax.Array]):
-    """The minimal state (qpos, qvel, time, anchor) of `initial_state`."""
+def initial_minimal_state(cfg: SimConfig, p: Mapping[str, jax.Array]):
+    """The minimal state of `initial_state`, what `step` takes: (qpos (nq,), qvel (nv,), time
+    () s, anchor (4,) m)."""
     m, mx = cfg_models(cfg)
     ix = model.indices(cfg.geometry)
     q = physical(p, cfg.geometry)
@@ -397,7 +396,7 @@ def initial_state(cfg: SimConfig, p: Mapping[str, jax.Array]):
       (d.qpos, d.qvel, d.time, anchor).
     """
     _, mx = cfg_models(cfg)
-    qpos, qvel, t, anchor = _initial(cfg, p)
+    qpos, qvel, t, anchor = initial_minimal_state(cfg, p)
     return mjx.make_data(mx).replace(qpos=qpos, qvel=qvel, time=t), anchor
 
 
@@ -511,7 +510,7 @@ class _PlanarEngine:
         cols = [terms.site_jac[s] for s in ix.contact_sites]
         dense = [planar.dense_columns(c, pm.nv) for c in cols]
         rows = [terms.ten_jac[t] for t in ix.tendons]
-        stack = lambda v: planar._stack(v, dtype)
+        stack = lambda v: planar.stack(v, dtype)
         contact_vel, ten_velocity = planar.fence(
             ([[planar.dot_qvel(r, qvel) for r in d] for d in dense],
              [planar.dot_qvel(r, qvel) for r in rows]), self.gate)
@@ -529,14 +528,14 @@ class _PlanarEngine:
         *_, cols, rows = kin.ctx
         tension, fx, gy = planar.fence((tension, fx, gy), self.gate)
         out = [0.0] * self.pm.nv
-        add, mul = planar._add, planar._mul
+        add, mul = planar.add, planar.mul
         for t, row in enumerate(rows):
             for j, v in enumerate(row):
-                out[j] = add(out[j], planar._neg(mul(v, tension[t])))
+                out[j] = add(out[j], planar.neg(mul(v, tension[t])))
         for c, col in enumerate(cols):
             for j, (jx, jz) in col.items():
                 out[j] = add(out[j], add(mul(jx, fx[c]), mul(jz, gy[c])))
-        return planar.fence(planar._stack(out, tension.dtype), self.gate)
+        return planar.fence(planar.stack(out, tension.dtype), self.gate)
 
     def actuation(self, kin, ctrl, qfrc_applied, servo=None):
         qpos, qvel, *_ = kin.ctx
@@ -551,7 +550,7 @@ class _PlanarEngine:
     def acceleration_damped(self, kin, qfrc_applied, qfrc_actuator, C):
         # C couples a dof only with its ancestors (one leg's chain and the slides), M's own
         # sparsity, so the tree factorisation of M + dt C has no fill-in either.
-        M = planar._stack(kin.ctx[2], kin.bias.dtype) + C
+        M = planar.stack(kin.ctx[2], kin.bias.dtype) + C
         return planar.solve(self.pm, M, (-kin.bias + qfrc_actuator) + qfrc_applied)
 
     def acceleration_prescribed(self, kin, qfrc_applied, dofs, qacc_p):
@@ -690,9 +689,7 @@ def _core(cfg: SimConfig, eng, q: dict, state, h):
 def _engine(cfg: SimConfig) -> str:
     """The engine whose step `cfg` runs (`STEP_ENGINES`): "planar" for "planar-kernel", whose
     kernel is generated from the planar step and which runs it wherever it is not the batched
-    evaluator's loop (`step`, `rollout`, `trace`, gradients)."""
-    if cfg.engine not in ENGINES:
-        raise ValueError(f"SimConfig.engine {cfg.engine!r} not known; available: {ENGINES}")
+    evaluator's loop (`step`, `rollout`, `trace`, gradients); `SimConfig` checked the name."""
     return "planar" if cfg.engine == KERNEL else cfg.engine
 
 
@@ -726,7 +723,7 @@ def step(cfg: SimConfig, q: dict, state, h=None):
     return new, obs, extras
 
 
-def _step(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
+def step_data(cfg: SimConfig, mx: mjx.Model, q: dict, d: mjx.Data, anchor):
     """`step` on MJX's Data with the time step `mx.opt.timestep` (the interface of
     `analysis/period_map.py`). Returns (d, anchor, obs, extras): d has the new qpos, qvel, time
     and the step's qfrc_applied, qfrc_actuator and qacc."""
@@ -755,18 +752,18 @@ def _cpu() -> bool:
     return jax.default_backend() == "cpu"
 
 
-def _start(cfg: SimConfig, p: Mapping[str, jax.Array]):
+def rollout_start(cfg: SimConfig, p: Mapping[str, jax.Array]):
     """(q, carry) of one biped's rollout: its physical parameters and the scan's initial carry
     (state, metric accumulators, peak hip torque)."""
     q = physical(p, cfg.geometry)
-    state = _initial(cfg, p)
+    state = initial_minimal_state(cfg, p)
     ix = model.indices(cfg.geometry)
     acc = metrics.init(state[0][ix.root_x], state[0][ix.root_z] + cfg.geometry.stand_height,
                        shape=cfg.metric.shape)
     return q, (state, acc, jnp.zeros((), state[0].dtype))
 
 
-def _advance(cfg: SimConfig, q: dict, carry, k, settle, batch_last: bool = False):
+def rollout_advance(cfg: SimConfig, q: dict, carry, k, settle, batch_last: bool = False):
     """One step of one biped's rollout: step `k` (not batched) from `carry` to the next carry;
     the metrics count the steps from `settle` on (an int, or a traced int32 scalar: `clock`).
     `batch_last`: `evaluate`'s own `vmap` over a batch-last carry is the next transformation."""
@@ -791,13 +788,14 @@ def _advance(cfg: SimConfig, q: dict, carry, k, settle, batch_last: bool = False
     return state, acc, peak
 
 
-def _finish(cfg: SimConfig, carry) -> dict[str, jax.Array]:
+def rollout_finish(cfg: SimConfig, carry) -> dict[str, jax.Array]:
+    """The metrics of one biped's final carry (`metrics.finalize`, and hip_torque_max, N m)."""
     _, acc, peak = carry
     return {**metrics.finalize(acc, cfg.dt, cfg.geometry.total_mass * GRAVITY),
             "hip_torque_max": peak}
 
 
-def _clock(cfg: SimConfig):
+def rollout_clock(cfg: SimConfig):
     """The rollout's length and settle time in steps, (n_steps, settle_steps)."""
     return cfg.n_steps, cfg.settle_steps
 
@@ -812,12 +810,12 @@ def program(cfg: SimConfig) -> SimConfig:
 
 
 def _scan(cfg: SimConfig, advance, carry, clock=None):
-    """`n` steps of `advance(carry, k, settle)`, (n, settle) = `clock` (default `_clock(cfg)`;
-    traced int32 scalars give a loop whose length is data, as `evaluate` compiles it); with
-    `cfg.packed` the carry travels as one flat float vector per world
+    """`n` steps of `advance(carry, k, settle)`, (n, settle) = `clock` (default
+    `rollout_clock(cfg)`; traced int32 scalars give a loop whose length is data, as `evaluate`
+    compiles it); with `cfg.packed` the carry travels as one flat float vector per world
     (`jax.flatten_util.ravel_pytree`, packed per world by `advance`'s own `vmap` in
     `evaluate`)."""
-    n, settle = _clock(cfg) if clock is None else clock
+    n, settle = rollout_clock(cfg) if clock is None else clock
     if cfg.unroll != 1:  # a static length (`program`)
         steps = jnp.arange(n)
         if not cfg.packed:
@@ -832,7 +830,7 @@ def _scan(cfg: SimConfig, advance, carry, clock=None):
 
 
 class _Advance:
-    """`_advance` of one biped or, with `batched`, of a batch laid out batch-last: every leaf
+    """`rollout_advance` of one biped or, with `batched`, of a batch laid out batch-last: every leaf
     of the carry and of q is (..., B), so each scalar of the step is one contiguous row of B
     floats (XLA's CPU loops over a row vectorise; a column of a (B, n) array is strided)."""
 
@@ -843,7 +841,7 @@ class _Advance:
         self._unravel = ravel_pytree(one(template))[1]
         wrap = (lambda f, in_axes: jax.vmap(f, in_axes=in_axes, out_axes=-1)) if batched else (
             lambda f, in_axes: f)
-        advance = functools.partial(_advance, cfg, batch_last=batched)
+        advance = functools.partial(rollout_advance, cfg, batch_last=batched)
         self._step = wrap(advance, (-1, -1, None, None))
         self._packed = wrap(
             lambda q, f, k, settle: ravel_pytree(advance(q, self._unravel(f), k, settle))[0],
@@ -863,8 +861,8 @@ def rollout(cfg: SimConfig, p: Mapping[str, jax.Array], clock=None) -> dict[str,
     """Simulate one biped; returns scalar metrics (see `metrics.finalize`) and hip_torque_max,
     the peak |hip torque| of either hip over the counted steps, N m (the servo's torque, or the
     prescribed drive's). `clock`: (n_steps, settle_steps), default `cfg`'s."""
-    q, carry = _start(cfg, p)
-    return _finish(cfg, _scan(cfg, _Advance(cfg, q, carry, batched=False), carry, clock))
+    q, carry = rollout_start(cfg, p)
+    return rollout_finish(cfg, _scan(cfg, _Advance(cfg, q, carry, batched=False), carry, clock))
 
 
 def evaluate(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
@@ -886,7 +884,7 @@ def clock(cfg: SimConfig):
     as int32 scalars (None for a static-length program, `program`)."""
     if program(cfg) is cfg:
         return None
-    return tuple(np.asarray(v, np.int32) for v in _clock(cfg))
+    return tuple(np.asarray(v, np.int32) for v in rollout_clock(cfg))
 
 
 def lowered(cfg: SimConfig, batch: Mapping[str, jax.Array]):
@@ -899,17 +897,18 @@ def lowered(cfg: SimConfig, batch: Mapping[str, jax.Array]):
 def evaluate_program(cfg: SimConfig, args) -> dict[str, jax.Array]:
     """`evaluate` of `program(cfg)`: args = (batch, clock or None for cfg's own)."""
     batch, n_settle = args
-    if cfg.engine == KERNEL:  # `_start` and `_finish` in JAX, the loop one host call
+    if cfg.engine == KERNEL:  # `rollout_start` and `rollout_finish` in JAX, the loop one host call
         from biped_opt.sim import kernel
 
-        n, settle = _clock(cfg) if n_settle is None else n_settle
-        q, carry = jax.vmap(functools.partial(_start, cfg))(batch)
-        return jax.vmap(functools.partial(_finish, cfg))(kernel.rollout(cfg, q, carry, n, settle))
+        n, settle = rollout_clock(cfg) if n_settle is None else n_settle
+        q, carry = jax.vmap(functools.partial(rollout_start, cfg))(batch)
+        carry = kernel.rollout(cfg, q, carry, n, settle)
+        return jax.vmap(functools.partial(rollout_finish, cfg))(carry)
     if not _fenced(cfg):
         return jax.vmap(functools.partial(rollout, cfg, clock=n_settle))(batch)
-    q, carry = jax.vmap(functools.partial(_start, cfg), out_axes=-1)(batch)
+    q, carry = jax.vmap(functools.partial(rollout_start, cfg), out_axes=-1)(batch)
     carry = _scan(cfg, _Advance(cfg, q, carry, batched=True), carry, n_settle)
-    return jax.vmap(functools.partial(_finish, cfg), in_axes=-1)(carry)
+    return jax.vmap(functools.partial(rollout_finish, cfg), in_axes=-1)(carry)
 
 
 def evaluate_sharded(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
@@ -934,7 +933,7 @@ def evaluate_np(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> dict[str, np
     from biped_opt.sim import exported, sharding
 
     steps_data = clock(cfg)
-    if cfg.engine == KERNEL:  # from the host: no callback, `_start` and `_finish` cached
+    if cfg.engine == KERNEL:  # from the host: no callback, `rollout_start`, `rollout_finish` cached
         from biped_opt.sim import kernel
 
         run = lambda b: kernel.evaluate_host(program(cfg), b, steps_data)
@@ -1001,5 +1000,5 @@ def _trace(cfg: SimConfig, p):
                        "tension": last(ex["tension"]),
                        "hip_torque": last(ex["hip_torque"]), "points": jnp.stack(pts)}
 
-    _, out = jax.lax.scan(outer, _initial(cfg, p), None, length=n_out)
+    _, out = jax.lax.scan(outer, initial_minimal_state(cfg, p), None, length=n_out)
     return out

@@ -19,9 +19,9 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
 from biped_opt.analysis.gait import find_stances, stride_cycles
-from biped_opt.sim import model
 from biped_opt.viz import style
 from biped_opt.viz.style import LEG_COLORS, LEG_NAMES
+from biped_opt.vocabulary import MUSCLE_NAMES, SPRINGS
 
 __all__ = ["stick_figure", "stance_aligned", "phase_plot"]
 
@@ -116,10 +116,8 @@ def stick_figure(trace: Mapping[str, np.ndarray], path, title: str, t_start: flo
 
 
 def _springs():
-    """(spring keys in the tension column order, their muscle names), read from the model."""
-    keys = tuple(getattr(model, "SPRINGS", tuple(model.MUSCLES)))
-    names = {k: str(model.MUSCLES.get(k, "")).split(" (")[0] for k in keys}
-    return keys, names
+    """(spring keys in the tension column order, their muscle names)."""
+    return SPRINGS, dict(MUSCLE_NAMES)
 
 
 def _joint_columns(leg: int) -> tuple[int, int]:

@@ -15,7 +15,7 @@ import pandas as pd
 from matplotlib.collections import LineCollection
 from matplotlib.lines import Line2D
 
-from biped_opt.sim.metrics import GAITS
+from biped_opt.vocabulary import GAITS
 from biped_opt.viz import style
 from biped_opt.viz.style import GAIT_MARKERS, HALO, OKABE_ITO
 

@@ -24,7 +24,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from PIL import Image
 
-from biped_opt.sim.metrics import GAITS
+from biped_opt.vocabulary import GAITS
 
 DPI = 150
 PNG_BUDGET = 250_000  # bytes; larger PNGs are written with a 256-colour palette
@@ -51,7 +51,7 @@ _GAIT_PALETTE = {
 
 
 def _gait_styles() -> tuple[dict[str, str], dict[str, str]]:
-    # A gait added to metrics.GAITS later gets a spare colour rather than breaking every figure.
+    # A gait added to vocabulary.GAITS later gets a spare colour rather than breaking every figure.
     spare_colours = iter(["sky", "yellow"])
     spare_markers = iter(["P", "*", "h", "<", ">"])
     colours, markers = {}, {}

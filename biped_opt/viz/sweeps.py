@@ -21,7 +21,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
 from biped_opt.analysis import statistics
-from biped_opt.sim.metrics import GAITS
+from biped_opt.vocabulary import GAITS
 from biped_opt.viz import style
 from biped_opt.viz.style import GAIT_COLORS, GAIT_MARKERS, HALO
 

@@ -1,0 +1,54 @@
+"""The names every room shares: gait classes, legs, springs and muscles, engines, gravity.
+
+Standard library only, so a figure, a table reader or a command's argument parser names the
+model's parts without importing JAX or MuJoCo (tests/test_layering.py reads the import graph).
+Each name is defined here once; `sim.model`, `sim.simulator`, `sim.metrics`,
+`experiments.robustness`, `analysis`, `viz` and `cli` import it from here.
+
+A module of its own rather than more of `params`: `params` is the design space (dotted
+parameter names, their units, physical ranges, search bounds, presets, readings and the checks of
+user input); these are the names of the model's parts and of what the simulator reports, which
+`params` itself uses (`ENGINES` in `params.check_engine`, the muscles in `params.SPECS`).
+"""
+from __future__ import annotations
+
+#: The gait classes of `sim.metrics.classify`, in its index order (docs/model.md).
+GAITS = ("walk", "run", "hop", "stand", "fall", "diverged")
+
+#: The legs: right follows Eq. (3), left Eq. (4) (shifted by pi).
+LEGS = ("r", "l")
+#: Spring order everywhere: S11, S12, S21, S22 (the paper's Eq. 1 column order).
+SPRINGS = ("11", "12", "21", "22")
+#: The muscle each spring stands for, with its attachments (docs/model.md).
+MUSCLES = {
+    "11": "biceps femoris (hip back -> shank back, biarticular)",
+    "12": "tibialis anterior (shank front -> foot front, monoarticular)",
+    "21": "rectus femoris (hip front -> shank front, biarticular)",
+    "22": "gastrocnemius (thigh back -> heel, biarticular)",
+}
+#: The muscle's name alone, {spring: name}, e.g. "11": "biceps femoris".
+MUSCLE_NAMES = {s: m.split(" (")[0] for s, m in MUSCLES.items()}
+#: The contact points of each foot.
+CONTACTS = ("heel", "toe")
+
+#: The simulator's engines (`sim.simulator.SimConfig.engine`): "planar", the closed forms
+#: compiled from the MuJoCo model (the default); "mjx", MJX's generic stages (the oracle);
+#: "planar-kernel", the planar step with the batched loop run as one compiled kernel per world
+#: on the CPU (`sim.kernel`).
+ENGINES = ("planar", "mjx", "planar-kernel")
+#: The engines with a step of their own ("planar-kernel" runs the planar step).
+STEP_ENGINES = ("planar", "mjx")
+KERNEL = "planar-kernel"  # the planar step as one compiled loop per world (`sim.kernel`)
+#: How the hips follow Eq. (3)-(4) (`sim.model.Geometry.hip_drive`): the PD position servo
+#: tracks P(t), or the hip angle, rate and acceleration are P(t) and its derivatives exactly.
+HIP_DRIVES = ("servo", "prescribed")
+#: How Eq. (5) switches between stiction and sliding (`sim.model.Geometry.stiction_law`): once
+#: the force that holds a point exceeds mu_stick G_y, or by the foot's velocity (the paper's
+#: words).
+STICTION_LAWS = ("force", "velocity")
+
+GRAVITY = 9.81  # m/s^2
+
+#: The perturbation families of `experiments.robustness`, in its order: the strings' lengths,
+#: the ground's Eq. (5) k and b, the servo's gain kp, the springs' attachment points.
+PERTURBATION_FAMILIES = ("strings", "ground", "servo", "attachments")
