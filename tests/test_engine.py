@@ -194,8 +194,8 @@ def _fixed_point(cfg, p, z0, n_settle, newton_iters=6, tol=1e-11):
     Jacobians in the state z (19 tangents) and in the parameters `THETA` (2 more), together
     (the period map's primal is computed once beside the 21 tangents).
     Returns dict: z (z*), residual, steps (Newton steps taken), eig (multipliers (19,) |.|
-    descending), dtheta0 and dtheta (dP/dtheta (19, 2) at z0 and at z*), vj (the compiled
-    function) and theta."""
+    descending), dtheta0 and dtheta (dP/dtheta (19, 2) at the settled z0 and at z*), vj (the
+    compiled function) and theta."""
     from biped_opt.analysis import floquet, period_map as pm
 
     smap = pm.period_map_for(cfg, float(p["C.w"]))
@@ -210,11 +210,12 @@ def _fixed_point(cfg, p, z0, n_settle, newton_iters=6, tol=1e-11):
 
     vj = jax.jit(value_and_jac)
     z = z0
+    if n_settle:  # settling needs no Jacobians: the primal map, 1/22 of vj's tangents
+        primal = jax.jit(lambda z: smap.period_map(z, p))
+        for _ in range(n_settle):
+            z = primal(z)
     y, jac, dtheta = vj(z, theta)
     dtheta0 = dtheta
-    for _ in range(n_settle):
-        z = y
-        y, jac, dtheta = vj(z, theta)
     steps = 0
     while float(jnp.max(jnp.abs(y - z))) >= tol and steps < newton_iters:
         z = z - jnp.linalg.solve(jac - jnp.eye(z.shape[0], dtype=z.dtype), y - z)
