@@ -590,7 +590,7 @@ def anytime_criteria(archive: pd.DataFrame, popsize: int) -> pd.DataFrame:
 FRONT_TOLERANCE = 0.05  # scale units: a front whose best compromise moves less has converged
 MIN_SEEDS = 3  # a conflict is claimed only over at least this many seeds
 # ... and at least this many candidates per search (reading, mode and seed): the issue's
-# converged budget, of the order of 10^2-10^3 x the 11 unknowns for CMA-ES. Below it a front
+# converged budget, of the order of 10^2-10^3 x the 14 unknowns for CMA-ES. Below it a front
 # that did not move from half to full budget is reported as converged, not as a conflict.
 MIN_CANDIDATES = 2000
 
