@@ -314,8 +314,9 @@ TABLES: dict[str, tuple[str, str]] = {
     "bands": ("text", "robustness fall_bands: each contiguous run of fall-band values as "
                       "lo..hi, separated by ;"),
     # calibrate: search (one row per reading), checks (tidy), summary, conflicts
-    "reading": ("text", "calibrate: the model reading hip/stiction/mapping/strings/cut (e.g. "
-                        "servo/force/muscle/all/run), or R6 (model default)"),
+    "reading": ("text", "calibrate: the model reading hip/stiction/mapping/strings/cut[/spring] "
+                        "(e.g. servo/force/muscle/all/run, servo/force/muscle/s22/run/printed), "
+                        "or R6 (model default)"),
     "hip": ("text", "calibrate: hip drive, servo or prescribed (`Geometry.hip_drive`)"),
     "stiction": ("text", "calibrate: stiction law, force or velocity "
                          "(`Geometry.stiction_law`)"),
@@ -324,6 +325,8 @@ TABLES: dict[str, tuple[str, str]] = {
     "strings": ("text", "calibrate: which springs hang on strings, all or s22"),
     "cut": ("text", "calibrate: the natural lengths the strings are cut for, run (the run "
                     "preset's) or own (each preset's)"),
+    "spring": ("text", "calibrate: how Eq. (2) is read, tension (a tension spring) or printed "
+                       "(acts for x > 0: a spring on no string pushes below N)"),
     "score": ("-", "calibrate: the reading's best screening score (lower is better, 0 meets "
                    "every screened criterion; `experiments.calibrate.score`)"),
     "ground_k": ("N", "calibrate: Eq. (5) stiffness k of G_y = k y^3 (1 + b y')"),
@@ -338,6 +341,9 @@ TABLES: dict[str, tuple[str, str]] = {
     "string_ref_hip": ("deg", "calibrate: hip angle of the pose at which the strings are cut"),
     "string_ref_knee": ("deg", "calibrate: knee angle of that pose"),
     "string_ref_ankle": ("deg", "calibrate: ankle angle of that pose"),
+    "servo_kp": ("N m/rad", "calibrate: the hip servos' position gain"),
+    "servo_kv": ("N m s/rad", "calibrate: the hip servos' velocity gain"),
+    "servo_torque": ("N m", "calibrate: the hip servos' torque limit"),
     "sample": ("-", "calibrate checks: index of the friction sample (of PRNGKey(0), the "
                     "paper's ten)"),
     "criterion": ("text", "calibrate checks: the criterion's key, preset.name "
