@@ -1,7 +1,8 @@
 """The package's layering rules, read from its import graph (`ast`; no module is imported).
 
 - `biped_opt.vocabulary` (the names every room shares) imports neither JAX nor MuJoCo (nor
-  what imports them), through every biped_opt module it imports in turn;
+  what imports them), through every biped_opt module it imports in turn, and each of its names
+  is defined there only (other modules import it);
 - `viz` draws tables: it imports no `sim`, `optim` or `experiments` module;
 - the library (`experiments`, `analysis`, `sim`, `optim`, `problems`, `viz`) imports no command:
   neither `biped_opt.cli` nor a `python -m biped_opt.<command>` module;
@@ -107,6 +108,27 @@ def test_vocabulary_imports_neither_jax_nor_mujoco():
     assert "biped_opt.vocabulary" in MODULES
     modules, outside = closure("biped_opt.vocabulary")
     assert not outside & HEAVY, (sorted(outside & HEAVY), sorted(modules))
+
+
+def _top_level_names(tree: ast.Module) -> dict[str, int]:
+    """{name: line} of the names a module's top level assigns (imports are not assignments)."""
+    out = {}
+    for node in tree.body:
+        targets = node.targets if isinstance(node, ast.Assign) else (
+            [node.target] if isinstance(node, ast.AnnAssign) else [])
+        for t in targets:
+            for n in ast.walk(t):
+                if isinstance(n, ast.Name):
+                    out[n.id] = node.lineno
+    return out
+
+
+def test_each_vocabulary_name_is_defined_once():
+    names = {n for n in _top_level_names(TREES["biped_opt.vocabulary"]) if not n.startswith("_")}
+    assert {"GAITS", "ENGINES", "SPRINGS", "MUSCLES", "GRAVITY"} <= names
+    bad = [f"{m}:{line} defines {n}" for m in MODULES if m != "biped_opt.vocabulary"
+           for n, line in _top_level_names(TREES[m]).items() if n in names]
+    assert not bad, bad
 
 
 def test_viz_imports_no_simulator_optimiser_or_runner():

@@ -38,7 +38,7 @@ from biped_opt.sim import metrics, model, simulator as sim
 S_NAMES = params.S_NAMES
 C_NAMES = params.C_NAMES
 NAMES = S_NAMES + tuple(f"C1.{n[2:]}" for n in C_NAMES) + tuple(f"C2.{n[2:]}" for n in C_NAMES)
-GAITS = ("walk", "run")  # C1, C2
+CONTROL_GAITS = ("walk", "run")  # the gait each control must give: C1 walks, C2 runs
 MAX_SEEDS = 256  # most searches one --seeds run holds
 PERIODIC_RESIDUAL = 1e-3  # max |P(z) - z| of a period-one orbit in the float32 fitness (m, rad, m/s)
 
@@ -167,7 +167,7 @@ def make_fitness(cfg: sim.SimConfig, n_friction: int, periodic: bool = True) -> 
         total = 0.0
         if periodic:
             mult = periodicity_tier(cfg, _designs(x), x.dtype).reshape(pop, 2)
-        for j, gait in enumerate(GAITS):
+        for j, gait in enumerate(CONTROL_GAITS):
             mj = {k: v[:, j] for k, v in m.items()}
             args = (mj["speed"], mj["fell"], mj["diverged"], jnp)
             tier = objectives.tiers(mj, g[:, j], gait) + (mult[:, j] if periodic else 0.0)
