@@ -4,8 +4,8 @@ written without a GPU; `bash benchmarks/gpu_kernel.sh OUTDIR` is its one device 
 The same generated step as the CPU kernel (`biped_opt.sim.kernel.step_jaxpr`, written out by
 `biped_opt.sim.codegen` with sin and cos inlined), in a CUDA kernel of one thread per world that
 keeps the world's state in registers for all `n` steps and writes only the final carry.
-`rollout_start` and `rollout_finish` stay JAX (`kernel._start_packed`, `kernel._finish_packed`). Denormals are
-not flushed (numba-cuda flushes them only with fastmath, which also changes division and
+`rollout_start` and `rollout_finish` stay JAX (`kernel._start_packed`, `kernel._finish_packed`).
+Denormals are not flushed (numba-cuda flushes them only with fastmath, which also changes division and
 square roots), so marginal worlds may round differently from XLA's.
 
 Usage:

@@ -1,4 +1,5 @@
-"""Shared command-line plumbing: one-line errors with exit code 2, JAX set-up, progress bars, shared flags."""
+"""Shared command-line plumbing: one-line errors with exit code 2, JAX set-up, progress bars and
+the flags several commands share."""
 from __future__ import annotations
 
 import argparse

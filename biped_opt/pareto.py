@@ -230,7 +230,8 @@ def main(argv=None) -> int:
         n_pts = int((res["points"]["source"] != "preset").sum())
         print(f"\n{n_pts} design points x {cfg.frictions} frictions of {cfg.duration:g} s "
               f"({ex.computed} chunks of {ex.chunk} computed in {ex.wall_s:.1f} s device calls, "
-              f"{time.perf_counter() - t0:.1f} s total) on {provenance.device_name()}; wrote {out}/",
+              f"{time.perf_counter() - t0:.1f} s total) on {provenance.device_name()}; "
+              f"wrote {out}/",
               file=sys.stderr)
     return 0
 

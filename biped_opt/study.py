@@ -87,7 +87,8 @@ def main(argv=None) -> int:
         text = write_outputs(config, run, out_dir, provenance.device_name())
         print(text)
         print(f"wrote {out_dir}/ (table, summary, config, figure; rollouts {run.wall_s:.1f} s) "
-              f"in {time.perf_counter() - t0:.1f} s total on {provenance.device_name()}", file=sys.stderr)
+              f"in {time.perf_counter() - t0:.1f} s total on {provenance.device_name()}",
+              file=sys.stderr)
     return 0
 
 
