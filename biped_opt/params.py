@@ -99,13 +99,13 @@ READING_AXES: dict[str, tuple[str, ...]] = {
     "cut": ("run", "own"),  # the N the strings are cut for (data)
     "spring": ("tension", "printed"),  # how Eq. (2) is read: a tension spring, or as printed (data)
 }
-# A reading's name leaves out an axis at its first value when the axis is the last one: the
-# five-part names (".../run") are the tension-spring readings, ".../run/printed" Eq. (2) as
-# printed.
+# A reading's name leaves out the last axis at its first value: the five-part names
+# (".../run") are the tension-spring readings, ".../run/printed" Eq. (2) as printed.
+_LAST_AXIS_DEFAULT = tuple(READING_AXES.values())[-1][0]
 DEFAULT_READING = "R6"
-READING_FORMAT = (f"{DEFAULT_READING} (the model's own) or one value per axis, "
-                  + "/".join("|".join(v) for v in READING_AXES.values())
-                  + f" (the last may be left out: {tuple(READING_AXES.values())[-1][0]})")
+_AXES_FORMAT = ("/".join("|".join(v) for v in READING_AXES.values())
+                + f" (the last may be left out: {_LAST_AXIS_DEFAULT})")
+READING_FORMAT = f"{DEFAULT_READING} (the model's own) or one value per axis, {_AXES_FORMAT}"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,23 +177,28 @@ def reading_names() -> list[str]:
     """Every distinct combination of READING_AXES, as 'servo/force/muscle/all/run' (a
     tension-spring reading) or 'servo/force/muscle/s22/run/printed' (printed only with strings
     s22: with every spring on a string none can push)."""
-    last = tuple(READING_AXES.values())[-1][0]
-    return ["/".join(c[:-1] if c[-1] == last else c)
+    return ["/".join(c[:-1] if c[-1] == _LAST_AXIS_DEFAULT else c)
             for c in itertools.product(*READING_AXES.values())
-            if not (c[3] == "all" and c[5] == "printed")]
+            if _distinct(dict(zip(READING_AXES, c)))]
+
+
+def _distinct(axes: Mapping[str, str]) -> bool:
+    """Whether a reading is a robot of its own: Eq. (2) as printed changes nothing when every
+    spring hangs on a string (none can push)."""
+    return not (axes["strings"] == "all" and axes["spring"] == "printed")
 
 
 def reading_axes(name: str) -> dict[str, str]:
     """{axis: value} of a reading name (not DEFAULT_READING); ParamError listing the format."""
     parts = name.split("/") if isinstance(name, str) else []
     if len(parts) == len(READING_AXES) - 1:  # the last axis at its first value
-        parts.append(tuple(READING_AXES.values())[-1][0])
+        parts.append(_LAST_AXIS_DEFAULT)
     if len(parts) != len(READING_AXES) or any(v not in READING_AXES[a]
                                               for a, v in zip(READING_AXES, parts)):
         raise ParamError(f"reading {name!r} is not known; a reading is one value per axis, "
-                         + READING_FORMAT.split("one value per axis, ", 1)[1])
+                         + _AXES_FORMAT)
     axes = dict(zip(READING_AXES, parts))
-    if axes["strings"] == "all" and axes["spring"] == "printed":
+    if not _distinct(axes):
         raise ParamError(f"reading {name!r} is the robot of {'/'.join(parts[:-1])!r}: with every "
                          "spring on a string none can push, so Eq. (2) as printed changes "
                          "nothing (printed needs strings s22)")

@@ -28,13 +28,14 @@ def spring_tension(length, velocity, K, D, N, string, printed=None):
     Returns:
       (8,) tension in N, >= 0 where not `printed`.
     """
-    stretch = length - string - N
+    x = length - string
+    stretch = x - N
     taut = stretch > 0
     t = K * stretch + D * velocity
     tension = jnp.where(taut, jnp.maximum(t, 0.0), 0.0)
     if printed is None:
         return tension
-    return jnp.where(printed > 0, jnp.where(length - string > 0, t, 0.0), tension)
+    return jnp.where(printed > 0, jnp.where(x > 0, t, 0.0), tension)
 
 
 def ground_normal(depth, depth_rate, k, b, length_unit, velocity_unit):
@@ -129,12 +130,13 @@ def joint_stop_torque(q, qd, lo, hi, k, c):
 def spring_damping(length, velocity, K, D, N, string, printed=None):
     """d tension / d length rate of `spring_tension`: D while taut and pulling (or, `printed`,
     while x > 0), else 0."""
-    stretch = length - string - N
+    x = length - string
+    stretch = x - N
     t = K * stretch + D * velocity
     c = jnp.where((stretch > 0) & (t > 0), D, 0.0)
     if printed is None:
         return c
-    return jnp.where(printed > 0, jnp.where(length - string > 0, D, 0.0), c)
+    return jnp.where(printed > 0, jnp.where(x > 0, D, 0.0), c)
 
 
 def ground_normal_damping(depth, depth_rate, k, b, length_unit, velocity_unit):

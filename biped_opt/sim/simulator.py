@@ -282,6 +282,12 @@ def standing_tension(geometry: model.Geometry, batch: Mapping[str, np.ndarray]) 
     return np.asarray(_pose_tension_batch(geometry)({k: jnp.asarray(batch[k]) for k in keys}))
 
 
+def _string_on(p, geometry: model.Geometry, s: str):
+    """1 if spring `s` hangs on a string ("U.string_on<s>", default: every spring when the
+    geometry cuts strings, none otherwise), else 0."""
+    return p.get(f"U.string_on{s}", 1.0 if geometry.string_reference else 0.0)
+
+
 def _strings(p, geometry: model.Geometry, dtype):
     """The strings' lengths (4,) m: `model.string_lengths` unless the design carries the string
     unknowns, then the same rule traced (the reference pose's path lengths from the planar
@@ -297,7 +303,7 @@ def _strings(p, geometry: model.Geometry, dtype):
            else {f"S.N{s}": 0.0 for s in model.SPRINGS})
     out = []
     for i, s in enumerate(model.SPRINGS):
-        on = p.get(f"U.string_on{s}", 1.0 if geometry.string_reference else 0.0)
+        on = _string_on(p, geometry, s)
         n_ref = p.get(f"U.string_N{s}", ref[f"S.N{s}"])
         out.append(on * jnp.maximum(length[i] - n_ref + geometry.string_offset[i], 0.0))
     return jnp.stack(out).astype(dtype)
@@ -317,8 +323,7 @@ def physical(p: Mapping[str, jax.Array], geometry: model.Geometry) -> dict[str, 
          "omega": 2 * math.pi * p["C.w"],
          "mu_stick": p["mu_stick"], "mu_slide": p["mu_slide"]}
     if f"U.{SPRING_LAW}" in p:  # Eq. (2) as printed for the springs on no string (`forces`)
-        off = [1.0 - p.get(f"U.string_on{s}", 1.0 if geometry.string_reference else 0.0)
-               for s in model.SPRINGS]
+        off = [1.0 - _string_on(p, geometry, s) for s in model.SPRINGS]
         q["printed"] = two(p[f"U.{SPRING_LAW}"] * jnp.stack(off).astype(K.dtype))
     servo = any(f"U.{n}" in p for n in SERVO_KEYS)
     for name in UNKNOWNS:
