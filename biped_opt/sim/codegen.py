@@ -112,17 +112,17 @@ def _names_in(expr: str, known) -> set:
 # function is one instruction there and is inlined by LLVM.
 _HELPER_FORMATS = {"select": "_sel({0}, {1}, {2})", "max": "_max({0}, {1})",
                    "min": "_min({0}, {1})"}
-HELPERS = """\
+HELPERS = f"""\
 def _sel(c, a, b):
     return a if c else b
 
 
 def _max(a, b):
-    return a if (a >= b or a != a) else b
+    return {_BINARY["max"].format("a", "b")}
 
 
 def _min(a, b):
-    return a if (a <= b or a != a) else b
+    return {_BINARY["min"].format("a", "b")}
 """
 
 
