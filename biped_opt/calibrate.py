@@ -47,14 +47,14 @@ RUNS = pathlib.Path("runs/calibration")
 
 
 def parser():
-    from biped_opt.experiments.calibrate import CalibrateConfig
+    from biped_opt.experiments.calibrate import CalibrateConfig, reading_names
 
     D = CalibrateConfig()
     p = cli.ArgumentParser(prog="python -m biped_opt.calibrate", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--readings", nargs="+", default=None, metavar="READING",
                    help="readings to identify, hip/stiction/mapping/strings/cut "
-                        "(default all 32; --list shows them)")
+                        f"(default all {len(reading_names())}; --list shows them)")
     p.add_argument("--generations", type=int, default=D.generations,
                    help="CMA-ES generations per reading, mode and seed (stage 2, after the "
                         f"screening stage's) (default {D.generations})")

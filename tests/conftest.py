@@ -46,14 +46,31 @@ def pytest_configure(config):
         "markers", "optimised: compile with XLA's default optimisation (the commands' programs)")
 
 
+def _drop_executables():
+    """Forget every compiled executable held in memory, and nothing traced: the flag is read
+    when a program is compiled and is no part of JAX's in-memory cache keys, so after a switch
+    each program is lowered and compiled again (or read from the persistent cache, which keys on
+    the flag) from the jaxpr traced before. `jax.clear_caches` would drop the traces too, and a
+    rollout's trace costs as much as its unoptimised compile. (JAX 0.10's caches, as
+    `jax.clear_caches` clears them.)"""
+    from jax._src import pjit
+    from jax._src.interpreters import pxla
+    from jax._src.lib import _jax
+
+    pjit._cpp_pjit_cache_fun_only.clear()
+    pjit._cpp_pjit_cache_explicit_attributes.clear()
+    _jax.PjitFunctionCache.clear_all()
+    pjit._pjit_lower.cache_clear()  # a lowering keeps the executable compiled from it
+    pxla._cached_compilation.cache_clear()
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_runtest_protocol(item, nextitem):
-    """An `optimised` test, its fixtures included, compiles with the default optimisation. The
-    flag is no part of JAX's in-memory cache key, so a switch clears those caches (a program
-    compiled the other way is not reused; the persistent cache keys on the flag)."""
+    """An `optimised` test, its fixtures included, compiles with the default optimisation; a
+    switch drops the executables compiled the other way (`_drop_executables`)."""
     fast = FAST_COMPILE and item.get_closest_marker("optimised") is None
     if fast != _fast[0]:
-        jax.clear_caches()
+        _drop_executables()
         jax.config.update("jax_disable_most_optimizations", fast)
         _fast[0] = fast
 
