@@ -67,17 +67,19 @@ class SimConfig:
     # "sparse" (MJX's tree-structured LDL, elementwise ops XLA can
     # fuse) or "dense" (MJX's default below 60 dof, a batched Cholesky library call: cuSOLVER on a
     # GPU, LAPACK on the CPU). Sparse is 1.16x the throughput at batch 32,768 on an H100 and
-    # 1.13-1.42x at a CPU study's 128-world chunk (benchmarks/NOTES.md rows 15 and 25); the two differ in float32
-    # rounding only, which flips the class of marginal worlds (5-7 % of a Fig. 7 study's, row 24).
+    # 1.13-1.42x at a CPU study's 128-world chunk (docs/performance.md, "The MJX engine"); the
+    # two differ in float32 rounding only, which flips the class of marginal worlds (5-7 % of a
+    # Fig. 7 study's, docs/model.md, "Mass-matrix factorisation").
     jacobian: str = "sparse"
     # MJX's Euler step re-factorises M + dt * diag(dof_damping) every step to integrate joint
     # damping implicitly. This model has no joint damping (its damping is explicit, Eq. 2), so
     # the pass recomputes the same acceleration; it is switched off unless this is True (kept
-    # only for the benchmark's before/after, benchmarks/NOTES.md).
+    # only for the benchmark's before/after, docs/performance.md, "The MJX engine").
     eulerdamp: bool = False
     # Carry the scan state and the metric accumulators as one flat float vector per world
     # (`jax.flatten_util.ravel_pytree`) instead of ~30 small arrays: one loop output buffer
-    # instead of many, so XLA can emit the metric updates as fewer kernels (benchmarks/NOTES.md).
+    # instead of many, so XLA can emit the metric updates as fewer kernels (measured: no gain on
+    # the CPU, docs/performance.md, "The MJX engine").
     packed: bool = False
     # "euler": MJX's semi-implicit Euler on the explicit forces (every command and result).
     # "implicit" (benchmarks only): every damper taken implicitly, as MuJoCo's implicitfast does
@@ -85,7 +87,7 @@ class SimConfig:
     # damping (Eq. 5), the springs' dampers (Eq. 2), the stops and the servos' kv. It was the
     # candidate for dt = 0.5 ms and fails the convergence check there: the run's mean speed is
     # +2.4 % off and its friction spread a third of the converged one (docs/model.md, "Time
-    # step"; benchmarks/NOTES.md), so no command offers it.
+    # step"; docs/performance.md, "The MJX engine"), so no command offers it.
     integrator: str = "euler"
     # How `evaluate` lays the batch out: "auto" (the layout measured best on the backend: on the
     # CPU a batch-last scan with the planar engine's stages fenced, `planar.fence`; on a GPU
