@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerate every committed CPU-side result after a change to the simulator's numerics, in
-# dependency order; the GPU-sized ones come from `bash benchmarks/gpu_session.sh regen OUT`.
+# dependency order; the GPU-made ones come from `bash benchmarks/gpu_regen.sh OUT`.
 #
 #   bash benchmarks/regen_cpu.sh base     # presets, the six CPU studies, stability, searches, method comparison
 #   bash benchmarks/regen_cpu.sh maps     # the two B-w maps on the CPU (about 11 min each) on a machine without a GPU
