@@ -1,1 +1,1 @@
-"""Analysis: generic Floquet tools, the biped's period map, Pareto fronts and the MAP-Elites archive."""
+"""Analysis: generic Floquet tools, the biped's period map, Pareto fronts and the map's tables."""

@@ -3,7 +3,7 @@
 :func:`non_dominated_mask` marks the Pareto front of an ``(n, k)`` objective table (numpy),
 each objective maximised or minimised as the caller says; :func:`fronts_by_class` applies it
 within each gait class of a results table (pandas). The MAP-Elites archive that feeds the map's
-fronts is `biped_opt.analysis.archive`; the map's own tables are `biped_opt.analysis.pareto`.
+fronts is `biped_opt.optim.map_elites`; the map's own tables are `biped_opt.analysis.pareto`.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ device calls of `chunk` designs:
 2. MAP-Elites (Mouret & Clune 2015) over a grid of (gait class, speed bin) cells, quality =
    stability (higher is better), filled first from the Sobol points and then by
    `archive_generations` batches of `chunk` Iso+LineDD mutants of its elites (Vassiliades &
-   Mouret 2018; `biped_opt.analysis.archive`). The speed bins run from `min_speed` to 1.5x the
+   Mouret 2018; `biped_opt.optim.map_elites`). The speed bins run from `min_speed` to 1.5x the
    fastest stable Sobol point unless `speed_range` gives them. Candidates see the Sobol phase's
    friction samples or, with `fresh_friction`, new samples each generation.
 
@@ -35,7 +35,7 @@ import pandas as pd
 from scipy.stats import qmc
 
 from biped_opt import io, params, provenance, viz
-from biped_opt.analysis import archive as me
+from biped_opt.optim import map_elites as me
 from biped_opt.analysis import pareto as tables
 from biped_opt.analysis.period_map import floquet_values
 from biped_opt.experiments.checkpoint import Checkpoint

@@ -1,5 +1,6 @@
 """Searches over a box-bounded real vector: CMA-ES (IPOP/BIPOP), evosax's other evolution
-strategies, random search, gradient, smoothed gradient and hybrid; multi-fidelity screening.
+strategies, random search, gradient, smoothed gradient and hybrid; multi-fidelity screening;
+MAP-Elites (quality-diversity over a grid of cells).
 
 Generic: nothing here knows the biped. Every objective here is MINIMISED: lower fitness is
 better, everywhere in this package (`best`, `best_f`, `gen_best` and every history column are
@@ -45,6 +46,9 @@ Modules:
   (Suh et al. 2022) and `run_smoothed_gradient`; `hybrid`: `run_hybrid` (ES, then smoothed
   gradient).
 * `state`: checkpoint serialisation of every state.
+* `map_elites`: a MAP-Elites archive over (class, speed bin) and its Iso+LineDD emitter
+  (`archive_init`, `archive_insert`, `gaussian_mutation_emitter`); its quality is MAXIMISED,
+  the one exception to lowest-is-best here. `experiments.pareto` drives it.
 """
 
 from biped_opt.optim.bounds import MARGIN, Bounds, from_box, to_box
@@ -68,6 +72,14 @@ from biped_opt.optim.driver import (
 )
 from biped_opt.optim.fidelity import FidelitySchedule, Screening, screened, successive_halving
 from biped_opt.optim.gradient import GradientState, gradient_init, make_gradient_step, run_gradient
+from biped_opt.optim.map_elites import (
+    Archive,
+    archive_init,
+    archive_insert,
+    archive_sample,
+    archive_to_frame,
+    gaussian_mutation_emitter,
+)
 from biped_opt.optim.random import (
     RandomState,
     make_random_generation,
@@ -161,4 +173,10 @@ __all__ = [
     "run_hybrid",
     "hybrid_search",
     "smoothed_search",
+    "Archive",
+    "archive_init",
+    "archive_insert",
+    "archive_sample",
+    "gaussian_mutation_emitter",
+    "archive_to_frame",
 ]

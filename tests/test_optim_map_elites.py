@@ -1,11 +1,11 @@
-"""Tests for biped_opt.analysis.archive: the MAP-Elites archive and its Iso+LineDD emitter."""
+"""Tests for biped_opt.optim.map_elites: the MAP-Elites archive and its Iso+LineDD emitter."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from biped_opt.analysis import archive as arc
+from biped_opt.optim import map_elites as arc
 
 EDGES = np.array([0.0, 0.5, 1.0, 2.0], dtype=np.float32)
 N_CLASSES, DIM, N_METRICS, BATCH = 3, 4, 2, 64
