@@ -7,20 +7,20 @@ from biped_opt import interrupt as _interrupt
 if _interrupt.is_command():  # Ctrl-C: 130 and one line from here on, the imports below included
     _interrupt.install_for_command()
 
-import contextlib as _contextlib  # noqa: E402
-import io as _io
-
-from biped_opt import hostdevices as _hostdevices
+from biped_opt import hostdevices as _hostdevices  # noqa: E402
 
 # Before anything imports JAX's backend (evosax starts it at import): the same host-device
-# count for every entry point.
+# count for every entry point. An environment variable only: the package imports neither JAX
+# nor MuJoCo, so a command parses its flags and answers --help before the heavy imports.
 _hostdevices.configure()
 
-# MJX prints a notice about its optional Warp backend on import (to stdout, which would corrupt
-# `--json` output); Warp is not used here.
-with _contextlib.redirect_stdout(_io.StringIO()):
-    from mujoco import mjx as _mjx  # noqa: F401
-
-from biped_opt.io import load_table  # noqa: E402
-
 __all__ = ["load_table"]
+
+
+def __getattr__(name: str):
+    """`biped_opt.load_table`, imported on first use (it loads pandas and pyarrow)."""
+    if name == "load_table":
+        from biped_opt.io import load_table
+
+        return load_table
+    raise AttributeError(f"module 'biped_opt' has no attribute {name!r}")

@@ -1,5 +1,8 @@
 """Shared command-line plumbing: one-line errors with exit code 2, JAX set-up, progress bars and
-the flags several commands share."""
+the flags several commands share.
+
+Imports neither JAX nor MuJoCo (nor pandas): a command builds its parser, answers --help and
+rejects a bad flag before its heavy imports (tests/test_cli.py); `setup_jax` imports JAX."""
 from __future__ import annotations
 
 import argparse
@@ -11,9 +14,8 @@ import sys
 import threading
 import traceback
 
-from biped_opt import hostdevices, io, params
+from biped_opt import hostdevices, params
 from biped_opt.interrupt import INTERRUPTED, exit_on_interrupt  # noqa: F401 - cli's API
-from biped_opt.sim import sharding
 from biped_opt.params import ParamError
 from biped_opt.vocabulary import ENGINES
 
@@ -22,6 +24,8 @@ def enable_compilation_cache(min_compile_time_secs: float = 1.0) -> None:
     """JAX's persistent compilation cache in `io.cache_dir()`, for every program that took at
     least `min_compile_time_secs` to compile."""
     import jax
+
+    from biped_opt import io
 
     jax.config.update("jax_compilation_cache_dir", io.cache_dir())
     jax.config.update("jax_persistent_cache_min_compile_time_secs", min_compile_time_secs)
@@ -37,6 +41,8 @@ def setup_jax(x64: bool = False) -> None:
         raise ParamError(str(e)) from None
     hostdevices.configure()  # already done by biped_opt/__init__.py; a no-op then
     import jax
+
+    from biped_opt.sim import sharding
 
     enable_compilation_cache()
     if x64:

@@ -10,9 +10,9 @@
   one module needs of another has a public name (tests may still reach into the module they
   test).
 
-A package's `__init__.py` is not followed: `biped_opt/__init__.py` imports MJX (to silence its
-import notice) for every entry point, so the vocabulary is light to import only once that moves
-(issue 31's `--help` item); the rule here is that the vocabulary adds no heavy import itself.
+A package's `__init__.py` is not followed: `biped_opt/sim/__init__.py` imports MJX (to silence
+its import notice); `biped_opt/__init__.py` imports neither JAX nor MuJoCo (tests/test_cli.py
+checks the commands' parsers in a fresh interpreter).
 """
 from __future__ import annotations
 

@@ -30,12 +30,11 @@ from typing import Any, Callable, Mapping
 
 import jax
 import jax.numpy as jnp
-from mujoco import mjx
 
 from biped_opt import params
 from biped_opt.analysis import floquet
 from biped_opt.analysis.stroboscopic import StroboscopicMap, analyse_map, scan_length, stroboscopic_map
-from biped_opt.sim import model
+from biped_opt.sim import model, mjx  # mjx: imported quietly (biped_opt/sim/__init__.py)
 from biped_opt.sim import simulator as sim
 
 DEFAULT_SETTLE_S = 4.0  # s of hip periods iterated past the start-up transient
