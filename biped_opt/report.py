@@ -17,11 +17,7 @@ import json
 import pathlib
 import sys
 
-import pandas as pd
-
-from biped_opt import cli, io, params
-from biped_opt.analysis.statistics import preferred
-from biped_opt.experiments.study import load_study
+from biped_opt import cli, params
 from biped_opt.params import ParamError
 
 STUDIES = pathlib.Path("results/studies")
@@ -45,6 +41,8 @@ def parser() -> argparse.ArgumentParser:
 
 def find_studies(root: pathlib.Path) -> dict[str, tuple[pd.DataFrame, dict]]:
     """{name: (summary, config)} of every study folder under `root` that holds both."""
+    import pandas as pd
+
     out = {}
     for d in sorted(p for p in root.glob("*") if p.is_dir()):
         if (d / "summary.csv").is_file() and (d / "config.json").is_file():
@@ -57,6 +55,8 @@ def find_studies(root: pathlib.Path) -> dict[str, tuple[pd.DataFrame, dict]]:
 
 def defined_studies(folder: pathlib.Path) -> dict[str, dict]:
     """{name: {"sweep": [...], "preset": ..., "source": ...}} of the valid study files."""
+    from biped_opt.experiments.study import load_study
+
     out = {}
     for f in sorted(folder.glob("*.toml")):
         try:
@@ -84,6 +84,8 @@ def _not_run(name: str, d: dict, root: pathlib.Path) -> str:
 
 
 def fig7_section(run: dict, defined: dict, root: pathlib.Path) -> list[str]:
+    from biped_opt.analysis.statistics import preferred
+
     out = ["## Fig. 7: speed against the hip offset B", ""]
     rows = []
     for name, (s, conf) in sorted(((n, v) for n, v in run.items() if _is_fig7(v[1])),
@@ -171,6 +173,8 @@ def main(argv=None) -> int:
             raise ParamError(f"--studies {str(root)!r} is not a folder")
         text = report(root, pathlib.Path(a.definitions))
         if a.out != "none":
+            from biped_opt import io
+
             out = pathlib.Path(a.out) / "README.md"
             io.atomic_write_text(out, text)
             print(f"wrote {out}", file=sys.stderr)

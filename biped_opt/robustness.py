@@ -33,9 +33,7 @@ import pathlib
 import sys
 import time
 
-import pandas as pd
-
-from biped_opt import cli, io, params, provenance
+from biped_opt import cli, params, provenance
 from biped_opt.params import ParamError
 from biped_opt.vocabulary import PERTURBATION_FAMILIES as FAMILIES
 
@@ -82,6 +80,9 @@ def _check(a) -> None:
 
 
 def _bands(studies: pathlib.Path) -> pd.DataFrame:
+    import pandas as pd
+
+    from biped_opt import io
     from biped_opt.experiments import robustness as exp
 
     rows = []
@@ -100,7 +101,9 @@ def main(argv=None) -> int:
         out = pathlib.Path(a.out)
         out.mkdir(parents=True, exist_ok=True)
         cli.setup_jax()
-        from biped_opt import viz
+        import pandas as pd
+
+        from biped_opt import io, viz
         from biped_opt.experiments import robustness as exp
 
         robot = {}

@@ -18,8 +18,6 @@ import sys
 import time
 
 from biped_opt import cli, params, provenance
-from biped_opt.experiments.study import (StudyConfig, load_study, run_study, with_overrides,
-                                         write_outputs)
 from biped_opt.params import ParamError
 
 RUNS = pathlib.Path("runs/studies")  # a plain run's folder; make targets pass --out results/...
@@ -69,6 +67,9 @@ def _progress_bar(config: StudyConfig):
 def main(argv=None) -> int:
     a = parser().parse_args(argv)
     with cli.user_errors(shrink="a smaller --chunk"):
+        from biped_opt.experiments.study import (load_study, run_study, with_overrides,
+                                                 write_outputs)
+
         if a.resume and a.fresh:
             raise ParamError("--resume and --fresh exclude each other")
         if a.chunk is not None and a.chunk < 1:
