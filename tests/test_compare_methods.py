@@ -1,19 +1,18 @@
-"""benchmarks/compare_methods.py: its summary (IQM, bootstrap interval, targets reached, the
-+inf rule) and its table's columns on synthetic data; the checkpoint and resume of batches and
-lone searches on faked searches; and one tiny real comparison whose batched searches equal
-single searches bit for bit."""
-import importlib.util
+"""experiments.compare_methods and its command (python -m biped_opt.compare_methods): the
+summary (IQM, bootstrap interval, targets reached, the +inf rule) and its table's columns on
+synthetic data; the config's validation and size presets; the checkpoint and resume of batches
+and lone searches on faked searches; the committed outputs redrawn from the committed table;
+and one tiny real comparison whose batched searches equal single searches bit for bit."""
 import pathlib
+import shutil
 
 import numpy as np
 import pandas as pd
 import pytest
 import scipy.stats
 
-_PATH = pathlib.Path(__file__).parents[1] / "benchmarks" / "compare_methods.py"
-_spec = importlib.util.spec_from_file_location("compare_methods", _PATH)
-cm = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(cm)
+from biped_opt import compare_methods as command
+from biped_opt.experiments import compare_methods as cm
 
 
 def _table(values, evaluations=(10, 20, 40), preset=-0.3, method="cmaes"):
@@ -90,16 +89,59 @@ def test_incumbents_are_those_of_the_last_generation_within_each_budget():
     np.testing.assert_array_equal(early["u"][0], [0.3, 0.3])
 
 
+def test_the_config_takes_a_size_preset_and_refuses_bad_values(capsys):
+    quick = cm.CompareConfig.sized("quick", seeds=2, methods=None)
+    assert (quick.budget, quick.seeds, quick.engine) == (16, 2, "planar")
+    assert quick.methods == tuple(cm.QUICK["methods"])
+    cpu = cm.CompareConfig.sized("cpu")
+    assert cpu == cm.CompareConfig() and cpu.methods == cm.DEFAULT_METHODS
+    assert cpu.identity() == {**{k: cm.CPU[k] for k in cm.SIZE_KEYS if k in cm.CPU},
+                              "engine": None, "reevaluate": "default"}
+    from biped_opt.params import ParamError
+
+    for bad, match in [({"seeds": 0}, "--seeds=0 must be >= 1"),
+                       ({"duration": 700.0}, r"--duration=700.0 must be in \(0, 600\] s"),
+                       ({"reevaluate": "17"}, "--reevaluate=17"),
+                       ({"methods": ("cmaes+fast",)}, r"method suffix \+fast is unknown"),
+                       ({"methods": ("bogus",)}, "method 'bogus' is unknown"),
+                       ({"objectives": ("height",)}, "objective 'height' is unknown")]:
+        with pytest.raises(ParamError, match=match):
+            cm.CompareConfig(**bad)
+    # The command: one line on stderr, exit 2, before any search.
+    with pytest.raises(SystemExit) as e:
+        command.main(["--pairs", "0"])
+    assert e.value.code == 2
+    assert capsys.readouterr().err == "error: --pairs=0 must be >= 1\n"
+
+
+def test_the_committed_outputs_are_redrawn_from_the_committed_table(tmp_path, capsys):
+    """--summarise-only on a copy of results/search/comparison.parquet (make compare-methods)
+    writes the committed comparison_summary.csv byte for byte, and the committed comparison.md
+    but for its command line, which names the --out given here."""
+    committed = pathlib.Path(__file__).parents[1] / "results" / "search"
+    shutil.copy(committed / "comparison.parquet", tmp_path)
+    prog = "python benchmarks/compare_methods.py"
+    assert command.main(["--summarise-only", "--out", str(tmp_path)], prog=prog) == 0
+    assert ((tmp_path / "comparison_summary.csv").read_bytes()
+            == (committed / "comparison_summary.csv").read_bytes())
+    md = (tmp_path / "comparison.md").read_text().splitlines()
+    want = (committed / "comparison.md").read_text().splitlines()
+    assert want[2] == f"`{prog}`" and md[2] == f"`{prog} --out {tmp_path}`"
+    assert md[:2] + md[3:] == want[:2] + want[3:]
+    assert capsys.readouterr().out.splitlines()[:len(md)] == md
+    assert not (tmp_path / "comparison.csv").exists()  # the table is read, not rewritten
+    assert (tmp_path / "comparison.png").stat().st_size > 0
+
+
 def _fake_searches(monkeypatch, calls, crash_at=None):
     """exp.problem, exp.searcher (the batched methods) and exp.optimise (the others) and the
     held-out function faked: search (method, seed) has incumbent x = seed / 10 (+ 0.01 for
     gradient) after each of 5 generations; `calls` records the searches started (the warm-up
     is seed 10,000); crash_at=(method, seed) raises there."""
-    from biped_opt import cli, optim
+    from biped_opt import optim
     from biped_opt.experiments import search as exp
     from biped_opt.problems import objectives
 
-    monkeypatch.setattr(cli, "setup_jax", lambda *a, **k: None)
     monkeypatch.setattr(cm, "_heldout_fn", lambda prob, n, d=None: (lambda u: -np.asarray(u)[:, 0]))
 
     def problem(cfg):
@@ -130,34 +172,35 @@ def _fake_searches(monkeypatch, calls, crash_at=None):
     monkeypatch.setattr(exp, "searcher", searcher)
 
 
-def _args(tmp_path, *extra):
-    a = cm.parser().parse_args(["--budget", "40", "--seeds", "3", "--objectives", "speed",
-                                "--methods", "cmaes", "random", "gradient",
-                                "--out", str(tmp_path), *extra])
-    return cm.settings(a)
+def _run(tmp_path, *extra):
+    """`cm.run` of the command's flags for 3 seeds of cmaes, random and gradient on speed."""
+    a = command.parser().parse_args(["--budget", "40", "--seeds", "3", "--objectives", "speed",
+                                     "--methods", "cmaes", "random", "gradient",
+                                     "--out", str(tmp_path), *extra])
+    return cm.run(command.config(a), a.out, resume=a.resume, fresh=a.fresh)
 
 
 def test_an_interrupted_comparison_resumes_without_redoing_finished_searches(monkeypatch,
                                                                             tmp_path):
     calls = []
     _fake_searches(monkeypatch, calls)
-    whole, _ = cm.run_all(_args(tmp_path / "whole"))
+    whole, _ = _run(tmp_path / "whole")
     assert set(whole.loc[whole["method"] == "gradient", "batch_searches"]) == {1}
     assert set(whole.loc[whole["method"] != "gradient", "batch_searches"]) == {6}
     calls.clear()
     _fake_searches(monkeypatch, calls, crash_at=("gradient", 1))
     with pytest.raises(KeyboardInterrupt):
-        cm.run_all(_args(tmp_path / "cut"))
+        _run(tmp_path / "cut")
     # The batch of cmaes and random (3 seeds each) and gradient's seed 0 are kept; a plain
     # rerun refuses to overwrite them.
     assert len(list((tmp_path / "cut" / "checkpoint_comparison").glob("*.npz"))) == 7
     from biped_opt.params import ParamError
 
     with pytest.raises(ParamError, match="--resume"):
-        cm.run_all(_args(tmp_path / "cut"))
+        _run(tmp_path / "cut")
     calls.clear()
     _fake_searches(monkeypatch, calls)
-    resumed, ck = cm.run_all(_args(tmp_path / "cut", "--resume"))
+    resumed, ck = _run(tmp_path / "cut", "--resume")
     searched = [c for c in calls if c[1] != 10_000]
     assert searched == [("gradient", 1), ("gradient", 2)]  # only what was not finished
     pd.testing.assert_frame_equal(resumed.drop(columns="wall_s"), whole.drop(columns="wall_s"))
@@ -174,15 +217,22 @@ def test_a_tiny_comparison_batches_searches_that_equal_single_searches(tmp_path)
     incumbents, its own fitness and the held-out values."""
     from biped_opt.experiments import search as exp
 
-    a = cm.settings(cm.parser().parse_args(
+    a = command.config(command.parser().parse_args(
         ["--quick", "--seeds", "2", "--budget", "8", "--objectives", "stability",
-         "--methods", "cmaes", cm.EVOSAX_CMA_ES, "random", "--out", str(tmp_path)]))
-    table, ck = cm.run_all(a)
+         "--methods", "cmaes", cm.EVOSAX_CMA_ES, "random"]))
+    table, ck = cm.run(a, tmp_path)
+    md = cm.write(a, table, tmp_path, "python -m biped_opt.compare_methods --quick")
     ck.finish()
+    assert not (tmp_path / "checkpoint_comparison").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "comparison.csv", "comparison.md", "comparison.parquet", "comparison.png",
+        "comparison_ecdf.png", "comparison_summary.csv", "comparison_summary.parquet"]
     summ = cm.summarise(table)
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "comparison_summary.parquet"), summ)
     assert {"iqm_value", "ci_best_value", "ci_worst_value", "targets_reached"} <= set(summ)
     assert set(table["batch_searches"]) == {6} and len(summ) == 3 * len(set(table["checkpoint"]))
-    md = cm.summary(table, summ, "python benchmarks/compare_methods.py --quick")
+    assert md == (tmp_path / "comparison.md").read_text()
+    assert "`python -m biped_opt.compare_methods --quick`" in md and a.sizes() in md
     assert "IQM [95 % interval]" in md and "stability: IQM" in md
     assert "- stability: cmaes+reeval2 " in md and "evosax_cma_es+reeval2" in md
     cfg = cm.search_config(a, "stability", "cmaes", 1)

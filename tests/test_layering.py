@@ -27,7 +27,7 @@ HEAVY = {"jax", "jaxlib", "mujoco", "evosax", "optax", "numba"}  # JAX, MuJoCo, 
 LIBRARY = ("experiments", "analysis", "sim", "optim", "problems", "viz")
 # The `python -m biped_opt.<command>` modules, and the plumbing only commands share.
 COMMANDS = {"cli", "simulate", "study", "search", "stability", "pareto", "onebody",
-            "calibrate", "robustness", "adoption", "report"}
+            "calibrate", "robustness", "adoption", "report", "compare_methods"}
 
 
 def _name(path: pathlib.Path) -> str:

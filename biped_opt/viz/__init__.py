@@ -10,10 +10,12 @@ results table alone; ``from biped_opt import viz`` then ``viz.stick_figure(trace
   * `viz.search` -- Pareto fronts, the MAP-Elites archive, parallel coordinates, search history.
   * `viz.floquet` -- Floquet multipliers in the complex plane.
   * `viz.calibration` -- the identification's criteria map, the robustness report.
+  * `viz.compare_methods` -- the method comparison: IQM curves and the held-out targets' ECDF.
   * `viz.animation` -- the stick figure in motion with its ground forces (GIF or MP4).
 """
 from biped_opt.viz.animation import animate
 from biped_opt.viz.calibration import criteria_map, robustness_figure
+from biped_opt.viz.compare_methods import comparison_ecdf_figure, comparison_figure
 from biped_opt.viz.floquet import multiplier_figure
 from biped_opt.viz.gait import phase_plot, stance_aligned, stick_figure
 from biped_opt.viz.search import archive_map, parallel_coordinates, pareto_figure, search_history
@@ -38,6 +40,8 @@ __all__ = [
     "search_history",
     "multiplier_figure",
     "animate",
+    "comparison_figure",
+    "comparison_ecdf_figure",
     "criteria_map",
     "robustness_figure",
 ]

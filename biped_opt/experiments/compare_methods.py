@@ -1,0 +1,685 @@
+"""Anytime comparison of the search methods, the COCO/BBOB way: best-so-far on held-out frictions.
+
+The library of `python -m biped_opt.compare_methods` (`make compare-methods`): `CompareConfig`
+(the sizes, objectives and methods) -> `run(config, out)` (the table; its finished searches in a
+`Checkpoint` under out) -> `write(config, table, out, command)` (the summary, comparison.md and
+the figures, `viz.compare_methods`). JAX, the optimisers and the simulator are imported inside
+the functions that use them, so the command parses and validates its flags without them.
+
+For each objective (stability with --gait run from the run preset; speed with --gait walk from
+the walk preset), each method (cmaes, evosax's own CMA-ES as a cross-check of it, the evosax
+strategies sep_cma_es and snes, random search, the zero-order smoothed gradient and the
+CMA-ES + smoothed-gradient hybrid by default; any `optim.STRATEGIES` name, gradient, or a name
+with "+screen" also works) and each seed, one search runs through `experiments.search.searcher`
+(the library call of `python -m biped_opt.search`, with the same config) at an equal budget
+of full-fidelity candidates. Every method of one objective that asks for its evaluations
+(cmaes, the strategies, random search, the zero-order smoothed gradient and the hybrid:
+`experiments.search.batched`), every seed of each, runs in ONE batch (`optim.run_batch`):
+each round evaluates all their populations and perturbations as one batch of worlds, and
+each search returns bit for bit what it returns alone. The gradient method (and --alpha other
+than 0) runs one search after another.
+
+At checkpoints on a geometric grid of evaluations, the best-so-far point of each search (its
+incumbent) is re-evaluated on HELD-OUT friction samples: a fixed draw from a key no search
+uses, every incumbent of an objective in one batch after its searches ended. Every number in
+the outputs is such a held-out value; the searches' own fitness values are kept only as
+`search_best_fitness`.
+
+Summary (rliable's protocol for few runs, Agarwal et al. 2021): per objective, method and
+checkpoint, the interquartile mean (IQM) of the held-out value over seeds with a 95 %
+percentile-bootstrap interval (`analysis.statistics.interquartile_mean`). A seed whose incumbent
+is penalised (falls, changes gait, too slow) or missing counts as worse than every valid one,
+so the IQM stays a valid value while at most a quarter of the seeds fail. Each objective is
+its own task and is summarised alone, so the stratified bootstrap over tasks that rliable
+prescribes is, per objective, the ordinary bootstrap over seeds. And the COCO-style empirical
+cumulative distribution: for a ladder of `TARGETS` held-out values from the start preset's to
+the best any search reached, the share of (seed, target) pairs whose incumbent reaches the
+target on the held-out frictions, against evaluations.
+
+Wall time: a batch's searches share one clock, so `wall_s` of a batched search is the batch's
+elapsed time (compilation included) when the search's last generation within the checkpoint
+ended, and `batch_searches` says how many searches that batch ran; a search run alone
+(`batch_searches` 1: the gradient method) has its own time after a warm-up run of its
+method compiled it. Held-out evaluations are in neither.
+
+Each finished batch, and each search run alone, is kept in out/checkpoint_comparison/ as soon
+as it ends (its incumbents; the held-out values are recomputed, bit for bit, at the end);
+`resume` skips the finished ones (same sizes required), `fresh` discards them; the folder is
+removed (`Checkpoint.finish`) once the outputs are written.
+
+Writes to out (the command's --out, default results/search):
+  comparison.parquet / .csv: one row per objective x method x seed x checkpoint (COLUMNS);
+  comparison_summary.parquet / .csv: one row per objective x method x checkpoint
+    (SUMMARY_COLUMNS): IQM and its interval, share of targets reached, batch wall time;
+  comparison.png: the IQM with its 95 % interval, one panel per objective, against evaluations;
+  comparison_ecdf.png: the share of (seed, target) pairs reached against evaluations;
+  comparison.md: the final checkpoint and the IQM at every checkpoint per objective and
+    method, the targets, the CMA-ES cross-check, the device, the command.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+import time
+
+import numpy as np
+import pandas as pd
+
+from biped_opt import io
+from biped_opt.params import ParamError
+
+#: The objectives compared: (gait, start preset).
+OBJECTIVES = {"stability": ("run", "run"), "speed": ("walk", "walk")}
+#: evosax's own CMA-ES (`evosax.algorithms.CMA_ES`) in the project's box, ordinal weights,
+#: re-evaluation and loop, without restarts: the cross-check of the project's CMA-ES
+#: (`optim.cmaes`, "cmaes" here, also without restarts) on the same problems.
+EVOSAX_CMA_ES = "evosax_cma_es"
+DEFAULT_METHODS = ("cmaes", EVOSAX_CMA_ES, "sep_cma_es", "snes", "random", "smoothed", "hybrid")
+#: Columns of comparison.parquet: one row per objective x method x seed x checkpoint.
+COLUMNS = ("objective", "gait", "method", "seed", "checkpoint", "evaluations",
+           "evaluations_used", "wall_s", "batch_searches", "search_best_fitness",
+           "heldout_fitness", "heldout_value", "heldout_tier", "preset_heldout_fitness",
+           "preset_heldout_value", "device")
+#: Columns of comparison_summary.parquet: one row per objective x method x checkpoint.
+SUMMARY_COLUMNS = ("objective", "gait", "method", "checkpoint", "evaluations", "n_seeds",
+                   "n_valid", "iqm_fitness", "ci_low_fitness", "ci_high_fitness", "iqm_value",
+                   "ci_best_value", "ci_worst_value", "targets_reached", "wall_s",
+                   "batch_searches", "preset_heldout_value", "device")
+#: Seeds of the held-out friction draw: no search uses keys from it (searches fold their
+#: generation number into PRNGKey(seed) for small seeds).
+HELDOUT_KEY = 2**31 - 7
+#: Stand-in for a penalised or missing held-out value in the IQM: worse than every valid one
+#: (valid fitness values are below 50), large enough that any mean holding one is above
+#: _PENALISED.
+_INF = 1e30
+_PENALISED = 1e20
+#: Targets of the ECDF per objective: this many held-out values, equally spaced from the start
+#: preset's (excluded) to the best any search reached (included).
+TARGETS = 10
+
+QUICK = dict(budget=16, duration=0.3, frictions=2, heldout=3, heldout_duration=0.3, seeds=4,
+             popsize=4, pairs=2, checkpoints=3,
+             methods=["cmaes", EVOSAX_CMA_ES, "random", "smoothed", "hybrid"], engine="planar")
+GPU = dict(budget=2000, duration=10.0, frictions=10, heldout=10, heldout_duration=10.0,
+           seeds=15, popsize=16, pairs=8, checkpoints=8)
+CPU = dict(budget=80, duration=3.0, frictions=4, heldout=10, heldout_duration=10.0, seeds=15,
+           popsize=8, pairs=4, checkpoints=6)
+#: The size presets of `CompareConfig.sized`: the command's default, --quick and --gpu.
+SIZES = {"cpu": CPU, "quick": QUICK, "gpu": GPU}
+
+
+@dataclasses.dataclass(frozen=True)
+class CompareConfig:
+    """One comparison: what is compared and at what size. Validated on construction
+    (`ParamError`); `identity()` is what its checkpoint must match.
+
+    Attributes:
+        objectives: names of `OBJECTIVES` to compare on, each its own task.
+        methods: method names (`method_fields`), each run with every seed on every objective.
+        budget: full-fidelity candidates per search (count).
+        duration: s, rollout length of the searches' evaluations.
+        frictions: friction samples per candidate of a search (count).
+        heldout: held-out friction samples every incumbent is re-evaluated on (count).
+        heldout_duration: s, rollout length of the held-out evaluations.
+        seeds: searches per objective and method, seeds 0 .. seeds - 1 (count).
+        popsize: population of the strategies and random search (count).
+        pairs: antithetic pairs of the smoothed gradient (count).
+        checkpoints: geometric checkpoints of the budget (`checkpoint_grid`; count).
+        engine: simulator engine; None: the simulator's default.
+        reevaluate: "default" (each search's own, `experiments.search.default_reevaluate`) or
+            an integer 0 .. 16 as text: fresh friction draws the incumbent of cmaes, the
+            strategies and random search is re-scored on per generation, counted in the budget.
+    """
+
+    objectives: tuple[str, ...] = tuple(OBJECTIVES)
+    methods: tuple[str, ...] = DEFAULT_METHODS
+    budget: int = CPU["budget"]
+    duration: float = CPU["duration"]
+    frictions: int = CPU["frictions"]
+    heldout: int = CPU["heldout"]
+    heldout_duration: float = CPU["heldout_duration"]
+    seeds: int = CPU["seeds"]
+    popsize: int = CPU["popsize"]
+    pairs: int = CPU["pairs"]
+    checkpoints: int = CPU["checkpoints"]
+    engine: str | None = None
+    reevaluate: str = "default"
+
+    def __post_init__(self):
+        object.__setattr__(self, "objectives", tuple(self.objectives))
+        object.__setattr__(self, "methods", tuple(self.methods))
+        for o in self.objectives:
+            if o not in OBJECTIVES:
+                raise ParamError(f"objective {o!r} is unknown; allowed: {', '.join(OBJECTIVES)}")
+        for flag in ("budget", "frictions", "heldout", "seeds", "popsize", "pairs",
+                     "checkpoints"):
+            if getattr(self, flag) < 1:
+                raise ParamError(f"--{flag}={getattr(self, flag)} must be >= 1")
+        r = self.reevaluate
+        if r != "default" and not (r.isdigit() and int(r) <= 16):
+            raise ParamError(f"--reevaluate={r} must be 'default' or an integer from 0 to 16")
+        for flag in ("duration", "heldout_duration"):
+            v = getattr(self, flag)
+            if not (math.isfinite(v) and 0 < v <= 600):
+                raise ParamError(f"--{flag.replace('_', '-')}={v} must be in (0, 600] s")
+        for m in self.methods:
+            method_fields(m)
+
+    @classmethod
+    def sized(cls, size: str = "cpu", **given) -> "CompareConfig":
+        """The size preset `size` (`SIZES`) with the fields in `given` that are not None
+        replacing its values; methods and engine default to the preset's, else the class's."""
+        preset = {**CPU, **SIZES[size]}
+        fields = {k: v for k, v in preset.items() if k in {f.name for f in dataclasses.fields(cls)}}
+        return cls(**{**fields, **{k: v for k, v in given.items() if v is not None}})
+
+    def identity(self) -> dict:
+        """What a checkpointed search depends on (`SIZE_KEYS`): methods, objectives and seeds
+        may be added on resume."""
+        return {k: getattr(self, k) for k in SIZE_KEYS}
+
+    def sizes(self) -> str:
+        """comparison.md's sentence on the sizes of each search and the held-out draw."""
+        reeval = ("each search's default (2 fresh draws a generation for cmaes, the evosax "
+                  "strategies and random search; none for the gradient methods)"
+                  if self.reevaluate == "default" else f"{self.reevaluate} fresh draws a generation")
+        return (f"Each search: {self.budget} full-fidelity candidates of {self.frictions} friction "
+                f"samples x {self.duration:g} s rollouts, population {self.popsize} ({self.pairs} "
+                f"antithetic pairs for the gradient methods); held-out: {self.heldout} samples x "
+                f"{self.heldout_duration:g} s; the incumbent re-scored on {reeval}, counted in "
+                "the budget.")
+
+
+
+def method_fields(name: str) -> dict:
+    """SearchConfig fields of a method name: "cmaes", "random", "gradient", "smoothed",
+    "hybrid", any `optim.STRATEGIES` name (EVOSAX_CMA_ES among them), each optionally with
+    "+screen"."""
+    from biped_opt import optim
+
+    base, *flags = name.split("+")
+    if base in ("cmaes", "cma_es"):
+        out = {"method": "cmaes"}
+    elif base in optim.STRATEGIES:
+        out = {"method": "cmaes", "strategy": base}
+    elif base in ("random", "gradient", "smoothed", "hybrid"):
+        out = {"method": base}
+    else:
+        raise ParamError(f"method {name!r} is unknown; allowed: cmaes, random, gradient, "
+                         f"smoothed, hybrid, {', '.join(optim.STRATEGIES)} (+screen)")
+    for fl in flags:
+        if fl != "screen":
+            raise ParamError(f"method suffix +{fl} is unknown; allowed: +screen")
+        out["screen"] = True
+    return out
+
+
+def checkpoint_grid(budget: int, n: int) -> np.ndarray:
+    """n evaluation counts, geometric up to budget (the last is the budget), distinct ints."""
+    g = np.unique(np.round(np.geomspace(max(1.0, budget / 2 ** (n - 1)), budget, n)).astype(int))
+    return g
+
+
+def _valid(fit) -> np.ndarray:
+    """Whether held-out fitness values are finite and of tier 0 (no fall, gait kept, fast
+    enough: fitness below TIER / 2 = 50)."""
+    f = np.asarray(fit, float)
+    return np.isfinite(f) & (f < 50.0)
+
+
+def _ranked(fit) -> np.ndarray:
+    """Held-out fitness with every penalised or missing value replaced by _INF."""
+    f = np.asarray(fit, float)
+    return np.where(_valid(f), f, _INF)
+
+
+def targets(table: pd.DataFrame) -> dict[str, np.ndarray]:
+    """The ECDF's targets per objective, as held-out fitness (minimised): TARGETS values equally
+    spaced from the start preset's (the worst valid incumbent's if the preset is penalised;
+    excluded) to the lowest valid held-out fitness of any search and checkpoint (included).
+    An objective with no valid incumbent has none."""
+    out = {}
+    for obj, g in table.groupby("objective", sort=True):
+        fit = g["heldout_fitness"].to_numpy(float)
+        ok = fit[_valid(fit)]
+        if not len(ok):
+            out[obj] = np.empty(0)
+            continue
+        pre = float(g["preset_heldout_fitness"].iloc[0])
+        start = pre if _valid(pre) else float(ok.max())
+        out[obj] = start + (ok.min() - start) * np.arange(1, TARGETS + 1) / TARGETS
+    return out
+
+
+def summarise(table: pd.DataFrame) -> pd.DataFrame:
+    """comparison_summary: per objective, method and checkpoint, over the seeds.
+
+    iqm_fitness and its 95 % interval ci_low_fitness <= iqm_fitness <= ci_high_fitness
+    (minimised; `analysis.statistics.interquartile_mean` with penalised or missing held-out
+    values ranked worse than every valid one; +inf where the statistic holds such a seed, in
+    the IQM's middle half or in the bootstrap resamples at the bound); iqm_value, ci_best_value,
+    ci_worst_value: the same in the objective's own direction and unit (NaN where +inf);
+    targets_reached: the share of (seed, target) pairs of `targets` reached (held-out fitness
+    <= target) by the incumbent at that checkpoint; wall_s: the median over seeds (see the
+    module docstring), batch_searches: the largest batch.
+    """
+    from biped_opt.analysis import statistics
+    from biped_opt.problems import objectives
+
+    ladder = targets(table)
+    rows = []
+    for (obj, method, ck), g in table.groupby(["objective", "method", "checkpoint"], sort=True):
+        o = objectives.get(obj)
+        fit = g["heldout_fitness"].to_numpy(float)
+        st = statistics.interquartile_mean(_ranked(fit))
+        # NaN (no interval of one seed) stays NaN.
+        est = {k: (np.inf if st[k] >= _PENALISED else st[k]) for k in ("iqm", "low", "high")}
+
+        def value(f):
+            # A finite statistic here is of valid (tier 0) values, whose fitness is the signed
+            # value itself: display's tier offset is 0. In float64 (display computes in
+            # float32, 4e-6 coarse at its tier offset of 50).
+            return (-f if o.direction == "max" else f) if np.isfinite(f) else np.nan
+
+        best, worst = value(est["low"]), value(est["high"])
+        t = ladder[obj]
+        reached = float(np.mean(np.nan_to_num(fit, nan=np.inf)[:, None] <= t[None, :])) \
+            if len(t) else np.nan
+        rows.append({
+            "objective": obj, "gait": g["gait"].iloc[0], "method": method, "checkpoint": ck,
+            "evaluations": int(g["evaluations"].iloc[0]), "n_seeds": int(len(g)),
+            "n_valid": int(_valid(fit).sum()), "iqm_fitness": est["iqm"],
+            "ci_low_fitness": est["low"], "ci_high_fitness": est["high"],
+            "iqm_value": value(est["iqm"]), "ci_best_value": best, "ci_worst_value": worst,
+            "targets_reached": reached, "wall_s": float(np.median(g["wall_s"])),
+            "batch_searches": int(g["batch_searches"].max()),
+            "preset_heldout_value": float(g["preset_heldout_value"].iloc[0]),
+            "device": g["device"].iloc[0]})
+    out = pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
+    order = {m: i for i, m in enumerate(dict.fromkeys(table["method"]))}
+    return out.sort_values(["objective", "method", "checkpoint"],
+                           key=lambda c: c.map(order) if c.name == "method" else c,
+                           kind="stable").reset_index(drop=True)
+
+
+def _heldout_fn(prob, n_heldout: int, duration: float | None = None):
+    """u (m, dim) -> (m,) fitness on the held-out draw, rollouts of `duration` s (default the
+    search's), for a problem: every point in one batch of worlds (`optim.serve`)."""
+    import jax
+
+    from biped_opt import optim
+    from biped_opt.problems import batches, fitness
+
+    fr = batches.sample_friction(jax.random.PRNGKey(HELDOUT_KEY), n_heldout)
+    scfg = prob.scfg if duration is None else fitness.at_duration(prob.scfg, duration)
+    f = fitness.make_objective(scfg, prob.space, prob.obj, prob.settings, n_heldout, fr)
+
+    def heldout(u):
+        request = optim.Request(f, jax.random.PRNGKey(0), np.asarray(u, np.float32))
+        return np.asarray(optim.serve([request])[0], float)
+
+    return heldout
+
+
+def incumbents(trace: list, grid, x0, batch_searches: int) -> dict[str, np.ndarray]:
+    """The incumbent of a search at each checkpoint of `grid`: that after its last generation
+    within the checkpoint's budget.
+
+    Args:
+        trace: (candidates, wall_s, best_x (dim,), best_f) after every generation.
+        grid: (n,) the checkpoints' budgets in full-fidelity candidates.
+        x0: (dim,) the start, standing in for a missing incumbent (its held-out value is then
+            replaced by inf).
+        batch_searches: searches of the batch the search ran in.
+
+    Returns:
+        {"used", "wall", "fbest": (n,), "u": (n, dim), "batch_searches": ()}, used NaN and
+        fbest inf where there is no incumbent yet: the checkpoint's record.
+    """
+    dim = len(x0)
+    used, walls, fbest, us = [], [], [], []
+    for e in grid:
+        within = [t for t in trace if t[0] <= e + 1e-9]
+        last = within[-1] if within else (np.nan, np.nan, np.full(dim, np.nan), np.inf)
+        used.append(last[0]), walls.append(last[1]), fbest.append(last[3])
+        us.append(np.where(np.isfinite(last[2]), last[2], x0))
+    return {"used": np.asarray(used, float), "wall": np.asarray(walls, float),
+            "fbest": np.asarray(fbest, float), "u": np.asarray(us, float),
+            "batch_searches": np.asarray(batch_searches)}
+
+
+def _tracer(trace: list, ratio: float, t0: list):
+    """A search callback appending (candidates, wall_s since t0[0], best_x, best_f) to trace."""
+    import jax
+
+    def callback(state, record):
+        trace.append((float(record["evaluations"]) * ratio, time.perf_counter() - t0[0],
+                      np.asarray(jax.device_get(state.best_x), float), float(record["best"])))
+
+    return callback
+
+
+def run_batched(cfgs: list, grid, progress_fn=lambda rec: None) -> list[dict]:
+    """The searches `cfgs` in one batch (`optim.run_batch`); each one's `incumbents`.
+    progress_fn(record) after every round (`run_batch`'s record plus elapsed_s)."""
+    import jax
+
+    from biped_opt import optim
+    from biped_opt.experiments import search as exp
+
+    traces = [[] for _ in cfgs]
+    t0 = [0.0]
+    searches = []
+    for cfg, trace in zip(cfgs, traces):
+        dim = exp.problem(cfg).bounds.dim
+        cb = _tracer(trace, exp.full_candidates_per_evaluation(cfg, dim), t0)
+        searches.append(exp.searcher(cfg, jax.random.PRNGKey(cfg.seed), callback=cb))
+    t0[0] = time.perf_counter()
+    optim.run_batch(searches, lambda rec: progress_fn(
+        {**rec, "elapsed_s": time.perf_counter() - t0[0]}))
+    return [incumbents(tr, grid, exp.problem(cfg).x0, len(cfgs)) for cfg, tr in zip(cfgs, traces)]
+
+
+def run_alone(cfg, grid) -> dict:
+    """One search (`experiments.search.optimise`); its `incumbents` (batch_searches 1)."""
+    import jax
+
+    from biped_opt.experiments import search as exp
+
+    prob = exp.problem(cfg)
+    trace: list = []
+    t0 = [time.perf_counter()]
+    exp.optimise(cfg, jax.random.PRNGKey(cfg.seed),
+                 callback=_tracer(trace, exp.full_candidates_per_evaluation(cfg, prob.bounds.dim),
+                                  t0))
+    return incumbents(trace, grid, prob.x0, 1)
+
+
+def cell_rows(cfg, cell: dict, grid, fit, preset_fit: float, device: str) -> list[dict]:
+    """A search's rows (one per checkpoint of `grid`) from its `incumbents` record and their
+    held-out fitness `fit` (n,)."""
+    from biped_opt.experiments import search as exp
+    from biped_opt.problems import objectives
+
+    obj = objectives.get(cfg.objective)
+    fit = np.where(np.isfinite(cell["used"]), np.asarray(fit, float), np.inf)  # none yet
+    rows = []
+    for i, e in enumerate(grid):
+        finite = np.isfinite(fit[i])
+        rows.append({
+            "objective": cfg.objective, "gait": cfg.gait, "method": exp.method_label(cfg),
+            "seed": cfg.seed, "checkpoint": i, "evaluations": int(e),
+            "evaluations_used": float(cell["used"][i]), "wall_s": float(cell["wall"][i]),
+            "batch_searches": int(cell["batch_searches"]),
+            "search_best_fitness": float(cell["fbest"][i]), "heldout_fitness": float(fit[i]),
+            "heldout_value": float(obj.display(fit[i])) if finite else np.nan,
+            "heldout_tier": int(objectives.tier_of(fit[i])) if finite else -1,
+            "preset_heldout_fitness": preset_fit,
+            "preset_heldout_value": float(obj.display(preset_fit)), "device": device})
+    return rows
+
+
+#: The settings a checkpointed search depends on (`CompareConfig.identity`; methods, objectives
+#: and seeds may be added on resume).
+SIZE_KEYS = ("budget", "duration", "frictions", "heldout", "heldout_duration", "popsize",
+             "pairs", "checkpoints", "engine", "reevaluate")
+_CELL_KEYS = ("used", "wall", "fbest", "u", "batch_searches")
+
+
+def _save_cell(ck, name: str, cell: dict) -> None:
+    ck.save(name, {k: np.asarray(cell[k]) for k in _CELL_KEYS})
+
+
+def _load_cell(ck, name: str) -> dict | None:
+    z = ck.load(name)
+    return None if z is None else {k: z[k] for k in _CELL_KEYS}
+
+
+def search_config(a: CompareConfig, objective: str, method: str, seed: int):
+    """The SearchConfig of one search of the comparison `a`."""
+    from biped_opt.experiments import search as exp
+
+    gait, start = OBJECTIVES[objective]
+    kw = dict(objective=objective, gait=gait, from_=start, budget=a.budget, popsize=a.popsize,
+              duration=a.duration, frictions=a.frictions, pairs=a.pairs, restarts=0,
+              engine=a.engine, seed=seed, **method_fields(method))
+    own = exp.default_reevaluate(kw["method"])  # 0 for the methods that take none
+    kw["reevaluate"] = own if a.reevaluate == "default" or not own else int(a.reevaluate)
+    return exp.SearchConfig(**kw)
+
+
+def run(a: CompareConfig, out, *, resume: bool = False, fresh: bool = False,
+        progress_fn=lambda msg: None):
+    """Every (objective, method, seed) search of `a`: per objective the population methods'
+    searches in one batch, kept in the checkpoint when it ends, the others one after another,
+    each kept as it ends; then every incumbent of the objective on the held-out draw in one
+    batch. Writes nothing but the checkpoint, out/checkpoint_comparison/ (`resume` continues
+    it, `fresh` discards it; `ParamError` on one of other sizes or an unfinished one without
+    either).
+
+    Args:
+      a: the comparison.
+      out: the output folder, parent of the checkpoint.
+      progress_fn: called with a one-line message (str) after each batch round, batch, warm-up,
+        lone search and held-out evaluation.
+
+    Returns:
+      (the table, COLUMNS, sorted by objective, method in `a.methods`' order, seed and
+      checkpoint; the Checkpoint: `finish()` it once the outputs are written).
+    """
+    import jax
+
+    from biped_opt import provenance
+    from biped_opt.experiments import checkpoint
+    from biped_opt.experiments import search as exp
+
+    device = provenance.device_name()
+    grid = checkpoint_grid(a.budget, a.checkpoints)
+    ck = checkpoint.Checkpoint(pathlib.Path(out) / "checkpoint_comparison", a.identity(),
+                               resume=resume, fresh=fresh)
+    say = progress_fn
+    rows = []
+    for objective in a.objectives:
+        keys = [(m, s) for m in a.methods for s in range(a.seeds)]
+        cfgs = {k: search_config(a, objective, *k) for k in keys}
+        names = {k: f"{objective}-{k[0]}-{k[1]}" for k in keys}
+        cells = {k: _load_cell(ck, names[k]) for k in keys}
+        if all(v is not None for v in cells.values()):
+            say(f"{objective}: all {len(cells)} searches already in the checkpoint")
+        batch = [k for k in keys if cells[k] is None and exp.batched(cfgs[k])]
+        if batch:
+            n_methods = len({m for m, _ in batch})
+            t = time.perf_counter()
+
+            def progress(rec, objective=objective, n=len(batch)):
+                say(f"{objective} batch of {n} searches: round {rec['round']}, "
+                    f"{rec['searches']} asked, {rec['running']} running, {rec['points']} "
+                    f"candidates, {rec['elapsed_s']:.0f} s")
+
+            done = run_batched([cfgs[k] for k in batch], grid, progress)
+            for k, cell in zip(batch, done):
+                _save_cell(ck, names[k], cell)
+                cells[k] = cell
+            say(f"{objective}: {len(batch)} searches of {n_methods} methods in one batch, "
+                f"{time.perf_counter() - t:.1f} s")
+        for method in dict.fromkeys(m for m, s in keys if cells[(m, s)] is None):
+            warm = dataclasses.replace(cfgs[(method, 0)], seed=10_000,
+                                       budget=2 * max(a.popsize, 2 * a.pairs + 1) + 1)
+            t = time.perf_counter()
+            exp.optimise(warm, jax.random.PRNGKey(warm.seed))
+            say(f"{objective} {method}: warm-up (compile) {time.perf_counter() - t:.1f} s")
+            for s in [s for m, s in keys if m == method and cells[(m, s)] is None]:
+                t = time.perf_counter()
+                cells[(method, s)] = run_alone(cfgs[(method, s)], grid)
+                _save_cell(ck, names[(method, s)], cells[(method, s)])
+                say(f"{objective} {method} seed {s}: {time.perf_counter() - t:.1f} s")
+        # Every incumbent (and the start preset) on the held-out draw, in one batch: a
+        # world's numbers do not depend on its batch, so this equals one call per search.
+        prob = exp.problem(cfgs[keys[0]])
+        heldout = _heldout_fn(prob, a.heldout, a.heldout_duration)
+        points = np.concatenate([prob.x0[None]] + [cells[k]["u"] for k in keys])
+        uniq, inv = np.unique(points, axis=0, return_inverse=True)
+        t = time.perf_counter()
+        fit = heldout(uniq)[inv.reshape(-1)]
+        say(f"{objective}: {len(uniq)} distinct incumbents on the held-out samples, "
+            f"{time.perf_counter() - t:.1f} s")
+        preset_fit, at = float(fit[0]), 1
+        for k in keys:
+            n = len(cells[k]["u"])
+            rows += cell_rows(cfgs[k], cells[k], grid, fit[at:at + n], preset_fit, device)
+            at += n
+    table = pd.DataFrame(rows, columns=list(COLUMNS))
+    order = {m: i for i, m in enumerate(dict.fromkeys(table["method"]))}
+    table = table.sort_values(["objective", "method", "seed", "checkpoint"],
+                              key=lambda c: c.map(order) if c.name == "method" else c,
+                              kind="stable").reset_index(drop=True)
+    return table, ck
+
+
+def _fmt(obj: str, fit) -> str:
+    from biped_opt.problems import objectives
+
+    if np.isnan(fit):
+        return "-"
+    if not np.isfinite(fit):
+        return "penalised"
+    return objectives.label(objectives.get(obj), fit)
+
+
+def _interval(obj: str, r) -> str:
+    """ "IQM [better, worse]" of a summary row, in the objective's own direction."""
+    return f"{_fmt(obj, r.iqm_fitness)} [{_fmt(obj, r.ci_low_fitness)}, " \
+           f"{_fmt(obj, r.ci_high_fitness)}]"
+
+
+def _cross_check(table: pd.DataFrame, summ: pd.DataFrame, obj: str) -> str | None:
+    """The line comparing the project's CMA-ES with evosax's: their IQMs at the final budget
+    and, seed by seed at every checkpoint (the same keys), how often their incumbents' held-out
+    values agree."""
+    last = summ[(summ["objective"] == obj) & (summ["checkpoint"] == summ["checkpoint"].max())]
+    ours = last[last["method"].str.match(r"cmaes(\+|$)")]
+    theirs = last[last["method"].str.startswith(EVOSAX_CMA_ES)]
+    if ours.empty or theirs.empty:
+        return None
+    a, b = ours.iloc[0], theirs.iloc[0]
+    lows, highs = (a.ci_low_fitness, b.ci_low_fitness), (a.ci_high_fitness, b.ci_high_fitness)
+    if np.isnan([*lows, *highs]).any():
+        word = "are not defined (one seed)"
+    else:
+        word = "overlap" if max(lows) <= min(highs) else "do not overlap"
+    t = table[table["objective"] == obj].set_index(["seed", "checkpoint"])
+    fa = t.loc[t["method"] == a.method, "heldout_fitness"]
+    fb = t.loc[t["method"] == b.method, "heldout_fitness"].reindex(fa.index)
+    va, vb = fa.to_numpy(), fb.to_numpy()
+    same = int((va == vb).sum())
+    both = _valid(va) & _valid(vb)
+    gap = np.abs(va[both] - vb[both])
+    return (f"- {obj}: {a.method} {_interval(obj, a)}, {b.method} {_interval(obj, b)}: the "
+            f"intervals {word}. Seed by seed, the two incumbents' held-out values are equal at "
+            f"{same} of {len(fa)} (seed, checkpoint) pairs"
+            + (f"; where both are valid the largest difference is {gap.max():.3g}." if len(gap)
+               else "."))
+
+
+def summary(table: pd.DataFrame, summ: pd.DataFrame, command: str, sizes: str = "") -> str:
+    """comparison.md: the final checkpoint per objective and method, the IQM at every
+    checkpoint, the targets and the CMA-ES cross-check."""
+    last = summ[summ["checkpoint"] == summ["checkpoint"].max()]
+    device = table["device"].iloc[0]
+    n_seeds = int(summ["n_seeds"].max())
+    ladder = targets(table)
+    lines = [f"# Search methods on held-out frictions ({device})", "",
+             f"`{command}`", "", *([sizes, ""] if sizes else []),
+             "Every value is the best-so-far point of a search (its incumbent) re-evaluated on "
+             "held-out friction samples (a fixed draw no search used), in the objective's own "
+             f"direction. IQM: the interquartile mean over {n_seeds} seeds with its 95 % "
+             "percentile-bootstrap interval [better, worse] (rliable's protocol; each objective "
+             "is summarised alone, so the bootstrap over seeds is the stratified one per "
+             "task); a seed whose incumbent falls, changes gait, is too slow or is missing "
+             "ranks below every valid one, and \"penalised\" marks a statistic that holds such "
+             "a seed. valid: seeds whose incumbent is valid on the held-out samples. Targets: "
+             f"the share of (seed, target) pairs reached by the incumbent, {TARGETS} targets "
+             "per objective from the start preset's held-out value to the best any search "
+             "reached (comparison_ecdf.png). Batch wall: the median seconds of a search's "
+             "batch up to the checkpoint (compilation included) for the population methods, "
+             "which run every seed and method of an objective as one batch (searches in the "
+             "batch), and its own seconds after compilation for a method run alone (1). The "
+             "tables and figures: comparison.parquet, comparison_summary.parquet, "
+             "comparison.png, comparison_ecdf.png.", "",
+             f"## At the final budget of {int(summ['evaluations'].max())} full-fidelity "
+             "candidates", "",
+             "| objective | method | IQM [95 % interval] | valid | targets | batch wall s | "
+             "searches in batch | start preset |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in last.itertuples(index=False):
+        pre = table.loc[table["objective"] == r.objective, "preset_heldout_fitness"].iloc[0]
+        lines.append(f"| {r.objective} | {r.method} | {_interval(r.objective, r)} | "
+                     f"{r.n_valid}/{r.n_seeds} | {r.targets_reached:.0%} | {r.wall_s:.1f} | "
+                     f"{r.batch_searches} | {_fmt(r.objective, pre)} |")
+    checks = [_cross_check(table, summ, o) for o in dict.fromkeys(summ["objective"])]
+    checks = [c for c in checks if c]
+    if checks:
+        lines += ["", "## CMA-ES cross-check", "",
+                  "The project's CMA-ES (`optim.cmaes`) and evosax's own (`evosax.algorithms."
+                  f"CMA_ES`, as {EVOSAX_CMA_ES}: the same box, ordinal weights, start, step "
+                  "size, population, re-evaluation and budget, neither restarting) on the same "
+                  "problems and seeds. Both implement Hansen's (2016) update and draw their "
+                  "candidates alike from the same keys, so they agree to float32 rounding at "
+                  "first and part where rounding or a penalty tier tips a selection; the "
+                  "project's also stops at its termination criteria (`optim.termination`), "
+                  "evosax's spends the whole budget. At the final budget:", "", *checks]
+    for obj, g in summ.groupby("objective", sort=False):
+        evals = sorted(g["evaluations"].unique())
+        t = ladder.get(obj, np.empty(0))
+        lines += ["", f"## {obj}: IQM [95 % interval] by budget", "",
+                  "| method | " + " | ".join(str(e) for e in evals) + " |",
+                  "|---|" + "---|" * len(evals)]
+        for method, gm in g.groupby("method", sort=False):
+            lines.append(f"| {method} | " + " | ".join(_interval(obj, r) for r in
+                                                       gm.itertuples(index=False)) + " |")
+        if len(t):
+            lines += ["", f"Targets: {_fmt(obj, t[0])} to {_fmt(obj, t[-1])} in {len(t)} "
+                          "equal steps."]
+    return "\n".join(lines) + "\n"
+
+
+def load(out) -> pd.DataFrame:
+    """The table of an earlier run, out/comparison.parquet (`ParamError` if it lacks a column
+    of COLUMNS: written by an older version)."""
+    path = pathlib.Path(out) / "comparison.parquet"
+    table = io.load_table(path)
+    missing = [c for c in COLUMNS if c not in table.columns]
+    if missing:
+        raise ParamError(f"{path} lacks the columns {missing}: it was written by an older "
+                         "version; rerun the comparison")
+    return table
+
+
+def write(a: CompareConfig, table: pd.DataFrame, out, command: str, *,
+          with_table: bool = True) -> str:
+    """Writes the outputs of `table` (`run`'s, or `load`'s with with_table=False: then
+    comparison.parquet / .csv are left as they are) to `out`: comparison_summary.parquet /
+    .csv, comparison.md (naming `command`, the command line that made it, and `a`'s sizes),
+    comparison.png and comparison_ecdf.png.
+
+    Returns:
+        comparison.md's text.
+    """
+    from biped_opt.problems import objectives
+    from biped_opt.viz import compare_methods as figures
+
+    out = pathlib.Path(out)
+    if with_table:
+        io.write_table(table, out / "comparison")
+    summ = summarise(table)
+    io.write_table(summ, out / "comparison_summary")
+    md = summary(table, summ, command, a.sizes())
+    io.atomic_write_text(out / "comparison.md", md)
+    device = table["device"].iloc[0]
+    directions = {o: (objectives.get(o).direction, objectives.get(o).unit)
+                  for o in dict.fromkeys(summ["objective"])}
+    figures.comparison_figure(summ, out / "comparison.png", device, directions, (EVOSAX_CMA_ES,))
+    figures.comparison_ecdf_figure(summ, targets(table), out / "comparison_ecdf.png", device,
+                                   (EVOSAX_CMA_ES,))
+    return md
