@@ -31,13 +31,22 @@ from biped_opt.experiments.compare_methods import CPU, DEFAULT_METHODS, GPU, OBJ
 PROG = "python -m biped_opt.compare_methods"
 
 
+def _preset(size: dict) -> str:
+    """A size preset as its flags: "--budget 16 --duration 0.3 ... --methods cmaes random"."""
+    def value(v) -> str:
+        if isinstance(v, list):
+            return " ".join(v)
+        return f"{v:g}" if isinstance(v, float) else str(v)
+
+    return " ".join(f"--{k.replace('_', '-')} {value(v)}" for k, v in size.items())
+
+
 def parser() -> argparse.ArgumentParser:
     ap = cli.ArgumentParser(prog=PROG, description=__doc__,
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     size = ap.add_mutually_exclusive_group()
-    size.add_argument("--quick", action="store_true",
-                      help=f"CPU smoke run: {QUICK}")
-    size.add_argument("--gpu", action="store_true", help=f"GPU size: {GPU}")
+    size.add_argument("--quick", action="store_true", help=f"CPU smoke run: {_preset(QUICK)}")
+    size.add_argument("--gpu", action="store_true", help=f"GPU size: {_preset(GPU)}")
     ap.add_argument("--budget", type=int, help=f"full-fidelity candidates per search "
                                                f"(default {CPU['budget']})")
     ap.add_argument("--duration", type=float, help=f"rollout length, s (default {CPU['duration']})")

@@ -13,7 +13,7 @@ import importlib
 
 # Every command module with a `parser()`, in the order docs/commands.md describes them.
 COMMANDS = ("simulate", "study", "search", "pareto", "stability", "onebody", "calibrate",
-            "adoption", "robustness", "report")
+            "adoption", "robustness", "report", "compare_methods")
 
 HEADER = """# Command flags
 

@@ -155,7 +155,7 @@ TABLES: dict[str, tuple[str, str]] = {
     "target-speed_tier": ("count", "search final: the target-speed objective's penalty tier"),
     "falls": ("count", "search final: friction samples that fell or diverged"),
     "gaits": ("text", "search final: the samples' gait classes as class:count, comma-separated"),
-    # compare_methods (benchmarks/compare_methods.py: results/search/comparison)
+    # compare_methods (experiments/compare_methods.py: results/search/comparison)
     "objective": ("text", "compare_methods: the search objective (`problems.objectives`)"),
     "method": ("text", "compare_methods: the method as `experiments.search.method_label` "
                        "names it (cmaes, hybrid(cma_es), ...+reeval2)"),

@@ -570,7 +570,7 @@ def searcher(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.Sear
     `optim.run_batch` with others, their evaluations in one batch (the methods of
     `BATCHED_METHODS`; the gradient method runs whole when first advanced, asking for nothing,
     and a smoothed step with --alpha other than 0 is one jitted function through jax.grad).
-    The library call behind `run_search` and benchmarks/compare_methods.py."""
+    The library call behind `run_search` and `experiments.compare_methods`."""
     cfg = resolve(cfg)
     if cfg.method == "gradient":
         return _whole(lambda: _gradient(cfg, key, callback, state))
