@@ -270,3 +270,58 @@ def test_unknown_engine_in_a_config_or_study_file_is_a_param_error(tmp_path):
     f.write_text('engine = "bullet"\n' + f.read_text())
     with pytest.raises(ParamError, match="study field 'engine' 'bullet' is unknown"):
         study.load_study(f)
+
+
+# The commands whose parser and --help import neither JAX, MuJoCo nor evosax, and those whose
+# parser still reads its defaults or registry names from a module that imports them (issue 31:
+# their configs need a home that imports neither). Every command is in exactly one.
+LIGHT_COMMANDS = ("study", "adoption", "robustness", "report")
+HEAVY_PARSERS = ("simulate", "search", "pareto", "stability", "onebody", "calibrate")
+HEAVY_MODULES = ("jax", "mujoco", "evosax")
+PARSER_AND_HELP = """
+import contextlib, io, json, sys
+from biped_opt import {command} as m
+m.parser()
+after_parser = [x for x in {heavy!r} if x in sys.modules]
+out = io.StringIO()
+with contextlib.redirect_stdout(out):
+    try:
+        m.parser().parse_args(["--help"])
+    except SystemExit as e:
+        code = e.code
+print(json.dumps({{"after_parser": after_parser, "code": code, "help": out.getvalue(),
+                  "after_help": [x for x in {heavy!r} if x in sys.modules]}}))
+"""
+
+
+def test_every_command_is_light_or_listed_as_heavy():
+    from biped_opt import flagdoc
+
+    assert sorted(LIGHT_COMMANDS + HEAVY_PARSERS) == sorted(flagdoc.COMMANDS)
+
+
+@pytest.mark.parametrize("command", LIGHT_COMMANDS)
+def test_parser_and_help_import_neither_jax_mujoco_nor_evosax(command):
+    """In a fresh interpreter (nothing imported yet), as `python -m biped_opt.<command>
+    --help` runs: the parser and --help leave JAX, MuJoCo and evosax unimported, and the help
+    is the whole page."""
+    import json
+
+    r = subprocess.run([sys.executable, "-c", PARSER_AND_HELP.format(command=command,
+                                                                      heavy=HEAVY_MODULES)],
+                       env=ENV, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout)
+    assert got["after_parser"] == [] and got["after_help"] == [], got
+    assert got["code"] == 0 and got["help"].startswith(f"usage: python -m biped_opt.{command}")
+
+
+@pytest.mark.parametrize("command", LIGHT_COMMANDS)
+def test_a_bad_flag_is_one_line_and_exit_2_before_the_heavy_imports(command):
+    """`python -m biped_opt.<command> --no-such-flag`: one line on stderr, exit 2, nothing on
+    stdout."""
+    argv = ["studies/run_speed.toml"] if command == "study" else []
+    r = subprocess.run([sys.executable, "-m", f"biped_opt.{command}", *argv, "--no-such-flag"],
+                       env=ENV, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.splitlines() == ["error: unrecognized arguments: --no-such-flag"]
