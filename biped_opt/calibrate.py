@@ -40,21 +40,20 @@ import pathlib
 import sys
 import time
 
-from biped_opt import cli, provenance
+from biped_opt import cli, params, provenance
+from biped_opt.experiments import configs
 from biped_opt.params import ParamError
 
 RUNS = pathlib.Path("runs/calibration")
 
 
 def parser():
-    from biped_opt.experiments.calibrate import CalibrateConfig, reading_names
-
-    D = CalibrateConfig()
+    D = configs.CalibrateFields()
     p = cli.ArgumentParser(prog="python -m biped_opt.calibrate", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--readings", nargs="+", default=None, metavar="READING",
                    help="readings to identify, hip/stiction/mapping/strings/cut "
-                        f"(default all {len(reading_names())}; --list shows them)")
+                        f"(default all {len(params.reading_names())}; --list shows them)")
     p.add_argument("--generations", type=int, default=D.generations,
                    help="CMA-ES generations per reading, mode and seed (stage 2, after the "
                         f"screening stage's) (default {D.generations})")

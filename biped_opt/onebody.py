@@ -33,13 +33,17 @@ import argparse
 import dataclasses
 import pathlib
 import sys
+from typing import TYPE_CHECKING
 
 from biped_opt import cli
-from biped_opt.experiments import checkpoint, onebody as exp
+from biped_opt.experiments import configs
 from biped_opt.params import ParamError
 
+if TYPE_CHECKING:  # imported in the functions, after parsing: it imports JAX and evosax
+    from biped_opt.experiments.onebody import OneBodyConfig
+
 RUNS = pathlib.Path("runs/one_body")  # a plain run; make study-one-body: --out results/one_body
-D = exp.OneBodyConfig()  # the defaults of every flag that is a config field
+D = configs.OneBodyFields()  # the defaults of every flag that is a config field
 
 
 def parser():
@@ -55,7 +59,7 @@ def parser():
                         "--budget and --restarts) in one batch: every generation's rollouts of "
                         "all of them run together; the body kept is the best of their bests on "
                         f"fresh samples, searches.csv lists them (default {D.seeds}, at most "
-                        f"{exp.MAX_SEEDS})")
+                        f"{configs.MAX_ONEBODY_SEEDS})")
     p.add_argument("--sigma0", type=float, default=D.sigma0,
                    help="initial step, fraction of bounds (default 0.15)")
     cli.add_rollout_args(p, duration=D.duration, frictions=D.frictions,
@@ -77,9 +81,11 @@ def parser():
     return p
 
 
-def config(argv, a) -> exp.OneBodyConfig:
+def config(argv, a) -> OneBodyConfig:
     """The frozen config: from the flags, or on --resume from the stored config with the flags
     given on top (a checkpoint made otherwise is refused)."""
+    from biped_opt.experiments import checkpoint, onebody as exp
+
     if not a.resume:
         return exp.OneBodyConfig(**cli.config_flags(a, exp.OneBodyConfig))
     if a.fresh:
@@ -93,6 +99,8 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     a = parser().parse_args(argv)
     with cli.user_errors(shrink="a smaller --popsize or fewer --frictions"):
+        from biped_opt.experiments import onebody as exp
+
         cfg = config(argv, a)
         cli.setup_jax()
         if cfg.budget is None:

@@ -35,13 +35,16 @@ import math
 import pathlib
 import sys
 import time
+from typing import TYPE_CHECKING
 
-import pandas as pd
-
-from biped_opt import cli, io, params, provenance
-from biped_opt.analysis.pareto import preset_sentence
-from biped_opt.experiments.pareto import ParetoConfig, run
+from biped_opt import cli, params, provenance
+from biped_opt.experiments import configs
 from biped_opt.params import ParamError
+
+if TYPE_CHECKING:  # imported in the functions, after parsing: it imports JAX and evosax
+    import pandas as pd
+
+    from biped_opt.experiments.pareto import ParetoConfig
 
 RUNS = pathlib.Path("runs/pareto")
 EXIT_TIME_LIMIT = 3
@@ -50,7 +53,7 @@ EXIT_TIME_LIMIT = 3
 def parser() -> argparse.ArgumentParser:
     p = cli.ArgumentParser(prog="python -m biped_opt.pareto", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
-    d = ParetoConfig()
+    d = configs.ParetoFields()
     p.add_argument("--points", type=int, default=d.points,
                    help=f"Sobol design points (default {d.points}; a power of two keeps the "
                         "Sobol balance)")
@@ -118,6 +121,8 @@ def parser() -> argparse.ArgumentParser:
 
 def config_from_args(a) -> ParetoConfig:
     """Validate the flags (ParamError on bad input) and build the run's configuration."""
+    from biped_opt.experiments.pareto import ParetoConfig
+
     for flag, v, lo in (("--points", a.points, 1), ("--frictions", a.frictions, 1),
                         ("--archive-generations", a.archive_generations, 0),
                         ("--speed-bins", a.speed_bins, 1), ("--seed", a.seed, 0)):
@@ -177,6 +182,8 @@ def out_dir(a) -> pathlib.Path:
     if a.out is not None:
         return pathlib.Path(a.out)
     if a.name is not None:
+        from biped_opt import io
+
         return RUNS / io.check_name(a.name, "--name")
     if a.resume:
         runs = sorted(RUNS.glob("*/checkpoint/meta.json"), key=lambda m: m.stat().st_mtime)
@@ -188,6 +195,8 @@ def out_dir(a) -> pathlib.Path:
 
 
 def _fmt(df: pd.DataFrame) -> str:
+    import pandas as pd
+
     with pd.option_context("display.width", 200, "display.max_columns", 30):
         return df.to_string(index=False, float_format=lambda v: f"{v:.4g}")
 
@@ -205,13 +214,16 @@ def main(argv=None) -> int:
             bar.set_postfix(**info)
 
     with cli.user_errors(shrink="a smaller --chunk or fewer --frictions"):
+        from biped_opt.analysis.pareto import preset_sentence
+        from biped_opt.experiments import pareto as exp
+
         cfg = config_from_args(a)
         out = out_dir(a)
         cli.setup_jax()
         t0 = time.perf_counter()
         try:
-            got = run(cfg, out, resume=a.resume, fresh=a.fresh, progress_fn=progress,
-                      time_limit=a.time_limit, device=provenance.device_name())
+            got = exp.run(cfg, out, resume=a.resume, fresh=a.fresh, progress_fn=progress,
+                          time_limit=a.time_limit, device=provenance.device_name())
         finally:
             if bar is not None:
                 bar.close()

@@ -30,23 +30,25 @@ import argparse
 import datetime
 import pathlib
 import sys
+from typing import TYPE_CHECKING
 
-import pandas as pd
-
-from biped_opt import cli, io, optim, params, provenance
-from biped_opt.experiments import checkpoint, search as exp
+from biped_opt import cli, params, provenance
+from biped_opt.experiments import configs
 from biped_opt.params import ParamError
-from biped_opt.problems import objectives
+from biped_opt.vocabulary import OBJECTIVE_NAMES, STRATEGY_NAMES
+
+if TYPE_CHECKING:  # imported in the functions, after parsing: it imports JAX and evosax
+    from biped_opt.experiments.search import SearchConfig
 
 RUNS = pathlib.Path("runs/search")  # a plain run; make targets pass --out results/search
-D = exp.SearchConfig()  # the defaults of every flag that is a config field
+D = configs.SearchFields()  # the defaults of every flag that is a config field
 
 
 def parser():
     p = cli.ArgumentParser(prog="python -m biped_opt.search", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--objective", default=D.objective,
-                   help=f"what to optimise: {', '.join(objectives.REGISTRY)} (default speed)")
+                   help=f"what to optimise: {', '.join(OBJECTIVE_NAMES)} (default speed)")
     p.add_argument("--gait", default=None,
                    help="walk, run or any: candidates of another class rank below every "
                         "candidate of this class (default: the class of the start, --from; "
@@ -57,7 +59,7 @@ def parser():
                         "Suh et al. 2022) or hybrid (--strategy for --es-fraction of the budget, "
                         "then smoothed)")
     p.add_argument("--strategy", default=D.strategy,
-                   help=f"the evolution strategy of cmaes and hybrid: {', '.join(optim.STRATEGIES)} "
+                   help=f"the evolution strategy of cmaes and hybrid: {', '.join(STRATEGY_NAMES)} "
                         f"(default {D.strategy})")
     p.add_argument("--scale", default=D.scale,
                    help="log: springs log(K), dampers log(1 + D) (default); linear: physical units")
@@ -131,7 +133,7 @@ def parser():
                         "run together, except for --method gradient and --alpha other than 0, "
                         "which run one after another); the table gives "
                         "each seed's best on the same fresh samples, best.json the best of them "
-                        f"(default {D.seeds}, at most {exp.MAX_SEEDS})")
+                        f"(default {D.seeds}, at most {configs.MAX_SEARCH_SEEDS})")
     p.add_argument("--name", default=None, help="the run's folder under --out (default: objective, gait, method and date)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run --name from its checkpoint (its stored settings)")
@@ -144,9 +146,11 @@ def parser():
     return p
 
 
-def config(argv, a) -> exp.SearchConfig:
+def config(argv, a) -> SearchConfig:
     """The frozen config: from the flags, or on --resume from the run's stored config with the
     flags given on top (a checkpoint made otherwise is refused)."""
+    from biped_opt.experiments import checkpoint, search as exp
+
     if not a.resume:
         return exp.SearchConfig(**{**cli.config_flags(a, exp.SearchConfig),
                                    "fix": tuple(a.fix or ())})
@@ -166,6 +170,11 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     a = parser().parse_args(argv)
     with cli.user_errors(shrink="a smaller --popsize or fewer --frictions"):
+        import pandas as pd
+
+        from biped_opt import io
+        from biped_opt.experiments import search as exp
+
         if a.resume and not a.name:
             raise ParamError("--resume needs --name of the run to continue")
         if a.name is not None:

@@ -49,6 +49,13 @@ STICTION_LAWS = ("force", "velocity")
 
 GRAVITY = 9.81  # m/s^2
 
+#: The objectives of `problems.objectives.REGISTRY`, in its order: the names `search --help`
+#: lists before the registry is imported (tests/test_cli.py checks they are the registry's).
+OBJECTIVE_NAMES = ("speed", "stability", "efficiency", "target-speed", "floquet")
+#: The evolution strategies of `optim.STRATEGIES`, in its order (as OBJECTIVE_NAMES).
+STRATEGY_NAMES = ("cma_es", "evosax_cma_es", "sep_cma_es", "ma_es", "lm_ma_es", "snes", "xnes",
+                  "cr_fm_nes", "open_es")
+
 #: The perturbation families of `experiments.robustness`, in its order: the strings' lengths,
 #: the ground's Eq. (5) k and b, the servo's gain kp, the springs' attachment points.
 PERTURBATION_FAMILIES = ("strings", "ground", "servo", "attachments")

@@ -275,8 +275,9 @@ def test_unknown_engine_in_a_config_or_study_file_is_a_param_error(tmp_path):
 # The commands whose parser and --help import neither JAX, MuJoCo nor evosax, and those whose
 # parser still reads its defaults or registry names from a module that imports them (issue 31:
 # their configs need a home that imports neither). Every command is in exactly one.
-LIGHT_COMMANDS = ("study", "adoption", "robustness", "report")
-HEAVY_PARSERS = ("simulate", "search", "pareto", "stability", "onebody", "calibrate")
+LIGHT_COMMANDS = ("study", "search", "pareto", "onebody", "calibrate", "adoption", "robustness",
+                  "report")
+HEAVY_PARSERS = ("simulate", "stability", "compare_methods")
 HEAVY_MODULES = ("jax", "mujoco", "evosax")
 PARSER_AND_HELP = """
 import contextlib, io, json, sys
@@ -298,6 +299,27 @@ def test_every_command_is_light_or_listed_as_heavy():
     from biped_opt import flagdoc
 
     assert sorted(LIGHT_COMMANDS + HEAVY_PARSERS) == sorted(flagdoc.COMMANDS)
+
+
+def test_the_light_names_and_defaults_are_the_registries_and_the_configs():
+    """What the parsers read without JAX is what the library uses: the registries' names in
+    their order, and every config's fields and defaults (the config inherits them)."""
+    import dataclasses
+
+    from biped_opt import optim, vocabulary
+    from biped_opt.experiments import calibrate, configs, onebody, pareto, search
+    from biped_opt.problems import objectives
+
+    assert vocabulary.OBJECTIVE_NAMES == tuple(objectives.REGISTRY)
+    assert vocabulary.STRATEGY_NAMES == tuple(optim.STRATEGIES)
+    for config, fields in ((search.SearchConfig, configs.SearchFields),
+                           (onebody.OneBodyConfig, configs.OneBodyFields),
+                           (pareto.ParetoConfig, configs.ParetoFields),
+                           (calibrate.CalibrateConfig, configs.CalibrateFields)):
+        assert issubclass(config, fields)
+        assert dataclasses.fields(config) == dataclasses.fields(fields)
+    assert (search.MAX_SEEDS, onebody.MAX_SEEDS) == (configs.MAX_SEARCH_SEEDS,
+                                                     configs.MAX_ONEBODY_SEEDS)
 
 
 @pytest.mark.parametrize("command", LIGHT_COMMANDS)

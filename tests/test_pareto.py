@@ -97,7 +97,7 @@ def test_default_output_is_a_run_folder_not_the_committed_results(tmp_path, monk
         seen["out"] = out
         raise pareto.ParamError(f"stopped before running; would write {out}")
 
-    monkeypatch.setattr(pareto, "run", fake_run)
+    monkeypatch.setattr(runner, "run", fake_run)  # the command calls the runner's run
     monkeypatch.setattr(pareto.cli, "setup_jax", lambda: None)
     with pytest.raises(SystemExit):
         pareto.main(FLAGS)

@@ -44,6 +44,7 @@ import pandas as pd
 from biped_opt import optim, params, provenance
 from biped_opt.analysis import criteria, features
 from biped_opt.analysis.front import non_dominated_mask
+from biped_opt.experiments import configs
 from biped_opt.optim import Bounds, state_from_arrays, state_to_arrays
 from biped_opt.problems import batches, fitness
 from biped_opt.sim import metrics, model, simulator as sim
@@ -56,7 +57,7 @@ from biped_opt.sim.reading import (AXES, BASE, FRONT_BACK, SPACE, Unknown,  # no
 PRESETS = criteria.PRESETS
 # What a search scores: one preset's criteria alone (tensions inside a gait), or both presets'
 # together (the tension between the presets through the unknowns they share).
-MODES: dict[str, tuple[str, ...]] = {"walk": ("walk",), "run": ("run",), "both": PRESETS}
+MODES = configs.CALIBRATE_MODES
 FORWARD = 0.1  # m/s: a gait of Fig. 7 goes forward (both of the paper's curves lie above this)
 
 
@@ -169,7 +170,7 @@ def score(out: Mapping[str, np.ndarray], tension: np.ndarray, pop: int, nf: int,
 
 
 @dataclasses.dataclass(frozen=True)
-class CalibrateConfig:
+class CalibrateConfig(configs.CalibrateFields):
     """What an identification run depends on (hashed for its checkpoint).
 
     Stages (successive halving): with `screen_generations` > 0, stage 1 screens every reading
@@ -181,24 +182,6 @@ class CalibrateConfig:
     runs every reading from the start. `screen_check` dropped readings per mode (the best by
     stage-1 score) are checked beside the survivors (`run`), so the rule is tested.
     """
-
-    readings: tuple[str, ...] = tuple(reading_names())
-    generations: int = 12
-    popsize: int = 16
-    sigma0: float = 0.25  # fraction of each coordinate's box width
-    frictions: int = 3  # screening friction samples (the first of PRNGKey(seed + 1))
-    duration: float = 6.0  # s, screening rollouts
-    check_duration: float = 10.0  # s, the final check on the paper's ten samples
-    check_frictions: int = 10
-    seed: int = 0
-    engine: str = "planar"
-    seeds: int = 1  # independent searches per reading and mode (seed, seed + 1, ...), one batch
-    modes: tuple[str, ...] = tuple(MODES)  # what each search scores (MODES)
-    screen_generations: int = 0  # stage 1's generations (0: no screening stage)
-    screen_frictions: int = 2  # stage 1's friction samples (PRNGKey(seed + 1))
-    screen_duration: float = 4.0  # s, stage 1's rollouts
-    keep: int = 4  # readings per mode that stage 2 continues (ties with the keep-th kept)
-    screen_check: int = 2  # dropped readings per mode checked beside the survivors
 
     def __post_init__(self):
         for r in self.readings:

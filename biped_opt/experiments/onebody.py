@@ -29,6 +29,7 @@ import pandas as pd
 
 from biped_opt import io, optim, params, provenance, viz
 from biped_opt.analysis import period_map, statistics
+from biped_opt.experiments import configs
 from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.experiments.runlog import RunLog
 from biped_opt.params import ParamError
@@ -39,12 +40,12 @@ S_NAMES = params.S_NAMES
 C_NAMES = params.C_NAMES
 NAMES = S_NAMES + tuple(f"C1.{n[2:]}" for n in C_NAMES) + tuple(f"C2.{n[2:]}" for n in C_NAMES)
 CONTROL_GAITS = ("walk", "run")  # the gait each control must give: C1 walks, C2 runs
-MAX_SEEDS = 256  # most searches one --seeds run holds
+MAX_SEEDS = configs.MAX_ONEBODY_SEEDS  # most searches one --seeds run holds
 PERIODIC_RESIDUAL = 1e-3  # max |P(z) - z| of a period-one orbit in the float32 fitness (m, rad, m/s)
 
 
 @dataclasses.dataclass(frozen=True)
-class OneBodyConfig:
+class OneBodyConfig(configs.OneBodyFields):
     """Everything the one-body search's numbers depend on (flags of `python -m
     biped_opt.onebody`): budget (candidates; None: 3000 on a GPU, 48 on the CPU), popsize
     (None: 4 + 3 ln 18), IPOP restarts, sigma0 (fraction of the bounds), frictions (samples per
@@ -54,19 +55,6 @@ class OneBodyConfig:
     "mjx"; None: the simulator's default, planar), seeds (independent searches with seeds
     seed, seed + 1, ..., each its own budget and IPOP restarts, in one batch,
     `optim.run_batch`; the body kept is the best of their bests on fresh samples)."""
-
-    budget: int | None = None
-    popsize: int | None = None
-    restarts: int = 2
-    sigma0: float = 0.15
-    frictions: int = 10
-    duration: float = 10.0
-    seed: int = 0
-    no_floquet: bool = False
-    periodic: bool = True
-    seed_front: str | None = None
-    engine: str | None = None
-    seeds: int = 1
 
     def __post_init__(self):
         params.check_engine(self.engine)

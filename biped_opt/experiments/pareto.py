@@ -38,6 +38,7 @@ from biped_opt import io, params, provenance, viz
 from biped_opt.optim import map_elites as me
 from biped_opt.analysis import pareto as tables
 from biped_opt.analysis.period_map import floquet_values
+from biped_opt.experiments import configs
 from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.problems import batches
 from biped_opt.problems.space import Space, make_space
@@ -59,7 +60,7 @@ def _no_progress(done: int, total: int, info: dict) -> None:
 
 
 @dataclasses.dataclass(frozen=True)
-class ParetoConfig:
+class ParetoConfig(configs.ParetoFields):
     """What the map evaluates; everything but the analysis flags enters the checkpoint hash.
 
     Attributes:
@@ -90,29 +91,6 @@ class ParetoConfig:
         reading: the reading of the paper every design is simulated under
             (`params.check_reading`; None: the model's own).
     """
-
-    points: int = 32768
-    frictions: int = 10
-    duration: float = 10.0
-    settle: float | None = None
-    dt: float | None = None
-    jacobian: str | None = None
-    engine: str | None = None
-    seed: int = 0
-    archive_generations: int = 32
-    chunk: int | None = None
-    speed_bins: int = 32
-    speed_range: tuple[float, float] | None = None
-    sigma: float = 0.03
-    line_sigma: float = 0.2
-    fresh_friction: bool = False
-    fix: tuple[str, ...] = ()
-    start: tuple[tuple[str, float], ...] = tuple(params.PRESETS["walk"].items())
-    three: bool = False
-    floquet: bool = False
-    refresh_seed: int | None = None
-    min_speed: float = 0.0
-    reading: str | None = None
 
     def __post_init__(self):
         """Every field checked (for a config built by hand, as the api does; the command checks

@@ -25,6 +25,7 @@ import pandas as pd
 
 from biped_opt import io, optim, params, provenance, viz
 from biped_opt.analysis import statistics
+from biped_opt.experiments import configs
 from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.experiments.runlog import RunLog
 from biped_opt.params import ParamError
@@ -39,14 +40,13 @@ METHODS = ("cmaes", "random", "gradient", "smoothed", "hybrid")
 #: --alpha 0 (zero-order: a step is one batch of points); the gradient method and --alpha
 #: other than 0 (jax.grad through the rollout) run their seeds one after another.
 BATCHED_METHODS = ("cmaes", "random", "smoothed", "hybrid")
-#: Most searches one --seeds run holds.
-MAX_SEEDS = 1024
+MAX_SEEDS = configs.MAX_SEARCH_SEEDS  # most searches one --seeds run holds
 #: Methods that take --strategy (the evolution strategy they run).
 ES_METHODS = ("cmaes", "hybrid")
 
 
 @dataclasses.dataclass(frozen=True)
-class SearchConfig:
+class SearchConfig(configs.SearchFields):
     """Everything a search's numbers depend on (flags of `python -m biped_opt.search`).
 
     Attributes (units in brackets): objective; gait ("walk", "run", "any"; None: the class
@@ -77,38 +77,6 @@ class SearchConfig:
     from_'s "reading", else the model's own), whose unknowns the start's "U.*" keys give
     (pinned, never searched).
     """
-
-    objective: str = "speed"
-    gait: str | None = None
-    method: str = "cmaes"
-    strategy: str = "cma_es"
-    from_: str | None = None
-    fix: tuple[str, ...] = ()
-    scale: str = "log"
-    budget: int | None = None
-    popsize: int | None = None
-    restarts: int | None = None
-    bipop: bool = False
-    sigma0: float = 0.05
-    reevaluate: int | None = None
-    screen: bool = False
-    frictions: int = 10
-    fixed_friction: bool = False
-    duration: float = 10.0
-    dt: float | None = None
-    engine: str | None = None
-    speed: float = 0.3
-    min_speed: float = 0.05
-    starts: int = 8
-    lr: float = 0.02
-    horizon: float = 2.0
-    alpha: str = "0"
-    smooth_sigma: float = 0.05
-    pairs: int = 8
-    es_fraction: float = 0.5
-    seed: int = 0
-    seeds: int = 1
-    reading: str | None = None
 
     def __post_init__(self):
         objectives.get(self.objective)
