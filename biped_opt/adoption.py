@@ -32,13 +32,11 @@ import pathlib
 import sys
 
 from biped_opt import cli, provenance
+from biped_opt.experiments import configs
 from biped_opt.params import ParamError
 
 RUNS = pathlib.Path("runs/adoption")
-# = experiments.adoption's defaults (kept here so that --help imports no JAX)
-CANDIDATE = "results/calibration/best/chosen.{}.json"
-STUDIES = {"walk": "studies/walk_speed.toml", "run": "studies/run_speed.toml"}
-NEWTON_ITERS = 8  # = analysis.period_map.DEFAULT_NEWTON_ITERS
+D = configs.AdoptionFields()  # the defaults of every flag that is a config field
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -53,27 +51,28 @@ def parser() -> argparse.ArgumentParser:
     p = cli.ArgumentParser(prog="python -m biped_opt.adoption", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     for preset in ("walk", "run"):
-        p.add_argument(f"--{preset}-params", default=CANDIDATE.format(preset), metavar="FILE",
-                       help=f"the candidate's {preset} parameter file (default "
-                            f"{CANDIDATE.format(preset)})")
-    p.add_argument("--frictions", type=int, default=10,
+        params_file = getattr(D, f"{preset}_params")
+        p.add_argument(f"--{preset}-params", default=params_file, metavar="FILE",
+                       help=f"the candidate's {preset} parameter file (default {params_file})")
+    p.add_argument("--frictions", type=int, default=D.frictions,
                    help="friction samples of PRNGKey(0) for the trace criteria (default 10, "
                         "the paper's)")
-    p.add_argument("--duration", type=float, default=10.0,
+    p.add_argument("--duration", type=float, default=D.duration,
                    help="simulated seconds of every rollout, criteria and Fig. 7 (default 10; "
                         "2..120)")
     g = p.add_argument_group("Fig. 7 (a sweep of the hip offset B per preset)")
-    g.add_argument("--fig7-frictions", type=int, default=10,
+    g.add_argument("--fig7-frictions", type=int, default=D.fig7_frictions,
                    help="friction samples per offset, of the study's seed (default 10)")
     for preset in ("walk", "run"):
-        g.add_argument(f"--{preset}-study", default=STUDIES[preset], metavar="TOML",
+        study = getattr(D, f"{preset}_study")
+        g.add_argument(f"--{preset}-study", default=study, metavar="TOML",
                        help=f"the study whose B grid and fixed parameters the {preset} sweep "
-                            f"takes (default {STUDIES[preset]})")
+                            f"takes (default {study})")
         g.add_argument(f"--{preset}-offsets", type=_floats, default=None, metavar="B,B,...",
                        help=f"C.B values in deg for the {preset} sweep instead of the study's "
                             "grid (at least 3; with a leading minus sign write "
                             f"--{preset}-offsets=-8,-4,0)")
-    g.add_argument("--fig7-every", type=int, default=1, metavar="K",
+    g.add_argument("--fig7-every", type=int, default=D.fig7_every, metavar="K",
                    help="every K-th offset of the studies' grids, both ends kept (default 1: "
                         "all; 4 gives 2 deg steps)")
     s = p.add_argument_group("period-one orbits (float64)")
@@ -81,8 +80,8 @@ def parser() -> argparse.ArgumentParser:
                    help="skip the orbits (the slowest part on a CPU)")
     s.add_argument("--settle-periods", type=int, default=None,
                    help="hip periods before Newton (default 4 s of periods, ceil(4 C.w))")
-    s.add_argument("--newton-iters", type=int, default=NEWTON_ITERS,
-                   help=f"Newton iterations on P(z) = z (default {NEWTON_ITERS})")
+    s.add_argument("--newton-iters", type=int, default=D.newton_iters,
+                   help=f"Newton iterations on P(z) = z (default {D.newton_iters})")
     cli.add_engine_arg(p)
     p.add_argument("--out", default=str(RUNS), help=f"output folder (default {RUNS})")
     return p

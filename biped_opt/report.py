@@ -16,9 +16,13 @@ import argparse
 import json
 import pathlib
 import sys
+from typing import TYPE_CHECKING
 
 from biped_opt import cli, params
 from biped_opt.params import ParamError
+
+if TYPE_CHECKING:  # imported in the functions that read tables (pandas: about 1 s)
+    import pandas as pd
 
 STUDIES = pathlib.Path("results/studies")
 DEFINITIONS = pathlib.Path("studies")

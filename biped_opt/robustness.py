@@ -32,10 +32,14 @@ import math
 import pathlib
 import sys
 import time
+from typing import TYPE_CHECKING
 
 from biped_opt import cli, params, provenance
 from biped_opt.params import ParamError
 from biped_opt.vocabulary import PERTURBATION_FAMILIES as FAMILIES
+
+if TYPE_CHECKING:  # imported in the functions that read tables (pandas: about 1 s)
+    import pandas as pd
 
 RUNS = pathlib.Path("runs/robustness")
 SWEEPS = {"walk": "walk_speed", "run": "run_speed"}  # the Fig. 7 studies under --studies

@@ -18,17 +18,16 @@ import math
 import pathlib
 import sys
 import time
+from typing import TYPE_CHECKING
 
-import jax
 import numpy as np
-import pandas as pd
 
-from biped_opt import cli, io, params, provenance, viz
-from biped_opt.analysis import statistics
-from biped_opt.problems import batches
-from biped_opt.sim import model
-from biped_opt.sim import reading as sim_reading
-from biped_opt.sim import simulator as sim
+from biped_opt import cli, params, provenance
+
+if TYPE_CHECKING:  # imported in the functions, after parsing: the simulator imports JAX, MuJoCo
+    import pandas as pd
+
+    from biped_opt.sim import simulator as sim
 
 METRIC_COLUMNS = ("speed", "gait", "duty", "double_support", "flight", "grf_peaks",
                   "step_freq", "step_length", "z_excursion", "grf_peak", "cot", "fell",
@@ -68,6 +67,8 @@ def resolve(a) -> tuple[sim.SimConfig, dict[str, float], str]:
     geometry), the model's design (the design of --preset/--params/--set under the reading,
     `sim.reading.apply`) and the reading's name (--reading, else the file's, else the model's
     own)."""
+    from biped_opt.sim import reading as sim_reading
+
     design = params.resolve(a.preset, a.params, a.set)
     reading = params.resolve_reading(a.reading, a.params)
     return sim_config(a, reading), sim_reading.apply(design, reading), reading
@@ -77,6 +78,9 @@ def sim_config(a, reading: str = params.DEFAULT_READING) -> sim.SimConfig:
     """The rollout's config from the flags and the reading's geometry (`sim.reading.geometry`),
     refusing a duration not longer than the settle time (its metrics would be all zeros, read
     as a standing gait)."""
+    from biped_opt.sim import reading as sim_reading
+    from biped_opt.sim import simulator as sim
+
     for name, v in (("--duration", a.duration), ("--frictions", a.frictions)):
         if not np.isfinite(v) or v <= 0:
             raise params.ParamError(f"{name}={v} must be a positive number")
@@ -100,6 +104,8 @@ def speed_summary(df: pd.DataFrame) -> dict:
     """`statistics.json_summary` of the friction samples: mean and spread of speed over the
     samples that neither fell nor diverged; a spread of fewer than two samples is None with a
     reason (not 0.0)."""
+    from biped_opt.analysis import statistics
+
     return statistics.json_summary(df["speed"], df["fell"], df["diverged"], df["gait"])
 
 
@@ -115,6 +121,14 @@ def _summary_line(label: str, s: dict, wall: float) -> str:
 def run(argv=None) -> int:
     a = parser().parse_args(argv)
     with cli.user_errors():
+        import jax
+        import pandas as pd
+
+        from biped_opt import io, viz
+        from biped_opt.problems import batches
+        from biped_opt.sim import model
+        from biped_opt.sim import simulator as sim
+
         cfg, design, reading = resolve(a)
         if a.animate:
             viz.animation.check_path(a.animate)
@@ -156,6 +170,9 @@ def run(argv=None) -> int:
 
 
 def _figures(cfg, tr, figdir, title):
+    from biped_opt import viz
+    from biped_opt.sim import simulator as sim
+
     # Steady state, not the start-up transient (the run settles into its gait over seconds).
     viz.stick_figure(tr, figdir / "stick.png", title, t_start=max(cfg.settle, cfg.duration - 0.8))
     # Stance as the metrics define it (on above 5 %, off below 2 % of body weight), so that

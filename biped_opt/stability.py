@@ -22,16 +22,14 @@ import os
 import pathlib
 import sys
 import time
+from typing import TYPE_CHECKING
 
-import jax.numpy as jnp
+from biped_opt import cli, params, provenance
+from biped_opt.vocabulary import PERIOD_MAP_NEWTON_ITERS as DEFAULT_NEWTON_ITERS
+from biped_opt.vocabulary import PERIOD_MAP_SETTLE_S as DEFAULT_SETTLE_S
 
-from biped_opt import cli, io, params, provenance, viz
-from biped_opt.analysis.period_map import DEFAULT_NEWTON_ITERS, DEFAULT_SETTLE_S, analyse
-# Kept importable from here until search, pareto and onebody import it from analysis.period_map.
-from biped_opt.analysis.period_map import floquet_values  # noqa: F401
-from biped_opt.analysis.stroboscopic import FD_AGREE_TOL
-from biped_opt.sim import reading as sim_reading
-from biped_opt.sim import simulator as sim
+if TYPE_CHECKING:  # imported in the functions, after parsing: the simulator imports JAX, MuJoCo
+    from biped_opt.sim import simulator as sim
 
 OUT = "runs/stability"  # a plain run's folder; committed results come from `make stability`
 
@@ -78,6 +76,8 @@ def _check_args(a) -> tuple[dict, dict, str]:
     """The world to analyse (the design under its reading, `sim.reading.apply`, with the
     friction), the design as given (paper columns, with the friction: what the record stores)
     and the reading's name, every flag checked."""
+    from biped_opt.sim import reading as sim_reading
+
     design = params.resolve(a.preset, a.params, a.set)
     reading = params.resolve_reading(a.reading, a.params)
     p = dict(design, mu_stick=params.check_value("mu_stick", a.mu_stick),
@@ -100,12 +100,17 @@ def _check_args(a) -> tuple[dict, dict, str]:
 def sim_config(a, reading: str = params.DEFAULT_READING) -> sim.SimConfig:
     """The analysis's rollout config: --dt, --engine and the reading's geometry
     (`sim.reading.geometry`)."""
+    from biped_opt.sim import reading as sim_reading
+    from biped_opt.sim import simulator as sim
+
     return sim.SimConfig(**({"dt": a.dt} if a.dt else {}),
                          **({"engine": a.engine} if a.engine else {}),
                          geometry=sim_reading.geometry(reading))
 
 
 def _summary(label: str, r: dict, device: str, wall: float, dtype: str) -> str:
+    from biped_opt.analysis.stroboscopic import FD_AGREE_TOL
+
     lines = [f"{label}: w = {r['w_hz']:g} Hz, T = {r['period_s']:.4f} s "
              f"({r['steps_per_period']:.2f} steps of {1e3 * r['dt']:g} ms), {dtype}, "
              f"{wall:.1f} s on {device}"]
@@ -154,6 +159,11 @@ def _summary(label: str, r: dict, device: str, wall: float, dtype: str) -> str:
 def run(argv=None) -> int:
     a = parser().parse_args(argv)
     with cli.user_errors():
+        import jax.numpy as jnp
+
+        from biped_opt import io, viz
+        from biped_opt.analysis import period_map
+
         world, p, reading = _check_args(a)
         label = a.preset or (pathlib.Path(a.params).stem if a.params else "walk")
         cli.setup_jax(a.x64)
@@ -162,8 +172,8 @@ def run(argv=None) -> int:
         say = (lambda s: None) if quiet else (lambda s: print(f"[{label}] {s} ...",
                                                                file=sys.stderr, flush=True))
         t0 = time.perf_counter()
-        r = analyse(cfg, world, a.settle_periods, a.newton_iters, not a.no_fd, a.fd_eps, a.tol,
-                    progress=say)
+        r = period_map.analyse(cfg, world, a.settle_periods, a.newton_iters, not a.no_fd,
+                               a.fd_eps, a.tol, progress=say)
         wall = time.perf_counter() - t0
         eig, fd_eig = r.pop("_eigvals", None), r.pop("_fd_eigvals", None)
         dtype = str(jnp.result_type(float))

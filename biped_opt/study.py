@@ -16,9 +16,13 @@ import argparse
 import pathlib
 import sys
 import time
+from typing import TYPE_CHECKING
 
 from biped_opt import cli, params, provenance
 from biped_opt.params import ParamError
+
+if TYPE_CHECKING:  # imported in main, after parsing: the runner imports JAX and MuJoCo
+    from biped_opt.experiments.study import StudyConfig
 
 RUNS = pathlib.Path("runs/studies")  # a plain run's folder; make targets pass --out results/...
 

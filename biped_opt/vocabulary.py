@@ -49,6 +49,11 @@ STICTION_LAWS = ("force", "velocity")
 
 GRAVITY = 9.81  # m/s^2
 
+#: The period map's defaults (`analysis.period_map`, `stability --help`): s of hip periods
+#: iterated past the start-up transient before Newton, and Newton iterations on P(z) = z.
+PERIOD_MAP_SETTLE_S = 4.0
+PERIOD_MAP_NEWTON_ITERS = 8
+
 #: The objectives of `problems.objectives.REGISTRY`, in its order: the names `search --help`
 #: lists before the registry is imported (tests/test_cli.py checks they are the registry's).
 OBJECTIVE_NAMES = ("speed", "stability", "efficiency", "target-speed", "floquet")

@@ -273,11 +273,11 @@ def test_unknown_engine_in_a_config_or_study_file_is_a_param_error(tmp_path):
 
 
 # The commands whose parser and --help import neither JAX, MuJoCo nor evosax, and those whose
-# parser still reads its defaults or registry names from a module that imports them (issue 31:
-# their configs need a home that imports neither). Every command is in exactly one.
-LIGHT_COMMANDS = ("study", "search", "pareto", "onebody", "calibrate", "adoption", "robustness",
-                  "report")
-HEAVY_PARSERS = ("simulate", "stability", "compare_methods")
+# parser still reads its defaults from a module that imports them (compare_methods: its
+# defaults are experiments.compare_methods' constants). Every command is in exactly one.
+LIGHT_COMMANDS = ("simulate", "study", "search", "pareto", "stability", "onebody", "calibrate",
+                  "adoption", "robustness", "report")
+HEAVY_PARSERS = ("compare_methods",)
 HEAVY_MODULES = ("jax", "mujoco", "evosax")
 PARSER_AND_HELP = """
 import contextlib, io, json, sys
@@ -307,7 +307,8 @@ def test_the_light_names_and_defaults_are_the_registries_and_the_configs():
     import dataclasses
 
     from biped_opt import optim, vocabulary
-    from biped_opt.experiments import calibrate, configs, onebody, pareto, search
+    from biped_opt.analysis import period_map
+    from biped_opt.experiments import adoption, calibrate, configs, onebody, pareto, search
     from biped_opt.problems import objectives
 
     assert vocabulary.OBJECTIVE_NAMES == tuple(objectives.REGISTRY)
@@ -315,11 +316,14 @@ def test_the_light_names_and_defaults_are_the_registries_and_the_configs():
     for config, fields in ((search.SearchConfig, configs.SearchFields),
                            (onebody.OneBodyConfig, configs.OneBodyFields),
                            (pareto.ParetoConfig, configs.ParetoFields),
-                           (calibrate.CalibrateConfig, configs.CalibrateFields)):
+                           (calibrate.CalibrateConfig, configs.CalibrateFields),
+                           (adoption.AdoptionConfig, configs.AdoptionFields)):
         assert issubclass(config, fields)
         assert dataclasses.fields(config) == dataclasses.fields(fields)
     assert (search.MAX_SEEDS, onebody.MAX_SEEDS) == (configs.MAX_SEARCH_SEEDS,
                                                      configs.MAX_ONEBODY_SEEDS)
+    assert (period_map.DEFAULT_SETTLE_S, period_map.DEFAULT_NEWTON_ITERS) == (
+        vocabulary.PERIOD_MAP_SETTLE_S, vocabulary.PERIOD_MAP_NEWTON_ITERS)
 
 
 @pytest.mark.parametrize("command", LIGHT_COMMANDS)

@@ -121,6 +121,7 @@ def test_every_json_writer_turns_non_finite_numbers_into_null_with_a_reason(tmp_
 def test_stability_json_and_its_file_are_strict(tmp_path, monkeypatch, capsys):
     """`stability --json` on a biped that fell: every multiplier is NaN in the analysis."""
     from biped_opt import stability
+    from biped_opt.analysis import period_map
 
     def fell(cfg, p, *args, **kw):
         nan = float("nan")
@@ -130,7 +131,7 @@ def test_stability_json_and_its_file_are_strict(tmp_path, monkeypatch, capsys):
                 "multipliers": [{"re": nan, "im": nan, "abs": nan}], "max_multiplier": nan,
                 "w_hz": p["C.w"], "speed_settled": nan, "stable": False}
 
-    monkeypatch.setattr(stability, "analyse", fell)
+    monkeypatch.setattr(period_map, "analyse", fell)  # what the command calls
     assert stability.run(["--preset", "walk", "--json", "--out", str(tmp_path)]) == 0
     for r in (_strict_load(capsys.readouterr().out),
               _strict_load((tmp_path / "walk.json").read_text())):

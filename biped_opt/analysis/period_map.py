@@ -36,9 +36,10 @@ from biped_opt.analysis import floquet
 from biped_opt.analysis.stroboscopic import StroboscopicMap, analyse_map, scan_length, stroboscopic_map
 from biped_opt.sim import model, mjx  # mjx: imported quietly (biped_opt/sim/__init__.py)
 from biped_opt.sim import simulator as sim
+from biped_opt.vocabulary import PERIOD_MAP_NEWTON_ITERS, PERIOD_MAP_SETTLE_S
 
-DEFAULT_SETTLE_S = 4.0  # s of hip periods iterated past the start-up transient
-DEFAULT_NEWTON_ITERS = 8
+DEFAULT_SETTLE_S = PERIOD_MAP_SETTLE_S  # s of hip periods iterated past the start-up transient
+DEFAULT_NEWTON_ITERS = PERIOD_MAP_NEWTON_ITERS
 
 _JOINTS = ("hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l")
 _CONTACTS = ("heel_r", "toe_r", "heel_l", "toe_l")

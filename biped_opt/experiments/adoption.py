@@ -42,7 +42,7 @@ import pandas as pd
 
 from biped_opt import io, params, provenance
 from biped_opt.analysis import criteria, period_map
-from biped_opt.experiments import calibrate, robustness, study
+from biped_opt.experiments import calibrate, configs, robustness, study
 from biped_opt.params import ParamError
 from biped_opt.sim import model
 from biped_opt.sim import reading as sim_reading
@@ -53,8 +53,6 @@ BASELINE = params.DEFAULT_READING  # "R6": the model's default reading
 # R6 as `calibrate.check` takes it: these axes on `model.Geometry()`, no unknowns (the design as
 # it is), exactly as `calibrate.run` checks the default reading.
 BASELINE_AXES = "servo/force/muscle/all/run"
-CANDIDATE = {p: f"results/calibration/best/chosen.{p}.json" for p in PRESETS}
-STUDIES = {"walk": "studies/walk_speed.toml", "run": "studies/run_speed.toml"}
 # The orbit's friction: the centre of the paper's ranges (`python -m biped_opt.stability`'s).
 ORBIT_FRICTION = {"mu_stick": 0.75, "mu_slide": 0.55}
 MIN_OFFSETS = 3  # a sweep needs an inside to have an interior preferred B
@@ -131,7 +129,7 @@ def _offsets(values) -> tuple[float, ...] | None:
 
 
 @dataclasses.dataclass(frozen=True)
-class AdoptionConfig:
+class AdoptionConfig(configs.AdoptionFields):
     """What an adoption check depends on.
 
     Attributes:
@@ -150,21 +148,6 @@ class AdoptionConfig:
       newton_iters: Newton iterations on P(z) = z (default the stability command's).
       engine: the simulator's engine.
     """
-
-    walk_params: str = CANDIDATE["walk"]
-    run_params: str = CANDIDATE["run"]
-    frictions: int = 10
-    duration: float = 10.0
-    fig7_frictions: int = 10
-    walk_study: str = STUDIES["walk"]
-    run_study: str = STUDIES["run"]
-    walk_offsets: tuple[float, ...] | None = None
-    run_offsets: tuple[float, ...] | None = None
-    fig7_every: int = 1
-    stability: bool = True
-    settle_periods: int | None = None
-    newton_iters: int = period_map.DEFAULT_NEWTON_ITERS
-    engine: str = "planar"
 
     def __post_init__(self):
         for name in ("frictions", "fig7_frictions"):

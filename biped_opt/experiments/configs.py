@@ -1,18 +1,19 @@
 """The fields and defaults of the long commands' frozen configs, importable without JAX.
 
 Each runner's config (`experiments.search.SearchConfig`, `onebody.OneBodyConfig`,
-`pareto.ParetoConfig`, `calibrate.CalibrateConfig`) is a frozen dataclass that inherits its
+`pareto.ParetoConfig`, `calibrate.CalibrateConfig`, `adoption.AdoptionConfig`) is a frozen dataclass that inherits its
 fields from here and adds its validation (`__post_init__`) and the methods that need the
 simulator; its docstring says what each field means and its unit. The fields live here, once,
 so that a command's parser reads its defaults (`SearchFields().budget`) and answers `--help`
 or rejects a bad flag before JAX, MuJoCo or evosax are imported (tests/test_cli.py). Standard
-library and `params` only.
+library, `params` and the vocabulary only.
 """
 from __future__ import annotations
 
 import dataclasses
 
 from biped_opt import params
+from biped_opt.vocabulary import PERIOD_MAP_NEWTON_ITERS
 
 #: Most searches one `search --seeds` run holds.
 MAX_SEARCH_SEEDS = 1024
@@ -128,3 +129,24 @@ class CalibrateFields:
     screen_duration: float = 4.0  # s, stage 1's rollouts
     keep: int = 4  # readings per mode that stage 2 continues (ties with the keep-th kept)
     screen_check: int = 2  # dropped readings per mode checked beside the survivors
+
+
+@dataclasses.dataclass(frozen=True)
+class AdoptionFields:
+    """The fields of `experiments.adoption.AdoptionConfig` (its docstring says what they
+    mean)."""
+
+    walk_params: str = "results/calibration/best/chosen.walk.json"
+    run_params: str = "results/calibration/best/chosen.run.json"
+    frictions: int = 10
+    duration: float = 10.0
+    fig7_frictions: int = 10
+    walk_study: str = "studies/walk_speed.toml"
+    run_study: str = "studies/run_speed.toml"
+    walk_offsets: tuple[float, ...] | None = None
+    run_offsets: tuple[float, ...] | None = None
+    fig7_every: int = 1
+    stability: bool = True
+    settle_periods: int | None = None
+    newton_iters: int = PERIOD_MAP_NEWTON_ITERS
+    engine: str = "planar"

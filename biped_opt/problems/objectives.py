@@ -85,7 +85,7 @@ def _target(m, s):
 
 
 def _floquet(m, s):
-    # Filled in by the search from `stability.floquet_values` at the centre of the friction
+    # Filled in by the search from `period_map.floquet_values` at the centre of the friction
     # ranges (one world per candidate); NaN (fell while settling, no periodic orbit) -> 40.
     mm = m["max_multiplier"][..., 0]
     return jnp.where(jnp.isfinite(mm), mm, 40.0)
