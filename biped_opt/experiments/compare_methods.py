@@ -181,9 +181,9 @@ class CompareConfig:
 
     def sizes(self) -> str:
         """comparison.md's sentence on the sizes of each search and the held-out draw."""
-        reeval = ("each search's default (2 fresh draws a generation for cmaes, the evosax "
-                  "strategies and random search; none for the gradient methods)"
-                  if self.reevaluate == "default" else f"{self.reevaluate} fresh draws a generation")
+        reeval = (f"{self.reevaluate} fresh draws a generation" if self.reevaluate != "default"
+                  else "each search's default (2 fresh draws a generation for cmaes, the evosax "
+                       "strategies and random search; none for the gradient methods)")
         return (f"Each search: {self.budget} full-fidelity candidates of {self.frictions} friction "
                 f"samples x {self.duration:g} s rollouts, population {self.popsize} ({self.pairs} "
                 f"antithetic pairs for the gradient methods); held-out: {self.heldout} samples x "

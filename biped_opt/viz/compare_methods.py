@@ -123,7 +123,7 @@ def comparison_ecdf_figure(summ: pd.DataFrame, ladder: Mapping[str, Sequence[flo
                     ls=_style(method, dashed))
         _log_evaluations(ax, g_obj["evaluations"])
         ax.set_ylim(-0.02, 1.02)
-        ax.set_ylabel(f"share of (seed, target) pairs reached")
+        ax.set_ylabel("share of (seed, target) pairs reached")
         ax.set_title(f"{obj} ({g_obj['gait'].iloc[0]}): {len(ladder.get(obj, []))} targets\n"
                      "from the preset to the best", fontsize=10)
     axes[0].legend(fontsize=7)
