@@ -5,6 +5,7 @@ import sys
 import pytest
 
 from biped_opt import stability as st
+from biped_opt.analysis import period_map
 
 # ---------------------------------------------------------------------------
 # Command line
@@ -69,7 +70,7 @@ def test_headline_and_figure_show_jacfwd_and_the_best_fd_step(tmp_path, monkeypa
                 "fd_best": dict(row, eps=6e-8), "fd_agrees": True,
                 "_eigvals": eig, "_fd_eigvals": fd_eig}
 
-    monkeypatch.setattr(st, "analyse", analysed)
+    monkeypatch.setattr(period_map, "analyse", analysed)  # what the command calls
     figs = capture(monkeypatch)
     png = tmp_path / "walk.png"
     assert st.run(["--preset", "walk", "--out", "none", "--figure", str(png)]) == 0
