@@ -91,14 +91,15 @@ pareto-recheck: $(STAMP)
 
 # The committed results/calibration: the identification of the paper's unknowns over every
 # discrete reading (python -m biped_opt.calibrate --list) in the three modes (walk, run, both),
-# three seeds each, staged for the 2-core x86 CPU (about 50 min; docs/calibration.md): stage 1
-# screens all 48 readings x 3 modes x 3 seeds (432 searches in one batch) for 10 generations of 12 on 2 frictions x 4 s; per mode the
-# 4 best readings (best stage-1 score over seeds) continue for 30 generations on 3 frictions x
-# 6 s (360 candidates per reading, mode and seed at full fidelity); the survivors and the 2 best
-# dropped readings per mode are checked on 4 frictions x 8 s.
-CALIBRATE_FLAGS ?= --screen-generations 10 --screen-frictions 2 --screen-duration 4 --keep 4 \
-                   --screen-check 2 --generations 30 --popsize 12 --seeds 3 --frictions 3 \
-                   --duration 6 --check-frictions 4 --check-duration 8
+# three seeds each, on the whole-rollout CPU kernel (--engine planar-kernel; docs/calibration.md):
+# stage 1 screens all 48 readings x 3 modes x 3 seeds (432 searches in one batch) for 12
+# generations of 24 on 2 frictions x 4 s; per mode the 4 best readings (best stage-1 score over
+# seeds) continue for 84 generations on 3 frictions x 6 s (2,016 candidates per reading, mode and
+# seed at full fidelity); the survivors and the 2 best dropped readings per mode are checked on the
+# paper's 10 frictions x 10 s.
+CALIBRATE_FLAGS ?= --screen-generations 12 --screen-frictions 2 --screen-duration 4 --keep 4 \
+                   --screen-check 2 --generations 84 --popsize 24 --seeds 3 --frictions 3 \
+                   --duration 6 --check-frictions 10 --check-duration 10 --engine planar-kernel
 # The issue's budget on one GPU, every reading at full fidelity in one batch (no screening):
 # 84 generations of 24 = 2,016 candidates per reading, mode and seed, 3 seeds, 3 frictions x
 # 6 s, the best checked on the paper's 10 frictions x 10 s: 432 searches, about 8.4e10 physics steps
