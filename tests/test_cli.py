@@ -307,12 +307,13 @@ def test_the_light_names_and_defaults_are_the_registries_and_the_configs():
     import dataclasses
 
     from biped_opt import optim, vocabulary
-    from biped_opt.analysis import period_map
+    from biped_opt.analysis import criteria, period_map
     from biped_opt.experiments import adoption, calibrate, configs, onebody, pareto, search
     from biped_opt.problems import objectives
 
     assert vocabulary.OBJECTIVE_NAMES == tuple(objectives.REGISTRY)
     assert vocabulary.STRATEGY_NAMES == tuple(optim.STRATEGIES)
+    assert configs.CALIBRATE_MODES["both"] == criteria.PRESETS
     for config, fields in ((search.SearchConfig, configs.SearchFields),
                            (onebody.OneBodyConfig, configs.OneBodyFields),
                            (pareto.ParetoConfig, configs.ParetoFields),

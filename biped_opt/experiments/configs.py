@@ -1,12 +1,12 @@
 """The fields and defaults of the long commands' frozen configs, importable without JAX.
 
 Each runner's config (`experiments.search.SearchConfig`, `onebody.OneBodyConfig`,
-`pareto.ParetoConfig`, `calibrate.CalibrateConfig`, `adoption.AdoptionConfig`) is a frozen dataclass that inherits its
-fields from here and adds its validation (`__post_init__`) and the methods that need the
-simulator; its docstring says what each field means and its unit. The fields live here, once,
-so that a command's parser reads its defaults (`SearchFields().budget`) and answers `--help`
-or rejects a bad flag before JAX, MuJoCo or evosax are imported (tests/test_cli.py). Standard
-library, `params` and the vocabulary only.
+`pareto.ParetoConfig`, `calibrate.CalibrateConfig`, `adoption.AdoptionConfig`) is a frozen
+dataclass that inherits its fields from here and adds its validation (`__post_init__`) and the
+methods that need the simulator; its docstring says what each field means and its unit. The
+fields live here, once, so that a command's parser reads its defaults (`SearchFields().budget`)
+and answers `--help` or rejects a bad flag before JAX, MuJoCo or evosax are imported
+(tests/test_cli.py). Standard library, `params` and the vocabulary only.
 """
 from __future__ import annotations
 
@@ -19,7 +19,8 @@ from biped_opt.vocabulary import PERIOD_MAP_NEWTON_ITERS
 MAX_SEARCH_SEEDS = 1024
 #: Most searches one `onebody --seeds` run holds.
 MAX_ONEBODY_SEEDS = 256
-#: What a calibration search scores, {mode: the presets whose criteria it sums}.
+#: What a calibration search scores, {mode: the presets whose criteria it sums}; "both" is
+#: every preset of `analysis.criteria.PRESETS` (tests/test_cli.py).
 CALIBRATE_MODES: dict[str, tuple[str, ...]] = {"walk": ("walk",), "run": ("run",),
                                                "both": ("walk", "run")}
 
