@@ -23,10 +23,13 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from typing import TYPE_CHECKING
 
 from biped_opt import cli
-from biped_opt.experiments import compare_methods as cm
-from biped_opt.experiments.compare_methods import CPU, DEFAULT_METHODS, GPU, OBJECTIVES, QUICK
+from biped_opt.experiments.configs import COMPARE_METHODS, COMPARE_OBJECTIVES, COMPARE_SIZES
+
+if TYPE_CHECKING:  # imported in the functions, after parsing: it imports pandas
+    from biped_opt.experiments import compare_methods as cm
 
 PROG = "python -m biped_opt.compare_methods"
 
@@ -44,37 +47,40 @@ def _preset(size: dict) -> str:
 def parser() -> argparse.ArgumentParser:
     ap = cli.ArgumentParser(prog=PROG, description=__doc__,
                             formatter_class=argparse.RawDescriptionHelpFormatter)
+    cpu = COMPARE_SIZES["cpu"]  # the defaults
     size = ap.add_mutually_exclusive_group()
-    size.add_argument("--quick", action="store_true", help=f"CPU smoke run: {_preset(QUICK)}")
-    size.add_argument("--gpu", action="store_true", help=f"GPU size: {_preset(GPU)}")
+    size.add_argument("--quick", action="store_true",
+                      help=f"CPU smoke run: {_preset(COMPARE_SIZES['quick'])}")
+    size.add_argument("--gpu", action="store_true",
+                      help=f"GPU size: {_preset(COMPARE_SIZES['gpu'])}")
     ap.add_argument("--budget", type=int, help=f"full-fidelity candidates per search "
-                                               f"(default {CPU['budget']})")
-    ap.add_argument("--duration", type=float, help=f"rollout length, s (default {CPU['duration']})")
+                                               f"(default {cpu['budget']})")
+    ap.add_argument("--duration", type=float, help=f"rollout length, s (default {cpu['duration']})")
     ap.add_argument("--frictions", type=int, help=f"friction samples per candidate "
-                                                  f"(default {CPU['frictions']})")
+                                                  f"(default {cpu['frictions']})")
     ap.add_argument("--heldout", type=int, help=f"held-out friction samples "
-                                                f"(default {CPU['heldout']})")
+                                                f"(default {cpu['heldout']})")
     ap.add_argument("--heldout-duration", type=float,
                     help=f"rollout length of the held-out evaluations, s (default "
-                         f"{CPU['heldout_duration']:g}: the paper's, as a search's final check)")
-    ap.add_argument("--seeds", type=int, help=f"seeds per method (default {CPU['seeds']})")
+                         f"{cpu['heldout_duration']:g}: the paper's, as a search's final check)")
+    ap.add_argument("--seeds", type=int, help=f"seeds per method (default {cpu['seeds']})")
     ap.add_argument("--popsize", type=int, help=f"population of the strategies and random "
-                                                f"search (default {CPU['popsize']})")
+                                                f"search (default {cpu['popsize']})")
     ap.add_argument("--pairs", type=int, help=f"antithetic pairs of the smoothed gradient "
-                                              f"(default {CPU['pairs']})")
+                                              f"(default {cpu['pairs']})")
     ap.add_argument("--checkpoints", type=int, help=f"geometric checkpoints of the budget "
-                                                    f"(default {CPU['checkpoints']})")
+                                                    f"(default {cpu['checkpoints']})")
     ap.add_argument("--engine", default=None, help="simulator engine (default: the simulator's)")
     ap.add_argument("--reevaluate", default="default",
                     help="fresh friction draws the incumbent of cmaes, the evosax strategies and "
                          "random search is re-scored on per generation, counted in the budget: "
                          "'default' (the search's own default, as `python -m biped_opt.search` "
                          "runs: 2) or an integer (0: the bare algorithms)")
-    ap.add_argument("--objectives", nargs="*", default=list(OBJECTIVES),
-                    choices=list(OBJECTIVES),
-                    help=f"objectives to compare on (default {' '.join(OBJECTIVES)})")
+    ap.add_argument("--objectives", nargs="*", default=list(COMPARE_OBJECTIVES),
+                    choices=list(COMPARE_OBJECTIVES),
+                    help=f"objectives to compare on (default {' '.join(COMPARE_OBJECTIVES)})")
     ap.add_argument("--methods", nargs="*", default=None,
-                    help=f"methods (default {' '.join(DEFAULT_METHODS)})")
+                    help=f"methods (default {' '.join(COMPARE_METHODS)})")
     ap.add_argument("--out", default="results/search",
                     help="output folder (default results/search)")
     ap.add_argument("--summarise-only", action="store_true",
@@ -91,6 +97,8 @@ def config(a: argparse.Namespace) -> cm.CompareConfig:
     """The comparison the flags ask for: the size preset (--quick, --gpu, else the CPU size)
     with every given flag replacing its value (`CompareConfig.sized`; `ParamError` on a bad
     value)."""
+    from biped_opt.experiments import compare_methods as cm
+
     size = "quick" if a.quick else "gpu" if a.gpu else "cpu"
     return cm.CompareConfig.sized(
         size, objectives=a.objectives, methods=a.methods, budget=a.budget, duration=a.duration,
@@ -110,6 +118,8 @@ def main(argv=None, prog: str = PROG) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     with cli.user_errors():  # bad input, a missing table, an unwritable --out: one line, exit 2
         a = parser().parse_args(argv)
+        from biped_opt.experiments import compare_methods as cm
+
         cfg = config(a)
         if a.summarise_only:
             table = cm.load(a.out)

@@ -272,12 +272,9 @@ def test_unknown_engine_in_a_config_or_study_file_is_a_param_error(tmp_path):
         study.load_study(f)
 
 
-# The commands whose parser and --help import neither JAX, MuJoCo nor evosax, and those whose
-# parser still reads its defaults from a module that imports them (compare_methods: its
-# defaults are experiments.compare_methods' constants). Every command is in exactly one.
+# The commands whose parser and --help import neither JAX, MuJoCo nor evosax: every command.
 LIGHT_COMMANDS = ("simulate", "study", "search", "pareto", "stability", "onebody", "calibrate",
-                  "adoption", "robustness", "report")
-HEAVY_PARSERS = ("compare_methods",)
+                  "adoption", "robustness", "report", "compare_methods")
 HEAVY_MODULES = ("jax", "mujoco", "evosax")
 PARSER_AND_HELP = """
 import contextlib, io, json, sys
@@ -295,10 +292,10 @@ print(json.dumps({{"after_parser": after_parser, "code": code, "help": out.getva
 """
 
 
-def test_every_command_is_light_or_listed_as_heavy():
+def test_every_command_is_light():
     from biped_opt import flagdoc
 
-    assert sorted(LIGHT_COMMANDS + HEAVY_PARSERS) == sorted(flagdoc.COMMANDS)
+    assert sorted(LIGHT_COMMANDS) == sorted(flagdoc.COMMANDS)
 
 
 def test_the_light_names_and_defaults_are_the_registries_and_the_configs():

@@ -13,6 +13,7 @@ import scipy.stats
 
 from biped_opt import compare_methods as command
 from biped_opt.experiments import compare_methods as cm
+from biped_opt.experiments import configs
 
 
 def _table(values, evaluations=(10, 20, 40), preset=-0.3, method="cmaes"):
@@ -92,10 +93,11 @@ def test_incumbents_are_those_of_the_last_generation_within_each_budget():
 def test_the_config_takes_a_size_preset_and_refuses_bad_values(capsys):
     quick = cm.CompareConfig.sized("quick", seeds=2, methods=None)
     assert (quick.budget, quick.seeds, quick.engine) == (16, 2, "planar")
-    assert quick.methods == tuple(cm.QUICK["methods"])
+    assert quick.methods == tuple(configs.COMPARE_SIZES["quick"]["methods"])
     cpu = cm.CompareConfig.sized("cpu")
-    assert cpu == cm.CompareConfig() and cpu.methods == cm.DEFAULT_METHODS
-    assert cpu.identity() == {**{k: cm.CPU[k] for k in cm.SIZE_KEYS if k in cm.CPU},
+    cpu_size = configs.COMPARE_SIZES["cpu"]
+    assert cpu == cm.CompareConfig() and cpu.methods == configs.COMPARE_METHODS
+    assert cpu.identity() == {**{k: cpu_size[k] for k in cm.SIZE_KEYS if k in cpu_size},
                               "engine": None, "reevaluate": "default"}
     from biped_opt.params import ParamError
 

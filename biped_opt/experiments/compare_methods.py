@@ -67,15 +67,10 @@ import numpy as np
 import pandas as pd
 
 from biped_opt import io
+from biped_opt.experiments.configs import (COMPARE_METHODS, COMPARE_OBJECTIVES, COMPARE_SIZES,
+                                           EVOSAX_CMA_ES)
 from biped_opt.params import ParamError
 
-#: The objectives compared: (gait, start preset).
-OBJECTIVES = {"stability": ("run", "run"), "speed": ("walk", "walk")}
-#: evosax's own CMA-ES (`evosax.algorithms.CMA_ES`) in the project's box, ordinal weights,
-#: re-evaluation and loop, without restarts: the cross-check of the project's CMA-ES
-#: (`optim.cmaes`, "cmaes" here, also without restarts) on the same problems.
-EVOSAX_CMA_ES = "evosax_cma_es"
-DEFAULT_METHODS = ("cmaes", EVOSAX_CMA_ES, "sep_cma_es", "snes", "random", "smoothed", "hybrid")
 #: Columns of comparison.parquet: one row per objective x method x seed x checkpoint.
 COLUMNS = ("objective", "gait", "method", "seed", "checkpoint", "evaluations",
            "evaluations_used", "wall_s", "batch_searches", "search_best_fitness",
@@ -98,16 +93,6 @@ _PENALISED = 1e20
 #: preset's (excluded) to the best any search reached (included).
 TARGETS = 10
 
-QUICK = dict(budget=16, duration=0.3, frictions=2, heldout=3, heldout_duration=0.3, seeds=4,
-             popsize=4, pairs=2, checkpoints=3,
-             methods=["cmaes", EVOSAX_CMA_ES, "random", "smoothed", "hybrid"], engine="planar")
-GPU = dict(budget=2000, duration=10.0, frictions=10, heldout=10, heldout_duration=10.0,
-           seeds=15, popsize=16, pairs=8, checkpoints=8)
-CPU = dict(budget=80, duration=3.0, frictions=4, heldout=10, heldout_duration=10.0, seeds=15,
-           popsize=8, pairs=4, checkpoints=6)
-#: The size presets of `CompareConfig.sized`: the command's default, --quick and --gpu.
-SIZES = {"cpu": CPU, "quick": QUICK, "gpu": GPU}
-
 
 @dataclasses.dataclass(frozen=True)
 class CompareConfig:
@@ -115,7 +100,7 @@ class CompareConfig:
     (`ParamError`); `identity()` is what its checkpoint must match.
 
     Attributes:
-        objectives: names of `OBJECTIVES` to compare on, each its own task.
+        objectives: names of `COMPARE_OBJECTIVES` to compare on, each its own task.
         methods: method names (`method_fields`), each run with every seed on every objective.
         budget: full-fidelity candidates per search (count).
         duration: s, rollout length of the searches' evaluations.
@@ -132,17 +117,17 @@ class CompareConfig:
             strategies and random search is re-scored on per generation, counted in the budget.
     """
 
-    objectives: tuple[str, ...] = tuple(OBJECTIVES)
-    methods: tuple[str, ...] = DEFAULT_METHODS
-    budget: int = CPU["budget"]
-    duration: float = CPU["duration"]
-    frictions: int = CPU["frictions"]
-    heldout: int = CPU["heldout"]
-    heldout_duration: float = CPU["heldout_duration"]
-    seeds: int = CPU["seeds"]
-    popsize: int = CPU["popsize"]
-    pairs: int = CPU["pairs"]
-    checkpoints: int = CPU["checkpoints"]
+    objectives: tuple[str, ...] = tuple(COMPARE_OBJECTIVES)
+    methods: tuple[str, ...] = COMPARE_METHODS
+    budget: int = COMPARE_SIZES["cpu"]["budget"]
+    duration: float = COMPARE_SIZES["cpu"]["duration"]
+    frictions: int = COMPARE_SIZES["cpu"]["frictions"]
+    heldout: int = COMPARE_SIZES["cpu"]["heldout"]
+    heldout_duration: float = COMPARE_SIZES["cpu"]["heldout_duration"]
+    seeds: int = COMPARE_SIZES["cpu"]["seeds"]
+    popsize: int = COMPARE_SIZES["cpu"]["popsize"]
+    pairs: int = COMPARE_SIZES["cpu"]["pairs"]
+    checkpoints: int = COMPARE_SIZES["cpu"]["checkpoints"]
     engine: str | None = None
     reevaluate: str = "default"
 
@@ -150,8 +135,9 @@ class CompareConfig:
         object.__setattr__(self, "objectives", tuple(self.objectives))
         object.__setattr__(self, "methods", tuple(self.methods))
         for o in self.objectives:
-            if o not in OBJECTIVES:
-                raise ParamError(f"objective {o!r} is unknown; allowed: {', '.join(OBJECTIVES)}")
+            if o not in COMPARE_OBJECTIVES:
+                raise ParamError(f"objective {o!r} is unknown; allowed: "
+                                 f"{', '.join(COMPARE_OBJECTIVES)}")
         for flag in ("budget", "frictions", "heldout", "seeds", "popsize", "pairs",
                      "checkpoints"):
             if getattr(self, flag) < 1:
@@ -168,9 +154,9 @@ class CompareConfig:
 
     @classmethod
     def sized(cls, size: str = "cpu", **given) -> "CompareConfig":
-        """The size preset `size` (`SIZES`) with the fields in `given` that are not None
+        """The size preset `size` (`COMPARE_SIZES`) with the fields in `given` that are not None
         replacing its values; methods and engine default to the preset's, else the class's."""
-        preset = {**CPU, **SIZES[size]}
+        preset = {**COMPARE_SIZES["cpu"], **COMPARE_SIZES[size]}
         fields = {k: v for k, v in preset.items() if k in {f.name for f in dataclasses.fields(cls)}}
         return cls(**{**fields, **{k: v for k, v in given.items() if v is not None}})
 
@@ -440,7 +426,7 @@ def search_config(a: CompareConfig, objective: str, method: str, seed: int):
     """The SearchConfig of one search of the comparison `a`."""
     from biped_opt.experiments import search as exp
 
-    gait, start = OBJECTIVES[objective]
+    gait, start = COMPARE_OBJECTIVES[objective]
     kw = dict(objective=objective, gait=gait, from_=start, budget=a.budget, popsize=a.popsize,
               duration=a.duration, frictions=a.frictions, pairs=a.pairs, restarts=0,
               engine=a.engine, seed=seed, **method_fields(method))

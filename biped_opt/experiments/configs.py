@@ -6,7 +6,9 @@ dataclass that inherits its fields from here and adds its validation (`__post_in
 methods that need the simulator; its docstring says what each field means and its unit. The
 fields live here, once, so that a command's parser reads its defaults (`SearchFields().budget`)
 and answers `--help` or rejects a bad flag before JAX, MuJoCo or evosax are imported
-(tests/test_cli.py). Standard library, `params` and the vocabulary only.
+(tests/test_cli.py). The method comparison's objectives, methods and size presets
+(`experiments.compare_methods.CompareConfig`) live here for the same reason. Standard library,
+`params` and the vocabulary only.
 """
 from __future__ import annotations
 
@@ -23,6 +25,28 @@ MAX_ONEBODY_SEEDS = 256
 #: every preset of `analysis.criteria.PRESETS` (tests/test_cli.py).
 CALIBRATE_MODES: dict[str, tuple[str, ...]] = {"walk": ("walk",), "run": ("run",),
                                                "both": ("walk", "run")}
+#: What the method comparison (`experiments.compare_methods`) compares on, {objective: (gait,
+#: start preset)}.
+COMPARE_OBJECTIVES: dict[str, tuple[str, str]] = {"stability": ("run", "run"),
+                                                  "speed": ("walk", "walk")}
+#: evosax's own CMA-ES (`evosax.algorithms.CMA_ES`) in the project's box, ordinal weights,
+#: re-evaluation and loop, without restarts: the cross-check of the project's CMA-ES
+#: (`optim.cmaes`, "cmaes" in the comparison, also without restarts) on the same problems.
+EVOSAX_CMA_ES = "evosax_cma_es"
+#: The methods a comparison runs unless told otherwise.
+COMPARE_METHODS = ("cmaes", EVOSAX_CMA_ES, "sep_cma_es", "snes", "random", "smoothed", "hybrid")
+#: The comparison's size presets (`CompareConfig.sized`): "cpu" the command's default (and
+#: `CompareConfig`'s), "quick" --quick, "gpu" --gpu; durations in s, the rest counts.
+COMPARE_SIZES: dict[str, dict] = {
+    "cpu": dict(budget=80, duration=3.0, frictions=4, heldout=10, heldout_duration=10.0,
+                seeds=15, popsize=8, pairs=4, checkpoints=6),
+    "quick": dict(budget=16, duration=0.3, frictions=2, heldout=3, heldout_duration=0.3, seeds=4,
+                  popsize=4, pairs=2, checkpoints=3,
+                  methods=["cmaes", EVOSAX_CMA_ES, "random", "smoothed", "hybrid"],
+                  engine="planar"),
+    "gpu": dict(budget=2000, duration=10.0, frictions=10, heldout=10, heldout_duration=10.0,
+                seeds=15, popsize=16, pairs=8, checkpoints=8),
+}
 
 
 @dataclasses.dataclass(frozen=True)
