@@ -7,7 +7,7 @@ STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-amplitude run-ampl
                  walk-frequency run-frequency walk-map run-map)
 
 .PHONY: test install report studies $(STUDY_TARGETS) \
-        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods calibrate calibrate-gpu adoption robustness benchmark clean-cache
+        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods calibrate calibrate-gpu adoption robustness benchmark columns clean-cache
 
 # The exact versions behind the committed results (requirements.lock, from `pip freeze
 # --exclude-editable`), then the package itself without resolving its dependencies again.
@@ -143,6 +143,12 @@ stability: $(STAMP)
 
 benchmark: $(STAMP)
 	$(PY) benchmarks/throughput.py
+
+# docs/columns.md and the committed Parquet tables' column metadata, from biped_opt/glossary.py
+# (the data untouched: the bytes a rerun of each table's command writes).
+columns: $(STAMP)
+	$(PY) -m biped_opt.glossary > docs/columns.md
+	$(PY) -m biped_opt.glossary --annotate results
 
 clean-cache:
 	rm -rf .cache

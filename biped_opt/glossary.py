@@ -563,9 +563,37 @@ HEADER = """# Result table columns
 
 Every table under `results/` (Parquet and CSV) uses these names; the Parquet files also carry
 each column's unit and meaning as field metadata. Regenerate this page with
-`python -m biped_opt.glossary > docs/columns.md`.
+`python -m biped_opt.glossary > docs/columns.md`; after an edit of the glossary, `make columns`
+regenerates it and rewrites the committed Parquet files' metadata to the same text, data
+untouched (`python -m biped_opt.glossary --annotate results`).
 
 """
 
+def main(argv=None) -> int:
+    """`python -m biped_opt.glossary` prints docs/columns.md; `--annotate DIR` rewrites the
+    column metadata of every Parquet table under DIR from the glossary (`io.annotate_table`)."""
+    import argparse
+    import pathlib
+    import sys
+
+    p = argparse.ArgumentParser(prog="python -m biped_opt.glossary", description=main.__doc__)
+    p.add_argument("--annotate", metavar="DIR", help="re-annotate every *.parquet under DIR")
+    args = p.parse_args(argv)
+    if args.annotate is None:
+        print(HEADER + markdown(), end="")
+        return 0
+    from biped_opt import io
+
+    root = pathlib.Path(args.annotate)
+    if not root.is_dir():
+        print(f"python -m biped_opt.glossary: error: --annotate {args.annotate!r} is not a "
+              "folder", file=sys.stderr)
+        return 2
+    files = sorted(root.rglob("*.parquet"))
+    changed = [f for f in files if io.annotate_table(f)]
+    print(f"{len(changed)} of {len(files)} Parquet tables under {root} re-annotated")
+    return 0
+
+
 if __name__ == "__main__":
-    print(HEADER + markdown(), end="")
+    raise SystemExit(main())

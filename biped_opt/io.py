@@ -137,18 +137,37 @@ def write_table(df: pd.DataFrame, stem, csv: bool = True) -> None:
     each known column's unit and description (`biped_opt.glossary`) as field metadata. A long
     table (hundreds of thousands of rows) is better kept as Parquet alone (csv False)."""
     stem = pathlib.Path(stem)
-    table = pa.Table.from_pandas(df, preserve_index=False)
+    atomic_write_bytes(stem.with_suffix(".parquet"),
+                       _parquet_bytes(pa.Table.from_pandas(df, preserve_index=False)))
+    if csv:
+        atomic_write_text(stem.with_suffix(".csv"), df.to_csv(index=False))
+
+
+def _parquet_bytes(table: pa.Table) -> bytes:
+    """`table` as Parquet bytes, each column the glossary knows carrying its unit and
+    description as field metadata (the glossary's text now)."""
     fields = []
     for field in table.schema:
         known = glossary.describe(field.name)
         fields.append(field.with_metadata({"unit": known[0], "description": known[1]})
                       if known else field)
-    table = table.cast(pa.schema(fields, metadata=table.schema.metadata))
     buf = io.BytesIO()
-    pq.write_table(table, buf)
-    atomic_write_bytes(stem.with_suffix(".parquet"), buf.getvalue())
-    if csv:
-        atomic_write_text(stem.with_suffix(".csv"), df.to_csv(index=False))
+    pq.write_table(table.cast(pa.schema(fields, metadata=table.schema.metadata)), buf)
+    return buf.getvalue()
+
+
+def annotate_table(path) -> bool:
+    """Rewrite a Parquet table's column units and descriptions from the glossary, its data and
+    schema untouched, as `write_table` writes them: the bytes a rerun of the table's command
+    writes, so a glossary edit need not wait for every result's regeneration. Returns whether
+    the file changed."""
+    path = pathlib.Path(path)
+    old = path.read_bytes()
+    new = _parquet_bytes(pq.read_table(io.BytesIO(old)))
+    if new == old:
+        return False
+    atomic_write_bytes(path, new)
+    return True
 
 
 def load_table(path) -> pd.DataFrame:

@@ -50,3 +50,15 @@ def test_every_committed_column_has_a_unit_and_meaning_in_the_glossary():
     for n in committed_columns():
         unit, meaning = glossary.describe(n)
         assert unit and len(meaning) > 10, n
+
+
+def test_every_committed_parquet_carries_the_glossarys_text_now():
+    """A rerun of a table's command rewrites the same bytes: the column units and descriptions
+    in each committed Parquet file are the glossary's current ones (after a glossary edit,
+    `python -m biped_opt.glossary --annotate results` rewrites them, data untouched)."""
+    from biped_opt import io
+
+    stale = [str(p.relative_to(ROOT)) for p in sorted((ROOT / "results").rglob("*.parquet"))
+             if io._parquet_bytes(pq.read_table(p)) != p.read_bytes()]
+    assert not stale, ("Parquet tables whose column metadata is not the glossary's (run "
+                       f"python -m biped_opt.glossary --annotate results): {stale}")

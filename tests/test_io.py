@@ -85,6 +85,26 @@ def test_parquet_columns_carry_unit_and_meaning(tmp_path):
     pd.testing.assert_frame_equal(io.load_table(tmp_path), df)
 
 
+def test_annotate_rewrites_the_column_metadata_and_nothing_else(tmp_path):
+    """A table written under an older glossary text gets the current one: the same bytes as
+    `write_table` writes now, the data unchanged; a second pass changes nothing."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    df = pd.DataFrame({"speed": [0.5, 0.25], "S.K11": [2000.0, 1500.0], "custom": [1, 2]})
+    io.write_table(df, tmp_path / "now", csv=False)
+    table = pq.read_table(tmp_path / "now.parquet")
+    old = [f.with_metadata({"unit": "m/s", "description": "an older text"})
+           if f.name == "speed" else f for f in table.schema]
+    pq.write_table(table.cast(pa.schema(old, metadata=table.schema.metadata)),
+                   tmp_path / "old.parquet")
+    assert (tmp_path / "old.parquet").read_bytes() != (tmp_path / "now.parquet").read_bytes()
+    assert io.annotate_table(tmp_path / "old.parquet")
+    assert (tmp_path / "old.parquet").read_bytes() == (tmp_path / "now.parquet").read_bytes()
+    pd.testing.assert_frame_equal(io.load_table(tmp_path / "old.parquet"), df)
+    assert not io.annotate_table(tmp_path / "old.parquet")
+
+
 def _refuse(constant):
     raise AssertionError(f"{constant} is not JSON")
 
