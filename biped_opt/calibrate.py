@@ -52,7 +52,7 @@ def parser():
     p = cli.ArgumentParser(prog="python -m biped_opt.calibrate", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--readings", nargs="+", default=None, metavar="READING",
-                   help="readings to identify, hip/stiction/mapping/strings/cut "
+                   help="readings to identify, hip/stiction/mapping/strings/cut[/spring] "
                         f"(default all {len(params.reading_names())}; --list shows them)")
     p.add_argument("--generations", type=int, default=D.generations,
                    help="CMA-ES generations per reading, mode and seed (stage 2, after the "

@@ -320,7 +320,11 @@ def test_the_light_names_and_defaults_are_the_registries_and_the_configs():
         assert dataclasses.fields(config) == dataclasses.fields(fields)
     assert (search.MAX_SEEDS, onebody.MAX_SEEDS) == (configs.MAX_SEARCH_SEEDS,
                                                      configs.MAX_ONEBODY_SEEDS)
-    assert (period_map.DEFAULT_SETTLE_S, period_map.DEFAULT_NEWTON_ITERS) == (
+    # stability --help states the period map's defaults: they are the library's.
+    import inspect
+
+    assert (inspect.signature(period_map.default_settle_periods).parameters["settle_s"].default,
+            inspect.signature(period_map.analyse).parameters["newton_iters"].default) == (
         vocabulary.PERIOD_MAP_SETTLE_S, vocabulary.PERIOD_MAP_NEWTON_ITERS)
 
 

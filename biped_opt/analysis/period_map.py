@@ -20,7 +20,8 @@ x at the next step, which shows up as a multiplier 0.
 
 Public API:
   period_map_for, reduced_initial_state, analyse, default_settle_periods, floquet_values,
-  STATE_NAMES, DEFAULT_SETTLE_S, DEFAULT_NEWTON_ITERS
+  STATE_NAMES; the defaults of settling and Newton are vocabulary.PERIOD_MAP_SETTLE_S (s of hip
+  periods iterated past the start-up transient) and PERIOD_MAP_NEWTON_ITERS
 """
 from __future__ import annotations
 
@@ -38,8 +39,6 @@ from biped_opt.sim import model, mjx  # mjx: imported quietly (biped_opt/sim/__i
 from biped_opt.sim import simulator as sim
 from biped_opt.vocabulary import PERIOD_MAP_NEWTON_ITERS, PERIOD_MAP_SETTLE_S
 
-DEFAULT_SETTLE_S = PERIOD_MAP_SETTLE_S  # s of hip periods iterated past the start-up transient
-DEFAULT_NEWTON_ITERS = PERIOD_MAP_NEWTON_ITERS
 
 _JOINTS = ("hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l")
 _CONTACTS = ("heel_r", "toe_r", "heel_l", "toe_l")
@@ -120,13 +119,13 @@ def _as_params(p: Mapping[str, Any]):
     return {k: jnp.asarray(v, dtype) for k, v in p.items()}
 
 
-def default_settle_periods(w: float, settle_s: float = DEFAULT_SETTLE_S) -> int:
+def default_settle_periods(w: float, settle_s: float = PERIOD_MAP_SETTLE_S) -> int:
     """Hip periods that cover `settle_s` seconds at hip frequency w (Hz)."""
     return max(1, math.ceil(settle_s * w))
 
 
 def analyse(cfg, p: Mapping[str, float], n_settle_periods: int | None = None,
-            newton_iters: int = DEFAULT_NEWTON_ITERS, fd_check: bool = True,
+            newton_iters: int = PERIOD_MAP_NEWTON_ITERS, fd_check: bool = True,
             fd_eps: float | None = None, tol: float | None = None, progress: Callable[[str], None] | None = None) -> dict:
     """Periodic gait and its Floquet multipliers for one biped.
 
