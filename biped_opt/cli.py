@@ -132,6 +132,16 @@ class ArgumentParser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+def flag_value(v) -> str:
+    """A value as a command line writes it: 10 for 10.0, a list space-separated (the flag
+    reference's defaults, `flagdoc`, and the size presets in compare_methods --help)."""
+    if isinstance(v, float):
+        return f"{v:g}" if float(f"{v:g}") == v else repr(v)
+    if isinstance(v, (list, tuple)):
+        return " ".join(map(flag_value, v))
+    return str(v)
+
+
 def add_design_args(p: argparse.ArgumentParser) -> None:
     """--preset | --params FILE, and repeatable --set NAME=VALUE (see `params.resolve`)."""
     src = p.add_mutually_exclusive_group()

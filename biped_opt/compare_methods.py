@@ -36,12 +36,7 @@ PROG = "python -m biped_opt.compare_methods"
 
 def _preset(size: dict) -> str:
     """A size preset as its flags: "--budget 16 --duration 0.3 ... --methods cmaes random"."""
-    def value(v) -> str:
-        if isinstance(v, list):
-            return " ".join(v)
-        return f"{v:g}" if isinstance(v, float) else str(v)
-
-    return " ".join(f"--{k.replace('_', '-')} {value(v)}" for k, v in size.items())
+    return " ".join(f"--{k.replace('_', '-')} {cli.flag_value(v)}" for k, v in size.items())
 
 
 def parser() -> argparse.ArgumentParser:

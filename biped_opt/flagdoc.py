@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import importlib
 
+from biped_opt import cli
+
 # Every command module with a `parser()`, in the order docs/commands.md describes them.
 COMMANDS = ("simulate", "study", "search", "pareto", "stability", "onebody", "calibrate",
             "adoption", "robustness", "report", "compare_methods")
@@ -43,19 +45,10 @@ def _flag(a: argparse.Action) -> str:
     return f"{name} {a.metavar}" if a.metavar else name
 
 
-def _value(v) -> str:
-    """A default as a command line would write it: 10 for 10.0, lists space-separated."""
-    if isinstance(v, float):
-        return f"{v:g}" if float(f"{v:g}") == v else repr(v)
-    if isinstance(v, (list, tuple)):
-        return " ".join(map(_value, v))
-    return str(v)
-
-
 def _default(a: argparse.Action) -> str:
     if a.nargs == 0:  # store_true / store_false: a switch, off unless given
         return "off"
-    return "" if a.default is None else _value(a.default)
+    return "" if a.default is None else cli.flag_value(a.default)
 
 
 def rows(p: argparse.ArgumentParser) -> list[tuple[str, str, str]]:
