@@ -100,7 +100,7 @@ pareto-recheck: $(STAMP)
 CALIBRATE_FLAGS ?= --screen-generations 12 --screen-frictions 2 --screen-duration 4 --keep 4 \
                    --screen-check 2 --generations 84 --popsize 24 --seeds 3 --frictions 3 \
                    --duration 6 --check-frictions 10 --check-duration 10 --engine planar-kernel
-# The issue's budget on one GPU, every reading at full fidelity in one batch (no screening):
+# The converged budget (2,016 candidates per search) on one GPU, every reading at full fidelity in one batch (no screening):
 # 84 generations of 24 = 2,016 candidates per reading, mode and seed, 3 seeds, 3 frictions x
 # 6 s, the best checked on the paper's 10 frictions x 10 s: 432 searches, about 8.4e10 physics steps
 # (not run).

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The identification at the budget on one GPU, in one device call (docs/calibration.md,
+# The identification at the converged budget on one GPU, in one device call (docs/calibration.md,
 # "The command"): stage 1 screens all 48 readings x 3 modes x 3 seeds at 2 frictions x 4 s for
 # 20 generations of 24; the 6 best readings per mode go on for 84 generations of 24 (2,016
 # candidates per search) at 3 frictions x 6 s; the checks on the paper's 10 frictions x 10 s.
