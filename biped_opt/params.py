@@ -86,7 +86,7 @@ PRESETS: dict[str, dict[str, float]] = {
 PRESET_GAIT = {"walk": "walk", "run": "run"}
 
 
-# Readings of the paper (docs/calibration.md, "The identification"): what the paper leaves open,
+# Readings of the paper (docs/identification.md): what the paper leaves open,
 # as discrete axes (every combination a reading, named "hip/stiction/mapping/strings/cut", e.g.
 # "servo/force/front_back/s22/own") and continuous unknowns, a design's "U.<name>" keys. The
 # model's own reading is DEFAULT_READING (`model.Geometry()` as it is: R6 of docs/calibration.md).
