@@ -551,11 +551,19 @@ def describe(name: str) -> tuple[str, str] | None:
     return known
 
 
+def _short(name: str, description: str) -> str:
+    """A description as the page prints it: the gait-shape and criterion prefixes, which HEADER
+    spells out once, shortened (the Parquet metadata keeps the full text)."""
+    if description.startswith(_CRITERION + name + " "):
+        description = "criterion " + description[len(_CRITERION + name) + 1:]
+    return description.replace(_SHAPE, "gait shape: ")
+
+
 def markdown() -> str:
     """The glossary as a Markdown table (docs/columns.md)."""
     rows = [(n, *describe(n)) for n in (*params.SPECS, *METRICS, *OTHER, *TABLES)]
     lines = ["| column | unit | meaning |", "|---|---|---|"]
-    lines += [f"| `{n}` | {u} | {d} |" for n, u, d in rows]
+    lines += [f"| `{n}` | {u} | {_short(n, d)} |" for n, u, d in rows]
     return "\n".join(lines) + "\n"
 
 
@@ -565,7 +573,10 @@ Every table under `results/` (Parquet and CSV) uses these names; the Parquet fil
 each column's unit and meaning as field metadata. Regenerate this page with
 `python -m biped_opt.glossary > docs/columns.md`; after an edit of the glossary, `make columns`
 regenerates it and rewrites the committed Parquet files' metadata to the same text, data
-untouched (`python -m biped_opt.glossary --annotate results`).
+untouched (`python -m biped_opt.glossary --annotate results`). "gait shape:" marks a gait-shape
+metric (in the scan with `MetricConfig.shape`; also a trace feature of the same name); a
+"criterion (paper|project):" column is calibrate's (summary) share of the preset's friction
+samples on which that criterion (docs/identification.md) holds.
 
 """
 
