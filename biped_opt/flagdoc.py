@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 
-from biped_opt import cli
+from biped_opt import cli, params
 
 # Every command module with a `parser()`, in the order docs/commands.md describes them.
 COMMANDS = ("simulate", "study", "search", "pareto", "stability", "onebody", "calibrate",
@@ -22,9 +23,11 @@ HEADER = """# Command flags
 Every flag of every `python -m biped_opt.<command>`, with its default and the help text that
 `--help` prints (units in the text). An empty default means the help says what is used
 (often the model's or a device-dependent value); `off` is a switch. What each command is for,
-examples and outputs: [commands.md](commands.md). Regenerate this page with
+examples and outputs: [commands.md](commands.md). A help text's "(default X)" is left out where
+X is the default column; READING stands for a reading of the paper: %s
+([identification.md](identification.md#the-space)). Regenerate this page with
 `python -m biped_opt.flagdoc > docs/flags.md`.
-"""
+""" % params.READING_FORMAT
 
 
 def parsers() -> dict[str, argparse.ArgumentParser]:
@@ -63,6 +66,14 @@ def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
+def _short(flag: str, default: str, help: str) -> tuple[str, str, str]:
+    """A row as the page prints it: the help's "(default X)" left out where X is the default
+    column, and the reading format written once in HEADER as READING."""
+    if default:
+        help = re.sub(r" ?\(default " + re.escape(default) + r"\)", "", help)
+    return flag, default, help.replace(params.READING_FORMAT, "READING")
+
+
 def _table(head: tuple[str, ...], lines: list[tuple[str, ...]]) -> list[str]:
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for flag, *rest in lines:
@@ -74,7 +85,7 @@ def markdown(ps: dict[str, argparse.ArgumentParser] | None = None) -> str:
     """The reference of the parsers `ps` ({command: parser}; default every command's): the
     shared flags, then one table per command of its own flags."""
     ps = parsers() if ps is None else ps
-    table = {c: rows(p) for c, p in ps.items()}
+    table = {c: [_short(*r) for r in rows(p)] for c, p in ps.items()}
     users: dict[tuple[str, str, str], list[str]] = {}
     for c, rs in table.items():
         for r in rs:
