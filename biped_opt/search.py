@@ -134,6 +134,11 @@ def parser():
                         "which run one after another); the table gives "
                         "each seed's best on the same fresh samples, best.json the best of them "
                         f"(default {D.seeds}, at most {configs.MAX_SEARCH_SEEDS})")
+    p.add_argument("--check-frictions", type=int, default=D.check_frictions, metavar="N",
+                   help="fresh friction samples (rollouts of --duration) on which the best "
+                        "found and the paper's preset are compared at the end, paired sample "
+                        "by sample; the verdict's standard error shrinks as 1/sqrt(N) "
+                        f"(default {D.check_frictions}, 2..{configs.MAX_CHECK_FRICTIONS})")
     p.add_argument("--name", default=None, help="the run's folder under --out (default: objective, gait, method and date)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run --name from its checkpoint (its stored settings)")

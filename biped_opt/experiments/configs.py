@@ -19,6 +19,8 @@ from biped_opt.vocabulary import PERIOD_MAP_NEWTON_ITERS
 
 #: Most searches one `search --seeds` run holds.
 MAX_SEARCH_SEEDS = 1024
+#: Most friction samples of a search's final comparison against the preset (--check-frictions).
+MAX_CHECK_FRICTIONS = 1024
 #: Most searches one `onebody --seeds` run holds.
 MAX_ONEBODY_SEEDS = 256
 #: What a calibration search scores, {mode: the presets whose criteria it sums}; "both" is
@@ -84,6 +86,7 @@ class SearchFields:
     seed: int = 0
     seeds: int = 1
     reading: str | None = None
+    check_frictions: int = 30
 
 
 @dataclasses.dataclass(frozen=True)

@@ -41,6 +41,7 @@ METHODS = ("cmaes", "random", "gradient", "smoothed", "hybrid")
 #: other than 0 (jax.grad through the rollout) run their seeds one after another.
 BATCHED_METHODS = ("cmaes", "random", "smoothed", "hybrid")
 MAX_SEEDS = configs.MAX_SEARCH_SEEDS  # most searches one --seeds run holds
+MAX_CHECK_FRICTIONS = configs.MAX_CHECK_FRICTIONS  # most samples of the final comparison
 #: Methods that take --strategy (the evolution strategy they run).
 ES_METHODS = ("cmaes", "hybrid")
 
@@ -116,10 +117,14 @@ class SearchConfig(configs.SearchFields):
                             ("--frictions", self.frictions, self.frictions >= 1),
                             ("--starts", self.starts, self.starts >= 1),
                             ("--pairs", self.pairs, 1 <= self.pairs <= 4096),
-                            ("--seeds", self.seeds, 1 <= self.seeds <= MAX_SEEDS)):
+                            ("--seeds", self.seeds, 1 <= self.seeds <= MAX_SEEDS),
+                            ("--check-frictions", self.check_frictions,
+                             2 <= self.check_frictions <= MAX_CHECK_FRICTIONS)):
             if not ok:
                 raise ParamError(f"{flag}={v} is out of range" + (
-                    f"; allowed: 1..{MAX_SEEDS}" if flag == "--seeds" else ""))
+                    f"; allowed: 1..{MAX_SEEDS}" if flag == "--seeds" else
+                    f"; allowed: 2..{MAX_CHECK_FRICTIONS}" if flag == "--check-frictions"
+                    else ""))
         for flag, v, lo, hi, closed in (  # closed: lo itself is allowed
                 ("--sigma0", self.sigma0, 0, 1, False),
                 ("--duration", self.duration, 0, 600, False),
@@ -168,7 +173,7 @@ class SearchConfig(configs.SearchFields):
                "starts": self.starts, "lr": self.lr, "horizon": self.horizon,
                "alpha": self.alpha, "smooth_sigma": self.smooth_sigma, "pairs": self.pairs,
                "es_fraction": self.es_fraction, "dt": self.dt, "engine": self.engine,
-               "seeds": self.seeds}
+               "seeds": self.seeds, "check_frictions": self.check_frictions}
         if self.reading is not None:  # absent while None: the record a search had before
             rec["reading"] = self.reading
         return rec
@@ -658,7 +663,7 @@ def _finish(cfg, prob, results, histories, out, wall) -> tuple[pd.DataFrame, int
     io.write_table(hist, out / "history")
     ref = _reference(cfg)
     fresh = batches.sample_friction(jax.random.fold_in(jax.random.PRNGKey(cfg.seed), 2024),
-                                    max(cfg.frictions, 10))
+                                    cfg.check_frictions)
     labels = ["best found"] if cfg.seeds == 1 else [f"best found (seed {sd})" for sd in seeds]
     # The paper's preset under the same reading and unknowns as the start.
     paper = {**params.preset(ref), **params.unknowns(start_design(cfg))}
