@@ -13,6 +13,8 @@ from __future__ import annotations
 import jax
 from mujoco import mjx
 
+from biped_opt.sim.config import PIPELINES
+
 
 def _stage(name, fn, m, d):
     """Run one MJX stage under a named scope (names the compiled kernels in HLO and profiles;
@@ -49,3 +51,4 @@ def full_velocity(m, d):
 
 
 STAGES = {"lean": (position, velocity), "full": (full_position, full_velocity)}
+assert tuple(STAGES) == PIPELINES  # the names `SimConfig.pipeline` is checked against
