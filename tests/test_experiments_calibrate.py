@@ -1,6 +1,7 @@
 """The identification study's pieces: readings, the design batch, the score's known answers."""
 import dataclasses
 import math
+import shutil
 
 import jax
 import numpy as np
@@ -248,17 +249,27 @@ SMALL = dict(readings=("servo/force/muscle/all/run", "servo/force/front_back/all
 def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp_path):
     """Two readings of one static group in two modes, two seeds each, in one batch: seed 0's
     rows equal the one-seed run's bit for bit, and a run interrupted after one generation and
-    resumed from its checkpoint equals the uninterrupted one, its archive of every candidate's
-    margins included."""
+    resumed from its checkpoint (as the run left it then, copied) equals the uninterrupted one,
+    its archive of every candidate's margins included."""
     from biped_opt.analysis import criteria
     from biped_opt.experiments.checkpoint import Checkpoint
 
     readings, small = SMALL["readings"], SMALL
-    one = cal.search(cal.CalibrateConfig(**small)).table
     two_cfg = cal.CalibrateConfig(**small, seeds=2)
     seen = []
-    found = cal.search(two_cfg, progress_fn=lambda gen, best: seen.append((gen, sorted(best))))
+
+    def progress(gen, best):
+        seen.append((gen, sorted(best)))
+        if gen == 1:  # what a run interrupted after generation 1 leaves: its checkpoint now
+            shutil.copytree(tmp_path / "ck", tmp_path / "cut")
+
+    found = cal.search(two_cfg, Checkpoint(tmp_path / "ck", two_cfg.to_dict()), progress)
     two = found.table
+    # The one-seed run second: its 16 worlds a generation run in the 32-world program the
+    # two-seed run compiled (`fitness.Rollouts` pads to the smallest compiled size), so the
+    # module compiles one screening program; a world's numbers across batch sizes and chunks:
+    # test_sharding.
+    one = cal.search(cal.CalibrateConfig(**small)).table
     assert len(two) == 16 and sorted(two["seed"].unique()) == [0, 1]
     assert sorted(two["mode"].unique()) == ["run", "walk"]
     assert two[two["seed"] == 0].reset_index(drop=True).equals(one)
@@ -282,11 +293,10 @@ def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp
     best = arch.groupby(["reading", "mode", "seed"], sort=False)["score"].min()
     for rec in full.itertuples():
         assert best[rec.reading, rec.mode, rec.seed] == rec.score
-    cut_cfg = cal.CalibrateConfig(**{**small, "generations": 1}, seeds=2)
-    ck = Checkpoint(tmp_path / "ck", two_cfg.to_dict())
-    cal.search(cut_cfg, ck)
-    ck2 = Checkpoint(tmp_path / "ck", two_cfg.to_dict(), resume=True)
-    resumed = cal.search(two_cfg, ck2)
+    assert list((tmp_path / "cut").glob("*.g0001.npz")) and not list(
+        (tmp_path / "cut").glob("*.g0002.npz"))  # the copy holds generation 1 alone
+    ck2 = Checkpoint(tmp_path / "cut", two_cfg.to_dict(), resume=True)
+    resumed = cal.search(two_cfg, ck2)  # generation 2 alone, from the states after 1
     assert resumed.table.equals(two)
     assert resumed.archive.equals(arch)
     # The anytime curve survives the interruption: both generations of every search, the best
@@ -376,20 +386,21 @@ def test_the_checked_bests_are_parameter_files_every_command_reads(tmp_path):
     assert set(k[2:] for k in design if k.startswith("U.")) == set(cal.SPACE)
 
 
-class _Stop(Exception):
-    pass
-
-
 def test_stages_screen_every_reading_and_continue_the_kept_ones_exactly(tmp_path):
     """Stage 1 screens both readings in both modes, the drop rule keeps the best per mode, stage 2
     continues its searches from stage 1's states (generations counted on), and a run
-    interrupted at the end of stage 1 or inside stage 2 resumes to the same tables and
-    archive bit for bit."""
+    interrupted at the end of stage 1 or inside stage 2 (its checkpoint as the run left it
+    there, copied) resumes to the same tables and archive bit for bit."""
     from biped_opt.experiments.checkpoint import Checkpoint
 
     cfg = cal.CalibrateConfig(**SMALL, seeds=2, screen_generations=1, screen_frictions=1,
                               screen_duration=2.0, keep=1)
-    found = cal.search(cfg)
+
+    def snapshot(gen, best):  # the end of stage 1; the first generation of stage 2
+        if gen in (1, 2):  # what a run interrupted there leaves: its checkpoint at that moment
+            shutil.copytree(tmp_path / "ck", tmp_path / f"ck{gen}")
+
+    found = cal.search(cfg, Checkpoint(tmp_path / "ck", cfg.to_dict()), snapshot)
     sc = found.screen
     assert len(sc) == 4 and list(sc.columns) == cal.SCREEN_COLUMNS
     for mode, part in sc.groupby("mode"):  # keep=1: the best, and any reading tied with it
@@ -415,15 +426,8 @@ def test_stages_screen_every_reading_and_continue_the_kept_ones_exactly(tmp_path
     s1 = one.groupby(["reading", "mode"])["score"].min()
     for rec in sc.itertuples():
         assert s1[rec.reading, rec.mode] == rec.score
-    for stop_at in (1, 2):  # the end of stage 1; the first generation of stage 2
-
-        def stop(gen, best, stop_at=stop_at):
-            if gen == stop_at:
-                raise _Stop
-
-        ck = Checkpoint(tmp_path / f"ck{stop_at}", cfg.to_dict())
-        with pytest.raises(_Stop):
-            cal.search(cfg, ck, stop)
+    for stop_at in (1, 2):
+        assert not list((tmp_path / f"ck{stop_at}").glob(f"*.g{stop_at + 1:04d}.npz"))
         again = cal.search(cfg, Checkpoint(tmp_path / f"ck{stop_at}", cfg.to_dict(),
                                            resume=True))
         assert again.table.equals(found.table) and again.screen.equals(found.screen)
