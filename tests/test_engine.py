@@ -141,17 +141,23 @@ def test_prescribed_rollout_reports_the_drive_torque(prescribed_runs):
     assert 0.01 < series.max() < 10.0 and float(out["hip_work"][0]) > 0
 
 
-@pytest.mark.optimised  # MJX's 8,000 steps run 4x faster optimised, for 1.5x the compile
+# Unoptimised, as the suite compiles (tests/conftest.py): 16 worlds, one `sharding.LANES`
+# batch (20 were padded to 32), and the planar side is then the suite's shared float32 program
+# (`simulator.program`). Measured on a 2-core x86 CPU: 5.7 s planar + 21.7 s MJX (12 s of it
+# the 8,000 steps) against 10.8 s + 23.9 s optimised, and 13.2 s + 26.5 s for the 20 worlds
+# optimised before.
 def test_float32_gait_classes_match_mjx():
-    """Two presets x ten friction samples, 2 s, float32: at least 95 % of worlds in the same
-    gait class as MJX's (rounding differs, so borderline worlds may flip)."""
-    fr = batches.sample_friction(jax.random.PRNGKey(0), 10)
+    """Two presets x eight friction samples, 2 s, float32: every world but at most one in the
+    same gait class as MJX's (rounding differs, so a borderline world may flip; one of the 20
+    worlds this test ran before; measured: none of the 16 flips)."""
+    fr = batches.sample_friction(jax.random.PRNGKey(0), 8)
     both = [batches.broadcast(params.preset(p), fr) for p in ("walk", "run")]
     b = {k: np.concatenate([x[k] for x in both]) for k in both[0]}
     out = {e: sim.evaluate_np(sim.SimConfig(duration=2.0, settle=0.5, engine=e), b)
            for e in sim.STEP_ENGINES}
     same = out["planar"]["gait"] == out["mjx"]["gait"]
-    assert same.mean() >= 0.95, list(zip(out["planar"]["gait"], out["mjx"]["gait"]))
+    assert (~same).sum() <= 1, list(zip(out["planar"]["gait"], out["mjx"]["gait"]))
+    # (Measured: |planar - MJX| speed at most 0.010 m/s, 0.023 m/s inside the tolerance.)
     np.testing.assert_allclose(out["planar"]["speed"][same], out["mjx"]["speed"][same],
                                rtol=0.05, atol=0.01)
 
@@ -194,8 +200,8 @@ def _fixed_point(cfg, p, z0, n_settle, newton_iters=6, tol=1e-11):
     Jacobians in the state z (19 tangents) and in the parameters `THETA` (2 more), together
     (the period map's primal is computed once beside the 21 tangents).
     Returns dict: z (z*), residual, steps (Newton steps taken), eig (multipliers (19,) |.|
-    descending), dtheta0 and dtheta (dP/dtheta (19, 2) at the settled z0 and at z*), vj (the
-    compiled function) and theta."""
+    descending), dtheta0 and dtheta (dP/dtheta (19, 2) at the settled z0 and at z*), primal
+    (the compiled P(z, theta), no tangents) and theta."""
     from biped_opt.analysis import floquet, period_map as pm
 
     smap = pm.period_map_for(cfg, float(p["C.w"]))
@@ -209,11 +215,12 @@ def _fixed_point(cfg, p, z0, n_settle, newton_iters=6, tol=1e-11):
         return y, jac, dth
 
     vj = jax.jit(value_and_jac)
+    # Settling and central differences need no Jacobians: the primal map, 1/22 of vj's work
+    # (compiled only where it is called).
+    primal = jax.jit(lambda z, th: smap.period_map(z, dict(p, **dict(zip(THETA, th)))))
     z = z0
-    if n_settle:  # settling needs no Jacobians: the primal map, 1/22 of vj's tangents
-        primal = jax.jit(lambda z: smap.period_map(z, p))
-        for _ in range(n_settle):
-            z = primal(z)
+    for _ in range(n_settle):
+        z = primal(z, theta)
     y, jac, dtheta = vj(z, theta)
     dtheta0 = dtheta
     steps = 0
@@ -223,7 +230,7 @@ def _fixed_point(cfg, p, z0, n_settle, newton_iters=6, tol=1e-11):
         steps += 1
     return dict(z=np.asarray(z), residual=float(jnp.max(jnp.abs(y - z))), steps=steps,
                 eig=np.asarray(floquet._sorted_eigvals(jac)), dtheta0=np.asarray(dtheta0),
-                dtheta=np.asarray(dtheta), vj=vj, theta=theta)
+                dtheta=np.asarray(dtheta), primal=primal, theta=theta)
 
 
 @pytest.fixture(scope="module")
@@ -242,17 +249,19 @@ def walk_orbits():
         planar_orbit = _fixed_point(cfg_p, p, pm.reduced_initial_state(cfg_p, p), 12)
         zp = jnp.asarray(planar_orbit["z"])
         mjx_orbit = _fixed_point(cfg_m, p, zp, 0)
-        # Central differences of the planar P(z*, theta) in each parameter (the same compiled
-        # function, new values).
-        vj, theta = planar_orbit["vj"], planar_orbit["theta"]
-        fd = np.stack([(np.asarray(vj(zp, theta + e)[0]) - np.asarray(vj(zp, theta - e)[0]))
+        # Central differences of the planar P(z*, theta) in each parameter (the settling's
+        # compiled primal map, new values).
+        primal, theta = planar_orbit["primal"], planar_orbit["theta"]
+        fd = np.stack([(np.asarray(primal(zp, theta + e)) - np.asarray(primal(zp, theta - e)))
                        / (2 * e[i]) for i, e in enumerate(np.diag(THETA_EPS))], axis=1)
     return dict(planar=planar_orbit, mjx=mjx_orbit, fd=fd)
 
 
-# Optimised (tests/conftest.py): Newton's iterations run the float64 period map dozens of
-# times, 5x slower unoptimised (371 s against 70 s of the fixture under make test).
-@pytest.mark.optimised
+# Unoptimised (tests/conftest.py), as the suite compiles: the fixture evaluates the Jacobian
+# programs only four times (the planar one three: its Newton takes two steps; MJX's once: the
+# planar fixed point is within 1.4e-12 of its own), so their compile is most of the time:
+# measured on a 2-core x86 CPU, MJX's 18.7 s to compile + 3.3 s a call unoptimised against
+# 28.0 s + 1.2 s optimised, the planar one's 7.0 s + 0.8 s against 7.9 s + 0.2 s.
 def test_walk_floquet_multipliers_agree_between_engines(walk_orbits):
     """The walking preset's periodic gait and its 19 Floquet multipliers agree to 1e-6 between
     the engines (issue 18); at each engine's own fixed point its jacfwd Jacobian gives its
@@ -271,7 +280,6 @@ def test_walk_floquet_multipliers_agree_between_engines(walk_orbits):
     assert 0.0 < np.abs(eig_p).max() < 1.0  # the walk is orbitally stable
 
 
-@pytest.mark.optimised  # as the multipliers' test: the same fixture
 def test_gradient_agrees_between_engines_and_with_central_differences(walk_orbits):
     """d P(z*) / d theta over one walking period, theta = (C.A, S.K22), at the planar fixed
     point: forward-mode autodiff through the planar engine equals autodiff through MJX and the
