@@ -65,8 +65,10 @@ def test_the_step_reports_ankles_stops_and_tensions():
         np.testing.assert_array_equal(np.asarray(obs.tension), np.asarray(ex["tension"]))
         stops[name] = np.asarray(obs.ankle_stop).tolist()
     assert stops == {"default": [False, False], "lo -20": [True, False], "hi 5": [False, True]}
-    # Off, the observation carries none of them.
-    _, obs, _ = sim.step(SHORT, sim.physical(p0, SHORT.geometry), (qpos, qvel, t, anchor))
+    # Off, the observation carries none of them (its structure, traced without running:
+    # `jax.eval_shape`, 0.5 s against 2 s of op-by-op dispatch).
+    _, obs, _ = jax.eval_shape(lambda: sim.step(SHORT, sim.physical(p0, SHORT.geometry),
+                                                (qpos, qvel, t, anchor)))
     assert obs.ankle is None and obs.ankle_stop is None and obs.tension is None
 
 
@@ -251,11 +253,17 @@ TOL = {
 
 @pytest.fixture(scope="module")
 def preset_rollouts():
+    """The presets' rollouts with shape on and their traces, under the commands' compilation
+    (the tests that use them are `optimised`): the rollout is then the program
+    test_shape_off_leaves_the_rollout_unchanged compiled (the duration is data), read back from
+    the persistent cache, and only the trace compiles (about 9 s of CPU here against 13.6 s
+    with the suite's fast compilation, both compiled)."""
     cfg = sim.SimConfig.for_duration(AGREE_DURATION, metric=SHAPE)
     batch = _preset_batch()
     return cfg, sim.evaluate_np(cfg, batch), sim.trace_batch(cfg, batch)
 
 
+@pytest.mark.optimised
 def test_shape_metrics_agree_with_the_trace_features(preset_rollouts):
     cfg, out, traces = preset_rollouts
     for i, tr in enumerate(traces):
@@ -266,6 +274,7 @@ def test_shape_metrics_agree_with_the_trace_features(preset_rollouts):
             assert abs(float(out[k][i]) - ref[k]) <= tol, (preset, i, k, float(out[k][i]), ref[k])
 
 
+@pytest.mark.optimised
 def test_shape_metrics_are_physical_on_the_presets(preset_rollouts):
     cfg, out, traces = preset_rollouts
     for k in metrics.SHAPE_KEYS:
