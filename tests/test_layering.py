@@ -4,6 +4,8 @@
   what imports them), through every biped_opt module it imports in turn, and each of its names
   is defined there only (other modules import it);
 - `viz` draws tables: it imports no `sim`, `optim` or `experiments` module;
+- the simulator's configuration (`sim.config`) imports no engine: neither the engines' room
+  (`sim.engines`) nor what they run (`pipeline`, `planar`, `kernel`, `codegen`) nor the step;
 - the library (`experiments`, `analysis`, `sim`, `optim`, `problems`, `viz`) imports no command:
   neither `biped_opt.cli` nor a `python -m biped_opt.<command>` module;
 - a package module uses no other module's underscore name (`from m import _x`, `m._x`): what
@@ -136,6 +138,15 @@ def test_viz_imports_no_simulator_optimiser_or_runner():
            for t, _, line in imports(m)
            if t.startswith("biped_opt.") and room(t) in ("sim", "optim", "experiments")]
     assert not bad, bad
+
+
+SIM_ENGINES = {f"biped_opt.sim.{m}" for m in
+               ("engines", "pipeline", "planar", "kernel", "codegen", "dynamics", "simulator")}
+
+
+def test_the_simulator_config_imports_no_engine():
+    modules, _ = closure("biped_opt.sim.config")
+    assert not modules & SIM_ENGINES, sorted(modules & SIM_ENGINES)
 
 
 def test_the_library_imports_no_command():
