@@ -168,10 +168,12 @@ def test_every_entry_point_gets_the_device_count_even_when_evosax_comes_first(ot
     assert other_side["devices"] == OTHER_DEVICES
 
 
-def test_a_bad_device_count_is_one_line_and_exit_2():
-    r = subprocess.run([sys.executable, "-m", "biped_opt.simulate", "--duration", "0.1"],
+def test_a_bad_device_count_is_one_line_and_exit_2(tmp_path):
+    # Every command checks the count in `cli.setup_jax`; robustness calls it before its heavy
+    # imports (simulate after importing JAX and MuJoCo: 5 CPU s more for the same check).
+    r = subprocess.run([sys.executable, "-m", "biped_opt.robustness", "--out", str(tmp_path)],
                        env=dict(_env(1), BIPED_OPT_HOST_DEVICES="two"), capture_output=True,
-                       text=True, timeout=120)
+                       text=True, timeout=120, cwd=tmp_path)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "BIPED_OPT_HOST_DEVICES='two'" in lines[0], r.stderr
