@@ -276,19 +276,24 @@ def test_unknown_engine_in_a_config_or_study_file_is_a_param_error(tmp_path):
 LIGHT_COMMANDS = ("simulate", "study", "search", "pareto", "stability", "onebody", "calibrate",
                   "adoption", "robustness", "report", "compare_methods")
 HEAVY_MODULES = ("jax", "mujoco", "evosax")
+# Every command in turn in one fresh interpreter (one start-up instead of eleven): a heavy
+# module imported by any command's parser or --help shows at the first command that imports it.
 PARSER_AND_HELP = """
-import contextlib, io, json, sys
-from biped_opt import {command} as m
-m.parser()
-after_parser = [x for x in {heavy!r} if x in sys.modules]
-out = io.StringIO()
-with contextlib.redirect_stdout(out):
-    try:
-        m.parser().parse_args(["--help"])
-    except SystemExit as e:
-        code = e.code
-print(json.dumps({{"after_parser": after_parser, "code": code, "help": out.getvalue(),
-                  "after_help": [x for x in {heavy!r} if x in sys.modules]}}))
+import contextlib, importlib, io, json, sys
+got = {{}}
+for command in {commands!r}:
+    m = importlib.import_module("biped_opt." + command)
+    m.parser()
+    after_parser = [x for x in {heavy!r} if x in sys.modules]
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        try:
+            m.parser().parse_args(["--help"])
+        except SystemExit as e:
+            code = e.code
+    got[command] = {{"after_parser": after_parser, "code": code, "help": out.getvalue(),
+                    "after_help": [x for x in {heavy!r} if x in sys.modules]}}
+print(json.dumps(got))
 """
 
 
@@ -328,18 +333,23 @@ def test_the_light_names_and_defaults_are_the_registries_and_the_configs():
         vocabulary.PERIOD_MAP_SETTLE_S, vocabulary.PERIOD_MAP_NEWTON_ITERS)
 
 
-@pytest.mark.parametrize("command", LIGHT_COMMANDS)
-def test_parser_and_help_import_neither_jax_mujoco_nor_evosax(command):
-    """In a fresh interpreter (nothing imported yet), as `python -m biped_opt.<command>
-    --help` runs: the parser and --help leave JAX, MuJoCo and evosax unimported, and the help
-    is the whole page."""
+@pytest.fixture(scope="module")
+def parser_and_help():
     import json
 
-    r = subprocess.run([sys.executable, "-c", PARSER_AND_HELP.format(command=command,
+    r = subprocess.run([sys.executable, "-c", PARSER_AND_HELP.format(commands=LIGHT_COMMANDS,
                                                                       heavy=HEAVY_MODULES)],
                        env=ENV, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    got = json.loads(r.stdout)
+    return json.loads(r.stdout)
+
+
+@pytest.mark.parametrize("command", LIGHT_COMMANDS)
+def test_parser_and_help_import_neither_jax_mujoco_nor_evosax(command, parser_and_help):
+    """In a fresh interpreter (nothing imported yet but the commands before it, which imported
+    nothing heavy), as `python -m biped_opt.<command> --help` runs: the parser and --help leave
+    JAX, MuJoCo and evosax unimported, and the help is the whole page."""
+    got = parser_and_help[command]
     assert got["after_parser"] == [] and got["after_help"] == [], got
     assert got["code"] == 0 and got["help"].startswith(f"usage: python -m biped_opt.{command}")
 
