@@ -74,17 +74,20 @@ def test_an_attachment_2_mm_longer_moves_its_spring_paths_and_keeps_the_strings(
 
 
 def test_every_perturbation_of_both_presets_is_simulated_and_the_keys_take_effect(monkeypatch):
-    # One attachment (two geometries) stands for the twelve: each is one more compiled call.
-    monkeypatch.setattr(rob, "ATTACHMENTS", ("gastro_origin",))
+    # One attachment geometry stands for the twelve (each is one more compiled call; both
+    # signs of each field are named: the test above).
+    every = rob.attachments
+    monkeypatch.setattr(rob, "attachments", lambda g: [
+        a for a in every(g) if a[0] == "attachment gastro_origin 2 mm shorter"])
     cfg = rob.RobustnessConfig(frictions=2, duration=0.6)
     table, worlds, margins = rob.run(cfg)
     assert list(table.columns) == list(rob.COLUMNS)
-    n_pert = len(rob.perturbations()) + 2
+    n_pert = len(rob.perturbations()) + 1
     assert len(table) == 2 * n_pert and len(worlds) == 2 * len(table)
     assert list(table["preset"]) == ["walk"] * n_pert + ["run"] * n_pert
-    att = table[table["perturbation"] == "attachment gastro_origin 2 mm longer"]
+    att = table[table["perturbation"] == "attachment gastro_origin 2 mm shorter"]
     assert list(att["preset"]) == ["walk", "run"] and (att["key"] == "gastro_origin").all()
-    assert att["value"].to_numpy() == pytest.approx([0.032, 0.032])
+    assert att["value"].to_numpy() == pytest.approx([0.028, 0.028])
     # every row has its designs' keys (the "none" rows at the defaults, whose strings are the
     # model's own: test above), frictions from PRNGKey(seed) as the paper's ten
     assert set(worlds.groupby(["preset", "perturbation"]).size()) == {2}
