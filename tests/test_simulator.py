@@ -1,5 +1,6 @@
 """The simulator: both engines against MuJoCo's C engine, recompilation, and the presets' gaits
-(the planar engine against MJX step by step: tests/test_engine.py)."""
+(the planar engine against MJX step by step: tests/test_engine.py); `simulate --engine mjx`
+here, where its MJX program is compiled anyway."""
 import dataclasses
 import math
 
@@ -82,22 +83,6 @@ def test_mjx_matches_c_engine_with_ground_off(engine):
     np.testing.assert_allclose(mjx_q, c_q, atol=1e-9, rtol=0)
 
 
-@pytest.fixture(scope="module")
-def short_cfg():
-    return SHORT
-
-
-def test_second_call_with_new_values_does_not_recompile(short_cfg):
-    fr = batches.sample_friction(jax.random.PRNGKey(0), 2)
-    b1 = batches.broadcast(params.preset("walk"), fr)
-    b2 = batches.broadcast(dict(params.preset("walk"), **{"C.B": -3.0, "S.K11": 2500.0}), fr)
-    sim.evaluate_np(short_cfg, b1)
-    n = sim.evaluate_program._cache_size()
-    out = sim.evaluate_np(short_cfg, b2)
-    assert sim.evaluate_program._cache_size() == n
-    assert np.isfinite(out["speed"]).all()
-
-
 def test_diverged_world_is_labelled_not_averaged():
     m = {k: np.array([0.1, np.nan]) for k in ("speed", "duty_r", "duty_l", "duty",
                                                 "double_support", "flight", "step_freq",
@@ -108,25 +93,54 @@ def test_diverged_world_is_labelled_not_averaged():
     assert metrics.classify(m)[1] == "diverged"
 
 
-def test_lean_pipeline_matches_full_pipeline():
+# The MJX engine's default program (lean pipeline, sparse factorisation) at the suite's short
+# rollout: one trace and compile (about 15 CPU s on a 2-core x86 CPU) for the three tests below.
+MJX_SEED = 1
+
+
+def _mjx_batch():
+    fr = batches.sample_friction(jax.random.PRNGKey(MJX_SEED), 2)
+    return batches.broadcast(params.preset("run"), fr)
+
+
+@pytest.fixture(scope="module")
+def mjx_lean():
+    return sim.evaluate_np(dataclasses.replace(SHORT, engine="mjx"), _mjx_batch())
+
+
+def test_simulate_engine_flag_runs_mjx(mjx_lean, capsys):
+    """`simulate --engine mjx` runs the MJX engine: its rows are the library's MJX rollout of
+    the same design and friction samples, bit for bit (the same program, shared here with the
+    pipeline comparisons below instead of compiled again in tests/test_simulate.py, which
+    checks that an unknown engine is refused)."""
+    import json
+
+    from biped_opt import simulate
+
+    assert simulate.run(["--preset", "run", "--frictions", "2", "--seed", str(MJX_SEED),
+                         "--duration", str(SHORT.duration), "--json", "--figures", "none",
+                         "--engine", "mjx"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["gait"] for r in rows] == list(mjx_lean["gait"])
+    assert rows[0]["gait"] in ("walk", "stand", "run", "hop", "fall")
+    np.testing.assert_array_equal([r["speed"] for r in rows], mjx_lean["speed"])
+
+
+def test_lean_pipeline_matches_full_pipeline(mjx_lean):
     """The lean stage list (biped_opt.sim.pipeline) computes the same rollout as MJX's full one."""
-    fr = batches.sample_friction(jax.random.PRNGKey(1), 2)
-    b = batches.broadcast(params.preset("run"), fr)
-    lean = sim.evaluate_np(dataclasses.replace(SHORT, engine="mjx"), b)
-    full = sim.evaluate_np(dataclasses.replace(SHORT, pipeline="full", engine="mjx"), b)
+    lean = mjx_lean
+    full = sim.evaluate_np(dataclasses.replace(SHORT, pipeline="full", engine="mjx"), _mjx_batch())
     for k in ("speed", "z_mean", "hip_work", "duty"):
         np.testing.assert_allclose(lean[k], full[k], rtol=1e-5, atol=1e-7, err_msg=k)
     assert (lean["gait"] == full["gait"]).all()
 
 
-def test_sparse_factorisation_matches_the_dense_one():
+def test_sparse_factorisation_matches_the_dense_one(mjx_lean):
     """The default sparse LDL of M (since 2026-12-14) gives the dense Cholesky's rollout to float32
     rounding over 0.3 s (over 10 s the irregular run amplifies the rounding: NOTES row 24)."""
-    fr = batches.sample_friction(jax.random.PRNGKey(1), 2)
-    b = batches.broadcast(params.preset("run"), fr)
     assert sim.SimConfig().jacobian == "sparse"
-    sparse = sim.evaluate_np(dataclasses.replace(SHORT, engine="mjx"), b)  # lean's program above
-    dense = sim.evaluate_np(dataclasses.replace(SHORT, jacobian="dense", engine="mjx"), b)
+    sparse = mjx_lean
+    dense = sim.evaluate_np(dataclasses.replace(SHORT, jacobian="dense", engine="mjx"), _mjx_batch())
     for k in ("speed", "z_mean", "hip_work", "duty"):
         np.testing.assert_allclose(sparse[k], dense[k], rtol=1e-4, atol=1e-6, err_msg=k)
     assert (sparse["gait"] == dense["gait"]).all()
@@ -155,6 +169,20 @@ def test_presets_give_their_gaits_on_the_papers_ten_friction_samples(engine="pla
     assert (out["multi_peak_frac"][run] < 0.1).all() and (out["grf_peaks"][run] < 1.5).all()
     # Running is faster than walking on every friction sample.
     assert (out["speed"][run] > out["speed"][walk]).all()
+
+
+@pytest.mark.optimised  # the presets' program above, in memory: nothing compiles here
+def test_second_call_with_new_values_does_not_recompile():
+    # 20 worlds (padded to 32) of 0.3 s: the program of the 20 worlds of 10 s above (a rollout's
+    # duration is data of its program, `sim.program`).
+    fr = batches.sample_friction(jax.random.PRNGKey(0), 20)
+    b1 = batches.broadcast(params.preset("walk"), fr)
+    b2 = batches.broadcast(dict(params.preset("walk"), **{"C.B": -3.0, "S.K11": 2500.0}), fr)
+    sim.evaluate_np(SHORT, b1)
+    n = sim.evaluate_program._cache_size()
+    out = sim.evaluate_np(SHORT, b2)
+    assert sim.evaluate_program._cache_size() == n
+    assert np.isfinite(out["speed"]).all()
 
 
 def test_finite_blow_up_is_labelled_diverged_not_fall(engine="planar"):
