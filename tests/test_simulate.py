@@ -121,11 +121,9 @@ def test_animate_writes_a_gif_of_the_last_two_seconds(tmp_path, capsys):
     assert f"animation {gif} (7 frames)" in capsys.readouterr().err
 
 
-def test_engine_flag_runs_mjx_and_refuses_an_unknown_engine(capsys):
-    assert simulate.run(["--preset", "walk", "--frictions", "1", "--duration", "0.3",
-                         "--json", "--figures", "none", "--engine", "mjx"]) == 0
-    rows = json.loads(capsys.readouterr().out)
-    assert rows[0]["gait"] in ("walk", "stand", "run", "hop", "fall")
+def test_engine_flag_refuses_an_unknown_engine(capsys):
+    # `--engine mjx` runs the MJX engine: tests/test_simulator.py, next to the MJX rollout whose
+    # compiled program it shares (about 15 CPU s of MJX tracing and compiling).
     with pytest.raises(SystemExit) as e:
         simulate.run(["--engine", "bullet"])
     assert e.value.code == 2 and "bullet" in capsys.readouterr().err
