@@ -123,13 +123,37 @@ def test_fix_pins_parameters():
     assert d["C.B"] == -3.0 and d["S.K11"] == 2000.0
 
 
-def test_interrupted_search_resumed_equals_uninterrupted(tmp_path, monkeypatch):
+def test_interrupted_search_resumed_equals_uninterrupted(tmp_path, capsys, monkeypatch):
+    """An interrupted search (--stop-after 1) is not overwritten without --resume, is not
+    resumed with other settings, a corrupt state or meta file of it is one line naming the file,
+    and --name with --resume alone continues it with the stored settings to the uninterrupted
+    search's best, keeping no checkpoint. (A resume with every flag given again:
+    test_seeds_in_one_batch_equal_single_searches_and_resume_exactly.)"""
+    import shutil
+
     monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path / "cache"))
     base = ["--objective", "speed", "--gait", "any", "--fix", "S", "--out", str(tmp_path), *TINY]
     assert search.main([*base, "--name", "full"]) == 0
     assert search.main([*base, "--name", "cut", "--stop-after", "1"]) == 0
     assert not (tmp_path / "cut" / "best.json").exists()
-    assert search.main([*base, "--name", "cut", "--resume"]) == 0
+    ck = tmp_path / "cut" / "checkpoint"
+    # Without --resume an unfinished run is not overwritten; with other settings not resumed.
+    assert "--fresh" in _error(capsys, [*base, "--name", "cut"])
+    line = _error(capsys, ["--name", "cut", "--out", str(tmp_path), "--resume", "--seed", "3"])
+    assert str(ck / "meta.json") in line and "seed" in line
+    # A corrupt state or meta file: one line naming the file.
+    for name, bad in (("state.npz", b"\x00" * 10), ("meta.json", b"{")):
+        shutil.copytree(tmp_path / "cut", tmp_path / f"broken-{name}")
+        path = tmp_path / f"broken-{name}" / "checkpoint" / name
+        path.write_bytes(bad)
+        line = _error(capsys, ["--name", f"broken-{name}", "--out", str(tmp_path), "--resume"])
+        assert str(path) in line
+    # --name and --resume alone continue with the stored settings; a finished run keeps no
+    # checkpoint.
+    assert search.main(["--name", "cut", "--out", str(tmp_path), "--resume"]) == 0
+    assert not ck.exists()
+    conf = json.loads((tmp_path / "cut" / "config.json").read_text())
+    assert conf["names"] == ["C.A", "C.B", "C.w"] and conf["frictions"] == 2
     full = json.loads((tmp_path / "full" / "best.json").read_text())
     cut = json.loads((tmp_path / "cut" / "best.json").read_text())
     assert full["params"] == cut["params"]
@@ -178,35 +202,6 @@ def _error(capsys, argv) -> str:
 def test_resume_without_a_checkpoint_exits_2_naming_the_folder(tmp_path, capsys):
     line = _error(capsys, ["--name", "nothing", "--out", str(tmp_path), "--resume"])
     assert str(tmp_path / "nothing" / "checkpoint") in line
-
-
-def test_resume_with_only_the_name_continues_and_corrupt_checkpoints_exit_2(tmp_path, capsys,
-                                                                              monkeypatch):
-    """The flags of test_interrupted_search_resumed_equals_uninterrupted (compiled already)."""
-    import shutil
-
-    monkeypatch.setenv("BIPED_OPT_CACHE", str(tmp_path / "cache"))
-    base = ["--objective", "speed", "--gait", "any", "--fix", "S", "--out", str(tmp_path), *TINY]
-    assert search.main([*base, "--name", "solo", "--stop-after", "1"]) == 0
-    ck = tmp_path / "solo" / "checkpoint"
-    # Without --resume an unfinished run is not overwritten; with other settings not resumed.
-    assert "--fresh" in _error(capsys, [*base, "--name", "solo"])
-    line = _error(capsys, ["--name", "solo", "--out", str(tmp_path), "--resume", "--seed", "3"])
-    assert str(ck / "meta.json") in line and "seed" in line
-    # A corrupt state or meta file: one line naming the file.
-    for name, bad in (("state.npz", b"\x00" * 10), ("meta.json", b"{")):
-        shutil.copytree(tmp_path / "solo", tmp_path / f"broken-{name}")
-        path = tmp_path / f"broken-{name}" / "checkpoint" / name
-        path.write_bytes(bad)
-        line = _error(capsys, ["--name", f"broken-{name}", "--out", str(tmp_path), "--resume"])
-        assert str(path) in line
-    # --name and --resume alone continue with the stored settings; a finished run keeps no
-    # checkpoint.
-    assert search.main(["--name", "solo", "--out", str(tmp_path), "--resume"]) == 0
-    best = json.loads((tmp_path / "solo" / "best.json").read_text())
-    assert best["evaluations"] >= 8 and not ck.exists()
-    conf = json.loads((tmp_path / "solo" / "config.json").read_text())
-    assert conf["names"] == ["C.A", "C.B", "C.w"] and conf["frictions"] == 2
 
 
 @pytest.mark.parametrize("flags, word", [
