@@ -46,7 +46,7 @@ class SimConfig:
     # "sparse" (MJX's tree-structured LDL, elementwise ops XLA can
     # fuse) or "dense" (MJX's default below 60 dof, a batched Cholesky library call: cuSOLVER on a
     # GPU, LAPACK on the CPU). Sparse is 1.16x the throughput at batch 32,768 on an H100 and
-    # 1.13-1.42x at a CPU study's 128-world chunk (docs/performance.md, "The MJX engine"); the
+    # 0.65-1.42x on the CPU (docs/performance.md, "The MJX engine"); the
     # two differ in float32 rounding only, which flips the class of marginal worlds (5-7 % of a
     # Fig. 7 study's, docs/model.md, "Mass-matrix factorisation").
     jacobian: str = "sparse"
@@ -65,7 +65,7 @@ class SimConfig:
     # for its own: a = (M + dt C)^-1 f with C = -df/dv of the ground's normal and stiction
     # damping (Eq. 5), the springs' dampers (Eq. 2), the stops and the servos' kv. It was the
     # candidate for dt = 0.5 ms and fails the convergence check there: the run's mean speed is
-    # +2.4 % off and its friction spread a third of the converged one (docs/model.md, "Time
+    # +2.69 % off and its friction spread less than half the converged one (docs/model.md, "Time
     # step"; docs/performance.md, "The MJX engine"), so no command offers it.
     integrator: str = "euler"
     # How `evaluate` lays the batch out: "auto" (the layout measured best on the backend: on the

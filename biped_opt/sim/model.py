@@ -94,7 +94,7 @@ class Geometry:
     knee_range: tuple[float, float] = (0.0, 150.0)  # degrees
     ankle_range: tuple[float, float] = (-60.0, 60.0)  # degrees
     # Stops are stiff springs scaled to each joint's inertia so that explicit integration at the
-    # default time step stays stable (docs/model.md, "Joint stops").
+    # default time step stays stable (docs/model.md, "Passive joints and stops").
     knee_stop_stiffness: float = 50.0  # N m / rad
     knee_stop_damping: float = 0.1  # N m s / rad
     ankle_stop_stiffness: float = 2.0  # N m / rad
