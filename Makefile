@@ -26,9 +26,10 @@ $(STAMP): pyproject.toml requirements.lock
 
 install: $(STAMP)
 
-# One host device and no exported rollouts: each test module compiles once (tests/test_exported.py
-# switches the export back on and checks it against the direct rollout, bit for bit). One pytest
-# worker per core (pytest-xdist), a whole module per worker, so no module compiles twice.
+# One host device and no exported rollouts: each test module compiles once
+# (tests/sim/test_exported.py switches the export back on and checks it against the direct
+# rollout, bit for bit). One pytest worker per core (pytest-xdist), a whole module per worker,
+# so no module compiles twice.
 # The tests compile with most of XLA's optimisations off (tests/conftest.py: faster compiles,
 # slower programs), except those marked `optimised` (the bit-for-bit device-count checks, the
 # float64 Floquet agreement, the presets' acceptance check); results/ come from the commands'

@@ -7,7 +7,7 @@ Evaluates the run preset on `--worlds` friction samples three ways through `eval
 path of every study, map and robustness run): as one batch, again as one batch (run-to-run
 determinism), and cut into chunks at `--cuts`; prints per metric how many worlds have the same
 bits as the first batch, and how many gait classes differ. On an x86 CPU every count is all
-worlds (tests/test_sharding.py asserts it on a small case); on a GPU this measures it.
+worlds (tests/sim/test_sharding.py asserts it on a small case); on a GPU this measures it.
 """
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 `docs/flags.md` is this module's output (`python -m biped_opt.flagdoc > docs/flags.md`), so the
 page lists exactly the flags, defaults and help texts that `--help` shows;
-tests/test_docs_flags.py fails when a parser changes and the page was not regenerated. A flag
+tests/docs/test_flags.py fails when a parser changes and the page was not regenerated. A flag
 that several commands define with the same help and default is listed once, under "Shared
 flags", with the commands that take it.
 """

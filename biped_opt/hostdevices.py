@@ -9,7 +9,7 @@ gets the same count.
 
 The count changes the speed, never the numbers: every device's slice of a batch is padded to
 a whole number of `sim.sharding.LANES` worlds, so each world runs through the same vectorised
-code whatever the device count (tests/test_sharding.py).
+code whatever the device count (tests/sim/test_sharding.py).
 """
 from __future__ import annotations
 

@@ -22,6 +22,7 @@ ends within rounding-sized differences), so the suite's bit-for-bit comparisons 
 one setting, as they are between runs of the commands.
 """
 import os
+import pathlib
 
 import pytest
 
@@ -76,16 +77,24 @@ def pytest_runtest_protocol(item, nextitem):
 
 
 # The modules that take longest from an empty cache (measured on a 2-core x86 CPU, CPU seconds),
-# first: pytest-xdist's --dist loadfile hands modules out in collection order, so the long ones
-# start at once and the short ones fill in behind them (longest first), instead of a long module
-# drawn last bounding the wall time. Within a module the order is unchanged.
-SLOW_FIRST = ("test_engine.py", "test_sharding.py", "test_simulator.py", "test_sim_kernel.py",
-              "test_search.py", "test_cli.py", "test_analysis_period_map.py", "test_integrator.py",
-              "test_api.py",
-              "test_simulate.py", "test_floquet.py", "test_sim_unknowns.py",
-              "test_optim_strategies.py")
+# first, by path under tests/: pytest-xdist's --dist loadfile hands modules out in collection
+# order, so the long ones start at once and the short ones fill in behind them (longest first),
+# instead of a long module drawn last bounding the wall time. Within a module the order is
+# unchanged.
+SLOW_FIRST = ("sim/test_engines.py", "sim/test_sharding.py", "sim/test_simulator.py",
+              "sim/test_kernel.py", "test_search.py", "test_cli.py", "analysis/test_period_map.py",
+              "sim/test_dynamics.py", "test_api.py",
+              "test_simulate.py", "analysis/test_floquet.py", "sim/test_design.py",
+              "optim/test_strategies.py")
+TESTS = pathlib.Path(__file__).resolve().parent
+
+
+def _module(item) -> str:
+    """The item's module as a path under tests/ ("sim/test_engines.py")."""
+    path = pathlib.Path(item.path).resolve()
+    return path.relative_to(TESTS).as_posix() if path.is_relative_to(TESTS) else path.name
 
 
 def pytest_collection_modifyitems(items):
     rank = {name: i for i, name in enumerate(SLOW_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(SLOW_FIRST)))
+    items.sort(key=lambda item: rank.get(_module(item), len(SLOW_FIRST)))

@@ -89,7 +89,7 @@ def map_summary():
     return df.drop(index=[44])  # one grid point never evaluated
 
 
-# --- gait-feature traces (tests/test_features.py) --------------------------------------------------
+# --- gait-feature traces (tests/analysis/test_features.py) ----------------------------------------
 FEATURE_WEIGHT = 100.0  # N, body weight the feature traces are built for
 FEATURE_PEAK = 200.0  # N, largest leg force of a single-humped stance
 FEATURE_DT = 0.002  # s

@@ -11,7 +11,7 @@ import pytest
 from biped_opt import api, simulate, study
 from biped_opt.params import ParamError
 from biped_opt.sim.simulator import SimConfig
-from rollouts import SHORT_DURATION
+from tests.rollouts import SHORT_DURATION
 
 ROOT = pathlib.Path(__file__).parents[1]
 

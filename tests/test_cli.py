@@ -14,8 +14,8 @@ import pytest
 
 from biped_opt import cli, interrupt, io
 from biped_opt.params import ParamError
-from cli_checks import one_error_line
-from rollouts import SHORT_DURATION
+from tests.cli_checks import one_error_line
+from tests.rollouts import SHORT_DURATION
 
 ENV = dict(os.environ, JAX_PLATFORMS="cpu", BIPED_OPT_NO_PROGRESS="1", PYTHONUNBUFFERED="1")
 

@@ -10,7 +10,7 @@ from biped_opt.problems import objectives
 from biped_opt import search
 from biped_opt.problems import fitness
 from biped_opt.problems.space import make_space
-from cli_checks import one_error_line
+from tests.cli_checks import one_error_line
 
 # --reevaluate 0: two plain generations (the default re-evaluation would make one of 4 + 4).
 # 0.3 s: the closing re-evaluation is the suite's short rollout (tests/rollouts.py).

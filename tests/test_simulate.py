@@ -122,7 +122,7 @@ def test_animate_writes_a_gif_of_the_last_two_seconds(tmp_path, capsys):
 
 
 def test_engine_flag_refuses_an_unknown_engine(capsys):
-    # `--engine mjx` runs the MJX engine: tests/test_simulator.py, next to the MJX rollout whose
+    # `--engine mjx` runs the MJX engine: tests/sim/test_simulator.py, next to the MJX rollout whose
     # compiled program it shares (about 15 CPU s of MJX tracing and compiling).
     with pytest.raises(SystemExit) as e:
         simulate.run(["--engine", "bullet"])

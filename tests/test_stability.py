@@ -49,7 +49,7 @@ def test_headline_and_figure_show_jacfwd_and_the_best_fd_step(tmp_path, monkeypa
     the headline's FD number those of the FD check's step (by default the scan's best)."""
     import numpy as np
 
-    from figure_checks import capture
+    from tests.figure_checks import capture
 
     eig = np.array([0.4 + 0.35j, 0.4 - 0.35j, 0.1 + 0j])  # |mu| 0.5315, 0.5315, 0.1
     fd_eig = eig * (1 + 1e-7)

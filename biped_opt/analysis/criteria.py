@@ -11,7 +11,7 @@ Every criterion is computed from a trace (`biped_opt.analysis.features.features`
 samples); those marked `scan` are also computed inside the rollout's scan (`SimConfig.metric
 .shape`, every step, the same names), which is what the screening search scores. The in-scan
 value of the same feature is a running reduction: it agrees with the trace's to the precision
-stated in tests/test_metrics_shape.py, not to the bit.
+stated in tests/sim/test_metrics_shape.py, not to the bit.
 
 Sources: "paper" is a statement of the paper, quoted; "project" is a plausibility limit of this
 project (a real spring string or servo, a walk that is not a shuffle), reported beside the

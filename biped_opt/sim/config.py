@@ -27,7 +27,8 @@ class SimConfig:
 
     # Smooth dynamics (kinematics, tendons, mass matrix, bias forces, servos, solve): "planar",
     # the closed forms of `planar` compiled from the same MjModel, or "mjx", MJX's generic
-    # stages (`pipeline`; the oracle: the engines agree to 1e-9 in float64, tests/test_engine.py).
+    # stages (`pipeline`; the oracle: the engines agree to 1e-9 in float64,
+    # tests/sim/test_engines.py).
     # The force laws, the hip drive, the metrics and the Euler step are the same code for both.
     # "planar-kernel": the planar step, but `evaluate` runs its loop as one compiled kernel
     # per world on the CPU (`kernel`, generated from the planar step; no derivatives).

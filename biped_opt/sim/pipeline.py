@@ -6,7 +6,7 @@ has no cameras, no tendon armature, contact and constraints disabled, and comput
 damping, ground and stops itself (`biped_opt.sim.forces`), so those stages are either no-ops that
 still cost kernels or (tendon armature: an 8x8 J^T A J per step) real work on zeros. The lean
 pipeline calls the rest in the same order, so it computes the same state (tested against the
-full pipeline and against MuJoCo's C engine in tests/test_simulator.py).
+full pipeline and against MuJoCo's C engine in tests/sim/test_simulator.py).
 """
 from __future__ import annotations
 

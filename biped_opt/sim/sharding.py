@@ -8,7 +8,7 @@ partitioner is not used for this on one host: its partitioned program rounds dif
 the single-device one (measured on a 2-core x86 CPU: the same 32 worlds on one and two host
 devices differed by up to 1e-6 relative in speed after 0.3 s, enough to flip the class of
 marginal worlds over 10 s), whereas per-device dispatch gives every world bit for bit the
-numbers of one device (tests/test_sharding.py). Inside a jitted function (a search's fitness)
+numbers of one device (tests/sim/test_sharding.py). Inside a jitted function (a search's fitness)
 a batch runs on one device, padded the same way (`pad_traced`).
 
 Across hosts (`jax.distributed`) the one-axis mesh over every process's devices, "batch", and
@@ -56,7 +56,7 @@ def batch_sharding() -> NamedSharding:
 # size, the device count (54 of a 610-world study's classes changed between one and two
 # devices). Whole multiples of 16 run every world through vector code of the same width on
 # any x86 CPU, so results are bit for bit the same whatever the device count or the chunking
-# (tests/test_sharding.py). A GPU runs one world per thread and pads for nothing but this.
+# (tests/sim/test_sharding.py). A GPU runs one world per thread and pads for nothing but this.
 LANES = 16
 
 

@@ -1,0 +1,83 @@
+"""Tests for biped_opt.analysis.gait: stances and strides of synthetic ground-force signals."""
+
+import math
+
+import numpy as np
+import pytest
+
+from biped_opt.analysis.gait import find_stances, stride_cycles
+from tests.synthetic import (DT, OFFSET, PEAK, PERIOD, STANCE, bump_grf, expected_stances,
+                             synthetic_trace)
+
+
+@pytest.fixture(scope="module")
+def trace():
+    return synthetic_trace()
+
+
+@pytest.mark.parametrize("threshold", [None, 0.05 * PEAK, 50.0])
+def test_find_stances_matches_analytic(trace, threshold):
+    got = find_stances(trace["grf"][:, 0], trace["t"], threshold)
+    want = expected_stances(OFFSET, 0.05 * PEAK if threshold is None else threshold)
+    assert len(got) == len(want) == 15
+    np.testing.assert_allclose(np.array(got), np.array(want), atol=2e-4)
+    durations = np.diff(np.array(got), axis=1).ravel()
+    lag = STANCE * math.asin((threshold or 0.05 * PEAK) / PEAK) / math.pi
+    np.testing.assert_allclose(durations.mean(), STANCE - 2 * lag, atol=2e-4)
+
+
+def test_find_stances_hysteresis_keeps_a_double_humped_stance_whole():
+    """A walking stance whose force dips to 3 N between its two humps: one threshold of 5 N
+    splits it in two, the metrics' hysteresis (on above 5 N, off at or below 1 N) does not."""
+    t = np.arange(0.0, 1.0, 0.001)
+    hump = lambda c: 20.0 * np.exp(-(((t - c) / 0.04) ** 2))
+    grf = np.where((t > 0.2) & (t < 0.6), np.maximum(hump(0.3) + hump(0.5), 3.0), 0.0)
+    single = find_stances(grf, t, 5.0)
+    both = find_stances(grf, t, (5.0, 1.0))
+    assert len(single) == 2
+    assert len(both) == 1
+    on, off = both[0]
+    # On where the first hump passes 5 N (3 N before it); off where the force drops to zero.
+    assert abs(on - (0.3 - 0.04 * math.sqrt(math.log(4.0)))) < 0.002 and abs(off - 0.6) < 0.002
+    with pytest.raises(ValueError):
+        find_stances(grf, t, (1.0, 5.0))
+
+
+def test_find_stances_drops_partial_stances_and_nan():
+    t = np.arange(0.0, 2.5, DT)
+    grf = bump_grf(t, -0.2)  # in stance at t = 0, and again at the end (2.2 + 0.5 > 2.5)
+    got = find_stances(grf, t, 10.0)
+    want = expected_stances(-0.2, 10.0, t_end=2.5)
+    assert len(got) == len(want) == 2
+    np.testing.assert_allclose(np.array(got)[:, 0] - STANCE * math.asin(0.05) / math.pi,
+                               [0.6, 1.4], atol=2e-4)
+    np.testing.assert_allclose(np.array(got), np.array(want), atol=2e-4)
+    assert find_stances(np.zeros_like(t), t) == []
+    assert find_stances(np.full_like(t, np.nan), t) == []
+    nan_grf = grf.copy()
+    nan_grf[t > 1.5] = np.nan  # a diverged tail is no liftoff: the 1.4 s stance is incomplete
+    assert len(find_stances(nan_grf, t, 10.0)) == 1
+
+
+def test_stride_cycles_skip_first_second_and_cap(trace):
+    cycles = stride_cycles(trace["grf"][:, 0], trace["t"])
+    assert len(cycles) == 10  # 12 complete cycles start after 1 s; capped at 10
+    on, off, nxt = np.array(cycles).T
+    lag = STANCE * math.asin(0.05) / math.pi
+    assert on[0] == pytest.approx(OFFSET + 2 * PERIOD + lag, abs=2e-4)  # first after 1 s
+    np.testing.assert_allclose(nxt - on, PERIOD, atol=2e-4)
+    np.testing.assert_allclose(off - on, STANCE - 2 * lag, atol=2e-4)
+    assert len(stride_cycles(trace["grf"][:, 0], trace["t"], max_cycles=3)) == 3
+
+
+def test_find_stances_interpolates_a_trapezoid_exactly():
+    """A force ramping 0 -> 100 N over 0.1-0.2 s and back over 0.5-0.6 s crosses 20 N at
+    0.12 s and 0.58 s; linear interpolation between samples finds both to rounding."""
+    t = np.arange(0.0, 1.0, 0.013)  # a step that lands on none of the crossings
+    grf = 100.0 * np.clip(np.minimum((t - 0.1) / 0.1, (0.6 - t) / 0.1), 0.0, 1.0)
+    ((on, off),) = find_stances(grf, t, 20.0)
+    assert on == pytest.approx(0.12, abs=1e-9) and off == pytest.approx(0.58, abs=1e-9)
+    # One stance is no stride: a stride needs the next touchdown.
+    assert stride_cycles(grf, t, 20.0, skip=0.0) == []
+    with pytest.raises(ValueError, match="1-D"):
+        find_stances(grf[:-1], t)

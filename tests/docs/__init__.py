@@ -1,0 +1,1 @@
+"""Tests that docs/ and the committed tables agree with the code that documents them."""

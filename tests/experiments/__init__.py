@@ -1,0 +1,1 @@
+"""Tests of biped_opt.experiments (the runners, some through their commands)."""
