@@ -17,7 +17,7 @@ them into a number computed from a decimated `biped_opt.sim.simulator.trace` wit
   mid-stance (`z_min_phase`);
 - "the ground reaction force shows multiple humps during walking while there is a large bell curve
   in running" (`count_humps`, the in-scan rule of `biped_opt.sim.metrics`), flight and double
-  support (`contact_state`);
+  support (the stance flags of `biped_opt.contact.stance_flags`);
 - a period-one gait returns to the same state once per hip period (`periodicity_residual`, a
   cheap trace-based stand-in for the Newton fixed point of `biped_opt.analysis.period_map`).
 
@@ -26,8 +26,9 @@ them into a number computed from a decimated `biped_opt.sim.simulator.trace` wit
 paper's statements as signed margins.
 
 Events are taken on the trace's samples (5 ms at the default `trace_every`): a leg is in stance
-by the metrics' hysteresis on its force (on above 5 %, off at or below 2 % of body weight), a
-touchdown is the first stance sample and a liftoff the first sample after it. A contact whose
+by the metrics' rule (`biped_opt.contact.next_stance`: on above 5 %, off at or below 2 % of body
+weight) on its force, a touchdown is the first stance sample and a liftoff the first sample
+after it. A contact whose
 force never reaches `scuff_force` (0.12 body weight) is a scuff, not a stance (the walk preset's
 toe brushes the ground about 10 ms after most liftoffs at 5-7 % of body weight).
 
@@ -51,21 +52,22 @@ from typing import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
+from biped_opt.contact import CONTACT_COLUMNS, POINTS, TENSION_COLUMNS, q_column, stance_flags
 from biped_opt.sim.metrics import MetricConfig
 from biped_opt.sim.model import Geometry
 from biped_opt.vocabulary import GRAVITY, LEGS, SPRINGS
 
 __all__ = [
     "GRAVITY", "FEATURE_DOC",
-    "contact_state", "lowpass2", "count_humps", "heel_force_from_geometry", "stop_fraction",
+    "lowpass2", "count_humps", "heel_force_from_geometry", "stop_fraction",
     "knee_pattern", "ankle_pattern", "end_tension", "z_min_phase", "slack_fraction",
     "touchdowns_per_period", "stride_regularity", "periodicity_residual", "static_pretension",
     "analyse", "features", "stance_table",
 ]
 
-_Q_KNEE = (3, 6)  # columns of trace["q"]: knee_r, knee_l
-_Q_ANKLE = (4, 7)  # ankle_r, ankle_l
-_HEEL, _TOE = 3, 4  # indices into trace["points"][:, leg]
+_Q_KNEE = (q_column("knee", 0), q_column("knee", 1))  # columns of trace["q"]
+_Q_ANKLE = (q_column("ankle", 0), q_column("ankle", 1))
+_HEEL, _TOE = POINTS.index("heel"), POINTS.index("toe")  # indices into trace["points"][:, leg]
 _MC = MetricConfig()
 _GEOMETRY = Geometry()
 
@@ -117,26 +119,6 @@ FEATURE_DOC.update({f"pretension_S{s}": f"N, static pre-tension of S{s}, legs av
                     for s in SPRINGS[1:]})
 
 # --- building blocks (each one leg or one signal) -------------------------------------------------
-
-def contact_state(grf, on: float, off: float) -> np.ndarray:
-    """Stance flag of one leg with the metrics' hysteresis.
-
-    Args:
-        grf: (T,) vertical force of the leg, N (non-finite samples count as off the ground).
-        on: a leg enters stance above this force, N.
-        off: ... and leaves it at or below this force, N (off <= on).
-
-    Returns:
-        (T,) bool, True in stance.
-    """
-    g = np.where(np.isfinite(grf), np.asarray(grf, float), -np.inf)
-    out = np.zeros(g.shape, bool)
-    state = False
-    for i, v in enumerate(g):
-        state = bool(v > off) if state else bool(v > on)
-        out[i] = state
-    return out
-
 
 def lowpass2(x, t, fc: float) -> np.ndarray:
     """Critically damped second-order low-pass (two equal first-order stages, -3 dB at fc).
@@ -550,8 +532,7 @@ def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: fl
     window = (max(settle, float(t[0])), float(t[-1]) if n else settle)
 
     dt_w = np.gradient(t) if n > 1 else np.zeros(n)  # s, quadrature weights of the impulses
-    on = np.stack([contact_state(grf[:, j], contact_on * weight, contact_off * weight)
-                   for j in range(2)], axis=1)
+    on = stance_flags(grf, contact_on * weight, contact_off * weight)
     rows, touchdowns, heel_imp, imp, scuffs = [], [], np.zeros(2), np.zeros(2), 0
     for j, leg in enumerate(LEGS):
         st = on[:, j].astype(np.int8)
@@ -564,10 +545,12 @@ def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: fl
         td = t[rises[real]]
         touchdowns.append(td[td >= settle])
         heel_z, toe_z = points[:, j, _HEEL, 1], points[:, j, _TOE, 1]
-        heel_f = (contact_grf[:, 2 * j] if contact_grf is not None
+        heel_c, toe_c = (CONTACT_COLUMNS.index(f"{c}_{leg}") for c in ("heel", "toe"))
+        heel_f = (contact_grf[:, heel_c] if contact_grf is not None
                   else heel_force_from_geometry(grf[:, j], heel_z, toe_z))
-        leg_f = (contact_grf[:, 2 * j] + contact_grf[:, 2 * j + 1] if contact_grf is not None
+        leg_f = (contact_grf[:, heel_c] + contact_grf[:, toe_c] if contact_grf is not None
                  else grf[:, j])
+        springs = [TENSION_COLUMNS.index(f"S{s}_{leg}") for s in SPRINGS]
         fp = lowpass2(grf[:, j], t, peak_fc)
         knee = np.degrees(q[:, _Q_KNEE[j]])
         ankle = np.degrees(q[:, _Q_ANKLE[j]])
@@ -592,13 +575,13 @@ def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: fl
                    "ankle_td": float(ankle[r]), "foot_pitch_td": float(pitch[r]),
                    **knee_pattern(t, knee, t_on, t_off, early),
                    "humps": count_humps(fp[sl], peak_prominence * weight)}
-            end = end_tension(t, tension[:, 4 * j + 2:4 * j + 4], t_on, t_off, late)
+            end = end_tension(t, tension[:, springs[2:]], t_on, t_off, late)
             row.update({f"end_tension_S{s}": float(v) for s, v in zip(SPRINGS[2:], end)})
             row["z_min_phase"] = z_min_phase(t, z, t_on, t_off)
             nxt = rises[real & (rises > f)]
             if nxt.size:  # the swing runs to the next touchdown that is not a scuff
                 t_next = float(t[nxt[0]])
-                slack = slack_fraction(t, tension[:, 4 * j:4 * j + 4], t_off, t_next,
+                slack = slack_fraction(t, tension[:, springs], t_off, t_next,
                                        slack_threshold)
                 row["swing"] = t_next - t_off
             else:

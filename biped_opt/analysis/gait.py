@@ -1,11 +1,14 @@
 """Gait events of a trace: stance phases and stride cycles of one leg from its ground force.
 
 Plain numpy on a decimated `biped_opt.sim.simulator.trace`, so figures and tables share one
-definition of touchdown and liftoff (the same hysteresis as the simulator's metrics).
+definition of touchdown and liftoff: the simulator's metrics' rule
+(`biped_opt.contact.next_stance`).
 """
 from __future__ import annotations
 
 import numpy as np
+
+from biped_opt.contact import stance_flags
 
 __all__ = ["find_stances", "stride_cycles"]
 
@@ -14,9 +17,9 @@ def find_stances(grf, t, threshold=None) -> list[tuple[float, float]]:
     """Complete stance phases of one leg from its vertical ground force.
 
     A stance starts where the force rises above the on-threshold and ends where it falls back to
-    or below the off-threshold (hysteresis, as the simulator's metrics use: a mid-stance dip
-    between two humps is not a liftoff); both instants are interpolated linearly between
-    samples. A stance already under way at the first sample or still under way at the last is
+    or below the off-threshold (`biped_opt.contact.next_stance`, the simulator's metrics' rule:
+    a mid-stance dip between two humps is not a liftoff); both instants are interpolated
+    linearly between samples. A stance already under way at the first sample or still under way at the last is
     not complete and is left out, and so is one that begins or ends next to a non-finite sample
     (a diverged tail is not a liftoff).
 
@@ -24,7 +27,8 @@ def find_stances(grf, t, threshold=None) -> list[tuple[float, float]]:
         grf: (T,) vertical ground force of one leg, N.
         t: (T,) sample times, s, increasing.
         threshold: contact threshold, N: one value for on and off, or a pair (on, off) with
-            on >= off; default 5% of the largest finite force for both.
+            on >= off (the commands pass the metrics' `contact_on`, `contact_off` times body
+            weight); default 5% of the largest finite force for both (no weight is known).
 
     Returns:
         List of (t_on, t_off) touchdown and liftoff times, s, in time order.
@@ -44,12 +48,7 @@ def find_stances(grf, t, threshold=None) -> list[tuple[float, float]]:
     on_th, off_th = (threshold, threshold) if np.isscalar(threshold) else map(float, threshold)
     if on_th < off_th:
         raise ValueError(f"threshold (on, off) needs on >= off, got {threshold}")
-    g = np.where(finite, grf, -np.inf)
-    above = np.zeros(grf.shape, bool)
-    state = False
-    for i, v in enumerate(g):
-        state = (v > off_th) if state else (v > on_th)
-        above[i] = state
+    above = stance_flags(grf, on_th, off_th)
     step = np.diff(above.astype(np.int8))
     rises = np.flatnonzero(step == 1)  # above[i] False, above[i + 1] True
     falls = np.flatnonzero(step == -1)

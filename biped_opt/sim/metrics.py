@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from biped_opt.contact import next_stance
 from biped_opt.vocabulary import GAITS
 GAIT_INDEX = {g: i for i, g in enumerate(GAITS)}
 
@@ -23,8 +24,9 @@ GAIT_INDEX = {g: i for i, g in enumerate(GAITS)}
 class MetricConfig:
     """Thresholds of contact detection, peak counting, falls and classification."""
 
+    # The stance rule of `biped_opt.contact.next_stance`, on the leg force low-passed with grf_tau:
     contact_on: float = 0.05  # fraction of body weight: a leg enters stance above this
-    contact_off: float = 0.02  # ... and leaves it below this (hysteresis against chatter)
+    contact_off: float = 0.02  # ... and leaves it at or below this (hysteresis against chatter)
     grf_tau: float = 0.004  # s, low-pass time constant of the leg force used for events
     peak_prominence: float = 0.12  # fraction of body weight a GRF peak must stand out by
     # GRF peaks are counted on a separate, slower low-pass of the leg force (a critically damped
@@ -254,9 +256,8 @@ def update(acc: Acc, o: Obs, t, counting, dt: float, weight: float, stand_height
         grf_p2 = acc.grf_p2 + beta * (grf_p1 - acc.grf_p2)
     else:
         grf_p1 = grf_p2 = grf_f
-    on = jnp.where(acc.stance, grf_f > mc.contact_off * weight, grf_f > mc.contact_on * weight)
-    touchdown = on & ~acc.stance
-    liftoff = acc.stance & ~on
+    on, touchdown, liftoff = next_stance(acc.stance, grf_f, mc.contact_on * weight,
+                                         mc.contact_off * weight, jnp)
     # Peak counting with hysteresis on the (slower) peak filter's stance force, within the
     # stance window of the event filter (Geyer et al. 2006 use the single vs double hump of the
     # vertical GRF to tell running from walking).

@@ -19,9 +19,10 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
 from biped_opt.analysis.gait import find_stances, stride_cycles
+from biped_opt.contact import TENSION_COLUMNS, q_column
 from biped_opt.viz import style
 from biped_opt.viz.style import LEG_COLORS, LEG_NAMES
-from biped_opt.vocabulary import MUSCLE_NAMES, SPRINGS
+from biped_opt.vocabulary import LEGS, MUSCLE_NAMES
 
 __all__ = ["stick_figure", "stance_aligned", "phase_plot"]
 
@@ -115,14 +116,9 @@ def stick_figure(trace: Mapping[str, np.ndarray], path, title: str, t_start: flo
 # ---------------------------------------------------------------------------
 
 
-def _springs():
-    """(spring keys in the tension column order, their muscle names)."""
-    return SPRINGS, dict(MUSCLE_NAMES)
-
-
 def _joint_columns(leg: int) -> tuple[int, int]:
-    """Columns of q holding this leg's knee and ankle ([root_x, root_z, hip, knee, ankle] x 2)."""
-    return 3 + 3 * leg, 4 + 3 * leg
+    """Columns of q holding this leg's knee and ankle (`biped_opt.contact.Q_COLUMNS`)."""
+    return q_column("knee", leg), q_column("ankle", leg)
 
 
 def _check_leg(leg: int) -> None:
@@ -165,7 +161,6 @@ def stance_aligned(trace: Mapping[str, np.ndarray], path, title: str, leg: int =
                "after the first second")
         return style.message_figure(path, title, why)
 
-    keys, names = _springs()
     knee_col, ankle_col = _joint_columns(leg)
     q = np.asarray(trace["q"], float)
     tension = np.asarray(trace["tension"], float)
@@ -176,8 +171,8 @@ def stance_aligned(trace: Mapping[str, np.ndarray], path, title: str, leg: int =
         ("vertical GRF (N)", grf, ""),
     ]
     for k in ("22", "11", "21", "12"):  # the paper's panel order
-        col = 4 * leg + keys.index(k)
-        signals.append((f"F{k} (N)", tension[:, col], names[k]))
+        col = TENSION_COLUMNS.index(f"S{k}_{LEGS[leg]}")
+        signals.append((f"F{k} (N)", tension[:, col], MUSCLE_NAMES[k]))
 
     u = np.linspace(0.0, 1.0, 201)
     on = np.array([c[0] for c in cycles])

@@ -1,11 +1,17 @@
 """In-scan gait metrics and the gait classifier on synthetic ground-force signals
-(biped_opt.sim.metrics): duty factor, double support, flight, GRF humps, falls."""
+(biped_opt.sim.metrics): duty factor, double support, flight, GRF humps, falls; the scan's
+stance rule against the trace readers' on the presets' rollouts."""
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from biped_opt import contact
+from biped_opt.analysis.gait import find_stances
 from biped_opt.sim import metrics
+from biped_opt.vocabulary import GRAVITY
 
 DT = 0.0005
 WEIGHT = 9.32  # N
@@ -111,3 +117,89 @@ def test_a_folded_knee_is_a_fall():
 def test_diverged_beats_every_other_class(walk):
     m = dict(walk, diverged=np.array(True), fell=np.array(True))
     assert str(metrics.classify(m)) == "diverged"
+
+
+# --- the scan's stance rule and the trace readers' (biped_opt.contact) ---------------------------
+
+def _stance_scan(cfg, tr, mc):
+    """`metrics.update` scanned over one per-step trace's observations, counting from the
+    rollout's settle step: (the low-passed leg force (T, 2) and stance flags (T, 2) it carried,
+    the final accumulator)."""
+    T, dt = len(tr["t"]), cfg.dt
+    weight = cfg.geometry.total_mass * GRAVITY
+    z = jnp.asarray(tr["z"])
+    obs = metrics.Obs(x=jnp.asarray(tr["x"]), z=z, grf=jnp.asarray(tr["grf"]),
+                      heel_grf=jnp.zeros(T, z.dtype), power=jnp.zeros(T, z.dtype),
+                      knee=jnp.zeros((T, 2), z.dtype), finite=jnp.ones(T, bool))
+
+    def body(acc, k):
+        o = jax.tree.map(lambda a: a[k], obs)
+        acc = metrics.update(acc, o, k * dt, k >= cfg.settle_steps, dt, weight,
+                             cfg.geometry.stand_height, mc)
+        return acc, (acc.grf_f, acc.stance)
+
+    acc, (grf_f, stance) = jax.lax.scan(body, metrics.init(obs.x[0], obs.z[0]), jnp.arange(T))
+    return np.asarray(grf_f), np.asarray(stance), acc
+
+
+def _events(stance):
+    """Per leg, (touchdown steps, liftoff steps) of (T, 2) stance flags that start off."""
+    d = np.diff(np.vstack([np.zeros((1, 2), bool), stance]).astype(np.int8), axis=0)
+    return [(np.flatnonzero(d[:, j] == 1), np.flatnonzero(d[:, j] == -1)) for j in range(2)]
+
+
+def _same_events(a, b) -> bool:
+    return all(np.array_equal(x, y) for ea, eb in zip(_events(a), _events(b))
+               for x, y in zip(ea, eb))
+
+
+@pytest.fixture(scope="module")
+def preset_traces():
+    """The walk and run presets traced at every step for 1 s, with the rollout's metrics of
+    the same worlds (`evaluate_np`: the suite's one rollout program, duration is its data)."""
+    from biped_opt import params
+    from biped_opt.sim import simulator as sim
+
+    cfg = sim.SimConfig(duration=1.0)
+    ps = [dict(params.preset(g), mu_stick=0.8, mu_slide=0.6) for g in ("walk", "run")]
+    batch = {k: np.array([p[k] for p in ps]) for k in ps[0]}
+    traces = sim.trace_batch(dataclasses.replace(cfg, trace_every=1), batch)
+    return cfg, traces, sim.evaluate_np(cfg, batch)
+
+
+@pytest.mark.parametrize("i, gait", [(0, "walk"), (1, "run")])
+def test_the_scan_and_the_trace_readers_find_the_same_stance_samples(preset_traces, i, gait):
+    """The jnp rule in the scan and the NumPy rule on a trace of the same rollout
+    (`contact.stance_flags`, `analysis.gait.find_stances`) find the same touchdown and
+    liftoff steps; the scan over the trace is the rollout's (its counted touchdowns)."""
+    cfg, traces, ev = preset_traces
+    mc, tr = cfg.metric, traces[i]
+    grf_f, scan, acc = _stance_scan(cfg, tr, mc)
+    assert ev["gait"][i] == gait
+    assert list(np.asarray(acc.touchdowns)) == [ev["touchdowns_r"][i], ev["touchdowns_l"][i]]
+    weight = cfg.geometry.total_mass * GRAVITY
+    on, off = mc.contact_on * weight, mc.contact_off * weight
+    trace_side = contact.stance_flags(grf_f, on, off)
+    assert np.array_equal(trace_side, scan) and _same_events(trace_side, scan)
+    t = np.asarray(tr["t"], float)
+    for leg, (td, lo) in enumerate(_events(scan)):
+        assert len(td) >= 3 and len(lo) >= 3  # the start-up stance and two or more steps
+        got = find_stances(grf_f[:, leg], t, (on, off))  # the complete stances
+        assert len(got) == len(lo)
+        assert td[0] > 0  # the filtered force starts at 0: the scan starts off the ground
+        for (t_on, t_off), a, b in zip(got, td, lo):  # each crossing before its event step
+            assert t[a - 1] <= t_on <= t[a] and t[b - 1] <= t_off <= t[b]
+
+
+@pytest.mark.parametrize("side, field, value", [
+    ("trace", "contact_on", 0.06), ("trace", "contact_off", 0.025), ("scan", "contact_on", 0.06)])
+def test_a_threshold_changed_on_one_side_finds_other_samples(preset_traces, side, field, value):
+    cfg, traces, _ = preset_traces
+    weight = cfg.geometry.total_mass * GRAVITY
+    changed = dataclasses.replace(cfg.metric, **{field: value})
+    scan_mc, trace_mc = (changed, cfg.metric) if side == "scan" else (cfg.metric, changed)
+    for tr in traces:
+        grf_f, scan, _ = _stance_scan(cfg, tr, scan_mc)
+        trace_side = contact.stance_flags(grf_f, trace_mc.contact_on * weight,
+                                          trace_mc.contact_off * weight)
+        assert not _same_events(trace_side, scan)
