@@ -19,9 +19,9 @@ def find_stances(grf, t, threshold=None) -> list[tuple[float, float]]:
     A stance starts where the force rises above the on-threshold and ends where it falls back to
     or below the off-threshold (`biped_opt.contact.next_stance`, the simulator's metrics' rule:
     a mid-stance dip between two humps is not a liftoff); both instants are interpolated
-    linearly between samples. A stance already under way at the first sample or still under way at the last is
-    not complete and is left out, and so is one that begins or ends next to a non-finite sample
-    (a diverged tail is not a liftoff).
+    linearly between samples. A stance already under way at the first sample or still under
+    way at the last is not complete and is left out, and so is one that begins or ends next to
+    a non-finite sample (a diverged tail is not a liftoff).
 
     Args:
         grf: (T,) vertical ground force of one leg, N.
