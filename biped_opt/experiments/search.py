@@ -34,16 +34,8 @@ from biped_opt.problems.space import SCALES, Space, make_space
 from biped_opt.sim import reading as sim_reading
 from biped_opt.sim import simulator as sim
 
-METHODS = ("cmaes", "random", "gradient", "smoothed", "hybrid")
-#: Methods whose searches of one batch (--seeds) share their evaluations
-#: (`optim.run_batch`): the population methods, and the smoothed gradient and the hybrid with
-#: --alpha 0 (zero-order: a step is one batch of points); the gradient method and --alpha
-#: other than 0 (jax.grad through the rollout) run their seeds one after another.
-BATCHED_METHODS = ("cmaes", "random", "smoothed", "hybrid")
 MAX_SEEDS = configs.MAX_SEARCH_SEEDS  # most searches one --seeds run holds
 MAX_CHECK_FRICTIONS = configs.MAX_CHECK_FRICTIONS  # most samples of the final comparison
-#: Methods that take --strategy (the evolution strategy they run).
-ES_METHODS = ("cmaes", "hybrid")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -545,39 +537,87 @@ def searcher(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.Sear
     and a smoothed step with --alpha other than 0 is one jitted function through jax.grad).
     The library call behind `run_search` and `experiments.compare_methods`."""
     cfg = resolve(cfg)
-    if cfg.method == "gradient":
-        return _whole(lambda: _gradient(cfg, key, callback, state))
-    prob = problem(cfg)
-    f, x0, bounds = prob.f, prob.x0, prob.bounds
-    ratio = full_candidates_per_evaluation(cfg, bounds.dim)
-    max_evals = max(1, math.ceil(cfg.budget / ratio))
-    if cfg.method == "cmaes" and cfg.strategy == "cma_es":  # restarts from the start point
-        return optim.cmaes_search(f, x0, cfg.sigma0, bounds, popsize=cfg.popsize,
-                                  max_evals=max_evals, restarts=cfg.restarts, bipop=cfg.bipop,
-                                  key=key, callback=callback, state=state, restart_from="x0",
-                                  reevaluate_best=cfg.reevaluate,
+    return REGISTRY[cfg.method].build(cfg, problem(cfg), key, callback, state)
+
+
+def _max_evals(cfg: SearchConfig, prob: Problem) -> int:
+    """The optimiser evaluations cfg's budget of full-fidelity candidates buys."""
+    return max(1, math.ceil(cfg.budget / full_candidates_per_evaluation(cfg, prob.bounds.dim)))
+
+
+def _cmaes(cfg, prob, key, callback, state):
+    if cfg.strategy == "cma_es":  # restarts from the start point
+        return optim.cmaes_search(prob.f, prob.x0, cfg.sigma0, prob.bounds, popsize=cfg.popsize,
+                                  max_evals=_max_evals(cfg, prob), restarts=cfg.restarts,
+                                  bipop=cfg.bipop, key=key, callback=callback, state=state,
+                                  restart_from="x0", reevaluate_best=cfg.reevaluate,
                                   start_incumbent=cfg.reevaluate > 0)
-    if cfg.method == "smoothed":
-        return optim.smoothed_search(f, x0, bounds, key, sigma=cfg.smooth_sigma,
-                                     n_pairs=cfg.pairs, lr=cfg.lr, alpha=cfg.alpha_value,
-                                     max_evals=cfg.budget, callback=callback, state=state)
-    if cfg.method == "hybrid":
-        return optim.hybrid_search(f, x0, bounds, key, max_evals=cfg.budget,
-                                   es_fraction=cfg.es_fraction, strategy=cfg.strategy,
-                                   sigma0=cfg.sigma0, popsize=cfg.popsize, n_pairs=cfg.pairs,
-                                   # --lr, not the strategy's last step: the adam rate is static
-                                   # in the compiled step, so a data-dependent one compiles per run.
-                                   lr=cfg.lr, alpha=cfg.alpha_value, callback=callback,
-                                   state=state)
-    if cfg.method == "cmaes":
-        return optim.strategy_search(cfg.strategy, f, x0, bounds, key, sigma0=cfg.sigma0,
-                                     popsize=cfg.popsize, max_evals=max_evals,
-                                     reevaluate_best=cfg.reevaluate,
-                                     start_incumbent=cfg.reevaluate > 0, callback=callback,
-                                     state=state)
-    return optim.random_search(f, bounds, population_size(cfg, bounds.dim), max_evals=max_evals,
-                               key=key, callback=callback, state=state,
-                               reevaluate_best=cfg.reevaluate)
+    return optim.strategy_search(cfg.strategy, prob.f, prob.x0, prob.bounds, key,
+                                 sigma0=cfg.sigma0, popsize=cfg.popsize,
+                                 max_evals=_max_evals(cfg, prob), reevaluate_best=cfg.reevaluate,
+                                 start_incumbent=cfg.reevaluate > 0, callback=callback,
+                                 state=state)
+
+
+def _random(cfg, prob, key, callback, state):
+    return optim.random_search(prob.f, prob.bounds, population_size(cfg, prob.bounds.dim),
+                               max_evals=_max_evals(cfg, prob), key=key, callback=callback,
+                               state=state, reevaluate_best=cfg.reevaluate)
+
+
+def _smoothed(cfg, prob, key, callback, state):
+    return optim.smoothed_search(prob.f, prob.x0, prob.bounds, key, sigma=cfg.smooth_sigma,
+                                 n_pairs=cfg.pairs, lr=cfg.lr, alpha=cfg.alpha_value,
+                                 max_evals=cfg.budget, callback=callback, state=state)
+
+
+def _hybrid(cfg, prob, key, callback, state):
+    return optim.hybrid_search(prob.f, prob.x0, prob.bounds, key, max_evals=cfg.budget,
+                               es_fraction=cfg.es_fraction, strategy=cfg.strategy,
+                               sigma0=cfg.sigma0, popsize=cfg.popsize, n_pairs=cfg.pairs,
+                               # --lr, not the strategy's last step: the adam rate is static
+                               # in the compiled step, so a data-dependent one compiles per run.
+                               lr=cfg.lr, alpha=cfg.alpha_value, callback=callback,
+                               state=state)
+
+
+def _gradient_method(cfg, prob, key, callback, state):
+    return _whole(lambda: _gradient(cfg, prob, key, callback, state))
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchMethod:
+    """One --method of `REGISTRY`.
+
+    Attributes:
+        build: build(cfg, prob, key, callback, state) -> optim.Search, the method's search of
+            a resolved cfg on `prob = problem(cfg)` (key, callback and state as `searcher`'s).
+        batched: its searches of one batch (--seeds) share their evaluations
+            (`optim.run_batch`): the population methods, and the smoothed gradient and the
+            hybrid with --alpha 0 (zero-order: a step is one batch of points; `batched`); the
+            gradient method and --alpha other than 0 (jax.grad through the rollout) run their
+            seeds one after another.
+        strategy: it takes --strategy (the evolution strategy it runs).
+    """
+
+    build: Callable[..., optim.Search]
+    batched: bool = False
+    strategy: bool = False
+
+
+#: {--method: SearchMethod}: a new method is its optimiser module plus one line here.
+REGISTRY: dict[str, SearchMethod] = {
+    "cmaes": SearchMethod(_cmaes, batched=True, strategy=True),
+    "random": SearchMethod(_random, batched=True),
+    "gradient": SearchMethod(_gradient_method),
+    "smoothed": SearchMethod(_smoothed, batched=True),
+    "hybrid": SearchMethod(_hybrid, batched=True, strategy=True),
+}
+METHODS = tuple(REGISTRY)
+#: Methods whose searches of one batch share their evaluations (`SearchMethod.batched`).
+BATCHED_METHODS = tuple(name for name, m in REGISTRY.items() if m.batched)
+#: Methods that take --strategy (the evolution strategy they run).
+ES_METHODS = tuple(name for name, m in REGISTRY.items() if m.strategy)
 
 
 def batched(cfg: SearchConfig) -> bool:
@@ -593,8 +633,7 @@ def _whole(run: Callable[[], optim.SearchResult]) -> optim.Search:
     yield  # a generator
 
 
-def _gradient(cfg, key, callback, state):
-    prob = problem(cfg)
+def _gradient(cfg, prob, key, callback, state):
     space, bounds = prob.space, prob.bounds
     gcfg = dataclasses.replace(prob.scfg, duration=cfg.horizon,
                                settle=sim.settle_for(cfg.horizon, cap=0.5))

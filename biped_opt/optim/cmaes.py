@@ -272,6 +272,14 @@ def cmaes_init(
     return common.strong(state)
 
 
+def cmaes_template(arrays) -> CMAState:
+    """A `CMAState` of the structure of saved arrays (values meaningless: for loading)."""
+    pop, dim = arrays["y"].shape
+    bounds = Bounds(np.zeros(dim), np.ones(dim))
+    return cmaes_init(jax.random.key(0), np.full(dim, 0.5), 0.1, pop, bounds,
+                      dtype=arrays["y"].dtype)
+
+
 def _state_es(state: CMAState) -> CMA_ES:
     pop, dim = state.y.shape
     return _cma_es(pop, dim, state.y.dtype.name)

@@ -132,6 +132,19 @@ def gradient_init(
     return common.strong(state)
 
 
+def gradient_template(arrays) -> GradientState:
+    """A `GradientState` of the structure of saved arrays (values meaningless: for loading;
+    the clip's optimiser state is there when the saved one had it)."""
+    n, dim = arrays["u"].shape
+    has_clip = any(k.startswith("opt_state.1.") for k in arrays)
+    opt = gradient_optimizer(0.1, 1.0 if has_clip else None)
+    u = jnp.zeros((n, dim), dtype=arrays["u"].dtype)
+    return GradientState(lo=u[0], hi=u[0], u=u, opt_state=jax.vmap(opt.init)(u), value=u[:, 0],
+                         grad=u, best_x=u[0], best_f=u[0, 0], start_best_f=u[:, 0],
+                         generation=jnp.int32(0), evaluations=jnp.int32(0),
+                         n_nonfinite=jnp.zeros((n,), jnp.int32))
+
+
 @functools.lru_cache(maxsize=64)
 def make_gradient_step(value_and_grad_fn: Callable, lr: float, clip: float | None) -> Callable:
     """Jitted step(state) -> (state, metrics): one adam update of every start, then evaluate.

@@ -11,6 +11,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from biped_opt.optim import common
 from biped_opt.optim.bounds import Bounds, box_arrays
@@ -75,6 +76,12 @@ def random_init(key: jax.Array, bounds: Bounds, popsize: int, dtype=None) -> Ran
         evaluations=jnp.int32(0),
     )
     return common.strong(state)
+
+
+def random_template(arrays) -> RandomState:
+    """A `RandomState` of the structure of saved arrays (values meaningless: for loading)."""
+    pop, dim = arrays["x"].shape
+    return random_init(None, Bounds(np.zeros(dim), np.ones(dim)), pop, arrays["x"].dtype)
 
 
 @jax.jit

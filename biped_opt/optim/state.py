@@ -1,38 +1,61 @@
 """Checkpoint serialisation of every optimiser state here, bit for bit.
 
-`state_to_arrays` turns a `CMAState`, `RandomState`, `GradientState`, `StrategyState` (kind
-"strategy:<name>") or `SmoothState` into a flat dict of
+`state_to_arrays` turns a state of a kind of `KINDS` (`CMAState`, `RandomState`,
+`GradientState`, `SmoothState`, `StrategyState` as "strategy:<name>") into a flat dict of
 numpy arrays (for `np.savez`); `state_from_arrays` rebuilds it, dtypes included, so a search
-resumed from a checkpoint continues exactly as the uninterrupted one.
+resumed from a checkpoint continues exactly as the uninterrupted one. An optimiser's state is
+checkpointed by its module's template builder and one line of `KINDS`.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import dataclasses
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from biped_opt.optim.bounds import Bounds
-from biped_opt.optim.cmaes import CMAState, cmaes_init
-from biped_opt.optim.gradient import GradientState, gradient_optimizer
-from biped_opt.optim.random import RandomState, random_init
+from biped_opt.optim.cmaes import CMAState, cmaes_template
+from biped_opt.optim.gradient import GradientState, gradient_template
+from biped_opt.optim.random import RandomState, random_template
 from biped_opt.optim.smoothing import SmoothState, smooth_template
 from biped_opt.optim.strategies import StrategyState, strategy_name, strategy_template
 
 _KIND_KEY = "__kind__"
-_KINDS = {"cmaes": CMAState, "random": RandomState, "gradient": GradientState,
-          "smoothed": SmoothState}
-_STRATEGY = "strategy:"
+
+
+@dataclasses.dataclass(frozen=True)
+class StateKind:
+    """One kind of optimiser state in a checkpoint.
+
+    Attributes:
+        cls: the state's class.
+        template: template(arrays) -> a state of the tree structure of the saved arrays (its
+            leaf values are discarded); template(arrays, variant) for a kind with `variant`.
+        variant: None, or variant(state) -> the name saved after the kind, "<kind>:<variant>"
+            (the strategy of a `StrategyState`).
+    """
+
+    cls: type
+    template: Callable
+    variant: Callable | None = None
+
+
+#: {kind: StateKind}: every state `state_to_arrays` writes, in the order it is recognised.
+KINDS: dict[str, StateKind] = {
+    "strategy": StateKind(StrategyState, strategy_template, variant=strategy_name),
+    "cmaes": StateKind(CMAState, cmaes_template),
+    "random": StateKind(RandomState, random_template),
+    "gradient": StateKind(GradientState, gradient_template),
+    "smoothed": StateKind(SmoothState, smooth_template),
+}
 
 
 def _kind_of(state) -> str:
-    if isinstance(state, StrategyState):
-        return _STRATEGY + strategy_name(state)
-    for name, cls in _KINDS.items():
-        if isinstance(state, cls):
-            return name
+    for name, kind in KINDS.items():
+        if isinstance(state, kind.cls):
+            return name if kind.variant is None else f"{name}:{kind.variant(state)}"
     raise TypeError(f"not an optimiser state of biped_opt.optim: {type(state).__name__}")
 
 
@@ -58,42 +81,12 @@ def state_to_arrays(state) -> dict[str, np.ndarray]:
 
 def _template(kind: str, arrays) -> Any:
     """A state of the right tree structure for `kind` (its leaf values are discarded)."""
-    if kind == "cmaes":
-        pop, dim = arrays["y"].shape
-        dtype = arrays["y"].dtype
-        bounds = Bounds(np.zeros(dim), np.ones(dim))
-        return cmaes_init(
-            jax.random.key(0), np.full(dim, 0.5), 0.1, pop, bounds, dtype=dtype
-        )
-    if kind.startswith(_STRATEGY):
-        pop, dim = arrays["y"].shape
-        return strategy_template(kind[len(_STRATEGY):], pop, dim, arrays["y"].dtype)
-    if kind == "smoothed":
-        return smooth_template(arrays)
-    if kind == "random":
-        pop, dim = arrays["x"].shape
-        return random_init(None, Bounds(np.zeros(dim), np.ones(dim)), pop, arrays["x"].dtype)
-    if kind == "gradient":
-        n, dim = arrays["u"].shape
-        dtype = arrays["u"].dtype
-        has_clip = any(k.startswith("opt_state.1.") for k in arrays)
-        opt = gradient_optimizer(0.1, 1.0 if has_clip else None)
-        u = jnp.zeros((n, dim), dtype=dtype)
-        return GradientState(
-            lo=u[0],
-            hi=u[0],
-            u=u,
-            opt_state=jax.vmap(opt.init)(u),
-            value=u[:, 0],
-            grad=u,
-            best_x=u[0],
-            best_f=u[0, 0],
-            start_best_f=u[:, 0],
-            generation=jnp.int32(0),
-            evaluations=jnp.int32(0),
-            n_nonfinite=jnp.zeros((n,), jnp.int32),
-        )
-    raise ValueError(f"unknown state kind {kind!r}; known: {sorted(_KINDS)}")
+    name, colon, variant = kind.partition(":")
+    spec = KINDS.get(name)
+    if spec is None or bool(colon) != (spec.variant is not None):
+        raise ValueError(f"unknown state kind {kind!r}; known: "
+                         f"{[n + (':<name>' if k.variant else '') for n, k in KINDS.items()]}")
+    return spec.template(arrays, variant) if spec.variant else spec.template(arrays)
 
 
 def state_from_arrays(arrays) -> Any:

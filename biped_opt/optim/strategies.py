@@ -391,9 +391,11 @@ def strategy_name(state: StrategyState) -> str:
     raise TypeError(f"not the state of a registered strategy: {type(state.es_state).__name__}")
 
 
-def strategy_template(name: str, popsize: int, dim: int, dtype) -> StrategyState:
-    """A state of the right tree structure for `name` (values meaningless: for loading)."""
-    config = StrategyConfig(name, int(popsize), int(dim), jnp.dtype(dtype).name, 0.1,
+def strategy_template(arrays, name: str) -> StrategyState:
+    """A state of strategy `name` of the structure of saved arrays (values meaningless: for
+    loading)."""
+    popsize, dim = arrays["y"].shape
+    config = StrategyConfig(name, int(popsize), int(dim), jnp.dtype(arrays["y"].dtype).name, 0.1,
                             get_strategy(name).default_lr or 0.0)
     return strategy_init(jax.random.key(0), np.full(dim, 0.5),
                          Bounds(np.zeros(dim), np.ones(dim)), config)
