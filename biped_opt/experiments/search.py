@@ -101,22 +101,15 @@ class SearchConfig(configs.SearchFields):
             raise ParamError(f"--restarts/--bipop work with --strategy cma_es only, "
                              f"not {self.strategy}")
         object.__setattr__(self, "alpha", _alpha(self.alpha))
-        for flag, v, ok in (("--budget", self.budget, self.budget is None or self.budget > 0),
-                            ("--popsize", self.popsize, self.popsize is None or self.popsize >= 2),
-                            ("--restarts", self.restarts, self.restarts >= 0),
-                            ("--reevaluate", self.reevaluate,
-                             self.reevaluate is None or 0 <= self.reevaluate <= 64),
-                            ("--frictions", self.frictions, self.frictions >= 1),
-                            ("--starts", self.starts, self.starts >= 1),
-                            ("--pairs", self.pairs, 1 <= self.pairs <= 4096),
-                            ("--seeds", self.seeds, 1 <= self.seeds <= MAX_SEEDS),
-                            ("--check-frictions", self.check_frictions,
-                             2 <= self.check_frictions <= MAX_CHECK_FRICTIONS)):
-            if not ok:
-                raise ParamError(f"{flag}={v} is out of range" + (
-                    f"; allowed: 1..{MAX_SEEDS}" if flag == "--seeds" else
-                    f"; allowed: 2..{MAX_CHECK_FRICTIONS}" if flag == "--check-frictions"
-                    else ""))
+        for flag, v, lo, hi in (  # integers in lo..hi (hi None: no upper bound); None: default
+                ("--budget", self.budget, 1, None), ("--popsize", self.popsize, 2, None),
+                ("--restarts", self.restarts, 0, None), ("--reevaluate", self.reevaluate, 0, 64),
+                ("--frictions", self.frictions, 1, None), ("--starts", self.starts, 1, None),
+                ("--pairs", self.pairs, 1, 4096), ("--seeds", self.seeds, 1, MAX_SEEDS),
+                ("--check-frictions", self.check_frictions, 2, MAX_CHECK_FRICTIONS)):
+            if v is not None and not (lo <= v and (hi is None or v <= hi)):
+                raise ParamError(f"{flag}={v} is out of range; allowed: "
+                                 + (f"{lo} or more" if hi is None else f"{lo}..{hi}"))
         for flag, v, lo, hi, closed in (  # closed: lo itself is allowed
                 ("--sigma0", self.sigma0, 0, 1, False),
                 ("--duration", self.duration, 0, 600, False),
