@@ -138,7 +138,8 @@ def parser():
                    help="fresh friction samples (rollouts of --duration) on which the best "
                         "found and the paper's preset are compared at the end, paired sample "
                         "by sample; the verdict's standard error shrinks as 1/sqrt(N) "
-                        f"(default {D.check_frictions}, 2..{configs.MAX_CHECK_FRICTIONS})")
+                        f"(default {D.check_frictions}, "
+                        f"{configs.MIN_CHECK_FRICTIONS}..{configs.MAX_CHECK_FRICTIONS})")
     p.add_argument("--name", default=None, help="the run's folder under --out (default: objective, gait, method and date)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run --name from its checkpoint (its stored settings)")

@@ -19,8 +19,9 @@ from biped_opt.vocabulary import PERIOD_MAP_NEWTON_ITERS
 
 #: Most searches one `search --seeds` run holds.
 MAX_SEARCH_SEEDS = 1024
-#: Most friction samples of a search's final comparison against the preset (--check-frictions).
-MAX_CHECK_FRICTIONS = 1024
+#: Fewest and most friction samples of a search's final comparison against the preset
+#: (--check-frictions; its paired jackknife needs two).
+MIN_CHECK_FRICTIONS, MAX_CHECK_FRICTIONS = 2, 1024
 #: Most searches one `onebody --seeds` run holds.
 MAX_ONEBODY_SEEDS = 256
 #: What a calibration search scores, {mode: the presets whose criteria it sums}; "both" is

@@ -35,7 +35,6 @@ from biped_opt.sim import reading as sim_reading
 from biped_opt.sim import simulator as sim
 
 MAX_SEEDS = configs.MAX_SEARCH_SEEDS  # most searches one --seeds run holds
-MAX_CHECK_FRICTIONS = configs.MAX_CHECK_FRICTIONS  # most samples of the final comparison
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,7 +105,8 @@ class SearchConfig(configs.SearchFields):
                 ("--restarts", self.restarts, 0, None), ("--reevaluate", self.reevaluate, 0, 64),
                 ("--frictions", self.frictions, 1, None), ("--starts", self.starts, 1, None),
                 ("--pairs", self.pairs, 1, 4096), ("--seeds", self.seeds, 1, MAX_SEEDS),
-                ("--check-frictions", self.check_frictions, 2, MAX_CHECK_FRICTIONS)):
+                ("--check-frictions", self.check_frictions, configs.MIN_CHECK_FRICTIONS,
+                 configs.MAX_CHECK_FRICTIONS)):
             if v is not None and not (lo <= v and (hi is None or v <= hi)):
                 raise ParamError(f"{flag}={v} is out of range; allowed: "
                                  + (f"{lo} or more" if hi is None else f"{lo}..{hi}"))
