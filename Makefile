@@ -7,7 +7,7 @@ STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-amplitude run-ampl
                  walk-frequency run-frequency walk-map run-map)
 
 .PHONY: test install report studies $(STUDY_TARGETS) \
-        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods calibrate calibrate-gpu adoption robustness benchmark columns clean-cache
+        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods calibrate calibrate-gpu adoption robustness robustness-r6 benchmark columns clean-cache
 
 # The exact versions behind the committed results (requirements.lock, from `pip freeze
 # --exclude-editable`), then the package itself without resolving its dependencies again.
@@ -107,18 +107,17 @@ CALIBRATE_FLAGS ?= --screen-generations 12 --screen-frictions 2 --screen-duratio
 # (not run).
 CALIBRATE_GPU_FLAGS ?= --generations 84 --popsize 24 --seeds 3 --frictions 3 --duration 6 \
                        --check-frictions 10 --check-duration 10
-# The committed results/robustness: both presets over +/-2 mm of each string and of each spring
-# attachment, +/-50 % ground k and b and servo gain on the paper's ten frictions, and the Fig. 7
-# studies' fall bands (of the order of 10 min on 2 CPU cores, most of it the 12 attachment
-# geometries' compiles).
+# The committed results/robustness: both presets of the default reading (I1) over +/-2 mm of
+# each string, +/-50 % ground k and b and servo gain on the paper's ten frictions, and the Fig. 7
+# studies' fall bands (a few minutes on 2 CPU cores).
 robustness: $(STAMP)
 	$(PY) -m biped_opt.robustness --studies results/studies --out results/robustness
 
-# The identified reading's presets (results/calibration/best/chosen.walk.json: its reading and
-# unknowns) under the same string, ground and servo perturbations (attachments: R6 only).
-robustness-candidate: $(STAMP)
-	$(PY) -m biped_opt.robustness --reading-from results/calibration/best/chosen.walk.json \
-	  --families strings,ground,servo --out results/robustness/candidate
+# The model before the identification (R6) under the same perturbations and each spring
+# attachment +/-2 mm (attachments: R6 only, whose strings are tied by Geometry.string_offset;
+# of the order of 10 min on 2 CPU cores, most of it the 12 attachment geometries' compiles).
+robustness-r6: $(STAMP)
+	$(PY) -m biped_opt.robustness --reading R6 --out results/robustness/r6
 
 calibrate: $(STAMP)
 	$(PY) -m biped_opt.calibrate $(CALIBRATE_FLAGS) --out results/calibration --fresh

@@ -84,7 +84,7 @@ def simulate_design(design: Mapping[str, float], *, frictions: int = 10, seed: i
     """One design over `frictions` samples of the paper's friction ranges, as `simulate` does.
 
     The design (S and C in the paper's columns, optionally unknowns "U.*") is simulated under
-    `reading` (`params.READING_FORMAT`; default the model's own): its geometry replaces the
+    `reading` (`params.READING_FORMAT`; default `params.DEFAULT_READING`, the identified robot): its geometry replaces the
     config's, and the design is the reading's (`sim.reading.apply`).
 
     Returns:

@@ -154,13 +154,14 @@ def add_design_args(p: argparse.ArgumentParser) -> None:
     add_reading_arg(p)
 
 
-def add_reading_arg(p: argparse.ArgumentParser) -> None:
-    """--reading NAME (`params.check_reading`; default the parameter file's, else the model's)."""
+def add_reading_arg(p: argparse.ArgumentParser, params_file: bool = True) -> None:
+    """--reading NAME (`params.check_reading`; default the parameter file's where the command
+    takes one, else `params.DEFAULT_READING`)."""
+    file = "the --params file's \"reading\", else " if params_file else ""
     p.add_argument("--reading", default=None, metavar="NAME",
                    help=f"the reading of the paper to simulate: {params.READING_FORMAT}, e.g. "
-                        "servo/force/front_back/s22/own (docs/calibration.md); default: the "
-                        f"--params file's \"reading\", else {params.DEFAULT_READING}, the model's "
-                        "own")
+                        "servo/force/front_back/s22/own (docs/identification.md); default: "
+                        f"{file}{params.DEFAULT_READING}, the identified robot")
 
 
 def add_rollout_args(p: argparse.ArgumentParser, *, duration: float = 10.0,

@@ -78,6 +78,7 @@ def parser():
                         "members (one body's springs and control, the other gait's control), e.g. "
                         "results/pareto")
     cli.add_engine_arg(p)
+    cli.add_reading_arg(p, params_file=False)
     return p
 
 

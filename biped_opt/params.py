@@ -88,8 +88,8 @@ PRESET_GAIT = {"walk": "walk", "run": "run"}
 
 # Readings of the paper (docs/identification.md): what the paper leaves open,
 # as discrete axes (every combination a reading, named "hip/stiction/mapping/strings/cut", e.g.
-# "servo/force/front_back/s22/own") and continuous unknowns, a design's "U.<name>" keys. The
-# model's own reading is DEFAULT_READING (`model.Geometry()` as it is: R6 of docs/calibration.md).
+# "servo/force/front_back/s22/own") and continuous unknowns, a design's "U.<name>" keys; a
+# NamedReading is one with its unknowns' values, DEFAULT_READING the one commands simulate.
 # The heavy part (the reading's Geometry, its design) is `biped_opt.sim.reading`.
 READING_AXES: dict[str, tuple[str, ...]] = {
     "hip": HIP_DRIVES,  # Geometry.hip_drive (static)
@@ -102,10 +102,49 @@ READING_AXES: dict[str, tuple[str, ...]] = {
 # A reading's name leaves out the last axis at its first value: the five-part names
 # (".../run") are the tension-spring readings, ".../run/printed" Eq. (2) as printed.
 _LAST_AXIS_DEFAULT = tuple(READING_AXES.values())[-1][0]
-DEFAULT_READING = "R6"
+# R6 (docs/calibration.md): `model.Geometry()` and the design as they are, its strings tied by
+# `Geometry.string_offset`; the model before the identification.
+MODEL_READING = "R6"
+
+
+@dataclasses.dataclass(frozen=True)
+class NamedReading:
+    """A reading of READING_AXES with the values of its continuous unknowns (name without
+    "U."), named so that every command can simulate it by name; a design's own "U.*" keys
+    override these."""
+
+    axes: str
+    unknowns: Mapping[str, float]
+    source: str
+
+
+# The identification's chosen robot (`make calibrate`: the best search with both presets in
+# class, mode both, seed 0; results/calibration/best/chosen.walk.json and chosen.run.json carry
+# the same values). The default reading since `make adoption` found it meeting more of the
+# paper's statements than R6 on the paper's ten frictions x 10 s (results/calibration/adoption).
+NAMED_READINGS: dict[str, NamedReading] = {
+    "I1": NamedReading("servo/force/muscle/s22/own/printed", {
+        "ground_k": 405824.58762311906,
+        "ground_b": 66.41967384007772,
+        "ground_length_unit": 0.06534799647024873,
+        "stiction_stiffness": 4389.791521250461,
+        "slide_velocity_unit": 0.10454570193043079,
+        "knee_lo": 9.798141479492188,
+        "ankle_lo": -60.61587905883789,
+        "ankle_hi": 73.94427490234375,
+        "string_ref_hip": 2.7453019618988037,
+        "string_ref_knee": 0.30547547340393066,
+        "string_ref_ankle": 14.201482772827148,
+        "servo_kp": 9.922808329718537,
+        "servo_kv": 0.039996944941298525,
+        "servo_torque": 5.501050272526669,
+    }, "results/calibration/best/chosen.walk.json"),
+}
+DEFAULT_READING = "I1"
 _AXES_FORMAT = ("/".join("|".join(v) for v in READING_AXES.values())
                 + f" (the last may be left out: {_LAST_AXIS_DEFAULT})")
-READING_FORMAT = f"{DEFAULT_READING} (the model's own) or one value per axis, {_AXES_FORMAT}"
+READING_FORMAT = (f"{DEFAULT_READING} (the identified robot, the default), {MODEL_READING} (the "
+                  f"model before the identification) or one value per axis, {_AXES_FORMAT}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -206,9 +245,9 @@ def reading_axes(name: str) -> dict[str, str]:
 
 
 def check_reading(name, what: str = "--reading") -> str:
-    """`name` if it is DEFAULT_READING or a reading of READING_AXES; else a ParamError naming
-    `what` and the format."""
-    if name != DEFAULT_READING:
+    """`name` if it is MODEL_READING, a NamedReading or a reading of READING_AXES; else a
+    ParamError naming `what` and the format."""
+    if name != MODEL_READING and name not in NAMED_READINGS:
         try:
             reading_axes(name)
         except ParamError:

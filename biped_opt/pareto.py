@@ -100,7 +100,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--reading", default=None, metavar="NAME",
                    help=f"the reading of the paper to map under: {params.READING_FORMAT} "
                         "(default: the --from file's \"reading\", else "
-                        f"{params.DEFAULT_READING}, the model's own); the --from file's "
+                        f"{params.DEFAULT_READING}, the identified robot); the --from file's "
                         "unknowns (U.* keys) hold for every design point")
     p.add_argument("--refresh-seed", type=int, default=None,
                    help="seed of the fresh friction samples of the re-evaluation (default seed+1)")

@@ -53,13 +53,15 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--speed-tolerance", type=float, default=0.25, metavar="FRACTION",
                    help="a pass needs the mean speed within this fraction of the unperturbed "
                         "preset's (default 0.25: within 25 %%)")
-    p.add_argument("--families", default=",".join(FAMILIES), metavar="LIST",
+    p.add_argument("--families", default=None, metavar="LIST",
                    help="comma-separated perturbation families, of " + ", ".join(FAMILIES)
-                        + " (default all; attachments is 12 compiled calls, the rest one)")
+                        + f" (default: all the reading allows, attachments only under "
+                        f"{params.MODEL_READING}; attachments is 12 compiled calls, the rest one)")
     p.add_argument("--reading-from", default=None, metavar="FILE",
                    help="a parameter file (e.g. results/calibration/best/chosen.walk.json) whose "
                         "reading and U.* unknowns are the robot perturbed; S and C stay the "
-                        "presets' (default: the model's own reading, R6)")
+                        f"presets' (default: --reading)")
+    cli.add_reading_arg(p, params_file=False)
     p.add_argument("--studies", default=None, metavar="DIR",
                    help="folder of the Fig. 7 studies (walk_speed/, run_speed/ with "
                         "summary.parquet) for the fall-band check (default: none)")
@@ -75,8 +77,11 @@ def _check(a) -> None:
                          "(0.25: within 25 % of the unperturbed speed)")
     if not 2 <= a.frictions <= 1000:
         raise ParamError(f"--frictions {a.frictions} must be in 2..1000")
-    families = a.families.split(",")
-    if not a.families or any(f not in FAMILIES for f in families):
+    if a.reading is not None and a.reading_from is not None:
+        raise ParamError(f"--reading {a.reading!r} and --reading-from {a.reading_from!r}: give "
+                         "one of them")
+    if a.families is not None and (not a.families or any(f not in FAMILIES
+                                                         for f in a.families.split(","))):
         raise ParamError(f"--families {a.families!r} must be one or more of "
                          f"{','.join(FAMILIES)}, comma-separated")
     if a.studies is not None and not pathlib.Path(a.studies).is_dir():
@@ -110,14 +115,16 @@ def main(argv=None) -> int:
         from biped_opt import io, viz
         from biped_opt.experiments import robustness as exp
 
-        robot = {}
+        robot = dict(reading=params.check_reading(a.reading or params.DEFAULT_READING))
         if a.reading_from is not None:
             design, reading = params.read_params_file(a.reading_from)
             unknowns = tuple((k[2:], float(v)) for k, v in params.unknowns(design).items())
             robot = dict(reading=reading or params.DEFAULT_READING, unknowns=unknowns)
+        families = (a.families.split(",") if a.families is not None
+                    else exp.families_of(robot["reading"]))
         cfg = exp.RobustnessConfig(frictions=a.frictions, duration=a.duration, seed=a.seed,
                                    engine=a.engine, speed_tolerance=a.speed_tolerance,
-                                   families=tuple(a.families.split(",")), **robot)
+                                   families=tuple(families), **robot)
         t0 = time.time()
         table, worlds, margins = exp.run(cfg, progress_fn=lambda m: print(m, file=sys.stderr))
         wall = time.time() - t0

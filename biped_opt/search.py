@@ -80,7 +80,7 @@ def parser():
     p.add_argument("--reading", default=D.reading, metavar="NAME",
                    help=f"the reading of the paper to search under: {params.READING_FORMAT} "
                         "(default: the --from file's \"reading\", else "
-                        f"{params.DEFAULT_READING}, the model's own); the start's unknowns "
+                        f"{params.DEFAULT_READING}, the identified robot); the start's unknowns "
                         "(U.* keys of the --from file) are pinned")
     p.add_argument("--fix", action="append", metavar="NAMES",
                    help="pin parameters at the start values: S, C, or dotted names "

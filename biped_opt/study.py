@@ -47,7 +47,7 @@ def parser():
     p.add_argument("--reading", default=None, metavar="NAME",
                    help=f"override the study's reading of the paper: {params.READING_FORMAT} "
                         "(default: the file's `reading`, else "
-                        f"{params.DEFAULT_READING}, the model's own)")
+                        f"{params.DEFAULT_READING}, the identified robot)")
     return p
 
 

@@ -1,4 +1,5 @@
 """The search command end to end on tiny budgets, its objectives' ranking rules, bad flags."""
+import dataclasses
 import json
 
 import jax.numpy as jnp
@@ -172,16 +173,17 @@ def test_interrupted_search_resumed_equals_uninterrupted(tmp_path, capsys, monke
 
 
 def test_gradient_of_the_smooth_objective_matches_central_differences():
-    """Reverse mode through the MJX rollout against central differences, short horizon, x64."""
+    """Reverse mode through the rollout of the default reading (I1: its geometry and unknowns)
+    against central differences, short horizon, x64."""
     import jax
 
     from biped_opt.problems import objectives
     from biped_opt import params
-    from biped_opt.sim import simulator as sim
+    from biped_opt.sim import reading, simulator as sim
 
     with jax.enable_x64(True):
-        cfg = sim.SimConfig(duration=0.06, settle=0.02)
-        space = make_space(params.preset("run"), ["S"])  # C.A, C.B, C.w
+        cfg = reading.configure(sim.SimConfig(duration=0.06, settle=0.02), params.DEFAULT_READING)
+        space = make_space(params.preset("run"), ["S"])  # C.A, C.B, C.w under I1
         fr = {"mu_stick": np.array([0.7, 0.8]), "mu_slide": np.array([0.5, 0.6])}
         vg = fitness.make_smooth_objective(cfg, space, "speed", objectives.Settings(), fr)
         x = jnp.array([20.0, -5.0, 3.2], jnp.float64)
@@ -245,8 +247,12 @@ def test_config_defaults_and_the_gait_of_the_start():
     from biped_opt import params
 
     cfg = exp.SearchConfig(strategy="sep_cma_es", screen=True, reevaluate=1, budget=10)
-    rec = cfg.record(make_space(params.preset("walk"), [], cfg.scale))
-    assert exp.SearchConfig.from_record(rec) == cfg
+    space = make_space(params.preset("walk"), [], cfg.scale)
+    rec = cfg.record(space)
+    # the reading as resolved (no --reading, no file: the default, I1)
+    assert rec["reading"] == params.DEFAULT_READING
+    assert exp.SearchConfig.from_record(rec) == dataclasses.replace(cfg, reading="I1")
+    assert exp.SearchConfig.from_record(rec).record(space) == rec
 
 
 def test_screened_budget_counts_full_fidelity_candidates():

@@ -49,7 +49,7 @@ from biped_opt.sim import reading as sim_reading
 from biped_opt.sim import simulator as sim
 
 PRESETS = criteria.PRESETS
-BASELINE = params.DEFAULT_READING  # "R6": the model's default reading
+BASELINE = params.MODEL_READING  # "R6": the model before the identification
 # R6 as `calibrate.check` takes it: these axes on `model.Geometry()`, no unknowns (the design as
 # it is), exactly as `calibrate.run` checks the default reading.
 BASELINE_AXES = "servo/force/muscle/all/run"
@@ -217,7 +217,7 @@ def sweep_config(cfg: AdoptionConfig, preset: str, reading: str,
         s, base={**s.base, **unknowns}, duration=float(cfg.duration),
         settle=sim.settle_for(cfg.duration), friction_samples=cfg.fig7_frictions,
         sweep={"C.B": offsets(cfg, preset, s.sweep["C.B"])},
-        reading=None if reading == BASELINE else reading, engine=cfg.engine)
+        reading=reading, engine=cfg.engine)
 
 
 def sweep(scfg: study.StudyConfig) -> pd.DataFrame:

@@ -106,6 +106,7 @@ class OneBodyFields:
     seed_front: str | None = None
     engine: str | None = None
     seeds: int = 1
+    reading: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)

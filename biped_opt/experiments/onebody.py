@@ -34,7 +34,7 @@ from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.experiments.runlog import RunLog
 from biped_opt.params import ParamError
 from biped_opt.problems import batches, fitness, objectives
-from biped_opt.sim import metrics, model, simulator as sim
+from biped_opt.sim import metrics, model, reading as sim_reading, simulator as sim
 
 S_NAMES = params.S_NAMES
 C_NAMES = params.C_NAMES
@@ -54,10 +54,14 @@ class OneBodyConfig(configs.OneBodyFields):
     Pareto map's folder to seed the start from, or None), engine (the simulator's, "planar" or
     "mjx"; None: the simulator's default, planar), seeds (independent searches with seeds
     seed, seed + 1, ..., each its own budget and IPOP restarts, in one batch,
-    `optim.run_batch`; the body kept is the best of their bests on fresh samples)."""
+    `optim.run_batch`; the body kept is the best of their bests on fresh samples), reading
+    (the reading of the paper the body is simulated under, `params.check_reading`; None is
+    `params.DEFAULT_READING`, set as such)."""
 
     def __post_init__(self):
         params.check_engine(self.engine)
+        object.__setattr__(self, "reading",
+                           params.check_reading(self.reading or params.DEFAULT_READING))
         if not 1 <= self.seeds <= MAX_SEEDS:
             raise ParamError(f"--seeds={self.seeds} is out of range; allowed: 1..{MAX_SEEDS}")
         for flag, v in (("--budget", 1 if self.budget is None else self.budget),
@@ -76,13 +80,16 @@ class OneBodyConfig(configs.OneBodyFields):
         fields = dataclasses.asdict(self)
         if self.seeds == 1:
             del fields["seeds"]
-        return {**fields, "model": repr(model.Geometry()),
+        return {**fields, "model": repr(self.sim_config().geometry),
                 "jacobian": sim.SimConfig.jacobian, "engine": self.sim_config().engine}
 
     def sim_config(self) -> sim.SimConfig:
-        """The rollouts' `simulator.SimConfig`: `duration` with its settling time, `engine`."""
-        return sim.SimConfig.for_duration(self.duration,
-                                          **({"engine": self.engine} if self.engine else {}))
+        """The rollouts' `simulator.SimConfig`: `duration` with its settling time, `engine`,
+        the reading's geometry (`sim.reading.configure`)."""
+        return sim_reading.configure(
+            sim.SimConfig.for_duration(self.duration,
+                                       **({"engine": self.engine} if self.engine else {})),
+            self.reading)
 
     @classmethod
     def from_record(cls, rec: dict, **overrides) -> "OneBodyConfig":
@@ -139,14 +146,19 @@ def _designs(x) -> dict:
     return designs
 
 
-def make_fitness(cfg: sim.SimConfig, n_friction: int, periodic: bool = True) -> Callable:
+def make_fitness(cfg: sim.SimConfig, n_friction: int, periodic: bool = True,
+                 reading: str = params.DEFAULT_READING) -> Callable:
     """The fitness f(key, x (pop, 18)) -> (pop,) of the module docstring (minimised); key
     draws the generation's friction samples, the same for every candidate and both gaits;
-    `periodic` adds the periodicity tiers (one Floquet analysis per candidate and gait).
+    `periodic` adds the periodicity tiers (one Floquet analysis per candidate and gait); the
+    designs are simulated under `reading` (`sim.reading.apply`; `cfg` carries its geometry).
     Batchable (`fitness.batched`): many searches' requests run as one batch of worlds."""
 
+    def designs(x):
+        return sim_reading.apply(_designs(x), reading)
+
     def worlds(key, x):
-        return batches.cross(_designs(x), batches.friction_samples(key, n_friction))
+        return batches.cross(designs(x), batches.friction_samples(key, n_friction))
 
     def score(x, m):
         pop = x.shape[0]
@@ -154,7 +166,7 @@ def make_fitness(cfg: sim.SimConfig, n_friction: int, periodic: bool = True) -> 
         g = metrics.classify_index(m, cfg.metric)
         total = 0.0
         if periodic:
-            mult = periodicity_tier(cfg, _designs(x), x.dtype).reshape(pop, 2)
+            mult = periodicity_tier(cfg, designs(x), x.dtype).reshape(pop, 2)
         for j, gait in enumerate(CONTROL_GAITS):
             mj = {k: v[:, j] for k, v in m.items()}
             args = (mj["speed"], mj["fell"], mj["diverged"], jnp)
@@ -211,15 +223,16 @@ def best_seed(f, pairs: np.ndarray, lo, hi, key, chunk: int = 64) -> tuple[np.nd
     return x[int(np.nanargmin(vals))], vals
 
 
-def transition(cfg: sim.SimConfig, walk: dict, run: dict, fr, n: int = 21) -> pd.DataFrame:
+def transition(cfg: sim.SimConfig, walk: dict, run: dict, fr, n: int = 21,
+               reading: str = params.DEFAULT_READING) -> pd.DataFrame:
     """The control interpolated from walk's to run's (s = 0 ... 1, n steps) on one body, over
-    the friction samples `fr`: one row per (s, sample) with the metrics."""
+    the friction samples `fr`, under `reading`: one row per (s, sample) with the metrics."""
     s = np.linspace(0, 1, n)
     des = {k: np.full(n, walk[k]) for k in S_NAMES}
     for k in C_NAMES:
         des[k] = (1 - s) * walk[k] + s * run[k]
     batch = batches.cross(des, fr)
-    out = sim.evaluate_np(cfg, batch)
+    out = sim.evaluate_np(cfg, sim_reading.apply(batch, reading))
     F = len(fr["mu_stick"])
     return pd.DataFrame({"s": np.repeat(s, F), **{k: batch[k] for k in C_NAMES},
                          "mu_stick": batch["mu_stick"], "mu_slide": batch["mu_slide"], **out})
@@ -240,12 +253,14 @@ def _ends(tr: pd.DataFrame) -> dict:
     return ends
 
 
-def _multipliers(cfg, walk: dict, run: dict) -> dict:
-    """Floquet multipliers of both gaits at the centre of the friction ranges."""
+def _multipliers(cfg, walk: dict, run: dict, reading: str = params.DEFAULT_READING) -> dict:
+    """Floquet multipliers of both gaits at the centre of the friction ranges, under
+    `reading`."""
     mult = {}
     try:
         for label, d in (("walk", walk), ("run", run)):
-            r = period_map.analyse(cfg, dict(d, mu_stick=0.75, mu_slide=0.55), fd_check=False)
+            world = sim_reading.apply(dict(d, mu_stick=0.75, mu_slide=0.55), reading)
+            r = period_map.analyse(cfg, world, fd_check=False)
             mult[label] = {"max_multiplier": float(r["max_multiplier"]),
                            "stable": bool(r["stable"])}
     except Exception as e:  # noqa: BLE001 - report, do not lose the search
@@ -268,7 +283,8 @@ def run_onebody(cfg: OneBodyConfig, out_dir, *, resume: bool = False, fresh: boo
     scfg = cfg.sim_config()
     lo, hi = bounds()
     x0 = np.clip(start_point(), lo, hi)
-    f = make_fitness(scfg, cfg.frictions, cfg.periodic)
+    reading = cfg.reading
+    f = make_fitness(scfg, cfg.frictions, cfg.periodic, reading)
     if cfg.seed_front and log.state is None:
         front = io.load_table(pathlib.Path(cfg.seed_front) / "front.parquet")
         pairs = front_pairs(front)
@@ -309,22 +325,23 @@ def run_onebody(cfg: OneBodyConfig, out_dir, *, resume: bool = False, fresh: boo
     io.write_table(pd.concat(hist, ignore_index=True) if cfg.seeds > 1
                    else pd.DataFrame(log.history), out / "history")
     tr = transition(scfg, walk, run, batches.sample_friction(jax.random.PRNGKey(cfg.seed + 1000),
-                                                             cfg.frictions))
+                                                             cfg.frictions), reading=reading)
     io.write_table(tr, out / "transition")
     ends = _ends(tr)
-    mult = {} if cfg.no_floquet else _multipliers(scfg, walk, run)
+    mult = {} if cfg.no_floquet else _multipliers(scfg, walk, run, reading)
     qualifies = (ends["walk"]["gaits"] == {"walk": cfg.frictions}
                  and ends["run"]["gaits"] == {"run": cfg.frictions}
                  and all(v.get("stable", False) for v in mult.values() if isinstance(v, dict))
                  and bool(mult) and "error" not in mult)
     for label, d in (("walk", walk), ("run", run)):  # `simulate --params` reads "params" only
-        io.write_json(out / f"{label}.json", {"params": d, "qualifies": qualifies})
+        io.write_json(out / f"{label}.json", {"params": d, "reading": reading,
+                                              "qualifies": qualifies})
     io.write_json(out / "best.json", {"S": {k: walk[k] for k in S_NAMES},
                                       "C1": {k: walk[k] for k in C_NAMES},
                                       "C2": {k: run[k] for k in C_NAMES},
                                       "fitness": res.best_f, "evaluations": res.evaluations,
                                       "fresh_samples": ends, "floquet": mult,
-                                      "qualifies": qualifies,
+                                      "qualifies": qualifies, "reading": reading,
                                       **({"seed": seeds[chosen]} if cfg.seeds > 1 else {}),
                                       **provenance.environment()})
     viz.transition_figure(tr, out / "transition.png",

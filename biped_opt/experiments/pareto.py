@@ -89,7 +89,7 @@ class ParetoConfig(configs.ParetoFields):
         min_speed: m/s; only points faster than this are front candidates, and the archive's
             default speed bins start here (backward or standing designs are no locomotion).
         reading: the reading of the paper every design is simulated under
-            (`params.check_reading`; None: the model's own).
+            (`params.check_reading`; None: `params.DEFAULT_READING`).
     """
 
     def __post_init__(self):
@@ -220,7 +220,7 @@ def identity(cfg: ParetoConfig, chunk: int) -> dict:
             "speed_range": list(cfg.speed_range) if cfg.speed_range else None,
             "sigma": cfg.sigma, "line_sigma": cfg.line_sigma,
             "fresh_friction": cfg.fresh_friction, "min_speed": cfg.min_speed,
-            **({"reading": cfg.reading} if cfg.reading else {})}
+            "reading": cfg.reading or params.DEFAULT_READING}
 
 
 # --------------------------------------------------------------------------------------------
@@ -503,7 +503,7 @@ def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: s
         io.write_json(members / f"{r['member']}.json", {
             "params": {**{k: float(r[k]) for k in params.DESIGN_NAMES},
                        **{k: float(v) for k, v in params.unknowns(dict(cfg.start)).items()}},
-            **({"reading": cfg.reading} if cfg.reading else {}),
+            "reading": cfg.reading or params.DEFAULT_READING,
             "member": r["member"], "gait": r["gait"], "speed": float(r["speed"]),
             "speed_std": float(r["speed_std"]), "stability": float(r["stability"]),
             "cot": float(r["cot"]), "source": r["source"], "point_id": int(r["point_id"]),

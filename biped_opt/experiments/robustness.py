@@ -82,22 +82,25 @@ class RobustnessConfig:
     ten (`simulate`'s draw); duration [s]; seed; engine (None: `SimConfig`'s default);
     speed_tolerance: a pass needs |speed_mean / the unperturbed preset's - 1| <= this
     fraction (default `SPEED_TOLERANCE`, 0.25); families: the perturbation families simulated,
-    a subset of `FAMILIES` (default all), in `FAMILIES`' order; reading and unknowns: the robot
-    whose presets are perturbed (default the model's own, R6; another reading with its
+    a subset of `FAMILIES` (default `families_of(reading)`), in `FAMILIES`' order; reading and
+    unknowns: the robot whose presets are perturbed (default `params.DEFAULT_READING`; another reading with its
     continuous unknowns as (name, value) pairs, `sim.reading`: S and C stay the presets',
     every perturbation moves its keys from the reading's own values; the attachments family
-    needs the model's own reading, whose strings are tied by `Geometry.string_offset`)."""
+    needs `params.MODEL_READING`, R6, whose strings are tied by `Geometry.string_offset`)."""
 
     frictions: int = 10
     duration: float = 10.0
     seed: int = 0
     engine: str | None = None
     speed_tolerance: float = SPEED_TOLERANCE
-    families: tuple[str, ...] = FAMILIES
+    families: tuple[str, ...] | None = None
     reading: str = params.DEFAULT_READING
     unknowns: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
+        params.check_reading(self.reading, "robustness reading")
+        if self.families is None:
+            object.__setattr__(self, "families", families_of(self.reading))
         if not (np.isfinite(self.speed_tolerance) and self.speed_tolerance > 0):
             raise ParamError(f"--speed-tolerance {self.speed_tolerance} must be a positive "
                              "fraction of the unperturbed speed")
@@ -106,12 +109,12 @@ class RobustnessConfig:
             raise ParamError(f"--families {','.join(self.families)!r} must be one or more of "
                              f"{','.join(FAMILIES)}, comma-separated")
         object.__setattr__(self, "families", tuple(f for f in FAMILIES if f in self.families))
-        params.check_reading(self.reading, "robustness reading")
         for name, value in self.unknowns:
             params.check_value(f"U.{name}", value)
-        if self.reading != params.DEFAULT_READING and "attachments" in self.families:
-            raise ParamError(f"--families attachments needs the model's own reading "
-                             f"({params.DEFAULT_READING}), not {self.reading!r}: choose among "
+        if self.reading != params.MODEL_READING and "attachments" in self.families:
+            raise ParamError(f"--families attachments needs the model before the "
+                             f"identification ({params.MODEL_READING}), not {self.reading!r}: "
+                             "choose among "
                              "strings,ground,servo")
 
     def design(self, preset: str) -> dict[str, float]:
@@ -170,6 +173,13 @@ def perturbations(geometry: model.Geometry = model.Geometry(),
         out += [(f"servo kp x{f:g}", {"U.servo_kp": base["U.servo_kp"] * f})
                 for f in SERVO_FACTORS]
     return out
+
+
+def families_of(reading: str) -> tuple[str, ...]:
+    """Every perturbation family a reading allows: all under `params.MODEL_READING`, whose
+    strings are tied by `Geometry.string_offset`; the others without attachments."""
+    return FAMILIES if reading == params.MODEL_READING else tuple(
+        f for f in FAMILIES if f != "attachments")
 
 
 def attachment_geometry(geometry: model.Geometry, field: str, step: float) -> model.Geometry:

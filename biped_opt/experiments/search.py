@@ -66,7 +66,7 @@ class SearchConfig(configs.SearchFields):
     searches with seeds seed, seed + 1, ..., run in one batch (`optim.run_batch`; the
     methods of `BATCHED_METHODS`, the others one after another); reading: the reading of the
     paper the designs are simulated under (`params.check_reading`; None: the parameter file
-    from_'s "reading", else the model's own), whose unknowns the start's "U.*" keys give
+    from_'s "reading", else `params.DEFAULT_READING`), whose unknowns the start's "U.*" keys give
     (pinned, never searched).
     """
 
@@ -159,8 +159,7 @@ class SearchConfig(configs.SearchFields):
                "alpha": self.alpha, "smooth_sigma": self.smooth_sigma, "pairs": self.pairs,
                "es_fraction": self.es_fraction, "dt": self.dt, "engine": self.engine,
                "seeds": self.seeds, "check_frictions": self.check_frictions}
-        if self.reading is not None:  # absent while None: the record a search had before
-            rec["reading"] = self.reading
+        rec["reading"] = reading_of(self)
         return rec
 
     @classmethod
@@ -278,7 +277,7 @@ def start_design(cfg: SearchConfig) -> dict:
 
 
 def reading_of(cfg: SearchConfig) -> str:
-    """The reading cfg's designs are simulated under (the model's own where it names none)."""
+    """The reading cfg's designs are simulated under (`params.DEFAULT_READING` where it names none)."""
     return cfg.reading or params.DEFAULT_READING
 
 
@@ -720,7 +719,7 @@ def _finish(cfg, prob, results, histories, out, wall) -> tuple[pd.DataFrame, int
     io.write_table(table, out / "final")
     res = results[chosen]
     io.write_json(out / "best.json", {"params": bests[chosen],
-                                      **({"reading": cfg.reading} if cfg.reading else {}),
+                                      "reading": reading_of(cfg),
                                       "objective": cfg.objective,
                                       "gait": cfg.gait, "method": cfg.method,
                                       "seed": seeds[chosen],

@@ -15,7 +15,7 @@ the friction sampling, the duration and the seed:
     "C.A" = 20.0
 
 and optionally `dt` (s), `engine` ("planar", the default, or "mjx"; `--engine` overrides it) and
-`reading` (a reading of the paper, `params.READING_FORMAT`; default the model's own; `--reading`
+`reading` (a reading of the paper, `params.READING_FORMAT`; default `params.DEFAULT_READING`; `--reading`
 overrides it), whose unknowns ("U.*" keys) [set] may give and [sweep] may sweep.
 
 `load_study` turns it into one frozen `StudyConfig` (every key checked, nested ones included);
@@ -80,7 +80,7 @@ class StudyConfig:
       engine: the simulator's engine (`simulator.ENGINES`), or None for `SimConfig`'s default
         (planar). Left out of `to_dict` while None, so a study's hash and config.json head are
         those it had before the engine was a field (config.json records the engine used anyway).
-      reading: the reading of the paper (`params.check_reading`), or None for the model's own;
+      reading: the reading of the paper (`params.check_reading`), or None for `params.DEFAULT_READING`;
         left out of `to_dict` while None, as `engine`.
     """
 
@@ -132,9 +132,9 @@ class StudyConfig:
         d["base"] = dict(self.base)
         d["friction_ranges"] = {k: list(v) for k, v in self.friction_ranges.items()}
         d["sweep"] = {k: list(v) for k, v in self.sweep.items()}
-        for f in ("engine", "reading"):
-            if d[f] is None:
-                del d[f]
+        if d["engine"] is None:
+            del d["engine"]
+        d["reading"] = reading_of(self)
         return d
 
     @functools.cached_property
@@ -293,7 +293,7 @@ def designs(config: StudyConfig) -> dict[str, np.ndarray]:
 
 
 def reading_of(config: StudyConfig) -> str:
-    """The study's reading (the model's own where it names none)."""
+    """The study's reading (`params.DEFAULT_READING` where it names none)."""
     return config.reading or params.DEFAULT_READING
 
 

@@ -1,8 +1,9 @@
 """A reading of the paper: what Iida, Rummel & Seyfarth (2007) leave open, fixed one way.
 
 A reading is a name (`params.READING_AXES`: "hip/stiction/mapping/strings/cut[/spring]", e.g.
-"servo/force/front_back/s22/own" or ".../own/printed", or `params.DEFAULT_READING`, the model's
-own) and the values of its continuous unknowns (`params.UNKNOWN_SPACE`, a design's "U.<name>" keys). It has two parts:
+"servo/force/front_back/s22/own" or ".../own/printed"; a `params.NamedReading` such as the
+default, I1; or `params.MODEL_READING`, R6) and the values of its continuous unknowns
+(`params.UNKNOWN_SPACE`, a design's "U.<name>" keys). It has two parts:
 
 - static (`geometry`): how the hips follow Eq. (3)-(4) and how Eq. (5) switches between
   stiction and sliding, fields of `model.Geometry` that fix the compiled rollout;
@@ -12,9 +13,11 @@ own) and the values of its continuous unknowns (`params.UNKNOWN_SPACE`, a design
   the N it is cut for, the run preset's or the design's own) and how Eq. (2) is read
   ("U.spring_law": a tension spring, or as printed).
 
-The default reading is `model.Geometry()` with the design as it is (its per-spring string
-offsets are R6 of docs/calibration.md); every other reading starts from `BASE`, the same
-geometry without those offsets (the identification replaces them by the unknowns).
+`params.MODEL_READING` (R6 of docs/calibration.md) is `model.Geometry()` with the design as it
+is (its per-spring string offsets tie the strings); every other reading starts from `BASE`, the
+same geometry without those offsets (the identification replaces them by the unknowns). A
+`params.NamedReading` (the default, I1: the identification's chosen robot) is a reading of the
+axes with its unknowns' values, which a design's own "U.*" keys override.
 """
 from __future__ import annotations
 
@@ -26,12 +29,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from biped_opt import params
-from biped_opt.params import (DEFAULT_READING, READING_AXES as AXES, UNKNOWN_SPACE as SPACE,
-                              Unknown, reading_names)
+from biped_opt.params import (DEFAULT_READING, MODEL_READING, NAMED_READINGS,
+                              READING_AXES as AXES, UNKNOWN_SPACE as SPACE, Unknown,
+                              reading_names)
 from biped_opt.sim import model
 
-__all__ = ["AXES", "SPACE", "Unknown", "DEFAULT_READING", "BASE", "FRONT_BACK",
-           "reading_names", "parse_reading", "geometry", "mapped", "apply", "configure"]
+__all__ = ["AXES", "SPACE", "Unknown", "DEFAULT_READING", "MODEL_READING", "NAMED_READINGS",
+           "BASE", "FRONT_BACK", "reading_names", "parse_reading", "geometry", "mapped", "apply",
+           "configure", "named_unknowns"]
 
 # front_back: S1j are the front springs, S2j the back ones; j = 1 upper (hip to shank),
 # j = 2 lower. The model's muscle slots (S11 BF, S12 TA, S21 RF, S22 GA) then take the paper's
@@ -49,15 +54,26 @@ def parse_reading(name: str) -> dict[str, str]:
 
 
 def _axes(reading: str | Mapping[str, str]) -> dict[str, str] | None:
-    """The axes of a reading given by name or parsed; None for the default reading."""
+    """The axes of a reading given by name (a NamedReading's its own) or parsed; None for
+    MODEL_READING."""
     if isinstance(reading, str):
-        return None if reading == DEFAULT_READING else parse_reading(reading)
+        if reading == MODEL_READING:
+            return None
+        return parse_reading(NAMED_READINGS[reading].axes if reading in NAMED_READINGS
+                             else reading)
     return dict(reading)
 
 
+def named_unknowns(reading: str | Mapping[str, str]) -> dict[str, float]:
+    """{unknown name (no "U."): value} of a NamedReading; {} for any other reading (its
+    unknowns stay the simulator's defaults unless a design carries them)."""
+    named = NAMED_READINGS.get(reading) if isinstance(reading, str) else None
+    return dict(named.unknowns) if named else {}
+
+
 def geometry(reading: str | Mapping[str, str], base: model.Geometry = BASE) -> model.Geometry:
-    """The static part of a reading: `model.Geometry()` for the default reading, else `base`
-    with the reading's hip drive and stiction law."""
+    """The static part of a reading: `model.Geometry()` for MODEL_READING, else `base` with the
+    reading's hip drive and stiction law."""
     r = _axes(reading)
     if r is None:
         return model.Geometry()
@@ -92,8 +108,8 @@ def apply(design: Mapping, reading: str | Mapping[str, str],
     Args:
       design: {dotted name: value}, floats for one design or (n,) arrays (numpy or JAX) for a
         batch: S and C in the paper's columns, optionally friction and "U.*" keys.
-      reading: a reading name or its parsed axes. The default reading returns the design as
-        it is (with `unknowns` added).
+      reading: a reading name or its parsed axes. MODEL_READING returns the design as it is
+        (with `unknowns` added); a NamedReading adds its unknowns where the design has none.
       unknowns: {unknown name (no "U."): value} set as "U.<name>" over the design's own.
       run: the design whose natural lengths (paper columns) the strings are cut for under cut
         "run" (default the paper's S_run, `params.preset("run")`).
@@ -110,9 +126,11 @@ def apply(design: Mapping, reading: str | Mapping[str, str],
     if r is None:
         return {**design, **extra}
     p = mapped(design, r["mapping"])
+    ref = p["C.w"]
+    for k, v in named_unknowns(reading).items():
+        p.setdefault(f"U.{k}", _like(ref, v))
     p.update(extra)
     run_n = mapped(params.preset("run") if run is None else run, r["mapping"])
-    ref = p["C.w"]
     for s in model.SPRINGS:
         on = 1.0 if (r["strings"] == "all" or s == "22") else 0.0
         p.setdefault(f"U.string_on{s}", _like(ref, on))
@@ -123,6 +141,6 @@ def apply(design: Mapping, reading: str | Mapping[str, str],
 
 
 def configure(cfg, reading: str | Mapping[str, str]):
-    """`cfg` (a `simulator.SimConfig`) with the reading's geometry (`geometry`); the default
-    reading leaves it as it is."""
+    """`cfg` (a `simulator.SimConfig`) with the reading's geometry (`geometry`); MODEL_READING
+    leaves it as it is."""
     return cfg if _axes(reading) is None else dataclasses.replace(cfg, geometry=geometry(reading))

@@ -140,7 +140,7 @@ def test_the_study_grid_coarsened_keeps_both_ends(tmp_path):
     assert s.base["U.ground_k"] == 1e5 and s.reading == READING and s.preset == "walk"
     assert s.friction_samples == 10 and s.duration == 10.0 and s.settle == 1.0
     r6 = ad.sweep_config(cfg, "run", "R6", {})
-    assert r6.reading is None and len(r6.sweep["C.B"]) == 16 and r6.sweep["C.B"][-1] == 5.0
+    assert r6.reading == "R6" and len(r6.sweep["C.B"]) == 16 and r6.sweep["C.B"][-1] == 5.0
 
 
 def test_a_tiny_run_checks_both_readings_side_by_side(tmp_path, monkeypatch):

@@ -161,7 +161,7 @@ def test_walk_and_run_files_of_a_body_that_does_not_qualify_say_so(tmp_path, mon
         return types.SimpleNamespace(best_x=x0, best_f=0.5, evaluations=4, stop_reason="fake")
         yield
 
-    def fake_transition(cfg, walk, run, fr, n=21):
+    def fake_transition(cfg, walk, run, fr, n=21, **kw):
         s = np.repeat([0.0, 1.0], 3)
         return pd.DataFrame({"s": s, "speed": [0.3, 0.32, 0.31, 0.7, 0.0, 0.0],
                              "fell": [False, False, False, False, True, True],
@@ -199,7 +199,7 @@ def test_seeds_run_in_one_batch_and_each_equals_its_own_search(tmp_path, monkeyp
 
     import pandas as pd
 
-    monkeypatch.setattr(onebody, "transition", lambda cfg, walk, run, fr, n=21: pd.DataFrame(
+    monkeypatch.setattr(onebody, "transition", lambda cfg, walk, run, fr, n=21, **kw: pd.DataFrame(
         {"s": [0.0, 1.0], "speed": [0.3, 0.7], "fell": [False] * 2, "diverged": [False] * 2,
          "gait": ["walk", "run"]}))
     monkeypatch.setattr(onebody.viz, "transition_figure", lambda *a, **k: None)

@@ -79,7 +79,8 @@ def test_every_perturbation_of_both_presets_is_simulated_and_the_keys_take_effec
     every = rob.attachments
     monkeypatch.setattr(rob, "attachments", lambda g: [
         a for a in every(g) if a[0] == "attachment gastro_origin 2 mm shorter"])
-    cfg = rob.RobustnessConfig(frictions=2, duration=0.6)
+    # R6, the one reading with every family (the attachments move its tied strings)
+    cfg = rob.RobustnessConfig(frictions=2, duration=0.6, reading="R6")
     table, worlds, margins = rob.run(cfg)
     assert list(table.columns) == list(rob.COLUMNS)
     n_pert = len(rob.perturbations()) + 1
@@ -234,7 +235,7 @@ def test_fall_bands_find_the_preferred_offset_and_its_nearest_band():
     assert np.isnan(rob.fall_bands(s, "C.B", "walk")["preferred"])
 
 
-# The identification's chosen reading, as `make robustness-candidate` takes it.
+# The identification's chosen reading (I1's axes and unknowns) as a parameter file.
 CHOSEN = pathlib.Path(__file__).parents[2] / "results/calibration/best/chosen.walk.json"
 
 
@@ -245,16 +246,20 @@ CHOSEN = pathlib.Path(__file__).parents[2] / "results/calibration/best/chosen.wa
                                         (["--families", "strings,wind"], "--families"),
                                         (["--families", ""], "--families"),
                                         (["--reading-from", "/no/such.json"], "/no/such.json"),
-                                        (["--reading-from", str(CHOSEN)],
-                                         "attachments needs the model's own reading")])
+                                        (["--reading-from", str(CHOSEN), "--families",
+                                          "attachments"], "attachments needs the model before"),
+                                        (["--families", "attachments"], "not 'I1'"),
+                                        (["--reading", "R6", "--reading-from", str(CHOSEN)],
+                                         "give one of them"),
+                                        (["--reading", "R7"], "'R7'")])
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, what):
     assert what in one_error_line(capsys, command.main, argv)
 
 
 def test_a_reading_is_perturbed_from_its_own_values():
     """Under a reading the perturbed keys start from the reading's design: its unknowns (ground
-    k, servo kp) and only its springs on a string (reading strings 's22': S22 alone); the model's
-    own reading keeps today's designs; attachments need the model's own reading."""
+    k, servo kp) and only its springs on a string (reading strings 's22': S22 alone); R6 keeps
+    the model's designs; attachments need R6; the default is I1 without attachments."""
     cfg = rob.RobustnessConfig(frictions=2, duration=0.6, families=("strings", "ground"),
                                reading="servo/force/front_back/s22/own",
                                unknowns=(("ground_k", 3e5),))
@@ -264,8 +269,13 @@ def test_a_reading_is_perturbed_from_its_own_values():
     assert not any(f"U.string_N{s}" in base for s in ("11", "12", "21"))
     names = [n for n, _ in rob.perturbations(cfg.geometry(), cfg.families, design)]
     assert "string S22 2 mm longer" in names and "string S11 2 mm longer" not in names
-    own = rob.RobustnessConfig(frictions=2, duration=0.6)
-    assert own.design("walk") == params.preset("walk")
+    own = rob.RobustnessConfig(frictions=2, duration=0.6, reading="R6")
+    assert own.design("walk") == params.preset("walk") and own.families == rob.FAMILIES
     assert rob._defaults(own.geometry(), own.design("walk")) == rob._defaults(own.geometry())
-    with pytest.raises(ParamError, match="attachments needs the model's own reading"):
-        rob.RobustnessConfig(reading="servo/force/front_back/s22/own")
+    with pytest.raises(ParamError, match="attachments needs the model before the identification"):
+        rob.RobustnessConfig(reading="servo/force/front_back/s22/own", families=("attachments",))
+    # The default: the identified robot (I1), with every family but the attachments.
+    default = rob.RobustnessConfig()
+    assert default.reading == "I1" and default.families == ("strings", "ground", "servo")
+    assert rob.RobustnessConfig(reading="servo/force/front_back/s22/own").families == \
+        default.families

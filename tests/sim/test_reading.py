@@ -1,6 +1,7 @@
 """A reading of the paper as every command takes it (`sim.reading`): the design under a reading
 is the identification's, through simulate, the api, stability, study, search and pareto; bad
-readings and unknowns are one line and exit 2; no reading changes nothing."""
+readings and unknowns are one line and exit 2; no reading is the identified robot (I1), R6
+the model as it was."""
 import json
 
 import jax
@@ -62,13 +63,33 @@ def test_simulate_and_the_api_run_the_identifications_world_bit_for_bit(tmp_path
     assert list(table["gait"]) == list(ref["gait"])
 
 
-def test_no_reading_is_the_model_as_it_was():
+def test_no_reading_is_the_identified_robot_and_r6_is_the_model_as_it_was():
+    # The default, I1: the identification's chosen search, its axes and unknowns as
+    # results/calibration/best/chosen.{walk,run}.json carry them (`make calibrate`).
+    i1 = params.NAMED_READINGS[params.DEFAULT_READING]
+    assert params.DEFAULT_READING == "I1"
+    for preset in ("walk", "run"):
+        chosen = json.loads(open(f"results/calibration/best/chosen.{preset}.json").read())
+        assert chosen["reading"] == i1.axes
+        assert {k[2:]: v for k, v in chosen.items() if k.startswith("U.")} == dict(i1.unknowns)
     a = simulate.parser().parse_args(["--preset", "run", "--duration", "1"])
     cfg, design, name = simulate.resolve(a)
-    assert name == params.DEFAULT_READING == "R6"
+    assert name == "I1"
+    assert design == reading.apply(params.preset("run"), i1.axes, i1.unknowns)
+    assert cfg == sim.SimConfig.for_duration(1.0, geometry=reading.geometry(i1.axes))
+    # A design's own unknowns override the named reading's.
+    assert reading.apply({**params.preset("run"), "U.ground_k": 2e5}, "I1")["U.ground_k"] == 2e5
+    world, p, name = stability._check_args(stability.parser().parse_args(["--preset", "run"]))
+    assert name == "I1" and world == reading.apply(
+        {**params.preset("run"), "mu_stick": 0.75, "mu_slide": 0.55}, "I1")
+    # R6 by name: the model before the identification, the design and geometry as they are.
+    a = simulate.parser().parse_args(["--preset", "run", "--duration", "1", "--reading", "R6"])
+    cfg, design, name = simulate.resolve(a)
+    assert name == params.MODEL_READING == "R6"
     assert design == params.preset("run")
     assert cfg == sim.SimConfig.for_duration(1.0) and cfg.geometry == model.Geometry()
-    world, p, name = stability._check_args(stability.parser().parse_args(["--preset", "run"]))
+    world, p, name = stability._check_args(stability.parser().parse_args(
+        ["--preset", "run", "--reading", "R6"]))
     assert world == p == {**params.preset("run"), "mu_stick": 0.75, "mu_slide": 0.55}
     assert stability.sim_config(stability.parser().parse_args([]), name) == sim.SimConfig()
 
@@ -94,7 +115,7 @@ def test_stability_takes_a_reading_and_unknowns(tmp_path):
 def test_apply_on_a_batch_is_apply_on_each_design():
     d = [dict(params.preset(n), **{"U.ground_k": k}) for n, k in (("walk", 1e5), ("run", 3e5))]
     batch = {k: np.array([x[k] for x in d]) for k in d[0]}
-    for r in ("prescribed/velocity/front_back/all/run", R):
+    for r in ("prescribed/velocity/front_back/all/run", R, "I1"):
         one = [reading.apply(x, r) for x in d]
         many = reading.apply(batch, r)
         traced = jax.jit(lambda b: reading.apply(b, r))({k: v for k, v in batch.items()})
@@ -102,8 +123,8 @@ def test_apply_on_a_batch_is_apply_on_each_design():
         for k in many:
             np.testing.assert_array_equal(many[k], [x[k] for x in one], err_msg=k)
             np.testing.assert_allclose(np.asarray(traced[k]), many[k], rtol=1e-6, err_msg=k)
-    assert reading.apply(d[0], params.DEFAULT_READING) == d[0]
-    assert reading.geometry(params.DEFAULT_READING) == model.Geometry()
+    assert reading.apply(d[0], params.MODEL_READING) == d[0]
+    assert reading.geometry(params.MODEL_READING) == model.Geometry()
 
 
 def test_unknown_specs_are_the_simulators_and_hold_the_identifications_box():
@@ -152,8 +173,8 @@ def test_study_search_and_pareto_take_the_reading(tmp_path):
     assert study_runner.sim_config(st).geometry == reading.geometry(R)
     assert st.to_dict()["reading"] == R
     plain = study_runner.load_study("studies/run_speed.toml")
-    assert "reading" not in plain.to_dict()
-    assert study_runner.sim_config(plain).geometry == model.Geometry()
+    assert plain.to_dict()["reading"] == "I1"  # recorded, whatever the study file names
+    assert study_runner.sim_config(plain).geometry == reading.geometry("I1")
     toml.write_text('name = "r"\nreading = "R9"\n[sweep]\n"C.B" = [0]\n')
     with pytest.raises(params.ParamError, match="study field 'reading' 'R9'"):
         study_runner.load_study(toml)
@@ -166,7 +187,7 @@ def test_study_search_and_pareto_take_the_reading(tmp_path):
     assert prob.scfg.geometry == reading.geometry(R)
     assert cfg.record(prob.space)["reading"] == R
     plain = search_runner.SearchConfig(from_="run")
-    assert "reading" not in plain.record(search_runner.problem(plain).space)
+    assert plain.record(search_runner.problem(plain).space)["reading"] == "I1"
     with pytest.raises(params.ParamError, match="--reading 'x/y'"):
         search_runner.SearchConfig(reading="x/y")
 
@@ -179,4 +200,4 @@ def test_study_search_and_pareto_take_the_reading(tmp_path):
     np.testing.assert_array_equal(got["S.K11"], [7000.0, 7000.0])  # front_back: column 21
     assert pc.sim_config().geometry == reading.geometry(R)
     assert pareto_runner.identity(pc, 4)["reading"] == R
-    assert "reading" not in pareto_runner.identity(pareto_runner.ParetoConfig(points=4), 4)
+    assert pareto_runner.identity(pareto_runner.ParetoConfig(points=4), 4)["reading"] == "I1"

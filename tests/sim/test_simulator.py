@@ -119,7 +119,7 @@ def test_simulate_engine_flag_runs_mjx(mjx_lean, capsys):
 
     assert simulate.run(["--preset", "run", "--frictions", "2", "--seed", str(MJX_SEED),
                          "--duration", str(SHORT.duration), "--json", "--figures", "none",
-                         "--engine", "mjx"]) == 0
+                         "--engine", "mjx", "--reading", "R6"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert [r["gait"] for r in rows] == list(mjx_lean["gait"])
     assert rows[0]["gait"] in ("walk", "stand", "run", "hop", "fall")
