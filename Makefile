@@ -59,6 +59,10 @@ study-one-body: $(STAMP)
 # A plain `python -m biped_opt.study` writes under runs/; the committed results are these targets'.
 $(STUDY_TARGETS): study-%: $(STAMP)
 	$(PY) -m biped_opt.study studies/$(subst -,_,$*).toml --out results/studies/$(subst -,_,$*) $(STUDY_FLAGS)
+# The two B-w maps (1,666 and 2,300 worlds of 10 s) on the whole-rollout CPU kernel: about 3 min
+# each on 2 CPU cores instead of 11 (docs/performance.md); MAP_FLAGS= runs them on the JAX step.
+MAP_FLAGS ?= --engine planar-kernel
+study-walk-map study-run-map: STUDY_FLAGS += $(MAP_FLAGS)
 
 # The committed results/search: the README's two searches as a user types them (defaults, seed 0;
 # 235 s and 225 s on the idle 2-core CPU, benchmarks/search_defaults.csv), the stability search
@@ -82,8 +86,14 @@ report: $(STAMP)
 studies: $(STUDY_TARGETS)
 	$(PY) -m biped_opt.report --studies results/studies --out results/studies
 
+# The committed results/pareto: 32,768 Sobol designs plus 6 MAP-Elites generations, 389,120
+# rollouts of 4 s on the paper's ten frictions, on the whole-rollout CPU kernel (about 10 min on
+# 2 CPU cores; PARETO_FLAGS="--points 32768 --archive-generations 6 --frictions 10 --duration 4"
+# on a GPU).
+PARETO_FLAGS ?= --points 32768 --archive-generations 6 --frictions 10 --duration 4 \
+                --engine planar-kernel
 pareto: $(STAMP)
-	$(PY) -m biped_opt.pareto --out results/pareto $(PARETO_FLAGS)
+	$(PY) -m biped_opt.pareto --out results/pareto --fresh $(PARETO_FLAGS)
 
 # The committed results/pareto/recheck.csv: the map's front re-run with the current code on its
 # own friction samples, with every member's Floquet multipliers (2-3 min on 2 CPU cores).
