@@ -41,12 +41,14 @@ def main(argv=None) -> int:
     with cli.user_errors():
         front = io.load_table(d / "front.parquet")
         conf = json.loads((d / "config.json").read_text())
-    # The map's own simulator settings, friction samples and per-point rule (majority class,
-    # failed samples at 0 m/s).
+    # The map's own simulator settings, engine, reading (its start's unknowns), friction samples
+    # and per-point rule (majority class, failed samples at 0 m/s).
     cfg = ParetoConfig(duration=conf["duration"], settle=conf["settle"], dt=conf["dt"],
-                       frictions=conf["frictions"], seed=conf["seed"])
+                       frictions=conf["frictions"], seed=conf["seed"], engine=conf.get("engine"),
+                       reading=conf.get("reading") or conf.get("identity", {}).get("reading"),
+                       start=tuple((k, v) for k, v in conf.get("start", ())))
     fr = batches.sample_friction(jax.random.PRNGKey(cfg.seed), cfg.frictions)
-    designs = {k: front[k].to_numpy(float) for k in params.DESIGN_NAMES}
+    designs = cfg.model_designs({k: front[k].to_numpy(float) for k in params.DESIGN_NAMES})
     w = evaluate(cfg.sim_config(), designs, fr, chunk=len(front))
     now = aggregate(w)
     df = pd.DataFrame({"member": front["member"].to_numpy(), "gait": front["gait"].to_numpy(),
