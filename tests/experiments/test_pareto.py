@@ -6,6 +6,7 @@ every device call has the same shape (8 designs x 2 frictions: 16 worlds) and th
 the suite's short rollout (tests/rollouts.py), compiled once per pytest worker.
 """
 import json
+import pathlib
 
 import numpy as np
 import pandas as pd
@@ -164,3 +165,27 @@ def test_progress_fn_counts_every_chunk(tmp_path):
     calls.clear()
     pareto.explore(TINY, tmp_path, resume=True, progress_fn=lambda *a: calls.append(a))
     assert calls[0][:2] == (total, total)
+
+
+def test_recheck_reruns_the_front_under_the_maps_reading_and_engine(tiny, tmp_path):
+    """benchmarks/recheck_front.py re-runs every front member as the map evaluated it (the map's
+    reading, with its start's unknowns, and engine, from config.json): on the map's own friction
+    samples each member gets its stored class and speed back (to float32 rounding: the recheck
+    batches the front in one call, the map in chunks of 8 designs)."""
+    import importlib.util
+    import shutil
+
+    out, ex, res = tiny
+    assert json.loads((out / "config.json").read_text())["identity"]["reading"] == "I1"
+    d = tmp_path / "map"
+    shutil.copytree(out, d)
+    spec = importlib.util.spec_from_file_location(
+        "recheck_front", pathlib.Path(__file__).parents[2] / "benchmarks" / "recheck_front.py")
+    recheck = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(recheck)
+    assert recheck.main([str(d)]) == 0
+    df = pd.read_csv(d / "recheck.csv")
+    front = pd.read_csv(out / "front.csv")
+    assert sorted(df["member"]) == sorted(front["member"])
+    assert (df["gait_now"] == df["gait"]).all()
+    np.testing.assert_allclose(df["speed_now"], df["speed"], rtol=1e-3, atol=1e-4)
