@@ -86,12 +86,11 @@ report: $(STAMP)
 studies: $(STUDY_TARGETS)
 	$(PY) -m biped_opt.report --studies results/studies --out results/studies
 
-# The committed results/pareto: 32,768 Sobol designs plus 6 MAP-Elites generations, 389,120
-# rollouts of 4 s on the paper's ten frictions, on the whole-rollout CPU kernel (about 10 min on
-# 2 CPU cores; PARETO_FLAGS="--points 32768 --archive-generations 6 --frictions 10 --duration 4"
-# on a GPU).
+# The committed results/pareto: 32,768 Sobol designs plus 6 MAP-Elites generations of 1,024
+# mutants, 389,120 rollouts of 4 s on the paper's ten frictions, in calls of 1,024 designs on the
+# whole-rollout CPU kernel (about 10 min on 2 CPU cores; on a GPU without --engine).
 PARETO_FLAGS ?= --points 32768 --archive-generations 6 --frictions 10 --duration 4 \
-                --engine planar-kernel
+                --chunk 1024 --engine planar-kernel
 pareto: $(STAMP)
 	$(PY) -m biped_opt.pareto --out results/pareto --fresh $(PARETO_FLAGS)
 
