@@ -73,8 +73,10 @@ def pareto_figure(points: pd.DataFrame, fronts: pd.DataFrame, path, title: str,
         style.require(markers, ["speed", "stability", "label"], "markers")
         ax.plot(markers["speed"], markers["stability"], ls="none", marker="*", ms=15,
                 color=OKABE_ITO["yellow"], mec="k", mew=0.9, zorder=5)
-        for _, r in markers.iterrows():
-            ax.annotate(str(r["label"]), (r["speed"], r["stability"]), xytext=(7, 5),
+        # Labels stacked upwards in order of speed, so that references close together (the
+        # presets at 0.14 and 0.16 m/s) stay legible.
+        for i, (_, r) in enumerate(markers.sort_values("speed").iterrows()):
+            ax.annotate(str(r["label"]), (r["speed"], r["stability"]), xytext=(7, 5 + 11 * i),
                         textcoords="offset points", fontsize=8.5, weight="bold",
                         path_effects=HALO, zorder=6)
     handles = [style.gait_handle(g) for g in gaits]

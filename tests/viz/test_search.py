@@ -33,7 +33,9 @@ def test_pareto_figure(tmp_path, monkeypatch):
         (line,) = gids(fig, f"front-{g}")
         np.testing.assert_allclose(line.get_xdata(), fronts[fronts.gait == g]["speed"])
     assert all(c.get_rasterized() for c in fig.axes[0].collections)
-    assert [t.get_text() for t in fig.axes[0].texts] == ["paper walk", "paper run"]
+    texts = fig.axes[0].texts
+    assert sorted(t.get_text() for t in texts) == ["paper run", "paper walk"]
+    assert len({t.xyann[1] for t in texts}) == 2  # stacked, not on top of each other
 
 
 def test_archive_map(tmp_path, monkeypatch):
