@@ -22,7 +22,6 @@ and never owns a terminal.
 from __future__ import annotations
 
 import dataclasses
-import io as _stdio
 import math
 import pathlib
 import time
@@ -467,12 +466,6 @@ def with_multipliers(cfg: ParetoConfig, front: pd.DataFrame) -> pd.DataFrame:
 # --------------------------------------------------------------------------------------------
 
 
-def _write_parquet(df: pd.DataFrame, path) -> None:
-    buf = _stdio.BytesIO()
-    df.to_parquet(buf, index=False)
-    io.atomic_write_bytes(path, buf.getvalue())
-
-
 def _write_csv(df: pd.DataFrame, path) -> None:
     io.atomic_write_text(path, df.to_csv(index=False))
 
@@ -486,8 +479,8 @@ def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: s
     out = pathlib.Path(out_dir)
     space = cfg.space()
     pts = res["points"]
-    _write_parquet(pts, out / "points.parquet")
-    _write_parquet(ex.worlds, out / "worlds.parquet")
+    io.write_table(pts, out / "points", csv=False)  # the glossary's column metadata, as every table
+    io.write_table(ex.worlds, out / "worlds", csv=False)
     if cfg.floquet and len(res["front"]):
         res["front"] = with_multipliers(cfg, res["front"])
     io.write_table(res["front"], out / "front")
