@@ -23,7 +23,9 @@ them into a number computed from a decimated `biped_opt.sim.simulator.trace` wit
 
 `analyse` computes all of them (a leg-averaged dict and a tidy per-stance table), `features` and
 `stance_table` are its two halves; `biped_opt.analysis.criteria` turns the dict into the
-paper's statements as signed margins.
+paper's statements as signed margins. The per-stance patterns are defined in
+`biped_opt.analysis.stance_patterns`, the touchdown and periodicity measures in
+`biped_opt.analysis.regularity`; this module re-exports them.
 
 Events are taken on the trace's samples (5 ms at the default `trace_every`): a leg is in stance
 by the metrics' rule (`biped_opt.contact.next_stance`: on above 5 %, off at or below 2 % of body
@@ -46,12 +48,17 @@ times in s, lengths in m; the ground is z = 0. Legs are (right, left), springs p
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
+from biped_opt.analysis.regularity import (periodicity_residual, stride_regularity,
+                                           touchdowns_per_period)
+from biped_opt.analysis.stance_patterns import (ankle_pattern, end_tension, knee_pattern,
+                                                slack_fraction, z_min_phase)
 from biped_opt.contact import CONTACT_COLUMNS, POINTS, TENSION_COLUMNS, q_column, stance_flags
 from biped_opt.sim.metrics import MetricConfig
 from biped_opt.sim.model import Geometry
@@ -217,214 +224,6 @@ def stop_fraction(angle_deg, stop_range: Sequence[float]) -> float:
     return float(np.mean((a < lo) | (a > hi))) if a.size else math.nan
 
 
-def _at(t, y, when):
-    """Linear interpolation of y (T, ...) at time `when`."""
-    t = np.asarray(t, float)
-    i = int(np.clip(np.searchsorted(t, when) - 1, 0, len(t) - 2))
-    f = float(np.clip((when - t[i]) / (t[i + 1] - t[i]), 0.0, 1.0))
-    return (1 - f) * np.asarray(y[i], float) + f * np.asarray(y[i + 1], float)
-
-
-def _window(t, y, t_start: float, t_end: float) -> tuple[np.ndarray, np.ndarray]:
-    """y (T, ...) on [t_start, t_end]: the samples strictly inside, both ends interpolated (`_at`).
-
-    Returns:
-        (times (m,), values (m, ...)), m >= 2, in time order.
-    """
-    t = np.asarray(t, float)
-    y = np.asarray(y, float)
-    inside = (t > t_start) & (t < t_end)
-    times = np.concatenate([[t_start], t[inside], [t_end]])
-    vals = np.concatenate([_at(t, y, t_start)[None], y[inside], _at(t, y, t_end)[None]])
-    return times, vals
-
-
-def knee_pattern(t, knee_deg, t_on: float, t_off: float, early: float = 0.3) -> dict[str, float]:
-    """The walk's knee sentence for one stance: flex early, extend, (flex again toward the end).
-
-    Args:
-        t: (T,) sample times, s.
-        knee_deg: (T,) knee flexion, deg.
-        t_on, t_off: touchdown and liftoff of the stance, s.
-        early: the early part of stance, as a fraction of its duration.
-
-    Returns:
-        knee_td (deg at touchdown), knee_early_flex (max flexion in [t_on, t_on + early *
-        duration] minus knee_td, >= 0), knee_extension (that maximum minus the smallest flexion
-        after it up to liftoff, >= 0), knee_lo (deg at liftoff).
-    """
-    t = np.asarray(t, float)
-    knee_deg = np.asarray(knee_deg, float)
-    k_on, k_off = float(_at(t, knee_deg, t_on)), float(_at(t, knee_deg, t_off))
-    times, vals = _window(t, knee_deg, t_on, t_on + early * (t_off - t_on))
-    i = int(np.argmax(vals))
-    k_max, t_max = float(vals[i]), float(times[i])
-    after = (t > t_max) & (t < t_off)
-    k_min_after = min([k_max, k_off, *knee_deg[after]])
-    return {"knee_td": k_on, "knee_early_flex": k_max - k_on,
-            "knee_extension": k_max - float(k_min_after), "knee_lo": k_off}
-
-
-def ankle_pattern(t, ankle_deg, t_on: float, t_off: float, t_next: float = math.nan,
-                  early: float = 0.3) -> dict[str, float]:
-    """The run's ankle sentence for one stance and the swing after it: the ankle extends early in
-    stance and in flight (ankle > 0 is dorsiflexion, so extension is a fall of the angle).
-
-    Args:
-        t: (T,) sample times, s.
-        ankle_deg: (T,) ankle angle, deg (> 0 dorsiflexed).
-        t_on, t_off: touchdown and liftoff of the stance, s.
-        t_next: the same leg's next touchdown, s (nan: no complete swing follows).
-        early: the early part of stance, as a fraction of its duration.
-
-    Returns:
-        ankle_early_ext (deg: the ankle at touchdown minus its smallest angle in [t_on, t_on +
-        early * duration], >= 0) and ankle_swing_ext (deg: the largest angle in [t_off, t_next]
-        minus the angle at t_next, >= 0; nan when t_next is nan).
-    """
-    t = np.asarray(t, float)
-    ankle_deg = np.asarray(ankle_deg, float)
-    _, early_vals = _window(t, ankle_deg, t_on, t_on + early * (t_off - t_on))
-    out = {"ankle_early_ext": float(early_vals[0] - early_vals.min()), "ankle_swing_ext": math.nan}
-    if math.isfinite(t_next):
-        _, swing_vals = _window(t, ankle_deg, t_off, t_next)
-        out["ankle_swing_ext"] = float(swing_vals.max() - swing_vals[-1])
-    return out
-
-
-def end_tension(t, tension, t_on: float, t_off: float, late: float = 0.2) -> np.ndarray:
-    """Each spring's tension averaged over the last part of one stance ("active at the end").
-
-    The time average of the linearly interpolated tension over [t_off - late * duration, t_off]
-    (trapezoidal rule on the samples inside, the ends interpolated).
-
-    Args:
-        t: (T,) sample times, s.
-        tension: (T, n) spring tensions, N.
-        t_on, t_off: touchdown and liftoff of the stance, s.
-        late: the end of stance averaged, as a fraction of its duration (0 < late <= 1).
-
-    Returns:
-        (n,) mean tensions, N.
-    """
-    t_start = t_off - late * (t_off - t_on)
-    times, vals = _window(t, np.asarray(tension, float), t_start, t_off)
-    if t_off <= t_start:
-        return vals[-1]
-    return np.trapezoid(vals, times, axis=0) / (t_off - t_start)
-
-
-def z_min_phase(t, z, t_on: float, t_off: float) -> float:
-    """Phase of stance at which the body is lowest (0 touchdown, 0.5 mid-stance, 1 liftoff).
-
-    Args:
-        t: (T,) sample times, s.
-        z: (T,) body height, m.
-        t_on, t_off: touchdown and liftoff of the stance, s (t_off > t_on).
-
-    Returns:
-        (time of the smallest z on [t_on, t_off] - t_on) / (t_off - t_on), on the samples (the
-        ends interpolated); the first of equal minima.
-    """
-    times, vals = _window(t, z, t_on, t_off)
-    return float((times[int(np.argmin(vals))] - t_on) / (t_off - t_on))
-
-
-def slack_fraction(t, tension, t_start: float, t_end: float, threshold: float = 10.0) -> np.ndarray:
-    """Fraction of a time window (one swing) each spring's tension is under a threshold.
-
-    Args:
-        t: (T,) sample times, s.
-        tension: (T, n) spring tensions, N.
-        t_start, t_end: the window (liftoff to the next touchdown of the same leg), s.
-        threshold: N; under it a spring counts as slack.
-
-    Returns:
-        (n,) fractions of the window's samples (nan where the window holds no sample).
-    """
-    t = np.asarray(t, float)
-    tension = np.asarray(tension, float)
-    win = (t >= t_start) & (t <= t_end)
-    if not win.any():
-        return np.full(tension.shape[1], math.nan)
-    return np.mean(tension[win] < threshold, axis=0)
-
-
-def touchdowns_per_period(touchdowns: Sequence[Sequence[float]], window: tuple[float, float],
-                          hip_frequency: float) -> float:
-    """Touchdowns per leg per hip period (1 = a period-one gait's single step per leg).
-
-    Args:
-        touchdowns: per leg, touchdown times, s.
-        window: (t_start, t_end) counted, s.
-        hip_frequency: C.w, Hz (hip period 1 / C.w, Eq. 3).
-
-    Returns:
-        Mean over legs of (touchdowns in the window) / (window length * hip_frequency).
-    """
-    t0, t1 = window
-    periods = (t1 - t0) * hip_frequency
-    if periods <= 0:
-        return math.nan
-    counts = [np.sum((np.asarray(td) >= t0) & (np.asarray(td) < t1)) for td in touchdowns]
-    return float(np.mean(counts) / periods)
-
-
-def stride_regularity(touchdowns: Sequence[Sequence[float]]) -> tuple[float, float]:
-    """Mean stride time and its coefficient of variation, both legs pooled.
-
-    Args:
-        touchdowns: per leg, touchdown times in order, s.
-
-    Returns:
-        (mean stride time s, std / mean); nan where fewer than two strides exist.
-    """
-    strides = np.concatenate([np.diff(np.asarray(td, float)) for td in touchdowns] or [[]])
-    if strides.size < 2:
-        return math.nan, math.nan
-    mean = float(strides.mean())
-    return mean, float(strides.std() / mean)
-
-
-def periodicity_residual(t, state, period: float, t_start: float, scale=None) -> float:
-    """Stroboscopic residual of a trace: how far the state is from repeating every hip period.
-
-    The state is sampled (linear interpolation) at t_k = t_start + k * period; each component's
-    change over one period is divided by its scale, the largest component taken, and the mean
-    over periods returned. 0 for a period-one gait (or any gait whose period divides `period`);
-    of order 1 for an irregular one. The Newton fixed point of `analysis.period_map` is the
-    precise test; this one needs no simulator.
-
-    Args:
-        t: (T,) sample times, s.
-        state: (T, n) reduced state (e.g. root_z and the six joint angles; add velocities if the
-            trace has them).
-        period: hip period 1 / C.w, s.
-        t_start: first strobe time, s (a multiple of `period` puts the strobe at hip phase 0).
-        scale: (n,) normalisation; default each component's peak-to-peak range over
-            [t_start, t_end] (components with zero range are left out).
-
-    Returns:
-        Dimensionless residual (nan with fewer than two strobe samples).
-    """
-    t = np.asarray(t, float)
-    state = np.asarray(state, float)
-    if state.ndim == 1:
-        state = state[:, None]
-    n = int(np.floor((t[-1] - t_start) / period + 1e-9)) + 1
-    if n < 2:
-        return math.nan
-    strobe = np.stack([_at(t, state, t_start + k * period) for k in range(n)])
-    if scale is None:
-        scale = np.ptp(state[t >= t_start - 1e-12], axis=0)
-    scale = np.asarray(scale, float)
-    keep = scale > 1e-12
-    if not keep.any():
-        return 0.0
-    d = np.abs(np.diff(strobe[:, keep], axis=0)) / scale[keep]
-    return float(np.mean(np.max(d, axis=1)))
-
-
 def static_pretension(trace: Mapping[str, np.ndarray], standing=None,
                       window: float = 0.01) -> np.ndarray:
     """Static spring tensions at a standing pose, (8,) N (r S11..S22, l S11..S22).
@@ -454,6 +253,57 @@ def static_pretension(trace: Mapping[str, np.ndarray], standing=None,
 
 # --- the whole trace ---------------------------------------------------------------------------------
 
+# The per-stance table's columns (analyse's Returns).
+_TABLE_COLUMNS = ["leg", "t_on", "t_off", "duration", "scuff", "peak_grf", "heel_share",
+                  "heel_height_td", "heel_down_td", "heel_min_height", "ankle_td", "foot_pitch_td",
+                  "knee_td", "knee_early_flex", "knee_extension", "knee_lo", "humps",
+                  "ankle_early_ext", "end_tension_S21", "end_tension_S22", "z_min_phase", "swing",
+                  "ankle_swing_ext"] + [f"slack_S{s}" for s in SPRINGS]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Samples:
+    """The arrays of a trace the features read, up to its first non-finite sample."""
+
+    t: np.ndarray
+    q: np.ndarray
+    grf: np.ndarray
+    tension: np.ndarray
+    points: np.ndarray
+    z: np.ndarray
+    contact_grf: np.ndarray | None
+    qvel: np.ndarray | None
+
+
+@dataclasses.dataclass(frozen=True)
+class _Rules:
+    """`analyse`'s settings for the stances and their measures (forces in N)."""
+
+    settle: float
+    scuff_force: float
+    prominence: float
+    peak_fc: float
+    early: float
+    late: float
+    heel_tol: float
+    slack_threshold: float
+
+
+@dataclasses.dataclass(frozen=True)
+class _LegSignals:
+    """One leg's signals that its stances' measures read (`_leg_signals`)."""
+
+    name: str
+    heel_z: np.ndarray
+    heel_f: np.ndarray
+    leg_f: np.ndarray
+    filtered_grf: np.ndarray
+    knee: np.ndarray
+    ankle: np.ndarray
+    pitch: np.ndarray
+    springs: list[int]
+
+
 def _finite_prefix(trace: Mapping[str, np.ndarray]) -> int:
     """Samples before the first non-finite value of the arrays the features read."""
     bad = np.zeros(len(trace["t"]), bool)
@@ -461,6 +311,228 @@ def _finite_prefix(trace: Mapping[str, np.ndarray]) -> int:
         a = np.asarray(trace[k], float).reshape(len(trace["t"]), -1)
         bad |= ~np.isfinite(a).all(axis=1)
     return int(np.argmax(bad)) if bad.any() else len(bad)
+
+
+def _samples(trace: Mapping[str, np.ndarray], contact_grf) -> _Samples:
+    """The trace's arrays cut at `_finite_prefix` (contact_grf: the given, else the trace's own)."""
+    n = _finite_prefix(trace)
+    t = np.asarray(trace["t"], float)[:n]
+    q = np.asarray(trace["q"], float)[:n]
+    grf = np.asarray(trace["grf"], float)[:n]
+    tension = np.asarray(trace["tension"], float)[:n]
+    points = np.asarray(trace["points"], float)[:n]
+    z = np.asarray(trace["z"], float)[:n] if "z" in trace else q[:, 1]
+    if contact_grf is None:
+        contact_grf = trace.get("contact_grf")
+    if contact_grf is not None:
+        contact_grf = np.asarray(contact_grf, float)[:n]
+        if contact_grf.shape != (n, 4):
+            raise ValueError(f"contact_grf must be (T, 4), got {contact_grf.shape}")
+    qvel = np.asarray(trace["qvel"], float)[:n] if "qvel" in trace else None
+    return _Samples(t, q, grf, tension, points, z, contact_grf, qvel)
+
+
+def _contacts(d: _Samples, on, j: int, scuff_force: float) -> tuple[np.ndarray, list, np.ndarray]:
+    """Leg j's contacts: first stance samples, first samples after them (None: on to the end),
+    and whether each is a stance (its force reaches scuff_force, N) rather than a scuff."""
+    st = on[:, j].astype(np.int8)
+    rises = np.flatnonzero(np.diff(st) == 1) + 1  # first stance sample
+    falls = np.flatnonzero(np.diff(st) == -1) + 1  # first sample after the stance
+    ends = [falls[falls > r][0] if (falls > r).any() else None for r in rises]
+    peak = np.array([np.max(d.grf[r:e if e is not None else len(d.t), j])
+                     for r, e in zip(rises, ends)])
+    return rises, ends, peak >= scuff_force
+
+
+def _leg_signals(d: _Samples, j: int, peak_fc: float) -> _LegSignals:
+    """Leg j's heel height and force, leg force, filtered GRF, knee, ankle and foot pitch (deg)."""
+    leg = LEGS[j]
+    heel_z, toe_z = d.points[:, j, _HEEL, 1], d.points[:, j, _TOE, 1]
+    heel_c, toe_c = (CONTACT_COLUMNS.index(f"{c}_{leg}") for c in ("heel", "toe"))
+    cg = d.contact_grf
+    heel_f = (cg[:, heel_c] if cg is not None
+              else heel_force_from_geometry(d.grf[:, j], heel_z, toe_z))
+    leg_f = cg[:, heel_c] + cg[:, toe_c] if cg is not None else d.grf[:, j]
+    foot = d.points[:, j, _TOE] - d.points[:, j, _HEEL]
+    return _LegSignals(name=leg, heel_z=heel_z, heel_f=heel_f, leg_f=leg_f,
+                       filtered_grf=lowpass2(d.grf[:, j], d.t, peak_fc),
+                       knee=np.degrees(d.q[:, _Q_KNEE[j]]), ankle=np.degrees(d.q[:, _Q_ANKLE[j]]),
+                       pitch=np.degrees(np.arctan2(foot[:, 1], foot[:, 0])),
+                       springs=[TENSION_COLUMNS.index(f"S{s}_{leg}") for s in SPRINGS])
+
+
+def _stance_measures(d: _Samples, leg: _LegSignals, j: int, r: int, f: int, is_real: bool,
+                     dt_w, rules: _Rules) -> tuple[dict, float, float]:
+    """One contact's measures from sample r to f: its table row, heel impulse and leg impulse."""
+    t_on, t_off = float(d.t[r]), float(d.t[f])
+    sl = slice(r, f)
+    impulse = float(np.sum(leg.leg_f[sl] * dt_w[sl]))
+    h_imp = float(np.sum(leg.heel_f[sl] * dt_w[sl]))
+    row = {"leg": leg.name, "t_on": t_on, "t_off": t_off, "duration": t_off - t_on,
+           "scuff": not is_real, "peak_grf": float(np.max(d.grf[sl, j])),
+           "heel_share": h_imp / impulse if impulse > 0 else math.nan,
+           "heel_height_td": float(leg.heel_z[r]),
+           "heel_down_td": bool(leg.heel_z[r] < rules.heel_tol),
+           "heel_min_height": float(np.min(leg.heel_z[sl])),
+           "ankle_td": float(leg.ankle[r]), "foot_pitch_td": float(leg.pitch[r]),
+           **knee_pattern(d.t, leg.knee, t_on, t_off, rules.early),
+           "humps": count_humps(leg.filtered_grf[sl], rules.prominence)}
+    end = end_tension(d.t, d.tension[:, leg.springs[2:]], t_on, t_off, rules.late)
+    row.update({f"end_tension_S{s}": float(v) for s, v in zip(SPRINGS[2:], end)})
+    row["z_min_phase"] = z_min_phase(d.t, d.z, t_on, t_off)
+    return row, h_imp, impulse
+
+
+def _swing_measures(d: _Samples, leg: _LegSignals, t_on: float, t_off: float, t_next: float,
+                    rules: _Rules) -> dict:
+    """The swing from t_off to t_next (nan: none follows): length, ankle pattern, springs' slack."""
+    if math.isnan(t_next):
+        swing, slack = math.nan, np.full(4, math.nan)
+    else:
+        swing = t_next - t_off
+        slack = slack_fraction(d.t, d.tension[:, leg.springs], t_off, t_next, rules.slack_threshold)
+    return {"swing": swing, **ankle_pattern(d.t, leg.ankle, t_on, t_off, t_next, rules.early),
+            **{f"slack_S{s}": float(v) for s, v in zip(SPRINGS, slack)}}
+
+
+def _leg_stances(d: _Samples, on, j: int, dt_w, rules: _Rules
+                 ) -> tuple[list[dict], np.ndarray, float, float, int]:
+    """Leg j's counted contacts: table rows, stance touchdowns, heel and leg impulses, scuffs."""
+    rises, ends, real = _contacts(d, on, j, rules.scuff_force)
+    t = d.t
+    scuffs = int(np.sum(~real & (t[rises] >= rules.settle)))
+    td = t[rises[real]]
+    leg = _leg_signals(d, j, rules.peak_fc)
+    rows, heel_imp, imp = [], 0.0, 0.0
+    for r, f, is_real in zip(rises, ends, real):
+        if f is None or t[r] < rules.settle:
+            continue
+        row, h_imp, impulse = _stance_measures(d, leg, j, r, f, is_real, dt_w, rules)
+        if is_real:
+            heel_imp += h_imp
+            imp += impulse
+        nxt = rises[real & (rises > f)]  # the swing runs to the next touchdown that is not a scuff
+        t_next = float(t[nxt[0]]) if nxt.size else math.nan
+        row.update(_swing_measures(d, leg, row["t_on"], row["t_off"], t_next, rules))
+        rows.append(row)
+    return rows, td[td >= rules.settle], heel_imp, imp, scuffs
+
+
+def _leg_mean(stances: pd.DataFrame, col: str, how: str = "mean") -> float:
+    """Per-leg reduction of a stances column, averaged over legs (min/max over both legs)."""
+    if stances.empty:
+        return math.nan
+    if how in ("min", "max"):
+        v = stances[col].astype(float)
+        return float(getattr(v, how)()) if v.notna().any() else math.nan
+    per_leg = stances.groupby("leg")[col].agg(how).astype(float)
+    return float(per_leg.mean()) if per_leg.notna().any() else math.nan
+
+
+def _count_features(window: tuple[float, float], hip_frequency: float, stances: pd.DataFrame,
+                    scuffs: int) -> dict[str, float]:
+    """duration, stances and scuffs_per_period."""
+    periods = (window[1] - window[0]) * hip_frequency
+    return {"duration": window[1] - window[0], "stances": float(len(stances)),
+            "scuffs_per_period": scuffs / 2 / periods if periods > 0 else math.nan}
+
+
+def _heel_share(heel_imp: Sequence[float], imp: Sequence[float]) -> float:
+    """The legs' mean heel share of their stances' vertical impulse (legs with none left out)."""
+    shares = [heel_imp[j] / imp[j] for j in range(2) if imp[j] > 0]
+    return float(np.mean(shares)) if shares else math.nan
+
+
+def _touchdown_features(stances: pd.DataFrame) -> dict[str, float]:
+    """The heel's height and the ankle's and sole's angles at touchdown, the heel's lowest."""
+    return {"heel_down_td": _leg_mean(stances, "heel_down_td"),
+            "heel_height_td": _leg_mean(stances, "heel_height_td"),
+            "heel_min_height": _leg_mean(stances, "heel_min_height"),
+            "ankle_td": _leg_mean(stances, "ankle_td"),
+            "ankle_td_dev_max": (float(stances["ankle_td"].abs().max()) if len(stances)
+                                 else math.nan),
+            "foot_pitch_td": _leg_mean(stances, "foot_pitch_td")}
+
+
+def _stop_features(q_counted: np.ndarray, knee_range: Sequence[float],
+                   ankle_range: Sequence[float]) -> dict[str, float]:
+    """ankle_min and the time the knees and ankles spend on their stops, in the counted time."""
+    ank_c = np.degrees(q_counted[:, _Q_ANKLE])
+    knee_c = np.degrees(q_counted[:, _Q_KNEE])
+    return {"ankle_min": float(ank_c.min()) if ank_c.size else math.nan,
+            "knee_stop_frac": float(np.mean([stop_fraction(knee_c[:, j], knee_range)
+                                             for j in range(2)])),
+            "ankle_stop_frac": float(np.mean([stop_fraction(ank_c[:, j], ankle_range)
+                                              for j in range(2)]))}
+
+
+def _pattern_features(stances: pd.DataFrame) -> dict[str, float]:
+    """The knee's and ankle's patterns, the end-of-stance tensions and z_min_phase."""
+    out = {c: _leg_mean(stances, c) for c in ("knee_td", "knee_early_flex", "knee_extension",
+                                              "knee_lo")}
+    out["knee_early_flex_min"] = _leg_mean(stances, "knee_early_flex", "min")
+    out["knee_extension_min"] = _leg_mean(stances, "knee_extension", "min")
+    out["ankle_early_ext_min"] = _leg_mean(stances, "ankle_early_ext", "min")
+    out["ankle_swing_ext_min"] = _leg_mean(stances, "ankle_swing_ext", "min")
+    for s in SPRINGS[2:]:
+        out[f"end_tension_S{s}"] = _leg_mean(stances, f"end_tension_S{s}", "min")
+    out["z_min_phase"] = _leg_mean(stances, "z_min_phase")
+    return out
+
+
+def _stride_features(touchdowns, window: tuple[float, float],
+                     hip_frequency: float) -> dict[str, float]:
+    """touchdowns_per_period, stride_mean and stride_cv."""
+    mean, cv = stride_regularity(touchdowns)
+    return {"touchdowns_per_period": touchdowns_per_period(touchdowns, window, hip_frequency),
+            "stride_mean": mean, "stride_cv": cv}
+
+
+def _slack_features(stances: pd.DataFrame) -> dict[str, float]:
+    """Each spring's mean slack fraction in swing, and the smallest over swings and springs."""
+    out = {f"slack_frac_S{s}": _leg_mean(stances, f"slack_S{s}") for s in SPRINGS}
+    cols = [f"slack_S{s}" for s in SPRINGS]
+    slack = stances[cols].to_numpy(float) if len(stances) else np.empty((0, 4))
+    slack = slack[np.isfinite(slack).all(axis=1)]
+    out["slack_min"] = float(slack.min()) if slack.size else math.nan
+    return out
+
+
+def _pretension_features(d: _Samples, standing, window: float) -> dict[str, float]:
+    """Each spring's static pre-tension (legs averaged) and the largest (`static_pretension`)."""
+    pre = static_pretension({"t": d.t, "tension": d.tension}, standing, window)
+    out = {f"pretension_S{s}": float((pre[i] + pre[4 + i]) / 2) for i, s in enumerate(SPRINGS)}
+    out["pretension_max"] = float(np.max(pre))
+    return out
+
+
+def _hump_features(stances: pd.DataFrame) -> dict[str, float]:
+    """GRF humps per stance: mean, fewest, most, and the share of stances with two or more."""
+    return {"grf_humps": _leg_mean(stances, "humps"),
+            "grf_humps_min": _leg_mean(stances, "humps", "min"),
+            "grf_humps_max": _leg_mean(stances, "humps", "max"),
+            "multi_hump_frac": (float(np.mean(stances["humps"] >= 2)) if len(stances)
+                                else math.nan)}
+
+
+def _support_features(on_counted: np.ndarray) -> dict[str, float]:
+    """duty, flight and double support from the stance flags of the counted time."""
+    if not on_counted.size:
+        return {"duty": math.nan, "flight": math.nan, "double_support": math.nan}
+    return {"duty": float(on_counted.mean()),
+            "flight": float(np.mean(~on_counted.any(axis=1))),
+            "double_support": float(np.mean(on_counted.all(axis=1)))}
+
+
+def _periodicity(d: _Samples, window: tuple[float, float], hip_frequency: float) -> float:
+    """`periodicity_residual` of root_z, the joint angles and qvel where given, strobed from the
+    first hip phase 0 in the counted window."""
+    period = 1.0 / hip_frequency
+    if len(d.t) <= 1:
+        return math.nan
+    state = d.q[:, 1:] if d.qvel is None else np.concatenate([d.q[:, 1:], d.qvel], axis=1)
+    t_strobe = math.ceil(window[0] / period - 1e-9) * period
+    return periodicity_residual(d.t, state, period, t_strobe)
 
 
 def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: float = 1.0,
@@ -515,152 +587,30 @@ def analyse(trace: Mapping[str, np.ndarray], *, hip_frequency: float, settle: fl
     weight = _GEOMETRY.total_mass * GRAVITY if weight is None else float(weight)
     knee_range = _GEOMETRY.knee_range if knee_range is None else tuple(knee_range)
     ankle_range = _GEOMETRY.ankle_range if ankle_range is None else tuple(ankle_range)
-    n = _finite_prefix(trace)
-    t = np.asarray(trace["t"], float)[:n]
-    q = np.asarray(trace["q"], float)[:n]
-    grf = np.asarray(trace["grf"], float)[:n]
-    tension = np.asarray(trace["tension"], float)[:n]
-    points = np.asarray(trace["points"], float)[:n]
-    z = np.asarray(trace["z"], float)[:n] if "z" in trace else q[:, 1]
-    if contact_grf is None:
-        contact_grf = trace.get("contact_grf")
-    if contact_grf is not None:
-        contact_grf = np.asarray(contact_grf, float)[:n]
-        if contact_grf.shape != (n, 4):
-            raise ValueError(f"contact_grf must be (T, 4), got {contact_grf.shape}")
-    counted = t >= settle
-    window = (max(settle, float(t[0])), float(t[-1]) if n else settle)
-
-    dt_w = np.gradient(t) if n > 1 else np.zeros(n)  # s, quadrature weights of the impulses
-    on = stance_flags(grf, contact_on * weight, contact_off * weight)
-    rows, touchdowns, heel_imp, imp, scuffs = [], [], np.zeros(2), np.zeros(2), 0
-    for j, leg in enumerate(LEGS):
-        st = on[:, j].astype(np.int8)
-        rises = np.flatnonzero(np.diff(st) == 1) + 1  # first stance sample
-        falls = np.flatnonzero(np.diff(st) == -1) + 1  # first sample after the stance
-        ends = [falls[falls > r][0] if (falls > r).any() else None for r in rises]
-        peak = np.array([np.max(grf[r:e if e is not None else n, j]) for r, e in zip(rises, ends)])
-        real = peak >= scuff_force * weight
-        scuffs += int(np.sum(~real & (t[rises] >= settle)))
-        td = t[rises[real]]
-        touchdowns.append(td[td >= settle])
-        heel_z, toe_z = points[:, j, _HEEL, 1], points[:, j, _TOE, 1]
-        heel_c, toe_c = (CONTACT_COLUMNS.index(f"{c}_{leg}") for c in ("heel", "toe"))
-        heel_f = (contact_grf[:, heel_c] if contact_grf is not None
-                  else heel_force_from_geometry(grf[:, j], heel_z, toe_z))
-        leg_f = (contact_grf[:, heel_c] + contact_grf[:, toe_c] if contact_grf is not None
-                 else grf[:, j])
-        springs = [TENSION_COLUMNS.index(f"S{s}_{leg}") for s in SPRINGS]
-        fp = lowpass2(grf[:, j], t, peak_fc)
-        knee = np.degrees(q[:, _Q_KNEE[j]])
-        ankle = np.degrees(q[:, _Q_ANKLE[j]])
-        foot = points[:, j, _TOE] - points[:, j, _HEEL]
-        pitch = np.degrees(np.arctan2(foot[:, 1], foot[:, 0]))
-        for r, f, is_real in zip(rises, ends, real):
-            if f is None or t[r] < settle:
-                continue
-            t_on, t_off = float(t[r]), float(t[f])
-            sl = slice(r, f)
-            impulse = float(np.sum(leg_f[sl] * dt_w[sl]))
-            h_imp = float(np.sum(heel_f[sl] * dt_w[sl]))
-            if is_real:
-                heel_imp[j] += h_imp
-                imp[j] += impulse
-            row = {"leg": leg, "t_on": t_on, "t_off": t_off, "duration": t_off - t_on,
-                   "scuff": not is_real, "peak_grf": float(np.max(grf[sl, j])),
-                   "heel_share": h_imp / impulse if impulse > 0 else math.nan,
-                   "heel_height_td": float(heel_z[r]),
-                   "heel_down_td": bool(heel_z[r] < heel_tol),
-                   "heel_min_height": float(np.min(heel_z[sl])),
-                   "ankle_td": float(ankle[r]), "foot_pitch_td": float(pitch[r]),
-                   **knee_pattern(t, knee, t_on, t_off, early),
-                   "humps": count_humps(fp[sl], peak_prominence * weight)}
-            end = end_tension(t, tension[:, springs[2:]], t_on, t_off, late)
-            row.update({f"end_tension_S{s}": float(v) for s, v in zip(SPRINGS[2:], end)})
-            row["z_min_phase"] = z_min_phase(t, z, t_on, t_off)
-            nxt = rises[real & (rises > f)]
-            if nxt.size:  # the swing runs to the next touchdown that is not a scuff
-                t_next = float(t[nxt[0]])
-                slack = slack_fraction(t, tension[:, springs], t_off, t_next,
-                                       slack_threshold)
-                row["swing"] = t_next - t_off
-            else:
-                t_next = math.nan
-                slack = np.full(4, math.nan)
-                row["swing"] = math.nan
-            row.update(ankle_pattern(t, ankle, t_on, t_off, t_next, early))
-            row.update({f"slack_S{s}": float(v) for s, v in zip(SPRINGS, slack)})
-            rows.append(row)
-    cols = ["leg", "t_on", "t_off", "duration", "scuff", "peak_grf", "heel_share",
-            "heel_height_td", "heel_down_td", "heel_min_height", "ankle_td", "foot_pitch_td",
-            "knee_td", "knee_early_flex", "knee_extension", "knee_lo", "humps",
-            "ankle_early_ext", "end_tension_S21", "end_tension_S22", "z_min_phase", "swing",
-            "ankle_swing_ext"]
-    cols += [f"slack_S{s}" for s in SPRINGS]
-    table = pd.DataFrame(rows, columns=cols)
+    rules = _Rules(settle=settle, scuff_force=scuff_force * weight,
+                   prominence=peak_prominence * weight, peak_fc=peak_fc, early=early, late=late,
+                   heel_tol=heel_tol, slack_threshold=slack_threshold)
+    d = _samples(trace, contact_grf)
+    n = len(d.t)
+    counted = d.t >= settle
+    window = (max(settle, float(d.t[0])), float(d.t[-1]) if n else settle)
+    dt_w = np.gradient(d.t) if n > 1 else np.zeros(n)  # s, quadrature weights of the impulses
+    on = stance_flags(d.grf, contact_on * weight, contact_off * weight)
+    rows, touchdowns, heel_imp, imp, scuffs = zip(*(_leg_stances(d, on, j, dt_w, rules)
+                                                    for j in range(len(LEGS))))
+    table = pd.DataFrame([row for leg_rows in rows for row in leg_rows], columns=_TABLE_COLUMNS)
     stances = table[~table["scuff"].astype(bool)]
-
-    def leg_mean(col, how="mean"):
-        """Per-leg reduction of a stances column, averaged over legs (min/max over both legs)."""
-        if stances.empty:
-            return math.nan
-        if how in ("min", "max"):
-            v = stances[col].astype(float)
-            return float(getattr(v, how)()) if v.notna().any() else math.nan
-        per_leg = stances.groupby("leg")[col].agg(how).astype(float)
-        return float(per_leg.mean()) if per_leg.notna().any() else math.nan
-
-    periods = (window[1] - window[0]) * hip_frequency
-    out: dict[str, float] = {"duration": window[1] - window[0], "stances": float(len(stances)),
-                             "scuffs_per_period": scuffs / 2 / periods if periods > 0 else math.nan}
-    shares = [heel_imp[j] / imp[j] for j in range(2) if imp[j] > 0]
-    out["heel_share"] = float(np.mean(shares)) if shares else math.nan
-    out["heel_down_td"] = leg_mean("heel_down_td")
-    out["heel_height_td"] = leg_mean("heel_height_td")
-    out["heel_min_height"] = leg_mean("heel_min_height")
-    out["ankle_td"] = leg_mean("ankle_td")
-    out["ankle_td_dev_max"] = float(stances["ankle_td"].abs().max()) if len(stances) else math.nan
-    out["foot_pitch_td"] = leg_mean("foot_pitch_td")
-    ank_c = np.degrees(q[counted][:, _Q_ANKLE])
-    knee_c = np.degrees(q[counted][:, _Q_KNEE])
-    out["ankle_min"] = float(ank_c.min()) if ank_c.size else math.nan
-    out["knee_stop_frac"] = float(np.mean([stop_fraction(knee_c[:, j], knee_range) for j in range(2)]))
-    out["ankle_stop_frac"] = float(np.mean([stop_fraction(ank_c[:, j], ankle_range) for j in range(2)]))
-    for c in ("knee_td", "knee_early_flex", "knee_extension", "knee_lo"):
-        out[c] = leg_mean(c)
-    out["knee_early_flex_min"] = leg_mean("knee_early_flex", "min")
-    out["knee_extension_min"] = leg_mean("knee_extension", "min")
-    out["ankle_early_ext_min"] = leg_mean("ankle_early_ext", "min")
-    out["ankle_swing_ext_min"] = leg_mean("ankle_swing_ext", "min")
-    for s in SPRINGS[2:]:
-        out[f"end_tension_S{s}"] = leg_mean(f"end_tension_S{s}", "min")
-    out["z_min_phase"] = leg_mean("z_min_phase")
-    out["touchdowns_per_period"] = touchdowns_per_period(touchdowns, window, hip_frequency)
-    out["stride_mean"], out["stride_cv"] = stride_regularity(touchdowns)
-    for s in SPRINGS:
-        out[f"slack_frac_S{s}"] = leg_mean(f"slack_S{s}")
-    slack = stances[[f"slack_S{s}" for s in SPRINGS]].to_numpy(float) if len(stances) else np.empty((0, 4))
-    slack = slack[np.isfinite(slack).all(axis=1)]
-    out["slack_min"] = float(slack.min()) if slack.size else math.nan
-    pre = static_pretension({"t": t, "tension": tension}, standing, pretension_window)
-    for i, s in enumerate(SPRINGS):
-        out[f"pretension_S{s}"] = float((pre[i] + pre[4 + i]) / 2)
-    out["pretension_max"] = float(np.max(pre))
-    out["grf_humps"] = leg_mean("humps")
-    out["grf_humps_min"] = leg_mean("humps", "min")
-    out["grf_humps_max"] = leg_mean("humps", "max")
-    out["multi_hump_frac"] = float(np.mean(stances["humps"] >= 2)) if len(stances) else math.nan
-    oc = on[counted]
-    out["duty"] = float(oc.mean()) if oc.size else math.nan
-    out["flight"] = float(np.mean(~oc.any(axis=1))) if oc.size else math.nan
-    out["double_support"] = float(np.mean(oc.all(axis=1))) if oc.size else math.nan
-    period = 1.0 / hip_frequency
-    state = q[:, 1:]
-    if "qvel" in trace:
-        state = np.concatenate([state, np.asarray(trace["qvel"], float)[:n]], axis=1)
-    t_strobe = math.ceil(window[0] / period - 1e-9) * period
-    out["periodicity_residual"] = (periodicity_residual(t, state, period, t_strobe)
-                                   if n > 1 else math.nan)
+    out = {**_count_features(window, hip_frequency, stances, sum(scuffs)),
+           "heel_share": _heel_share(heel_imp, imp),
+           **_touchdown_features(stances),
+           **_stop_features(d.q[counted], knee_range, ankle_range),
+           **_pattern_features(stances),
+           **_stride_features(list(touchdowns), window, hip_frequency),
+           **_slack_features(stances),
+           **_pretension_features(d, standing, pretension_window),
+           **_hump_features(stances),
+           **_support_features(on[counted]),
+           "periodicity_residual": _periodicity(d, window, hip_frequency)}
     return out, table
 
 
