@@ -60,7 +60,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--reading-from", default=None, metavar="FILE",
                    help="a parameter file (e.g. results/calibration/best/chosen.walk.json) whose "
                         "reading and U.* unknowns are the robot perturbed; S and C stay the "
-                        f"presets' (default: --reading)")
+                        "presets' (default: --reading)")
     cli.add_reading_arg(p, params_file=False)
     p.add_argument("--studies", default=None, metavar="DIR",
                    help="folder of the Fig. 7 studies (walk_speed/, run_speed/ with "
@@ -120,11 +120,10 @@ def main(argv=None) -> int:
             design, reading = params.read_params_file(a.reading_from)
             unknowns = tuple((k[2:], float(v)) for k, v in params.unknowns(design).items())
             robot = dict(reading=reading or params.DEFAULT_READING, unknowns=unknowns)
-        families = (a.families.split(",") if a.families is not None
-                    else exp.families_of(robot["reading"]))
+        families = None if a.families is None else tuple(a.families.split(","))
         cfg = exp.RobustnessConfig(frictions=a.frictions, duration=a.duration, seed=a.seed,
                                    engine=a.engine, speed_tolerance=a.speed_tolerance,
-                                   families=tuple(families), **robot)
+                                   families=families, **robot)
         t0 = time.time()
         table, worlds, margins = exp.run(cfg, progress_fn=lambda m: print(m, file=sys.stderr))
         wall = time.time() - t0

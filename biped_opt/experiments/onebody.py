@@ -34,7 +34,7 @@ from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.experiments.runlog import RunLog
 from biped_opt.params import ParamError
 from biped_opt.problems import batches, fitness, objectives
-from biped_opt.sim import metrics, model, reading as sim_reading, simulator as sim
+from biped_opt.sim import metrics, reading as sim_reading, simulator as sim
 
 S_NAMES = params.S_NAMES
 C_NAMES = params.C_NAMES

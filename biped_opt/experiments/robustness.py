@@ -83,10 +83,10 @@ class RobustnessConfig:
     speed_tolerance: a pass needs |speed_mean / the unperturbed preset's - 1| <= this
     fraction (default `SPEED_TOLERANCE`, 0.25); families: the perturbation families simulated,
     a subset of `FAMILIES` (default `families_of(reading)`), in `FAMILIES`' order; reading and
-    unknowns: the robot whose presets are perturbed (default `params.DEFAULT_READING`; another reading with its
-    continuous unknowns as (name, value) pairs, `sim.reading`: S and C stay the presets',
-    every perturbation moves its keys from the reading's own values; the attachments family
-    needs `params.MODEL_READING`, R6, whose strings are tied by `Geometry.string_offset`)."""
+    unknowns: the robot whose presets are perturbed (default `params.DEFAULT_READING`; another
+    reading with its continuous unknowns as (name, value) pairs, `sim.reading`: S and C stay the
+    presets', every perturbation moves its keys from the reading's own values; the attachments
+    family needs `params.MODEL_READING`, R6, whose strings are tied by `Geometry.string_offset`)."""
 
     frictions: int = 10
     duration: float = 10.0
@@ -114,8 +114,7 @@ class RobustnessConfig:
         if self.reading != params.MODEL_READING and "attachments" in self.families:
             raise ParamError(f"--families attachments needs the model before the "
                              f"identification ({params.MODEL_READING}), not {self.reading!r}: "
-                             "choose among "
-                             "strings,ground,servo")
+                             "choose among strings,ground,servo")
 
     def design(self, preset: str) -> dict[str, float]:
         """A preset's design under the reading (`sim.reading.apply`)."""
