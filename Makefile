@@ -75,8 +75,8 @@ searches: $(STAMP)
 
 # The committed results/search/comparison*: a benchmark, like `make benchmark`. Its held-out
 # values rerun to the same numbers on the same device; its wall_s columns are measurements
-# and differ from run to run (15 seeds, the population methods batched: about 30 min on 2 CPU
-# cores, estimated from a reduced run).
+# and differ from run to run (15 seeds, the population methods batched: about 14 min on 2 CPU
+# cores).
 compare-methods: $(STAMP)
 	$(PY) benchmarks/compare_methods.py
 
