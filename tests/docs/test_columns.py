@@ -2,6 +2,7 @@
 *.parquet), and the Parquet metadata written from the same glossary describes them all."""
 import pathlib
 import re
+import subprocess
 
 import pandas as pd
 import pyarrow.parquet as pq
@@ -11,16 +12,27 @@ from biped_opt import glossary
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
+def committed_tables() -> list[pathlib.Path]:
+    """The CSV and Parquet files git tracks under results/, so a table a command writes that the
+    repository ignores (results/pareto/worlds.parquet) is not read; every one under results/
+    outside a git checkout."""
+    try:
+        out = subprocess.run(["git", "-C", str(ROOT), "ls-files", "-z", "results"],
+                             capture_output=True, check=True).stdout.decode()
+        paths = [ROOT / p for p in out.split("\0") if p]
+    except (OSError, subprocess.CalledProcessError):
+        paths = list((ROOT / "results").rglob("*"))
+    return sorted(p for p in paths if p.suffix in (".csv", ".parquet") and p.is_file())
+
+
 def committed_columns() -> dict[str, list[str]]:
     """{column: [tables that hold it]} over every committed CSV and Parquet table."""
     cols: dict[str, list[str]] = {}
-    for path in sorted((ROOT / "results").rglob("*")):
+    for path in committed_tables():
         if path.suffix == ".parquet":
             names = pq.read_schema(path).names
-        elif path.suffix == ".csv":
-            names = list(pd.read_csv(path, nrows=0).columns)
         else:
-            continue
+            names = list(pd.read_csv(path, nrows=0).columns)
         for n in names:
             cols.setdefault(n, []).append(str(path.relative_to(ROOT)))
     return cols
@@ -58,7 +70,7 @@ def test_every_committed_parquet_carries_the_glossarys_text_now():
     `python -m biped_opt.glossary --annotate results` rewrites them, data untouched)."""
     from biped_opt import io
 
-    stale = [str(p.relative_to(ROOT)) for p in sorted((ROOT / "results").rglob("*.parquet"))
-             if io._parquet_bytes(pq.read_table(p)) != p.read_bytes()]
+    stale = [str(p.relative_to(ROOT)) for p in committed_tables() if p.suffix == ".parquet"
+             and io._parquet_bytes(pq.read_table(p)) != p.read_bytes()]
     assert not stale, ("Parquet tables whose column metadata is not the glossary's (run "
                        f"python -m biped_opt.glossary --annotate results): {stale}")
