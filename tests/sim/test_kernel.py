@@ -61,6 +61,32 @@ def test_float64_states_and_metrics_match_the_jax_step():
     assert fell["fall"] and not fell["walk"] and not fell["run"]
 
 
+def test_float64_matches_the_jax_step_under_the_default_reading():
+    """The five designs under I1 (its geometry and "U.*" keys: the committed maps and Pareto map
+    run this kernel), 100 steps: final states to 1e-9 (measured 1e-13; over 4,000 steps I1's
+    chaotic designs amplify rounding past it, 1e-2 for the falling one, as any two float64
+    layouts would), every metric to 1e-9."""
+    import dataclasses
+
+    from biped_opt.sim import reading
+
+    rows = [reading.apply(dict(p, mu_stick=s, mu_slide=k), params.DEFAULT_READING)
+            for p, s, k in DESIGNS.values()]
+    with jax.enable_x64(True):
+        b = {k: jnp.asarray([r[k] for r in rows], jnp.float64) for k in rows[0]}
+        cfg = reading.configure(sim.SimConfig(duration=100 * sim.SimConfig.dt),
+                                params.DEFAULT_READING)
+        clock = sim.clock(cfg)
+        want_state, want = _jax_final(sim.program(cfg), b, clock)
+        got_state, got = _kernel_final(
+            sim.program(dataclasses.replace(cfg, engine=sim.KERNEL)), b, clock)
+    for name, w, g in zip(("qpos", "qvel", "time", "anchor"), want_state, got_state):
+        np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=0, atol=TOL, err_msg=name)
+    for k in want:
+        np.testing.assert_allclose(np.asarray(got[k], float), np.asarray(want[k], float),
+                                   rtol=TOL, atol=TOL, err_msg=k)
+
+
 def test_float32_gait_classes_match_the_jax_step():
     """Both presets on eight friction samples each, 1 s, float32 (the suite's 16-world program
     on the JAX side): the same gait class in every world, speeds within float32 noise (2 %)."""
