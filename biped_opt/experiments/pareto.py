@@ -106,6 +106,11 @@ class ParetoConfig(configs.ParetoFields):
             params.check_worlds(self.chunk, "ParetoConfig chunk", per_world=self.frictions)
         params.check_design(dict(self.start), "ParetoConfig start")
 
+    @property
+    def reading_name(self) -> str:
+        """The reading simulated: `reading`, else `params.DEFAULT_READING`."""
+        return self.reading or params.DEFAULT_READING
+
     def sim_config(self) -> sim.SimConfig:
         kw = {} if self.settle is None else {"settle": self.settle}
         if self.dt:
@@ -115,11 +120,11 @@ class ParetoConfig(configs.ParetoFields):
         if self.engine:
             kw["engine"] = self.engine
         return sim.SimConfig.for_duration(self.duration, geometry=sim_reading.geometry(
-            self.reading or params.DEFAULT_READING), **kw)
+            self.reading_name), **kw)
 
     def space(self) -> Space:
         return make_space(dict(self.start), list(self.fix),
-                          reading=self.reading or params.DEFAULT_READING)
+                          reading=self.reading_name)
 
     def model_designs(self, designs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """A batch of designs {name: (n,)} (paper columns) as the simulator reads them: the
@@ -127,7 +132,7 @@ class ParetoConfig(configs.ParetoFields):
         n = len(next(iter(designs.values())))
         unknowns = {k: np.full(n, float(v))
                     for k, v in params.unknowns(dict(self.start)).items()}
-        return sim_reading.apply({**designs, **unknowns}, self.reading or params.DEFAULT_READING)
+        return sim_reading.apply({**designs, **unknowns}, self.reading_name)
 
     def chunk_designs(self) -> int:
         if self.chunk:
@@ -219,7 +224,7 @@ def identity(cfg: ParetoConfig, chunk: int) -> dict:
             "speed_range": list(cfg.speed_range) if cfg.speed_range else None,
             "sigma": cfg.sigma, "line_sigma": cfg.line_sigma,
             "fresh_friction": cfg.fresh_friction, "min_speed": cfg.min_speed,
-            "reading": cfg.reading or params.DEFAULT_READING}
+            "reading": cfg.reading_name}
 
 
 # --------------------------------------------------------------------------------------------
@@ -496,7 +501,7 @@ def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: s
         io.write_json(members / f"{r['member']}.json", {
             "params": {**{k: float(r[k]) for k in params.DESIGN_NAMES},
                        **{k: float(v) for k, v in params.unknowns(dict(cfg.start)).items()}},
-            "reading": cfg.reading or params.DEFAULT_READING,
+            "reading": cfg.reading_name,
             "member": r["member"], "gait": r["gait"], "speed": float(r["speed"]),
             "speed_std": float(r["speed_std"]), "stability": float(r["stability"]),
             "cot": float(r["cot"]), "source": r["source"], "point_id": int(r["point_id"]),
