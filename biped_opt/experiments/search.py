@@ -277,7 +277,8 @@ def start_design(cfg: SearchConfig) -> dict:
 
 
 def reading_of(cfg: SearchConfig) -> str:
-    """The reading cfg's designs are simulated under (`params.DEFAULT_READING` where it names none)."""
+    """The reading cfg's designs are simulated under (`params.DEFAULT_READING` where it names
+    none)."""
     return cfg.reading or params.DEFAULT_READING
 
 

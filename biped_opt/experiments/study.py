@@ -15,8 +15,8 @@ the friction sampling, the duration and the seed:
     "C.A" = 20.0
 
 and optionally `dt` (s), `engine` ("planar", the default, or "mjx"; `--engine` overrides it) and
-`reading` (a reading of the paper, `params.READING_FORMAT`; default `params.DEFAULT_READING`; `--reading`
-overrides it), whose unknowns ("U.*" keys) [set] may give and [sweep] may sweep.
+`reading` (a reading of the paper, `params.READING_FORMAT`; default `params.DEFAULT_READING`;
+`--reading` overrides it), whose unknowns ("U.*" keys) [set] may give and [sweep] may sweep.
 
 `load_study` turns it into one frozen `StudyConfig` (every key checked, nested ones included);
 `run_study` evaluates every (swept value, friction sample) world in fixed-size chunks under one
@@ -80,8 +80,9 @@ class StudyConfig:
       engine: the simulator's engine (`simulator.ENGINES`), or None for `SimConfig`'s default
         (planar). Left out of `to_dict` while None, so a study's hash and config.json head are
         those it had before the engine was a field (config.json records the engine used anyway).
-      reading: the reading of the paper (`params.check_reading`), or None for `params.DEFAULT_READING`;
-        left out of `to_dict` while None, as `engine`.
+      reading: the reading of the paper (`params.check_reading`), or None for
+        `params.DEFAULT_READING`; `to_dict` records the reading resolved (`reading_of`), so a
+        study's hash and config.json name the robot simulated.
     """
 
     name: str
