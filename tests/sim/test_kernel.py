@@ -1,6 +1,7 @@
 """The whole-rollout kernel (`SimConfig(engine="planar-kernel")`) against the JAX planar step it
 is generated from: float64 states and metrics over 4,000 steps, float32 gait classes, its cache
 on disk, and its refusal of derivatives."""
+import dataclasses
 import functools
 import os
 
@@ -11,7 +12,7 @@ import pytest
 
 from biped_opt import io, params
 from biped_opt.problems import batches
-from biped_opt.sim import kernel, simulator as sim
+from biped_opt.sim import kernel, reading, simulator as sim
 from tests.sim.test_engines import DESIGNS, N_STEPS, _batch  # walk, run and three perturbed designs
 
 TOL = 1e-9
@@ -66,10 +67,6 @@ def test_float64_matches_the_jax_step_under_the_default_reading():
     run this kernel), 100 steps: final states to 1e-9 (measured 1e-13; over 4,000 steps I1's
     chaotic designs amplify rounding past it, 1e-2 for the falling one, as any two float64
     layouts would), every metric to 1e-9."""
-    import dataclasses
-
-    from biped_opt.sim import reading
-
     rows = [reading.apply(dict(p, mu_stick=s, mu_slide=k), params.DEFAULT_READING)
             for p, s, k in DESIGNS.values()]
     with jax.enable_x64(True):
