@@ -7,7 +7,7 @@ STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-amplitude run-ampl
                  walk-frequency run-frequency walk-map run-map)
 
 .PHONY: test install report studies $(STUDY_TARGETS) \
-        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods calibrate calibrate-gpu adoption robustness robustness-r6 benchmark columns clean-cache
+        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods calibrate calibrate-gpu adoption robustness robustness-r6 benchmark batched-search search-defaults columns clean-cache
 
 # The exact versions behind the committed results (requirements.lock, from `pip freeze
 # --exclude-editable`), then the package itself without resolving its dependencies again.
@@ -152,6 +152,16 @@ stability: $(STAMP)
 
 benchmark: $(STAMP)
 	$(PY) benchmarks/throughput.py
+
+# benchmarks/batched_search.csv (docs/performance.md, "Many searches in one batch"): 15 seeds of
+# the speed search batched against one after another, 3 s rollouts (about 5 min on 2 CPU cores).
+batched-search: $(STAMP)
+	$(PY) benchmarks/batched_search.py --duration 3
+
+# Appends to benchmarks/search_defaults.csv, the measurements behind the search's CPU defaults:
+# the README's two searches with the defaults, seeds 0-2 (about 25 min on 2 CPU cores).
+search-defaults: $(STAMP)
+	$(PY) benchmarks/search_defaults.py
 
 # docs/columns.md and the committed Parquet tables' column metadata, from biped_opt/glossary.py
 # (the data untouched: the bytes a rerun of each table's command writes).

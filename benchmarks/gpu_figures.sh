@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerate the GPU tables of docs/performance.md and docs/results.md on this machine's GPU.
+# Regenerate the GPU tables of docs/performance.md on this machine's GPU.
 #
 #   bash benchmarks/gpu_figures.sh OUT
 #
@@ -9,7 +9,6 @@
 #                         factorisation side by side, MuJoCo's C engine (benchmarks/throughput.py)
 #   timings.csv           step,rc,wall_s: both Fig. 7 studies, cold (empty compilation cache) and
 #                         warm (compilation cache and exported rollouts from the cold run)
-#   phases.txt            where a warm run_speed study's time goes (benchmarks/study_phases.py)
 #   studies/<name>/       the studies' tables and figures (run_speed, walk_speed; -warm: the
 #                         second run)
 #   log.txt               everything the commands printed
@@ -56,9 +55,6 @@ for s in run_speed walk_speed; do
   timed "$s cold cache" $PY -m biped_opt.study studies/$s.toml --out "$out/studies/$s"
   timed "$s warm cache" $PY -m biped_opt.study studies/$s.toml --out "$out/studies/$s-warm"
 done
-# A warm study's phases: imports, friction samples and device start-up, load and first call,
-# rollouts, outputs.
-$PY benchmarks/study_phases.py studies/run_speed.toml --exported >"$out/phases.txt" 2>>"$log"
 
 rm -rf "$BIPED_OPT_CACHE" "$out"/studies/*/checkpoint
-echo "tables in $out: benchmarks.md, timings.csv, phases.txt, studies/"
+echo "tables in $out: benchmarks.md, timings.csv, studies/"

@@ -18,7 +18,7 @@ from biped_opt.sim.config import PIPELINES
 
 def _stage(name, fn, m, d):
     """Run one MJX stage under a named scope (names the compiled kernels in HLO and profiles;
-    the compiled code is the same, benchmarks/kernel_profile.py)."""
+    the compiled code is the same)."""
     with jax.named_scope(name):
         return fn(m, d)
 
