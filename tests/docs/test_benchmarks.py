@@ -9,7 +9,6 @@ import importlib.util
 import pathlib
 import re
 
-import numpy as np
 import pandas as pd
 import pytest
 
@@ -91,7 +90,8 @@ def test_every_file_in_benchmarks_is_a_maintained_tool_or_cited_data():
             continue
         if path.suffix in (".py", ".sh"):
             maintained = (f"benchmarks/{name}" in recipes  # a make target runs it
-                          or name in tests or name in tested_here  # a test loads or runs it
+                          or f"benchmarks/{name}" in tests  # a test runs it
+                          or f'"benchmarks" / "{name}"' in tests or name in tested_here
                           or name in {p.name for p in gpu_scripts}  # a GPU one-call script
                           or f"benchmarks/{name}" in gpu_runs  # run by one
                           or name in UNTESTED)
