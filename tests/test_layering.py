@@ -141,7 +141,8 @@ def test_viz_imports_no_simulator_optimiser_or_runner():
 
 
 SIM_ENGINES = {f"biped_opt.sim.{m}" for m in
-               ("engines", "pipeline", "planar", "kernel", "codegen", "dynamics", "simulator")}
+               ("engines", "pipeline", "planar", "planar_compiler", "planar_solve", "fusion",
+                "kernel", "codegen", "dynamics", "simulator")}
 
 
 def test_the_simulator_config_imports_no_engine():

@@ -70,7 +70,7 @@ class SimConfig:
     # step"; docs/performance.md, "The MJX engine"), so no command offers it.
     integrator: str = "euler"
     # How `evaluate` lays the batch out: "auto" (the layout measured best on the backend: on the
-    # CPU a batch-last scan with the planar engine's stages fenced, `planar.fence`; on a GPU
+    # CPU a batch-last scan with the planar engine's stages fenced, `fusion.fence`; on a GPU
     # `vmap` of `rollout`), "fenced" or "vmap" (benchmarks: either layout on any backend).
     layout: str = "auto"
 

@@ -2,11 +2,11 @@
 compiled models they read.
 
 "mjx" (`MJXEngine`) runs MJX's generic stages (`pipeline`) and is the oracle; "planar"
-(`PlanarEngine`) runs the closed forms of `planar`, straight-line scalar code that XLA fuses
-into a few kernels per step. Both read every constant from the MjModel `model.build_xml` makes
-(`models`, `planar_model`: cached per geometry and time step). An engine supplies the step
-(`dynamics.core`) with the kinematics, the J^T projections, the servo forces and the solves;
-the force laws and the integrator are not theirs.
+(`PlanarEngine`) runs the closed forms of `planar` and the tree solve of `planar_solve`,
+straight-line scalar code that XLA fuses into a few kernels per step. Both read every constant
+from the MjModel `model.build_xml` makes (`models`, `planar_model`: cached per geometry and time
+step). An engine supplies the step (`dynamics.core`) with the kinematics, the J^T projections,
+the servo forces and the solves; the force laws and the integrator are not theirs.
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from mujoco import mjx
 from mujoco.mjx._src import smooth as mjx_smooth  # solve_m: MJX's own (dense or tree) back-substitution
 from mujoco.mjx._src import support as mjx_support  # full_m: MJX's dense mass matrix
 
-from biped_opt.sim import model, pipeline, planar
+from biped_opt.sim import fusion, model, pipeline, planar, planar_compiler, planar_solve, scalar
 from biped_opt.sim.config import SimConfig, step_engine
 
 
@@ -54,15 +54,15 @@ def _models(geometry: model.Geometry, dt: float, jacobian: str, eulerdamp: bool,
     return _prepare_model(geometry, dt, jacobian, eulerdamp)
 
 
-def planar_model(cfg: SimConfig) -> planar.PlanarModel:
+def planar_model(cfg: SimConfig) -> planar_compiler.PlanarModel:
     """The planar engine's constants, compiled from the same MjModel as MJX's (`cfg_models`)."""
     return planar_model_for(cfg.geometry, cfg.dt)
 
 
 @functools.lru_cache(maxsize=16)
-def planar_model_for(geometry: model.Geometry, dt: float) -> planar.PlanarModel:
+def planar_model_for(geometry: model.Geometry, dt: float) -> planar_compiler.PlanarModel:
     """`planar_model` of a geometry and time step (kinematics do not depend on dt)."""
-    return planar.compile_model(models(geometry, dt, "sparse", False)[0])
+    return planar_compiler.compile_model(models(geometry, dt, "sparse", False)[0])
 
 
 @functools.lru_cache(maxsize=16)
@@ -198,7 +198,7 @@ class MJXEngine:
 class PlanarEngine:
     """The smooth dynamics by the planar closed forms (`planar`): straight-line scalar code.
 
-    With a `gate` (`planar.Gate`: a traced True that is not batched, the scan's step index
+    With a `gate` (`fusion.Gate`: a traced True that is not batched, the scan's step index
     compared with 0) each stage's results are stored once, so XLA's CPU backend does not
     recompute the kinematics inside every later fusion; None (one step, the trace) fences nothing.
     """
@@ -213,8 +213,8 @@ class PlanarEngine:
         cols = [terms.site_jac[s] for s in ix.contact_sites]
         dense = [planar.dense_columns(c, pm.nv) for c in cols]
         rows = [terms.ten_jac[t] for t in ix.tendons]
-        stack = lambda v: planar.stack(v, dtype)
-        contact_vel, ten_velocity = planar.fence(
+        stack = lambda v: scalar.stack(v, dtype)
+        contact_vel, ten_velocity = fusion.fence(
             ([[planar.dot_qvel(r, qvel) for r in d] for d in dense],
              [planar.dot_qvel(r, qvel) for r in rows]), self.gate)
         return Kinematics(
@@ -229,41 +229,41 @@ class PlanarEngine:
     def project(self, kin, tension, fx, gy):
         """-J_t^T tension + J_c^T (fx, gy), skipping the Jacobians' structural zeros."""
         *_, cols, rows = kin.ctx
-        tension, fx, gy = planar.fence((tension, fx, gy), self.gate)
+        tension, fx, gy = fusion.fence((tension, fx, gy), self.gate)
         out = [0.0] * self.pm.nv
-        add, mul = planar.add, planar.mul
+        add, mul = scalar.add, scalar.mul
         for t, row in enumerate(rows):
             for j, v in enumerate(row):
-                out[j] = add(out[j], planar.neg(mul(v, tension[t])))
+                out[j] = add(out[j], scalar.neg(mul(v, tension[t])))
         for c, col in enumerate(cols):
             for j, (jx, jz) in col.items():
                 out[j] = add(out[j], add(mul(jx, fx[c]), mul(jz, gy[c])))
-        return planar.fence(planar.stack(out, tension.dtype), self.gate)
+        return fusion.fence(scalar.stack(out, tension.dtype), self.gate)
 
     def actuation(self, kin, ctrl, qfrc_applied, servo=None):
         qpos, qvel, *_ = kin.ctx
-        force = planar.fence(planar.actuator_force(self.pm, ctrl, qpos, qvel, servo), self.gate)
+        force = fusion.fence(planar.actuator_force(self.pm, ctrl, qpos, qvel, servo), self.gate)
         return force, planar.qfrc_actuator(self.pm, force), kin
 
     def acceleration(self, kin, qfrc_applied, qfrc_actuator):
         # MuJoCo's order of the sum: (qfrc_passive - qfrc_bias) + qfrc_actuator + qfrc_applied.
-        return planar.solve(self.pm, kin.ctx[2], (-kin.bias + qfrc_actuator) + qfrc_applied,
-                            self.gate)
+        return planar_solve.solve(self.pm, kin.ctx[2], (-kin.bias + qfrc_actuator) + qfrc_applied,
+                                  self.gate)
 
     def acceleration_damped(self, kin, qfrc_applied, qfrc_actuator, C):
         # C couples a dof only with its ancestors (one leg's chain and the slides), M's own
         # sparsity, so the tree factorisation of M + dt C has no fill-in either.
-        M = planar.stack(kin.ctx[2], kin.bias.dtype) + C
-        return planar.solve(self.pm, M, (-kin.bias + qfrc_actuator) + qfrc_applied)
+        M = scalar.stack(kin.ctx[2], kin.bias.dtype) + C
+        return planar_solve.solve(self.pm, M, (-kin.bias + qfrc_actuator) + qfrc_applied)
 
     def acceleration_prescribed(self, kin, qfrc_applied, dofs, qacc_p):
-        return planar.solve_prescribed(self.pm, kin.ctx[2], -kin.bias + qfrc_applied, dofs,
-                                       qacc_p)
+        return planar_solve.solve_prescribed(self.pm, kin.ctx[2], -kin.bias + qfrc_applied,
+                                             dofs, qacc_p)
 
 
 def make_engine(cfg: SimConfig, mx: mjx.Model | None = None, template: mjx.Data | None = None,
                 gate=None) -> Engine:
-    """The engine of `cfg`; `gate` (the planar engine's `planar.fence`) is ignored by MJX's."""
+    """The engine of `cfg`; `gate` (the planar engine's `fusion.fence`) is ignored by MJX's."""
     if step_engine(cfg) == "planar":
         return PlanarEngine(cfg, gate)
     if mx is None:

@@ -102,7 +102,7 @@ def __getattr__(name):
 
 def step_config(cfg):
     """The configuration whose step the kernel runs: `cfg` on the JAX planar engine, unfenced
-    (`layout="vmap"`: `planar.fence` is a fusion boundary for XLA, an identity for the values)."""
+    (`layout="vmap"`: `fusion.fence` is a fusion boundary for XLA, an identity for the values)."""
     return dataclasses.replace(cfg, engine="planar", layout="vmap")
 
 

@@ -16,250 +16,28 @@ about +/-y, each quantity those stages compute has a short closed form in the hi
     slide in a rotating frame adds the Coriolis term 2 omega e_y x u qdot. A rotation about a
     fixed axis has no gyroscopic torque about that axis, so inertia adds no velocity term.
 
-Every constant comes from the `mujoco.MjModel` through `compile_model`, which refuses anything
-outside that class. The functions below describe ONE system (`qpos`, `qvel`: (nv,)); Python loops
-over bodies and dofs unroll at trace time into elementwise scalar arithmetic with no gathers,
-no dots and no loops, and the caller `vmap`s them over worlds. Constants that are zero at compile
-time are skipped, so XLA sees only the arithmetic this model needs. Sign conventions are
-MuJoCo's: `M qacc + qfrc_bias = qfrc`, tendon Jacobian = d length / d qpos. Passive forces
-(joint springs, dampers) are not modelled here: the simulator computes its own.
+Every constant comes from the `mujoco.MjModel` through `planar_compiler.compile_model`, which
+refuses anything outside that class; the solve of `M qacc = f` is `planar_solve`. The functions
+below describe ONE system (`qpos`, `qvel`: (nv,)); Python loops over bodies and dofs unroll at
+trace time into elementwise scalar arithmetic (`scalar`) with no gathers, no dots and no loops,
+and the caller `vmap`s them over worlds. Constants that are zero at compile time are skipped, so
+XLA sees only the arithmetic this model needs. Sign conventions are MuJoCo's:
+`M qacc + qfrc_bias = qfrc`, tendon Jacobian = d length / d qpos. Passive forces (joint springs,
+dampers) are not modelled here: the simulator computes its own.
 
 Units: metres, radians, kilograms, seconds; forces in N, torques in N m.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import mujoco
-from jax import custom_batching
-import numpy as np
 
-_HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
-_SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
-_TOL = 1e-9  # how far from planar a unit axis or quaternion component may be
-
-
-@dataclasses.dataclass(frozen=True)
-class PlanarModel:
-    """Constants of a planar tree, read from a `mujoco.MjModel` (hashable: a jit static argument).
-
-    Every joint is one dof and its index is its qpos and dof address. Vectors are (x, z) pairs in
-    the frame named; body 0 is the world.
-    """
-
-    nv: int
-    timestep: float  # s
-    gravity: tuple[float, float]  # (x, z), m/s^2; zeros when the model disables gravity
-    body_parent: tuple[int, ...]  # (nbody,)
-    body_pos: tuple[tuple[float, float], ...]  # (nbody,) frame origin in the parent frame, m
-    body_angle: tuple[float, ...]  # (nbody,) rotation about +y relative to the parent, rad
-    body_joints: tuple[tuple[int, ...], ...]  # (nbody,) the body's joints, in MuJoCo's order
-    body_chain: tuple[tuple[int, ...], ...]  # (nbody,) dofs that move the body, root first
-    body_mass: tuple[float, ...]  # (nbody,) kg
-    body_ipos: tuple[tuple[float, float], ...]  # (nbody,) centre of mass in the body frame, m
-    body_inertia: tuple[float, ...]  # (nbody,) about the body's y axis through the com, kg m^2
-    jnt_type: tuple[int, ...]  # (nv,) mjJNT_HINGE or mjJNT_SLIDE
-    jnt_sign: tuple[float, ...]  # (nv,) hinges: +1 about +y, -1 about -y; slides: 0
-    jnt_axis: tuple[tuple[float, float], ...]  # (nv,) slides: unit axis in the body frame
-    jnt_pos: tuple[tuple[float, float], ...]  # (nv,) anchor in the body frame, m
-    qpos0: tuple[float, ...]  # (nv,) the joint reference (zero displacement)
-    dof_armature: tuple[float, ...]  # (nv,) kg m^2 (hinge) or kg (slide)
-    dof_parentid: tuple[int, ...]  # (nv,) -1 at a root
-    site_body: tuple[int, ...]  # (nsite,)
-    site_pos: tuple[tuple[float, float], ...]  # (nsite,) in the body frame, m
-    site_y: tuple[float, ...]  # (nsite,) world y, constant in planar motion, m
-    tendon_sites: tuple[tuple[int, int], ...]  # (ntendon,) the two sites of each spatial tendon
-    actuator_dof: tuple[int, ...]  # (nu,) dof of the joint each actuator drives
-    actuator_gear: tuple[float, ...]  # (nu,)
-    actuator_gain: tuple[float, ...]  # (nu,) gainprm[0]
-    actuator_bias: tuple[tuple[float, float, float], ...]  # (nu,) biasprm[:3]; zeros: no bias
-    actuator_ctrlrange: tuple[tuple[float, float] | None, ...]  # (nu,) None: not clamped
-    actuator_forcerange: tuple[tuple[float, float] | None, ...]  # (nu,) None: not clamped
-    jnt_actfrcrange: tuple[tuple[float, float] | None, ...]  # (nv,) None: not clamped
-
-    @property
-    def nbody(self) -> int:
-        return len(self.body_parent)
-
-    @property
-    def nsite(self) -> int:
-        return len(self.site_body)
-
-    @property
-    def ntendon(self) -> int:
-        return len(self.tendon_sites)
-
-    @property
-    def nu(self) -> int:
-        return len(self.actuator_dof)
-
-
-def _name(m: mujoco.MjModel, obj: mujoco.mjtObj, i: int, kind: str) -> str:
-    name = mujoco.mj_id2name(m, obj, i)
-    return f"{kind} {i}" + (f" ('{name}')" if name else "")
-
-
-def _y_angle(quat: np.ndarray, what: str) -> float:
-    """Angle about +y of a unit quaternion (w, x, y, z) that must be a rotation about y."""
-    if abs(quat[1]) > _TOL or abs(quat[3]) > _TOL:
-        raise ValueError(f"{what}: quat {quat.tolist()} is not a rotation about y; a planar "
-                         "model allows only rotations about y (quat = (cos a/2, 0, sin a/2, 0))")
-    return 2.0 * math.atan2(float(quat[2]), float(quat[0]))
-
-
-def _range(limited, lo_hi) -> tuple[float, float] | None:
-    return (float(lo_hi[0]), float(lo_hi[1])) if limited else None
-
-
-def compile_model(m: mujoco.MjModel) -> PlanarModel:
-    """Read a planar MuJoCo tree into compile-time constants.
-
-    Allowed: slide joints with an axis in the x-z plane, hinge joints about +y or -y, body
-    orientations that are rotations about y (inertial frames may be oriented arbitrarily: only
-    their inertia about y is used), spatial tendons through exactly two sites, and actuators with
-    a joint transmission on a hinge or slide, fixed gain, no or affine bias and no activation
-    dynamics (motor, position and velocity actuators).
-
-    Args:
-      m: the model; its `opt.timestep`, `opt.gravity` and gravity/clampctrl disable flags are read.
-
-    Returns:
-      The model's constants.
-
-    Raises:
-      ValueError: naming the first element outside that class and what is allowed.
-    """
-    if m.nmocap:
-        raise ValueError("mocap bodies are not supported by the planar model")
-    if abs(m.opt.gravity[1]) > _TOL:
-        raise ValueError(f"opt.gravity {m.opt.gravity.tolist()} has a y component; a planar "
-                         "model needs gravity in the x-z plane")
-    if m.nq != m.nv or m.njnt != m.nv:
-        raise ValueError("every joint must be a hinge or slide (one qpos, one dof)")
-    gravity_on = not m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_GRAVITY)
-    clamp_ctrl = not m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
-
-    jnt_sign, jnt_axis = [], []
-    for j in range(m.njnt):
-        what = _name(m, mujoco.mjtObj.mjOBJ_JOINT, j, "joint")
-        axis = m.jnt_axis[j]
-        if m.jnt_qposadr[j] != j or m.jnt_dofadr[j] != j:
-            raise ValueError(f"{what}: qpos/dof address is not the joint index")
-        if m.jnt_type[j] == _HINGE:
-            if abs(axis[0]) > _TOL or abs(axis[2]) > _TOL:
-                raise ValueError(f"{what}: hinge axis {axis.tolist()} is not +/-y; a planar "
-                                 "model allows hinges about 0 1 0 or 0 -1 0 only")
-            jnt_sign.append(1.0 if axis[1] > 0 else -1.0)
-            jnt_axis.append((0.0, 0.0))
-        elif m.jnt_type[j] == _SLIDE:
-            if abs(axis[1]) > _TOL:
-                raise ValueError(f"{what}: slide axis {axis.tolist()} leaves the x-z plane; a "
-                                 "planar model allows slides along x, z or between them")
-            jnt_sign.append(0.0)
-            jnt_axis.append((float(axis[0]), float(axis[2])))
-        else:
-            raise ValueError(f"{what}: type {mujoco.mjtJoint(m.jnt_type[j]).name} is not "
-                             "allowed; a planar model has hinge (about +/-y) and slide joints")
-
-    body_angle, body_inertia, body_y = [0.0], [0.0], [0.0]
-    body_chain: list[tuple[int, ...]] = [()]
-    for b in range(1, m.nbody):
-        what = _name(m, mujoco.mjtObj.mjOBJ_BODY, b, "body")
-        if m.body_gravcomp[b]:
-            raise ValueError(f"{what}: gravcomp is not supported by the planar model")
-        body_angle.append(_y_angle(m.body_quat[b], what))
-        # Inertia about the body's y axis: row y of R diag(I) R^T, R the inertial frame's rotation.
-        rot = np.empty(9)
-        mujoco.mju_quat2Mat(rot, m.body_iquat[b])
-        body_inertia.append(float(rot.reshape(3, 3)[1] ** 2 @ m.body_inertia[b]))
-        parent = int(m.body_parentid[b])
-        body_y.append(body_y[parent] + float(m.body_pos[b, 1]))
-        own = tuple(range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]))
-        body_chain.append(body_chain[parent] + own)
-
-    tendon_sites = []
-    for t in range(m.ntendon):
-        what = _name(m, mujoco.mjtObj.mjOBJ_TENDON, t, "tendon")
-        adr, num = m.tendon_adr[t], m.tendon_num[t]
-        site = int(mujoco.mjtWrap.mjWRAP_SITE)
-        if num != 2 or any(m.wrap_type[adr + k] != site for k in range(2)):
-            raise ValueError(f"{what}: only spatial tendons through exactly two sites (no "
-                             "wrapping geoms, pulleys or joint terms) are allowed")
-        if m.tendon_armature[t]:
-            raise ValueError(f"{what}: tendon armature is not supported by the planar model")
-        tendon_sites.append((int(m.wrap_objid[adr]), int(m.wrap_objid[adr + 1])))
-
-    for u in range(m.nu):
-        what = _name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, u, "actuator")
-        if (m.actuator_trntype[u] != int(mujoco.mjtTrn.mjTRN_JOINT)
-                or m.actuator_dyntype[u] != int(mujoco.mjtDyn.mjDYN_NONE)
-                or m.actuator_gaintype[u] != int(mujoco.mjtGain.mjGAIN_FIXED)
-                or m.actuator_biastype[u] not in (int(mujoco.mjtBias.mjBIAS_NONE),
-                                                  int(mujoco.mjtBias.mjBIAS_AFFINE))):
-            raise ValueError(f"{what}: only joint-transmission actuators with fixed gain, no or "
-                             "affine bias and no activation dynamics (motor, position, velocity) "
-                             "are allowed")
-    affine = [m.actuator_biastype[u] == int(mujoco.mjtBias.mjBIAS_AFFINE) for u in range(m.nu)]
-
-    xz = lambda v: (float(v[0]), float(v[2]))
-    return PlanarModel(
-        nv=int(m.nv),
-        timestep=float(m.opt.timestep),
-        gravity=xz(m.opt.gravity) if gravity_on else (0.0, 0.0),
-        body_parent=tuple(int(p) for p in m.body_parentid),
-        body_pos=tuple(xz(p) for p in m.body_pos),
-        body_angle=tuple(body_angle),
-        body_joints=tuple(tuple(range(a, a + n)) for a, n in zip(m.body_jntadr, m.body_jntnum)),
-        body_chain=tuple(body_chain),
-        body_mass=tuple(float(x) for x in m.body_mass),
-        body_ipos=tuple(xz(p) for p in m.body_ipos),
-        body_inertia=tuple(body_inertia),
-        jnt_type=tuple(int(t) for t in m.jnt_type),
-        jnt_sign=tuple(jnt_sign),
-        jnt_axis=tuple(jnt_axis),
-        jnt_pos=tuple(xz(p) for p in m.jnt_pos),
-        qpos0=tuple(float(x) for x in m.qpos0),
-        dof_armature=tuple(float(x) for x in m.dof_armature),
-        dof_parentid=tuple(int(p) for p in m.dof_parentid),
-        site_body=tuple(int(b) for b in m.site_bodyid),
-        site_pos=tuple(xz(p) for p in m.site_pos),
-        site_y=tuple(body_y[b] + float(p[1]) for b, p in zip(m.site_bodyid, m.site_pos)),
-        tendon_sites=tuple(tendon_sites),
-        actuator_dof=tuple(int(m.jnt_dofadr[j]) for j in m.actuator_trnid[:, 0]),
-        actuator_gear=tuple(float(g) for g in m.actuator_gear[:, 0]),
-        actuator_gain=tuple(float(g) for g in m.actuator_gainprm[:, 0]),
-        actuator_bias=tuple(tuple(float(x) for x in m.actuator_biasprm[u, :3]) if affine[u]
-                            else (0.0, 0.0, 0.0) for u in range(m.nu)),
-        actuator_ctrlrange=tuple(_range(clamp_ctrl and m.actuator_ctrllimited[u],
-                                        m.actuator_ctrlrange[u]) for u in range(m.nu)),
-        actuator_forcerange=tuple(_range(m.actuator_forcelimited[u], m.actuator_forcerange[u])
-                                  for u in range(m.nu)),
-        jnt_actfrcrange=tuple(_range(m.jnt_actfrclimited[j], m.jnt_actfrcrange[j])
-                              for j in range(m.njnt)),
-    )
-
-
-# Scalar arithmetic that skips compile-time zeros: a value is a Python float (a constant) or a
-# traced 0-d array. XLA does not fold x * 0.0 (NaN semantics), so the skipping is done here
-# (and in the simulator's force assembly, which uses the same four).
-def _zero(x) -> bool:
-    return isinstance(x, float) and x == 0.0
-
-
-def add(a, b):
-    return b if _zero(a) else a if _zero(b) else a + b
-
-
-def mul(a, b):
-    return 0.0 if _zero(a) or _zero(b) else a * b
-
-
-def neg(a):
-    return 0.0 if _zero(a) else -a
+from biped_opt.sim.fusion import fence
+from biped_opt.sim.planar_compiler import HINGE, PlanarModel
+from biped_opt.sim.scalar import add, is_zero, mul, neg, stack
 
 
 def _rot(c, s, x: float, z: float):
@@ -271,13 +49,6 @@ def _trig(theta):
     if isinstance(theta, float):
         return math.cos(theta), math.sin(theta)
     return jnp.cos(theta), jnp.sin(theta)
-
-
-def stack(values, dtype) -> jax.Array:
-    """Stack nested lists of scalars (constants or traced) into an array of `dtype`."""
-    if isinstance(values, (list, tuple)):
-        return jnp.stack([stack(v, dtype) for v in values])
-    return jnp.asarray(values, dtype)
 
 
 class _Frame(NamedTuple):
@@ -302,83 +73,6 @@ class _Tree(NamedTuple):
     anchor: list  # (nv,) (x, z) world anchor of each joint
     axis: list  # (nv,) (x, z) world axis of each slide; (0, 0) for hinges
 
-
-def _identity_cond(gate, values):
-    # The branch never taken must differ from the identity: JAX drops a cond whose branches
-    # are the same.
-    return jax.lax.cond(gate, lambda a: a, lambda a: jax.tree.map(jnp.zeros_like, a), values)
-
-
-@custom_batching.custom_vmap
-def _store(gate, leaves: list) -> list:
-    return _identity_cond(gate, leaves)
-
-
-@_store.def_vmap
-def _store_batched(axis_size: int, in_batched, gate, leaves: list):
-    """Under `vmap`: the batched leaves of each dtype as the rows of one (n, B) array (batch
-    last: a row is contiguous, so the readers' loops stay unit-stride), stored by one cond."""
-    gate_batched, batched = in_batched
-    if gate_batched:
-        raise ValueError("a fence gate must not be batched (under vmap the cond would become a "
-                         "select of both branches, which XLA folds away)")
-    groups: dict = {}
-    for i, (x, b) in enumerate(zip(leaves, batched)):
-        if b:
-            groups.setdefault(x.dtype, []).append(i)
-    rows = [jnp.concatenate([leaves[i].reshape(axis_size, -1).T for i in idx])
-            for idx in groups.values()]
-    stored = _identity_cond(gate, rows)
-    out = list(leaves)
-    for idx, block in zip(groups.values(), stored):
-        start = 0
-        for i in idx:
-            shape = leaves[i].shape
-            size = math.prod(shape[1:])
-            out[i] = block[start:start + size].T.reshape(shape)
-            start += size
-    return out, list(batched)
-
-
-class Gate(NamedTuple):
-    """What `fence` needs from its caller.
-
-    pred: a traced boolean that is True and not batched under `vmap` (a scan's step index
-      compared with 0), so that XLA cannot fold the conditional away.
-    pack: the caller `vmap`s this code directly (no transformation between that `vmap` and
-      `fence`) over a batch-last carry: the values are packed into one batch-last array per
-      dtype (`_store_batched`; its rule is a `custom_vmap`, which reverse mode can
-      differentiate only once `vmap` has applied it). False: one cond over the values as they
-      are (correct under any transformation).
-    """
-
-    pred: jax.Array
-    pack: bool = False
-
-
-def fence(values, gate: Gate | None):
-    """`values` (a pytree of scalars and arrays) with every traced value computed once and
-    stored.
-
-    XLA's CPU backend emits one loop fusion per output of a straight-line step and recomputes
-    every shared subexpression inside each (the step's 14 angles became ~200 sin/cos). A
-    conditional is a fusion boundary that survives optimisation (`lax.optimization_barrier`
-    does not): the traced values pass through `lax.cond(gate.pred, identity, zeros)`, so
-    everything after reads them from memory (with `gate.pack`, packed into one batch-last array
-    per dtype). With `gate` None nothing is done. Python floats (compile-time constants) pass
-    through unchanged.
-    """
-    if gate is None:
-        return values
-    leaves, treedef = jax.tree.flatten(values)
-    idx = [i for i, v in enumerate(leaves) if not isinstance(v, (float, int))]
-    store = _store if gate.pack else _identity_cond
-    stored = store(gate.pred, [leaves[i] for i in idx])
-    for i, v in zip(idx, stored):
-        leaves[i] = v
-    return jax.tree.unflatten(treedef, leaves)
-
-
 def _angles(pm: PlanarModel, qpos: jax.Array) -> dict:
     """Angle about +y of each body frame after each of its rotations: key ("body", b) after
     the body's fixed rotation, ("joint", j) after hinge j (only where they turn the frame)."""
@@ -389,7 +83,7 @@ def _angles(pm: PlanarModel, qpos: jax.Array) -> dict:
             th = add(th, pm.body_angle[b])
             out["body", b] = th
         for j in pm.body_joints[b]:
-            if pm.jnt_type[j] == _HINGE:
+            if pm.jnt_type[j] == HINGE:
                 q = qpos[j] - pm.qpos0[j] if pm.qpos0[j] else qpos[j]
                 th = add(th, q if pm.jnt_sign[j] > 0 else -q)
                 out["joint", j] = th
@@ -418,7 +112,7 @@ def _tree(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array | None, gate=None) -
             q = qpos[j] - pm.qpos0[j] if pm.qpos0[j] else qpos[j]
             rx, rz = _rot(c, s, *pm.jnt_pos[j])
             anchor[j] = (add(x, rx), add(z, rz))
-            if pm.jnt_type[j] == _HINGE:
+            if pm.jnt_type[j] == HINGE:
                 sign = pm.jnt_sign[j]
                 # The body turns about the anchor: a_anchor = a_o - w^2 r, then o = anchor - R' p.
                 ax, az = add(ax, neg(mul(w2, rx))), add(az, neg(mul(w2, rz)))
@@ -452,7 +146,7 @@ def _point_jac(pm: PlanarModel, tree: _Tree, body: int, px, pz) -> dict:
     """Jacobian columns {dof: (d px/dq, d pz/dq)} of a point of `body` (dofs that move it)."""
     cols = {}
     for j in pm.body_chain[body]:
-        if pm.jnt_type[j] == _HINGE:
+        if pm.jnt_type[j] == HINGE:
             sign = pm.jnt_sign[j]
             hx, hz = pz - tree.anchor[j][1], tree.anchor[j][0] - px
             cols[j] = (hx, hz) if sign > 0 else (-hx, -hz)
@@ -461,12 +155,13 @@ def _point_jac(pm: PlanarModel, tree: _Tree, body: int, px, pz) -> dict:
     return cols
 
 
-def _dense(cols: dict, nv: int) -> list:
-    """(2, nv) nested list from Jacobian columns, zeros elsewhere."""
+def dense_columns(cols: dict, nv: int) -> list:
+    """(2, nv) nested list of Jacobian columns {dof: (x, z)}, zeros elsewhere."""
     return [[cols[j][r] if j in cols else 0.0 for j in range(nv)] for r in range(2)]
 
 
-def _dot_qvel(row: list, qvel: jax.Array):
+def dot_qvel(row: list, qvel: jax.Array):
+    """sum_j row[j] qvel[j], skipping constant zeros (a velocity from a Jacobian row)."""
     out = 0.0
     for j, v in enumerate(row):
         out = add(out, mul(v, qvel[j]))
@@ -508,13 +203,13 @@ def site_pos(pm: PlanarModel, qpos: jax.Array) -> jax.Array:
 def site_jac(pm: PlanarModel, qpos: jax.Array) -> jax.Array:
     """(nsite, 2, nv) site Jacobians, x and z rows (MuJoCo's `mj_jacSite` jacp rows 0 and 2)."""
     _, jac = _sites(pm, _tree(pm, qpos, None))
-    return stack([_dense(c, pm.nv) for c in jac], qpos.dtype)
+    return stack([dense_columns(c, pm.nv) for c in jac], qpos.dtype)
 
 
 def site_vel(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array) -> jax.Array:
     """(nsite, 2) world (x, z) velocity of every site, m/s."""
     _, jac = _sites(pm, _tree(pm, qpos, None))
-    return stack([[_dot_qvel(r, qvel) for r in _dense(c, pm.nv)] for c in jac], qpos.dtype)
+    return stack([[dot_qvel(r, qvel) for r in dense_columns(c, pm.nv)] for c in jac], qpos.dtype)
 
 
 def _tendons(pm: PlanarModel, pos: list, jac: list) -> tuple[list, list]:
@@ -555,7 +250,7 @@ def tendons(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array
     pos, jac = _sites(pm, _tree(pm, qpos, None))
     length, rows = _tendons(pm, pos, jac)
     return (stack(length, qpos.dtype), stack(rows, qpos.dtype),
-            stack([_dot_qvel(r, qvel) for r in rows], qpos.dtype))
+            stack([dot_qvel(r, qvel) for r in rows], qpos.dtype))
 
 
 def _inertia(pm: PlanarModel, tree: _Tree, gravity: bool, gate=None) -> tuple[list, list]:
@@ -653,16 +348,6 @@ def smooth_terms(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array, gate=None) -
     return fence(SmoothTerms(pos, jac, length, rows, M, bias, xpos), gate)
 
 
-def dot_qvel(row, qvel: jax.Array):
-    """sum_j row[j] qvel[j], skipping constant zeros (a velocity from a Jacobian row)."""
-    return _dot_qvel(row, qvel)
-
-
-def dense_columns(cols: dict, nv: int) -> list:
-    """(2, nv) nested list of Jacobian columns {dof: (x, z)}, zeros elsewhere."""
-    return _dense(cols, nv)
-
-
 def smooth(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array) -> Smooth:
     """Sites, tendons, mass matrix and bias force from one pass of the kinematics.
 
@@ -672,14 +357,14 @@ def smooth(pm: PlanarModel, qpos: jax.Array, qvel: jax.Array) -> Smooth:
     """
     dtype = qpos.dtype
     t = smooth_terms(pm, qpos, qvel)
-    dense = [_dense(c, pm.nv) for c in t.site_jac]
+    dense = [dense_columns(c, pm.nv) for c in t.site_jac]
     return Smooth(
         site_xpos=stack(t.site_xpos, dtype),
         site_jac=stack(dense, dtype),
-        site_vel=stack([[_dot_qvel(r, qvel) for r in d] for d in dense], dtype),
+        site_vel=stack([[dot_qvel(r, qvel) for r in d] for d in dense], dtype),
         ten_length=stack(t.ten_length, dtype),
         ten_jac=stack(t.ten_jac, dtype),
-        ten_velocity=stack([_dot_qvel(r, qvel) for r in t.ten_jac], dtype),
+        ten_velocity=stack([dot_qvel(r, qvel) for r in t.ten_jac], dtype),
         M=stack(t.M, dtype),
         qfrc_bias=stack(t.qfrc_bias, dtype),
     )
@@ -729,121 +414,6 @@ def qfrc_actuator(pm: PlanarModel, force: jax.Array) -> jax.Array:
     out = [0.0] * pm.nv
     for u, j in enumerate(pm.actuator_dof):
         out[j] = add(out[j], mul(pm.actuator_gear[u], force[u]))
-    out = [_clip(f, r) if not _zero(f) else f for f, r in zip(out, pm.jnt_actfrcrange)]
+    out = [_clip(f, r) if not is_zero(f) else f for f, r in zip(out, pm.jnt_actfrcrange)]
     return stack(out, force.dtype)
 
-
-def _ancestors(parent: dict[int, int], k: int) -> list[int]:
-    out, i = [], parent[k]
-    while i >= 0:
-        out.append(i)
-        i = parent[i]
-    return out
-
-
-def _at(M, i: int, j: int):
-    """Entry (i, j) of a (nv, nv) array or nested list."""
-    return M[i][j] if isinstance(M, (list, tuple)) else M[i, j]
-
-
-def _dtype(*xs):
-    for x in xs:
-        if isinstance(x, jax.Array) or hasattr(x, "dtype"):
-            return x.dtype
-        if isinstance(x, (list, tuple)):
-            d = _dtype(*x)
-            if d is not None:
-                return d
-    return None
-
-
-def _tree_solve(M, f: dict, parent: dict[int, int], gate=None) -> dict:
-    """Solve M x = f on the dofs of `parent` (ascending, ancestors first) by MuJoCo's
-    tree-sparse L^T D L factorisation (`mj_factorM` / `mj_solveM`): no fill-in, because M's
-    entry (i, j) is nonzero only when one dof is an ancestor of the other. With a `gate`
-    (`fence`), the factors and each substitution's result are stored once."""
-    dofs = sorted(parent)
-    anc = {k: _ancestors(parent, k) for k in dofs}
-    D = {k: _at(M, k, k) for k in dofs}
-    L = {(k, i): _at(M, k, i) for k in dofs for i in anc[k]}
-    # Factorise from the leaves up: eliminate row k from its ancestors' rows.
-    inv_d = {}
-    for k in reversed(dofs):
-        inv_d[k] = 1.0 / D[k]
-        scaled = {i: L[k, i] * inv_d[k] for i in anc[k]}
-        for n, i in enumerate(anc[k]):
-            D[i] = D[i] - scaled[i] * L[k, i]
-            for j in anc[k][n + 1:]:  # the ancestors of i, which are also k's
-                L[i, j] = L[i, j] - scaled[i] * L[k, j]
-        L.update({(k, i): v for i, v in scaled.items()})
-    L, inv_d, x = fence((L, inv_d, dict(f)), gate)
-    for k in reversed(dofs):  # x <- L^-T x
-        for i in anc[k]:
-            x[i] = add(x[i], neg(mul(L[k, i], x[k])))
-    x = fence({k: mul(x[k], inv_d[k]) for k in dofs}, gate)  # x <- D^-1 x
-    for k in dofs:  # x <- L^-1 x
-        for i in anc[k]:
-            x[k] = add(x[k], neg(mul(L[k, i], x[i])))
-    return fence(x, gate)
-
-
-def solve(pm: PlanarModel, M: jax.Array, f: jax.Array, gate=None) -> jax.Array:
-    """M^-1 f by MuJoCo's tree-structured L^T D L (same operations as `mj_solveM`).
-
-    Args:
-      pm: the planar model (its dof tree).
-      M: (nv, nv) mass matrix (`mass_matrix`; or a nested list, as `smooth_terms` gives).
-      f: (nv,) generalised force (an array or a list of scalars).
-      gate: a `fence` `Gate`: the factors and intermediate results are stored once.
-
-    Returns:
-      (nv,) the solution (an acceleration when f is a force).
-    """
-    x = _tree_solve(M, {k: f[k] for k in range(pm.nv)}, dict(enumerate(pm.dof_parentid)), gate)
-    return stack([x[k] for k in range(pm.nv)], _dtype(f, M))
-
-
-def solve_prescribed(pm: PlanarModel, M: jax.Array, f: jax.Array, prescribed: tuple[int, ...],
-                     qacc_prescribed: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Accelerations with some joints driven kinematically, and the torques that drive them.
-
-    Solves M qacc = f + S^T tau with qacc[prescribed] = qacc_prescribed, S the rows of the
-    identity at `prescribed`: the free rows give M_ff qacc_f = f_f - M_fp qacc_p (a tree solve
-    on the free dofs, whose tree links each to its nearest free ancestor), the prescribed rows
-    tau = M_p. qacc - f_p.
-
-    Args:
-      pm: the planar model.
-      M: (nv, nv) mass matrix (an array or a nested list).
-      f: (nv,) generalised force acting on the system (everything but the drives; an array or
-        a list of scalars).
-      prescribed: static dof indices of the driven joints.
-      qacc_prescribed: (len(prescribed),) their accelerations, m/s^2 or rad/s^2.
-
-    Returns:
-      qacc: (nv,) every dof's acceleration (the prescribed ones as given).
-      tau: (len(prescribed),) generalised force each drive supplies, N or N m.
-    """
-    given = {p: qacc_prescribed[n] for n, p in enumerate(prescribed)}
-    full = dict(enumerate(pm.dof_parentid))
-    related = lambda i, j: i in _ancestors(full, j) or j in _ancestors(full, i) or i == j
-    parent = {}
-    for k in range(pm.nv):
-        if k not in given:
-            parent[k] = next((i for i in _ancestors(full, k) if i not in given), -1)
-    rhs = {}
-    for k in parent:
-        rhs[k] = f[k]
-        for p, a in given.items():
-            if related(k, p):
-                rhs[k] = rhs[k] - _at(M, k, p) * a
-    qacc = {**_tree_solve(M, rhs, parent), **given}
-    tau = []
-    for p in prescribed:
-        t = -f[p]
-        for j in range(pm.nv):
-            if related(p, j):
-                t = t + _at(M, p, j) * qacc[j]
-        tau.append(t)
-    dtype = _dtype(f, M)
-    return stack([qacc[k] for k in range(pm.nv)], dtype), stack(tau, dtype)

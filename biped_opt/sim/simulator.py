@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from biped_opt.sim import metrics, model, planar
+from biped_opt.sim import fusion, metrics, model
 # What callers use of the other rooms, under the names they have always had here.
 from biped_opt.sim.config import (INTEGRATORS, JACOBIANS, LAYOUTS, PIPELINES,  # noqa: F401
                                   SimConfig, clock, hip_drive, program, rollout_clock,
@@ -60,7 +60,7 @@ def _fenced(cfg: SimConfig) -> bool:
 
 
 def _cpu() -> bool:
-    """Whether the rollout is traced for the CPU. The planar engine's fences (`planar.fence`)
+    """Whether the rollout is traced for the CPU. The planar engine's fences (`fusion.fence`)
     and `evaluate`'s batch-last scan answer XLA's CPU fusion, which recomputes shared
     subexpressions in every fusion (docs/performance.md); on a GPU, where fusion differs and a
     conditional costs a launch, the rollout keeps the layout measured there (vmap of `rollout`,
@@ -85,12 +85,12 @@ def rollout_advance(cfg: SimConfig, q: dict, carry, k, settle, batch_last: bool 
     `batch_last`: `evaluate`'s own `vmap` over a batch-last carry is the next transformation."""
     state, acc, peak = carry
     t = state[2]
-    # k is not batched: a gate for `planar.fence` (the planar engine's stages, and here the
+    # k is not batched: a gate for `fusion.fence` (the planar engine's stages, and here the
     # step's results before the metrics read them).
-    gate = planar.Gate(k >= 0, batch_last) if step_engine(cfg) == "planar" and _fenced(cfg) else None
+    gate = fusion.Gate(k >= 0, batch_last) if step_engine(cfg) == "planar" and _fenced(cfg) else None
     eng = make_engine(cfg, gate=gate)
     new, obs, ex, _ = core(cfg, eng, q, state, cfg.dt)
-    new, obs, hip_torque = planar.fence((new, obs, ex["hip_torque"]), gate)
+    new, obs, hip_torque = fusion.fence((new, obs, ex["hip_torque"]), gate)
     # A fallen biped is frozen where it fell: the rest of the rollout carries no information
     # and a collapsed chain of soft springs can otherwise run into numerical blow-up.
     with jax.named_scope("metrics"):
