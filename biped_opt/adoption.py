@@ -27,16 +27,14 @@ Examples:
 from __future__ import annotations
 
 import argparse
-import math
 import pathlib
 import sys
 
 from biped_opt import cli, provenance
 from biped_opt.experiments import configs
-from biped_opt.params import ParamError
 
 RUNS = pathlib.Path("runs/adoption")
-D = configs.AdoptionFields()  # the defaults of every flag that is a config field
+D = configs.defaults(configs.AdoptionFields)  # the defaults of every flag that is a config field
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -90,28 +88,16 @@ def parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     a = parser().parse_args(argv)
     with cli.user_errors(shrink="fewer --fig7-frictions or a larger --fig7-every"):
-        if not (math.isfinite(a.duration) and 2 <= a.duration <= 120):
-            raise ParamError(f"--duration {a.duration} must be a number of seconds in 2..120")
-        for name in ("frictions", "fig7_frictions"):
-            if not 2 <= getattr(a, name) <= 1000:
-                raise ParamError(f"--{name.replace('_', '-')} {getattr(a, name)} must be in "
-                                 "2..1000")
-        if a.fig7_every < 1:
-            raise ParamError(f"--fig7-every {a.fig7_every} must be a positive integer")
-        for preset in ("walk", "run"):
-            path = getattr(a, f"{preset}_params")
-            if not pathlib.Path(path).is_file():
-                raise ParamError(f"--{preset}-params {path!r} does not exist (run `make "
-                                 "calibrate` first, or name the candidate's files)")
-        from biped_opt.experiments import adoption as exp
-
-        cfg = exp.AdoptionConfig(
+        fields = configs.AdoptionFields(
             walk_params=a.walk_params, run_params=a.run_params, frictions=a.frictions,
             duration=a.duration, fig7_frictions=a.fig7_frictions, walk_study=a.walk_study,
             run_study=a.run_study, walk_offsets=a.walk_offsets, run_offsets=a.run_offsets,
             fig7_every=a.fig7_every, stability=not a.no_stability,
             settle_periods=a.settle_periods, newton_iters=a.newton_iters,
             engine=a.engine or "planar")
+        from biped_opt.experiments import adoption as exp
+
+        cfg = cli.promote(fields, exp.AdoptionConfig)
         cfg.candidate()  # a bad candidate file fails before any compile
         cli.setup_jax()
         bar = cli.progress(1, "adoption", "step")

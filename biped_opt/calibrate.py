@@ -48,7 +48,7 @@ RUNS = pathlib.Path("runs/calibration")
 
 
 def parser():
-    D = configs.CalibrateFields()
+    D = configs.defaults(configs.CalibrateFields)
     p = cli.ArgumentParser(prog="python -m biped_opt.calibrate", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--readings", nargs="+", default=None, metavar="READING",
@@ -110,6 +110,17 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     a = parser().parse_args(argv)
     with cli.user_errors(shrink="a smaller --popsize or fewer --frictions"):
+        if a.resume and a.fresh:
+            raise ParamError("--resume and --fresh exclude each other")
+        fields = configs.CalibrateFields(
+            **({"readings": tuple(a.readings)} if a.readings else {}),
+            generations=a.generations, popsize=a.popsize, sigma0=a.sigma0,
+            frictions=a.frictions, duration=a.duration, check_duration=a.check_duration,
+            check_frictions=a.check_frictions, seed=a.seed, seeds=a.seeds,
+            modes=tuple(a.modes), screen_generations=a.screen_generations,
+            screen_frictions=a.screen_frictions, screen_duration=a.screen_duration,
+            keep=a.keep, screen_check=a.screen_check,
+            engine=a.engine or "planar")
         from biped_opt.experiments import calibrate as exp
 
         if a.list:
@@ -119,17 +130,7 @@ def main(argv=None) -> int:
             for n, u in exp.SPACE.items():
                 print(f"  {n:22s} {u.lo:g} .. {u.hi:g} {u.unit}{' (log scale)' if u.log else ''}")
             return 0
-        if a.resume and a.fresh:
-            raise ParamError("--resume and --fresh exclude each other")
-        cfg = exp.CalibrateConfig(
-            **({"readings": tuple(a.readings)} if a.readings else {}),
-            generations=a.generations, popsize=a.popsize, sigma0=a.sigma0,
-            frictions=a.frictions, duration=a.duration, check_duration=a.check_duration,
-            check_frictions=a.check_frictions, seed=a.seed, seeds=a.seeds,
-            modes=tuple(a.modes), screen_generations=a.screen_generations,
-            screen_frictions=a.screen_frictions, screen_duration=a.screen_duration,
-            keep=a.keep, screen_check=a.screen_check,
-            engine=a.engine or "planar")
+        cfg = cli.promote(fields, exp.CalibrateConfig)
         cli.setup_jax()
         t0 = time.time()
         bar = cli.progress(cfg.span(2)[1], "calibrate", "gen")

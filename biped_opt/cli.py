@@ -196,6 +196,14 @@ def given_flags(p: argparse.ArgumentParser, argv, config_cls) -> dict:
             if v is not None}
 
 
+def promote(fields, config_cls):
+    """The config `config_cls` (a subclass of the Fields class of `fields`, `experiments.configs`,
+    that adds what needs the simulator) of the values of `fields`, which its `__post_init__` has
+    checked: a command builds the Fields from its flags right after parsing, so that a bad value
+    fails before the heavy imports, then the config from them."""
+    return config_cls(**{f.name: getattr(fields, f.name) for f in dataclasses.fields(fields)})
+
+
 def add_engine_arg(p: argparse.ArgumentParser) -> None:
     """--engine planar|mjx|planar-kernel: the simulator's smooth dynamics (default None: the
     simulator's default, planar; MJX is the oracle)."""

@@ -33,17 +33,13 @@ import argparse
 import dataclasses
 import pathlib
 import sys
-from typing import TYPE_CHECKING
 
 from biped_opt import cli
 from biped_opt.experiments import configs
 from biped_opt.params import ParamError
 
-if TYPE_CHECKING:  # imported in the functions, after parsing: it imports JAX and evosax
-    from biped_opt.experiments.onebody import OneBodyConfig
-
 RUNS = pathlib.Path("runs/one_body")  # a plain run; make study-one-body: --out results/one_body
-D = configs.OneBodyFields()  # the defaults of every flag that is a config field
+D = configs.defaults(configs.OneBodyFields)  # the defaults of every flag that is a config field
 
 
 def parser():
@@ -82,27 +78,29 @@ def parser():
     return p
 
 
-def config(argv, a) -> OneBodyConfig:
-    """The frozen config: from the flags, or on --resume from the stored config with the flags
-    given on top (a checkpoint made otherwise is refused)."""
-    from biped_opt.experiments import checkpoint, onebody as exp
-
+def config(argv, a) -> configs.OneBodyFields:
+    """The config's fields, every one checked (`OneBodyFields.__post_init__`, before the heavy
+    imports): from the flags, or on --resume from the stored config with the flags given on top
+    (a checkpoint made otherwise is refused)."""
     if not a.resume:
-        return exp.OneBodyConfig(**cli.config_flags(a, exp.OneBodyConfig))
+        return configs.OneBodyFields(**cli.config_flags(a, configs.OneBodyFields))
     if a.fresh:
         raise ParamError("--resume and --fresh exclude each other")
+    from biped_opt.experiments import checkpoint
+
     stored = checkpoint.stored_config(pathlib.Path(a.out) / "checkpoint")
-    return exp.OneBodyConfig.from_record(stored, **cli.given_flags(parser(), argv,
-                                                                   exp.OneBodyConfig))
+    return configs.OneBodyFields.from_record(
+        stored, **cli.given_flags(parser(), argv, configs.OneBodyFields))
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     a = parser().parse_args(argv)
     with cli.user_errors(shrink="a smaller --popsize or fewer --frictions"):
+        fields = config(argv, a)
         from biped_opt.experiments import onebody as exp
 
-        cfg = config(argv, a)
+        cfg = cli.promote(fields, exp.OneBodyConfig)
         cli.setup_jax()
         if cfg.budget is None:
             cfg = dataclasses.replace(cfg, budget=exp.default_budget())

@@ -41,10 +41,8 @@ from biped_opt import cli, params, provenance
 from biped_opt.experiments import configs
 from biped_opt.params import ParamError
 
-if TYPE_CHECKING:  # imported in the functions, after parsing: it imports JAX and evosax
+if TYPE_CHECKING:  # imported in the functions, after parsing
     import pandas as pd
-
-    from biped_opt.experiments.pareto import ParetoConfig
 
 RUNS = pathlib.Path("runs/pareto")
 EXIT_TIME_LIMIT = 3
@@ -53,7 +51,7 @@ EXIT_TIME_LIMIT = 3
 def parser() -> argparse.ArgumentParser:
     p = cli.ArgumentParser(prog="python -m biped_opt.pareto", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
-    d = configs.ParetoFields()
+    d = configs.defaults(configs.ParetoFields)
     p.add_argument("--points", type=int, default=d.points,
                    help=f"Sobol design points (default {d.points}; a power of two keeps the "
                         "Sobol balance)")
@@ -119,34 +117,9 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def config_from_args(a) -> ParetoConfig:
-    """Validate the flags (ParamError on bad input) and build the run's configuration."""
-    from biped_opt.experiments.pareto import ParetoConfig
-
-    for flag, v, lo in (("--points", a.points, 1), ("--frictions", a.frictions, 1),
-                        ("--archive-generations", a.archive_generations, 0),
-                        ("--speed-bins", a.speed_bins, 1), ("--seed", a.seed, 0)):
-        if v < lo:
-            raise ParamError(f"{flag}={v} must be an integer >= {lo}")
-    if a.chunk is not None and a.chunk < 1:
-        raise ParamError(f"--chunk={a.chunk} must be a positive integer")
-    if a.refresh_seed is not None and (a.refresh_seed < 0 or a.refresh_seed == a.seed):
-        raise ParamError(f"--refresh-seed={a.refresh_seed} must be >= 0 and differ from --seed")
-    if not (math.isfinite(a.duration) and 0 < a.duration <= 600):
-        raise ParamError(f"--duration={a.duration} must be a number of seconds in (0, 600]")
-    if a.settle is not None and not (math.isfinite(a.settle) and 0 <= a.settle < a.duration):
-        raise ParamError(f"--settle={a.settle} must be in [0, duration) s")
-    params.check_dt(a.dt)
-    if not (math.isfinite(a.sigma) and 0 < a.sigma <= 1):
-        raise ParamError(f"--sigma={a.sigma} must be in (0, 1]")
-    if not (math.isfinite(a.line_sigma) and 0 <= a.line_sigma <= 10):
-        raise ParamError(f"--line-sigma={a.line_sigma} must be in [0, 10]")
-    if a.speed_range is not None:
-        lo, hi = a.speed_range
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ParamError(f"--speed-range {lo} {hi} must be two finite speeds, LO < HI (m/s)")
-    if not (math.isfinite(a.min_speed) and -5 <= a.min_speed <= 5):
-        raise ParamError(f"--min-speed={a.min_speed} must be a finite speed in [-5, 5] m/s")
+def config_from_args(a) -> configs.ParetoFields:
+    """The map's fields from the flags, every one checked (`ParetoFields.__post_init__`, before
+    the heavy imports): the start of --from (a preset or a parameter file) and its reading."""
     if a.time_limit is not None and not (math.isfinite(a.time_limit) and a.time_limit > 0):
         raise ParamError(f"--time-limit={a.time_limit} must be a positive number of seconds")
     src, reading = a.from_, a.reading
@@ -158,21 +131,16 @@ def config_from_args(a) -> ParetoConfig:
     else:
         raise ParamError(f"--from {src!r} is neither a preset ({', '.join(params.PRESETS)}) "
                          "nor a parameter file")
-    cfg = ParetoConfig(points=a.points, frictions=a.frictions, duration=a.duration,
-                       settle=a.settle, dt=a.dt, jacobian=a.jacobian, engine=a.engine,
-                       seed=a.seed,
-                       archive_generations=a.archive_generations, chunk=a.chunk,
-                       speed_bins=a.speed_bins,
-                       speed_range=tuple(a.speed_range) if a.speed_range else None,
-                       sigma=a.sigma, line_sigma=a.line_sigma, fresh_friction=a.fresh_friction,
-                       fix=tuple(a.fix or ()),
-                       start=tuple((k, float(start[k])) for k in params.DESIGN_NAMES)
-                       + tuple((k, float(v)) for k, v in params.unknowns(start).items()),
-                       three=a.three, floquet=a.floquet, refresh_seed=a.refresh_seed,
-                       min_speed=a.min_speed,
-                       reading=None if reading is None else params.check_reading(reading))
-    cfg.space()  # an unknown --fix name fails here, before anything runs
-    return cfg
+    return configs.ParetoFields(
+        points=a.points, frictions=a.frictions, duration=a.duration, settle=a.settle, dt=a.dt,
+        jacobian=a.jacobian, engine=a.engine, seed=a.seed,
+        archive_generations=a.archive_generations, chunk=a.chunk, speed_bins=a.speed_bins,
+        speed_range=tuple(a.speed_range) if a.speed_range else None, sigma=a.sigma,
+        line_sigma=a.line_sigma, fresh_friction=a.fresh_friction, fix=tuple(a.fix or ()),
+        start=tuple((k, float(start[k])) for k in params.DESIGN_NAMES)
+        + tuple((k, float(v)) for k, v in params.unknowns(start).items()),
+        three=a.three, floquet=a.floquet, refresh_seed=a.refresh_seed, min_speed=a.min_speed,
+        reading=reading)
 
 
 def out_dir(a) -> pathlib.Path:
@@ -214,11 +182,13 @@ def main(argv=None) -> int:
             bar.set_postfix(**info)
 
     with cli.user_errors(shrink="a smaller --chunk or fewer --frictions"):
+        fields = config_from_args(a)
+        out = out_dir(a)
         from biped_opt.analysis.pareto import preset_sentence
         from biped_opt.experiments import pareto as exp
 
-        cfg = config_from_args(a)
-        out = out_dir(a)
+        cfg = cli.promote(fields, exp.ParetoConfig)
+        cfg.space()  # an unknown --fix name fails here, before anything runs
         cli.setup_jax()
         t0 = time.perf_counter()
         try:

@@ -28,13 +28,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import pathlib
 import sys
 import time
 from typing import TYPE_CHECKING
 
 from biped_opt import cli, params, provenance
+from biped_opt.experiments import configs
 from biped_opt.params import ParamError
 from biped_opt.vocabulary import PERTURBATION_FAMILIES as FAMILIES
 
@@ -69,23 +69,23 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _check(a) -> None:
-    if not (math.isfinite(a.duration) and 0.5 <= a.duration <= 120):
-        raise ParamError(f"--duration {a.duration} must be a number of seconds in 0.5..120")
-    if not (math.isfinite(a.speed_tolerance) and a.speed_tolerance > 0):
-        raise ParamError(f"--speed-tolerance {a.speed_tolerance} must be a positive fraction "
-                         "(0.25: within 25 % of the unperturbed speed)")
-    if not 2 <= a.frictions <= 1000:
-        raise ParamError(f"--frictions {a.frictions} must be in 2..1000")
+def _check(a) -> configs.RobustnessFields:
+    """The config's fields from the flags, every one checked (`RobustnessFields.__post_init__`,
+    before the heavy imports), with the robot of --reading or --reading-from."""
     if a.reading is not None and a.reading_from is not None:
         raise ParamError(f"--reading {a.reading!r} and --reading-from {a.reading_from!r}: give "
                          "one of them")
-    if a.families is not None and (not a.families or any(f not in FAMILIES
-                                                         for f in a.families.split(","))):
-        raise ParamError(f"--families {a.families!r} must be one or more of "
-                         f"{','.join(FAMILIES)}, comma-separated")
     if a.studies is not None and not pathlib.Path(a.studies).is_dir():
         raise ParamError(f"--studies {a.studies!r} is not a folder")
+    robot = dict(reading=a.reading or params.DEFAULT_READING)
+    if a.reading_from is not None:
+        design, reading = params.read_params_file(a.reading_from)
+        unknowns = tuple((k[2:], float(v)) for k, v in params.unknowns(design).items())
+        robot = dict(reading=reading or params.DEFAULT_READING, unknowns=unknowns)
+    families = None if a.families is None else tuple(a.families.split(","))
+    return configs.RobustnessFields(frictions=a.frictions, duration=a.duration, seed=a.seed,
+                                    engine=a.engine, speed_tolerance=a.speed_tolerance,
+                                    families=families, **robot)
 
 
 def _bands(studies: pathlib.Path) -> pd.DataFrame:
@@ -106,7 +106,7 @@ def _bands(studies: pathlib.Path) -> pd.DataFrame:
 def main(argv=None) -> int:
     a = parser().parse_args(argv)
     with cli.user_errors():
-        _check(a)
+        fields = _check(a)
         out = pathlib.Path(a.out)
         out.mkdir(parents=True, exist_ok=True)
         cli.setup_jax()
@@ -115,15 +115,7 @@ def main(argv=None) -> int:
         from biped_opt import io, viz
         from biped_opt.experiments import robustness as exp
 
-        robot = dict(reading=params.check_reading(a.reading or params.DEFAULT_READING))
-        if a.reading_from is not None:
-            design, reading = params.read_params_file(a.reading_from)
-            unknowns = tuple((k[2:], float(v)) for k, v in params.unknowns(design).items())
-            robot = dict(reading=reading or params.DEFAULT_READING, unknowns=unknowns)
-        families = None if a.families is None else tuple(a.families.split(","))
-        cfg = exp.RobustnessConfig(frictions=a.frictions, duration=a.duration, seed=a.seed,
-                                   engine=a.engine, speed_tolerance=a.speed_tolerance,
-                                   families=families, **robot)
+        cfg = cli.promote(fields, exp.RobustnessConfig)
         t0 = time.time()
         table, worlds, margins = exp.run(cfg, progress_fn=lambda m: print(m, file=sys.stderr))
         wall = time.time() - t0

@@ -30,18 +30,14 @@ import argparse
 import datetime
 import pathlib
 import sys
-from typing import TYPE_CHECKING
 
 from biped_opt import cli, params, provenance
 from biped_opt.experiments import configs
 from biped_opt.params import ParamError
 from biped_opt.vocabulary import OBJECTIVE_NAMES, STRATEGY_NAMES
 
-if TYPE_CHECKING:  # imported in the functions, after parsing: it imports JAX and evosax
-    from biped_opt.experiments.search import SearchConfig
-
 RUNS = pathlib.Path("runs/search")  # a plain run; make targets pass --out results/search
-D = configs.SearchFields()  # the defaults of every flag that is a config field
+D = configs.defaults(configs.SearchFields)  # the defaults of every flag that is a config field
 
 
 def parser():
@@ -152,20 +148,22 @@ def parser():
     return p
 
 
-def config(argv, a) -> SearchConfig:
-    """The frozen config: from the flags, or on --resume from the run's stored config with the
-    flags given on top (a checkpoint made otherwise is refused)."""
-    from biped_opt.experiments import checkpoint, search as exp
-
+def config(argv, a) -> configs.SearchFields:
+    """The config's fields, every one checked (`SearchFields.__post_init__`, before the heavy
+    imports): from the flags, or on --resume from the run's stored config with the flags given
+    on top (a checkpoint made otherwise is refused)."""
     if not a.resume:
-        return exp.SearchConfig(**{**cli.config_flags(a, exp.SearchConfig),
-                                   "fix": tuple(a.fix or ())})
+        return configs.SearchFields(**{**cli.config_flags(a, configs.SearchFields),
+                                       "fix": tuple(a.fix or ())})
     if a.fresh:
         raise ParamError("--resume and --fresh exclude each other")
-    given = cli.given_flags(parser(), argv, exp.SearchConfig)
+    from biped_opt.experiments import checkpoint
+
+    given = cli.given_flags(parser(), argv, configs.SearchFields)
     if "fix" in given:  # a list of --fix items
         given["fix"] = tuple(given["fix"])
-    return exp.SearchConfig.from_record(checkpoint.stored_config(_out(a) / "checkpoint"), **given)
+    return configs.SearchFields.from_record(checkpoint.stored_config(_out(a) / "checkpoint"),
+                                            **given)
 
 
 def _out(a) -> pathlib.Path:
@@ -176,16 +174,18 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     a = parser().parse_args(argv)
     with cli.user_errors(shrink="a smaller --popsize or fewer --frictions"):
-        import pandas as pd
-
-        from biped_opt import io
-        from biped_opt.experiments import search as exp
-
         if a.resume and not a.name:
             raise ParamError("--resume needs --name of the run to continue")
+        fields = config(argv, a)
+        from biped_opt import io  # pandas, not JAX
+
         if a.name is not None:
             io.check_name(a.name, "--name")
-        cfg = config(argv, a)
+        import pandas as pd
+
+        from biped_opt.experiments import search as exp
+
+        cfg = cli.promote(fields, exp.SearchConfig)
         cli.setup_jax()
         cfg = exp.resolve(cfg)
         label = exp.method_label(cfg)

@@ -62,36 +62,44 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def resolve(a) -> tuple[sim.SimConfig, dict[str, float], str]:
-    """What the flags ask to simulate: the rollout's config (`sim_config`, with the reading's
-    geometry), the model's design (the design of --preset/--params/--set under the reading,
-    `sim.reading.apply`) and the reading's name (--reading, else the file's, else the model's
-    own)."""
-    from biped_opt.sim import reading as sim_reading
-
-    design = params.resolve(a.preset, a.params, a.set)
-    reading = params.resolve_reading(a.reading, a.params)
-    return sim_config(a, reading), sim_reading.apply(design, reading), reading
-
-
-def sim_config(a, reading: str = params.DEFAULT_READING) -> sim.SimConfig:
-    """The rollout's config from the flags and the reading's geometry (`sim.reading.geometry`),
-    refusing a duration not longer than the settle time (its metrics would be all zeros, read
-    as a standing gait)."""
-    from biped_opt.sim import reading as sim_reading
-    from biped_opt.sim import simulator as sim
-
+def check(a) -> tuple[dict[str, float], str]:
+    """Every flag checked that needs no simulator (before the heavy imports): --duration,
+    --frictions (their worlds must fit in memory), --dt, --settle, the design of
+    --preset/--params/--set and the reading. Returns (the design in paper columns, the
+    reading's name: --reading, else the file's, else `params.DEFAULT_READING`)."""
     for name, v in (("--duration", a.duration), ("--frictions", a.frictions)):
         if not np.isfinite(v) or v <= 0:
             raise params.ParamError(f"{name}={v} must be a positive number")
     params.check_worlds(a.frictions, "--frictions")
     params.check_dt(a.dt)
+    if a.settle is not None and not (math.isfinite(a.settle) and a.settle >= 0):
+        raise params.ParamError(f"--settle={a.settle} must be a non-negative number of seconds")
+    return (params.resolve(a.preset, a.params, a.set),
+            params.resolve_reading(a.reading, a.params))
+
+
+def resolve(a) -> tuple[sim.SimConfig, dict[str, float], str]:
+    """What the flags ask to simulate (`check`): the rollout's config (`sim_config`, with the
+    reading's geometry), the model's design (the design of --preset/--params/--set under the
+    reading, `sim.reading.apply`) and the reading's name (--reading, else the file's, else the
+    model's own)."""
+    from biped_opt.sim import reading as sim_reading
+
+    design, reading = check(a)
+    return sim_config(a, reading), sim_reading.apply(design, reading), reading
+
+
+def sim_config(a, reading: str = params.DEFAULT_READING) -> sim.SimConfig:
+    """The rollout's config from the flags (`check`ed) and the reading's geometry
+    (`sim.reading.geometry`), refusing a duration not longer than the settle time (its metrics
+    would be all zeros, read as a standing gait)."""
+    from biped_opt.sim import reading as sim_reading
+    from biped_opt.sim import simulator as sim
+
     kw = {"dt": a.dt} if a.dt else {}
     if a.engine:
         kw["engine"] = a.engine
     if a.settle is not None:
-        if not (math.isfinite(a.settle) and a.settle >= 0):
-            raise params.ParamError(f"--settle={a.settle} must be a non-negative number of seconds")
         kw["settle"] = a.settle
     settle, dt = kw.get("settle", sim.settle_for(a.duration)), a.dt or sim.SimConfig.dt
     if sim.steps(a.duration, dt) <= sim.steps(settle, dt):  # as SimConfig, but naming the flags
@@ -121,6 +129,7 @@ def _summary_line(label: str, s: dict, wall: float) -> str:
 def run(argv=None) -> int:
     a = parser().parse_args(argv)
     with cli.user_errors():
+        check(a)  # before the imports: a bad flag is one line at once
         import jax
         import pandas as pd
 

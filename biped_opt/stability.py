@@ -75,9 +75,17 @@ def parser() -> argparse.ArgumentParser:
 def _check_args(a) -> tuple[dict, dict, str]:
     """The world to analyse (the design under its reading, `sim.reading.apply`, with the
     friction), the design as given (paper columns, with the friction: what the record stores)
-    and the reading's name, every flag checked."""
+    and the reading's name, every flag checked (`check`)."""
     from biped_opt.sim import reading as sim_reading
 
+    p, reading = check(a)
+    return sim_reading.apply(p, reading), p, reading
+
+
+def check(a) -> tuple[dict, str]:
+    """Every flag checked (before the heavy imports). Returns the design as given (paper columns,
+    with the friction) and the reading's name (--reading, else the file's, else
+    `params.DEFAULT_READING`)."""
     design = params.resolve(a.preset, a.params, a.set)
     reading = params.resolve_reading(a.reading, a.params)
     p = dict(design, mu_stick=params.check_value("mu_stick", a.mu_stick),
@@ -94,7 +102,7 @@ def _check_args(a) -> tuple[dict, dict, str]:
     if a.figure is not None and pathlib.Path(a.figure).suffix.lower() not in (
             ".png", ".pdf", ".svg"):
         raise params.ParamError(f"--figure={a.figure!r} must end in .png, .pdf or .svg")
-    return sim_reading.apply(p, reading), p, reading
+    return p, reading
 
 
 def sim_config(a, reading: str = params.DEFAULT_READING) -> sim.SimConfig:
@@ -159,6 +167,7 @@ def _summary(label: str, r: dict, device: str, wall: float, dtype: str) -> str:
 def run(argv=None) -> int:
     a = parser().parse_args(argv)
     with cli.user_errors():
+        check(a)  # before the imports: a bad flag is one line at once
         import jax.numpy as jnp
 
         from biped_opt import io, viz

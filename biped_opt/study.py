@@ -19,6 +19,7 @@ import time
 from typing import TYPE_CHECKING
 
 from biped_opt import cli, params, provenance
+from biped_opt.experiments import configs
 from biped_opt.params import ParamError
 
 if TYPE_CHECKING:  # imported in main, after parsing: the runner imports JAX and MuJoCo
@@ -71,13 +72,14 @@ def _progress_bar(config: StudyConfig):
 def main(argv=None) -> int:
     a = parser().parse_args(argv)
     with cli.user_errors(shrink="a smaller --chunk"):
-        from biped_opt.experiments.study import (load_study, run_study, with_overrides,
-                                                 write_outputs)
-
         if a.resume and a.fresh:
             raise ParamError("--resume and --fresh exclude each other")
         if a.chunk is not None and a.chunk < 1:
             raise ParamError(f"--chunk={a.chunk} must be a positive integer")
+        configs.check_study_overrides(a.duration, a.dt, a.engine, a.reading)
+        from biped_opt.experiments.study import (load_study, run_study, with_overrides,
+                                                 write_outputs)
+
         config = with_overrides(load_study(a.study), a.duration, a.dt, a.engine, a.reading)
         cli.setup_jax()
         out_dir = pathlib.Path(a.out) if a.out else RUNS / config.name

@@ -166,12 +166,12 @@ def test_search_takes_a_search_config_that_checks_itself(tmp_path):
 
 
 @pytest.mark.parametrize("kw, match", [
-    (dict(points=0), r"ParetoConfig points=0 must be a whole number >= 1"),
-    (dict(frictions=-1), r"ParetoConfig frictions=-1 must be a whole number >= 1"),
-    (dict(chunk=0), r"ParetoConfig chunk=0 must be a whole number >= 1"),
-    (dict(duration=0.5, settle=2.0), r"duration=0.5 s must be longer than settle=2 s"),
+    (dict(points=0), r"--points=0 must be a whole number >= 1"),
+    (dict(frictions=-1), r"--frictions=-1 must be a whole number >= 1"),
+    (dict(chunk=0), r"--chunk=0 must be a whole number >= 1"),
+    (dict(duration=0.5, settle=2.0), r"--settle=2.0 must be in \[0, duration\) s"),
     (dict(dt=-1e-3), r"dt=-0.001 must be in"),
-    (dict(start=tuple(PARTIAL.items())), r"ParetoConfig start lacks C.w"),
+    (dict(start=tuple(PARTIAL.items())), r"start \(--from\) lacks C.w"),
 ])
 def test_pareto_map_takes_a_pareto_config_that_checks_itself(kw, match, tmp_path):
     from biped_opt.experiments.pareto import ParetoConfig

@@ -310,17 +310,25 @@ def test_the_light_names_and_defaults_are_the_registries_and_the_configs():
 
     from biped_opt import optim, vocabulary
     from biped_opt.analysis import criteria, period_map
-    from biped_opt.experiments import adoption, calibrate, configs, onebody, pareto, search
-    from biped_opt.problems import objectives
+    from biped_opt.experiments import (adoption, calibrate, configs, onebody, pareto, robustness,
+                                       search)
+    from biped_opt.problems import objectives, space
 
     assert vocabulary.OBJECTIVE_NAMES == tuple(objectives.REGISTRY)
     assert vocabulary.STRATEGY_NAMES == tuple(optim.STRATEGIES)
     assert configs.CALIBRATE_MODES["both"] == criteria.PRESETS
+    # The names SearchFields checks before the registries are imported.
+    assert (configs.SEARCH_METHODS, configs.STRATEGY_METHODS) == (search.METHODS,
+                                                                  search.ES_METHODS)
+    assert configs.SURROGATE_OBJECTIVES == tuple(
+        name for name, o in objectives.REGISTRY.items() if o.surrogate is not None)
+    assert (configs.GAIT_CHOICES, configs.SCALES) == (objectives.GAIT_CHOICES, space.SCALES)
     for config, fields in ((search.SearchConfig, configs.SearchFields),
                            (onebody.OneBodyConfig, configs.OneBodyFields),
                            (pareto.ParetoConfig, configs.ParetoFields),
                            (calibrate.CalibrateConfig, configs.CalibrateFields),
-                           (adoption.AdoptionConfig, configs.AdoptionFields)):
+                           (adoption.AdoptionConfig, configs.AdoptionFields),
+                           (robustness.RobustnessConfig, configs.RobustnessFields)):
         assert issubclass(config, fields)
         assert dataclasses.fields(config) == dataclasses.fields(fields)
     assert (search.MAX_SEEDS, onebody.MAX_SEEDS) == (configs.MAX_SEARCH_SEEDS,
@@ -363,3 +371,68 @@ def test_a_bad_flag_is_one_line_and_exit_2_before_the_heavy_imports(command):
                        env=ENV, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.splitlines() == ["error: unrecognized arguments: --no-such-flag"]
+
+
+# A bad value of a flag per command (and the search's cross-field checks), each refused before
+# the heavy imports: (command, argv, what the line names).
+BAD_VALUES = (
+    ("search", ["--popsize", "-3"], "--popsize=-3 is out of range; allowed: 2 or more"),
+    ("search", ["--method", "annealing"], "--method 'annealing' is unknown; allowed: cmaes,"),
+    ("search", ["--strategy", "snes", "--method", "random"], "--strategy snes needs --method"),
+    ("search", ["--method", "gradient", "--objective", "floquet"],
+     "--method gradient does not support --objective floquet"),
+    ("onebody", ["--seeds", "0"], "--seeds=0 is out of range; allowed: 1..256"),
+    ("pareto", ["--points", "0"], "--points=0 must be a whole number >= 1"),
+    ("pareto", ["--reading", "servo/x"], "--reading 'servo/x' is not known; allowed:"),
+    ("calibrate", ["--modes", "hop"], "modes ['hop'] not allowed; each one of walk, run, both"),
+    ("adoption", ["--frictions", "1"], "--frictions=1 must be an integer in 2..1000"),
+    ("compare_methods", ["--methods", "annealing"], "method 'annealing' is unknown; allowed:"),
+    ("robustness", ["--families", "wind"], "--families 'wind' must be one or more of"),
+    ("study", ["studies/run_speed.toml", "--chunk", "0"], "--chunk=0 must be a positive integer"),
+    ("study", ["studies/run_speed.toml", "--dt", "1"], "--dt=1.0 must be in (0, 0.005] s"),
+    ("simulate", ["--set", "C.B=99"], "C.B=99 deg is outside its physical range [-90, 90]"),
+    ("stability", ["--newton-iters", "-1"], "--newton-iters=-1 must be in [0, 200]"),
+)
+# Every case in turn in one fresh interpreter, as `python -m biped_opt.<command> <argv>` runs it
+# (simulate and stability's entry is `run`): the heavy modules in sys.modules after each.
+BAD_VALUE_RUNS = """
+import contextlib, importlib, io, json, sys
+got = []
+for command, argv, _ in {cases!r}:
+    m = importlib.import_module("biped_opt." + command)
+    entry = m.run if command in ("simulate", "stability") else m.main
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = entry(argv)
+        except SystemExit as e:
+            code = e.code
+    got.append({{"code": code, "out": out.getvalue(), "err": err.getvalue(),
+                "heavy": [x for x in {heavy!r} if x in sys.modules]}})
+print(json.dumps(got))
+"""
+
+
+@pytest.fixture(scope="module")
+def bad_value_runs():
+    import json
+
+    r = subprocess.run([sys.executable, "-c", BAD_VALUE_RUNS.format(cases=BAD_VALUES,
+                                                                    heavy=HEAVY_MODULES)],
+                       env=ENV, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+@pytest.mark.parametrize("case", range(len(BAD_VALUES)),
+                         ids=[f"{c}-{' '.join(a)}" for c, a, _ in BAD_VALUES])
+def test_a_bad_flag_value_is_one_line_and_exit_2_before_the_heavy_imports(case, bad_value_runs):
+    """The value checks that need no simulator (`experiments.configs`' Fields, the commands' own
+    flags) run right after parsing: one line naming the value and what is allowed, exit 2,
+    nothing on stdout, and JAX, MuJoCo and evosax still unimported (in the cases' order: the
+    first case that imports one shows it)."""
+    command, argv, what = BAD_VALUES[case]
+    got = bad_value_runs[case]
+    assert (got["code"], got["out"], got["heavy"]) == (2, "", []), got
+    assert got["err"].count("\n") == 1 and got["err"].startswith(f"error: {what}"), got
+

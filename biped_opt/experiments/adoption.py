@@ -55,7 +55,6 @@ BASELINE = params.MODEL_READING  # "R6": the model before the identification
 BASELINE_AXES = "servo/force/muscle/all/run"
 # The orbit's friction: the centre of the paper's ranges (`python -m biped_opt.stability`'s).
 ORBIT_FRICTION = {"mu_stick": 0.75, "mu_slide": 0.55}
-MIN_OFFSETS = 3  # a sweep needs an inside to have an interior preferred B
 FIG7_COLUMNS = ("reading", "preset", "offsets", "B_lo", "B_hi", "preferred", "speed_mean",
                 "speed_std", "gait_share", "interior", "end_distance", "nearest_fall_band")
 ORBIT_COLUMNS = ("reading", "preset", "mu_stick", "mu_slide", "settle_periods", "newton_iters",
@@ -116,18 +115,6 @@ def read_candidate(files: Mapping[str, str]) -> Candidate:
     return Candidate(readings["walk"], unknowns["walk"], dict(files))
 
 
-def _offsets(values) -> tuple[float, ...] | None:
-    if values is None:
-        return None
-    v = tuple(sorted({float(x) for x in values}))
-    if len(v) < MIN_OFFSETS or not all(math.isfinite(x) for x in v):
-        raise ParamError(f"offsets {list(values)} must be at least {MIN_OFFSETS} distinct finite "
-                         "values of C.B, deg")
-    for x in v:
-        params.check_value("C.B", x)
-    return v
-
-
 @dataclasses.dataclass(frozen=True)
 class AdoptionConfig(configs.AdoptionFields):
     """What an adoption check depends on.
@@ -147,30 +134,10 @@ class AdoptionConfig(configs.AdoptionFields):
       settle_periods: hip periods before Newton (None: `period_map.default_settle_periods`).
       newton_iters: Newton iterations on P(z) = z (default the stability command's).
       engine: the simulator's engine.
-    """
 
-    def __post_init__(self):
-        for name in ("frictions", "fig7_frictions"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not 2 <= v <= 1000:
-                raise ParamError(f"{name}={v!r} must be an integer in 2..1000 (a spread needs "
-                                 "two samples)")
-        if not (isinstance(self.duration, (int, float)) and math.isfinite(self.duration)
-                and 2.0 <= self.duration <= 120.0):
-            raise ParamError(f"duration={self.duration!r} must be a number of seconds in 2..120")
-        if isinstance(self.fig7_every, bool) or not isinstance(self.fig7_every, int) \
-                or self.fig7_every < 1:
-            raise ParamError(f"fig7_every={self.fig7_every!r} must be a positive integer")
-        if self.settle_periods is not None and not 0 <= self.settle_periods <= 10000:
-            raise ParamError(f"settle_periods={self.settle_periods} must be in [0, 10000]")
-        if not 0 <= self.newton_iters <= 200:
-            raise ParamError(f"newton_iters={self.newton_iters} must be in [0, 200]")
-        params.check_engine(self.engine, "engine", none_ok=False)
-        for name in ("walk_offsets", "run_offsets"):
-            object.__setattr__(self, name, _offsets(getattr(self, name)))
-        for path in (self.walk_study, self.run_study):
-            if not pathlib.Path(path).is_file():
-                raise ParamError(f"study file {path!r} does not exist")
+    Every field is checked by `configs.AdoptionFields.__post_init__`, which it inherits (the
+    command runs it before importing JAX); the candidate's files are read by `candidate`.
+    """
 
     @property
     def files(self) -> dict[str, str]:
@@ -201,7 +168,7 @@ def offsets(cfg: AdoptionConfig, preset: str, grid) -> tuple[float, ...]:
     kept = g[::cfg.fig7_every]
     if kept[-1] != g[-1]:
         kept.append(g[-1])
-    return _offsets(kept)
+    return configs.adoption_offsets(kept)
 
 
 def sweep_config(cfg: AdoptionConfig, preset: str, reading: str,

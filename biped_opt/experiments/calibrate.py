@@ -180,30 +180,9 @@ class CalibrateConfig(configs.CalibrateFields):
     `keep`-th is kept too), and stage 2 continues those readings' searches (every seed) for
     `generations` more at full fidelity (`frictions` x `duration` s). With 0, stage 2 alone
     runs every reading from the start. `screen_check` dropped readings per mode (the best by
-    stage-1 score) are checked beside the survivors (`run`), so the rule is tested.
+    stage-1 score) are checked beside the survivors (`run`), so the rule is tested. Every field
+    is checked by `configs.CalibrateFields.__post_init__`, which it inherits.
     """
-
-    def __post_init__(self):
-        for r in self.readings:
-            parse_reading(r)
-        if not self.modes or any(m not in MODES for m in self.modes):
-            raise params.ParamError(f"modes {list(self.modes)} not allowed; each one of "
-                                    + ", ".join(MODES))
-        for name in ("generations", "popsize", "frictions", "check_frictions", "seeds",
-                     "screen_frictions", "keep"):
-            if getattr(self, name) < 1:
-                raise params.ParamError(f"{name}={getattr(self, name)} must be a positive integer")
-        for name in ("screen_generations", "screen_check"):
-            if getattr(self, name) < 0:
-                raise params.ParamError(f"{name}={getattr(self, name)} must be a non-negative "
-                                        "integer")
-        if not (math.isfinite(self.sigma0) and 0 < self.sigma0 <= 1):
-            raise params.ParamError(f"sigma0={self.sigma0} must be in (0, 1]")
-        for name in ("duration", "check_duration", "screen_duration"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 2.0):
-                raise params.ParamError(f"{name}={v} must be at least 2 s")
-        params.check_engine(self.engine, "engine", none_ok=False)
 
     @property
     def stages(self) -> tuple[int, ...]:

@@ -68,8 +68,9 @@ import pandas as pd
 
 from biped_opt import io
 from biped_opt.experiments.configs import (COMPARE_METHODS, COMPARE_OBJECTIVES, COMPARE_SIZES,
-                                           EVOSAX_CMA_ES)
+                                           EVOSAX_CMA_ES, SEARCH_METHODS)
 from biped_opt.params import ParamError
+from biped_opt.vocabulary import STRATEGY_NAMES
 
 #: Columns of comparison.parquet: one row per objective x method x seed x checkpoint.
 COLUMNS = ("objective", "gait", "method", "seed", "checkpoint", "evaluations",
@@ -181,19 +182,19 @@ class CompareConfig:
 def method_fields(name: str) -> dict:
     """SearchConfig fields of a method name: "cmaes", "random", "gradient", "smoothed",
     "hybrid", any `optim.STRATEGIES` name (EVOSAX_CMA_ES among them), each optionally with
-    "+screen"."""
-    from biped_opt import optim
-
+    "+screen". Named by the light copies of the registries (`configs.SEARCH_METHODS`,
+    `vocabulary.STRATEGY_NAMES`), so that a config is checked without importing JAX or
+    evosax."""
     base, *flags = name.split("+")
     if base in ("cmaes", "cma_es"):
         out = {"method": "cmaes"}
-    elif base in optim.STRATEGIES:
+    elif base in STRATEGY_NAMES:
         out = {"method": "cmaes", "strategy": base}
-    elif base in ("random", "gradient", "smoothed", "hybrid"):
+    elif base in SEARCH_METHODS:
         out = {"method": base}
     else:
-        raise ParamError(f"method {name!r} is unknown; allowed: cmaes, random, gradient, "
-                         f"smoothed, hybrid, {', '.join(optim.STRATEGIES)} (+screen)")
+        raise ParamError(f"method {name!r} is unknown; allowed: {', '.join(SEARCH_METHODS)}, "
+                         f"{', '.join(STRATEGY_NAMES)} (+screen)")
     for fl in flags:
         if fl != "screen":
             raise ParamError(f"method suffix +{fl} is unknown; allowed: +screen")

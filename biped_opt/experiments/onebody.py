@@ -56,22 +56,8 @@ class OneBodyConfig(configs.OneBodyFields):
     seed, seed + 1, ..., each its own budget and IPOP restarts, in one batch,
     `optim.run_batch`; the body kept is the best of their bests on fresh samples), reading
     (the reading of the paper the body is simulated under, `params.check_reading`; None is
-    `params.DEFAULT_READING`, set as such)."""
-
-    def __post_init__(self):
-        params.check_engine(self.engine)
-        object.__setattr__(self, "reading",
-                           params.check_reading(self.reading or params.DEFAULT_READING))
-        if not 1 <= self.seeds <= MAX_SEEDS:
-            raise ParamError(f"--seeds={self.seeds} is out of range; allowed: 1..{MAX_SEEDS}")
-        for flag, v in (("--budget", 1 if self.budget is None else self.budget),
-                        ("--frictions", self.frictions)):
-            if v < 1:
-                raise ParamError(f"{flag}={v} must be a positive integer")
-        if not (np.isfinite(self.duration) and self.duration > 0):
-            raise ParamError(f"--duration={self.duration} must be a positive number of seconds")
-        if not (0 < self.sigma0 <= 1):
-            raise ParamError(f"--sigma0={self.sigma0} must be in (0, 1]")
+    `params.DEFAULT_READING`, set as such). Every field is checked by
+    `configs.OneBodyFields.__post_init__`, which it inherits."""
 
     def record(self) -> dict:
         """What the checkpoint hashes: the fields, the model and the engine resolved (None and
@@ -91,11 +77,6 @@ class OneBodyConfig(configs.OneBodyFields):
                                        **({"engine": self.engine} if self.engine else {})),
             self.reading)
 
-    @classmethod
-    def from_record(cls, rec: dict, **overrides) -> "OneBodyConfig":
-        """The config a `record` was made from, with `overrides`."""
-        kw = {f.name: rec[f.name] for f in dataclasses.fields(cls) if f.name in rec}
-        return cls(**{**kw, **overrides})
 
 
 @dataclasses.dataclass(frozen=True)

@@ -92,19 +92,11 @@ class ParetoConfig(configs.ParetoFields):
     """
 
     def __post_init__(self):
-        """Every field checked (for a config built by hand, as the api does; the command checks
-        its flags first, by their names): the rollout through SimConfig's own checks."""
-        params.check_engine(self.engine)
-        if self.reading is not None:
-            params.check_reading(self.reading, "ParetoConfig reading")
+        """Every field checked (`configs.ParetoFields.__post_init__`, by the flags' names; the
+        command runs it before importing JAX), then the rollout through SimConfig's own
+        checks."""
+        super().__post_init__()
         self.sim_config()
-        for name, lo in (("points", 1), ("archive_generations", 0), ("speed_bins", 1),
-                         ("seed", 0)):
-            params.check_count(getattr(self, name), f"ParetoConfig {name}", lo)
-        params.check_worlds(self.frictions, "ParetoConfig frictions")
-        if self.chunk is not None:
-            params.check_worlds(self.chunk, "ParetoConfig chunk", per_world=self.frictions)
-        params.check_design(dict(self.start), "ParetoConfig start")
 
     @property
     def reading_name(self) -> str:

@@ -42,7 +42,7 @@ import pandas as pd
 
 from biped_opt import params
 from biped_opt.analysis import criteria, statistics
-from biped_opt.params import ParamError
+from biped_opt.experiments import configs
 from biped_opt.problems import batches
 from biped_opt.sim import metrics, model, reading as sim_reading, simulator as sim
 from biped_opt.vocabulary import PERTURBATION_FAMILIES as FAMILIES
@@ -67,7 +67,7 @@ ATTACHMENTS = ("hip_front", "hip_back", "gastro_origin", "attach_offset", "shank
                "shank_lower")
 PASS_SHARE = 0.9  # a preset keeps its class on at least 9 of 10 samples
 FALL_BAND = 0.4  # an offset where this share of samples or more falls is a fall band
-SPEED_TOLERANCE = 0.25  # a kept gait's mean speed is within 25 % of the unperturbed one's
+SPEED_TOLERANCE = configs.ROBUSTNESS_SPEED_TOLERANCE  # of the unperturbed mean speed
 SUMMARY_COLUMNS = ("preset", "perturbation", "key", "value", "samples", "in_class", "share",
                    "passes", "backward", "fell", "other_class", "speed_mean", "speed_std",
                    "speed_change", "fail_reason")
@@ -77,7 +77,7 @@ COLUMNS = SUMMARY_COLUMNS + CRITERIA_COLUMNS
 
 
 @dataclasses.dataclass(frozen=True)
-class RobustnessConfig:
+class RobustnessConfig(configs.RobustnessFields):
     """frictions: samples per (preset, perturbation), drawn from PRNGKey(seed) as the paper's
     ten (`simulate`'s draw); duration [s]; seed; engine (None: `SimConfig`'s default);
     speed_tolerance: a pass needs |speed_mean / the unperturbed preset's - 1| <= this
@@ -86,35 +86,8 @@ class RobustnessConfig:
     unknowns: the robot whose presets are perturbed (default `params.DEFAULT_READING`; another
     reading with its continuous unknowns as (name, value) pairs, `sim.reading`: S and C stay the
     presets', every perturbation moves its keys from the reading's own values; the attachments
-    family needs `params.MODEL_READING`, R6, whose strings are tied by `Geometry.string_offset`)."""
-
-    frictions: int = 10
-    duration: float = 10.0
-    seed: int = 0
-    engine: str | None = None
-    speed_tolerance: float = SPEED_TOLERANCE
-    families: tuple[str, ...] | None = None
-    reading: str = params.DEFAULT_READING
-    unknowns: tuple[tuple[str, float], ...] = ()
-
-    def __post_init__(self):
-        params.check_reading(self.reading, "robustness reading")
-        if self.families is None:
-            object.__setattr__(self, "families", families_of(self.reading))
-        if not (np.isfinite(self.speed_tolerance) and self.speed_tolerance > 0):
-            raise ParamError(f"--speed-tolerance {self.speed_tolerance} must be a positive "
-                             "fraction of the unperturbed speed")
-        bad = [f for f in self.families if f not in FAMILIES]
-        if bad or not self.families:
-            raise ParamError(f"--families {','.join(self.families)!r} must be one or more of "
-                             f"{','.join(FAMILIES)}, comma-separated")
-        object.__setattr__(self, "families", tuple(f for f in FAMILIES if f in self.families))
-        for name, value in self.unknowns:
-            params.check_value(f"U.{name}", value)
-        if self.reading != params.MODEL_READING and "attachments" in self.families:
-            raise ParamError(f"--families attachments needs the model before the "
-                             f"identification ({params.MODEL_READING}), not {self.reading!r}: "
-                             "choose among strings,ground,servo")
+    family needs `params.MODEL_READING`, R6, whose strings are tied by `Geometry.string_offset`).
+    Every field is checked by `configs.RobustnessFields.__post_init__`, which it inherits."""
 
     def design(self, preset: str) -> dict[str, float]:
         """A preset's design under the reading (`sim.reading.apply`)."""
@@ -174,11 +147,7 @@ def perturbations(geometry: model.Geometry = model.Geometry(),
     return out
 
 
-def families_of(reading: str) -> tuple[str, ...]:
-    """Every perturbation family a reading allows: all under `params.MODEL_READING`, whose
-    strings are tied by `Geometry.string_offset`; the others without attachments."""
-    return FAMILIES if reading == params.MODEL_READING else tuple(
-        f for f in FAMILIES if f != "attachments")
+families_of = configs.robustness_families  # what a reading allows
 
 
 def attachment_geometry(geometry: model.Geometry, field: str, step: float) -> model.Geometry:

@@ -14,7 +14,6 @@ friction samples, every objective), best.json and history.png. It reports throug
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import pathlib
 from typing import Callable
@@ -30,7 +29,7 @@ from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.experiments.runlog import RunLog
 from biped_opt.params import ParamError
 from biped_opt.problems import batches, fitness, objectives
-from biped_opt.problems.space import SCALES, Space, make_space
+from biped_opt.problems.space import Space, make_space
 from biped_opt.sim import reading as sim_reading
 from biped_opt.sim import simulator as sim
 
@@ -42,8 +41,8 @@ class SearchConfig(configs.SearchFields):
     """Everything a search's numbers depend on (flags of `python -m biped_opt.search`).
 
     Attributes (units in brackets): objective; gait ("walk", "run", "any"; None: the class
-    of the start, see `default_gait`); method (METHODS); strategy: the evolution strategy of
-    cmaes and hybrid (a key of `optim.STRATEGIES`);
+    of the start, see `configs.default_gait`); method (METHODS); strategy: the evolution
+    strategy of cmaes and hybrid (a key of `optim.STRATEGIES`);
     from_: start point, a preset or a parameter file (None: the preset of gait, else walk);
     fix: parameters pinned at the start (items like "S", "C", "S.K11" or comma lists);
     scale: "log" (springs and dampers on a log scale, `problems.space`) or "linear";
@@ -67,74 +66,9 @@ class SearchConfig(configs.SearchFields):
     methods of `BATCHED_METHODS`, the others one after another); reading: the reading of the
     paper the designs are simulated under (`params.check_reading`; None: the parameter file
     from_'s "reading", else `params.DEFAULT_READING`), whose unknowns the start's "U.*" keys give
-    (pinned, never searched).
+    (pinned, never searched). Every field is checked by `configs.SearchFields.__post_init__`,
+    which it inherits (the command runs it before importing JAX).
     """
-
-    def __post_init__(self):
-        objectives.get(self.objective)
-        if self.reading is None and self.from_ and self.from_ not in params.PRESETS:
-            try:
-                object.__setattr__(self, "reading", params.read_params_file(self.from_)[1])
-            except ParamError:
-                pass  # a bad file is reported, naming it, where the start is read
-        if self.reading is not None:
-            params.check_reading(self.reading)
-        if self.gait is None:
-            object.__setattr__(self, "gait", default_gait(self.from_))
-        if self.gait not in objectives.GAIT_CHOICES:
-            raise ParamError(f"--gait {self.gait!r} is unknown; allowed: "
-                             f"{', '.join(objectives.GAIT_CHOICES)}")
-        if self.method not in METHODS:
-            raise ParamError(f"--method {self.method!r} is unknown; allowed: {', '.join(METHODS)}")
-        if self.strategy not in optim.STRATEGIES:
-            raise ParamError(f"--strategy {self.strategy!r} is unknown; allowed: "
-                             f"{', '.join(optim.STRATEGIES)}")
-        if self.strategy != "cma_es" and self.method not in ES_METHODS:
-            raise ParamError(f"--strategy {self.strategy} needs --method "
-                             f"{' or '.join(ES_METHODS)} (not {self.method})")
-        if self.scale not in SCALES:
-            raise ParamError(f"--scale {self.scale!r} is unknown; allowed: {', '.join(SCALES)}")
-        if self.restarts is None:
-            object.__setattr__(self, "restarts", 2 if self.strategy == "cma_es" else 0)
-        if self.strategy != "cma_es" and (self.restarts or self.bipop):
-            raise ParamError(f"--restarts/--bipop work with --strategy cma_es only, "
-                             f"not {self.strategy}")
-        object.__setattr__(self, "alpha", _alpha(self.alpha))
-        for flag, v, lo, hi in (  # integers in lo..hi (hi None: no upper bound); None: default
-                ("--budget", self.budget, 1, None), ("--popsize", self.popsize, 2, None),
-                ("--restarts", self.restarts, 0, None), ("--reevaluate", self.reevaluate, 0, 64),
-                ("--frictions", self.frictions, 1, None), ("--starts", self.starts, 1, None),
-                ("--pairs", self.pairs, 1, 4096), ("--seeds", self.seeds, 1, MAX_SEEDS),
-                ("--check-frictions", self.check_frictions, configs.MIN_CHECK_FRICTIONS,
-                 configs.MAX_CHECK_FRICTIONS)):
-            if v is not None and not (lo <= v and (hi is None or v <= hi)):
-                raise ParamError(f"{flag}={v} is out of range; allowed: "
-                                 + (f"{lo} or more" if hi is None else f"{lo}..{hi}"))
-        for flag, v, lo, hi, closed in (  # closed: lo itself is allowed
-                ("--sigma0", self.sigma0, 0, 1, False),
-                ("--duration", self.duration, 0, 600, False),
-                ("--speed", self.speed, -5, 5, True), ("--min-speed", self.min_speed, -5, 5, True),
-                ("--lr", self.lr, 0, 1, False), ("--horizon", self.horizon, 0, 600, False),
-                ("--smooth-sigma", self.smooth_sigma, 0, 1, False),
-                ("--es-fraction", self.es_fraction, 0, 1, False)):
-            if not (math.isfinite(v) and (lo <= v if closed else lo < v) and v <= hi):
-                raise ParamError(f"{flag}={v} must be a finite number in ({lo:g}, {hi:g}]")
-        params.check_dt(self.dt)
-        params.check_engine(self.engine)
-        if self.method == "gradient":
-            objectives.surrogate_of(self.objective)
-        population = ("cmaes", "random")
-        if self.screen and self.method not in population:
-            raise ParamError(f"--screen works with --method {' or '.join(population)} (the "
-                             f"smoothed gradient needs one fidelity), not {self.method}")
-        if self.reevaluate and self.method not in population:
-            raise ParamError(f"--reevaluate works with --method {' or '.join(population)}, "
-                             f"not {self.method}")
-        if self.alpha != "0" and self.method not in ("smoothed", "hybrid"):
-            raise ParamError(f"--alpha applies to --method smoothed or hybrid, not {self.method}")
-        if self.alpha != "0" and self.objective == "floquet":
-            raise ParamError("--alpha other than 0 does not support --objective floquet "
-                             "(its multiplier is not differentiated)")
 
     @property
     def alpha_value(self) -> float | None:
@@ -161,27 +95,6 @@ class SearchConfig(configs.SearchFields):
                "seeds": self.seeds, "check_frictions": self.check_frictions}
         rec["reading"] = reading_of(self)
         return rec
-
-    @classmethod
-    def from_record(cls, rec: dict, **overrides) -> "SearchConfig":
-        """The config a `record` was made from (its pinned names stand for --fix)."""
-        kw = {f.name: rec[f.name] for f in dataclasses.fields(cls)
-              if f.name not in ("from_", "fix") and f.name in rec}
-        kw.update(from_=rec.get("from"), fix=tuple(rec.get("fixed", ())))
-        return cls(**{**kw, **overrides})
-
-
-def _alpha(v) -> str:
-    """--alpha as stored: "auto", or a number in [0, 1] in its shortest form ("0", "0.5")."""
-    if str(v).strip().lower() == "auto":
-        return "auto"
-    try:
-        a = float(v)
-    except (TypeError, ValueError):
-        a = math.nan
-    if not (math.isfinite(a) and 0 <= a <= 1):
-        raise ParamError(f"--alpha={v} must be 'auto' or a number in [0, 1]")
-    return f"{a:g}"
 
 
 def resolve(cfg: SearchConfig) -> SearchConfig:
@@ -211,25 +124,6 @@ class SearchRun:
 
 class _Stop(Exception):
     """Raised from the per-generation callback to end a session after `stop_after`."""
-
-
-def default_gait(from_: str | None) -> str:
-    """The gait a search keeps when none is given: the class of its start.
-
-    Comparing candidates of different classes is meaningless (a stability search free to
-    change gait ends in a hop), so every objective keeps the start's gait: the preset's class
-    (`params.PRESET_GAIT`), a parameter file's "gait" entry (search outputs carry it), else
-    walk, the default start.
-    """
-    if from_ is None:
-        return "walk"
-    if from_ in params.PRESETS:
-        return params.PRESET_GAIT[from_]
-    try:
-        gait = json.loads(pathlib.Path(from_).read_text()).get("gait")
-    except (OSError, ValueError, AttributeError):
-        gait = None
-    return gait if gait in params.PRESET_GAIT.values() else "walk"
 
 
 def default_budget() -> int:

@@ -44,6 +44,7 @@ import pandas as pd
 
 from biped_opt import io, params, provenance, viz
 from biped_opt.analysis import statistics
+from biped_opt.experiments import configs
 from biped_opt.experiments.checkpoint import Checkpoint, config_hash
 from biped_opt.params import ParamError
 from biped_opt.problems import batches
@@ -242,20 +243,19 @@ def with_overrides(config: StudyConfig, duration: float | None = None,
                    dt: float | None = None, engine: str | None = None,
                    reading: str | None = None) -> StudyConfig:
     """The config with a command line's --duration / --dt / --engine / --reading (checked like
-    the file's)."""
+    the file's; `configs.check_study_overrides`)."""
+    configs.check_study_overrides(duration, dt, engine, reading)
     if duration is not None:
-        if not (math.isfinite(duration) and duration > 0):
-            raise ParamError(f"--duration={duration} must be a positive number of seconds")
         if duration <= config.settle:
             raise ParamError(f"--duration={duration:g} must exceed the study's settle time "
                              f"{config.settle:g} s")
         config = dataclasses.replace(config, duration=float(duration))
     if dt is not None:
-        config = dataclasses.replace(config, dt=params.check_dt(dt))
+        config = dataclasses.replace(config, dt=dt)
     if engine is not None:
-        config = dataclasses.replace(config, engine=params.check_engine(engine))
+        config = dataclasses.replace(config, engine=engine)
     if reading is not None:
-        config = dataclasses.replace(config, reading=params.check_reading(reading))
+        config = dataclasses.replace(config, reading=reading)
     return config
 
 

@@ -214,8 +214,8 @@ def test_the_command_help_and_its_bad_input(tmp_path, capsys):
     files = _files(tmp_path)
     ok = ["--walk-params", files["walk"], "--run-params", files["run"]]
     r6 = _files(tmp_path, reading="R6", name="r6")
-    for argv, what in ((["--frictions", "1"], "--frictions 1 must be in 2..1000"),
-                       (["--duration", "1"], "--duration 1.0 must be"),
+    for argv, what in ((["--frictions", "1"], "--frictions=1 must be an integer in 2..1000"),
+                       (["--duration", "1"], "--duration=1.0 must be"),
                        (["--walk-params", str(tmp_path / "none.json")], "does not exist"),
                        (ok + ["--walk-offsets", "a,b"], "is not a comma-separated list"),
                        (ok + ["--run-offsets=-10,-5"], "at least 3 distinct"),
