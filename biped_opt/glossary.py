@@ -6,8 +6,11 @@ still says what its numbers are. Parameter columns take their units from `params
 """
 from __future__ import annotations
 
+import re
+
 from biped_opt import params
 from biped_opt.analysis import criteria as _criteria
+from biped_opt.vocabulary import MUSCLE_NAMES, SPRINGS
 
 # name -> (unit, description). "-" is dimensionless; "bool" a flag; "count" a number of events.
 METRICS: dict[str, tuple[str, str]] = {
@@ -238,13 +241,11 @@ TABLES: dict[str, tuple[str, str]] = {
     "n_dominating": ("count", "pareto presets: front members that dominate the preset"),
     "n_dominating_same_gait": ("count", "pareto presets: those of the preset's own gait class"),
     "by_speed_member": ("text", "pareto presets: the dominating member fastest in speed"),
-    "by_speed_gait": ("class", "pareto presets: its gait class"),
-    "by_speed_d_speed": ("m/s", "pareto presets: its speed minus the preset's"),
-    "by_speed_d_stability": ("m/s", "pareto presets: its stability minus the preset's"),
     "by_stability_member": ("text", "pareto presets: the dominating member most stable"),
-    "by_stability_gait": ("class", "pareto presets: its gait class"),
-    "by_stability_d_speed": ("m/s", "pareto presets: its speed minus the preset's"),
-    "by_stability_d_stability": ("m/s", "pareto presets: its stability minus the preset's"),
+    **{f"by_{x}_gait": ("class", f"pareto presets: by_{x}_member's gait class")
+       for x in ("speed", "stability")},
+    **{f"by_{x}_d_{y}": ("m/s", f"pareto presets: by_{x}_member's {y} minus the preset's")
+       for y in ("speed", "stability") for x in ("speed", "stability")},
     "members": ("count", "pareto refresh: front members of the gait class"),
     "mean_abs_d_speed": ("m/s", "pareto refresh: mean abs(d_speed) over the members"),
     "mean_rel_d_speed": ("-", "pareto refresh: mean abs(d_speed) / abs(speed)"),
@@ -559,26 +560,87 @@ def _short(name: str, description: str) -> str:
     return description.replace(_SHAPE, "gait shape: ")
 
 
+# The page's sections after the shared columns: a column whose meaning opens with a command's
+# name (as written in the glossary) is listed under that command, the name left out.
+SECTIONS = {"search": "search", "compare_methods": "compare_methods", "pareto": "pareto",
+            "one_body": "onebody", "onebody": "onebody", "robustness": "robustness",
+            "calibrate": "calibrate", "adoption": "adoption"}
+SPRING = "S<ij>"  # a spring's key in a family's row: the spring the column's name ends with
+BY = "by_<x>_"  # pareto presets' by_speed_ and by_stability_ columns in a family's row
+
+
+def _section(description: str) -> tuple[str, str]:
+    """(section, the description without the command's name): "" for a shared column."""
+    word = re.match(r"[a-z_]+", description)
+    if word and word[0] in SECTIONS and description[word.end():word.end() + 1] in (":", " "):
+        rest = description[word.end():].lstrip(" ")
+        return SECTIONS[word[0]], rest[1:].lstrip(" ") if rest.startswith(":") else rest
+    return "", description
+
+
+def _template(name: str, description: str) -> tuple[str, str]:
+    """A column's family key: the spring its name ends with (S.K11 -> S.K<ij>) replaced by
+    SPRING, or by_speed_/by_stability_ by BY, in name and description, so the four springs'
+    columns of one quantity (the two dominating members') print as one row."""
+    by = re.match(r"by_(speed|stability)_", name)
+    if by:
+        return BY + name[by.end():], description.replace(by[0], BY)
+    s = name[-2:]
+    if s not in SPRINGS or name[-3:-2].isdigit():
+        return name, description
+    return (name[:-2] + "<ij>",
+            description.replace(f"S{s} ({MUSCLE_NAMES[s]})", SPRING).replace(f"S{s}", SPRING))
+
+
+def sections() -> dict[str, list[tuple[list[str], str, str]]]:
+    """{section: [(names, unit, meaning)]}: every glossary column once, in the glossary's
+    order; the four springs' columns of one quantity, and columns of one unit and meaning,
+    share a row."""
+    groups: dict[tuple, list[tuple[str, str]]] = {}
+    for n in (*params.SPECS, *METRICS, *OTHER, *TABLES):
+        unit, description = describe(n)
+        section = _section(description)[0]
+        text = _section(_short(n, description))[1]
+        family, family_text = _template(n, text)
+        key = (section, unit, family_text, family)
+        if key not in groups and family != n:  # a spring's column: its family's row
+            groups[key] = []
+        groups.setdefault(key if key in groups else (section, unit, text, ""), []).append((n, text))
+    out: dict[str, list[tuple[list[str], str, str]]] = {"": []}
+    out.update({s: [] for s in SECTIONS.values()})
+    for (section, unit, text, _), members in groups.items():
+        names = [n for n, _ in members]
+        out[section].append((names, unit, text if len(names) > 1 else members[0][1]))
+    return out
+
+
 def markdown() -> str:
-    """The glossary as a Markdown table (docs/columns.md)."""
-    rows = [(n, *describe(n)) for n in (*params.SPECS, *METRICS, *OTHER, *TABLES)]
-    lines = ["| column | unit | meaning |", "|---|---|---|"]
-    lines += [f"| `{n}` | {u} | {_short(n, d)} |" for n, u, d in rows]
-    return "\n".join(lines) + "\n"
+    """The glossary as Markdown tables (docs/columns.md), one per section."""
+    lines = []
+    for section, rows in sections().items():
+        head = f"## {section}" if section else "## Shared columns"
+        lines += [head, "", "| column | unit | meaning |", "|---|---|---|"]
+        lines += [f"| {', '.join(f'`{n}`' for n in names)} | {u} | {d} |"
+                  for names, u, d in rows]
+        lines.append("")
+    return "\n".join(lines)
 
 
 HEADER = """# Result table columns
 
-Every table under `results/` (Parquet and CSV) uses these names; the Parquet files also carry
-each column's unit and meaning as field metadata. Regenerate this page with
-`python -m biped_opt.glossary > docs/columns.md`; after an edit of the glossary, `make columns`
-regenerates it and rewrites the committed Parquet files' metadata to the same text, data
-untouched (`python -m biped_opt.glossary --annotate results`). "gait shape:" marks a gait-shape
-metric (in the scan with `MetricConfig.shape`; also a trace feature of the same name); a
-"criterion (paper|project):" column is calibrate's (summary) share of the preset's friction
-samples on which that criterion (docs/identification.md) holds.
+Every column of a table under `results/` (Parquet and CSV), with its unit; the Parquet files
+carry the same unit and meaning as field metadata. "Shared columns" belong to no one command;
+each command's section lists its own, the command's name left out ("summary:" is its summary
+table). A row of several names is one quantity per name:
+`S<ij>` is the spring the name ends with (%s), `by_<x>_` the name's `by_speed_` or
+`by_stability_`. "gait shape:" marks a gait-shape metric (in the scan with
+`MetricConfig.shape`; also a trace feature); a "criterion (paper|project):" column is the share
+of the preset's friction samples meeting that criterion ([identification.md](identification.md)).
+`python -m biped_opt.glossary > docs/columns.md` writes this page; `make columns` also rewrites
+the committed Parquet files' metadata (data untouched).
 
-"""
+""" % ", ".join(f"S{s} {m}" for s, m in MUSCLE_NAMES.items())
+
 
 def main(argv=None) -> int:
     """`python -m biped_opt.glossary` prints docs/columns.md; `--annotate DIR` rewrites the

@@ -21,11 +21,24 @@ def test_parameters_take_their_units_from_params():
 
 
 def test_markdown_lists_each_column_once():
-    rows = [r for r in glossary.markdown().splitlines()[2:]]
-    names = [r.split("`")[1] for r in rows]
-    assert len(names) == len(set(names))
+    rows = [r for r in glossary.markdown().splitlines() if r.startswith("| `")]
+    names = [n for r in rows for n in r.split(" | ")[0].split("`")[1::2]]
+    known = [*params.SPECS, *glossary.METRICS, *glossary.OTHER, *glossary.TABLES]
+    assert sorted(names) == sorted(set(known))
     assert "| `speed` | m/s |" in glossary.markdown()
     assert np.all([r.count("|") == 4 for r in rows])
+
+
+def test_a_family_shares_a_row_and_a_command_its_section():
+    """The four springs' constants are one row; a column a command's name opens is listed in
+    that command's section with the name left out."""
+    page = glossary.markdown()
+    assert "| `S.K11`, `S.K12`, `S.K21`, `S.K22` | N/m | spring constant of S<ij> |" in page
+    assert "| `by_speed_gait`, `by_stability_gait` | class | presets: by_<x>_member's gait" in page
+    pareto = page.split("\n## pareto\n")[1].split("\n## ")[0]
+    assert "| `member` | text | front member name" in pareto
+    # one spring's column alone keeps its own text
+    assert "| `end_tension_S22` | N | gait shape: S22's, as end_tension_S21 |" in page
 
 
 def test_docs_page_is_the_glossary():

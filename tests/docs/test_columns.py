@@ -40,7 +40,8 @@ def committed_columns() -> dict[str, list[str]]:
 
 def documented() -> set[str]:
     page = (ROOT / "docs" / "columns.md").read_text()
-    return set(re.findall(r"^\| `([^`]+)` \|", page, flags=re.M))
+    first = re.findall(r"^\| (`[^|]+`) \|", page, flags=re.M)  # a row's names: `a`, `b`
+    return {n for cell in first for n in re.findall(r"`([^`]+)`", cell)}
 
 
 def test_committed_tables_are_found():
