@@ -1,14 +1,14 @@
-"""Calibration evidence for docs/calibration.md (owner: physics).
+"""Calibration evidence for docs/calibration.md and docs/model.md ("Time step").
 
-    .venv/bin/python benchmarks/calibrate.py table      # spring lengths vs N, ground sink
-    .venv/bin/python benchmarks/calibrate.py presets    # 10 friction samples x walk/run, 10 s
-    .venv/bin/python benchmarks/calibrate.py dt         # dt 0.5 ms vs 0.25 ms, mean speeds
-    .venv/bin/python benchmarks/calibrate.py readings   # the geometry readings tried (5 s, 3 frictions)
-    .venv/bin/python benchmarks/calibrate.py presets_r3 # pass 2: best run reading (l10 = l11 = 0.04)
-    .venv/bin/python benchmarks/calibrate.py chaos      # pass 2: mu_stick + 1e-4 at the default dt
-    .venv/bin/python benchmarks/calibrate.py pass3      # pass 3: unknowns not varied before (5 s, 3 frictions)
-    .venv/bin/python benchmarks/calibrate.py pass3b     # pass 3: around the string cut at knee 30 deg
-    .venv/bin/python benchmarks/calibrate.py integrators  # Euler vs implicit damping over dt, 40 frictions
+    .venv/bin/python benchmarks/calibrate.py table      # spring lengths vs N, ground sink (no rollouts)
+    .venv/bin/python benchmarks/calibrate.py presets    # R6: 10 friction samples x walk/run, 10 s
+    .venv/bin/python benchmarks/calibrate.py presets_r3 # the same under R3 (R6 without tie points)
+    .venv/bin/python benchmarks/calibrate.py readings   # readings R0-R5 (5 s, 3 frictions)
+    .venv/bin/python benchmarks/calibrate.py pass3      # unknowns varied one at a time on R3 (5 s, 3 frictions)
+    .venv/bin/python benchmarks/calibrate.py pass3b     # around the strings cut at knee 30 deg
+    .venv/bin/python benchmarks/calibrate.py dt         # R6: dt 0.5, 0.25, 0.125 ms, mean speeds (dt2, dt4, dt5: other dt sets)
+    .venv/bin/python benchmarks/calibrate.py chaos      # R6: mu_stick + 1e-4 at the default dt
+    .venv/bin/python benchmarks/calibrate.py integrators  # R6: Euler vs implicit damping over dt, 40 frictions
 """
 from __future__ import annotations
 
@@ -23,10 +23,14 @@ from biped_opt.problems import batches
 from biped_opt.sim import model, simulator as sim
 from biped_opt import params
 
-G0 = model.Geometry()
+G0 = model.Geometry()  # R6, the model's default geometry
+# The readings before R6 had no tie-point offsets: R3 is R6 without them, R5 R3 with Table I's
+# 0.02 m hip attachments (docs/calibration.md).
+R3 = dataclasses.replace(G0, string_offset=(0.0, 0.0, 0.0, 0.0))
+R5 = dataclasses.replace(R3, hip_front=0.02, hip_back=0.02)
 FR10 = batches.sample_friction(jax.random.PRNGKey(0), 10)
 
-# Readings tried (geometry overrides relative to the final defaults).
+# Readings R0-R5 (geometry overrides relative to R5).
 OLD = dict(hip_front=0.04, hip_back=0.04, string_reference="walk", string_ref_hip=0.0,
            string_ref_knee=0.0, string_ref_ankle=0.0, init_knee=0.0,
            servo_kp=10.0, servo_kv=0.3, servo_torque=1.3)
@@ -36,30 +40,31 @@ READINGS = {
     "R2 R1 + crouched string pose": dict(hip_front=0.04, hip_back=0.04, string_reference="walk"),
     "R3 R2 + strings cut for run": dict(hip_front=0.04, hip_back=0.04),
     "R4 R2 + l10=l11=0.02": dict(string_reference="walk"),
-    "R5 final (R3 + l10=l11=0.02)": {},
+    "R5 R3 + l10=l11=0.02": {},
 }
 
 
 def table():
-    print("| reading | preset | pose | " + " | ".join(f"S{s} x-N (mm)" for s in model.SPRINGS)
-          + " | tension at pose (N) |")
-    print("|---|---|---|" + "---|" * 5)
-    for rname, over in [("appendix l10=l11=0.04, strings@straight/walk", OLD),
-                        ("l10=l11=0.04, strings@crouch/walk", READINGS["R2 R1 + crouched string pose"]),
-                        ("l10=l11=0.04, strings@crouch/run", READINGS["R3 R2 + strings cut for run"]),
-                        ("l10=l11=0.02, strings@crouch/run (final)", {}),
-                        ("l10=l11=0.04, no strings", dict(OLD, string_reference=None))]:
-        g = dataclasses.replace(G0, **over)
+    """Spring length minus N and tension with legs straight, l10 = l11 = 0.04 m, no tie-point
+    offsets, per way of cutting the strings (docs/calibration.md, "String lengths"); R6 adds -d
+    of its offsets to x - N."""
+    print("| strings | preset | x - N (mm), S11, S12, S21, S22 | tension (N) |")
+    print("|---|---|---|---|")
+    for rname, over in [("none (N is the whole path)", dict(OLD, string_reference=None)),
+                        ("cut straight for S_walk (R0)", OLD),
+                        ("cut at the crouch for S_walk (R2)", READINGS["R2 R1 + crouched string pose"]),
+                        ("cut at the crouch for S_run (R3)", READINGS["R3 R2 + strings cut for run"]),
+                        ("R6 (R3 with its tie points)", dict(READINGS["R3 R2 + strings cut for run"],
+                                                             string_offset=G0.string_offset))]:
+        g = dataclasses.replace(R5, **over)
         st = model.string_lengths(g)
+        L = model.path_lengths(g, 0, 0, 0)  # legs straight
         for pname in ("walk", "run"):
             p = params.preset(pname)
-            for pose_name, pose in (("straight", (0, 0, 0)), ("crouch 10/20/10", (10, 20, 10))):
-                L = model.path_lengths(g, *pose)
-                x = {s: L[s] - st[s] - p[f"S.N{s}"] for s in model.SPRINGS}
-                ten = [max(0.0, p[f"S.K{s}"] * x[s]) for s in model.SPRINGS]
-                print(f"| {rname} | {pname} | {pose_name} | "
-                      + " | ".join(f"{1e3 * x[s]:+.1f}" for s in model.SPRINGS)
-                      + " | " + ", ".join(f"{t:.0f}" for t in ten) + " |")
+            x = {s: L[s] - st[s] - p[f"S.N{s}"] for s in model.SPRINGS}
+            ten = [max(0.0, p[f"S.K{s}"] * x[s]) for s in model.SPRINGS]
+            print(f"| {rname} | {pname} | " + ", ".join(f"{1e3 * x[s]:+.1f}" for s in model.SPRINGS)
+                  + " | " + ", ".join(f"{t:.0f}" for t in ten) + " |")
     print()
     W = G0.total_mass * sim.GRAVITY
     print("| y unit of Eq. 5 | sink, 4 points (m) | sink, 2 points (m) |")
@@ -80,8 +85,8 @@ KEYS = ("speed", "duty", "double_support", "flight", "grf_peaks", "multi_peak_fr
         "fall_time")
 
 
-def presets(duration=10.0, geo=None, fr=FR10, label="defaults"):
-    cfg = sim.SimConfig(duration=duration, geometry=dataclasses.replace(G0, **(geo or {})))
+def presets(duration=10.0, base=G0, fr=FR10, label="defaults (R6)"):
+    cfg = sim.SimConfig(duration=duration, geometry=base)
     t = time.time()
     o = _run(cfg, [params.preset("walk"), params.preset("run")], fr)
     print(f"# SimConfig(duration={duration}) {label}, {time.time() - t:.0f} s")
@@ -151,11 +156,12 @@ def integrators(duration=10.0, samples=40,
 PROBE_KEYS = ("speed", "duty", "double_support", "flight", "grf_peaks", "step_freq")
 
 
-def _probe(table: dict, keys=PROBE_KEYS, duration=5.0):
-    """One markdown row per (reading, preset): means over the first 3 friction samples, 5 s."""
+def _probe(table: dict, keys=PROBE_KEYS, duration=5.0, base=R5):
+    """One markdown row per (reading, preset): means over the first 3 friction samples, 5 s,
+    each reading's overrides applied to `base`."""
     fr = batches.sample_friction(jax.random.PRNGKey(0), 3)
     for rname, over in table.items():
-        cfg = sim.SimConfig(duration=duration, geometry=dataclasses.replace(G0, **over))
+        cfg = sim.SimConfig(duration=duration, geometry=dataclasses.replace(base, **over))
         o = _run(cfg, [params.preset("walk"), params.preset("run")], fr)
         for j, name in enumerate(("walk", "run")):
             s = slice(3 * j, 3 * j + 3)
@@ -167,7 +173,7 @@ def readings(duration=5.0):
     _probe(READINGS, duration=duration)
 
 
-# Pass 3: unknowns the paper leaves open that passes 1-2 did not vary, each alone on the default.
+# Unknowns the paper leaves open, each varied alone on R3.
 PASS3 = {
     "default (R3)": {},
     "knee may hyperextend 5 deg": dict(knee_range=(-5.0, 150.0)),
@@ -183,7 +189,7 @@ PASS3 = {
     "ankle range +-30 deg": dict(ankle_range=(-30.0, 30.0)),
     "strings cut at knee 30 deg": dict(string_ref_knee=30.0),
 }
-# Pass 3b: around the one pass-3 reading that gave the double-humped walk (knee 30 deg).
+# Around the one of them that gave a double-humped walk (strings cut at knee 30 deg).
 PASS3B = {
     "strings cut at knee 22.5 deg": dict(string_ref_knee=22.5),
     "strings cut at knee 25 deg": dict(string_ref_knee=25.0),
@@ -198,14 +204,13 @@ def pass3(duration=5.0, table=None):
           "step freq | gaits |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     _probe(table or PASS3, ("speed", "duty", "double_support", "flight", "grf_peaks",
-                            "multi_peak_frac", "step_freq"), duration)
+                            "multi_peak_frac", "step_freq"), duration, base=R3)
 
 
 if __name__ == "__main__":
     what = sys.argv[1] if len(sys.argv) > 1 else "table"
     {"table": table, "presets": presets,
-     "presets_r3": lambda: presets(geo=dict(hip_front=0.04, hip_back=0.04),
-                                   label="R3 reading (hip_front = hip_back = 0.04)"),
+     "presets_r3": lambda: presets(base=R3, label="R3 (R6 without its tie points)"),
      "chaos": lambda: presets(fr=dict(FR10, mu_stick=FR10["mu_stick"] + 1e-4),
                               label="defaults, mu_stick + 1e-4"), "dt": dt_check, "dt2": lambda: dt_check(dts=(0.00025, 0.000125)),
      "dt4": lambda: dt_check(dts=(0.00025, 0.000125, 0.0000625, 0.00003125)),
