@@ -138,8 +138,9 @@ def run_study(study, out_dir=None, *, resume: bool = False, fresh: bool = False,
     config = study if isinstance(study, study_runner.StudyConfig) else study_runner.load_study(study)
     setup()
     out = pathlib.Path(out_dir or pathlib.Path("runs/studies") / config.name)
-    run = study_runner.run_study(config, out, resume=resume, fresh=fresh, progress_fn=progress_fn)
-    study_runner.write_outputs(config, run, out, provenance.device_name())
+    run = study_runner.run(config, progress_fn, checkpoint=study_runner.checkpoint_dir(out),
+                           resume=resume, fresh=fresh)
+    study_runner.write(run, out)
     return run
 
 

@@ -18,7 +18,7 @@ import sys
 import time
 from typing import TYPE_CHECKING
 
-from biped_opt import cli, params, provenance
+from biped_opt import cli, params
 from biped_opt.experiments import configs
 from biped_opt.params import ParamError
 
@@ -77,24 +77,24 @@ def main(argv=None) -> int:
         if a.chunk is not None and a.chunk < 1:
             raise ParamError(f"--chunk={a.chunk} must be a positive integer")
         configs.check_study_overrides(a.duration, a.dt, a.engine, a.reading)
-        from biped_opt.experiments.study import (load_study, run_study, with_overrides,
-                                                 write_outputs)
+        from biped_opt.experiments import study as exp
 
-        config = with_overrides(load_study(a.study), a.duration, a.dt, a.engine, a.reading)
+        config = exp.with_overrides(exp.load_study(a.study), a.duration, a.dt, a.engine,
+                                    a.reading)
         cli.setup_jax()
         out_dir = pathlib.Path(a.out) if a.out else RUNS / config.name
         t0 = time.perf_counter()
         cli.preload("pyarrow.parquet")  # the table's writer loads while the device computes
         progress_fn, close = _progress_bar(config)
         try:
-            run = run_study(config, out_dir, resume=a.resume, fresh=a.fresh, chunk=a.chunk,
-                            progress_fn=progress_fn)
+            run = exp.run(config, progress_fn, checkpoint=exp.checkpoint_dir(out_dir),
+                          resume=a.resume, fresh=a.fresh, chunk=a.chunk)
         finally:
             close()
-        text = write_outputs(config, run, out_dir, provenance.device_name())
-        print(text)
+        exp.write(run, out_dir)
+        print(run.text)
         print(f"wrote {out_dir}/ (table, summary, config, figure; rollouts {run.wall_s:.1f} s) "
-              f"in {time.perf_counter() - t0:.1f} s total on {provenance.device_name()}",
+              f"in {time.perf_counter() - t0:.1f} s total on {run.device}",
               file=sys.stderr)
     return 0
 

@@ -85,7 +85,7 @@ def test_corrupt_chunk_exits_2_naming_the_file(tmp_path, capsys):
     f = tmp_path / "t.toml"
     f.write_text(TINY)
     out = tmp_path / "out"
-    assert runner.run_study(runner.load_study(f), out, chunk=4, max_chunks=0) is None
+    assert runner.run(runner.load_study(f), checkpoint=out / "checkpoint", chunk=4, max_chunks=0) is None
     bad = out / "checkpoint" / "chunk_00000.npz"
     bad.write_bytes(b"\x00" * 10)
     assert str(bad) in _one_error_line(capsys, [str(f), "--resume", "--out", str(out),

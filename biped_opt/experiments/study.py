@@ -19,8 +19,9 @@ and optionally `dt` (s), `engine` ("planar", the default, or "mjx"; `--engine` o
 `--reading` overrides it), whose unknowns ("U.*" keys) [set] may give and [sweep] may sweep.
 
 `load_study` turns it into one frozen `StudyConfig` (every key checked, nested ones included);
-`run_study` evaluates every (swept value, friction sample) world in fixed-size chunks under one
-`experiments.checkpoint.Checkpoint`, reporting through `progress_fn`; `write_outputs` writes
+`run` evaluates every (swept value, friction sample) world in fixed-size chunks under one
+`experiments.checkpoint.Checkpoint` (hashing `StudyConfig.identity`), reporting through
+`progress_fn`, and returns a `StudyRun` of the tables (`experiments.runner`); `write` writes
 table.parquet/.csv (one row per world), summary.parquet/.csv (one row per swept value),
 summary.txt, config.json and figure.png, whose bytes depend only on the config and the device
 class, and the run log run_log.json (wall time, date; not committed).
@@ -44,7 +45,7 @@ import pandas as pd
 
 from biped_opt import io, params, provenance, viz
 from biped_opt.analysis import statistics
-from biped_opt.experiments import configs
+from biped_opt.experiments import configs, runner
 from biped_opt.experiments.checkpoint import Checkpoint, config_hash
 from biped_opt.params import ParamError
 from biped_opt.problems import batches
@@ -139,6 +140,15 @@ class StudyConfig:
         d["reading"] = reading_of(self)
         return d
 
+    def identity(self, chunk: int, sim_cfg: sim.SimConfig | None = None) -> dict:
+        """What a checkpointed chunk's numbers depend on (the checkpoint's hash): the study,
+        the chunk size (worlds) and the simulator's numerics (engine, time step, model reading,
+        mass-matrix factorisation) of `sim_cfg` (default `sim_config(self)`). A resume after
+        any of them changed is refused instead of mixing old and new numbers."""
+        cfg = sim_config(self) if sim_cfg is None else sim_cfg
+        return {**self.to_dict(), "chunk": chunk, "dt": cfg.dt, "geometry": repr(cfg.geometry),
+                "engine": cfg.engine, "jacobian": cfg.jacobian}
+
     @functools.cached_property
     def hash(self) -> str:
         """16 hex digits of the config (computed once)."""
@@ -152,18 +162,29 @@ class StudyConfig:
         return list(self.sweep)
 
 
-class StudyRun:
-    """What `run_study` returns: the table and how it was made.
+@dataclasses.dataclass(repr=False)
+class StudyRun(runner.Run):
+    """What `run` returns: the tables and how they were made (`write` writes them).
 
     Attributes:
+      config: the study.
       table: one row per world (swept values, friction, seed, metrics, every design name).
+      summary: one row per swept value (`summarise`).
+      text: the text summary (summary.txt).
       wall_s: seconds spent computing chunks in this call (not stored in the table).
       computed: chunks computed in this call (the rest came from the checkpoint).
-      checkpoint: the run's `Checkpoint`, finished by `write_outputs`.
+      device: the device the chunks ran on (`provenance.device_name`).
+      checkpoint: the run's `Checkpoint`, finished by `write`.
     """
 
-    def __init__(self, table: pd.DataFrame, wall_s: float, computed: int, checkpoint: Checkpoint):
-        self.table, self.wall_s, self.computed, self.checkpoint = table, wall_s, computed, checkpoint
+    config: StudyConfig
+    table: pd.DataFrame
+    summary: pd.DataFrame
+    text: str
+    wall_s: float
+    computed: int
+    device: str
+    checkpoint: Checkpoint
 
 
 def _unknown(keys, allowed, where: str) -> None:
@@ -325,51 +346,38 @@ def chunk_size(n_worlds: int) -> int:
     return max(1, min(sharding.max_worlds(), n_worlds))
 
 
-def checkpoint_config(config: StudyConfig, cfg: sim.SimConfig, size: int) -> dict:
-    """What a checkpointed chunk's numbers depend on: the study, the chunk size and the
-    simulator's numerics (engine, time step, model reading, mass-matrix factorisation). A resume after
-    any of them changed is refused instead of mixing old and new numbers."""
-    return {**config.to_dict(), "chunk": size, "dt": cfg.dt, "geometry": repr(cfg.geometry),
-            "engine": cfg.engine, "jacobian": cfg.jacobian}
-
-
-def chunk_hash(config: StudyConfig, cfg: sim.SimConfig, size: int) -> str:
-    return config_hash(checkpoint_config(config, cfg, size))
-
-
 def checkpoint_dir(out_dir) -> pathlib.Path:
     return pathlib.Path(out_dir) / "checkpoint"
 
 
-def run_study(config: StudyConfig, out_dir, *, resume: bool = False, fresh: bool = False,
-              chunk: int | None = None, max_chunks: int | None = None,
-              progress_fn: Callable[[int, int], None] = lambda done, total: None,
-              ) -> StudyRun | None:
-    """Evaluate a study chunk by chunk under one checkpoint (out_dir/checkpoint).
+def run(config: StudyConfig, progress_fn: Callable[[int, int], None] | None = None, *,
+        checkpoint, resume: bool = False, fresh: bool = False, chunk: int | None = None,
+        max_chunks: int | None = None) -> StudyRun | None:
+    """Evaluate a study chunk by chunk under one checkpoint (no output file: `write`).
 
     Args:
       config: the study.
-      out_dir: the output folder (the checkpoint lives inside it).
+      progress_fn: called as progress_fn(worlds done, worlds in all) before the first chunk and
+        after each one (None: silent).
+      checkpoint: the checkpoint folder (`checkpoint_dir(out)`: out/checkpoint).
       resume: continue the checkpoint there (ParamError, naming the folder, if there is none;
         naming the file, if a chunk is corrupt or of another config).
       fresh: discard an unfinished checkpoint there (without it, one is a ParamError).
       chunk: worlds per device batch (default `chunk_size`).
       max_chunks: stop after that many newly computed chunks and return None (how the tests
         interrupt a study).
-      progress_fn: called as progress_fn(worlds done, worlds in all) before the first chunk and
-        after each one.
 
     Returns:
       StudyRun (the table and how it was made), or None if stopped by `max_chunks`.
     """
+    progress_fn = progress_fn or runner.quiet
     cfg = sim_config(config)
     batch = worlds(config)
     model_batch = sim_reading.apply(batch, reading_of(config))
     n = len(batch["mu_stick"])
     size = chunk or chunk_size(n)
     n_chunks = math.ceil(n / size)
-    ckpt = Checkpoint(checkpoint_dir(out_dir), checkpoint_config(config, cfg, size),
-                      resume=resume, fresh=fresh)
+    ckpt = Checkpoint(checkpoint, config.identity(size, cfg), resume=resume, fresh=fresh)
     done = {int(name.split("_")[1]): part for name, part in ckpt.parts().items()}
     progress_fn(sum(min(size, n - i * size) for i in done), n)
     computed = 0
@@ -398,7 +406,11 @@ def run_study(config: StudyConfig, out_dir, *, resume: bool = False, fresh: bool
     for k in params.DESIGN_NAMES:
         if k not in cols:
             cols[k] = batch[k]
-    return StudyRun(pd.DataFrame(cols), wall, computed, ckpt)
+    df, device = pd.DataFrame(cols), provenance.device_name()
+    summ = summarise(df, config.swept)
+    text = text_summary(summ, config.swept, config.name)
+    text += f"\n  {len(df)} rollouts of {config.duration:g} s on {device}"
+    return StudyRun(config, df, summ, text, wall, computed, device, ckpt)
 
 
 def summarise(df: pd.DataFrame, swept: list[str]) -> pd.DataFrame:
@@ -443,20 +455,14 @@ def text_summary(summary: pd.DataFrame, swept: list[str], name: str) -> str:
     return "\n".join(lines)
 
 
-def write_outputs(config: StudyConfig, run: StudyRun, out_dir, device: str) -> str:
-    """Write the study's outputs (module docstring), then finish its checkpoint.
-
-    Returns:
-      The text summary (as in summary.txt).
-    """
-    out_dir = pathlib.Path(out_dir)
-    df, swept = run.table, config.swept
+def write(run: StudyRun, out) -> None:
+    """Write the study's outputs to the folder `out` (module docstring), then finish its
+    checkpoint."""
+    out_dir, config, device = pathlib.Path(out), run.config, run.device
+    df, summ, swept = run.table, run.summary, config.swept
     io.write_table(df, out_dir / "table")
-    summ = summarise(df, swept)
     io.write_table(summ, out_dir / "summary")
-    text = text_summary(summ, swept, config.name)
-    text += f"\n  {len(df)} rollouts of {config.duration:g} s on {device}"
-    io.atomic_write_text(out_dir / "summary.txt", text + "\n")
+    io.atomic_write_text(out_dir / "summary.txt", run.text + "\n")
     cfg = sim_config(config)
     io.write_json(out_dir / "config.json", {
         **config.to_dict(), **provenance.environment(), "device": device, "dt": cfg.dt,
@@ -474,5 +480,4 @@ def write_outputs(config: StudyConfig, run: StudyRun, out_dir, device: str) -> s
         "device": device, "wall_s": run.wall_s, "rollouts": len(df),
         "chunks_computed": run.computed, "hash": config.hash,
         "finished": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")})
-    run.checkpoint.finish()
-    return text
+    run.finish()

@@ -10,6 +10,7 @@ import pytest
 
 import biped_opt
 from biped_opt.experiments import study
+from biped_opt.experiments.checkpoint import config_hash
 from biped_opt.params import FRICTION_RANGE, ParamError
 from biped_opt.vocabulary import GAITS
 
@@ -32,8 +33,8 @@ def tiny(tmp_path_factory):
     f = d / "tiny.toml"
     f.write_text(TINY)
     s = study.load_study(f)
-    run = study.run_study(s, d / "out", chunk=4)
-    study.write_outputs(s, run, d / "out", "cpu")
+    run = study.run(s, checkpoint=d / "out" / "checkpoint", chunk=4)
+    study.write(run, d / "out")
     return s, run.table, d
 
 
@@ -119,9 +120,10 @@ def test_summary_of_a_single_survivor_a_fall_class_and_a_divergence():
 def test_interrupted_study_resumed_equals_uninterrupted(tiny):
     s, df, d = tiny
     out = d / "resumed"
-    assert study.run_study(s, out, chunk=4, max_chunks=1) is None  # stop after one chunk
+    # Stop after one chunk.
+    assert study.run(s, checkpoint=out / "checkpoint", chunk=4, max_chunks=1) is None
     assert len(list((out / "checkpoint").glob("chunk_*.npz"))) == 1
-    again = study.run_study(s, out, chunk=4, resume=True)
+    again = study.run(s, checkpoint=out / "checkpoint", chunk=4, resume=True)
     pd.testing.assert_frame_equal(again.table, df)
     assert again.computed == 1  # the other chunk came from the checkpoint
 
@@ -133,17 +135,17 @@ def test_checkpoint_of_another_factorisation_step_or_engine_is_not_resumed(tiny)
 
     s = tiny[0]
     cfg = study.sim_config(s)
-    h = study.chunk_hash(s, cfg, 4)
-    assert h == study.chunk_hash(s, study.sim_config(s), 4)
-    assert h != study.chunk_hash(s, dataclasses.replace(cfg, jacobian="dense"), 4)
-    assert h != study.chunk_hash(s, dataclasses.replace(cfg, dt=cfg.dt / 2), 4)
-    assert h != study.chunk_hash(s, cfg, 8)
+    h = config_hash(s.identity(4, cfg))
+    assert h == config_hash(s.identity(4, study.sim_config(s)))
+    assert h != config_hash(s.identity(4, dataclasses.replace(cfg, jacobian="dense")))
+    assert h != config_hash(s.identity(4, dataclasses.replace(cfg, dt=cfg.dt / 2)))
+    assert h != config_hash(s.identity(8, cfg))
     assert cfg.jacobian == sim.SimConfig().jacobian == "sparse"
     # The engine: --engine planar is the default's checkpoint, --engine mjx another one.
     planar, mjx = (study.with_overrides(s, engine=e) for e in ("planar", "mjx"))
-    assert study.chunk_hash(planar, study.sim_config(planar), 4) == h
+    assert config_hash(planar.identity(4, study.sim_config(planar))) == h
     assert study.sim_config(mjx).engine == "mjx" and cfg.engine == "planar"
-    assert study.chunk_hash(mjx, study.sim_config(mjx), 4) != h
+    assert config_hash(mjx.identity(4, study.sim_config(mjx))) != h
     assert "engine" not in s.to_dict() and mjx.to_dict()["engine"] == "mjx"
 
 
@@ -182,13 +184,15 @@ def test_resume_rule_on_the_runner(tiny, tmp_path):
     s = tiny[0]
     out = tmp_path / "r"
     with pytest.raises(ParamError, match=str(out / "checkpoint")):
-        study.run_study(s, out, chunk=4, resume=True)
-    assert study.run_study(s, out, chunk=4, max_chunks=0) is None  # a checkpoint, no chunk
+        study.run(s, checkpoint=out / "checkpoint", chunk=4, resume=True)
+    # A checkpoint, no chunk.
+    assert study.run(s, checkpoint=out / "checkpoint", chunk=4, max_chunks=0) is None
     with pytest.raises(ParamError, match="--fresh"):
-        study.run_study(s, out, chunk=4, max_chunks=0)
+        study.run(s, checkpoint=out / "checkpoint", chunk=4, max_chunks=0)
     bad = out / "checkpoint" / "chunk_00000.npz"
     bad.write_bytes(b"not a zip")
     with pytest.raises(ParamError, match=str(bad)):
-        study.run_study(s, out, chunk=4, resume=True)
-    assert study.run_study(s, out, chunk=4, max_chunks=0, fresh=True) is None
+        study.run(s, checkpoint=out / "checkpoint", chunk=4, resume=True)
+    assert study.run(s, checkpoint=out / "checkpoint", chunk=4, max_chunks=0,
+                     fresh=True) is None
     assert not bad.exists()
