@@ -115,9 +115,11 @@ def main(argv=None) -> int:
                             **({"searches": cfg.seeds} if cfg.seeds > 1 else {}))
             bar.refresh()
 
-        run = exp.run_onebody(cfg, a.out, resume=a.resume, fresh=a.fresh, progress_fn=progress,
-                              on_seeded=lambda line: print(line, file=sys.stderr))
+        run = exp.run(cfg, progress, checkpoint=pathlib.Path(a.out) / "checkpoint",
+                      resume=a.resume, fresh=a.fresh,
+                      on_seeded=lambda line: print(line, file=sys.stderr))
         bar.close()
+        exp.write(run, a.out)
         print("\n".join(run.lines))
     return 0
 

@@ -13,8 +13,9 @@ period-one orbit at the centre of the friction ranges (Newton's stroboscopic res
 `PERIODIC_RESIDUAL`, `period_map.floquet_values`), + 0.5 where it has one that is unstable
 (largest Floquet multiplier >= 1). Then, for
 the best body: the Floquet multipliers of both gaits and a walk-to-run transition map (the
-control interpolated linearly from C1 to C2). `run_onebody` writes the outputs; it reports
-through `progress_fn(record)` after every generation and owns no terminal.
+control interpolated linearly from C1 to C2). `run` returns a `OneBodyRun` of the tables
+(`experiments.runner`) and `write` writes them; `run` reports through `progress_fn(record)`
+after every generation and owns no terminal.
 """
 from __future__ import annotations
 
@@ -29,7 +30,7 @@ import pandas as pd
 
 from biped_opt import io, optim, params, provenance, viz
 from biped_opt.analysis import period_map, statistics
-from biped_opt.experiments import configs
+from biped_opt.experiments import configs, runner
 from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.experiments.runlog import RunLog
 from biped_opt.params import ParamError
@@ -59,7 +60,7 @@ class OneBodyConfig(configs.OneBodyFields):
     `params.DEFAULT_READING`, set as such). Every field is checked by
     `configs.OneBodyFields.__post_init__`, which it inherits."""
 
-    def record(self) -> dict:
+    def identity(self) -> dict:
         """What the checkpoint hashes: the fields, the model and the engine resolved (None and
         "planar" are one engine; a resume on another engine is refused); seeds only when
         several (a single search's record is unchanged)."""
@@ -79,16 +80,39 @@ class OneBodyConfig(configs.OneBodyFields):
 
 
 
-@dataclasses.dataclass(frozen=True)
-class OneBodyRun:
-    """What `run_onebody` did: the optimiser's result, the best body's walk and run designs,
-    the summary lines (also in summary.txt) and whether it qualifies."""
+@dataclasses.dataclass(repr=False)
+class OneBodyRun(runner.Run):
+    """What `run` returns (`write` writes it): the optimiser's result, the best body's walk and
+    run designs, whether it qualifies, and the tables and records of its outputs.
 
+    Attributes:
+      config: the config run (budget resolved).
+      result: the optimiser's result (with seeds > 1, that of the chosen seed).
+      walk, run: the best body's designs with C1 and C2 (dotted names, paper units).
+      qualifies: both ends keep their gait on every fresh sample and both are stable.
+      history: one row per generation (every seed's with seeds > 1), wall_s included.
+      transition: the walk-to-run transition map (`transition`).
+      seeds: the front pairings tried as starts with their fitness (seed_front), or None.
+      searches: one row per seed with seeds > 1 (the chosen one marked), or None.
+      best: best.json's record, without the environment `write` adds.
+      lines: the summary lines (summary.txt).
+      device: the device the search ran on.
+      checkpoint: the run's `Checkpoint`, finished by `write`.
+    """
+
+    config: OneBodyConfig
     result: optim.SearchResult
     walk: dict
     run: dict
-    lines: list[str]
     qualifies: bool
+    history: pd.DataFrame
+    transition: pd.DataFrame
+    seeds: pd.DataFrame | None
+    searches: pd.DataFrame | None
+    best: dict
+    lines: list[str]
+    device: str
+    checkpoint: Checkpoint
 
 
 def default_budget() -> int:
@@ -249,31 +273,32 @@ def _multipliers(cfg, walk: dict, run: dict, reading: str = params.DEFAULT_READI
     return mult
 
 
-def run_onebody(cfg: OneBodyConfig, out_dir, *, resume: bool = False, fresh: bool = False,
-                progress_fn: Callable[[dict], None] = lambda rec: None,
-                on_seeded: Callable[[str], None] = lambda line: None) -> OneBodyRun:
-    """Run (or continue, `resume`) the one-body search `cfg`, writing its outputs to `out_dir`:
-    best.json, walk.json, run.json, history, transition (table and figure), summary.txt, and
-    seeds (with seed_front). `fresh` discards an unfinished checkpoint; a finished run removes
-    its checkpoint. `on_seeded` gets a line about the seeding from a front."""
+def run(cfg: OneBodyConfig, progress_fn: Callable[[dict], None] | None = None, *,
+        checkpoint, resume: bool = False, fresh: bool = False,
+        on_seeded: Callable[[str], None] | None = None) -> OneBodyRun:
+    """Run (or continue, `resume`) the one-body search `cfg` under the checkpoint folder
+    `checkpoint` (no output file: `write`). `fresh` discards an unfinished checkpoint.
+    `progress_fn(record)` after every generation (a record of `RunLog.add` with "seed");
+    `on_seeded` gets a line about the seeding from a front."""
+    progress_fn = progress_fn or runner.quiet
     if cfg.budget is None:
         cfg = dataclasses.replace(cfg, budget=default_budget())
-    out = pathlib.Path(out_dir)
-    ck = Checkpoint(out / "checkpoint", cfg.record(), resume=resume, fresh=fresh)
+    ck = Checkpoint(checkpoint, cfg.identity(), resume=resume, fresh=fresh)
     log = RunLog(ck, resume)
     scfg = cfg.sim_config()
     lo, hi = bounds()
     x0 = np.clip(start_point(), lo, hi)
     reading = cfg.reading
     f = make_fitness(scfg, cfg.frictions, cfg.periodic, reading)
+    seeds_table = searches_table = None
     if cfg.seed_front and log.state is None:
         front = io.load_table(pathlib.Path(cfg.seed_front) / "front.parquet")
         pairs = front_pairs(front)
         x0, vals = best_seed(f, pairs, lo, hi, jax.random.PRNGKey(cfg.seed + 500))
-        io.write_table(pd.DataFrame(pairs, columns=list(NAMES)).assign(fitness=vals),
-                       out / "seeds")
-        on_seeded(f"seeded from {cfg.seed_front}: {len(pairs)} pairings of stable front members, "
-                  f"best fitness {np.nanmin(vals):.3f}")
+        seeds_table = pd.DataFrame(pairs, columns=list(NAMES)).assign(fitness=vals)
+        (on_seeded or runner.quiet)(
+            f"seeded from {cfg.seed_front}: {len(pairs)} pairings of stable front members, "
+            f"best fitness {np.nanmin(vals):.3f}")
     seeds = [cfg.seed + i for i in range(cfg.seeds)]
     logs = [log] + [RunLog(ck, resume, part=f"state.seed{sd}") for sd in seeds[1:]]
 
@@ -294,46 +319,59 @@ def run_onebody(cfg: OneBodyConfig, out_dir, *, resume: bool = False, fresh: boo
         fresh = np.asarray(optim.serve([optim.Request(f, key, jnp.asarray(xs, jnp.float32))])[0],
                            float)
         chosen = int(np.argmin(np.where(np.isfinite(fresh), fresh, np.inf)))
-        io.write_table(pd.DataFrame({
+        searches_table = pd.DataFrame({
             "seed": seeds, "search_best_fitness": [r.best_f for r in results],
             "fresh_fitness": fresh, "evaluations": [r.evaluations for r in results],
             "stop_reason": [r.stop_reason for r in results],
-            "chosen": [i == chosen for i in range(cfg.seeds)]}), out / "searches")
+            "chosen": [i == chosen for i in range(cfg.seeds)]})
         log = logs[chosen]
     res = results[chosen]
-    walk, run = split(res.best_x)
+    walk, run_design = split(res.best_x)
     hist = [pd.DataFrame(lg.history).assign(seed=sd) for lg, sd in zip(logs, seeds)]
-    io.write_table(pd.concat(hist, ignore_index=True) if cfg.seeds > 1
-                   else pd.DataFrame(log.history), out / "history")
-    tr = transition(scfg, walk, run, batches.sample_friction(jax.random.PRNGKey(cfg.seed + 1000),
-                                                             cfg.frictions), reading=reading)
-    io.write_table(tr, out / "transition")
+    history = (pd.concat(hist, ignore_index=True) if cfg.seeds > 1
+               else pd.DataFrame(log.history))
+    tr = transition(scfg, walk, run_design,
+                    batches.sample_friction(jax.random.PRNGKey(cfg.seed + 1000), cfg.frictions),
+                    reading=reading)
     ends = _ends(tr)
-    mult = {} if cfg.no_floquet else _multipliers(scfg, walk, run, reading)
+    mult = {} if cfg.no_floquet else _multipliers(scfg, walk, run_design, reading)
     qualifies = (ends["walk"]["gaits"] == {"walk": cfg.frictions}
                  and ends["run"]["gaits"] == {"run": cfg.frictions}
                  and all(v.get("stable", False) for v in mult.values() if isinstance(v, dict))
                  and bool(mult) and "error" not in mult)
-    for label, d in (("walk", walk), ("run", run)):  # `simulate --params` reads "params" only
-        io.write_json(out / f"{label}.json", {"params": d, "reading": reading,
-                                              "qualifies": qualifies})
-    io.write_json(out / "best.json", {"S": {k: walk[k] for k in S_NAMES},
-                                      "C1": {k: walk[k] for k in C_NAMES},
-                                      "C2": {k: run[k] for k in C_NAMES},
-                                      "fitness": res.best_f, "evaluations": res.evaluations,
-                                      "fresh_samples": ends, "floquet": mult,
-                                      "qualifies": qualifies, "reading": reading,
-                                      **({"seed": seeds[chosen]} if cfg.seeds > 1 else {}),
-                                      **provenance.environment()})
-    viz.transition_figure(tr, out / "transition.png",
-                          f"one body, control C1 -> C2 ({provenance.device_name()})")
+    best = {"S": {k: walk[k] for k in S_NAMES}, "C1": {k: walk[k] for k in C_NAMES},
+            "C2": {k: run_design[k] for k in C_NAMES}, "fitness": res.best_f,
+            "evaluations": res.evaluations, "fresh_samples": ends, "floquet": mult,
+            "qualifies": qualifies, "reading": reading,
+            **({"seed": seeds[chosen]} if cfg.seeds > 1 else {})}
+    device = provenance.device_name()
     of = f"seed {seeds[chosen]} of {cfg.seeds} searches in one batch, " if cfg.seeds > 1 else ""
-    lines = [f"one-body search: {of}{res.evaluations} candidates on {provenance.device_name()} in "
+    lines = [f"one-body search: {of}{res.evaluations} candidates on {device} in "
              f"{log.wall_s():.0f} s; "
              + ("FOUND a body that walks (C1) and runs (C2), both stable"
                 if qualifies else "no candidate qualified; closest shown")]
     for label in ("walk", "run"):
         lines.append(f"  {label}: {ends[label]} floquet {mult.get(label)}")
-    io.atomic_write_text(out / "summary.txt", "\n".join(lines) + "\n")
-    ck.finish()
-    return OneBodyRun(res, walk, run, lines, qualifies)
+    return OneBodyRun(cfg, res, walk, run_design, qualifies, history, tr, seeds_table,
+                      searches_table, best, lines, device, ck)
+
+
+def write(run: OneBodyRun, out) -> None:
+    """Write the one-body search's outputs to the folder `out`: best.json, walk.json, run.json,
+    history, transition (table and figure), summary.txt, seeds (with seed_front) and searches
+    (with seeds > 1); then finish its checkpoint."""
+    out = pathlib.Path(out)
+    if run.seeds is not None:
+        io.write_table(run.seeds, out / "seeds")
+    if run.searches is not None:
+        io.write_table(run.searches, out / "searches")
+    io.write_table(run.history, out / "history")
+    io.write_table(run.transition, out / "transition")
+    for label, d in (("walk", run.walk), ("run", run.run)):  # `simulate --params` reads "params"
+        io.write_json(out / f"{label}.json", {"params": d, "reading": run.config.reading,
+                                              "qualifies": run.qualifies})
+    io.write_json(out / "best.json", {**run.best, **provenance.environment()})
+    viz.transition_figure(run.transition, out / "transition.png",
+                          f"one body, control C1 -> C2 ({run.device})")
+    io.atomic_write_text(out / "summary.txt", "\n".join(run.lines) + "\n")
+    run.finish()

@@ -120,7 +120,7 @@ def test_resume_without_checkpoint_and_corrupt_checkpoint_exit_2(tmp_path, capsy
     out, main = tmp_path / "out", onebody_command.main
     assert str(out / "checkpoint") in one_error_line(capsys, main, ["--out", str(out), "--resume"])
     cfg = onebody.OneBodyConfig(budget=4, frictions=2, duration=0.1)
-    Checkpoint(out / "checkpoint", cfg.record())
+    Checkpoint(out / "checkpoint", cfg.identity())
     bad = out / "checkpoint" / "state.npz"
     bad.write_bytes(b"\x00" * 10)
     # --resume alone reads the stored settings, then finds the corrupt state.
@@ -139,11 +139,11 @@ def test_checkpoint_of_another_engine_is_not_resumed(tmp_path):
     mjx = onebody.OneBodyConfig(budget=4, frictions=2, duration=0.1, engine="mjx")
     assert cfg.sim_config().engine == "planar" and mjx.sim_config().engine == "mjx"
     assert onebody.OneBodyConfig(budget=4, frictions=2, duration=0.1,
-                                 engine="planar").record() == cfg.record()
-    Checkpoint(tmp_path / "checkpoint", cfg.record())
+                                 engine="planar").identity() == cfg.identity()
+    Checkpoint(tmp_path / "checkpoint", cfg.identity())
     with pytest.raises(ParamError, match="engine"):
-        Checkpoint(tmp_path / "checkpoint", mjx.record(), resume=True)
-    assert onebody.OneBodyConfig.from_record(mjx.record()) == mjx
+        Checkpoint(tmp_path / "checkpoint", mjx.identity(), resume=True)
+    assert onebody.OneBodyConfig.from_record(mjx.identity()) == mjx
 
 
 def test_walk_and_run_files_of_a_body_that_does_not_qualify_say_so(tmp_path, monkeypatch):
@@ -175,7 +175,7 @@ def test_walk_and_run_files_of_a_body_that_does_not_qualify_say_so(tmp_path, mon
     monkeypatch.setattr(onebody, "transition", fake_transition)
     monkeypatch.setattr(onebody.viz, "transition_figure", lambda *a, **k: None)
     cfg = onebody.OneBodyConfig(budget=4, frictions=3, duration=0.1, no_floquet=True)
-    run = onebody.run_onebody(cfg, tmp_path)
+    run = _run_and_write(cfg, tmp_path)
     assert not run.qualifies
     best = json.loads((tmp_path / "best.json").read_text())
     assert best["qualifies"] is False
@@ -204,8 +204,8 @@ def test_seeds_run_in_one_batch_and_each_equals_its_own_search(tmp_path, monkeyp
          "gait": ["walk", "run"]}))
     monkeypatch.setattr(onebody.viz, "transition_figure", lambda *a, **k: None)
     small = dict(budget=8, popsize=4, frictions=2, duration=0.3, no_floquet=True, periodic=False)
-    onebody.run_onebody(onebody.OneBodyConfig(**small, seeds=2), tmp_path / "two")
-    onebody.run_onebody(onebody.OneBodyConfig(**small, seed=1), tmp_path / "one")
+    _run_and_write(onebody.OneBodyConfig(**small, seeds=2), tmp_path / "two")
+    _run_and_write(onebody.OneBodyConfig(**small, seed=1), tmp_path / "one")
     hist = pd.read_csv(tmp_path / "two" / "history.csv")
     mine = hist[hist["seed"] == 1].drop(columns="seed").reset_index(drop=True)
     alone = pd.read_csv(tmp_path / "one" / "history.csv").drop(columns="wall_s")
@@ -214,3 +214,10 @@ def test_seeds_run_in_one_batch_and_each_equals_its_own_search(tmp_path, monkeyp
     assert list(searches["seed"]) == [0, 1] and searches["chosen"].sum() == 1
     kept = int(searches.loc[searches["fresh_fitness"].idxmin(), "seed"])
     assert json.loads((tmp_path / "two" / "best.json").read_text())["seed"] == kept
+
+
+def _run_and_write(cfg, out):
+    """What the command does: `onebody.run` with its checkpoint in out, then `write` to out."""
+    run = onebody.run(cfg, checkpoint=out / "checkpoint")
+    onebody.write(run, out)
+    return run
