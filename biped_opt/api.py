@@ -168,14 +168,22 @@ def search(config: search_runner.SearchConfig, out_dir, *, resume: bool = False,
                                     progress_fn=progress_fn)
 
 
-def pareto_map(config: pareto_runner.ParetoConfig, out_dir, **kw):
-    """The speed/stability map (`experiments.pareto.run`; keywords as there). ParamError for a
-    config that is not a `ParetoConfig` (which checks itself), or resume with fresh."""
+def pareto_map(config: pareto_runner.ParetoConfig, out_dir, *, resume: bool = False,
+               fresh: bool = False, progress_fn=None, **kw) -> pareto_runner.ParetoRun | None:
+    """The speed/stability map, as `pareto` does: `experiments.pareto.run` (keywords as there;
+    the checkpoint in out_dir/checkpoint), then `write` to `out_dir`. Returns the `ParetoRun`
+    (`.tables`, `.explored`), or None when stopped by max_chunks or time_limit. ParamError for
+    a config that is not a `ParetoConfig` (which checks itself), or resume with fresh."""
     if not isinstance(config, pareto_runner.ParetoConfig):
         raise ParamError(f"config must be a ParetoConfig, not {type(config).__name__}")
-    _resume_or_fresh(kw.get("resume"), kw.get("fresh"))
+    _resume_or_fresh(resume, fresh)
     setup()
-    return pareto_runner.run(config, out_dir, **kw)
+    out = pathlib.Path(out_dir)
+    run = pareto_runner.run(config, progress_fn, checkpoint=out / "checkpoint", resume=resume,
+                            fresh=fresh, **kw)
+    if run is not None:
+        pareto_runner.write(run, out)
+    return run
 
 
 def stability(design: Mapping[str, float], *, mu_stick: float = 0.75, mu_slide: float = 0.55,

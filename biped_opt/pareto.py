@@ -192,8 +192,8 @@ def main(argv=None) -> int:
         cli.setup_jax()
         t0 = time.perf_counter()
         try:
-            got = exp.run(cfg, out, resume=a.resume, fresh=a.fresh, progress_fn=progress,
-                          time_limit=a.time_limit, device=provenance.device_name())
+            got = exp.run(cfg, progress, checkpoint=out / "checkpoint", resume=a.resume,
+                          fresh=a.fresh, time_limit=a.time_limit)
         finally:
             if bar is not None:
                 bar.close()
@@ -201,7 +201,8 @@ def main(argv=None) -> int:
             print(f"stopped at --time-limit {a.time_limit:g} s; finished chunks are in "
                   f"{out / 'checkpoint'}/; rerun with --resume --out {out}", file=sys.stderr)
             return EXIT_TIME_LIMIT
-        ex, res = got
+        exp.write(got, out)
+        ex, res = got.explored, got.tables
         print(f"Re-evaluation of the fronts on fresh friction samples (seed "
               f"{cfg.refresh_key_seed()}):")
         print(_fmt(res["refresh"]) if len(res["refresh"]) else "  (no front members)")

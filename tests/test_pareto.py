@@ -17,7 +17,7 @@ FLAGS = ["--points", "16", "--frictions", "2", "--duration", "0.2", "--archive-g
 
 def _checkpoint(folder):
     """An unfinished tiny map's checkpoint (one finished Sobol chunk), without simulating."""
-    ck = Checkpoint(folder / "checkpoint", runner.identity(TINY, TINY.chunk))
+    ck = Checkpoint(folder / "checkpoint", TINY.identity(TINY.chunk))
     ck.save("sobol_00000", {"x": np.zeros((TINY.chunk, 15))})
     return ck
 
@@ -93,9 +93,9 @@ def test_default_output_is_a_run_folder_not_the_committed_results(tmp_path, monk
     # And the command hands that folder to the library.
     seen = {}
 
-    def fake_run(cfg, out, **kw):
-        seen["out"] = out
-        raise pareto.ParamError(f"stopped before running; would write {out}")
+    def fake_run(cfg, progress_fn=None, *, checkpoint, **kw):
+        seen["out"] = checkpoint
+        raise pareto.ParamError(f"stopped before running; would write {checkpoint}")
 
     monkeypatch.setattr(runner, "run", fake_run)  # the command calls the runner's run
     monkeypatch.setattr(pareto.cli, "setup_jax", lambda: None)
@@ -109,7 +109,7 @@ def test_checkpoint_of_another_engine_is_not_resumed(tmp_path):
 
     mjx = dataclasses.replace(TINY, engine="mjx")
     assert mjx.sim_config().engine == "mjx" and TINY.sim_config().engine == "planar"
-    assert runner.identity(dataclasses.replace(TINY, engine="planar"), 8) == runner.identity(TINY, 8)
+    assert dataclasses.replace(TINY, engine="planar").identity(8) == TINY.identity(8)
     _checkpoint(tmp_path)
     with pytest.raises(ParamError, match="sim"):
-        Checkpoint(tmp_path / "checkpoint", runner.identity(mjx, 8), resume=True)
+        Checkpoint(tmp_path / "checkpoint", mjx.identity(8), resume=True)

@@ -15,9 +15,10 @@ device calls of `chunk` designs:
 
 Every device call has the same shape (`chunk` designs x F frictions; the last chunk is padded
 with copies), and so has every archive insertion, so the evaluator and the insert compile once.
-Each finished chunk is kept in one `Checkpoint` (`out_dir/checkpoint`), removed once the outputs
-are written. The tables are `biped_opt.analysis.pareto`'s; `run` reports through `progress_fn`
-and never owns a terminal.
+Each finished chunk is kept in one `Checkpoint` (hashing `ParetoConfig.identity`; the command's
+is out/checkpoint), removed once the outputs are written. The tables are
+`biped_opt.analysis.pareto`'s; `run` returns them as a `ParetoRun` (`experiments.runner`) and
+reports through `progress_fn`, never owning a terminal; `write` writes them.
 """
 from __future__ import annotations
 
@@ -37,7 +38,7 @@ from biped_opt import io, params, provenance, viz
 from biped_opt.optim import map_elites as me
 from biped_opt.analysis import pareto as tables
 from biped_opt.analysis.period_map import floquet_values
-from biped_opt.experiments import configs
+from biped_opt.experiments import configs, runner
 from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.problems import batches
 from biped_opt.problems.space import Space, make_space
@@ -139,6 +140,20 @@ class ParetoConfig(configs.ParetoFields):
     def refresh_key_seed(self) -> int:
         return self.refresh_seed if self.refresh_seed is not None else self.seed + 1
 
+    def identity(self, chunk: int | None = None) -> dict:
+        """Everything the evaluated numbers depend on (the checkpoint's config, hashed once), at
+        `chunk` designs per call (default `chunk_designs()`)."""
+        space = self.space()
+        chunk = self.chunk_designs() if chunk is None else chunk
+        return {"points": self.points, "frictions": self.frictions, "seed": self.seed,
+                "chunk": chunk, "sim": repr(self.sim_config()), "names": list(space.names),
+                "fixed": {k: float(v) for k, v in space.fixed.items()},
+                "lo": space.lo.tolist(), "hi": space.hi.tolist(), "speed_bins": self.speed_bins,
+                "speed_range": list(self.speed_range) if self.speed_range else None,
+                "sigma": self.sigma, "line_sigma": self.line_sigma,
+                "fresh_friction": self.fresh_friction, "min_speed": self.min_speed,
+                "reading": self.reading_name}
+
 
 @dataclasses.dataclass
 class Explored:
@@ -204,19 +219,6 @@ def evaluate(sim_cfg: sim.SimConfig, designs: dict[str, np.ndarray], friction: d
     if not parts:
         return {}
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-
-
-def identity(cfg: ParetoConfig, chunk: int) -> dict:
-    """Everything the evaluated numbers depend on (the checkpoint's config, hashed once)."""
-    space = cfg.space()
-    return {"points": cfg.points, "frictions": cfg.frictions, "seed": cfg.seed, "chunk": chunk,
-            "sim": repr(cfg.sim_config()), "names": list(space.names),
-            "fixed": {k: float(v) for k, v in space.fixed.items()},
-            "lo": space.lo.tolist(), "hi": space.hi.tolist(), "speed_bins": cfg.speed_bins,
-            "speed_range": list(cfg.speed_range) if cfg.speed_range else None,
-            "sigma": cfg.sigma, "line_sigma": cfg.line_sigma,
-            "fresh_friction": cfg.fresh_friction, "min_speed": cfg.min_speed,
-            "reading": cfg.reading_name}
 
 
 # --------------------------------------------------------------------------------------------
@@ -285,16 +287,16 @@ def _metrics_of(z: dict) -> dict:
     return {k: v for k, v in z.items() if k not in ("x", "mu_stick", "mu_slide")}
 
 
-def explore(cfg: ParetoConfig, out_dir, *, resume: bool = False, fresh: bool = False,
+def explore(cfg: ParetoConfig, checkpoint, *, resume: bool = False, fresh: bool = False,
             max_chunks: int | None = None, time_limit: float | None = None,
             progress_fn: ProgressFn = _no_progress) -> Explored | None:
     """Sobol design, then MAP-Elites generations, with a checkpoint after every chunk.
 
     Args:
         cfg: the run.
-        out_dir: output directory; the checkpoint is `out_dir/checkpoint`.
+        checkpoint: the checkpoint folder (the command's: out/checkpoint).
         resume: reuse the finished chunks of an earlier run with the same settings.
-        fresh: discard an unfinished checkpoint in `out_dir` (without it, one there is an error).
+        fresh: discard an unfinished checkpoint there (without it, one there is an error).
         max_chunks: stop after this many newly computed chunks (Sobol chunks and generations
             count alike) and return None; how the tests interrupt a run.
         time_limit: stop (return None) before a new chunk once this many seconds have passed.
@@ -313,8 +315,7 @@ def explore(cfg: ParetoConfig, out_dir, *, resume: bool = False, fresh: bool = F
     sim_cfg = cfg.sim_config()
     space = cfg.space()
     chunk = cfg.chunk_designs()
-    ckpt = Checkpoint(pathlib.Path(out_dir) / "checkpoint", identity(cfg, chunk), resume=resume,
-                      fresh=fresh)
+    ckpt = Checkpoint(checkpoint, cfg.identity(chunk), resume=resume, fresh=fresh)
     done = ckpt.parts()
     key = jax.random.PRNGKey(cfg.seed)
     fr = batches.sample_friction(key, cfg.frictions)
@@ -467,19 +468,41 @@ def _write_csv(df: pd.DataFrame, path) -> None:
     io.atomic_write_text(path, df.to_csv(index=False))
 
 
-def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: str) -> None:
-    """Tables, front member parameter files, figures and config.json in `out_dir`.
+@dataclasses.dataclass(repr=False)
+class ParetoRun(runner.Run):
+    """What `run` returns (`write` writes it).
 
-    Nothing written here holds a wall time or a date (those go to `run_log.json`, see `run`), so
-    the same map on the same device writes the same bytes.
+    Attributes:
+      config: the map's config.
+      explored: what the two phases evaluated (`Explored`: points, worlds, archive, ...).
+      tables: `analyse`'s tables (points, front, front2, sobol_front, archive, refresh,
+        presets, summary); with `config.floquet`, the front with its multipliers.
+      wall_s: seconds of the whole call, exploration and analysis (run_log.json).
+      device: the device it ran on (config.json, the figures, run_log.json).
+      checkpoint: the map's `Checkpoint`, finished by `write`.
     """
-    out = pathlib.Path(out_dir)
+
+    config: ParetoConfig
+    explored: Explored
+    tables: dict
+    wall_s: float
+    device: str
+    checkpoint: Checkpoint
+
+
+def write(run: ParetoRun, out) -> None:
+    """Tables, front member parameter files, figures, config.json and run_log.json in the folder
+    `out`, then drop the checkpoint.
+
+    Nothing written here but run_log.json holds a wall time or a date, so the same map on the
+    same device writes the same bytes.
+    """
+    out = pathlib.Path(out)
+    cfg, ex, res, device = run.config, run.explored, run.tables, run.device
     space = cfg.space()
     pts = res["points"]
     io.write_table(pts, out / "points", csv=False)  # the glossary's column metadata, as every table
     io.write_table(ex.worlds, out / "worlds", csv=False)
-    if cfg.floquet and len(res["front"]):
-        res["front"] = with_multipliers(cfg, res["front"])
     io.write_table(res["front"], out / "front")
     io.write_table(res["archive"], out / "archive")
     _write_csv(res["refresh"], out / "refresh.csv")
@@ -500,7 +523,7 @@ def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: s
             "evaluated_on": {"seed": cfg.seed, "frictions": cfg.frictions,
                              "duration": cfg.duration}})
     io.write_json(out / "config.json", {
-        **dataclasses.asdict(cfg), "identity": identity(cfg, ex.chunk), **provenance.environment(),
+        **dataclasses.asdict(cfg), "identity": cfg.identity(ex.chunk), **provenance.environment(),
         "device": device,
         "chunk": ex.chunk, "speed_edges": ex.speed_edges.tolist(),
         "hv_ref": list(res["summary"].attrs.get("hv_ref", (np.nan, np.nan))),
@@ -538,30 +561,33 @@ def write_outputs(cfg: ParetoConfig, ex: Explored, res: dict, out_dir, device: s
                              f"Front members ({' / '.join(cfg.objectives())})")
 
 
-def run(cfg: ParetoConfig, out_dir, *, resume: bool = False, fresh: bool = False,
-        progress_fn: ProgressFn = _no_progress, max_chunks: int | None = None,
-        time_limit: float | None = None, device: str | None = None):
-    """The whole map: explore, analyse, write, then drop the checkpoint.
+    io.write_json(out / "run_log.json", {
+        "device": device, "wall_s": run.wall_s, "device_s": ex.wall_s,
+        "chunks_computed": ex.computed, "chunk": ex.chunk,
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+    run.finish()
+
+
+def run(cfg: ParetoConfig, progress_fn: ProgressFn | None = None, *, checkpoint,
+        resume: bool = False, fresh: bool = False, max_chunks: int | None = None,
+        time_limit: float | None = None, device: str | None = None) -> ParetoRun | None:
+    """The whole map: explore (`explore`; arguments as there) and analyse, with the front's
+    Floquet multipliers under `cfg.floquet` (no output file: `write`).
 
     `device` names the hardware in config.json and the figures (None:
-    `provenance.device_name()`); the wall and device times go to `out_dir/run_log.json` beside
-    the tables.
+    `provenance.device_name()`).
 
     Returns:
-        (Explored, tables of `analyse`), or None when stopped by `max_chunks` / `time_limit`
-        (the finished chunks stay in `out_dir/checkpoint` for `resume`).
+        The `ParetoRun`, or None when stopped by `max_chunks` / `time_limit` (the finished
+        chunks stay in the checkpoint folder for `resume`).
     """
     t0 = time.perf_counter()
-    ex = explore(cfg, out_dir, resume=resume, fresh=fresh, max_chunks=max_chunks,
-                 time_limit=time_limit, progress_fn=progress_fn)
+    ex = explore(cfg, checkpoint, resume=resume, fresh=fresh, max_chunks=max_chunks,
+                 time_limit=time_limit, progress_fn=progress_fn or _no_progress)
     if ex is None:
         return None
     res = analyse(cfg, ex)
-    device = device or provenance.device_name()
-    write_outputs(cfg, ex, res, out_dir, device)
-    io.write_json(pathlib.Path(out_dir) / "run_log.json", {
-        "device": device, "wall_s": time.perf_counter() - t0, "device_s": ex.wall_s,
-        "chunks_computed": ex.computed, "chunk": ex.chunk,
-        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
-    ex.checkpoint.finish()
-    return ex, res
+    if cfg.floquet and len(res["front"]):
+        res["front"] = with_multipliers(cfg, res["front"])
+    return ParetoRun(cfg, ex, res, time.perf_counter() - t0,
+                     device or provenance.device_name(), ex.checkpoint)

@@ -59,7 +59,7 @@ class Run:
         """{attribute: value} of the dataclass's fields, in their order."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
-    def tables(self) -> dict[str, Any]:
+    def named_tables(self) -> dict[str, Any]:
         """Every table the run holds, {attribute: DataFrame} (a dict of tables flattened as
         attribute.key)."""
         out = {}

@@ -25,8 +25,9 @@ TINY = pareto.ParetoConfig(points=16, frictions=2, duration=SHORT_DURATION, arch
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     out = tmp_path_factory.mktemp("pareto")
-    ex, res = pareto.run(TINY, out, device="cpu")
-    return out, ex, res
+    run = pareto.run(TINY, checkpoint=out / "checkpoint", device="cpu")
+    pareto.write(run, out)
+    return out, run.explored, run.tables
 
 
 def test_tiny_map_tables(tiny):
@@ -133,14 +134,14 @@ def test_tiny_map_files_and_reports(tiny):
 
 def test_interrupted_run_resumed_equals_uninterrupted(tiny, tmp_path):
     _, ex, _ = tiny
-    assert pareto.explore(TINY, tmp_path, max_chunks=1) is None
+    assert pareto.explore(TINY, tmp_path / "checkpoint", max_chunks=1) is None
     assert [p.name for p in sorted((tmp_path / "checkpoint").glob("*.npz"))] == ["sobol_00000.npz"]
-    again = pareto.explore(TINY, tmp_path, resume=True)
+    again = pareto.explore(TINY, tmp_path / "checkpoint", resume=True)
     assert again.computed == 1 + TINY.archive_generations  # the second Sobol chunk, two generations
     pd.testing.assert_frame_equal(again.points, ex.points)
     pd.testing.assert_frame_equal(again.archive, ex.archive)
     # Resuming a finished run computes nothing.
-    assert pareto.explore(TINY, tmp_path, resume=True).computed == 0
+    assert pareto.explore(TINY, tmp_path / "checkpoint", resume=True).computed == 0
 
 
 def test_finished_map_leaves_no_checkpoint_and_no_times_in_its_tables(tiny):
@@ -155,7 +156,7 @@ def test_finished_map_leaves_no_checkpoint_and_no_times_in_its_tables(tiny):
 
 def test_progress_fn_counts_every_chunk(tmp_path):
     calls = []
-    ex = pareto.explore(TINY, tmp_path, progress_fn=lambda *a: calls.append(a))
+    ex = pareto.explore(TINY, tmp_path / "checkpoint", progress_fn=lambda *a: calls.append(a))
     total = 2 + TINY.archive_generations
     assert [c[:2] for c in calls] == [(d, total) for d in range(total + 1)]
     assert calls[0][2] == {} and calls[1][2]["phase"] == "sobol"
@@ -163,7 +164,8 @@ def test_progress_fn_counts_every_chunk(tmp_path):
                             "cells": len(ex.archive)}
     # Resumed: the bar starts at the checkpointed chunks.
     calls.clear()
-    pareto.explore(TINY, tmp_path, resume=True, progress_fn=lambda *a: calls.append(a))
+    pareto.explore(TINY, tmp_path / "checkpoint", resume=True,
+                   progress_fn=lambda *a: calls.append(a))
     assert calls[0][:2] == (total, total)
 
 

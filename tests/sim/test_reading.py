@@ -199,5 +199,5 @@ def test_study_search_and_pareto_take_the_reading(tmp_path):
     assert got["U.ground_k"].tolist() == [1e5, 1e5]
     np.testing.assert_array_equal(got["S.K11"], [7000.0, 7000.0])  # front_back: column 21
     assert pc.sim_config().geometry == reading.geometry(R)
-    assert pareto_runner.identity(pc, 4)["reading"] == R
-    assert pareto_runner.identity(pareto_runner.ParetoConfig(points=4), 4)["reading"] == "I1"
+    assert pc.identity(4)["reading"] == R
+    assert pareto_runner.ParetoConfig(points=4).identity(4)["reading"] == "I1"
