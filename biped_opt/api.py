@@ -28,9 +28,9 @@ from biped_opt import cli, io, params, provenance
 from biped_opt.analysis import period_map
 from biped_opt.experiments import pareto as pareto_runner
 from biped_opt.experiments import search as search_runner
+from biped_opt.experiments import simulate as simulate_runner
 from biped_opt.experiments import study as study_runner
 from biped_opt.params import ParamError
-from biped_opt.problems import batches
 from biped_opt.sim import reading as sim_reading
 from biped_opt.sim import simulator as sim
 
@@ -96,15 +96,10 @@ def simulate_design(design: Mapping[str, float], *, frictions: int = 10, seed: i
         than memory holds), a negative seed, a config that is not a SimConfig, or an unknown
         reading.
     """
-    design = params.check_design(design)
-    params.check_worlds(frictions, "frictions")
-    params.check_count(seed, "seed", lo=0)
-    cfg = _config(config, reading)
+    cfg = simulate_runner.SimulateConfig(design, sim.SimConfig() if config is None else config,
+                                         reading, frictions, seed)
     setup()
-    fr = batches.sample_friction(jax.random.PRNGKey(seed), frictions)
-    out = sim.evaluate_np(cfg, batches.broadcast(sim_reading.apply(design, reading), fr))
-    return pd.DataFrame({"mu_stick": fr["mu_stick"], "mu_slide": fr["mu_slide"], "seed": seed,
-                         **out})
+    return simulate_runner.run(cfg).table
 
 
 def trace(design: Mapping[str, float], *, mu_stick: float = 0.75, mu_slide: float = 0.55,

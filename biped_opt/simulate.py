@@ -17,7 +17,6 @@ import argparse
 import math
 import pathlib
 import sys
-import time
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -130,13 +129,9 @@ def run(argv=None) -> int:
     a = parser().parse_args(argv)
     with cli.user_errors():
         check(a)  # before the imports: a bad flag is one line at once
-        import jax
-        import pandas as pd
-
         from biped_opt import io, viz
-        from biped_opt.problems import batches
+        from biped_opt.experiments import simulate as exp
         from biped_opt.sim import model
-        from biped_opt.sim import simulator as sim
 
         cfg, design, reading = resolve(a)
         if a.animate:
@@ -148,48 +143,29 @@ def run(argv=None) -> int:
             print(f"wrote {a.export_xml} (open with: python -m mujoco.viewer --mjcf={a.export_xml})")
             return 0
         cli.setup_jax(a.x64)
-        fr = batches.sample_friction(jax.random.PRNGKey(a.seed), a.frictions)
-        t0 = time.perf_counter()
-        out = sim.evaluate_np(cfg, batches.broadcast(design, fr))
-        wall = time.perf_counter() - t0
-        df = pd.DataFrame({"mu_stick": fr["mu_stick"], "mu_slide": fr["mu_slide"],
-                           "seed": a.seed, **{k: out[k] for k in out}})
+        figures = a.figures != "none"
+        config = exp.SimulateConfig(check(a)[0], cfg, reading, a.frictions, a.seed, label,
+                                    trace=figures or bool(a.animate))
+        run = exp.run(config)
+        df = run.table
         if a.json:
             print(io.dumps(io.json_records(df), indent=1))
         else:
             show = df[["mu_stick", "mu_slide", *METRIC_COLUMNS]]
             print(show.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
         named = label if reading == params.DEFAULT_READING else f"{label} (reading {reading})"
-        print(("\n" if not a.json else "") + _summary_line(named, speed_summary(df), wall),
+        print(("\n" if not a.json else "") + _summary_line(named, speed_summary(df), run.wall_s),
               file=sys.stderr)
-        if a.figures == "none" and not a.animate:
+        if not figures and not a.animate:
             return 0
-        p = dict(design, mu_stick=float(fr["mu_stick"][0]), mu_slide=float(fr["mu_slide"][0]))
-        tr = sim.trace(cfg, p)
-        title = (f"{label}: A={design['C.A']:g} deg, B={design['C.B']:g} deg, "
-                 f"w={design['C.w']:g} Hz, mu_stick={p['mu_stick']:.2f}")
-        if a.figures != "none":
-            figdir = pathlib.Path(a.figures or RUNS / label)
-            _figures(cfg, tr, figdir, title)
+        figdir = pathlib.Path(a.figures or RUNS / label) if figures else None
+        animated = exp.write(run, figdir, animate=a.animate)
+        if figures:
             print(f"figures in {figdir}/", file=sys.stderr)
         if a.animate:
-            path, n = viz.animate(tr, a.animate, f"{title}\n{provenance.device_name()}")
+            path, n = animated
             print(f"animation {path} ({n} frames)", file=sys.stderr)
     return 0
-
-
-def _figures(cfg, tr, figdir, title):
-    from biped_opt import viz
-    from biped_opt.sim import simulator as sim
-
-    # Steady state, not the start-up transient (the run settles into its gait over seconds).
-    viz.stick_figure(tr, figdir / "stick.png", title, t_start=max(cfg.settle, cfg.duration - 0.8))
-    # Stance as the metrics define it (on above 5 %, off below 2 % of body weight), so that
-    # the figure's strides are the classifier's, not split at a mid-stance dip.
-    w = cfg.geometry.total_mass * sim.GRAVITY
-    th = (cfg.metric.contact_on * w, cfg.metric.contact_off * w)
-    viz.stance_aligned(tr, figdir / "stance.png", title, threshold=th)
-    viz.phase_plot(tr, figdir / "phase.png", title, threshold=th)
 
 
 def main():
