@@ -9,10 +9,12 @@ import sys
 import numpy as np
 import pytest
 
-# With XLA's default optimisation, in this process and the subprocesses (tests/conftest.py): the
-# lane padding exists for the optimised programs' vector remainders, which an unoptimised program
-# need not have, so only the commands' programs can show that it works.
-pytestmark = pytest.mark.optimised
+# The chunked worlds compare under XLA's default optimisation, here and in the subprocess
+# (tests/conftest.py): the lane padding exists for the optimised programs' vector remainders,
+# which an unoptimised program need not have, so only the commands' programs can show that it
+# works. The seeded search compares under the suite's fast compilation on both sides (what it
+# shows, the same device count and keys on every entry point, is no property of the compiler's
+# optimisation), which reuses the programs tests/test_search.py compiles.
 ROOT = str(pathlib.Path(__file__).resolve().parents[2])  # the checkout, holding the tests package
 
 
@@ -51,8 +53,10 @@ sys.path.insert(0, sys.argv[1])  # the checkout: its tests package
 from tests.sim.test_sharding import _chunked, TINY_SEARCH
 from biped_opt import api
 from biped_opt.experiments import search as exp
+api.search(exp.SearchConfig(**TINY_SEARCH), sys.argv[3], fresh=True)  # fast-compiled (env)
+jax.clear_caches()  # the flag is no key of JAX's in-memory caches: compile the rest anew
+jax.config.update("jax_disable_most_optimizations", False)
 chunked = _chunked(json.loads(sys.argv[2]))
-api.search(exp.SearchConfig(**TINY_SEARCH), sys.argv[3], fresh=True)
 print(json.dumps({"devices": devices, "chunked": chunked}))
 """
 
@@ -76,7 +80,7 @@ def _without_device_count():
 
 def _env(n_devices):
     return dict(_without_device_count(), BIPED_OPT_HOST_DEVICES=str(n_devices),
-                JAX_PLATFORMS="cpu", JAX_DISABLE_MOST_OPTIMIZATIONS="0")
+                JAX_PLATFORMS="cpu", JAX_DISABLE_MOST_OPTIMIZATIONS="1")
 
 
 @pytest.fixture(scope="module")
@@ -91,6 +95,7 @@ def other_side(tmp_path_factory):
     return dict(json.loads(r.stdout.strip().splitlines()[-1]), search=out)
 
 
+@pytest.mark.optimised
 def test_every_world_is_bit_for_bit_the_same_on_any_device_count_and_any_chunking(other_side):
     # This process (one host device under `make test`) against two host devices, cut into
     # other chunks; float metrics compared as bit patterns.
