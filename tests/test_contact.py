@@ -39,7 +39,8 @@ def test_stance_flags_runs_the_rule_along_the_samples_per_leg():
 
 
 def test_the_trace_layout_is_the_models():
-    m, ix = model.build_model(), model.indices()
+    m = model.build_model()
+    ix = model.indices(m)
     qpos = {contact.Q_COLUMNS.index(n): int(m.jnt_qposadr[m.joint(n).id])
             for n in contact.Q_COLUMNS}
     assert all(i == a for i, a in qpos.items()) and m.nq == len(contact.Q_COLUMNS)

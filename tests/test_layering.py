@@ -5,7 +5,9 @@
   is defined there only (other modules import it);
 - `viz` draws tables: it imports no `sim`, `optim` or `experiments` module;
 - the simulator's configuration (`sim.config`) imports no engine: neither the engines' room
-  (`sim.engines`) nor what they run (`pipeline`, `planar`, `kernel`, `codegen`) nor the step;
+  (`sim.engines`) nor what they run (`compiled`, `pipeline`, `planar`, `kernel`, `codegen`) nor
+  the step;
+- a geometry's MjModel, addresses and planar constants are built in `sim.compiled` only;
 - the library (`experiments`, `analysis`, `sim`, `optim`, `problems`, `viz`) imports no command:
   neither `biped_opt.cli` nor a `python -m biped_opt.<command>` module;
 - a package module uses no other module's underscore name (`from m import _x`, `m._x`): what
@@ -141,13 +143,54 @@ def test_viz_imports_no_simulator_optimiser_or_runner():
 
 
 SIM_ENGINES = {f"biped_opt.sim.{m}" for m in
-               ("engines", "pipeline", "planar", "planar_compiler", "planar_solve", "fusion",
-                "kernel", "codegen", "dynamics", "simulator")}
+               ("compiled", "engines", "pipeline", "planar", "planar_compiler", "planar_solve",
+                "fusion", "kernel", "codegen", "dynamics", "simulator")}
 
 
 def test_the_simulator_config_imports_no_engine():
     modules, _ = closure("biped_opt.sim.config")
     assert not modules & SIM_ENGINES, sorted(modules & SIM_ENGINES)
+
+
+# What a geometry compiles to is built in one place (`sim.compiled`) and handed down from there.
+COMPILERS = {"biped_opt.sim.model": ("build_model", "indices"),
+             "biped_opt.sim.planar_compiler": ("compile_model",)}
+
+
+def _compiler_uses(tree: ast.Module, module: str) -> list[str]:
+    """'line: m.f' for each use in `tree` of a function of COMPILERS (as `alias.f` or imported
+    by name)."""
+    aliases, out = {}, []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            src = _resolve(module, node)
+            for a in node.names:
+                if f"{src}.{a.name}" in COMPILERS:
+                    aliases[a.asname or a.name] = f"{src}.{a.name}"
+                elif a.name in COMPILERS.get(src, ()):
+                    out.append(f"{node.lineno}: from {src} import {a.name}")
+        elif isinstance(node, ast.Import):
+            aliases.update({a.asname: a.name for a in node.names
+                            if a.name in COMPILERS and a.asname})
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                and node.attr in COMPILERS.get(aliases.get(node.value.id, ""), ())):
+            out.append(f"{node.lineno}: {aliases[node.value.id]}.{node.attr}")
+    return out
+
+
+def test_the_compiled_model_is_built_in_one_place():
+    """The simulator's MjModel, its addresses and the planar constants of a geometry are built
+    by `sim.compiled` only; every other module takes them from `compiled(geometry)`."""
+    bad = [f"{m}:{use}" for m in MODULES if m not in {"biped_opt.sim.compiled", *COMPILERS}
+           for use in _compiler_uses(TREES[m], m)]
+    assert not bad, bad
+    found = _compiler_uses(ast.parse("from biped_opt.sim import model as mm\nmm.indices(1)\n"
+                                     "from biped_opt.sim.planar_compiler import compile_model\n"),
+                           "biped_opt.x")
+    assert found == ["3: from biped_opt.sim.planar_compiler import compile_model",
+                     "2: biped_opt.sim.model.indices"]
+    assert _compiler_uses(TREES["biped_opt.sim.compiled"], "biped_opt.sim.compiled")
 
 
 def test_the_library_imports_no_command():

@@ -23,7 +23,7 @@ fixing integers) static, so pass the *same* function object to avoid recompiling
 
 Public API:
     settle, fixed_point_residual, newton_fixed_point, floquet_multipliers,
-    max_multiplier, finite_difference_jacobian, check_jacobian,
+    max_multiplier, sorted_eigvals, finite_difference_jacobian, check_jacobian,
     batched_max_multiplier
 
 The multipliers' figure is `biped_opt.viz.multiplier_figure` (analysis does not draw).
@@ -244,9 +244,10 @@ def newton_fixed_point(
 # ---------------------------------------------------------------------------
 
 
-def _sorted_eigvals(jac):
+def sorted_eigvals(jac) -> jax.Array:
+    """The eigenvalues (n,) complex of `jac` (n, n), |.| descending, conjugate pairs with the
+    positive imaginary part first (they tie in magnitude)."""
     eig = jnp.linalg.eigvals(jac)
-    # Magnitude descending; conjugate pairs tie, so put positive imaginary part first.
     order = jnp.lexsort((-eig.imag, -jnp.abs(eig)))
     return eig[order]
 
@@ -266,7 +267,7 @@ def floquet_multipliers(period_map: PeriodMap, z_star: jax.Array, params: Any):
         J: (n, n) monodromy matrix ``J[i, j] = dP_i / dz_j``, by ``jax.jacfwd``.
     """
     jac = jax.jacfwd(period_map)(z_star, params)
-    return _sorted_eigvals(jac), jac
+    return sorted_eigvals(jac), jac
 
 
 @functools.partial(jax.jit, static_argnames=("period_map",))
@@ -335,7 +336,7 @@ def check_jacobian(
     """
     eig_ad, jac_ad = floquet_multipliers(period_map, z, params)
     jac_fd = finite_difference_jacobian(period_map, z, params, eps)
-    eig_fd = _sorted_eigvals(jac_fd)
+    eig_fd = sorted_eigvals(jac_fd)
     jac_ad, jac_fd = np.asarray(jac_ad), np.asarray(jac_fd)
     eig_ad, eig_fd = np.asarray(eig_ad), np.asarray(eig_fd)
     max_abs = float(np.max(np.abs(jac_ad - jac_fd)))
@@ -365,7 +366,7 @@ def _one_world(period_map, params, z0, n_settle, newton_iters, tol, damping):
         jac = jax.jacfwd(period_map)(z, params)
         res = jnp.max(jnp.abs(period_map(z, params) - z))
         conv = jnp.array(False)
-    eig = _sorted_eigvals(jac)
+    eig = sorted_eigvals(jac)
     return BatchedMultipliers(jnp.abs(eig[0]), eig, z, res, conv)
 
 

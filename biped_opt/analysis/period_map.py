@@ -19,9 +19,10 @@ relative to root_x; an anchor of a point that is off the ground is overwritten b
 x at the next step, which shows up as a multiplier 0.
 
 Public API:
-  period_map_for, reduced_initial_state, analyse, default_settle_periods, floquet_values,
-  STATE_NAMES; the defaults of settling and Newton are vocabulary.PERIOD_MAP_SETTLE_S (s of hip
-  periods iterated past the start-up transient) and PERIOD_MAP_NEWTON_ITERS
+  period_map_for, reduced_initial_state, as_params, analyse, default_settle_periods,
+  floquet_values, STATE_NAMES; the defaults of settling and Newton are vocabulary's
+  PERIOD_MAP_SETTLE_S (s of hip periods iterated past the start-up transient) and
+  PERIOD_MAP_NEWTON_ITERS
 """
 from __future__ import annotations
 
@@ -35,7 +36,7 @@ import jax.numpy as jnp
 from biped_opt import params
 from biped_opt.analysis import floquet
 from biped_opt.analysis.stroboscopic import StroboscopicMap, analyse_map, scan_length, stroboscopic_map
-from biped_opt.sim import model, mjx  # mjx: imported quietly (biped_opt/sim/__init__.py)
+from biped_opt.sim import mjx  # mjx: imported quietly (biped_opt/sim/__init__.py)
 from biped_opt.sim import simulator as sim
 from biped_opt.vocabulary import PERIOD_MAP_NEWTON_ITERS, PERIOD_MAP_SETTLE_S
 
@@ -70,10 +71,11 @@ def period_map_for(cfg, w_min: float | None = None) -> StroboscopicMap:
     """
     w_min = params.SEARCH_BOUNDS["C.w"][0] if w_min is None else float(w_min)
     g, mc = cfg.geometry, cfg.metric
-    ix = model.indices(g)
+    c = sim.compiled(g)
+    ix = c.indices
     if (ix.root_x, ix.root_z) != (0, 1):
         raise ValueError(f"period map assumes qpos = [root_x, root_z, ...], got {ix}")
-    _, mx = sim.cfg_models(cfg)
+    _, mx = c.models(cfg.dt, cfg.jacobian, cfg.eulerdamp)
     nq, nc = mx.nq, len(ix.contact_sites)
     fall_z = mc.fall_height * g.stand_height
     fold = math.radians(mc.knee_fold)
@@ -114,7 +116,8 @@ def reduced_initial_state(cfg, p):
 
 
 
-def _as_params(p: Mapping[str, Any]):
+def as_params(p: Mapping[str, Any]) -> dict:
+    """A paper-unit design as JAX arrays of the default float (what the period map takes)."""
     dtype = jnp.result_type(float)
     return {k: jnp.asarray(v, dtype) for k, v in p.items()}
 
@@ -144,7 +147,7 @@ def analyse(cfg, p: Mapping[str, float], n_settle_periods: int | None = None,
       advance over one period / T), w_hz, state_names; multipliers are NaN when the biped fell
       while settling. Keys starting with "_" hold numpy eigenvalues for plotting.
     """
-    pj = _as_params(p)
+    pj = as_params(p)
     w = float(p["C.w"])
     smap = period_map_for(cfg, w)
     n_settle = default_settle_periods(w) if n_settle_periods is None else int(n_settle_periods)
@@ -205,7 +208,7 @@ def floquet_values(cfg, batch: Mapping[str, Any], *, n_settle_periods: int = 12,
       diverged, C.w < w_min, or (with max_residual) no fixed point was found.
     """
     w_min = params.SEARCH_BOUNDS["C.w"][0] if w_min is None else float(w_min)
-    pj = _as_params(batch)
+    pj = as_params(batch)
     z, fell = _settle_batch_fn(cfg, w_min, int(n_settle_periods))(pj)
     smap = period_map_for(cfg, w_min)
     res = floquet.batched_max_multiplier(smap.period_map, pj, z, n_settle=0,

@@ -18,8 +18,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from biped_opt.sim import engines, forces, model, planar
-from biped_opt.sim.config import SimConfig
+from biped_opt.sim import forces, model, planar
+from biped_opt.sim.compiled import compiled
 
 # The paper's continuous unknowns that are data, not shape (issue 19): a design may carry any of
 # them as a key "U.<name>" (batched like S and C, so an identification never recompiles); absent,
@@ -76,8 +76,8 @@ def pose_lengths(geometry: model.Geometry, hip, knee, ankle, dtype=None) -> jax.
     """Path lengths (4,) m of one leg's springs (S11, S12, S21, S22) at joint angles in degrees
     (traceable; the planar closed forms of the simulator's own MjModel)."""
     dtype = dtype or jnp.result_type(float)
-    # Kinematics do not depend on the time step: any dt's compiled model serves.
-    pm, ix = engines.planar_model_for(geometry, SimConfig.dt), model.indices(geometry)
+    c = compiled(geometry)
+    pm, ix = c.planar, c.indices
     qpos = jnp.zeros(pm.nv, dtype)
     for angle, joints in ((hip, ix.hip), (knee, ix.knee), (ankle, ix.ankle)):
         qpos = qpos.at[jnp.array(joints)].set(jnp.deg2rad(jnp.asarray(angle, dtype)))
@@ -95,16 +95,16 @@ def pose_tension(p: Mapping[str, jax.Array], geometry: model.Geometry, hip=0.0, 
                                  q["string"][:4], None if printed is None else printed[:4])
 
 
-@functools.lru_cache(maxsize=8)
-def _pose_tension_batch(geometry: model.Geometry):
-    return jax.jit(jax.vmap(lambda p: pose_tension(p, geometry)))
+@functools.partial(jax.jit, static_argnums=0)
+def _pose_tension_batch(geometry: model.Geometry, batch):
+    return jax.vmap(lambda p: pose_tension(p, geometry))(batch)
 
 
 def standing_tension(geometry: model.Geometry, batch: Mapping[str, np.ndarray]) -> np.ndarray:
     """(B, 4) static tension of each world's springs at the straight standing pose, N
     (`pose_tension` of every design of `batch`; its S., C. and U. keys are read)."""
     keys = [k for k in batch if k.startswith(("S.", "U.", "C."))]
-    return np.asarray(_pose_tension_batch(geometry)({k: jnp.asarray(batch[k]) for k in keys}))
+    return np.asarray(_pose_tension_batch(geometry, {k: jnp.asarray(batch[k]) for k in keys}))
 
 
 def _string_on(p, geometry: model.Geometry, s: str):
@@ -114,14 +114,14 @@ def _string_on(p, geometry: model.Geometry, s: str):
 
 
 def strings(p, geometry: model.Geometry, dtype):
-    """The strings' lengths (4,) m: `model.string_lengths` unless the design carries the string
-    unknowns, then the same rule traced (the reference pose's path lengths from the planar
-    closed forms of the same MjModel, so a batch of string rules needs one compile)."""
+    """The strings' lengths (4,) m: `model.string_lengths` (`Compiled.strings`) unless the design
+    carries the string unknowns, then the same rule traced (the reference pose's path lengths
+    from the planar closed forms of the same MjModel, so a batch of string rules needs one
+    compile)."""
     keys = [f"U.{k}" for k in ("string_ref_hip", "string_ref_knee", "string_ref_ankle")]
     keys += [f"U.{k}{s}" for k in STRING_KEYS for s in model.SPRINGS]
     if not any(k in p for k in keys):
-        fixed = model.string_lengths(geometry)
-        return jnp.asarray([fixed[s] for s in model.SPRINGS], dtype)
+        return jnp.asarray(compiled(geometry).strings, dtype)
     length = pose_lengths(geometry, *(_unknown(p, geometry, f"string_ref_{j}")
                                       for j in ("hip", "knee", "ankle")), dtype)
     ref = (model.preset(geometry.string_reference) if geometry.string_reference

@@ -16,17 +16,18 @@ import jax
 import jax.numpy as jnp
 from mujoco import mjx
 
-from biped_opt.sim import forces, metrics, model, planar
+from biped_opt.sim import forces, metrics, planar
+from biped_opt.sim.compiled import compiled
 from biped_opt.sim.config import SimConfig, hip_drive, step_engine, stiction_law
 from biped_opt.sim.design import SERVO_KEYS, hip_motion, hip_targets, physical
-from biped_opt.sim.engines import cfg_models, make_engine, planar_model
+from biped_opt.sim.engines import cfg_models, make_engine
 
 
 def initial_minimal_state(cfg: SimConfig, p: Mapping[str, jax.Array]):
     """The minimal state of `initial_state`, what `step` takes: (qpos (nq,), qvel (nv,), time
     () s, anchor (4,) m)."""
-    m, mx = cfg_models(cfg)
-    ix = model.indices(cfg.geometry)
+    c = compiled(cfg.geometry)
+    m, ix = c.mj, c.indices
     q = physical(p, cfg.geometry)
     dtype = jnp.result_type(float)
     hips, rates, _ = hip_motion(jnp.zeros((), dtype), q["A"], q["B"], q["omega"])
@@ -41,10 +42,11 @@ def initial_minimal_state(cfg: SimConfig, p: Mapping[str, jax.Array]):
     # Straight legs with a hip angle lift the foot; compensate height by the leg's vertical reach.
     sites = ix.contact_sites
     if step_engine(cfg) == "mjx":
+        _, mx = c.models(cfg.dt, cfg.jacobian, cfg.eulerdamp)
         d = mjx.kinematics(mx, mjx.make_data(mx).replace(qpos=qpos, qvel=qvel))
         lowest = jnp.min(d.site_xpos[jnp.array(sites), 2])
     else:
-        lowest = jnp.min(planar.site_pos(planar_model(cfg), qpos)[jnp.array(sites), 1])
+        lowest = jnp.min(planar.site_pos(c.planar, qpos)[jnp.array(sites), 1])
     qpos = qpos.at[ix.root_z].add(-lowest + cfg.drop)
     return qpos, qvel, jnp.zeros((), dtype), jnp.zeros(len(sites), dtype)
 
@@ -65,13 +67,14 @@ def core(cfg: SimConfig, eng, q: dict, state, h):
     """One time step of the biped on either engine. The force laws (Eq. 2 springs, Eq. 5 ground
     with stiction anchors, stops), the hip drive, the observation and the semi-implicit Euler
     step are written here once; the engine supplies the kinematics, J^T projections, servo
-    forces and solves.
+    forces and solves, and the compiled model whose addresses the step reads
+    (`engines.make_engine`).
 
     Returns:
       (new state, obs, extras, the MJX-Data-like fields {qfrc_applied, qfrc_actuator, qacc}).
     """
     g = cfg.geometry
-    ix = model.indices(g)
+    ix = eng.compiled.indices
     nv = len(state[0])
     qpos, qvel, t, anchor = state
     drive = hip_drive(cfg)

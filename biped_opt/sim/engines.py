@@ -1,16 +1,16 @@
-"""The engines: the smooth dynamics of one biped behind one interface (`Engine`), and the
-compiled models they read.
+"""The engines: the smooth dynamics of one biped behind one interface (`Engine`).
 
 "mjx" (`MJXEngine`) runs MJX's generic stages (`pipeline`) and is the oracle; "planar"
 (`PlanarEngine`) runs the closed forms of `planar` and the tree solve of `planar_solve`,
 straight-line scalar code that XLA fuses into a few kernels per step. Both read every constant
-from the MjModel `model.build_xml` makes (`models`, `planar_model`: cached per geometry and time
-step). An engine supplies the step (`dynamics.core`) with the kinematics, the J^T projections,
-the servo forces and the solves; the force laws and the integrator are not theirs.
+from the geometry's compiled model (`compiled.Compiled`: the MjModel `model.build_xml` makes, its
+addresses and the planar constants compiled from it), which `make_engine` looks up once and the
+engine hands to the step (`Engine.compiled`). An engine supplies the step (`dynamics.core`) with
+the kinematics, the J^T projections, the servo forces and the solves; the force laws and the
+integrator are not theirs.
 """
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple, Protocol
 
 import jax
@@ -21,62 +21,15 @@ from mujoco import mjx
 from mujoco.mjx._src import smooth as mjx_smooth  # solve_m: MJX's own (dense or tree) back-substitution
 from mujoco.mjx._src import support as mjx_support  # full_m: MJX's dense mass matrix
 
-from biped_opt.sim import fusion, model, pipeline, planar, planar_compiler, planar_solve, scalar
+from biped_opt.sim import fusion, pipeline, planar, planar_solve, scalar
+from biped_opt.sim.compiled import Compiled, compiled
 from biped_opt.sim.config import SimConfig, step_engine
 
 
-def _prepare_model(geometry: model.Geometry, dt: float, jacobian: str,
-                   eulerdamp: bool) -> tuple[mujoco.MjModel, mjx.Model]:
-    m = mujoco.MjModel.from_xml_string(model.build_xml(geometry))
-    m.opt.timestep = dt
-    m.opt.jacobian = {"dense": mujoco.mjtJacobian.mjJAC_DENSE,
-                      "sparse": mujoco.mjtJacobian.mjJAC_SPARSE}[jacobian]
-    if not eulerdamp and not np.any(m.dof_damping):
-        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
-    # Concrete arrays even when first asked for inside a jit trace (the result is cached).
-    with jax.ensure_compile_time_eval():
-        return m, mjx.put_model(m)
-
-
-def models(geometry: model.Geometry, dt: float, jacobian: str, eulerdamp: bool):
-    """(MjModel, mjx.Model) for a geometry and time step (cached per float width: a model put
-    on the device in float32 must not serve a float64 computation, or vice versa)."""
-    return _models(geometry, dt, jacobian, eulerdamp, bool(jax.config.jax_enable_x64))
-
-
-def cfg_models(cfg: SimConfig):
-    """`models` for a simulator configuration."""
-    return models(cfg.geometry, cfg.dt, cfg.jacobian, cfg.eulerdamp)
-
-
-@functools.lru_cache(maxsize=16)
-def _models(geometry: model.Geometry, dt: float, jacobian: str, eulerdamp: bool, x64: bool):
-    return _prepare_model(geometry, dt, jacobian, eulerdamp)
-
-
-def planar_model(cfg: SimConfig) -> planar_compiler.PlanarModel:
-    """The planar engine's constants, compiled from the same MjModel as MJX's (`cfg_models`)."""
-    return planar_model_for(cfg.geometry, cfg.dt)
-
-
-@functools.lru_cache(maxsize=16)
-def planar_model_for(geometry: model.Geometry, dt: float) -> planar_compiler.PlanarModel:
-    """`planar_model` of a geometry and time step (kinematics do not depend on dt)."""
-    return planar_compiler.compile_model(models(geometry, dt, "sparse", False)[0])
-
-
-@functools.lru_cache(maxsize=16)
-def _m_layout(cfg: SimConfig):
-    """(rows, cols) of MJX's sparse mass-matrix storage, or (None, None) for the dense one: a
-    dense nv x nv matrix C adds to the sparse M as C[rows, cols] (the damping of a force on one
-    leg couples only a dof and its ancestors, which is M's own sparsity)."""
-    m, _ = cfg_models(cfg)
-    if cfg.jacobian != "sparse":
-        return None, None
-    rows = np.empty(m.nM, np.int32)
-    for i in range(m.nv):
-        rows[m.M_rowadr[i]:m.M_rowadr[i] + m.M_rownnz[i]] = i
-    return rows, np.asarray(m.M_colind, np.int32)
+def cfg_models(cfg: SimConfig) -> tuple[mujoco.MjModel, mjx.Model]:
+    """(MjModel, mjx.Model) of a simulator configuration: its geometry's compiled model put on
+    the device at `cfg.dt` with `cfg.jacobian` (`Compiled.models`)."""
+    return compiled(cfg.geometry).models(cfg.dt, cfg.jacobian, cfg.eulerdamp)
 
 
 class Kinematics(NamedTuple):
@@ -102,7 +55,10 @@ class Kinematics(NamedTuple):
 
 class Engine(Protocol):
     """The interface both engines give the step (`dynamics.core`), for one biped; qfrc_applied
-    (nv,) is the force laws' generalised force (springs, ground, stops)."""
+    (nv,) is the force laws' generalised force (springs, ground, stops); `compiled` is the
+    geometry's compiled model the engine reads (the step takes its addresses from it)."""
+
+    compiled: Compiled
 
     def kinematics(self, qpos, qvel, t) -> Kinematics:
         """Position and velocity stages at (qpos (nq,), qvel (nv,), time)."""
@@ -127,9 +83,9 @@ class Engine(Protocol):
 class MJXEngine:
     """The smooth dynamics by MJX's generic stages (`pipeline`): the oracle."""
 
-    def __init__(self, cfg: SimConfig, mx: mjx.Model, template: mjx.Data):
-        self.cfg, self.mx, self.template = cfg, mx, template
-        self.ix = model.indices(cfg.geometry)
+    def __init__(self, cfg: SimConfig, c: Compiled, mx: mjx.Model, template: mjx.Data):
+        self.cfg, self.compiled, self.mx, self.template = cfg, c, mx, template
+        self.ix = c.indices
 
     def kinematics(self, qpos, qvel, t) -> Kinematics:
         mx, ix = self.mx, self.ix
@@ -177,8 +133,10 @@ class MJXEngine:
         """(M + C)^-1 of the same force."""
         d, _ = kin.ctx
         d = mjx.fwd_acceleration(self.mx, d)
-        rows, cols = _m_layout(self.cfg)
-        M = d._impl.M + (C[rows, cols] if rows is not None else C)
+        if self.cfg.jacobian == "sparse":
+            rows, cols = self.compiled.mass_layout
+            C = C[rows, cols]
+        M = d._impl.M + C
         dh = mjx.factor_m(self.mx, d.tree_replace({"_impl.M": M}))
         return mjx_smooth.solve_m(self.mx, dh, d.qfrc_smooth)
 
@@ -203,9 +161,9 @@ class PlanarEngine:
     recompute the kinematics inside every later fusion; None (one step, the trace) fences nothing.
     """
 
-    def __init__(self, cfg: SimConfig, gate=None):
-        self.cfg, self.pm, self.gate = cfg, planar_model(cfg), gate
-        self.ix = model.indices(cfg.geometry)
+    def __init__(self, cfg: SimConfig, c: Compiled, gate=None):
+        self.cfg, self.compiled, self.pm, self.gate = cfg, c, c.planar, gate
+        self.ix = c.indices
 
     def kinematics(self, qpos, qvel, t) -> Kinematics:
         pm, ix, dtype = self.pm, self.ix, qpos.dtype
@@ -263,9 +221,11 @@ class PlanarEngine:
 
 def make_engine(cfg: SimConfig, mx: mjx.Model | None = None, template: mjx.Data | None = None,
                 gate=None) -> Engine:
-    """The engine of `cfg`; `gate` (the planar engine's `fusion.fence`) is ignored by MJX's."""
+    """The engine of `cfg`, reading `cfg.geometry`'s compiled model (looked up here, once);
+    `gate` (the planar engine's `fusion.fence`) is ignored by MJX's."""
+    c = compiled(cfg.geometry)
     if step_engine(cfg) == "planar":
-        return PlanarEngine(cfg, gate)
+        return PlanarEngine(cfg, c, gate)
     if mx is None:
-        _, mx = cfg_models(cfg)
-    return MJXEngine(cfg, mx, mjx.make_data(mx) if template is None else template)
+        _, mx = c.models(cfg.dt, cfg.jacobian, cfg.eulerdamp)
+    return MJXEngine(cfg, c, mx, mjx.make_data(mx) if template is None else template)

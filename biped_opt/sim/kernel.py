@@ -2,9 +2,10 @@
 
 XLA's CPU backend runs the planar step as hundreds of loop fusions per step, each a pass over the
 batch through memory (docs/performance.md). Here the worlds run all their steps in one compiled
-loop: the JAX step itself (`simulator.rollout_advance` of one biped, packed as `simulator._Advance`
-packs it) is traced once and written out as scalar Python (`codegen`), so there is one
-definition of the step, the JAX function the "planar" engine compiles. A Numba driver
+loop: the JAX step itself (`simulator.rollout_advance` of one biped, its carry packed as
+`simulator.rollout_scan` packs it under `SimConfig.packed`) is traced once and written out as
+scalar Python (`codegen`), so there is one definition of the step, the JAX function the "planar"
+engine compiles. A Numba driver
 (`source`) runs a range of worlds through all `n` steps and writes only the final packed carry;
 within the range, blocks of `LANES` worlds step together in a loop over the lanes that LLVM
 vectorises; one range per core runs in a thread of its own (the driver releases the GIL).

@@ -19,7 +19,6 @@ docs/model.md.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 
 import mujoco
@@ -322,15 +321,15 @@ def build_xml(g: Geometry = Geometry(), native: bool = False,
 """
 
 
-@functools.lru_cache(maxsize=8)
 def build_model(g: Geometry = Geometry()) -> mujoco.MjModel:
-    """The simulator's MuJoCo model (explicit forces; no contact or constraint stages)."""
+    """The simulator's MuJoCo model (explicit forces; no contact or constraint stages), a new one
+    on every call; the simulator's own, built once per geometry, is `compiled.compiled(g).mj`."""
     return mujoco.MjModel.from_xml_string(build_xml(g))
 
 
 @dataclasses.dataclass(frozen=True)
 class Indices:
-    """Addresses into qpos/qvel/site/tendon arrays, resolved once per model."""
+    """Addresses into qpos/qvel/site/tendon arrays, read from a model by `indices`."""
 
     root_x: int
     root_z: int
@@ -343,9 +342,9 @@ class Indices:
     body_ids: dict  # segment name -> body id (for stick figures)
 
 
-@functools.lru_cache(maxsize=8)
-def indices(g: Geometry = Geometry()) -> Indices:
-    m = build_model(g)
+def indices(m: mujoco.MjModel) -> Indices:
+    """The addresses of the simulator's model `m` (`build_model`); the simulator reads them once
+    per geometry from `compiled.compiled(g).indices`."""
     j = lambda n: int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)])
     site = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n)
     sites = tuple(site(f"{c}_{leg}") for leg in LEGS for c in CONTACTS)

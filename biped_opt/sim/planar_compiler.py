@@ -29,7 +29,6 @@ class PlanarModel:
     """
 
     nv: int
-    timestep: float  # s
     gravity: tuple[float, float]  # (x, z), m/s^2; zeros when the model disables gravity
     body_parent: tuple[int, ...]  # (nbody,)
     body_pos: tuple[tuple[float, float], ...]  # (nbody,) frame origin in the parent frame, m
@@ -181,7 +180,8 @@ def compile_model(m: mujoco.MjModel) -> PlanarModel:
     dynamics (motor, position and velocity actuators).
 
     Args:
-      m: the model; its `opt.timestep`, `opt.gravity` and gravity/clampctrl disable flags are read.
+      m: the model; its `opt.gravity` and gravity/clampctrl disable flags are read (not its time
+        step: the step's is the caller's, so one PlanarModel serves every time step).
 
     Returns:
       The model's constants.
@@ -207,7 +207,6 @@ def compile_model(m: mujoco.MjModel) -> PlanarModel:
     xz = lambda v: (float(v[0]), float(v[2]))
     return PlanarModel(
         nv=int(m.nv),
-        timestep=float(m.opt.timestep),
         gravity=xz(m.opt.gravity) if gravity_on else (0.0, 0.0),
         body_parent=tuple(int(p) for p in m.body_parentid),
         body_pos=tuple(xz(p) for p in m.body_pos),

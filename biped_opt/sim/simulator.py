@@ -15,10 +15,13 @@ traces are here, and every name callers use is importable from here. The rest ha
 - `design`: a design in paper units -> what the step reads, once (`physical`, the unknowns
   `UNKNOWNS` and their defaults, the strings, `pose_lengths`, `pose_tension`,
   `standing_tension`, Eq. (3)-(4) `hip_targets`, `hip_motion`);
+- `compiled`: what the simulator reads of a geometry, built once (`compiled(geometry)`: the
+  MjModel, its addresses, the planar constants, the strings; the MJX model on first use,
+  `cfg_models`);
 - `engines`: the smooth dynamics behind one interface (`Engine`): MJX's generic stages
-  (`MJXEngine`, the oracle) and the closed forms of `planar` (`PlanarEngine`), and the compiled
-  models both read (`models`, `cfg_models`, `planar_model`); "planar-kernel" is the planar step
-  with `evaluate`'s loop run as one host kernel (`kernel`);
+  (`MJXEngine`, the oracle) and the closed forms of `planar` (`PlanarEngine`), each reading the
+  compiled model `make_engine` hands it; "planar-kernel" is the planar step with `evaluate`'s
+  loop run as one host kernel (`kernel`);
 - `dynamics`: the step (`core`: the force laws, the hip drive, the observation and the
   semi-implicit Euler step, written once), `step`, `step_data`, the initial states.
 """
@@ -32,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from biped_opt.sim import fusion, metrics, model
+from biped_opt.sim.compiled import Compiled, compiled  # noqa: F401
 # What callers use of the other rooms, under the names they have always had here.
 from biped_opt.sim.config import (INTEGRATORS, JACOBIANS, LAYOUTS, PIPELINES,  # noqa: F401
                                   SimConfig, clock, hip_drive, program, rollout_clock,
@@ -42,14 +46,11 @@ from biped_opt.sim.design import (SERVO_KEYS, SPRING_LAW, STRING_KEYS, UNKNOWNS,
 from biped_opt.sim.dynamics import (core, initial_minimal_state, initial_state,  # noqa: F401
                                     step, step_data)
 from biped_opt.sim.engines import (Engine, Kinematics, MJXEngine, PlanarEngine,  # noqa: F401
-                                   cfg_models, make_engine, models, planar_model)
-from biped_opt.sim.design import strings as _strings  # noqa: F401 (the tests' name)
+                                   cfg_models, make_engine)
 # The engines (`STEP_ENGINES`: those with a step of their own, `step_engine`; `KERNEL`: the planar
 # step as one compiled loop per world, `kernel`), the hip drives and stiction laws, gravity.
 from biped_opt.vocabulary import (ENGINES, GRAVITY, HIP_DRIVES, KERNEL,  # noqa: F401
                                   STEP_ENGINES, STICTION_LAWS)
-
-_engine = step_engine  # the tests' name
 
 
 def _fenced(cfg: SimConfig) -> bool:
@@ -73,7 +74,7 @@ def rollout_start(cfg: SimConfig, p: Mapping[str, jax.Array]):
     (state, metric accumulators, peak hip torque)."""
     q = physical(p, cfg.geometry)
     state = initial_minimal_state(cfg, p)
-    ix = model.indices(cfg.geometry)
+    ix = compiled(cfg.geometry).indices
     acc = metrics.init(state[0][ix.root_x], state[0][ix.root_z] + cfg.geometry.stand_height,
                        shape=cfg.metric.shape)
     return q, (state, acc, jnp.zeros((), state[0].dtype))
@@ -159,12 +160,19 @@ class _Advance:
         return self._packed(self.q, flat, k, settle)
 
 
+def rollout_scan(cfg: SimConfig, q: dict, carry, clock=None, batched: bool = False):
+    """The rollout's loop: `rollout_advance` from `carry` (`rollout_start`'s) for `clock` =
+    (n_steps, settle_steps) (default `cfg`'s), of one biped or, with `batched`, of a batch laid
+    out batch-last (every leaf of q and carry (..., B): `evaluate`'s layout on the CPU)."""
+    return _scan(cfg, _Advance(cfg, q, carry, batched=batched), carry, clock)
+
+
 def rollout(cfg: SimConfig, p: Mapping[str, jax.Array], clock=None) -> dict[str, jax.Array]:
     """Simulate one biped; returns scalar metrics (see `metrics.finalize`) and hip_torque_max,
     the peak |hip torque| of either hip over the counted steps, N m (the servo's torque, or the
     prescribed drive's). `clock`: (n_steps, settle_steps), default `cfg`'s."""
     q, carry = rollout_start(cfg, p)
-    return rollout_finish(cfg, _scan(cfg, _Advance(cfg, q, carry, batched=False), carry, clock))
+    return rollout_finish(cfg, rollout_scan(cfg, q, carry, clock))
 
 
 def evaluate(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
@@ -201,7 +209,7 @@ def evaluate_program(cfg: SimConfig, args) -> dict[str, jax.Array]:
     if not _fenced(cfg):
         return jax.vmap(functools.partial(rollout, cfg, clock=n_settle))(batch)
     q, carry = jax.vmap(functools.partial(rollout_start, cfg), out_axes=-1)(batch)
-    carry = _scan(cfg, _Advance(cfg, q, carry, batched=True), carry, n_settle)
+    carry = rollout_scan(cfg, q, carry, n_settle, batched=True)
     return jax.vmap(functools.partial(rollout_finish, cfg), in_axes=-1)(carry)
 
 
@@ -268,11 +276,10 @@ def _trace_batch(cfg: SimConfig, batch):
 
 @functools.partial(jax.jit, static_argnums=0)
 def _trace(cfg: SimConfig, p):
-    ix = model.indices(cfg.geometry)
     q = physical(p, cfg.geometry)
     eng = make_engine(cfg)
     n_out = cfg.n_steps // cfg.trace_every
-    bid = ix.body_ids
+    bid = eng.compiled.indices.body_ids
 
     def inner(state, _):
         state, obs, ex, _ = core(cfg, eng, q, state, cfg.dt)

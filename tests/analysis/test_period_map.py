@@ -32,7 +32,7 @@ def biped_jac():
     with jax.enable_x64(True):
         cfg = sim.SimConfig()
         smap = pm.period_map_for(cfg, FAST_W)
-        p = pm._as_params(_biped_params())
+        p = pm.as_params(_biped_params())
         z0 = pm.reduced_initial_state(cfg, p)
         eig, jac = floquet.floquet_multipliers(smap.period_map, z0, p)
         fd = floquet.finite_difference_jacobian(smap.period_map, z0, p, FD_EPS)

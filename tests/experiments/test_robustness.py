@@ -11,7 +11,7 @@ from biped_opt import params, robustness as command
 from biped_opt.analysis import criteria
 from biped_opt.experiments import robustness as rob
 from biped_opt.params import ParamError
-from biped_opt.sim import model, simulator as sim
+from biped_opt.sim import design, model, simulator as sim
 from tests.cli_checks import one_error_line
 
 
@@ -33,9 +33,9 @@ def test_perturbations_move_each_string_the_ground_and_the_servo_by_the_stated_a
     # Cutting a string for a natural length 2 mm shorter makes the string 2 mm longer, and the
     # default keys reproduce the model's own strings (model.string_lengths).
     base = {f"U.string_N{s}": ref[f"S.N{s}"] for s in model.SPRINGS}
-    plain = sim._strings({}, g, jnp.float32)
-    np.testing.assert_allclose(sim._strings(base, g, jnp.float32), plain, atol=2e-6)
-    moved = sim._strings({**base, **perts["string S21 2 mm longer"]}, g, jnp.float32)
+    plain = design.strings({}, g, jnp.float32)
+    np.testing.assert_allclose(design.strings(base, g, jnp.float32), plain, atol=2e-6)
+    moved = design.strings({**base, **perts["string S21 2 mm longer"]}, g, jnp.float32)
     np.testing.assert_allclose(moved - plain, [0, 0, 0.002, 0], atol=2e-6)
 
 
@@ -49,7 +49,7 @@ def test_an_attachment_2_mm_longer_moves_its_spring_paths_and_keeps_the_strings(
     g = model.Geometry()
     base = np.asarray(sim.pose_lengths(g, 0.0, 0.0, 0.0))
     p = {k: jnp.asarray(v) for k, v in model.preset("walk").items()}
-    strings = np.asarray(sim._strings(p, g, jnp.float32))
+    strings = np.asarray(design.strings(p, g, jnp.float32))
     for field, want in (
             ("gastro_origin", {"22": 0.002}),
             ("shank_upper", {s: math.hypot(g.hip_front - g.attach_offset, g.thigh + 0.035)
@@ -60,7 +60,7 @@ def test_an_attachment_2_mm_longer_moves_its_spring_paths_and_keeps_the_strings(
         assert moved.shank == pytest.approx(g.shank) and moved.thigh == g.thigh
         delta = np.asarray(sim.pose_lengths(moved, 0.0, 0.0, 0.0)) - base
         np.testing.assert_allclose(delta, [want.get(s, 0.0) for s in model.SPRINGS], atol=2e-7)
-        np.testing.assert_allclose(sim._strings(p, moved, jnp.float32), strings, atol=2e-7)
+        np.testing.assert_allclose(design.strings(p, moved, jnp.float32), strings, atol=2e-7)
         stretch = np.asarray(sim.pose_lengths(moved, 0.0, 0.0, 0.0)) - strings - [
             model.preset("walk")[f"S.N{s}"] for s in model.SPRINGS]
         K = np.array([model.preset("walk")[f"S.K{s}"] for s in model.SPRINGS])

@@ -8,7 +8,7 @@ import pytest
 
 from biped_opt import params
 from biped_opt.problems import batches
-from biped_opt.sim import model, simulator as sim
+from biped_opt.sim import design, model, simulator as sim
 from tests.rollouts import SHORT
 
 G = model.Geometry()
@@ -51,8 +51,8 @@ def test_traced_strings_equal_the_static_rule():
     """The traced string rule at the geometry's reference pose gives `model.string_lengths`, and
     the standing tensions follow Eq. (2) on the static path lengths."""
     p = {k: jnp.asarray(v) for k, v in params.preset("run").items()}
-    static = sim._strings(p, G, jnp.float32)
-    traced = sim._strings({**p, "U.string_ref_knee": jnp.asarray(G.string_ref_knee)}, G,
+    static = design.strings(p, G, jnp.float32)
+    traced = design.strings({**p, "U.string_ref_knee": jnp.asarray(G.string_ref_knee)}, G,
                           jnp.float32)
     np.testing.assert_allclose(traced, static, atol=1e-7)
     want = [model.string_lengths(G)[s] for s in model.SPRINGS]
@@ -101,7 +101,7 @@ def test_servo_torque_follows_the_keys_gains_up_to_the_limit(engine):
     the hip torque is kp err - kv rate, clipped at the torque limit (MJCF's position servo), with
     the gains from the keys; without keys (the planar engine) the Geometry's kp = 100 N m/rad."""
     cfg = dataclasses.replace(CFG, engine=engine)
-    hips = jnp.array(model.indices(G).hip)
+    hips = jnp.array(sim.compiled(G).indices.hip)
     p = {k: jnp.asarray(v) for k, v in {**params.preset("walk"), "mu_stick": 1.0,
                                         "mu_slide": 0.8}.items()}
     d, anchor = sim.initial_state(CFG, p)  # the planar engine's (the same pose, cheaper)

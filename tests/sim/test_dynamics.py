@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from biped_opt.problems import batches
-from biped_opt.sim import model, simulator as sim
+from biped_opt.sim import simulator as sim
 from biped_opt import params
 
 
@@ -21,7 +21,7 @@ def test_damping_matrix_is_minus_the_force_velocity_jacobian(engine):
     p.update(mu_stick=jnp.float32(0.75), mu_slide=jnp.float32(0.55))
     # Jitted: op by op, MJX's make_data and kinematics are hundreds of one-op compiles.
     d0, anchor = jax.jit(sim.initial_state, static_argnums=0)(cfg_e, p)
-    ix = model.indices(cfg_e.geometry)
+    ix = sim.compiled(cfg_e.geometry).indices
     # Sink the feet 2 mm (all four points loaded) and give every joint some velocity; anchors at
     # the points, so the tangential springs are at rest and every point sticks.
     qpos = d0.qpos.at[ix.root_z].add(-0.002 - cfg_e.drop)

@@ -65,7 +65,7 @@ def _side_by_side(cfg_p, cfg_m, p, n):
                "fx_max": jnp.max(jnp.abs(ep["fx"])), "tension_max": jnp.max(ep["tension"]),
                "hip_torque_abs": jnp.max(jnp.abs(ep["hip_torque"])),
                "hip_err": jnp.max(jnp.abs(
-                   jnp.stack([sp1[0][j] for j in model.indices(cfg_p.geometry).hip])
+                   jnp.stack([sp1[0][j] for j in sim.compiled(cfg_p.geometry).indices.hip])
                    - sim.hip_targets(sp1[2], q["A"], q["B"], q["omega"]))), "fallen": fallen}
         return (sp1, sm1, fallen), out
 
@@ -134,7 +134,7 @@ def test_prescribed_rollout_reports_the_drive_torque(prescribed_runs):
         _, qvel, _, _ = sim.initial_minimal_state(cfg, p0)
         q = sim.physical(p0, cfg.geometry)
         _, rate, _ = sim.hip_motion(0.0, q["A"], q["B"], q["omega"])
-    ix = model.indices(cfg.geometry)
+    ix = sim.compiled(cfg.geometry).indices
     np.testing.assert_allclose(np.asarray(qvel)[list(ix.hip)], np.asarray(rate), rtol=1e-15)
     series = prescribed_runs["hip_torque_abs"][0, cfg.settle_steps:cfg.n_steps]
     np.testing.assert_allclose(float(out["hip_torque_max"][0]), series.max(), rtol=1e-12)
@@ -185,7 +185,7 @@ def test_planar_trace_draws_a_rigid_stick_figure():
     np.testing.assert_allclose(seg(1, 2), g.shank, atol=1e-6)
     np.testing.assert_allclose(seg(2, 3), np.hypot(g.heel, g.ankle_height), atol=1e-6)
     np.testing.assert_allclose(seg(3, 4), g.heel + g.foot_front, atol=1e-6)
-    assert np.ptp(tr["q"][:, model.indices(g).hip[0]]) > 0.05
+    assert np.ptp(tr["q"][:, sim.compiled(g).indices.hip[0]]) > 0.05
 
 
 # The parameters whose gradient both engines' autodiff must agree on (C.A: the hip drive's
@@ -229,7 +229,7 @@ def _fixed_point(cfg, p, z0, n_settle, newton_iters=6, tol=1e-11):
         y, jac, dtheta = vj(z, theta)
         steps += 1
     return dict(z=np.asarray(z), residual=float(jnp.max(jnp.abs(y - z))), steps=steps,
-                eig=np.asarray(floquet._sorted_eigvals(jac)), dtheta0=np.asarray(dtheta0),
+                eig=np.asarray(floquet.sorted_eigvals(jac)), dtheta0=np.asarray(dtheta0),
                 dtheta=np.asarray(dtheta), primal=primal, theta=theta)
 
 
@@ -245,7 +245,7 @@ def walk_orbits():
 
     with jax.enable_x64(True):
         cfg_p, cfg_m = _cfgs()
-        p = pm._as_params(dict(params.preset("walk"), mu_stick=0.75, mu_slide=0.55))
+        p = pm.as_params(dict(params.preset("walk"), mu_stick=0.75, mu_slide=0.55))
         planar_orbit = _fixed_point(cfg_p, p, pm.reduced_initial_state(cfg_p, p), 12)
         zp = jnp.asarray(planar_orbit["z"])
         mjx_orbit = _fixed_point(cfg_m, p, zp, 0)

@@ -23,7 +23,7 @@ def _jax_final(cfg, batch, clock):
     """(final state, metrics) of `evaluate_program`'s JAX loop (the CPU's fenced, batch-last
     layout), worlds first."""
     q, carry = jax.vmap(functools.partial(sim.rollout_start, cfg), out_axes=-1)(batch)
-    carry = sim._scan(cfg, sim._Advance(cfg, q, carry, batched=True), carry, clock)
+    carry = sim.rollout_scan(cfg, q, carry, clock, batched=True)
     state = jax.tree.map(lambda a: jnp.moveaxis(a, -1, 0), carry[0])
     return state, jax.vmap(functools.partial(sim.rollout_finish, cfg), in_axes=-1)(carry)
 
@@ -113,7 +113,7 @@ def test_derivatives_through_the_kernel_are_refused():
     with pytest.raises(params.ParamError, match="engine 'planar-kernel' has no derivatives"):
         jax.grad(speed)(b["C.A"])
     # The gradient paths (one biped's `rollout`, `step`) keep the JAX planar step.
-    assert sim._engine(cfg) == "planar"
+    assert sim.step_engine(cfg) == "planar"
 
 
 def test_unknown_engine_lists_the_kernel_and_its_integrator_is_checked():

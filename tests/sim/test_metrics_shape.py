@@ -12,7 +12,7 @@ import pytest
 from biped_opt import params
 from biped_opt.analysis import features as F
 from biped_opt.problems import batches
-from biped_opt.sim import metrics, model
+from biped_opt.sim import metrics
 from biped_opt.sim import simulator as sim
 from tests.rollouts import SHORT
 
@@ -49,7 +49,7 @@ def test_the_step_reports_ankles_stops_and_tensions():
     """`_core`'s observation with shape on: the ankle angles, each ankle beyond the stop limits
     the force law uses (the world's U.ankle_lo/hi where given, deg) and the eight tensions."""
     cfg = dataclasses.replace(SHORT, metric=SHAPE)
-    ix = model.indices(cfg.geometry)
+    ix = sim.compiled(cfg.geometry).indices
     p0 = dict(params.preset("walk"), mu_stick=0.8, mu_slide=0.6)
     d, anchor = sim.initial_state(cfg, {k: jnp.asarray(v) for k, v in p0.items()})
     qpos, qvel, t = d.qpos, d.qvel, d.time

@@ -35,7 +35,7 @@ def test_planar_joints_and_dof(mj):
 
 def test_contacts_sit_on_the_sole_at_the_standing_pose(mj):
     m, d = mj
-    ix = model.indices(G)
+    ix = model.indices(m)
     z = d.site_xpos[list(ix.contact_sites), 2]
     # Body at its standing height, legs straight: the four contact points touch z = 0.
     np.testing.assert_allclose(z, 0.0, atol=1e-12)
@@ -47,7 +47,7 @@ def test_pose_points_match_mujoco_at_a_bent_pose():
     hip, knee, ankle = 15.0, 30.0, -10.0
     m = model.build_model(G)
     d = mujoco.MjData(m)
-    ix = model.indices(G)
+    ix = model.indices(m)
     d.qpos[ix.hip[0]], d.qpos[ix.knee[0]], d.qpos[ix.ankle[0]] = (math.radians(v) for v in (hip, knee, ankle))
     mujoco.mj_forward(m, d)
     pts = model.pose_points(G, hip, knee, ankle)
@@ -59,7 +59,7 @@ def test_pose_points_match_mujoco_at_a_bent_pose():
 
 def test_tendon_lengths_are_the_straight_paths(mj):
     m, d = mj
-    ix = model.indices(G)
+    ix = model.indices(m)
     lengths = model.path_lengths(G)
     np.testing.assert_allclose(d.ten_length[list(ix.tendons[:4])],
                                [lengths[s] for s in model.SPRINGS], atol=1e-12)
@@ -76,7 +76,7 @@ def test_strings_put_the_reference_preset_at_its_natural_length():
 
 
 def test_indices_name_both_legs():
-    ix = model.indices(G)
+    ix = model.indices(model.build_model(G))
     assert len(ix.contact_sites) == 4 and len(ix.tendons) == 8
     assert len(set(ix.hip + ix.knee + ix.ankle)) == 6
     assert {ix.root_x, ix.root_z} == {0, 1}

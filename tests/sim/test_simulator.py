@@ -26,7 +26,7 @@ def _c_engine_rollout(cfg, p, n):
     g = cfg.geometry
     m = mujoco.MjModel.from_xml_string(model.build_xml(g))
     m.opt.timestep = cfg.dt
-    ix = model.indices(g)
+    ix = model.indices(m)
     d = mujoco.MjData(m)
     d0, _ = _initial_state(cfg, {k: jnp.asarray(v) for k, v in p.items()})
     d.qpos[:] = np.asarray(d0.qpos)
@@ -79,7 +79,7 @@ def test_mjx_matches_c_engine_with_ground_off(engine):
         mjx_q = np.asarray(run(d, anchor))
         c_q = _c_engine_rollout(cfg, p, n)
     # The legs swing (hips follow Eq. 3/4, springs act) and the body falls freely.
-    assert np.ptp(c_q[:, model.indices(cfg.geometry).hip[0]]) > 0.01
+    assert np.ptp(c_q[:, sim.compiled(cfg.geometry).indices.hip[0]]) > 0.01
     np.testing.assert_allclose(mjx_q, c_q, atol=1e-9, rtol=0)
 
 
