@@ -318,8 +318,11 @@ def test_the_light_names_and_defaults_are_the_registries_and_the_configs():
     assert vocabulary.STRATEGY_NAMES == tuple(optim.STRATEGIES)
     assert configs.CALIBRATE_MODES["both"] == criteria.PRESETS
     # The names SearchFields checks before the registries are imported.
-    assert (configs.SEARCH_METHODS, configs.STRATEGY_METHODS) == (search.METHODS,
-                                                                  search.ES_METHODS)
+    assert configs.SEARCH_METHODS == optim.registry.names()
+    for light, flag in ((configs.STRATEGY_METHODS, "strategy"),
+                        (configs.POPULATION_METHODS, "population"),
+                        (configs.GRADIENT_METHODS, "gradient"), (configs.ALPHA_METHODS, "alpha")):
+        assert light == optim.registry.names(flag), flag
     assert configs.SURROGATE_OBJECTIVES == tuple(
         name for name, o in objectives.REGISTRY.items() if o.surrogate is not None)
     assert (configs.GAIT_CHOICES, configs.SCALES) == (objectives.GAIT_CHOICES, space.SCALES)

@@ -66,13 +66,16 @@ COMPARE_SIZES: dict[str, dict] = {
 
 
 #: The names the search's registries hold, for its check before they are imported
-#: (tests/test_cli.py checks each against its registry): --method (`experiments.search.REGISTRY`,
+#: (tests/test_cli.py checks each against its registry): --method (`optim.registry.METHODS`,
 #: in its order), the methods that take --strategy, the population methods (--screen,
-#: --reevaluate), the objectives with a gradient surrogate (`problems.objectives`), --gait
+#: --reevaluate), the methods that descend the gradient surrogate, those that take --alpha,
+#: the objectives with a gradient surrogate (`problems.objectives`), --gait
 #: (`objectives.GAIT_CHOICES`) and --scale (`problems.space.SCALES`).
 SEARCH_METHODS = ("cmaes", "random", "gradient", "smoothed", "hybrid")
 STRATEGY_METHODS = ("cmaes", "hybrid")
 POPULATION_METHODS = ("cmaes", "random")
+GRADIENT_METHODS = ("gradient",)
+ALPHA_METHODS = ("smoothed", "hybrid")
 SURROGATE_OBJECTIVES = ("speed", "stability", "efficiency", "target-speed")
 GAIT_CHOICES = ("walk", "run", "any")
 SCALES = ("log", "linear")
@@ -213,17 +216,18 @@ class SearchFields:
                 raise ParamError(f"{flag}={v} must be a finite number in ({lo:g}, {hi:g}]")
         params.check_dt(self.dt)
         params.check_engine(self.engine)
-        if self.method == "gradient" and self.objective not in SURROGATE_OBJECTIVES:
-            raise ParamError(f"--method gradient does not support --objective {self.objective} "
-                             f"(allowed: {', '.join(SURROGATE_OBJECTIVES)})")
+        if self.method in GRADIENT_METHODS and self.objective not in SURROGATE_OBJECTIVES:
+            raise ParamError(f"--method {self.method} does not support --objective "
+                             f"{self.objective} (allowed: {', '.join(SURROGATE_OBJECTIVES)})")
         if self.screen and self.method not in POPULATION_METHODS:
             raise ParamError(f"--screen works with --method {' or '.join(POPULATION_METHODS)} "
                              f"(the smoothed gradient needs one fidelity), not {self.method}")
         if self.reevaluate and self.method not in POPULATION_METHODS:
             raise ParamError(f"--reevaluate works with --method "
                              f"{' or '.join(POPULATION_METHODS)}, not {self.method}")
-        if self.alpha != "0" and self.method not in ("smoothed", "hybrid"):
-            raise ParamError(f"--alpha applies to --method smoothed or hybrid, not {self.method}")
+        if self.alpha != "0" and self.method not in ALPHA_METHODS:
+            raise ParamError(f"--alpha applies to --method {' or '.join(ALPHA_METHODS)}, "
+                             f"not {self.method}")
         if self.alpha != "0" and self.objective == "floquet":
             raise ParamError("--alpha other than 0 does not support --objective floquet "
                              "(its multiplier is not differentiated)")

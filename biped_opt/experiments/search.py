@@ -41,8 +41,8 @@ class SearchConfig(configs.SearchFields):
     """Everything a search's numbers depend on (flags of `python -m biped_opt.search`).
 
     Attributes (units in brackets): objective; gait ("walk", "run", "any"; None: the class
-    of the start, see `configs.default_gait`); method (METHODS); strategy: the evolution
-    strategy of cmaes and hybrid (a key of `optim.STRATEGIES`);
+    of the start, see `configs.default_gait`); method (a key of `optim.METHODS`); strategy:
+    the evolution strategy of cmaes and hybrid (a key of `optim.STRATEGIES`);
     from_: start point, a preset or a parameter file (None: the preset of gait, else walk);
     fix: parameters pinned at the start (items like "S", "C", "S.K11" or comma lists);
     scale: "log" (springs and dampers on a log scale, `problems.space`) or "linear";
@@ -63,7 +63,7 @@ class SearchConfig(configs.SearchFields):
     smoothed gradient's scale and antithetic pairs; es_fraction: the hybrid's share of the
     budget for the strategy; seed of the search and its friction samples; seeds: independent
     searches with seeds seed, seed + 1, ..., run in one batch (`optim.run_batch`; the
-    methods of `BATCHED_METHODS`, the others one after another); reading: the reading of the
+    methods for which `batched` holds, the others one after another); reading: the reading of the
     paper the designs are simulated under (`params.check_reading`; None: the parameter file
     from_'s "reading", else `params.DEFAULT_READING`), whose unknowns the start's "U.*" keys give
     (pinned, never searched). Every field is checked by `configs.SearchFields.__post_init__`,
@@ -156,7 +156,16 @@ def default_reevaluate(method: str = "cmaes") -> int:
     where a 48-candidate search at sigma0 0.2 without re-evaluation ended at 0.109 against
     0.022 (the csv's rows of the old defaults). No run at 240 without re-evaluation was
     measured: it is kept for the elitism and the winner's curse, not for a measured gain."""
-    return 2 if method in ("cmaes", "random") else 0
+    return 2 if optim.get_method(method).population else 0
+
+
+def options(cfg: SearchConfig) -> optim.Options:
+    """The method's settings of cfg (`optim.Options`: the fields of the same names; alpha as
+    a number, None for Suh et al.'s rule; reevaluate None as `default_reevaluate`)."""
+    kw = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(optim.Options)}
+    kw.update(alpha=cfg.alpha_value, reevaluate=default_reevaluate(cfg.method)
+              if cfg.reevaluate is None else cfg.reevaluate)
+    return optim.Options(**kw)
 
 
 def start_design(cfg: SearchConfig) -> dict:
@@ -207,7 +216,7 @@ class Problem:
 def _problem_key(cfg: SearchConfig) -> tuple:
     """The fields a fitness depends on: one compiled fitness serves every search that shares
     them (the benchmark's seeds and methods)."""
-    fixed = cfg.fixed_friction or cfg.method == "gradient"
+    fixed = cfg.fixed_friction or optim.get_method(cfg.method).gradient
     return (cfg.objective, cfg.gait, cfg.from_, cfg.fix, cfg.scale, cfg.frictions, fixed,
             cfg.seed if fixed else None, cfg.duration, cfg.dt, cfg.engine, cfg.speed,
             cfg.min_speed,
@@ -247,10 +256,9 @@ def problem(cfg: SearchConfig) -> Problem:
 
 
 def population_size(cfg: SearchConfig, dim: int) -> int:
-    """Candidates per generation of a population method (cmaes: the strategy's default)."""
-    if cfg.method == "random":
-        return cfg.popsize or 16
-    return optim.strategies.strategy_popsize(cfg.strategy, cfg.popsize, dim)
+    """Candidates of the method's first generation (`optim.Optimiser.popsize`; cmaes: the
+    strategy's default)."""
+    return optim.get_method(cfg.method).popsize(options(cfg), dim)
 
 
 def full_candidates_per_evaluation(cfg: SearchConfig, dim: int) -> float:
@@ -307,15 +315,15 @@ def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool 
     session = [0] * len(seeds)
     # Each seed's population (CMA-ES restarts change it); the first generation's until a seed
     # has reported, so the first progress lines count every seed.
-    first = (2 * cfg.pairs + 1 if cfg.method == "smoothed"
-             else population_size(cfg, len(space.names)) if batched(cfg) else 0)
+    first = population_size(cfg, len(space.names)) if batched(cfg) else 0
+    surrogate = optim.get_method(cfg.method).gradient
     popsizes = {sd: first for sd in seeds}
 
     def callback_of(i: int):
         seed, log = seeds[i], logs[i]
 
         def callback(state, record):
-            if cfg.method == "gradient":  # the smooth surrogate's value: no tiers
+            if surrogate:  # the smooth surrogate's value: no tiers
                 extra = {"best_value": record["best"], "best_label": f"{record['best']:.4g}"}
             else:
                 extra = {"best_value": float(obj.display(record["best"])),
@@ -349,11 +357,7 @@ def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool 
 
 def method_label(cfg: SearchConfig) -> str:
     """The method as a reader names it: "cmaes", "snes", "hybrid(cma_es)", "cmaes+screen"."""
-    name = cfg.method
-    if cfg.method == "cmaes" and cfg.strategy != "cma_es":
-        name = cfg.strategy
-    elif cfg.method == "hybrid":
-        name = f"hybrid({cfg.strategy})"
+    name = optim.get_method(cfg.method).display(options(cfg))
     return name + ("+screen" if cfg.screen else "") + \
         (f"+reeval{cfg.reevaluate}" if cfg.reevaluate else "")
 
@@ -419,12 +423,16 @@ def optimise(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.Sear
 
 def searcher(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.Search:
     """cfg's method on its `problem` as a search (`optim.Search`): `optim.drive` runs it alone,
-    `optim.run_batch` with others, their evaluations in one batch (the methods of
-    `BATCHED_METHODS`; the gradient method runs whole when first advanced, asking for nothing,
+    `optim.run_batch` with others, their evaluations in one batch (where `batched`; the
+    gradient method runs whole when first advanced, asking for nothing,
     and a smoothed step with --alpha other than 0 is one jitted function through jax.grad).
-    The library call behind `run_search` and `experiments.compare_methods`."""
+    The library call behind `run_search` and `experiments.compare_methods`: the method of
+    `optim.METHODS` on its `optim.Task` (with a gradient method's smooth surrogate)."""
     cfg = resolve(cfg)
-    return REGISTRY[cfg.method].build(cfg, problem(cfg), key, callback, state)
+    prob, method = problem(cfg), optim.get_method(cfg.method)
+    task = optim.Task(prob.f, prob.x0, prob.bounds, _max_evals(cfg, prob),
+                      _value_and_grad(cfg, prob, key) if method.gradient else None)
+    return method.search(task, key, options(cfg), callback, state)
 
 
 def _max_evals(cfg: SearchConfig, prob: Problem) -> int:
@@ -432,107 +440,19 @@ def _max_evals(cfg: SearchConfig, prob: Problem) -> int:
     return max(1, math.ceil(cfg.budget / full_candidates_per_evaluation(cfg, prob.bounds.dim)))
 
 
-def _cmaes(cfg, prob, key, callback, state):
-    if cfg.strategy == "cma_es":  # restarts from the start point
-        return optim.cmaes_search(prob.f, prob.x0, cfg.sigma0, prob.bounds, popsize=cfg.popsize,
-                                  max_evals=_max_evals(cfg, prob), restarts=cfg.restarts,
-                                  bipop=cfg.bipop, key=key, callback=callback, state=state,
-                                  restart_from="x0", reevaluate_best=cfg.reevaluate,
-                                  start_incumbent=cfg.reevaluate > 0)
-    return optim.strategy_search(cfg.strategy, prob.f, prob.x0, prob.bounds, key,
-                                 sigma0=cfg.sigma0, popsize=cfg.popsize,
-                                 max_evals=_max_evals(cfg, prob), reevaluate_best=cfg.reevaluate,
-                                 start_incumbent=cfg.reevaluate > 0, callback=callback,
-                                 state=state)
-
-
-def _random(cfg, prob, key, callback, state):
-    return optim.random_search(prob.f, prob.bounds, population_size(cfg, prob.bounds.dim),
-                               max_evals=_max_evals(cfg, prob), key=key, callback=callback,
-                               state=state, reevaluate_best=cfg.reevaluate)
-
-
-def _smoothed(cfg, prob, key, callback, state):
-    return optim.smoothed_search(prob.f, prob.x0, prob.bounds, key, sigma=cfg.smooth_sigma,
-                                 n_pairs=cfg.pairs, lr=cfg.lr, alpha=cfg.alpha_value,
-                                 max_evals=cfg.budget, callback=callback, state=state)
-
-
-def _hybrid(cfg, prob, key, callback, state):
-    return optim.hybrid_search(prob.f, prob.x0, prob.bounds, key, max_evals=cfg.budget,
-                               es_fraction=cfg.es_fraction, strategy=cfg.strategy,
-                               sigma0=cfg.sigma0, popsize=cfg.popsize, n_pairs=cfg.pairs,
-                               # --lr, not the strategy's last step: the adam rate is static
-                               # in the compiled step, so a data-dependent one compiles per run.
-                               lr=cfg.lr, alpha=cfg.alpha_value, callback=callback,
-                               state=state)
-
-
-def _gradient_method(cfg, prob, key, callback, state):
-    return _whole(lambda: _gradient(cfg, prob, key, callback, state))
-
-
-@dataclasses.dataclass(frozen=True)
-class SearchMethod:
-    """One --method of `REGISTRY`.
-
-    Attributes:
-        build: build(cfg, prob, key, callback, state) -> optim.Search, the method's search of
-            a resolved cfg on `prob = problem(cfg)` (key, callback and state as `searcher`'s).
-        batched: its searches of one batch (--seeds) share their evaluations
-            (`optim.run_batch`): the population methods, and the smoothed gradient and the
-            hybrid with --alpha 0 (zero-order: a step is one batch of points; `batched`); the
-            gradient method and --alpha other than 0 (jax.grad through the rollout) run their
-            seeds one after another.
-        strategy: it takes --strategy (the evolution strategy it runs).
-    """
-
-    build: Callable[..., optim.Search]
-    batched: bool = False
-    strategy: bool = False
-
-
-#: {--method: SearchMethod}: a new method is its optimiser module plus one line here.
-REGISTRY: dict[str, SearchMethod] = {
-    "cmaes": SearchMethod(_cmaes, batched=True, strategy=True),
-    "random": SearchMethod(_random, batched=True),
-    "gradient": SearchMethod(_gradient_method),
-    "smoothed": SearchMethod(_smoothed, batched=True),
-    "hybrid": SearchMethod(_hybrid, batched=True, strategy=True),
-}
-METHODS = tuple(REGISTRY)
-#: Methods whose searches of one batch share their evaluations (`SearchMethod.batched`).
-BATCHED_METHODS = tuple(name for name, m in REGISTRY.items() if m.batched)
-#: Methods that take --strategy (the evolution strategy they run).
-ES_METHODS = tuple(name for name, m in REGISTRY.items() if m.strategy)
-
-
 def batched(cfg: SearchConfig) -> bool:
-    """Whether cfg's searches ask for their evaluations, so several share one batch: the
-    methods of `BATCHED_METHODS`, the smoothed ones with --alpha 0."""
-    return cfg.method in BATCHED_METHODS and (cfg.method not in ("smoothed", "hybrid")
-                                               or cfg.alpha == "0")
+    """Whether cfg's searches ask for their evaluations, so several share one batch
+    (`optim.Optimiser.batches`: not the gradient method, the smoothed ones at --alpha 0 only)."""
+    return optim.get_method(cfg.method).batches(options(cfg))
 
 
-def _whole(run: Callable[[], optim.SearchResult]) -> optim.Search:
-    """A search that runs `run()` whole when first advanced and asks for no evaluation."""
-    return run()
-    yield  # a generator
-
-
-def _gradient(cfg, prob, key, callback, state):
-    space, bounds = prob.space, prob.bounds
+def _value_and_grad(cfg: SearchConfig, prob: Problem, key) -> Callable:
+    """The gradient method's smooth surrogate x (dim,) -> (value, grad) over --horizon, on one
+    friction draw of the run's key."""
     gcfg = dataclasses.replace(prob.scfg, duration=cfg.horizon,
                                settle=sim.settle_for(cfg.horizon, cap=0.5))
     fr_fixed = batches.sample_friction(jax.random.fold_in(key, 99), cfg.frictions)
-    vg = _smooth_objective(gcfg, space, cfg.objective, prob.settings, fr_fixed)
-    # Several starts: the given start plus uniform draws in the (search) box.
-    rng = np.random.default_rng(cfg.seed)
-    x0s = np.concatenate([prob.x0[None], rng.uniform(bounds.lo, bounds.hi,
-                                                     (cfg.starts - 1, bounds.dim))])
-    steps = max(1, math.ceil(cfg.budget / cfg.starts))
-    return optim.run_gradient(vg, x0s, bounds, steps=steps, lr=cfg.lr, clip=1.0, key=key,
-                              callback=callback, state=state)
+    return _smooth_objective(gcfg, prob.space, cfg.objective, prob.settings, fr_fixed)
 
 
 _SMOOTH: dict = {}

@@ -27,6 +27,9 @@ Design:
   not depend on where a run was interrupted: 10 generations, save, load, 10 more generations
   give bitwise the same result as 20 uninterrupted ones.
 * One loop (`driver.run_search`) runs every method: budgets, target, callback, stop reason.
+* Every method is one line of `registry.METHODS` (its search entry, the states it
+  checkpoints, its flags), looked up by name (`get_method`); adding one is its module plus
+  that line (the registry's docstring shows it).
 
 Modules:
 
@@ -45,7 +48,8 @@ Modules:
 * `smoothing`: zero-, first- and alpha-order gradients of the Gaussian-smoothed objective
   (Suh et al. 2022) and `run_smoothed_gradient`; `hybrid`: `run_hybrid` (ES, then smoothed
   gradient).
-* `state`: checkpoint serialisation of every state.
+* `registry`: the methods by name (`METHODS`, `get_method`, `Optimiser`, `Task`, `Options`).
+* `state`: checkpoint serialisation of every state the registry's methods register.
 * `map_elites`: a MAP-Elites archive over (class, speed bin) and its Iso+LineDD emitter
   (`archive_init`, `archive_insert`, `gaussian_mutation_emitter`); its quality is MAXIMISED,
   the one exception to lowest-is-best here. `experiments.pareto` drives it.
@@ -99,6 +103,8 @@ from biped_opt.optim.smoothing import (
     smoothed_gradient,
     smoothed_search,
 )
+from biped_opt.optim.registry import METHODS, Optimiser, Options, StateKind, Task
+from biped_opt.optim.registry import get as get_method
 from biped_opt.optim.state import state_from_arrays, state_to_arrays
 from biped_opt.optim.strategies import (
     STRATEGIES,
@@ -149,6 +155,12 @@ __all__ = [
     "run_gradient",
     "state_to_arrays",
     "state_from_arrays",
+    "METHODS",
+    "Optimiser",
+    "Options",
+    "StateKind",
+    "Task",
+    "get_method",
     "stop_reasons",
     "default_popsize",
     "reevaluate_incumbent",

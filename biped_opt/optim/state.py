@@ -1,59 +1,28 @@
 """Checkpoint serialisation of every optimiser state here, bit for bit.
 
-`state_to_arrays` turns a state of a kind of `KINDS` (`CMAState`, `RandomState`,
-`GradientState`, `SmoothState`, `StrategyState` as "strategy:<name>") into a flat dict of
-numpy arrays (for `np.savez`); `state_from_arrays` rebuilds it, dtypes included, so a search
-resumed from a checkpoint continues exactly as the uninterrupted one. An optimiser's state is
-checkpointed by its module's template builder and one line of `KINDS`.
+`state_to_arrays` turns a state of a kind a method of `optim.registry.METHODS` registers
+(`CMAState`, `StrategyState` as "strategy:<name>", `RandomState`, `GradientState`,
+`SmoothState`) into a flat dict of numpy arrays (for `np.savez`); `state_from_arrays` rebuilds
+it, dtypes included, so a search resumed from a checkpoint continues exactly as the
+uninterrupted one. A method's state is checkpointed by its `registry.StateKind` (the class
+and its module's template builder) in its registry line.
 """
 
 from __future__ import annotations
 
-import dataclasses
-from typing import Any, Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from biped_opt.optim.cmaes import CMAState, cmaes_template
-from biped_opt.optim.gradient import GradientState, gradient_template
-from biped_opt.optim.random import RandomState, random_template
-from biped_opt.optim.smoothing import SmoothState, smooth_template
-from biped_opt.optim.strategies import StrategyState, strategy_name, strategy_template
+from biped_opt.optim import registry
 
 _KIND_KEY = "__kind__"
 
 
-@dataclasses.dataclass(frozen=True)
-class StateKind:
-    """One kind of optimiser state in a checkpoint.
-
-    Attributes:
-        cls: the state's class.
-        template: template(arrays) -> a state of the tree structure of the saved arrays (its
-            leaf values are discarded); template(arrays, variant) for a kind with `variant`.
-        variant: None, or variant(state) -> the name saved after the kind, "<kind>:<variant>"
-            (the strategy of a `StrategyState`).
-    """
-
-    cls: type
-    template: Callable
-    variant: Callable | None = None
-
-
-#: {kind: StateKind}: every state `state_to_arrays` writes, in the order it is recognised.
-KINDS: dict[str, StateKind] = {
-    "strategy": StateKind(StrategyState, strategy_template, variant=strategy_name),
-    "cmaes": StateKind(CMAState, cmaes_template),
-    "random": StateKind(RandomState, random_template),
-    "gradient": StateKind(GradientState, gradient_template),
-    "smoothed": StateKind(SmoothState, smooth_template),
-}
-
-
 def _kind_of(state) -> str:
-    for name, kind in KINDS.items():
+    for name, kind in registry.state_kinds().items():
         if isinstance(state, kind.cls):
             return name if kind.variant is None else f"{name}:{kind.variant(state)}"
     raise TypeError(f"not an optimiser state of biped_opt.optim: {type(state).__name__}")
@@ -82,10 +51,11 @@ def state_to_arrays(state) -> dict[str, np.ndarray]:
 def _template(kind: str, arrays) -> Any:
     """A state of the right tree structure for `kind` (its leaf values are discarded)."""
     name, colon, variant = kind.partition(":")
-    spec = KINDS.get(name)
+    kinds = registry.state_kinds()
+    spec = kinds.get(name)
     if spec is None or bool(colon) != (spec.variant is not None):
         raise ValueError(f"unknown state kind {kind!r}; known: "
-                         f"{[n + (':<name>' if k.variant else '') for n, k in KINDS.items()]}")
+                         f"{[n + (':<name>' if k.variant else '') for n, k in kinds.items()]}")
     return spec.template(arrays, variant) if spec.variant else spec.template(arrays)
 
 
