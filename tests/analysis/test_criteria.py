@@ -77,5 +77,6 @@ def test_docs_list_every_criterion():
     import pathlib
 
     page = (pathlib.Path(__file__).resolve().parents[2] / "docs" / "calibration.md").read_text()
-    for c in criteria.CRITERIA:
-        assert f"| `{c.key}` | {c.source} |" in page, c.key
+    for c in criteria.CRITERIA:  # a plausibility limit marked "(project)", the paper's not
+        mark = " (project)" if c.source == "project" else ""
+        assert f"| `{c.key}`{mark} | `{c.feature}` " in page, c.key
