@@ -63,9 +63,12 @@ def _score(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
 
 
 def _fitness(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
-             settings: objectives.Settings, u, fr: Mapping, ranges) -> jax.Array:
-    """(pop,) fitness of u (pop, dim) in search coordinates on the friction samples fr (F,)."""
-    m = sim.evaluate_sharded(cfg, batches.cross(_designs(space, u), fr))
+             settings: objectives.Settings, u, fr: Mapping, ranges,
+             differentiable: bool = False) -> jax.Array:
+    """(pop,) fitness of u (pop, dim) in search coordinates on the friction samples fr (F,);
+    `differentiable`: rollouts of a static length, which reverse mode can differentiate."""
+    m = sim.evaluate_sharded(cfg, batches.cross(_designs(space, u), fr),
+                             static_length=differentiable)
     return _score(cfg, space, obj, settings, u, m, ranges)
 
 
@@ -108,7 +111,7 @@ def make_objective(cfg: sim.SimConfig, space: Space, obj: objectives.Objective,
         def value_jvp(primals, tangents):
             (u,), (t,) = primals, tangents
             _, dv = jax.jvp(lambda v: _fitness(gradient_cfg, space, obj, settings, v, fr,
-                                               ranges), (u,), (t,))
+                                               ranges, differentiable=True), (u,), (t,))
             return value(u), dv
 
         return value(u)

@@ -175,17 +175,22 @@ def rollout(cfg: SimConfig, p: Mapping[str, jax.Array], clock=None) -> dict[str,
     return rollout_finish(cfg, rollout_scan(cfg, q, carry, clock))
 
 
-def evaluate(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
+def evaluate(cfg: SimConfig, batch: Mapping[str, jax.Array], *,
+             static_length: bool = False) -> dict[str, jax.Array]:
     """Batched rollouts: every leaf of `batch` has a leading batch axis (B,).
 
     The same computation as `jax.vmap(rollout)`; on the CPU with the scan outside the `vmap`
     so that its carry is laid out batch-last (`_Advance`), and the planar engine's stages fenced
     (`_cpu`). One compiled program serves every duration and settle time (`program`: they are
     its data), so a test, a fidelity schedule or a study of another length does not recompile.
+    `static_length`: the loop compiled at cfg's own length instead, which reverse mode
+    (`jax.grad`, `jax.vjp`) can differentiate; JAX refuses it through a loop of traced length.
 
     Returns:
       dict of (B,) metric arrays.
     """
+    if static_length:
+        return evaluate_program(cfg, (batch, None))
     return evaluate_program(program(cfg), (batch, clock(cfg)))
 
 
@@ -213,14 +218,16 @@ def evaluate_program(cfg: SimConfig, args) -> dict[str, jax.Array]:
     return jax.vmap(functools.partial(rollout_finish, cfg), in_axes=-1)(carry)
 
 
-def evaluate_sharded(cfg: SimConfig, batch: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
+def evaluate_sharded(cfg: SimConfig, batch: Mapping[str, jax.Array], *,
+                     static_length: bool = False) -> dict[str, jax.Array]:
     """`evaluate` inside a jitted function (a search's fitness): the batch padded to whole
     `sharding.LANES` worlds (`sharding.pad_traced`) and cut back, so a world's numbers do not
-    depend on the population size or on the device count."""
+    depend on the population size or on the device count (`static_length`: `evaluate`'s)."""
     from biped_opt.sim import sharding
 
     padded, n = sharding.pad_traced(dict(batch))
-    return {k: v[:n] for k, v in evaluate(cfg, sharding.constrain(padded)).items()}
+    out = evaluate(cfg, sharding.constrain(padded), static_length=static_length)
+    return {k: v[:n] for k, v in out.items()}
 
 
 def evaluate_np(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -70,3 +70,30 @@ def test_screened_fitness_keeps_full_fidelity_values_for_survivors_and_pairs(mon
     p = np.asarray(f(key, jnp.zeros((2, len(sp.names)), jnp.float32)))
     assert [c[0] for c in calls] == [4.0]
     np.testing.assert_allclose(p, np.arange(2) + s_full, rtol=1e-6)
+
+
+def test_the_first_order_smoothed_gradient_differentiates_the_short_horizon_in_reverse_mode():
+    """`make_objective(gradient_cfg=...)`: its value is the full rollouts' fitness, its reverse
+    -mode gradient (what `optim.smoothing` takes with alpha > 0) that of the short horizon's,
+    finite and nonzero: the horizon's loop has a static length (a loop of traced length cannot
+    be transposed)."""
+    from tests.rollouts import SHORT
+
+    sp = make_space(params.preset("walk"), ["S"])  # C.A, C.B, C.w
+    obj, settings = objectives.get("speed"), objectives.Settings()
+    horizon = sim.SimConfig.for_duration(0.01, layout="vmap")  # 40 steps
+    fr = {"mu_stick": jnp.asarray([0.8]), "mu_slide": jnp.asarray([0.6])}
+    f = fitness.make_objective(SHORT, sp, obj, settings, 1, fr, gradient_cfg=horizon)
+    u = jnp.asarray(sp.start(params.preset("walk")), jnp.float32)[None]
+    key = jax.random.PRNGKey(0)
+    value, grad = jax.value_and_grad(lambda v: f(key, v).sum())(u)
+    full = fitness._fitness(SHORT, sp, obj, settings, u, fr, fitness.FRICTION_RANGE)
+    assert float(value) == float(full.sum())
+    assert np.all(np.isfinite(grad)) and np.any(np.abs(grad) > 0)
+    # Along the gradient, a central difference of the horizon's fitness gives its squared norm.
+    g = np.asarray(grad)
+    h = 1e-2 / np.linalg.norm(g)
+    short = lambda v: float(fitness._fitness(horizon, sp, obj, settings, v, fr,
+                                             fitness.FRICTION_RANGE).sum())
+    slope = (short(u + h * g) - short(u - h * g)) / (2 * h)
+    assert abs(slope - np.sum(g * g)) <= 0.05 * np.sum(g * g), (slope, np.sum(g * g))
