@@ -11,7 +11,7 @@ time includes start-up, compilation and the final re-evaluation): the acceptance
   --objective speed --gait walk --seed S        (must show a faster mean speed than `walk`)
 with the defaults, plus --extra flags for the experiments that chose those defaults. The
 verdict is read from the run's final.csv: the best found and the paper's preset re-evaluated on
-10 fresh friction samples (`experiments.search._finish`: a key, fold_in(PRNGKey(seed), 2024),
+10 fresh friction samples (`experiments.search._final`: a key, fold_in(PRNGKey(seed), 2024),
 that no generation of the search draws from). A row "beats" when the best is of the requested
 gait on all 10 samples, never falls, and is better than the preset on the objective by more
 than the paired margin of `analysis.statistics.compare` (paired_diff above 2 paired_se). The

@@ -159,8 +159,11 @@ def search(config: search_runner.SearchConfig, out_dir, *, resume: bool = False,
         raise ParamError(f"config must be a SearchConfig, not {type(config).__name__}")
     _resume_or_fresh(resume, fresh)
     setup()
-    return search_runner.run_search(config, out_dir, resume=resume, fresh=fresh,
-                                    progress_fn=progress_fn)
+    out = pathlib.Path(out_dir)
+    run = search_runner.run(config, progress_fn, checkpoint=out / "checkpoint", resume=resume,
+                            fresh=fresh)
+    search_runner.write(run, out)
+    return run
 
 
 def pareto_map(config: pareto_runner.ParetoConfig, out_dir, *, resume: bool = False,

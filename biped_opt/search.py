@@ -205,12 +205,14 @@ def main(argv=None) -> int:
                             evals_s=f"{done / max(rec['wall_s'], 1e-9):.1f}")
             bar.refresh()
 
-        run = exp.run_search(cfg, _out(a), resume=a.resume, fresh=a.fresh, progress_fn=progress,
-                             stop_after=a.stop_after)
+        out = _out(a)
+        run = exp.run(cfg, progress, checkpoint=out / "checkpoint", resume=a.resume,
+                      fresh=a.fresh, stop_after=a.stop_after)
         bar.close()
+        exp.write(run, out)
         if run.stopped:
             print(f"stopped after {run.session_generations} generations; checkpoint in "
-                  f"{run.out / 'checkpoint'}/; continue with --name {a.name} --resume",
+                  f"{out / 'checkpoint'}/; continue with --name {a.name} --resume",
                   file=sys.stderr)
             return 0
         table, res = run.table, run.result
@@ -224,7 +226,7 @@ def main(argv=None) -> int:
               f"in {run.wall_s:.1f} s "
               f"on {provenance.device_name()}; gait {cfg.gait}"
               f"{'' if a.gait else ' (the start' + chr(39) + 's class; --gait any lets it change)'}"
-              f"; stop: {res.stop_reason}; wrote {run.out}/", file=sys.stderr)
+              f"; stop: {res.stop_reason}; wrote {out}/", file=sys.stderr)
         if cfg.seeds == 1:
             print(exp.verdict(table, cfg), file=sys.stderr)
         else:

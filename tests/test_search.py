@@ -248,11 +248,12 @@ def test_config_defaults_and_the_gait_of_the_start():
 
     cfg = exp.SearchConfig(strategy="sep_cma_es", screen=True, reevaluate=1, budget=10)
     space = make_space(params.preset("walk"), [], cfg.scale)
-    rec = cfg.record(space)
+    rec = cfg.identity()
+    assert rec["names"] == list(space.names) and rec["fixed"] == space.fixed
     # the reading as resolved (no --reading, no file: the default, I1)
     assert rec["reading"] == params.DEFAULT_READING
     assert exp.SearchConfig.from_record(rec) == dataclasses.replace(cfg, reading="I1")
-    assert exp.SearchConfig.from_record(rec).record(space) == rec
+    assert exp.SearchConfig.from_record(rec).identity() == rec
 
 
 def test_screened_budget_counts_full_fidelity_candidates():

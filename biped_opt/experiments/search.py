@@ -1,15 +1,17 @@
-"""A search over springs S and control C: its configuration, the run, its outputs.
+"""A search over springs S and control C: its configuration, the run, its outputs
+(`experiments.runner`'s contract).
 
-`run_search(SearchConfig(...), out_dir)` runs an evolution strategy (CMA-ES or any of
+`run(SearchConfig(...), checkpoint=folder)` runs an evolution strategy (CMA-ES or any of
 `optim.STRATEGIES`, optionally screened by successive halving and with the incumbent
 re-evaluated on fresh frictions), random search, the gradient method, the randomised-smoothing
 gradient or the hybrid (strategy, then smoothed gradient) on one objective of
 `problems.objectives`, in the space's search coordinates (log scale for springs and dampers,
-`problems.space`), checkpointing after every generation (`Checkpoint`),
-and writes to `out_dir`: config.json (the config record, which is also what the checkpoint
-hashes), history.csv/.parquet, final.csv/.parquet (the best against the paper's preset on fresh
-friction samples, every objective), best.json and history.png. It reports through
-`progress_fn(record)` after every generation and owns no terminal.
+`problems.space`), checkpointing after every generation (`Checkpoint`), and returns a
+`SearchRun`; `write(run, out)` writes config.json (`SearchConfig.identity()`, which is also what
+the checkpoint hashes, with the environment), history.csv/.parquet, final.csv/.parquet (the
+best against the paper's preset on fresh friction samples, every objective), best.json,
+run_log.json and history.png. It reports through `progress_fn(record)` after every generation
+and owns no terminal.
 """
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ import pandas as pd
 
 from biped_opt import io, optim, params, provenance, viz
 from biped_opt.analysis import statistics
-from biped_opt.experiments import configs
+from biped_opt.experiments import configs, runner
 from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.experiments.runlog import RunLog
 from biped_opt.params import ParamError
@@ -75,8 +77,11 @@ class SearchConfig(configs.SearchFields):
         """The smoothed gradient's alpha: a number in [0, 1], or None for Suh et al.'s rule."""
         return None if self.alpha == "auto" else float(self.alpha)
 
-    def record(self, space: Space) -> dict:
-        """The JSON record of config.json and of the checkpoint's hash (with the model)."""
+    def identity(self) -> dict:
+        """What the checkpoint hashes and config.json holds: the fields, the model, the search
+        space's names, fixed values, transforms and box (`problems.space.make_space` of the
+        start)."""
+        space = make_space(start_design(self), list(self.fix), self.scale, reading_of(self))
         rec = {"model": repr(sim_reading.geometry(reading_of(self))),
                "jacobian": sim.SimConfig.jacobian,
                "objective": self.objective, "gait": self.gait, "method": self.method,
@@ -104,14 +109,32 @@ def resolve(cfg: SearchConfig) -> SearchConfig:
         reevaluate=default_reevaluate(cfg.method) if cfg.reevaluate is None else cfg.reevaluate)
 
 
-@dataclasses.dataclass(frozen=True)
-class SearchRun:
-    """What `run_search` did: the optimiser's result (with --seeds, that of the seed whose best
-    is best on the fresh samples, `seed`), the final table (None if stopped early), wall
-    seconds over all sessions, generations run in this session, whether it stopped at
-    `stop_after` with the checkpoint kept, the history of `seed`, and every seed's result."""
+@dataclasses.dataclass(frozen=True, repr=False)
+class SearchRun(runner.Run):
+    """What `run` did (`write` writes it).
 
-    out: pathlib.Path
+    Attributes:
+      config: the config run, its device-dependent defaults filled in (`resolve`).
+      result: the optimiser's result (with --seeds, that of the seed whose best is best on the
+        fresh samples, `seed`); None when stopped at `stop_after`.
+      table: the final table (the bests and the paper's preset on fresh friction samples, every
+        objective); None when stopped.
+      wall_s: wall seconds over all sessions.
+      session_generations: generations run in this session.
+      stopped: whether it stopped at `stop_after` with the checkpoint kept.
+      history: the per-generation records of `seed`.
+      results: every seed's result.
+      seed: the seed kept.
+      history_table: the history table (every seed's, with a seed column under --seeds, no
+        times); None when stopped.
+      generation_wall_s: wall seconds of each generation (a list per seed under --seeds), for
+        run_log.json.
+      best: the record of best.json.
+      device: the device's name.
+      checkpoint: the run's `Checkpoint`, finished by `write` (kept when stopped).
+    """
+
+    config: SearchConfig
     result: optim.SearchResult | None
     table: pd.DataFrame | None
     wall_s: float
@@ -120,6 +143,11 @@ class SearchRun:
     history: tuple = ()
     results: tuple = ()
     seed: int | None = None
+    history_table: pd.DataFrame | None = None
+    generation_wall_s: list | None = None
+    best: dict | None = None
+    device: str = ""
+    checkpoint: Checkpoint | None = None
 
 
 class _Stop(Exception):
@@ -285,32 +313,30 @@ def _part(cfg: SearchConfig, seed: int) -> str:
     return "state" if cfg.seeds == 1 else f"state.seed{seed}"
 
 
-def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool = False,
-               progress_fn: Callable[[dict], None] = lambda rec: None,
-               stop_after: int | None = None) -> SearchRun:
-    """Run (or continue, `resume`) the search `cfg`, writing its outputs to `out_dir`.
+def run(cfg: SearchConfig, progress_fn: Callable[[dict], None] | None = None, *, checkpoint,
+        resume: bool = False, fresh: bool = False, stop_after: int | None = None) -> SearchRun:
+    """Run (or continue, `resume`) the search `cfg` under the checkpoint folder `checkpoint`
+    (no output file: `write`).
 
     With cfg.seeds > 1 the searches of `seeds_of(cfg)` run in one batch (`optim.run_batch`):
     each is bit for bit the search its seed runs alone, and each is checkpointed as its own
     part of the one checkpoint.
 
     `fresh` discards an unfinished checkpoint; `stop_after` ends this session after that many
-    generations (of each search) with the checkpoint kept (continue with resume=True). A
-    finished run removes its checkpoint. Every progress record carries "seed" and
+    generations (of each search) with the checkpoint kept (continue with resume=True); `write`
+    removes a finished run's checkpoint. Every progress record carries "seed" and
     "candidates": full-fidelity candidates that seed's search spent so far (the unit of
     cfg.budget; with --screen fewer than the optimiser's evaluations), "searches" (searches
     in the batch) and "worlds" (rollouts a generation of the batch evaluates: the
     populations and re-evaluations of every search, times the friction samples).
     """
+    progress_fn = progress_fn or runner.quiet
     cfg = resolve(cfg)
-    out = pathlib.Path(out_dir)
     prob = problem(cfg)
     space, obj = prob.space, prob.obj
-    rec = cfg.record(space)
-    ck = Checkpoint(out / "checkpoint", rec, resume=resume, fresh=fresh)
+    ck = Checkpoint(checkpoint, cfg.identity(), resume=resume, fresh=fresh)
     seeds = seeds_of(cfg)
     logs = [RunLog(ck, resume, part=_part(cfg, sd)) for sd in seeds]
-    io.write_json(out / "config.json", {**rec, **provenance.environment()})
     ratio = full_candidates_per_evaluation(cfg, len(space.names))
     session = [0] * len(seeds)
     # Each seed's population (CMA-ES restarts change it); the first generation's until a seed
@@ -345,14 +371,45 @@ def run_search(cfg: SearchConfig, out_dir, *, resume: bool = False, fresh: bool 
     try:
         results = optim.run_batch(searches)
     except _Stop:
-        return SearchRun(out, None, None, max(log.wall_s() for log in logs), max(session),
-                         stopped=True)
+        return SearchRun(cfg, None, None, max(log.wall_s() for log in logs), max(session),
+                         stopped=True, device=provenance.device_name(), checkpoint=ck)
     wall = max(log.wall_s() for log in logs)
-    table, chosen = _finish(cfg, prob, results, [log.history for log in logs], out, wall)
-    ck.finish()
-    return SearchRun(out, results[chosen], table, wall, max(session), stopped=False,
+    histories = [log.history for log in logs]
+    table, chosen, hist, best = _final(cfg, prob, results, histories)
+    walls = [h["wall_s"].tolist() for h in map(pd.DataFrame, histories)]
+    return SearchRun(cfg, results[chosen], table, wall, max(session), stopped=False,
                      history=tuple(logs[chosen].history), results=tuple(results),
-                     seed=seeds[chosen])
+                     seed=seeds[chosen], history_table=hist,
+                     generation_wall_s=walls if cfg.seeds > 1 else walls[0], best=best,
+                     device=provenance.device_name(), checkpoint=ck)
+
+
+def write(run: SearchRun, out) -> None:
+    """Write the search's outputs to the folder `out`: config.json (with the environment); for a
+    finished run also run_log.json (the times), history, final, best.json and history.png,
+    then finish its checkpoint (a stopped run keeps it)."""
+    out = pathlib.Path(out)
+    cfg = run.config
+    io.write_json(out / "config.json", {**cfg.identity(), **provenance.environment()})
+    if run.stopped:
+        return
+    # Times are not results: they go to the run log, so a rerun leaves the table's bytes alone.
+    io.write_json(out / "run_log.json", {"device": run.device, "wall_s": run.wall_s,
+                                         "generation_wall_s": run.generation_wall_s})
+    io.write_table(run.history_table, out / "history")
+    io.write_table(run.table, out / "final")
+    io.write_json(out / "best.json", run.best)
+    chosen = seeds_of(cfg).index(run.seed)
+    two = run.table.iloc[[chosen, len(run.table) - 1]]
+    history_figure(cfg, _history_frame(run.history), two, out / "history.png",
+                   seed=run.seed if cfg.seeds > 1 else None)
+    run.finish()
+
+
+def _history_frame(records) -> pd.DataFrame:
+    """One search's history table from its per-generation records, without the times."""
+    return pd.DataFrame(records).rename(columns={"best": "best_fitness"}).drop(
+        columns=["wall_s", "best_label"])
 
 
 def method_label(cfg: SearchConfig) -> str:
@@ -426,7 +483,7 @@ def searcher(cfg: SearchConfig, key, *, callback=None, state=None) -> optim.Sear
     `optim.run_batch` with others, their evaluations in one batch (where `batched`; the
     gradient method runs whole when first advanced, asking for nothing,
     and a smoothed step with --alpha other than 0 is one jitted function through jax.grad).
-    The library call behind `run_search` and `experiments.compare_methods`: the method of
+    The library call behind `run` and `experiments.compare_methods`: the method of
     `optim.METHODS` on its `optim.Task` (with a gradient method's smooth surrogate)."""
     cfg = resolve(cfg)
     prob, method = problem(cfg), optim.get_method(cfg.method)
@@ -484,8 +541,9 @@ def history_figure(cfg: SearchConfig, hist: pd.DataFrame, table: pd.DataFrame, p
                    float(table[col].iloc[-1])))
 
 
-def _finish(cfg, prob, results, histories, out, wall) -> tuple[pd.DataFrame, int]:
-    """Write a finished run's outputs; returns (final table, index of the chosen seed).
+def _final(cfg, prob, results, histories) -> tuple[pd.DataFrame, int, pd.DataFrame, dict]:
+    """A finished run's final table, the index of the chosen seed, the history table and the
+    record of best.json (no file: `write`).
 
     Every seed's best and the paper's preset are evaluated on the same fresh friction samples
     (drawn from the first seed's key), so the seeds compare on one draw; with one seed the
@@ -494,19 +552,12 @@ def _finish(cfg, prob, results, histories, out, wall) -> tuple[pd.DataFrame, int
     scfg, space, settings = prob.scfg, prob.space, prob.settings
     seeds = seeds_of(cfg)
     bests = [space.design_of(r.best_x) for r in results]
-    # Times are not results: they go to the run log, so a rerun leaves the table's bytes alone.
-    hists = [pd.DataFrame(h).rename(columns={"best": "best_fitness"}) for h in histories]
-    io.write_json(out / "run_log.json", {"device": provenance.device_name(), "wall_s": wall,
-                                         "generation_wall_s": [h["wall_s"].tolist()
-                                                               for h in hists]
-                                         if cfg.seeds > 1 else hists[0]["wall_s"].tolist()})
-    hists = [h.drop(columns=["wall_s", "best_label"]) for h in hists]
+    hists = [_history_frame(h) for h in histories]
     if cfg.seeds > 1:
         hist = pd.concat([h.assign(seed=sd) for h, sd in zip(hists, seeds)], ignore_index=True)
         hist = hist[["seed"] + [c for c in hist.columns if c != "seed"]]
     else:
         hist = hists[0]
-    io.write_table(hist, out / "history")
     ref = _reference(cfg)
     fresh = batches.sample_friction(jax.random.fold_in(jax.random.PRNGKey(cfg.seed), 2024),
                                     cfg.check_frictions)
@@ -531,21 +582,12 @@ def _finish(cfg, prob, results, histories, out, wall) -> tuple[pd.DataFrame, int
                             for d, se, t in zip(table["paired_diff"], table["paired_se"],
                                                 table[f"{cfg.objective}_tier"])]
         table.loc[table.index[-1], "verdict"] = "reference"
-    io.write_table(table, out / "final")
     res = results[chosen]
-    io.write_json(out / "best.json", {"params": bests[chosen],
-                                      "reading": reading_of(cfg),
-                                      "objective": cfg.objective,
-                                      "gait": cfg.gait, "method": cfg.method,
-                                      "seed": seeds[chosen],
-                                      "value_on_fresh_samples": float(table[col].iloc[chosen]),
-                                      "search_best_fitness": float(res.best_f),
-                                      "evaluations": res.evaluations,
-                                      "candidates": res.evaluations
-                                      * full_candidates_per_evaluation(cfg, len(space.names)),
-                                      "stop_reason": res.stop_reason,
-                                      "device": provenance.device_name()})
-    two = table.iloc[[chosen, len(table) - 1]]
-    history_figure(cfg, hists[chosen], two, out / "history.png",
-                   seed=seeds[chosen] if cfg.seeds > 1 else None)
-    return table, chosen
+    best = {"params": bests[chosen], "reading": reading_of(cfg), "objective": cfg.objective,
+            "gait": cfg.gait, "method": cfg.method, "seed": seeds[chosen],
+            "value_on_fresh_samples": float(table[col].iloc[chosen]),
+            "search_best_fitness": float(res.best_f), "evaluations": res.evaluations,
+            "candidates": res.evaluations
+            * full_candidates_per_evaluation(cfg, len(space.names)),
+            "stop_reason": res.stop_reason, "device": provenance.device_name()}
+    return table, chosen, hist, best

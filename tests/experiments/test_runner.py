@@ -14,7 +14,7 @@ from biped_opt.experiments import runner
 
 #: The runners that follow the contract, {module: its Run class}.
 RUNNERS = {"study": "StudyRun", "onebody": "OneBodyRun", "pareto": "ParetoRun",
-           "simulate": "SimulateRun"}
+           "simulate": "SimulateRun", "search": "SearchRun"}
 
 
 @pytest.mark.parametrize("name", RUNNERS)

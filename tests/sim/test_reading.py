@@ -185,9 +185,9 @@ def test_study_search_and_pareto_take_the_reading(tmp_path):
     assert cfg.reading == R and prob.space.reading == R
     assert prob.space.fixed["U.ground_k"] == 1e5 and "U.ground_k" not in prob.space.names
     assert prob.scfg.geometry == reading.geometry(R)
-    assert cfg.record(prob.space)["reading"] == R
+    assert cfg.identity()["reading"] == R
     plain = search_runner.SearchConfig(from_="run")
-    assert plain.record(search_runner.problem(plain).space)["reading"] == "I1"
+    assert plain.identity()["reading"] == "I1"
     with pytest.raises(params.ParamError, match="--reading 'x/y'"):
         search_runner.SearchConfig(reading="x/y")
 
