@@ -27,6 +27,7 @@ import pandas as pd
 from biped_opt import cli, io, params, provenance
 from biped_opt.analysis import period_map
 from biped_opt.experiments import pareto as pareto_runner
+from biped_opt.experiments import robustness as robustness_runner
 from biped_opt.experiments import search as search_runner
 from biped_opt.experiments import simulate as simulate_runner
 from biped_opt.experiments import study as study_runner
@@ -35,7 +36,7 @@ from biped_opt.sim import reading as sim_reading
 from biped_opt.sim import simulator as sim
 
 __all__ = ["setup", "preset", "simulate_design", "trace", "run_study", "search", "pareto_map",
-           "stability", "load"]
+           "robustness", "stability", "load"]
 
 _SETUP: list = []
 
@@ -181,6 +182,37 @@ def pareto_map(config: pareto_runner.ParetoConfig, out_dir, *, resume: bool = Fa
                             fresh=fresh, **kw)
     if run is not None:
         pareto_runner.write(run, out)
+    return run
+
+
+def robustness(config: robustness_runner.RobustnessConfig, out_dir, *, studies=None,
+               progress_fn: Callable[[str], None] | None = None
+               ) -> robustness_runner.RobustnessRun:
+    """Both presets under the perturbations of the model's unknowns, as `robustness` does
+    (`experiments.robustness.run`, then `write` to `out_dir`).
+
+    Args:
+      config: a `RobustnessConfig` (frictions, duration, families, reading, ...; it checks
+        itself).
+      out_dir: output folder (table, worlds, margins, config.json, robustness.png, and
+        fall_bands.csv with studies).
+      studies: a folder of the Fig. 7 studies (walk_speed/, run_speed/) for the fall bands.
+      progress_fn: called with a message before each compiled call.
+
+    Returns:
+      `RobustnessRun` (`.table`: one row per preset and perturbation with its verdict;
+      `.worlds`, `.margins`, `.bands`).
+
+    Raises:
+      ParamError: a config that is not a `RobustnessConfig`, studies not a folder.
+    """
+    if not isinstance(config, robustness_runner.RobustnessConfig):
+        raise ParamError(f"config must be a RobustnessConfig, not {type(config).__name__}")
+    if studies is not None and not pathlib.Path(studies).is_dir():
+        raise ParamError(f"studies {str(studies)!r} is not a folder")
+    setup()
+    run = robustness_runner.run(config, progress_fn, studies=studies)
+    robustness_runner.write(run, out_dir)
     return run
 
 

@@ -27,22 +27,15 @@ Examples:
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import pathlib
 import sys
-import time
-from typing import TYPE_CHECKING
 
-from biped_opt import cli, params, provenance
+from biped_opt import cli, params
 from biped_opt.experiments import configs
 from biped_opt.params import ParamError
 from biped_opt.vocabulary import PERTURBATION_FAMILIES as FAMILIES
 
-if TYPE_CHECKING:  # imported in the functions that read tables (pandas: about 1 s)
-    import pandas as pd
-
 RUNS = pathlib.Path("runs/robustness")
-SWEEPS = {"walk": "walk_speed", "run": "run_speed"}  # the Fig. 7 studies under --studies
 
 
 def parser() -> argparse.ArgumentParser:
@@ -88,21 +81,6 @@ def _check(a) -> configs.RobustnessFields:
                                     families=families, **robot)
 
 
-def _bands(studies: pathlib.Path) -> pd.DataFrame:
-    import pandas as pd
-
-    from biped_opt import io
-    from biped_opt.experiments import robustness as exp
-
-    rows = []
-    for gait, name in SWEEPS.items():
-        s = io.load_table(studies / name / "summary.parquet")
-        b = exp.fall_bands(s, "C.B", gait)
-        rows.append({"gait": gait, "study": name, **{k: v for k, v in b.items() if k != "bands"},
-                     "bands": "; ".join(f"{lo:g}..{hi:g}" for lo, hi in b["bands"])})
-    return pd.DataFrame(rows)
-
-
 def main(argv=None) -> int:
     a = parser().parse_args(argv)
     with cli.user_errors():
@@ -112,21 +90,12 @@ def main(argv=None) -> int:
         cli.setup_jax()
         import pandas as pd
 
-        from biped_opt import io, viz
         from biped_opt.experiments import robustness as exp
 
         cfg = cli.promote(fields, exp.RobustnessConfig)
-        t0 = time.time()
-        table, worlds, margins = exp.run(cfg, progress_fn=lambda m: print(m, file=sys.stderr))
-        wall = time.time() - t0
-        io.write_table(table, out / "table")
-        io.write_table(worlds, out / "worlds")
-        io.write_table(margins, out / "margins")
-        io.write_json(out / "config.json", {**dataclasses.asdict(cfg), **provenance.environment()})
-        named = "" if cfg.reading == params.DEFAULT_READING else f", reading {cfg.reading}"
-        viz.robustness_figure(table, out / "robustness.png",
-                              f"Robustness of the presets{named} ({cfg.frictions} frictions, "
-                              f"{cfg.duration:g} s)")
+        run = exp.run(cfg, lambda m: print(m, file=sys.stderr), studies=a.studies)
+        exp.write(run, out)
+        table, worlds = run.table, run.worlds
         shown = table.assign(paper=[f"{m}/{n} ({c:+d})" for m, n, c in zip(
             table["paper_met"], table["paper_criteria"], table["paper_met_change"])])
         with pd.option_context("display.width", 200):
@@ -134,15 +103,13 @@ def main(argv=None) -> int:
                          "speed_mean", "speed_change", "paper", "worst_criterion",
                          "worst_change", "passes", "fail_reason"]]
                   .to_string(index=False, float_format=lambda v: f"{v:.3f}"))
-        if a.studies:
-            bands = _bands(pathlib.Path(a.studies))
-            io.atomic_write_text(out / "fall_bands.csv", bands.to_csv(index=False))
-            print(bands.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        if run.bands is not None:
+            print(run.bands.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
         n_pass = int(table["passes"].sum())
         print(f"{n_pass} of {len(table)} (preset, perturbation) rows pass: the class on >= "
               f"{exp.PASS_SHARE:.0%} of samples, forward, speed within "
               f"{cfg.speed_tolerance:.0%} of the unperturbed; {len(worlds)} worlds in "
-              f"{wall:.1f} s on {provenance.device_name()}; wrote {out}/", file=sys.stderr)
+              f"{run.wall_s:.1f} s on {run.device}; wrote {out}/", file=sys.stderr)
     return 0
 
 

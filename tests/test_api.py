@@ -182,6 +182,32 @@ def test_pareto_map_takes_a_pareto_config_that_checks_itself(kw, match, tmp_path
         api.pareto_map(kw, tmp_path)
 
 
+def test_robustness_takes_a_config_and_writes_what_the_command_writes(tmp_path, monkeypatch):
+    """api.robustness refuses what is not a RobustnessConfig and a studies path that is not a
+    folder, and writes the run through the command's write (the run faked: no rollout)."""
+    from biped_opt.experiments import robustness as rob
+
+    with pytest.raises(ParamError, match="config must be a RobustnessConfig, not dict"):
+        api.robustness({"frictions": 2}, tmp_path)
+    with pytest.raises(ParamError, match="studies '.*nope' is not a folder"):
+        api.robustness(rob.RobustnessConfig(frictions=2), tmp_path, studies=tmp_path / "nope")
+    cfg = rob.RobustnessConfig(frictions=2, duration=0.6, families=("servo",))
+    table = pd.DataFrame({c: [0] for c in rob.COLUMNS}).assign(
+        preset="walk", perturbation="none", passes=True, fail_reason="")
+    worlds = pd.DataFrame({"preset": ["walk"] * 2, "speed": [0.3, 0.31]})
+    margins = pd.DataFrame({"preset": ["walk"], "criterion": ["walk.forward"]})
+    fake = rob.RobustnessRun(cfg, table, worlds, margins, None, 1.0, "a CPU")
+    seen = {}
+    monkeypatch.setattr(rob, "run", lambda c, p=None, **kw: seen.update(config=c, **kw) or fake)
+    monkeypatch.setattr(rob.viz, "robustness_figure", lambda t, path, title: path.touch())
+    assert api.robustness(cfg, tmp_path) is fake and seen == {"config": cfg, "studies": None}
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "config.json", "margins.csv", "margins.parquet", "robustness.png", "table.csv",
+        "table.parquet", "worlds.csv", "worlds.parquet"]
+    assert json.loads((tmp_path / "config.json").read_text())["families"] == ["servo"]
+    assert pd.read_csv(tmp_path / "worlds.csv")["speed"].tolist() == [0.3, 0.31]
+
+
 def test_preset_and_load_name_what_exists(tmp_path):
     with pytest.raises(ParamError, match="unknown preset 'hop'; allowed: walk, run"):
         api.preset("hop")

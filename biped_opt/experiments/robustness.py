@@ -29,20 +29,28 @@ from the unperturbed preset's, so a perturbation that keeps the class but loses 
 (or gains it) shows.
 
 `fall_bands` reads a Fig. 7 study's summary: the preferred offset, whether it is interior, and
-how far it lies from the nearest offset where `FALL_BAND` or more of the samples fall.
+how far it lies from the nearest offset where `FALL_BAND` or more of the samples fall; with
+`studies`, `run` places each of `SWEEPS`' studies against its bands.
+
+The runner of `python -m biped_opt.robustness` (`experiments.runner`'s contract):
+`RobustnessConfig` -> `run(config, progress_fn, studies=)` -> `RobustnessRun` (table, worlds,
+margins, fall bands) -> `write(run, out)` (table, worlds, margins, fall_bands.csv, config.json,
+robustness.png).
 """
 from __future__ import annotations
 
 import dataclasses
+import pathlib
+import time
 from typing import Callable
 
 import jax
 import numpy as np
 import pandas as pd
 
-from biped_opt import params
+from biped_opt import io, params, provenance, viz
 from biped_opt.analysis import criteria, statistics
-from biped_opt.experiments import configs
+from biped_opt.experiments import configs, runner
 from biped_opt.problems import batches
 from biped_opt.sim import metrics, model, reading as sim_reading, simulator as sim
 from biped_opt.vocabulary import PERTURBATION_FAMILIES as FAMILIES
@@ -74,6 +82,7 @@ SUMMARY_COLUMNS = ("preset", "perturbation", "key", "value", "samples", "in_clas
 CRITERIA_COLUMNS = ("paper_met", "paper_criteria", "paper_met_change", "worst_criterion",
                     "worst_change")
 COLUMNS = SUMMARY_COLUMNS + CRITERIA_COLUMNS
+SWEEPS = {"walk": "walk_speed", "run": "run_speed"}  # the Fig. 7 studies `run`'s studies holds
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,16 +206,43 @@ def _designs(geometry: model.Geometry, cfg: "RobustnessConfig") -> tuple[pd.Data
     return pd.DataFrame(rows), {k: cols[k].to_numpy(float) for k in cols}
 
 
-def run(cfg: RobustnessConfig, geometry: model.Geometry | None = None,
-        progress_fn: Callable[[str], None] = lambda msg: None
-        ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
-    """Simulate every perturbation of `cfg.families` of both presets on `cfg.frictions`
-    samples: the design-key perturbations in one call, each attachment geometry in one more.
+@dataclasses.dataclass(frozen=True, repr=False)
+class RobustnessRun(runner.Run):
+    """What `run` computed (`write` writes it).
 
-    Returns (table, worlds, margins): one row per (preset, perturbation) with `COLUMNS`
-    (`summarise`, then `with_criteria`); one row per world (preset, perturbation, key, value,
-    mu_stick, mu_slide, gait, speed, fell, diverged); and `margins`' table of the criteria.
+    Attributes:
+      config: the config run.
+      table: one row per (preset, perturbation) with `COLUMNS` (`summarise`, then
+        `with_criteria`).
+      worlds: one row per world (preset, perturbation, key, value, mu_stick, mu_slide, gait,
+        speed, fell, diverged).
+      margins: `margins`' table of the criteria.
+      bands: with `studies`, one row per Fig. 7 study of `SWEEPS` (`fall_bands`, the bands as
+        "lo..hi" joined by "; "); else None.
+      wall_s: wall seconds of the simulation.
+      device: the device's name.
     """
+
+    config: RobustnessConfig
+    table: pd.DataFrame
+    worlds: pd.DataFrame
+    margins: pd.DataFrame
+    bands: pd.DataFrame | None
+    wall_s: float
+    device: str
+
+
+def run(cfg: RobustnessConfig, progress_fn: Callable[[str], None] | None = None, *,
+        geometry: model.Geometry | None = None,
+        studies: str | pathlib.Path | None = None) -> RobustnessRun:
+    """Simulate every perturbation of `cfg.families` of both presets on `cfg.frictions`
+    samples: the design-key perturbations in one call, each attachment geometry in one more;
+    progress_fn(message) before each call. `geometry` replaces the reading's; `studies`, a
+    folder holding `SWEEPS`' studies (their summary.parquet), adds the fall bands (no output
+    file: `write`).
+    """
+    progress_fn = progress_fn or runner.quiet
+    t0 = time.time()
     geometry = cfg.geometry() if geometry is None else geometry
     fr = batches.sample_friction(jax.random.PRNGKey(cfg.seed), cfg.frictions)
     calls = [(geometry, *_designs(geometry, cfg))]
@@ -229,7 +265,39 @@ def run(cfg: RobustnessConfig, geometry: model.Geometry | None = None,
     scan = [c.key for p in PRESETS for c in criteria.for_preset(p, scan=True)]
     table = summarise(worlds, cfg.speed_tolerance)
     m = margins(worlds)
-    return with_criteria(table, m), worlds.drop(columns=scan), m
+    wall = time.time() - t0
+    bands = None if studies is None else _bands(pathlib.Path(studies))
+    return RobustnessRun(cfg, with_criteria(table, m), worlds.drop(columns=scan), m, bands,
+                         wall, provenance.device_name())
+
+
+def _bands(studies: pathlib.Path) -> pd.DataFrame:
+    """Each of `SWEEPS`' studies in `studies` against its fall bands (`fall_bands`)."""
+    rows = []
+    for gait, name in SWEEPS.items():
+        s = io.load_table(studies / name / "summary.parquet")
+        b = fall_bands(s, "C.B", gait)
+        rows.append({"gait": gait, "study": name, **{k: v for k, v in b.items() if k != "bands"},
+                     "bands": "; ".join(f"{lo:g}..{hi:g}" for lo, hi in b["bands"])})
+    return pd.DataFrame(rows)
+
+
+def write(run: RobustnessRun, out) -> None:
+    """Write the outputs to the folder `out`: table, worlds and margins (.parquet/.csv),
+    config.json (the config with the environment), robustness.png and, with the fall bands,
+    fall_bands.csv."""
+    out = pathlib.Path(out)
+    cfg = run.config
+    io.write_table(run.table, out / "table")
+    io.write_table(run.worlds, out / "worlds")
+    io.write_table(run.margins, out / "margins")
+    io.write_json(out / "config.json", {**dataclasses.asdict(cfg), **provenance.environment()})
+    named = "" if cfg.reading == params.DEFAULT_READING else f", reading {cfg.reading}"
+    viz.robustness_figure(run.table, out / "robustness.png",
+                          f"Robustness of the presets{named} ({cfg.frictions} frictions, "
+                          f"{cfg.duration:g} s)")
+    if run.bands is not None:
+        io.atomic_write_text(out / "fall_bands.csv", run.bands.to_csv(index=False))
 
 
 def _simulate(cfg: RobustnessConfig, geometry: model.Geometry, rows: pd.DataFrame,

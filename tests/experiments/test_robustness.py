@@ -81,7 +81,9 @@ def test_every_perturbation_of_both_presets_is_simulated_and_the_keys_take_effec
         a for a in every(g) if a[0] == "attachment gastro_origin 2 mm shorter"])
     # R6, the one reading with every family (the attachments move its tied strings)
     cfg = rob.RobustnessConfig(frictions=2, duration=0.6, reading="R6")
-    table, worlds, margins = rob.run(cfg)
+    run = rob.run(cfg)
+    table, worlds, margins = run.table, run.worlds, run.margins
+    assert run.bands is None and run.config is cfg
     assert list(table.columns) == list(rob.COLUMNS)
     n_pert = len(rob.perturbations()) + 1
     assert len(table) == 2 * n_pert and len(worlds) == 2 * len(table)
@@ -197,10 +199,11 @@ def test_terminal_table_shows_the_direction_and_why_a_row_fails(tmp_path, capsys
                             for p in ("walk", "run") for pert in ("none", "backwards")])
     seen = {}
 
-    def fake_run(cfg, progress_fn=None):
+    def fake_run(cfg, progress_fn=None, *, studies=None):
         seen["families"] = cfg.families
-        return rob.with_criteria(rob.summarise(worlds, cfg.speed_tolerance), margins), worlds, \
-            margins
+        return rob.RobustnessRun(cfg, rob.with_criteria(rob.summarise(worlds, cfg.speed_tolerance),
+                                                        margins), worlds, margins, None, 1.0,
+                                 "a CPU")
 
     monkeypatch.setattr(rob, "run", fake_run)
     assert command.main(["--out", str(tmp_path), "--speed-tolerance", "0.5",

@@ -14,7 +14,8 @@ from biped_opt.experiments import runner
 
 #: The runners that follow the contract, {module: its Run class}.
 RUNNERS = {"study": "StudyRun", "onebody": "OneBodyRun", "pareto": "ParetoRun",
-           "simulate": "SimulateRun", "search": "SearchRun"}
+           "simulate": "SimulateRun", "search": "SearchRun",
+           "robustness": "RobustnessRun"}
 
 
 @pytest.mark.parametrize("name", RUNNERS)
