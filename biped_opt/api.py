@@ -24,16 +24,17 @@ from typing import Any, Callable, Mapping
 import jax
 import pandas as pd
 
-from biped_opt import cli, io, params, provenance
-from biped_opt.analysis import period_map
+from biped_opt import cli, io, params
 from biped_opt.experiments import pareto as pareto_runner
 from biped_opt.experiments import robustness as robustness_runner
 from biped_opt.experiments import search as search_runner
 from biped_opt.experiments import simulate as simulate_runner
+from biped_opt.experiments import stability as stability_runner
 from biped_opt.experiments import study as study_runner
 from biped_opt.params import ParamError
 from biped_opt.sim import reading as sim_reading
 from biped_opt.sim import simulator as sim
+from biped_opt.vocabulary import PERIOD_MAP_NEWTON_ITERS
 
 __all__ = ["setup", "preset", "simulate_design", "trace", "run_study", "search", "pareto_map",
            "robustness", "stability", "load"]
@@ -218,14 +219,32 @@ def robustness(config: robustness_runner.RobustnessConfig, out_dir, *, studies=N
 
 def stability(design: Mapping[str, float], *, mu_stick: float = 0.75, mu_slide: float = 0.55,
               x64: bool = True, config: sim.SimConfig | None = None,
-              reading: str = params.DEFAULT_READING, **kw) -> dict:
+              reading: str = params.DEFAULT_READING, label: str = "walk",
+              settle_periods: int | None = None,
+              newton_iters: int = PERIOD_MAP_NEWTON_ITERS,
+              tol: float | None = None, fd: bool = True, fd_eps: float | None = None,
+              out_dir=None, figure=None, progress_fn: Callable[[str], None] | None = None
+              ) -> stability_runner.StabilityRun:
     """Periodic orbit and Floquet multipliers of one design under `reading` (as
-    `simulate_design`; `analysis.period_map.analyse`, keywords as there). float64 by default,
-    as `make stability`. ParamError for an incomplete or invalid design or friction, a config
-    that is not a SimConfig, or an unknown reading."""
-    p, cfg = _world(design, mu_stick, mu_slide, reading), _config(config, reading)
+    `simulate_design`), as `stability` does: `experiments.stability.run` (the settings as
+    `StabilityConfig`'s), then `write` (out_dir/<label>.json and the multiplier figure at
+    `figure`, each only when given). float64 by default, as `make stability`.
+
+    Returns:
+      `StabilityRun` (`.record`: the period, the fixed point, the multipliers and the checks, as
+      the command's JSON; `.eigvals`, `.fd_eigvals`: the multipliers as complex arrays).
+
+    Raises:
+      ParamError: an incomplete or invalid design or friction, a config that is not a
+        SimConfig, an unknown reading, or a setting out of range.
+    """
+    cfg = stability_runner.StabilityConfig(
+        design, mu_stick, mu_slide, reading, label, settle_periods, newton_iters, tol, fd,
+        fd_eps, sim=sim.SimConfig() if config is None else config)
     setup(x64)
-    return period_map.analyse(cfg, p, **kw)
+    run = stability_runner.run(cfg, progress_fn)
+    stability_runner.write(run, out_dir, figure=figure)
+    return run
 
 
 def load(folder) -> pd.DataFrame | dict[str, Any]:

@@ -17,14 +17,14 @@ Examples:
 from __future__ import annotations
 
 import argparse
-import math
+import dataclasses
 import os
 import pathlib
 import sys
-import time
 from typing import TYPE_CHECKING
 
-from biped_opt import cli, params, provenance
+from biped_opt import cli, params
+from biped_opt.experiments import configs
 from biped_opt.vocabulary import PERIOD_MAP_NEWTON_ITERS as DEFAULT_NEWTON_ITERS
 from biped_opt.vocabulary import PERIOD_MAP_SETTLE_S as DEFAULT_SETTLE_S
 
@@ -72,37 +72,31 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _check_args(a) -> tuple[dict, dict, str]:
-    """The world to analyse (the design under its reading, `sim.reading.apply`, with the
-    friction), the design as given (paper columns, with the friction: what the record stores)
-    and the reading's name, every flag checked (`check`)."""
-    from biped_opt.sim import reading as sim_reading
-
-    p, reading = check(a)
-    return sim_reading.apply(p, reading), p, reading
-
-
-def check(a) -> tuple[dict, str]:
-    """Every flag checked (before the heavy imports). Returns the design as given (paper columns,
-    with the friction) and the reading's name (--reading, else the file's, else
-    `params.DEFAULT_READING`)."""
+def fields(a) -> configs.StabilityFields:
+    """The analysis's fields from the flags, every one checked (`StabilityFields.__post_init__`
+    and the flags that are not fields: --dt, --figure), before the heavy imports: the design as
+    given (a preset or --params, then --set), the reading (--reading, else the file's, else
+    `params.DEFAULT_READING`) and the label (--preset, else the file's stem, else walk)."""
     design = params.resolve(a.preset, a.params, a.set)
     reading = params.resolve_reading(a.reading, a.params)
-    p = dict(design, mu_stick=params.check_value("mu_stick", a.mu_stick),
-             mu_slide=params.check_value("mu_slide", a.mu_slide))
-    if a.settle_periods is not None and not 0 <= a.settle_periods <= 10000:
-        raise params.ParamError(f"--settle-periods={a.settle_periods} must be in [0, 10000]")
-    if not 0 <= a.newton_iters <= 200:
-        raise params.ParamError(f"--newton-iters={a.newton_iters} must be in [0, 200]")
-    if a.tol is not None and not (math.isfinite(a.tol) and a.tol > 0):
-        raise params.ParamError(f"--tol={a.tol} must be a positive number")
-    if a.fd_eps is not None and not (math.isfinite(a.fd_eps) and 0 < a.fd_eps < 1):
-        raise params.ParamError(f"--fd-eps={a.fd_eps} must be in (0, 1)")
+    f = configs.StabilityFields(
+        design, a.mu_stick, a.mu_slide, reading,
+        a.preset or (pathlib.Path(a.params).stem if a.params else "walk"), a.settle_periods,
+        a.newton_iters, a.tol, not a.no_fd, a.fd_eps)
     params.check_dt(a.dt)
     if a.figure is not None and pathlib.Path(a.figure).suffix.lower() not in (
             ".png", ".pdf", ".svg"):
         raise params.ParamError(f"--figure={a.figure!r} must end in .png, .pdf or .svg")
-    return p, reading
+    return f
+
+
+def config(a):
+    """The `experiments.stability.StabilityConfig` of the flags (`fields`, `sim_config`)."""
+    from biped_opt.experiments import stability as exp
+
+    f = fields(a)
+    return exp.StabilityConfig(**{k.name: getattr(f, k.name) for k in dataclasses.fields(f)},
+                               sim=sim_config(a, f.reading))
 
 
 def sim_config(a, reading: str = params.DEFAULT_READING) -> sim.SimConfig:
@@ -167,46 +161,23 @@ def _summary(label: str, r: dict, device: str, wall: float, dtype: str) -> str:
 def run(argv=None) -> int:
     a = parser().parse_args(argv)
     with cli.user_errors():
-        check(a)  # before the imports: a bad flag is one line at once
-        import jax.numpy as jnp
+        fields(a)  # before the imports: a bad flag is one line at once
+        from biped_opt import io
+        from biped_opt.experiments import stability as exp
 
-        from biped_opt import io, viz
-        from biped_opt.analysis import period_map
-
-        world, p, reading = _check_args(a)
-        label = a.preset or (pathlib.Path(a.params).stem if a.params else "walk")
         cli.setup_jax(a.x64)
-        cfg = sim_config(a, reading)
+        cfg = config(a)
+        label = cfg.label
         quiet = a.json or os.environ.get("BIPED_OPT_NO_PROGRESS") == "1"
         say = (lambda s: None) if quiet else (lambda s: print(f"[{label}] {s} ...",
                                                                file=sys.stderr, flush=True))
-        t0 = time.perf_counter()
-        r = period_map.analyse(cfg, world, a.settle_periods, a.newton_iters, not a.no_fd,
-                               a.fd_eps, a.tol, progress=say)
-        wall = time.perf_counter() - t0
-        eig, fd_eig = r.pop("_eigvals", None), r.pop("_fd_eigvals", None)
-        dtype = str(jnp.result_type(float))
-        record = {"label": label, "reading": reading, "params": p, "dtype": dtype,
-                  "device": provenance.device_name(),
-                  "wall_s": wall, "settings": {"settle_periods": r["settle_periods"],
-                                               "newton_iters": a.newton_iters, "tol": a.tol,
-                                               "dt": cfg.dt, "fd_check": not a.no_fd,
-                                               "fd_eps": a.fd_eps},
-                  **r}
-        if a.figure and eig is not None:
-            fd_note = (f", FD step {r['fd']['eps']:.0e}, {r['fd']['step']}"
-                       if fd_eig is not None else "")
-            fp_note = "" if r["converged"] else ", NOT a fixed point"
-            viz.multiplier_figure(
-                eig, a.figure, f"{label} ({dtype}{fd_note}): residual {r['residual']:.1e}{fp_note}",
-                fd_eigvals=fd_eig, fd_eps=r["fd"]["eps"] if fd_eig is not None else None)
-        if a.out != "none":
-            io.write_json(pathlib.Path(a.out) / f"{label}.json", record)
+        result = exp.run(cfg, say)
+        exp.write(result, None if a.out == "none" else a.out, figure=a.figure)
         if a.json:
-            print(io.dumps(record, indent=1))
+            print(io.dumps(result.record, indent=1))
         else:
-            print(_summary(label, r, provenance.device_name(), wall, dtype))
-            if a.figure and eig is not None:
+            print(_summary(label, result.record, result.device, result.wall_s, result.dtype))
+            if a.figure and result.eigvals is not None:
                 print(f"figure: {a.figure}", file=sys.stderr)
             if a.out != "none":
                 print(f"wrote {pathlib.Path(a.out) / (label + '.json')}", file=sys.stderr)

@@ -208,6 +208,34 @@ def test_robustness_takes_a_config_and_writes_what_the_command_writes(tmp_path, 
     assert pd.read_csv(tmp_path / "worlds.csv")["speed"].tolist() == [0.3, 0.31]
 
 
+def test_stability_writes_what_the_command_writes(tmp_path, monkeypatch):
+    """api.stability and the stability command build one config and go through one run and
+    write: the same record (but the seconds) from the same settings (the analysis faked: no
+    rollout)."""
+    from biped_opt import stability as command
+    from biped_opt.analysis import period_map
+
+    seen = []
+
+    def analysed(cfg, p, *args, **kw):
+        seen.append((cfg, p, args))
+        return {"period_s": 1 / p["C.w"], "dt": cfg.dt, "settle_periods": 3, "fell": True,
+                "diverged": False, "residual": float("nan"), "stable": False}
+
+    monkeypatch.setattr(period_map, "analyse", analysed)
+    assert command.run(["--preset", "run", "--mu-stick", "0.8", "--newton-iters", "2",
+                        "--no-fd", "--json", "--out", str(tmp_path / "cmd")]) == 0
+    run = api.stability(api.preset("run"), mu_stick=0.8, newton_iters=2, fd=False,
+                        label="run", x64=False, out_dir=tmp_path / "api")
+    assert seen[0] == seen[1] and seen[0][2] == (None, 2, False, None, None)
+    assert seen[0][1]["mu_stick"] == 0.8 and run.eigvals is None
+    cmd, new = (json.loads((tmp_path / d / "run.json").read_text()) for d in ("cmd", "api"))
+    assert cmd.pop("wall_s") >= 0 and new.pop("wall_s") >= 0
+    assert cmd == new and new["params"]["mu_stick"] == 0.8 and new["settings"]["newton_iters"] == 2
+    with pytest.raises(ParamError, match=r"--newton-iters=-1 must be in \[0, 200\]"):
+        api.stability(api.preset("walk"), newton_iters=-1)
+
+
 def test_preset_and_load_name_what_exists(tmp_path):
     with pytest.raises(ParamError, match="unknown preset 'hop'; allowed: walk, run"):
         api.preset("hop")

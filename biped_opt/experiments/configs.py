@@ -1,7 +1,8 @@
 """The fields and defaults of the long commands' frozen configs, importable without JAX.
 
 Each runner's config (`experiments.search.SearchConfig`, `onebody.OneBodyConfig`,
-`pareto.ParetoConfig`, `calibrate.CalibrateConfig`, `adoption.AdoptionConfig`) is a frozen
+`pareto.ParetoConfig`, `calibrate.CalibrateConfig`, `adoption.AdoptionConfig`,
+`stability.StabilityConfig`) is a frozen
 dataclass that inherits its fields from here and adds its validation (`__post_init__`) and the
 methods that need the simulator; its docstring says what each field means and its unit. The
 fields live here, once, so that a command's parser reads its defaults (`SearchFields().budget`)
@@ -512,6 +513,43 @@ class RobustnessFields:
             raise ParamError(f"--families attachments needs the model before the "
                              f"identification ({params.MODEL_READING}), not {self.reading!r}: "
                              "choose among strings,ground,servo")
+
+
+@dataclasses.dataclass(frozen=True)
+class StabilityFields:
+    """The fields of `experiments.stability.StabilityConfig` (its docstring says what they
+    mean)."""
+
+    design: types.MappingProxyType
+    mu_stick: float = 0.75
+    mu_slide: float = 0.55
+    reading: str = params.DEFAULT_READING
+    label: str = "walk"
+    settle_periods: int | None = None
+    newton_iters: int = PERIOD_MAP_NEWTON_ITERS
+    tol: float | None = None
+    fd: bool = True
+    fd_eps: float | None = None
+
+    def __post_init__(self):
+        """Every field checked, by its flag's name (the design and friction by their keys)."""
+        object.__setattr__(self, "design",
+                           types.MappingProxyType(params.check_design(self.design)))
+        for name in ("mu_stick", "mu_slide"):
+            object.__setattr__(self, name, params.check_value(name, getattr(self, name)))
+        params.check_reading(self.reading, "reading")
+        if self.settle_periods is not None and not 0 <= self.settle_periods <= 10000:
+            raise ParamError(f"--settle-periods={self.settle_periods} must be in [0, 10000]")
+        if not 0 <= self.newton_iters <= 200:
+            raise ParamError(f"--newton-iters={self.newton_iters} must be in [0, 200]")
+        if self.tol is not None and not (math.isfinite(self.tol) and self.tol > 0):
+            raise ParamError(f"--tol={self.tol} must be a positive number")
+        if self.fd_eps is not None and not (math.isfinite(self.fd_eps) and 0 < self.fd_eps < 1):
+            raise ParamError(f"--fd-eps={self.fd_eps} must be in (0, 1)")
+
+    def params(self) -> dict[str, float]:
+        """The design as given with the friction (what a stability record stores)."""
+        return dict(self.design, mu_stick=self.mu_stick, mu_slide=self.mu_slide)
 
 
 def check_study_overrides(duration: float | None = None, dt: float | None = None,

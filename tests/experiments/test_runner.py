@@ -15,7 +15,7 @@ from biped_opt.experiments import runner
 #: The runners that follow the contract, {module: its Run class}.
 RUNNERS = {"study": "StudyRun", "onebody": "OneBodyRun", "pareto": "ParetoRun",
            "simulate": "SimulateRun", "search": "SearchRun",
-           "robustness": "RobustnessRun"}
+           "robustness": "RobustnessRun", "stability": "StabilityRun"}
 
 
 @pytest.mark.parametrize("name", RUNNERS)

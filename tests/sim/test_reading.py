@@ -79,7 +79,8 @@ def test_no_reading_is_the_identified_robot_and_r6_is_the_model_as_it_was():
     assert cfg == sim.SimConfig.for_duration(1.0, geometry=reading.geometry(i1.axes))
     # A design's own unknowns override the named reading's.
     assert reading.apply({**params.preset("run"), "U.ground_k": 2e5}, "I1")["U.ground_k"] == 2e5
-    world, p, name = stability._check_args(stability.parser().parse_args(["--preset", "run"]))
+    c = stability.config(stability.parser().parse_args(["--preset", "run"]))
+    world, name = c.world(), c.reading
     assert name == "I1" and world == reading.apply(
         {**params.preset("run"), "mu_stick": 0.75, "mu_slide": 0.55}, "I1")
     # R6 by name: the model before the identification, the design and geometry as they are.
@@ -88,8 +89,8 @@ def test_no_reading_is_the_identified_robot_and_r6_is_the_model_as_it_was():
     assert name == params.MODEL_READING == "R6"
     assert design == params.preset("run")
     assert cfg == sim.SimConfig.for_duration(1.0) and cfg.geometry == model.Geometry()
-    world, p, name = stability._check_args(stability.parser().parse_args(
-        ["--preset", "run", "--reading", "R6"]))
+    c = stability.config(stability.parser().parse_args(["--preset", "run", "--reading", "R6"]))
+    world, p, name = c.world(), c.params(), c.reading
     assert world == p == {**params.preset("run"), "mu_stick": 0.75, "mu_slide": 0.55}
     assert stability.sim_config(stability.parser().parse_args([]), name) == sim.SimConfig()
 
@@ -97,7 +98,9 @@ def test_no_reading_is_the_identified_robot_and_r6_is_the_model_as_it_was():
 def test_stability_takes_a_reading_and_unknowns(tmp_path):
     a = stability.parser().parse_args(["--preset", "run", "--reading", R, "--set",
                                        "U.ground_k=2e5", "--set", "U.ankle_lo=-50"])
-    world, p, name = stability._check_args(a)
+    c = stability.config(a)
+    world, p, name = c.world(), c.params(), c.reading
+    assert c.sim == stability.sim_config(a, name)
     assert name == R and p["U.ground_k"] == 2e5 and p["S.K11"] == 12000.0
     assert world == reading.apply(p, R)
     assert world["S.K11"] == 20000.0 and world["U.ankle_lo"] == -50.0
@@ -105,7 +108,8 @@ def test_stability_takes_a_reading_and_unknowns(tmp_path):
     assert stability.sim_config(a, name).geometry == reading.geometry(R)
     # The reading and unknowns of a parameter file, and of a stability record read back.
     f = _best_file(tmp_path, "run")
-    world, p, name = stability._check_args(stability.parser().parse_args(["--params", str(f)]))
+    c = stability.config(stability.parser().parse_args(["--params", str(f)]))
+    world, p, name = c.world(), c.params(), c.reading
     assert name == R and p["U.ground_k"] == 1e5 and world["U.knee_lo"] == 2.0
     rec = tmp_path / "record.json"
     rec.write_text(json.dumps({"label": "x", "reading": R, "params": p}))
