@@ -25,6 +25,7 @@ import jax
 import pandas as pd
 
 from biped_opt import cli, io, params
+from biped_opt.experiments import calibrate as calibrate_runner
 from biped_opt.experiments import pareto as pareto_runner
 from biped_opt.experiments import robustness as robustness_runner
 from biped_opt.experiments import search as search_runner
@@ -37,7 +38,7 @@ from biped_opt.sim import simulator as sim
 from biped_opt.vocabulary import PERIOD_MAP_NEWTON_ITERS
 
 __all__ = ["setup", "preset", "simulate_design", "trace", "run_study", "search", "pareto_map",
-           "robustness", "stability", "load"]
+           "robustness", "calibrate", "stability", "load"]
 
 _SETUP: list = []
 
@@ -214,6 +215,32 @@ def robustness(config: robustness_runner.RobustnessConfig, out_dir, *, studies=N
     setup()
     run = robustness_runner.run(config, progress_fn, studies=studies)
     robustness_runner.write(run, out_dir)
+    return run
+
+
+def calibrate(config: calibrate_runner.CalibrateConfig, out_dir, *, resume: bool = False,
+              fresh: bool = False, progress_fn: Callable[[int, dict], None] | None = None,
+              check_fn: Callable[[str], None] | None = None) -> calibrate_runner.CalibrateRun:
+    """The identification of the paper's unknowns, as `calibrate` does:
+    `experiments.calibrate.run` (the checkpoint in out_dir/checkpoint; progress_fn(generation,
+    {search: best score}), check_fn(what) before each check), then `write` to `out_dir`.
+
+    Returns:
+      `CalibrateRun` (`.search`, `.summary`: per reading, mode and preset the criteria met,
+      `.checks`, `.fronts_summary`, `.best`: the parameter files of best/).
+
+    Raises:
+      ParamError: a config that is not a `CalibrateConfig` (which checks itself), resume with
+        fresh.
+    """
+    if not isinstance(config, calibrate_runner.CalibrateConfig):
+        raise ParamError(f"config must be a CalibrateConfig, not {type(config).__name__}")
+    _resume_or_fresh(resume, fresh)
+    setup()
+    out = pathlib.Path(out_dir)
+    run = calibrate_runner.run(config, progress_fn, checkpoint=out / "checkpoint",
+                               resume=resume, fresh=fresh, check_fn=check_fn)
+    calibrate_runner.write(run, out)
     return run
 
 

@@ -140,18 +140,20 @@ def main(argv=None) -> int:
             bar.set_postfix(best=f"{min(best.values()):.3g}")
             bar.refresh()
 
-        res = exp.run(cfg, a.out, resume=a.resume, fresh=a.fresh, progress_fn=progress,
-                      check_fn=lambda r: bar.set_description(f"check {r}"))
+        out = pathlib.Path(a.out)
+        res = exp.run(cfg, progress, checkpoint=out / "checkpoint", resume=a.resume,
+                      fresh=a.fresh, check_fn=lambda r: bar.set_description(f"check {r}"))
         bar.close()
-        s = res["summary"]
+        exp.write(res, out)
+        s = res.summary
         cols = ["reading", "mode", "budget", "preset", "paper_met", "paper_criteria",
                 "project_met", "project_criteria", "speed_mean"]
         print(s[cols].head(12).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
         if cfg.screen_generations:
-            sc = res["screen"]
+            sc = res.screen
             print(f"screen: {int(sc['kept'].sum())} of {len(sc)} readings x modes kept; "
                   f"checked: {int(sc['checked'].sum())}")
-        f = res["fronts"]
+        f = res.fronts_summary
         print(f"fronts: {int((f['met_both'] > 0).sum())} of {len(f)} pairs met together "
               f"in-scan, {int((f['finding'] == 'conflict').sum())} conflicts")
         print(f"{len(cfg.readings)} readings x {len(cfg.modes)} modes x {cfg.seeds} seeds in "

@@ -236,6 +236,15 @@ def test_stability_writes_what_the_command_writes(tmp_path, monkeypatch):
         api.stability(api.preset("walk"), newton_iters=-1)
 
 
+def test_calibrate_takes_a_calibrate_config(tmp_path):
+    from biped_opt.experiments.calibrate import CalibrateConfig
+
+    with pytest.raises(ParamError, match="config must be a CalibrateConfig, not dict"):
+        api.calibrate({"generations": 1}, tmp_path)
+    with pytest.raises(ParamError, match="resume and fresh exclude each other"):
+        api.calibrate(CalibrateConfig(), tmp_path, resume=True, fresh=True)
+
+
 def test_preset_and_load_name_what_exists(tmp_path):
     with pytest.raises(ParamError, match="unknown preset 'hop'; allowed: walk, run"):
         api.preset("hop")

@@ -44,7 +44,8 @@ import pandas as pd
 from biped_opt import optim, params, provenance
 from biped_opt.analysis import criteria, features
 from biped_opt.analysis.front import non_dominated_mask
-from biped_opt.experiments import configs
+from biped_opt.experiments import configs, runner
+from biped_opt.experiments.checkpoint import Checkpoint
 from biped_opt.optim import Bounds, state_from_arrays, state_to_arrays
 from biped_opt.problems import batches, fitness
 from biped_opt.sim import metrics, model, simulator as sim
@@ -202,7 +203,9 @@ class CalibrateConfig(configs.CalibrateFields):
             return 0, self.screen_generations
         return self.screen_generations, self.screen_generations + self.generations
 
-    def to_dict(self) -> dict:
+    def identity(self) -> dict:
+        """What the checkpoint hashes and config.json holds: the fields, the space of the
+        unknowns and the criteria's keys."""
         fields = dataclasses.asdict(self)
         return {**fields, "readings": list(self.readings), "modes": list(self.modes),
                 "space": {n: dataclasses.asdict(u) for n, u in SPACE.items()},
@@ -947,11 +950,26 @@ def best_params(rec: Mapping, preset: str) -> dict:
                         "score": float(rec["score"])}}
 
 
-def write_best(table: pd.DataFrame, summary: pd.DataFrame, out) -> None:
-    """Parameter files of the checked bests under out/best/ (`best_params`), for both presets:
-    <reading>.<mode>.<preset>.json (the reading's "/" as "-") of every reading and mode's best
-    seed at the full budget, and chosen.<preset>.json of the chosen search (`chosen`; none if
-    no search keeps both classes). Files of an earlier run are removed first."""
+def best_files(table: pd.DataFrame, summary: pd.DataFrame) -> dict[str, dict]:
+    """Parameter files of the checked bests (`best_params`), {file name: record}, for both
+    presets: <reading>.<mode>.<preset>.json (the reading's "/" as "-") of every reading and
+    mode's best seed at the full budget, and chosen.<preset>.json of the chosen search
+    (`chosen`; none if no search keeps both classes)."""
+    files = {}
+    full = table[table["budget"] == "full"].sort_values("score", kind="stable")
+    for rec in full.drop_duplicates(["reading", "mode"]).to_dict("records"):
+        for preset in PRESETS:
+            files[f"{rec['reading'].replace('/', '-')}.{rec['mode']}.{preset}.json"] = \
+                best_params(rec, preset)
+    rec = chosen(table, summary)
+    for preset in PRESETS if rec is not None else ():
+        files[f"chosen.{preset}.json"] = best_params(rec, preset)
+    return files
+
+
+def write_best(files: Mapping[str, dict], out) -> None:
+    """The parameter files `files` (`best_files`) under out/best/; files of an earlier run are
+    removed first."""
     import pathlib
 
     from biped_opt import io
@@ -959,35 +977,23 @@ def write_best(table: pd.DataFrame, summary: pd.DataFrame, out) -> None:
     best = pathlib.Path(out) / "best"
     for f in best.glob("*.json") if best.exists() else ():
         f.unlink()
-    full = table[table["budget"] == "full"].sort_values("score", kind="stable")
-    for rec in full.drop_duplicates(["reading", "mode"]).to_dict("records"):
-        for preset in PRESETS:
-            io.write_json(best / f"{rec['reading'].replace('/', '-')}.{rec['mode']}.{preset}.json",
-                          best_params(rec, preset))
-    rec = chosen(table, summary)
-    for preset in PRESETS if rec is not None else ():
-        io.write_json(best / f"chosen.{preset}.json", best_params(rec, preset))
+    for name, rec in files.items():
+        io.write_json(best / name, rec)
 
 
-def write_sensitivity(cfg: CalibrateConfig, table: pd.DataFrame, summary: pd.DataFrame, out,
-                      check_fn: Callable[[str], None] = lambda *a: None) -> None:
-    """sensitivity.csv and identifiability.csv under `out` for the chosen search: the best at
-    the full budget that keeps both presets in their class on every sample (none: nothing
-    written)."""
-    import pathlib
-
-    from biped_opt import io
-
+def chosen_sensitivity(cfg: CalibrateConfig, table: pd.DataFrame, summary: pd.DataFrame,
+                       check_fn: Callable[[str], None] = lambda *a: None
+                       ) -> tuple[pd.DataFrame, pd.DataFrame] | None:
+    """(sensitivity, identifiability) of the chosen search, each row labelled with its reading,
+    mode and seed: the best at the full budget that keeps both presets in their class on
+    every sample (`chosen`); None when none does."""
     rec = chosen(table, summary)
     if rec is None:
-        return
+        return None
     check_fn(f"sensitivity {rec['reading']} {rec['mode']}")
     sens = sensitivity(rec["reading"], to_search(rec), cfg)
-    out = pathlib.Path(out)
     label = dict(reading=rec["reading"], mode=rec["mode"], seed=int(rec["seed"]))
-    io.atomic_write_text(out / "sensitivity.csv", sens.assign(**label).to_csv(index=False))
-    io.atomic_write_text(out / "identifiability.csv",
-                         identifiability(sens).assign(**label).to_csv(index=False))
+    return sens.assign(**label), identifiability(sens).assign(**label)
 
 
 def _checked(checkpoint, name: str, fn: Callable[[], pd.DataFrame]) -> pd.DataFrame:
@@ -1038,13 +1044,51 @@ def screen_checks(cfg: CalibrateConfig, screen: pd.DataFrame, checkpoint=None,
     return out[SCREEN_CHECK_COLUMNS]
 
 
-def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
-        progress_fn: Callable[[int, dict], None] = lambda *a: None,
-        check_fn: Callable[[str], None] = lambda *a: None) -> dict[str, pd.DataFrame]:
+@dataclasses.dataclass(frozen=True, repr=False)
+class CalibrateRun(runner.Run):
+    """What `run` computed (`write` writes it; the files are `run`'s docstring's).
+
+    Attributes:
+      config: the config run.
+      search: per stage-2 reading, mode and seed, at half and full budget (best first).
+      anytime, anytime_criteria: each search's best score, and best in-scan margin per
+        criterion, after each generation.
+      checks, summary, margins: the checks (tidy), per reading, mode and preset the criteria
+        met, per criterion the margin's minimum and median.
+      screen: the drop rule's test (`screen_checks`; empty without a screening stage).
+      together: pairs of the paper's criteria met together or not, at half and full budget.
+      fronts, fronts_summary: the fronts of every pair of criteria, and per pair the finding.
+      sensitivity, identifiability: of the chosen search; None when no search keeps both
+        classes.
+      best: the parameter files of best/ ({file name: record}, `best_files`).
+      checkpoint: the run's `Checkpoint`, finished by `write`.
+    """
+
+    config: CalibrateConfig
+    search: pd.DataFrame
+    anytime: pd.DataFrame
+    anytime_criteria: pd.DataFrame
+    checks: pd.DataFrame
+    summary: pd.DataFrame
+    margins: pd.DataFrame
+    screen: pd.DataFrame
+    together: pd.DataFrame
+    fronts: pd.DataFrame
+    fronts_summary: pd.DataFrame
+    sensitivity: pd.DataFrame | None
+    identifiability: pd.DataFrame | None
+    best: dict
+    checkpoint: Checkpoint
+
+
+def run(cfg: CalibrateConfig, progress_fn: Callable[[int, dict], None] | None = None, *,
+        checkpoint, resume: bool = False, fresh: bool = False,
+        check_fn: Callable[[str], None] | None = None) -> CalibrateRun:
     """The whole identification: `search`, then `check` of every reading and mode's best seed,
     at half and at the full budget (whether the answer moves when the budget doubles), and of
-    the model's default reading (R6, `model.Geometry()`, unknowns as they are), written
-    under `out`:
+    the model's default reading (R6, `model.Geometry()`, unknowns as they are), under the
+    checkpoint folder `checkpoint`; progress_fn(generation, {search: best score}) after every
+    generation, check_fn(what) before each check. `write(run, out)` writes under `out`:
 
       search.parquet/.csv   per stage-2 reading, mode and seed, at half and at the full
                         budget: score, generations, evaluations, stop reason, best unknowns
@@ -1077,19 +1121,14 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
       fronts.png        the fronts of the pairs not met together (`viz.calibration`)
 
     The archive of every candidate's margins (`SearchRun.archive`) is not written: the tables
-    above are what is drawn from it. A checkpoint in out/checkpoint holds each search's
-    optimiser state, trail and archive after every generation of each stage, and every check
-    once done (`experiments.checkpoint` rules; removed when the outputs are written), so
+    above are what is drawn from it. The checkpoint holds each search's optimiser state, trail
+    and archive after every generation of each stage, and every check once done
+    (`experiments.checkpoint` rules; removed when `write` has written the outputs), so
     `resume` skips finished work.
     """
-    import pathlib
-
-    from biped_opt import io
-    from biped_opt.experiments.checkpoint import Checkpoint
-    from biped_opt.viz.calibration import criteria_map, fronts_figure
-
-    out = pathlib.Path(out)
-    ck = Checkpoint(out / "checkpoint", cfg.to_dict(), resume=resume, fresh=fresh)
+    progress_fn = progress_fn or runner.quiet
+    check_fn = check_fn or runner.quiet
+    ck = Checkpoint(checkpoint, cfg.identity(), resume=resume, fresh=fresh)
     found = search(cfg, ck, progress_fn)
     table = found.table.sort_values("score", kind="stable").reset_index(drop=True)
     parts = []
@@ -1106,17 +1145,7 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
     checks = pd.concat(parts, ignore_index=True)
     summary = summarise(checks)
     screen = screen_checks(cfg, found.screen, ck, check_fn)
-    io.write_table(table, out / "search")
-    io.write_table(anytime(cfg, ck), out / "anytime")
-    io.write_table(anytime_criteria(found.archive, cfg.popsize), out / "anytime_criteria",
-                   csv=False)  # 10^5 rows: Parquet alone
-    io.write_table(checks, out / "checks")
-    io.write_table(summary, out / "summary")
-    io.write_table(margin_table(checks), out / "margins")
-    if cfg.screen_generations:
-        io.write_table(screen, out / "screen")
-    write_sensitivity(cfg, table, summary, out, check_fn)
-    write_best(table, summary, out)
+    sens = chosen_sensitivity(cfg, table, summary, check_fn)
     first, last = cfg.span(2)
     pairs = []
     for budget, gens in (("half", max(1, (last - first) // 2)), ("full", last - first)):
@@ -1124,15 +1153,42 @@ def run(cfg: CalibrateConfig, out, *, resume: bool = False, fresh: bool = False,
         label = (f"{gens * cfg.popsize} candidates x {cfg.seeds} "
                  f"seed{'s' if cfg.seeds > 1 else ''}")
         pairs.append(together(part, label).assign(budget=budget))
-    io.atomic_write_text(out / "together.csv",
-                         pd.concat(pairs, ignore_index=True).to_csv(index=False))
     points, front_summary = fronts(cfg, found.archive)
-    io.write_table(points, out / "fronts")
-    io.write_table(front_summary, out / "fronts_summary")
+    return CalibrateRun(cfg, table, anytime(cfg, ck),
+                        anytime_criteria(found.archive, cfg.popsize), checks, summary,
+                        margin_table(checks), screen, pd.concat(pairs, ignore_index=True),
+                        points, front_summary, *(sens or (None, None)),
+                        best_files(table, summary), ck)
+
+
+def write(run: CalibrateRun, out) -> None:
+    """Write the identification's outputs under the folder `out` (the files of `run`'s
+    docstring), then finish its checkpoint."""
+    import pathlib
+
+    from biped_opt import io
+    from biped_opt.viz.calibration import criteria_map, fronts_figure
+
+    out = pathlib.Path(out)
+    io.write_table(run.search, out / "search")
+    io.write_table(run.anytime, out / "anytime")
+    io.write_table(run.anytime_criteria, out / "anytime_criteria",
+                   csv=False)  # 10^5 rows: Parquet alone
+    io.write_table(run.checks, out / "checks")
+    io.write_table(run.summary, out / "summary")
+    io.write_table(run.margins, out / "margins")
+    if run.config.screen_generations:
+        io.write_table(run.screen, out / "screen")
+    if run.sensitivity is not None:
+        io.atomic_write_text(out / "sensitivity.csv", run.sensitivity.to_csv(index=False))
+        io.atomic_write_text(out / "identifiability.csv",
+                             run.identifiability.to_csv(index=False))
+    write_best(run.best, out)
+    io.atomic_write_text(out / "together.csv", run.together.to_csv(index=False))
+    io.write_table(run.fronts, out / "fronts")
+    io.write_table(run.fronts_summary, out / "fronts_summary")
     io.atomic_write_text(out / "criteria.csv", criteria.reference().to_csv(index=False))
-    io.write_json(out / "config.json", {**cfg.to_dict(), **provenance.environment()})
-    criteria_map(summary[summary["budget"] != "half"], out / "criteria.png")
-    fronts_figure(points, front_summary, out / "fronts.png")
-    ck.finish()
-    return {"search": table, "checks": checks, "summary": summary, "screen": screen,
-            "fronts": front_summary}
+    io.write_json(out / "config.json", {**run.config.identity(), **provenance.environment()})
+    criteria_map(run.summary[run.summary["budget"] != "half"], out / "criteria.png")
+    fronts_figure(run.fronts, run.fronts_summary, out / "fronts.png")
+    run.finish()

@@ -263,7 +263,7 @@ def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp
         if gen == 1:  # what a run interrupted after generation 1 leaves: its checkpoint now
             shutil.copytree(tmp_path / "ck", tmp_path / "cut")
 
-    found = cal.search(two_cfg, Checkpoint(tmp_path / "ck", two_cfg.to_dict()), progress)
+    found = cal.search(two_cfg, Checkpoint(tmp_path / "ck", two_cfg.identity()), progress)
     two = found.table
     # The one-seed run second: its 16 worlds a generation run in the 32-world program the
     # two-seed run compiled (`fitness.Rollouts` pads to the smallest compiled size), so the
@@ -295,7 +295,7 @@ def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp
         assert best[rec.reading, rec.mode, rec.seed] == rec.score
     assert list((tmp_path / "cut").glob("*.g0001.npz")) and not list(
         (tmp_path / "cut").glob("*.g0002.npz"))  # the copy holds generation 1 alone
-    ck2 = Checkpoint(tmp_path / "cut", two_cfg.to_dict(), resume=True)
+    ck2 = Checkpoint(tmp_path / "cut", two_cfg.identity(), resume=True)
     resumed = cal.search(two_cfg, ck2)  # generation 2 alone, from the states after 1
     assert resumed.table.equals(two)
     assert resumed.archive.equals(arch)
@@ -373,7 +373,7 @@ def test_the_checked_bests_are_parameter_files_every_command_reads(tmp_path):
                             "both_classes": [True, True, False, False]})
     (tmp_path / "best").mkdir()
     (tmp_path / "best" / "stale.json").write_text("{}")
-    cal.write_best(table, summary, tmp_path)
+    cal.write_best(cal.best_files(table, summary), tmp_path)
     names = sorted(p.name for p in (tmp_path / "best").iterdir())
     assert names == sorted(["chosen.walk.json", "chosen.run.json"] + [
         f"{r}.both.{p}.json" for r in ("servo-force-muscle-all-run",
@@ -400,7 +400,7 @@ def test_stages_screen_every_reading_and_continue_the_kept_ones_exactly(tmp_path
         if gen in (1, 2):  # what a run interrupted there leaves: its checkpoint at that moment
             shutil.copytree(tmp_path / "ck", tmp_path / f"ck{gen}")
 
-    found = cal.search(cfg, Checkpoint(tmp_path / "ck", cfg.to_dict()), snapshot)
+    found = cal.search(cfg, Checkpoint(tmp_path / "ck", cfg.identity()), snapshot)
     sc = found.screen
     assert len(sc) == 4 and list(sc.columns) == cal.SCREEN_COLUMNS
     for mode, part in sc.groupby("mode"):  # keep=1: the best, and any reading tied with it
@@ -428,11 +428,11 @@ def test_stages_screen_every_reading_and_continue_the_kept_ones_exactly(tmp_path
         assert s1[rec.reading, rec.mode] == rec.score
     for stop_at in (1, 2):
         assert not list((tmp_path / f"ck{stop_at}").glob(f"*.g{stop_at + 1:04d}.npz"))
-        again = cal.search(cfg, Checkpoint(tmp_path / f"ck{stop_at}", cfg.to_dict(),
+        again = cal.search(cfg, Checkpoint(tmp_path / f"ck{stop_at}", cfg.identity(),
                                            resume=True))
         assert again.table.equals(found.table) and again.screen.equals(found.screen)
         assert again.archive.equals(found.archive)
-    curve = cal.anytime(cfg, Checkpoint(tmp_path / "ck2", cfg.to_dict(), resume=True))
+    curve = cal.anytime(cfg, Checkpoint(tmp_path / "ck2", cfg.identity(), resume=True))
     assert set(curve["stage"]) == {1, 2} and len(curve) == 8 * 1 + n * 2 * 2
 
 
@@ -474,7 +474,7 @@ def test_the_drop_rule_is_checked_on_the_best_dropped_readings(monkeypatch, tmp_
     monkeypatch.setattr(cal, "check", fake_check)
     cfg = cal.CalibrateConfig(readings=tuple(names), modes=("walk",), screen_generations=1,
                               keep=2, screen_check=2)
-    ck = Checkpoint(tmp_path / "ck", cfg.to_dict())
+    ck = Checkpoint(tmp_path / "ck", cfg.identity())
     first = cal.screen_checks(cfg, screen, ck)
     out = first.set_index("reading")
     # Kept: the readings of score 1 and 2; checked beside them: the best two dropped (3, 4).
@@ -485,11 +485,11 @@ def test_the_drop_rule_is_checked_on_the_best_dropped_readings(monkeypatch, tmp_
     assert out.loc[names[0], "paper_met"] == 2 and out.loc[names[1], "paper_met"] == 1
     assert (out["paper_criteria"].dropna() == 2).all()
     seen.clear()
-    again = cal.screen_checks(cfg, screen, Checkpoint(tmp_path / "ck", cfg.to_dict(),
+    again = cal.screen_checks(cfg, screen, Checkpoint(tmp_path / "ck", cfg.identity(),
                                                       resume=True))
     assert seen == [] and again.equals(first)
     name = f"{names[0]}.walk.screen"
-    stored = cal._checked(Checkpoint(tmp_path / "ck", cfg.to_dict(), resume=True), name,
+    stored = cal._checked(Checkpoint(tmp_path / "ck", cfg.identity(), resume=True), name,
                           lambda: None)
     assert stored.equals(fake_check(names[0], None, cfg, mode="walk", budget="screen"))
 

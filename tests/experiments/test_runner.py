@@ -15,7 +15,8 @@ from biped_opt.experiments import runner
 #: The runners that follow the contract, {module: its Run class}.
 RUNNERS = {"study": "StudyRun", "onebody": "OneBodyRun", "pareto": "ParetoRun",
            "simulate": "SimulateRun", "search": "SearchRun",
-           "robustness": "RobustnessRun", "stability": "StabilityRun"}
+           "robustness": "RobustnessRun", "stability": "StabilityRun",
+           "calibrate": "CalibrateRun"}
 
 
 @pytest.mark.parametrize("name", RUNNERS)
