@@ -109,7 +109,8 @@ def main(argv=None) -> int:
 
         res = exp.run(cfg, progress)
         bar.close()
-        out = exp.write(res, a.out)
+        out = pathlib.Path(a.out)
+        exp.write(res, out)
         print(exp.text(res))
         print(f"{res.wall_s:.0f} s on {provenance.device_name()}; wrote {out}/", file=sys.stderr)
     return 0

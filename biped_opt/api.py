@@ -25,6 +25,7 @@ import jax
 import pandas as pd
 
 from biped_opt import cli, io, params
+from biped_opt.experiments import adoption as adoption_runner
 from biped_opt.experiments import calibrate as calibrate_runner
 from biped_opt.experiments import pareto as pareto_runner
 from biped_opt.experiments import robustness as robustness_runner
@@ -38,7 +39,7 @@ from biped_opt.sim import simulator as sim
 from biped_opt.vocabulary import PERIOD_MAP_NEWTON_ITERS
 
 __all__ = ["setup", "preset", "simulate_design", "trace", "run_study", "search", "pareto_map",
-           "robustness", "calibrate", "stability", "load"]
+           "robustness", "calibrate", "adoption", "stability", "load"]
 
 _SETUP: list = []
 
@@ -241,6 +242,30 @@ def calibrate(config: calibrate_runner.CalibrateConfig, out_dir, *, resume: bool
     run = calibrate_runner.run(config, progress_fn, checkpoint=out / "checkpoint",
                                resume=resume, fresh=fresh, check_fn=check_fn)
     calibrate_runner.write(run, out)
+    return run
+
+
+def adoption(config: adoption_runner.AdoptionConfig, out_dir, *,
+             progress_fn: Callable[[int, int, str], None] | None = None
+             ) -> adoption_runner.AdoptionRun:
+    """R6 and the identification's candidate side by side, as `adoption` does:
+    `experiments.adoption.run` (progress_fn(steps done, steps in all, what comes next)), then
+    `write` to `out_dir`.
+
+    Returns:
+      `AdoptionRun` (`.criteria`: every criterion per reading and preset, `.counts`, `.verdict`,
+      `.line`: the statement of counts).
+
+    Raises:
+      ParamError: a config that is not an `AdoptionConfig` (which checks itself), a bad
+        candidate file.
+    """
+    if not isinstance(config, adoption_runner.AdoptionConfig):
+        raise ParamError(f"config must be an AdoptionConfig, not {type(config).__name__}")
+    config.candidate()  # a bad candidate file fails before any compile, as in the command
+    setup()
+    run = adoption_runner.run(config, progress_fn)
+    adoption_runner.write(run, out_dir)
     return run
 
 

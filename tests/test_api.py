@@ -245,6 +245,19 @@ def test_calibrate_takes_a_calibrate_config(tmp_path):
         api.calibrate(CalibrateConfig(), tmp_path, resume=True, fresh=True)
 
 
+def test_adoption_takes_an_adoption_config(tmp_path):
+    from biped_opt.experiments.adoption import AdoptionConfig
+
+    with pytest.raises(ParamError, match="config must be an AdoptionConfig, not dict"):
+        api.adoption({"frictions": 2}, tmp_path)
+    (tmp_path / "bad.json").write_text("{")
+    bad = AdoptionConfig(walk_params=str(tmp_path / "bad.json"),
+                         run_params=str(tmp_path / "bad.json"))
+    with pytest.raises(ParamError, match="bad.json"):  # before any rollout
+        api.adoption(bad, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
 def test_preset_and_load_name_what_exists(tmp_path):
     with pytest.raises(ParamError, match="unknown preset 'hop'; allowed: walk, run"):
         api.preset("hop")

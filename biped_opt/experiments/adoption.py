@@ -42,7 +42,7 @@ import pandas as pd
 
 from biped_opt import io, params, provenance
 from biped_opt.analysis import criteria, period_map
-from biped_opt.experiments import calibrate, configs, robustness, study
+from biped_opt.experiments import calibrate, configs, robustness, runner, study
 from biped_opt.params import ParamError
 from biped_opt.sim import model
 from biped_opt.sim import reading as sim_reading
@@ -151,7 +151,8 @@ class AdoptionConfig(configs.AdoptionFields):
         return calibrate.CalibrateConfig(readings=(BASELINE_AXES,), check_frictions=self.frictions,
                                          check_duration=float(self.duration), engine=self.engine)
 
-    def to_dict(self) -> dict:
+    def identity(self) -> dict:
+        """The fields as config.json holds them (the offsets as lists)."""
         d = dataclasses.asdict(self)
         for name in ("walk_offsets", "run_offsets"):
             d[name] = None if d[name] is None else list(d[name])
@@ -336,9 +337,9 @@ def verdict_line(counts: pd.DataFrame, frictions: int, duration: float) -> str:
             f"{int(tot['criteria'])})")
 
 
-@dataclasses.dataclass(frozen=True)
-class AdoptionRun:
-    """What `run` returns.
+@dataclasses.dataclass(frozen=True, repr=False)
+class AdoptionRun(runner.Run):
+    """What `run` returns (`write` writes it).
 
     Attributes:
       config, candidate: what was checked.
@@ -367,19 +368,13 @@ class AdoptionRun:
     line: str
     wall_s: float
 
-    def __repr__(self) -> str:
-        return (f"AdoptionRun(R6 vs {self.candidate.reading}: {len(self.criteria)} criterion "
-                f"rows, {len(self.fig7_worlds)} Fig. 7 worlds, {len(self.orbits)} orbits, "
-                f"{self.wall_s:.0f} s; {self.line})")
-
 
 def _readings(cand: Candidate) -> dict[str, tuple[str, dict[str, float]]]:
     """{label: (reading, unknowns as "U.*" keys)}: R6 as it is, then the candidate."""
     return {BASELINE: (BASELINE, {}), cand.reading: (cand.reading, cand.design_keys())}
 
 
-def run(cfg: AdoptionConfig,
-        progress_fn: Callable[[int, int, str], None] = lambda done, total, what: None
+def run(cfg: AdoptionConfig, progress_fn: Callable[[int, int, str], None] | None = None
         ) -> AdoptionRun:
     """R6 and the candidate (`cfg.candidate()`) measured side by side (module docstring).
 
@@ -388,6 +383,7 @@ def run(cfg: AdoptionConfig,
       progress_fn: called as progress_fn(steps done, steps in all, what comes next) before
         each step (per reading: the trace check, each preset's sweep, each preset's orbit).
     """
+    progress_fn = progress_fn or runner.quiet
     t0 = time.perf_counter()
     cand = cfg.candidate()
     ccfg = cfg.calibrate_config()
@@ -462,7 +458,7 @@ def text(res: AdoptionRun) -> str:
             res.verdict.to_string(index=False, float_format=fmt), ""])
 
 
-def write(res: AdoptionRun, out) -> pathlib.Path:
+def write(run: AdoptionRun, out) -> None:
     """The only place outputs are written, under `out`: checks, criteria, fig7_worlds,
     fig7_summary, fig7, orbits, verdict, counts (.parquet and .csv), verdict.txt (`text`),
     config.json (the config, the candidate, the environment, the wall time) and
@@ -473,16 +469,15 @@ def write(res: AdoptionRun, out) -> pathlib.Path:
     out.mkdir(parents=True, exist_ok=True)
     for name in ("checks", "criteria", "fig7_worlds", "fig7_summary", "fig7", "orbits",
                  "verdict", "counts"):
-        io.write_table(getattr(res, name), out / name)
-    io.atomic_write_text(out / "verdict.txt", text(res))
+        io.write_table(getattr(run, name), out / name)
+    io.atomic_write_text(out / "verdict.txt", text(run))
     io.write_json(out / "config.json", {
-        **res.config.to_dict(), "candidate": {"reading": res.candidate.reading,
-                                              "unknowns": dict(res.candidate.unknowns)},
+        **run.config.identity(), "candidate": {"reading": run.candidate.reading,
+                                               "unknowns": dict(run.candidate.unknowns)},
         "criteria": [c.key for c in criteria.CRITERIA + criteria.STUDY_CRITERIA],
-        **provenance.environment(), "wall_s": res.wall_s})
-    for (label, preset), s in res.fig7_summary.groupby(["reading", "preset"], sort=False):
+        **provenance.environment(), "wall_s": run.wall_s})
+    for (label, preset), s in run.fig7_summary.groupby(["reading", "preset"], sort=False):
         role = "R6" if label == BASELINE else "candidate"
         viz.sweep_figure(s, "C.B", out / f"fig7_{preset}_{role}.png",
-                         f"Fig. 7 {preset}, {label} ({res.config.fig7_frictions} frictions, "
-                         f"{res.config.duration:g} s)", unit="deg")
-    return out
+                         f"Fig. 7 {preset}, {label} ({run.config.fig7_frictions} frictions, "
+                         f"{run.config.duration:g} s)", unit="deg")

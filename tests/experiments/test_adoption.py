@@ -195,8 +195,10 @@ def test_a_tiny_run_checks_both_readings_side_by_side(tmp_path, monkeypatch):
     a, b = c.loc[("total", "paper"), ["met_R6", "met_candidate"]]
     assert res.line.endswith(f"{'yes' if b > a else 'no'} (R6 {a}, candidate {b}, of "
                              f"{c.loc[('total', 'paper'), 'criteria']})")
-    assert "2 x 2 s" in res.line and "R6 vs " + READING in repr(res)
-    out = ad.write(res, tmp_path / "out")
+    assert "2 x 2 s" in res.line
+    assert f"criteria: {len(res.criteria)} rows x {len(ad.CRITERIA_COLUMNS)} columns" in repr(res)
+    out = tmp_path / "out"
+    ad.write(res, out)
     assert (out / "verdict.txt").read_text().startswith(res.line)
     assert pd.read_csv(out / "criteria.csv").shape == res.criteria.shape
     assert json.loads((out / "config.json").read_text())["candidate"]["reading"] == READING

@@ -16,7 +16,7 @@ from biped_opt.experiments import runner
 RUNNERS = {"study": "StudyRun", "onebody": "OneBodyRun", "pareto": "ParetoRun",
            "simulate": "SimulateRun", "search": "SearchRun",
            "robustness": "RobustnessRun", "stability": "StabilityRun",
-           "calibrate": "CalibrateRun"}
+           "calibrate": "CalibrateRun", "adoption": "AdoptionRun"}
 
 
 @pytest.mark.parametrize("name", RUNNERS)
