@@ -225,7 +225,7 @@ def _compiled(cfg, structure):
     return load(source(step_jaxpr(cfg, q, carry)))
 
 
-def _structure(tree):
+def structure(tree):
     """((shape, dtype) of each leaf, treedef) of arrays, tracers or `jax.ShapeDtypeStruct`s."""
     leaves, treedef = jax.tree.flatten(tree)
     return tuple((tuple(a.shape), np.dtype(a.dtype)) for a in leaves), treedef
@@ -266,7 +266,7 @@ def rollout(cfg, q, carry, n, settle):
       the carry after `n` steps, as `carry`.
     """
     one = lambda tree: jax.tree.map(lambda a: a[0], tree)
-    fn = _compiled(cfg, (_structure(one(q)), _structure(one(carry))))
+    fn = _compiled(cfg, (structure(one(q)), structure(one(carry))))
     unravel_c = ravel_pytree(one(carry))[1]
     qf = jax.vmap(lambda t: ravel_pytree(t)[0])(q)
     cf = jax.vmap(lambda t: ravel_pytree(t)[0])(carry)
@@ -301,14 +301,14 @@ def evaluate_host(cfg, batch, clock) -> dict:
     from biped_opt.sim import simulator as sim
 
     n, settle = sim.rollout_clock(cfg) if clock is None else clock
-    q, carry = _one_world(cfg, batch)
-    fn = _compiled(cfg, (_structure(q), _structure(carry)))
-    qf, cf = (np.asarray(a) for a in _start_packed(cfg, batch))
+    q, carry = one_world(cfg, batch)
+    fn = _compiled(cfg, (structure(q), structure(carry)))
+    qf, cf = (np.asarray(a) for a in start_packed(cfg, batch))
     out = _host_call(fn, cf.dtype, _words(qf), _words(cf), n, settle).view(cf.dtype)
-    return _finish_packed(cfg, batch, jnp.asarray(out))
+    return finish_packed(cfg, batch, jnp.asarray(out))
 
 
-def _one_world(cfg, batch):
+def one_world(cfg, batch):
     """(q, carry) of one world of `batch`, as shapes (`jax.eval_shape`)."""
     from biped_opt.sim import simulator as sim
 
@@ -316,7 +316,7 @@ def _one_world(cfg, batch):
 
 
 @functools.partial(jax.jit, static_argnums=0)
-def _start_packed(cfg, batch):
+def start_packed(cfg, batch):
     """q and the carry of every world, packed: (B, nq), (B, nc)."""
     from biped_opt.sim import simulator as sim
 
@@ -326,12 +326,12 @@ def _start_packed(cfg, batch):
 
 
 @functools.partial(jax.jit, static_argnums=0)
-def _finish_packed(cfg, batch, cf):
+def finish_packed(cfg, batch, cf):
     """The metrics (`simulator.rollout_finish`) of every world's packed carry cf (B, nc); `batch`
     gives the carry's structure."""
     from biped_opt.sim import simulator as sim
 
-    _, carry = _one_world(cfg, batch)
+    _, carry = one_world(cfg, batch)
     zeros = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), carry)
     carry = jax.vmap(ravel_pytree(zeros)[1])(cf)
     return jax.vmap(functools.partial(sim.rollout_finish, cfg))(carry)
