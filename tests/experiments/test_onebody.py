@@ -25,7 +25,7 @@ def test_fitness_formula_on_synthetic_metrics(monkeypatch):
     """Worlds are ordered (candidate, gait, friction); check tiers and values exactly."""
     pop, F = 3, 2
 
-    def fake_evaluate(cfg, batch):
+    def fake_evaluate(cfg, batch, static_length=False):
         n = pop * 2 * F
         speed = jnp.array([0.3, 0.3, 0.5, 0.7,    # cand 0: walk 0.3 +- 0, run 0.6 +- 0.1
                            0.3, 0.3, 0.5, 0.7,    # cand 1: same, but its run falls once
