@@ -73,27 +73,24 @@ def test_screened_fitness_keeps_full_fidelity_values_for_survivors_and_pairs(mon
 
 
 def test_the_first_order_smoothed_gradient_differentiates_the_short_horizon_in_reverse_mode():
-    """`make_objective(gradient_cfg=...)`: its value is the full rollouts' fitness, its reverse
-    -mode gradient (what `optim.smoothing` takes with alpha > 0) that of the short horizon's,
-    finite and nonzero: the horizon's loop has a static length (a loop of traced length cannot
-    be transposed)."""
+    """`make_objective(gradient_cfg=...)` is reverse-mode differentiable (what `optim.smoothing`
+    takes with alpha > 0): the horizon's loop has a static length, since JAX refuses to transpose
+    a loop of traced length (it raised here before). Traced, not compiled: the gradient's values
+    through the rollout are checked against central differences in tests/test_search.py, the
+    estimator's in tests/optim/test_smoothing.py."""
     from tests.rollouts import SHORT
 
     sp = make_space(params.preset("walk"), ["S"])  # C.A, C.B, C.w
     obj, settings = objectives.get("speed"), objectives.Settings()
-    horizon = sim.SimConfig.for_duration(0.01, layout="vmap")  # 40 steps
+    # 40 steps; the vmap layout (a GPU's) traces in half the time of the CPU's fenced one, whose
+    # static length comes from the same `evaluate(static_length=True)`.
+    horizon = sim.SimConfig.for_duration(0.01, layout="vmap")
     fr = {"mu_stick": jnp.asarray([0.8]), "mu_slide": jnp.asarray([0.6])}
     f = fitness.make_objective(SHORT, sp, obj, settings, 1, fr, gradient_cfg=horizon)
     u = jnp.asarray(sp.start(params.preset("walk")), jnp.float32)[None]
     key = jax.random.PRNGKey(0)
-    value, grad = jax.value_and_grad(lambda v: f(key, v).sum())(u)
-    full = fitness._fitness(SHORT, sp, obj, settings, u, fr, fitness.FRICTION_RANGE)
-    assert float(value) == float(full.sum())
-    assert np.all(np.isfinite(grad)) and np.any(np.abs(grad) > 0)
-    # Along the gradient, a central difference of the horizon's fitness gives its squared norm.
-    g = np.asarray(grad)
-    h = 1e-2 / np.linalg.norm(g)
-    short = lambda v: float(fitness._fitness(horizon, sp, obj, settings, v, fr,
-                                             fitness.FRICTION_RANGE).sum())
-    slope = (short(u + h * g) - short(u - h * g)) / (2 * h)
-    assert abs(slope - np.sum(g * g)) <= 0.05 * np.sum(g * g), (slope, np.sum(g * g))
+    closed = jax.make_jaxpr(jax.value_and_grad(lambda v: f(key, v).sum()))(u)
+    value, grad = (v.aval for v in closed.jaxpr.outvars)
+    assert value.shape == () and grad.shape == u.shape and grad.dtype == u.dtype
+    # The transposed program holds the horizon's rollout: a scan of its 40 steps.
+    assert f"length={horizon.n_steps}" in str(closed)
