@@ -230,7 +230,9 @@ def test_stability_writes_what_the_command_writes(tmp_path, monkeypatch):
     assert seen[0] == seen[1] and seen[0][2] == (None, 2, False, None, None)
     assert seen[0][1]["mu_stick"] == 0.8 and run.eigvals is None
     cmd, new = (json.loads((tmp_path / d / "run.json").read_text()) for d in ("cmd", "api"))
-    assert cmd.pop("wall_s") >= 0 and new.pop("wall_s") >= 0
+    assert "wall_s" not in new  # the time is the run log's: a rerun leaves the record as it was
+    logs = [json.loads((tmp_path / d / "run.run_log.json").read_text()) for d in ("cmd", "api")]
+    assert all(log["wall_s"] >= 0 for log in logs)
     assert cmd == new and new["params"]["mu_stick"] == 0.8 and new["settings"]["newton_iters"] == 2
     with pytest.raises(ParamError, match=r"--newton-iters=-1 must be in \[0, 200\]"):
         api.stability(api.preset("walk"), newton_iters=-1)

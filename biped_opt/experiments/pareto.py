@@ -561,7 +561,7 @@ def write(run: ParetoRun, out) -> None:
                              f"Front members ({' / '.join(cfg.objectives())})")
 
 
-    io.write_json(out / "run_log.json", {
+    io.write_json(out / runner.RUN_LOG, {
         "device": device, "wall_s": run.wall_s, "device_s": ex.wall_s,
         "chunks_computed": ex.computed, "chunk": ex.chunk,
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})

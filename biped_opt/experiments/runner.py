@@ -20,6 +20,10 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Callable
 
+#: The run log beside a run's outputs: its wall time, device and date, the one file a rerun
+#: changes (git-ignored, as `<label>.run_log.json` where a folder holds several runs).
+RUN_LOG = "run_log.json"
+
 #: What a runner's progress_fn receives differs per runner (its docstring says); None: silent.
 ProgressFn = Callable[..., None] | None
 

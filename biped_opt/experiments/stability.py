@@ -10,6 +10,7 @@ figure).
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import pathlib
 import time
 from typing import Callable
@@ -67,8 +68,8 @@ class StabilityRun(runner.Run):
     Attributes:
       config: the config run.
       record: the JSON record: label, reading, params (the design as given with the friction),
-        dtype, device, wall_s, settings, then `period_map.analyse`'s result (period, settle,
-        fixed point, multipliers, finite-difference check).
+        dtype, device, settings, then `period_map.analyse`'s result (period, settle, fixed
+        point, multipliers, finite-difference check); the wall time goes to the run log.
       eigvals: the multipliers by jacfwd (complex); None when the gait fell or diverged.
       fd_eigvals: the finite-difference check's multipliers; None without it.
       wall_s: wall seconds of the analysis.
@@ -99,7 +100,7 @@ def run(cfg: StabilityConfig, progress_fn: Callable[[str], None] | None = None
     eig, fd_eig = r.pop("_eigvals", None), r.pop("_fd_eigvals", None)
     device = provenance.device_name()
     record = {"label": cfg.label, "reading": cfg.reading, "params": cfg.params(),
-              "dtype": str(jnp.result_type(float)), "device": device, "wall_s": wall,
+              "dtype": str(jnp.result_type(float)), "device": device,
               "settings": {"settle_periods": r["settle_periods"],
                            "newton_iters": cfg.newton_iters, "tol": cfg.tol,
                            "dt": cfg.sim.dt, "fd_check": cfg.fd, "fd_eps": cfg.fd_eps},
@@ -108,9 +109,10 @@ def run(cfg: StabilityConfig, progress_fn: Callable[[str], None] | None = None
 
 
 def write(run: StabilityRun, out, figure=None) -> None:
-    """Write <out>/<label>.json (the record; out None: none) and, given a path, the multiplier
-    figure there (jacfwd's multipliers as dots, the finite-difference check's as circles; none
-    when the gait fell)."""
+    """Write <out>/<label>.json (the record; out None: none) with its run log beside it,
+    <label>.run_log.json (wall time, device, date: not committed, so a rerun leaves the record
+    unchanged), and, given a path, the multiplier figure there (jacfwd's multipliers as dots,
+    the finite-difference check's as circles; none when the gait fell)."""
     r = run.record
     if figure is not None and run.eigvals is not None:
         fd = run.fd_eigvals is not None
@@ -122,3 +124,7 @@ def write(run: StabilityRun, out, figure=None) -> None:
             fd_eigvals=run.fd_eigvals, fd_eps=r["fd"]["eps"] if fd else None)
     if out is not None:
         io.write_json(pathlib.Path(out) / f"{run.config.label}.json", r)
+        io.write_json(pathlib.Path(out) / f"{run.config.label}.{runner.RUN_LOG}", {
+            "device": run.device, "wall_s": run.wall_s,
+            "finished": datetime.datetime.now(datetime.timezone.utc).isoformat(
+                timespec="seconds")})

@@ -58,7 +58,7 @@ KEYS = ("name", "preset", "description", "duration", "seed", "friction", "sweep"
 FRICTION_KEYS = ("samples", "mu_stick", "mu_slide")
 RANGE_KEYS = ("start", "stop", "step")
 SWEEPABLE = params.DESIGN_NAMES + params.UNKNOWN_NAMES  # what [sweep] may name
-RUN_LOG = "run_log.json"  # wall time and date of the last run: beside the outputs, not in them
+RUN_LOG = runner.RUN_LOG  # wall time and date of the last run: beside the outputs, not in them
 
 
 @dataclasses.dataclass(frozen=True)
