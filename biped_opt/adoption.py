@@ -2,8 +2,8 @@
 
 Measures the model's default reading (R6) and a candidate reading side by side under the paper's
 own conditions (`biped_opt.experiments.adoption`): every trace criterion of both presets
-(`analysis.criteria`) on the paper's friction samples (`calibrate.check`); Fig. 7, a sweep of the
-hip offset B per preset over the committed studies' grids (studies/walk_speed.toml,
+(`analysis.criteria`) on the paper's friction samples (`calibrate_checks.check`); Fig. 7, a sweep
+of the hip offset B per preset over the committed studies' grids (studies/walk_speed.toml,
 studies/run_speed.toml), with the preferred B, whether it is interior and the friction spread
 there; and, unless --no-stability, each preset's period-one orbit in float64 (Newton residual,
 largest Floquet multiplier). It ends with the counts: the paper's criteria met by R6 and by the

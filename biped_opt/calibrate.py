@@ -122,12 +122,13 @@ def main(argv=None) -> int:
             keep=a.keep, screen_check=a.screen_check,
             engine=a.engine or "planar")
         from biped_opt.experiments import calibrate as exp
+        from biped_opt.sim import reading
 
         if a.list:
             print("readings (hip/stiction/mapping/strings/cut):")
-            print("\n".join("  " + r for r in exp.reading_names()))
+            print("\n".join("  " + r for r in reading.reading_names()))
             print("continuous unknowns (searched per reading):")
-            for n, u in exp.SPACE.items():
+            for n, u in reading.SPACE.items():
                 print(f"  {n:22s} {u.lo:g} .. {u.hi:g} {u.unit}{' (log scale)' if u.log else ''}")
             return 0
         cfg = cli.promote(fields, exp.CalibrateConfig)

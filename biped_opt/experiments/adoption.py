@@ -6,8 +6,8 @@ unknowns as "U.*" keys). Before it replaces the model's default reading (R6, `mo
 with the design as it is), both are measured side by side under the paper's own conditions:
 
 - the trace criteria (`analysis.criteria.CRITERIA`) of both presets on `frictions` samples of
-  PRNGKey(0) (the paper's ten) for `duration` s, by `calibrate.check` (the identification's own
-  check, at this size); a criterion is met when it holds on every sample;
+  PRNGKey(0) (the paper's ten) for `duration` s, by `calibrate_checks.check` (the
+  identification's own check, at this size); a criterion is met when it holds on every sample;
 - Fig. 7: a sweep of the hip offset B per preset (the walk preset swept over the walk study's
   grid, the run over the run study's, every other parameter as studies/walk_speed.toml and
   studies/run_speed.toml hold it) on `fig7_frictions` samples: the preferred B
@@ -42,7 +42,8 @@ import pandas as pd
 
 from biped_opt import io, params, provenance
 from biped_opt.analysis import criteria, period_map
-from biped_opt.experiments import calibrate, configs, robustness, runner, study
+from biped_opt.experiments import (calibrate_checks, calibrate_search, configs, robustness, runner,
+                                   study)
 from biped_opt.params import ParamError
 from biped_opt.sim import model
 from biped_opt.sim import reading as sim_reading
@@ -50,8 +51,8 @@ from biped_opt.sim import simulator as sim
 
 PRESETS = criteria.PRESETS
 BASELINE = params.MODEL_READING  # "R6": the model before the identification
-# R6 as `calibrate.check` takes it: these axes on `model.Geometry()`, no unknowns (the design as
-# it is), exactly as `calibrate.run` checks the default reading.
+# R6 as `calibrate_checks.check` takes it: these axes on `model.Geometry()`, no unknowns (the
+# design as it is), exactly as `calibrate.run` checks the default reading.
 BASELINE_AXES = "servo/force/muscle/all/run"
 # The orbit's friction: the centre of the paper's ranges (`python -m biped_opt.stability`'s).
 ORBIT_FRICTION = {"mu_stick": 0.75, "mu_slide": 0.55}
@@ -146,10 +147,12 @@ class AdoptionConfig(configs.AdoptionFields):
     def candidate(self) -> Candidate:
         return read_candidate(self.files)
 
-    def calibrate_config(self) -> calibrate.CalibrateConfig:
-        """The identification's config whose check (`calibrate.check`) is this one's."""
-        return calibrate.CalibrateConfig(readings=(BASELINE_AXES,), check_frictions=self.frictions,
-                                         check_duration=float(self.duration), engine=self.engine)
+    def calibrate_config(self) -> calibrate_search.CalibrateConfig:
+        """The identification's config whose check (`calibrate_checks.check`) is this one's."""
+        return calibrate_search.CalibrateConfig(readings=(BASELINE_AXES,),
+                                                check_frictions=self.frictions,
+                                                check_duration=float(self.duration),
+                                                engine=self.engine)
 
     def identity(self) -> dict:
         """The fields as config.json holds them (the offsets as lists)."""
@@ -284,10 +287,10 @@ def study_rows(label: str, feats: Mapping[str, Mapping[str, float]],
 
 
 def trace_rows(checks: pd.DataFrame) -> pd.DataFrame:
-    """`CRITERIA_COLUMNS` rows of the trace criteria from `calibrate.check`'s tables
-    (`calibrate.margin_table`: the margin's minimum and median over the samples, the share of
-    samples met); met: on every sample; value: the feature's median over the samples."""
-    m = calibrate.margin_table(checks)
+    """`CRITERIA_COLUMNS` rows of the trace criteria from `calibrate_checks.check`'s tables
+    (`calibrate_checks.margin_table`: the margin's minimum and median over the samples, the
+    share of samples met); met: on every sample; value: the feature's median over the samples."""
+    m = calibrate_checks.margin_table(checks)
     value = checks.groupby(["reading", "preset", "criterion"], sort=False)["value"].median()
     return pd.DataFrame({
         "reading": m["reading"], "preset": m["preset"], "criterion": m["criterion"],
@@ -343,7 +346,7 @@ class AdoptionRun(runner.Run):
 
     Attributes:
       config, candidate: what was checked.
-      checks: `calibrate.check`'s tidy table of both readings (one row per reading, preset,
+      checks: `calibrate_checks.check`'s tidy table of both readings (one row per reading, preset,
         friction sample and trace criterion).
       criteria: `CRITERIA_COLUMNS`, one row per reading, preset and criterion of every kind
         computed (trace, sweep, and orbit with `stability`).
@@ -394,9 +397,10 @@ def run(cfg: AdoptionConfig, progress_fn: Callable[[int, int, str], None] | None
     for label, (reading, keys) in _readings(cand).items():
         progress_fn(done, total, f"{label}: criteria on {cfg.frictions} x {cfg.duration:g} s")
         if label == BASELINE:
-            t = calibrate.check(BASELINE_AXES, None, ccfg, base=model.Geometry(), label=label)
+            t = calibrate_checks.check(BASELINE_AXES, None, ccfg, base=model.Geometry(),
+                                       label=label)
         else:
-            t = calibrate.check(reading, dict(cand.unknowns), ccfg, label=label)
+            t = calibrate_checks.check(reading, dict(cand.unknowns), ccfg, label=label)
         checks.append(t)
         rows.append(trace_rows(t))
         done += 1

@@ -349,8 +349,8 @@ class ParetoFields:
 
 @dataclasses.dataclass(frozen=True)
 class CalibrateFields:
-    """The fields of `experiments.calibrate.CalibrateConfig` (its docstring says what they
-    mean)."""
+    """The fields of `experiments.calibrate_search.CalibrateConfig` (its docstring says what
+    they mean)."""
 
     readings: tuple[str, ...] = tuple(params.reading_names())
     generations: int = 12

@@ -12,7 +12,7 @@ from biped_opt.viz.style import (OKABE_ITO, axis_label, figure, message_figure, 
 def criteria_map(summary: pd.DataFrame, path, top: int = 12):
     """Share of friction samples meeting each criterion (columns; walk's then run's, the
     project's plausibility limits marked "(project)") for the `top` searches (reading and
-    mode) of `experiments.calibrate.summarise` (rows, best first), as a heat map.
+    mode) of `experiments.calibrate_checks.summarise` (rows, best first), as a heat map.
 
     Args:
         summary: the identification's summary table (one row per reading and preset).
@@ -57,7 +57,7 @@ def criteria_map(summary: pd.DataFrame, path, top: int = 12):
 @styled
 def fronts_figure(points: pd.DataFrame, summary: pd.DataFrame, path, top: int = 16):
     """The fronts of the pairs of criteria met apart but by no candidate together at the full
-    budget (`experiments.calibrate.fronts`): one panel per pair (the first `top`, in the
+    budget (`experiments.calibrate_fronts.fronts`): one panel per pair (the first `top`, in the
     order below), the non-dominated margins at half budget (light, open) and at the full
     budget (dark), the quadrant where both are met shaded, the finding in the panel's title.
     Conflicts come first, then the pairs by best compromise (nearest to being met together

@@ -12,7 +12,8 @@ from biped_opt import adoption as cmd
 from biped_opt import params
 from biped_opt.analysis import criteria, statistics
 from biped_opt.experiments import adoption as ad
-from biped_opt.experiments import calibrate as cal
+from biped_opt.experiments import calibrate_scoring as cal_scoring
+from biped_opt.sim import reading as sim_reading
 
 READING = "servo/force/front_back/s22/own"
 S = {c.key: c for c in criteria.STUDY_CRITERIA}
@@ -21,7 +22,7 @@ S = {c.key: c for c in criteria.STUDY_CRITERIA}
 def _files(tmp_path, reading=READING, unknowns=None, change=None, name="a"):
     """Two candidate parameter files as the identification writes them (`best_params`), in
     tmp_path/name/."""
-    u = cal.to_unknowns(cal.start_point()) if unknowns is None else unknowns
+    u = cal_scoring.to_unknowns(cal_scoring.start_point()) if unknowns is None else unknowns
     out = {}
     for preset in ("walk", "run"):
         rec = {"preset": preset, "reading": reading, "gait": preset,
@@ -117,7 +118,7 @@ def test_verdict_counts_the_paper_criteria_per_preset_and_in_total():
 def test_candidate_files_are_checked(tmp_path):
     files = _files(tmp_path)
     c = ad.read_candidate(files)
-    assert c.reading == READING and set(c.unknowns) == set(cal.SPACE)
+    assert c.reading == READING and set(c.unknowns) == set(sim_reading.SPACE)
     with pytest.raises(params.ParamError, match="other than R6"):
         ad.read_candidate(_files(tmp_path, reading="R6", name="r6"))
     with pytest.raises(params.ParamError, match="changes C.B of the walk preset"):

@@ -9,29 +9,35 @@ import pytest
 
 from biped_opt import params
 from biped_opt.experiments import calibrate as cal
+from biped_opt.experiments import calibrate_checks as cal_checks
+from biped_opt.experiments import calibrate_fronts as cal_fronts
+from biped_opt.experiments import calibrate_scoring as cal_scoring
+from biped_opt.experiments import calibrate_search as cal_search
+from biped_opt.experiments import calibrate_sensitivity as cal_sens
 from biped_opt.problems import batches
 from biped_opt.sim import model
+from biped_opt.sim import reading as sim_reading
 
 
 def test_readings_are_every_combination_and_bad_names_are_refused():
-    names = cal.reading_names()
+    names = sim_reading.reading_names()
     # printed only with strings s22 (every spring on a string: none can push, the same robot)
-    assert len(names) == math.prod(len(v) for v in cal.AXES.values()) * 3 // 4 == 48
+    assert len(names) == math.prod(len(v) for v in sim_reading.AXES.values()) * 3 // 4 == 48
     assert len(set(names)) == 48 and not any(n.endswith("/printed") and "/all/" in n for n in names)
-    assert cal.parse_reading("prescribed/velocity/front_back/s22/own") == {
+    assert sim_reading.parse_reading("prescribed/velocity/front_back/s22/own") == {
         "hip": "prescribed", "stiction": "velocity", "mapping": "front_back", "strings": "s22",
         "cut": "own", "spring": "tension"}
     # The last axis at its first value is left out of a name: the five-part names are the
     # tension-spring readings, and each reading has one name.
     assert "servo/force/muscle/all/run" in names and "servo/force/muscle/s22/run/printed" in names
     assert "servo/force/muscle/s22/run/tension" not in names
-    assert cal.parse_reading("servo/force/muscle/s22/run/tension") == cal.parse_reading(
-        "servo/force/muscle/s22/run")
-    assert cal.parse_reading("servo/force/muscle/s22/run/printed")["spring"] == "printed"
+    assert (sim_reading.parse_reading("servo/force/muscle/s22/run/tension")
+            == sim_reading.parse_reading("servo/force/muscle/s22/run"))
+    assert sim_reading.parse_reading("servo/force/muscle/s22/run/printed")["spring"] == "printed"
     with pytest.raises(params.ParamError, match="printed needs strings s22"):
-        cal.parse_reading("servo/force/muscle/all/run/printed")
+        sim_reading.parse_reading("servo/force/muscle/all/run/printed")
     with pytest.raises(params.ParamError, match="servo\\|prescribed"):
-        cal.parse_reading("servo/force/muscle/all")
+        sim_reading.parse_reading("servo/force/muscle/all")
     with pytest.raises(params.ParamError, match="not known"):
         cal.CalibrateConfig(readings=("servo/glue/muscle/all/run",))
     with pytest.raises(params.ParamError, match="generations=0"):
@@ -40,18 +46,18 @@ def test_readings_are_every_combination_and_bad_names_are_refused():
 
 def test_front_back_mapping_swaps_the_upper_springs_only():
     p = params.preset("run")
-    q = cal.mapped(p, "front_back")
+    q = sim_reading.mapped(p, "front_back")
     for kind in "KDN":
         assert q[f"S.{kind}11"] == p[f"S.{kind}21"] and q[f"S.{kind}21"] == p[f"S.{kind}11"]
         assert q[f"S.{kind}12"] == p[f"S.{kind}12"] and q[f"S.{kind}22"] == p[f"S.{kind}22"]
-    assert cal.mapped(p, "muscle") == p
+    assert sim_reading.mapped(p, "muscle") == p
 
 
 def test_search_coordinates_round_trip_and_start_at_the_model_defaults():
-    x = cal.start_point()
-    b = cal.search_bounds()
+    x = cal_scoring.start_point()
+    b = cal_scoring.search_bounds()
     assert np.all(x >= b.lo) and np.all(x <= b.hi)
-    u = cal.to_unknowns(x)
+    u = cal_scoring.to_unknowns(x)
     assert u["ground_k"] == pytest.approx(model.Geometry().ground_k)
     assert u["ground_length_unit"] == pytest.approx(0.04)
     assert u["string_ref_knee"] == pytest.approx(model.Geometry().string_ref_knee)
@@ -59,8 +65,9 @@ def test_search_coordinates_round_trip_and_start_at_the_model_defaults():
 
 def test_designs_carry_the_string_model_of_the_reading():
     fr = batches.sample_friction(jax.random.PRNGKey(0), 2)
-    u = {k: np.array([v, v]) for k, v in cal.to_unknowns(cal.start_point()).items()}
-    b = cal.designs(cal.parse_reading("servo/force/front_back/s22/own"), u, fr)
+    u = {k: np.array([v, v])
+         for k, v in cal_scoring.to_unknowns(cal_scoring.start_point()).items()}
+    b = cal_scoring.designs(sim_reading.parse_reading("servo/force/front_back/s22/own"), u, fr)
     assert len(b["C.w"]) == 2 * 2 * 2  # candidates x presets x frictions
     # candidate-major, then preset (walk, run), then friction
     np.testing.assert_array_equal(b["C.w"][:4], [2.2, 2.2, 3.2, 3.2])
@@ -70,7 +77,7 @@ def test_designs_carry_the_string_model_of_the_reading():
     # "own": each preset's strings are cut for its own (mapped) N
     np.testing.assert_array_equal(b["U.string_N11"][:2], params.preset("walk")["S.N21"])
     np.testing.assert_array_equal(b["U.string_N11"][2:4], params.preset("run")["S.N21"])
-    b = cal.designs(cal.parse_reading("servo/force/muscle/all/run"), u, fr)
+    b = cal_scoring.designs(sim_reading.parse_reading("servo/force/muscle/all/run"), u, fr)
     np.testing.assert_array_equal(b["U.string_N11"], params.preset("run")["S.N11"])
 
 
@@ -99,8 +106,9 @@ def _out(worlds):
     return {k: np.array([r[k] for r in rows], object if k == "gait" else float) for k in rows[0]}
 
 
-def _score(worlds, tension, presets=cal.PRESETS):
-    return cal.score(_out(worlds), np.asarray(tension, float), 1, 1, HF, COUNTED, presets)[0]
+def _score(worlds, tension, presets=cal_scoring.PRESETS):
+    return cal_scoring.score(_out(worlds), np.asarray(tension, float), 1, 1, HF, COUNTED,
+                             presets)[0]
 
 
 def test_score_is_zero_for_a_paper_like_pair_and_counts_each_shortfall():
@@ -128,7 +136,7 @@ def test_score_is_zero_for_a_paper_like_pair_and_counts_each_shortfall():
     assert _score([("walk", dict(knee_td=np.nan)), ("run", {})], ok) == pytest.approx(6.0)
     # A fall costs FALL_PENALTY whatever else.
     assert _score([("walk", dict(gait="fall")), ("run", {})], ok) == pytest.approx(
-        cal.FALL_PENALTY)
+        cal_scoring.FALL_PENALTY)
     # A walk-only search scores the walk's criteria alone.
     assert _score([("walk", dict(heel_share=0.1))], ok[:1], ("walk",)) == pytest.approx(0.5)
 
@@ -153,7 +161,7 @@ def test_every_criterion_is_in_the_screening_score():
         else:
             kw = {name: thr - scale if op in (">=", ">") else
                   thr + scale if op == "<=" else thr + c.tol + scale}
-        worlds = [(p, kw if p == c.preset else {}) for p in cal.PRESETS]
+        worlds = [(p, kw if p == c.preset else {}) for p in cal_scoring.PRESETS]
         assert _score(worlds, ok) > 0.5, c.key
 
 
@@ -180,12 +188,12 @@ def test_summary_puts_readings_that_keep_both_classes_first():
     rows += [("C", "walk", "walk.class", True), ("C", "walk", "walk.heel_share", True),
              ("C", "walk", "walk.zero_flight", False), ("C", "run", "run.class", True),
              ("C", "walk", "walk.pretension", False)]
-    s = cal.summarise(_checks(rows))
+    s = cal_checks.summarise(_checks(rows))
     assert list(dict.fromkeys(s["reading"])) == ["C", "B", "A"]
     c = s[(s.reading == "C") & (s.preset == "walk")].iloc[0]
     assert c["paper_met"] == 2 and c["paper_criteria"] == 3 and bool(c["both_classes"])
     assert c["project_met"] == 0 and c["project_criteria"] == 1
-    m = cal.margin_table(_checks(rows))
+    m = cal_checks.margin_table(_checks(rows))
     assert set(m.columns) >= {"margin_min", "margin_median", "share_met", "source", "unit"}
 
 
@@ -195,7 +203,7 @@ def test_criteria_map_draws_the_summary(tmp_path):
     rows = [(r, p, f"{p}.class", ok) for r, ok in (("A", True), ("B", False))
             for p in ("walk", "run")]
     rows += [(r, "walk", "walk.heel_share", ok) for r, ok in (("A", False), ("B", True))]
-    check_png(criteria_map(cal.summarise(_checks(rows)), tmp_path / "c.png"), 300, 200)
+    check_png(criteria_map(cal_checks.summarise(_checks(rows)), tmp_path / "c.png"), 300, 200)
 
 
 def test_command_lists_the_space_and_refuses_bad_input_with_exit_2(capsys):
@@ -229,7 +237,7 @@ def test_pairs_met_apart_are_not_found_together_never_a_conflict():
         "budget": ["full"] * 4, "preset": ["walk", "run", "walk", "run"],
         "walk.heel_share": [1.0, None, 0.0, None], "walk.humps": [0.5, None, 1.0, None],
         "run.flight": [None, 1.0, None, 0.2], "walk.pretension": [0.0, None, 0.0, None]})
-    t = cal.together(s, "72 candidates x 1 seed")
+    t = cal_checks.together(s, "72 candidates x 1 seed")
     assert len(t) == 3  # three of the paper's criteria (the project's pre-tension is not one)
     t = t.set_index(["a", "b"])
     heel_humps = t.loc[("walk.humps", "walk.heel_share")]
@@ -238,7 +246,7 @@ def test_pairs_met_apart_are_not_found_together_never_a_conflict():
     heel_flight = t.loc[("walk.heel_share", "run.flight")]
     assert heel_flight["met_both"] == 1 and heel_flight["finding"] == "met together"
     assert not t["finding"].str.contains("conflict").any()
-    assert cal.together(s, "N")["finding"].iloc[0].startswith("not found")  # those first
+    assert cal_checks.together(s, "N")["finding"].iloc[0].startswith("not found")  # those first
 
 
 SMALL = dict(readings=("servo/force/muscle/all/run", "servo/force/front_back/all/run"),
@@ -263,13 +271,13 @@ def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp
         if gen == 1:  # what a run interrupted after generation 1 leaves: its checkpoint now
             shutil.copytree(tmp_path / "ck", tmp_path / "cut")
 
-    found = cal.search(two_cfg, Checkpoint(tmp_path / "ck", two_cfg.identity()), progress)
+    found = cal_search.search(two_cfg, Checkpoint(tmp_path / "ck", two_cfg.identity()), progress)
     two = found.table
     # The one-seed run second: its 16 worlds a generation run in the 32-world program the
     # two-seed run compiled (`fitness.Rollouts` pads to the smallest compiled size), so the
     # module compiles one screening program; a world's numbers across batch sizes and chunks:
     # test_sharding.
-    one = cal.search(cal.CalibrateConfig(**small)).table
+    one = cal_search.search(cal.CalibrateConfig(**small)).table
     assert len(two) == 16 and sorted(two["seed"].unique()) == [0, 1]
     assert sorted(two["mode"].unique()) == ["run", "walk"]
     assert two[two["seed"] == 0].reset_index(drop=True).equals(one)
@@ -287,7 +295,7 @@ def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp
     assert walk[[c.key for c in criteria.for_preset("run")]].isna().all().all()
     # One friction sample, one preset: a fallen world scores FALL_PENALTY and leaves every
     # margin nan (not met); the class's margin is defined on every other world.
-    fell = walk["score"] == cal.FALL_PENALTY
+    fell = walk["score"] == cal_scoring.FALL_PENALTY
     assert fell.any() and (~fell).any()
     assert (walk["walk.class"].isna() == fell).all() and walk.loc[fell, "walk.humps"].isna().all()
     best = arch.groupby(["reading", "mode", "seed"], sort=False)["score"].min()
@@ -296,19 +304,19 @@ def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp
     assert list((tmp_path / "cut").glob("*.g0001.npz")) and not list(
         (tmp_path / "cut").glob("*.g0002.npz"))  # the copy holds generation 1 alone
     ck2 = Checkpoint(tmp_path / "cut", two_cfg.identity(), resume=True)
-    resumed = cal.search(two_cfg, ck2)  # generation 2 alone, from the states after 1
+    resumed = cal_search.search(two_cfg, ck2)  # generation 2 alone, from the states after 1
     assert resumed.table.equals(two)
     assert resumed.archive.equals(arch)
     # The anytime curve survives the interruption: both generations of every search, the best
     # never worse, ending at the search's best.
-    curve = cal.anytime(two_cfg, ck2)
+    curve = cal_search.anytime(two_cfg, ck2)
     assert len(curve) == 8 * 2 and (curve.groupby(["reading", "mode", "seed"])["score"]
                                     .apply(lambda f: (np.diff(f) <= 0).all())).all()
     last = curve[curve["generation"] == 2].reset_index(drop=True)
     np.testing.assert_array_equal(last["score"], full["score"])
     # Per-criterion anytime curves: the best margin never falls, and ends at the archive's.
-    crit = cal.anytime_criteria(arch, two_cfg.popsize)
-    assert len(crit) == 2 * 2 * 2 * sum(len(cal.criteria_of(m)) for m in ("walk", "run"))
+    crit = cal_search.anytime_criteria(arch, two_cfg.popsize)
+    assert len(crit) == 2 * 2 * 2 * sum(len(cal_scoring.criteria_of(m)) for m in ("walk", "run"))
     assert set(crit["unit"]) <= {c.unit for c in criteria.CRITERIA}
     for _, g in crit.groupby(["reading", "mode", "seed", "criterion"]):
         v = g.sort_values("generation")["best_margin"].to_numpy()
@@ -322,14 +330,14 @@ def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp
 def test_identifiability_finds_the_unpinned_and_the_correlated_unknowns():
     import pandas as pd
 
-    names = list(cal.SPACE)
+    names = list(sim_reading.SPACE)
     rng = np.random.default_rng(0)
     J = rng.normal(size=(20, len(names)))
     J[:, 1] = 0.0  # ground_b moves no margin
     J[:, 3] = J[:, 2]  # stiction_stiffness moves every margin as ground_length_unit does
     rows = [{"criterion": f"c{i}", "unknown": n, "scaled_slope": J[i, j]}
             for i in range(20) for j, n in enumerate(names)]
-    t = cal.identifiability(pd.DataFrame(rows)).set_index("unknown")
+    t = cal_sens.identifiability(pd.DataFrame(rows)).set_index("unknown")
     assert not t.loc["ground_b", "pinned"] and t.loc["ground_b", "pull"] == 0.0
     assert t.loc["ground_k", "pinned"]
     assert t.loc["ground_length_unit", "partner"] == "stiction_stiffness"
@@ -341,14 +349,14 @@ def test_identifiability_finds_the_unpinned_and_the_correlated_unknowns():
 def test_sensitivity_slopes_are_central_differences_of_the_margins():
     cfg = cal.CalibrateConfig(readings=("servo/force/muscle/all/run",), check_frictions=1,
                               check_duration=2.0)
-    x = cal.start_point()
-    s = cal.sensitivity("servo/force/muscle/all/run", x, cfg, presets=("walk",))
+    x = cal_scoring.start_point()
+    s = cal_sens.sensitivity("servo/force/muscle/all/run", x, cfg, presets=("walk",))
     from biped_opt.analysis import criteria
-    assert len(s) == len(criteria.for_preset("walk")) * len(cal.SPACE)
-    assert set(s["unknown"]) == set(cal.SPACE)
+    assert len(s) == len(criteria.for_preset("walk")) * len(sim_reading.SPACE)
+    assert set(s["unknown"]) == set(sim_reading.SPACE)
     # The ground stiffness moves some margin of the walk (the springs and the ground carry it).
     assert (s[s["unknown"] == "ground_k"]["slope"].abs() > 0).any()
-    np.testing.assert_allclose(cal.to_search(cal.to_unknowns(x)), x)
+    np.testing.assert_allclose(cal_scoring.to_search(cal_scoring.to_unknowns(x)), x)
 
 
 def test_the_checked_bests_are_parameter_files_every_command_reads(tmp_path):
@@ -357,7 +365,7 @@ def test_the_checked_bests_are_parameter_files_every_command_reads(tmp_path):
     the preset, the reading and its U.* keys."""
     import pandas as pd
 
-    u = cal.to_unknowns(cal.start_point())
+    u = cal_scoring.to_unknowns(cal_scoring.start_point())
     rows = []
     for r, score in (("servo/force/muscle/all/run", 1.0), ("prescribed/force/muscle/s22/own", 2.0)):
         for seed, ds in ((0, 0.5), (1, 0.0)):
@@ -383,7 +391,7 @@ def test_the_checked_bests_are_parameter_files_every_command_reads(tmp_path):
     assert reading == "prescribed/force/muscle/s22/own"  # the first keeping both classes
     assert {k: v for k, v in design.items() if not k.startswith("U.")} == params.preset("run")
     assert design["U.ground_k"] == pytest.approx(2 * u["ground_k"], rel=1e-12)  # seed 1's
-    assert set(k[2:] for k in design if k.startswith("U.")) == set(cal.SPACE)
+    assert set(k[2:] for k in design if k.startswith("U.")) == set(sim_reading.SPACE)
 
 
 def test_stages_screen_every_reading_and_continue_the_kept_ones_exactly(tmp_path):
@@ -400,9 +408,9 @@ def test_stages_screen_every_reading_and_continue_the_kept_ones_exactly(tmp_path
         if gen in (1, 2):  # what a run interrupted there leaves: its checkpoint at that moment
             shutil.copytree(tmp_path / "ck", tmp_path / f"ck{gen}")
 
-    found = cal.search(cfg, Checkpoint(tmp_path / "ck", cfg.identity()), snapshot)
+    found = cal_search.search(cfg, Checkpoint(tmp_path / "ck", cfg.identity()), snapshot)
     sc = found.screen
-    assert len(sc) == 4 and list(sc.columns) == cal.SCREEN_COLUMNS
+    assert len(sc) == 4 and list(sc.columns) == cal_search.SCREEN_COLUMNS
     for mode, part in sc.groupby("mode"):  # keep=1: the best, and any reading tied with it
         assert part["kept"].sum() >= 1
         assert (part.loc[part["kept"], "score"] == part["score"].min()).all()
@@ -428,11 +436,11 @@ def test_stages_screen_every_reading_and_continue_the_kept_ones_exactly(tmp_path
         assert s1[rec.reading, rec.mode] == rec.score
     for stop_at in (1, 2):
         assert not list((tmp_path / f"ck{stop_at}").glob(f"*.g{stop_at + 1:04d}.npz"))
-        again = cal.search(cfg, Checkpoint(tmp_path / f"ck{stop_at}", cfg.identity(),
-                                           resume=True))
+        again = cal_search.search(cfg, Checkpoint(tmp_path / f"ck{stop_at}", cfg.identity(),
+                                                  resume=True))
         assert again.table.equals(found.table) and again.screen.equals(found.screen)
         assert again.archive.equals(found.archive)
-    curve = cal.anytime(cfg, Checkpoint(tmp_path / "ck2", cfg.identity(), resume=True))
+    curve = cal_search.anytime(cfg, Checkpoint(tmp_path / "ck2", cfg.identity(), resume=True))
     assert set(curve["stage"]) == {1, 2} and len(curve) == 8 * 1 + n * 2 * 2
 
 
@@ -441,12 +449,12 @@ def test_the_drop_rule_keeps_the_keep_best_per_mode_and_ties():
 
     scores = pd.DataFrame({"mode": ["walk"] * 5 + ["run"] * 4,
                            "score": [3.0, 1.0, 2.5, 2.0, np.inf, 0.5, 0.7, 0.6, 0.9]})
-    rank, kept = cal.keep_rule(scores, 2)
+    rank, kept = cal_search.keep_rule(scores, 2)
     assert list(kept) == [False, True, False, True, False, True, False, True, False]
     assert list(rank) == [4, 1, 3, 2, 5, 1, 3, 2, 4]
     scores.loc[2, "score"] = 2.0  # tied with the 2nd best: kept too
-    assert list(cal.keep_rule(scores, 2)[1][:5]) == [False, True, True, True, False]
-    assert cal.keep_rule(scores, 9)[1].all()
+    assert list(cal_search.keep_rule(scores, 2)[1][:5]) == [False, True, True, True, False]
+    assert cal_search.keep_rule(scores, 9)[1].all()
 
 
 def test_the_drop_rule_is_checked_on_the_best_dropped_readings(monkeypatch, tmp_path):
@@ -456,11 +464,11 @@ def test_the_drop_rule_is_checked_on_the_best_dropped_readings(monkeypatch, tmp_
 
     from biped_opt.experiments.checkpoint import Checkpoint
 
-    names = cal.reading_names()[:5]
+    names = sim_reading.reading_names()[:5]
     screen = pd.DataFrame({"reading": names, "mode": "walk", "seed": 0,
                            "score": [4.0, 1.0, 3.0, 2.0, 5.0]})
-    screen["rank"], screen["kept"] = cal.keep_rule(screen, 2)
-    for k, v in cal.to_unknowns(cal.start_point()).items():
+    screen["rank"], screen["kept"] = cal_search.keep_rule(screen, 2)
+    for k, v in cal_scoring.to_unknowns(cal_scoring.start_point()).items():
         screen[k] = float(v)
     seen = []
 
@@ -471,11 +479,11 @@ def test_the_drop_rule_is_checked_on_the_best_dropped_readings(monkeypatch, tmp_
                         (reading, "walk", "walk.heel_share", met),
                         (reading, "run", "run.class", met)]).assign(mode=mode, budget=budget)
 
-    monkeypatch.setattr(cal, "check", fake_check)
+    monkeypatch.setattr(cal_checks, "check", fake_check)
     cfg = cal.CalibrateConfig(readings=tuple(names), modes=("walk",), screen_generations=1,
                               keep=2, screen_check=2)
     ck = Checkpoint(tmp_path / "ck", cfg.identity())
-    first = cal.screen_checks(cfg, screen, ck)
+    first = cal_checks.screen_checks(cfg, screen, ck)
     out = first.set_index("reading")
     # Kept: the readings of score 1 and 2; checked beside them: the best two dropped (3, 4).
     assert sorted(seen) == sorted(names[:4])
@@ -485,12 +493,12 @@ def test_the_drop_rule_is_checked_on_the_best_dropped_readings(monkeypatch, tmp_
     assert out.loc[names[0], "paper_met"] == 2 and out.loc[names[1], "paper_met"] == 1
     assert (out["paper_criteria"].dropna() == 2).all()
     seen.clear()
-    again = cal.screen_checks(cfg, screen, Checkpoint(tmp_path / "ck", cfg.identity(),
-                                                      resume=True))
+    again = cal_checks.screen_checks(cfg, screen, Checkpoint(tmp_path / "ck", cfg.identity(),
+                                                             resume=True))
     assert seen == [] and again.equals(first)
     name = f"{names[0]}.walk.screen"
-    stored = cal._checked(Checkpoint(tmp_path / "ck", cfg.identity(), resume=True), name,
-                          lambda: None)
+    stored = cal_checks.checked(Checkpoint(tmp_path / "ck", cfg.identity(), resume=True),
+                                name, lambda: None)
     assert stored.equals(fake_check(names[0], None, cfg, mode="walk", budget="screen"))
 
 
@@ -499,7 +507,7 @@ def test_pareto_front_is_non_dominated_and_holds_each_criterion_best():
     a, b = rng.normal(size=300), rng.normal(size=300)
     a[:5], b[5:9] = np.nan, np.nan  # not evaluable: never on a front
     a[10], b[10] = a[11], b[11]  # a duplicate point: once on the front
-    idx = cal.pareto_front(a, b)
+    idx = cal_fronts.pareto_front(a, b)
     ok = np.isfinite(a) & np.isfinite(b)
     for i in idx:
         assert ok[i]
@@ -511,18 +519,18 @@ def test_pareto_front_is_non_dominated_and_holds_each_criterion_best():
     assert np.nanargmax(np.where(ok, b, np.nan)) in idx
     assert len(set(zip(a[idx], b[idx]))) == len(idx)
     # The best compromise is attained on the front.
-    assert cal.compromise(a, b, 2.0, 0.5) == cal.compromise(a[idx], b[idx], 2.0, 0.5)
-    assert np.isnan(cal.compromise(a[:5], b[:5], 1.0, 1.0))
-    assert len(cal.pareto_front(a[:5], b[:5])) == 0  # no finite point: an empty front
+    assert cal_fronts.compromise(a, b, 2.0, 0.5) == cal_fronts.compromise(a[idx], b[idx], 2.0, 0.5)
+    assert np.isnan(cal_fronts.compromise(a[:5], b[:5], 1.0, 1.0))
+    assert len(cal_fronts.pareto_front(a[:5], b[:5])) == 0  # no finite point: an empty front
 
 
 def test_a_conflict_needs_three_seeds_and_a_converged_front():
-    f = cal.front_finding
+    f = cal_fronts.front_finding
     assert f(4, 10, 10, 3, "N", -0.2, -0.2) == "met together in-scan (4 candidates)"
     assert f(1, 1, 1, 1, "N", 0.0, 0.0) == "met together in-scan (1 candidate)"
     assert f(0, 0, 10, 3, "N", -0.2, -0.2) == "one of them never met in-scan"
     assert f(0, 10, 10, 3, "2000 candidates x 3 seeds", -0.5, -0.48) == "conflict"
-    # A converged front below the converged budget (cal.MIN_CANDIDATES per search) is not one.
+    # A converged front below the converged budget (MIN_CANDIDATES per search) is not one.
     assert f(0, 10, 10, 3, "360 candidates x 3 seeds", -0.5, -0.48, candidates=360) == (
         "not found together at 360 candidates x 3 seeds (front converged)")
     # Two seeds, or a front still moving, or no front at all: not a conflict.
@@ -543,8 +551,8 @@ def test_fronts_of_a_synthetic_archive(tmp_path):
     from biped_opt.analysis import criteria
     from biped_opt.viz.calibration import fronts_figure
 
-    cfg = cal.CalibrateConfig(readings=cal.reading_names()[:2], modes=("walk",), generations=2,
-                              popsize=4, seeds=3)
+    cfg = cal.CalibrateConfig(readings=sim_reading.reading_names()[:2], modes=("walk",),
+                              generations=2, popsize=4, seeds=3)
     rng = np.random.default_rng(0)
     n = 2 * 3 * 2 * 4  # readings x seeds x generations x popsize
     arch = pd.DataFrame({"reading": np.repeat(cfg.readings, n // 2), "mode": "walk",
@@ -562,7 +570,7 @@ def test_fronts_of_a_synthetic_archive(tmp_path):
     t[~first] = t[first]
     arch["walk.humps"] = -0.25 * t - 0.01 * ~first
     arch["walk.heel_share"] = 0.2 * t - 0.15 - 0.01 * ~first
-    points, summary = cal.fronts(cfg, arch)
+    points, summary = cal_fronts.fronts(cfg, arch)
     s = summary.set_index(["a", "b"])
     row = s.loc[("walk.humps", "walk.heel_share")]
     assert (row["met_a"], row["met_both"]) == (1, 0)
@@ -578,9 +586,9 @@ def test_fronts_of_a_synthetic_archive(tmp_path):
     full = p[p["budget"] == "full"]
     assert (full["generation"] == 1).all() and len(full) == n // 2  # generation 2 dominated
     np.testing.assert_array_equal(full["margin_a"], -0.25 * t[first])
-    assert list(points.columns) == cal.FRONT_COLUMNS
+    assert list(points.columns) == cal_fronts.FRONT_COLUMNS
     # Over two seeds the same front is not a conflict.
-    two = cal.fronts(dataclasses.replace(cfg, seeds=2), arch[arch["seed"] < 2])[1]
+    two = cal_fronts.fronts(dataclasses.replace(cfg, seeds=2), arch[arch["seed"] < 2])[1]
     assert two.set_index(["a", "b"]).loc[("walk.humps", "walk.heel_share"), "finding"] == (
         "not found together at 8 candidates x 2 seeds (2 readings)")
     check_png(fronts_figure(points, summary, tmp_path / "f.png"), 300, 200)

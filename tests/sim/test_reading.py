@@ -10,6 +10,7 @@ import pytest
 
 from biped_opt import api, io, params, simulate, stability
 from biped_opt.experiments import calibrate as cal
+from biped_opt.experiments import calibrate_scoring as cal_scoring
 from biped_opt.experiments import pareto as pareto_runner
 from biped_opt.experiments import search as search_runner
 from biped_opt.experiments import study as study_runner
@@ -21,7 +22,7 @@ DURATION = 0.5  # s: the rollouts here only have to be the same, not to walk
 
 
 def _unknowns() -> dict[str, float]:
-    u = {k: float(v) for k, v in cal.to_unknowns(cal.start_point()).items()}
+    u = {k: float(v) for k, v in cal_scoring.to_unknowns(cal_scoring.start_point()).items()}
     return {**u, "ground_k": 1.0e5, "knee_lo": 2.0}
 
 
@@ -36,8 +37,9 @@ def _best_file(tmp_path, preset: str = "walk"):
 
 def test_simulate_and_the_api_run_the_identifications_world_bit_for_bit(tmp_path):
     fr = batches.sample_friction(jax.random.PRNGKey(0), 2)
-    want = cal.designs(cal.parse_reading(R), {k: np.array([v]) for k, v in _unknowns().items()},
-                       fr, presets=("walk",))
+    want = cal_scoring.designs(reading.parse_reading(R),
+                               {k: np.array([v]) for k, v in _unknowns().items()}, fr,
+                               presets=("walk",))
     a = simulate.parser().parse_args(["--params", str(_best_file(tmp_path)), "--duration",
                                       str(DURATION), "--frictions", "2"])
     cfg, design, name = simulate.resolve(a)
@@ -46,9 +48,9 @@ def test_simulate_and_the_api_run_the_identifications_world_bit_for_bit(tmp_path
     assert list(got) == list(want)
     for k in want:
         np.testing.assert_array_equal(got[k], want[k], err_msg=k)
-    # The identification's check simulates under this config (`calibrate.check`).
+    # The identification's check simulates under this config (`calibrate_checks.check`).
     assert cfg == sim.SimConfig.for_duration(DURATION, engine="planar",
-                                             geometry=cal.geometry(cal.parse_reading(R)))
+                                             geometry=reading.geometry(reading.parse_reading(R)))
     assert cfg.geometry.string_offset == (0.0, 0.0, 0.0, 0.0)
     # front_back: the model's S11 slot takes the paper's column 21, and only S22 has a string.
     assert design["S.K11"] == params.preset("walk")["S.K21"] == 7000.0
@@ -139,7 +141,7 @@ def test_unknown_specs_are_the_simulators_and_hold_the_identifications_box():
     for k, u in params.UNKNOWN_SPACE.items():
         for v in (u.lo, u.hi, sim.unknown_default(model.Geometry(), k)):
             assert params.check_value(f"U.{k}", v) == v
-    assert set(params.UNKNOWN_SPACE) == set(cal.SPACE) and len(params.reading_names()) == 48
+    assert set(params.UNKNOWN_SPACE) == set(reading.SPACE) and len(params.reading_names()) == 48
 
 
 @pytest.mark.parametrize("run, argv, word", [
