@@ -329,7 +329,7 @@ TABLES: dict[str, tuple[str, str]] = {
     "spring": ("text", "calibrate: how Eq. (2) is read, tension (a tension spring) or printed "
                        "(acts for x > 0: a spring on no string pushes below N)"),
     "score": ("-", "calibrate: the reading's best screening score (lower is better, 0 meets "
-                   "every screened criterion; `experiments.calibrate.score`)"),
+                   "every screened criterion; `experiments.calibrate_scoring.score`)"),
     "ground_k": ("N", "calibrate: Eq. (5) stiffness k of G_y = k y^3 (1 + b y')"),
     "ground_b": ("s per velocity unit", "calibrate: Eq. (5) damping b"),
     "ground_length_unit": ("m", "calibrate: the length that makes Eq. (5)'s y non-dimensional"),
