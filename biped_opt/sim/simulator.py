@@ -120,12 +120,12 @@ def _scan(cfg: SimConfig, advance, carry, clock=None):
     `evaluate`)."""
     n, settle = rollout_clock(cfg) if clock is None else clock
     if cfg.unroll != 1:  # a static length (`program`)
-        steps = jnp.arange(n)
+        ks = jnp.arange(n)
         if not cfg.packed:
-            return jax.lax.scan(lambda c, k: (advance(c, k, settle), None), carry, steps,
+            return jax.lax.scan(lambda c, k: (advance(c, k, settle), None), carry, ks,
                                 unroll=cfg.unroll)[0]
         return advance.unpack(jax.lax.scan(lambda f, k: (advance.packed(f, k, settle), None),
-                                           advance.pack(carry), steps, unroll=cfg.unroll)[0])
+                                           advance.pack(carry), ks, unroll=cfg.unroll)[0])
     if not cfg.packed:
         return jax.lax.fori_loop(0, n, lambda k, c: advance(c, k, settle), carry)
     return advance.unpack(jax.lax.fori_loop(0, n, lambda k, f: advance.packed(f, k, settle),
