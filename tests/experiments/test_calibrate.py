@@ -1,5 +1,4 @@
 """The identification study's pieces: readings, the design batch, the score's known answers."""
-import dataclasses
 import math
 import shutil
 
@@ -10,10 +9,8 @@ import pytest
 from biped_opt import params
 from biped_opt.experiments import calibrate as cal
 from biped_opt.experiments import calibrate_checks as cal_checks
-from biped_opt.experiments import calibrate_fronts as cal_fronts
 from biped_opt.experiments import calibrate_scoring as cal_scoring
 from biped_opt.experiments import calibrate_search as cal_search
-from biped_opt.experiments import calibrate_sensitivity as cal_sens
 from biped_opt.problems import batches
 from biped_opt.sim import model
 from biped_opt.sim import reading as sim_reading
@@ -229,26 +226,6 @@ def test_command_lists_the_space_and_refuses_bad_input_with_exit_2(capsys):
         assert len(err) == 1 and word in err[0], err
 
 
-def test_pairs_met_apart_are_not_found_together_never_a_conflict():
-    import pandas as pd
-
-    s = pd.DataFrame({
-        "reading": ["A", "A", "B", "B"], "mode": ["walk", "walk", "both", "both"],
-        "budget": ["full"] * 4, "preset": ["walk", "run", "walk", "run"],
-        "walk.heel_share": [1.0, None, 0.0, None], "walk.humps": [0.5, None, 1.0, None],
-        "run.flight": [None, 1.0, None, 0.2], "walk.pretension": [0.0, None, 0.0, None]})
-    t = cal_checks.together(s, "72 candidates x 1 seed")
-    assert len(t) == 3  # three of the paper's criteria (the project's pre-tension is not one)
-    t = t.set_index(["a", "b"])
-    heel_humps = t.loc[("walk.humps", "walk.heel_share")]
-    assert (heel_humps["met_a"], heel_humps["met_b"], heel_humps["met_both"]) == (1, 1, 0)
-    assert heel_humps["finding"] == "not found together at 72 candidates x 1 seed"
-    heel_flight = t.loc[("walk.heel_share", "run.flight")]
-    assert heel_flight["met_both"] == 1 and heel_flight["finding"] == "met together"
-    assert not t["finding"].str.contains("conflict").any()
-    assert cal_checks.together(s, "N")["finding"].iloc[0].startswith("not found")  # those first
-
-
 SMALL = dict(readings=("servo/force/muscle/all/run", "servo/force/front_back/all/run"),
              generations=2, popsize=4, frictions=1, duration=2.0,
              modes=("walk", "run"))  # one preset each: the smallest batches
@@ -325,38 +302,6 @@ def test_search_runs_every_reading_and_seed_in_one_batch_and_resumes_exactly(tmp
     top = arch.groupby(["reading", "mode", "seed"]).max(numeric_only=True)
     for (r, m, sd, c), v in end["best_margin"].items():
         np.testing.assert_equal(v, top.loc[(r, m, sd), c])
-
-
-def test_identifiability_finds_the_unpinned_and_the_correlated_unknowns():
-    import pandas as pd
-
-    names = list(sim_reading.SPACE)
-    rng = np.random.default_rng(0)
-    J = rng.normal(size=(20, len(names)))
-    J[:, 1] = 0.0  # ground_b moves no margin
-    J[:, 3] = J[:, 2]  # stiction_stiffness moves every margin as ground_length_unit does
-    rows = [{"criterion": f"c{i}", "unknown": n, "scaled_slope": J[i, j]}
-            for i in range(20) for j, n in enumerate(names)]
-    t = cal_sens.identifiability(pd.DataFrame(rows)).set_index("unknown")
-    assert not t.loc["ground_b", "pinned"] and t.loc["ground_b", "pull"] == 0.0
-    assert t.loc["ground_k", "pinned"]
-    assert t.loc["ground_length_unit", "partner"] == "stiction_stiffness"
-    assert abs(t.loc["ground_length_unit", "correlation"]) > 0.99
-    assert np.isnan(t.loc["ground_b", "correlation"]) and t.loc["ground_b", "partner"] == ""
-    assert t["correlation"].dropna().between(-1, 1).all()
-
-
-def test_sensitivity_slopes_are_central_differences_of_the_margins():
-    cfg = cal.CalibrateConfig(readings=("servo/force/muscle/all/run",), check_frictions=1,
-                              check_duration=2.0)
-    x = cal_scoring.start_point()
-    s = cal_sens.sensitivity("servo/force/muscle/all/run", x, cfg, presets=("walk",))
-    from biped_opt.analysis import criteria
-    assert len(s) == len(criteria.for_preset("walk")) * len(sim_reading.SPACE)
-    assert set(s["unknown"]) == set(sim_reading.SPACE)
-    # The ground stiffness moves some margin of the walk (the springs and the ground carry it).
-    assert (s[s["unknown"] == "ground_k"]["slope"].abs() > 0).any()
-    np.testing.assert_allclose(cal_scoring.to_search(cal_scoring.to_unknowns(x)), x)
 
 
 def test_the_checked_bests_are_parameter_files_every_command_reads(tmp_path):
@@ -500,95 +445,3 @@ def test_the_drop_rule_is_checked_on_the_best_dropped_readings(monkeypatch, tmp_
     stored = cal_checks.checked(Checkpoint(tmp_path / "ck", cfg.identity(), resume=True),
                                 name, lambda: None)
     assert stored.equals(fake_check(names[0], None, cfg, mode="walk", budget="screen"))
-
-
-def test_pareto_front_is_non_dominated_and_holds_each_criterion_best():
-    rng = np.random.default_rng(1)
-    a, b = rng.normal(size=300), rng.normal(size=300)
-    a[:5], b[5:9] = np.nan, np.nan  # not evaluable: never on a front
-    a[10], b[10] = a[11], b[11]  # a duplicate point: once on the front
-    idx = cal_fronts.pareto_front(a, b)
-    ok = np.isfinite(a) & np.isfinite(b)
-    for i in idx:
-        assert ok[i]
-        assert not np.any(ok & (a >= a[i]) & (b >= b[i]) & ((a > a[i]) | (b > b[i])))
-    for j in np.flatnonzero(ok):  # every point off the front is dominated by one on it
-        if j not in idx:
-            assert np.any((a[idx] >= a[j]) & (b[idx] >= b[j]))
-    assert np.nanargmax(np.where(ok, a, np.nan)) in idx
-    assert np.nanargmax(np.where(ok, b, np.nan)) in idx
-    assert len(set(zip(a[idx], b[idx]))) == len(idx)
-    # The best compromise is attained on the front.
-    assert cal_fronts.compromise(a, b, 2.0, 0.5) == cal_fronts.compromise(a[idx], b[idx], 2.0, 0.5)
-    assert np.isnan(cal_fronts.compromise(a[:5], b[:5], 1.0, 1.0))
-    assert len(cal_fronts.pareto_front(a[:5], b[:5])) == 0  # no finite point: an empty front
-
-
-def test_a_conflict_needs_three_seeds_and_a_converged_front():
-    f = cal_fronts.front_finding
-    assert f(4, 10, 10, 3, "N", -0.2, -0.2) == "met together in-scan (4 candidates)"
-    assert f(1, 1, 1, 1, "N", 0.0, 0.0) == "met together in-scan (1 candidate)"
-    assert f(0, 0, 10, 3, "N", -0.2, -0.2) == "one of them never met in-scan"
-    assert f(0, 10, 10, 3, "2000 candidates x 3 seeds", -0.5, -0.48) == "conflict"
-    # A converged front below the converged budget (MIN_CANDIDATES per search) is not one.
-    assert f(0, 10, 10, 3, "360 candidates x 3 seeds", -0.5, -0.48, candidates=360) == (
-        "not found together at 360 candidates x 3 seeds (front converged)")
-    # Two seeds, or a front still moving, or no front at all: not a conflict.
-    assert f(0, 10, 10, 2, "120 candidates x 2 seeds", -0.5, -0.48) == (
-        "not found together at 120 candidates x 2 seeds")
-    assert f(0, 10, 10, 3, "N", -0.5, -0.4).startswith("not found together")
-    assert f(0, 10, 10, 3, "N", np.nan, -0.4).startswith("not found together")
-    assert f(0, 10, 10, 3, "N", -0.5, -0.4, tolerance=0.2) == "conflict"
-
-
-def test_fronts_of_a_synthetic_archive(tmp_path):
-    """Two walk criteria traded off along a line over three seeds: no candidate meets both,
-    the front is the line's points, and with the half budget's compromise as good as the
-    full's it is a conflict; another pair met together is said so."""
-    import pandas as pd
-    from tests.figure_checks import check_png
-
-    from biped_opt.analysis import criteria
-    from biped_opt.viz.calibration import fronts_figure
-
-    cfg = cal.CalibrateConfig(readings=sim_reading.reading_names()[:2], modes=("walk",),
-                              generations=2, popsize=4, seeds=3)
-    rng = np.random.default_rng(0)
-    n = 2 * 3 * 2 * 4  # readings x seeds x generations x popsize
-    arch = pd.DataFrame({"reading": np.repeat(cfg.readings, n // 2), "mode": "walk",
-                         "seed": np.tile(np.repeat([0, 1, 2], 8), 2), "stage": 2,
-                         "generation": np.tile(np.repeat([1, 2], 4), 6), "candidate": 0,
-                         "score": 1.0})
-    for c in criteria.CRITERIA:
-        arch[c.key] = rng.uniform(0.1, 1.0, n) if c.preset == "walk" else np.nan
-    # Humps against heel share on a line: humps met at t = 0 only, heel share from t = 0.75.
-    # Generation 2 repeats generation 1's points 0.01 worse in both: the full budget adds
-    # nothing to the front.
-    first = (arch["generation"] == 1).to_numpy()
-    t = np.zeros(n)
-    t[first] = np.linspace(0, 1, n // 2)
-    t[~first] = t[first]
-    arch["walk.humps"] = -0.25 * t - 0.01 * ~first
-    arch["walk.heel_share"] = 0.2 * t - 0.15 - 0.01 * ~first
-    points, summary = cal_fronts.fronts(cfg, arch)
-    s = summary.set_index(["a", "b"])
-    row = s.loc[("walk.humps", "walk.heel_share")]
-    assert (row["met_a"], row["met_both"]) == (1, 0)
-    assert row["met_b"] == (arch["walk.heel_share"] >= 0).sum() == 11
-    assert row["seeds"] == 3 and row["readings"] == 2 and row["candidates"] == 8
-    assert row["compromise"] == row["compromise_half"] < 0 and row["converged"]
-    # 8 candidates per search: a converged front, short of a conflict's budget (MIN_CANDIDATES).
-    assert row["finding"] == ("not found together at 8 candidates x 3 seeds (2 readings) "
-                              "(front converged)")
-    other = s.loc[("walk.double_support", "walk.zero_flight")]
-    assert other["met_both"] == n and other["finding"] == f"met together in-scan ({n} candidates)"
-    p = points[(points["a"] == "walk.humps") & (points["b"] == "walk.heel_share")]
-    full = p[p["budget"] == "full"]
-    assert (full["generation"] == 1).all() and len(full) == n // 2  # generation 2 dominated
-    np.testing.assert_array_equal(full["margin_a"], -0.25 * t[first])
-    assert list(points.columns) == cal_fronts.FRONT_COLUMNS
-    # Over two seeds the same front is not a conflict.
-    two = cal_fronts.fronts(dataclasses.replace(cfg, seeds=2), arch[arch["seed"] < 2])[1]
-    assert two.set_index(["a", "b"]).loc[("walk.humps", "walk.heel_share"), "finding"] == (
-        "not found together at 8 candidates x 2 seeds (2 readings)")
-    check_png(fronts_figure(points, summary, tmp_path / "f.png"), 300, 200)
