@@ -56,7 +56,7 @@ def comparison_figure(summ: pd.DataFrame, path: pathlib.Path, device: str,
     against evaluations, one panel per objective.
 
     Args:
-        summ: the summary table (`experiments.compare_methods.summarise`).
+        summ: the summary table (`experiments.compare_summary.summarise`).
         path: the PNG to write (replaced whole).
         device: the device named in the title.
         directions: {objective: (direction "max" or "min", unit)}, for the y labels and the
@@ -107,8 +107,8 @@ def comparison_ecdf_figure(summ: pd.DataFrame, ladder: Mapping[str, Sequence[flo
     at the checkpoints).
 
     Args:
-        summ: the summary table (`experiments.compare_methods.summarise`).
-        ladder: {objective: its targets} (`experiments.compare_methods.targets`); only their
+        summ: the summary table (`experiments.compare_summary.summarise`).
+        ladder: {objective: its targets} (`experiments.compare_summary.targets`); only their
             number is drawn, in the titles.
         path: the PNG to write (replaced whole).
         device: the device named in the title.

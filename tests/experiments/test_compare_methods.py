@@ -13,6 +13,7 @@ import scipy.stats
 
 from biped_opt import compare_methods as command
 from biped_opt.experiments import compare_methods as cm
+from biped_opt.experiments import compare_summary as cs
 from biped_opt.experiments import configs
 
 
@@ -33,8 +34,8 @@ def _table(values, evaluations=(10, 20, 40), preset=-0.3, method="cmaes"):
 def test_summary_is_the_iqm_with_a_bootstrap_interval_per_checkpoint():
     rng = np.random.default_rng(0)
     vals = -0.4 - 0.1 * rng.random((8, 3)) - np.array([0.0, 0.1, 0.2])
-    summ = cm.summarise(_table(vals))
-    assert list(summ.columns) == list(cm.SUMMARY_COLUMNS) and len(summ) == 3
+    summ = cs.summarise(_table(vals))
+    assert list(summ.columns) == list(cs.SUMMARY_COLUMNS) and len(summ) == 3
     last = summ.iloc[-1]
     col = vals[:, 2]
     assert last["iqm_fitness"] == pytest.approx(scipy.stats.trim_mean(col, 0.25))
@@ -50,7 +51,7 @@ def test_penalised_seeds_rank_below_every_valid_one_and_a_quarter_of_them_is_cut
     # 8 seeds, 2 penalised (a fall, 400.x; no incumbent, inf) at the last checkpoint: cut.
     col = [-0.5, -0.6, -0.55, -0.45, -0.65, -0.5, 400.2, np.inf]
     vals = [[np.inf, -0.2, c] for c in col]
-    summ = cm.summarise(_table(vals))
+    summ = cs.summarise(_table(vals))
     last = summ.iloc[-1]
     assert last["iqm_fitness"] == pytest.approx(scipy.stats.trim_mean(col[:6] + [9, 9], 0.25))
     assert last["n_valid"] == 6 and np.isinf(last["ci_high_fitness"])
@@ -63,9 +64,9 @@ def test_penalised_seeds_rank_below_every_valid_one_and_a_quarter_of_them_is_cut
 def test_targets_ladder_from_the_preset_to_the_best_and_the_share_reached():
     vals = [[-0.35, -0.4, -0.5], [-0.2, -0.3, -0.41], [np.inf, 400.0, -0.33]]
     table = _table(vals, preset=-0.3)
-    t = cm.targets(table)["speed"]
+    t = cs.targets(table)["speed"]
     np.testing.assert_allclose(t, -0.3 - 0.2 * np.arange(1, 11) / 10)
-    summ = cm.summarise(table)
+    summ = cs.summarise(table)
     reached = [np.mean(np.array(v)[:, None] <= t[None, :]) for v in np.array(vals).T]
     np.testing.assert_allclose(summ["targets_reached"], reached)
     assert summ["targets_reached"].iloc[-1] == pytest.approx((10 + 5 + 1) / 30)
@@ -229,7 +230,7 @@ def test_a_tiny_comparison_batches_searches_that_equal_single_searches(tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         "comparison.csv", "comparison.md", "comparison.parquet", "comparison.png",
         "comparison_ecdf.png", "comparison_summary.csv", "comparison_summary.parquet"]
-    summ = cm.summarise(table)
+    summ = cs.summarise(table)
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "comparison_summary.parquet"), summ)
     assert {"iqm_value", "ci_best_value", "ci_worst_value", "targets_reached"} <= set(summ)
     assert set(table["batch_searches"]) == {6} and len(summ) == 3 * len(set(table["checkpoint"]))
