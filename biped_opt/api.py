@@ -77,6 +77,26 @@ def _resume_or_fresh(resume, fresh) -> None:
         raise ParamError("resume and fresh exclude each other")
 
 
+def _expect(config, cls) -> None:
+    """ParamError unless `config` is a `cls` (a runner's config, which checks itself)."""
+    if not isinstance(config, cls):
+        article = "an" if cls.__name__[0] in "AEIOU" else "a"
+        raise ParamError(f"config must be {article} {cls.__name__}, not {type(config).__name__}")
+
+
+def _run_checkpointed(runner, config, out_dir, resume, fresh, progress_fn, **kw):
+    """`runner.run` with its checkpoint in out_dir/checkpoint, then `runner.write` to out_dir
+    (unless the run stopped before its tables: None); the run."""
+    _resume_or_fresh(resume, fresh)
+    setup()
+    out = pathlib.Path(out_dir)
+    run = runner.run(config, progress_fn, checkpoint=out / "checkpoint", resume=resume,
+                     fresh=fresh, **kw)
+    if run is not None:
+        runner.write(run, out)
+    return run
+
+
 def preset(name: str) -> dict[str, float]:
     """A named design ("walk" or "run"): springs S and control C in paper units."""
     return params.preset(name)
@@ -159,15 +179,8 @@ def search(config: search_runner.SearchConfig, out_dir, *, resume: bool = False,
       ParamError: a config that is not a `SearchConfig` (which checks itself), resume with
         fresh.
     """
-    if not isinstance(config, search_runner.SearchConfig):
-        raise ParamError(f"config must be a SearchConfig, not {type(config).__name__}")
-    _resume_or_fresh(resume, fresh)
-    setup()
-    out = pathlib.Path(out_dir)
-    run = search_runner.run(config, progress_fn, checkpoint=out / "checkpoint", resume=resume,
-                            fresh=fresh)
-    search_runner.write(run, out)
-    return run
+    _expect(config, search_runner.SearchConfig)
+    return _run_checkpointed(search_runner, config, out_dir, resume, fresh, progress_fn)
 
 
 def pareto_map(config: pareto_runner.ParetoConfig, out_dir, *, resume: bool = False,
@@ -176,16 +189,8 @@ def pareto_map(config: pareto_runner.ParetoConfig, out_dir, *, resume: bool = Fa
     the checkpoint in out_dir/checkpoint), then `write` to `out_dir`. Returns the `ParetoRun`
     (`.tables`, `.explored`), or None when stopped by max_chunks or time_limit. ParamError for
     a config that is not a `ParetoConfig` (which checks itself), or resume with fresh."""
-    if not isinstance(config, pareto_runner.ParetoConfig):
-        raise ParamError(f"config must be a ParetoConfig, not {type(config).__name__}")
-    _resume_or_fresh(resume, fresh)
-    setup()
-    out = pathlib.Path(out_dir)
-    run = pareto_runner.run(config, progress_fn, checkpoint=out / "checkpoint", resume=resume,
-                            fresh=fresh, **kw)
-    if run is not None:
-        pareto_runner.write(run, out)
-    return run
+    _expect(config, pareto_runner.ParetoConfig)
+    return _run_checkpointed(pareto_runner, config, out_dir, resume, fresh, progress_fn, **kw)
 
 
 def robustness(config: robustness_runner.RobustnessConfig, out_dir, *, studies=None,
@@ -209,8 +214,7 @@ def robustness(config: robustness_runner.RobustnessConfig, out_dir, *, studies=N
     Raises:
       ParamError: a config that is not a `RobustnessConfig`, studies not a folder.
     """
-    if not isinstance(config, robustness_runner.RobustnessConfig):
-        raise ParamError(f"config must be a RobustnessConfig, not {type(config).__name__}")
+    _expect(config, robustness_runner.RobustnessConfig)
     if studies is not None and not pathlib.Path(studies).is_dir():
         raise ParamError(f"studies {str(studies)!r} is not a folder")
     setup()
@@ -234,15 +238,9 @@ def calibrate(config: calibrate_runner.CalibrateConfig, out_dir, *, resume: bool
       ParamError: a config that is not a `CalibrateConfig` (which checks itself), resume with
         fresh.
     """
-    if not isinstance(config, calibrate_runner.CalibrateConfig):
-        raise ParamError(f"config must be a CalibrateConfig, not {type(config).__name__}")
-    _resume_or_fresh(resume, fresh)
-    setup()
-    out = pathlib.Path(out_dir)
-    run = calibrate_runner.run(config, progress_fn, checkpoint=out / "checkpoint",
-                               resume=resume, fresh=fresh, check_fn=check_fn)
-    calibrate_runner.write(run, out)
-    return run
+    _expect(config, calibrate_runner.CalibrateConfig)
+    return _run_checkpointed(calibrate_runner, config, out_dir, resume, fresh, progress_fn,
+                             check_fn=check_fn)
 
 
 def adoption(config: adoption_runner.AdoptionConfig, out_dir, *,
@@ -260,8 +258,7 @@ def adoption(config: adoption_runner.AdoptionConfig, out_dir, *,
       ParamError: a config that is not an `AdoptionConfig` (which checks itself), a bad
         candidate file.
     """
-    if not isinstance(config, adoption_runner.AdoptionConfig):
-        raise ParamError(f"config must be an AdoptionConfig, not {type(config).__name__}")
+    _expect(config, adoption_runner.AdoptionConfig)
     config.candidate()  # a bad candidate file fails before any compile, as in the command
     setup()
     run = adoption_runner.run(config, progress_fn)

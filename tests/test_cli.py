@@ -344,15 +344,19 @@ def test_the_light_names_and_defaults_are_the_registries_and_the_configs():
         vocabulary.PERIOD_MAP_SETTLE_S, vocabulary.PERIOD_MAP_NEWTON_ITERS)
 
 
-@pytest.fixture(scope="module")
-def parser_and_help():
+def _json_of(script: str):
+    """The JSON that `script` prints, run in a fresh interpreter (nothing imported yet)."""
     import json
 
-    r = subprocess.run([sys.executable, "-c", PARSER_AND_HELP.format(commands=LIGHT_COMMANDS,
-                                                                      heavy=HEAVY_MODULES)],
-                       env=ENV, capture_output=True, text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-c", script], env=ENV, capture_output=True, text=True,
+                       timeout=120)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout)
+
+
+@pytest.fixture(scope="module")
+def parser_and_help():
+    return _json_of(PARSER_AND_HELP.format(commands=LIGHT_COMMANDS, heavy=HEAVY_MODULES))
 
 
 @pytest.mark.parametrize("command", LIGHT_COMMANDS)
@@ -418,13 +422,7 @@ print(json.dumps(got))
 
 @pytest.fixture(scope="module")
 def bad_value_runs():
-    import json
-
-    r = subprocess.run([sys.executable, "-c", BAD_VALUE_RUNS.format(cases=BAD_VALUES,
-                                                                    heavy=HEAVY_MODULES)],
-                       env=ENV, capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    return json.loads(r.stdout)
+    return _json_of(BAD_VALUE_RUNS.format(cases=BAD_VALUES, heavy=HEAVY_MODULES))
 
 
 @pytest.mark.parametrize("case", range(len(BAD_VALUES)),
