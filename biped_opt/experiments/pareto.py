@@ -561,10 +561,8 @@ def write(run: ParetoRun, out) -> None:
                              f"Front members ({' / '.join(cfg.objectives())})")
 
 
-    io.write_json(out / runner.RUN_LOG, {
-        "device": device, "wall_s": run.wall_s, "device_s": ex.wall_s,
-        "chunks_computed": ex.computed, "chunk": ex.chunk,
-        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+    runner.write_run_log(out, device, run.wall_s, device_s=ex.wall_s,
+                         chunks_computed=ex.computed, chunk=ex.chunk)
     run.finish()
 
 

@@ -18,11 +18,24 @@ the Run holds. Standard library and the checkpoint only.
 from __future__ import annotations
 
 import dataclasses
+import datetime
+import pathlib
 from typing import Any, Callable
 
 #: The run log beside a run's outputs: its wall time, device and date, the one file a rerun
 #: changes (git-ignored, as `<label>.run_log.json` where a folder holds several runs).
 RUN_LOG = "run_log.json"
+
+
+def write_run_log(folder, device: str, wall_s: float, *, label: str | None = None, **extra):
+    """folder/RUN_LOG (folder/<label>.RUN_LOG with a label): the device, the wall seconds, the
+    runner's `extra` entries and when it finished (UTC, ISO 8601, to the second)."""
+    from biped_opt import io
+
+    name = f"{label}.{RUN_LOG}" if label else RUN_LOG
+    io.write_json(pathlib.Path(folder) / name, {
+        "device": device, "wall_s": wall_s, **extra,
+        "finished": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")})
 
 #: What a runner's progress_fn receives differs per runner (its docstring says); None: silent.
 ProgressFn = Callable[..., None] | None

@@ -394,8 +394,7 @@ def write(run: SearchRun, out) -> None:
     if run.stopped:
         return
     # Times are not results: they go to the run log, so a rerun leaves the table's bytes alone.
-    io.write_json(out / runner.RUN_LOG, {"device": run.device, "wall_s": run.wall_s,
-                                         "generation_wall_s": run.generation_wall_s})
+    runner.write_run_log(out, run.device, run.wall_s, generation_wall_s=run.generation_wall_s)
     io.write_table(run.history_table, out / "history")
     io.write_table(run.table, out / "final")
     io.write_json(out / "best.json", run.best)

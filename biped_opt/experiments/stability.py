@@ -10,7 +10,6 @@ figure).
 from __future__ import annotations
 
 import dataclasses
-import datetime
 import pathlib
 import time
 from typing import Callable
@@ -124,7 +123,4 @@ def write(run: StabilityRun, out, figure=None) -> None:
             fd_eigvals=run.fd_eigvals, fd_eps=r["fd"]["eps"] if fd else None)
     if out is not None:
         io.write_json(pathlib.Path(out) / f"{run.config.label}.json", r)
-        io.write_json(pathlib.Path(out) / f"{run.config.label}.{runner.RUN_LOG}", {
-            "device": run.device, "wall_s": run.wall_s,
-            "finished": datetime.datetime.now(datetime.timezone.utc).isoformat(
-                timespec="seconds")})
+        runner.write_run_log(out, run.device, run.wall_s, label=run.config.label)

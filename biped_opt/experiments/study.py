@@ -29,7 +29,6 @@ class, and the run log run_log.json (wall time, date; not committed).
 from __future__ import annotations
 
 import dataclasses
-import datetime
 import functools
 import itertools
 import math
@@ -476,8 +475,6 @@ def write(run: StudyRun, out) -> None:
         viz.sweep_figure(summ, swept[0], out_dir / "figure.png", title, unit=unit)
     else:
         viz.map_figure(summ, swept[0], swept[1], out_dir / "figure.png", title)
-    io.write_json(out_dir / RUN_LOG, {
-        "device": device, "wall_s": run.wall_s, "rollouts": len(df),
-        "chunks_computed": run.computed, "hash": config.hash,
-        "finished": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")})
+    runner.write_run_log(out_dir, device, run.wall_s, rollouts=len(df),
+                         chunks_computed=run.computed, hash=config.hash)
     run.finish()
