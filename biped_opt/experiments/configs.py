@@ -270,8 +270,7 @@ class OneBodyFields:
                         ("--frictions", self.frictions)):
             if v < 1:
                 raise ParamError(f"{flag}={v} must be a positive integer")
-        if not (math.isfinite(self.duration) and self.duration > 0):
-            raise ParamError(f"--duration={self.duration} must be a positive number of seconds")
+        params.check_seconds(self.duration, "--duration")
         if not (0 < self.sigma0 <= 1):
             raise ParamError(f"--sigma0={self.sigma0} must be in (0, 1]")
 
@@ -557,8 +556,8 @@ def check_study_overrides(duration: float | None = None, dt: float | None = None
     """A study's command-line overrides (--duration s, --dt s, --engine, --reading; None: the
     study file's), checked before the study file is read (`experiments.study.with_overrides`
     adds the duration's check against the file's settle time)."""
-    if duration is not None and not (math.isfinite(duration) and duration > 0):
-        raise ParamError(f"--duration={duration} must be a positive number of seconds")
+    if duration is not None:
+        params.check_seconds(duration, "--duration")
     params.check_dt(dt)
     params.check_engine(engine)
     if reading is not None:
