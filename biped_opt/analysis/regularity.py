@@ -2,7 +2,7 @@
 far its state is from repeating every hip period (issue 19).
 
 Computed with plain numpy from a decimated `biped_opt.sim.simulator.trace` (or the touchdown
-times `biped_opt.analysis.features` finds in one); the Newton fixed point of
+times `biped_opt.analysis.stances` finds in one); the Newton fixed point of
 `biped_opt.analysis.period_map` is the precise test of a period-one gait, `periodicity_residual`
 a cheap stand-in that needs no simulator.
 """

@@ -5,8 +5,9 @@ The per-stance measures behind the paper's gait sentences, each computed from a 
 touchdown) with plain numpy: the walk's knee (`knee_pattern`), the run's ankle (`ankle_pattern`),
 the springs active at the end of stance (`end_tension`), the phase of the body's lowest point
 (`z_min_phase`) and the springs' slack in swing (`slack_fraction`). `value_at` and `window` read a
-signal at event times between samples (linear interpolation). `biped_opt.analysis.features`
-applies them to every counted stance; the conventions (units, angle signs) are its.
+signal at event times between samples (linear interpolation). `biped_opt.analysis.stances`
+applies them to every counted stance; the conventions (units, angle signs) are
+`biped_opt.analysis.features`'.
 """
 from __future__ import annotations
 

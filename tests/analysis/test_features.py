@@ -70,24 +70,10 @@ def test_toe_walk_has_no_heel_share_and_the_heel_up(toe_walk_features):
     assert f["ankle_td_dev_max"] == pytest.approx(40.0, abs=0.05)
 
 
-def test_heel_force_from_geometry_splits_by_depth_cubed():
-    heel = F.heel_force_from_geometry([90.0, 90.0, 5.0], heel_z=[-0.001, 0.01, 0.0],
-                                      toe_z=[-0.002, -0.001, 0.0])
-    np.testing.assert_allclose(heel, [10.0, 0.0, 0.0])  # 1 : 8; heel up; neither point down
-
-
 def test_ankle_at_touchdown_and_never_on_a_stop(heel_walk_features):
     f, _ = heel_walk_features
     assert f["ankle_td"] == pytest.approx(-5.0, abs=0.05)
     assert f["ankle_stop_frac"] == 0.0 and f["knee_stop_frac"] == 0.0
-
-
-def test_stop_fraction_of_a_sinusoid():
-    t = np.linspace(0.0, 1.0, 200001)
-    a = 70.0 * np.sin(2 * np.pi * t)  # past +-60 deg while |sin| > 6/7
-    want = 1.0 - 2.0 / np.pi * math.asin(6.0 / 7.0)
-    assert F.stop_fraction(a, (-60.0, 60.0)) == pytest.approx(want, abs=1e-4)
-    assert F.stop_fraction(a, (-80.0, 60.0)) == pytest.approx(want / 2, abs=1e-4)
 
 
 def test_stop_ranges_default_to_the_models_and_are_arguments(heel_walk):
@@ -127,16 +113,9 @@ def test_spring_slack_fraction_of_each_swing(heel_walk_features, run):
     assert f["slack_frac_S12"] == pytest.approx(0.3, abs=0.01)
 
 
-def test_static_pretension_from_a_standing_trace_the_first_samples_or_values(run):
-    stand = {"t": np.arange(0.0, 1.0, 0.01), "tension": np.full((100, 8), 99.0)}
-    stand["tension"][-20:] = np.arange(8.0)  # settled in the last 0.2 s
-    np.testing.assert_allclose(F.static_pretension(run, stand, window=0.1), np.arange(8.0))
-    # default: the first samples of the gait's own trace (right leg 50 N, left slack at t = 0)
-    np.testing.assert_allclose(F.static_pretension(run), [50.0] * 4 + [0.0] * 4)
+def test_pretension_features_are_the_standing_tensions(run):
     f, _ = analyse(run, standing=STANDING)
     assert f["pretension_max"] == 25.0 and f["pretension_S21"] == 25.0
-    with pytest.raises(ValueError, match=r"\(8,\)"):
-        F.static_pretension(run, np.zeros(4))
 
 
 # --- ground force ----------------------------------------------------------------------------------
@@ -146,23 +125,6 @@ def test_two_humps_in_the_walk_one_in_the_run(heel_walk_features, run):
     assert (table["humps"] == 2).all() and f["grf_humps_min"] == 2 and f["multi_hump_frac"] == 1
     g, table = analyse(run)
     assert (table["humps"] == 1).all() and g["grf_humps_max"] == 1
-
-
-def test_count_humps_is_the_metrics_rule():
-    s = np.linspace(0.0, 1.0, 501)
-    two = np.sin(np.pi * s) + 0.3 * np.sin(3 * np.pi * s)  # dip of 0.22 under the peaks
-    assert F.count_humps(two, 0.1) == 2
-    assert F.count_humps(two, 0.3) == 1  # the dip does not stand out
-    assert F.count_humps(np.sin(np.pi * s), 0.1) == 1
-    assert F.count_humps(0.05 * np.sin(np.pi * s), 0.1) == 0  # a brush, no hump
-    assert F.count_humps(s, 0.1) == 1  # cut off while rising: the liftoff is the fall
-
-
-def test_lowpass2_is_3_db_down_at_its_corner_frequency():
-    dt, fc = 1e-5, 20.0
-    t = np.arange(0.0, 0.5, dt)
-    y = F.lowpass2(np.sin(2 * np.pi * fc * t), t, fc)
-    assert np.ptp(y[t > 0.3]) / 2 == pytest.approx(1 / math.sqrt(2), rel=0.01)
 
 
 def test_flight_and_double_support(heel_walk_features, run):
