@@ -57,8 +57,10 @@ def main(argv=None) -> int:
 
     per_gen = es.population_size(cfg, len(es.problem(cfg).x0)) + 2 * cfg.reevaluate
     warm = per_gen  # one generation
+    t0 = time.perf_counter()
     optim.drive(search(0, warm))
     optim.run_batch([search(s, warm) for s in seeds])
+    print(f"warm-up (compiles) {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
 
     rows, seq = [], []
     load_seq = [os.getloadavg()[0]]
@@ -67,6 +69,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         seq.append(optim.drive(search(s, a.budget)))
         rows.append({"seed": s, "sequential_s": time.perf_counter() - t0})
+        print(f"seed {s} alone {rows[-1]['sequential_s']:.1f} s", file=sys.stderr, flush=True)
     t_seq = time.perf_counter() - t_seq
     load_seq.append(os.getloadavg()[0])
     load_bat = [os.getloadavg()[0]]
