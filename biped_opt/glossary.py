@@ -75,13 +75,13 @@ OTHER: dict[str, tuple[str, ...]] = {
                          "(`analysis.statistics.speed_stats`)"),
     "speed_min": ("m/s", "slowest survivor", "; NaN if none (`analysis.statistics.speed_stats`)"),
     "speed_max": ("m/s", "fastest survivor", "; NaN if none (`analysis.statistics.speed_stats`)"),
-    "fall_rate": ("-", "fraction of samples that fell or diverged", " "
-                       "(`analysis.statistics.speed_stats`)"),
+    "fall_rate": ("-", "fraction of samples that fell or diverged",
+                       " (`analysis.statistics.speed_stats`)"),
     "backward": ("count", "survivors with a speed <= 0", " (`analysis.statistics.speed_stats`)"),
     "gait_majority": ("class", "most frequent gait class", ", ties to the earlier of walk, run, "
                                "hop, stand, fall, diverged (`analysis.statistics.majority`)"),
-    "gait_share": ("-", "fraction of samples in the majority class", " "
-                        "(`analysis.statistics.majority`)"),
+    "gait_share": ("-", "fraction of samples in the majority class",
+                        " (`analysis.statistics.majority`)"),
     "speed_change": ("-", "robustness: speed_mean / the unperturbed preset's speed_mean - 1"),
     "passes": ("bool", "robustness: the class on >= 90 % of samples, at most 10 % backward, "
                        "abs(speed_change) <= the speed tolerance", " (default 0.25)"),
@@ -138,8 +138,8 @@ TABLES: dict[str, tuple[str, ...]] = {
     "restart": ("count", "restart index of the CMA-ES run (0: the first)"),
     "regime": ("text", "BIPOP regime of the CMA-ES run: first, large or small",
                        " (empty outside CMA-ES)"),
-    "stop": ("text", "termination criteria met this generation, joined by +", " "
-                     "(`optim.termination.STOP_BITS`; empty if none)"),
+    "stop": ("text", "termination criteria met this generation, joined by +",
+                     " (`optim.termination.STOP_BITS`; empty if none)"),
     # search final (`problems.fitness.evaluate_designs`), on fresh friction samples
     "candidate": ("text", "search final: \"best found\" or \"paper <preset>\", the reference"),
     "speed (max, m/s)": ("m/s", "search final: the speed objective (mean speed, falls as 0)"),
@@ -228,7 +228,7 @@ TABLES: dict[str, tuple[str, ...]] = {
     "d_speed": ("m/s", "pareto: speed_fresh - speed"),
     "d_stability": ("m/s", "pareto: stability_fresh - stability"),
     "floquet_stable": ("bool", "max_multiplier < 1 (a periodic orbit that is locally stable)"),
-    "class_idx": ("-", "pareto archive: index of the cell's gait class", " in walk, run, hop, "
+    "class_idx": ("-", "pareto archive: index of the cell's gait class in walk, run, hop, "
                        "stand, fall, diverged"),
     "speed_bin": ("-", "pareto archive: index of the cell's speed bin"),
     "speed_lo": ("m/s", "pareto archive: lower edge of the cell's speed bin"),
@@ -301,8 +301,8 @@ TABLES: dict[str, tuple[str, ...]] = {
     "other_class": ("class", "robustness: commonest class of the samples out of class (empty "
                              "if none)"),
     "study": ("text", "robustness fall_bands: the Fig. 7 study read"),
-    "preferred": ("deg", "robustness fall_bands: the sweep's preferred C.B", " "
-                         "(`analysis.statistics.preferred`; NaN if none)"),
+    "preferred": ("deg", "robustness fall_bands: the sweep's preferred C.B",
+                         " (`analysis.statistics.preferred`; NaN if none)"),
     "interior": ("bool", "robustness fall_bands: the preferred value is not at an end of the "
                          "sweep"),
     "nearest_fall_band": ("deg", "robustness fall_bands: the swept value nearest to the preferred "
@@ -355,13 +355,13 @@ TABLES: dict[str, tuple[str, ...]] = {
                      "or both presets together", " (empty for R6)"),
     "unknown": ("text", "calibrate sensitivity, identifiability: the continuous unknown",
                         " (a name of `params.UNKNOWN_SPACE`)"),
-    "slope": ("-", "calibrate sensitivity: the margin's central-difference slope",
-                   " over +/- 2 % of the unknown's box, in the criterion's unit per "
-                   "search-coordinate unit (per decade for a log-scaled unknown)"),
+    "slope": ("-", "calibrate sensitivity: the margin's central-difference slope over +/- 2 % of "
+                   "the unknown's box, in the criterion's unit per search-coordinate unit",
+                   " (per decade for a log-scaled unknown)"),
     "scaled_slope": ("-", "calibrate sensitivity: the slope times the unknown's box width over "
-                          "the criterion's scale", ": shortfall units per box width"),
+                          "the criterion's scale: shortfall units per box width"),
     "pull": ("-", "calibrate identifiability: the norm of the unknown's scaled slopes over all "
-                  "criteria", " (shortfall units per box width)"),
+                  "criteria (shortfall units per box width)"),
     "pinned": ("bool", "calibrate identifiability: pull >= 0.1", ", the criteria constrain the "
                        "unknown at the chosen point"),
     "partner": ("text", "calibrate identifiability: the unknown most correlated with this one",
@@ -375,8 +375,8 @@ TABLES: dict[str, tuple[str, ...]] = {
     "unit": ("text", "calibrate checks and margins: the unit of value, threshold and margin",
                      " (empty for a share or a count)"),
     "margin": ("-", "calibrate checks: the signed margin of value against the threshold, in the "
-                    "criterion's unit", ": >= 0 (> 0 for a strict bound) when the statement "
-                    "holds (`analysis.criteria.margin`)"),
+                    "criterion's unit: >= 0 (> 0 for a strict bound) when the statement holds",
+                    " (`analysis.criteria.margin`)"),
     "margin_min": ("-", "calibrate margins: the smallest margin over the checked samples",
                         ", in the criterion's unit"),
     "margin_median": ("-", "calibrate margins: the median margin over the checked samples"),
@@ -397,19 +397,19 @@ TABLES: dict[str, tuple[str, ...]] = {
                                 "are left out)"),
     "worst_change": ("-", "robustness: that criterion's margin_change, in its unit (0 if none "
                           "fell)"),
-    "project_met": ("count", "calibrate summary: the project's plausibility limits",
-                             " of the preset that hold on every sample"),
+    "project_met": ("count", "calibrate summary: the project's plausibility limits of the "
+                             "preset that hold on every sample"),
     "project_criteria": ("count", "calibrate summary: the project's plausibility limits "
                                   "checked for the preset"),
     "both_classes": ("bool", "calibrate summary: under this reading both presets keep their own "
-                             "class", " on every sample"),
+                             "class on every sample"),
     **{c.key: ("-", _CRITERION + f"{c.key} ({c.source}): {c.statement}")
        for c in _criteria.CRITERIA},
     "a": ("text", "calibrate together, fronts, fronts_summary: the first criterion of the pair "
                   "(a criterion key)"),
     "b": ("text", "calibrate together, fronts, fronts_summary: the second criterion"),
-    "met_a": ("count", "calibrate together: searches (reading and mode) whose best meets a",
-                       " on every sample; fronts_summary: stage-2 candidates of the mode whose "
+    "met_a": ("count", "calibrate together: searches (reading and mode) whose best meets a on "
+                       "every sample; fronts_summary: stage-2 candidates of the mode whose "
                        "in-scan margin meets a (full budget)"),
     "met_b": ("count", "calibrate together: searches whose best meets b on every sample; "
                        "fronts_summary: candidates meeting b in-scan"),
@@ -436,9 +436,9 @@ TABLES: dict[str, tuple[str, ...]] = {
     "seeds": ("count", "calibrate fronts_summary: seeds of the mode's stage-2 searches"),
     "readings": ("count", "calibrate fronts_summary: readings of the mode in stage 2"),
     "front_half": ("count", "calibrate fronts_summary: points of the front at half budget"),
-    "compromise": ("-", "calibrate fronts_summary: the best compromise", " at the full budget, "
-                        "max over the candidates of min(margin_a / scale_a, margin_b / "
-                        "scale_b), in scale units (>= 0 when one meets both)"),
+    "compromise": ("-", "calibrate fronts_summary: the best compromise at the full budget, max "
+                        "over the candidates of min(margin_a / scale_a, margin_b / scale_b)",
+                        ", in scale units (>= 0 when one meets both)"),
     "compromise_half": ("-", "calibrate fronts_summary: the best compromise at half budget"),
     "tolerance": ("-", "calibrate fronts_summary: the change of the best compromise",
                        ", in scale units, below which the front counts as converged"),
@@ -455,8 +455,8 @@ TABLES: dict[str, tuple[str, ...]] = {
     "scan": ("bool", "calibrate criteria: the in-scan metrics carry the feature",
                      " (it is in the screening score)"),
     # adoption (results/calibration/adoption): R6 against the candidate reading
-    "kind": ("text", "adoption criteria, verdict: what the criterion's feature is computed from",
-                     " (`analysis.criteria.KINDS`): trace (one world's trace, per friction "
+    "kind": ("text", "adoption criteria, verdict: what the criterion's feature is computed from "
+                     "(`analysis.criteria.KINDS`): trace (one world's trace, per friction "
                      "sample), sweep (a Fig. 7 sweep of B) or orbit (the period map's fixed "
                      "point)"),
     "met": ("bool", "adoption criteria: the criterion holds on every sample", " (trace) or on "
@@ -464,21 +464,22 @@ TABLES: dict[str, tuple[str, ...]] = {
     "offsets": ("count", "adoption fig7: C.B values swept"),
     "B_lo": ("deg", "adoption fig7: the smallest C.B swept"),
     "B_hi": ("deg", "adoption fig7: the largest C.B swept"),
-    "end_distance": ("deg", "adoption fig7: the preferred B's distance", " to the nearer end of "
-                            "the swept range (0 at an end, NaN without a preferred B; the "
+    "end_distance": ("deg", "adoption fig7: the preferred B's distance to the nearer end of the "
+                            "swept range", " (0 at an end, NaN without a preferred B; the "
                             "feature fig7_end_distance)"),
     "settle_periods": ("count", "adoption orbits: hip periods iterated before Newton (up to a "
                                 "fall)"),
     "newton_iters": ("count", "adoption orbits: Newton iterations used"),
-    "residual": ("-", "adoption orbits: the Newton residual", " max abs(P(z*) - z*) in float64, "
-                      "units of the reduced state (m, rad, m/s, rad/s); a period-one orbit "
-                      "below 1e-6 (`analysis.criteria.ORBIT_RESIDUAL`); NaN after a fall"),
-    "speed_fixed_point": ("m/s", "adoption orbits: forward advance over one period",
-                                 " from the fixed point / the period"),
+    "residual": ("-", "adoption orbits: the Newton residual max abs(P(z*) - z*)",
+                      " in float64, units of the reduced state (m, rad, m/s, rad/s); a "
+                      "period-one orbit below 1e-6 (`analysis.criteria.ORBIT_RESIDUAL`); NaN "
+                      "after a fall"),
+    "speed_fixed_point": ("m/s", "adoption orbits: forward advance over one period from the "
+                                 "fixed point / the period"),
     "margin_R6": ("-", "adoption verdict: R6's margin", ", in the criterion's unit (trace: the "
                        "worst sample's)"),
     "margin_candidate": ("-", "adoption verdict: the candidate's margin, likewise"),
-    "met_R6": ("bool", "adoption verdict: R6 meets the criterion", " (trace: on every sample); "
+    "met_R6": ("bool", "adoption verdict: R6 meets the criterion (trace: on every sample); "
                        "counts: the criteria R6 meets (count)"),
     "met_candidate": ("bool", "adoption verdict: the candidate meets it; counts: the criteria "
                               "it meets (count)"),
