@@ -62,6 +62,16 @@ def _compiled(cfg, structure):
     return kernel.load(cuda_source(kernel.step_jaxpr(cfg, q, carry)))
 
 
+def _numba_cuda():
+    """`numba.cuda`, imported where numpy no longer has `row_stack` (removed in numpy 2.4;
+    numba-cuda 0.68 registers an overload of it on import): the alias is put back first."""
+    if not hasattr(np, "row_stack"):
+        np.row_stack = np.vstack
+    from numba import cuda
+
+    return cuda
+
+
 def evaluate(cfg, batch, clock=None) -> dict:
     """`simulator.evaluate_program` with the step loop in the CUDA kernel: dict of (B,) metrics.
 
@@ -71,10 +81,10 @@ def evaluate(cfg, batch, clock=None) -> dict:
       clock: (n_steps, settle_steps), or None for cfg's own.
     """
     import jax.numpy as jnp
-    from numba import cuda
 
     from biped_opt.sim import simulator as sim
 
+    cuda = _numba_cuda()
     n, settle = sim.rollout_clock(cfg) if clock is None else clock
     q, carry = kernel.one_world(cfg, batch)
     fn = _compiled(cfg, (kernel.structure(q), kernel.structure(carry)))
