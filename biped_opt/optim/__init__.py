@@ -39,7 +39,7 @@ Modules:
   a generator of evaluation `Request`s (`drive` runs one).
 * `batch`: `run_batch`, many searches whose evaluations are served together each round.
 * `cmaes`: one CMA-ES run over evosax (`CMAState`, init / ask / tell, the jitted generation).
-* `termination`: the tolerances and stop criteria of a CMA-ES run (`STOP_BITS`).
+* `termination`: a CMA-ES run's tolerances (`StopTolerances`) and stop criteria (`STOP_BITS`).
 * `restarts`: IPOP / BIPOP restarts and `run_cmaes`.
 * `random`: uniform random search; `gradient`: multi-start optax adam.
 * `strategies`: evosax's Sep-CMA-ES, MA-ES, SNES, xNES, Open-ES, ... in the box
@@ -117,7 +117,7 @@ from biped_opt.optim.strategies import (
     strategy_search,
     strategy_method,
 )
-from biped_opt.optim.termination import STOP_BITS, CMATolerances, stop_reasons
+from biped_opt.optim.termination import STOP_BITS, CMATolerances, StopTolerances, stop_reasons
 
 __all__ = [
     "MARGIN",
@@ -134,6 +134,7 @@ __all__ = [
     "strategy_search",
     "random_search",
     "CMATolerances",
+    "StopTolerances",
     "CMAState",
     "STOP_BITS",
     "cmaes_init",

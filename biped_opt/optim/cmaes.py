@@ -26,7 +26,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -38,6 +38,7 @@ from biped_opt.optim.bounds import Bounds, box_arrays, from_box, to_box
 from biped_opt.optim.driver import Method, compiled_generation
 from biped_opt.optim.termination import (
     CMATolerances,
+    StopTolerances,
     default_tolstagnation,
     fhist_len,
     stop_code,
@@ -55,6 +56,7 @@ def default_popsize(dim: int) -> int:
     return 4 + int(3 * math.log(dim))
 
 
+@common.with_es_fields
 class CMAState(NamedTuple):
     """State of a (restarting) CMA-ES search; a pytree of arrays.
 
@@ -92,15 +94,7 @@ class CMAState(NamedTuple):
         tol: `CMATolerances`.
     """
 
-    es_state: Any
-    es_params: Any
-    lo: jax.Array
-    hi: jax.Array
-    y: jax.Array
-    best_x: jax.Array
-    best_f: jax.Array
-    generation: jax.Array
-    evaluations: jax.Array
+    # The fields es_state ... evaluations: `common.ES_FIELDS`.
     run_generation: jax.Array
     run_evaluations: jax.Array
     run_best_f: jax.Array
@@ -196,11 +190,7 @@ def cmaes_init(
     popsize: int | None,
     bounds: Bounds,
     *,
-    tolfun: float = 1e-11,
-    tolx: float = 1e-11,
-    tolxup: float = 1e2,
-    tolconditioncov: float | None = None,
-    tolstagnation: int | None = None,
+    tolerances: StopTolerances = StopTolerances(),
     dtype=None,
 ) -> CMAState:
     """Start a CMA-ES search (evosax `CMA_ES`) in the box.
@@ -213,16 +203,7 @@ def cmaes_init(
             corresponds to sigma0 / W here).
         popsize: population size lambda; None for the default 4 + floor(3 ln dim).
         bounds: the box.
-        tolfun: stop a run when the fitness range over the last 10 + ceil(30 dim / pop)
-            generations' bests and the current generation is below this.
-        tolx: stop a run when sigma * sqrt(diag C) and sigma * p_c are all below this
-            (normalised units).
-        tolxup: stop a run when sigma * sqrt(max diag C) exceeds this (normalised units;
-            beyond a few box widths the periodic transform makes sampling uniform).
-        tolconditioncov: stop a run when cond(C) exceeds this; None for 1e14 in float64 and
-            1e7 in float32 (beyond that a float32 eigendecomposition is unreliable).
-        tolstagnation: stop a run after this many generations without improving its best;
-            None for pycma's 100 + 100 dim^1.5 / popsize.
+        tolerances: when a run stops (`StopTolerances`; pycma's defaults).
         dtype: working float dtype; None for JAX's default float (float32 unless x64).
 
     Returns:
@@ -240,15 +221,7 @@ def cmaes_init(
     popsize = default_popsize(dim) if popsize is None else int(popsize)
     lo, hi = box_arrays(bounds, dtype)
     y0 = from_box(jnp.asarray(x0, dtype=dtype), lo, hi)
-    if tolconditioncov is None:
-        tolconditioncov = 1e14 if jnp.finfo(dtype).bits >= 64 else 1e7
-    tol = CMATolerances(
-        tolfun=jnp.asarray(tolfun, dtype=dtype),
-        tolx=jnp.asarray(tolx, dtype=dtype),
-        tolxup=jnp.asarray(tolxup, dtype=dtype),
-        tolconditioncov=jnp.asarray(tolconditioncov, dtype=dtype),
-        tolstagnation=jnp.int32(0 if tolstagnation is None else int(tolstagnation)),
-    )
+    tol = tolerances.arrays(dtype)
     run = new_run(key, popsize, dim, dtype, y0, sigma0, tol)
     state = CMAState(
         lo=lo,

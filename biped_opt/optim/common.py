@@ -1,14 +1,46 @@
 """What every optimiser state of this package shares: dtypes, failed fitness, best so far.
 
 Owns the rule that a non-finite fitness (NaN, +-inf: a failed candidate) becomes +inf before
-an optimiser sees it and before a best is chosen, and the per-generation metrics that every
-search reports (lower is better everywhere).
+an optimiser sees it and before a best is chosen, the per-generation metrics that every
+search reports (lower is better everywhere), and the fields every evosax-backed state opens
+with (`ES_FIELDS`, `with_es_fields`).
 """
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import jax
 import jax.numpy as jnp
+
+#: The fields an evosax-backed state (`CMAState`, `StrategyState`) opens with, in this order;
+#: a checkpoint's keys are their names (`optim.state`). es_state, es_params: evosax's state and
+#: params in the normalised unbounded coordinates y; lo, hi: (dim,) the box; y: (pop, dim) the
+#: genotypes of the last ask; best_x: (dim,) best point so far in the box (NaN until a finite
+#: fitness is seen); best_f: () lowest finite fitness so far (inf until then), minimised;
+#: generation, evaluations: () int32 generations and fitness values told.
+ES_FIELDS = (
+    ("es_state", Any),
+    ("es_params", Any),
+    ("lo", jax.Array),
+    ("hi", jax.Array),
+    ("y", jax.Array),
+    ("best_x", jax.Array),
+    ("best_f", jax.Array),
+    ("generation", jax.Array),
+    ("evaluations", jax.Array),
+)
+
+
+def with_es_fields(cls: type) -> type:
+    """Class decorator: the NamedTuple of `ES_FIELDS` followed by the fields `cls` declares.
+
+    `cls` is a NamedTuple class holding only its docstring and its own fields; the result
+    keeps its name, module and docstring.
+    """
+    new = NamedTuple(cls.__name__, [*ES_FIELDS, *cls.__annotations__.items()])
+    new.__module__, new.__qualname__, new.__doc__ = cls.__module__, cls.__qualname__, cls.__doc__
+    return new
 
 
 def strong(tree):

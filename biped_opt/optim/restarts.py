@@ -38,7 +38,7 @@ from biped_opt.optim.driver import (
     population_search,
     start_state,
 )
-from biped_opt.optim.termination import stop_reasons
+from biped_opt.optim.termination import StopTolerances, stop_reasons
 
 #: Where a restarted run puts its initial mean (see `cmaes_restart`).
 RESTART_FROM = ("random", "x0", "best")
@@ -169,11 +169,7 @@ def cmaes_search(
     jit_objective: bool = True,
     reevaluate_best: int = 0,
     start_incumbent: bool = False,
-    tolfun: float = 1e-11,
-    tolx: float = 1e-11,
-    tolxup: float = 1e2,
-    tolconditioncov: float | None = None,
-    tolstagnation: int | None = None,
+    tolerances: StopTolerances = StopTolerances(),
     dtype=None,
 ) -> Search:
     """Minimise a batched objective over the box with CMA-ES and IPOP / BIPOP restarts.
@@ -215,7 +211,7 @@ def cmaes_search(
         start_incumbent: x0 is the incumbent of a fresh state (`driver.with_start_incumbent`):
             with reevaluate_best it competes from the first generation on (elitism: the
             result is never worse than x0 by the paired re-evaluation); needs reevaluate_best.
-        tolfun, tolx, tolxup, tolconditioncov, tolstagnation, dtype: see `cmaes_init`.
+        tolerances, dtype: see `cmaes_init`.
 
     Returns:
         The search (`driver.search_steps`: `driver.drive` runs it to its `SearchResult`,
@@ -226,8 +222,7 @@ def cmaes_search(
     if restart_from not in RESTART_FROM:
         raise ValueError(f"restart_from must be one of {RESTART_FROM}, got {restart_from!r}")
     init = functools.partial(
-        cmaes_init, key, x0, sigma0, popsize, bounds, tolfun=tolfun, tolx=tolx, tolxup=tolxup,
-        tolconditioncov=tolconditioncov, tolstagnation=tolstagnation, dtype=dtype,
+        cmaes_init, key, x0, sigma0, popsize, bounds, tolerances=tolerances, dtype=dtype
     )
     state = start_state(state, bounds, init, incumbent=x0 if start_incumbent else None,
                         reevaluate_best=reevaluate_best)

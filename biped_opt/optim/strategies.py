@@ -141,6 +141,7 @@ class StrategyConfig:
     lr: float
 
 
+@common.with_es_fields
 class StrategyState(NamedTuple):
     """State of an evosax strategy in the box; a pytree of arrays.
 
@@ -155,16 +156,7 @@ class StrategyState(NamedTuple):
         generation: () int32 generations told.
         evaluations: () int32 fitness values told.
     """
-
-    es_state: Any
-    es_params: Any
-    lo: jax.Array
-    hi: jax.Array
-    y: jax.Array
-    best_x: jax.Array
-    best_f: jax.Array
-    generation: jax.Array
-    evaluations: jax.Array
+    # Its fields are `common.ES_FIELDS`, no more.
 
 
 def _decay(value: float):

@@ -7,6 +7,7 @@ width 1). A stopped run is restarted, or ends the search, in `restarts.py`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import NamedTuple
 
@@ -60,6 +61,43 @@ class CMATolerances(NamedTuple):
     tolxup: jax.Array
     tolconditioncov: jax.Array
     tolstagnation: jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class StopTolerances:
+    """The termination tolerances a CMA-ES search is asked for (`cmaes_init`, `cmaes_search`).
+
+    Attributes:
+        tolfun: stop a run when the fitness range over the last 10 + ceil(30 dim / pop)
+            generations' bests and the current generation is below this.
+        tolx: stop a run when sigma * sqrt(diag C) and sigma * p_c are all below this
+            (normalised units).
+        tolxup: stop a run when sigma * sqrt(max diag C) exceeds this (normalised units;
+            beyond a few box widths the periodic transform makes sampling uniform).
+        tolconditioncov: stop a run when cond(C) exceeds this; None for 1e14 in float64 and
+            1e7 in float32 (beyond that a float32 eigendecomposition is unreliable).
+        tolstagnation: stop a run after this many generations without improving its best;
+            None for pycma's 100 + 100 dim^1.5 / popsize.
+    """
+
+    tolfun: float = 1e-11
+    tolx: float = 1e-11
+    tolxup: float = 1e2
+    tolconditioncov: float | None = None
+    tolstagnation: int | None = None
+
+    def arrays(self, dtype) -> CMATolerances:
+        """The `CMATolerances` a state of working float `dtype` carries (defaults filled in)."""
+        tolconditioncov = self.tolconditioncov
+        if tolconditioncov is None:
+            tolconditioncov = 1e14 if jnp.finfo(dtype).bits >= 64 else 1e7
+        return CMATolerances(
+            tolfun=jnp.asarray(self.tolfun, dtype=dtype),
+            tolx=jnp.asarray(self.tolx, dtype=dtype),
+            tolxup=jnp.asarray(self.tolxup, dtype=dtype),
+            tolconditioncov=jnp.asarray(tolconditioncov, dtype=dtype),
+            tolstagnation=jnp.int32(0 if self.tolstagnation is None else int(self.tolstagnation)),
+        )
 
 
 def stop_code(state, fitness: jax.Array) -> jax.Array:

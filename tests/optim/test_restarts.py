@@ -12,7 +12,7 @@ from tests.optim_problems import BOX5, DIM, POP, RASTRIGIN_BOX, SIGMA0, X0, rast
 def test_ipop_restarts_double_population():
     r = optim.run_cmaes(
         rastrigin, X0, SIGMA0, RASTRIGIN_BOX, popsize=POP, max_evals=40_000, restarts=2,
-        key=jax.random.key(0), tolfun=1e-6,
+        key=jax.random.key(0), tolerances=optim.StopTolerances(tolfun=1e-6),
     )
     runs = runs_of(r.history)
     assert [run["restart"] for run in runs] == [0, 1, 2]
@@ -30,7 +30,7 @@ def test_ipop_restarts_double_population():
 def test_bipop_alternates_regimes():
     r = optim.run_cmaes(
         rastrigin, X0, SIGMA0, RASTRIGIN_BOX, popsize=POP, max_evals=40_000, restarts=2,
-        bipop=True, key=jax.random.key(0), tolfun=1e-6,
+        bipop=True, key=jax.random.key(0), tolerances=optim.StopTolerances(tolfun=1e-6),
     )
     runs = runs_of(r.history)
     regimes = [run["regime"] for run in runs]

@@ -13,7 +13,8 @@ from tests.optim_problems import (POP, RASTRIGIN_BOX, SIGMA0, X0, assert_states_
 # Rastrigin with a large tolx, so that 40 generations cross an IPOP-style large restart and a
 # BIPOP small one (population sizes 8, 16, 8: the compiled generations of
 # tests/optim/test_restarts.py).
-RESUME = dict(popsize=POP, generations=40, restarts=3, bipop=True, tolx=0.1)
+RESUME = dict(popsize=POP, generations=40, restarts=3, bipop=True,
+              tolerances=optim.StopTolerances(tolx=0.1))
 RESUME_KEY = jax.random.key(1)
 
 
