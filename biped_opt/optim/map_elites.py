@@ -24,15 +24,6 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-__all__ = [
-    "Archive",
-    "archive_init",
-    "archive_insert",
-    "archive_sample",
-    "gaussian_mutation_emitter",
-    "archive_to_frame",
-]
-
 
 class Archive(NamedTuple):
     """MAP-Elites grid over (gait class, speed bin); a pytree of fixed-shape arrays.
