@@ -3,6 +3,7 @@ the rollout's metrics bit for bit as they were; on a hand-made step sequence the
 answers; on the walk and run presets they agree with the trace features of the same names
 (biped_opt.analysis.features)."""
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -51,8 +52,10 @@ def test_the_step_reports_ankles_stops_and_tensions():
     cfg = dataclasses.replace(SHORT, metric=SHAPE)
     ix = sim.compiled(cfg.geometry).indices
     p0 = dict(params.preset("walk"), mu_stick=0.8, mu_slide=0.6)
-    d, anchor = sim.initial_state(cfg, {k: jnp.asarray(v) for k, v in p0.items()})
-    qpos, qvel, t = d.qpos, d.qvel, d.time
+    # The minimal state (`initial_state` without its MJX Data, which the planar step never
+    # reads: building it runs MJX's make_data op by op).
+    qpos, qvel, t, anchor = sim.initial_minimal_state(
+        cfg, {k: jnp.asarray(v) for k, v in p0.items()})
     qpos = qpos.at[ix.ankle[0]].set(np.radians(-30.0)).at[ix.ankle[1]].set(np.radians(10.0))
     step = jax.jit(lambda p: sim.step(cfg, sim.physical(p, cfg.geometry),
                                       (qpos, qvel, t, anchor)))
@@ -136,14 +139,21 @@ def _synthetic_obs():
     return obs, stop
 
 
-def _run(obs, mc):
+@functools.partial(jax.jit, static_argnums=1)
+def _jit_run(obs, mc):
     def body(acc, k):
         o = jax.tree.map(lambda a: a[k], obs)
         return metrics.update(acc, o, k * DT, k >= SETTLE, DT, W, H, mc), None
 
     acc = metrics.init(obs.x[0], obs.z[0], shape=mc.shape)
     acc, _ = jax.lax.scan(body, acc, jnp.arange(N))
-    return {k: float(v) for k, v in metrics.finalize(acc, DT, W).items()}
+    return metrics.finalize(acc, DT, W)
+
+
+def _run(obs, mc):
+    """The metrics of the sequence `obs` under `mc`: one compiled program per MetricConfig
+    (the known answers and the no-stance case share theirs)."""
+    return {k: float(v) for k, v in _jit_run(obs, mc).items()}
 
 
 def test_shape_metrics_of_a_hand_made_sequence():
