@@ -16,19 +16,23 @@ XLA's CPU backend also emits its fusions through the older elemental emitters he
 (`--xla_cpu_use_fusion_emitters=false` in XLA_FLAGS, for this process and its subprocesses;
 BIPED_OPT_TEST_FUSION_EMITTERS=1 keeps the default): the rollout compiles 4-5x faster (2.2 s
 against 10.3 s for the float32 `evaluate`, measured on a 2-core x86 CPU) and runs as fast. The
-flag is read once per process, so it holds for the `optimised` tests too. Both emitters compute
+flag is read once per process, so it holds for the `optimised` tests too (jaxlib 0.11's XLA has no
+such flag: there the default emitters compile). Both emitters compute
 the same operations in float arithmetic, but not to the same last bit (a chaotic 2 s rollout
 ends within rounding-sized differences), so the suite's bit-for-bit comparisons are made within
 one setting, as they are between runs of the commands.
 """
 import os
 import pathlib
+from importlib import metadata
 
 import pytest
 
 os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")  # before JAX reads it
 FUSION_FLAG = "--xla_cpu_use_fusion_emitters=false"
-if (os.environ.get("BIPED_OPT_TEST_FUSION_EMITTERS", "0") != "1"
+# XLA of jaxlib 0.11 no longer has the flag and stops at an unknown one (the GPU image's JAX).
+_HAS_FLAG = tuple(int(v) for v in metadata.version("jaxlib").split(".")[:2]) < (0, 11)
+if (_HAS_FLAG and os.environ.get("BIPED_OPT_TEST_FUSION_EMITTERS", "0") != "1"
         and FUSION_FLAG not in os.environ.get("XLA_FLAGS", "")):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {FUSION_FLAG}".strip()
 
