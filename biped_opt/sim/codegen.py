@@ -128,11 +128,12 @@ def _min(a, b):
 
 class _Translator:
     def __init__(self, prefix: str, select_eqns: int, inline_trig: bool = False,
-                 helpers: bool = False):
+                 helpers: bool = False, unary=None):
         self.w = _Writer(prefix)
         self.select_eqns = select_eqns
         self.inline_trig = inline_trig
         self.helpers = helpers
+        self.unary = {**_UNARY, **(unary or {})}
         self.defined: set[str] = set()
 
     def sel(self, c: str, a: str, b: str) -> str:
@@ -154,8 +155,9 @@ class _Translator:
     def elementwise(self, stmts, fmt: str, operands: list[_Value], dtype, shape) -> _Value:
         arrays = [np.broadcast_to(o.atoms, shape) for o in operands]
         out = np.empty(shape, object)
+        t = np.dtype(dtype).name if dtype is not None else ""
         for idx in np.ndindex(*shape):
-            out[idx] = self.emit(stmts, fmt.format(*(a[idx] for a in arrays)), self.inputs)
+            out[idx] = self.emit(stmts, fmt.format(*(a[idx] for a in arrays), t=t), self.inputs)
         return _Value(out, dtype)
 
     # -- jaxprs ------------------------------------------------------------------------------
@@ -184,8 +186,8 @@ class _Translator:
         dtype = avals[0].dtype if avals else None
         if name in ("sin", "cos") and self.inline_trig:
             return [self.sincos(stmts, name, ins[0], dtype, shape)]
-        if name in _UNARY:
-            return [self.elementwise(stmts, _UNARY[name], ins, dtype, shape)]
+        if name in self.unary:
+            return [self.elementwise(stmts, self.unary[name], ins, dtype, shape)]
         if name in _BINARY:
             return [self.elementwise(stmts, self.binary(name), ins, dtype, shape)]
         if name in _LOGICAL:
@@ -252,9 +254,10 @@ class _Translator:
         e = lambda expr: self.emit(stmts, expr, self.inputs)
         # Cephes' reduction: j = the octant of |x| rounded up to even, z = |x| - j pi/4 in three
         # parts (Cody-Waite), then the sine or cosine polynomial on z by the octant, all selects.
-        ax = e(f"np.abs({x})")
-        y = e(f"np.floor({ax} * {f(4 / np.pi)})")
-        j = e(f"np.int32({y} - np.floor({y} * {f(0.125)}) * {f(8.0)})")  # octant mod 8
+        fn = lambda op, arg: self.unary[op].format(arg, t=dtype.name)
+        ax = e(fn("abs", x))
+        y = e(fn("floor", f"{ax} * {f(4 / np.pi)}"))
+        j = e(f"np.int32({y} - {fn('floor', f'{y} * {f(0.125)}')} * {f(8.0)})")  # octant mod 8
         odd = e(f"({j} & {i(1)})")
         j = e(f"({j} + {odd})")
         y = e(f"({y} + np.{dtype.name}({odd}))")
@@ -485,7 +488,7 @@ def _render(stmts, indent: str, out: list[str]) -> None:
 
 def body(closed, inputs: list[list[str]], indent: str = "", prefix: str = "t",
          select_eqns: int = SELECT_EQNS, inline_trig: bool = False,
-         helpers: bool = False) -> tuple[list[str], list[str]]:
+         helpers: bool = False, unary=None) -> tuple[list[str], list[str]]:
     """The statements of `closed` (a ClosedJaxpr) over scalar names.
 
     Args:
@@ -498,12 +501,14 @@ def body(closed, inputs: list[list[str]], indent: str = "", prefix: str = "t",
         loop over worlds around the code has no call in it (LLVM can vectorise it).
       helpers: selects, max and min as calls of `HELPERS`' functions, which the code's module
         defines (Numba compiles a few branches instead of hundreds).
+      unary: formats replacing `_UNARY`'s for some primitives ({0} the operand, {t} the dtype's
+        name), for a target without numpy's ufuncs (`kernel_cuda.CUDA_UNARY`).
 
     Returns:
       (lines, outputs): the source lines, and per output scalar (the jaxpr's outputs flattened
       row-major, in order) its source atom: a temporary, an input's name or a literal.
     """
-    tr = _Translator(prefix, select_eqns, inline_trig, helpers)
+    tr = _Translator(prefix, select_eqns, inline_trig, helpers, unary)
     jaxpr = closed.jaxpr
     if len(inputs) != len(jaxpr.invars):
         raise ValueError(f"codegen: {len(inputs)} inputs given, the jaxpr takes "

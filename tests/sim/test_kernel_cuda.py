@@ -53,9 +53,10 @@ def test_the_cuda_source_matches_the_jax_step_on_numbas_simulator():
 def _gpu() -> bool:
     try:
         import numba
-        from numba import cuda
 
-        return not numba.config.ENABLE_CUDASIM and bool(cuda.is_available())
+        from biped_opt.sim import kernel_cuda
+
+        return not numba.config.ENABLE_CUDASIM and bool(kernel_cuda.numba_cuda().is_available())
     except Exception:  # numba-cuda missing or no driver
         return False
 
