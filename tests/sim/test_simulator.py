@@ -19,26 +19,31 @@ from tests.rollouts import SHORT
 # Jitted: run op by op, MJX's kinematics and make_data are hundreds of one-op compiles (about
 # 30 s of the module on a 2-core CPU, where one compile of the whole is a few seconds).
 _initial_state = jax.jit(sim.initial_state, static_argnums=0)
+# The C-engine rollout's per-step laws, Eq. (3)-(4) and the stops, one compiled call each (op by
+# op they are some forty dispatches a step).
+_hip_targets = jax.jit(sim.hip_targets)
+_stop_torque = jax.jit(forces.joint_stop_torque)
 
 
-def _c_engine_rollout(cfg, p, n):
-    """The same biped in MuJoCo's C engine, forces of Eq. (2) and the stops in NumPy, ground off."""
+def _c_engine_rollout(cfg, q, qpos0, n):
+    """The same biped in MuJoCo's C engine, forces of Eq. (2) and the stops in NumPy, ground off,
+    from the engine's own initial pose `qpos0` at rest, with its physical parameters `q`
+    (`sim.physical`)."""
     g = cfg.geometry
     m = mujoco.MjModel.from_xml_string(model.build_xml(g))
     m.opt.timestep = cfg.dt
     ix = model.indices(m)
     d = mujoco.MjData(m)
-    d0, _ = _initial_state(cfg, {k: jnp.asarray(v) for k, v in p.items()})
-    d.qpos[:] = np.asarray(d0.qpos)
+    d.qpos[:] = np.asarray(qpos0)
     d.qvel[:] = 0
-    q = {k: np.asarray(v) for k, v in sim.physical({k: jnp.asarray(v) for k, v in p.items()}, g).items()}
+    q = {k: np.asarray(v) for k, v in q.items()}
     ten = list(ix.tendons)
     klo, khi = (math.radians(v) for v in g.knee_range)
     alo, ahi = (math.radians(v) for v in g.ankle_range)
     out = []
     for _ in range(n):
         mujoco.mj_forward(m, d)
-        d.ctrl[:] = np.asarray(sim.hip_targets(d.time, q["A"], q["B"], q["omega"]))
+        d.ctrl[:] = np.asarray(_hip_targets(d.time, q["A"], q["B"], q["omega"]))
         L, Ld = d.ten_length[ten], d.ten_velocity[ten]
         stretch = L - q["string"] - q["N"]
         T = np.where(stretch > 0, np.maximum(q["K"] * stretch + q["D"] * Ld, 0.0), 0.0)
@@ -49,7 +54,7 @@ def _c_engine_rollout(cfg, p, n):
         for idx, lo, hi, k, c in ((ix.knee, klo, khi, g.knee_stop_stiffness, g.knee_stop_damping),
                                   (ix.ankle, alo, ahi, g.ankle_stop_stiffness, g.ankle_stop_damping)):
             for j in idx:
-                f[j] += float(forces.joint_stop_torque(d.qpos[j], d.qvel[j], lo, hi, k, c))
+                f[j] += float(_stop_torque(d.qpos[j], d.qvel[j], lo, hi, k, c))
         d.qfrc_applied[:] = f
         mujoco.mj_step(m, d)
         out.append(d.qpos.copy())
@@ -77,20 +82,10 @@ def test_mjx_matches_c_engine_with_ground_off(engine):
             return jax.lax.scan(body, (d.qpos, d.qvel, d.time, anchor), None, length=n)[1]
 
         mjx_q = np.asarray(run(d, anchor))
-        c_q = _c_engine_rollout(cfg, p, n)
+        c_q = _c_engine_rollout(cfg, q, d.qpos, n)
     # The legs swing (hips follow Eq. 3/4, springs act) and the body falls freely.
     assert np.ptp(c_q[:, sim.compiled(cfg.geometry).indices.hip[0]]) > 0.01
     np.testing.assert_allclose(mjx_q, c_q, atol=1e-9, rtol=0)
-
-
-def test_diverged_world_is_labelled_not_averaged():
-    m = {k: np.array([0.1, np.nan]) for k in ("speed", "duty_r", "duty_l", "duty",
-                                                "double_support", "flight", "step_freq",
-                                                "touchdowns_r", "touchdowns_l", "grf_peaks")}
-    m["fell"] = np.array([False, False])
-    m["diverged"] = np.array([False, True])
-    m["speed"] = np.array([0.1, np.nan])
-    assert metrics.classify(m)[1] == "diverged"
 
 
 # The MJX engine's default program (lean pipeline, sparse factorisation) at the suite's short
@@ -208,3 +203,15 @@ def test_finite_blow_up_is_labelled_diverged_not_fall(engine="planar"):
     assert np.isfinite(out["speed"]).all() and out["diverged"].all()
     nan_only = dataclasses.replace(cfg, metric=dataclasses.replace(cfg.metric, blowup_speed=np.inf))
     assert list(sim.evaluate_np(nan_only, b)["gait"]) == ["fall", "fall"]
+
+
+# Last: `metrics.classify` runs op by op, and on two worlds its programs are those the two-world
+# rollouts above compiled.
+def test_diverged_world_is_labelled_not_averaged():
+    m = {k: np.array([0.1, np.nan]) for k in ("speed", "duty_r", "duty_l", "duty",
+                                                "double_support", "flight", "step_freq",
+                                                "touchdowns_r", "touchdowns_l", "grf_peaks")}
+    m["fell"] = np.array([False, False])
+    m["diverged"] = np.array([False, True])
+    m["speed"] = np.array([0.1, np.nan])
+    assert metrics.classify(m)[1] == "diverged"
