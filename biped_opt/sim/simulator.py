@@ -237,12 +237,17 @@ def evaluate_np(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> dict[str, np
     `sharding.LANES` worlds per device, one slice per device, the same single-device program on
     each), so a world's numbers do not depend on the batch it came in or on the device count.
     The traced rollout is kept on disk (`biped_opt.sim.exported`), so a later process skips
-    tracing it.
+    tracing it. Engine "planar-kernel" runs the CPU kernel (`kernel`), or on an NVIDIA GPU the
+    same generated step through numba-cuda (`kernel_cuda`).
     """
     from biped_opt.sim import exported, sharding
 
     steps_data = clock(cfg)
-    if cfg.engine == KERNEL:  # from the host: no callback, `rollout_start`, `rollout_finish` cached
+    if cfg.engine == KERNEL and jax.default_backend() == "gpu":  # one CUDA thread per world
+        from biped_opt.sim import kernel_cuda
+
+        run = lambda b: kernel_cuda.evaluate(program(cfg), b, steps_data)
+    elif cfg.engine == KERNEL:  # from the host, no callback (start and finish jitted, cached)
         from biped_opt.sim import kernel
 
         run = lambda b: kernel.evaluate_host(program(cfg), b, steps_data)
