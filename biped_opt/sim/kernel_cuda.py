@@ -20,7 +20,8 @@ import numpy as np
 
 from biped_opt.sim import codegen, kernel
 
-THREADS = 128  # per CUDA block
+THREADS = 128  # per CUDA block, at most
+WARP = 32
 # numpy's ufuncs written as `math` calls and arithmetic, cast back to the operand's dtype
 # (numba-cuda types `math.floor` as an integer and, on its simulator, `math.sqrt` as a Python
 # float): numba-cuda 0.68 under numpy 2.5 has no `np.abs` in its ufunc table
@@ -90,6 +91,14 @@ def numba_cuda():
     return cuda
 
 
+def threads_per_block(worlds: int, sms: int) -> int:
+    """Threads per block: the most whole warps (at most `THREADS`, at least one) that still give
+    every one of the `sms` multiprocessors a block (a 610-world study in blocks of 128 ran on 5
+    of an H100's 132, as numba-cuda warned there: results/gpu/kernel_study_log.txt)."""
+    warps = worlds // (WARP * max(sms, 1))
+    return int(min(THREADS, WARP * max(warps, 1)))
+
+
 def evaluate(cfg, batch, clock=None) -> dict:
     """`simulator.evaluate_program` with the step loop in the CUDA kernel: dict of (B,) metrics.
 
@@ -108,6 +117,9 @@ def evaluate(cfg, batch, clock=None) -> dict:
     fn = _compiled(cfg, (kernel.structure(q), kernel.structure(carry)))
     qf, cf = (np.asarray(a) for a in kernel.start_packed(cfg, batch))
     dq, dc = cuda.to_device(np.ascontiguousarray(qf)), cuda.to_device(np.ascontiguousarray(cf))
-    fn[(len(cf) + THREADS - 1) // THREADS, THREADS](dq, dc, int(n), int(settle))
+    device = getattr(cuda, "get_current_device", None)  # not on numba's simulator
+    sms = getattr(device(), "MULTIPROCESSOR_COUNT", 1) if device else 1
+    threads = threads_per_block(len(cf), sms)
+    fn[(len(cf) + threads - 1) // threads, threads](dq, dc, int(n), int(settle))
     cuda.synchronize()
     return kernel.finish_packed(cfg, batch, jnp.asarray(dc.copy_to_host()))

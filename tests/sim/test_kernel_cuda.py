@@ -67,3 +67,19 @@ def test_the_cuda_kernel_matches_the_jax_step_on_the_gpu():
     import os
 
     _compare({k: v for k, v in os.environ.items() if k != "NUMBA_ENABLE_CUDASIM"})
+
+
+def test_blocks_spread_a_study_over_every_multiprocessor():
+    """610 worlds on an H100's 132 multiprocessors: one warp a block, 20 blocks; a large batch
+    in blocks of 128; whole warps only."""
+    from biped_opt.sim.kernel_cuda import threads_per_block
+
+    assert threads_per_block(610, 132) == 32
+    assert threads_per_block(131072, 132) == 128
+    assert threads_per_block(10_000, 132) == 64  # 157 blocks
+    assert threads_per_block(5, 1) == 32
+    for worlds, sms in ((610, 132), (4300, 132), (1, 80), (10**6, 108), (20_000, 132)):
+        t = threads_per_block(worlds, sms)
+        assert t % 32 == 0 and 32 <= t <= 128
+        # every multiprocessor gets a block where the worlds fill a warp on each
+        assert -(-worlds // t) >= min(sms, worlds // 32)
