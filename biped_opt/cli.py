@@ -210,5 +210,5 @@ def add_engine_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--engine", default=None, choices=ENGINES,
                    help="simulator engine: planar (the default, closed forms compiled from the "
                         "MuJoCo model), mjx (MJX's generic pipeline, the reference) or "
-                        "planar-kernel (the planar step as one compiled loop per world on the "
-                        "CPU, Numba; no gradients)")
+                        "planar-kernel (the planar step as one compiled loop per world: Numba "
+                        "on the CPU, numba-cuda on an NVIDIA GPU; no gradients)")
