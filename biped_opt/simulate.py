@@ -92,19 +92,15 @@ def sim_config(a, reading: str = params.DEFAULT_READING) -> sim.SimConfig:
     """The rollout's config from the flags (`check`ed) and the reading's geometry
     (`sim.reading.geometry`), refusing a duration not longer than the settle time (its metrics
     would be all zeros, read as a standing gait)."""
-    from biped_opt.sim import reading as sim_reading
     from biped_opt.sim import simulator as sim
 
-    kw = {"dt": a.dt} if a.dt else {}
-    if a.engine:
-        kw["engine"] = a.engine
-    if a.settle is not None:
-        kw["settle"] = a.settle
-    settle, dt = kw.get("settle", sim.settle_for(a.duration)), a.dt or sim.SimConfig.dt
+    settle = sim.settle_for(a.duration) if a.settle is None else a.settle
+    dt = a.dt or sim.SimConfig.dt
     if sim.steps(a.duration, dt) <= sim.steps(settle, dt):  # as SimConfig, but naming the flags
         raise params.ParamError(f"--duration={a.duration:g} s must be longer than the settle "
                                 f"time {settle:g} s, which the metrics exclude")
-    return sim.SimConfig.for_duration(a.duration, geometry=sim_reading.geometry(reading), **kw)
+    return sim.rollout_config(a.duration, settle=a.settle, dt=a.dt, engine=a.engine,
+                              reading=reading)
 
 
 def speed_summary(df: pd.DataFrame) -> dict:

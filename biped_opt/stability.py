@@ -102,12 +102,9 @@ def config(a):
 def sim_config(a, reading: str = params.DEFAULT_READING) -> sim.SimConfig:
     """The analysis's rollout config: --dt, --engine and the reading's geometry
     (`sim.reading.geometry`)."""
-    from biped_opt.sim import reading as sim_reading
     from biped_opt.sim import simulator as sim
 
-    return sim.SimConfig(**({"dt": a.dt} if a.dt else {}),
-                         **({"engine": a.engine} if a.engine else {}),
-                         geometry=sim_reading.geometry(reading))
+    return sim.rollout_config(dt=a.dt, engine=a.engine, reading=reading)
 
 
 def _summary(label: str, r: dict, device: str, wall: float, dtype: str) -> str:

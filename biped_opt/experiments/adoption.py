@@ -256,7 +256,7 @@ def orbit(cfg: AdoptionConfig, preset: str, reading: str,
     world = sim_reading.apply({**params.preset(preset), **unknowns, **ORBIT_FRICTION}, reading)
     t0 = time.perf_counter()
     with jax.enable_x64(True):
-        scfg = sim.SimConfig(engine=cfg.engine, geometry=sim_reading.geometry(reading))
+        scfg = sim.rollout_config(engine=cfg.engine, reading=reading)
         r = period_map.analyse(scfg, world, cfg.settle_periods, cfg.newton_iters,
                                fd_check=False)
     return {**ORBIT_FRICTION, "settle_periods": int(r["settle_periods"]),

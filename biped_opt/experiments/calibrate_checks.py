@@ -50,7 +50,7 @@ def check(reading: str, unknowns: Mapping[str, float] | None, cfg: CalibrateConf
                                         for n in PRESETS]), friction)
     else:
         batch = designs(r, {k: np.array([v]) for k, v in unknowns.items()}, friction)
-    c = sim.SimConfig.for_duration(cfg.check_duration, engine=cfg.engine, geometry=geom)
+    c = sim.rollout_config(cfg.check_duration, engine=cfg.engine, geometry=geom)
     out = sim.evaluate_np(c, batch)
     trs = sim.trace_batch(c, batch)
     hf = hip_frequency()

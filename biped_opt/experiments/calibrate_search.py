@@ -412,8 +412,8 @@ def screening_config(cfg: CalibrateConfig, group: tuple[str, str],
     (SCAN_METRIC). The duration is data of the compiled rollout (`sim.simulator.program`), so
     the two stages share one program per group."""
     _, duration = cfg.fidelity(stage)
-    return sim.SimConfig.for_duration(duration, engine=cfg.engine, metric=SCAN_METRIC,
-                                      geometry=geometry(dict(hip=group[0], stiction=group[1])))
+    return sim.rollout_config(duration, engine=cfg.engine, metric=SCAN_METRIC,
+                              geometry=geometry(dict(hip=group[0], stiction=group[1])))
 
 
 def seeds_of(cfg: CalibrateConfig) -> list[int]:

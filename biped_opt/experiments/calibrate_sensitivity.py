@@ -46,8 +46,8 @@ def sensitivity(reading: str, x: np.ndarray, cfg: CalibrateConfig,
     pts = np.stack(pts)
     r = parse_reading(reading)
     friction = batches.sample_friction(jax.random.PRNGKey(0), cfg.check_frictions)
-    scfg = sim.SimConfig.for_duration(cfg.check_duration, engine=cfg.engine, metric=SCAN_METRIC,
-                                      geometry=geometry(r))
+    scfg = sim.rollout_config(cfg.check_duration, engine=cfg.engine, metric=SCAN_METRIC,
+                              geometry=geometry(r))
     batch = designs(r, to_unknowns(pts), friction, presets)
     out = sim.evaluate_np(scfg, batch)
     tension = sim.standing_tension(scfg.geometry, batch)

@@ -72,11 +72,8 @@ class OneBodyConfig(configs.OneBodyFields):
 
     def sim_config(self) -> sim.SimConfig:
         """The rollouts' `simulator.SimConfig`: `duration` with its settling time, `engine`,
-        the reading's geometry (`sim.reading.configure`)."""
-        return sim_reading.configure(
-            sim.SimConfig.for_duration(self.duration,
-                                       **({"engine": self.engine} if self.engine else {})),
-            self.reading)
+        the reading's geometry (`sim.rollout_config`)."""
+        return sim.rollout_config(self.duration, engine=self.engine, reading=self.reading)
 
 
 

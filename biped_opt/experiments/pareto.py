@@ -105,15 +105,9 @@ class ParetoConfig(configs.ParetoFields):
         return self.reading or params.DEFAULT_READING
 
     def sim_config(self) -> sim.SimConfig:
-        kw = {} if self.settle is None else {"settle": self.settle}
-        if self.dt:
-            kw["dt"] = self.dt
-        if self.jacobian:
-            kw["jacobian"] = self.jacobian
-        if self.engine:
-            kw["engine"] = self.engine
-        return sim.SimConfig.for_duration(self.duration, geometry=sim_reading.geometry(
-            self.reading_name), **kw)
+        return sim.rollout_config(self.duration, settle=self.settle, dt=self.dt,
+                                  engine=self.engine, jacobian=self.jacobian,
+                                  reading=self.reading_name)
 
     def space(self) -> Space:
         return make_space(dict(self.start), list(self.fix),

@@ -109,9 +109,8 @@ class RobustnessConfig(configs.RobustnessFields):
     def sim_config(self, geometry: model.Geometry = model.Geometry()) -> sim.SimConfig:
         """The rollouts of `geometry`: `duration` s with the gait-shape metrics the criteria
         read."""
-        kw = {} if self.engine is None else {"engine": self.engine}
-        return sim.SimConfig.for_duration(self.duration, metric=metrics.MetricConfig(shape=True),
-                                          geometry=geometry, **kw)
+        return sim.rollout_config(self.duration, engine=self.engine, geometry=geometry,
+                                  metric=metrics.MetricConfig(shape=True))
 
 
 def _defaults(geometry: model.Geometry, design=None) -> dict[str, float]:

@@ -264,9 +264,8 @@ def problem(cfg: SearchConfig) -> Problem:
         settings = objectives.Settings(gait=cfg.gait, min_speed=cfg.min_speed,
                                        target_speed=cfg.speed)
         obj = objectives.get(cfg.objective)
-        scfg = sim.SimConfig.for_duration(cfg.duration, **({"dt": cfg.dt} if cfg.dt else {}),
-                                          **({"engine": cfg.engine} if cfg.engine else {}),
-                                          geometry=sim_reading.geometry(reading_of(cfg)))
+        scfg = sim.rollout_config(cfg.duration, dt=cfg.dt, engine=cfg.engine,
+                                  reading=reading_of(cfg))
         fr_fixed = (batches.sample_friction(jax.random.fold_in(jax.random.PRNGKey(cfg.seed), 99),
                                             cfg.frictions) if k[6] else None)
         gcfg = fitness.at_duration(scfg, min(cfg.horizon, cfg.duration)) \

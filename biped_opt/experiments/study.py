@@ -321,13 +321,8 @@ def reading_of(config: StudyConfig) -> str:
 def sim_config(config: StudyConfig) -> sim.SimConfig:
     """The study's `simulator.SimConfig` (duration, settling time, its dt and engine if it names
     them, its reading's geometry)."""
-    kw = {"duration": config.duration, "settle": config.settle,
-          "geometry": sim_reading.geometry(reading_of(config))}
-    if config.dt:
-        kw["dt"] = config.dt
-    if config.engine:
-        kw["engine"] = config.engine
-    return sim.SimConfig(**kw)
+    return sim.rollout_config(config.duration, settle=config.settle, dt=config.dt,
+                              engine=config.engine, reading=reading_of(config))
 
 
 def worlds(config: StudyConfig) -> dict:

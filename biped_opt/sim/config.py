@@ -1,7 +1,8 @@
 """The simulator's static configuration: `SimConfig` (hashable, a `jax.jit` static argument) and
 the rules that read it: steps of a duration, the settle time, the engine a step runs, the hip
 drive and the stiction law, and the program `evaluate` compiles for a config (`program`, its
-`clock`). It imports no engine (neither `pipeline`, `planar` nor `engines`).
+`clock`); `rollout_config`, the one SimConfig of a runner's rollout options. It imports no
+engine (neither `pipeline`, `planar` nor `engines`).
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import dataclasses
 import numpy as np
 
 from biped_opt import params
-from biped_opt.sim import metrics, model
+from biped_opt.sim import metrics, model, reading as sim_reading
 # `KERNEL`: the planar step as one compiled loop per world (`kernel`); the hip drives and
 # stiction laws.
 from biped_opt.vocabulary import HIP_DRIVES, KERNEL, STICTION_LAWS
@@ -112,6 +113,34 @@ class SimConfig:
     @property
     def settle_steps(self) -> int:
         return steps(self.settle, self.dt)
+
+
+def rollout_config(duration: float | None = None, *, settle: float | None = None,
+                   dt: float | None = None, engine: str | None = None,
+                   jacobian: str | None = None, reading=None,
+                   geometry: model.Geometry | None = None,
+                   metric: metrics.MetricConfig | None = None) -> SimConfig:
+    """The `SimConfig` of a runner's rollout options (the commands' --duration, --settle, --dt,
+    --engine, --jacobian, --reading); an option left unset takes SimConfig's default.
+
+    Args:
+      duration: s (None: SimConfig's, 10 s).
+      settle: s excluded from the metrics (None: `settle_for(duration)`; 0 is a setting).
+      dt: s; engine, jacobian: names (`vocabulary.ENGINES`, `JACOBIANS`). Unset when false
+        (None, 0 or ""), as the flags read them.
+      reading: a reading of the paper whose static part is the geometry
+        (`sim.reading.geometry`; for the default geometry the same as `sim.reading.configure`).
+      geometry: a `model.Geometry` as it is (instead of `reading`; None: the model's).
+      metric: the metrics accumulated (None: SimConfig's, without the gait-shape ones).
+    """
+    if reading is not None:
+        if geometry is not None:
+            raise ValueError("rollout_config takes a reading or a geometry, not both")
+        geometry = sim_reading.geometry(reading)
+    kw = {k: v for k, v in (("dt", dt), ("engine", engine), ("jacobian", jacobian)) if v}
+    kw.update({k: v for k, v in (("duration", duration), ("settle", settle),
+                                 ("geometry", geometry), ("metric", metric)) if v is not None})
+    return SimConfig(**kw)
 
 
 def steps(seconds: float, dt: float) -> int:

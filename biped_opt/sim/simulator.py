@@ -9,9 +9,9 @@ step on the minimal state (qpos, qvel, time, anchor), for analysis code.
 
 This module is the simulator's public face: the rollout, the batched `evaluate*` layouts and the
 traces are here, and every name callers use is importable from here. The rest has a room each:
-- `config`: `SimConfig` (static, a jit argument), `steps`, `settle_for`, the engine a step runs
-  (`step_engine`), the hip drive and stiction law, `program` and `clock` (what `evaluate`
-  compiles, and its data);
+- `config`: `SimConfig` (static, a jit argument), `rollout_config` (the SimConfig of a runner's
+  options), `steps`, `settle_for`, the engine a step runs (`step_engine`), the hip drive and
+  stiction law, `program` and `clock` (what `evaluate` compiles, and its data);
 - `design`: a design in paper units -> what the step reads, once (`physical`, the unknowns
   `UNKNOWNS` and their defaults, the strings, `pose_lengths`, `pose_tension`,
   `standing_tension`, Eq. (3)-(4) `hip_targets`, `hip_motion`);
@@ -39,7 +39,8 @@ from biped_opt.sim.compiled import Compiled, compiled  # noqa: F401
 # What callers use of the other rooms, under the names they have always had here.
 from biped_opt.sim.config import (INTEGRATORS, JACOBIANS, LAYOUTS, PIPELINES,  # noqa: F401
                                   SimConfig, clock, hip_drive, program, rollout_clock,
-                                  settle_for, step_engine, steps, stiction_law)
+                                  rollout_config, settle_for, step_engine, steps,
+                                  stiction_law)
 from biped_opt.sim.design import (SERVO_KEYS, SPRING_LAW, STRING_KEYS, UNKNOWNS,  # noqa: F401
                                   hip_motion, hip_targets, physical, pose_lengths,
                                   pose_tension, standing_tension, unknown_default)
