@@ -73,10 +73,10 @@ searches: $(STAMP)
 	$(SEARCH) --objective speed --gait walk --name speed-walk-cpu
 	$(SEARCH) --objective stability --gait run --seeds 5 --name stability-run-seeds5-cpu
 
-# The committed results/search/comparison*: a benchmark, like `make benchmark`. Its held-out
-# values rerun to the same numbers on the same device; its wall_s columns are measurements
-# and differ from run to run (15 seeds, the population methods batched: about 14 min on 2 CPU
-# cores).
+# The committed results/search/comparison*: a benchmark, like `make benchmark`. It reruns to
+# the same tables on the same device; its wall seconds, which differ from run to run, go to the
+# git-ignored results/search/comparison.run_log.json (15 seeds, the population methods batched:
+# about 10-14 min on 2 CPU cores).
 compare-methods: $(STAMP)
 	$(PY) benchmarks/compare_methods.py
 

@@ -37,11 +37,13 @@ start preset's to the best any search reached, the share of (seed, target) pairs
 incumbent reaches the target on the held-out frictions, against evaluations. The statistics
 and comparison.md's text are `compare_summary`'s.
 
-Wall time: a batch's searches share one clock, so `wall_s` of a batched search is the batch's
-elapsed time (compilation included) when the search's last generation within the checkpoint
-ended, and `batch_searches` says how many searches that batch ran; a search run alone
-(`batch_searches` 1: the gradient method) has its own time after a warm-up run of its
-method compiled it. Held-out evaluations are in neither.
+Wall time (`wall_s` of `run`'s table, left out of the written tables as it changes from run to
+run; comparison.run_log.json beside them has `compare_summary.batch_wall`'s medians): a batch's
+searches share one clock, so a batched search's is the batch's elapsed time (compilation
+included) when the search's last generation within the checkpoint ended, and `batch_searches`
+says how many searches that batch ran; a search run alone (`batch_searches` 1: the gradient
+method) has its own time after a warm-up run of its method compiled it. Held-out evaluations
+are in neither.
 
 Each finished batch, and each search run alone, is kept in out/checkpoint_comparison/ as soon
 as it ends (its incumbents; the held-out values are recomputed, bit for bit, at the end);
@@ -51,11 +53,13 @@ removed (`Checkpoint.finish`) once the outputs are written.
 Writes to out (the command's --out, default results/search):
   comparison.parquet / .csv: one row per objective x method x seed x checkpoint (COLUMNS);
   comparison_summary.parquet / .csv: one row per objective x method x checkpoint
-    (`compare_summary.SUMMARY_COLUMNS`): IQM and its interval, share of targets reached, batch wall time;
+    (`compare_summary.SUMMARY_COLUMNS`): IQM and its interval, share of targets reached;
   comparison.png: the IQM with its 95 % interval, one panel per objective, against evaluations;
   comparison_ecdf.png: the share of (seed, target) pairs reached against evaluations;
   comparison.md: the final checkpoint and the IQM at every checkpoint per objective and
-    method, the targets, the CMA-ES cross-check, the device, the command.
+    method, the targets, the CMA-ES cross-check, the device, the command;
+  comparison.run_log.json (git-ignored): the device, the longest search's wall seconds and
+    each objective and method's median (`compare_summary.batch_wall`).
 """
 from __future__ import annotations
 
@@ -68,7 +72,7 @@ import numpy as np
 import pandas as pd
 
 from biped_opt import io
-from biped_opt.experiments.compare_summary import summarise, summary, targets
+from biped_opt.experiments.compare_summary import batch_wall, summarise, summary, targets
 from biped_opt.experiments.configs import (COMPARE_METHODS, COMPARE_OBJECTIVES, COMPARE_SIZES,
                                            EVOSAX_CMA_ES, SEARCH_METHODS)
 from biped_opt.params import ParamError
@@ -76,7 +80,7 @@ from biped_opt.vocabulary import STRATEGY_NAMES
 
 #: Columns of comparison.parquet: one row per objective x method x seed x checkpoint.
 COLUMNS = ("objective", "gait", "method", "seed", "checkpoint", "evaluations",
-           "evaluations_used", "wall_s", "batch_searches", "search_best_fitness",
+           "evaluations_used", "batch_searches", "search_best_fitness",
            "heldout_fitness", "heldout_value", "heldout_tier", "preset_heldout_fitness",
            "preset_heldout_value", "device")
 #: Seeds of the held-out friction draw: no search uses keys from it (searches fold their
@@ -422,7 +426,7 @@ def run(a: CompareConfig, out, *, resume: bool = False, fresh: bool = False,
             n = len(cells[k]["u"])
             rows += cell_rows(cfgs[k], cells[k], grid, fit[at:at + n], preset_fit, device)
             at += n
-    table = pd.DataFrame(rows, columns=list(COLUMNS))
+    table = pd.DataFrame(rows, columns=[*COLUMNS, "wall_s"])
     order = {m: i for i, m in enumerate(dict.fromkeys(table["method"]))}
     table = table.sort_values(["objective", "method", "seed", "checkpoint"],
                               key=lambda c: c.map(order) if c.name == "method" else c,
@@ -455,9 +459,14 @@ def write(a: CompareConfig, table: pd.DataFrame, out, command: str, *,
     from biped_opt.problems import objectives
     from biped_opt.viz import compare_methods as figures
 
+    from biped_opt.experiments import runner
+
     out = pathlib.Path(out)
     if with_table:
-        io.write_table(table, out / "comparison")
+        io.write_table(table[list(COLUMNS)], out / "comparison")
+    if "wall_s" in table:  # measurements: beside the tables, not in them
+        runner.write_run_log(out, table["device"].iloc[0], float(table["wall_s"].max()),
+                             label="comparison", batch_wall_s=batch_wall(table))
     summ = summarise(table)
     io.write_table(summ, out / "comparison_summary")
     md = summary(table, summ, command, a.sizes())

@@ -12,7 +12,7 @@ from biped_opt.experiments.configs import EVOSAX_CMA_ES
 #: Columns of comparison_summary.parquet: one row per objective x method x checkpoint.
 SUMMARY_COLUMNS = ("objective", "gait", "method", "checkpoint", "evaluations", "n_seeds",
                    "n_valid", "iqm_fitness", "ci_low_fitness", "ci_high_fitness", "iqm_value",
-                   "ci_best_value", "ci_worst_value", "targets_reached", "wall_s",
+                   "ci_best_value", "ci_worst_value", "targets_reached",
                    "batch_searches", "preset_heldout_value", "device")
 #: Stand-in for a penalised or missing held-out value in the IQM: worse than every valid one
 #: (valid fitness values are below 50), large enough that any mean holding one is above
@@ -64,8 +64,8 @@ def summarise(table: pd.DataFrame) -> pd.DataFrame:
     the IQM's middle half or in the bootstrap resamples at the bound); iqm_value, ci_best_value,
     ci_worst_value: the same in the objective's own direction and unit (NaN where +inf);
     targets_reached: the share of (seed, target) pairs of `targets` reached (held-out fitness
-    <= target) by the incumbent at that checkpoint; wall_s: the median over seeds (see the
-    module docstring), batch_searches: the largest batch.
+    <= target) by the incumbent at that checkpoint; batch_searches: the largest batch. (Wall
+    time is `batch_wall`'s.)
     """
     from biped_opt.analysis import statistics
     from biped_opt.problems import objectives
@@ -95,7 +95,7 @@ def summarise(table: pd.DataFrame) -> pd.DataFrame:
             "n_valid": int(valid(fit).sum()), "iqm_fitness": est["iqm"],
             "ci_low_fitness": est["low"], "ci_high_fitness": est["high"],
             "iqm_value": value(est["iqm"]), "ci_best_value": best, "ci_worst_value": worst,
-            "targets_reached": reached, "wall_s": float(np.median(g["wall_s"])),
+            "targets_reached": reached,
             "batch_searches": int(g["batch_searches"].max()),
             "preset_heldout_value": float(g["preset_heldout_value"].iloc[0]),
             "device": g["device"].iloc[0]})
@@ -104,6 +104,15 @@ def summarise(table: pd.DataFrame) -> pd.DataFrame:
     return out.sort_values(["objective", "method", "checkpoint"],
                            key=lambda c: c.map(order) if c.name == "method" else c,
                            kind="stable").reset_index(drop=True)
+
+
+def batch_wall(table: pd.DataFrame) -> dict[str, float]:
+    """{"<objective> <method>": the median over seeds of `wall_s` at the final checkpoint, s}:
+    a population method's batch up to its end (compilation included), a method run alone its
+    own seconds after compilation (`compare_methods`' module docstring)."""
+    last = table[table["checkpoint"] == table["checkpoint"].max()]
+    return {f"{obj} {method}": float(np.median(g["wall_s"]))
+            for (obj, method), g in last.groupby(["objective", "method"], sort=False)}
 
 
 def _fmt(obj: str, fit) -> str:
@@ -170,21 +179,21 @@ def summary(table: pd.DataFrame, summ: pd.DataFrame, command: str, sizes: str = 
              "a seed. valid: seeds whose incumbent is valid on the held-out samples. Targets: "
              f"the share of (seed, target) pairs reached by the incumbent, {TARGETS} targets "
              "per objective from the start preset's held-out value to the best any search "
-             "reached (comparison_ecdf.png). Batch wall: the median seconds of a search's "
-             "batch up to the checkpoint (compilation included) for the population methods, "
-             "which run every seed and method of an objective as one batch (searches in the "
-             "batch), and its own seconds after compilation for a method run alone (1). The "
-             "tables and figures: comparison.parquet, comparison_summary.parquet, "
-             "comparison.png, comparison_ecdf.png.", "",
+             "reached (comparison_ecdf.png). Searches in batch: the population methods run "
+             "every seed and method of an objective as one batch, a method run alone is 1; "
+             "their wall seconds (compilation included) are in comparison.run_log.json beside "
+             "the tables, not here, as they change from run to run. The tables and figures: "
+             "comparison.parquet, comparison_summary.parquet, comparison.png, "
+             "comparison_ecdf.png.", "",
              f"## At the final budget of {int(summ['evaluations'].max())} full-fidelity "
              "candidates", "",
-             "| objective | method | IQM [95 % interval] | valid | targets | batch wall s | "
+             "| objective | method | IQM [95 % interval] | valid | targets | "
              "searches in batch | start preset |",
-             "|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|"]
     for r in last.itertuples(index=False):
         pre = table.loc[table["objective"] == r.objective, "preset_heldout_fitness"].iloc[0]
         lines.append(f"| {r.objective} | {r.method} | {_interval(r.objective, r)} | "
-                     f"{r.n_valid}/{r.n_seeds} | {r.targets_reached:.0%} | {r.wall_s:.1f} | "
+                     f"{r.n_valid}/{r.n_seeds} | {r.targets_reached:.0%} | "
                      f"{r.batch_searches} | {_fmt(r.objective, pre)} |")
     checks = [_cross_check(table, summ, o) for o in dict.fromkeys(summ["objective"])]
     checks = [c for c in checks if c]

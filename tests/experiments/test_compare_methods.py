@@ -4,6 +4,7 @@ presets; the checkpoint and resume of batches and lone searches on faked searche
 committed outputs redrawn from the committed table; and one tiny real comparison whose batched
 searches equal single searches bit for bit. The summary's statistics:
 test_compare_summary.py."""
+import json
 import pathlib
 import shutil
 
@@ -174,7 +175,12 @@ def test_a_tiny_comparison_batches_searches_that_equal_single_searches(tmp_path)
     assert not (tmp_path / "checkpoint_comparison").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         "comparison.csv", "comparison.md", "comparison.parquet", "comparison.png",
-        "comparison_ecdf.png", "comparison_summary.csv", "comparison_summary.parquet"]
+        "comparison.run_log.json", "comparison_ecdf.png", "comparison_summary.csv",
+        "comparison_summary.parquet"]
+    # Wall seconds change from run to run: in the run log, not in the written tables.
+    assert "wall_s" in table and "wall_s" not in pd.read_parquet(tmp_path / "comparison.parquet")
+    log = json.loads((tmp_path / "comparison.run_log.json").read_text())
+    assert log["batch_wall_s"] == cs.batch_wall(table) and log["wall_s"] == table["wall_s"].max()
     summ = cs.summarise(table)
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "comparison_summary.parquet"), summ)
     assert {"iqm_value", "ci_best_value", "ci_worst_value", "targets_reached"} <= set(summ)

@@ -20,7 +20,7 @@ def _table(values, evaluations=(10, 20, 40), preset=-0.3, method="cmaes"):
                          "heldout_fitness": v, "heldout_value": -v, "heldout_tier": 0,
                          "preset_heldout_fitness": preset, "preset_heldout_value": -preset,
                          "device": "cpu"})
-    return pd.DataFrame(rows, columns=list(cm.COLUMNS))
+    return pd.DataFrame(rows, columns=[*cm.COLUMNS, "wall_s"])
 
 
 def test_summary_is_the_iqm_with_a_bootstrap_interval_per_checkpoint():
@@ -36,7 +36,13 @@ def test_summary_is_the_iqm_with_a_bootstrap_interval_per_checkpoint():
     assert last["iqm_value"] == -last["iqm_fitness"]
     assert last["ci_best_value"] == -last["ci_low_fitness"]
     assert last["n_seeds"] == 8 and last["n_valid"] == 8 and last["batch_searches"] == 4
-    assert list(summ["wall_s"]) == [1.0, 2.0, 3.0]
+    assert "wall_s" not in summ  # a measurement: the run log's (batch_wall), not the table's
+
+
+def test_batch_wall_is_the_median_over_seeds_at_the_last_checkpoint():
+    table = _table(np.full((3, 3), -0.5))
+    table.loc[table["checkpoint"] == 2, "wall_s"] = [4.0, 9.0, 5.0]
+    assert cs.batch_wall(table) == {"speed cmaes": 5.0}
 
 
 def test_penalised_seeds_rank_below_every_valid_one_and_a_quarter_of_them_is_cut():
