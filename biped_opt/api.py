@@ -252,7 +252,8 @@ def adoption(config: adoption_runner.AdoptionConfig, out_dir, *,
 
     Returns:
       `AdoptionRun` (`.criteria`: every criterion per reading and preset, `.counts`, `.verdict`,
-      `.line`: the statement of counts).
+      `.line`: the statement of counts; `.wall_s` and `.orbit_wall_s`, {"<reading>/<preset>":
+      s}: the times, which out_dir/run_log.json holds and the tables do not).
 
     Raises:
       ParamError: a config that is not an `AdoptionConfig` (which checks itself), a bad

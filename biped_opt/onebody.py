@@ -22,7 +22,8 @@ run members (`front_pairs`: one member's springs and control with another member
 the other gait), which is how `make study-one-body` found the committed body.
 Outputs: runs/one_body/ (`make study-one-body` writes the committed results/one_body/; best.json with S, C1, C2 and the walk/run parameter files
 walk.json and run.json for `simulate --params`, history.csv, transition.csv/.parquet,
-transition.png, multipliers.json, summary.txt) and a checkpoint per generation in
+transition.png, multipliers.json, summary.txt; the wall seconds, overall and after each
+generation, in the git-ignored run_log.json) and a checkpoint per generation in
 checkpoint/ (removed when the run finishes). `--resume` continues it with its stored settings
 (other flags, if given, must match); an unfinished run is not overwritten without --fresh.
 The library is `biped_opt.experiments.onebody`.
@@ -121,6 +122,8 @@ def main(argv=None) -> int:
         bar.close()
         exp.write(run, a.out)
         print("\n".join(run.lines))
+        print(f"{run.wall_s:.0f} s on {run.device}; wrote {a.out}/ (times in run_log.json)",
+              file=sys.stderr)
     return 0
 
 

@@ -59,8 +59,7 @@ ORBIT_FRICTION = {"mu_stick": 0.75, "mu_slide": 0.55}
 FIG7_COLUMNS = ("reading", "preset", "offsets", "B_lo", "B_hi", "preferred", "speed_mean",
                 "speed_std", "gait_share", "interior", "end_distance", "nearest_fall_band")
 ORBIT_COLUMNS = ("reading", "preset", "mu_stick", "mu_slide", "settle_periods", "newton_iters",
-                 "fell", "residual", "converged", "max_multiplier", "speed_fixed_point",
-                 "wall_s")
+                 "fell", "residual", "converged", "max_multiplier", "speed_fixed_point")
 CRITERIA_COLUMNS = ("reading", "preset", "criterion", "kind", "source", "unit", "value",
                     "margin_min", "margin_median", "share_met", "met")
 
@@ -251,10 +250,9 @@ def orbit(cfg: AdoptionConfig, preset: str, reading: str,
       {mu_stick, mu_slide, settle_periods, newton_iters (used), fell (fell or diverged while
       settling, or fell over the period from the fixed point), residual (max|P(z*) - z*|,
       units of z), converged (below the Newton tolerance, 1e-10 in float64), max_multiplier
-      (-), speed_fixed_point (m/s), wall_s}.
+      (-), speed_fixed_point (m/s)}.
     """
     world = sim_reading.apply({**params.preset(preset), **unknowns, **ORBIT_FRICTION}, reading)
-    t0 = time.perf_counter()
     with jax.enable_x64(True):
         scfg = sim.rollout_config(engine=cfg.engine, reading=reading)
         r = period_map.analyse(scfg, world, cfg.settle_periods, cfg.newton_iters,
@@ -264,8 +262,7 @@ def orbit(cfg: AdoptionConfig, preset: str, reading: str,
             "fell": bool(r["fell"] or r["diverged"] or r.get("fell_at_fixed_point", False)),
             "residual": float(r["residual"]),
             "converged": bool(r["converged"]), "max_multiplier": float(r["max_multiplier"]),
-            "speed_fixed_point": float(r["speed_fixed_point"]),
-            "wall_s": time.perf_counter() - t0}
+            "speed_fixed_point": float(r["speed_fixed_point"])}
 
 
 def study_rows(label: str, feats: Mapping[str, Mapping[str, float]],
@@ -356,6 +353,11 @@ class AdoptionRun(runner.Run):
       orbits: `ORBIT_COLUMNS`, one row per reading and preset (empty without `stability`).
       verdict, counts: `verdict`'s tables; line: `verdict_line`.
       wall_s: seconds the run took.
+      orbit_wall_s: {"<reading>/<preset>": seconds of that orbit's analysis, compilation
+        included} (empty without `stability`).
+
+    The times are measurements, not results: `write` puts them in run_log.json, not in the
+    tables, verdict.txt or config.json, so a rerun leaves those as they were.
     """
 
     config: AdoptionConfig
@@ -370,6 +372,7 @@ class AdoptionRun(runner.Run):
     counts: pd.DataFrame
     line: str
     wall_s: float
+    orbit_wall_s: dict[str, float]
 
 
 def _readings(cand: Candidate) -> dict[str, tuple[str, dict[str, float]]]:
@@ -394,6 +397,7 @@ def run(cfg: AdoptionConfig, progress_fn: Callable[[int, int, str], None] | None
     total = 2 * (1 + len(PRESETS) * (1 + int(cfg.stability)))
     done = 0
     checks, rows, worlds, summaries, fig7, orbits = [], [], [], [], [], []
+    orbit_wall = {}
     for label, (reading, keys) in _readings(cand).items():
         progress_fn(done, total, f"{label}: criteria on {cfg.frictions} x {cfg.duration:g} s")
         if label == BASELINE:
@@ -420,7 +424,9 @@ def run(cfg: AdoptionConfig, progress_fn: Callable[[int, int, str], None] | None
         if cfg.stability:
             for preset in PRESETS:
                 progress_fn(done, total, f"{label}: {preset} orbit (float64)")
+                t1 = time.perf_counter()
                 o = orbit(cfg, preset, reading, keys)
+                orbit_wall[f"{label}/{preset}"] = time.perf_counter() - t1
                 orbits.append({"reading": label, "preset": preset, **o})
                 feats[preset]["orbit_max_multiplier"] = criteria.orbit_multiplier(
                     o["residual"], o["max_multiplier"], o["fell"])
@@ -441,7 +447,7 @@ def run(cfg: AdoptionConfig, progress_fn: Callable[[int, int, str], None] | None
         fig7=pd.DataFrame(fig7, columns=list(FIG7_COLUMNS)),
         orbits=pd.DataFrame(orbits, columns=list(ORBIT_COLUMNS)),
         verdict=table, counts=counts, line=verdict_line(counts, cfg.frictions, cfg.duration),
-        wall_s=time.perf_counter() - t0)
+        wall_s=time.perf_counter() - t0, orbit_wall_s=orbit_wall)
 
 
 def _first(df: pd.DataFrame, cols: list[str]) -> pd.DataFrame:
@@ -465,8 +471,9 @@ def text(res: AdoptionRun) -> str:
 def write(run: AdoptionRun, out) -> None:
     """The only place outputs are written, under `out`: checks, criteria, fig7_worlds,
     fig7_summary, fig7, orbits, verdict, counts (.parquet and .csv), verdict.txt (`text`),
-    config.json (the config, the candidate, the environment, the wall time) and
-    fig7_<preset>_<R6|candidate>.png (`viz.sweep_figure`)."""
+    config.json (the config, the candidate, the environment),
+    fig7_<preset>_<R6|candidate>.png (`viz.sweep_figure`) and the git-ignored run_log.json
+    (the device, the run's wall seconds, each orbit's as orbit_wall_s)."""
     from biped_opt import viz
 
     out = pathlib.Path(out)
@@ -479,7 +486,9 @@ def write(run: AdoptionRun, out) -> None:
         **run.config.identity(), "candidate": {"reading": run.candidate.reading,
                                                "unknowns": dict(run.candidate.unknowns)},
         "criteria": [c.key for c in criteria.CRITERIA + criteria.STUDY_CRITERIA],
-        **provenance.environment(), "wall_s": run.wall_s})
+        **provenance.environment()})
+    runner.write_run_log(out, provenance.device_name(), run.wall_s,
+                         orbit_wall_s=run.orbit_wall_s)
     for (label, preset), s in run.fig7_summary.groupby(["reading", "preset"], sort=False):
         role = "R6" if label == BASELINE else "candidate"
         viz.sweep_figure(s, "C.B", out / f"fig7_{preset}_{role}.png",

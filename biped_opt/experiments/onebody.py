@@ -87,13 +87,19 @@ class OneBodyRun(runner.Run):
       result: the optimiser's result (with seeds > 1, that of the chosen seed).
       walk, run: the best body's designs with C1 and C2 (dotted names, paper units).
       qualifies: both ends keep their gait on every fresh sample and both are stable.
-      history: one row per generation (every seed's with seeds > 1), wall_s included.
+      history: one row per generation (every seed's with seeds > 1), without the times.
       transition: the walk-to-run transition map (`transition`).
       seeds: the front pairings tried as starts with their fitness (seed_front), or None.
       searches: one row per seed with seeds > 1 (the chosen one marked), or None.
       best: best.json's record, without the environment `write` adds.
       lines: the summary lines (summary.txt).
+      wall_s: wall seconds of the run over all its sessions, the analysis included.
+      generation_wall_s: the search's wall seconds after each generation (history's rows; a
+        list per seed with seeds > 1).
       device: the device the search ran on.
+
+    The times are measurements, not results: `write` puts them in run_log.json, not in
+    history or summary.txt, so a rerun leaves those as they were.
       checkpoint: the run's `Checkpoint`, finished by `write`.
     """
 
@@ -108,6 +114,8 @@ class OneBodyRun(runner.Run):
     searches: pd.DataFrame | None
     best: dict
     lines: list[str]
+    wall_s: float
+    generation_wall_s: list
     device: str
     checkpoint: Checkpoint
 
@@ -321,12 +329,12 @@ def run(cfg: OneBodyConfig, progress_fn: Callable[[dict], None] | None = None, *
             "fresh_fitness": fresh, "evaluations": [r.evaluations for r in results],
             "stop_reason": [r.stop_reason for r in results],
             "chosen": [i == chosen for i in range(cfg.seeds)]})
-        log = logs[chosen]
     res = results[chosen]
     walk, run_design = split(res.best_x)
-    hist = [pd.DataFrame(lg.history).assign(seed=sd) for lg, sd in zip(logs, seeds)]
-    history = (pd.concat(hist, ignore_index=True) if cfg.seeds > 1
-               else pd.DataFrame(log.history))
+    hist = [pd.DataFrame(lg.history).drop(columns="wall_s") for lg in logs]
+    history = (pd.concat([h.assign(seed=sd) for h, sd in zip(hist, seeds)], ignore_index=True)
+               if cfg.seeds > 1 else hist[chosen])
+    walls = [[rec["wall_s"] for rec in lg.history] for lg in logs]
     tr = transition(scfg, walk, run_design,
                     batches.sample_friction(jax.random.PRNGKey(cfg.seed + 1000), cfg.frictions),
                     reading=reading)
@@ -343,25 +351,28 @@ def run(cfg: OneBodyConfig, progress_fn: Callable[[dict], None] | None = None, *
             **({"seed": seeds[chosen]} if cfg.seeds > 1 else {})}
     device = provenance.device_name()
     of = f"seed {seeds[chosen]} of {cfg.seeds} searches in one batch, " if cfg.seeds > 1 else ""
-    lines = [f"one-body search: {of}{res.evaluations} candidates on {device} in "
-             f"{log.wall_s():.0f} s; "
+    lines = [f"one-body search: {of}{res.evaluations} candidates on {device}; "
              + ("FOUND a body that walks (C1) and runs (C2), both stable"
                 if qualifies else "no candidate qualified; closest shown")]
     for label in ("walk", "run"):
         lines.append(f"  {label}: {ends[label]} floquet {mult.get(label)}")
     return OneBodyRun(cfg, res, walk, run_design, qualifies, history, tr, seeds_table,
-                      searches_table, best, lines, device, ck)
+                      searches_table, best, lines, max(lg.wall_s() for lg in logs),
+                      walls if cfg.seeds > 1 else walls[0], device, ck)
 
 
 def write(run: OneBodyRun, out) -> None:
     """Write the one-body search's outputs to the folder `out`: best.json, walk.json, run.json,
-    history, transition (table and figure), summary.txt, seeds (with seed_front) and searches
-    (with seeds > 1); then finish its checkpoint."""
+    history, transition (table and figure), summary.txt, seeds (with seed_front), searches
+    (with seeds > 1) and the git-ignored run_log.json (the device, wall_s and
+    generation_wall_s); then finish its checkpoint."""
     out = pathlib.Path(out)
     if run.seeds is not None:
         io.write_table(run.seeds, out / "seeds")
     if run.searches is not None:
         io.write_table(run.searches, out / "searches")
+    # Times are not results: they go to the run log, so a rerun leaves the tables' bytes alone.
+    runner.write_run_log(out, run.device, run.wall_s, generation_wall_s=run.generation_wall_s)
     io.write_table(run.history, out / "history")
     io.write_table(run.transition, out / "transition")
     for label, d in (("walk", run.walk), ("run", run.run)):  # `simulate --params` reads "params"

@@ -152,7 +152,7 @@ def test_a_tiny_run_checks_both_readings_side_by_side(tmp_path, monkeypatch):
         res, mu = orbit[preset]
         return {**ad.ORBIT_FRICTION, "settle_periods": 9, "newton_iters": 8, "fell": False,
                 "residual": res, "converged": res < 1e-6, "max_multiplier": mu,
-                "speed_fixed_point": 0.3, "wall_s": 0.0}
+                "speed_fixed_point": 0.3}
 
     monkeypatch.setattr(ad, "orbit", fake_orbit)
     cfg = ad.AdoptionConfig(walk_params=files["walk"], run_params=files["run"], frictions=2,
@@ -202,7 +202,14 @@ def test_a_tiny_run_checks_both_readings_side_by_side(tmp_path, monkeypatch):
     ad.write(res, out)
     assert (out / "verdict.txt").read_text().startswith(res.line)
     assert pd.read_csv(out / "criteria.csv").shape == res.criteria.shape
-    assert json.loads((out / "config.json").read_text())["candidate"]["reading"] == READING
+    conf = json.loads((out / "config.json").read_text())
+    assert conf["candidate"]["reading"] == READING and "wall_s" not in conf
+    # The times are the git-ignored run log's, so a rerun leaves the tables as they were.
+    assert "wall_s" not in pd.read_csv(out / "orbits.csv").columns
+    log = json.loads((out / "run_log.json").read_text())
+    assert log["wall_s"] == res.wall_s and log["orbit_wall_s"] == res.orbit_wall_s
+    assert sorted(res.orbit_wall_s) == sorted(f"{r}/{p}" for r in ("R6", READING)
+                                              for p in ("walk", "run"))
     assert (out / "fig7_walk_candidate.png").stat().st_size > 0
 
 

@@ -171,12 +171,18 @@ def test_walk_and_run_files_of_a_body_that_does_not_qualify_say_so(tmp_path, mon
     monkeypatch.setattr(onebody, "make_fitness", lambda *a, **k: None)
     monkeypatch.setattr(onebody.optim, "cmaes_search", fake_cmaes)
     monkeypatch.setattr(onebody.RunLog, "add",
-                        lambda self, st, rec: self.history.append(rec) or rec)
+                        lambda self, st, rec: self.history.append({**rec, "wall_s": 1.5})
+                        or rec)
     monkeypatch.setattr(onebody, "transition", fake_transition)
     monkeypatch.setattr(onebody.viz, "transition_figure", lambda *a, **k: None)
     cfg = onebody.OneBodyConfig(budget=4, frictions=3, duration=0.1, no_floquet=True)
     run = _run_and_write(cfg, tmp_path)
     assert not run.qualifies
+    # The times are the git-ignored run log's: history.csv and summary.txt hold none.
+    assert "wall_s" not in pd.read_csv(tmp_path / "history.csv").columns
+    log = json.loads((tmp_path / "run_log.json").read_text())
+    assert log["generation_wall_s"] == run.generation_wall_s == [1.5]
+    assert log["wall_s"] == run.wall_s and " s;" not in (tmp_path / "summary.txt").read_text()
     best = json.loads((tmp_path / "best.json").read_text())
     assert best["qualifies"] is False
     ends = best["fresh_samples"]
@@ -208,8 +214,10 @@ def test_seeds_run_in_one_batch_and_each_equals_its_own_search(tmp_path, monkeyp
     _run_and_write(onebody.OneBodyConfig(**small, seed=1), tmp_path / "one")
     hist = pd.read_csv(tmp_path / "two" / "history.csv")
     mine = hist[hist["seed"] == 1].drop(columns="seed").reset_index(drop=True)
-    alone = pd.read_csv(tmp_path / "one" / "history.csv").drop(columns="wall_s")
-    assert mine.drop(columns="wall_s").equals(alone)
+    alone = pd.read_csv(tmp_path / "one" / "history.csv")
+    assert mine.equals(alone) and "wall_s" not in alone.columns
+    walls = json.loads((tmp_path / "two" / "run_log.json").read_text())["generation_wall_s"]
+    assert len(walls) == 2 and len(walls[1]) == len(mine)  # a list per seed
     searches = pd.read_csv(tmp_path / "two" / "searches.csv")
     assert list(searches["seed"]) == [0, 1] and searches["chosen"].sum() == 1
     kept = int(searches.loc[searches["fresh_fitness"].idxmin(), "seed"])
