@@ -61,7 +61,7 @@ FRICTION_RANGE = {"mu_stick": (0.65, 0.85), "mu_slide": (0.45, 0.65)}
 
 # Search bounds (one documented place). Springs: from slack-soft to about twice the stiffest
 # spring in the paper; damping up to 4x the paper's 10 N s/m; natural lengths within +-15 mm of
-# the paper's (beyond that a spring is slack or overloaded at every posture, docs/model.md);
+# the paper's (beyond that a spring is slack or overloaded at every posture);
 # control: the ranges the paper swept, widened.
 SEARCH_BOUNDS: dict[str, tuple[float, float]] = {
     "S.K11": (100.0, 40000.0), "S.K12": (50.0, 40000.0),
