@@ -105,11 +105,8 @@ TABLES: dict[str, tuple[str, ...]] = {
     "preset": ("text", "a paper preset's name (walk or run)"),
     "label": ("text", "pareto (points, front): the preset's name on a preset row, empty otherwise"),
     "device": ("text", "the device the numbers were computed on (`provenance.device_name`)"),
-    "wall_s": ("s", "wall-clock seconds", ": of the run so far (one_body history), of one step "
-                    "(results/gpu/*_timings); compare_methods: of the search's batch up to the "
-                    "checkpoint, compilation included, where batch_searches > 1 (the batch's "
-                    "searches share one clock), of the search alone after compilation where it "
-                    "is 1 (comparison_summary: the median over seeds)"),
+    "wall_s": ("s", "wall-clock seconds", " of one step (results/gpu/*_timings); the commands' "
+                    "own wall seconds are in their git-ignored run_log.json, not in tables"),
     "step": ("text", "results/gpu/*_timings: the benchmark script's step (a command it timed)"),
     "rc": ("-", "results/gpu/*_timings: the step's exit status (0: success)"),
     # Optimiser histories: search history, one_body history (`optim.driver.SearchResult`)
@@ -507,7 +504,6 @@ ELSEWHERE: dict[str, str | tuple[str, str]] = {
     "converged": ("adoption (orbits): Newton's residual fell below its tolerance",
                   " (1e-10 in float64)"),
     "max_multiplier": ("adoption (orbits): at Newton's last iterate", " (jacfwd), float64"),
-    "wall_s": "adoption (orbits): of the orbit's analysis, compilation included",
     "knee_lo": (SHAPE + "knee flexion at liftoff", ", deg, mean over the counted stances (per "
                 "leg, then over legs)"),
     "fell": ("robustness (table): the count of samples that fell or diverged", "; adoption "
