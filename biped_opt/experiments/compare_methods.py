@@ -72,6 +72,7 @@ import numpy as np
 import pandas as pd
 
 from biped_opt import io
+from biped_opt.experiments import runner
 from biped_opt.experiments.compare_summary import batch_wall, summarise, summary, targets
 from biped_opt.experiments.configs import (COMPARE_METHODS, COMPARE_OBJECTIVES, COMPARE_SIZES,
                                            EVOSAX_CMA_ES, SEARCH_METHODS)
@@ -458,8 +459,6 @@ def write(a: CompareConfig, table: pd.DataFrame, out, command: str, *,
     """
     from biped_opt.problems import objectives
     from biped_opt.viz import compare_methods as figures
-
-    from biped_opt.experiments import runner
 
     out = pathlib.Path(out)
     if with_table:

@@ -97,10 +97,10 @@ class OneBodyRun(runner.Run):
       generation_wall_s: the search's wall seconds after each generation (history's rows; a
         list per seed with seeds > 1).
       device: the device the search ran on.
+      checkpoint: the run's `Checkpoint`, finished by `write`.
 
     The times are measurements, not results: `write` puts them in run_log.json, not in
     history or summary.txt, so a rerun leaves those as they were.
-      checkpoint: the run's `Checkpoint`, finished by `write`.
     """
 
     config: OneBodyConfig

@@ -216,13 +216,19 @@ def load(src: str):
     return module.rollout
 
 
-@functools.lru_cache(maxsize=16)
-def _compiled(cfg, structure):
-    """The kernel for one world's (q, carry) structure: ((shape, dtype) of each leaf, treedefs)."""
+def structure_step(cfg, structure):
+    """`step_jaxpr` for one world's (q, carry) structure: ((shape, dtype) of each leaf, treedefs)
+    of each (`structure`), the hashable key the compiled kernels are cached by."""
     (q_leaves, q_def), (c_leaves, c_def) = structure
     q = q_def.unflatten([jax.ShapeDtypeStruct(s, d) for s, d in q_leaves])
     carry = c_def.unflatten([jax.ShapeDtypeStruct(s, d) for s, d in c_leaves])
-    return load(source(step_jaxpr(cfg, q, carry)))
+    return step_jaxpr(cfg, q, carry)
+
+
+@functools.lru_cache(maxsize=16)
+def _compiled(cfg, structure):
+    """The kernel for one world's (q, carry) structure (`structure_step`)."""
+    return load(source(structure_step(cfg, structure)))
 
 
 def structure(tree):
@@ -298,14 +304,23 @@ def evaluate_host(cfg, batch, clock) -> dict:
     Returns:
       dict of (B,) metric arrays.
     """
+    fn, qf, cf, n, settle = prepare(cfg, batch, clock, _compiled)
+    out = _host_call(fn, cf.dtype, _words(qf), _words(cf), n, settle).view(cf.dtype)
+    return finish_packed(cfg, batch, jnp.asarray(out))
+
+
+def prepare(cfg, batch, clock, compiled):
+    """What a host call of a kernel needs: (kernel, q, carry, n, settle): the kernel
+    `compiled(cfg, structure)` returns for the batch's one-world structure, the packed
+    parameters (B, nq) and carry (B, nc) as numpy (`start_packed`), and the clock (cfg's own
+    for None). The CPU's (`evaluate_host`) and the GPU's (`kernel_cuda.evaluate`)."""
     from biped_opt.sim import simulator as sim
 
     n, settle = sim.rollout_clock(cfg) if clock is None else clock
     q, carry = one_world(cfg, batch)
-    fn = _compiled(cfg, (structure(q), structure(carry)))
+    fn = compiled(cfg, (structure(q), structure(carry)))
     qf, cf = (np.asarray(a) for a in start_packed(cfg, batch))
-    out = _host_call(fn, cf.dtype, _words(qf), _words(cf), n, settle).view(cf.dtype)
-    return finish_packed(cfg, batch, jnp.asarray(out))
+    return fn, qf, cf, n, settle
 
 
 def one_world(cfg, batch):

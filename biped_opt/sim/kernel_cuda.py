@@ -9,7 +9,9 @@ its simulator (`NUMBA_ENABLE_CUDASIM=1`) runs the same source on the CPU, one Py
 world, which is how the suite checks it where no GPU is (tests/sim/test_kernel_cuda.py).
 Denormals are not flushed (numba-cuda flushes them only with fastmath, which also changes
 division and square roots), so marginal float32 worlds may round differently from XLA's.
-No command runs it yet: `benchmarks/gpu_kernel.py` measures it against the JAX step on a GPU.
+`--engine planar-kernel` runs it on an NVIDIA GPU (`simulator.evaluate_np`; inside a jitted
+function, as a search's fitness, the CPU kernel's callback runs instead);
+`benchmarks/gpu_kernel.py` measures it against the JAX step.
 """
 from __future__ import annotations
 
@@ -72,13 +74,8 @@ def cuda_source(closed) -> str:
 
 @functools.lru_cache(maxsize=4)
 def _compiled(cfg, structure):
-    """The CUDA kernel for one world's (q, carry) structure (`kernel.structure` of each)."""
-    import jax
-
-    (q_leaves, q_def), (c_leaves, c_def) = structure
-    q = q_def.unflatten([jax.ShapeDtypeStruct(s, d) for s, d in q_leaves])
-    carry = c_def.unflatten([jax.ShapeDtypeStruct(s, d) for s, d in c_leaves])
-    return kernel.load(cuda_source(kernel.step_jaxpr(cfg, q, carry)))
+    """The CUDA kernel for one world's (q, carry) structure (`kernel.structure_step`)."""
+    return kernel.load(cuda_source(kernel.structure_step(cfg, structure)))
 
 
 def numba_cuda():
@@ -109,13 +106,8 @@ def evaluate(cfg, batch, clock=None) -> dict:
     """
     import jax.numpy as jnp
 
-    from biped_opt.sim import simulator as sim
-
     cuda = numba_cuda()
-    n, settle = sim.rollout_clock(cfg) if clock is None else clock
-    q, carry = kernel.one_world(cfg, batch)
-    fn = _compiled(cfg, (kernel.structure(q), kernel.structure(carry)))
-    qf, cf = (np.asarray(a) for a in kernel.start_packed(cfg, batch))
+    fn, qf, cf, n, settle = kernel.prepare(cfg, batch, clock, _compiled)
     dq, dc = cuda.to_device(np.ascontiguousarray(qf)), cuda.to_device(np.ascontiguousarray(cf))
     device = getattr(cuda, "get_current_device", None)  # not on numba's simulator
     sms = getattr(device(), "MULTIPROCESSOR_COUNT", 1) if device else 1
