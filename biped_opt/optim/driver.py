@@ -307,6 +307,30 @@ class _Host:
         return [jnp.asarray(np.asarray(self.f(np.asarray(r.x)))) for r in requests]
 
 
+@functools.lru_cache(maxsize=1)
+def _host_device():
+    """The host's first CPU device, or None where JAX has no CPU backend."""
+    try:
+        return jax.devices("cpu")[0]
+    except RuntimeError:
+        return None
+
+
+def on_host(fn: Callable) -> Callable:
+    """fn run with the host's CPU as JAX's default device: a search's ask and tell. They are
+    a few small operations on a population of tens of points, which a GPU runs at the cost of
+    its launches and copies, dozens of searches one after another every round; on a CPU-only
+    machine the default device is that CPU already, so nothing changes there. Only the
+    evaluations (`serve`) go to the accelerator."""
+
+    @functools.wraps(fn)
+    def run(*args):
+        with jax.default_device(_host_device()):
+            return fn(*args)
+
+    return run
+
+
 @functools.lru_cache(maxsize=128)
 def _stages(method: Method, reevaluate: int):
     """The jitted stages of a generation around its evaluations: ask (with the generation's
@@ -329,7 +353,7 @@ def _stages(method: Method, reevaluate: int):
         state = settle(pair, jnp.stack(scores), asked, state)
         return state, method.metrics(fitness, state)
 
-    return jax.jit(ask), jax.jit(tell), jax.jit(settled)
+    return on_host(jax.jit(ask)), on_host(jax.jit(tell)), on_host(jax.jit(settled))
 
 
 def stepped_generation(method: Method, f: Callable, reevaluate: int = 0) -> Callable:

@@ -53,6 +53,7 @@ from biped_opt.optim.driver import (
     evaluate,
     generation_key,
     objective_key,
+    on_host,
     plain_generation,
     require_key,
     search_steps,
@@ -361,7 +362,7 @@ def _zero_order_stages(config: SmoothingConfig):
                         config.gamma, Z95)
         return _update(state, est, config)
 
-    return jax.jit(ask), jax.jit(tell)
+    return on_host(jax.jit(ask)), on_host(jax.jit(tell))
 
 
 def stepped_smoothing(f: Callable, config: SmoothingConfig) -> Callable:

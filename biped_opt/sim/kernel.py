@@ -324,10 +324,20 @@ def prepare(cfg, batch, clock, compiled):
 
 
 def one_world(cfg, batch):
-    """(q, carry) of one world of `batch`, as shapes (`jax.eval_shape`)."""
+    """(q, carry) of one world of `batch`, as shapes (`jax.eval_shape`). Traced once per
+    configuration, leaf shapes and dtypes and float width (`_one_world`): a search calls the
+    kernel every generation, and tracing `rollout_start` costs a third of a second."""
+    spec = tuple(sorted((k, tuple(np.shape(v))[1:], np.dtype(v.dtype).str)
+                        for k, v in batch.items()))
+    return _one_world(cfg, spec, np.dtype(jnp.result_type(float)).str)
+
+
+@functools.lru_cache(maxsize=64)
+def _one_world(cfg, spec, _float):
     from biped_opt.sim import simulator as sim
 
-    return jax.eval_shape(lambda b: sim.rollout_start(cfg, b), {k: v[0] for k, v in batch.items()})
+    world = {k: jax.ShapeDtypeStruct(shape, np.dtype(dt)) for k, shape, dt in spec}
+    return jax.eval_shape(lambda b: sim.rollout_start(cfg, b), world)
 
 
 @functools.partial(jax.jit, static_argnums=0)

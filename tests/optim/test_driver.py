@@ -6,6 +6,8 @@ better) with 3 evaluations per generation.
 
 from typing import NamedTuple
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -62,3 +64,13 @@ def test_budget_and_key_are_required():
         driver.check_budget(None, None)
     with pytest.raises(ValueError, match="PRNG key"):
         driver.require_key(None)
+
+
+def test_ask_and_tell_run_on_the_host_cpu():
+    """`on_host` makes the host's CPU JAX's default device for the call, and only for it: a
+    search's ask and tell stay off an accelerator, its evaluations do not."""
+    seen = []
+    f = driver.on_host(lambda x: seen.append(jnp.asarray(x).devices()) or x + 1)
+    assert f(1) == 2
+    assert seen == [{jax.devices("cpu")[0]}]
+    assert jax.config.jax_default_device is None

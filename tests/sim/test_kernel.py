@@ -121,3 +121,21 @@ def test_unknown_engine_lists_the_kernel_and_its_integrator_is_checked():
         sim.SimConfig(engine="planar-kernal")
     with pytest.raises(params.ParamError, match="runs integrator 'euler' only, not 'implicit'"):
         sim.SimConfig(engine=sim.KERNEL, integrator="implicit")
+
+
+def test_one_world_structure_is_traced_once_per_configuration_and_width():
+    """A search calls the kernel every generation: the one-world shapes `prepare` needs come
+    from one trace per configuration, leaf shapes and float width, and equal a fresh trace."""
+    cfg = sim.program(sim.SimConfig(duration=0.01, engine=sim.KERNEL))
+    b = _batch()
+    fresh = jax.eval_shape(lambda w: sim.rollout_start(cfg, w), {k: v[0] for k, v in b.items()})
+    kernel._one_world.cache_clear()
+    first = kernel.one_world(cfg, b)
+    again = kernel.one_world(cfg, {k: np.concatenate([v, v]) for k, v in b.items()})
+    assert again is first and kernel._one_world.cache_info().misses == 1
+    assert jax.tree.structure(first) == jax.tree.structure(fresh)
+    assert jax.tree.leaves(first) == jax.tree.leaves(fresh)
+    with jax.enable_x64(True):
+        wide = kernel.one_world(cfg, {k: np.asarray(v, np.float64) for k, v in b.items()})
+    assert kernel._one_world.cache_info().misses == 2
+    assert {leaf.dtype for leaf in jax.tree.leaves(wide)} >= {np.dtype(np.float64)}
