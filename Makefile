@@ -7,7 +7,7 @@ STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-amplitude run-ampl
                  walk-frequency run-frequency walk-map run-map)
 
 .PHONY: test install report studies $(STUDY_TARGETS) \
-        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods calibrate calibrate-gpu adoption robustness robustness-r6 benchmark batched-search search-defaults columns clean-cache
+        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods compare-methods-gpu calibrate calibrate-gpu adoption robustness robustness-r6 benchmark batched-search search-defaults columns clean-cache
 
 # The exact versions behind the committed results (requirements.lock, from `pip freeze
 # --exclude-editable`), then the package itself without resolving its dependencies again.
@@ -79,6 +79,9 @@ searches: $(STAMP)
 # about 10-14 min on 2 CPU cores).
 compare-methods: $(STAMP)
 	$(PY) benchmarks/compare_methods.py
+# The GPU size on the numba-cuda kernel (results/search_gpu; about 13 min on one NVIDIA H200).
+compare-methods-gpu: $(STAMP)
+	$(PY) -m biped_opt.compare_methods --gpu --engine planar-kernel --out results/search_gpu
 
 report: $(STAMP)
 	$(PY) -m biped_opt.report --studies results/studies --out results/studies

@@ -296,12 +296,16 @@ def run_alone(cfg, grid) -> dict:
 
 def cell_rows(cfg, cell: dict, grid, fit, preset_fit: float, device: str) -> list[dict]:
     """A search's rows (one per checkpoint of `grid`) from its `incumbents` record and their
-    held-out fitness `fit` (n,)."""
+    held-out fitness `fit` (n,), evaluated on `device`. The rows' device is where the search
+    ran and the held-out draw was evaluated, "<search's> (searches), <device> (held-out)"
+    where a resumed run evaluated the draw on another device than the checkpointed search."""
     from biped_opt.experiments import search as exp
     from biped_opt.problems import objectives
 
     obj = objectives.get(cfg.objective)
     fit = np.where(np.isfinite(cell["used"]), np.asarray(fit, float), np.inf)  # none yet
+    ran = str(cell.get("device", device))
+    where = ran if ran == device else f"{ran} (searches), {device} (held-out)"
     rows = []
     for i, e in enumerate(grid):
         finite = np.isfinite(fit[i])
@@ -314,7 +318,7 @@ def cell_rows(cfg, cell: dict, grid, fit, preset_fit: float, device: str) -> lis
             "heldout_value": float(obj.display(fit[i])) if finite else np.nan,
             "heldout_tier": int(objectives.tier_of(fit[i])) if finite else -1,
             "preset_heldout_fitness": preset_fit,
-            "preset_heldout_value": float(obj.display(preset_fit)), "device": device})
+            "preset_heldout_value": float(obj.display(preset_fit)), "device": where})
     return rows
 
 
@@ -326,12 +330,17 @@ _CELL_KEYS = ("used", "wall", "fbest", "u", "batch_searches")
 
 
 def _save_cell(ck, name: str, cell: dict) -> None:
-    ck.save(name, {k: np.asarray(cell[k]) for k in _CELL_KEYS})
+    """A finished search's `incumbents` and the device it ran on."""
+    ck.save(name, {**{k: np.asarray(cell[k]) for k in _CELL_KEYS},
+                   "device": np.asarray(cell["device"])})
 
 
 def _load_cell(ck, name: str) -> dict | None:
     z = ck.load(name)
-    return None if z is None else {k: z[k] for k in _CELL_KEYS}
+    if z is None:
+        return None
+    return {**{k: z[k] for k in _CELL_KEYS}, **({"device": str(z["device"])} if "device" in z
+                                                 else {})}
 
 
 def search_config(a: CompareConfig, objective: str, method: str, seed: int):
@@ -397,6 +406,7 @@ def run(a: CompareConfig, out, *, resume: bool = False, fresh: bool = False,
 
             done = run_batched([cfgs[k] for k in batch], grid, progress)
             for k, cell in zip(batch, done):
+                cell["device"] = device
                 _save_cell(ck, names[k], cell)
                 cells[k] = cell
             say(f"{objective}: {len(batch)} searches of {n_methods} methods in one batch, "
@@ -409,7 +419,7 @@ def run(a: CompareConfig, out, *, resume: bool = False, fresh: bool = False,
             say(f"{objective} {method}: warm-up (compile) {time.perf_counter() - t:.1f} s")
             for s in [s for m, s in keys if m == method and cells[(m, s)] is None]:
                 t = time.perf_counter()
-                cells[(method, s)] = run_alone(cfgs[(method, s)], grid)
+                cells[(method, s)] = {**run_alone(cfgs[(method, s)], grid), "device": device}
                 _save_cell(ck, names[(method, s)], cells[(method, s)])
                 say(f"{objective} {method} seed {s}: {time.perf_counter() - t:.1f} s")
         # Every incumbent (and the start preset) on the held-out draw, in one batch: a

@@ -92,7 +92,8 @@ def comparison_figure(summ: pd.DataFrame, path: pathlib.Path, device: str,
         ax.set_ylabel(f"held-out {obj} ({direction}, {unit})")
         ax.set_title(f"{obj} ({g_obj['gait'].iloc[0]})")
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"best-so-far on held-out frictions, {int(summ['n_seeds'].max())} seeds "
+    sep = "\n" if len(device) > 24 else " "  # searches and held-out on different devices
+    fig.suptitle(f"best-so-far on held-out frictions, {int(summ['n_seeds'].max())} seeds{sep}"
                  f"({device}):\nIQM and 95 % bootstrap interval (off the axis: a penalised "
                  "end; gaps: a penalised IQM)", fontsize=9)
     _finish_figure(fig, path)

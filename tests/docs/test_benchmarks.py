@@ -182,6 +182,8 @@ def test_regen_cpu_runs_every_committed_result_make_target():
                  or row.startswith("| the other")
                  for t in re.findall(r"`make ([\w-]+)`", row.split(" | ")[1])}
     assert {"simulate-walk", "pareto", "calibrate", "adoption", "studies"} <= committed
+    # A GPU-size result (make <name>-gpu) regenerates on a GPU, not in the CPU script.
+    committed = {t for t in committed if not t.endswith("-gpu")}
     # `make studies` is every study-<name>, then the report.
     studies = {t for t in _make_targets() if t.startswith("study-") and t != "study-one-body"}
     want = (committed - {"studies"}) | studies | {"report"}

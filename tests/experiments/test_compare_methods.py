@@ -198,3 +198,8 @@ def test_a_tiny_comparison_batches_searches_that_equal_single_searches(tmp_path)
     batched = table[(table["method"] == exp.method_label(cfg)) & (table["seed"] == 1)]
     for col in ("evaluations_used", "search_best_fitness", "heldout_fitness"):
         np.testing.assert_array_equal(batched[col].to_numpy(), rows[col].to_numpy(), col)
+    # A search checkpointed on one device and its held-out draw evaluated on another (a run
+    # resumed elsewhere) says both; a search's own device alone where they are the same.
+    elsewhere = pd.DataFrame(cm.cell_rows(cfg, {**alone, "device": "GPU"}, grid, fit, 0.0, "cpu"))
+    assert set(elsewhere["device"]) == {"GPU (searches), cpu (held-out)"}
+    assert set(rows["device"]) == {"cpu"}
