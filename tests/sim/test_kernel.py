@@ -127,7 +127,9 @@ def test_one_world_structure_is_traced_once_per_configuration_and_width():
     """A search calls the kernel every generation: the one-world shapes `prepare` needs come
     from one trace per configuration, leaf shapes and float width, and equal a fresh trace."""
     cfg = sim.program(sim.SimConfig(duration=0.01, engine=sim.KERNEL))
-    b = _batch()
+    with jax.enable_x64(True):
+        b64 = {k: np.asarray(v) for k, v in _batch().items()}
+    b = {k: v.astype(np.float32) for k, v in b64.items()}
     fresh = jax.eval_shape(lambda w: sim.rollout_start(cfg, w), {k: v[0] for k, v in b.items()})
     kernel._one_world.cache_clear()
     first = kernel.one_world(cfg, b)
@@ -136,6 +138,6 @@ def test_one_world_structure_is_traced_once_per_configuration_and_width():
     assert jax.tree.structure(first) == jax.tree.structure(fresh)
     assert jax.tree.leaves(first) == jax.tree.leaves(fresh)
     with jax.enable_x64(True):
-        wide = kernel.one_world(cfg, {k: np.asarray(v, np.float64) for k, v in b.items()})
+        wide = kernel.one_world(cfg, b64)
     assert kernel._one_world.cache_info().misses == 2
     assert {leaf.dtype for leaf in jax.tree.leaves(wide)} >= {np.dtype(np.float64)}
