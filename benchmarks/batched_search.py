@@ -2,7 +2,8 @@
 
 Usage:
   python benchmarks/batched_search.py [--seeds 15] [--budget 96] [--objective speed]
-                                      [--gait walk] [--duration 10] [--out FILE.csv]
+                                      [--gait walk] [--duration 10] [--engine ENGINE]
+                                      [--out FILE.csv]
 
 Both sides run the same searches (`experiments.search.searcher`, the library call of
 `python -m biped_opt.search` with its defaults: CMA-ES from the gait's preset, 10 friction
@@ -35,6 +36,8 @@ def main(argv=None) -> int:
     p.add_argument("--gait", default="walk", help="default walk")
     p.add_argument("--duration", type=float, default=10.0, help="rollout s (default 10)")
     p.add_argument("--frictions", type=int, default=10, help="samples a candidate (default 10)")
+    p.add_argument("--engine", default=None,
+                   help="simulator engine (default: the simulator's; planar-kernel on a GPU)")
     p.add_argument("--out", default="benchmarks/batched_search.csv", help="CSV to write")
     a = p.parse_args(argv)
     if a.seeds < 1 or a.budget < 1:
@@ -48,7 +51,8 @@ def main(argv=None) -> int:
 
     cli.setup_jax()
     cfg = es.resolve(es.SearchConfig(objective=a.objective, gait=a.gait, budget=a.budget,
-                                     duration=a.duration, frictions=a.frictions))
+                                     duration=a.duration, frictions=a.frictions,
+                                     engine=a.engine))
     seeds = list(range(a.seeds))
 
     def search(seed: int, budget: int):

@@ -11,11 +11,12 @@ if [ -d .whl ]; then python3 -m pip install -q --no-index --no-deps --no-compile
   --upgrade --target /tmp/site .whl/*.whl >"$out/pip.txt" 2>&1; fi
 export PYTHONPATH=/tmp/site:$PWD
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader >"$out/gpu.txt" 2>&1
-# 15 seeds of the speed search at 48 candidates each (3 generations), 2 s rollouts: on the GPU a small batch is
-# bound by per-step launches, so the sequential side runs at the cost of the batched one per
-# generation, K times over.
-timeout 330 python3 benchmarks/batched_search.py --seeds 15 --budget 48 --duration 2 \
-  --out "$out/batched_search_gpu.csv" >"$out/batched_search.txt" 2>&1
+# 15 seeds of the README speed search (96 candidates, 10 frictions x 10 s) on the numba-cuda
+# kernel: one thread runs a world's 40,000 steps in about 0.5 s whatever the batch, so the
+# sequential side pays that per generation K times over (the JAX planar engine's search
+# evaluation at 160 worlds took 7.2 s a generation: results/gpu/compare_log.txt).
+timeout 330 python3 benchmarks/batched_search.py --seeds 15 --budget 96 --duration 10 \
+  --engine planar-kernel --out "$out/batched_search_gpu.csv" >"$out/batched_search.txt" 2>&1
 # A generation's worlds: one search (12 + 4 re-evaluations) x 10 frictions = 160; 15 seeds:
 # 2,400; the GPU budget's 15 x 2000-candidate comparison at popsize 12: the same 2,400 per round.
 timeout 120 python3 benchmarks/throughput.py --engines planar --batches 160 2400 24000 131072 \
