@@ -320,8 +320,10 @@ def on_host(fn: Callable) -> Callable:
     """fn run with the host's CPU as JAX's default device: a search's ask and tell. They are
     a few small operations on a population of tens of points, which a GPU runs at the cost of
     its launches and copies, dozens of searches one after another every round; on a CPU-only
-    machine the default device is that CPU already, so nothing changes there. Only the
+    machine the default device is that CPU already, and fn is returned as it is. Only the
     evaluations (`serve`) go to the accelerator."""
+    if jax.default_backend() == "cpu":
+        return fn
 
     @functools.wraps(fn)
     def run(*args):

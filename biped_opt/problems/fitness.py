@@ -149,7 +149,7 @@ class Rollouts:
         m = self.rollouts(flat)
         out, at = [], 0
         for r, n in zip(requests, counts):
-            out.append(r.f.score(r.x, {k: jnp.asarray(v[at:at + n]) for k, v in m.items()}))
+            out.append(r.f.score(r.x, {k: v[at:at + n] for k, v in m.items()}))
             at += n
         return out
 
@@ -190,8 +190,13 @@ def rollouts_for(cfg: sim.SimConfig) -> Rollouts:
 
 def batched(f: Callable, cfg: sim.SimConfig, worlds: Callable, score: Callable) -> Callable:
     """f made batchable: f.worlds, f.score (jitted) and f.many, the shared `Rollouts` of
-    cfg; f(key, u) itself must equal score(u, rollouts of worlds(key, u))."""
-    f.worlds, f.score, f.many = jax.jit(worlds), jax.jit(score), rollouts_for(cfg)
+    cfg; f(key, u) itself must equal score(u, rollouts of worlds(key, u)). worlds and score
+    run on the host CPU (`optim.driver.on_host`): each is a few small operations on one
+    request's population and metrics, served request by request, which a GPU would run as
+    launches and copies; only the batch's rollouts go to the accelerator."""
+    on_host = optim.driver.on_host
+    f.worlds, f.score, f.many = on_host(jax.jit(worlds)), on_host(jax.jit(score)), \
+        rollouts_for(cfg)
     return f
 
 

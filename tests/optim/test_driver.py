@@ -7,7 +7,6 @@ better) with 3 evaluations per generation.
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -66,11 +65,12 @@ def test_budget_and_key_are_required():
         driver.require_key(None)
 
 
-def test_ask_and_tell_run_on_the_host_cpu():
-    """`on_host` makes the host's CPU JAX's default device for the call, and only for it: a
-    search's ask and tell stay off an accelerator, its evaluations do not."""
-    seen = []
-    f = driver.on_host(lambda x: seen.append(jnp.asarray(x).devices()) or x + 1)
-    assert f(1) == 2
-    assert seen == [{jax.devices("cpu")[0]}]
+def test_ask_and_tell_run_on_the_host_cpu(monkeypatch):
+    """`on_host` makes the host's CPU JAX's default device for the call, and only for it, where
+    an accelerator is the default backend (a search's ask and tell stay off it, its
+    evaluations do not); on a CPU-only machine it returns fn itself."""
+    fn = lambda x: (jax.config.jax_default_device, x + 1)
+    assert driver.on_host(fn) is fn
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    assert driver.on_host(fn)(1) == (jax.devices("cpu")[0], 2)
     assert jax.config.jax_default_device is None
