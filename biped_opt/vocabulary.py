@@ -12,6 +12,8 @@ user input); these are the names of the model's parts and of what the simulator 
 """
 from __future__ import annotations
 
+import dataclasses
+
 #: The gait classes of `sim.metrics.classify`, in its index order (docs/model.md).
 GAITS = ("walk", "run", "hop", "stand", "fall", "diverged")
 
@@ -60,6 +62,50 @@ OBJECTIVE_NAMES = ("speed", "stability", "efficiency", "target-speed", "floquet"
 #: The evolution strategies of `optim.STRATEGIES`, in its order (as OBJECTIVE_NAMES).
 STRATEGY_NAMES = ("cma_es", "evosax_cma_es", "sep_cma_es", "ma_es", "lm_ma_es", "snes", "xnes",
                   "cr_fm_nes", "open_es")
+
+
+
+@dataclasses.dataclass(frozen=True)
+class MethodLine:
+    """A search method's line of the registry (`optim.registry` joins it with the module's
+    `REGISTRATION`).
+
+    Attributes:
+        module: the module that implements it and holds its `REGISTRATION`.
+        summary: one line: what it is.
+        population: it scores populations: it takes --popsize, --screen (a cheaper first
+            look at each candidate) and --reevaluate.
+        strategy: it takes --strategy (the evolution strategy it runs).
+        gradient: it descends the objective's smooth surrogate, not the objective.
+        alpha: it takes --alpha; with an alpha other than 0 a step differentiates the
+            objective.
+        batched: its searches ask for their evaluations, so several share one batch
+            (`optim.run_batch`); with `alpha`, at alpha 0 only.
+    """
+
+    module: str
+    summary: str
+    population: bool = False
+    strategy: bool = False
+    gradient: bool = False
+    alpha: bool = False
+    batched: bool = True
+
+
+#: The search methods, {--method: its line}, in the order `search --help` lists them. Adding an
+#: optimiser is its module (with its `REGISTRATION`, `optim.registry`) and one line here.
+METHOD_REGISTRY = {
+    "cmaes": MethodLine("biped_opt.optim.strategies", "CMA-ES with IPOP/BIPOP restarts, or any "
+                        "strategy of STRATEGIES", population=True, strategy=True),
+    "random": MethodLine("biped_opt.optim.random", "uniform random search in the box",
+                         population=True),
+    "gradient": MethodLine("biped_opt.optim.gradient", "multi-start adam on the smooth surrogate",
+                           gradient=True, batched=False),
+    "smoothed": MethodLine("biped_opt.optim.smoothing", "adam on the Gaussian-smoothed "
+                           "objective's gradient", alpha=True),
+    "hybrid": MethodLine("biped_opt.optim.hybrid", "an evolution strategy, then the smoothed "
+                         "gradient", strategy=True, alpha=True),
+}
 
 #: The perturbation families of `experiments.robustness`, in its order: the strings' lengths,
 #: the ground's Eq. (5) k and b, the servo's gain kp, the springs' attachment points.

@@ -28,7 +28,8 @@ import types
 
 from biped_opt import params
 from biped_opt.params import ParamError
-from biped_opt.vocabulary import OBJECTIVE_NAMES, PERIOD_MAP_NEWTON_ITERS, STRATEGY_NAMES
+from biped_opt.vocabulary import (METHOD_REGISTRY, OBJECTIVE_NAMES, PERIOD_MAP_NEWTON_ITERS,
+                                  STRATEGY_NAMES)
 from biped_opt.vocabulary import PERTURBATION_FAMILIES
 
 #: Most searches one `search --seeds` run holds.
@@ -66,17 +67,17 @@ COMPARE_SIZES: dict[str, dict] = {
 }
 
 
-#: The names the search's registries hold, for its check before they are imported
-#: (tests/test_cli.py checks each against its registry): --method (`optim.registry.METHODS`,
-#: in its order), the methods that take --strategy, the population methods (--screen,
-#: --reevaluate), the methods that descend the gradient surrogate, those that take --alpha,
-#: the objectives with a gradient surrogate (`problems.objectives`), --gait
-#: (`objectives.GAIT_CHOICES`) and --scale (`problems.space.SCALES`).
-SEARCH_METHODS = ("cmaes", "random", "gradient", "smoothed", "hybrid")
-STRATEGY_METHODS = ("cmaes", "hybrid")
-POPULATION_METHODS = ("cmaes", "random")
-GRADIENT_METHODS = ("gradient",)
-ALPHA_METHODS = ("smoothed", "hybrid")
+#: The search's names, for its check before JAX is imported: --method (the lines of
+#: `vocabulary.METHOD_REGISTRY`, in its order), the methods that take --strategy, the
+#: population methods (--screen, --reevaluate), the methods that descend the gradient
+#: surrogate, those that take --alpha (read from the same lines); the objectives with a
+#: gradient surrogate (`problems.objectives`), --gait (`objectives.GAIT_CHOICES`) and --scale
+#: (`problems.space.SCALES`), which tests/test_cli.py checks against their registries.
+SEARCH_METHODS = tuple(METHOD_REGISTRY)
+STRATEGY_METHODS = tuple(n for n, line in METHOD_REGISTRY.items() if line.strategy)
+POPULATION_METHODS = tuple(n for n, line in METHOD_REGISTRY.items() if line.population)
+GRADIENT_METHODS = tuple(n for n, line in METHOD_REGISTRY.items() if line.gradient)
+ALPHA_METHODS = tuple(n for n, line in METHOD_REGISTRY.items() if line.alpha)
 SURROGATE_OBJECTIVES = ("speed", "stability", "efficiency", "target-speed")
 GAIT_CHOICES = ("walk", "run", "any")
 SCALES = ("log", "linear")

@@ -27,9 +27,10 @@ Design:
   not depend on where a run was interrupted: 10 generations, save, load, 10 more generations
   give bitwise the same result as 20 uninterrupted ones.
 * One loop (`driver.run_search`) runs every method: budgets, target, callback, stop reason.
-* Every method is one line of `registry.METHODS` (its search entry, the states it
-  checkpoints, its flags), looked up by name (`get_method`); adding one is its module plus
-  that line (the registry's docstring shows it).
+* Every method is its module's `REGISTRATION` (its search entry, the states it
+  checkpoints) and one line of `vocabulary.METHOD_REGISTRY` (its module and flags), joined in
+  `registry.METHODS` and looked up by name (`get_method`); adding one is its module plus that
+  line (the registry's docstring shows it).
 
 Modules:
 

@@ -8,6 +8,7 @@ update; the value is minimised (lower is better).
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -19,6 +20,7 @@ import optax
 from biped_opt.optim import common
 from biped_opt.optim.bounds import Bounds, box_arrays, safe_width
 from biped_opt.optim.driver import SearchResult, check_budget, require_key, run_search, start_state
+from biped_opt.optim.registry import Options, Registration, StateKind, Task
 
 
 class GradientState(NamedTuple):
@@ -237,3 +239,25 @@ def run_gradient(
     )
     step = make_gradient_step(value_and_grad_fn, float(lr), None if clip is None else float(clip))
     return run_search(step, state, generations=steps, callback=callback)
+
+
+def _whole(run: Callable[[], SearchResult]):
+    """A search that runs `run()` whole when first advanced and asks for no evaluation."""
+    return run()
+    yield  # a generator
+
+
+def registry_search(task: Task, key, o: Options, callback, state):
+    """The gradient method's entry (`optim.registry`): o.starts starts (the task's start plus
+    uniform draws in the box, of o.seed), the budget in steps."""
+    bounds = task.bounds
+    rng = np.random.default_rng(o.seed)
+    x0s = np.concatenate([task.x0[None], rng.uniform(bounds.lo, bounds.hi,
+                                                     (o.starts - 1, bounds.dim))])
+    steps = max(1, math.ceil(task.max_evals / o.starts))
+    return _whole(lambda: run_gradient(task.value_and_grad, x0s, bounds, steps=steps, lr=o.lr,
+                                       clip=1.0, key=key, callback=callback, state=state))
+
+
+REGISTRATION = Registration(registry_search, popsize=lambda o, dim: o.starts,
+                            states=(StateKind("gradient", GradientState, gradient_template),))

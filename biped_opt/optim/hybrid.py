@@ -23,7 +23,8 @@ import numpy as np
 from biped_opt.optim.bounds import Bounds
 from biped_opt.optim.driver import Search, SearchResult, drive, require_key
 from biped_opt.optim.smoothing import SmoothState, smooth_init, smoothed_search
-from biped_opt.optim.strategies import strategy_search
+from biped_opt.optim.registry import Options, Registration, Task
+from biped_opt.optim.strategies import registry_popsize, strategy_search
 
 #: Smoothing scale of the refinement, in normalised units, when the strategy's last step
 #: size is not available (a resumed refinement keeps its own).
@@ -131,3 +132,18 @@ def run_hybrid(*args, **kwargs) -> SearchResult:
     """`hybrid_search` run to its end (`driver.drive`): the same arguments, the
     `SearchResult`."""
     return drive(hybrid_search(*args, **kwargs))
+
+
+def registry_search(task: Task, key, o: Options, callback, state) -> Search:
+    """The hybrid method's entry (`optim.registry`); its states are the strategy's and the
+    smoothed gradient's, registered by their methods."""
+    return hybrid_search(task.f, task.x0, task.bounds, key, max_evals=task.max_evals,
+                         es_fraction=o.es_fraction, strategy=o.strategy, sigma0=o.sigma0,
+                         popsize=o.popsize, n_pairs=o.pairs,
+                         # o.lr, not the strategy's last step: the adam rate is static in
+                         # the compiled step, so a data-dependent one compiles per run.
+                         lr=o.lr, alpha=o.alpha, callback=callback, state=state)
+
+
+REGISTRATION = Registration(registry_search, popsize=registry_popsize,
+                            label=lambda o: f"hybrid({o.strategy})")

@@ -26,6 +26,7 @@ from biped_opt.optim.driver import (
     population_search,
     start_state,
 )
+from biped_opt.optim.registry import Options, Registration, StateKind, Task
 
 
 class RandomState(NamedTuple):
@@ -182,3 +183,18 @@ def random_search(
 def run_random(*args, **kwargs) -> SearchResult:
     """`random_search` run to its end (`driver.drive`): the same arguments, the `SearchResult`."""
     return drive(random_search(*args, **kwargs))
+
+
+#: Candidates per generation of random search without a --popsize.
+RANDOM_POPSIZE = 16
+
+
+def registry_search(task: Task, key, o: Options, callback, state) -> Search:
+    """The random method's entry (`optim.registry`)."""
+    return random_search(task.f, task.bounds, o.popsize or RANDOM_POPSIZE,
+                         max_evals=task.max_evals, key=key, callback=callback, state=state,
+                         reevaluate_best=o.reevaluate)
+
+
+REGISTRATION = Registration(registry_search, popsize=lambda o, dim: o.popsize or RANDOM_POPSIZE,
+                            states=(StateKind("random", RandomState, random_template),))

@@ -1,24 +1,29 @@
 """The search methods by name: one `Optimiser` record each, looked up wherever a method is run.
 
-Every --method of `python -m biped_opt.search` (and of `experiments.compare_methods`) is an
-entry of `METHODS`: its search entry, the states it checkpoints (`optim.state` reads them from
-here), and the flags the runners ask instead of comparing names. `get(name)` fails with the
-registered names.
+Every --method of `python -m biped_opt.search` (and of `experiments.compare_methods`) has one
+line in `vocabulary.METHOD_REGISTRY`: the module that implements it, a summary and the flags
+the runners ask instead of comparing names. The line is standard library only, so a command
+checks --method and its flags before JAX is imported. The module registers the rest as its
+`REGISTRATION` (a `Registration`): its search entry, first-generation size, the states it
+checkpoints (`optim.state` reads them from here) and its label. `METHODS` joins the two on
+first use; `get(name)` fails with the registered names.
 
-Adding an optimiser is its module plus one line of `METHODS`. The module gives a search of
-the one signature `search(task, key, options, callback, state) -> Search` (a generator of
-`driver.Request`s, `driver.drive` runs it; `driver.population_search` builds one from an ask /
-tell `driver.Method`) and a state with `lo`, `hi`, `best_x`, `best_f`, `generation`,
-`evaluations`; the line names its state class and template:
+Adding an optimiser is its module plus one line of `vocabulary.METHOD_REGISTRY`. The module
+gives a search of the one signature `search(task, key, options, callback, state) -> Search` (a
+generator of `driver.Request`s, `driver.drive` runs it; `driver.population_search` builds one
+from an ask / tell `driver.Method`) and a state with `lo`, `hi`, `best_x`, `best_f`,
+`generation`, `evaluations`, and registers them:
 
-    "coordinate": Optimiser("coordinate", coordinate.search, "fixed-step coordinate search",
-                            popsize=lambda options, dim: 2,
-                            states=(StateKind("coordinate", CoordState, coordinate.template),)),
+    REGISTRATION = registry.Registration(
+        coordinate_search, popsize=lambda options, dim: 2,
+        states=(registry.StateKind("coordinate", CoordState, coord_template),))
+
+and the line names the module:
+
+    "coordinate": MethodLine("my_package.coordinate", "fixed-step coordinate search"),
 
 tests/optim/test_registry.py registers such a method and runs, checkpoints and resumes it
-through the same driver. The command checks --method before importing JAX, so its name also
-goes into `experiments.configs.SEARCH_METHODS` (and the flag lists it belongs to), which
-tests/test_cli.py checks against this registry.
+through the same driver.
 
 Lower fitness is better for every method (see `optim`).
 """
@@ -26,20 +31,14 @@ Lower fitness is better for every method (see `optim`).
 from __future__ import annotations
 
 import dataclasses
-import math
+import importlib
 from collections.abc import Callable
-from typing import Any
 
 import numpy as np
 
-from biped_opt.optim import cmaes, gradient, random, smoothing, strategies
 from biped_opt.optim.bounds import Bounds
 from biped_opt.optim.driver import Search
-from biped_opt.optim.hybrid import hybrid_search
-from biped_opt.optim.restarts import cmaes_search
-
-#: Candidates per generation of random search without a --popsize.
-RANDOM_POPSIZE = 16
+from biped_opt.vocabulary import METHOD_REGISTRY, MethodLine
 
 
 @dataclasses.dataclass(frozen=True)
@@ -156,109 +155,71 @@ class Optimiser:
         return self.batched and (not self.alpha or options.alpha == 0.0)
 
 
-def _whole(run: Callable[[], Any]) -> Search:
-    """A search that runs `run()` whole when first advanced and asks for no evaluation."""
-    return run()
-    yield  # a generator
+@dataclasses.dataclass(frozen=True)
+class Registration:
+    """What a method's module registers as its `REGISTRATION` (the rest of its `Optimiser`).
+
+    Attributes:
+        search: search(task: Task, key, options: Options, callback, state) -> `Search`.
+        popsize: popsize(options, dim) -> candidates of its first generation.
+        states: the states it checkpoints (a method whose states another's registers, the
+            hybrid's, has none of its own).
+        label: label(options) -> the method as a reader names it (None: its name).
+    """
+
+    search: Callable[..., Search]
+    popsize: Callable[[Options, int], int]
+    states: tuple[StateKind, ...] = ()
+    label: Callable[[Options], str] | None = None
 
 
-def _cmaes(task: Task, key, o: Options, callback, state) -> Search:
-    # CMA-ES restarts from the task's start; with re-evaluation the start is the first
-    # incumbent. The other strategies run without restarts.
-    if o.strategy == "cma_es":
-        return cmaes_search(task.f, task.x0, o.sigma0, task.bounds, popsize=o.popsize,
-                            max_evals=task.max_evals, restarts=o.restarts, bipop=o.bipop,
-                            key=key, callback=callback, state=state, restart_from="x0",
-                            reevaluate_best=o.reevaluate, start_incumbent=o.reevaluate > 0)
-    return strategies.strategy_search(o.strategy, task.f, task.x0, task.bounds, key,
-                                      sigma0=o.sigma0, popsize=o.popsize,
-                                      max_evals=task.max_evals, reevaluate_best=o.reevaluate,
-                                      start_incumbent=o.reevaluate > 0, callback=callback,
-                                      state=state)
+def assemble(name: str, line: MethodLine) -> Optimiser:
+    """The `Optimiser` of a registry line: its module's `REGISTRATION` with the line's flags."""
+    reg = importlib.import_module(line.module).REGISTRATION
+    return Optimiser(name, reg.search, line.summary, popsize=reg.popsize, states=reg.states,
+                     label=reg.label, population=line.population, strategy=line.strategy,
+                     gradient=line.gradient, alpha=line.alpha, batched=line.batched)
 
 
-def _random(task: Task, key, o: Options, callback, state) -> Search:
-    return random.random_search(task.f, task.bounds, o.popsize or RANDOM_POPSIZE,
-                                max_evals=task.max_evals, key=key, callback=callback,
-                                state=state, reevaluate_best=o.reevaluate)
+_METHODS: dict[str, Optimiser] = {}
 
 
-def _gradient(task: Task, key, o: Options, callback, state) -> Search:
-    # Several starts: the task's start plus uniform draws in the box; the budget in steps.
-    bounds = task.bounds
-    rng = np.random.default_rng(o.seed)
-    x0s = np.concatenate([task.x0[None], rng.uniform(bounds.lo, bounds.hi,
-                                                     (o.starts - 1, bounds.dim))])
-    steps = max(1, math.ceil(task.max_evals / o.starts))
-    return _whole(lambda: gradient.run_gradient(task.value_and_grad, x0s, bounds, steps=steps,
-                                                lr=o.lr, clip=1.0, key=key,
-                                                callback=callback, state=state))
+def methods() -> dict[str, Optimiser]:
+    """{--method: Optimiser} of every line of `vocabulary.METHOD_REGISTRY`, in its order: a
+    line is joined with its module when first asked for (a method's module imports this one
+    for `Registration`, so not at import), one added later is joined then, one removed goes."""
+    for gone in [n for n in _METHODS if n not in METHOD_REGISTRY]:
+        del _METHODS[gone]
+    for n, line in METHOD_REGISTRY.items():
+        if n not in _METHODS:
+            _METHODS[n] = assemble(n, line)
+    return _METHODS
 
 
-def _smoothed(task: Task, key, o: Options, callback, state) -> Search:
-    return smoothing.smoothed_search(task.f, task.x0, task.bounds, key, sigma=o.smooth_sigma,
-                                     n_pairs=o.pairs, lr=o.lr, alpha=o.alpha,
-                                     max_evals=task.max_evals, callback=callback, state=state)
-
-
-def _hybrid(task: Task, key, o: Options, callback, state) -> Search:
-    return hybrid_search(task.f, task.x0, task.bounds, key, max_evals=task.max_evals,
-                         es_fraction=o.es_fraction, strategy=o.strategy, sigma0=o.sigma0,
-                         popsize=o.popsize, n_pairs=o.pairs,
-                         # o.lr, not the strategy's last step: the adam rate is static in
-                         # the compiled step, so a data-dependent one compiles per run.
-                         lr=o.lr, alpha=o.alpha, callback=callback, state=state)
-
-
-def _strategy_popsize(o: Options, dim: int) -> int:
-    return strategies.strategy_popsize(o.strategy, o.popsize, dim)
-
-
-#: {--method: Optimiser}, in the order `search --help` lists them.
-METHODS: dict[str, Optimiser] = {
-    "cmaes": Optimiser(
-        "cmaes", _cmaes, "CMA-ES with IPOP/BIPOP restarts, or any strategy of STRATEGIES",
-        states=(StateKind("cmaes", cmaes.CMAState, cmaes.cmaes_template),
-                StateKind("strategy", strategies.StrategyState, strategies.strategy_template,
-                          variant=strategies.strategy_name)),
-        popsize=_strategy_popsize, population=True, strategy=True,
-        label=lambda o: "cmaes" if o.strategy == "cma_es" else o.strategy),
-    "random": Optimiser(
-        "random", _random, "uniform random search in the box",
-        states=(StateKind("random", random.RandomState, random.random_template),),
-        popsize=lambda o, dim: o.popsize or RANDOM_POPSIZE, population=True),
-    "gradient": Optimiser(
-        "gradient", _gradient, "multi-start adam on the smooth surrogate",
-        states=(StateKind("gradient", gradient.GradientState, gradient.gradient_template),),
-        popsize=lambda o, dim: o.starts, gradient=True, batched=False),
-    "smoothed": Optimiser(
-        "smoothed", _smoothed, "adam on the Gaussian-smoothed objective's gradient",
-        states=(StateKind("smoothed", smoothing.SmoothState, smoothing.smooth_template),),
-        popsize=lambda o, dim: 2 * o.pairs + 1, alpha=True),
-    "hybrid": Optimiser(
-        "hybrid", _hybrid, "an evolution strategy, then the smoothed gradient",
-        popsize=_strategy_popsize, strategy=True, alpha=True,
-        label=lambda o: f"hybrid({o.strategy})"),
-}
+def __getattr__(name: str):
+    if name == "METHODS":  # {--method: Optimiser}, in the order `search --help` lists them
+        return methods()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def get(name: str) -> Optimiser:
     """The registered method `name`; ValueError listing the registered names otherwise."""
-    if name not in METHODS:
-        raise ValueError(f"unknown method {name!r}; registered: {', '.join(METHODS)}")
-    return METHODS[name]
+    known = methods()
+    if name not in known:
+        raise ValueError(f"unknown method {name!r}; registered: {', '.join(known)}")
+    return known[name]
 
 
 def names(flag: str | None = None) -> tuple[str, ...]:
     """The registered names, in order; with `flag` ("population", "strategy", "gradient",
     "alpha", "batched") those whose flag is set."""
-    return tuple(n for n, m in METHODS.items() if flag is None or getattr(m, flag))
+    return tuple(n for n, m in methods().items() if flag is None or getattr(m, flag))
 
 
 def state_kinds() -> dict[str, StateKind]:
     """{kind name: StateKind} of every registered method's states, in registration order."""
     kinds: dict[str, StateKind] = {}
-    for m in METHODS.values():
+    for m in methods().values():
         for kind in m.states:
             if kinds.setdefault(kind.name, kind) is not kind:
                 raise ValueError(f"state kind {kind.name!r} is registered twice")

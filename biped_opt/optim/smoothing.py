@@ -59,6 +59,7 @@ from biped_opt.optim.driver import (
     search_steps,
     start_state,
 )
+from biped_opt.optim.registry import Options, Registration, StateKind, Task
 
 #: Two-sided 95 % normal quantile: the zero-order confidence radius of the alpha rule.
 Z95 = 1.959964
@@ -447,3 +448,14 @@ def run_smoothed_gradient(*args, **kwargs) -> SearchResult:
     """`smoothed_search` run to its end (`driver.drive`): the same arguments, the
     `SearchResult`."""
     return drive(smoothed_search(*args, **kwargs))
+
+
+def registry_search(task: Task, key, o: Options, callback, state) -> Search:
+    """The smoothed method's entry (`optim.registry`)."""
+    return smoothed_search(task.f, task.x0, task.bounds, key, sigma=o.smooth_sigma,
+                           n_pairs=o.pairs, lr=o.lr, alpha=o.alpha, max_evals=task.max_evals,
+                           callback=callback, state=state)
+
+
+REGISTRATION = Registration(registry_search, popsize=lambda o, dim: 2 * o.pairs + 1,
+                            states=(StateKind("smoothed", SmoothState, smooth_template),))

@@ -5,7 +5,7 @@
 `SmoothState`) into a flat dict of numpy arrays (for `np.savez`); `state_from_arrays` rebuilds
 it, dtypes included, so a search resumed from a checkpoint continues exactly as the
 uninterrupted one. A method's state is checkpointed by its `registry.StateKind` (the class
-and its module's template builder) in its registry line.
+and its module's template builder) in its module's `REGISTRATION`.
 """
 
 from __future__ import annotations

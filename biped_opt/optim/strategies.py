@@ -44,7 +44,7 @@ from evosax.core.fitness_shaping import centered_rank_fitness_shaping_fn
 
 from biped_opt.optim import common
 from biped_opt.optim.bounds import Bounds, box_arrays, from_box, to_box
-from biped_opt.optim.cmaes import default_popsize, ordinal_weights
+from biped_opt.optim.cmaes import CMAState, cmaes_template, default_popsize, ordinal_weights
 from biped_opt.optim.driver import (
     Method,
     SearchResult,
@@ -55,6 +55,7 @@ from biped_opt.optim.driver import (
     population_search,
     start_state,
 )
+from biped_opt.optim.registry import Options, Registration, StateKind, Task
 from biped_opt.optim.restarts import cmaes_search
 
 #: Open-ES step size and learning rate: geometric decay per generation, down to this fraction
@@ -391,3 +392,30 @@ def strategy_template(arrays, name: str) -> StrategyState:
                             get_strategy(name).default_lr or 0.0)
     return strategy_init(jax.random.key(0), np.full(dim, 0.5),
                          Bounds(np.zeros(dim), np.ones(dim)), config)
+
+
+def registry_search(task: Task, key, o: Options, callback, state) -> Search:
+    """The cmaes method's entry (`optim.registry`): CMA-ES with restarts from the task's start
+    (with re-evaluation the start is the first incumbent), or another strategy of STRATEGIES
+    without restarts."""
+    if o.strategy == "cma_es":
+        return cmaes_search(task.f, task.x0, o.sigma0, task.bounds, popsize=o.popsize,
+                            max_evals=task.max_evals, restarts=o.restarts, bipop=o.bipop,
+                            key=key, callback=callback, state=state, restart_from="x0",
+                            reevaluate_best=o.reevaluate, start_incumbent=o.reevaluate > 0)
+    return strategy_search(o.strategy, task.f, task.x0, task.bounds, key, sigma0=o.sigma0,
+                           popsize=o.popsize, max_evals=task.max_evals,
+                           reevaluate_best=o.reevaluate, start_incumbent=o.reevaluate > 0,
+                           callback=callback, state=state)
+
+
+def registry_popsize(o: Options, dim: int) -> int:
+    """The first generation's size of a method running strategy o.strategy (cmaes, hybrid)."""
+    return strategy_popsize(o.strategy, o.popsize, dim)
+
+
+REGISTRATION = Registration(
+    registry_search, popsize=registry_popsize,
+    states=(StateKind("cmaes", CMAState, cmaes_template),
+            StateKind("strategy", StrategyState, strategy_template, variant=strategy_name)),
+    label=lambda o: "cmaes" if o.strategy == "cma_es" else o.strategy)

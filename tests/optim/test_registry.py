@@ -1,6 +1,6 @@
-"""Tests for biped_opt.optim.registry: a new method is its module plus one registry line (a
-fixed-step coordinate search, defined here, is searched, checkpointed and resumed bit for bit
-through the one driver), every registered method runs from one `Task`, and an unknown name
+"""Tests for biped_opt.optim.registry: a new method is its module plus one line of
+`vocabulary.METHOD_REGISTRY` (a fixed-step coordinate search, defined and registered here, is
+searched, checkpointed and resumed bit for bit through the one driver), every registered method runs from one `Task`, and an unknown name
 lists the registered ones."""
 
 from typing import NamedTuple
@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from biped_opt import optim
+from biped_opt import optim, vocabulary
 from biped_opt.optim import common, driver, registry
 from tests.optim_problems import BOX5, DIM, X0, assert_states_equal, sphere
 
@@ -78,11 +78,12 @@ def coord_search(task, key, options, callback, state):
                                     callback=callback)
 
 
-# --- its registry line ------------------------------------------------------------------------
+# --- its registration and its registry line --------------------------------------------------
 
-LINE = registry.Optimiser("coordinate", coord_search, "fixed-step coordinate search",
-                          popsize=lambda o, dim: 2,
-                          states=(registry.StateKind("coordinate", CoordState, coord_template),))
+REGISTRATION = registry.Registration(
+    coord_search, popsize=lambda o, dim: 2,
+    states=(registry.StateKind("coordinate", CoordState, coord_template),))
+LINE = vocabulary.MethodLine(__name__, "fixed-step coordinate search")
 
 # From 3 in every coordinate with steps of 0.05 x 10 = 0.5: each coordinate reaches 0 in 6 of
 # its moves, every fourth generation, so 24 generations (48 evaluations) hit the minimum.
@@ -93,7 +94,7 @@ KEY = jax.random.key(3)
 
 @pytest.fixture
 def coordinate(monkeypatch):
-    monkeypatch.setitem(registry.METHODS, "coordinate", LINE)
+    monkeypatch.setitem(vocabulary.METHOD_REGISTRY, "coordinate", LINE)
     return optim.get_method("coordinate")
 
 
@@ -138,7 +139,8 @@ def test_a_registered_method_searches_checkpoints_and_resumes(coordinate, tmp_pa
 
 def test_an_unregistered_state_or_name_is_refused_with_the_registered_names(coordinate):
     arrays = optim.state_to_arrays(coord_init(X0, BOX5, 0.5))
-    registry.METHODS.pop("coordinate")
+    del vocabulary.METHOD_REGISTRY["coordinate"]
+    assert "coordinate" not in registry.METHODS
     with pytest.raises(TypeError, match="not an optimiser state"):
         optim.state_to_arrays(coord_init(X0, BOX5, 0.5))
     with pytest.raises(ValueError, match="unknown state kind 'coordinate'; known: .*'smoothed'"):
