@@ -6,7 +6,7 @@
 #   bash benchmarks/regen_cpu.sh base       # presets, six studies, stability, searches, robustness, method comparison
 #   bash benchmarks/regen_cpu.sh maps       # the two B-w maps (about 3 min each on the CPU kernel), then the report
 #   bash benchmarks/regen_cpu.sh front      # the Pareto map, its front's multipliers, the one body seeded from it
-#   bash benchmarks/regen_cpu.sh calibrate  # the identification (about 47 min), then the adoption check
+#   bash benchmarks/regen_cpu.sh calibrate  # the identification (23-47 min), then the adoption check
 #   bash benchmarks/regen_cpu.sh all        # the four in this order
 #
 # Each step's wall time goes to results/regen_cpu_timings.csv (not committed) and its output to
