@@ -21,7 +21,10 @@ each column by naming the function here. The definitions:
   the spread has ddof `SPREAD_DDOF` over all F. Written for numpy or jax.numpy (`xp`), so the
   jitted fitness and the tables share one definition.
 - preferred(summary, gait): the swept row of maximum speed_mean among those of majority class
-  `gait`; a failure class (`FAILED_CLASSES`) has none.
+  `gait`; a failure class (`FAILED_CLASSES`) has none; runner_up(summary, gait) the next one.
+  The two are compared on the same friction samples (`paired_difference` of `survivor_mean`,
+  the speed_mean above):
+  a preferred value whose lead is within `MARGIN_SE` standard errors is not resolved.
 - across_seeds: the median and interquartile range of one value over independent searches
   (seeds), NaN entries (a seed without a valid best) left out.
 - interquartile_mean: the mean of the middle half of one value over independent searches
@@ -187,6 +190,17 @@ def preferred(summary: pd.DataFrame, gait: str, value: str = "speed_mean"):
     if gait in FAILED_CLASSES:
         return None
     g = summary[(summary["gait_majority"] == gait) & np.isfinite(summary[value].astype(float))]
+    return None if g.empty else g.loc[g[value].astype(float).idxmax()]
+
+
+def runner_up(summary: pd.DataFrame, gait: str, value: str = "speed_mean"):
+    """The row after `preferred`'s: of the rows of majority class `gait`, the one of the next
+    largest `value`; None where `preferred` has none or it is the only row."""
+    best = preferred(summary, gait, value)
+    if best is None:
+        return None
+    g = summary[(summary["gait_majority"] == gait) & np.isfinite(summary[value].astype(float))]
+    g = g.drop(index=best.name)
     return None if g.empty else g.loc[g[value].astype(float).idxmax()]
 
 

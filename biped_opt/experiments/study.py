@@ -402,7 +402,7 @@ def run(config: StudyConfig, progress_fn: Callable[[int, int], None] | None = No
             cols[k] = batch[k]
     df, device = pd.DataFrame(cols), provenance.device_name()
     summ = summarise(df, config.swept)
-    text = text_summary(summ, config.swept, config.name)
+    text = text_summary(summ, config.swept, config.name, df)
     text += f"\n  {len(df)} rollouts of {config.duration:g} s on {device}"
     return StudyRun(config, df, summ, text, wall, computed, device, ckpt)
 
@@ -419,10 +419,38 @@ def summarise(df: pd.DataFrame, swept: list[str]) -> pd.DataFrame:
                             gait_majority=out["gait_majority"], gait_share=out["gait_share"])
 
 
-def text_summary(summary: pd.DataFrame, swept: list[str], name: str) -> str:
+def lead(table: pd.DataFrame, swept: list[str], best, next_) -> str:
+    """The preferred value's lead over the runner-up on the same friction samples
+    (`statistics.paired_difference` of `statistics.survivor_mean`, its speed_mean), and whether it exceeds
+    `statistics.MARGIN_SE` paired standard errors; "" where the two values' samples are not
+    the same frictions or number fewer than two."""
+    def samples(row):
+        at = np.logical_and.reduce([table[k].to_numpy() == row[k] for k in swept])
+        return table[at]
+
+    a, b = samples(best), samples(next_)
+    where = ", ".join(f"{k}={next_[k]:g}" for k in swept)
+    same = (len(a) == len(b) >= 2 and all(
+        np.array_equal(a[k].to_numpy(), b[k].to_numpy()) for k in ("mu_stick", "mu_slide")
+        if k in table))
+    if not same:
+        return ""
+    cols = ("speed", "fell", "diverged")
+    d = statistics.paired_difference(lambda w: statistics.survivor_mean(*(w[k] for k in cols)),
+                                     {k: a[k].to_numpy() for k in cols},
+                                     {k: b[k].to_numpy() for k in cols})
+    verdict = ("resolved" if abs(d.diff) > d.margin else
+               f"not resolved at {d.n} samples")
+    return (f"; next {next_['speed_mean']:.3f} m/s at {where}, lead {d.diff:+.4f} m/s on the "
+            f"same samples against {statistics.MARGIN_SE:g} paired s.e. {d.margin:.4f}: {verdict}")
+
+
+def text_summary(summary: pd.DataFrame, swept: list[str], name: str,
+                 table: pd.DataFrame | None = None) -> str:
     """The preferred value and maximum speed of each gait, and its friction sensitivity (the
-    median spread over the values that have one, `statistics.speed_stats`); a failure class
-    (fall, diverged) is counted, with no speed."""
+    median spread over the values that have one, `statistics.speed_stats`); with the worlds'
+    `table`, its lead over the next value of the class on the same samples (`lead`); a
+    failure class (fall, diverged) is counted, with no speed."""
     lines = [f"study {name}: {len(summary)} swept values"]
     for gait, g in summary.groupby("gait_majority"):
         if gait in statistics.FAILED_CLASSES:
@@ -444,8 +472,10 @@ def text_summary(summary: pd.DataFrame, swept: list[str], name: str) -> str:
                   if len(spread) == len(g) else
                   f"median spread over the {len(spread)} of its {len(g)} values with a spread "
                   f"{spread.median():.4f} m/s" if len(spread) else "no value has a spread")
+        next_ = statistics.runner_up(summary, gait)
+        ahead = "" if table is None or next_ is None else lead(table, swept, best, next_)
         lines.append(f"  {gait:8s}: max mean speed {best['speed_mean']:.3f} m/s at {where} "
-                     f"({std}); {median}")
+                     f"({std}); {median}{ahead}")
     return "\n".join(lines)
 
 

@@ -111,6 +111,8 @@ def test_preferred_value_is_the_fastest_of_its_class_and_none_for_a_fall():
     assert st.preferred(s, "run")["C.B"] == 2  # the first of equal speeds
     assert st.preferred(s, "fall") is None  # a class that fell has no preferred speed
     assert st.preferred(s, "walk") is None
+    assert st.runner_up(s, "run")["C.B"] == 4  # the other of the equal speeds
+    assert st.runner_up(s.iloc[:2], "run") is None and st.runner_up(s, "fall") is None
 
 
 def test_paired_difference_of_a_mean_is_the_paired_standard_error():

@@ -117,6 +117,30 @@ def test_summary_of_a_single_survivor_a_fall_class_and_a_divergence():
             in study.text_summary(summ2, ["C.B"], "t2"))
 
 
+def test_the_preferred_value_states_its_lead_over_the_next_on_the_same_samples():
+    """The preferred offset's lead over the runner-up, paired on the same four frictions:
+    resolved when it is beyond 2 paired standard errors, not resolved when the lead is one
+    sample's luck (the committed run study's -22 deg: half its samples hop)."""
+    fr = {"mu_stick": [0.6, 0.7, 0.8, 0.9] * 3, "mu_slide": [0.4, 0.5, 0.5, 0.6] * 3}
+
+    def table(speeds):
+        df = _worlds([(b, v, "run") for b, vs in zip((0.0, 1.0, 2.0), speeds) for v in vs])
+        return df.assign(**fr)
+
+    clear = table([(0.50, 0.52, 0.51, 0.53), (0.40, 0.41, 0.40, 0.42), (0.1, 0.1, 0.1, 0.1)])
+    text = study.text_summary(study.summarise(clear, ["C.B"]), ["C.B"], "t", clear)
+    assert ("max mean speed 0.515 m/s at C.B=0" in text and "next 0.407 m/s at C.B=1, lead "
+            "+0.1075 m/s on the same samples against 2 paired s.e. 0.0050: resolved" in text)
+    luck = table([(0.30, 0.70, 0.30, 0.70), (0.49, 0.50, 0.49, 0.50), (0.1, 0.1, 0.1, 0.1)])
+    text = study.text_summary(study.summarise(luck, ["C.B"]), ["C.B"], "t", luck)
+    assert "next 0.495 m/s at C.B=1, lead +0.0050 m/s" in text
+    assert text.endswith(": not resolved at 4 samples")
+    # without the worlds, or on other samples, no comparison is claimed
+    assert "next" not in study.text_summary(study.summarise(luck, ["C.B"]), ["C.B"], "t")
+    other = luck.assign(mu_stick=[0.6, 0.7, 0.8, 0.9, 0.5, 0.7, 0.8, 0.9] + [0.6] * 4)
+    assert "next" not in study.text_summary(study.summarise(other, ["C.B"]), ["C.B"], "t", other)
+
+
 def test_interrupted_study_resumed_equals_uninterrupted(tiny):
     s, df, d = tiny
     out = d / "resumed"
