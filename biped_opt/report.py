@@ -87,6 +87,24 @@ def _not_run(name: str, d: dict, root: pathlib.Path) -> str:
             f"{root / name}`).")
 
 
+def _lead(root: pathlib.Path, name: str, s, gait: str, best) -> str:
+    """The report's cell on the preferred B's lead over the next B of its class on the same
+    samples (`experiments.study.paired_lead`, from the study's table.csv)."""
+    import pandas as pd
+
+    from biped_opt.analysis.statistics import runner_up
+    from biped_opt.experiments import study
+
+    nxt, path = runner_up(s, gait), root / name / "table.csv"
+    if nxt is None or not path.is_file():
+        return "no runner-up"
+    t = pd.read_csv(path, usecols=["C.B", "mu_stick", "mu_slide", "speed", "fell", "diverged"])
+    d = study.paired_lead(t, ["C.B"], best, nxt)
+    if d is None:
+        return "not on the same samples"
+    return (f"{d.diff:+.4f} over {nxt['C.B']:g} deg, 2 s.e. {d.margin:.4f}: {study.resolved(d)}")
+
+
 def fig7_section(run: dict, defined: dict, root: pathlib.Path) -> list[str]:
     from biped_opt.analysis.statistics import preferred
 
@@ -98,23 +116,25 @@ def fig7_section(run: dict, defined: dict, root: pathlib.Path) -> list[str]:
         best = preferred(s, gait)
         classes = s["gait_majority"].value_counts().to_dict()
         if best is None:
-            rows.append((name, gait, None, None, None, None, classes, conf))
+            rows.append((name, gait, None, None, None, None, classes, conf, ""))
             continue
         inside = s["C.B"].min() < best["C.B"] < s["C.B"].max()
         rows.append((name, gait, best["C.B"], best["speed_mean"], best["speed_std"],
-                     inside, classes, conf))
+                     inside, classes, conf, _lead(root, name, s, gait, best)))
     out += [_not_run(n, d, root) for n, d in defined.items() if n not in run and d["sweep"] == ["C.B"]]
     if rows:
         out += ["| study | gait | preferred B (deg) | max mean speed (m/s) | friction s.d. at the "
-                "preferred B (m/s) | preferred B inside the range | majority classes over the "
-                "sweep | device |", "|---|---|---|---|---|---|---|---|"]
-    for name, gait, b, v, sd, inside, classes, conf in rows:
+                "preferred B (m/s) | preferred B inside the range | its lead over the next B "
+                "on the same samples (m/s) | majority classes over the sweep | device |",
+                "|---|---|---|---|---|---|---|---|---|"]
+    for name, gait, b, v, sd, inside, classes, conf, ahead in rows:
         dev = conf.get("device", "?")
         if b is None:
-            out.append(f"| {name} | {gait} | none: no swept value is mostly {gait} | | | | {classes} | {dev} |")
+            out.append(f"| {name} | {gait} | none: no swept value is mostly {gait} | | | | | "
+                       f"{classes} | {dev} |")
         else:
             out.append(f"| {name} | {gait} | {b:g} | {v:.3f} | {sd:.4f} | {'yes' if inside else 'no'} | "
-                       f"{classes} | {dev} |")
+                       f"{ahead} | {classes} | {dev} |")
     out.append("")
     ran = {r[1] for r in rows}
     have = {r[1]: r for r in rows if r[2] is not None}
@@ -123,7 +143,10 @@ def fig7_section(run: dict, defined: dict, root: pathlib.Path) -> list[str]:
         agrees = r[4] < w[4]
         out.append(f"Paper's claim, running less sensitive to friction than walking at the preferred "
                    f"speed: **{'reproduced' if agrees else 'not reproduced'}** (s.d. across friction "
-                   f"samples {r[4]:.4f} m/s running vs {w[4]:.4f} m/s walking).")
+                   f"samples {r[4]:.4f} m/s running vs {w[4]:.4f} m/s walking)"
+                   + ("; the run's fastest B is itself not resolved against the next, so the "
+                      "comparison is at a B the run study does not single out."
+                      if "not resolved" in r[8] else "."))
     else:
         why = [f"no {g} study of C.B has been run" if g not in ran else
                f"the {g} study gives no swept value whose majority class is {g} (the "

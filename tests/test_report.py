@@ -68,3 +68,25 @@ def test_plain_run_writes_under_runs_not_over_the_committed_report(tmp_path, mon
     assert capsys.readouterr().err.strip() == "wrote runs/studies/README.md"
     assert report.main(["--studies", str(studies), "--out", "none"]) == 0
     assert sorted(p.name for p in tmp_path.rglob("README.md")) == ["README.md", "README.md"]
+
+
+def test_the_preferred_b_carries_its_lead_over_the_next_on_the_same_samples(tmp_path):
+    """From each study's table.csv: the walk's lead beyond 2 paired s.e. is resolved, the
+    run's within them is not, and the friction-sensitivity claim says it rests on that B."""
+    root = tmp_path / "out"
+    fr = {"mu_stick": [0.6, 0.7, 0.8, 0.9] * 2, "mu_slide": [0.4, 0.5, 0.5, 0.6] * 2}
+    for name, preset, speeds in (("walk_speed", "walk", [0.50, 0.52, 0.51, 0.53, 0.40, 0.41, 0.40,
+                                                         0.42]),
+                                 ("run_speed", "run", [0.30, 0.70, 0.30, 0.70, 0.49, 0.50, 0.49,
+                                                       0.50])):
+        means = [sum(speeds[:4]) / 4, sum(speeds[4:]) / 4]
+        _study(root, name, preset, "C.B", [preset, preset], means)
+        pd.DataFrame({"C.B": [0.0] * 4 + [1.0] * 4, **fr, "speed": speeds, "fell": False,
+                      "diverged": False}).to_csv(root / name / "table.csv", index=False)
+    assert report.main(["--studies", str(root), "--definitions", str(tmp_path),
+                        "--out", "none"]) == 0
+    text = report.report(root, tmp_path)
+    assert "| walk_speed | walk | 0 | 0.515 | 0.0100 | no | +0.1075 over 1 deg, 2 s.e. 0.0050: resolved |" in text
+    assert "| run_speed | run | 0 | 0.500 | 0.0100 | no | +0.0050 over 1 deg" in text
+    assert "not resolved at 4 samples |" in text
+    assert "the run's fastest B is itself not resolved against the next" in text

@@ -419,30 +419,41 @@ def summarise(df: pd.DataFrame, swept: list[str]) -> pd.DataFrame:
                             gait_majority=out["gait_majority"], gait_share=out["gait_share"])
 
 
-def lead(table: pd.DataFrame, swept: list[str], best, next_) -> str:
+def paired_lead(table: pd.DataFrame, swept: list[str], best, next_):
     """The preferred value's lead over the runner-up on the same friction samples
-    (`statistics.paired_difference` of `statistics.survivor_mean`, its speed_mean), and whether it exceeds
-    `statistics.MARGIN_SE` paired standard errors; "" where the two values' samples are not
-    the same frictions or number fewer than two."""
+    (`statistics.paired_difference` of `statistics.survivor_mean`, its speed_mean), a
+    `statistics.Paired`; None where the two values' samples are not the same frictions or number
+    fewer than two."""
     def samples(row):
-        at = np.logical_and.reduce([table[k].to_numpy() == row[k] for k in swept])
-        return table[at]
+        return table[np.logical_and.reduce([table[k].to_numpy() == row[k] for k in swept])]
 
     a, b = samples(best), samples(next_)
-    where = ", ".join(f"{k}={next_[k]:g}" for k in swept)
-    same = (len(a) == len(b) >= 2 and all(
-        np.array_equal(a[k].to_numpy(), b[k].to_numpy()) for k in ("mu_stick", "mu_slide")
-        if k in table))
-    if not same:
-        return ""
+    if not (len(a) == len(b) >= 2 and all(
+            np.array_equal(a[k].to_numpy(), b[k].to_numpy()) for k in ("mu_stick", "mu_slide")
+            if k in table)):
+        return None
     cols = ("speed", "fell", "diverged")
-    d = statistics.paired_difference(lambda w: statistics.survivor_mean(*(w[k] for k in cols)),
-                                     {k: a[k].to_numpy() for k in cols},
-                                     {k: b[k].to_numpy() for k in cols})
-    verdict = ("resolved" if abs(d.diff) > d.margin else
-               f"not resolved at {d.n} samples")
+    return statistics.paired_difference(
+        lambda w: statistics.survivor_mean(*(w[k] for k in cols)),
+        {k: a[k].to_numpy() for k in cols}, {k: b[k].to_numpy() for k in cols})
+
+
+def resolved(d) -> str:
+    """"resolved" where a `paired_lead` exceeds `statistics.MARGIN_SE` paired standard errors,
+    else "not resolved at <n> samples"."""
+    return "resolved" if abs(d.diff) > d.margin else f"not resolved at {d.n} samples"
+
+
+def lead(table: pd.DataFrame, swept: list[str], best, next_) -> str:
+    """summary.txt's clause on the preferred value's lead over the runner-up (`paired_lead`);
+    "" where there is none."""
+    d = paired_lead(table, swept, best, next_)
+    if d is None:
+        return ""
+    where = ", ".join(f"{k}={next_[k]:g}" for k in swept)
     return (f"; next {next_['speed_mean']:.3f} m/s at {where}, lead {d.diff:+.4f} m/s on the "
-            f"same samples against {statistics.MARGIN_SE:g} paired s.e. {d.margin:.4f}: {verdict}")
+            f"same samples against {statistics.MARGIN_SE:g} paired s.e. {d.margin:.4f}: "
+            f"{resolved(d)}")
 
 
 def text_summary(summary: pd.DataFrame, swept: list[str], name: str,
