@@ -3,8 +3,8 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 export BIPED_OPT_CACHE ?= $(CURDIR)/.cache/jax
 
-STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-amplitude run-amplitude \
-                 walk-frequency run-frequency walk-map run-map)
+STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-speed-40 run-speed-40 \
+                 walk-amplitude run-amplitude walk-frequency run-frequency walk-map run-map)
 
 .PHONY: test install report studies $(STUDY_TARGETS) \
         simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods compare-methods-gpu calibrate calibrate-gpu adoption robustness robustness-r6 benchmark batched-search search-defaults columns clean-cache

@@ -30,7 +30,7 @@ run_phase() {
   base)
     timed simulate-walk make simulate-walk
     timed simulate-run make simulate-run
-    for s in walk-speed run-speed walk-amplitude run-amplitude walk-frequency run-frequency; do
+    for s in walk-speed run-speed walk-speed-40 run-speed-40 walk-amplitude run-amplitude walk-frequency run-frequency; do
       timed "$s" make "study-$s"
     done
     timed stability make stability

@@ -137,23 +137,30 @@ def fig7_section(run: dict, defined: dict, root: pathlib.Path) -> list[str]:
                        f"{ahead} | {classes} | {dev} |")
     out.append("")
     ran = {r[1] for r in rows}
-    have = {r[1]: r for r in rows if r[2] is not None}
-    if "walk" in have and "run" in have:
-        w, r = have["walk"], have["run"]
-        agrees = r[4] < w[4]
-        out.append(f"Paper's claim, running less sensitive to friction than walking at the preferred "
-                   f"speed: **{'reproduced' if agrees else 'not reproduced'}** (s.d. across friction "
-                   f"samples {r[4]:.4f} m/s running vs {w[4]:.4f} m/s walking)"
-                   + ("; the run's fastest B is itself not resolved against the next, so the "
-                      "comparison is at a B the run study does not single out."
-                      if "not resolved" in r[8] else "."))
-    else:
-        why = [f"no {g} study of C.B has been run" if g not in ran else
-               f"the {g} study gives no swept value whose majority class is {g} (the "
-               f"reconstruction's preset does not give that gait over the sweep: see "
-               f"docs/calibration.md)" for g in ("walk", "run") if g not in have]
-        out.append(f"Paper's claim on friction sensitivity cannot be checked: {'; '.join(why)}.")
-    out.append("")
+    # One claim per number of friction samples a value (the shipped pairs: 10 and 40).
+    samples = sorted({r[7].get("friction_samples") for r in rows}, key=lambda n: (n is None, n))
+    for n in samples:
+        have = {r[1]: r for r in rows if r[2] is not None and r[7].get("friction_samples") == n}
+        at = f" at {n} friction samples a value" if len(samples) > 1 else ""
+        if "walk" in have and "run" in have:
+            w, r = have["walk"], have["run"]
+            agrees = r[4] < w[4]
+            out.append(f"Paper's claim, running less sensitive to friction than walking at the "
+                       f"preferred speed{at}: **{'reproduced' if agrees else 'not reproduced'}** "
+                       f"(s.d. across friction samples {r[4]:.4f} m/s running at {r[2]:g} deg vs "
+                       f"{w[4]:.4f} m/s walking at {w[2]:g} deg)"
+                       + ("; the run's fastest B is itself not resolved against the next, so the "
+                          "comparison is at a B the run study does not single out."
+                          if "not resolved" in r[8] else "."))
+            out.append("")
+        elif len(samples) == 1:
+            why = [f"no {g} study of C.B has been run" if g not in ran else
+                   f"the {g} study gives no swept value whose majority class is {g} (the "
+                   f"reconstruction's preset does not give that gait over the sweep: see "
+                   f"docs/calibration.md)" for g in ("walk", "run") if g not in have]
+            out.append(f"Paper's claim on friction sensitivity cannot be checked: "
+                       f"{'; '.join(why)}.")
+            out.append("")
     return out
 
 
