@@ -56,8 +56,9 @@ def parser() -> argparse.ArgumentParser:
                         "presets' (default: --reading)")
     cli.add_reading_arg(p, params_file=False)
     p.add_argument("--studies", default=None, metavar="DIR",
-                   help="folder of the Fig. 7 studies (walk_speed/, run_speed/ with "
-                        "summary.parquet) for the fall-band check (default: none)")
+                   help="folder of the Fig. 7 studies (walk_speed/, run_speed/ and their "
+                        "40-sample walk_speed_40/, run_speed_40/, each with summary.parquet; "
+                        "those present) for the fall-band check (default: none)")
     p.add_argument("--out", default=str(RUNS), help=f"output folder (default {RUNS})")
     return p
 

@@ -82,7 +82,11 @@ SUMMARY_COLUMNS = ("preset", "perturbation", "key", "value", "samples", "in_clas
 CRITERIA_COLUMNS = ("paper_met", "paper_criteria", "paper_met_change", "worst_criterion",
                     "worst_change")
 COLUMNS = SUMMARY_COLUMNS + CRITERIA_COLUMNS
-SWEEPS = {"walk": "walk_speed", "run": "run_speed"}  # the Fig. 7 studies `run`'s studies holds
+#: The Fig. 7 studies `run`'s studies folder holds, (gait, study): the paper's ten friction
+#: samples a value, then forty (where the run's preferred offset is resolved); a study the
+#: folder lacks is left out, one of them is needed.
+SWEEPS = (("walk", "walk_speed"), ("run", "run_speed"), ("walk", "walk_speed_40"),
+          ("run", "run_speed_40"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -273,7 +277,11 @@ def run(cfg: RobustnessConfig, progress_fn: Callable[[str], None] | None = None,
 def _bands(studies: pathlib.Path) -> pd.DataFrame:
     """Each of `SWEEPS`' studies in `studies` against its fall bands (`fall_bands`)."""
     rows = []
-    for gait, name in SWEEPS.items():
+    found = [(g, n) for g, n in SWEEPS if (studies / n / "summary.parquet").is_file()]
+    if not found:
+        raise params.ParamError(f"--studies {str(studies)!r} holds none of the Fig. 7 studies "
+                                f"({', '.join(n for _, n in SWEEPS)}) with a summary.parquet")
+    for gait, name in found:
         s = io.load_table(studies / name / "summary.parquet")
         b = fall_bands(s, "C.B", gait)
         rows.append({"gait": gait, "study": name, **{k: v for k, v in b.items() if k != "bands"},

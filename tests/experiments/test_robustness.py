@@ -238,6 +238,25 @@ def test_fall_bands_find_the_preferred_offset_and_its_nearest_band():
     assert np.isnan(rob.fall_bands(s, "C.B", "walk")["preferred"])
 
 
+def test_the_fall_bands_place_the_studies_the_folder_holds(tmp_path):
+    """Each of SWEEPS' studies present in --studies gets a row (the 10- and the 40-sample ones);
+    a folder without any is one ParamError naming them."""
+    from biped_opt import io
+    from biped_opt.params import ParamError
+
+    b = np.arange(-5.0, 5.5, 1.0)
+    s = pd.DataFrame({"C.B": b, "speed_mean": 1.0 - np.abs(b) / 10, "speed_std": 0.01,
+                      "gait_majority": "run", "fall_rate": 0.0})
+    for name in ("run_speed", "run_speed_40"):
+        (tmp_path / name).mkdir()
+        io.write_table(s, tmp_path / name / "summary")
+    bands = rob._bands(tmp_path)
+    assert list(bands["study"]) == ["run_speed", "run_speed_40"]
+    assert list(bands["preferred"]) == [0.0, 0.0]
+    with pytest.raises(ParamError, match="none of the Fig. 7 studies .*walk_speed_40"):
+        rob._bands(tmp_path / "run_speed")
+
+
 # The identification's chosen reading (I1's axes and unknowns) as a parameter file.
 CHOSEN = pathlib.Path(__file__).parents[2] / "results/calibration/best/chosen.walk.json"
 
