@@ -87,22 +87,27 @@ def _not_run(name: str, d: dict, root: pathlib.Path) -> str:
             f"{root / name}`).")
 
 
-def _lead(root: pathlib.Path, name: str, s, gait: str, best) -> str:
+def _lead(root: pathlib.Path, name: str, s, gait: str, best) -> tuple[str, bool]:
     """The report's cell on the preferred B's lead over the next B of its class on the same
-    samples (`experiments.study.paired_lead`, from the study's table.csv)."""
+    samples (`experiments.study.paired_lead`, from the study's table.csv), and whether that
+    lead is short of the margin (the preferred B not resolved)."""
     import pandas as pd
 
     from biped_opt.analysis.statistics import runner_up
     from biped_opt.experiments import study
 
     nxt, path = runner_up(s, gait), root / name / "table.csv"
-    if nxt is None or not path.is_file():
-        return "no runner-up"
+    if nxt is None:
+        return "no runner-up", False
+    if not path.is_file():
+        return "no table.csv", False
     t = pd.read_csv(path, usecols=["C.B", "mu_stick", "mu_slide", "speed", "fell", "diverged"])
     d = study.paired_lead(t, ["C.B"], best, nxt)
     if d is None:
-        return "not on the same samples"
-    return (f"{d.diff:+.4f} over {nxt['C.B']:g} deg, 2 s.e. {d.margin:.4f}: {study.resolved(d)}")
+        return "not on the same samples", False
+    verdict = study.resolved(d)
+    return (f"{d.diff:+.4f} over {nxt['C.B']:g} deg, 2 s.e. {d.margin:.4f}: {verdict}",
+            verdict != "resolved")
 
 
 def fig7_section(run: dict, defined: dict, root: pathlib.Path) -> list[str]:
@@ -116,7 +121,7 @@ def fig7_section(run: dict, defined: dict, root: pathlib.Path) -> list[str]:
         best = preferred(s, gait)
         classes = s["gait_majority"].value_counts().to_dict()
         if best is None:
-            rows.append((name, gait, None, None, None, None, classes, conf, ""))
+            rows.append((name, gait, None, None, None, None, classes, conf, ("", False)))
             continue
         inside = s["C.B"].min() < best["C.B"] < s["C.B"].max()
         rows.append((name, gait, best["C.B"], best["speed_mean"], best["speed_std"],
@@ -127,7 +132,7 @@ def fig7_section(run: dict, defined: dict, root: pathlib.Path) -> list[str]:
                 "preferred B (m/s) | preferred B inside the range | its lead over the next B "
                 "on the same samples (m/s) | majority classes over the sweep | device |",
                 "|---|---|---|---|---|---|---|---|---|"]
-    for name, gait, b, v, sd, inside, classes, conf, ahead in rows:
+    for name, gait, b, v, sd, inside, classes, conf, (ahead, _) in rows:
         dev = conf.get("device", "?")
         if b is None:
             out.append(f"| {name} | {gait} | none: no swept value is mostly {gait} | | | | | "
@@ -151,7 +156,7 @@ def fig7_section(run: dict, defined: dict, root: pathlib.Path) -> list[str]:
                        f"{w[4]:.4f} m/s walking at {w[2]:g} deg)"
                        + ("; the run's fastest B is itself not resolved against the next, so the "
                           "comparison is at a B the run study does not single out."
-                          if "not resolved" in r[8] else "."))
+                          if r[8][1] else "."))
             out.append("")
         elif len(samples) == 1:
             why = [f"no {g} study of C.B has been run" if g not in ran else

@@ -197,11 +197,7 @@ def runner_up(summary: pd.DataFrame, gait: str, value: str = "speed_mean"):
     """The row after `preferred`'s: of the rows of majority class `gait`, the one of the next
     largest `value`; None where `preferred` has none or it is the only row."""
     best = preferred(summary, gait, value)
-    if best is None:
-        return None
-    g = summary[(summary["gait_majority"] == gait) & np.isfinite(summary[value].astype(float))]
-    g = g.drop(index=best.name)
-    return None if g.empty else g.loc[g[value].astype(float).idxmax()]
+    return None if best is None else preferred(summary.drop(index=best.name), gait, value)
 
 
 @dataclasses.dataclass(frozen=True)

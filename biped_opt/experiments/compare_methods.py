@@ -339,8 +339,10 @@ def _load_cell(ck, name: str) -> dict | None:
     z = ck.load(name)
     if z is None:
         return None
-    return {**{k: z[k] for k in _CELL_KEYS}, **({"device": str(z["device"])} if "device" in z
-                                                 else {})}
+    cell = {k: z[k] for k in _CELL_KEYS}
+    if "device" in z:  # a checkpoint written before cells kept their device has none
+        cell["device"] = str(z["device"])
+    return cell
 
 
 def search_config(a: CompareConfig, objective: str, method: str, seed: int):
