@@ -7,7 +7,9 @@ Usage:
   python benchmarks/gpu_kernel.py --batches 610 8192 131072 --seconds 1 --out OUT/gpu_kernel.md
 
 Prints, per batch, the JAX planar engine's and the kernel's M steps/s (best of --repeats timed
-calls after a warm-up) and the fraction of worlds in the same gait class; `--check64` also
+calls after a warm-up) and the fraction of worlds in the same gait class; `--threads 0 128`
+times the kernel at each block size side by side (0: `kernel_cuda.threads_per_block`'s
+choice, the default; 128: blocks of 128 threads whatever the batch); `--check64` also
 compares float64 metrics over 4,000 steps on 16 worlds.
 """
 from __future__ import annotations
@@ -47,6 +49,8 @@ def main(argv=None) -> int:
     ap.add_argument("--batches", type=int, nargs="*", default=[610, 8192, 131072])
     ap.add_argument("--seconds", type=float, default=1.0, help="simulated s per rollout")
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--threads", type=int, nargs="*", default=[0],
+                    help="threads per block to time the kernel at (0: its own choice)")
     ap.add_argument("--check64", action="store_true", help="float64 agreement, 16 worlds, 1 s")
     ap.add_argument("--out", default="", help="markdown file to write ('' to skip)")
     a = ap.parse_args(argv)
@@ -60,23 +64,29 @@ def main(argv=None) -> int:
     prog, clock = sim.program(cfg), sim.clock(cfg)
     rows = [f"### {provenance.device_name()}: `python benchmarks/gpu_kernel.py --batches "
             f"{' '.join(map(str, a.batches))} --seconds {a.seconds:g}`", "",
-            "| batch | planar M steps/s | numba-cuda kernel M steps/s | kernel / planar | "
-            "same class | kernel first call s |", "|---|---|---|---|---|---|"]
+            "| batch | threads per block | planar M steps/s | numba-cuda kernel M steps/s | "
+            "kernel / planar | same class | kernel first call s |",
+            "|---|---|---|---|---|---|---|"]
+    device = getattr(kernel_cuda.numba_cuda(), "get_current_device", None)  # not on the simulator
+    sms = getattr(device(), "MULTIPROCESSOR_COUNT", 1) if device else 1
     for b in a.batches:
         batch = _batch(b, jax.numpy.float32)
-        t0 = time.perf_counter()
-        out_k = kernel_cuda.evaluate(prog, batch, clock)
-        first = time.perf_counter() - t0
-        t_k = _best(lambda: kernel_cuda.evaluate(prog, batch, clock), a.repeats)
         out_p = sim.evaluate(cfg, batch)
         t_p = _best(lambda: sim.evaluate(cfg, batch), a.repeats)
         steps = b * cfg.n_steps
-        same = np.mean(metrics.classify({k: np.asarray(v) for k, v in out_k.items()}, cfg.metric)
-                       == metrics.classify({k: np.asarray(v) for k, v in out_p.items()},
-                                           cfg.metric))
-        rows.append(f"| {b} | {steps / t_p / 1e6:.2f} | {steps / t_k / 1e6:.2f} | "
-                    f"{t_p / t_k:.2f}x | {same:.3f} | {first:.1f} |")
-        print(rows[-1], file=sys.stderr, flush=True)
+        for threads in a.threads:
+            run = lambda: kernel_cuda.evaluate(prog, batch, clock, threads or None)  # noqa: E731
+            t0 = time.perf_counter()
+            out_k = run()
+            first = time.perf_counter() - t0
+            t_k = _best(run, a.repeats)
+            same = np.mean(
+                metrics.classify({k: np.asarray(v) for k, v in out_k.items()}, cfg.metric)
+                == metrics.classify({k: np.asarray(v) for k, v in out_p.items()}, cfg.metric))
+            shown = threads or f"{kernel_cuda.threads_per_block(b, sms)} (own)"
+            rows.append(f"| {b} | {shown} | {steps / t_p / 1e6:.2f} | {steps / t_k / 1e6:.2f} | "
+                        f"{t_p / t_k:.2f}x | {same:.3f} | {first:.1f} |")
+            print(rows[-1], file=sys.stderr, flush=True)
     if a.check64:
         with jax.enable_x64(True):
             cfg64 = sim.SimConfig(duration=1.0)

@@ -36,7 +36,9 @@ PROG = "python -m biped_opt.compare_methods"
 
 def _preset(size: dict) -> str:
     """A size preset as its flags: "--budget 16 --duration 0.3 ... --methods cmaes random"."""
-    return " ".join(f"--{k.replace('_', '-')} {cli.flag_value(v)}" for k, v in size.items())
+    flag = {k: f"--{k.replace('_', '-')}" for k in size}
+    return " ".join(flag[k] if v is True else f"--no-{flag[k][2:]}" if v is False
+                    else f"{flag[k]} {cli.flag_value(v)}" for k, v in size.items())
 
 
 def parser() -> argparse.ArgumentParser:
@@ -71,6 +73,10 @@ def parser() -> argparse.ArgumentParser:
                          "random search is re-scored on per generation, counted in the budget: "
                          "'default' (the search's own default, as `python -m biped_opt.search` "
                          "runs: 2) or an integer (0: the bare algorithms)")
+    ap.add_argument("--together", action=argparse.BooleanOptionalAction, default=None,
+                    help="every objective's batched searches in one batch, each round serving "
+                         "both objectives' populations (default: one batch per objective; "
+                         "--gpu: together); the results are the same, the wall time is not")
     ap.add_argument("--objectives", nargs="*", default=list(COMPARE_OBJECTIVES),
                     choices=list(COMPARE_OBJECTIVES),
                     help=f"objectives to compare on (default {' '.join(COMPARE_OBJECTIVES)})")
@@ -99,7 +105,7 @@ def config(a: argparse.Namespace) -> cm.CompareConfig:
         size, objectives=a.objectives, methods=a.methods, budget=a.budget, duration=a.duration,
         frictions=a.frictions, heldout=a.heldout, heldout_duration=a.heldout_duration,
         seeds=a.seeds, popsize=a.popsize, pairs=a.pairs, checkpoints=a.checkpoints,
-        engine=a.engine, reevaluate=a.reevaluate)
+        engine=a.engine, reevaluate=a.reevaluate, together=a.together)
 
 
 def _say(msg: str) -> None:

@@ -110,6 +110,10 @@ class CompareConfig:
         reevaluate: "default" (each search's own, `experiments.search.default_reevaluate`) or
             an integer 0 .. 16 as text: fresh friction draws the incumbent of cmaes, the
             strategies and random search is re-scored on per generation, counted in the budget.
+        together: every objective's batched searches in one batch (one round serves both
+            objectives' populations, twice the worlds a call) rather than one batch per
+            objective; the searches' results are the same, their wall times and
+            batch_searches are not.
     """
 
     objectives: tuple[str, ...] = tuple(COMPARE_OBJECTIVES)
@@ -125,6 +129,7 @@ class CompareConfig:
     checkpoints: int = COMPARE_SIZES["cpu"]["checkpoints"]
     engine: str | None = None
     reevaluate: str = "default"
+    together: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "objectives", tuple(self.objectives))
@@ -358,10 +363,48 @@ def search_config(a: CompareConfig, objective: str, method: str, seed: int):
     return exp.SearchConfig(**kw)
 
 
+def _finish_objective(a: CompareConfig, objective: str, keys, cfgs, names, cells, ck, grid,
+                      device: str, say) -> list[dict]:
+    """The rest of one objective of `run`: the searches no batch ran, one after another, each
+    kept as it ends, then every incumbent (and the start preset) on the held-out draw in one
+    batch; the objective's rows (`cell_rows`)."""
+    import jax
+
+    from biped_opt.experiments import search as exp
+
+    own = [(objective, *k) for k in keys]
+    for method in dict.fromkeys(k[1] for k in own if cells[k] is None):
+        warm = dataclasses.replace(cfgs[(objective, method, 0)], seed=10_000,
+                                   budget=2 * max(a.popsize, 2 * a.pairs + 1) + 1)
+        t = time.perf_counter()
+        exp.optimise(warm, jax.random.PRNGKey(warm.seed))
+        say(f"{objective} {method}: warm-up (compile) {time.perf_counter() - t:.1f} s")
+        for k in [k for k in own if k[1] == method and cells[k] is None]:
+            t = time.perf_counter()
+            cells[k] = {**run_alone(cfgs[k], grid), "device": device}
+            _save_cell(ck, names[k], cells[k])
+            say(f"{objective} {method} seed {k[2]}: {time.perf_counter() - t:.1f} s")
+    # A world's numbers do not depend on its batch, so one batch equals one call per search.
+    prob = exp.problem(cfgs[own[0]])
+    heldout = _heldout_fn(prob, a.heldout, a.heldout_duration)
+    points = np.concatenate([prob.x0[None]] + [cells[k]["u"] for k in own])
+    uniq, inv = np.unique(points, axis=0, return_inverse=True)
+    t = time.perf_counter()
+    fit = heldout(uniq)[inv.reshape(-1)]
+    say(f"{objective}: {len(uniq)} distinct incumbents on the held-out samples, "
+        f"{time.perf_counter() - t:.1f} s")
+    preset_fit, at, rows = float(fit[0]), 1, []
+    for k in own:
+        n = len(cells[k]["u"])
+        rows += cell_rows(cfgs[k], cells[k], grid, fit[at:at + n], preset_fit, device)
+        at += n
+    return rows
+
+
 def run(a: CompareConfig, out, *, resume: bool = False, fresh: bool = False,
         progress_fn=lambda msg: None):
-    """Every (objective, method, seed) search of `a`: per objective the population methods'
-    searches in one batch, kept in the checkpoint when it ends, the others one after another,
+    """Every (objective, method, seed) search of `a`: per objective (every objective together,
+    `a.together`) the population methods' searches in one batch, kept in the checkpoint when it ends, the others one after another,
     each kept as it ends; then every incumbent of the objective on the held-out draw in one
     batch. Writes nothing but the checkpoint, out/checkpoint_comparison/ (`resume` continues
     it, `fresh` discards it; `ParamError` on one of other sizes or an unfinished one without
@@ -377,8 +420,6 @@ def run(a: CompareConfig, out, *, resume: bool = False, fresh: bool = False,
       (the table, COLUMNS, sorted by objective, method in `a.methods`' order, seed and
       checkpoint; the Checkpoint: `finish()` it once the outputs are written).
     """
-    import jax
-
     from biped_opt import provenance
     from biped_opt.experiments import checkpoint
     from biped_opt.experiments import search as exp
@@ -389,20 +430,24 @@ def run(a: CompareConfig, out, *, resume: bool = False, fresh: bool = False,
                                resume=resume, fresh=fresh)
     say = progress_fn
     rows = []
-    for objective in a.objectives:
-        keys = [(m, s) for m in a.methods for s in range(a.seeds)]
-        cfgs = {k: search_config(a, objective, *k) for k in keys}
-        names = {k: f"{objective}-{k[0]}-{k[1]}" for k in keys}
-        cells = {k: _load_cell(ck, names[k]) for k in keys}
-        if all(v is not None for v in cells.values()):
-            say(f"{objective}: all {len(cells)} searches already in the checkpoint")
-        batch = [k for k in keys if cells[k] is None and exp.batched(cfgs[k])]
+    keys = [(m, s) for m in a.methods for s in range(a.seeds)]
+    cfgs = {(o, *k): search_config(a, o, *k) for o in a.objectives for k in keys}
+    names = {k: "-".join(map(str, k)) for k in cfgs}
+    cells = {k: _load_cell(ck, names[k]) for k in cfgs}
+    groups = [a.objectives] if a.together else [(o,) for o in a.objectives]
+    for group in groups:
+        label = " + ".join(group)
+        for objective in group:
+            if all(cells[(objective, *k)] is not None for k in keys):
+                say(f"{objective}: all {len(keys)} searches already in the checkpoint")
+        batch = [(o, *k) for o in group for k in keys
+                 if cells[(o, *k)] is None and exp.batched(cfgs[(o, *k)])]
         if batch:
-            n_methods = len({m for m, _ in batch})
+            n_methods = len({k[1] for k in batch})
             t = time.perf_counter()
 
-            def progress(rec, objective=objective, n=len(batch)):
-                say(f"{objective} batch of {n} searches: round {rec['round']}, "
+            def progress(rec, label=label, n=len(batch)):
+                say(f"{label} batch of {n} searches: round {rec['round']}, "
                     f"{rec['searches']} asked, {rec['running']} running, {rec['points']} "
                     f"candidates, {rec['elapsed_s']:.0f} s")
 
@@ -411,34 +456,11 @@ def run(a: CompareConfig, out, *, resume: bool = False, fresh: bool = False,
                 cell["device"] = device
                 _save_cell(ck, names[k], cell)
                 cells[k] = cell
-            say(f"{objective}: {len(batch)} searches of {n_methods} methods in one batch, "
+            say(f"{label}: {len(batch)} searches of {n_methods} methods in one batch, "
                 f"{time.perf_counter() - t:.1f} s")
-        for method in dict.fromkeys(m for m, s in keys if cells[(m, s)] is None):
-            warm = dataclasses.replace(cfgs[(method, 0)], seed=10_000,
-                                       budget=2 * max(a.popsize, 2 * a.pairs + 1) + 1)
-            t = time.perf_counter()
-            exp.optimise(warm, jax.random.PRNGKey(warm.seed))
-            say(f"{objective} {method}: warm-up (compile) {time.perf_counter() - t:.1f} s")
-            for s in [s for m, s in keys if m == method and cells[(m, s)] is None]:
-                t = time.perf_counter()
-                cells[(method, s)] = {**run_alone(cfgs[(method, s)], grid), "device": device}
-                _save_cell(ck, names[(method, s)], cells[(method, s)])
-                say(f"{objective} {method} seed {s}: {time.perf_counter() - t:.1f} s")
-        # Every incumbent (and the start preset) on the held-out draw, in one batch: a
-        # world's numbers do not depend on its batch, so this equals one call per search.
-        prob = exp.problem(cfgs[keys[0]])
-        heldout = _heldout_fn(prob, a.heldout, a.heldout_duration)
-        points = np.concatenate([prob.x0[None]] + [cells[k]["u"] for k in keys])
-        uniq, inv = np.unique(points, axis=0, return_inverse=True)
-        t = time.perf_counter()
-        fit = heldout(uniq)[inv.reshape(-1)]
-        say(f"{objective}: {len(uniq)} distinct incumbents on the held-out samples, "
-            f"{time.perf_counter() - t:.1f} s")
-        preset_fit, at = float(fit[0]), 1
-        for k in keys:
-            n = len(cells[k]["u"])
-            rows += cell_rows(cfgs[k], cells[k], grid, fit[at:at + n], preset_fit, device)
-            at += n
+        for objective in group:
+            rows += _finish_objective(a, objective, keys, cfgs, names, cells, ck, grid,
+                                      device, say)
     table = pd.DataFrame(rows, columns=[*COLUMNS, "wall_s"])
     order = {m: i for i, m in enumerate(dict.fromkeys(table["method"]))}
     table = table.sort_values(["objective", "method", "seed", "checkpoint"],

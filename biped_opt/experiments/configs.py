@@ -54,7 +54,8 @@ EVOSAX_CMA_ES = "evosax_cma_es"
 #: The methods a comparison runs unless told otherwise.
 COMPARE_METHODS = ("cmaes", EVOSAX_CMA_ES, "sep_cma_es", "snes", "random", "smoothed", "hybrid")
 #: The comparison's size presets (`CompareConfig.sized`): "cpu" the command's default (and
-#: `CompareConfig`'s), "quick" --quick, "gpu" --gpu; durations in s, the rest counts.
+#: `CompareConfig`'s), "quick" --quick, "gpu" --gpu; durations in s, together a switch (both
+#: objectives in one batch), the rest counts.
 COMPARE_SIZES: dict[str, dict] = {
     "cpu": dict(budget=80, duration=3.0, frictions=4, heldout=10, heldout_duration=10.0,
                 seeds=15, popsize=8, pairs=4, checkpoints=6),
@@ -63,7 +64,7 @@ COMPARE_SIZES: dict[str, dict] = {
                   methods=["cmaes", EVOSAX_CMA_ES, "random", "smoothed", "hybrid"],
                   engine="planar"),
     "gpu": dict(budget=2000, duration=10.0, frictions=10, heldout=10, heldout_duration=10.0,
-                seeds=15, popsize=16, pairs=8, checkpoints=8),
+                seeds=15, popsize=16, pairs=8, checkpoints=8, together=True),
 }
 
 

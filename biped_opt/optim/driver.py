@@ -6,9 +6,10 @@ generation g of a run uses `jax.random.fold_in(key, g)`, so the random stream do
 on where a run was interrupted and a resumed search is bitwise the uninterrupted one.
 
 A search is a generator: it yields the evaluations it needs as lists of `Request`s and gets
-their fitness back, so one search (`drive`) and many in one batch (`optim.batch.run_batch`)
-run the same code and, a world's numbers not depending on its batch (`sim.sharding`), the
-same numbers. A population method plugs in as a `Method` (its ask, tell and metrics), which
+their fitness back, and its ask and tell as `Call`s and gets their results back, so one search
+(`drive`) and many in one batch (`optim.batch.run_batch`, which vmaps the calls of many
+searches on an accelerator) run the same code and, a world's numbers not depending on its
+batch (`sim.sharding`), the same numbers. A population method plugs in as a `Method` (its ask, tell and metrics), which
 `stepped_generation` runs around its evaluations and `population_search` loops over;
 `compiled_generation` fuses one generation with a jax-traceable objective into one jitted
 function; the gradient method hands its own jitted step to `run_search`.
@@ -258,9 +259,10 @@ Search = Generator
 class Request(NamedTuple):
     """One evaluation a search asks for: f(key, x) -> (n,) fitness of x (n, dim).
 
-    A search is a generator that yields lists of requests and receives their fitness (a list
-    of (n,) arrays, in order) back (`drive`, `optim.batch.run_batch`); requests of many
-    searches are served together where their fs share a `many` (`serve`).
+    A search is a generator that yields lists of requests (and `Call`s between them) and
+    receives their fitness (a list of (n,) arrays, in order) back (`drive`,
+    `optim.batch.run_batch`); requests of many searches are served together where their fs
+    share a `many` (`serve`).
     """
 
     f: Callable
@@ -335,9 +337,10 @@ def on_host(fn: Callable) -> Callable:
 
 @functools.lru_cache(maxsize=128)
 def _stages(method: Method, reevaluate: int):
-    """The jitted stages of a generation around its evaluations: ask (with the generation's
-    objective and re-evaluation keys), tell (with the re-evaluated pair), settle (with the
-    metrics). The same numbers as `compiled_generation` up to XLA's fusion choices."""
+    """The stages of a generation around its evaluations, as plain functions for `Call`: ask
+    (with the generation's objective and re-evaluation keys), tell (with the re-evaluated
+    pair), settle (with the metrics). The same numbers as `compiled_generation` up to XLA's
+    fusion choices."""
 
     def ask(key, state):
         k = generation_key(key, state.generation)
@@ -355,7 +358,37 @@ def _stages(method: Method, reevaluate: int):
         state = settle(pair, jnp.stack(scores), asked, state)
         return state, method.metrics(fitness, state)
 
-    return on_host(jax.jit(ask)), on_host(jax.jit(tell)), on_host(jax.jit(settled))
+    return ask, tell, settled
+
+
+class Call(NamedTuple):
+    """A host computation a search asks for between its evaluations: fn(*args), fn a stage of
+    its method (an ask or a tell: a few small operations on one population). A search yields
+    it and gets the result back: `drive` runs it jitted on the host (`single`), and
+    `optim.batch.run_batch` runs the calls of many searches that share fn and the shapes of
+    their arguments as one call of fn vmapped over the searches (`vectorised`), so a round
+    of K searches costs a handful of host calls, not K of each stage."""
+
+    fn: Callable
+    args: tuple
+
+
+@functools.lru_cache(maxsize=256)
+def single(fn: Callable) -> Callable:
+    """fn jitted, run on the host (`on_host`): one search's stage."""
+    return on_host(jax.jit(fn))
+
+
+@functools.lru_cache(maxsize=256)
+def vectorised(fn: Callable) -> Callable:
+    """fn vmapped over a leading axis of every argument, jitted, run on the host: the same
+    stage of K searches in one call."""
+    return on_host(jax.jit(jax.vmap(fn)))
+
+
+def run_call(call: Call):
+    """One search's `Call`."""
+    return single(call.fn)(*call.args)
 
 
 def stepped_generation(method: Method, f: Callable, reevaluate: int = 0) -> Callable:
@@ -368,13 +401,13 @@ def stepped_generation(method: Method, f: Callable, reevaluate: int = 0) -> Call
     ask, tell, settled = _stages(method, int(reevaluate))
 
     def generation(key, state):
-        x, asked, k_obj, keys = ask(key, state)
+        x, asked, k_obj, keys = yield Call(ask, (key, state))
         (fitness,) = yield [Request(f, k_obj, x)]
-        state, extra = tell(x, fitness, asked)
+        state, extra = yield Call(tell, (x, fitness, asked))
         if not reevaluate:
             return state, extra
         scores = yield [Request(f, k, extra) for k in keys]
-        return settled(extra, scores, fitness, asked, state)
+        return (yield Call(settled, (extra, tuple(scores), fitness, asked, state)))
 
     return generation
 
@@ -450,11 +483,12 @@ def run_search(step: Callable, state, **loop) -> SearchResult:
 
 
 def drive(search) -> SearchResult:
-    """Run one search (a generator of `Request` lists) to its end, serving every request."""
+    """Run one search (a generator of `Request` lists and `Call`s) to its end, serving every
+    request and running every call."""
     try:
-        requests = next(search)
+        asked = next(search)
         while True:
-            requests = search.send(serve(requests))
+            asked = search.send(run_call(asked) if isinstance(asked, Call) else serve(asked))
     except StopIteration as done:
         return done.value
 

@@ -45,6 +45,7 @@ import optax
 from biped_opt.optim import common
 from biped_opt.optim.bounds import Bounds, box_arrays, from_box, to_box
 from biped_opt.optim.driver import (
+    Call,
     Request,
     Search,
     SearchResult,
@@ -53,7 +54,6 @@ from biped_opt.optim.driver import (
     evaluate,
     generation_key,
     objective_key,
-    on_host,
     plain_generation,
     require_key,
     search_steps,
@@ -350,7 +350,8 @@ def make_smoothed_step(f: Callable, config: SmoothingConfig) -> Callable:
 
 @functools.lru_cache(maxsize=64)
 def _zero_order_stages(config: SmoothingConfig):
-    """The jitted stages of a zero-order step around its evaluation (`stepped_smoothing`)."""
+    """The stages of a zero-order step around its evaluation (`stepped_smoothing`), plain
+    functions for `driver.Call`."""
     n = config.n_pairs
 
     def ask(key, state: SmoothState):
@@ -363,7 +364,7 @@ def _zero_order_stages(config: SmoothingConfig):
                         config.gamma, Z95)
         return _update(state, est, config)
 
-    return on_host(jax.jit(ask)), on_host(jax.jit(tell))
+    return ask, tell
 
 
 def stepped_smoothing(f: Callable, config: SmoothingConfig) -> Callable:
@@ -373,9 +374,9 @@ def stepped_smoothing(f: Callable, config: SmoothingConfig) -> Callable:
     ask, tell = _zero_order_stages(config)
 
     def generation(key, state):
-        xs, points, eps, k_obj = ask(key, state)
+        xs, points, eps, k_obj = yield Call(ask, (key, state))
         (values,) = yield [Request(f, k_obj, xs)]
-        return tell(values, points, eps, state)
+        return (yield Call(tell, (values, points, eps, state)))
 
     return generation
 

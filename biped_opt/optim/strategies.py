@@ -275,9 +275,11 @@ def strategy_method(config: StrategyConfig) -> Method:
 
 
 def _diverged(state: StrategyState):
-    """Before a generation: end the search when evosax's mean or step became non-finite."""
-    ok = jnp.all(jnp.isfinite(state.es_state.mean)) & jnp.all(jnp.isfinite(state.es_state.std))
-    return state, None if bool(ok) else "nonfinite"
+    """Before a generation: end the search when evosax's mean or step became non-finite
+    (checked on the host: the state is there, and eager operations would go to the default
+    device)."""
+    es = jax.device_get((state.es_state.mean, state.es_state.std))
+    return state, None if all(np.isfinite(a).all() for a in es) else "nonfinite"
 
 
 def strategy_search(

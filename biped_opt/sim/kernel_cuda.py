@@ -96,13 +96,15 @@ def threads_per_block(worlds: int, sms: int) -> int:
     return int(min(THREADS, WARP * max(warps, 1)))
 
 
-def evaluate(cfg, batch, clock=None) -> dict:
+def evaluate(cfg, batch, clock=None, threads: int | None = None) -> dict:
     """`simulator.evaluate_program` with the step loop in the CUDA kernel: dict of (B,) metrics.
 
     Args:
       cfg: the program's configuration (`simulator.program`).
       batch: every leaf (B, ...).
       clock: (n_steps, settle_steps), or None for cfg's own.
+      threads: threads per block; None: `threads_per_block` of the batch and the device
+        (benchmarks/gpu_kernel.py --threads compares the two).
     """
     import jax.numpy as jnp
 
@@ -111,7 +113,7 @@ def evaluate(cfg, batch, clock=None) -> dict:
     dq, dc = cuda.to_device(np.ascontiguousarray(qf)), cuda.to_device(np.ascontiguousarray(cf))
     device = getattr(cuda, "get_current_device", None)  # not on numba's simulator
     sms = getattr(device(), "MULTIPROCESSOR_COUNT", 1) if device else 1
-    threads = threads_per_block(len(cf), sms)
+    threads = threads or threads_per_block(len(cf), sms)
     fn[(len(cf) + threads - 1) // threads, threads](dq, dc, int(n), int(settle))
     cuda.synchronize()
     return kernel.finish_packed(cfg, batch, jnp.asarray(dc.copy_to_host()))

@@ -78,7 +78,8 @@ def comparison_figure(summ: pd.DataFrame, path: pathlib.Path, device: str,
         ys = g_obj[["iqm_value", "ci_best_value", "ci_worst_value",
                     "preset_heldout_value"]].to_numpy(float)
         ys = ys[np.isfinite(ys)]
-        pad = 0.05 * (ys.max() - ys.min()) if len(ys) else 1.0
+        # (every value the same, a tiny run: a band of 5 % of the value, or 1, around it)
+        pad = (0.05 * (ys.max() - ys.min()) or 0.05 * abs(ys[0]) or 1.0) if len(ys) else 1.0
         lo, hi = (ys.min() - pad, ys.max() + pad) if len(ys) else ax.get_ylim()
         off = lo if direction == "max" else hi
         for k, (method, g) in enumerate(groups):

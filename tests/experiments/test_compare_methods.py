@@ -159,16 +159,25 @@ def test_an_interrupted_comparison_resumes_without_redoing_finished_searches(mon
     assert not (tmp_path / "cut" / "checkpoint_comparison").exists()
 
 
-def test_a_tiny_comparison_batches_searches_that_equal_single_searches(tmp_path):
-    """Two seeds of cmaes, evosax's CMA-ES and random in one batch (the quick sizes, 0.3 s
-    rollouts): the tables have the IQM and interval columns and the cross-check, and seed 1 of
-    cmaes equals the same search run alone (`experiments.search.optimise`) bit for bit:
-    incumbents, its own fitness and the held-out values."""
-    from biped_opt.experiments import search as exp
+def test_a_tiny_comparison_batches_searches_that_equal_single_searches(tmp_path, monkeypatch):
+    """Two seeds of cmaes and evosax's CMA-ES on both objectives, all eight in one batch
+    (--together; the quick sizes, 0.3 s rollouts): the tables have the IQM and interval
+    columns and the cross-check, and seed 1 of cmaes on stability equals the same search run
+    alone (`experiments.search.optimise`) bit for bit: incumbents, its own fitness and the
+    held-out values.
 
+    The batch stays at 64 worlds or fewer a call, in programs of its own (no sizes left by
+    other tests): the suite's compile mode (tests/conftest.py) rounds a rollout program of 80
+    worlds or more differently from one of 64 or fewer; the commands' compile does not
+    (tests/sim/test_sharding.py)."""
+    from biped_opt.experiments import search as exp
+    from biped_opt.problems import fitness
+
+    monkeypatch.setattr(fitness, "_ROLLOUTS", {})
     a = command.config(command.parser().parse_args(
-        ["--quick", "--seeds", "2", "--budget", "8", "--objectives", "stability",
-         "--methods", "cmaes", cm.EVOSAX_CMA_ES, "random"]))
+        ["--quick", "--seeds", "2", "--budget", "8", "--objectives", "stability", "speed",
+         "--together", "--methods", "cmaes", cm.EVOSAX_CMA_ES]))
+    assert a.together
     table, ck = cm.run(a, tmp_path)
     md = cm.write(a, table, tmp_path, "python -m biped_opt.compare_methods --quick")
     ck.finish()
@@ -184,10 +193,11 @@ def test_a_tiny_comparison_batches_searches_that_equal_single_searches(tmp_path)
     summ = cs.summarise(table)
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "comparison_summary.parquet"), summ)
     assert {"iqm_value", "ci_best_value", "ci_worst_value", "targets_reached"} <= set(summ)
-    assert set(table["batch_searches"]) == {6} and len(summ) == 3 * len(set(table["checkpoint"]))
+    assert set(table["batch_searches"]) == {8}
+    assert len(summ) == 2 * 2 * len(set(table["checkpoint"]))
     assert md == (tmp_path / "comparison.md").read_text()
     assert "`python -m biped_opt.compare_methods --quick`" in md and a.sizes() in md
-    assert "IQM [95 % interval]" in md and "stability: IQM" in md
+    assert "IQM [95 % interval]" in md and "stability: IQM" in md and "speed: IQM" in md
     assert "- stability: cmaes+reeval2 " in md and "evosax_cma_es+reeval2" in md
     cfg = cm.search_config(a, "stability", "cmaes", 1)
     grid = cm.checkpoint_grid(a.budget, a.checkpoints)
@@ -195,7 +205,8 @@ def test_a_tiny_comparison_batches_searches_that_equal_single_searches(tmp_path)
     prob = exp.problem(cfg)
     fit = cm._heldout_fn(prob, a.heldout, a.heldout_duration)(alone["u"])
     rows = pd.DataFrame(cm.cell_rows(cfg, alone, grid, fit, 0.0, "cpu"))
-    batched = table[(table["method"] == exp.method_label(cfg)) & (table["seed"] == 1)]
+    batched = table[(table["objective"] == "stability") & (table["method"] == exp.method_label(cfg))
+                    & (table["seed"] == 1)]
     for col in ("evaluations_used", "search_best_fitness", "heldout_fitness"):
         np.testing.assert_array_equal(batched[col].to_numpy(), rows[col].to_numpy(), col)
     # A search checkpointed on one device and its held-out draw evaluated on another (a run

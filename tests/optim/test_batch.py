@@ -127,3 +127,34 @@ def test_zero_order_smoothed_and_hybrid_searches_batch_too():
     # A smoothed step's 2 n + 1 = 7 points and the hybrid's CMA-ES generation in one call.
     assert f.calls[0] == [7, 6]
     assert any(c == [7, 7] for c in f.calls)  # both in their smoothed phase
+
+
+def _counting(monkeypatch, name):
+    """Count the stage functions `optim.batch` runs through driver.`name`."""
+    from biped_opt.optim import batch
+
+    seen, real = [], getattr(batch, name)
+    monkeypatch.setattr(batch, name, lambda fn: (seen.append(fn), real(fn))[1])
+    return seen
+
+
+def test_vectorised_stages_agree_with_single_searches_in_one_call_a_stage(monkeypatch):
+    # Six searches, two of each method, the stages of each pair as one vmapped call (the
+    # accelerators' default): each search as it runs alone, to float32 rounding (a vmapped
+    # product may round differently), with the same budget, generations and stop.
+    f = Batched()
+    seeds, budgets = (0, 3, 1, 4, 2, 5), (60,) * 6
+    alone = [optim.drive(s) for s in _searches(f, budgets, seeds)]
+    one_by_one = _counting(monkeypatch, "single")
+    optim.run_batch(_searches(f, budgets, seeds), vectorise=False)
+    stages_alone = len(one_by_one)
+    one_by_one.clear()
+    vmapped = _counting(monkeypatch, "vectorised")
+    together = optim.run_batch(_searches(f, budgets, seeds), vectorise=True)
+    for a, b in zip(alone, together):
+        np.testing.assert_allclose(b.best_x, a.best_x, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(b.best_f, a.best_f, rtol=1e-5, atol=1e-6)
+        assert (a.evaluations, a.generations, a.stop_reason) == (b.evaluations, b.generations,
+                                                                b.stop_reason)
+    # Every stage of a round ran once for both searches of its method: half the calls.
+    assert vmapped and not one_by_one and 2 * len(vmapped) == stages_alone
