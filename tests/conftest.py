@@ -20,7 +20,11 @@ flag is read once per process, so it holds for the `optimised` tests too (jaxlib
 such flag: there the default emitters compile). Both emitters compute
 the same operations in float arithmetic, but not to the same last bit (a chaotic 2 s rollout
 ends within rounding-sized differences), so the suite's bit-for-bit comparisons are made within
-one setting, as they are between runs of the commands.
+one setting, as they are between runs of the commands. In this compile mode (unoptimised, the
+elemental emitters) a rollout program of 80 worlds or more also rounds differently from one of
+64 or fewer (2-core AMD EPYC; the commands' compile gives every world the same bits from 16 to
+4,096 worlds, one or two devices): a test comparing a batch with a search alone keeps both
+sides at 64 worlds or fewer a call, or in one program.
 """
 import os
 import pathlib
