@@ -59,10 +59,18 @@ def _split(leaf, k: int) -> list:
     return [a[i] for i in range(k)]
 
 
-def run_calls(calls: Sequence[Call]) -> list:
-    """The results of `calls`, in order: those that share a stage and argument shapes
-    (`_signature`) as one call of the stage vmapped over them (`driver.vectorised`), a lone
-    one as it is (`driver.single`)."""
+def vectorising() -> bool:
+    """Whether host stages run vmapped by default: where JAX's default device is an
+    accelerator (`run_batch`'s vectorise)."""
+    return jax.default_backend() != "cpu"
+
+
+def run_calls(calls: Sequence[Call], vectorise: bool = True) -> list:
+    """The results of `calls`, in order: with `vectorise`, those that share a stage and
+    argument shapes (`_signature`) as one call of the stage vmapped over them
+    (`driver.vectorised`) and a lone one as it is (`driver.single`); else each as it is."""
+    if not vectorise:
+        return [single(c.fn)(*c.args) for c in calls]
     groups: dict = {}
     for i, c in enumerate(calls):
         sig = _signature(c)
@@ -107,9 +115,7 @@ def run_batch(searches: Sequence[Search],
     generation is complete (and checkpointed by its callback).
     """
     searches = list(searches)
-    if vectorise is None:
-        vectorise = jax.default_backend() != "cpu"
-    run = run_calls if vectorise else (lambda calls: [single(c.fn)(*c.args) for c in calls])
+    vectorise = vectorising() if vectorise is None else vectorise
     results: list[SearchResult | None] = [None] * len(searches)
     pending: dict[int, list] = {}
     error: BaseException | None = None
@@ -130,7 +136,7 @@ def run_batch(searches: Sequence[Search],
         # Every pending ask and tell, vmapped by stage, until all searches wait for evaluations.
         while error is None and any(isinstance(p, Call) for p in pending.values()):
             calls = [i for i in sorted(pending) if isinstance(pending[i], Call)]
-            for i, value in zip(calls, run([pending.pop(i) for i in calls])):
+            for i, value in zip(calls, run_calls([pending.pop(i) for i in calls], vectorise)):
                 advance(i, value)
         if error is not None or not pending:
             break

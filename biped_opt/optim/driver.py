@@ -373,13 +373,13 @@ class Call(NamedTuple):
     args: tuple
 
 
-@functools.lru_cache(maxsize=256)
+@functools.cache  # unbounded: an evicted stage would be traced and compiled again
 def single(fn: Callable) -> Callable:
     """fn jitted, run on the host (`on_host`): one search's stage."""
     return on_host(jax.jit(fn))
 
 
-@functools.lru_cache(maxsize=256)
+@functools.cache
 def vectorised(fn: Callable) -> Callable:
     """fn vmapped over a leading axis of every argument, jitted, run on the host: the same
     stage of K searches in one call."""

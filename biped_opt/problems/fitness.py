@@ -143,15 +143,16 @@ class Rollouts:
         self.sizes: list[int] = []
 
     def __call__(self, requests) -> list:
-        parts = [jax.device_get(r.f.worlds(r.key, r.x)) for r in requests]
+        vectorise = optim.batch.vectorising()
+        parts = jax.device_get(_apply(requests, "worlds", [(r.key, r.x) for r in requests],
+                                      vectorise))
         counts = [len(next(iter(p.values()))) for p in parts]
         flat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         m = self.rollouts(flat)
-        out, at = [], 0
-        for r, n in zip(requests, counts):
-            out.append(r.f.score(r.x, {k: v[at:at + n] for k, v in m.items()}))
-            at += n
-        return out
+        ends = np.cumsum([0, *counts])
+        return _apply(requests, "score", [(r.x, {k: v[a:b] for k, v in m.items()})
+                                          for r, a, b in zip(requests, ends, ends[1:])],
+                      vectorise)
 
     def rollouts(self, batch: dict) -> dict:
         """`sim.evaluate_np` of `batch` (without the gait names), in calls of at most
@@ -178,6 +179,20 @@ class Rollouts:
         return size
 
 
+def _apply(requests, stage: str, args: list, vectorise: bool) -> list:
+    """r.f.<stage>(*a) for each request r and its arguments a: an f made by `batched` through
+    `optim.batch.run_calls` (vmapped over the requests of one shape where `vectorise`: on an
+    accelerator's host, hundreds of searches' requests a round), any other f as it is."""
+    calls = [optim.driver.Call(r.f.stages[stage], a) if hasattr(r.f, "stages") else None
+             for r, a in zip(requests, args)]
+    ran = [i for i, c in enumerate(calls) if c is not None]
+    out = [getattr(r.f, stage)(*a) if c is None else None
+           for r, a, c in zip(requests, args, calls)]
+    for i, v in zip(ran, optim.batch.run_calls([calls[i] for i in ran], vectorise)):
+        out[i] = v
+    return out
+
+
 _ROLLOUTS: dict = {}
 
 
@@ -189,14 +204,15 @@ def rollouts_for(cfg: sim.SimConfig) -> Rollouts:
 
 
 def batched(f: Callable, cfg: sim.SimConfig, worlds: Callable, score: Callable) -> Callable:
-    """f made batchable: f.worlds, f.score (jitted) and f.many, the shared `Rollouts` of
-    cfg; f(key, u) itself must equal score(u, rollouts of worlds(key, u)). worlds and score
-    run on the host CPU (`optim.driver.on_host`): each is a few small operations on one
-    request's population and metrics, served request by request, which a GPU would run as
-    launches and copies; only the batch's rollouts go to the accelerator."""
-    on_host = optim.driver.on_host
-    f.worlds, f.score, f.many = on_host(jax.jit(worlds)), on_host(jax.jit(score)), \
-        rollouts_for(cfg)
+    """f made batchable: f.worlds, f.score (jitted), f.stages (the two plain functions, for
+    `Rollouts` to vmap) and f.many, the shared `Rollouts` of cfg; f(key, u) itself must equal
+    score(u, rollouts of worlds(key, u)). worlds and score run on the host CPU
+    (`optim.driver.single`, `on_host`): each is a few small operations on one request's
+    population and metrics, which a GPU would run as launches and copies; only the batch's
+    rollouts go to the accelerator."""
+    single = optim.driver.single
+    f.worlds, f.score, f.many = single(worlds), single(score), rollouts_for(cfg)
+    f.stages = {"worlds": worlds, "score": score}
     return f
 
 

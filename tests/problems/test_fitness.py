@@ -94,3 +94,31 @@ def test_the_first_order_smoothed_gradient_differentiates_the_short_horizon_in_r
     assert value.shape == () and grad.shape == u.shape and grad.dtype == u.dtype
     # The transposed program holds the horizon's rollout: a scan of its 40 steps.
     assert f"length={horizon.n_steps}" in str(closed)
+
+
+def test_requests_share_one_batch_of_worlds_with_their_stages_vmapped_on_request(monkeypatch):
+    """`Rollouts` serves three requests of one speed fitness (4 candidates x 2 frictions,
+    0.3 s) in one batch: each as the fitness alone gives it; with the requests' worlds and
+    scores vmapped over them (an accelerator's default, forced here: one call of each), the
+    same to float32 rounding."""
+    from biped_opt import optim
+    from biped_opt.experiments import search as exp
+    from biped_opt.optim import batch
+
+    prob = exp.problem(exp.SearchConfig(objective="speed", gait="any", fix=("S",), duration=0.3,
+                                        frictions=2, popsize=4, budget=8, reevaluate=0))
+    f, rng = prob.f, np.random.default_rng(0)
+    requests = [optim.Request(f, jax.random.PRNGKey(i),
+                              jnp.asarray(prob.x0 + 0.02 * rng.standard_normal((4, len(prob.x0))),
+                                          jnp.float32)) for i in range(3)]
+    one_by_one = [np.asarray(v) for v in f.many(requests)]
+    for r, v in zip(requests, one_by_one):
+        np.testing.assert_array_equal(np.asarray(f(r.key, r.x)), v)
+    assert len({tuple(v) for v in one_by_one}) == 3  # three different populations
+    vmapped, real = [], batch.vectorised
+    monkeypatch.setattr(batch, "vectorised", lambda fn: (vmapped.append(fn), real(fn))[1])
+    monkeypatch.setattr(batch, "vectorising", lambda: True)
+    together = [np.asarray(v) for v in f.many(requests)]
+    assert vmapped == [f.stages["worlds"], f.stages["score"]]
+    for a, b in zip(one_by_one, together):
+        np.testing.assert_allclose(b, a, rtol=1e-5, atol=1e-6)
