@@ -89,11 +89,13 @@ def pytest_runtest_protocol(item, nextitem):
 # order, so the long ones start at once and the short ones fill in behind them (longest first),
 # instead of a long module drawn last bounding the wall time. Within a module the order is
 # unchanged.
-SLOW_FIRST = ("sim/test_engines.py", "sim/test_sharding.py", "sim/test_simulator.py",
-              "sim/test_kernel.py", "test_search.py", "test_cli.py", "analysis/test_period_map.py",
-              "sim/test_dynamics.py", "test_api.py",
-              "test_simulate.py", "analysis/test_floquet.py", "sim/test_design.py",
-              "optim/test_strategies.py")
+SLOW_FIRST = ("sim/test_engines.py", "sim/test_simulator.py", "sim/test_kernel.py",
+              "sim/test_sharding.py", "experiments/test_calibrate.py", "test_search.py",
+              "test_cli.py", "sim/test_dynamics.py", "analysis/test_period_map.py",
+              "test_api.py", "sim/test_metrics_shape.py", "experiments/test_adoption.py",
+              "sim/test_exported.py", "analysis/test_floquet.py",
+              "experiments/test_robustness.py", "optim/test_strategies.py",
+              "experiments/test_compare_methods.py", "sim/test_metrics.py", "sim/test_design.py")
 TESTS = pathlib.Path(__file__).resolve().parent
 
 
