@@ -422,6 +422,12 @@ def classify_index(m: dict, mc: MetricConfig = MetricConfig()):
     return jnp.select(conds, choices, default=GAIT_INDEX["walk"])
 
 
+_classify_program = jax.jit(classify_index, static_argnums=1)
+
+
 def classify(m: dict, mc: MetricConfig = MetricConfig()) -> np.ndarray:
-    """Gait class names per world (numpy object array); the rule is `classify_index`'s."""
-    return np.asarray(GAITS, dtype=object)[np.asarray(classify_index(m, mc))]
+    """Gait class names per world (numpy object array); the rule is `classify_index`'s, as one
+    jitted program (op by op, its 30-odd operations each compile on first use: 0.9 s of a
+    fresh process on a 2-core CPU)."""
+    g = {k: jnp.asarray(m[k]) for k in CLASSIFY_KEYS}
+    return np.asarray(GAITS, dtype=object)[np.asarray(_classify_program(g, mc))]
