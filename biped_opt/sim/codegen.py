@@ -17,6 +17,7 @@ A primitive outside `SUPPORTED` raises NotImplementedError naming it.
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 
@@ -69,6 +70,26 @@ def literal(value, dtype) -> str:
     if np.issubdtype(dtype, np.integer):
         return f"np.{dtype.name}({int(value)})"
     raise NotImplementedError(f"codegen: constants of dtype {dtype} are not supported")
+
+
+# A typed scalar constant as `literal` writes it: np.float32(0.5), np.int32(-3), np.float32(np.nan).
+_LITERAL = re.compile(r"np\.(?:float32|float64|int32|int64|uint32|uint64)\("
+                      r"(?:-?[0-9][0-9.e+-]*|np\.nan|np\.inf|\(-np\.inf\))\)")
+
+
+def hoist_literals(lines: list[str], prefix: str = "_K") -> tuple[list[str], list[str]]:
+    """`lines` with every typed constant (`literal`'s np.float32(0.5)) replaced by a module-level
+    name, and those names' definitions (`_K0 = np.float32(0.5)`, one per distinct constant).
+    Numba (and numba-cuda) take a module's globals as compile-time constants of their type, so
+    the compiled code is the same, while its type inference and lowering no longer resolve one
+    call per constant (about 900 in the planar step): the kernel compiles faster."""
+    names: dict[str, str] = {}
+
+    def name(m):
+        return names.setdefault(m.group(0), f"{prefix}{len(names)}")
+
+    out = [_LITERAL.sub(name, line) for line in lines]
+    return [f"{n} = {text}" for text, n in names.items()], out
 
 
 class _Value:

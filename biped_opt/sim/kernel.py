@@ -186,7 +186,8 @@ def source(closed) -> str:
         "    return c",
         "",
     ]
-    return "\n".join(head + lines + tail)
+    consts, code = codegen.hoist_literals(head[7:] + lines + tail)
+    return "\n".join(head[:7] + consts + ["", ""] + code)
 
 
 def _jitted_helpers() -> list[str]:

@@ -115,3 +115,18 @@ def test_inline_sin_and_cos_are_within_an_ulp_of_numpy(dtype, name):
         np.testing.assert_allclose(got, want, rtol=0, atol=2e-16)
     with np.errstate(invalid="ignore"):
         assert np.isnan(namespace["f"](dtype(np.nan))) and np.isnan(namespace["f"](dtype(np.inf)))
+
+
+def test_typed_constants_become_one_module_constant_each():
+    # The kernels' sources name each distinct typed constant once at module level (Numba
+    # freezes globals as constants); a cast of a variable is left as it is.
+    defs, out = codegen.hoist_literals([
+        "a = np.float32(0.5) * x + np.float32(0.5)",
+        "b = np.int32(-3) + np.uint64(j) + np.float32((-np.inf)) + np.float32(1e-09)"])
+    assert defs == ["_K0 = np.float32(0.5)", "_K1 = np.int32(-3)", "_K2 = np.float32((-np.inf))",
+                    "_K3 = np.float32(1e-09)"]
+    assert out == ["a = _K0 * x + _K0", "b = _K1 + np.uint64(j) + _K2 + _K3"]
+    # Every constant `literal` writes is one the rule takes.
+    for value, dtype in ((0.25, np.float32), (float("nan"), np.float64), (-float("inf"), np.float32),
+                         (7, np.int32), (3, np.uint64), (1e-30, np.float32)):
+        assert codegen.hoist_literals([codegen.literal(value, dtype)])[1] == ["_K0"]
