@@ -79,7 +79,7 @@ searches: $(STAMP)
 # about 10-14 min on 2 CPU cores).
 compare-methods: $(STAMP)
 	$(PY) benchmarks/compare_methods.py
-# The GPU size on the numba-cuda kernel (results/search_gpu; about 13 min on one NVIDIA H200).
+# The GPU size on the numba-cuda kernel (results/search_gpu; about 5 min on one NVIDIA H200).
 compare-methods-gpu: $(STAMP)
 	$(PY) -m biped_opt.compare_methods --gpu --engine planar-kernel --out results/search_gpu
 
