@@ -404,11 +404,11 @@ def _finish_objective(a: CompareConfig, objective: str, keys, cfgs, names, cells
 def run(a: CompareConfig, out, *, resume: bool = False, fresh: bool = False,
         progress_fn=lambda msg: None):
     """Every (objective, method, seed) search of `a`: per objective (every objective together,
-    `a.together`) the population methods' searches in one batch, kept in the checkpoint when it ends, the others one after another,
-    each kept as it ends; then every incumbent of the objective on the held-out draw in one
-    batch. Writes nothing but the checkpoint, out/checkpoint_comparison/ (`resume` continues
-    it, `fresh` discards it; `ParamError` on one of other sizes or an unfinished one without
-    either).
+    `a.together`) the population methods' searches in one batch, kept in the checkpoint when it
+    ends, the others one after another, each kept as it ends; then every incumbent of the
+    objective on the held-out draw in one batch. Writes nothing but the checkpoint,
+    out/checkpoint_comparison/ (`resume` continues it, `fresh` discards it; `ParamError` on one
+    of other sizes or an unfinished one without either).
 
     Args:
       a: the comparison.

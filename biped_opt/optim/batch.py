@@ -6,10 +6,10 @@ A search here is what `cmaes_search`, `strategy_search`, `random_search` or
 evaluations) and `driver.Call`s (its ask and tell) and returns its `SearchResult`. `run_batch`
 advances K of them together: each round it first runs every search's pending calls (on an
 accelerator those of one stage and shape as one call of the stage vmapped over the searches,
-`run_calls`) until every search waits for evaluations; then it serves the requests of all in one call per
-objective (`driver.serve`: an objective with a `many` method, such as the biped's fitness,
-evaluates every population as one batch of worlds) and hands each search its own fitness
-back. Each search keeps its own state, key stream, budget, restarts, callback (its checkpoint)
+`run_calls`) until every search waits for evaluations; then it serves the requests of all in
+one call per objective (`driver.serve`: an objective with a `many` method, such as the biped's
+fitness, evaluates every population as one batch of worlds) and hands each search its own
+fitness back. Each search keeps its own state, key stream, budget, restarts, callback (its checkpoint)
 and stop reason; a search that has finished simply asks for nothing more.
 
 Because a world's numbers do not depend on the batch it is evaluated in (`sim.sharding`), each

@@ -9,8 +9,9 @@ A search is a generator: it yields the evaluations it needs as lists of `Request
 their fitness back, and its ask and tell as `Call`s and gets their results back, so one search
 (`drive`) and many in one batch (`optim.batch.run_batch`, which vmaps the calls of many
 searches on an accelerator) run the same code and, a world's numbers not depending on its
-batch (`sim.sharding`), the same numbers. A population method plugs in as a `Method` (its ask, tell and metrics), which
-`stepped_generation` runs around its evaluations and `population_search` loops over;
+batch (`sim.sharding`), the same numbers. A population method plugs in as a `Method` (its
+ask, tell and metrics), which `stepped_generation` runs around its evaluations and
+`population_search` loops over;
 `compiled_generation` fuses one generation with a jax-traceable objective into one jitted
 function; the gradient method hands its own jitted step to `run_search`.
 """

@@ -127,6 +127,7 @@ def test_typed_constants_become_one_module_constant_each():
                     "_K3 = np.float32(1e-09)"]
     assert out == ["a = _K0 * x + _K0", "b = _K1 + np.uint64(j) + _K2 + _K3"]
     # Every constant `literal` writes is one the rule takes.
-    for value, dtype in ((0.25, np.float32), (float("nan"), np.float64), (-float("inf"), np.float32),
-                         (7, np.int32), (3, np.uint64), (1e-30, np.float32)):
+    for value, dtype in ((0.25, np.float32), (float("nan"), np.float64),
+                         (-float("inf"), np.float32), (7, np.int32), (3, np.uint64),
+                         (1e-30, np.float32)):
         assert codegen.hoist_literals([codegen.literal(value, dtype)])[1] == ["_K0"]
