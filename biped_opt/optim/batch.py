@@ -105,7 +105,8 @@ def run_batch(searches: Sequence[Search],
             host's per-call cost is what a round of many searches waits for: on one NVIDIA
             H200, 210 searches' stages one by one cost about 0.8 s a round). On the CPU one
             by one, so that every search is bit for bit what it is alone: a vmapped stage
-            agrees to float32 rounding, not always to the bit (its products are batched).
+            agrees to float32 rounding, not always to the bit (vmapped, the one-body seeds'
+            batched searches, tests/experiments/test_onebody.py, part from their lone runs).
 
     Returns:
         The K `SearchResult`s, in the order of `searches`.
