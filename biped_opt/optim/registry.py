@@ -113,25 +113,10 @@ class StateKind:
 
 @dataclasses.dataclass(frozen=True)
 class Optimiser:
-    """One registered search method.
-
-    Attributes:
-        name: its --method.
-        search: search(task: Task, key, options: Options, callback, state) -> `Search`; key:
-            the run's PRNG key; callback(state, record) after every generation (where a
-            runner checkpoints); state: one to resume from (None: a fresh search).
-        summary: one line: what it is.
-        popsize: popsize(options, dim) -> candidates of its first generation.
-        states: the states it checkpoints (a method whose states another's registers, the
-            hybrid's, has none of its own).
-        label: label(options) -> the method as a reader names it (None: its name).
-        population: it scores populations: it takes --popsize, --screen (a cheaper first
-            look at each candidate) and --reevaluate.
-        strategy: it takes --strategy (the evolution strategy it runs).
-        gradient: it descends `Task.value_and_grad`, not f.
-        alpha: it takes --alpha; with an alpha other than 0 a step differentiates f.
-        batched: its searches ask for their evaluations, so several share one batch
-            (`optim.run_batch`); with `alpha`, at alpha 0 only.
+    """One registered search method: its --method `name`, the fields of its registry line
+    (`vocabulary.MethodLine`: summary, population, strategy, gradient, alpha, batched) and those
+    of its module's `Registration` (search, popsize, states, label), each as the class that
+    holds it documents it (`assemble` joins the two).
     """
 
     name: str
