@@ -53,6 +53,11 @@ def parser() -> argparse.ArgumentParser:
                    help="also write an animation of the last 2 s (stick figure and ground "
                         "forces, first friction sample): FILE.gif, or FILE.mp4 where ffmpeg is "
                         "installed")
+    p.add_argument("--stances", metavar="FILE.csv",
+                   help="also write every stance of both legs of the first friction sample after "
+                        "the settle time: touchdown, liftoff, duration (s), the leg's hip phase "
+                        "at touchdown (0-1), peak and heel/toe peak force (N), impulse (N s); "
+                        "several stances per hip cycle at one phase are a bouncing stance")
     p.add_argument("--export-xml", metavar="FILE",
                    help="write the model as MJCF for MuJoCo's viewer (native contacts and "
                         "tendon springs approximating Eq. 2 and 5) and exit")
@@ -141,7 +146,7 @@ def run(argv=None) -> int:
         cli.setup_jax(a.x64)
         figures = a.figures != "none"
         config = exp.SimulateConfig(check(a)[0], cfg, reading, a.frictions, a.seed, label,
-                                    trace=figures or bool(a.animate))
+                                    trace=figures or bool(a.animate) or bool(a.stances))
         run = exp.run(config)
         df = run.table
         if a.json:
@@ -152,6 +157,11 @@ def run(argv=None) -> int:
         named = label if reading == params.DEFAULT_READING else f"{label} (reading {reading})"
         print(("\n" if not a.json else "") + _summary_line(named, speed_summary(df), run.wall_s),
               file=sys.stderr)
+        if a.stances:
+            table = exp.stances(run)
+            io.atomic_write_text(a.stances, table.to_csv(index=False))
+            print(_stances_line(table, design["C.w"], cfg.duration - cfg.settle, a.stances),
+                  file=sys.stderr)
         if not figures and not a.animate:
             return 0
         figdir = pathlib.Path(a.figures or RUNS / label) if figures else None
@@ -162,6 +172,13 @@ def run(argv=None) -> int:
             path, n = animated
             print(f"animation {path} ({n} frames)", file=sys.stderr)
     return 0
+
+
+def _stances_line(table, hip_frequency: float, counted: float, path) -> str:
+    """The --stances summary: each leg's stances per hip cycle over the counted time."""
+    per = {leg: (table["leg"] == leg).sum() / (counted * hip_frequency) for leg in ("right", "left")}
+    return (f"stances per hip cycle (first sample, after the settle time): right "
+            f"{per['right']:.2f}, left {per['left']:.2f}; every stance in {path}")
 
 
 def main():

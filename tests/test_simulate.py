@@ -121,6 +121,25 @@ def test_animate_writes_a_gif_of_the_last_two_seconds(tmp_path, capsys):
     assert f"animation {gif} (7 frames)" in capsys.readouterr().err
 
 
+def test_stances_flag_writes_every_stance_and_a_per_cycle_summary(tmp_path, capsys):
+    # The compiled rollout and trace of the tests above (three samples, 0.3 s).
+    from biped_opt.analysis.gait import STANCE_COLUMNS
+
+    path = tmp_path / "stances.csv"
+    assert simulate.run(["--preset", "walk", "--frictions", "3", "--duration", "0.3",
+                         "--settle", "0.04", "--figures", "none", "--stances", str(path)]) == 0
+    table = pd.read_csv(path)
+    assert list(table.columns) == list(STANCE_COLUMNS)
+    # The walk's first right stance after the start (touchdown at about 0.076 s, 36 ms long).
+    assert len(table) >= 1 and set(table["leg"]) <= {"right", "left"}
+    assert ((table["hip_phase"] >= 0) & (table["hip_phase"] < 1)).all()
+    assert (table["duration"] > 0.01).all() and (table["touchdown"] >= 0.04).all()
+    assert (table["impulse"] > 0).all() and (table["grf_peak"] > 0).all()
+    err = capsys.readouterr().err
+    assert "stances per hip cycle (first sample, after the settle time): right " in err
+    assert str(path) in err
+
+
 def test_engine_flag_refuses_an_unknown_engine(capsys):
     # `--engine mjx` runs the MJX engine: tests/sim/test_simulator.py, next to the MJX rollout whose
     # compiled program it shares (about 15 CPU s of MJX tracing and compiling).

@@ -10,7 +10,12 @@ import numpy as np
 
 from biped_opt.contact import stance_flags
 
-__all__ = ["find_stances", "stride_cycles"]
+__all__ = ["find_stances", "stance_table", "stride_cycles"]
+
+#: Columns of `stance_table`: leg; touchdown, liftoff, duration (s); hip_phase (-, the leg's
+#: own hip cycle at touchdown, 0-1); grf_peak, heel_peak, toe_peak (N); impulse (N s).
+STANCE_COLUMNS = ("leg", "touchdown", "liftoff", "duration", "hip_phase", "grf_peak",
+                  "impulse", "heel_peak", "toe_peak")
 
 
 def find_stances(grf, t, threshold=None) -> list[tuple[float, float]]:
@@ -93,3 +98,42 @@ def stride_cycles(grf, t, threshold=None, skip: float = 1.0,
     cycles = [(on, off, nxt) for (on, off), (nxt, _) in zip(stances[:-1], stances[1:])
               if on >= t_min]
     return cycles[:max_cycles]
+
+
+def stance_table(tr: dict, hip_frequency: float, threshold=None, skip: float = 1.0):
+    """Every complete stance of both legs of a trace after `skip` s (`find_stances`), one row
+    each (`STANCE_COLUMNS`): when it began and ended, the phase of the leg's own hip cycle at
+    touchdown (P(t) = A sin(2 pi w t) + B for the right leg, the left shifted by half a cycle:
+    (w t) mod 1 and (w t + 1/2) mod 1), its largest vertical force, its impulse (the force's
+    integral over the stance) and the largest force on the heel's and the toe's contact point.
+    Several rows per leg at one phase of every hip cycle are a stance that bounces.
+
+    Args:
+        tr: a `simulator.trace` (t, grf (T, 2) right and left, contact_grf (T, 4) r heel, r toe,
+            l heel, l toe).
+        hip_frequency: w, Hz (the design's C.w).
+        threshold: `find_stances`' contact threshold, N (the commands pass the metrics').
+        skip: s, stances that begin before it are left out (the start-up).
+
+    Returns:
+        pandas DataFrame, `STANCE_COLUMNS`, in time order per leg (right first).
+    """
+    import pandas as pd
+
+    t = np.asarray(tr["t"], float)
+    rows = []
+    for j, (leg, shift) in enumerate((("right", 0.0), ("left", 0.5))):
+        grf = np.asarray(tr["grf"][:, j], float)
+        heel, toe = (np.asarray(tr["contact_grf"][:, 2 * j + k], float) for k in (0, 1))
+        for on, off in find_stances(grf, t, threshold):
+            if on < skip:
+                continue
+            inside = (t >= on) & (t <= off)
+            rows.append({"leg": leg, "touchdown": on, "liftoff": off, "duration": off - on,
+                         "hip_phase": float((hip_frequency * on + shift) % 1.0),
+                         "grf_peak": float(grf[inside].max(initial=0.0)),
+                         "impulse": float(np.trapezoid(grf[inside], t[inside]))
+                         if inside.sum() > 1 else 0.0,
+                         "heel_peak": float(heel[inside].max(initial=0.0)),
+                         "toe_peak": float(toe[inside].max(initial=0.0))})
+    return pd.DataFrame(rows, columns=list(STANCE_COLUMNS))

@@ -108,6 +108,26 @@ def title(run: SimulateRun) -> str:
             f"w={d['C.w']:g} Hz, mu_stick={float(run.table['mu_stick'].iloc[0]):.2f}")
 
 
+def stance_threshold(cfg: sim.SimConfig) -> tuple[float, float]:
+    """Stance as the metrics define it, (on, off) in N: on above 5 %, off below 2 % of body
+    weight, so that a figure's or table's strides are the classifier's, not split at a
+    mid-stance dip."""
+    w = cfg.geometry.total_mass * sim.GRAVITY
+    return cfg.metric.contact_on * w, cfg.metric.contact_off * w
+
+
+def stances(run: SimulateRun):
+    """Every stance of the run's trace (its first friction sample) after the settle time, one
+    row each (`analysis.gait.stance_table`, the metrics' threshold)."""
+    from biped_opt.analysis import gait
+
+    if run.trace is None:
+        raise ParamError("the run holds no trace: run it with SimulateConfig(trace=True)")
+    cfg = run.config.sim
+    return gait.stance_table(run.trace, float(run.config.model_design()["C.w"]),
+                             stance_threshold(cfg), skip=cfg.settle)
+
+
 def write(run: SimulateRun, out=None, *, animate=None) -> tuple | None:
     """The figures of the run's trace in the folder `out` (stick.png, stance.png, phase.png;
     None: none) and, with `animate` (FILE.gif or FILE.mp4), the animation of its last 2 s.
@@ -120,10 +140,7 @@ def write(run: SimulateRun, out=None, *, animate=None) -> tuple | None:
         # Steady state, not the start-up transient (the run settles into its gait over seconds).
         viz.stick_figure(tr, figdir / "stick.png", name,
                          t_start=max(cfg.settle, cfg.duration - 0.8))
-        # Stance as the metrics define it (on above 5 %, off below 2 % of body weight), so that
-        # the figure's strides are the classifier's, not split at a mid-stance dip.
-        w = cfg.geometry.total_mass * sim.GRAVITY
-        th = (cfg.metric.contact_on * w, cfg.metric.contact_off * w)
+        th = stance_threshold(cfg)
         viz.stance_aligned(tr, figdir / "stance.png", name, threshold=th)
         viz.phase_plot(tr, figdir / "phase.png", name, threshold=th)
     if animate:

@@ -81,3 +81,33 @@ def test_find_stances_interpolates_a_trapezoid_exactly():
     assert stride_cycles(grf, t, 20.0, skip=0.0) == []
     with pytest.raises(ValueError, match="1-D"):
         find_stances(grf[:-1], t)
+
+
+def test_stance_table_times_phases_forces_and_impulses_of_both_legs():
+    # Right leg: two 50 N heel stances in each 0.5 s hip cycle (at phases 0.2 and 0.6, 40 and
+    # 20 ms: a bouncing stance); left leg: one 80 N toe stance a cycle at t = 0.35 s mod 0.5,
+    # phase (0.7 + 1/2) mod 1 = 0.2 of its own cycle (shifted by half).
+    from biped_opt.analysis.gait import STANCE_COLUMNS, stance_table
+
+    dt, w = 1e-3, 2.0
+    t = np.arange(0.0, 3.0, dt)
+    grf = np.zeros((len(t), 2))
+    contact = np.zeros((len(t), 4))
+    ph = (t * w) % 1.0
+    right = ((ph >= 0.2) & (ph < 0.2 + 0.04 * w)) | ((ph >= 0.6) & (ph < 0.6 + 0.02 * w))
+    left = (ph >= 0.7) & (ph < 0.7 + 0.03 * w)
+    grf[right, 0] = contact[right, 0] = 50.0
+    grf[left, 1] = contact[left, 3] = 80.0
+    table = stance_table({"t": t, "grf": grf, "contact_grf": contact}, w, threshold=5.0, skip=1.0)
+    assert list(table.columns) == list(STANCE_COLUMNS)
+    r, l = table[table["leg"] == "right"], table[table["leg"] == "left"]
+    # After 1 s: 4 hip cycles of 0.5 s, two right stances and one left stance each.
+    assert len(r) == 8 and len(l) == 4 and (table["touchdown"] >= 1.0).all()
+    np.testing.assert_allclose(r["hip_phase"].to_numpy(), [0.2, 0.6] * 4, atol=2 * dt * w)
+    np.testing.assert_allclose(l["hip_phase"].to_numpy(), 0.2, atol=2 * dt * w)
+    np.testing.assert_allclose(r["duration"].to_numpy(), [0.04, 0.02] * 4, atol=2 * dt)
+    # Impulse: force x duration (to a sample of the ramps); the forces land on heel or toe.
+    np.testing.assert_allclose(r["impulse"].to_numpy(), 50.0 * r["duration"], rtol=0.1)
+    assert (r["grf_peak"] == 50.0).all() and (r["heel_peak"] == 50.0).all()
+    assert (r["toe_peak"] == 0.0).all() and (l["toe_peak"] == 80.0).all()
+    assert (l["heel_peak"] == 0.0).all()
