@@ -176,7 +176,8 @@ def run(argv=None) -> int:
 
 def _stances_line(table, hip_frequency: float, counted: float, path) -> str:
     """The --stances summary: each leg's stances per hip cycle over the counted time."""
-    per = {leg: (table["leg"] == leg).sum() / (counted * hip_frequency) for leg in ("right", "left")}
+    cycles = counted * hip_frequency
+    per = {leg: (table["leg"] == leg).sum() / cycles for leg in ("right", "left")}
     return (f"stances per hip cycle (first sample, after the settle time): right "
             f"{per['right']:.2f}, left {per['left']:.2f}; every stance in {path}")
 
