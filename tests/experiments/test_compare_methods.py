@@ -159,6 +159,24 @@ def test_an_interrupted_comparison_resumes_without_redoing_finished_searches(mon
     assert not (tmp_path / "cut" / "checkpoint_comparison").exists()
 
 
+def test_a_per_objective_checkpoint_resumes_with_both_objectives_together(monkeypatch,
+                                                                         tmp_path):
+    # Speed alone first (kept in the checkpoint); then both objectives --together: speed's nine
+    # searches come from the checkpoint, only stability's run, its batched six as one batch.
+    calls = []
+    _fake_searches(monkeypatch, calls)
+    first, _ = _run(tmp_path)
+    calls.clear()
+    both, ck = _run(tmp_path, "--objectives", "stability", "speed", "--together", "--resume")
+    searched = sorted(c for c in calls if c[1] != 10_000)
+    assert searched == sorted((m, s) for m in ("cmaes", "random", "gradient") for s in range(3))
+    speed = both[both["objective"] == "speed"].reset_index(drop=True)
+    pd.testing.assert_frame_equal(speed.drop(columns="wall_s"), first.drop(columns="wall_s"))
+    stab = both[both["objective"] == "stability"]
+    assert set(stab.loc[stab["method"] != "gradient", "batch_searches"]) == {6}
+    ck.finish()
+
+
 def test_a_tiny_comparison_batches_searches_that_equal_single_searches(tmp_path, monkeypatch):
     """Two seeds of cmaes and evosax's CMA-ES on both objectives, all eight in one batch
     (--together; the quick sizes, 0.3 s rollouts): the tables have the IQM and interval
