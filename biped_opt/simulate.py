@@ -56,8 +56,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--stances", metavar="FILE.csv",
                    help="also write every stance of both legs of the first friction sample after "
                         "the settle time: touchdown, liftoff, duration (s), the leg's hip phase "
-                        "at touchdown (0-1), peak and heel/toe peak force (N), impulse (N s); "
-                        "several stances per hip cycle at one phase are a bouncing stance")
+                        "at touchdown (0-1), peak and heel/toe peak force (N), impulse (N s), "
+                        "stances found on the leg force filtered as the metrics filter it; "
+                        "several stances per hip cycle are a stance that bounces")
     p.add_argument("--export-xml", metavar="FILE",
                    help="write the model as MJCF for MuJoCo's viewer (native contacts and "
                         "tendon springs approximating Eq. 2 and 5) and exit")

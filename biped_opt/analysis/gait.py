@@ -10,7 +10,7 @@ import numpy as np
 
 from biped_opt.contact import stance_flags
 
-__all__ = ["find_stances", "stance_table", "stride_cycles"]
+__all__ = ["find_stances", "lowpass", "stance_table", "stride_cycles"]
 
 #: Columns of `stance_table`: leg; touchdown, liftoff, duration (s); hip_phase (-, the leg's
 #: own hip cycle at touchdown, 0-1); grf_peak, heel_peak, toe_peak (N); impulse (N s).
@@ -100,7 +100,22 @@ def stride_cycles(grf, t, threshold=None, skip: float = 1.0,
     return cycles[:max_cycles]
 
 
-def stance_table(tr: dict, hip_frequency: float, threshold=None, skip: float = 1.0):
+def lowpass(x, t, tau: float, dt: float) -> np.ndarray:
+    """x (T,) sampled at times t, low-passed as the simulator's metrics filter the leg force
+    (`metrics.update`: y += dt / (tau + dt) (x - y) every step of dt s, from 0), with x taken
+    constant between samples: a trace's samples, `trace_every` steps apart, then see the
+    filter the metrics' events see."""
+    x, t = np.asarray(x, float), np.asarray(t, float)
+    step = dt / (tau + dt)
+    a = 1.0 - (1.0 - step) ** (np.diff(t, prepend=t[0]) / dt)
+    y = np.zeros_like(x)
+    for i in range(1, len(x)):
+        y[i] = y[i - 1] + a[i] * (x[i] - y[i - 1])
+    return y
+
+
+def stance_table(tr: dict, hip_frequency: float, threshold=None, skip: float = 1.0,
+                 lowpass_tau_dt: tuple[float, float] | None = None):
     """Every complete stance of both legs of a trace after `skip` s (`find_stances`), one row
     each (`STANCE_COLUMNS`): when it began and ended, the phase of the leg's own hip cycle at
     touchdown (P(t) = A sin(2 pi w t) + B for the right leg, the left shifted by half a cycle:
@@ -114,6 +129,10 @@ def stance_table(tr: dict, hip_frequency: float, threshold=None, skip: float = 1
         hip_frequency: w, Hz (the design's C.w).
         threshold: `find_stances`' contact threshold, N (the commands pass the metrics').
         skip: s, stances that begin before it are left out (the start-up).
+        lowpass_tau_dt: (tau, dt), s: find the stances on the force low-passed as the metrics
+            do (`lowpass`), so that they are the metrics' touchdowns and brief contacts the
+            filter smooths away are not stances; forces and impulses stay the raw force's,
+            within those stances. None: on the raw force.
 
     Returns:
         pandas DataFrame, `STANCE_COLUMNS`, in time order per leg (right first).
@@ -125,7 +144,8 @@ def stance_table(tr: dict, hip_frequency: float, threshold=None, skip: float = 1
     for j, (leg, shift) in enumerate((("right", 0.0), ("left", 0.5))):
         grf = np.asarray(tr["grf"][:, j], float)
         heel, toe = (np.asarray(tr["contact_grf"][:, 2 * j + k], float) for k in (0, 1))
-        for on, off in find_stances(grf, t, threshold):
+        events = grf if lowpass_tau_dt is None else lowpass(grf, t, *lowpass_tau_dt)
+        for on, off in find_stances(events, t, threshold):
             if on < skip:
                 continue
             inside = (t >= on) & (t <= off)

@@ -118,14 +118,16 @@ def stance_threshold(cfg: sim.SimConfig) -> tuple[float, float]:
 
 def stances(run: SimulateRun):
     """Every stance of the run's trace (its first friction sample) after the settle time, one
-    row each (`analysis.gait.stance_table`, the metrics' threshold)."""
+    row each (`analysis.gait.stance_table`, the metrics' threshold and force filter: the
+    metrics' touchdowns)."""
     from biped_opt.analysis import gait
 
     if run.trace is None:
         raise ParamError("the run holds no trace: run it with SimulateConfig(trace=True)")
     cfg = run.config.sim
     return gait.stance_table(run.trace, float(run.config.model_design()["C.w"]),
-                             stance_threshold(cfg), skip=cfg.settle)
+                             stance_threshold(cfg), skip=cfg.settle,
+                             lowpass_tau_dt=(cfg.metric.grf_tau, cfg.dt))
 
 
 def write(run: SimulateRun, out=None, *, animate=None) -> tuple | None:

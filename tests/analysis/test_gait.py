@@ -111,3 +111,28 @@ def test_stance_table_times_phases_forces_and_impulses_of_both_legs():
     assert (r["grf_peak"] == 50.0).all() and (r["heel_peak"] == 50.0).all()
     assert (r["toe_peak"] == 0.0).all() and (l["toe_peak"] == 80.0).all()
     assert (l["heel_peak"] == 0.0).all()
+
+
+def test_stance_table_on_the_filtered_force_drops_a_contact_the_metrics_smooth_away():
+    # A 40 ms, 50 N stance and a 3 ms, 8 N blip each 0.5 s hip cycle: on the raw force both
+    # are stances (threshold 5 N); low-passed as the metrics do (tau 4 ms, steps of 0.25 ms,
+    # `gait.lowpass`) the blip peaks near 8 (1 - exp(-3/4)) = 4.2 N and is none, while the
+    # stance keeps its raw peak and impulse.
+    from biped_opt.analysis.gait import lowpass, stance_table
+
+    dt, w = 1e-3, 2.0
+    t = np.arange(0.0, 3.0, dt)
+    ph = (t * w) % 1.0
+    grf = np.zeros((len(t), 2))
+    grf[(ph >= 0.2) & (ph < 0.28), 0] = 50.0
+    grf[(ph >= 0.6) & (ph < 0.606), 0] = 8.0
+    tr = {"t": t, "grf": grf, "contact_grf": np.zeros((len(t), 4))}
+    raw = stance_table(tr, w, threshold=5.0, skip=1.0)
+    flt = stance_table(tr, w, threshold=5.0, skip=1.0, lowpass_tau_dt=(0.004, 0.00025))
+    assert (raw["leg"] == "right").sum() == 8 and (flt["leg"] == "right").sum() == 4
+    assert (flt["grf_peak"] == 50.0).all()
+    np.testing.assert_allclose(flt["impulse"], 50.0 * 0.04, rtol=0.1)
+    # The filter: a step of height 1 reaches 1 - exp(-t / tau) (to the discrete steps' order).
+    y = lowpass(np.ones(41), np.arange(41) * 1e-3, 0.004, 0.00025)
+    np.testing.assert_allclose(y[40], 1 - np.exp(-0.040 / 0.004), atol=2e-3)
+    assert y[0] == 0.0 and np.all(np.diff(y) > 0)
