@@ -89,6 +89,10 @@ OTHER: dict[str, tuple[str, ...]] = {
     "paired_diff": ("objective", "search: the objective's value minus the paper preset's",
                                  " on the same fresh samples, in the objective's unit "
                                  "(`analysis.statistics.paired_difference`)"),
+    "touchdowns_per_period": ("-", "search: the survivors' mean touchdowns per leg per hip "
+                                   "period", " (1: the paper's one step per leg and cycle; 2: a "
+                                   "stance that bounces, or a shuffle; "
+                                   "`analysis.regularity.scan_touchdowns_per_period`)"),
     "paired_se": ("objective", "search: paired jackknife standard error of paired_diff",
                                "; \"beats\" needs paired_diff beyond 2 of them "
                                "(`analysis.statistics.compare`)"),

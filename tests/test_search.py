@@ -91,6 +91,13 @@ def test_beating_the_preset_needs_a_paired_margin_on_the_same_samples(monkeypatc
     assert table[col].iloc[0] > table[col].iloc[1]  # higher either way: not enough to beat
     line = exp.verdict(table, exp.SearchConfig(objective="speed", gait="walk"))
     assert f"{word} paper walk" in line and "2 SE" in line
+    # 20 touchdowns per leg in the counted 0.075 s of a 2.2 Hz hip: far from one a period, so
+    # the verdict says to look at the stances before citing it.
+    cfg = sim.SimConfig(duration=0.1)
+    per = 20 / ((cfg.duration - cfg.settle) * walk["C.w"])
+    np.testing.assert_allclose(table["touchdowns_per_period"], per, rtol=1e-6)
+    assert f"note: it touches down {per:.2f} times per leg per hip period" in line
+    assert "--stances" in line
 
 
 def test_target_speed_is_distance_to_target():

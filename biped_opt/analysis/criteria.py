@@ -34,6 +34,8 @@ from typing import Mapping
 import numpy as np
 import pandas as pd
 
+from biped_opt.analysis import regularity
+
 __all__ = ["Criterion", "CRITERIA", "STUDY_CRITERIA", "PRESETS", "SOURCES", "KINDS",
            "ORBIT_RESIDUAL", "for_preset", "derived", "margin", "table", "shortfall",
            "scan_margins", "orbit_multiplier"]
@@ -287,8 +289,8 @@ def scan_margins(out: Mapping[str, np.ndarray], preset: str, hip_frequency: floa
     counted time `counted` (s) and the hip frequency (Hz), `pretension` the worlds' largest
     static spring tension at the standing pose (B,), N."""
     v = {k: np.asarray(x) for k, x in out.items()}
-    td = (np.asarray(v["touchdowns_r"], float) + np.asarray(v["touchdowns_l"], float)) / 2
-    v["touchdowns_per_period"] = td / (counted * hip_frequency)
+    v["touchdowns_per_period"] = regularity.scan_touchdowns_per_period(
+        v["touchdowns_r"], v["touchdowns_l"], counted, hip_frequency)
     v["pretension_max"] = np.asarray(pretension, float)
     v = derived(v, v["gait"])
     return {c.key: np.asarray(margin(c, v[c.bound(scan=True)[0]], scan=True), float)

@@ -15,7 +15,8 @@ import numpy as np
 
 from biped_opt.analysis.stance_patterns import value_at
 
-__all__ = ["touchdowns_per_period", "stride_regularity", "periodicity_residual"]
+__all__ = ["touchdowns_per_period", "scan_touchdowns_per_period", "stride_regularity",
+           "periodicity_residual"]
 
 
 def touchdowns_per_period(touchdowns: Sequence[Sequence[float]], window: tuple[float, float],
@@ -36,6 +37,21 @@ def touchdowns_per_period(touchdowns: Sequence[Sequence[float]], window: tuple[f
         return math.nan
     counts = [np.sum((np.asarray(td) >= t0) & (np.asarray(td) < t1)) for td in touchdowns]
     return float(np.mean(counts) / periods)
+
+
+def scan_touchdowns_per_period(touchdowns_r, touchdowns_l, counted: float,
+                               hip_frequency) -> np.ndarray:
+    """`touchdowns_per_period` from the rollout's own touchdown counts (`simulator.evaluate`'s
+    touchdowns_r, touchdowns_l over the counted time): their mean per leg / (counted *
+    hip_frequency), elementwise.
+
+    Args:
+        touchdowns_r, touchdowns_l: (...,) touchdowns of each leg in the counted time.
+        counted: s, the counted time (duration minus settle).
+        hip_frequency: C.w, Hz, a scalar or (...,).
+    """
+    td = (np.asarray(touchdowns_r, float) + np.asarray(touchdowns_l, float)) / 2
+    return td / (counted * np.asarray(hip_frequency, float))
 
 
 def stride_regularity(touchdowns: Sequence[Sequence[float]]) -> tuple[float, float]:

@@ -431,6 +431,10 @@ def display_table(table: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+#: Touchdowns per leg per hip period farther than this from 1 get a note under the verdict.
+STEP_TOLERANCE = 0.25
+
+
 def verdict(table: pd.DataFrame, cfg: SearchConfig, row: int = 0) -> str:
     """The last line of a search: is the best found (the table's `row`; with --seeds one
     row per seed) a valid candidate of the objective on the fresh friction samples, and does
@@ -449,10 +453,17 @@ def verdict(table: pd.DataFrame, cfg: SearchConfig, row: int = 0) -> str:
     obj = objectives.get(cfg.objective)
     diff, se = float(best["paired_diff"]), float(best["paired_se"])
     word = statistics.compare(diff, se, obj.direction)
-    return (f"{best['candidate']}: {cfg.objective} {best[col]:.4f} on the fresh samples, {word} "
+    line = (f"{best['candidate']}: {cfg.objective} {best[col]:.4f} on the fresh samples, {word} "
             f"{ref['candidate']} ({ref[col]:.4f}): paired difference {diff:+.4f} {obj.unit}, "
             f"standard error {se:.4f}; beating needs more than {statistics.MARGIN_SE:g} SE "
             f"= {statistics.MARGIN_SE * se:.4f} in the {obj.direction} direction")
+    per = float(best.get("touchdowns_per_period", float("nan")))
+    if abs(per - 1.0) > STEP_TOLERANCE:  # (NaN compares False: no survivor, said above)
+        line += (f"\nnote: it touches down {per:.2f} times per leg per hip period, where the "
+                 "paper's gaits step once (a stance that bounces, or a shuffle): look at its "
+                 "stances (python -m biped_opt.simulate --params <best.json> --stances FILE.csv) "
+                 "before citing it")
+    return line
 
 
 def seeds_summary(table: pd.DataFrame, cfg: SearchConfig) -> str:

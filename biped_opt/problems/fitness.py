@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from biped_opt import optim, params
-from biped_opt.analysis import period_map, statistics
+from biped_opt.analysis import period_map, regularity, statistics
 from biped_opt.params import DESIGN_NAMES, FRICTION_RANGE
 from biped_opt.problems import batches, objectives
 from biped_opt.problems.space import Space
@@ -337,8 +337,10 @@ def evaluate_designs(cfg: sim.SimConfig, designs: list[tuple[str, dict]], fr,
 
     One row per design: each objective's value in its own direction with its tier, the
     `statistics.speed_stats` speed_mean and speed_std (over the samples that neither fell nor
-    diverged; NaN spread below two), the falls (samples that fell or diverged) and the gait
-    classes. The floquet objective (one fixed-point analysis per design) only with
+    diverged; NaN spread below two), the survivors' mean touchdowns per leg per hip period
+    (`regularity.scan_touchdowns_per_period`: 1 for the paper's one step per leg and cycle,
+    2 for a stance that bounces or a shuffle; NaN if none survives), the falls (samples that
+    fell or diverged) and the gait classes. The floquet objective (one fixed-point analysis per design) only with
     `floquet=True`.
 
     compare: an objective's name: adds paired_diff (that objective's value of the row minus
@@ -368,6 +370,10 @@ def evaluate_designs(cfg: sim.SimConfig, designs: list[tuple[str, dict]], fr,
         st = statistics.speed_stats(out["speed"], out["fell"], out["diverged"])
         row["speed_mean"] = float(st["speed_mean"])
         row["speed_std"] = float(st["speed_std"])
+        per = regularity.scan_touchdowns_per_period(out["touchdowns_r"], out["touchdowns_l"],
+                                                    cfg.duration - cfg.settle, d["C.w"])
+        ok = ~statistics.failed(out["fell"], out["diverged"])
+        row["touchdowns_per_period"] = float(per[ok].mean()) if ok.any() else float("nan")
         row["falls"] = int(st["n"] - st["n_ok"])
         g = pd.Series(out["gait"]).value_counts()
         row["gaits"] = ", ".join(f"{k}:{v}" for k, v in g.items())
