@@ -161,7 +161,7 @@ def run(argv=None) -> int:
         if a.stances:
             table = exp.stances(run)
             io.atomic_write_text(a.stances, table.to_csv(index=False))
-            print(_stances_line(table, design["C.w"], cfg.duration - cfg.settle, a.stances),
+            print(_stances_line(table, design["C.w"], (cfg.settle, cfg.duration), a.stances),
                   file=sys.stderr)
         if not figures and not a.animate:
             return 0
@@ -175,10 +175,14 @@ def run(argv=None) -> int:
     return 0
 
 
-def _stances_line(table, hip_frequency: float, counted: float, path) -> str:
-    """The --stances summary: each leg's stances per hip cycle over the counted time."""
-    cycles = counted * hip_frequency
-    per = {leg: (table["leg"] == leg).sum() / cycles for leg in ("right", "left")}
+def _stances_line(table, hip_frequency: float, window: tuple[float, float], path) -> str:
+    """The --stances summary: each leg's stances per hip cycle in the counted window (s)
+    (`analysis.regularity.touchdowns_per_period` of its touchdowns)."""
+    from biped_opt.analysis import regularity
+
+    per = {leg: regularity.touchdowns_per_period([table.loc[table["leg"] == leg, "touchdown"]],
+                                                 window, hip_frequency)
+           for leg in ("right", "left")}
     return (f"stances per hip cycle (first sample, after the settle time): right "
             f"{per['right']:.2f}, left {per['left']:.2f}; every stance in {path}")
 

@@ -25,7 +25,7 @@ from collections.abc import Callable, Sequence
 import jax
 import numpy as np
 
-from biped_opt.optim.driver import Call, Search, SearchResult, serve, single, vectorised
+from biped_opt.optim.driver import Call, Search, SearchResult, run_call, serve, vectorised
 
 
 def _is_key(a) -> bool:
@@ -70,7 +70,7 @@ def run_calls(calls: Sequence[Call], vectorise: bool = True) -> list:
     argument shapes (`_signature`) as one call of the stage vmapped over them
     (`driver.vectorised`) and a lone one as it is (`driver.single`); else each as it is."""
     if not vectorise:
-        return [single(c.fn)(*c.args) for c in calls]
+        return [run_call(c) for c in calls]
     groups: dict = {}
     for i, c in enumerate(calls):
         sig = _signature(c)
@@ -78,7 +78,7 @@ def run_calls(calls: Sequence[Call], vectorise: bool = True) -> list:
     out: list = [None] * len(calls)
     for idx in groups.values():
         if len(idx) == 1:
-            out[idx[0]] = single(calls[idx[0]].fn)(*calls[idx[0]].args)
+            out[idx[0]] = run_call(calls[idx[0]])
             continue
         trees = [jax.tree.flatten(calls[i].args) for i in idx]
         args = jax.tree.unflatten(trees[0][1], [_stack(col) for col in zip(*(t[0] for t in trees))])

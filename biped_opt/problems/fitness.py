@@ -340,8 +340,8 @@ def evaluate_designs(cfg: sim.SimConfig, designs: list[tuple[str, dict]], fr,
     diverged; NaN spread below two), the survivors' mean touchdowns per leg per hip period
     (`regularity.scan_touchdowns_per_period`: 1 for the paper's one step per leg and cycle,
     2 for a stance that bounces or a shuffle; NaN if none survives), the falls (samples that
-    fell or diverged) and the gait classes. The floquet objective (one fixed-point analysis per design) only with
-    `floquet=True`.
+    fell or diverged) and the gait classes. The floquet objective (one fixed-point analysis per
+    design) only with `floquet=True`.
 
     compare: an objective's name: adds paired_diff (that objective's value of the row minus
     the LAST row's, the reference, on the same samples, in the objective's direction and

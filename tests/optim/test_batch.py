@@ -131,10 +131,11 @@ def test_zero_order_smoothed_and_hybrid_searches_batch_too():
 
 def _counting(monkeypatch, name):
     """Count the stage functions `optim.batch` runs through driver.`name`."""
-    from biped_opt.optim import batch
+    from biped_opt.optim import batch, driver
 
-    seen, real = [], getattr(batch, name)
-    monkeypatch.setattr(batch, name, lambda fn: (seen.append(fn), real(fn))[1])
+    module = driver if name == "single" else batch  # a lone call: `driver.run_call`
+    seen, real = [], getattr(module, name)
+    monkeypatch.setattr(module, name, lambda fn: (seen.append(fn), real(fn))[1])
     return seen
 
 
