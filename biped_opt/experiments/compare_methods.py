@@ -334,14 +334,19 @@ SIZE_KEYS = ("budget", "duration", "frictions", "heldout", "heldout_duration", "
 _CELL_KEYS = ("used", "wall", "fbest", "u", "batch_searches")
 
 
-def _save_cell(ck, name: str, cell: dict) -> None:
-    """A finished search's `incumbents` and the device it ran on."""
-    ck.save(name, {**{k: np.asarray(cell[k]) for k in _CELL_KEYS},
-                   "device": np.asarray(cell["device"])})
+def _cell_name(key: tuple) -> str:
+    """A search's name in the checkpoint: "objective-method-seed"."""
+    return "-".join(map(str, key))
 
 
-def _load_cell(ck, name: str) -> dict | None:
-    z = ck.load(name)
+def _save_cell(ck, cell: dict, key: tuple) -> None:
+    """A finished search's `incumbents` and the device it ran on, under its `_cell_name`."""
+    ck.save(_cell_name(key), {**{k: np.asarray(cell[k]) for k in _CELL_KEYS},
+                              "device": np.asarray(cell["device"])})
+
+
+def _load_cell(ck, key: tuple) -> dict | None:
+    z = ck.load(_cell_name(key))
     if z is None:
         return None
     cell = {k: z[k] for k in _CELL_KEYS}
@@ -363,7 +368,7 @@ def search_config(a: CompareConfig, objective: str, method: str, seed: int):
     return exp.SearchConfig(**kw)
 
 
-def _finish_objective(a: CompareConfig, objective: str, keys, cfgs, names, cells, ck, grid,
+def _finish_objective(a: CompareConfig, objective: str, keys, cfgs, cells, ck, grid,
                       device: str, say) -> list[dict]:
     """The rest of one objective of `run`: the searches no batch ran, one after another, each
     kept as it ends, then every incumbent (and the start preset) on the held-out draw in one
@@ -382,7 +387,7 @@ def _finish_objective(a: CompareConfig, objective: str, keys, cfgs, names, cells
         for k in [k for k in own if k[1] == method and cells[k] is None]:
             t = time.perf_counter()
             cells[k] = {**run_alone(cfgs[k], grid), "device": device}
-            _save_cell(ck, names[k], cells[k])
+            _save_cell(ck, cells[k], k)
             say(f"{objective} {method} seed {k[2]}: {time.perf_counter() - t:.1f} s")
     # A world's numbers do not depend on its batch, so one batch equals one call per search.
     prob = exp.problem(cfgs[own[0]])
@@ -432,8 +437,7 @@ def run(a: CompareConfig, out, *, resume: bool = False, fresh: bool = False,
     rows = []
     keys = [(m, s) for m in a.methods for s in range(a.seeds)]
     cfgs = {(o, *k): search_config(a, o, *k) for o in a.objectives for k in keys}
-    names = {k: "-".join(map(str, k)) for k in cfgs}
-    cells = {k: _load_cell(ck, names[k]) for k in cfgs}
+    cells = {k: _load_cell(ck, k) for k in cfgs}
     groups = [a.objectives] if a.together else [(o,) for o in a.objectives]
     for group in groups:
         label = " + ".join(group)
@@ -454,12 +458,12 @@ def run(a: CompareConfig, out, *, resume: bool = False, fresh: bool = False,
             done = run_batched([cfgs[k] for k in batch], grid, progress)
             for k, cell in zip(batch, done):
                 cell["device"] = device
-                _save_cell(ck, names[k], cell)
+                _save_cell(ck, cell, k)
                 cells[k] = cell
             say(f"{label}: {len(batch)} searches of {n_methods} methods in one batch, "
                 f"{time.perf_counter() - t:.1f} s")
         for objective in group:
-            rows += _finish_objective(a, objective, keys, cfgs, names, cells, ck, grid,
+            rows += _finish_objective(a, objective, keys, cfgs, cells, ck, grid,
                                       device, say)
     table = pd.DataFrame(rows, columns=[*COLUMNS, "wall_s"])
     order = {m: i for i, m in enumerate(dict.fromkeys(table["method"]))}
