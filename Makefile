@@ -10,13 +10,16 @@ STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-speed-40 run-speed
         simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods compare-methods-gpu calibrate calibrate-gpu adoption robustness robustness-r6 benchmark batched-search search-defaults columns clean-cache
 
 # The exact versions behind the committed results (requirements.lock, from `pip freeze
-# --exclude-editable`), then the package itself without resolving its dependencies again.
+# --exclude-editable`: the whole closure, so pip resolves nothing and `pip check` confirms it),
+# then the package itself. No bytecode compiled at install (Python writes it on first import, for
+# the modules imported: half the install's time, 27 s on a 2-core x86 CPU, saved).
 JAX_VERSION := $(shell sed -n 's/^jax==//p' requirements.lock)
 
 $(STAMP): pyproject.toml requirements.lock
 	test -x $(PY) || python3 -m venv .venv
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -r requirements.lock
+	$(PY) -m pip install -q --no-deps --no-compile -r requirements.lock
+	$(PY) -m pip check
 	$(PY) -m pip install -q --no-deps -e .
 	# On a machine with an NVIDIA GPU, JAX's CUDA build of the locked jax (CPU-only machines keep
 	# plain jax).
