@@ -130,30 +130,36 @@ def run_batch(searches: Sequence[Search],
         except BaseException as e:  # noqa: BLE001 - re-raised after the round
             error = error or e
 
-    for i in range(len(searches)):
-        advance(i, None)
-    rounds = 0
-    while pending and error is None:
-        # Every pending ask and tell, vmapped by stage, until all searches wait for evaluations.
-        while error is None and any(isinstance(p, Call) for p in pending.values()):
-            calls = [i for i in sorted(pending) if isinstance(pending[i], Call)]
-            for i, value in zip(calls, run_calls([pending.pop(i) for i in calls], vectorise)):
-                advance(i, value)
-        if error is not None or not pending:
-            break
-        order = sorted(pending)
-        asked = [pending.pop(i) for i in order]
-        values = serve([r for reqs in asked for r in reqs])
-        at = 0
-        for i, reqs in zip(order, asked):
-            advance(i, values[at:at + len(reqs)])
-            at += len(reqs)
-        rounds += 1
-        progress_fn({"round": rounds, "searches": len(order), "running": len(pending),
-                     "requests": len(values),
-                     "points": sum(int(r.x.shape[0]) for reqs in asked for r in reqs)})
-    if error is not None:
+    try:
+        for i in range(len(searches)):
+            advance(i, None)
+        rounds = 0
+        while pending and error is None:
+            # Every pending ask and tell, vmapped by stage, until every search waits for values.
+            while error is None and any(isinstance(p, Call) for p in pending.values()):
+                calls = [i for i in sorted(pending) if isinstance(pending[i], Call)]
+                for i, value in zip(calls, run_calls([pending.pop(i) for i in calls], vectorise)):
+                    advance(i, value)
+            if error is not None or not pending:
+                break
+            order = sorted(pending)
+            asked = [pending.pop(i) for i in order]
+            values = serve([r for reqs in asked for r in reqs])
+            at = 0
+            for i, reqs in zip(order, asked):
+                advance(i, values[at:at + len(reqs)])
+                at += len(reqs)
+            rounds += 1
+            progress_fn({"round": rounds, "searches": len(order), "running": len(pending),
+                         "requests": len(values),
+                         "points": sum(int(r.x.shape[0]) for reqs in asked for r in reqs)})
+        if error is not None:
+            raise error
+    except BaseException:
+        # A search's error (raised after its round), or one of a stage or an evaluation that
+        # several share (an interrupt while it compiles, say): every search is closed, none
+        # left suspended holding a half-told generation.
         for s in searches:
             s.close()
-        raise error
+        raise
     return results

@@ -105,6 +105,24 @@ def test_an_error_in_one_search_ends_the_batch_after_its_round():
     assert {(1, 2), (2, 2)} <= set(seen) and (1, 3) not in seen
 
 
+def test_an_error_in_a_shared_evaluation_closes_every_search():
+    """An evaluation (or a vmapped stage) that raises, an interrupt during its compile say,
+    ends the batch with every search closed: none is left suspended mid-generation."""
+    class Failing(Batched):
+        def many(self, requests):
+            if len(self.calls) == 2:
+                raise KeyboardInterrupt
+            return super().many(requests)
+
+    searches = _searches(Failing(), (600, 600, 600))
+    with pytest.raises(KeyboardInterrupt):
+        optim.run_batch(searches)
+    for s in searches:
+        assert s.gi_frame is None  # closed (a suspended generator keeps its frame)
+        with pytest.raises(StopIteration):
+            next(s)
+
+
 def test_plain_objectives_are_served_one_request_at_a_time():
     plain = [optim.drive(s) for s in _searches(_noisy_sphere, (30, 30, 30))]
     for a, b in zip(plain, optim.run_batch(_searches(_noisy_sphere, (30, 30, 30)))):
