@@ -150,6 +150,10 @@ CRITERIA: tuple[Criterion, ...] = (
     Criterion(_R + "single_hump", "there is a large bell curve in running (one GRF hump, every "
               "stance)", "grf_humps_max", "<=", 1.0, "", 1.0,
               scan_feature="multi_peak_frac", scan_threshold=0.0, scan_scale=0.25),
+    Criterion(_R + "toe_contact", "in running at the preferred velocity, the system interacts "
+              "with the ground in a simpler manner by touching down only with the toes (the "
+              "heels' share of the vertical impulse at most 0.1)", "heel_share", "<=", 0.1, "",
+              0.2),
     Criterion(_R + "one_touchdown", "a period-one run: one touchdown per leg per hip period "
               "(within 0.1)", "touchdowns_per_period", "within", 1.0, "", 0.1, tol=0.1),
     Criterion(_R + "z_min_mid_stance", "the lowest peak of the body vertical excursion occurs at "
