@@ -7,7 +7,7 @@ STUDY_TARGETS := $(addprefix study-,walk-speed run-speed walk-speed-40 run-speed
                  walk-amplitude run-amplitude walk-frequency run-frequency walk-map run-map)
 
 .PHONY: test install report studies $(STUDY_TARGETS) \
-        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods compare-methods-gpu calibrate calibrate-gpu adoption robustness robustness-r6 benchmark batched-search search-defaults columns clean-cache
+        simulate-walk simulate-run pareto pareto-recheck study-one-body stability searches compare-methods compare-methods-gpu calibrate calibrate-gpu adoption adoption-i1 stability-i2 robustness robustness-r6 benchmark batched-search search-defaults columns clean-cache
 
 # The exact versions behind the committed results (requirements.lock, from `pip freeze
 # --exclude-editable`: the whole closure, so pip resolves nothing and `pip check` confirms it),
@@ -116,12 +116,13 @@ pareto-recheck: $(STAMP)
 CALIBRATE_FLAGS ?= --screen-generations 12 --screen-frictions 2 --screen-duration 4 --keep 4 \
                    --screen-check 2 --generations 84 --popsize 24 --seeds 3 --frictions 3 \
                    --duration 6 --check-frictions 10 --check-duration 10 --engine planar-kernel
-# The converged budget (2,016 candidates per search) on one GPU, every reading at full fidelity in one batch (no screening):
+# The converged budget on one GPU, every reading at full fidelity in one batch (no screening):
 # 84 generations of 24 = 2,016 candidates per reading, mode and seed, 3 seeds, 3 frictions x
-# 6 s, the best checked on the paper's 10 frictions x 10 s: 432 searches, about 8.4e10 physics steps
-# (not run).
+# 6 s, the best checked on the paper's 10 frictions x 10 s: 432 searches, about 8.4e10 physics
+# steps, on the GPU kernel. Written beside the CPU identification (results/calibration_gpu), which
+# it checks: do the readings the screening dropped hold a better one?
 CALIBRATE_GPU_FLAGS ?= --generations 84 --popsize 24 --seeds 3 --frictions 3 --duration 6 \
-                       --check-frictions 10 --check-duration 10
+                       --check-frictions 10 --check-duration 10 --engine planar-kernel
 # The committed results/robustness: both presets of the default reading (I1) over +/-2 mm of
 # each string, +/-50 % ground k and b and servo gain on the paper's ten frictions, and the Fig. 7
 # studies' fall bands (a few minutes on 2 CPU cores).
@@ -138,23 +139,29 @@ calibrate: $(STAMP)
 	$(PY) -m biped_opt.calibrate $(CALIBRATE_FLAGS) --out results/calibration --fresh
 
 calibrate-gpu: $(STAMP)
-	$(PY) -m biped_opt.calibrate $(CALIBRATE_GPU_FLAGS) --out results/calibration --fresh
+	$(PY) -m biped_opt.calibrate $(CALIBRATE_GPU_FLAGS) --out results/calibration_gpu --fresh
 
 # The committed results/calibration/adoption: R6 against the identification's chosen reading
 # (results/calibration/best/chosen.{walk,run}.json, so after `make calibrate`) on the paper's
 # ten frictions x 10 s: every trace criterion, the Fig. 7 sweeps of both studies' full B grids
-# (1,020 worlds per reading) and the four float64 period-one orbits (of the order of 15 min on
-# the idle 2-core x86 CPU, estimated from the committed studies' and stability's wall times).
-# ADOPTION_FLAGS="--fig7-every 4 --no-stability" is a coarser look in a few minutes.
+# (1,020 worlds per reading) and the four float64 period-one orbits (about 4 min on the 2-core
+# AMD EPYC). ADOPTION_FLAGS="--fig7-every 4 --no-stability" is a coarser look.
+# adoption-i1: the same check of I1, the default reading (results/readings/I1.{walk,run}.json).
 ADOPTION_FLAGS ?=
 adoption: $(STAMP)
 	$(PY) -m biped_opt.adoption $(ADOPTION_FLAGS) --out results/calibration/adoption
+adoption-i1: $(STAMP)
+	$(PY) -m biped_opt.adoption $(ADOPTION_FLAGS) --walk-params results/readings/I1.walk.json \
+	  --run-params results/readings/I1.run.json --out results/calibration/adoption_i1
 
 # The committed results/stability (README): float64, 40 settling periods, up to 12 Newton steps.
 STABILITY_FLAGS ?= --x64 --settle-periods 40 --newton-iters 12
 stability: $(STAMP)
 	$(PY) -m biped_opt.stability --preset walk $(STABILITY_FLAGS) --out results/stability --figure results/stability/walk.png
 	$(PY) -m biped_opt.stability --preset run $(STABILITY_FLAGS) --out results/stability --figure results/stability/run.png
+# The identified run (I2: docs/calibration.md) in float64: its period-one orbit and multipliers.
+stability-i2: $(STAMP)
+	$(PY) -m biped_opt.stability --preset run --reading I2 $(STABILITY_FLAGS) --out results/stability/i2 --figure results/stability/i2/run.png
 
 benchmark: $(STAMP)
 	$(PY) benchmarks/throughput.py

@@ -6,7 +6,7 @@
 #   bash benchmarks/regen_cpu.sh base       # presets, six studies, stability, searches, robustness, method comparison
 #   bash benchmarks/regen_cpu.sh maps       # the two B-w maps (about 3 min each on the CPU kernel), then the report
 #   bash benchmarks/regen_cpu.sh front      # the Pareto map, its front's multipliers, the one body seeded from it
-#   bash benchmarks/regen_cpu.sh calibrate  # the identification (23-47 min), then the adoption check
+#   bash benchmarks/regen_cpu.sh calibrate  # the identification (20-47 min), then the adoption checks
 #   bash benchmarks/regen_cpu.sh all        # the four in this order
 #
 # Each step's wall time goes to results/regen_cpu_timings.csv (not committed) and its output to
@@ -34,6 +34,7 @@ run_phase() {
       timed "$s" make "study-$s"
     done
     timed stability make stability
+    timed stability-i2 make stability-i2
     timed searches make searches
     # The Fig. 7 studies' fall bands come from results/studies.
     timed robustness make robustness
@@ -55,6 +56,7 @@ run_phase() {
   calibrate)
     timed calibrate make calibrate
     timed adoption make adoption
+    timed adoption-i1 make adoption-i1
     ;;
   *) echo "unknown phase '$1' (base, maps, front, calibrate or all)" >&2; exit 2 ;;
   esac

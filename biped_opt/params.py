@@ -118,10 +118,11 @@ class NamedReading:
     source: str
 
 
-# The identification's chosen robot (`make calibrate`: the best search with both presets in
-# class, mode both, seed 0; results/calibration/best/chosen.walk.json and chosen.run.json carry
-# the same values). The default reading since `make adoption` found it meeting more of the
-# paper's statements than R6 on the paper's ten frictions x 10 s (results/calibration/adoption).
+# The identification's robot I1 (the best search with both presets in class, mode both, of
+# `make calibrate` scored without `run.toe_contact`; results/readings/I1.walk.json and I1.run.json
+# carry the same values), the default reading: `make adoption-i1` finds it meeting more of the
+# paper's statements than R6 on the paper's ten frictions x 10 s
+# (results/calibration/adoption_i1).
 NAMED_READINGS: dict[str, NamedReading] = {
     "I1": NamedReading("servo/force/muscle/s22/own/printed", {
         "ground_k": 405824.58762311906,
@@ -138,13 +139,34 @@ NAMED_READINGS: dict[str, NamedReading] = {
         "servo_kp": 9.922808329718537,
         "servo_kv": 0.039996944941298525,
         "servo_torque": 5.501050272526669,
-    }, "results/calibration/best/chosen.walk.json"),
+    }, "results/readings/I1.walk.json"),
+    # `make calibrate`'s best search with both presets in class (mode both, seed 1;
+    # results/calibration/best/chosen.*.json; results/readings/I2.*.json carry the same values):
+    # the paper's run (one touchdown per period on the toes, a stable period-one orbit), a walk on
+    # its toes (`make adoption`: 16 of the paper's 27 statements, I1 18).
+    "I2": NamedReading("servo/force/muscle/s22/own/printed", {
+        "ground_k": 73535.65979672469,
+        "ground_b": 0.35622657182940587,
+        "ground_length_unit": 0.032718464908294914,
+        "stiction_stiffness": 6592.651021513231,
+        "slide_velocity_unit": 0.18457459842930513,
+        "knee_lo": 6.472771644592285,
+        "ankle_lo": -30.003093719482422,
+        "ankle_hi": 71.96688079833984,
+        "string_ref_hip": -4.634021759033203,
+        "string_ref_knee": 29.362993240356445,
+        "string_ref_ankle": 10.772430419921875,
+        "servo_kp": 20.51966503843294,
+        "servo_kv": 0.22754230908660672,
+        "servo_torque": 17.608883922242335,
+    }, "results/readings/I2.walk.json"),
 }
 DEFAULT_READING = "I1"
 _AXES_FORMAT = ("/".join("|".join(v) for v in READING_AXES.values())
                 + f" (the last may be left out: {_LAST_AXIS_DEFAULT})")
-READING_FORMAT = (f"{DEFAULT_READING} (the identified robot, the default), {MODEL_READING} (the "
-                  f"model before the identification) or one value per axis, {_AXES_FORMAT}")
+READING_FORMAT = (f"{DEFAULT_READING} (the identified robot, the default), I2 (the identified "
+                  f"run, walking on its toes), {MODEL_READING} (the model before the "
+                  f"identification) or one value per axis, {_AXES_FORMAT}")
 
 
 @dataclasses.dataclass(frozen=True)

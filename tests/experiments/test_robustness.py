@@ -257,8 +257,8 @@ def test_the_fall_bands_place_the_studies_the_folder_holds(tmp_path):
         rob._bands(tmp_path / "run_speed")
 
 
-# The identification's chosen reading (I1's axes and unknowns) as a parameter file.
-CHOSEN = pathlib.Path(__file__).parents[2] / "results/calibration/best/chosen.walk.json"
+# I1's axes and unknowns as a parameter file.
+CHOSEN = pathlib.Path(__file__).parents[2] / "results/readings/I1.walk.json"
 
 
 @pytest.mark.parametrize("argv, what", [(["--duration", "nan"], "--duration"),

@@ -66,14 +66,18 @@ def test_simulate_and_the_api_run_the_identifications_world_bit_for_bit(tmp_path
 
 
 def test_no_reading_is_the_identified_robot_and_r6_is_the_model_as_it_was():
-    # The default, I1: the identification's chosen search, its axes and unknowns as
-    # results/calibration/best/chosen.{walk,run}.json carry them (`make calibrate`).
+    # The default, I1: the identification's search, its axes and unknowns as
+    # results/readings/I1.{walk,run}.json carry them (the files `make adoption-i1` checks).
     i1 = params.NAMED_READINGS[params.DEFAULT_READING]
     assert params.DEFAULT_READING == "I1"
-    for preset in ("walk", "run"):
-        chosen = json.loads(open(f"results/calibration/best/chosen.{preset}.json").read())
-        assert chosen["reading"] == i1.axes
-        assert {k[2:]: v for k, v in chosen.items() if k.startswith("U.")} == dict(i1.unknowns)
+    for name in ("I1", "I2"):  # each named reading's values are those of its files
+        named = params.NAMED_READINGS[name]
+        for preset in ("walk", "run"):
+            chosen = json.loads(open(f"results/readings/{name}.{preset}.json").read())
+            assert chosen["reading"] == named.axes and named.source.startswith(
+                f"results/readings/{name}.")
+            assert {k[2:]: v for k, v in chosen.items() if k.startswith("U.")} == dict(
+                named.unknowns)
     a = simulate.parser().parse_args(["--preset", "run", "--duration", "1"])
     cfg, design, name = simulate.resolve(a)
     assert name == "I1"
