@@ -243,6 +243,7 @@ def evaluate_np(cfg: SimConfig, batch: Mapping[str, np.ndarray]) -> dict[str, np
     """
     from biped_opt.sim import exported, sharding
 
+    stiction_law(cfg), hip_drive(cfg)  # a bad law or drive is one error before any tracing
     steps_data = clock(cfg)
     if cfg.engine == KERNEL and jax.default_backend() == "gpu":  # one CUDA thread per world
         from biped_opt.sim import kernel_cuda

@@ -1,5 +1,6 @@
 """The planar engine against MJX, the oracle (issue 18): trajectories, Jacobians, ground forces,
-gradients, the prescribed hip drive and float32 gait classes."""
+gradients and the prescribed hip drive (float32 gait classes: tests/sim/test_simulator.py, beside
+the MJX program it shares)."""
 import dataclasses
 
 import jax
@@ -8,7 +9,6 @@ import numpy as np
 import pytest
 
 from biped_opt import params
-from biped_opt.problems import batches
 from biped_opt.sim import model, simulator as sim
 
 N_STEPS = 4000  # 1 s at the default dt
@@ -139,27 +139,6 @@ def test_prescribed_rollout_reports_the_drive_torque(prescribed_runs):
     series = prescribed_runs["hip_torque_abs"][0, cfg.settle_steps:cfg.n_steps]
     np.testing.assert_allclose(float(out["hip_torque_max"][0]), series.max(), rtol=1e-12)
     assert 0.01 < series.max() < 10.0 and float(out["hip_work"][0]) > 0
-
-
-# Unoptimised, as the suite compiles (tests/conftest.py): 16 worlds, one `sharding.LANES`
-# batch (20 were padded to 32), and the planar side is then the suite's shared float32 program
-# (`simulator.program`), on the worlds and the 1 s of tests/sim/test_kernel.py's float32 check.
-# Measured on a 2-core x86 CPU: 5.7 s planar + 21.7 s MJX over 2 s; once compiled, the 1 s
-# rollouts take 0.9 s planar + 5.3 s MJX of CPU, those of 2 s 1.8 s + 10.4 s.
-def test_float32_gait_classes_match_mjx():
-    """Two presets x eight friction samples, 1 s, float32: every world but at most one in the
-    same gait class as MJX's (rounding differs, so a borderline world may flip; one of the 20
-    worlds this test ran before; measured: none of the 16 flips, over 1 s as over 2 s)."""
-    fr = batches.sample_friction(jax.random.PRNGKey(0), 8)
-    both = [batches.broadcast(params.preset(p), fr) for p in ("walk", "run")]
-    b = {k: np.concatenate([x[k] for x in both]) for k in both[0]}
-    out = {e: sim.evaluate_np(sim.SimConfig(duration=1.0, engine=e), b)
-           for e in sim.STEP_ENGINES}
-    same = out["planar"]["gait"] == out["mjx"]["gait"]
-    assert (~same).sum() <= 1, list(zip(out["planar"]["gait"], out["mjx"]["gait"]))
-    # (Measured: |planar - MJX| speed at most 0.0007 m/s over 1 s, 0.010 m/s over 2 s.)
-    np.testing.assert_allclose(out["planar"]["speed"][same], out["mjx"]["speed"][same],
-                               rtol=0.05, atol=0.01)
 
 
 def test_unknown_engine_or_drive_is_an_error_listing_what_exists():

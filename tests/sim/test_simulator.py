@@ -1,6 +1,6 @@
 """The simulator: both engines against MuJoCo's C engine, recompilation, and the presets' gaits
 (the planar engine against MJX step by step: tests/sim/test_engines.py); `simulate --engine mjx`
-here, where its MJX program is compiled anyway."""
+and the engines' float32 gait classes here, where their MJX program is compiled anyway."""
 import dataclasses
 import math
 
@@ -141,14 +141,36 @@ def test_sparse_factorisation_matches_the_dense_one(mjx_lean):
     assert (sparse["gait"] == dense["gait"]).all()
 
 
+# Unoptimised, as the suite compiles (tests/conftest.py): 16 worlds, one `sharding.LANES`
+# batch, so the MJX side is `mjx_lean`'s program above (a rollout's duration is data of its
+# program, `simulator.program`) and the planar side the suite's shared float32 program, on the
+# worlds and the 1 s of tests/sim/test_kernel.py's float32 check.
+# Measured on a 2-core x86 CPU: 5.7 s planar + 21.7 s MJX over 2 s; once compiled, the 1 s
+# rollouts take 0.9 s planar + 5.3 s MJX of CPU, those of 2 s 1.8 s + 10.4 s.
+def test_float32_gait_classes_match_mjx():
+    """Two presets x eight friction samples, 1 s, float32: every world but at most one in the
+    same gait class as MJX's (rounding differs, so a borderline world may flip; one of the 20
+    worlds this test ran before; measured: none of the 16 flips, over 1 s as over 2 s)."""
+    fr = batches.sample_friction(jax.random.PRNGKey(0), 8)
+    both = [batches.broadcast(params.preset(p), fr) for p in ("walk", "run")]
+    b = {k: np.concatenate([x[k] for x in both]) for k in both[0]}
+    out = {e: sim.evaluate_np(sim.SimConfig(duration=1.0, engine=e), b)
+           for e in sim.STEP_ENGINES}
+    same = out["planar"]["gait"] == out["mjx"]["gait"]
+    assert (~same).sum() <= 1, list(zip(out["planar"]["gait"], out["mjx"]["gait"]))
+    # (Measured: |planar - MJX| speed at most 0.0007 m/s over 1 s, 0.010 m/s over 2 s.)
+    np.testing.assert_allclose(out["planar"]["speed"][same], out["mjx"]["speed"][same],
+                               rtol=0.05, atol=0.01)
+
+
 @pytest.mark.optimised  # the acceptance check runs the commands' program (tests/conftest.py)
 def test_presets_give_their_gaits_on_the_papers_ten_friction_samples(engine="planar"):
     """The acceptance check of the default robot (I1, the identified reading: docs/calibration.md):
     at the default dt, 10 s, seed-0 friction samples (those of `simulate --preset P` and the
     studies), `walk` walks forward on all ten with double support, no flight, a double-humped
     stance force and a heel strike, and no fall; `run` runs forward with flight and a
-    single-humped stance force. MJX's gait classes are checked against the planar engine in
-    tests/sim/test_engines.py."""
+    single-humped stance force. MJX's gait classes are checked against the planar engine
+    above."""
     fr = batches.sample_friction(jax.random.PRNGKey(0), 10)
     both = [batches.broadcast(reading.apply(params.preset(p), params.DEFAULT_READING), fr)
             for p in ("walk", "run")]
@@ -192,17 +214,19 @@ def test_second_call_with_new_values_does_not_recompile():
 
 def test_finite_blow_up_is_labelled_diverged_not_fall(engine="planar"):
     """At dt = 2 ms the explicit step blows up while the state stays finite; the velocity bound
-    labels it diverged, where a NaN check alone calls it a fall (the blow-up also trips the
-    fall flag, which freezes the state, so the speed stays finite). The labels are the shared
-    metrics' (`sim.metrics`), the same code on both engines."""
+    labels it diverged, where a NaN check alone would call it a fall (the blow-up also trips the
+    fall flag, which freezes the state, so the speed stays finite: the same metrics without the
+    diverged flag classify as falls). The labels are the shared metrics' (`sim.metrics`), the
+    same code on both engines."""
     fr = batches.sample_friction(jax.random.PRNGKey(0), 2)
     b = batches.broadcast(params.preset("run"), fr)
     cfg = sim.SimConfig(duration=0.3, settle=0.05, dt=0.002, engine=engine)
     out = sim.evaluate_np(cfg, b)
     assert list(out["gait"]) == ["diverged", "diverged"]
     assert np.isfinite(out["speed"]).all() and out["diverged"].all()
-    nan_only = dataclasses.replace(cfg, metric=dataclasses.replace(cfg.metric, blowup_speed=np.inf))
-    assert list(sim.evaluate_np(nan_only, b)["gait"]) == ["fall", "fall"]
+    assert out["fell"].all()  # the blow-up trips the fall flag too
+    nan_only = dict(out, diverged=np.zeros_like(out["diverged"]))  # a NaN check alone: finite
+    assert list(metrics.classify(nan_only, cfg.metric)) == ["fall", "fall"]
 
 
 # Last: `metrics.classify` runs op by op, and on two worlds its programs are those the two-world
