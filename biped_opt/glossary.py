@@ -423,7 +423,8 @@ TABLES: dict[str, tuple[str, ...]] = {
                         "them never met; fronts_summary: met together in-scan (n candidates), "
                         "one of them never met in-scan, not found together at <candidates per "
                         "search> x <seeds>, or conflict (none meets both at the full budget, at "
-                        "least 3 seeds, the front converged)"),
+                        "least 3 seeds, the front converged, at least 5 expected together were "
+                        "the two independent)"),
     "stage": ("count", "calibrate anytime, anytime_criteria: 1 the screening stage (low "
                        "fidelity), 2 the full-fidelity search", " (the only one without "
                        "screening)"),

@@ -22,6 +22,10 @@ MIN_SEEDS = 3  # a conflict is claimed only over at least this many seeds
 # converged budget, of the order of 10^2-10^3 x the 14 unknowns for CMA-ES. Below it a front
 # that did not move from half to full budget is reported as converged, not as a conflict.
 MIN_CANDIDATES = 2000
+# ... and only where meeting both would be expected if the two were independent: met_a x met_b /
+# pool candidates at least this many (none seen then has probability exp(-5) = 0.007 under
+# independence). A criterion met by a handful of candidates apart says nothing about the pair.
+MIN_EXPECTED_TOGETHER = 5.0
 
 
 def pareto_front(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -48,16 +52,18 @@ def compromise(a: np.ndarray, b: np.ndarray, scale_a: float, scale_b: float) -> 
 def front_finding(met_both: int, met_a: int, met_b: int, seeds: int, budget: str,
                   compromise_half: float, compromise_full: float,
                   tolerance: float = FRONT_TOLERANCE,
-                  candidates: int = MIN_CANDIDATES) -> str:
+                  candidates: int = MIN_CANDIDATES, pool: int | None = None) -> str:
     """The wording of a pair of criteria from its front (`fronts`).
 
     "met together in-scan (n candidates)" when some candidate meets both; "one of them never
     met in-scan" when no candidate meets one of them; "conflict" only when, on top of none
     meeting both at the full budget, the searches ran `candidates` >= MIN_CANDIDATES per
-    search over at least MIN_SEEDS seeds and the front has converged: its best compromise
-    (`compromise`) moved by less than `tolerance` scale units from half to full budget;
-    otherwise "not found together at <budget>" (e.g. "120 candidates x 2 seeds"), with
-    "(front converged)" where only the budget is short of a conflict's.
+    search over at least MIN_SEEDS seeds, the front has converged (its best compromise,
+    `compromise`, moved by less than `tolerance` scale units from half to full budget) and,
+    given the `pool` of candidates the counts are over, met_a x met_b / pool >=
+    MIN_EXPECTED_TOGETHER; otherwise "not found together at <budget>" (e.g. "120 candidates x 2
+    seeds"), with "(front converged)" where only the budget is short of a conflict's or "(met
+    too rarely apart to tell: E expected together)" where the counts are.
     """
     if met_both:
         return f"met together in-scan ({met_both} candidate{'s' if met_both != 1 else ''})"
@@ -65,8 +71,12 @@ def front_finding(met_both: int, met_a: int, met_b: int, seeds: int, budget: str
         return "one of them never met in-scan"
     moved = abs(compromise_full - compromise_half)
     converged = seeds >= MIN_SEEDS and bool(np.isfinite(moved)) and moved < tolerance
-    if converged and candidates >= MIN_CANDIDATES:
+    expected = math.inf if pool is None else met_a * met_b / max(pool, 1)
+    if converged and candidates >= MIN_CANDIDATES and expected >= MIN_EXPECTED_TOGETHER:
         return "conflict"
+    if converged and candidates >= MIN_CANDIDATES:
+        return (f"not found together at {budget} (met too rarely apart to tell: {expected:.2g} "
+                "expected together)")
     return f"not found together at {budget}" + (" (front converged)" if converged else "")
 
 
@@ -134,7 +144,8 @@ def fronts(cfg: CalibrateConfig, archive: pd.DataFrame,
                     "compromise": comp, "tolerance": tolerance,
                     "converged": bool(np.isfinite(moved) and moved < tolerance),
                     "finding": front_finding(both, int(ok_a.sum()), int(ok_b.sum()), seeds,
-                                             label, comp_h, comp, tolerance, candidates)})
+                                             label, comp_h, comp, tolerance, candidates,
+                                             pool=len(part))})
     pts = (pd.concat(points, ignore_index=True)[FRONT_COLUMNS] if points
            else pd.DataFrame(columns=FRONT_COLUMNS))
     return pts, pd.DataFrame(rows, columns=FRONT_SUMMARY_COLUMNS)

@@ -46,6 +46,13 @@ def test_a_conflict_needs_three_seeds_and_a_converged_front():
     assert f(0, 10, 10, 3, "N", -0.5, -0.4).startswith("not found together")
     assert f(0, 10, 10, 3, "N", np.nan, -0.4).startswith("not found together")
     assert f(0, 10, 10, 3, "N", -0.5, -0.4, tolerance=0.2) == "conflict"
+    # Over a pool of 20 candidates, 10 and 10 apart would meet both 5 times if independent: a
+    # conflict; over 25,000 (or with one of them met once) none together is no evidence.
+    assert f(0, 10, 10, 3, "N", -0.5, -0.48, pool=20) == "conflict"
+    assert f(0, 10, 10, 3, "N", -0.5, -0.48, pool=25000) == (
+        "not found together at N (met too rarely apart to tell: 0.004 expected together)")
+    assert f(0, 1, 13000, 3, "N", -0.1, -0.1, pool=25000).startswith(
+        "not found together at N (met too rarely")
 
 
 def test_fronts_of_a_synthetic_archive(tmp_path):
