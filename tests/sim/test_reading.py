@@ -78,6 +78,10 @@ def test_no_reading_is_the_identified_robot_and_r6_is_the_model_as_it_was():
                 f"results/readings/{name}.")
             assert {k[2:]: v for k, v in chosen.items() if k.startswith("U.")} == dict(
                 named.unknowns)
+    for preset in ("walk", "run"):  # I2 is the committed identification's chosen search
+        chosen = json.loads(open(f"results/calibration/best/chosen.{preset}.json").read())
+        assert {k[2:]: v for k, v in chosen.items() if k.startswith("U.")} == dict(
+            params.NAMED_READINGS["I2"].unknowns)
     a = simulate.parser().parse_args(["--preset", "run", "--duration", "1"])
     cfg, design, name = simulate.resolve(a)
     assert name == "I1"
