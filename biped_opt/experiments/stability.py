@@ -119,7 +119,8 @@ def write(run: StabilityRun, out, figure=None) -> None:
         fp_note = "" if r["converged"] else ", NOT a fixed point"
         viz.multiplier_figure(
             run.eigvals, figure,
-            f"{run.config.label} ({run.dtype}{fd_note}): residual {r['residual']:.1e}{fp_note}",
+            f"{run.config.label} under {r['reading']} ({run.dtype}{fd_note}): residual "
+            f"{r['residual']:.1e}{fp_note}",
             fd_eigvals=run.fd_eigvals, fd_eps=r["fd"]["eps"] if fd else None)
     if out is not None:
         io.write_json(pathlib.Path(out) / f"{run.config.label}.json", r)
