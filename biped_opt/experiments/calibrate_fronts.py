@@ -71,10 +71,10 @@ def front_finding(met_both: int, met_a: int, met_b: int, seeds: int, budget: str
         return "one of them never met in-scan"
     moved = abs(compromise_full - compromise_half)
     converged = seeds >= MIN_SEEDS and bool(np.isfinite(moved)) and moved < tolerance
-    expected = math.inf if pool is None else met_a * met_b / max(pool, 1)
-    if converged and candidates >= MIN_CANDIDATES and expected >= MIN_EXPECTED_TOGETHER:
-        return "conflict"
     if converged and candidates >= MIN_CANDIDATES:
+        expected = math.inf if pool is None else met_a * met_b / max(pool, 1)
+        if expected >= MIN_EXPECTED_TOGETHER:
+            return "conflict"
         return (f"not found together at {budget} (met too rarely apart to tell: {expected:.2g} "
                 "expected together)")
     return f"not found together at {budget}" + (" (front converged)" if converged else "")

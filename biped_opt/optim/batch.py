@@ -9,8 +9,8 @@ accelerator those of one stage and shape as one call of the stage vmapped over t
 `run_calls`) until every search waits for evaluations; then it serves the requests of all in
 one call per objective (`driver.serve`: an objective with a `many` method, such as the biped's
 fitness, evaluates every population as one batch of worlds) and hands each search its own
-fitness back. Each search keeps its own state, key stream, budget, restarts, callback (its checkpoint)
-and stop reason; a search that has finished simply asks for nothing more.
+fitness back. Each search keeps its own state, key stream, budget, restarts, callback (its
+checkpoint) and stop reason; a search that has finished simply asks for nothing more.
 
 Because a world's numbers do not depend on the batch it is evaluated in (`sim.sharding`), each
 search's generation g uses its own fold_in(key, g), and the stages run one by one on the CPU
@@ -68,7 +68,7 @@ def vectorising() -> bool:
 def run_calls(calls: Sequence[Call], vectorise: bool = True) -> list:
     """The results of `calls`, in order: with `vectorise`, those that share a stage and
     argument shapes (`_signature`) as one call of the stage vmapped over them
-    (`driver.vectorised`) and a lone one as it is (`driver.single`); else each as it is."""
+    (`driver.vectorised`) and a lone one as it is (`driver.run_call`); else each as it is."""
     if not vectorise:
         return [run_call(c) for c in calls]
     groups: dict = {}
